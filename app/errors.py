@@ -1,0 +1,51 @@
+"""Domain errors, raised below the HTTP layer and mapped to status codes by one handler."""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+
+class KinserveError(Exception):
+    """Base class: a message a client can act on and the HTTP status it maps to."""
+
+    status_code = 422
+
+    def __init__(self, message: str) -> None:
+        super().__init__(message)
+        self.message = message
+
+
+class InvalidInput(KinserveError):
+    """A request is well-formed JSON but its values do not fit (422)."""
+
+
+class InvalidRobot(KinserveError):
+    """A URDF or DH table that cannot be a robot (422); nothing is stored."""
+
+
+class NotFound(KinserveError):
+    """An unknown robot or frame (404)."""
+
+    status_code = 404
+
+
+class TooLarge(KinserveError):
+    """A body, file or batch over a configured limit (413)."""
+
+    status_code = 413
+
+
+class Unauthorized(KinserveError):
+    """A missing or wrong API token (401)."""
+
+    status_code = 401
+
+
+def unknown(kind: str, name: str, known: Iterable[str]) -> NotFound:
+    """A :class:`NotFound` naming ``name`` and the closest of ``known``."""
+    known = list(known)
+    close = difflib.get_close_matches(name, known, n=5, cutoff=0.5)
+    hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+    listing = "" if close or len(known) > 40 else f"; known: {', '.join(known)}"
+    return NotFound(f"unknown {kind} {name!r}{hint}{listing}")

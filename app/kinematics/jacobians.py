@@ -1,0 +1,153 @@
+"""Frame Jacobians in every reference, their time derivatives, and poses.
+
+Monogram names (Drake style): ``X_WP`` pose of point frame P in world W,
+``J_P_W`` Jacobian of P's origin with world axes (Pinocchio
+LOCAL_WORLD_ALIGNED), ``J_P_P`` with P's own axes (LOCAL), ``J_S`` the spatial
+Jacobian (WORLD: linear rows are the velocity of the body point at the world
+origin). Point frame P = ``frame`` displaced by ``point`` (frame coordinates),
+with ``frame``'s axes. Rows are [vx, vy, vz, wx, wy, wz].
+
+Time derivatives all start from Pinocchio's WORLD derivative, which is the
+exact matrix derivative; the others follow by the product rule:
+J_P_W = [[I, −[p]×], [0, I]]·J_S and J_P_A = blkdiag(R_WAᵀ)·J_P_W, so
+J̇_P_A = blkdiag(R_WAᵀ)·(J̇_P_W − blkdiag([ω_A]×)·J_P_W).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import InvalidInput
+from . import orientation
+from .robot import Robot
+
+PIN_REFERENCE = {"world": pin.LOCAL_WORLD_ALIGNED, "local": pin.LOCAL, "spatial": pin.WORLD}
+
+
+@dataclass(frozen=True)
+class FrameQuery:
+    """Which Jacobian: of ``frame_id`` (+ ``point``), in ``reference``, optionally with the axes of another frame."""
+
+    frame_id: int
+    reference: str = "world"
+    expressed_in_id: int | None = None
+    point: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.reference not in PIN_REFERENCE:
+            raise InvalidInput(f"reference must be one of world, local, spatial; got {self.reference!r}")
+        if self.expressed_in_id is not None and self.reference != "world":
+            raise InvalidInput(
+                f"expressed_in re-expresses the world Jacobian (same point, other axes); it cannot be combined with reference {self.reference!r}"
+            )
+
+
+def _blkdiag(R: np.ndarray) -> np.ndarray:
+    out = np.zeros((6, 6))
+    out[:3, :3] = R
+    out[3:, 3:] = R
+    return out
+
+
+class FrameKinematics:
+    """Jacobian terms of one query on one robot; each method takes one Pinocchio configuration."""
+
+    def __init__(self, robot: Robot, query: FrameQuery) -> None:
+        self.robot = robot
+        self.query = query
+        model = robot.model
+        frame = model.frames[query.frame_id]
+        self.joint_id = frame.parentJoint
+        point = np.zeros(3) if query.point is None else np.asarray(query.point, dtype=float)
+        self.X_JP = frame.placement * pin.SE3(np.eye(3), point)  # point frame in its joint's frame
+        if query.expressed_in_id is not None:
+            other = model.frames[query.expressed_in_id]
+            self.joint_A, self.X_JA = other.parentJoint, other.placement
+        self.rf = PIN_REFERENCE[query.reference]
+
+    def pose(self) -> np.ndarray:
+        """X_WP (4×4) from the data of the last computation."""
+        return (self.robot.data.oMi[self.joint_id] * self.X_JP).homogeneous
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """J (6 × dof) at Pinocchio configuration ``q``, in the query's reference."""
+        model, data = self.robot.model, self.robot.data
+        pin.computeJointJacobians(model, data, q)
+        return self._from_data()
+
+    def _from_data(self) -> np.ndarray:
+        model, data = self.robot.model, self.robot.data
+        J = pin.getFrameJacobian(model, data, self.joint_id, self.X_JP, self.rf).reshape(6, model.nv)
+        if self.query.expressed_in_id is not None:
+            R_WA = (data.oMi[self.joint_A] * self.X_JA).rotation
+            J = _blkdiag(R_WA.T) @ J
+        return J
+
+    def jacobian_and_derivative(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J, dJ/dt) at configuration ``q`` moving with joint rates ``v``."""
+        model, data = self.robot.model, self.robot.data
+        pin.computeJointJacobiansTimeVariation(model, data, q, v)
+        J = self._from_data()
+        J_S = pin.getJointJacobian(model, data, self.joint_id, pin.WORLD)
+        dJ_S = pin.getJointJacobianTimeVariation(model, data, self.joint_id, pin.WORLD)
+        if self.query.reference == "spatial":
+            return J, dJ_S.reshape(6, model.nv)
+        X_WP = data.oMi[self.joint_id] * self.X_JP
+        J_S, dJ_S = J_S.reshape(6, model.nv), dJ_S.reshape(6, model.nv)
+        p = X_WP.translation
+        J_P_W = J_S.copy()
+        J_P_W[:3] -= pin.skew(p) @ J_S[3:]
+        p_dot = J_P_W[:3] @ v
+        dJ_P_W = dJ_S.copy()
+        dJ_P_W[:3] -= pin.skew(p) @ dJ_S[3:] + pin.skew(p_dot) @ J_S[3:]
+        if self.query.reference == "world" and self.query.expressed_in_id is None:
+            return J, dJ_P_W
+        if self.query.reference == "local":
+            R, omega = X_WP.rotation, J_S[3:] @ v
+        else:
+            R = (data.oMi[self.joint_A] * self.X_JA).rotation
+            omega = pin.getJointJacobian(model, data, self.joint_A, pin.WORLD)[3:].reshape(3, model.nv) @ v
+        W = _blkdiag(pin.skew(omega))
+        return J, _blkdiag(R.T) @ (dJ_P_W - W @ J_P_W)
+
+    def partial_derivatives(self, q: np.ndarray) -> np.ndarray:
+        """∂J/∂qₖ for every joint k, shape (dof, 6, dof), as dJ/dt at unit rate eₖ (exact)."""
+        n = self.robot.model.nv
+        out = np.empty((n, 6, n))
+        for k in range(n):
+            e = np.zeros(n)
+            e[k] = 1.0
+            out[k] = self.jacobian_and_derivative(q, e)[1]
+        return out
+
+
+def analytical(
+    J: np.ndarray, R_WP: np.ndarray, kind: str, J_world_angular: np.ndarray, dJ: np.ndarray | None = None,
+    dJ_world_angular: np.ndarray | None = None, v: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(J_A, φ, dJ_A/dt): angular rows replaced by φ̇ = B(φ)⁻¹·ω (ω in world axes).
+
+    The linear rows stay those of ``J`` (its reference); the angle rates do not
+    depend on the reference, since φ describes R_WP.
+    """
+    phi = orientation.angles(kind, R_WP)
+    orientation.check_representation(kind, phi)
+    B_inv = np.linalg.inv(orientation.rate_map(kind, phi))
+    J_A = J.copy()
+    J_A[3:] = B_inv @ J_world_angular
+    dJ_A = None
+    if dJ is not None and dJ_world_angular is not None and v is not None:
+        phi_dot = B_inv @ (J_world_angular @ v)
+        dB = orientation.rate_map_dot(kind, phi, phi_dot)
+        dJ_A = dJ.copy()
+        dJ_A[3:] = B_inv @ dJ_world_angular - B_inv @ dB @ B_inv @ J_world_angular
+    return J_A, phi, dJ_A
+
+
+def world_angular_rows(fk: FrameKinematics) -> np.ndarray:
+    """ω-rows of the frame's Jacobian in world axes (3 × dof), from the data of the last computation."""
+    model, data = fk.robot.model, fk.robot.data
+    return pin.getJointJacobian(model, data, fk.joint_id, pin.WORLD)[3:].reshape(3, model.nv)

@@ -1,0 +1,134 @@
+"""Poses and 6×6 twist/wrench maps on top of Pinocchio's SE3.
+
+Poses come in as any one of the contract's forms and go out as
+``{"matrix", "translation", "rotation", "quaternion", "rpy"}``; quaternions are
+[x, y, z, w]; ``rpy`` is the URDF convention R = Rz(yaw)·Ry(pitch)·Rx(roll).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import InvalidInput
+
+ORTHONORMAL_TOL = 1e-6
+
+
+def _array(value: Any, shape: tuple[int, ...], field: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInput(f"{field} must be numbers of shape {shape}; got {value!r}") from None
+    if arr.shape != shape:
+        raise InvalidInput(f"{field} must have shape {list(shape)}; got shape {list(arr.shape)}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInput(f"{field} must be finite numbers; got {arr.tolist()}")
+    return arr
+
+
+def check_rotation(R: np.ndarray, field: str) -> np.ndarray:
+    """R itself if orthonormal with det +1 (to 1e-6), else :class:`InvalidInput`."""
+    err = float(np.abs(R.T @ R - np.eye(3)).max())
+    if err > ORTHONORMAL_TOL or np.linalg.det(R) < 0:
+        raise InvalidInput(
+            f"{field} is not a rotation matrix (RᵀR − I has max |entry| {err:.3g}, det {np.linalg.det(R):.3g}); "
+            "a rotation is orthonormal with determinant +1"
+        )
+    return R
+
+
+def matrix_from_pose(spec: Mapping[str, Any] | None, field: str = "pose") -> np.ndarray:
+    """4×4 homogeneous matrix from any accepted pose form (None → identity)."""
+    if spec is None:
+        return np.eye(4)
+    keys = {k for k, v in spec.items() if v is not None}
+    T = np.eye(4)
+    if "matrix" in keys:
+        if keys - {"matrix"}:
+            raise InvalidInput(f"{field}: give either 'matrix' or 'translation' with one orientation, not both")
+        M = _array(spec["matrix"], (4, 4), f"{field}.matrix")
+        if np.abs(M[3] - [0, 0, 0, 1]).max() > 1e-9:
+            raise InvalidInput(f"{field}.matrix: the last row of a homogeneous transform is [0, 0, 0, 1]; got {M[3].tolist()}")
+        check_rotation(M[:3, :3], f"{field}.matrix[:3][:3]")
+        return M
+    orientations = keys & {"rotation", "quaternion", "rpy"}
+    if len(orientations) > 1:
+        raise InvalidInput(f"{field}: give one orientation of rotation, quaternion, rpy; got {sorted(orientations)}")
+    if "translation" in keys:
+        T[:3, 3] = _array(spec["translation"], (3,), f"{field}.translation")
+    if "rotation" in keys:
+        T[:3, :3] = check_rotation(_array(spec["rotation"], (3, 3), f"{field}.rotation"), f"{field}.rotation")
+    elif "quaternion" in keys:
+        quat = _array(spec["quaternion"], (4,), f"{field}.quaternion")
+        norm = np.linalg.norm(quat)
+        if abs(norm - 1.0) > 1e-6:
+            raise InvalidInput(f"{field}.quaternion [x, y, z, w] must have unit norm; got norm {norm:.6g}")
+        T[:3, :3] = pin.Quaternion(quat[3], quat[0], quat[1], quat[2]).normalized().matrix()
+    elif "rpy" in keys:
+        T[:3, :3] = pin.rpy.rpyToMatrix(_array(spec["rpy"], (3,), f"{field}.rpy"))
+    return T
+
+
+def rpy_from_rotations(R: np.ndarray) -> np.ndarray:
+    """[roll, pitch, yaw] (URDF convention) of rotations R, shape (..., 3, 3) → (..., 3)."""
+    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
+    pitch = np.arctan2(-R[..., 2, 0], np.hypot(R[..., 2, 1], R[..., 2, 2]))
+    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def quaternions_from_rotations(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions [x, y, z, w] (w ≥ 0) of rotations R, shape (..., 3, 3) → (..., 4)."""
+    m = R
+    w = 0.5 * np.sqrt(np.maximum(0.0, 1 + m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]))
+    x = 0.5 * np.sqrt(np.maximum(0.0, 1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2]))
+    y = 0.5 * np.sqrt(np.maximum(0.0, 1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2]))
+    z = 0.5 * np.sqrt(np.maximum(0.0, 1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]))
+    x = np.copysign(x, m[..., 2, 1] - m[..., 1, 2])
+    y = np.copysign(y, m[..., 0, 2] - m[..., 2, 0])
+    z = np.copysign(z, m[..., 1, 0] - m[..., 0, 1])
+    quat = np.stack([x, y, z, w], axis=-1)
+    return quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+
+
+def pose_outputs(T: np.ndarray) -> list[dict[str, np.ndarray]]:
+    """Contract pose objects for homogeneous matrices T, shape (B, 4, 4)."""
+    R = T[:, :3, :3]
+    quat = quaternions_from_rotations(R)
+    rpy = rpy_from_rotations(R)
+    return [
+        {"matrix": T[b], "translation": T[b, :3, 3], "rotation": R[b], "quaternion": quat[b], "rpy": rpy[b]}
+        for b in range(T.shape[0])
+    ]
+
+
+def twist_matrix(T_AB: np.ndarray, mode: str) -> np.ndarray:
+    """6×6 map of twists [v; ω] from {B} to {A}: the adjoint (rigid) or diag(R, R) (rotate)."""
+    M = pin.SE3(T_AB[:3, :3], T_AB[:3, 3])
+    if mode == "rigid":
+        return M.toActionMatrix()
+    return _rotate_only(T_AB)
+
+
+def wrench_matrix(T_AB: np.ndarray, mode: str) -> np.ndarray:
+    """6×6 map of wrenches [f; n] from {B} to {A}: the dual adjoint (rigid) or diag(R, R) (rotate)."""
+    M = pin.SE3(T_AB[:3, :3], T_AB[:3, 3])
+    if mode == "rigid":
+        return M.toDualActionMatrix()
+    return _rotate_only(T_AB)
+
+
+def _rotate_only(T_AB: np.ndarray) -> np.ndarray:
+    out = np.zeros((6, 6))
+    out[:3, :3] = T_AB[:3, :3]
+    out[3:, 3:] = T_AB[:3, :3]
+    return out
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v]×, with [v]×·u = v × u."""
+    return pin.skew(np.asarray(v, dtype=float))
