@@ -151,3 +151,22 @@ def world_angular_rows(fk: FrameKinematics) -> np.ndarray:
     """ω-rows of the frame's Jacobian in world axes (3 × dof), from the data of the last computation."""
     model, data = fk.robot.model, fk.robot.data
     return pin.getJointJacobian(model, data, fk.joint_id, pin.WORLD)[3:].reshape(3, model.nv)
+
+
+def to_point_frame(fk: FrameKinematics) -> np.ndarray:
+    """6×6 map taking a wrench expressed in the query's reference to P's origin and axes.
+
+    From the data of the last computation: identity for ``local``, blkdiag(R_WPᵀ)
+    for ``world``, blkdiag(R_WPᵀ·R_WA) with ``expressed_in``, and the dual
+    action of X_PW for ``spatial`` (moments about the world origin).
+    """
+    data = fk.robot.data
+    X_WP = data.oMi[fk.joint_id] * fk.X_JP
+    if fk.query.reference == "local":
+        return np.eye(6)
+    if fk.query.reference == "spatial":
+        return X_WP.inverse().toDualActionMatrix()
+    R = X_WP.rotation.T
+    if fk.query.expressed_in_id is not None:
+        R = R @ (data.oMi[fk.joint_A] * fk.X_JA).rotation
+    return _blkdiag(R)

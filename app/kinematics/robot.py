@@ -32,6 +32,7 @@ class JointInfo:
     idx_q: int
     nq: int
     idx_v: int
+    id: int  # Pinocchio joint id
 
 
 def _joint_infos(model: pin.Model) -> list[JointInfo]:
@@ -66,6 +67,7 @@ def _joint_infos(model: pin.Model) -> list[JointInfo]:
                 idx_q=jm.idx_q,
                 nq=jm.nq,
                 idx_v=jm.idx_v,
+                id=jid,
             )
         )
     return infos

@@ -1,0 +1,56 @@
+"""Request → arrays: configurations and per-configuration vectors, with messages that name the field."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..errors import InvalidInput, TooLarge
+from ..kinematics.robot import Robot
+from .schemas import Configurations, JointValues
+
+
+def configurations(robot: Robot, body: Configurations, max_batch: int) -> tuple[np.ndarray, bool]:
+    """(Q of shape (B, dof), batched) from `q` or `qs`."""
+    if body.q is not None:
+        return robot.joint_values(body.q, "q")[None, :], False
+    qs: list[JointValues] = body.qs or []
+    if len(qs) > max_batch:
+        raise TooLarge(f"qs has {len(qs)} configurations; the limit (KINSERVE_MAX_BATCH) is {max_batch}")
+    if not qs:
+        raise InvalidInput("qs is empty; give at least one configuration")
+    if all(isinstance(v, list) for v in qs):
+        lengths = {len(v) for v in qs}
+        if lengths == {robot.dof}:
+            return np.asarray(qs, dtype=float).reshape(len(qs), robot.dof), True
+    return np.stack([robot.joint_values(v, f"qs[{i}]") for i, v in enumerate(qs)]), True
+
+
+def per_configuration(
+    single: Sequence[float] | None,
+    many: Sequence[Sequence[float]] | None,
+    count: int,
+    size: int,
+    name: str,
+    what: str,
+    required: bool = True,
+) -> np.ndarray | None:
+    """(B, size) array from one vector applied to every configuration, or one vector per configuration."""
+    plural = f"{name}s"
+    if single is not None and many is not None:
+        raise InvalidInput(f"give {name} or {plural}, not both")
+    if single is None and many is None:
+        if required:
+            raise InvalidInput(f"{name} is required: {what}")
+        return None
+    if many is not None:
+        if len(many) != count:
+            raise InvalidInput(f"{plural} has {len(many)} entries; there are {count} configurations")
+        for i, row in enumerate(many):
+            if len(row) != size:
+                raise InvalidInput(f"{plural}[{i}] has {len(row)} values; expected {size} ({what})")
+        return np.asarray(many, dtype=float).reshape(count, size)
+    if len(single) != size:  # type: ignore[arg-type]
+        raise InvalidInput(f"{name} has {len(single)} values; expected {size} ({what})")  # type: ignore[arg-type]
+    return np.tile(np.asarray(single, dtype=float), (count, 1))

@@ -1,0 +1,179 @@
+"""Kinematics of a robot at q (or a batch qs): fk, jacobian, velocity, inverse-velocity, torques, conditioning."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from fastapi import APIRouter, Depends, Response
+
+from ...errors import InvalidInput
+from ...kinematics import queries
+from ...kinematics.jacobians import FrameQuery
+from ...kinematics.robot import Robot
+from ...kinematics.spatial import pose_outputs
+from ..batching import configurations, per_configuration
+from ..deps import RobotDep, SettingsDep, require_compute
+from ..responses import NumpyJSONResponse
+from ..schemas import (
+    ROWS,
+    ConditioningRequest,
+    ConditioningResponse,
+    FKRequest,
+    FKResponse,
+    FrameSelection,
+    InverseVelocityRequest,
+    InverseVelocityResponse,
+    JacobianRequest,
+    JacobianResponse,
+    TorquesRequest,
+    TorquesResponse,
+    VelocityRequest,
+    VelocityResponse,
+)
+
+router = APIRouter(prefix="/robots/{robot_id}", tags=["kinematics"], dependencies=[Depends(require_compute)])
+
+ROW_SETS = {"all": ROWS, "translation": ROWS[:3], "rotation": ROWS[3:]}
+
+
+def frame_query(robot: Robot, body: FrameSelection) -> tuple[FrameQuery, dict[str, Any]]:
+    """The query a body names, and the fields that echo it back (frame, reference, expressed_in)."""
+    frame = body.frame or robot.tip_frame
+    reference = body.reference or "world"
+    expressed_in = None
+    if body.expressed_in is not None:
+        expressed_in = robot.frame_id(body.expressed_in, "expressed_in")
+    query = FrameQuery(
+        frame_id=robot.frame_id(frame),
+        reference=reference,
+        expressed_in_id=expressed_in,
+        point=None if body.point is None else np.asarray(body.point),
+    )
+    echo = {"frame": frame, "reference": reference}
+    if body.expressed_in is not None:
+        echo["expressed_in"] = body.expressed_in
+    return query, echo
+
+
+def unbatch(result: dict[str, Any], batched: bool, fields: list[str]) -> dict[str, Any]:
+    """With a single `q`, result fields hold one value instead of a one-element list."""
+    if not batched:
+        for key in fields:
+            if result.get(key) is not None:
+                result[key] = result[key][0]
+    return result
+
+
+@router.post("/fk", response_model=FKResponse, summary="Forward kinematics: world poses of frames")
+def fk(body: FKRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+    Q, batched = configurations(robot, body, settings.max_batch)
+    if body.frames == "all":
+        names = robot.frames
+    else:
+        names = body.frames or [robot.tip_frame]
+    ids = [robot.frame_id(n, "frames") for n in names]
+    T = queries.frame_poses(robot, Q, ids)
+    per_frame = [pose_outputs(T[:, k]) for k in range(len(ids))]
+    poses = [{name: per_frame[k][b] for k, name in enumerate(names)} for b in range(Q.shape[0])]
+    return NumpyJSONResponse(unbatch({"poses": poses}, batched, ["poses"]))
+
+
+@router.post(
+    "/jacobian",
+    response_model=JacobianResponse,
+    summary="Jacobian of a frame or tool point, geometric or analytical, optionally with dJ/dt",
+)
+def jacobian(body: JacobianRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+    Q, batched = configurations(robot, body, settings.max_batch)
+    query, echo = frame_query(robot, body)
+    V = per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint", required=False)
+    orientation = body.orientation if body.kind == "analytical" else None
+    res = queries.jacobians(robot, Q, query, V, orientation)
+    result = {
+        "jacobian": res.J,
+        "rows": ROWS,
+        **echo,
+        "kind": body.kind,
+        "joint_names": robot.joint_names,
+        "pose": pose_outputs(res.poses),
+        "angles": res.angles,
+        "jacobian_dot": res.dJ,
+    }
+    if orientation is not None:
+        result["orientation"] = orientation
+        result["rows"] = ROWS[:3] + {"rpy": ["roll_dot", "pitch_dot", "yaw_dot"], "rpy_xyz": ["r_dot", "p_dot", "y_dot"], "euler_zyz": ["phi_dot", "theta_dot", "psi_dot"]}[orientation]
+    return NumpyJSONResponse(unbatch(result, batched, ["jacobian", "pose", "angles", "jacobian_dot"]))
+
+
+@router.post("/velocity", response_model=VelocityResponse, summary="Tip twist from joint rates: V = J·q̇")
+def velocity(body: VelocityRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+    Q, batched = configurations(robot, body, settings.max_batch)
+    query, echo = frame_query(robot, body)
+    V = per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint")
+    J = queries.jacobians(robot, Q, query).J
+    twist = np.einsum("bij,bj->bi", J, V)
+    return NumpyJSONResponse(unbatch({"twist": twist, **echo}, batched, ["twist"]))
+
+
+@router.post(
+    "/inverse-velocity",
+    response_model=InverseVelocityResponse,
+    summary="Joint rates for a tip twist: pseudo-inverse or damped least squares, selected axes, null-space motion",
+)
+def inverse_velocity(body: InverseVelocityRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+    Q, batched = configurations(robot, body, settings.max_batch)
+    query, echo = frame_query(robot, body)
+    twists = per_configuration(body.twist, body.twists, Q.shape[0], 6, "twist", "[vx, vy, vz, wx, wy, wz]")
+    null = None
+    if body.qdot_null is not None:
+        if len(body.qdot_null) != robot.dof:
+            raise InvalidInput(robot.count_message("qdot_null", len(body.qdot_null)))
+        null = np.asarray(body.qdot_null)
+    axes = None if body.axes is None else np.asarray(body.axes, dtype=bool)
+    if axes is not None and not axes.any():
+        raise InvalidInput("axes selects no twist component; mark at least one of [vx, vy, vz, wx, wy, wz] true")
+    sols = queries.inverse_velocities(robot, Q, query, twists, body.method, body.damping, axes, null)  # type: ignore[arg-type]
+    result = {
+        "qdot": np.array([s.qdot for s in sols]),
+        "achieved_twist": np.array([s.achieved_twist for s in sols]),
+        "residual": [s.residual for s in sols],
+        "joint_names": robot.joint_names,
+        **echo,
+        "method": body.method,
+    }
+    return NumpyJSONResponse(unbatch(result, batched, ["qdot", "achieved_twist", "residual"]))
+
+
+@router.post(
+    "/torques",
+    response_model=TorquesResponse,
+    summary="Joint torques holding a tip wrench: τ = Jᵀ·F (+ g(q)), optionally each joint's transmitted wrench",
+)
+def torques(body: TorquesRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+    Q, batched = configurations(robot, body, settings.max_batch)
+    query, echo = frame_query(robot, body)
+    wrenches = per_configuration(body.wrench, body.wrenches, Q.shape[0], 6, "wrench", "[fx, fy, fz, nx, ny, nz]")
+    res = queries.torques(robot, Q, query, wrenches, body.gravity, body.joint_wrenches)  # type: ignore[arg-type]
+    result = {"tau": res.tau, "joint_names": robot.joint_names, "joint_wrenches": res.joint_wrenches, **echo, "gravity": body.gravity}
+    return NumpyJSONResponse(unbatch(result, batched, ["tau", "joint_wrenches"]))
+
+
+@router.post(
+    "/conditioning",
+    response_model=ConditioningResponse,
+    summary="Singular values, condition number, manipulability, ellipsoid and its gradient",
+)
+def conditioning(body: ConditioningRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+    Q, batched = configurations(robot, body, settings.max_batch)
+    query, echo = frame_query(robot, body)
+    names = ROW_SETS[body.rows] if isinstance(body.rows, str) else list(dict.fromkeys(body.rows))
+    if not names:
+        raise InvalidInput("rows is empty; name at least one of vx, vy, vz, wx, wy, wz")
+    rows = np.array([ROWS.index(n) for n in names])
+    res = queries.conditionings(robot, Q, query, rows, body.tolerance, body.singular_threshold, body.gradient)
+    keys = ["singular_values", "rank", "condition_number", "inverse_condition", "manipulability", "determinant", "is_singular", "manipulability_gradient"]
+    result: dict[str, Any] = {k: [getattr(c, k) for c in res] for k in keys}
+    result["ellipsoid"] = [{"radii": c.ellipsoid_radii, "axes": c.ellipsoid_axes.T} for c in res]
+    result.update(rows=names, **echo)
+    return NumpyJSONResponse(unbatch(result, batched, [*keys, "ellipsoid"]))

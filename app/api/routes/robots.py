@@ -1,0 +1,103 @@
+"""Robots: catalog, load (builtin / URDF / DH / file upload), list, get, delete."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, File, Form, Response, UploadFile, status
+from starlette.concurrency import run_in_threadpool
+
+from ...errors import InvalidInput, TooLarge
+from ...kinematics.robot import Robot
+from ...registry.catalog import catalog
+from ..deps import RegistryDep, SettingsDep, get_robot, require_write
+from ..responses import NumpyJSONResponse
+from ..schemas import CatalogEntryOut, LoadRobot, RobotSummary
+
+router = APIRouter(prefix="/robots", tags=["robots"])
+
+
+def summary(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[str, Any]:
+    return {
+        "id": robot_id,
+        "name": robot.name,
+        "source": robot.source,
+        "dof": robot.dof,
+        "tip_frame": robot.tip_frame,
+        "joints": [
+            {"name": j.name, "type": j.type, "lower": j.lower, "upper": j.upper, "axis": list(j.axis)} for j in robot.joints
+        ],
+        "frames": robot.frames,
+        "builtin": builtin if builtin is not None else (robot_id if robot_id in catalog() else None),
+        "has_inertia": robot.has_inertia,
+    }
+
+
+def _loaded(robot_id: str, robot: Robot, created: bool) -> Response:
+    return NumpyJSONResponse(summary(robot_id, robot), status_code=201 if created else 200)
+
+
+@router.get("/catalog", response_model=list[CatalogEntryOut], summary="Built-in robots loadable by name")
+def list_catalog(registry: RegistryDep) -> Response:
+    out = []
+    for name, entry in catalog().items():
+        robot = registry.builtin(name)
+        out.append({"name": name, "source": entry.source, "dof": robot.dof, "description": entry.description, "tip_frame": robot.tip_frame})
+    return NumpyJSONResponse(out)
+
+
+@router.post(
+    "",
+    response_model=RobotSummary,
+    status_code=201,
+    summary="Load a robot: a built-in by name, a URDF document or a DH table",
+    responses={200: {"description": "the same robot was already loaded"}, 422: {"description": "malformed URDF/DH"}},
+    dependencies=[Depends(require_write)],
+)
+def load_robot(body: LoadRobot, registry: RegistryDep) -> Response:
+    if body.builtin is not None:
+        return _loaded(*registry.load_builtin(body.builtin))
+    if body.urdf is not None:
+        return _loaded(*registry.load_urdf(body.urdf, body.name, body.tip_frame))
+    assert body.dh is not None
+    return _loaded(*registry.load_dh(body.dh.model_dump(exclude_none=True)))
+
+
+@router.post(
+    "/upload",
+    response_model=RobotSummary,
+    status_code=201,
+    summary="Load a URDF file (multipart field `file`)",
+    dependencies=[Depends(require_write)],
+)
+async def upload_robot(
+    registry: RegistryDep,
+    settings: SettingsDep,
+    file: Annotated[UploadFile, File(description="the URDF file")],
+    name: Annotated[str | None, Form(max_length=200)] = None,
+    tip_frame: Annotated[str | None, Form(max_length=200)] = None,
+) -> Response:
+    raw = await file.read(settings.max_urdf_bytes + 1)
+    if len(raw) > settings.max_urdf_bytes:
+        raise TooLarge(f"file is over {settings.max_urdf_bytes} bytes, the limit (KINSERVE_MAX_URDF_BYTES)")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InvalidInput(f"file is not UTF-8 text: {exc}") from None
+    return _loaded(*(await run_in_threadpool(registry.load_urdf, text, name or None, tip_frame or None)))
+
+
+@router.get("", response_model=list[RobotSummary], summary="Loaded robots")
+def list_robots(registry: RegistryDep) -> Response:
+    return NumpyJSONResponse([summary(robot_id, robot) for robot_id, robot in registry.loaded()])
+
+
+@router.get("/{robot_id}", response_model=RobotSummary, summary="One robot (a loaded id or a built-in name)")
+def get_robot_summary(robot_id: str, robot: Annotated[Robot, Depends(get_robot)]) -> Response:
+    return NumpyJSONResponse(summary(robot_id, robot))
+
+
+@router.delete("/{robot_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Depends(require_write)], summary="Forget a loaded robot")
+def delete_robot(robot_id: str, registry: RegistryDep) -> Response:
+    registry.delete(robot_id)
+    return Response(status_code=204)

@@ -1,0 +1,55 @@
+"""Moving twists and wrenches between frames: the 6×6 velocity and force transforms."""
+
+from __future__ import annotations
+
+import numpy as np
+from fastapi import APIRouter, Depends, Response
+
+from ...errors import InvalidInput
+from ...kinematics import queries
+from ...kinematics.spatial import matrix_from_pose, twist_matrix, wrench_matrix
+from ..batching import configurations
+from ..deps import RobotDep, SettingsDep, require_compute
+from ..responses import NumpyJSONResponse
+from ..schemas import RobotTransformRequest, TransformResponse, TwistTransformRequest, WrenchTransformRequest
+
+router = APIRouter(tags=["transforms"], dependencies=[Depends(require_compute)])
+
+
+@router.post("/transforms/twist", response_model=TransformResponse, summary="ᴬV = M·ᴮV for a pose ᴬT_B")
+def transform_twist(body: TwistTransformRequest) -> Response:
+    M = twist_matrix(matrix_from_pose(body.pose.model_dump(), "pose"), body.mode)
+    return NumpyJSONResponse({"twist": M @ np.asarray(body.twist), "matrix": M, "mode": body.mode})
+
+
+@router.post("/transforms/wrench", response_model=TransformResponse, summary="ᴬF = M·ᴮF for a pose ᴬT_B")
+def transform_wrench(body: WrenchTransformRequest) -> Response:
+    M = wrench_matrix(matrix_from_pose(body.pose.model_dump(), "pose"), body.mode)
+    return NumpyJSONResponse({"wrench": M @ np.asarray(body.wrench), "matrix": M, "mode": body.mode})
+
+
+def _robot_transform(body: RobotTransformRequest, robot: RobotDep, max_batch: int, kind: str) -> Response:
+    vector = body.twist if kind == "twist" else body.wrench
+    other = body.wrench if kind == "twist" else body.twist
+    if vector is None or other is not None:
+        raise InvalidInput(f"this endpoint moves a {kind}: give `{kind}` (6 numbers) and nothing else")
+    Q, batched = configurations(robot, body, max_batch)
+    ids = [robot.frame_id(body.to_frame, "to_frame"), robot.frame_id(body.from_frame, "from_frame")]
+    T = queries.frame_poses(robot, Q, ids)
+    make = twist_matrix if kind == "twist" else wrench_matrix
+    mats = np.array([make(np.linalg.inv(T[b, 0]) @ T[b, 1], body.mode) for b in range(Q.shape[0])])
+    out = mats @ np.asarray(vector)
+    result = {kind: out, "matrix": mats, "from_frame": body.from_frame, "to_frame": body.to_frame, "mode": body.mode}
+    if not batched:
+        result[kind], result["matrix"] = out[0], mats[0]
+    return NumpyJSONResponse(result)
+
+
+@router.post("/robots/{robot_id}/transforms/twist", response_model=TransformResponse, tags=["kinematics"], summary="Move a twist from one robot frame to another at q")
+def robot_transform_twist(body: RobotTransformRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+    return _robot_transform(body, robot, settings.max_batch, "twist")
+
+
+@router.post("/robots/{robot_id}/transforms/wrench", response_model=TransformResponse, tags=["kinematics"], summary="Move a wrench from one robot frame to another at q")
+def robot_transform_wrench(body: RobotTransformRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+    return _robot_transform(body, robot, settings.max_batch, "wrench")

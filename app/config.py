@@ -1,0 +1,35 @@
+"""Settings, read from the environment with the prefix ``KINSERVE_`` (e.g. ``KINSERVE_PORT=8001``)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field, SecretStr
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Every knob of the service; each limit is named in the error it causes."""
+
+    model_config = SettingsConfigDict(env_prefix="KINSERVE_", env_file=None, extra="ignore")
+
+    host: str = Field("127.0.0.1", description="address to listen on (0.0.0.0 in the Docker image)")
+    port: int = Field(8000, ge=1, le=65535)
+    workers: int = Field(1, ge=1, le=64, description="worker processes sharing the data directory")
+    data_dir: Path = Field(Path("data"), description="where loaded robots are stored (one JSON file each)")
+    log_level: str = Field("info", pattern="^(critical|error|warning|info|debug|trace)$")
+    max_body_bytes: int = Field(16_000_000, ge=1024, description="largest request body, bytes (413 beyond)")
+    max_urdf_bytes: int = Field(2_000_000, ge=1024, description="largest URDF document, bytes")
+    max_links: int = Field(1000, ge=1, description="most links a URDF may have")
+    max_joints: int = Field(1000, ge=1, description="most joints a URDF may have")
+    max_batch: int = Field(10_000, ge=1, description="most configurations in one `qs` batch")
+    max_robots: int = Field(1000, ge=1, description="most robots kept in the data directory")
+    api_token: SecretStr | None = Field(None, description="if set, loading/uploading/deleting robots needs `Authorization: Bearer <token>`")
+    protect_compute: bool = Field(False, description="with api_token set, compute endpoints need the token too")
+    cors_origins: list[str] = Field(default_factory=list, description="origins allowed by CORS (JSON list)")
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    return Settings()

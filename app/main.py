@@ -1,0 +1,86 @@
+"""The application: settings, registry, routers, error handlers."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+import pinocchio as pin
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.responses import JSONResponse, RedirectResponse, Response
+
+from . import __version__
+from .api.deps import RegistryDep
+from .api.limits import BodySizeLimit
+from .api.routes import compute, robots, transforms
+from .api.schemas import Health
+from .config import Settings, get_settings
+from .errors import KinserveError
+from .registry.registry import Registry
+from .registry.urdf import UrdfLimits
+
+DESCRIPTION = """
+Forward kinematics, Jacobians (world / local / spatial / any frame; geometric or
+analytical), twist and wrench transforms, inverse velocity, static torques and
+conditioning for URDF, Denavit–Hartenberg and built-in robots, computed by
+Pinocchio and cross-checked against a textbook reference.
+
+Conventions: SI units; twist = [vx, vy, vz, wx, wy, wz]; wrench = [fx, fy, fz,
+nx, ny, nz]; matrices row-major; quaternion [x, y, z, w]; rpy = [roll, pitch,
+yaw] with R = Rz(yaw)·Ry(pitch)·Rx(roll). Every compute endpoint takes `q` or a
+batch `qs`.
+"""
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or get_settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        logging.getLogger("kinserve").setLevel(settings.log_level.upper())
+        app.state.registry = Registry(
+            settings.data_dir,
+            UrdfLimits(settings.max_urdf_bytes, settings.max_links, settings.max_joints),
+            settings.max_robots,
+        )
+        yield
+
+    app = FastAPI(title="kinserve", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    app.dependency_overrides[get_settings] = lambda: settings
+
+    @app.exception_handler(KinserveError)
+    async def kinserve_error(request: Request, exc: KinserveError) -> JSONResponse:
+        return JSONResponse({"detail": exc.message}, status_code=exc.status_code)
+
+    @app.exception_handler(RequestValidationError)
+    async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+        errors = []
+        for err in exc.errors():
+            loc = ".".join(str(p) for p in err.get("loc", ()) if p != "body")
+            item = {"loc": list(err.get("loc", ())), "field": loc, "msg": err.get("msg", ""), "type": err.get("type", "")}
+            if "input" in err:
+                text = repr(err["input"])
+                item["input"] = text if len(text) <= 200 else text[:200] + "…"
+            errors.append(item)
+        return JSONResponse({"detail": errors}, status_code=422)
+
+    @app.get("/health", response_model=Health, tags=["service"], summary="Liveness and versions")
+    def health(registry: RegistryDep) -> dict[str, object]:
+        return {"status": "ok", "version": __version__, "pinocchio_version": pin.__version__, "robots": registry.store.count()}
+
+    @app.get("/", include_in_schema=False)
+    def index() -> Response:
+        return RedirectResponse("/docs")
+
+    app.include_router(robots.router)
+    app.include_router(compute.router)
+    app.include_router(transforms.router)
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"], allow_headers=["*"]
+        )
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    return app
