@@ -1,0 +1,92 @@
+"""Shared fixtures: a client on a fresh data directory, built-in robots, and their reference chains."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yourdfpy
+from fastapi.testclient import TestClient
+
+from app.config import Settings
+from app.kinematics.robot import Robot
+from app.main import create_app
+from app.reference.chain import Chain
+from app.reference.dh import chain_from_dh
+from app.reference.urdf import chain_from_urdf_joints
+from app.registry.catalog import catalog
+from app.registry.registry import Registry
+
+ROBOTS_DIR = Path(__file__).resolve().parents[1] / "robots"
+BUILTINS = sorted(catalog())
+DH_BUILTINS = sorted(n for n, e in catalog().items() if e.source == "dh")
+URDF_BUILTINS = sorted(n for n, e in catalog().items() if e.source == "urdf")
+
+
+@pytest.fixture
+def settings(tmp_path: Path) -> Settings:
+    return Settings(data_dir=tmp_path / "data")
+
+
+@pytest.fixture
+def client(settings: Settings) -> Iterator[TestClient]:
+    with TestClient(create_app(settings)) as c:
+        yield c
+
+
+@lru_cache(maxsize=None)
+def shared_registry() -> Registry:
+    import tempfile
+
+    return Registry(Path(tempfile.mkdtemp(prefix="kinserve-test-")))
+
+
+def builtin(name: str) -> Robot:
+    return shared_registry().builtin(name)
+
+
+def dh_table(name: str) -> dict:
+    return json.loads((ROBOTS_DIR / f"{name}.json").read_text())
+
+
+def urdf_rows(urdf: yourdfpy.URDF) -> list[dict]:
+    rows = []
+    for j in urdf.robot.joints:
+        mimic = None if j.mimic is None else (j.mimic.joint, j.mimic.multiplier or 1.0, j.mimic.offset or 0.0)
+        rows.append(
+            {"name": j.name, "type": j.type, "parent": j.parent, "child": j.child, "origin": j.origin if j.origin is not None else np.eye(4), "axis": j.axis, "mimic": mimic}
+        )
+    return rows
+
+
+@lru_cache(maxsize=None)
+def reference_chain(name: str) -> Chain:
+    """The textbook model of a built-in robot, built without Pinocchio."""
+    entry = catalog()[name]
+    if entry.source == "dh":
+        t = dh_table(name)
+        return chain_from_dh(t["links"], t["convention"])
+    urdf = yourdfpy.URDF.load(str(entry.path), build_scene_graph=False, load_meshes=False)
+    return chain_from_urdf_joints(urdf_rows(urdf), builtin(name).joint_names)
+
+
+def random_q(robot: Robot, rng: np.random.Generator) -> np.ndarray:
+    """A configuration inside the joint limits (±π, ±0.5 m where unbounded)."""
+    q = np.empty(robot.dof)
+    for k, j in enumerate(robot.joints):
+        default = 0.5 if j.type == "prismatic" else np.pi
+        lo = j.lower if j.lower is not None else -default
+        hi = j.upper if j.upper is not None else default
+        q[k] = rng.uniform(lo, hi)
+    return q
+
+
+def sample_frames(robot: Robot, n: int = 8) -> list[str]:
+    """The tip frame and up to ``n`` others spread over the frame list (every branch of a tree gets some)."""
+    others = [f for f in robot.frames if f != robot.tip_frame]
+    step = max(1, len(others) // n)
+    return [robot.tip_frame, *others[::step][:n]]
