@@ -25,7 +25,9 @@ class Settings(BaseSettings):
     max_joints: int = Field(1000, ge=1, description="most joints a URDF may have")
     max_batch: int = Field(10_000, ge=1, description="most configurations in one `qs` batch")
     max_robots: int = Field(1000, ge=1, description="most robots kept in the data directory")
-    api_token: SecretStr | None = Field(None, description="if set, loading/uploading/deleting robots needs `Authorization: Bearer <token>`")
+    api_token: SecretStr | None = Field(
+        None, description="if set, loading/uploading/deleting robots needs `Authorization: Bearer <token>`"
+    )
     protect_compute: bool = Field(False, description="with api_token set, compute endpoints need the token too")
     cors_origins: list[str] = Field(default_factory=list, description="origins allowed by CORS (JSON list)")
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +38,7 @@ def client(settings: Settings) -> Iterator[TestClient]:
         yield c
 
 
-@lru_cache(maxsize=None)
+@cache
 def shared_registry() -> Registry:
     import tempfile
 
@@ -58,12 +58,20 @@ def urdf_rows(urdf: yourdfpy.URDF) -> list[dict]:
     for j in urdf.robot.joints:
         mimic = None if j.mimic is None else (j.mimic.joint, j.mimic.multiplier or 1.0, j.mimic.offset or 0.0)
         rows.append(
-            {"name": j.name, "type": j.type, "parent": j.parent, "child": j.child, "origin": j.origin if j.origin is not None else np.eye(4), "axis": j.axis, "mimic": mimic}
+            {
+                "name": j.name,
+                "type": j.type,
+                "parent": j.parent,
+                "child": j.child,
+                "origin": j.origin if j.origin is not None else np.eye(4),
+                "axis": j.axis,
+                "mimic": mimic,
+            }
         )
     return rows
 
 
-@lru_cache(maxsize=None)
+@cache
 def reference_chain(name: str) -> Chain:
     """The textbook model of a built-in robot, built without Pinocchio."""
     entry = catalog()[name]

@@ -56,7 +56,9 @@ def test_poses_and_jacobians_match_reference(name: str) -> None:
             np.testing.assert_allclose(J0_prop, J0, atol=TOL, err_msg="reference: propagation vs z×(p−p)")
             np.testing.assert_allclose(world[b], J0, atol=TOL, err_msg=f"{name} {fname} world")
             np.testing.assert_allclose(local[b], JN, atol=TOL, err_msg=f"{name} {fname} local")
-            np.testing.assert_allclose(spatial[b], rc.spatial_jacobian(chain, q, fname), atol=TOL, err_msg=f"{name} {fname} spatial")
+            np.testing.assert_allclose(
+                spatial[b], rc.spatial_jacobian(chain, q, fname), atol=TOL, err_msg=f"{name} {fname} spatial"
+            )
             R_WA = fk[other][:3, :3]
             np.testing.assert_allclose(in_other[b], _blkdiag(R_WA.T) @ J0, atol=TOL, err_msg=f"{name} {fname} in {other}")
             np.testing.assert_allclose(tool_point[b], rc.geometric_jacobian(chain, q, fname, point), atol=TOL, err_msg="point")

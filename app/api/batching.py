@@ -27,23 +27,24 @@ def configurations(robot: Robot, body: Configurations, max_batch: int) -> tuple[
     return np.stack([robot.joint_values(v, f"qs[{i}]") for i, v in enumerate(qs)]), True
 
 
-def per_configuration(
-    single: Sequence[float] | None,
-    many: Sequence[Sequence[float]] | None,
-    count: int,
-    size: int,
-    name: str,
-    what: str,
-    required: bool = True,
+def optional_per_configuration(
+    single: Sequence[float] | None, many: Sequence[Sequence[float]] | None, count: int, size: int, name: str, what: str
 ) -> np.ndarray | None:
+    """Like :func:`per_configuration`, but None when neither is given."""
+    if single is None and many is None:
+        return None
+    return per_configuration(single, many, count, size, name, what)
+
+
+def per_configuration(
+    single: Sequence[float] | None, many: Sequence[Sequence[float]] | None, count: int, size: int, name: str, what: str
+) -> np.ndarray:
     """(B, size) array from one vector applied to every configuration, or one vector per configuration."""
     plural = f"{name}s"
     if single is not None and many is not None:
         raise InvalidInput(f"give {name} or {plural}, not both")
     if single is None and many is None:
-        if required:
-            raise InvalidInput(f"{name} is required: {what}")
-        return None
+        raise InvalidInput(f"{name} is required: {what}")
     if many is not None:
         if len(many) != count:
             raise InvalidInput(f"{plural} has {len(many)} entries; there are {count} configurations")
@@ -51,6 +52,7 @@ def per_configuration(
             if len(row) != size:
                 raise InvalidInput(f"{plural}[{i}] has {len(row)} values; expected {size} ({what})")
         return np.asarray(many, dtype=float).reshape(count, size)
-    if len(single) != size:  # type: ignore[arg-type]
-        raise InvalidInput(f"{name} has {len(single)} values; expected {size} ({what})")  # type: ignore[arg-type]
+    assert single is not None
+    if len(single) != size:
+        raise InvalidInput(f"{name} has {len(single)} values; expected {size} ({what})")
     return np.tile(np.asarray(single, dtype=float), (count, 1))

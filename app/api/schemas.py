@@ -188,7 +188,9 @@ class VelocityRequest(Configurations, FrameSelection):
 
 
 class InverseVelocityRequest(Configurations, FrameSelection):
-    twist: Vector6 | None = Field(None, description="requested twist [v (m/s); ω (rad/s)] in `reference`", examples=[[0, 0, 0.1, 0, 0, 0]])
+    twist: Vector6 | None = Field(
+        None, description="requested twist [v (m/s); ω (rad/s)] in `reference`", examples=[[0, 0, 0.1, 0, 0, 0]]
+    )
     twists: list[Vector6] | None = Field(None, description="one twist per configuration of `qs`")
     method: Literal["pinv", "dls"] = Field("pinv", description="pinv: q̇ = J⁺V; dls: q̇ = Jᵀ(JJᵀ + λ²I)⁻¹V")
     damping: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(0.01, description="λ for dls")

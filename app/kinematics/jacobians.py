@@ -125,8 +125,13 @@ class FrameKinematics:
 
 
 def analytical(
-    J: np.ndarray, R_WP: np.ndarray, kind: str, J_world_angular: np.ndarray, dJ: np.ndarray | None = None,
-    dJ_world_angular: np.ndarray | None = None, v: np.ndarray | None = None,
+    J: np.ndarray,
+    R_WP: np.ndarray,
+    kind: str,
+    J_world_angular: np.ndarray,
+    dJ: np.ndarray | None = None,
+    dJ_world_angular: np.ndarray | None = None,
+    v: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """(J_A, φ, dJ_A/dt): angular rows replaced by φ̇ = B(φ)⁻¹·ω (ω in world axes).
 

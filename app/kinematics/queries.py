@@ -10,14 +10,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from ..errors import InvalidInput
 from . import conditioning as cond
 from .jacobians import FrameKinematics, FrameQuery, analytical, to_point_frame, world_angular_rows
 from .motion import InverseVelocity, generalized_gravity, joint_rates_from_twist, transmitted_wrenches
 from .robot import Robot
-
-import pinocchio as pin
 
 
 def frame_poses(robot: Robot, Q: np.ndarray, frame_ids: list[int]) -> np.ndarray:

@@ -82,17 +82,35 @@ def rpy_from_rotations(R: np.ndarray) -> np.ndarray:
 
 
 def quaternions_from_rotations(R: np.ndarray) -> np.ndarray:
-    """Unit quaternions [x, y, z, w] (w ≥ 0) of rotations R, shape (..., 3, 3) → (..., 4)."""
-    m = R
-    w = 0.5 * np.sqrt(np.maximum(0.0, 1 + m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]))
-    x = 0.5 * np.sqrt(np.maximum(0.0, 1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2]))
-    y = 0.5 * np.sqrt(np.maximum(0.0, 1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2]))
-    z = 0.5 * np.sqrt(np.maximum(0.0, 1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]))
-    x = np.copysign(x, m[..., 2, 1] - m[..., 1, 2])
-    y = np.copysign(y, m[..., 0, 2] - m[..., 2, 0])
-    z = np.copysign(z, m[..., 1, 0] - m[..., 0, 1])
-    quat = np.stack([x, y, z, w], axis=-1)
-    return quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    """Unit quaternions [x, y, z, w] (w ≥ 0) of rotations R, shape (..., 3, 3) → (..., 4).
+
+    Shepperd's method, vectorised: each rotation uses the branch with the
+    largest of (trace, R00, R11, R22), so no component comes from √(tiny).
+    """
+    m = R.reshape(-1, 3, 3)
+    tr = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
+    branch = np.argmax(np.stack([tr, m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]], axis=1), axis=1)
+    quat = np.empty((m.shape[0], 4))
+    for b, (i, j, k) in ((1, (0, 1, 2)), (2, (1, 2, 0)), (3, (2, 0, 1))):
+        sel = branch == b
+        if np.any(sel):
+            mm = m[sel]
+            s = 2.0 * np.sqrt(1.0 + mm[:, i, i] - mm[:, j, j] - mm[:, k, k])
+            quat[sel, i] = 0.25 * s
+            quat[sel, j] = (mm[:, j, i] + mm[:, i, j]) / s
+            quat[sel, k] = (mm[:, k, i] + mm[:, i, k]) / s
+            quat[sel, 3] = (mm[:, k, j] - mm[:, j, k]) / s
+    sel = branch == 0
+    if np.any(sel):
+        mm = m[sel]
+        s = 2.0 * np.sqrt(1.0 + tr[sel])
+        quat[sel, 3] = 0.25 * s
+        quat[sel, 0] = (mm[:, 2, 1] - mm[:, 1, 2]) / s
+        quat[sel, 1] = (mm[:, 0, 2] - mm[:, 2, 0]) / s
+        quat[sel, 2] = (mm[:, 1, 0] - mm[:, 0, 1]) / s
+    quat *= np.where(quat[:, 3:4] < 0, -1.0, 1.0)
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    return quat.reshape(*R.shape[:-2], 4)
 
 
 def pose_outputs(T: np.ndarray) -> list[dict[str, np.ndarray]]:

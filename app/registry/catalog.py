@@ -41,7 +41,12 @@ _URDF_ARMS = [
     ("so101", "so_arm_description/urdf/so101.urdf", "gripper_frame_link", "SO-101 low-cost 5-axis arm with jaw"),
     ("kinova", "kinova_description/robots/kinova.urdf", "j2s6s200_end_effector", "Kinova Jaco j2s6s200, continuous joints"),
     ("baxter", "baxter_description/urdf/baxter.urdf", "right_gripper", "Rethink Baxter, two 7-axis arms (tree)"),
-    ("pr2", "pr2_description/urdf/pr2.urdf", "r_gripper_tool_frame", "Willow Garage PR2 upper body, fixed base (tree, mimic joints)"),
+    (
+        "pr2",
+        "pr2_description/urdf/pr2.urdf",
+        "r_gripper_tool_frame",
+        "Willow Garage PR2 upper body, fixed base (tree, mimic joints)",
+    ),
     ("double_pendulum", "double_pendulum_description/urdf/double_pendulum.urdf", "link2", "planar double pendulum"),
     (
         "double_pendulum_continuous",

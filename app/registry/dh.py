@@ -96,9 +96,7 @@ def build_dh_robot(table: Mapping[str, Any], source: str = "dh", description: st
             after = np.eye(4)
         else:
             fixed = _se3(carry) * screw
-            after = (
-                pin.SE3(np.eye(3), np.array([a, 0.0, 0.0])) * pin.SE3(pin.utils.rotate("x", alpha), np.zeros(3))
-            ).homogeneous
+            after = (pin.SE3(np.eye(3), np.array([a, 0.0, 0.0])) * pin.SE3(pin.utils.rotate("x", alpha), np.zeros(3))).homogeneous
         joint_model = pin.JointModelRZ() if kind == "revolute" else pin.JointModelPZ()
         big = np.array([1e10])
         jid = model.addJoint(

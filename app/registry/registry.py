@@ -77,7 +77,10 @@ class Registry:
             table = json.loads(entry.path.read_text())
             return build_dh_robot(table, description=entry.description)
         return build_urdf_robot(
-            entry.path.read_bytes(), name=entry.name, tip_frame=entry.tip_frame, description=entry.description,
+            entry.path.read_bytes(),
+            name=entry.name,
+            tip_frame=entry.tip_frame,
+            description=entry.description,
             limits=UrdfLimits(max_bytes=10_000_000, max_links=10_000, max_joints=10_000),
         )
 
@@ -109,9 +112,7 @@ class Registry:
         if self.store.exists(robot_id):
             return False
         if self.store.count() >= self.max_robots:
-            raise StoreFull(
-                f"the store holds {self.max_robots} robots, the limit (KINSERVE_MAX_ROBOTS); delete one first"
-            )
+            raise StoreFull(f"the store holds {self.max_robots} robots, the limit (KINSERVE_MAX_ROBOTS); delete one first")
         with self._lock:
             self._cache.setdefault(robot_id, robot)
         self.store.write(record)

@@ -121,6 +121,15 @@ def _check_structure(robot: yourdfpy.Robot) -> None:
             _finite(link.inertial.inertia, f"link {link.name!r} inertia")
 
 
+def pinocchio_reason(exc: Exception) -> str:
+    """The 'message' and 'hint' of a Pinocchio exception, without C++ file paths and signatures."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    keep = [line for line in lines if line.startswith(("message:", "hint:"))]
+    picked = [lines[i + 1] for i, line in enumerate(lines[:-1]) if line in ("message:", "hint:")]
+    text = "; ".join(picked or [k.split(":", 1)[1].strip() for k in keep if ":" in k] or lines[-1:] or [type(exc).__name__])
+    return text[:300]
+
+
 def build_urdf_robot(
     text: str | bytes,
     *,
@@ -160,6 +169,5 @@ def build_urdf_robot(
     try:
         model = pin.buildModelFromXML(etree.tostring(root, encoding="unicode"), mimic=True)
     except (RuntimeError, ValueError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise InvalidRobot(f"urdf was rejected by Pinocchio's URDF parser: {first[:300]}") from None
+        raise InvalidRobot(f"urdf was rejected by Pinocchio's URDF parser: {pinocchio_reason(exc)}") from None
     return Robot(model, name=name or parsed.robot.name, source=source, tip_frame=tip_frame, description=description)

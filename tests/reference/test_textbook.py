@@ -168,7 +168,9 @@ def test_dh_product_equals_chain_and_algorithms_agree(name: str) -> None:
             np.testing.assert_allclose(fk[frame], T, atol=1e-12)
         J = rc.geometric_jacobian(c, q, "tool")
         np.testing.assert_allclose(rc.velocity_propagation_jacobian(c, q, "tool")[1], J, atol=1e-12)
-        Jfd = numeric.first_order_difference_jacobian(lambda x: dh.dh_forward_kinematics(t["links"], x, t["convention"])["tool"], q, central=True)
+        Jfd = numeric.first_order_difference_jacobian(
+            lambda x: dh.dh_forward_kinematics(t["links"], x, t["convention"])["tool"], q, central=True
+        )
         np.testing.assert_allclose(Jfd, J, atol=1e-8)
         p = rc.forward_kinematics(c, q)["tool"][:3, 3]
         S = np.eye(6)

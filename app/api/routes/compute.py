@@ -12,7 +12,7 @@ from ...kinematics import queries
 from ...kinematics.jacobians import FrameQuery
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs
-from ..batching import configurations, per_configuration
+from ..batching import configurations, optional_per_configuration, per_configuration
 from ..deps import RobotDep, SettingsDep, require_compute
 from ..responses import NumpyJSONResponse
 from ..schemas import (
@@ -87,7 +87,7 @@ def fk(body: FKRequest, robot: RobotDep, settings: SettingsDep) -> Response:
 def jacobian(body: JacobianRequest, robot: RobotDep, settings: SettingsDep) -> Response:
     Q, batched = configurations(robot, body, settings.max_batch)
     query, echo = frame_query(robot, body)
-    V = per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint", required=False)
+    V = optional_per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint")
     orientation = body.orientation if body.kind == "analytical" else None
     res = queries.jacobians(robot, Q, query, V, orientation)
     result = {
@@ -102,7 +102,14 @@ def jacobian(body: JacobianRequest, robot: RobotDep, settings: SettingsDep) -> R
     }
     if orientation is not None:
         result["orientation"] = orientation
-        result["rows"] = ROWS[:3] + {"rpy": ["roll_dot", "pitch_dot", "yaw_dot"], "rpy_xyz": ["r_dot", "p_dot", "y_dot"], "euler_zyz": ["phi_dot", "theta_dot", "psi_dot"]}[orientation]
+        result["rows"] = (
+            ROWS[:3]
+            + {
+                "rpy": ["roll_dot", "pitch_dot", "yaw_dot"],
+                "rpy_xyz": ["r_dot", "p_dot", "y_dot"],
+                "euler_zyz": ["phi_dot", "theta_dot", "psi_dot"],
+            }[orientation]
+        )
     return NumpyJSONResponse(unbatch(result, batched, ["jacobian", "pose", "angles", "jacobian_dot"]))
 
 
@@ -133,7 +140,7 @@ def inverse_velocity(body: InverseVelocityRequest, robot: RobotDep, settings: Se
     axes = None if body.axes is None else np.asarray(body.axes, dtype=bool)
     if axes is not None and not axes.any():
         raise InvalidInput("axes selects no twist component; mark at least one of [vx, vy, vz, wx, wy, wz] true")
-    sols = queries.inverse_velocities(robot, Q, query, twists, body.method, body.damping, axes, null)  # type: ignore[arg-type]
+    sols = queries.inverse_velocities(robot, Q, query, twists, body.method, body.damping, axes, null)
     result = {
         "qdot": np.array([s.qdot for s in sols]),
         "achieved_twist": np.array([s.achieved_twist for s in sols]),
@@ -154,8 +161,14 @@ def torques(body: TorquesRequest, robot: RobotDep, settings: SettingsDep) -> Res
     Q, batched = configurations(robot, body, settings.max_batch)
     query, echo = frame_query(robot, body)
     wrenches = per_configuration(body.wrench, body.wrenches, Q.shape[0], 6, "wrench", "[fx, fy, fz, nx, ny, nz]")
-    res = queries.torques(robot, Q, query, wrenches, body.gravity, body.joint_wrenches)  # type: ignore[arg-type]
-    result = {"tau": res.tau, "joint_names": robot.joint_names, "joint_wrenches": res.joint_wrenches, **echo, "gravity": body.gravity}
+    res = queries.torques(robot, Q, query, wrenches, body.gravity, body.joint_wrenches)
+    result = {
+        "tau": res.tau,
+        "joint_names": robot.joint_names,
+        "joint_wrenches": res.joint_wrenches,
+        **echo,
+        "gravity": body.gravity,
+    }
     return NumpyJSONResponse(unbatch(result, batched, ["tau", "joint_wrenches"]))
 
 
@@ -172,7 +185,16 @@ def conditioning(body: ConditioningRequest, robot: RobotDep, settings: SettingsD
         raise InvalidInput("rows is empty; name at least one of vx, vy, vz, wx, wy, wz")
     rows = np.array([ROWS.index(n) for n in names])
     res = queries.conditionings(robot, Q, query, rows, body.tolerance, body.singular_threshold, body.gradient)
-    keys = ["singular_values", "rank", "condition_number", "inverse_condition", "manipulability", "determinant", "is_singular", "manipulability_gradient"]
+    keys = [
+        "singular_values",
+        "rank",
+        "condition_number",
+        "inverse_condition",
+        "manipulability",
+        "determinant",
+        "is_singular",
+        "manipulability_gradient",
+    ]
     result: dict[str, Any] = {k: [getattr(c, k) for c in res] for k in keys}
     result["ellipsoid"] = [{"radii": c.ellipsoid_radii, "axes": c.ellipsoid_axes.T} for c in res]
     result.update(rows=names, **echo)

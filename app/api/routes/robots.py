@@ -42,7 +42,15 @@ def list_catalog(registry: RegistryDep) -> Response:
     out = []
     for name, entry in catalog().items():
         robot = registry.builtin(name)
-        out.append({"name": name, "source": entry.source, "dof": robot.dof, "description": entry.description, "tip_frame": robot.tip_frame})
+        out.append(
+            {
+                "name": name,
+                "source": entry.source,
+                "dof": robot.dof,
+                "description": entry.description,
+                "tip_frame": robot.tip_frame,
+            }
+        )
     return NumpyJSONResponse(out)
 
 
@@ -97,7 +105,9 @@ def get_robot_summary(robot_id: str, robot: Annotated[Robot, Depends(get_robot)]
     return NumpyJSONResponse(summary(robot_id, robot))
 
 
-@router.delete("/{robot_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Depends(require_write)], summary="Forget a loaded robot")
+@router.delete(
+    "/{robot_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Depends(require_write)], summary="Forget a loaded robot"
+)
 def delete_robot(robot_id: str, registry: RegistryDep) -> Response:
     registry.delete(robot_id)
     return Response(status_code=204)

@@ -45,11 +45,21 @@ def _robot_transform(body: RobotTransformRequest, robot: RobotDep, max_batch: in
     return NumpyJSONResponse(result)
 
 
-@router.post("/robots/{robot_id}/transforms/twist", response_model=TransformResponse, tags=["kinematics"], summary="Move a twist from one robot frame to another at q")
+@router.post(
+    "/robots/{robot_id}/transforms/twist",
+    response_model=TransformResponse,
+    tags=["kinematics"],
+    summary="Move a twist from one robot frame to another at q",
+)
 def robot_transform_twist(body: RobotTransformRequest, robot: RobotDep, settings: SettingsDep) -> Response:
     return _robot_transform(body, robot, settings.max_batch, "twist")
 
 
-@router.post("/robots/{robot_id}/transforms/wrench", response_model=TransformResponse, tags=["kinematics"], summary="Move a wrench from one robot frame to another at q")
+@router.post(
+    "/robots/{robot_id}/transforms/wrench",
+    response_model=TransformResponse,
+    tags=["kinematics"],
+    summary="Move a wrench from one robot frame to another at q",
+)
 def robot_transform_wrench(body: RobotTransformRequest, robot: RobotDep, settings: SettingsDep) -> Response:
     return _robot_transform(body, robot, settings.max_batch, "wrench")
