@@ -115,8 +115,7 @@ class Registry:
             raise StoreFull(f"the store holds {self.max_robots} robots, the limit (KINSERVE_MAX_ROBOTS); delete one first")
         with self._lock:
             self._cache.setdefault(robot_id, robot)
-        self.store.write(record)
-        return True
+        return self.store.write(record)
 
     def load_builtin(self, name: str) -> tuple[str, Robot, bool]:
         robot = self.builtin(name)

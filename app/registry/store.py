@@ -1,6 +1,6 @@
 """Robots on disk: one JSON record per robot under ``<data_dir>/robots/``.
 
-Writes are atomic (a temporary file in the same folder, fsync, ``os.replace``),
+Writes are atomic (a temporary file in the same folder, fsync, then ``os.link``),
 so a crash or a full disk never leaves a partial record; a record that does not
 parse is skipped with a warning. Several processes may share the folder: every
 lookup goes to the disk, the folder is the single source of truth.
@@ -61,31 +61,49 @@ class RobotStore:
 
     def ids(self) -> list[str]:
         """Stored ids, oldest first."""
-        paths = [p for p in self.folder.glob("*.json") if _ID.match(p.stem)]
-        return [p.stem for p in sorted(paths, key=lambda p: (p.stat().st_mtime_ns, p.name))]
+        stamped = []
+        for p in self.folder.glob("*.json"):
+            if not _ID.match(p.stem) or p.name.startswith("."):
+                continue
+            try:
+                stamped.append((p.stat().st_mtime_ns, p.name, p.stem))
+            except FileNotFoundError:  # deleted by another request or process meanwhile
+                continue
+        return [stem for _, _, stem in sorted(stamped)]
 
     def count(self) -> int:
         return len(self.ids())
 
-    def write(self, record: dict[str, Any]) -> None:
-        """Store ``record`` under ``record['id']`` atomically."""
+    def write(self, record: dict[str, Any]) -> bool:
+        """Store ``record`` under ``record['id']`` atomically, unless that id is stored already.
+
+        The record is written to a temporary file, flushed to disk, then linked
+        into place with ``os.link``, which fails if the name exists: of several
+        concurrent writers (threads or processes) exactly one creates the entry.
+        Returns True when this call created it.
+        """
         path = self._path(record["id"])
         if path is None:
             raise StorageError(f"robot id {record['id']!r} cannot be stored")
         payload = json.dumps(record, sort_keys=True).encode("utf-8")
-        fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=".tmp-", suffix=".json")
+        fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=".tmp-", suffix=".partial")
+        created = True
         try:
             with os.fdopen(fd, "wb") as fh:
                 fh.write(payload)
                 fh.flush()
                 os.fsync(fh.fileno())
-            os.replace(tmp, path)
+            try:
+                os.link(tmp, path)
+            except FileExistsError:
+                created = False
         except OSError as exc:
+            raise StorageError(f"could not store robot {record['id']!r} in {self.folder}: {exc.strerror or exc}") from None
+        finally:
             try:
                 os.unlink(tmp)
             except OSError:
                 pass
-            raise StorageError(f"could not store robot {record['id']!r} in {self.folder}: {exc.strerror or exc}") from None
         try:
             dir_fd = os.open(self.folder, os.O_RDONLY)
             try:
@@ -94,6 +112,7 @@ class RobotStore:
                 os.close(dir_fd)
         except OSError:
             pass
+        return created
 
     def delete(self, robot_id: str) -> bool:
         path = self._path(robot_id)

@@ -6,7 +6,6 @@ import json
 import threading
 from pathlib import Path
 
-import numpy as np
 from fastapi.testclient import TestClient
 
 from app.config import Settings
@@ -197,7 +196,6 @@ def test_concurrent_loads_of_the_same_robot_store_one_entry(settings: Settings) 
             t.start()
         for t in threads:
             t.join()
-        assert set(codes) <= {200, 201} and len(c.get("/robots").json()) == 1
+        assert sorted(codes) == [200] * 7 + [201] and len(c.get("/robots").json()) == 1
         files = list((settings.data_dir / "robots").glob("*.json"))
         assert len(files) == 1 and json.loads(files[0].read_text())["kind"] == "urdf"
-        assert np.isfinite(c.post("/robots/upload", files={"file": ("x", "<robot", "text/xml")}).status_code)
