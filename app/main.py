@@ -15,8 +15,9 @@ from fastapi.responses import JSONResponse, RedirectResponse, Response
 from . import __version__
 from .api.deps import RegistryDep
 from .api.limits import BodySizeLimit
+from .api.methods import AllowAllMethods
 from .api.routes import compute, robots, transforms
-from .api.schemas import Health
+from .api.schemas import ERROR_RESPONSES, Health
 from .config import Settings, get_settings
 from .errors import KinserveError
 from .registry.registry import Registry
@@ -41,14 +42,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         logging.getLogger("kinserve").setLevel(settings.log_level.upper())
-        app.state.registry = Registry(
-            settings.data_dir,
-            UrdfLimits(settings.max_urdf_bytes, settings.max_links, settings.max_joints),
-            settings.max_robots,
-        )
         yield
 
-    app = FastAPI(title="kinserve", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    app = FastAPI(title="kinserve", version=__version__, description=DESCRIPTION, lifespan=lifespan, responses=ERROR_RESPONSES)
+    # Cheap to create (models are built on first use), so it exists even where lifespan does not run.
+    app.state.registry = Registry(
+        settings.data_dir,
+        UrdfLimits(settings.max_urdf_bytes, settings.max_links, settings.max_joints),
+        settings.max_robots,
+    )
     app.dependency_overrides[get_settings] = lambda: settings
 
     @app.exception_handler(KinserveError)
@@ -80,5 +82,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(transforms.router)
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"], allow_headers=["*"])
+    app.add_middleware(AllowAllMethods)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     return app

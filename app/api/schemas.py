@@ -316,5 +316,31 @@ class TransformResponse(BaseModel):
     matrix: Matrix | list[Matrix] = Field(description="the 6×6 map")
 
 
-def example(**kwargs: Any) -> dict[str, Any]:
-    return {"application/json": {"example": kwargs}}
+class ValidationItem(BaseModel):
+    loc: list[str | int] = Field(description="where in the request: ['body', 'q', 3]")
+    field: str = Field(description="the same as a dotted path, e.g. 'q.3'")
+    msg: str
+    type: str
+    input: str | None = Field(None, description="the offending value (shortened)")
+
+
+class ErrorOut(BaseModel):
+    """Every error: a sentence naming the field, the expected shape and what came — or, for a body that
+    does not fit the schema, one item per problem."""
+
+    detail: str | list[ValidationItem]
+
+
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    400: {"model": ErrorOut, "description": "the body is not valid JSON or multipart"},
+    401: {"model": ErrorOut, "description": "a token is required (KINSERVE_API_TOKEN) and was missing or wrong"},
+    404: {"model": ErrorOut, "description": "unknown robot or frame; the message lists close matches"},
+    405: {"model": ErrorOut, "description": "method not allowed on this path"},
+    409: {"model": ErrorOut, "description": "the robot store is full (KINSERVE_MAX_ROBOTS)"},
+    413: {"model": ErrorOut, "description": "body, URDF, or batch over its limit (named in the message)"},
+    422: {
+        "model": ErrorOut,
+        "description": "the body does not fit: wrong shape, unknown name, non-finite number, malformed URDF/DH",
+    },
+    507: {"model": ErrorOut, "description": "the data directory could not be written; nothing was stored"},
+}

@@ -14,7 +14,7 @@ from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs
 from ..batching import configurations, optional_per_configuration, per_configuration
 from ..deps import RobotDep, SettingsDep, require_compute
-from ..responses import NumpyJSONResponse
+from ..responses import finite_json
 from ..schemas import (
     ROWS,
     ConditioningRequest,
@@ -76,7 +76,7 @@ def fk(body: FKRequest, robot: RobotDep, settings: SettingsDep) -> Response:
     T = queries.frame_poses(robot, Q, ids)
     per_frame = [pose_outputs(T[:, k]) for k in range(len(ids))]
     poses = [{name: per_frame[k][b] for k, name in enumerate(names)} for b in range(Q.shape[0])]
-    return NumpyJSONResponse(unbatch({"poses": poses}, batched, ["poses"]))
+    return finite_json(unbatch({"poses": poses}, batched, ["poses"]))
 
 
 @router.post(
@@ -110,7 +110,7 @@ def jacobian(body: JacobianRequest, robot: RobotDep, settings: SettingsDep) -> R
                 "euler_zyz": ["phi_dot", "theta_dot", "psi_dot"],
             }[orientation]
         )
-    return NumpyJSONResponse(unbatch(result, batched, ["jacobian", "pose", "angles", "jacobian_dot"]))
+    return finite_json(unbatch(result, batched, ["jacobian", "pose", "angles", "jacobian_dot"]))
 
 
 @router.post("/velocity", response_model=VelocityResponse, summary="Tip twist from joint rates: V = J·q̇")
@@ -120,7 +120,7 @@ def velocity(body: VelocityRequest, robot: RobotDep, settings: SettingsDep) -> R
     V = per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint")
     J = queries.jacobians(robot, Q, query).J
     twist = np.einsum("bij,bj->bi", J, V)
-    return NumpyJSONResponse(unbatch({"twist": twist, **echo}, batched, ["twist"]))
+    return finite_json(unbatch({"twist": twist, **echo}, batched, ["twist"]))
 
 
 @router.post(
@@ -149,7 +149,7 @@ def inverse_velocity(body: InverseVelocityRequest, robot: RobotDep, settings: Se
         **echo,
         "method": body.method,
     }
-    return NumpyJSONResponse(unbatch(result, batched, ["qdot", "achieved_twist", "residual"]))
+    return finite_json(unbatch(result, batched, ["qdot", "achieved_twist", "residual"]))
 
 
 @router.post(
@@ -169,7 +169,7 @@ def torques(body: TorquesRequest, robot: RobotDep, settings: SettingsDep) -> Res
         **echo,
         "gravity": body.gravity,
     }
-    return NumpyJSONResponse(unbatch(result, batched, ["tau", "joint_wrenches"]))
+    return finite_json(unbatch(result, batched, ["tau", "joint_wrenches"]))
 
 
 @router.post(
@@ -198,4 +198,4 @@ def conditioning(body: ConditioningRequest, robot: RobotDep, settings: SettingsD
     result: dict[str, Any] = {k: [getattr(c, k) for c in res] for k in keys}
     result["ellipsoid"] = [{"radii": c.ellipsoid_radii, "axes": c.ellipsoid_axes.T} for c in res]
     result.update(rows=names, **echo)
-    return NumpyJSONResponse(unbatch(result, batched, [*keys, "ellipsoid"]))
+    return finite_json(unbatch(result, batched, [*keys, "ellipsoid"]))

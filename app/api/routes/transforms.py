@@ -10,7 +10,7 @@ from ...kinematics import queries
 from ...kinematics.spatial import matrix_from_pose, twist_matrix, wrench_matrix
 from ..batching import configurations
 from ..deps import RobotDep, SettingsDep, require_compute
-from ..responses import NumpyJSONResponse
+from ..responses import finite_json
 from ..schemas import RobotTransformRequest, TransformResponse, TwistTransformRequest, WrenchTransformRequest
 
 router = APIRouter(tags=["transforms"], dependencies=[Depends(require_compute)])
@@ -19,13 +19,13 @@ router = APIRouter(tags=["transforms"], dependencies=[Depends(require_compute)])
 @router.post("/transforms/twist", response_model=TransformResponse, summary="ᴬV = M·ᴮV for a pose ᴬT_B")
 def transform_twist(body: TwistTransformRequest) -> Response:
     M = twist_matrix(matrix_from_pose(body.pose.model_dump(), "pose"), body.mode)
-    return NumpyJSONResponse({"twist": M @ np.asarray(body.twist), "matrix": M, "mode": body.mode})
+    return finite_json({"twist": M @ np.asarray(body.twist), "matrix": M, "mode": body.mode})
 
 
 @router.post("/transforms/wrench", response_model=TransformResponse, summary="ᴬF = M·ᴮF for a pose ᴬT_B")
 def transform_wrench(body: WrenchTransformRequest) -> Response:
     M = wrench_matrix(matrix_from_pose(body.pose.model_dump(), "pose"), body.mode)
-    return NumpyJSONResponse({"wrench": M @ np.asarray(body.wrench), "matrix": M, "mode": body.mode})
+    return finite_json({"wrench": M @ np.asarray(body.wrench), "matrix": M, "mode": body.mode})
 
 
 def _robot_transform(body: RobotTransformRequest, robot: RobotDep, max_batch: int, kind: str) -> Response:
@@ -42,7 +42,7 @@ def _robot_transform(body: RobotTransformRequest, robot: RobotDep, max_batch: in
     result = {kind: out, "matrix": mats, "from_frame": body.from_frame, "to_frame": body.to_frame, "mode": body.mode}
     if not batched:
         result[kind], result["matrix"] = out[0], mats[0]
-    return NumpyJSONResponse(result)
+    return finite_json(result)
 
 
 @router.post(
