@@ -51,7 +51,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         UrdfLimits(settings.max_urdf_bytes, settings.max_links, settings.max_joints),
         settings.max_robots,
     )
-    app.dependency_overrides[get_settings] = lambda: settings
+    app.state.settings = settings
 
     @app.exception_handler(KinserveError)
     async def kinserve_error(request: Request, exc: KinserveError) -> JSONResponse:
@@ -70,11 +70,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return JSONResponse({"detail": errors}, status_code=422)
 
     @app.get("/health", response_model=Health, tags=["service"], summary="Liveness and versions")
-    def health(registry: RegistryDep) -> dict[str, object]:
+    async def health(registry: RegistryDep) -> dict[str, object]:
         return {"status": "ok", "version": __version__, "pinocchio_version": pin.__version__, "robots": registry.store.count()}
 
     @app.get("/", include_in_schema=False)
-    def index() -> Response:
+    async def index() -> Response:
         return RedirectResponse("/docs")
 
     app.include_router(robots.router)

@@ -1,4 +1,10 @@
-"""Dependencies: the registry, robot lookup (404 before the route runs), access control."""
+"""Dependencies: settings, the registry, robot lookup (404 before the route runs), access control.
+
+They are ``async def`` on purpose: each is a few microseconds of work, and a
+plain ``def`` dependency would cost a thread-pool hop per request. Building a
+robot's model the first time it is used is the one slow step; it runs in the
+thread pool.
+"""
 
 from __future__ import annotations
 
@@ -6,19 +12,24 @@ import hmac
 from typing import Annotated
 
 from fastapi import Depends, Path, Request
+from starlette.concurrency import run_in_threadpool
 
-from ..config import Settings, get_settings
+from ..config import Settings
 from ..errors import Unauthorized
 from ..kinematics.robot import Robot
 from ..registry.registry import Registry
 
 
-def get_registry(request: Request) -> Registry:
+async def get_app_settings(request: Request) -> Settings:
+    return request.app.state.settings  # type: ignore[no-any-return]
+
+
+async def get_registry(request: Request) -> Registry:
     return request.app.state.registry  # type: ignore[no-any-return]
 
 
 RegistryDep = Annotated[Registry, Depends(get_registry)]
-SettingsDep = Annotated[Settings, Depends(get_settings)]
+SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 
 
 def _check_token(request: Request, settings: Settings) -> None:
@@ -31,19 +42,28 @@ def _check_token(request: Request, settings: Settings) -> None:
         raise Unauthorized("this request needs the header 'Authorization: Bearer <token>' (KINSERVE_API_TOKEN)")
 
 
-def require_write(request: Request, settings: SettingsDep) -> None:
+async def require_write(request: Request, settings: SettingsDep) -> None:
     """Token check for requests that change state."""
     _check_token(request, settings)
 
 
-def require_compute(request: Request, settings: SettingsDep) -> None:
+async def require_compute(request: Request, settings: SettingsDep) -> None:
     """Token check for compute requests, only when KINSERVE_PROTECT_COMPUTE is on."""
     if settings.protect_compute:
         _check_token(request, settings)
 
 
-def get_robot(registry: RegistryDep, robot_id: Annotated[str, Path(description="robot id or built-in name")]) -> Robot:
-    return registry.get(robot_id)
+async def get_robot(registry: RegistryDep, robot_id: Annotated[str, Path(description="robot id or built-in name")]) -> Robot:
+    robot = registry.cached(robot_id)
+    return robot if robot is not None else await run_in_threadpool(registry.get, robot_id)
 
 
 RobotDep = Annotated[Robot, Depends(get_robot)]
+
+
+async def accepts_npy(request: Request) -> bool:
+    """True when the client asks for a NumPy array (``Accept: application/x-npy``) rather than JSON."""
+    return "application/x-npy" in request.headers.get("accept", "")
+
+
+NpyDep = Annotated[bool, Depends(accepts_npy)]

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import io
 from typing import Any
 
 import numpy as np
 import orjson
 from fastapi.responses import Response
 
-from ..errors import InvalidInput
+from ..errors import InvalidInput, KinserveError
 
 
 def _default(obj: Any) -> Any:
@@ -26,22 +27,35 @@ class NumpyJSONResponse(Response):
         return orjson.dumps(content, default=_default, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
-def _all_finite(obj: Any) -> bool:
-    if isinstance(obj, np.ndarray):
-        return obj.dtype.kind not in "fc" or bool(np.isfinite(obj).all())
-    if isinstance(obj, float | np.floating):
-        return bool(np.isfinite(obj))
-    if isinstance(obj, dict):
-        return all(_all_finite(v) for v in obj.values())
-    if isinstance(obj, list | tuple):
-        return all(_all_finite(v) for v in obj)
-    return True
+def finite_json(content: dict[str, Any], *arrays: np.ndarray | None) -> NumpyJSONResponse:
+    """A 200 response, or 422 when a computed array overflowed (finite but huge inputs): JSON has no Infinity.
 
-
-def finite_json(content: dict[str, Any]) -> NumpyJSONResponse:
-    """A 200 response, or 422 when a result overflowed (finite but huge inputs): JSON has no Infinity."""
-    if not _all_finite(content):
-        raise InvalidInput(
-            "the result is not finite: the inputs are so large that the computation overflowed; use magnitudes in a physical range"
-        )
+    ``arrays`` are the computed results behind ``content``, checked in one vectorised pass each.
+    """
+    for arr in arrays:
+        if arr is not None and not np.isfinite(arr).all():
+            raise InvalidInput(
+                "the result is not finite: the inputs are so large that the computation overflowed; "
+                "use magnitudes in a physical range"
+            )
     return NumpyJSONResponse(content)
+
+
+NPY = "application/x-npy"
+
+
+class NotAcceptable(KinserveError):
+    status_code = 406
+
+
+def npy_response(array: np.ndarray) -> Response:
+    """The main result array as a NumPy ``.npy`` file (``Accept: application/x-npy``): float64, C order."""
+    if not np.isfinite(array).all():
+        raise InvalidInput("the result is not finite: the inputs are so large that the computation overflowed")
+    buffer = io.BytesIO()
+    np.save(buffer, np.ascontiguousarray(array, dtype=np.float64), allow_pickle=False)
+    return Response(buffer.getvalue(), media_type=NPY)
+
+
+def npy_unsupported(path: str) -> NotAcceptable:
+    return NotAcceptable(f"{path} answers JSON only (it returns several fields); send Accept: application/json")

@@ -336,6 +336,7 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorOut, "description": "a token is required (KINSERVE_API_TOKEN) and was missing or wrong"},
     404: {"model": ErrorOut, "description": "unknown robot or frame; the message lists close matches"},
     405: {"model": ErrorOut, "description": "method not allowed on this path"},
+    406: {"model": ErrorOut, "description": "the endpoint cannot answer in the format the Accept header asks for"},
     409: {"model": ErrorOut, "description": "the robot store is full (KINSERVE_MAX_ROBOTS)"},
     413: {"model": ErrorOut, "description": "body, URDF, or batch over its limit (named in the message)"},
     422: {
@@ -344,3 +345,14 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
     },
     507: {"model": ErrorOut, "description": "the data directory could not be written; nothing was stored"},
 }
+
+
+def npy_docs(what: str) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI entry for the optional binary answer (``Accept: application/x-npy``)."""
+    return {
+        200: {
+            "description": f"JSON by default; with `Accept: application/x-npy`, {what} as a NumPy .npy file "
+            "(float64, C order; batch axis first with `qs`)",
+            "content": {"application/x-npy": {"schema": {"type": "string", "format": "binary"}}},
+        }
+    }

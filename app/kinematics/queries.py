@@ -51,6 +51,9 @@ def jacobians(
     out = JacobianBatch(J=np.empty((B, 6, n)), poses=np.empty((B, 4, 4)))
     if V is not None:
         out.dJ = np.empty((B, 6, n))
+    if V is None and orientation is None:
+        fk.batch(robot.configurations(Q), out.J, out.poses)
+        return out
     if orientation is not None:
         out.angles = np.empty((B, 3))
     for b, q in enumerate(robot.configurations(Q)):

@@ -16,6 +16,7 @@ import pinocchio as pin
 from ..errors import InvalidInput
 
 ORTHONORMAL_TOL = 1e-6
+SMALL_BATCH = 16
 
 
 def _array(value: Any, shape: tuple[int, ...], field: str) -> np.ndarray:
@@ -84,30 +85,38 @@ def rpy_from_rotations(R: np.ndarray) -> np.ndarray:
 def quaternions_from_rotations(R: np.ndarray) -> np.ndarray:
     """Unit quaternions [x, y, z, w] (w ≥ 0) of rotations R, shape (..., 3, 3) → (..., 4).
 
-    Shepperd's method, vectorised: each rotation uses the branch with the
-    largest of (trace, R00, R11, R22), so no component comes from √(tiny).
+    Shepperd's method, vectorised without branches: all four candidates are
+    formed and each rotation keeps the one built on the largest of
+    (trace, R00, R11, R22), so no component comes from √(tiny). Below
+    ``SMALL_BATCH`` rotations, Eigen's own conversion (via Pinocchio) is
+    faster than the fixed cost of the vectorised form.
     """
     m = R.reshape(-1, 3, 3)
-    tr = m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2]
-    branch = np.argmax(np.stack([tr, m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]], axis=1), axis=1)
-    quat = np.empty((m.shape[0], 4))
-    for b, (i, j, k) in ((1, (0, 1, 2)), (2, (1, 2, 0)), (3, (2, 0, 1))):
-        sel = branch == b
-        if np.any(sel):
-            mm = m[sel]
-            s = 2.0 * np.sqrt(1.0 + mm[:, i, i] - mm[:, j, j] - mm[:, k, k])
-            quat[sel, i] = 0.25 * s
-            quat[sel, j] = (mm[:, j, i] + mm[:, i, j]) / s
-            quat[sel, k] = (mm[:, k, i] + mm[:, i, k]) / s
-            quat[sel, 3] = (mm[:, k, j] - mm[:, j, k]) / s
-    sel = branch == 0
-    if np.any(sel):
-        mm = m[sel]
-        s = 2.0 * np.sqrt(1.0 + tr[sel])
-        quat[sel, 3] = 0.25 * s
-        quat[sel, 0] = (mm[:, 2, 1] - mm[:, 1, 2]) / s
-        quat[sel, 1] = (mm[:, 0, 2] - mm[:, 2, 0]) / s
-        quat[sel, 2] = (mm[:, 1, 0] - mm[:, 0, 1]) / s
+    if len(m) < SMALL_BATCH:
+        quat = np.array([pin.Quaternion(r).coeffs() for r in m]).reshape(-1, 4)
+        quat *= np.where(quat[:, 3:4] < 0, -1.0, 1.0)
+        return quat.reshape(*R.shape[:-2], 4)
+    r00, r11, r22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
+    d = np.stack([1 + r00 + r11 + r22, 1 + r00 - r11 - r22, 1 - r00 + r11 - r22, 1 - r00 - r11 + r22], axis=1)
+    pick = np.argmax(d, axis=1)
+    s = 2.0 * np.sqrt(np.maximum(d[np.arange(len(m)), pick], 1e-300))
+    a = m[:, 2, 1] - m[:, 1, 2]  # 4wx
+    b = m[:, 0, 2] - m[:, 2, 0]  # 4wy
+    c = m[:, 1, 0] - m[:, 0, 1]  # 4wz
+    xy = m[:, 0, 1] + m[:, 1, 0]  # 4xy
+    xz = m[:, 0, 2] + m[:, 2, 0]  # 4xz
+    yz = m[:, 1, 2] + m[:, 2, 1]  # 4yz
+    # rows: candidate built on w, x, y, z; columns x, y, z, w (all times s)
+    cand = np.stack(
+        [
+            np.stack([a, b, c, 0.25 * s * s], axis=1),
+            np.stack([0.25 * s * s, xy, xz, a], axis=1),
+            np.stack([xy, 0.25 * s * s, yz, b], axis=1),
+            np.stack([xz, yz, 0.25 * s * s, c], axis=1),
+        ],
+        axis=1,
+    )
+    quat = cand[np.arange(len(m)), pick] / s[:, None]
     quat *= np.where(quat[:, 3:4] < 0, -1.0, 1.0)
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
     return quat.reshape(*R.shape[:-2], 4)

@@ -85,6 +85,15 @@ class Registry:
         )
 
     # -- queries --------------------------------------------------------------
+    def cached(self, robot_id: str) -> Robot | None:
+        """The robot if its model is built already and it is still stored (or a built-in); else None. Cheap."""
+        robot = self._cache.get(robot_id)
+        if robot is None:
+            return None
+        if robot_id in catalog() or self.store.exists(robot_id):
+            return robot
+        return None
+
     def get(self, robot_id: str) -> Robot:
         """A stored robot by id, or a built-in by catalog name."""
         if self.store.exists(robot_id):

@@ -18,11 +18,13 @@ def random_rotations(n: int, seed: int = 0) -> np.ndarray:
     return np.array(Rs)
 
 
-def test_quaternions_match_reference_on_every_branch() -> None:
-    Rs = random_rotations(200)
+@pytest.mark.parametrize("n", [200, 3])  # the vectorised path and the small-batch path
+def test_quaternions_match_reference_on_every_branch(n: int) -> None:
+    Rs = random_rotations(n)
     Q = quaternions_from_rotations(Rs)
     for R, q in zip(Rs, Q, strict=True):
         np.testing.assert_allclose(rotations.matrix_from_quaternion(q), R, atol=1e-12)
+        np.testing.assert_allclose(q, rotations.quaternion_from_matrix(R), atol=1e-12)
         assert q[3] >= 0
 
 

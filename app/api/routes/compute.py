@@ -7,14 +7,16 @@ from typing import Any
 import numpy as np
 from fastapi import APIRouter, Depends, Response
 
+from ...config import Settings
 from ...errors import InvalidInput
 from ...kinematics import queries
 from ...kinematics.jacobians import FrameQuery
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs
 from ..batching import configurations, optional_per_configuration, per_configuration
-from ..deps import RobotDep, SettingsDep, require_compute
-from ..responses import finite_json
+from ..deps import NpyDep, RobotDep, SettingsDep, require_compute
+from ..offload import offload
+from ..responses import finite_json, npy_response, npy_unsupported
 from ..schemas import (
     ROWS,
     ConditioningRequest,
@@ -30,6 +32,7 @@ from ..schemas import (
     TorquesResponse,
     VelocityRequest,
     VelocityResponse,
+    npy_docs,
 )
 
 router = APIRouter(prefix="/robots/{robot_id}", tags=["kinematics"], dependencies=[Depends(require_compute)])
@@ -65,8 +68,17 @@ def unbatch(result: dict[str, Any], batched: bool, fields: list[str]) -> dict[st
     return result
 
 
-@router.post("/fk", response_model=FKResponse, summary="Forward kinematics: world poses of frames")
-def fk(body: FKRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+@router.post(
+    "/fk",
+    responses=npy_docs("the poses, shape (B, frames, 4, 4)"),
+    response_model=FKResponse,
+    summary="Forward kinematics: world poses of frames",
+)
+async def fk(body: FKRequest, robot: RobotDep, settings: SettingsDep, npy: NpyDep) -> Response:
+    return await offload(_fk, body, robot, settings, npy)
+
+
+def _fk(body: FKRequest, robot: Robot, settings: Settings, npy: bool) -> Response:
     Q, batched = configurations(robot, body, settings.max_batch)
     if body.frames == "all":
         names = robot.frames
@@ -74,22 +86,31 @@ def fk(body: FKRequest, robot: RobotDep, settings: SettingsDep) -> Response:
         names = body.frames or [robot.tip_frame]
     ids = [robot.frame_id(n, "frames") for n in names]
     T = queries.frame_poses(robot, Q, ids)
+    if npy:
+        return npy_response(T if batched else T[0])
     per_frame = [pose_outputs(T[:, k]) for k in range(len(ids))]
     poses = [{name: per_frame[k][b] for k, name in enumerate(names)} for b in range(Q.shape[0])]
-    return finite_json(unbatch({"poses": poses}, batched, ["poses"]))
+    return finite_json(unbatch({"poses": poses}, batched, ["poses"]), T)
 
 
 @router.post(
     "/jacobian",
+    responses=npy_docs("the Jacobian, shape (B, 6, dof)"),
     response_model=JacobianResponse,
     summary="Jacobian of a frame or tool point, geometric or analytical, optionally with dJ/dt",
 )
-def jacobian(body: JacobianRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+async def jacobian(body: JacobianRequest, robot: RobotDep, settings: SettingsDep, npy: NpyDep) -> Response:
+    return await offload(_jacobian, body, robot, settings, npy)
+
+
+def _jacobian(body: JacobianRequest, robot: Robot, settings: Settings, npy: bool) -> Response:
     Q, batched = configurations(robot, body, settings.max_batch)
     query, echo = frame_query(robot, body)
     V = optional_per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint")
     orientation = body.orientation if body.kind == "analytical" else None
     res = queries.jacobians(robot, Q, query, V, orientation)
+    if npy:
+        return npy_response(res.J if batched else res.J[0])
     result = {
         "jacobian": res.J,
         "rows": ROWS,
@@ -110,25 +131,41 @@ def jacobian(body: JacobianRequest, robot: RobotDep, settings: SettingsDep) -> R
                 "euler_zyz": ["phi_dot", "theta_dot", "psi_dot"],
             }[orientation]
         )
-    return finite_json(unbatch(result, batched, ["jacobian", "pose", "angles", "jacobian_dot"]))
+    return finite_json(unbatch(result, batched, ["jacobian", "pose", "angles", "jacobian_dot"]), res.J, res.poses, res.dJ)
 
 
-@router.post("/velocity", response_model=VelocityResponse, summary="Tip twist from joint rates: V = J·q̇")
-def velocity(body: VelocityRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+@router.post(
+    "/velocity",
+    responses=npy_docs("the twist, shape (B, 6)"),
+    response_model=VelocityResponse,
+    summary="Tip twist from joint rates: V = J·q̇",
+)
+async def velocity(body: VelocityRequest, robot: RobotDep, settings: SettingsDep, npy: NpyDep) -> Response:
+    return await offload(_velocity, body, robot, settings, npy)
+
+
+def _velocity(body: VelocityRequest, robot: Robot, settings: Settings, npy: bool) -> Response:
     Q, batched = configurations(robot, body, settings.max_batch)
     query, echo = frame_query(robot, body)
     V = per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint")
     J = queries.jacobians(robot, Q, query).J
     twist = np.einsum("bij,bj->bi", J, V)
-    return finite_json(unbatch({"twist": twist, **echo}, batched, ["twist"]))
+    if npy:
+        return npy_response(twist if batched else twist[0])
+    return finite_json(unbatch({"twist": twist, **echo}, batched, ["twist"]), twist)
 
 
 @router.post(
     "/inverse-velocity",
+    responses=npy_docs("q̇, shape (B, dof)"),
     response_model=InverseVelocityResponse,
     summary="Joint rates for a tip twist: pseudo-inverse or damped least squares, selected axes, null-space motion",
 )
-def inverse_velocity(body: InverseVelocityRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+async def inverse_velocity(body: InverseVelocityRequest, robot: RobotDep, settings: SettingsDep, npy: NpyDep) -> Response:
+    return await offload(_inverse_velocity, body, robot, settings, npy)
+
+
+def _inverse_velocity(body: InverseVelocityRequest, robot: Robot, settings: Settings, npy: bool) -> Response:
     Q, batched = configurations(robot, body, settings.max_batch)
     query, echo = frame_query(robot, body)
     twists = per_configuration(body.twist, body.twists, Q.shape[0], 6, "twist", "[vx, vy, vz, wx, wy, wz]")
@@ -141,27 +178,37 @@ def inverse_velocity(body: InverseVelocityRequest, robot: RobotDep, settings: Se
     if axes is not None and not axes.any():
         raise InvalidInput("axes selects no twist component; mark at least one of [vx, vy, vz, wx, wy, wz] true")
     sols = queries.inverse_velocities(robot, Q, query, twists, body.method, body.damping, axes, null)
+    qdot = np.array([s.qdot for s in sols])
+    if npy:
+        return npy_response(qdot if batched else qdot[0])
     result = {
-        "qdot": np.array([s.qdot for s in sols]),
+        "qdot": qdot,
         "achieved_twist": np.array([s.achieved_twist for s in sols]),
         "residual": [s.residual for s in sols],
         "joint_names": robot.joint_names,
         **echo,
         "method": body.method,
     }
-    return finite_json(unbatch(result, batched, ["qdot", "achieved_twist", "residual"]))
+    return finite_json(unbatch(result, batched, ["qdot", "achieved_twist", "residual"]), result["qdot"], result["achieved_twist"])
 
 
 @router.post(
     "/torques",
+    responses=npy_docs("τ, shape (B, dof)"),
     response_model=TorquesResponse,
     summary="Joint torques holding a tip wrench: τ = Jᵀ·F (+ g(q)), optionally each joint's transmitted wrench",
 )
-def torques(body: TorquesRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+async def torques(body: TorquesRequest, robot: RobotDep, settings: SettingsDep, npy: NpyDep) -> Response:
+    return await offload(_torques, body, robot, settings, npy)
+
+
+def _torques(body: TorquesRequest, robot: Robot, settings: Settings, npy: bool) -> Response:
     Q, batched = configurations(robot, body, settings.max_batch)
     query, echo = frame_query(robot, body)
     wrenches = per_configuration(body.wrench, body.wrenches, Q.shape[0], 6, "wrench", "[fx, fy, fz, nx, ny, nz]")
     res = queries.torques(robot, Q, query, wrenches, body.gravity, body.joint_wrenches)
+    if npy:
+        return npy_response(res.tau if batched else res.tau[0])
     result = {
         "tau": res.tau,
         "joint_names": robot.joint_names,
@@ -169,7 +216,7 @@ def torques(body: TorquesRequest, robot: RobotDep, settings: SettingsDep) -> Res
         **echo,
         "gravity": body.gravity,
     }
-    return finite_json(unbatch(result, batched, ["tau", "joint_wrenches"]))
+    return finite_json(unbatch(result, batched, ["tau", "joint_wrenches"]), res.tau, res.joint_wrenches)
 
 
 @router.post(
@@ -177,7 +224,13 @@ def torques(body: TorquesRequest, robot: RobotDep, settings: SettingsDep) -> Res
     response_model=ConditioningResponse,
     summary="Singular values, condition number, manipulability, ellipsoid and its gradient",
 )
-def conditioning(body: ConditioningRequest, robot: RobotDep, settings: SettingsDep) -> Response:
+async def conditioning(body: ConditioningRequest, robot: RobotDep, settings: SettingsDep, npy: NpyDep) -> Response:
+    return await offload(_conditioning, body, robot, settings, npy)
+
+
+def _conditioning(body: ConditioningRequest, robot: Robot, settings: Settings, npy: bool) -> Response:
+    if npy:
+        raise npy_unsupported("/conditioning")
     Q, batched = configurations(robot, body, settings.max_batch)
     query, echo = frame_query(robot, body)
     names = ROW_SETS[body.rows] if isinstance(body.rows, str) else list(dict.fromkeys(body.rows))
@@ -198,4 +251,4 @@ def conditioning(body: ConditioningRequest, robot: RobotDep, settings: SettingsD
     result: dict[str, Any] = {k: [getattr(c, k) for c in res] for k in keys}
     result["ellipsoid"] = [{"radii": c.ellipsoid_radii, "axes": c.ellipsoid_axes.T} for c in res]
     result.update(rows=names, **echo)
-    return finite_json(unbatch(result, batched, [*keys, "ellipsoid"]))
+    return finite_json(unbatch(result, batched, [*keys, "ellipsoid"]), *(c.singular_values for c in res))

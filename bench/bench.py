@@ -1,0 +1,223 @@
+"""Benchmark: the service over loopback HTTP against raw Pinocchio and the Robotics Toolbox, in one run.
+
+    python bench/bench.py            # full run (a few minutes), table + bench/results/<date>.json
+    python bench/bench.py --quick    # fewer repetitions
+
+Prints µs per Jacobian in-process (raw Pinocchio; RTB DH and ETS if the
+`bench` extra is installed), single-request latency and requests/s at
+concurrency 1 and 8, batch throughput (configurations/s end to end, the
+client decoding with orjson) for /jacobian, /torques and /conditioning at
+batch sizes 1 to 10 000, with 1 and 2 workers, and the ratios. Numbers are
+measured, not asserted: this is a script, not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import http.client
+import json
+import multiprocessing as mp
+import os
+import platform
+import sys
+import tempfile
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import orjson
+import pinocchio as pin
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from app.registry.registry import Registry  # noqa: E402
+from tests.live import live_server  # noqa: E402
+
+BATCHES = (1, 100, 1000, 10_000)
+ENDPOINTS = ("jacobian", "torques", "conditioning")
+
+
+def per_call_us(fn, n: int) -> float:
+    fn()
+    best = float("inf")
+    for _ in range(5):
+        t = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t) / n)
+    return best * 1e6
+
+
+def raw_pinocchio_us(quick: bool) -> float:
+    robot = Registry(Path(tempfile.mkdtemp())).builtin("ur5")
+    model, data = robot.model, robot.model.createData()
+    fid = robot.frame_id("tool0")
+    Q = robot.configurations(np.random.default_rng(0).uniform(-3, 3, (1000, 6)))
+
+    def loop() -> None:
+        for q in Q:
+            pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
+
+    return per_call_us(loop, 3 if quick else 10) / len(Q)
+
+
+def toolbox_us(quick: bool) -> dict[str, float | None]:
+    try:
+        import roboticstoolbox as rtb
+    except ImportError:
+        return {"rtb_dh_jacob0_us": None, "rtb_ets_jacob0_us": None}
+    puma = rtb.models.DH.Puma560()
+    ets = puma.ets()
+    q = puma.qn
+    return {
+        "rtb_dh_jacob0_us": per_call_us(lambda: puma.jacob0(q), 20 if quick else 100),
+        "rtb_ets_jacob0_us": per_call_us(lambda: ets.jacob0(q), 500 if quick else 3000),
+    }
+
+
+class Client:
+    """A keep-alive HTTP/1.1 client with as little overhead as the stdlib allows."""
+
+    def __init__(self, url: str) -> None:
+        host, port = url.removeprefix("http://").split(":")
+        self.conn = http.client.HTTPConnection(host, int(port))
+
+    def post(self, path: str, body: bytes) -> object:
+        self.conn.request("POST", path, body, {"content-type": "application/json"})
+        response = self.conn.getresponse()
+        payload = response.read()
+        if response.status != 200:
+            raise RuntimeError(f"{path}: {response.status} {payload[:200]!r}")
+        return orjson.loads(payload)
+
+
+def body_for(endpoint: str, qs: list[list[float]]) -> bytes:
+    extra = {"wrench": [0, 0, 10, 0, 0, 0]} if endpoint == "torques" else {}
+    if len(qs) == 1:
+        return orjson.dumps({"q": qs[0], **extra})
+    return orjson.dumps({"qs": qs, **extra})
+
+
+def latency(url: str, seconds: float) -> dict[str, float]:
+    client = Client(url)
+    body = body_for("jacobian", [[0.1, -1.0, 1.2, 0.3, 0.5, 0.0]])
+    times = []
+    end = time.perf_counter() + seconds
+    for _ in range(50):
+        client.post("/robots/ur5/jacobian", body)
+    while time.perf_counter() < end:
+        t = time.perf_counter()
+        client.post("/robots/ur5/jacobian", body)
+        times.append(time.perf_counter() - t)
+    times.sort()
+    return {
+        "p50_ms": times[len(times) // 2] * 1e3,
+        "p99_ms": times[int(len(times) * 0.99)] * 1e3,
+        "requests_per_s": len(times) / sum(times),
+    }
+
+
+def _hammer(url: str, seconds: float, queue: mp.Queue) -> None:
+    client = Client(url)
+    body = body_for("jacobian", [[0.1, -1.0, 1.2, 0.3, 0.5, 0.0]])
+    for _ in range(20):
+        client.post("/robots/ur5/jacobian", body)
+    count, end = 0, time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        client.post("/robots/ur5/jacobian", body)
+        count += 1
+    queue.put(count)
+
+
+def throughput(url: str, concurrency: int, seconds: float) -> float:
+    """Requests/s with ``concurrency`` client processes, each with its own keep-alive connection."""
+    queue: mp.Queue = mp.Queue()
+    procs = [mp.Process(target=_hammer, args=(url, seconds, queue)) for _ in range(concurrency)]
+    for p in procs:
+        p.start()
+    total = sum(queue.get() for _ in procs)
+    for p in procs:
+        p.join()
+    return total / seconds
+
+
+def batch_rate(url: str, endpoint: str, size: int, min_seconds: float) -> float:
+    client = Client(url)
+    qs = np.random.default_rng(size).uniform(-3, 3, (size, 6)).tolist()
+    body = body_for(endpoint, qs)
+    client.post(f"/robots/ur5/{endpoint}", body)
+    n, elapsed = 0, 0.0
+    while elapsed < min_seconds or n < 3:
+        t = time.perf_counter()
+        client.post(f"/robots/ur5/{endpoint}", body)
+        elapsed += time.perf_counter() - t
+        n += 1
+    return n * size / elapsed
+
+
+def measure_service(workers: int, quick: bool) -> dict[str, object]:
+    seconds = 1.0 if quick else 3.0
+    with tempfile.TemporaryDirectory() as data, live_server(Path(data), workers=workers) as url:
+        out: dict[str, object] = {"latency_c1": latency(url, seconds)}
+        out["requests_per_s_c1"] = throughput(url, 1, seconds)
+        out["requests_per_s_c8"] = throughput(url, 8, seconds)
+        out["batch_configs_per_s"] = {
+            ep: {str(size): batch_rate(url, ep, size, 0.5 if quick else 2.0) for size in BATCHES} for ep in ENDPOINTS
+        }
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
+    args = parser.parse_args()
+
+    result: dict[str, object] = {
+        "when": datetime.now(UTC).isoformat(timespec="seconds"),
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
+        "pinocchio": pin.__version__,
+        "raw_pinocchio_jacobian_us": raw_pinocchio_us(args.quick),
+        **toolbox_us(args.quick),
+    }
+    services = {w: measure_service(w, args.quick) for w in (1, 2)}
+    result["service"] = {str(w): s for w, s in services.items()}
+
+    raw = result["raw_pinocchio_jacobian_us"]
+    ets = result["rtb_ets_jacob0_us"]
+    one = services[1]
+    batch1000 = one["batch_configs_per_s"]["jacobian"]["1000"]  # type: ignore[index]
+    result["ratios"] = {
+        "service_batch1000_vs_raw_pinocchio": batch1000 / (1e6 / raw),
+        "service_batch1000_vs_rtb_ets": None if ets is None else batch1000 / (1e6 / ets),
+        "two_workers_vs_one_c8": services[2]["requests_per_s_c8"] / one["requests_per_s_c8"],  # type: ignore[operator]
+    }
+
+    print(f"machine: {result['machine']}, pinocchio {pin.__version__}")
+    print(f"in-process µs per UR5/PUMA Jacobian: raw Pinocchio {raw:.2f}", end="")
+    if ets is not None:
+        print(f", RTB DH {result['rtb_dh_jacob0_us']:.1f}, RTB ETS {ets:.2f}")
+    else:
+        print(" (RTB not installed: pip install -e '.[bench]')")
+    for w, s in services.items():
+        lat = s["latency_c1"]
+        print(
+            f"\n{w} worker(s): single /jacobian p50 {lat['p50_ms']:.3f} ms, p99 {lat['p99_ms']:.3f} ms; "  # type: ignore[index]
+            f"requests/s c1 {s['requests_per_s_c1']:.0f}, c8 {s['requests_per_s_c8']:.0f}"
+        )
+        print(f"  {'configs/s':<14}" + "".join(f"{b:>12}" for b in BATCHES))
+        for ep in ENDPOINTS:
+            row = s["batch_configs_per_s"][ep]  # type: ignore[index]
+            print(f"  {ep:<14}" + "".join(f"{row[str(b)]:>12.0f}" for b in BATCHES))
+    print("\nratios:", json.dumps({k: (round(v, 3) if v is not None else None) for k, v in result["ratios"].items()}))  # type: ignore[union-attr]
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / f"bench-{datetime.now(UTC):%Y%m%dT%H%M%SZ}.json"
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"written {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
+
+
+if __name__ == "__main__":
+    main()
