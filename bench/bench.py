@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import http.client
+import io
 import json
 import multiprocessing as mp
 import os
@@ -37,6 +38,7 @@ from tests.live import live_server  # noqa: E402
 
 BATCHES = (1, 100, 1000, 10_000)
 ENDPOINTS = ("jacobian", "torques", "conditioning")
+NPY_ENDPOINTS = ("jacobian", "torques")  # answered as application/x-npy too
 
 
 def per_call_us(fn, n: int) -> float:
@@ -84,13 +86,16 @@ class Client:
         host, port = url.removeprefix("http://").split(":")
         self.conn = http.client.HTTPConnection(host, int(port))
 
-    def post(self, path: str, body: bytes) -> object:
-        self.conn.request("POST", path, body, {"content-type": "application/json"})
+    def post(self, path: str, body: bytes, npy: bool = False) -> object:
+        headers = {"content-type": "application/json"}
+        if npy:
+            headers["accept"] = "application/x-npy"
+        self.conn.request("POST", path, body, headers)
         response = self.conn.getresponse()
         payload = response.read()
         if response.status != 200:
             raise RuntimeError(f"{path}: {response.status} {payload[:200]!r}")
-        return orjson.loads(payload)
+        return np.load(io.BytesIO(payload)) if npy else orjson.loads(payload)
 
 
 def body_for(endpoint: str, qs: list[list[float]]) -> bytes:
@@ -143,15 +148,15 @@ def throughput(url: str, concurrency: int, seconds: float) -> float:
     return total / seconds
 
 
-def batch_rate(url: str, endpoint: str, size: int, min_seconds: float) -> float:
+def batch_rate(url: str, endpoint: str, size: int, min_seconds: float, npy: bool = False) -> float:
     client = Client(url)
     qs = np.random.default_rng(size).uniform(-3, 3, (size, 6)).tolist()
     body = body_for(endpoint, qs)
-    client.post(f"/robots/ur5/{endpoint}", body)
+    client.post(f"/robots/ur5/{endpoint}", body, npy)
     n, elapsed = 0, 0.0
     while elapsed < min_seconds or n < 3:
         t = time.perf_counter()
-        client.post(f"/robots/ur5/{endpoint}", body)
+        client.post(f"/robots/ur5/{endpoint}", body, npy)
         elapsed += time.perf_counter() - t
         n += 1
     return n * size / elapsed
@@ -163,9 +168,11 @@ def measure_service(workers: int, quick: bool) -> dict[str, object]:
         out: dict[str, object] = {"latency_c1": latency(url, seconds)}
         out["requests_per_s_c1"] = throughput(url, 1, seconds)
         out["requests_per_s_c8"] = throughput(url, 8, seconds)
-        out["batch_configs_per_s"] = {
-            ep: {str(size): batch_rate(url, ep, size, 0.5 if quick else 2.0) for size in BATCHES} for ep in ENDPOINTS
-        }
+        span = 0.5 if quick else 2.0
+        rates = {ep: {str(n): batch_rate(url, ep, n, span) for n in BATCHES} for ep in ENDPOINTS}
+        for ep in NPY_ENDPOINTS:
+            rates[f"{ep} (npy)"] = {str(n): batch_rate(url, ep, n, span, npy=True) for n in BATCHES}
+        out["batch_configs_per_s"] = rates
     return out
 
 
@@ -189,9 +196,12 @@ def main() -> None:
     ets = result["rtb_ets_jacob0_us"]
     one = services[1]
     batch1000 = one["batch_configs_per_s"]["jacobian"]["1000"]  # type: ignore[index]
+    batch1000_npy = one["batch_configs_per_s"]["jacobian (npy)"]["1000"]  # type: ignore[index]
     result["ratios"] = {
         "service_batch1000_vs_raw_pinocchio": batch1000 / (1e6 / raw),
         "service_batch1000_vs_rtb_ets": None if ets is None else batch1000 / (1e6 / ets),
+        "service_batch1000_npy_vs_raw_pinocchio": batch1000_npy / (1e6 / raw),
+        "service_batch1000_npy_vs_rtb_ets": None if ets is None else batch1000_npy / (1e6 / ets),
         "two_workers_vs_one_c8": services[2]["requests_per_s_c8"] / one["requests_per_s_c8"],  # type: ignore[operator]
     }
 
@@ -207,10 +217,9 @@ def main() -> None:
             f"\n{w} worker(s): single /jacobian p50 {lat['p50_ms']:.3f} ms, p99 {lat['p99_ms']:.3f} ms; "  # type: ignore[index]
             f"requests/s c1 {s['requests_per_s_c1']:.0f}, c8 {s['requests_per_s_c8']:.0f}"
         )
-        print(f"  {'configs/s':<14}" + "".join(f"{b:>12}" for b in BATCHES))
-        for ep in ENDPOINTS:
-            row = s["batch_configs_per_s"][ep]  # type: ignore[index]
-            print(f"  {ep:<14}" + "".join(f"{row[str(b)]:>12.0f}" for b in BATCHES))
+        print(f"  {'configs/s':<18}" + "".join(f"{b:>12}" for b in BATCHES))
+        for ep, row in s["batch_configs_per_s"].items():  # type: ignore[attr-defined]
+            print(f"  {ep:<18}" + "".join(f"{row[str(b)]:>12.0f}" for b in BATCHES))
     print("\nratios:", json.dumps({k: (round(v, 3) if v is not None else None) for k, v in result["ratios"].items()}))  # type: ignore[union-attr]
 
     args.out.mkdir(parents=True, exist_ok=True)

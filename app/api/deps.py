@@ -9,6 +9,7 @@ thread pool.
 from __future__ import annotations
 
 import hmac
+from dataclasses import dataclass
 from typing import Annotated
 
 from fastapi import Depends, Path, Request
@@ -61,9 +62,24 @@ async def get_robot(registry: RegistryDep, robot_id: Annotated[str, Path(descrip
 RobotDep = Annotated[Robot, Depends(get_robot)]
 
 
-async def accepts_npy(request: Request) -> bool:
-    """True when the client asks for a NumPy array (``Accept: application/x-npy``) rather than JSON."""
-    return "application/x-npy" in request.headers.get("accept", "")
+@dataclass(frozen=True)
+class Compute:
+    """Everything a compute route needs besides its body, resolved in one dependency (one is cheaper than four)."""
+
+    robot: Robot
+    settings: Settings
+    npy: bool  # the client asked for a NumPy array (Accept: application/x-npy) instead of JSON
 
 
-NpyDep = Annotated[bool, Depends(accepts_npy)]
+async def compute_context(request: Request, robot_id: Annotated[str, Path(description="robot id or built-in name")]) -> Compute:
+    settings: Settings = request.app.state.settings
+    if settings.protect_compute:
+        _check_token(request, settings)
+    registry: Registry = request.app.state.registry
+    robot = registry.cached(robot_id)
+    if robot is None:
+        robot = await run_in_threadpool(registry.get, robot_id)
+    return Compute(robot, settings, "application/x-npy" in request.headers.get("accept", ""))
+
+
+ComputeDep = Annotated[Compute, Depends(compute_context)]

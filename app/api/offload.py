@@ -13,18 +13,18 @@ from typing import Any, TypeVar
 
 from starlette.concurrency import run_in_threadpool
 
-from ..kinematics.robot import Robot
+from .deps import Compute
 from .schemas import Configurations
 
 T = TypeVar("T")
 INLINE_WORK = 400
 
 
-def work(body: Configurations, robot: Robot) -> int:
-    return (len(body.qs) if body.qs is not None else 1) * max(robot.dof, 1)
+def work(body: Configurations, ctx: Compute) -> int:
+    return (len(body.qs) if body.qs is not None else 1) * max(ctx.robot.dof, 1)
 
 
-async def offload(fn: Callable[..., T], body: Configurations, robot: Robot, *args: Any) -> T:
-    if work(body, robot) <= INLINE_WORK:
-        return fn(body, robot, *args)
-    return await run_in_threadpool(fn, body, robot, *args)
+async def offload(fn: Callable[..., T], body: Configurations, ctx: Compute, *args: Any) -> T:
+    if work(body, ctx) <= INLINE_WORK:
+        return fn(body, ctx, *args)
+    return await run_in_threadpool(fn, body, ctx, *args)

@@ -5,16 +5,15 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from fastapi import APIRouter, Depends, Response
+from fastapi import APIRouter, Response
 
-from ...config import Settings
 from ...errors import InvalidInput
 from ...kinematics import queries
 from ...kinematics.jacobians import FrameQuery
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs
 from ..batching import configurations, optional_per_configuration, per_configuration
-from ..deps import NpyDep, RobotDep, SettingsDep, require_compute
+from ..deps import Compute, ComputeDep
 from ..offload import offload
 from ..responses import finite_json, npy_response, npy_unsupported
 from ..schemas import (
@@ -35,7 +34,7 @@ from ..schemas import (
     npy_docs,
 )
 
-router = APIRouter(prefix="/robots/{robot_id}", tags=["kinematics"], dependencies=[Depends(require_compute)])
+router = APIRouter(prefix="/robots/{robot_id}", tags=["kinematics"])  # access control: in ComputeDep
 
 ROW_SETS = {"all": ROWS, "translation": ROWS[:3], "rotation": ROWS[3:]}
 
@@ -74,12 +73,13 @@ def unbatch(result: dict[str, Any], batched: bool, fields: list[str]) -> dict[st
     response_model=FKResponse,
     summary="Forward kinematics: world poses of frames",
 )
-async def fk(body: FKRequest, robot: RobotDep, settings: SettingsDep, npy: NpyDep) -> Response:
-    return await offload(_fk, body, robot, settings, npy)
+async def fk(body: FKRequest, ctx: ComputeDep) -> Response:
+    return await offload(_fk, body, ctx)
 
 
-def _fk(body: FKRequest, robot: Robot, settings: Settings, npy: bool) -> Response:
-    Q, batched = configurations(robot, body, settings.max_batch)
+def _fk(body: FKRequest, ctx: Compute) -> Response:
+    robot, npy = ctx.robot, ctx.npy
+    Q, batched = configurations(robot, body, ctx.settings.max_batch)
     if body.frames == "all":
         names = robot.frames
     else:
@@ -99,12 +99,13 @@ def _fk(body: FKRequest, robot: Robot, settings: Settings, npy: bool) -> Respons
     response_model=JacobianResponse,
     summary="Jacobian of a frame or tool point, geometric or analytical, optionally with dJ/dt",
 )
-async def jacobian(body: JacobianRequest, robot: RobotDep, settings: SettingsDep, npy: NpyDep) -> Response:
-    return await offload(_jacobian, body, robot, settings, npy)
+async def jacobian(body: JacobianRequest, ctx: ComputeDep) -> Response:
+    return await offload(_jacobian, body, ctx)
 
 
-def _jacobian(body: JacobianRequest, robot: Robot, settings: Settings, npy: bool) -> Response:
-    Q, batched = configurations(robot, body, settings.max_batch)
+def _jacobian(body: JacobianRequest, ctx: Compute) -> Response:
+    robot, npy = ctx.robot, ctx.npy
+    Q, batched = configurations(robot, body, ctx.settings.max_batch)
     query, echo = frame_query(robot, body)
     V = optional_per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint")
     orientation = body.orientation if body.kind == "analytical" else None
@@ -140,12 +141,13 @@ def _jacobian(body: JacobianRequest, robot: Robot, settings: Settings, npy: bool
     response_model=VelocityResponse,
     summary="Tip twist from joint rates: V = J·q̇",
 )
-async def velocity(body: VelocityRequest, robot: RobotDep, settings: SettingsDep, npy: NpyDep) -> Response:
-    return await offload(_velocity, body, robot, settings, npy)
+async def velocity(body: VelocityRequest, ctx: ComputeDep) -> Response:
+    return await offload(_velocity, body, ctx)
 
 
-def _velocity(body: VelocityRequest, robot: Robot, settings: Settings, npy: bool) -> Response:
-    Q, batched = configurations(robot, body, settings.max_batch)
+def _velocity(body: VelocityRequest, ctx: Compute) -> Response:
+    robot, npy = ctx.robot, ctx.npy
+    Q, batched = configurations(robot, body, ctx.settings.max_batch)
     query, echo = frame_query(robot, body)
     V = per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint")
     J = queries.jacobians(robot, Q, query).J
@@ -161,12 +163,13 @@ def _velocity(body: VelocityRequest, robot: Robot, settings: Settings, npy: bool
     response_model=InverseVelocityResponse,
     summary="Joint rates for a tip twist: pseudo-inverse or damped least squares, selected axes, null-space motion",
 )
-async def inverse_velocity(body: InverseVelocityRequest, robot: RobotDep, settings: SettingsDep, npy: NpyDep) -> Response:
-    return await offload(_inverse_velocity, body, robot, settings, npy)
+async def inverse_velocity(body: InverseVelocityRequest, ctx: ComputeDep) -> Response:
+    return await offload(_inverse_velocity, body, ctx)
 
 
-def _inverse_velocity(body: InverseVelocityRequest, robot: Robot, settings: Settings, npy: bool) -> Response:
-    Q, batched = configurations(robot, body, settings.max_batch)
+def _inverse_velocity(body: InverseVelocityRequest, ctx: Compute) -> Response:
+    robot, npy = ctx.robot, ctx.npy
+    Q, batched = configurations(robot, body, ctx.settings.max_batch)
     query, echo = frame_query(robot, body)
     twists = per_configuration(body.twist, body.twists, Q.shape[0], 6, "twist", "[vx, vy, vz, wx, wy, wz]")
     null = None
@@ -198,12 +201,13 @@ def _inverse_velocity(body: InverseVelocityRequest, robot: Robot, settings: Sett
     response_model=TorquesResponse,
     summary="Joint torques holding a tip wrench: τ = Jᵀ·F (+ g(q)), optionally each joint's transmitted wrench",
 )
-async def torques(body: TorquesRequest, robot: RobotDep, settings: SettingsDep, npy: NpyDep) -> Response:
-    return await offload(_torques, body, robot, settings, npy)
+async def torques(body: TorquesRequest, ctx: ComputeDep) -> Response:
+    return await offload(_torques, body, ctx)
 
 
-def _torques(body: TorquesRequest, robot: Robot, settings: Settings, npy: bool) -> Response:
-    Q, batched = configurations(robot, body, settings.max_batch)
+def _torques(body: TorquesRequest, ctx: Compute) -> Response:
+    robot, npy = ctx.robot, ctx.npy
+    Q, batched = configurations(robot, body, ctx.settings.max_batch)
     query, echo = frame_query(robot, body)
     wrenches = per_configuration(body.wrench, body.wrenches, Q.shape[0], 6, "wrench", "[fx, fy, fz, nx, ny, nz]")
     res = queries.torques(robot, Q, query, wrenches, body.gravity, body.joint_wrenches)
@@ -224,14 +228,15 @@ def _torques(body: TorquesRequest, robot: Robot, settings: Settings, npy: bool) 
     response_model=ConditioningResponse,
     summary="Singular values, condition number, manipulability, ellipsoid and its gradient",
 )
-async def conditioning(body: ConditioningRequest, robot: RobotDep, settings: SettingsDep, npy: NpyDep) -> Response:
-    return await offload(_conditioning, body, robot, settings, npy)
+async def conditioning(body: ConditioningRequest, ctx: ComputeDep) -> Response:
+    return await offload(_conditioning, body, ctx)
 
 
-def _conditioning(body: ConditioningRequest, robot: Robot, settings: Settings, npy: bool) -> Response:
+def _conditioning(body: ConditioningRequest, ctx: Compute) -> Response:
+    robot, npy = ctx.robot, ctx.npy
     if npy:
         raise npy_unsupported("/conditioning")
-    Q, batched = configurations(robot, body, settings.max_batch)
+    Q, batched = configurations(robot, body, ctx.settings.max_batch)
     query, echo = frame_query(robot, body)
     names = ROW_SETS[body.rows] if isinstance(body.rows, str) else list(dict.fromkeys(body.rows))
     if not names:

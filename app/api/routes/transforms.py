@@ -5,40 +5,49 @@ from __future__ import annotations
 import numpy as np
 from fastapi import APIRouter, Depends, Response
 
-from ...config import Settings
 from ...errors import InvalidInput
 from ...kinematics import queries
-from ...kinematics.robot import Robot
 from ...kinematics.spatial import matrix_from_pose, twist_matrix, wrench_matrix
 from ..batching import configurations
-from ..deps import RobotDep, SettingsDep, require_compute
+from ..deps import Compute, ComputeDep, require_compute
 from ..offload import offload
 from ..responses import finite_json
 from ..schemas import RobotTransformRequest, TransformResponse, TwistTransformRequest, WrenchTransformRequest
 
-router = APIRouter(tags=["transforms"], dependencies=[Depends(require_compute)])
+router = APIRouter(tags=["transforms"])
 
 
-@router.post("/transforms/twist", response_model=TransformResponse, summary="ᴬV = M·ᴮV for a pose ᴬT_B")
+@router.post(
+    "/transforms/twist",
+    dependencies=[Depends(require_compute)],
+    response_model=TransformResponse,
+    summary="ᴬV = M·ᴮV for a pose ᴬT_B",
+)
 async def transform_twist(body: TwistTransformRequest) -> Response:
     M = twist_matrix(matrix_from_pose(body.pose.model_dump(), "pose"), body.mode)
     twist = M @ np.asarray(body.twist)
     return finite_json({"twist": twist, "matrix": M, "mode": body.mode}, twist)
 
 
-@router.post("/transforms/wrench", response_model=TransformResponse, summary="ᴬF = M·ᴮF for a pose ᴬT_B")
+@router.post(
+    "/transforms/wrench",
+    dependencies=[Depends(require_compute)],
+    response_model=TransformResponse,
+    summary="ᴬF = M·ᴮF for a pose ᴬT_B",
+)
 async def transform_wrench(body: WrenchTransformRequest) -> Response:
     M = wrench_matrix(matrix_from_pose(body.pose.model_dump(), "pose"), body.mode)
     wrench = M @ np.asarray(body.wrench)
     return finite_json({"wrench": wrench, "matrix": M, "mode": body.mode}, wrench)
 
 
-def _robot_transform(body: RobotTransformRequest, robot: Robot, settings: Settings, kind: str) -> Response:
+def _robot_transform(body: RobotTransformRequest, ctx: Compute, kind: str) -> Response:
+    robot = ctx.robot
     vector = body.twist if kind == "twist" else body.wrench
     other = body.wrench if kind == "twist" else body.twist
     if vector is None or other is not None:
         raise InvalidInput(f"this endpoint moves a {kind}: give `{kind}` (6 numbers) and nothing else")
-    Q, batched = configurations(robot, body, settings.max_batch)
+    Q, batched = configurations(robot, body, ctx.settings.max_batch)
     ids = [robot.frame_id(body.to_frame, "to_frame"), robot.frame_id(body.from_frame, "from_frame")]
     T = queries.frame_poses(robot, Q, ids)
     make = twist_matrix if kind == "twist" else wrench_matrix
@@ -56,8 +65,8 @@ def _robot_transform(body: RobotTransformRequest, robot: Robot, settings: Settin
     tags=["kinematics"],
     summary="Move a twist from one robot frame to another at q",
 )
-async def robot_transform_twist(body: RobotTransformRequest, robot: RobotDep, settings: SettingsDep) -> Response:
-    return await offload(_robot_transform, body, robot, settings, "twist")
+async def robot_transform_twist(body: RobotTransformRequest, ctx: ComputeDep) -> Response:
+    return await offload(_robot_transform, body, ctx, "twist")
 
 
 @router.post(
@@ -66,5 +75,5 @@ async def robot_transform_twist(body: RobotTransformRequest, robot: RobotDep, se
     tags=["kinematics"],
     summary="Move a wrench from one robot frame to another at q",
 )
-async def robot_transform_wrench(body: RobotTransformRequest, robot: RobotDep, settings: SettingsDep) -> Response:
-    return await offload(_robot_transform, body, robot, settings, "wrench")
+async def robot_transform_wrench(body: RobotTransformRequest, ctx: ComputeDep) -> Response:
+    return await offload(_robot_transform, body, ctx, "wrench")
