@@ -164,7 +164,8 @@ def batch_rate(url: str, endpoint: str, size: int, min_seconds: float, npy: bool
 
 def measure_service(workers: int, quick: bool) -> dict[str, object]:
     seconds = 1.0 if quick else 3.0
-    with tempfile.TemporaryDirectory() as data, live_server(Path(data), workers=workers) as url:
+    with tempfile.TemporaryDirectory() as data, live_server(Path(data), workers=workers) as server:
+        url = server.url
         out: dict[str, object] = {"latency_c1": latency(url, seconds)}
         out["requests_per_s_c1"] = throughput(url, 1, seconds)
         out["requests_per_s_c8"] = throughput(url, 8, seconds)

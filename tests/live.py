@@ -9,6 +9,7 @@ import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import httpx
@@ -20,9 +21,34 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+@dataclass(frozen=True)
+class LiveServer:
+    url: str
+    pid: int
+
+
+def rss_kib(pid: int) -> int:
+    """Resident memory of a process and its children (uvicorn workers), KiB, from /proc."""
+    total = 0
+    pids = [pid]
+    try:
+        children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+        pids += [int(c) for c in children]
+    except OSError:
+        pass
+    for p in pids:
+        try:
+            for line in Path(f"/proc/{p}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1])
+        except OSError:
+            continue
+    return total
+
+
 @contextmanager
-def live_server(data_dir: Path, workers: int = 1, env: dict[str, str] | None = None) -> Iterator[str]:
-    """Run ``kinserve`` (the console script's module) and yield its base URL; stop it afterwards."""
+def live_server(data_dir: Path, workers: int = 1, env: dict[str, str] | None = None) -> Iterator[LiveServer]:
+    """Run ``kinserve`` (the console script's module) and yield its URL and PID; stop it afterwards."""
     port = free_port()
     full_env = {**os.environ, "KINSERVE_DATA_DIR": str(data_dir), "KINSERVE_LOG_LEVEL": "warning", **(env or {})}
     cmd = [sys.executable, "-m", "app.cli", "--host", "127.0.0.1", "--port", str(port), "--workers", str(workers)]
@@ -40,7 +66,7 @@ def live_server(data_dir: Path, workers: int = 1, env: dict[str, str] | None = N
                 err = proc.stderr.read().decode() if proc.stderr else ""
                 raise RuntimeError(f"server did not start: {err[-2000:]}")
             time.sleep(0.1)
-        yield url
+        yield LiveServer(url, proc.pid)
     finally:
         proc.terminate()
         try:

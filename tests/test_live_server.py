@@ -26,12 +26,12 @@ def _requests() -> list[tuple[str, dict]]:
 
 
 def test_eight_threads_get_the_same_answers_as_a_sequential_run(tmp_path: Path) -> None:
-    with live_server(tmp_path) as url, httpx.Client(base_url=url, timeout=30) as client:
+    with live_server(tmp_path) as server, httpx.Client(base_url=server.url, timeout=30) as client:
         requests = _requests()
         sequential = [client.post(path, json=body).json() for path, body in requests]
 
         def call(item: tuple[str, dict]) -> dict:
-            with httpx.Client(base_url=url, timeout=30) as c:
+            with httpx.Client(base_url=server.url, timeout=30) as c:
                 return c.post(item[0], json=item[1]).json()
 
         with ThreadPoolExecutor(max_workers=8) as pool:
@@ -40,7 +40,8 @@ def test_eight_threads_get_the_same_answers_as_a_sequential_run(tmp_path: Path) 
 
 
 def test_two_workers_share_the_data_directory(tmp_path: Path) -> None:
-    with live_server(tmp_path, workers=2) as url:
+    with live_server(tmp_path, workers=2) as server:
+        url = server.url
         urdf = "<robot name='w'><link name='a'/><link name='b'/><joint name='j' type='continuous'><parent link='a'/><child link='b'/></joint></robot>"
         robot_id = httpx.post(f"{url}/robots", json={"urdf": urdf}).json()["id"]
         # fresh connections land on either worker: every one must know the robot

@@ -7,6 +7,7 @@ Poses come in as any one of the contract's forms and go out as
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -88,14 +89,13 @@ def quaternions_from_rotations(R: np.ndarray) -> np.ndarray:
     Shepperd's method, vectorised without branches: all four candidates are
     formed and each rotation keeps the one built on the largest of
     (trace, R00, R11, R22), so no component comes from √(tiny). Below
-    ``SMALL_BATCH`` rotations, Eigen's own conversion (via Pinocchio) is
-    faster than the fixed cost of the vectorised form.
+    ``SMALL_BATCH`` rotations the same method in scalar code is faster than
+    the fixed cost of the vectorised form. (``pin.Quaternion(R)`` is not used:
+    in Pinocchio 4.1 it leaks about 80 bytes per call.)
     """
     m = R.reshape(-1, 3, 3)
     if len(m) < SMALL_BATCH:
-        quat = np.array([pin.Quaternion(r).coeffs() for r in m]).reshape(-1, 4)
-        quat *= np.where(quat[:, 3:4] < 0, -1.0, 1.0)
-        return quat.reshape(*R.shape[:-2], 4)
+        return np.array([_quaternion(r) for r in m.tolist()]).reshape(*R.shape[:-2], 4)
     r00, r11, r22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
     d = np.stack([1 + r00 + r11 + r22, 1 + r00 - r11 - r22, 1 - r00 + r11 - r22, 1 - r00 - r11 + r22], axis=1)
     pick = np.argmax(d, axis=1)
@@ -120,6 +120,25 @@ def quaternions_from_rotations(R: np.ndarray) -> np.ndarray:
     quat *= np.where(quat[:, 3:4] < 0, -1.0, 1.0)
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
     return quat.reshape(*R.shape[:-2], 4)
+
+
+def _quaternion(r: list[list[float]]) -> list[float]:
+    """Shepperd's method for one rotation (row lists), [x, y, z, w] with w ≥ 0."""
+    t = r[0][0] + r[1][1] + r[2][2]
+    if t >= max(r[0][0], r[1][1], r[2][2]):
+        s = 2.0 * math.sqrt(1.0 + t)
+        x, y, z, w = (r[2][1] - r[1][2]) / s, (r[0][2] - r[2][0]) / s, (r[1][0] - r[0][1]) / s, s / 4
+    elif r[0][0] >= r[1][1] and r[0][0] >= r[2][2]:
+        s = 2.0 * math.sqrt(1.0 + r[0][0] - r[1][1] - r[2][2])
+        x, y, z, w = s / 4, (r[0][1] + r[1][0]) / s, (r[0][2] + r[2][0]) / s, (r[2][1] - r[1][2]) / s
+    elif r[1][1] >= r[2][2]:
+        s = 2.0 * math.sqrt(1.0 + r[1][1] - r[0][0] - r[2][2])
+        x, y, z, w = (r[0][1] + r[1][0]) / s, s / 4, (r[1][2] + r[2][1]) / s, (r[0][2] - r[2][0]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + r[2][2] - r[0][0] - r[1][1])
+        x, y, z, w = (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, s / 4, (r[1][0] - r[0][1]) / s
+    n = math.sqrt(x * x + y * y + z * z + w * w) * (1.0 if w >= 0 else -1.0)
+    return [x / n, y / n, z / n, w / n]
 
 
 def pose_outputs(T: np.ndarray) -> list[dict[str, np.ndarray]]:
