@@ -6,7 +6,8 @@
 Starts its own server (on 127.0.0.1 only), runs a fixed mix for a fixed time,
 then stops. Reports requests/s, p50/p99 latency, unexpected answers (any 5xx,
 or a status other than the one each request should get) and the server's
-resident memory before and after. Exits non-zero on any unexpected answer.
+resident memory before, during (every 5 s) and after, and its growth over
+the second half of the run. Exits non-zero on any unexpected answer.
 """
 
 from __future__ import annotations
@@ -98,7 +99,7 @@ def main() -> None:
     parser.add_argument("--clients", type=int, default=32)
     parser.add_argument("--seconds", type=float, default=30.0)
     parser.add_argument("--workers", type=int, default=1)
-    parser.add_argument("--warmup", type=float, default=5.0, help="seconds of the same load before RSS is read")
+    parser.add_argument("--warmup", type=float, default=10.0, help="seconds of the same load before RSS is read")
     args = parser.parse_args()
     requests = mix(np.random.default_rng(0))
     with tempfile.TemporaryDirectory() as data, live_server(Path(data), workers=args.workers) as server:
@@ -106,16 +107,21 @@ def main() -> None:
         for path, body, _ in requests:  # build every model once before measuring memory
             warm.request("POST", path, body, {"content-type": "application/json"})
             warm.getresponse().read()
+        run(server.url, requests, args.clients, args.warmup, [])  # every worker thread builds its pin.Data once
+        samples: list[int] = []
+        stop = threading.Event()
+
+        def sample() -> None:  # RSS every second: a leak grows steadily, warm-up levels off
+            while not stop.wait(1.0):
+                samples.append(rss_kib(server.pid))
+
+        sampler = threading.Thread(target=sample)
         rss_before = rss_kib(server.pid)
-        until = time.perf_counter() + args.seconds
+        sampler.start()
         sink: list = []
-        threads = [threading.Thread(target=client, args=(server.url, requests, until, i, sink)) for i in range(args.clients)]
-        start = time.perf_counter()
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-        elapsed = time.perf_counter() - start
+        elapsed = run(server.url, requests, args.clients, args.seconds, sink)
+        stop.set()
+        sampler.join()
         rss_after = rss_kib(server.pid)
     latencies = np.sort(np.concatenate([np.array(lat) for lat, _ in sink if lat]))
     unexpected = [u for _, us in sink for u in us]
@@ -130,6 +136,8 @@ def main() -> None:
         "unexpected": len(unexpected),
         "rss_kib_before": rss_before,
         "rss_kib_after": rss_after,
+        "rss_kib_second_half_growth": samples[-1] - samples[len(samples) // 2] if samples else None,
+        "rss_kib_every_5s": samples[4::5],
     }
     print(json.dumps(report, indent=2))
     for u in unexpected[:10]:
