@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
+import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
+SOURCE_ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"  # a source checkout or editable install
 ERD_SUBDIR = "cmeel.prefix/share/example-robot-data/robots"
 
 
@@ -59,6 +60,24 @@ _URDF_ARMS = [
 ]
 
 
+def dh_robots_dir() -> Path | None:
+    """The folder of built-in DH tables: ``KINSERVE_ROBOTS_DIR``, the checkout's ``robots/``, or the
+    copy a wheel installs under ``<prefix>/share/kinserve/robots``."""
+    override = os.environ.get("KINSERVE_ROBOTS_DIR")
+    if override:
+        return Path(override)
+    if SOURCE_ROBOTS_DIR.is_dir():
+        return SOURCE_ROBOTS_DIR
+    try:
+        dist = importlib.metadata.distribution("kinserve")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    for file in dist.files or []:
+        if file.name.endswith(".json") and "share/kinserve/robots" in file.as_posix():
+            return Path(str(dist.locate_file(file))).resolve().parent
+    return None
+
+
 def example_robot_data_dir() -> Path | None:
     """The installed example-robot-data robots folder, or None when the package is absent."""
     try:
@@ -73,7 +92,8 @@ def example_robot_data_dir() -> Path | None:
 def catalog() -> dict[str, CatalogEntry]:
     """All built-in robots by name: DH files first, then the URDF arms that are installed."""
     entries: dict[str, CatalogEntry] = {}
-    for path in sorted(ROBOTS_DIR.glob("*.json")):
+    folder = dh_robots_dir()
+    for path in sorted(folder.glob("*.json")) if folder else []:
         table = json.loads(path.read_text())
         entries[path.stem] = CatalogEntry(path.stem, "dh", table.get("description", ""), path, "tool")
     erd = example_robot_data_dir()
