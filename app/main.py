@@ -5,12 +5,14 @@ from __future__ import annotations
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 
 import pinocchio as pin
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.responses import JSONResponse, RedirectResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.staticfiles import StaticFiles
 
 from . import __version__
 from .api.deps import RegistryDep
@@ -22,6 +24,8 @@ from .config import Settings, get_settings
 from .errors import KinserveError
 from .registry.registry import Registry
 from .registry.urdf import UrdfLimits
+
+WEB_DIR = Path(__file__).resolve().parent / "web"  # the page at / (a client of the public endpoints)
 
 DESCRIPTION = """
 Forward kinematics, Jacobians (world / local / spatial / any frame; geometric or
@@ -75,7 +79,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.get("/", include_in_schema=False)
     async def index() -> Response:
-        return RedirectResponse("/docs")
+        return FileResponse(WEB_DIR / "index.html")
+
+    app.mount("/static", StaticFiles(directory=WEB_DIR), name="static")
 
     app.include_router(robots.router)
     app.include_router(compute.router)

@@ -123,6 +123,9 @@ class RobotSummary(BaseModel):
     tip_frame: str
     joints: list[JointOut]
     frames: list[str]
+    frame_parents: dict[str, str | None] = Field(
+        description="each frame's parent frame in the kinematic tree (null at the root): join them to draw the robot"
+    )
     builtin: str | None = Field(None, description="catalog name when this is a built-in robot")
     has_inertia: bool = Field(description="whether gravity torques can be computed")
 

@@ -85,6 +85,18 @@ def _frame_ids(model: pin.Model) -> dict[str, int]:
     return {name: fid for name, (_, fid) in best.items()}
 
 
+def _frame_parents(model: pin.Model, frame_ids: dict[str, int]) -> dict[str, str | None]:
+    """Each listed frame's nearest listed ancestor frame (None at the root): the kinematic tree by frames."""
+    listed = {fid: name for name, fid in frame_ids.items()}
+    out: dict[str, str | None] = {}
+    for name, fid in frame_ids.items():
+        parent = model.frames[fid].parentFrame
+        while parent != 0 and parent not in listed:  # frame 0 is the universe, not listed
+            parent = model.frames[parent].parentFrame
+        out[name] = listed.get(parent)
+    return out
+
+
 def _default_tip(model: pin.Model, frame_ids: dict[str, int]) -> str:
     """The non-joint frame deepest in the tree (most joints above it); the last one on ties."""
 
@@ -119,6 +131,7 @@ class Robot:
         self.dof = model.nv
         self.frame_ids = _frame_ids(model)
         self.frames = list(self.frame_ids)
+        self.frame_parents = _frame_parents(model, self.frame_ids)
         if tip_frame is not None and tip_frame not in self.frame_ids:
             raise unknown("tip_frame", tip_frame, self.frames)
         self.tip_frame = tip_frame or _default_tip(model, self.frame_ids)

@@ -28,6 +28,7 @@ def summary(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[str
             {"name": j.name, "type": j.type, "lower": j.lower, "upper": j.upper, "axis": list(j.axis)} for j in robot.joints
         ],
         "frames": robot.frames,
+        "frame_parents": robot.frame_parents,
         "builtin": builtin if builtin is not None else (robot_id if robot_id in catalog() else None),
         "has_inertia": robot.has_inertia,
     }
