@@ -11,7 +11,7 @@ Algorithms, all returning twists as [v; ω] and wrenches as [f; n]:
 
 - :func:`forward_kinematics` — world poses ⁰T_j of joints and named frames;
 - :func:`geometric_jacobian` — ⁰J from zⱼ × (pₑ − pⱼ) (Siciliano eq. 3.30);
-- :func:`spatial_jacobian` — columns [−ωⱼ × rⱼ; ωⱼ] (Murray, Li & Sastry eq. 3.55);
+- :func:`spatial_jacobian` — columns [−zⱼ × pⱼ; zⱼ] (Murray, Li & Sastry eq. 3.55);
 - :func:`velocity_propagation_jacobian` — ᴺJ and ⁰J by Craig's link-to-link
   propagation (Craig eqs. 5.45–5.48);
 - :func:`static_force_propagation` — Craig's fᵢ, nᵢ and τᵢ (eqs. 5.80–5.82).
@@ -100,14 +100,13 @@ def _axis_world(chain: Chain, poses: list[np.ndarray], j: int) -> tuple[np.ndarr
     return T[:3, :3] @ chain.joints[j].axis, T[:3, 3]
 
 
-def geometric_jacobian(chain: Chain, q: np.ndarray, frame: str, point: np.ndarray | None = None) -> np.ndarray:
-    """⁰J (6 × ndof) of ``frame``'s origin (+ ``point`` in frame coordinates), world axes.
+def point_jacobian(chain: Chain, q: np.ndarray, frame: str, p_e: np.ndarray) -> np.ndarray:
+    """Jacobian (6 × ndof) of the point of ``frame``'s body at world position ``p_e``, world axes.
 
-    Column of joint j: [zⱼ × (pₑ − pⱼ); zⱼ] if revolute, [zⱼ; 0] if prismatic.
+    Column of joint j: [zⱼ × (pₑ − pⱼ); zⱼ] if revolute, [zⱼ; 0] if prismatic (Siciliano eq. 3.30),
+    with zⱼ the joint axis and pⱼ a point on it; only joints on the path to ``frame`` contribute.
     """
     poses = joint_poses(chain, q)
-    T_e = forward_kinematics(chain, q)[frame]
-    p_e = T_e[:3, 3] + (T_e[:3, :3] @ point if point is not None else 0.0)
     J = np.zeros((6, chain.ndof))
     for j in chain.path(frame):
         joint = chain.joints[j]
@@ -122,24 +121,19 @@ def geometric_jacobian(chain: Chain, q: np.ndarray, frame: str, point: np.ndarra
     return J
 
 
-def spatial_jacobian(chain: Chain, q: np.ndarray, frame: str) -> np.ndarray:
-    """Spatial Jacobian (6 × ndof): linear rows are the velocity of the body point at the world origin.
+def geometric_jacobian(chain: Chain, q: np.ndarray, frame: str, point: np.ndarray | None = None) -> np.ndarray:
+    """⁰J (6 × ndof) of ``frame``'s origin (+ ``point`` in frame coordinates), world axes."""
+    T_e = forward_kinematics(chain, q)[frame]
+    p_e = T_e[:3, 3] + (T_e[:3, :3] @ point if point is not None else 0.0)
+    return point_jacobian(chain, q, frame, p_e)
 
-    Column of joint j: [−zⱼ × pⱼ; zⱼ] if revolute, [zⱼ; 0] if prismatic.
+
+def spatial_jacobian(chain: Chain, q: np.ndarray, frame: str) -> np.ndarray:
+    """Spatial Jacobian (6 × ndof): the point Jacobian of the body point at the world origin.
+
+    Column of joint j: [−zⱼ × pⱼ; zⱼ] if revolute, [zⱼ; 0] if prismatic (Murray, Li & Sastry eq. 3.55).
     """
-    poses = joint_poses(chain, q)
-    J = np.zeros((6, chain.ndof))
-    for j in chain.path(frame):
-        joint = chain.joints[j]
-        if joint.dof is None or joint.kind == "fixed":
-            continue
-        z, p = _axis_world(chain, poses, j)
-        if joint.kind == "revolute":
-            column = np.concatenate([-np.cross(z, p), z])
-        else:
-            column = np.concatenate([z, np.zeros(3)])
-        J[:, joint.dof] += joint.multiplier * column
-    return J
+    return point_jacobian(chain, q, frame, np.zeros(3))
 
 
 def velocity_propagation_jacobian(
@@ -216,6 +210,7 @@ __all__ = [
     "forward_kinematics",
     "geometric_jacobian",
     "joint_poses",
+    "point_jacobian",
     "spatial_jacobian",
     "static_force_propagation",
     "velocity_propagation_jacobian",

@@ -58,6 +58,13 @@ def frame_query(robot: Robot, body: FrameSelection) -> tuple[FrameQuery, dict[st
     return query, echo
 
 
+def prepare(body: Any, ctx: Compute) -> tuple[np.ndarray, bool, FrameQuery, dict[str, Any]]:
+    """(joint values (B, dof), batched, frame query, echo fields) of a compute body."""
+    Q, batched = configurations(ctx.robot, body, ctx.settings.max_batch)
+    query, echo = frame_query(ctx.robot, body)
+    return Q, batched, query, echo
+
+
 def unbatch(result: dict[str, Any], batched: bool, fields: list[str]) -> dict[str, Any]:
     """With a single `q`, result fields hold one value instead of a one-element list."""
     if not batched:
@@ -105,8 +112,7 @@ async def jacobian(body: JacobianRequest, ctx: ComputeDep) -> Response:
 
 def _jacobian(body: JacobianRequest, ctx: Compute) -> Response:
     robot, npy = ctx.robot, ctx.npy
-    Q, batched = configurations(robot, body, ctx.settings.max_batch)
-    query, echo = frame_query(robot, body)
+    Q, batched, query, echo = prepare(body, ctx)
     V = optional_per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint")
     orientation = body.orientation if body.kind == "analytical" else None
     res = queries.jacobians(robot, Q, query, V, orientation)
@@ -147,8 +153,7 @@ async def velocity(body: VelocityRequest, ctx: ComputeDep) -> Response:
 
 def _velocity(body: VelocityRequest, ctx: Compute) -> Response:
     robot, npy = ctx.robot, ctx.npy
-    Q, batched = configurations(robot, body, ctx.settings.max_batch)
-    query, echo = frame_query(robot, body)
+    Q, batched, query, echo = prepare(body, ctx)
     V = per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint")
     J = queries.jacobians(robot, Q, query).J
     twist = np.einsum("bij,bj->bi", J, V)
@@ -169,8 +174,7 @@ async def inverse_velocity(body: InverseVelocityRequest, ctx: ComputeDep) -> Res
 
 def _inverse_velocity(body: InverseVelocityRequest, ctx: Compute) -> Response:
     robot, npy = ctx.robot, ctx.npy
-    Q, batched = configurations(robot, body, ctx.settings.max_batch)
-    query, echo = frame_query(robot, body)
+    Q, batched, query, echo = prepare(body, ctx)
     twists = per_configuration(body.twist, body.twists, Q.shape[0], 6, "twist", "[vx, vy, vz, wx, wy, wz]")
     null = None
     if body.qdot_null is not None:
@@ -207,8 +211,7 @@ async def torques(body: TorquesRequest, ctx: ComputeDep) -> Response:
 
 def _torques(body: TorquesRequest, ctx: Compute) -> Response:
     robot, npy = ctx.robot, ctx.npy
-    Q, batched = configurations(robot, body, ctx.settings.max_batch)
-    query, echo = frame_query(robot, body)
+    Q, batched, query, echo = prepare(body, ctx)
     wrenches = per_configuration(body.wrench, body.wrenches, Q.shape[0], 6, "wrench", "[fx, fy, fz, nx, ny, nz]")
     res = queries.torques(robot, Q, query, wrenches, body.gravity, body.joint_wrenches)
     if npy:
