@@ -20,6 +20,8 @@ import json
 import multiprocessing as mp
 import os
 import platform
+import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -98,8 +100,10 @@ class Client:
         return np.load(io.BytesIO(payload)) if npy else orjson.loads(payload)
 
 
-def body_for(endpoint: str, qs: list[list[float]]) -> bytes:
-    extra = {"wrench": [0, 0, 10, 0, 0, 0]} if endpoint == "torques" else {}
+def body_for(endpoint: str, qs: list[list[float]], pose: bool = True) -> bytes:
+    extra: dict[str, object] = {"wrench": [0, 0, 10, 0, 0, 0]} if endpoint == "torques" else {}
+    if not pose:
+        extra["include_pose"] = False
     if len(qs) == 1:
         return orjson.dumps({"q": qs[0], **extra})
     return orjson.dumps({"qs": qs, **extra})
@@ -136,8 +140,35 @@ def _hammer(url: str, seconds: float, queue: mp.Queue) -> None:
     queue.put(count)
 
 
+WRK_SCRIPT = """wrk.method = "POST"
+wrk.body = '{"q": [0.1, -1.0, 1.2, 0.3, 0.5, 0.0]}'
+wrk.headers["Content-Type"] = "application/json"
+"""
+
+
+def throughput_wrk(url: str, concurrency: int, seconds: float) -> float:
+    """Requests/s measured by wrk (C, so the client leaves the CPU to the server on a small machine)."""
+    with tempfile.NamedTemporaryFile("w", suffix=".lua", delete=False) as fh:
+        fh.write(WRK_SCRIPT)
+    target = f"{url}/robots/ur5/jacobian"
+    threads = str(min(2, concurrency))
+    subprocess.run(
+        ["wrk", "-t", threads, "-c", str(concurrency), "-d", "2s", "-s", fh.name, target], check=True, capture_output=True
+    )
+    out = subprocess.run(
+        ["wrk", "-t", threads, "-c", str(concurrency), "-d", f"{max(1, round(seconds))}s", "-s", fh.name, target],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    os.unlink(fh.name)
+    return float(next(line.split()[1] for line in out.splitlines() if line.startswith("Requests/sec")))
+
+
 def throughput(url: str, concurrency: int, seconds: float) -> float:
-    """Requests/s with ``concurrency`` client processes, each with its own keep-alive connection."""
+    """Requests/s at ``concurrency``: wrk where installed, else client processes with keep-alive connections."""
+    if shutil.which("wrk"):
+        return throughput_wrk(url, concurrency, seconds)
     queue: mp.Queue = mp.Queue()
     procs = [mp.Process(target=_hammer, args=(url, seconds, queue)) for _ in range(concurrency)]
     for p in procs:
@@ -148,10 +179,10 @@ def throughput(url: str, concurrency: int, seconds: float) -> float:
     return total / seconds
 
 
-def batch_rate(url: str, endpoint: str, size: int, min_seconds: float, npy: bool = False) -> float:
+def batch_rate(url: str, endpoint: str, size: int, min_seconds: float, npy: bool = False, pose: bool = True) -> float:
     client = Client(url)
     qs = np.random.default_rng(size).uniform(-3, 3, (size, 6)).tolist()
-    body = body_for(endpoint, qs)
+    body = body_for(endpoint, qs, pose)
     client.post(f"/robots/ur5/{endpoint}", body, npy)
     n, elapsed = 0, 0.0
     while elapsed < min_seconds or n < 3:
@@ -171,6 +202,7 @@ def measure_service(workers: int, quick: bool) -> dict[str, object]:
         out["requests_per_s_c8"] = throughput(url, 8, seconds)
         span = 0.5 if quick else 2.0
         rates = {ep: {str(n): batch_rate(url, ep, n, span) for n in BATCHES} for ep in ENDPOINTS}
+        rates["jacobian (no pose)"] = {str(n): batch_rate(url, "jacobian", n, span, pose=False) for n in BATCHES}
         for ep in NPY_ENDPOINTS:
             rates[f"{ep} (npy)"] = {str(n): batch_rate(url, ep, n, span, npy=True) for n in BATCHES}
         out["batch_configs_per_s"] = rates
@@ -184,6 +216,7 @@ def main() -> None:
     args = parser.parse_args()
 
     result: dict[str, object] = {
+        "concurrency_client": "wrk" if shutil.which("wrk") else "python processes (install wrk for a lighter client)",
         "when": datetime.now(UTC).isoformat(timespec="seconds"),
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
         "pinocchio": pin.__version__,
@@ -201,6 +234,9 @@ def main() -> None:
     result["ratios"] = {
         "service_batch1000_vs_raw_pinocchio": batch1000 / (1e6 / raw),
         "service_batch1000_vs_rtb_ets": None if ets is None else batch1000 / (1e6 / ets),
+        "service_batch1000_no_pose_vs_rtb_ets": None
+        if ets is None
+        else one["batch_configs_per_s"]["jacobian (no pose)"]["1000"] / (1e6 / ets),  # type: ignore[index]
         "service_batch1000_npy_vs_raw_pinocchio": batch1000_npy / (1e6 / raw),
         "service_batch1000_npy_vs_rtb_ets": None if ets is None else batch1000_npy / (1e6 / ets),
         "two_workers_vs_one_c8": services[2]["requests_per_s_c8"] / one["requests_per_s_c8"],  # type: ignore[operator]

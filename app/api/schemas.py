@@ -183,6 +183,7 @@ class JacobianRequest(Configurations, FrameSelection):
     )
     qdot: list[Finite] | None = Field(None, description="joint rates (rad/s, m/s); adds jacobian_dot = dJ/dt")
     qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
+    include_pose: bool = Field(True, description="return `pose` (false halves the answer of a big JSON batch)")
 
 
 class VelocityRequest(Configurations, FrameSelection):

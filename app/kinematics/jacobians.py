@@ -68,8 +68,9 @@ class FrameKinematics:
             self.joint_A, self.X_JA = other.parentJoint, other.placement
         self.rf = PIN_REFERENCE[query.reference]
 
-    def batch(self, Q: np.ndarray, J_out: np.ndarray, T_out: np.ndarray) -> None:
-        """J and X_WP for every Pinocchio configuration in ``Q`` (B, nq), written into (B, 6, dof) and (B, 4, 4).
+    def batch(self, Q: np.ndarray, J_out: np.ndarray, T_out: np.ndarray | None) -> None:
+        """J and X_WP for every Pinocchio configuration in ``Q`` (B, nq), written into (B, 6, dof) and (B, 4, 4)
+        (poses skipped when ``T_out`` is None).
 
         A frame's own origin and axes (no point, no expressed_in) take Pinocchio's
         one-call ``computeFrameJacobian``; the loop does nothing else.
@@ -80,11 +81,13 @@ class FrameKinematics:
             fid, rf, oMf = self.query.frame_id, self.rf, data.oMf
             for b, q in enumerate(Q):
                 J_out[b] = pin.computeFrameJacobian(model, data, q, fid, rf).reshape(6, nv)
-                T_out[b] = oMf[fid].homogeneous
+                if T_out is not None:
+                    T_out[b] = oMf[fid].homogeneous
             return
         for b, q in enumerate(Q):
             J_out[b] = self.jacobian(q)
-            T_out[b] = self.pose()
+            if T_out is not None:
+                T_out[b] = self.pose()
 
     def pose(self) -> np.ndarray:
         """X_WP (4×4) from the data of the last computation."""

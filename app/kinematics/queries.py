@@ -39,7 +39,12 @@ class JacobianBatch:
 
 
 def jacobians(
-    robot: Robot, Q: np.ndarray, query: FrameQuery, V: np.ndarray | None = None, orientation: str | None = None
+    robot: Robot,
+    Q: np.ndarray,
+    query: FrameQuery,
+    V: np.ndarray | None = None,
+    orientation: str | None = None,
+    poses: bool = True,
 ) -> JacobianBatch:
     """J (and dJ/dt when joint rates ``V`` are given) for every configuration.
 
@@ -52,7 +57,7 @@ def jacobians(
     if V is not None:
         out.dJ = np.empty((B, 6, n))
     if V is None and orientation is None:
-        fk.batch(robot.configurations(Q), out.J, out.poses)
+        fk.batch(robot.configurations(Q), out.J, out.poses if poses else None)
         return out
     if orientation is not None:
         out.angles = np.empty((B, 3))

@@ -89,6 +89,8 @@ def test_joint_values_by_name_and_batches(client: TestClient) -> None:
     batch = post(client, "/robots/ur5/jacobian", qs=[q, [0] * 6, dict(zip(names, q, strict=True))])
     assert len(batch["jacobian"]) == 3 and len(batch["pose"]) == 3
     assert batch["jacobian"][0] == by_list["jacobian"] == batch["jacobian"][2]
+    lean = post(client, "/robots/ur5/jacobian", qs=[q, [0] * 6], include_pose=False)
+    assert lean["pose"] is None and lean["jacobian"][0] == by_list["jacobian"]
     fk = post(client, "/robots/ur5/fk", qs=[q, [0] * 6])
     assert isinstance(fk["poses"], list) and len(fk["poses"]) == 2
 

@@ -16,6 +16,7 @@ from ..batching import configurations, optional_per_configuration, per_configura
 from ..deps import Compute, ComputeDep
 from ..offload import offload
 from ..responses import finite_json, npy_response, npy_unsupported
+from ..routing import OrjsonRoute
 from ..schemas import (
     ROWS,
     ConditioningRequest,
@@ -34,7 +35,7 @@ from ..schemas import (
     npy_docs,
 )
 
-router = APIRouter(prefix="/robots/{robot_id}", tags=["kinematics"])  # access control: in ComputeDep
+router = APIRouter(route_class=OrjsonRoute, prefix="/robots/{robot_id}", tags=["kinematics"])  # access control: in ComputeDep
 
 ROW_SETS = {"all": ROWS, "translation": ROWS[:3], "rotation": ROWS[3:]}
 
@@ -115,7 +116,7 @@ def _jacobian(body: JacobianRequest, ctx: Compute) -> Response:
     Q, batched, query, echo = prepare(body, ctx)
     V = optional_per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint")
     orientation = body.orientation if body.kind == "analytical" else None
-    res = queries.jacobians(robot, Q, query, V, orientation)
+    res = queries.jacobians(robot, Q, query, V, orientation, poses=body.include_pose and not npy)
     if npy:
         return npy_response(res.J if batched else res.J[0])
     result = {
@@ -124,7 +125,7 @@ def _jacobian(body: JacobianRequest, ctx: Compute) -> Response:
         **echo,
         "kind": body.kind,
         "joint_names": robot.joint_names,
-        "pose": pose_outputs(res.poses),
+        "pose": pose_outputs(res.poses) if body.include_pose else None,
         "angles": res.angles,
         "jacobian_dot": res.dJ,
     }
@@ -138,7 +139,7 @@ def _jacobian(body: JacobianRequest, ctx: Compute) -> Response:
                 "euler_zyz": ["phi_dot", "theta_dot", "psi_dot"],
             }[orientation]
         )
-    return finite_json(unbatch(result, batched, ["jacobian", "pose", "angles", "jacobian_dot"]), res.J, res.poses, res.dJ)
+    return finite_json(unbatch(result, batched, ["jacobian", "pose", "angles", "jacobian_dot"]), res.J, res.dJ)
 
 
 @router.post(

@@ -12,9 +12,10 @@ from ...kinematics.robot import Robot
 from ...registry.catalog import catalog
 from ..deps import RegistryDep, SettingsDep, get_robot, require_write
 from ..responses import NumpyJSONResponse
+from ..routing import OrjsonRoute
 from ..schemas import CatalogEntryOut, LoadRobot, RobotSummary
 
-router = APIRouter(prefix="/robots", tags=["robots"])
+router = APIRouter(route_class=OrjsonRoute, prefix="/robots", tags=["robots"])
 
 
 def summary(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[str, Any]:

@@ -12,9 +12,10 @@ from ..batching import configurations
 from ..deps import Compute, ComputeDep, require_compute
 from ..offload import offload
 from ..responses import finite_json
+from ..routing import OrjsonRoute
 from ..schemas import RobotTransformRequest, TransformResponse, TwistTransformRequest, WrenchTransformRequest
 
-router = APIRouter(tags=["transforms"])
+router = APIRouter(route_class=OrjsonRoute, tags=["transforms"])
 
 
 @router.post(
