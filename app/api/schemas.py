@@ -168,7 +168,10 @@ class FrameSelection(BaseModel):
         "world axes (WORLD)",
     )
     expressed_in: str | None = Field(None, description="re-express the world result in the axes of this frame")
-    point: Vector3 | None = Field(None, description="offset [x, y, z] in `frame`'s coordinates, m (a tool tip)")
+    point: Vector3 | None = Field(
+        None,
+        description="offset [x, y, z] in `frame`'s coordinates, m (a tool tip); the spatial Jacobian does not depend on it",
+    )
 
 
 class FKRequest(Configurations):
@@ -267,6 +270,9 @@ class JacobianResponse(BaseModel):
     joint_names: list[str]
     pose: PoseOut | list[PoseOut] = Field(description="pose of the (point) frame in the world")
     angles: list[float] | list[list[float]] | None = Field(None, description="orientation angles (kind=analytical)")
+    angle_rows: list[str] | None = Field(
+        None, description="kind=analytical: what rows 4–6 hold, e.g. roll_dot, pitch_dot, yaw_dot"
+    )
     jacobian_dot: Matrix | list[Matrix] | None = Field(None, description="dJ/dt at (q, qdot), same reference")
 
 

@@ -127,6 +127,7 @@ def test_analytical_jacobian_is_the_derivative_of_the_angles(client: TestClient,
     def angles(x: np.ndarray) -> np.ndarray:
         return rotations.angles_from_matrix(kind, rc.forward_kinematics(chain, x)["tool"][:3, :3])
 
+    assert body["rows"] == ["vx", "vy", "vz", "wx", "wy", "wz"] and len(body["angle_rows"]) == 3
     J_A = np.array(body["jacobian"])
     np.testing.assert_allclose(J_A[3:], central_difference(angles, q), atol=1e-7)
     np.testing.assert_allclose(J_A[:3], rc.geometric_jacobian(chain, q, "tool")[:3], atol=1e-12)

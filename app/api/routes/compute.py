@@ -38,6 +38,12 @@ from ..schemas import (
 router = APIRouter(route_class=OrjsonRoute, prefix="/robots/{robot_id}", tags=["kinematics"])  # access control: in ComputeDep
 
 ROW_SETS = {"all": ROWS, "translation": ROWS[:3], "rotation": ROWS[3:]}
+# What rows 4–6 of an analytical Jacobian hold (`rows` keeps the contract's labels).
+ANGLE_ROWS = {
+    "rpy": ["roll_dot", "pitch_dot", "yaw_dot"],
+    "rpy_xyz": ["r_dot", "p_dot", "y_dot"],
+    "euler_zyz": ["phi_dot", "theta_dot", "psi_dot"],
+}
 
 
 def frame_query(robot: Robot, body: FrameSelection) -> tuple[FrameQuery, dict[str, Any]]:
@@ -131,14 +137,7 @@ def _jacobian(body: JacobianRequest, ctx: Compute) -> Response:
     }
     if orientation is not None:
         result["orientation"] = orientation
-        result["rows"] = (
-            ROWS[:3]
-            + {
-                "rpy": ["roll_dot", "pitch_dot", "yaw_dot"],
-                "rpy_xyz": ["r_dot", "p_dot", "y_dot"],
-                "euler_zyz": ["phi_dot", "theta_dot", "psi_dot"],
-            }[orientation]
-        )
+        result["angle_rows"] = ANGLE_ROWS[orientation]
     return finite_json(unbatch(result, batched, ["jacobian", "pose", "angles", "jacobian_dot"]), res.J, res.dJ)
 
 
