@@ -61,6 +61,7 @@ async function selectRobot(id) {
   buildSliders();
   buildMapSelectors();
   clearMap();
+  document.body.dataset.robot = state.robot.id; // ready: sliders belong to this robot
   schedule(0);
 }
 
@@ -161,6 +162,7 @@ function showJacobian(jac, q) {
   const rows = jac.jacobian.map((row, i) => `<tr><th>${jac.rows[i]}</th>${row.map((x) => `<td>${fmt(x)}</td>`).join("")}</tr>`);
   $("jacobian").innerHTML = head + rows.join("");
   $("jacobian").dataset.q = JSON.stringify(q); // the configuration these numbers belong to
+  $("jacobian").dataset.reference = jac.reference;
 }
 
 function showConditioning(c) {

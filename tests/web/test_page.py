@@ -90,10 +90,12 @@ def table(page: object, selector: str) -> np.ndarray:
 
 
 def select_robot(page: object, name: str) -> None:
+    """Pick a robot in the menu and wait until its sliders are built (so later slider moves are not overwritten)."""
+    page.wait_for_function("() => document.body.dataset.robot !== undefined")  # type: ignore[attr-defined]
+    if page.evaluate("document.body.dataset.robot") == name:  # type: ignore[attr-defined]
+        return
     page.select_option("#robot", name)  # type: ignore[attr-defined]
-    page.wait_for_function(  # type: ignore[attr-defined]
-        "n => document.querySelectorAll('#joints input').length === n", arg=6 if name == "puma560" else None
-    )
+    page.wait_for_function("n => document.body.dataset.robot === n", arg=name)  # type: ignore[attr-defined]
 
 
 def test_slider_moves_update_the_jacobian_to_the_service_numbers(page: object, server: LiveServer) -> None:
@@ -104,7 +106,7 @@ def test_slider_moves_update_the_jacobian_to_the_service_numbers(page: object, s
     expected = httpx.post(f"{server.url}/robots/puma560/jacobian", json={"q": q}).json()["jacobian"]
     np.testing.assert_allclose(shown, expected, atol=6e-5)  # the page prints 4 decimals
     page.select_option("#reference", "local")  # type: ignore[attr-defined]
-    page.wait_for_timeout(400)  # type: ignore[attr-defined]
+    page.wait_for_selector("#jacobian[data-reference='local']")  # type: ignore[attr-defined]
     local = httpx.post(f"{server.url}/robots/puma560/jacobian", json={"q": q, "reference": "local"}).json()["jacobian"]
     np.testing.assert_allclose(table(page, "#jacobian"), local, atol=6e-5)
     assert not page.is_visible("#warning")  # type: ignore[attr-defined]
@@ -140,7 +142,7 @@ def test_heat_map_renders_and_screenshot(page: object) -> None:
 def test_load_a_dh_table_from_the_page(page: object) -> None:
     page.click("#load summary")  # type: ignore[attr-defined]
     page.click("#dh-load")  # type: ignore[attr-defined]
-    page.wait_for_function("document.querySelectorAll('#joints input').length === 2")  # type: ignore[attr-defined]
+    page.wait_for_function("() => (document.body.dataset.robot || '').startsWith('dh-')")  # type: ignore[attr-defined]
     assert "loaded planar2" in page.inner_text("#load-status")  # type: ignore[attr-defined]
     set_q(page, [0.0, 0.0])
     np.testing.assert_allclose(table(page, "#jacobian")[:, 0], [0, 2, 0, 0, 0, 1], atol=1e-4)
