@@ -173,8 +173,3 @@ def _rotate_only(T_AB: np.ndarray) -> np.ndarray:
     out[:3, :3] = T_AB[:3, :3]
     out[3:, 3:] = T_AB[:3, :3]
     return out
-
-
-def skew(v: np.ndarray) -> np.ndarray:
-    """[v]×, with [v]×·u = v × u."""
-    return pin.skew(np.asarray(v, dtype=float))

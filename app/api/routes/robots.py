@@ -10,7 +10,7 @@ from starlette.concurrency import run_in_threadpool
 from ...errors import InvalidInput, TooLarge
 from ...kinematics.robot import Robot
 from ...registry.catalog import catalog
-from ..deps import RegistryDep, SettingsDep, get_robot, require_write
+from ..deps import RegistryDep, RobotDep, SettingsDep, require_write
 from ..responses import NumpyJSONResponse
 from ..routing import OrjsonRoute
 from ..schemas import CatalogEntryOut, LoadRobot, RobotSummary
@@ -103,7 +103,7 @@ def list_robots(registry: RegistryDep) -> Response:
 
 
 @router.get("/{robot_id}", response_model=RobotSummary, summary="One robot (a loaded id or a built-in name)")
-def get_robot_summary(robot_id: str, robot: Annotated[Robot, Depends(get_robot)]) -> Response:
+def get_robot_summary(robot_id: str, robot: RobotDep) -> Response:
     return NumpyJSONResponse(summary(robot_id, robot))
 
 
