@@ -1,0 +1,34 @@
+"""Imports point one way: api → kinematics/registry → pinocchio; the reference module uses numpy only."""
+
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+import pytest
+
+APP = Path(__file__).resolve().parents[1] / "app"
+
+
+def imports(folder: str) -> set[str]:
+    names: set[str] = set()
+    for path in (APP / folder).rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                names.add("." * node.level + (node.module or "").split(".")[0])
+    return names
+
+
+def test_reference_uses_numpy_and_the_standard_library_only() -> None:
+    found = imports("reference")
+    third_party = {n for n in found if not n.startswith(".") and n not in sys.stdlib_module_names and n != "__future__"}
+    assert third_party == {"numpy"}
+    assert not any(n.startswith("..") for n in found), "reference imports nothing else from app"
+
+
+@pytest.mark.parametrize("folder", ["kinematics", "registry"])
+def test_domain_layers_know_nothing_of_http(folder: str) -> None:
+    assert not imports(folder) & {"fastapi", "starlette", "pydantic", "uvicorn", "..api"}
