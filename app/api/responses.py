@@ -27,17 +27,19 @@ class NumpyJSONResponse(Response):
         return orjson.dumps(content, default=_default, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
-def finite_json(content: dict[str, Any], *arrays: np.ndarray | None) -> NumpyJSONResponse:
-    """A 200 response, or 422 when a computed array overflowed (finite but huge inputs): JSON has no Infinity.
-
-    ``arrays`` are the computed results behind ``content``, checked in one vectorised pass each.
-    """
+def ensure_finite(*arrays: np.ndarray | None) -> None:
+    """422 when a computed array overflowed (finite but huge inputs): JSON has no Infinity, and NaN helps nobody."""
     for arr in arrays:
         if arr is not None and not np.isfinite(arr).all():
             raise InvalidInput(
                 "the result is not finite: the inputs are so large that the computation overflowed; "
                 "use magnitudes in a physical range"
             )
+
+
+def finite_json(content: dict[str, Any], *arrays: np.ndarray | None) -> NumpyJSONResponse:
+    """A 200 JSON response once ``arrays``, the computed results behind ``content``, are checked finite."""
+    ensure_finite(*arrays)
     return NumpyJSONResponse(content)
 
 
@@ -50,8 +52,7 @@ class NotAcceptable(KinserveError):
 
 def npy_response(array: np.ndarray) -> Response:
     """The main result array as a NumPy ``.npy`` file (``Accept: application/x-npy``): float64, C order."""
-    if not np.isfinite(array).all():
-        raise InvalidInput("the result is not finite: the inputs are so large that the computation overflowed")
+    ensure_finite(array)
     buffer = io.BytesIO()
     np.save(buffer, np.ascontiguousarray(array, dtype=np.float64), allow_pickle=False)
     return Response(buffer.getvalue(), media_type=NPY)

@@ -93,6 +93,10 @@ class FrameKinematics:
         """X_WP (4×4) from the data of the last computation."""
         return (self.robot.data.oMi[self.joint_id] * self.X_JP).homogeneous
 
+    def R_WA(self) -> np.ndarray:
+        """Rotation of the ``expressed_in`` frame A in the world, from the data of the last computation."""
+        return (self.robot.data.oMi[self.joint_A] * self.X_JA).rotation
+
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """J (6 × dof) at Pinocchio configuration ``q``, in the query's reference."""
         model, data = self.robot.model, self.robot.data
@@ -103,8 +107,7 @@ class FrameKinematics:
         model, data = self.robot.model, self.robot.data
         J = pin.getFrameJacobian(model, data, self.joint_id, self.X_JP, self.rf).reshape(6, model.nv)
         if self.query.expressed_in_id is not None:
-            R_WA = (data.oMi[self.joint_A] * self.X_JA).rotation
-            J = _blkdiag(R_WA.T) @ J
+            J = _blkdiag(self.R_WA().T) @ J
         return J
 
     def jacobian_and_derivative(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -129,8 +132,7 @@ class FrameKinematics:
         if self.query.reference == "local":
             R, omega = X_WP.rotation, J_S[3:] @ v
         else:
-            R = (data.oMi[self.joint_A] * self.X_JA).rotation
-            omega = pin.getJointJacobian(model, data, self.joint_A, pin.WORLD)[3:].reshape(3, model.nv) @ v
+            R, omega = self.R_WA(), _world_angular_rows(self.robot, self.joint_A) @ v
         W = _blkdiag(pin.skew(omega))
         return J, _blkdiag(R.T) @ (dJ_P_W - W @ J_P_W)
 
@@ -173,10 +175,14 @@ def analytical(
     return J_A, phi, dJ_A
 
 
+def _world_angular_rows(robot: Robot, joint_id: int) -> np.ndarray:
+    """ω-rows (3 × dof, world axes) of any frame on joint ``joint_id``, from the data of the last computation."""
+    return pin.getJointJacobian(robot.model, robot.data, joint_id, pin.WORLD)[3:].reshape(3, robot.model.nv)
+
+
 def world_angular_rows(fk: FrameKinematics) -> np.ndarray:
-    """ω-rows of the frame's Jacobian in world axes (3 × dof), from the data of the last computation."""
-    model, data = fk.robot.model, fk.robot.data
-    return pin.getJointJacobian(model, data, fk.joint_id, pin.WORLD)[3:].reshape(3, model.nv)
+    """ω-rows of the query frame's Jacobian in world axes (3 × dof), from the data of the last computation."""
+    return _world_angular_rows(fk.robot, fk.joint_id)
 
 
 def to_point_frame(fk: FrameKinematics) -> np.ndarray:
@@ -194,5 +200,5 @@ def to_point_frame(fk: FrameKinematics) -> np.ndarray:
         return X_WP.inverse().toDualActionMatrix()
     R = X_WP.rotation.T
     if fk.query.expressed_in_id is not None:
-        R = R @ (data.oMi[fk.joint_A] * fk.X_JA).rotation
+        R = R @ fk.R_WA()
     return _blkdiag(R)
