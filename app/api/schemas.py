@@ -307,7 +307,7 @@ class ConditioningOne(BaseModel):
     rank: int
     condition_number: float | None = Field(description="σmax/σmin; null when σmin is zero")
     inverse_condition: float
-    manipulability: float = Field(description="Yoshikawa √det(J·Jᵀ)")
+    manipulability: float = Field(description="Yoshikawa √det(J·Jᵀ); 0 when the selected rows outnumber the joints")
     determinant: float | None = Field(description="det J when the selected J is square, else null")
     is_singular: bool
     ellipsoid: Ellipsoid

@@ -2,8 +2,8 @@
 
 For the selected rows J (m × n), with singular values σ₁ ≥ … ≥ σₖ, k = min(m, n):
 rank counts σᵢ > tolerance; condition number σ₁/σₖ (None when σₖ ≤ tolerance);
-Yoshikawa manipulability w = Πσᵢ = √det(J·Jᵀ) when m ≤ n (√det(Jᵀ·J) when
-m > n, where det(J·Jᵀ) ≡ 0); the velocity ellipsoid {J·q̇ : ‖q̇‖ ≤ 1} has
+Yoshikawa manipulability w = √det(J·Jᵀ) = Πσᵢ when m ≤ n, and 0 when m > n
+(fewer joints than rows: J·Jᵀ is singular, as the contract's definition says); the velocity ellipsoid {J·q̇ : ‖q̇‖ ≤ 1} has
 semi-axes σᵢ along the left singular vectors uᵢ (the force ellipsoid has the
 same axes with lengths 1/σᵢ). ∂w/∂qⱼ = Σᵢ (Πₗ≠ᵢ σₗ)·uᵢᵀ(∂J/∂qⱼ)vᵢ.
 """
@@ -47,10 +47,13 @@ def conditioning(
     rank = int(np.sum(s > tol))
     full = k > 0 and s[-1] > tol
     inverse_condition = float(s[-1] / s[0]) if k and s[0] > 0 else 0.0
-    w = float(np.prod(s))
+    wide = J.shape[0] <= J.shape[1]
+    w = float(np.prod(s)) if wide else 0.0
     determinant = float(np.linalg.det(J)) if J.shape[0] == J.shape[1] else None
     gradient = None
-    if dJ is not None:
+    if dJ is not None and not wide:
+        gradient = np.zeros(J.shape[1])
+    elif dJ is not None:
         others = np.array([np.prod(np.delete(s, i)) for i in range(k)])
         # uᵢᵀ ∂J/∂qⱼ vᵢ for every j, i
         dsigma = np.einsum("mi,jmn,in->ji", U, dJ, Vt)

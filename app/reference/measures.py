@@ -6,9 +6,10 @@ import numpy as np
 
 
 def yoshikawa_manipulability(J: np.ndarray) -> float:
-    """w = √det(J·Jᵀ) for a wide or square J; √det(Jᵀ·J) for a tall one (where det(J·Jᵀ) ≡ 0)."""
-    M = J @ J.T if J.shape[0] <= J.shape[1] else J.T @ J
-    return float(np.sqrt(max(np.linalg.det(M), 0.0)))
+    """w = √det(J·Jᵀ) (0 for a tall J, where J·Jᵀ is singular)."""
+    if J.shape[0] > J.shape[1]:
+        return 0.0
+    return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
 
 
 def condition_number(J: np.ndarray) -> float:

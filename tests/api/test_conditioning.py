@@ -107,12 +107,22 @@ def test_manipulability_gradient_matches_central_differences(client: TestClient,
         body = cond(client, name, q.tolist(), rows=rows)
         h = 1e-6
 
-        def w(x: np.ndarray) -> float:  # Π σᵢ: √det(J·Jᵀ) without the round-off of a determinant near zero
-            return float(np.prod(np.linalg.svd(rc.geometric_jacobian(chain, x, robot.tip_frame)[sl], compute_uv=False)))
+        def w(x: np.ndarray) -> float:  # Π σᵢ = √det(J·Jᵀ) without the round-off of a determinant near zero
+            J = rc.geometric_jacobian(chain, x, robot.tip_frame)[sl]
+            return float(np.prod(np.linalg.svd(J, compute_uv=False))) if J.shape[0] <= J.shape[1] else 0.0
 
         numeric = np.array([(w(q + h * e) - w(q - h * e)) / (2 * h) for e in np.eye(robot.dof)])
         assert body["manipulability"] == pytest.approx(w(q), rel=1e-8, abs=1e-12)
         np.testing.assert_allclose(body["manipulability_gradient"], numeric, atol=1e-6 * max(1.0, np.abs(numeric).max()))
+
+
+def test_manipulability_of_more_rows_than_joints_is_zero(client: TestClient) -> None:
+    """planar2 with all six rows: J·Jᵀ (6×6, rank 2) is singular, so √det(J·Jᵀ) = 0, yet J has full column rank."""
+    body = cond(client, "planar2", [0.3, 1.0])
+    assert body["manipulability"] == 0.0 and body["manipulability_gradient"] == [0.0, 0.0]
+    assert body["rank"] == 2 and body["condition_number"] is not None and body["determinant"] is None
+    xy = cond(client, "planar2", [0.3, 1.0], rows=["vx", "vy"])
+    assert xy["manipulability"] == pytest.approx(abs(np.sin(1.0)), rel=1e-9)  # |det| of the 2×2 planar J: l1·l2·|sin θ2|
 
 
 def test_gradient_points_away_from_the_singularity(client: TestClient) -> None:
