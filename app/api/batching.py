@@ -20,10 +20,12 @@ def configurations(robot: Robot, body: Configurations, max_batch: int) -> tuple[
         raise TooLarge(f"qs has {len(qs)} configurations; the limit (KINSERVE_MAX_BATCH) is {max_batch}")
     if not qs:
         raise InvalidInput("qs is empty; give at least one configuration")
-    if all(isinstance(v, list) for v in qs):
-        lengths = {len(v) for v in qs}
-        if lengths == {robot.dof}:
-            return np.asarray(qs, dtype=float).reshape(len(qs), robot.dof), True
+    try:  # the common case, lists of the right length, in one pass
+        Q = np.asarray(qs, dtype=float)
+    except (TypeError, ValueError):  # ragged, or {name: value} objects
+        Q = None
+    if Q is not None and Q.shape == (len(qs), robot.dof):
+        return Q, True
     return np.stack([robot.joint_values(v, f"qs[{i}]") for i, v in enumerate(qs)]), True
 
 

@@ -76,13 +76,16 @@ class FrameKinematics:
         one-call ``computeFrameJacobian``; the loop does nothing else.
         """
         model, data = self.robot.model, self.robot.data
-        nv = model.nv
         if self.query.point is None and self.query.expressed_in_id is None:
             fid, rf, oMf = self.query.frame_id, self.rf, data.oMf
+            J_rows = J_out[:, :, 0] if model.nv == 1 else J_out  # Pinocchio answers (6,) for one joint
+            if T_out is None:
+                for b, q in enumerate(Q):
+                    J_rows[b] = pin.computeFrameJacobian(model, data, q, fid, rf)
+                return
             for b, q in enumerate(Q):
-                J_out[b] = pin.computeFrameJacobian(model, data, q, fid, rf).reshape(6, nv)
-                if T_out is not None:
-                    T_out[b] = oMf[fid].homogeneous
+                J_rows[b] = pin.computeFrameJacobian(model, data, q, fid, rf)
+                T_out[b] = oMf[fid].homogeneous
             return
         for b, q in enumerate(Q):
             J_out[b] = self.jacobian(q)
@@ -115,36 +118,54 @@ class FrameKinematics:
         model, data = self.robot.model, self.robot.data
         pin.computeJointJacobiansTimeVariation(model, data, q, v)
         J = self._from_data()
-        J_S = pin.getJointJacobian(model, data, self.joint_id, pin.WORLD)
-        dJ_S = pin.getJointJacobianTimeVariation(model, data, self.joint_id, pin.WORLD)
-        if self.query.reference == "spatial":
-            return J, dJ_S.reshape(6, model.nv)
-        X_WP = data.oMi[self.joint_id] * self.X_JP
-        J_S, dJ_S = J_S.reshape(6, model.nv), dJ_S.reshape(6, model.nv)
-        p = X_WP.translation
-        J_P_W = J_S.copy()
-        J_P_W[:3] -= pin.skew(p) @ J_S[3:]
-        p_dot = J_P_W[:3] @ v
-        dJ_P_W = dJ_S.copy()
-        dJ_P_W[:3] -= pin.skew(p) @ dJ_S[3:] + pin.skew(p_dot) @ J_S[3:]
-        if self.query.reference == "world" and self.query.expressed_in_id is None:
-            return J, dJ_P_W
-        if self.query.reference == "local":
-            R, omega = X_WP.rotation, J_S[3:] @ v
-        else:
-            R, omega = self.R_WA(), _world_angular_rows(self.robot, self.joint_A) @ v
-        W = _blkdiag(pin.skew(omega))
-        return J, _blkdiag(R.T) @ (dJ_P_W - W @ J_P_W)
+        dJ_S = pin.getJointJacobianTimeVariation(model, data, self.joint_id, pin.WORLD).reshape(1, 6, model.nv)
+        return J, self._derivatives_from_spatial(dJ_S, v[None, :])[0]
 
     def partial_derivatives(self, q: np.ndarray) -> np.ndarray:
-        """∂J/∂qₖ for every joint k, shape (dof, 6, dof), as dJ/dt at unit rate eₖ (exact)."""
-        n = self.robot.model.nv
-        out = np.empty((n, 6, n))
+        """∂J/∂qₖ for every joint k, shape (dof, 6, dof), as dJ/dt at unit rate eₖ (exact; works with mimic joints)."""
+        model, data = self.robot.model, self.robot.data
+        n = model.nv
+        E = np.eye(n)
+        dJ_S = np.empty((n, 6, n))
         for k in range(n):
-            e = np.zeros(n)
-            e[k] = 1.0
-            out[k] = self.jacobian_and_derivative(q, e)[1]
+            pin.computeJointJacobiansTimeVariation(model, data, q, E[k])
+            dJ_S[k] = pin.getJointJacobianTimeVariation(model, data, self.joint_id, pin.WORLD).reshape(6, n)
+        return self._derivatives_from_spatial(dJ_S, E)
+
+    def _derivatives_from_spatial(self, dJ_S: np.ndarray, V: np.ndarray) -> np.ndarray:
+        """dJ/dt in the query's reference for K motions: Pinocchio's WORLD derivatives ``dJ_S`` (K, 6, n) at joint
+        rates ``V`` (K, n), from the data of the last computation (any of the K: J and the poses do not depend on V).
+        """
+        if self.query.reference == "spatial":
+            return dJ_S
+        model, data = self.robot.model, self.robot.data
+        J_S = pin.getJointJacobian(model, data, self.joint_id, pin.WORLD).reshape(6, model.nv)
+        X_WP = data.oMi[self.joint_id] * self.X_JP
+        p_x = pin.skew(X_WP.translation)
+        J_P_W = J_S.copy()
+        J_P_W[:3] -= p_x @ J_S[3:]
+        p_dot = V @ J_P_W[:3].T  # (K, 3)
+        dJ_P_W = dJ_S.copy()
+        dJ_P_W[:, :3] -= p_x @ dJ_S[:, 3:] + _skews(p_dot) @ J_S[3:]
+        if self.query.reference == "world" and self.query.expressed_in_id is None:
+            return dJ_P_W
+        if self.query.reference == "local":
+            R, omega = X_WP.rotation, V @ J_S[3:].T
+        else:
+            R, omega = self.R_WA(), V @ _world_angular_rows(self.robot, self.joint_A).T
+        W = _skews(omega)  # (K, 3, 3)
+        out = np.empty_like(dJ_P_W)
+        out[:, :3] = R.T @ (dJ_P_W[:, :3] - W @ J_P_W[:3])
+        out[:, 3:] = R.T @ (dJ_P_W[:, 3:] - W @ J_P_W[3:])
         return out
+
+
+def _skews(w: np.ndarray) -> np.ndarray:
+    """[w]× for every row of ``w`` (K, 3): (K, 3, 3)."""
+    out = np.zeros((w.shape[0], 3, 3))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    return out
 
 
 def analytical(

@@ -142,12 +142,16 @@ def conditionings(
     tolerance: float | None,
     singular_threshold: float,
     gradient: bool,
-) -> list[cond.Conditioning]:
-    """Conditioning of the selected rows of J at every configuration."""
+) -> cond.Conditioning:
+    """Conditioning of the selected rows of J at every configuration (batch axis first)."""
     fk = FrameKinematics(robot, query)
-    out = []
-    for q in robot.configurations(Q):
-        J = fk.jacobian(q)[rows]
-        dJ = fk.partial_derivatives(q)[:, rows, :] if gradient else None
-        out.append(cond.conditioning(J, dJ, tolerance, singular_threshold))
-    return out
+    B, n = Q.shape[0], robot.dof
+    Q_pin = robot.configurations(Q)
+    J = np.empty((B, 6, n))
+    fk.batch(Q_pin, J, None)
+    dJ = None
+    if gradient:
+        dJ = np.empty((B, n, rows.size, n))
+        for b, q in enumerate(Q_pin):
+            dJ[b] = fk.partial_derivatives(q)[:, rows, :]
+    return cond.conditioning(J[:, rows], dJ, tolerance, singular_threshold)

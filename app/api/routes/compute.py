@@ -256,7 +256,12 @@ def _conditioning(body: ConditioningRequest, ctx: Compute) -> Response:
         "is_singular",
         "manipulability_gradient",
     ]
-    result: dict[str, Any] = {k: [getattr(c, k) for c in res] for k in keys}
-    result["ellipsoid"] = [{"radii": c.ellipsoid_radii, "axes": c.ellipsoid_axes.T} for c in res]
+    result: dict[str, Any] = {k: getattr(res, k) for k in keys}
+    result["condition_number"] = [None if np.isnan(c) else c for c in res.condition_number.tolist()]
+    for key in ("determinant", "manipulability_gradient"):  # not square / not asked for: null in every entry
+        if result[key] is None:
+            result[key] = [None] * Q.shape[0]
+    axes = np.swapaxes(res.ellipsoid_axes, 1, 2)  # rows: unit directions
+    result["ellipsoid"] = [{"radii": radii, "axes": a} for radii, a in zip(res.singular_values, axes, strict=True)]
     result.update(rows=names, **echo)
-    return finite_json(unbatch(result, batched, [*keys, "ellipsoid"]), *(c.singular_values for c in res))
+    return finite_json(unbatch(result, batched, [*keys, "ellipsoid"]), res.singular_values, res.manipulability_gradient)
