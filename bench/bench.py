@@ -14,13 +14,15 @@ measured, not asserted: this is a script, not a test.
 from __future__ import annotations
 
 import argparse
-import http.client
+import gc
 import io
 import json
 import multiprocessing as mp
 import os
 import platform
+import re
 import shutil
+import socket
 import subprocess
 import sys
 import tempfile
@@ -82,22 +84,48 @@ def toolbox_us(quick: bool) -> dict[str, float | None]:
 
 
 class Client:
-    """A keep-alive HTTP/1.1 client with as little overhead as the stdlib allows."""
+    """A keep-alive HTTP/1.1 client on a raw socket: one ``sendall`` per request, the answer framed by its
+    Content-Length. ``http.client`` parses every header through ``email.parser`` (~0.2 ms a request), which
+    would be measured as the service's latency."""
 
     def __init__(self, url: str) -> None:
         host, port = url.removeprefix("http://").split(":")
-        self.conn = http.client.HTTPConnection(host, int(port))
+        self.host = host
+        self.sock = socket.create_connection((host, int(port)))
+        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.pending = b""
 
     def post(self, path: str, body: bytes, npy: bool = False) -> object:
-        headers = {"content-type": "application/json"}
-        if npy:
-            headers["accept"] = "application/x-npy"
-        self.conn.request("POST", path, body, headers)
-        response = self.conn.getresponse()
-        payload = response.read()
-        if response.status != 200:
-            raise RuntimeError(f"{path}: {response.status} {payload[:200]!r}")
+        accept = "application/x-npy" if npy else "application/json"
+        head = (
+            f"POST {path} HTTP/1.1\r\nHost: {self.host}\r\nContent-Type: application/json\r\n"
+            f"Accept: {accept}\r\nContent-Length: {len(body)}\r\n\r\n"
+        )
+        self.sock.sendall(head.encode() + body)
+        data = self.pending
+        while (end := data.find(b"\r\n\r\n")) < 0:
+            data += self._recv()
+        header, rest = data[:end], data[end + 4 :]
+        match = re.search(rb"(?im)^content-length:\s*(\d+)", header)
+        if match is None:
+            raise RuntimeError(f"{path}: no Content-Length in {header[:200]!r}")
+        length = int(match.group(1))
+        chunks, have = [rest], len(rest)
+        while have < length:
+            chunk = self._recv()
+            chunks.append(chunk)
+            have += len(chunk)
+        payload = b"".join(chunks)
+        payload, self.pending = payload[:length], payload[length:]
+        if header[9:12] != b"200":
+            raise RuntimeError(f"{path}: {header[:12]!r} {payload[:200]!r}")
         return np.load(io.BytesIO(payload)) if npy else orjson.loads(payload)
+
+    def _recv(self) -> bytes:
+        chunk = self.sock.recv(1 << 20)
+        if not chunk:
+            raise ConnectionError("the server closed the connection")
+        return chunk
 
 
 def body_for(endpoint: str, qs: list[list[float]], pose: bool = True) -> bytes:
@@ -223,6 +251,11 @@ def main() -> None:
         "raw_pinocchio_jacobian_us": raw_pinocchio_us(args.quick),
         **toolbox_us(args.quick),
     }
+    # The in-process runs above loaded Pinocchio and the toolbox into this (client) process. Freeze them out of
+    # the cyclic GC, as a lean client would not carry them: otherwise every JSON decode of a big answer pays for
+    # collections that rescan those objects (~2× the decode time), and that would be charged to the service.
+    gc.collect()
+    gc.freeze()
     services = {w: measure_service(w, args.quick) for w in (1, 2)}
     result["service"] = {str(w): s for w, s in services.items()}
 

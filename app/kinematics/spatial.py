@@ -143,13 +143,11 @@ def _quaternion(r: list[list[float]]) -> list[float]:
 
 def pose_outputs(T: np.ndarray) -> list[dict[str, np.ndarray]]:
     """Contract pose objects for homogeneous matrices T, shape (B, 4, 4)."""
-    R = T[:, :3, :3]
-    quat = quaternions_from_rotations(R)
-    rpy = rpy_from_rotations(R)
-    return [
-        {"matrix": T[b], "translation": T[b, :3, 3], "rotation": R[b], "quaternion": quat[b], "rpy": rpy[b]}
-        for b in range(T.shape[0])
-    ]
+    # One contiguous array per field, so every entry is a contiguous view the JSON encoder writes directly.
+    T = np.ascontiguousarray(T)
+    R = np.ascontiguousarray(T[:, :3, :3])
+    fields = zip(T, np.ascontiguousarray(T[:, :3, 3]), R, quaternions_from_rotations(R), rpy_from_rotations(R), strict=True)
+    return [{"matrix": m, "translation": p, "rotation": r, "quaternion": q, "rpy": e} for m, p, r, q, e in fields]
 
 
 def twist_matrix(T_AB: np.ndarray, mode: str) -> np.ndarray:

@@ -14,7 +14,7 @@ from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs
 from ..batching import configurations, optional_per_configuration, per_configuration
 from ..deps import Compute, ComputeDep
-from ..offload import offload
+from ..offload import ONE_CALL, PER_CONFIGURATION, WITH_POSES, offload
 from ..responses import finite_json, npy_response, npy_unsupported
 from ..routing import OrjsonRoute
 from ..schemas import (
@@ -88,7 +88,7 @@ def unbatch(result: dict[str, Any], batched: bool, fields: list[str]) -> dict[st
     summary="Forward kinematics: world poses of frames",
 )
 async def fk(body: FKRequest, ctx: ComputeDep) -> Response:
-    return await offload(_fk, body, ctx)
+    return await offload(_fk, body, ctx, cost=WITH_POSES)
 
 
 def _fk(body: FKRequest, ctx: Compute) -> Response:
@@ -114,7 +114,13 @@ def _fk(body: FKRequest, ctx: Compute) -> Response:
     summary="Jacobian of a frame or tool point, geometric or analytical, optionally with dJ/dt",
 )
 async def jacobian(body: JacobianRequest, ctx: ComputeDep) -> Response:
-    return await offload(_jacobian, body, ctx)
+    return await offload(_jacobian, body, ctx, cost=jacobian_cost(body, ctx))
+
+
+def jacobian_cost(body: JacobianRequest, ctx: Compute) -> float:
+    if body.kind == "analytical" or body.qdot is not None or body.qdots is not None:
+        return PER_CONFIGURATION
+    return WITH_POSES if body.include_pose and not ctx.npy else ONE_CALL
 
 
 def _jacobian(body: JacobianRequest, ctx: Compute) -> Response:
@@ -148,7 +154,7 @@ def _jacobian(body: JacobianRequest, ctx: Compute) -> Response:
     summary="Tip twist from joint rates: V = J·q̇",
 )
 async def velocity(body: VelocityRequest, ctx: ComputeDep) -> Response:
-    return await offload(_velocity, body, ctx)
+    return await offload(_velocity, body, ctx, cost=ONE_CALL)
 
 
 def _velocity(body: VelocityRequest, ctx: Compute) -> Response:
@@ -169,7 +175,7 @@ def _velocity(body: VelocityRequest, ctx: Compute) -> Response:
     summary="Joint rates for a tip twist: pseudo-inverse or damped least squares, selected axes, null-space motion",
 )
 async def inverse_velocity(body: InverseVelocityRequest, ctx: ComputeDep) -> Response:
-    return await offload(_inverse_velocity, body, ctx)
+    return await offload(_inverse_velocity, body, ctx, cost=PER_CONFIGURATION)
 
 
 def _inverse_velocity(body: InverseVelocityRequest, ctx: Compute) -> Response:
@@ -206,7 +212,7 @@ def _inverse_velocity(body: InverseVelocityRequest, ctx: Compute) -> Response:
     summary="Joint torques holding a tip wrench: τ = Jᵀ·F (+ g(q)), optionally each joint's transmitted wrench",
 )
 async def torques(body: TorquesRequest, ctx: ComputeDep) -> Response:
-    return await offload(_torques, body, ctx)
+    return await offload(_torques, body, ctx, cost=PER_CONFIGURATION if body.joint_wrenches else ONE_CALL)
 
 
 def _torques(body: TorquesRequest, ctx: Compute) -> Response:
@@ -232,7 +238,7 @@ def _torques(body: TorquesRequest, ctx: Compute) -> Response:
     summary="Singular values, condition number, manipulability, ellipsoid and its gradient",
 )
 async def conditioning(body: ConditioningRequest, ctx: ComputeDep) -> Response:
-    return await offload(_conditioning, body, ctx)
+    return await offload(_conditioning, body, ctx, cost=PER_CONFIGURATION)
 
 
 def _conditioning(body: ConditioningRequest, ctx: Compute) -> Response:

@@ -10,7 +10,7 @@ from ...kinematics import queries
 from ...kinematics.spatial import matrix_from_pose, twist_matrix, wrench_matrix
 from ..batching import configurations
 from ..deps import Compute, ComputeDep, require_compute
-from ..offload import offload
+from ..offload import PER_CONFIGURATION, offload
 from ..responses import finite_json
 from ..routing import OrjsonRoute
 from ..schemas import RobotTransformRequest, TransformResponse, TwistTransformRequest, WrenchTransformRequest
@@ -67,7 +67,7 @@ def _robot_transform(body: RobotTransformRequest, ctx: Compute, kind: str) -> Re
     summary="Move a twist from one robot frame to another at q",
 )
 async def robot_transform_twist(body: RobotTransformRequest, ctx: ComputeDep) -> Response:
-    return await offload(_robot_transform, body, ctx, "twist")
+    return await offload(_robot_transform, body, ctx, "twist", cost=PER_CONFIGURATION)
 
 
 @router.post(
@@ -77,4 +77,4 @@ async def robot_transform_twist(body: RobotTransformRequest, ctx: ComputeDep) ->
     summary="Move a wrench from one robot frame to another at q",
 )
 async def robot_transform_wrench(body: RobotTransformRequest, ctx: ComputeDep) -> Response:
-    return await offload(_robot_transform, body, ctx, "wrench")
+    return await offload(_robot_transform, body, ctx, "wrench", cost=PER_CONFIGURATION)
