@@ -1,14 +1,15 @@
 """Benchmark: the service over loopback HTTP against raw Pinocchio and the Robotics Toolbox, in one run.
 
-    python bench/bench.py            # full run (a few minutes), table + bench/results/<date>.json
+    python bench/bench.py            # full run (~4 minutes), table + bench/results/<date>.json
     python bench/bench.py --quick    # fewer repetitions
 
 Prints µs per Jacobian in-process (raw Pinocchio; RTB DH and ETS if the
 `bench` extra is installed), single-request latency and requests/s at
 concurrency 1 and 8, batch throughput (configurations/s end to end, the
 client decoding with orjson) for /jacobian, /torques and /conditioning at
-batch sizes 1 to 10 000, with 1 and 2 workers, and the ratios. Numbers are
-measured, not asserted: this is a script, not a test.
+batch sizes 1 to 10 000, with 1 and 2 workers (both servers up, measured in
+alternating rounds), and the ratios. Numbers are measured, not asserted: this
+is a script, not a test.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from contextlib import ExitStack
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -137,7 +139,8 @@ def body_for(endpoint: str, qs: list[list[float]], pose: bool = True) -> bytes:
     return orjson.dumps({"qs": qs, **extra})
 
 
-def latency(url: str, seconds: float) -> dict[str, float]:
+def latency_samples(url: str, seconds: float) -> list[float]:
+    """Seconds per single /jacobian request, one client, back to back."""
     client = Client(url)
     body = body_for("jacobian", [[0.1, -1.0, 1.2, 0.3, 0.5, 0.0]])
     times = []
@@ -148,7 +151,11 @@ def latency(url: str, seconds: float) -> dict[str, float]:
         t = time.perf_counter()
         client.post("/robots/ur5/jacobian", body)
         times.append(time.perf_counter() - t)
-    times.sort()
+    return times
+
+
+def latency_summary(times: list[float]) -> dict[str, float]:
+    times = sorted(times)
     return {
         "p50_ms": times[len(times) // 2] * 1e3,
         "p99_ms": times[int(len(times) * 0.99)] * 1e3,
@@ -221,25 +228,59 @@ def batch_rate(url: str, endpoint: str, size: int, min_seconds: float, npy: bool
     return n * size / elapsed
 
 
-def measure_service(workers: int, quick: bool) -> dict[str, object]:
-    seconds = 1.0 if quick else 3.0
-    with tempfile.TemporaryDirectory() as data, live_server(Path(data), workers=workers) as server:
-        url = server.url
-        out: dict[str, object] = {"latency_c1": latency(url, seconds)}
-        out["requests_per_s_c1"] = throughput(url, 1, seconds)
-        out["requests_per_s_c8"] = throughput(url, 8, seconds)
-        span = 0.5 if quick else 2.0
-        rates = {ep: {str(n): batch_rate(url, ep, n, span) for n in BATCHES} for ep in ENDPOINTS}
-        rates["jacobian (no pose)"] = {str(n): batch_rate(url, "jacobian", n, span, pose=False) for n in BATCHES}
-        for ep in NPY_ENDPOINTS:
-            rates[f"{ep} (npy)"] = {str(n): batch_rate(url, ep, n, span, npy=True) for n in BATCHES}
-        out["batch_configs_per_s"] = rates
+def measure_round(url: str, quick: bool) -> dict[str, object]:
+    """One round of every service measurement against the server at ``url``."""
+    seconds = 1.0 if quick else 2.0
+    span = 0.3 if quick else 1.0
+    rates = {ep: {str(n): batch_rate(url, ep, n, span) for n in BATCHES} for ep in ENDPOINTS}
+    rates["jacobian (no pose)"] = {str(n): batch_rate(url, "jacobian", n, span, pose=False) for n in BATCHES}
+    for ep in NPY_ENDPOINTS:
+        rates[f"{ep} (npy)"] = {str(n): batch_rate(url, ep, n, span, npy=True) for n in BATCHES}
+    return {
+        "latency": latency_samples(url, seconds),
+        "requests_per_s_c1": throughput(url, 1, seconds),
+        "requests_per_s_c8": throughput(url, 8, seconds),
+        "batch_configs_per_s": rates,
+    }
+
+
+def measure_services(quick: bool, rounds: int) -> dict[int, dict[str, object]]:
+    """1 and 2 workers, measured in alternating rounds so that drift on a shared machine hits both alike.
+
+    Rates are the best round (as ``timeit`` and the in-process figures take the best repetition: noise only
+    ever slows a run down); latency percentiles come from the samples of all rounds together.
+    """
+    with ExitStack() as stack:
+        urls = {}
+        for workers in (1, 2):
+            data = Path(stack.enter_context(tempfile.TemporaryDirectory()))
+            urls[workers] = stack.enter_context(live_server(data, workers=workers)).url
+        runs: dict[int, list[dict[str, object]]] = {1: [], 2: []}
+        for _ in range(rounds):
+            for workers, url in urls.items():
+                runs[workers].append(measure_round(url, quick))
+    out = {}
+    for workers, results in runs.items():
+        batches: dict[str, dict[str, float]] = {}
+        for r in results:
+            for ep, row in r["batch_configs_per_s"].items():  # type: ignore[attr-defined]
+                best = batches.setdefault(ep, {})
+                for n, rate in row.items():
+                    best[n] = max(best.get(n, 0.0), rate)
+        out[workers] = {
+            "rounds": rounds,
+            "latency_c1": latency_summary([t for r in results for t in r["latency"]]),  # type: ignore[attr-defined]
+            "requests_per_s_c1": max(r["requests_per_s_c1"] for r in results),  # type: ignore[type-var]
+            "requests_per_s_c8": max(r["requests_per_s_c8"] for r in results),  # type: ignore[type-var]
+            "batch_configs_per_s": batches,
+        }
     return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--rounds", type=int, default=3, help="alternating rounds per worker count (default 3)")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
     args = parser.parse_args()
 
@@ -256,7 +297,7 @@ def main() -> None:
     # collections that rescan those objects (~2× the decode time), and that would be charged to the service.
     gc.collect()
     gc.freeze()
-    services = {w: measure_service(w, args.quick) for w in (1, 2)}
+    services = measure_services(args.quick, args.rounds)
     result["service"] = {str(w): s for w, s in services.items()}
 
     raw = result["raw_pinocchio_jacobian_us"]

@@ -13,8 +13,14 @@ from .schemas import Configurations, JointValues
 
 def configurations(robot: Robot, body: Configurations, max_batch: int) -> tuple[np.ndarray, bool]:
     """(Q of shape (B, dof), batched) from `q` or `qs`."""
+    if isinstance(body.q, np.ndarray):  # an application/x-npy body
+        return _checked_array(robot, body.q[None, :], "q (the .npy body)"), False
     if body.q is not None:
         return robot.joint_values(body.q, "q")[None, :], False
+    if isinstance(body.qs, np.ndarray):
+        if body.qs.shape[0] > max_batch:
+            raise TooLarge(f"qs has {body.qs.shape[0]} configurations; the limit (KINSERVE_MAX_BATCH) is {max_batch}")
+        return _checked_array(robot, body.qs, "qs (the .npy body)"), True
     qs: list[JointValues] = body.qs or []
     if len(qs) > max_batch:
         raise TooLarge(f"qs has {len(qs)} configurations; the limit (KINSERVE_MAX_BATCH) is {max_batch}")
@@ -27,6 +33,18 @@ def configurations(robot: Robot, body: Configurations, max_batch: int) -> tuple[
     if Q is not None and Q.shape == (len(qs), robot.dof):
         return Q, True
     return np.stack([robot.joint_values(v, f"qs[{i}]") for i, v in enumerate(qs)]), True
+
+
+def _checked_array(robot: Robot, Q: np.ndarray, field: str) -> np.ndarray:
+    """Q (B, dof) as given in a binary body: at least one row, one value per joint, all finite."""
+    if Q.shape[0] == 0:
+        raise InvalidInput(f"{field} is empty; give at least one configuration")
+    if Q.shape[1] != robot.dof:
+        raise InvalidInput(robot.count_message(f"{field} row", Q.shape[1]))
+    bad = np.argwhere(~np.isfinite(Q))
+    if bad.size:
+        raise InvalidInput(f"{field} holds a non-finite value at {tuple(int(i) for i in bad[0])}")
+    return Q
 
 
 def optional_per_configuration(

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, InstanceOf, model_validator
+from pydantic.json_schema import SkipJsonSchema
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vector3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
@@ -149,8 +151,14 @@ class Health(BaseModel):
 class Configurations(Strict):
     """`q` for one configuration or `qs` for a batch (not both)."""
 
-    q: JointValues | None = Field(None, description=Q_DOC, examples=[[0, 0.7854, 3.1416, 0, 0.7854, 0]])
-    qs: list[JointValues] | None = Field(None, description="a batch of configurations, each like `q`")
+    # The array branches take the body of an application/x-npy request (app/api/routing.py); JSON never
+    # produces an ndarray, and the schema does not show them.
+    q: JointValues | SkipJsonSchema[InstanceOf[np.ndarray]] | None = Field(
+        None, description=Q_DOC, examples=[[0, 0.7854, 3.1416, 0, 0.7854, 0]]
+    )
+    qs: list[JointValues] | SkipJsonSchema[InstanceOf[np.ndarray]] | None = Field(
+        None, description="a batch of configurations, each like `q`"
+    )
 
     @model_validator(mode="after")
     def _one_of_q(self) -> Configurations:

@@ -1,4 +1,5 @@
-"""The optional binary answer: `Accept: application/x-npy` returns the main array, equal to the JSON one."""
+"""The optional binary forms: `Accept: application/x-npy` returns the main array, equal to the JSON one, and a
+`Content-Type: application/x-npy` body carries the configurations, with the other fields in the query string."""
 
 from __future__ import annotations
 
@@ -44,3 +45,81 @@ def test_npy_fk_stacks_frames_in_request_order(client: TestClient) -> None:
 def test_npy_not_offered_for_conditioning(client: TestClient) -> None:
     r = client.post("/robots/ur5/conditioning", json={"q": QS[0]}, headers=NPY)
     assert r.status_code == 406 and "JSON" in r.json()["detail"]
+
+
+def npy_bytes(array: np.ndarray, pickle: bool = False) -> bytes:
+    buffer = io.BytesIO()
+    np.save(buffer, array, allow_pickle=pickle)
+    return buffer.getvalue()
+
+
+NPY_BODY = {"content-type": "application/x-npy"}
+
+
+@pytest.mark.parametrize(
+    "path,query,extra",
+    [
+        (
+            "jacobian",
+            "?reference=local&point=[0,0,0.1]&include_pose=false",
+            {"reference": "local", "point": [0, 0, 0.1], "include_pose": False},
+        ),
+        ("jacobian", "?kind=analytical&orientation=euler_zyz", {"kind": "analytical", "orientation": "euler_zyz"}),
+        ("fk", "?frames=all", {"frames": "all"}),
+        ("velocity", "?qdot=[1,0,0.5,0,0,-1]&frame=wrist_2_link", {"qdot": [1, 0, 0.5, 0, 0, -1], "frame": "wrist_2_link"}),
+        (
+            "inverse-velocity",
+            "?twist=[0.1,0,0,0,0,0]&method=dls&damping=0.05",
+            {"twist": [0.1, 0, 0, 0, 0, 0], "method": "dls", "damping": 0.05},
+        ),
+        ("torques", "?wrench=[0,0,10,0,0,1]&gravity=true", {"wrench": [0, 0, 10, 0, 0, 1], "gravity": True}),
+        ("conditioning", "?rows=translation", {"rows": "translation"}),
+    ],
+)
+def test_npy_body_equals_json_body(client: TestClient, path: str, query: str, extra: dict) -> None:
+    Q = np.array(QS)
+    for array, key in ((Q, "qs"), (Q[1], "q")):
+        expected = client.post(f"/robots/ur5/{path}", json={key: array.tolist(), **extra})
+        r = client.post(f"/robots/ur5/{path}{query}", content=npy_bytes(array), headers=NPY_BODY)
+        assert expected.status_code == 200 and r.status_code == 200, r.text
+        assert r.json() == expected.json()
+
+
+def test_npy_body_and_npy_answer(client: TestClient) -> None:
+    Q = np.random.default_rng(5).uniform(-3, 3, (50, 6)).astype(np.float32)  # any real dtype is taken as float64
+    r = client.post("/robots/ur5/jacobian", content=npy_bytes(Q), headers={**NPY_BODY, **NPY})
+    J = np.load(io.BytesIO(r.content))
+    js = client.post("/robots/ur5/jacobian", json={"qs": Q.astype(float).tolist()}).json()["jacobian"]
+    np.testing.assert_array_equal(J, np.array(js))
+
+
+@pytest.mark.parametrize(
+    "query,body,status,words",
+    [
+        ("", b"not numpy", 422, "not a .npy file"),
+        ("", npy_bytes(np.zeros((2, 5))), 422, "row has 5 values; robot 'ur5' has 6 joints"),
+        ("", npy_bytes(np.zeros((2, 2, 6))), 422, "shape (2, 2, 6)"),
+        ("", npy_bytes(np.zeros((0, 6))), 422, "empty"),
+        ("", npy_bytes(np.array([[0, 0, np.inf, 0, 0, 0]])), 422, "non-finite value at (0, 2)"),
+        ("", npy_bytes(np.array(["a", "b"])), 422, "expected real numbers"),
+        ("", npy_bytes(np.zeros((100, 6)))[:300], 422, "not a .npy array"),
+        ("", npy_bytes(np.array([{"a": 1}], dtype=object), pickle=True), 422, "not a .npy array"),
+        ("?point=[0,0", npy_bytes(np.zeros(6)), 422, "query parameter point is not valid JSON"),
+        ("?qs=[[0,0,0,0,0,0]]", npy_bytes(np.zeros(6)), 422, "drop qs from the query"),
+        ("?frame=nowhere", npy_bytes(np.zeros(6)), 404, "nowhere"),
+        ("?colour=red", npy_bytes(np.zeros(6)), 422, "colour"),
+    ],
+)
+def test_npy_body_errors_name_the_problem(client: TestClient, query: str, body: bytes, status: int, words: str) -> None:
+    r = client.post(f"/robots/ur5/jacobian{query}", content=body, headers=NPY_BODY)
+    assert r.status_code == status, r.text
+    assert words in r.text
+
+
+def test_npy_body_batch_limit(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from app.config import Settings
+    from app.main import create_app
+
+    with TestClient(create_app(Settings(data_dir=tmp_path, max_batch=10))) as small:
+        r = small.post("/robots/ur5/jacobian", content=npy_bytes(np.zeros((11, 6))), headers=NPY_BODY)
+    assert r.status_code == 413 and "KINSERVE_MAX_BATCH" in r.json()["detail"] and "10" in r.json()["detail"]

@@ -6,21 +6,44 @@ invalid data rejected) except ``positive_data_acceptance``: a body can fit the
 JSON Schema and still be refused with 422 for what a schema cannot say (a `q`
 whose length is not the robot's DoF, a frame the robot lacks, a rotation that
 is not orthonormal). Robot ids are pinned to a built-in so the compute
-endpoints are exercised past the 404.
+endpoints are exercised past the 404; compute operations also get
+application/x-npy bodies (valid arrays of every shape and dtype, truncated
+files, arbitrary bytes).
 """
 
 from __future__ import annotations
 
+import io
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 schemathesis = pytest.importorskip("schemathesis")
 from hypothesis import HealthCheck, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from hypothesis.extra import numpy as hnp  # noqa: E402
 
 from app.config import Settings  # noqa: E402
 from app.main import create_app  # noqa: E402
+
+
+def _npy(array: np.ndarray) -> bytes:
+    buffer = io.BytesIO()
+    np.save(buffer, array, allow_pickle=False)
+    return buffer.getvalue()
+
+
+# Bodies for the application/x-npy request variant: arrays of any small shape and dtype (NaN, ±∞, booleans,
+# complex and integers included), the same cut short, and arbitrary bytes.
+_arrays = hnp.arrays(
+    dtype=st.sampled_from([np.float64, np.float32, np.int32, np.bool_, np.complex128]),
+    shape=hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=6),
+).map(_npy)
+schemathesis.openapi.media_type(
+    "application/x-npy", st.one_of(_arrays, _arrays.map(lambda b: b[: len(b) // 2]), st.binary(max_size=300))
+)
 
 app = create_app(Settings(data_dir=Path(tempfile.mkdtemp(prefix="kinserve-fuzz-"))))
 schema = schemathesis.openapi.from_asgi("/openapi.json", app)

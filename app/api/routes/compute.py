@@ -16,7 +16,7 @@ from ..batching import configurations, optional_per_configuration, per_configura
 from ..deps import Compute, ComputeDep
 from ..offload import ONE_CALL, PER_CONFIGURATION, WITH_POSES, offload
 from ..responses import finite_json, npy_response, npy_unsupported
-from ..routing import OrjsonRoute
+from ..routing import ComputeRoute
 from ..schemas import (
     ROWS,
     ConditioningRequest,
@@ -35,7 +35,7 @@ from ..schemas import (
     npy_docs,
 )
 
-router = APIRouter(route_class=OrjsonRoute, prefix="/robots/{robot_id}", tags=["kinematics"])  # access control: in ComputeDep
+router = APIRouter(route_class=ComputeRoute, prefix="/robots/{robot_id}", tags=["kinematics"])  # access control: in ComputeDep
 
 ROW_SETS = {"all": ROWS, "translation": ROWS[:3], "rotation": ROWS[3:]}
 # What rows 4–6 of an analytical Jacobian hold (`rows` keeps the contract's labels).
