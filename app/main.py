@@ -41,6 +41,9 @@ batch `qs`.
 """
 
 
+NPY_BRANCH = "is-instance[ndarray]"  # pydantic's name for the ndarray branch of `q` and `qs`
+
+
 def tune_gc() -> None:
     """Stop the cyclic GC from rescanning the startup heap while a big batch allocates.
 
@@ -82,6 +85,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
         errors = []
         for err in exc.errors():
+            if NPY_BRANCH in err.get("loc", ()):
+                continue  # the union branch only an application/x-npy body takes: noise for a JSON body
             loc = ".".join(str(p) for p in err.get("loc", ()) if p != "body")
             item = {"loc": list(err.get("loc", ())), "field": loc, "msg": err.get("msg", ""), "type": err.get("type", "")}
             if "input" in err:

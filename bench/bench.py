@@ -45,6 +45,13 @@ from tests.live import live_server  # noqa: E402
 BATCHES = (1, 100, 1000, 10_000)
 ENDPOINTS = ("jacobian", "torques", "conditioning")
 NPY_ENDPOINTS = ("jacobian", "torques")  # answered as application/x-npy too
+# The UR5 Jacobian rows compared with raw Pinocchio and the toolbox, and their names in the ratios.
+JACOBIAN_ROWS = {
+    "jacobian": "json",
+    "jacobian (no pose)": "json_no_pose",
+    "jacobian (npy)": "npy_answer",
+    "jacobian (npy in+out)": "npy_both",
+}
 
 
 def per_call_us(fn, n: int) -> float:
@@ -97,10 +104,10 @@ class Client:
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.pending = b""
 
-    def post(self, path: str, body: bytes, npy: bool = False) -> object:
+    def post(self, path: str, body: bytes, content_type: str = "application/json", npy: bool = False) -> object:
         accept = "application/x-npy" if npy else "application/json"
         head = (
-            f"POST {path} HTTP/1.1\r\nHost: {self.host}\r\nContent-Type: application/json\r\n"
+            f"POST {path} HTTP/1.1\r\nHost: {self.host}\r\nContent-Type: {content_type}\r\n"
             f"Accept: {accept}\r\nContent-Length: {len(body)}\r\n\r\n"
         )
         self.sock.sendall(head.encode() + body)
@@ -130,26 +137,33 @@ class Client:
         return chunk
 
 
-def body_for(endpoint: str, qs: list[list[float]], pose: bool = True) -> bytes:
+def request_for(endpoint: str, Q: np.ndarray, pose: bool = True, npy_body: bool = False) -> tuple[str, bytes, str]:
+    """(path, body, content type) of a request for the configurations ``Q`` (B, 6), encoded as a numpy client
+    would: orjson straight from the array, or ``numpy.save`` for an application/x-npy body."""
     extra: dict[str, object] = {"wrench": [0, 0, 10, 0, 0, 0]} if endpoint == "torques" else {}
     if not pose:
         extra["include_pose"] = False
-    if len(qs) == 1:
-        return orjson.dumps({"q": qs[0], **extra})
-    return orjson.dumps({"qs": qs, **extra})
+    path = f"/robots/ur5/{endpoint}"
+    if npy_body:
+        buffer = io.BytesIO()
+        np.save(buffer, Q[0] if len(Q) == 1 else Q)
+        query = "&".join(f"{k}={orjson.dumps(v).decode()}" for k, v in extra.items())
+        return f"{path}?{query}" if query else path, buffer.getvalue(), "application/x-npy"
+    key, value = ("q", Q[0]) if len(Q) == 1 else ("qs", Q)
+    return path, orjson.dumps({key: value, **extra}, option=orjson.OPT_SERIALIZE_NUMPY), "application/json"
 
 
 def latency_samples(url: str, seconds: float) -> list[float]:
     """Seconds per single /jacobian request, one client, back to back."""
     client = Client(url)
-    body = body_for("jacobian", [[0.1, -1.0, 1.2, 0.3, 0.5, 0.0]])
+    Q = np.array([[0.1, -1.0, 1.2, 0.3, 0.5, 0.0]])
     times = []
     end = time.perf_counter() + seconds
     for _ in range(50):
-        client.post("/robots/ur5/jacobian", body)
+        client.post(*request_for("jacobian", Q))
     while time.perf_counter() < end:
         t = time.perf_counter()
-        client.post("/robots/ur5/jacobian", body)
+        client.post(*request_for("jacobian", Q))
         times.append(time.perf_counter() - t)
     return times
 
@@ -165,12 +179,12 @@ def latency_summary(times: list[float]) -> dict[str, float]:
 
 def _hammer(url: str, seconds: float, queue: mp.Queue) -> None:
     client = Client(url)
-    body = body_for("jacobian", [[0.1, -1.0, 1.2, 0.3, 0.5, 0.0]])
+    request = request_for("jacobian", np.array([[0.1, -1.0, 1.2, 0.3, 0.5, 0.0]]))
     for _ in range(20):
-        client.post("/robots/ur5/jacobian", body)
+        client.post(*request)
     count, end = 0, time.perf_counter() + seconds
     while time.perf_counter() < end:
-        client.post("/robots/ur5/jacobian", body)
+        client.post(*request)
         count += 1
     queue.put(count)
 
@@ -214,15 +228,17 @@ def throughput(url: str, concurrency: int, seconds: float) -> float:
     return total / seconds
 
 
-def batch_rate(url: str, endpoint: str, size: int, min_seconds: float, npy: bool = False, pose: bool = True) -> float:
+def batch_rate(
+    url: str, endpoint: str, size: int, min_seconds: float, npy: bool = False, pose: bool = True, npy_body: bool = False
+) -> float:
+    """Configurations/s end to end: encoding the request, the round trip, decoding the answer."""
     client = Client(url)
-    qs = np.random.default_rng(size).uniform(-3, 3, (size, 6)).tolist()
-    body = body_for(endpoint, qs, pose)
-    client.post(f"/robots/ur5/{endpoint}", body, npy)
+    Q = np.random.default_rng(size).uniform(-3, 3, (size, 6))
+    client.post(*request_for(endpoint, Q, pose, npy_body), npy=npy)
     n, elapsed = 0, 0.0
     while elapsed < min_seconds or n < 3:
         t = time.perf_counter()
-        client.post(f"/robots/ur5/{endpoint}", body, npy)
+        client.post(*request_for(endpoint, Q, pose, npy_body), npy=npy)
         elapsed += time.perf_counter() - t
         n += 1
     return n * size / elapsed
@@ -236,6 +252,7 @@ def measure_round(url: str, quick: bool) -> dict[str, object]:
     rates["jacobian (no pose)"] = {str(n): batch_rate(url, "jacobian", n, span, pose=False) for n in BATCHES}
     for ep in NPY_ENDPOINTS:
         rates[f"{ep} (npy)"] = {str(n): batch_rate(url, ep, n, span, npy=True) for n in BATCHES}
+        rates[f"{ep} (npy in+out)"] = {str(n): batch_rate(url, ep, n, span, npy=True, npy_body=True) for n in BATCHES}
     return {
         "latency": latency_samples(url, seconds),
         "requests_per_s_c1": throughput(url, 1, seconds),
@@ -303,18 +320,14 @@ def main() -> None:
     raw = result["raw_pinocchio_jacobian_us"]
     ets = result["rtb_ets_jacob0_us"]
     one = services[1]
-    batch1000 = one["batch_configs_per_s"]["jacobian"]["1000"]  # type: ignore[index]
-    batch1000_npy = one["batch_configs_per_s"]["jacobian (npy)"]["1000"]  # type: ignore[index]
-    result["ratios"] = {
-        "service_batch1000_vs_raw_pinocchio": batch1000 / (1e6 / raw),
-        "service_batch1000_vs_rtb_ets": None if ets is None else batch1000 / (1e6 / ets),
-        "service_batch1000_no_pose_vs_rtb_ets": None
-        if ets is None
-        else one["batch_configs_per_s"]["jacobian (no pose)"]["1000"] / (1e6 / ets),  # type: ignore[index]
-        "service_batch1000_npy_vs_raw_pinocchio": batch1000_npy / (1e6 / raw),
-        "service_batch1000_npy_vs_rtb_ets": None if ets is None else batch1000_npy / (1e6 / ets),
-        "two_workers_vs_one_c8": services[2]["requests_per_s_c8"] / one["requests_per_s_c8"],  # type: ignore[operator]
-    }
+    rows = one["batch_configs_per_s"]
+    ratios: dict[str, float | None] = {}
+    for row, slug in JACOBIAN_ROWS.items():
+        rate = rows[row]["1000"]  # type: ignore[index]
+        ratios[f"batch1000_{slug}_vs_raw_pinocchio"] = rate / (1e6 / raw)
+        ratios[f"batch1000_{slug}_vs_rtb_ets"] = None if ets is None else rate / (1e6 / ets)
+    ratios["two_workers_vs_one_c8"] = services[2]["requests_per_s_c8"] / one["requests_per_s_c8"]  # type: ignore[operator]
+    result["ratios"] = ratios
 
     print(f"machine: {result['machine']}, pinocchio {pin.__version__}")
     print(f"in-process µs per UR5/PUMA Jacobian: raw Pinocchio {raw:.2f}", end="")
@@ -328,10 +341,12 @@ def main() -> None:
             f"\n{w} worker(s): single /jacobian p50 {lat['p50_ms']:.3f} ms, p99 {lat['p99_ms']:.3f} ms; "  # type: ignore[index]
             f"requests/s c1 {s['requests_per_s_c1']:.0f}, c8 {s['requests_per_s_c8']:.0f}"
         )
-        print(f"  {'configs/s':<18}" + "".join(f"{b:>12}" for b in BATCHES))
+        print(f"  {'configs/s':<24}" + "".join(f"{b:>12}" for b in BATCHES))
         for ep, row in s["batch_configs_per_s"].items():  # type: ignore[attr-defined]
-            print(f"  {ep:<18}" + "".join(f"{row[str(b)]:>12.0f}" for b in BATCHES))
-    print("\nratios:", json.dumps({k: (round(v, 3) if v is not None else None) for k, v in result["ratios"].items()}))  # type: ignore[union-attr]
+            print(f"  {ep:<24}" + "".join(f"{row[str(b)]:>12.0f}" for b in BATCHES))
+    print("\nratios:")
+    for key, value in ratios.items():
+        print(f"  {key:<40} {'n/a' if value is None else f'{value:.3f}'}")
 
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"bench-{datetime.now(UTC):%Y%m%dT%H%M%SZ}.json"

@@ -152,12 +152,13 @@ class Configurations(Strict):
     """`q` for one configuration or `qs` for a batch (not both)."""
 
     # The array branches take the body of an application/x-npy request (app/api/routing.py); JSON never
-    # produces an ndarray, and the schema does not show them.
-    q: JointValues | SkipJsonSchema[InstanceOf[np.ndarray]] | None = Field(
-        None, description=Q_DOC, examples=[[0, 0.7854, 3.1416, 0, 0.7854, 0]]
+    # produces an ndarray, and the schema does not show them. They come first, tried left to right: in
+    # pydantic's default smart mode the list branch would iterate the array first (1.8 ms for 1000 rows).
+    q: SkipJsonSchema[InstanceOf[np.ndarray]] | JointValues | None = Field(
+        None, description=Q_DOC, examples=[[0, 0.7854, 3.1416, 0, 0.7854, 0]], union_mode="left_to_right"
     )
-    qs: list[JointValues] | SkipJsonSchema[InstanceOf[np.ndarray]] | None = Field(
-        None, description="a batch of configurations, each like `q`"
+    qs: SkipJsonSchema[InstanceOf[np.ndarray]] | list[JointValues] | None = Field(
+        None, description="a batch of configurations, each like `q`", union_mode="left_to_right"
     )
 
     @model_validator(mode="after")
