@@ -29,6 +29,7 @@ def main(argv: list[str] | None = None) -> None:
         port=args.port,
         workers=args.workers,
         log_level=args.log_level,
+        access_log=args.log_level.lower() in ("debug", "info", "trace"),  # formatted per request even when dropped
         timeout_graceful_shutdown=5,
     )
 

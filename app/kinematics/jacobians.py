@@ -61,8 +61,9 @@ class FrameKinematics:
         model = robot.model
         frame = model.frames[query.frame_id]
         self.joint_id = frame.parentJoint
-        point = np.zeros(3) if query.point is None else np.asarray(query.point, dtype=float)
-        self.X_JP = frame.placement * pin.SE3(np.eye(3), point)  # point frame in its joint's frame
+        self.X_JP = frame.placement  # point frame in its joint's frame
+        if query.point is not None:
+            self.X_JP = self.X_JP * pin.SE3(np.eye(3), np.asarray(query.point, dtype=float))
         if query.expressed_in_id is not None:
             other = model.frames[query.expressed_in_id]
             self.joint_A, self.X_JA = other.parentJoint, other.placement
