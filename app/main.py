@@ -38,6 +38,10 @@ Conventions: SI units; twist = [vx, vy, vz, wx, wy, wz]; wrench = [fx, fy, fz,
 nx, ny, nz]; matrices row-major; quaternion [x, y, z, w]; rpy = [roll, pitch,
 yaw] with R = Rz(yaw)·Ry(pitch)·Rx(roll). Every compute endpoint takes `q` or a
 batch `qs`.
+
+Big batches: `Accept: application/x-npy` answers the main array as a NumPy .npy
+file, and `Content-Type: application/x-npy` sends the configurations as one
+((dof,) for `q`, (B, dof) for `qs`) with the other fields in the query string.
 """
 
 
