@@ -261,26 +261,43 @@ def measure_round(url: str, quick: bool) -> dict[str, object]:
     }
 
 
-def measure_services(quick: bool, rounds: int) -> dict[int, dict[str, object]]:
-    """1 and 2 workers, measured in alternating rounds so that drift on a shared machine hits both alike.
+def in_process_us(quick: bool) -> dict[str, float | None]:
+    return {"raw_pinocchio_jacobian_us": raw_pinocchio_us(quick), **toolbox_us(quick)}
 
-    Rates are the best round (as ``timeit`` and the in-process figures take the best repetition: noise only
-    ever slows a run down); latency percentiles come from the samples of all rounds together.
+
+def measure_services(quick: bool, rounds: int) -> tuple[dict[str, float | None], dict[int, dict[str, object]]]:
+    """(in-process peers, service with 1 and 2 workers), measured in alternating rounds so that drift on a
+    shared machine hits all of them alike.
+
+    Rates and µs are the best round (as ``timeit`` takes the best repetition: noise only ever slows a run
+    down); latency percentiles come from the samples of all rounds together.
     """
+    peer_runs = [in_process_us(quick)]
+    # The in-process runs loaded Pinocchio and the toolbox into this (client) process. Freeze them out of the
+    # cyclic GC, as a lean client would not carry them: otherwise every JSON decode of a big answer pays for
+    # collections that rescan those objects (~2× the decode time), and that would be charged to the service.
+    gc.collect()
+    gc.freeze()
     with ExitStack() as stack:
         urls = {}
         for workers in (1, 2):
             data = Path(stack.enter_context(tempfile.TemporaryDirectory()))
             urls[workers] = stack.enter_context(live_server(data, workers=workers)).url
         runs: dict[int, list[dict[str, object]]] = {1: [], 2: []}
-        for _ in range(rounds):
+        for r in range(rounds):
+            if r:
+                peer_runs.append(in_process_us(quick))
             for workers, url in urls.items():
                 runs[workers].append(measure_round(url, quick))
-    out = {}
+    peers: dict[str, float | None] = {}
+    for key in peer_runs[0]:
+        values = [p[key] for p in peer_runs]
+        peers[key] = None if None in values else min(v for v in values if v is not None)
+    out: dict[int, dict[str, object]] = {}
     for workers, results in runs.items():
         batches: dict[str, dict[str, float]] = {}
-        for r in results:
-            for ep, row in r["batch_configs_per_s"].items():  # type: ignore[attr-defined]
+        for result in results:
+            for ep, row in result["batch_configs_per_s"].items():  # type: ignore[attr-defined]
                 best = batches.setdefault(ep, {})
                 for n, rate in row.items():
                     best[n] = max(best.get(n, 0.0), rate)
@@ -291,7 +308,7 @@ def measure_services(quick: bool, rounds: int) -> dict[int, dict[str, object]]:
             "requests_per_s_c8": max(r["requests_per_s_c8"] for r in results),  # type: ignore[type-var]
             "batch_configs_per_s": batches,
         }
-    return out
+    return peers, out
 
 
 def main() -> None:
@@ -306,19 +323,14 @@ def main() -> None:
         "when": datetime.now(UTC).isoformat(timespec="seconds"),
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
         "pinocchio": pin.__version__,
-        "raw_pinocchio_jacobian_us": raw_pinocchio_us(args.quick),
-        **toolbox_us(args.quick),
     }
-    # The in-process runs above loaded Pinocchio and the toolbox into this (client) process. Freeze them out of
-    # the cyclic GC, as a lean client would not carry them: otherwise every JSON decode of a big answer pays for
-    # collections that rescan those objects (~2× the decode time), and that would be charged to the service.
-    gc.collect()
-    gc.freeze()
-    services = measure_services(args.quick, args.rounds)
+    peers, services = measure_services(args.quick, args.rounds)
+    result.update(peers)
     result["service"] = {str(w): s for w, s in services.items()}
 
-    raw = result["raw_pinocchio_jacobian_us"]
-    ets = result["rtb_ets_jacob0_us"]
+    raw = peers["raw_pinocchio_jacobian_us"]
+    ets = peers["rtb_ets_jacob0_us"]
+    assert raw is not None
     one = services[1]
     rows = one["batch_configs_per_s"]
     ratios: dict[str, float | None] = {}
