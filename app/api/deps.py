@@ -19,6 +19,7 @@ from ..config import Settings
 from ..errors import Unauthorized
 from ..kinematics.robot import Robot
 from ..registry.registry import Registry
+from .responses import NPY
 
 
 async def get_app_settings(request: Request) -> Settings:
@@ -79,7 +80,7 @@ async def compute_context(request: Request, robot_id: Annotated[str, Path(descri
     robot = registry.cached(robot_id)
     if robot is None:
         robot = await run_in_threadpool(registry.get, robot_id)
-    return Compute(robot, settings, "application/x-npy" in request.headers.get("accept", ""))
+    return Compute(robot, settings, NPY in request.headers.get("accept", ""))
 
 
 ComputeDep = Annotated[Compute, Depends(compute_context)]

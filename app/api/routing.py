@@ -28,24 +28,10 @@ from fastapi.routing import APIRoute
 from starlette.types import Message
 
 from ..errors import InvalidInput
+from .responses import NPY
+from .schemas import NPY_REQUEST_DOCS
 
-NPY = "application/x-npy"
 NPY_MAGIC = b"\x93NUMPY"
-NPY_REQUEST_DOC: dict[str, Any] = {
-    "requestBody": {
-        "content": {
-            NPY: {
-                "schema": {
-                    "type": "string",
-                    "format": "binary",
-                    "description": "Alternative body: the configurations as a NumPy .npy array, (dof,) for `q` or "
-                    "(B, dof) for `qs`; every other field goes in the query string (a value starting with [ or { "
-                    "is JSON, e.g. point=[0,0,0.1]; others as plain text, e.g. frame=tool0&include_pose=false).",
-                }
-            }
-        }
-    }
-}
 
 
 class OrjsonRequest(Request):
@@ -96,7 +82,7 @@ class ComputeRoute(OrjsonRoute):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         extra = kwargs.get("openapi_extra") or {}
-        kwargs["openapi_extra"] = {**extra, **NPY_REQUEST_DOC}
+        kwargs["openapi_extra"] = {**extra, **NPY_REQUEST_DOCS}
         super().__init__(*args, **kwargs)
 
 

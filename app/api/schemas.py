@@ -14,6 +14,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, InstanceOf, model_validator
 from pydantic.json_schema import SkipJsonSchema
 
+from .responses import NPY
+
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vector3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 Vector6 = Annotated[list[Finite], Field(min_length=6, max_length=6, description="6-vector [linear; angular]")]
@@ -366,12 +368,32 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
 }
 
 
+BINARY = {"type": "string", "format": "binary"}
+
+
 def npy_docs(what: str) -> dict[int | str, dict[str, Any]]:
     """OpenAPI entry for the optional binary answer (``Accept: application/x-npy``)."""
     return {
         200: {
             "description": f"JSON by default; with `Accept: application/x-npy`, {what} as a NumPy .npy file "
             "(float64, C order; batch axis first with `qs`)",
-            "content": {"application/x-npy": {"schema": {"type": "string", "format": "binary"}}},
+            "content": {NPY: {"schema": BINARY}},
         }
     }
+
+
+# OpenAPI entry for the optional binary body of compute routes (app/api/routing.py reads it).
+NPY_REQUEST_DOCS: dict[str, Any] = {
+    "requestBody": {
+        "content": {
+            NPY: {
+                "schema": {
+                    **BINARY,
+                    "description": "Alternative body: the configurations as a NumPy .npy array, (dof,) for `q` or "
+                    "(B, dof) for `qs`; every other field goes in the query string (a value starting with [ or { "
+                    "is JSON, e.g. point=[0,0,0.1]; others as plain text, e.g. frame=tool0&include_pose=false).",
+                }
+            }
+        }
+    }
+}
