@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import InvalidInput, TooLarge
 from ..kinematics.robot import Robot
-from .schemas import Configurations, JointValues
+from .schemas import Configurations
 
 
 def configurations(robot: Robot, body: Configurations, max_batch: int) -> tuple[np.ndarray, bool]:
@@ -17,15 +17,13 @@ def configurations(robot: Robot, body: Configurations, max_batch: int) -> tuple[
         return _checked_array(robot, body.q[None, :], "q (the .npy body)"), False
     if body.q is not None:
         return robot.joint_values(body.q, "q")[None, :], False
-    if isinstance(body.qs, np.ndarray):
-        if body.qs.shape[0] > max_batch:
-            raise TooLarge(f"qs has {body.qs.shape[0]} configurations; the limit (KINSERVE_MAX_BATCH) is {max_batch}")
-        return _checked_array(robot, body.qs, "qs (the .npy body)"), True
-    qs: list[JointValues] = body.qs or []
+    qs = body.qs if body.qs is not None else []  # a list, or the array of an application/x-npy body
     if len(qs) > max_batch:
         raise TooLarge(f"qs has {len(qs)} configurations; the limit (KINSERVE_MAX_BATCH) is {max_batch}")
-    if not qs:
+    if len(qs) == 0:
         raise InvalidInput("qs is empty; give at least one configuration")
+    if isinstance(qs, np.ndarray):
+        return _checked_array(robot, qs, "qs (the .npy body)"), True
     try:  # the common case, lists of the right length, in one pass
         Q = np.asarray(qs, dtype=float)
     except (TypeError, ValueError):  # ragged, or {name: value} objects
@@ -36,9 +34,7 @@ def configurations(robot: Robot, body: Configurations, max_batch: int) -> tuple[
 
 
 def _checked_array(robot: Robot, Q: np.ndarray, field: str) -> np.ndarray:
-    """Q (B, dof) as given in a binary body: at least one row, one value per joint, all finite."""
-    if Q.shape[0] == 0:
-        raise InvalidInput(f"{field} is empty; give at least one configuration")
+    """Q (B, dof) as given in a binary body: one value per joint, all finite."""
     if Q.shape[1] != robot.dof:
         raise InvalidInput(robot.count_message(f"{field} row", Q.shape[1]))
     bad = np.argwhere(~np.isfinite(Q))

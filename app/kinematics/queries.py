@@ -33,7 +33,7 @@ def frame_poses(robot: Robot, Q: np.ndarray, frame_ids: list[int]) -> np.ndarray
 @dataclass
 class JacobianBatch:
     J: np.ndarray  # (B, 6, dof)
-    poses: np.ndarray  # (B, 4, 4)
+    poses: np.ndarray | None  # (B, 4, 4), when asked for
     dJ: np.ndarray | None = None
     angles: np.ndarray | None = None
 
@@ -44,20 +44,20 @@ def jacobians(
     query: FrameQuery,
     V: np.ndarray | None = None,
     orientation: str | None = None,
-    poses: bool = True,
+    poses: bool = False,
 ) -> JacobianBatch:
-    """J (and dJ/dt when joint rates ``V`` are given) for every configuration.
+    """J (and dJ/dt when joint rates ``V`` are given) for every configuration; the poses X_WP with ``poses``.
 
     With ``orientation`` the analytical Jacobian for those angles replaces the
     angular rows (see :func:`app.kinematics.jacobians.analytical`).
     """
     fk = FrameKinematics(robot, query)
     B, n = Q.shape[0], robot.dof
-    out = JacobianBatch(J=np.empty((B, 6, n)), poses=np.empty((B, 4, 4)))
+    out = JacobianBatch(J=np.empty((B, 6, n)), poses=np.empty((B, 4, 4)) if poses else None)
     if V is not None:
         out.dJ = np.empty((B, 6, n))
     if V is None and orientation is None:
-        fk.batch(robot.configurations(Q), out.J, out.poses if poses else None)
+        fk.batch(robot.configurations(Q), out.J, out.poses)
         return out
     if orientation is not None:
         out.angles = np.empty((B, 3))
@@ -79,7 +79,8 @@ def jacobians(
                 raise InvalidInput(prefix + exc.message) from None
             out.angles[b] = phi  # type: ignore[index]
         out.J[b] = J
-        out.poses[b] = pose
+        if out.poses is not None:
+            out.poses[b] = pose
         if out.dJ is not None and dJ is not None:
             out.dJ[b] = dJ
     return out

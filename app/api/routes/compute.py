@@ -137,7 +137,7 @@ def _jacobian(body: JacobianRequest, ctx: Compute) -> Response:
         **echo,
         "kind": body.kind,
         "joint_names": robot.joint_names,
-        "pose": pose_outputs(res.poses) if body.include_pose else None,
+        "pose": None if res.poses is None else pose_outputs(res.poses),
         "angles": res.angles,
         "jacobian_dot": res.dJ,
     }
@@ -245,8 +245,7 @@ def _conditioning(body: ConditioningRequest, ctx: Compute) -> Response:
     robot, npy = ctx.robot, ctx.npy
     if npy:
         raise npy_unsupported("/conditioning")
-    Q, batched = configurations(robot, body, ctx.settings.max_batch)
-    query, echo = frame_query(robot, body)
+    Q, batched, query, echo = prepare(body, ctx)
     names = ROW_SETS[body.rows] if isinstance(body.rows, str) else list(dict.fromkeys(body.rows))
     if not names:
         raise InvalidInput("rows is empty; name at least one of vx, vy, vz, wx, wy, wz")
