@@ -18,6 +18,16 @@ from ..schemas import RobotTransformRequest, TransformResponse, TwistTransformRe
 router = APIRouter(route_class=OrjsonRoute, tags=["transforms"])
 
 
+MATRIX = {"twist": twist_matrix, "wrench": wrench_matrix}  # the 6×6 map that moves each kind of 6-vector
+
+
+def _transform(kind: str, body: TwistTransformRequest | WrenchTransformRequest) -> Response:
+    """Move ``body``'s twist or wrench by its pose ᴬT_B."""
+    M = MATRIX[kind](matrix_from_pose(body.pose.model_dump(), "pose"), body.mode)
+    moved = M @ np.asarray(getattr(body, kind))
+    return finite_json({kind: moved, "matrix": M, "mode": body.mode}, moved)
+
+
 @router.post(
     "/transforms/twist",
     dependencies=[Depends(require_compute)],
@@ -25,9 +35,7 @@ router = APIRouter(route_class=OrjsonRoute, tags=["transforms"])
     summary="ᴬV = M·ᴮV for a pose ᴬT_B",
 )
 async def transform_twist(body: TwistTransformRequest) -> Response:
-    M = twist_matrix(matrix_from_pose(body.pose.model_dump(), "pose"), body.mode)
-    twist = M @ np.asarray(body.twist)
-    return finite_json({"twist": twist, "matrix": M, "mode": body.mode}, twist)
+    return _transform("twist", body)
 
 
 @router.post(
@@ -37,9 +45,7 @@ async def transform_twist(body: TwistTransformRequest) -> Response:
     summary="ᴬF = M·ᴮF for a pose ᴬT_B",
 )
 async def transform_wrench(body: WrenchTransformRequest) -> Response:
-    M = wrench_matrix(matrix_from_pose(body.pose.model_dump(), "pose"), body.mode)
-    wrench = M @ np.asarray(body.wrench)
-    return finite_json({"wrench": wrench, "matrix": M, "mode": body.mode}, wrench)
+    return _transform("wrench", body)
 
 
 def _robot_transform(body: RobotTransformRequest, ctx: Compute, kind: str) -> Response:
@@ -51,8 +57,7 @@ def _robot_transform(body: RobotTransformRequest, ctx: Compute, kind: str) -> Re
     Q, batched = configurations(robot, body, ctx.settings.max_batch)
     ids = [robot.frame_id(body.to_frame, "to_frame"), robot.frame_id(body.from_frame, "from_frame")]
     T = queries.frame_poses(robot, Q, ids)
-    make = twist_matrix if kind == "twist" else wrench_matrix
-    mats = np.array([make(np.linalg.inv(T[b, 0]) @ T[b, 1], body.mode) for b in range(Q.shape[0])])
+    mats = np.array([MATRIX[kind](np.linalg.inv(T[b, 0]) @ T[b, 1], body.mode) for b in range(Q.shape[0])])
     out = mats @ np.asarray(vector)
     result = {kind: out, "matrix": mats, "from_frame": body.from_frame, "to_frame": body.to_frame, "mode": body.mode}
     if not batched:
