@@ -25,6 +25,12 @@ class Settings(BaseSettings):
     max_joints: int = Field(1000, ge=1, description="most joints a URDF may have")
     max_batch: int = Field(10_000, ge=1, description="most configurations in one `qs` batch")
     max_robots: int = Field(1000, ge=1, description="most robots kept in the data directory")
+    max_frames: int = Field(256, ge=1, description="most frames named in one request (`frames`)")
+    max_answer_bytes: int = Field(64 * 2**20, ge=2**16, description="largest estimated answer of one request, bytes")
+    max_work_bytes: int = Field(256 * 2**20, ge=2**20, description="largest estimated working memory of one request, bytes")
+    max_compute_seconds: float = Field(30.0, gt=0, description="longest estimated compute time of one request, s")
+    compute_threads: int = Field(2, ge=1, le=64, description="compute requests that run at once in the thread pool")
+    robots_dir: Path | None = Field(None, description="folder of built-in DH tables (default: the installed robots/)")
     api_token: SecretStr | None = Field(
         None, description="if set, loading/uploading/deleting robots needs `Authorization: Bearer <token>`"
     )

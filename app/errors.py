@@ -20,6 +20,17 @@ class InvalidInput(KinserveError):
     """A request is well-formed JSON but its values do not fit (422)."""
 
 
+class ConfigurationError(InvalidInput):
+    """An input that fails at one configuration of a batch (422), e.g. a representation singularity.
+
+    ``index`` is the configuration's position; the HTTP layer names it (``qs[3]: …``).
+    """
+
+    def __init__(self, message: str, index: int) -> None:
+        super().__init__(message)
+        self.index = index
+
+
 class InvalidRobot(KinserveError):
     """A URDF or DH table that cannot be a robot (422); nothing is stored."""
 
@@ -34,6 +45,12 @@ class TooLarge(KinserveError):
     """A body, file or batch over a configured limit (413)."""
 
     status_code = 413
+
+
+class NotAcceptable(KinserveError):
+    """The endpoint cannot answer in the format the Accept header asks for (406)."""
+
+    status_code = 406
 
 
 class Unauthorized(KinserveError):

@@ -7,20 +7,23 @@ import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
+from typing import Any
 
 import pinocchio as pin
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
+from pydantic.json_schema import models_json_schema
 
 from . import __version__
 from .api.deps import RegistryDep
 from .api.limits import BodySizeLimit
 from .api.methods import AllowAllMethods
 from .api.routes import compute, robots, transforms
-from .api.schemas import ERROR_RESPONSES, Health
+from .api.schemas import COMPUTE_REQUESTS, ERROR_RESPONSES, Health
 from .config import Settings, get_settings
 from .errors import KinserveError
 from .registry.registry import Registry
@@ -45,9 +48,6 @@ file, and `Content-Type: application/x-npy` sends the configurations as one
 """
 
 
-NPY_BRANCH = "is-instance[ndarray]"  # pydantic's name for the ndarray branch of `q` and `qs`
-
-
 def tune_gc() -> None:
     """Stop the cyclic GC from rescanning the startup heap while a big batch allocates.
 
@@ -61,6 +61,23 @@ def tune_gc() -> None:
     gc.collect()
     gc.freeze()
     gc.set_threshold(100_000, 50, 100)
+
+
+def openapi_document(app: FastAPI) -> dict[str, Any]:
+    """FastAPI's document, plus the schemas of the compute request bodies, which a dependency reads
+    (:mod:`app.api.bodies`) and the routes reference by name."""
+    if app.openapi_schema is None:
+        document = get_openapi(
+            title=app.title, version=app.version, description=app.description, routes=app.routes, openapi_version=app.openapi_version
+        )
+        _, defs = models_json_schema(
+            [(model, "validation") for model in COMPUTE_REQUESTS], ref_template="#/components/schemas/{model}"
+        )
+        schemas = document.setdefault("components", {}).setdefault("schemas", {})
+        for name, schema in defs.get("$defs", {}).items():
+            schemas.setdefault(name, schema)
+        app.openapi_schema = document
+    return app.openapi_schema
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -89,8 +106,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
         errors = []
         for err in exc.errors():
-            if NPY_BRANCH in err.get("loc", ()):
-                continue  # the union branch only an application/x-npy body takes: noise for a JSON body
             loc = ".".join(str(p) for p in err.get("loc", ()) if p != "body")
             item = {"loc": list(err.get("loc", ())), "field": loc, "msg": err.get("msg", ""), "type": err.get("type", "")}
             if "input" in err:
@@ -112,6 +127,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(robots.router)
     app.include_router(compute.router)
     app.include_router(transforms.router)
+    app.openapi = lambda: openapi_document(app)  # type: ignore[method-assign]
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"], allow_headers=["*"])
     app.add_middleware(AllowAllMethods)

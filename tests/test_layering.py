@@ -31,4 +31,10 @@ def test_reference_uses_numpy_and_the_standard_library_only() -> None:
 
 @pytest.mark.parametrize("folder", ["kinematics", "registry"])
 def test_domain_layers_know_nothing_of_http(folder: str) -> None:
-    assert not imports(folder) & {"fastapi", "starlette", "pydantic", "uvicorn", "..api"}
+    assert not imports(folder) & {"fastapi", "starlette", "uvicorn", "..api"}
+
+
+def test_kinematics_takes_arrays_not_schemas() -> None:
+    """Robot sources are validated once, by the registry's pydantic models (app/registry/sources.py); the
+    kinematics layer sees Pinocchio models and arrays only."""
+    assert "pydantic" not in imports("kinematics")

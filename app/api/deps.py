@@ -9,7 +9,6 @@ thread pool.
 from __future__ import annotations
 
 import hmac
-from dataclasses import dataclass
 from typing import Annotated
 
 from fastapi import Depends, Path, Request
@@ -19,7 +18,6 @@ from ..config import Settings
 from ..errors import Unauthorized
 from ..kinematics.robot import Robot
 from ..registry.registry import Registry
-from .responses import NPY
 
 
 async def get_app_settings(request: Request) -> Settings:
@@ -34,7 +32,8 @@ RegistryDep = Annotated[Registry, Depends(get_registry)]
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 
 
-def _check_token(request: Request, settings: Settings) -> None:
+def check_token(request: Request, settings: Settings) -> None:
+    """401 unless the request carries ``Authorization: Bearer <KINSERVE_API_TOKEN>`` (when a token is set)."""
     if settings.api_token is None:
         return
     expected = settings.api_token.get_secret_value().encode()
@@ -46,41 +45,24 @@ def _check_token(request: Request, settings: Settings) -> None:
 
 async def require_write(request: Request, settings: SettingsDep) -> None:
     """Token check for requests that change state."""
-    _check_token(request, settings)
+    check_token(request, settings)
 
 
 async def require_compute(request: Request, settings: SettingsDep) -> None:
     """Token check for compute requests, only when KINSERVE_PROTECT_COMPUTE is on."""
     if settings.protect_compute:
-        _check_token(request, settings)
+        check_token(request, settings)
 
 
-async def get_robot(registry: RegistryDep, robot_id: Annotated[str, Path(description="robot id or built-in name")]) -> Robot:
+async def lookup_robot(request: Request, robot_id: str) -> Robot:
+    """The robot ``robot_id`` names (404 with close matches); building its model runs in the thread pool."""
+    registry: Registry = request.app.state.registry
     robot = registry.cached(robot_id)
     return robot if robot is not None else await run_in_threadpool(registry.get, robot_id)
 
 
+async def get_robot(request: Request, robot_id: Annotated[str, Path(description="robot id or built-in name")]) -> Robot:
+    return await lookup_robot(request, robot_id)
+
+
 RobotDep = Annotated[Robot, Depends(get_robot)]
-
-
-@dataclass(frozen=True)
-class Compute:
-    """Everything a compute route needs besides its body, resolved in one dependency (one is cheaper than four)."""
-
-    robot: Robot
-    settings: Settings
-    npy: bool  # the client asked for a NumPy array (Accept: application/x-npy) instead of JSON
-
-
-async def compute_context(request: Request, robot_id: Annotated[str, Path(description="robot id or built-in name")]) -> Compute:
-    settings: Settings = request.app.state.settings
-    if settings.protect_compute:
-        _check_token(request, settings)
-    registry: Registry = request.app.state.registry
-    robot = registry.cached(robot_id)
-    if robot is None:
-        robot = await run_in_threadpool(registry.get, robot_id)
-    return Compute(robot, settings, NPY in request.headers.get("accept", ""))
-
-
-ComputeDep = Annotated[Compute, Depends(compute_context)]

@@ -8,16 +8,15 @@ batch); with ``qs`` every result field becomes a list in the same order.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal, get_args
 
-import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, InstanceOf, model_validator
-from pydantic.json_schema import SkipJsonSchema
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, create_model, model_validator
 
+from ..registry.sources import DHLink, DHTable, Finite, PoseIn, Strict, Vector3
 from .responses import NPY
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Vector3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+__all__ = ["DHLink", "DHTable", "PoseIn"]  # re-exported: the HTTP bodies use the registry's source models
+
 Vector6 = Annotated[list[Finite], Field(min_length=6, max_length=6, description="6-vector [linear; angular]")]
 JointValues = list[Finite] | dict[str, Finite]
 Reference = Literal["world", "local", "spatial"]
@@ -29,28 +28,12 @@ Q_DOC = (
     "Joint values, one per degree of freedom in the order of the robot's `joints` list (rad for revolute and "
     "continuous joints, m for prismatic), or an object {joint_name: value} naming every joint."
 )
-
-
-class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
-# ----------------------------------------------------------------------------- poses
-class PoseIn(Strict):
-    """A pose: `matrix` alone, or `translation` (default zero) with at most one of `rotation`, `quaternion`, `rpy`."""
-
-    matrix: list[list[Finite]] | None = Field(None, description="4×4 homogeneous transform, row-major")
-    translation: Vector3 | None = Field(None, description="[x, y, z], m")
-    rotation: list[list[Finite]] | None = Field(None, description="3×3 rotation matrix, row-major")
-    quaternion: Annotated[list[Finite], Field(min_length=4, max_length=4)] | None = Field(
-        None, description="[x, y, z, w], unit norm"
-    )
-    rpy: Vector3 | None = Field(None, description="[roll, pitch, yaw], rad, R = Rz(yaw)·Ry(pitch)·Rx(roll)")
-
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"translation": [2, 0, 0], "rpy": [0, 0, 0]}]})
+NPY_BODY = "npy_body"  # validation context key: the configurations came as an application/x-npy body
 
 
 class PoseOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     matrix: list[list[float]] = Field(description="4×4 homogeneous transform ᵂT_F, row-major")
     translation: list[float] = Field(description="[x, y, z], m, world frame")
     rotation: list[list[float]] = Field(description="3×3 rotation ᵂR_F")
@@ -59,39 +42,6 @@ class PoseOut(BaseModel):
 
 
 # ----------------------------------------------------------------------------- robots
-class DHLink(Strict):
-    type: Literal["revolute", "prismatic"] = Field("revolute", description="joint type of this row")
-    a: Finite = Field(description="link length a, m (modified: aᵢ₋₁)")
-    alpha: Finite = Field(description="link twist α, rad (modified: αᵢ₋₁)")
-    d: Finite = Field(0.0, description="link offset d, m; the joint variable's zero for a prismatic row")
-    theta: Finite = Field(0.0, description="joint angle θ, rad; the joint variable's zero for a revolute row")
-    offset: Finite = Field(0.0, description="added to the joint variable (rad or m)")
-    qlim: Annotated[list[Finite], Field(min_length=2, max_length=2)] | None = Field(None, description="[lower, upper]")
-
-
-class DHTable(Strict):
-    name: str = Field(min_length=1, max_length=200)
-    convention: Literal["standard", "modified"] = Field(
-        "standard", description="standard: Rz(θ)Tz(d)Tx(a)Rx(α); modified (Craig): Rx(αᵢ₋₁)Tx(aᵢ₋₁)Rz(θᵢ)Tz(dᵢ)"
-    )
-    links: list[DHLink] = Field(min_length=1, max_length=64)
-    base: PoseIn | None = Field(None, description="pose of the base in the world")
-    tool: PoseIn | None = Field(None, description="pose of the tool in the last link frame")
-
-    model_config = ConfigDict(
-        extra="forbid",
-        json_schema_extra={
-            "examples": [
-                {
-                    "name": "planar2",
-                    "convention": "standard",
-                    "links": [{"type": "revolute", "a": 1, "alpha": 0, "d": 0, "theta": 0}] * 2,
-                }
-            ]
-        },
-    )
-
-
 class LoadRobot(Strict):
     """Exactly one of `builtin`, `urdf`, `dh`."""
 
@@ -151,20 +101,15 @@ class Health(BaseModel):
 
 # ----------------------------------------------------------------------------- compute bodies
 class Configurations(Strict):
-    """`q` for one configuration or `qs` for a batch (not both)."""
+    """`q` for one configuration or `qs` for a batch (not both); or neither, with an application/x-npy body."""
 
-    # The array branches take the body of an application/x-npy request (app/api/routing.py); JSON never
-    # produces an ndarray, and the schema does not show them. They come first, tried left to right: in
-    # pydantic's default smart mode the list branch would iterate the array first (1.8 ms for 1000 rows).
-    q: SkipJsonSchema[InstanceOf[np.ndarray]] | JointValues | None = Field(
-        None, description=Q_DOC, examples=[[0, 0.7854, 3.1416, 0, 0.7854, 0]], union_mode="left_to_right"
-    )
-    qs: SkipJsonSchema[InstanceOf[np.ndarray]] | list[JointValues] | None = Field(
-        None, description="a batch of configurations, each like `q`", union_mode="left_to_right"
-    )
+    q: JointValues | None = Field(None, description=Q_DOC, examples=[[0, 0.7854, 3.1416, 0, 0.7854, 0]])
+    qs: list[JointValues] | None = Field(None, description="a batch of configurations, each like `q`")
 
     @model_validator(mode="after")
-    def _one_of_q(self) -> Configurations:
+    def _one_of_q(self, info: ValidationInfo) -> Configurations:
+        if info.context and info.context.get(NPY_BODY):
+            return self  # the configurations are the body; q and qs cannot also be in the query (checked there)
         if (self.q is None) == (self.qs is None):
             raise ValueError("give exactly one of q (one configuration) or qs (a list of them)")
         return self
@@ -263,78 +208,133 @@ class RobotTransformRequest(Configurations):
     mode: Mode = "rigid"
 
 
-# ----------------------------------------------------------------------------- compute responses (for the docs)
+# ----------------------------------------------------------------------------- compute answers
 Matrix = list[list[float]]
 
 
-class FKResponse(BaseModel):
-    poses: dict[str, PoseOut] | list[dict[str, PoseOut]]
+class Answer(BaseModel):
+    """A compute answer for one `q`. ``PER_CONFIGURATION`` names the fields that become lists with `qs`;
+    :func:`batch_of` derives that batch form, and the two together are the documented response."""
+
+    model_config = ConfigDict(extra="forbid")
+    PER_CONFIGURATION: ClassVar[tuple[str, ...]] = ()
 
 
-class JacobianResponse(BaseModel):
-    jacobian: Matrix | list[Matrix] = Field(description="6×dof, rows as `rows`; m/s and rad/s per unit joint rate")
-    rows: list[str]
-    frame: str
-    reference: str
-    expressed_in: str | None = None
-    kind: str
-    joint_names: list[str]
-    pose: PoseOut | list[PoseOut] = Field(description="pose of the (point) frame in the world")
-    angles: list[float] | list[list[float]] | None = Field(None, description="orientation angles (kind=analytical)")
+class Echo(Answer):
+    frame: str = Field(description="the frame whose motion is described")
+    reference: Reference = Field(description="how the 6-vectors are expressed (see the request)")
+    expressed_in: str | None = Field(description="the frame whose axes the world result is expressed in, if any")
+
+
+class FKAnswer(Answer):
+    PER_CONFIGURATION = ("poses",)
+    poses: dict[str, PoseOut] = Field(description="world pose of each requested frame, by name")
+
+
+class JacobianAnswer(Echo):
+    PER_CONFIGURATION = ("jacobian", "pose", "angles", "jacobian_dot")
+    jacobian: Matrix = Field(description="6×dof, rows as `rows`; m/s and rad/s per unit joint rate (rad/s or m/s)")
+    rows: list[str] = Field(description="what each row holds: [vx, vy, vz, wx, wy, wz]")
+    kind: Literal["geometric", "analytical"]
+    orientation: Literal["rpy", "rpy_xyz", "euler_zyz"] | None = Field(
+        None, description="kind=analytical: the angles whose rates rows 4–6 hold"
+    )
     angle_rows: list[str] | None = Field(
         None, description="kind=analytical: what rows 4–6 hold, e.g. roll_dot, pitch_dot, yaw_dot"
     )
-    jacobian_dot: Matrix | list[Matrix] | None = Field(None, description="dJ/dt at (q, qdot), same reference")
+    joint_names: list[str] = Field(description="the joint of each column")
+    pose: PoseOut | None = Field(description="pose of the (point) frame in the world; null with include_pose=false")
+    angles: list[float] | None = Field(None, description="kind=analytical: the orientation angles φ of `frame`, rad")
+    jacobian_dot: Matrix | None = Field(None, description="with qdot: dJ/dt at (q, qdot), 6×dof, same reference, per s")
 
 
-class VelocityResponse(BaseModel):
-    twist: list[float] | list[list[float]]
-    frame: str
-    reference: str
+class VelocityAnswer(Echo):
+    PER_CONFIGURATION = ("twist",)
+    twist: list[float] = Field(description="J·q̇ = [v (m/s); ω (rad/s)] in `reference`")
 
 
-class InverseVelocityResponse(BaseModel):
-    qdot: list[float] | list[list[float]]
-    achieved_twist: list[float] | list[list[float]] = Field(description="J·q̇, all six components")
-    residual: float | list[float] = Field(description="‖requested − achieved‖ over the selected axes")
+class InverseVelocityAnswer(Echo):
+    PER_CONFIGURATION = ("qdot", "achieved_twist", "residual")
+    qdot: list[float] = Field(description="joint rates, rad/s or m/s, in the order of `joint_names`")
+    achieved_twist: list[float] = Field(description="J·q̇, all six components [v (m/s); ω (rad/s)]")
+    residual: float = Field(description="‖requested − achieved‖ over the selected axes (m/s and rad/s mixed)")
     joint_names: list[str]
+    method: Literal["pinv", "dls"]
 
 
-class TorquesResponse(BaseModel):
-    tau: list[float] | list[list[float]] = Field(description="joint torques (N·m) / forces (N)")
+class TorquesAnswer(Echo):
+    PER_CONFIGURATION = ("tau", "joint_wrenches")
+    tau: list[float] = Field(description="joint torques (N·m) / forces (N), in the order of `joint_names`")
     joint_names: list[str]
-    joint_wrenches: list[list[float]] | list[list[list[float]]] | None = Field(
-        None, description="per joint, [f; n] its parent link exerts on its link, in the joint's own frame"
+    joint_wrenches: list[list[float]] | None = Field(
+        None, description="with joint_wrenches: per joint, [f (N); n (N·m)] its parent link exerts on its link, in the joint's frame"
     )
+    gravity: bool = Field(description="whether g(q) is included")
 
 
 class Ellipsoid(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
     radii: list[float] = Field(description="semi-axis lengths σᵢ (velocity ellipsoid; force ellipsoid: 1/σᵢ)")
-    axes: Matrix = Field(description="unit directions, one per radius (rows), in the rows' space")
+    axes: Matrix = Field(description="unit directions, one per radius (rows), in the space of the selected rows")
 
 
-class ConditioningOne(BaseModel):
-    singular_values: list[float]
-    rank: int
+class ConditioningAnswer(Echo):
+    PER_CONFIGURATION = (
+        "singular_values",
+        "rank",
+        "condition_number",
+        "inverse_condition",
+        "manipulability",
+        "determinant",
+        "is_singular",
+        "ellipsoid",
+        "manipulability_gradient",
+    )
+    singular_values: list[float] = Field(description="σ₁ ≥ … ≥ σₖ of the selected rows, k = min(rows, dof)")
+    rank: int = Field(description="how many σᵢ exceed the tolerance")
     condition_number: float | None = Field(description="σmax/σmin; null when σmin is zero")
-    inverse_condition: float
+    inverse_condition: float = Field(description="σmin/σmax, 0 at a singularity")
     manipulability: float = Field(description="Yoshikawa √det(J·Jᵀ); 0 when the selected rows outnumber the joints")
     determinant: float | None = Field(description="det J when the selected J is square, else null")
-    is_singular: bool
-    ellipsoid: Ellipsoid
-    manipulability_gradient: list[float] | None = Field(description="∂w/∂q, one per joint")
+    is_singular: bool = Field(description="rank deficient, or σmin/σmax below singular_threshold")
+    ellipsoid: Ellipsoid = Field(description="the velocity manipulability ellipsoid of the selected rows")
+    manipulability_gradient: list[float] | None = Field(description="∂w/∂q, one per joint; null with gradient=false")
+    rows: list[str] = Field(description="the rows of J analysed")
 
 
-class ConditioningResponse(ConditioningOne):
-    rows: list[str]
-    frame: str
-    reference: str
+class TransformAnswer(Answer):
+    """A twist or a wrench moved by a pose (no robot)."""
+
+    twist: list[float] | None = Field(None, description="ᴬV = M·ᴮV, [v; ω]")
+    wrench: list[float] | None = Field(None, description="ᴬF = M·ᴮF, [f; n]")
+    matrix: Matrix = Field(description="the 6×6 map M")
+    mode: Mode
 
 
-class TransformResponse(BaseModel):
-    twist: list[float] | list[list[float]] | None = None
-    wrench: list[float] | list[list[float]] | None = None
-    matrix: Matrix | list[Matrix] = Field(description="the 6×6 map")
+class RobotTransformAnswer(TransformAnswer):
+    PER_CONFIGURATION = ("twist", "wrench", "matrix")
+    from_frame: str
+    to_frame: str
+
+
+def batch_of(single: type[Answer]) -> type[Answer]:
+    """The answer to a `qs` batch: every per-configuration field of ``single`` as a list, in the batch's order
+    (a field that is null for the whole request stays null)."""
+    fields: dict[str, Any] = {}
+    for name in single.PER_CONFIGURATION:
+        info = single.model_fields[name]
+        item = info.annotation
+        nullable = type(None) in get_args(item)
+        batch: Any = list[item] | None if nullable else list[item]  # type: ignore[valid-type]
+        description = f"one per configuration of `qs`: {info.description or name}"
+        fields[name] = (batch, Field(None if not info.is_required() else ..., description=description))
+    return create_model(f"{single.__name__}Batch", __base__=single, **fields)
+
+
+def answer_model(single: type[Answer]) -> Any:
+    """The documented response of a compute route: the single answer, or its batch form."""
+    return single | batch_of(single)
 
 
 class ValidationItem(BaseModel):
@@ -382,18 +382,23 @@ def npy_docs(what: str) -> dict[int | str, dict[str, Any]]:
     }
 
 
-# OpenAPI entry for the optional binary body of compute routes (app/api/routing.py reads it).
-NPY_REQUEST_DOCS: dict[str, Any] = {
-    "requestBody": {
-        "content": {
-            NPY: {
-                "schema": {
-                    **BINARY,
-                    "description": "Alternative body: the configurations as a NumPy .npy array, (dof,) for `q` or "
-                    "(B, dof) for `qs`; every other field goes in the query string (a value starting with [ or { "
-                    "is JSON, e.g. point=[0,0,0.1]; others as plain text, e.g. frame=tool0&include_pose=false).",
-                }
-            }
+NPY_BODY_DOC = (
+    "Alternative body: the configurations as a NumPy .npy array, (dof,) for `q` or (B, dof) for `qs`; every other "
+    "field goes in the query string (a value starting with [ or { is JSON, e.g. point=[0,0,0.1]; others as plain "
+    "text, e.g. frame=tool0&include_pose=false)."
+)
+COMPUTE_REQUESTS: list[type[BaseModel]] = []  # request models read by app/api/bodies.py; main.py adds their schemas
+
+
+def compute_request_docs(model: type[BaseModel]) -> dict[str, Any]:
+    """OpenAPI ``requestBody`` of a compute route: ``model`` as JSON, or an ``.npy`` body with the rest in the query."""
+    COMPUTE_REQUESTS.append(model)
+    return {
+        "requestBody": {
+            "required": True,
+            "content": {
+                "application/json": {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}},
+                NPY: {"schema": {**BINARY, "description": NPY_BODY_DOC}},
+            },
         }
     }
-}

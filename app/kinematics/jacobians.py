@@ -1,16 +1,25 @@
-"""Frame Jacobians in every reference, their time derivatives, and poses.
+"""The Pinocchio adapter: frame Jacobians in every reference, their time derivatives, and poses.
 
-Monogram names (Drake style): ``X_WP`` pose of point frame P in world W,
+Every function takes ``(model, data, q…)`` and runs, in the same call, the
+Pinocchio algorithm that fills every entry of ``data`` it then reads: nothing
+is read from "the data of the last computation" (``computeFrameJacobian`` with
+``LOCAL`` updates no placement at all, with ``WORLD`` no frame placement;
+``shared/NOTES.md``). ``data`` is passed in, borrowed from the robot's pool by
+the caller.
+
+Monogram names (Drake style): ``X_WP`` pose of point frame P in world W;
 ``J_P_W`` Jacobian of P's origin with world axes (Pinocchio
 LOCAL_WORLD_ALIGNED), ``J_P_P`` with P's own axes (LOCAL), ``J_S`` the spatial
 Jacobian (WORLD: linear rows are the velocity of the body point at the world
 origin). Point frame P = ``frame`` displaced by ``point`` (frame coordinates),
 with ``frame``'s axes. Rows are [vx, vy, vz, wx, wy, wz].
 
-Time derivatives all start from Pinocchio's WORLD derivative, which is the
-exact matrix derivative; the others follow by the product rule:
-J_P_W = [[I, −[p]×], [0, I]]·J_S and J_P_A = blkdiag(R_WAᵀ)·J_P_W, so
-J̇_P_A = blkdiag(R_WAᵀ)·(J̇_P_W − blkdiag([ω_A]×)·J_P_W).
+Every reference follows from the frame's own world Jacobian J_F_W (frame
+origin F, world axes) and its pose: with r_W = R_WF·point,
+J_P_W = [[I, −[r_W]×], [0, I]]·J_F_W; J_P_P = blkdiag(R_WFᵀ)·J_P_W;
+J_S = [[I, [p_F]×], [0, I]]·J_F_W; with ``expressed_in`` A,
+J_P_A = blkdiag(R_WAᵀ)·J_P_W. Time derivatives start from Pinocchio's WORLD
+derivative, the exact matrix derivative, and follow by the product rule.
 """
 
 from __future__ import annotations
@@ -20,11 +29,10 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..errors import InvalidInput
+from ..errors import ConfigurationError, InvalidInput
 from . import orientation
-from .robot import Robot
 
-PIN_REFERENCE = {"world": pin.LOCAL_WORLD_ALIGNED, "local": pin.LOCAL, "spatial": pin.WORLD}
+REFERENCES = ("world", "local", "spatial")
 
 
 @dataclass(frozen=True)
@@ -37,7 +45,7 @@ class FrameQuery:
     point: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        if self.reference not in PIN_REFERENCE:
+        if self.reference not in REFERENCES:
             raise InvalidInput(f"reference must be one of world, local, spatial; got {self.reference!r}")
         if self.expressed_in_id is not None and self.reference != "world":
             raise InvalidInput(
@@ -45,127 +53,224 @@ class FrameQuery:
             )
 
 
-def _blkdiag(R: np.ndarray) -> np.ndarray:
-    out = np.zeros((6, 6))
-    out[:3, :3] = R
-    out[3:, 3:] = R
+def as_6xn(J: np.ndarray, nv: int) -> np.ndarray:
+    """A Jacobian-shaped Pinocchio answer as (6, nv): Pinocchio answers (6,) for a one-joint model. The one place."""
+    return J.reshape(6, nv)
+
+
+def blkdiag(R: np.ndarray) -> np.ndarray:
+    """blkdiag(R, R): 6×6 for a 3×3 R, or (B, 6, 6) for (B, 3, 3). Changes the axes of a twist or wrench."""
+    out = np.zeros((*R.shape[:-2], 6, 6))
+    out[..., :3, :3] = R
+    out[..., 3:, 3:] = R
     return out
 
 
-class FrameKinematics:
-    """Jacobian terms of one query on one robot; each method takes one Pinocchio configuration."""
+def skews(w: np.ndarray) -> np.ndarray:
+    """[w]× for every row of ``w`` (..., 3): (..., 3, 3)."""
+    out = np.zeros((*w.shape[:-1], 3, 3))
+    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
+    return out
 
-    def __init__(self, robot: Robot, query: FrameQuery) -> None:
-        self.robot = robot
-        self.query = query
-        model = robot.model
-        frame = model.frames[query.frame_id]
-        self.joint_id = frame.parentJoint
-        self.X_JP = frame.placement  # point frame in its joint's frame
-        if query.point is not None:
-            self.X_JP = self.X_JP * pin.SE3(np.eye(3), np.asarray(query.point, dtype=float))
-        if query.expressed_in_id is not None:
-            other = model.frames[query.expressed_in_id]
-            self.joint_A, self.X_JA = other.parentJoint, other.placement
-        self.rf = PIN_REFERENCE[query.reference]
 
-    def batch(self, Q: np.ndarray, J_out: np.ndarray, T_out: np.ndarray | None) -> None:
-        """J and X_WP for every Pinocchio configuration in ``Q`` (B, nq), written into (B, 6, dof) and (B, 4, 4)
-        (poses skipped when ``T_out`` is None).
+def _other_frame(model: pin.Model, query: FrameQuery) -> tuple[int, pin.SE3] | None:
+    if query.expressed_in_id is None:
+        return None
+    frame = model.frames[query.expressed_in_id]
+    return frame.parentJoint, frame.placement
 
-        A frame's own origin and axes (no point, no expressed_in) take Pinocchio's
-        one-call ``computeFrameJacobian``; the loop does nothing else.
-        """
-        model, data = self.robot.model, self.robot.data
-        if self.query.point is None and self.query.expressed_in_id is None:
-            fid, rf, oMf = self.query.frame_id, self.rf, data.oMf
-            J_rows = J_out[:, :, 0] if model.nv == 1 else J_out  # Pinocchio answers (6,) for one joint
-            if T_out is None:
-                for b, q in enumerate(Q):
-                    J_rows[b] = pin.computeFrameJacobian(model, data, q, fid, rf)
-                return
-            for b, q in enumerate(Q):
-                J_rows[b] = pin.computeFrameJacobian(model, data, q, fid, rf)
-                T_out[b] = oMf[fid].homogeneous
-            return
+
+@dataclass(frozen=True)
+class FrameJacobians:
+    """Jacobians of one query at B configurations, batch axis first, all from the same Pinocchio calls."""
+
+    J: np.ndarray  # (B, 6, n) in the query's reference
+    X_WP: np.ndarray | None  # (B, 4, 4) pose of the point frame P; None when neither asked for nor needed
+    W: np.ndarray  # (B, 3, n) angular rows in world axes (ω = W·q̇), whatever the reference
+    R_WA: np.ndarray | None  # (B, 3, 3) rotation of the expressed_in frame A
+
+
+def frame_jacobians(model: pin.Model, data: pin.Data, Q: np.ndarray, query: FrameQuery, poses: bool = False) -> FrameJacobians:
+    """J at every Pinocchio configuration of ``Q`` (B, nq), and X_WP when ``poses`` (or when the query needs it).
+
+    The loop runs one Pinocchio call per configuration and reads only what
+    that call filled: ``computeFrameJacobian(…, LOCAL_WORLD_ALIGNED)`` updates
+    the frame's placement ``oMf[frame]`` with the Jacobian (checked by the
+    q₁/q₂ regression tests); with ``expressed_in``, ``computeJointJacobians``
+    places every joint, so A's pose is from the same q. Every other reference,
+    the point and the axes are applied afterwards to the whole batch in numpy.
+    """
+    fid, B, n = query.frame_id, Q.shape[0], model.nv
+    other = _other_frame(model, query)
+    need_pose = poses or query.point is not None or query.reference != "world" or other is not None
+    J_F = np.empty((B, 6, n))
+    X_WF = np.empty((B, 4, 4)) if need_pose else None
+    R_WA = np.empty((B, 3, 3)) if other is not None else None
+    J_rows = J_F[:, :, 0] if n == 1 else J_F  # Pinocchio answers (6,) for one joint: see as_6xn
+    lwa = pin.LOCAL_WORLD_ALIGNED
+    if other is not None:
+        assert X_WF is not None and R_WA is not None
+        joint_F, X_JF = model.frames[fid].parentJoint, model.frames[fid].placement
+        joint_A, X_JA = other
         for b, q in enumerate(Q):
-            J_out[b] = self.jacobian(q)
-            if T_out is not None:
-                T_out[b] = self.pose()
-
-    def pose(self) -> np.ndarray:
-        """X_WP (4×4) from the data of the last computation."""
-        return (self.robot.data.oMi[self.joint_id] * self.X_JP).homogeneous
-
-    def R_WA(self) -> np.ndarray:
-        """Rotation of the ``expressed_in`` frame A in the world, from the data of the last computation."""
-        return (self.robot.data.oMi[self.joint_A] * self.X_JA).rotation
-
-    def jacobian(self, q: np.ndarray) -> np.ndarray:
-        """J (6 × dof) at Pinocchio configuration ``q``, in the query's reference."""
-        model, data = self.robot.model, self.robot.data
-        pin.computeJointJacobians(model, data, q)
-        return self._from_data()
-
-    def _from_data(self) -> np.ndarray:
-        model, data = self.robot.model, self.robot.data
-        J = pin.getFrameJacobian(model, data, self.joint_id, self.X_JP, self.rf).reshape(6, model.nv)
-        if self.query.expressed_in_id is not None:
-            J = _blkdiag(self.R_WA().T) @ J
-        return J
-
-    def jacobian_and_derivative(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(J, dJ/dt) at configuration ``q`` moving with joint rates ``v``."""
-        model, data = self.robot.model, self.robot.data
-        pin.computeJointJacobiansTimeVariation(model, data, q, v)
-        J = self._from_data()
-        dJ_S = pin.getJointJacobianTimeVariation(model, data, self.joint_id, pin.WORLD).reshape(1, 6, model.nv)
-        return J, self._derivatives_from_spatial(dJ_S, v[None, :])[0]
-
-    def partial_derivatives(self, q: np.ndarray) -> np.ndarray:
-        """∂J/∂qₖ for every joint k, shape (dof, 6, dof), as dJ/dt at unit rate eₖ (exact; works with mimic joints)."""
-        model, data = self.robot.model, self.robot.data
-        n = model.nv
-        E = np.eye(n)
-        dJ_S = np.empty((n, 6, n))
-        for k in range(n):
-            pin.computeJointJacobiansTimeVariation(model, data, q, E[k])
-            dJ_S[k] = pin.getJointJacobianTimeVariation(model, data, self.joint_id, pin.WORLD).reshape(6, n)
-        return self._derivatives_from_spatial(dJ_S, E)
-
-    def _derivatives_from_spatial(self, dJ_S: np.ndarray, V: np.ndarray) -> np.ndarray:
-        """dJ/dt in the query's reference for K motions: Pinocchio's WORLD derivatives ``dJ_S`` (K, 6, n) at joint
-        rates ``V`` (K, n), from the data of the last computation (any of the K: J and the poses do not depend on V).
-        """
-        if self.query.reference == "spatial":
-            return dJ_S
-        model, data = self.robot.model, self.robot.data
-        J_S = pin.getJointJacobian(model, data, self.joint_id, pin.WORLD).reshape(6, model.nv)
-        X_WP = data.oMi[self.joint_id] * self.X_JP
-        p_x = pin.skew(X_WP.translation)
-        J_P_W = J_S.copy()
-        J_P_W[:3] -= p_x @ J_S[3:]
-        p_dot = V @ J_P_W[:3].T  # (K, 3)
-        dJ_P_W = dJ_S.copy()
-        dJ_P_W[:, :3] -= p_x @ dJ_S[:, 3:] + _skews(p_dot) @ J_S[3:]
-        if self.query.reference == "world" and self.query.expressed_in_id is None:
-            return dJ_P_W
-        if self.query.reference == "local":
-            R, omega = X_WP.rotation, V @ J_S[3:].T
-        else:
-            R, omega = self.R_WA(), V @ _world_angular_rows(self.robot, self.joint_A).T
-        W = _skews(omega)  # (K, 3, 3)
-        out = np.empty_like(dJ_P_W)
-        out[:, :3] = R.T @ (dJ_P_W[:, :3] - W @ J_P_W[:3])
-        out[:, 3:] = R.T @ (dJ_P_W[:, 3:] - W @ J_P_W[3:])
-        return out
+            pin.computeJointJacobians(model, data, q)  # every joint placed at q, and their Jacobians
+            J_rows[b] = pin.getFrameJacobian(model, data, joint_F, X_JF, lwa)
+            X_WF[b] = (data.oMi[joint_F] * X_JF).homogeneous
+            R_WA[b] = (data.oMi[joint_A] * X_JA).rotation
+    elif X_WF is None:
+        for b, q in enumerate(Q):
+            J_rows[b] = pin.computeFrameJacobian(model, data, q, fid, lwa)
+    else:
+        oMf = data.oMf
+        for b, q in enumerate(Q):
+            J_rows[b] = pin.computeFrameJacobian(model, data, q, fid, lwa)
+            X_WF[b] = oMf[fid].homogeneous  # updated by this call (LOCAL_WORLD_ALIGNED)
+    W = J_F[:, 3:]
+    J, X_WP = _in_reference(J_F, X_WF, query, R_WA)
+    return FrameJacobians(J, X_WP, W, R_WA)
 
 
-def _skews(w: np.ndarray) -> np.ndarray:
-    """[w]× for every row of ``w`` (K, 3): (K, 3, 3)."""
-    out = np.zeros((w.shape[0], 3, 3))
-    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+def _in_reference(
+    J_F_W: np.ndarray, X_WF: np.ndarray | None, query: FrameQuery, R_WA: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """(J in the query's reference, X_WP) from the frame's world Jacobians (B, 6, n) and poses (B, 4, 4)."""
+    if X_WF is None:  # reference world, no point: J_F_W is the answer
+        return J_F_W, None
+    J = J_F_W.copy()
+    X_WP = X_WF
+    if query.reference == "spatial":  # v at the world origin: v_F + p_F × ω
+        J[:, :3] += skews(X_WF[:, :3, 3]) @ J_F_W[:, 3:]
+    if query.point is not None:
+        r_W = X_WF[:, :3, :3] @ np.asarray(query.point, dtype=float)
+        X_WP = X_WF.copy()
+        X_WP[:, :3, 3] += r_W
+        if query.reference != "spatial":  # the spatial Jacobian does not depend on the point
+            J[:, :3] -= skews(r_W) @ J_F_W[:, 3:]
+    if query.reference == "local":
+        R_T = np.swapaxes(X_WF[:, :3, :3], 1, 2)
+        J[:, :3] = R_T @ J[:, :3]
+        J[:, 3:] = R_T @ J[:, 3:]
+    elif R_WA is not None:
+        R_T = np.swapaxes(R_WA, 1, 2)
+        J[:, :3] = R_T @ J[:, :3]
+        J[:, 3:] = R_T @ J[:, 3:]
+    return J, X_WP
+
+
+def frame_jacobian(model: pin.Model, data: pin.Data, q: np.ndarray, query: FrameQuery) -> tuple[np.ndarray, np.ndarray]:
+    """(J (6, nv) in the query's reference, X_WP (4, 4)) at one Pinocchio configuration ``q``."""
+    res = frame_jacobians(model, data, q[None, :], query, poses=True)
+    assert res.X_WP is not None
+    return res.J[0], res.X_WP[0]
+
+
+def frame_poses(model: pin.Model, data: pin.Data, q: np.ndarray, frame_ids: list[int]) -> np.ndarray:
+    """World poses (F, 4, 4) of the given frames at one Pinocchio configuration ``q``."""
+    pin.forwardKinematics(model, data, q)
+    return np.array([pin.updateFramePlacement(model, data, fid).homogeneous for fid in frame_ids]).reshape(len(frame_ids), 4, 4)
+
+
+@dataclass(frozen=True)
+class FrameMotion:
+    """J and dJ/dt of one query at (q, q̇), with what the analytical Jacobian needs; all from one Pinocchio call."""
+
+    J: np.ndarray  # (6, n)
+    dJ: np.ndarray  # (6, n)
+    X_WP: np.ndarray  # (4, 4)
+    W: np.ndarray  # (3, n) angular rows, world axes
+    dW: np.ndarray  # (3, n) their time derivative
+
+
+def _point_placement(model: pin.Model, query: FrameQuery) -> tuple[int, pin.SE3]:
+    frame = model.frames[query.frame_id]
+    X_JP = frame.placement
+    if query.point is not None:
+        X_JP = X_JP * pin.SE3(np.eye(3), np.asarray(query.point, dtype=float))
+    return frame.parentJoint, X_JP
+
+
+def frame_jacobian_dot(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, query: FrameQuery) -> FrameMotion:
+    """J and dJ/dt at Pinocchio configuration ``q`` moving with joint rates ``v``."""
+    pin.computeJointJacobiansTimeVariation(model, data, q, v)  # placements, J and dJ of every joint at (q, v)
+    n = model.nv
+    joint_id, X_JP = _point_placement(model, query)
+    J_S = as_6xn(pin.getJointJacobian(model, data, joint_id, pin.WORLD), n)
+    dJ_S = as_6xn(pin.getJointJacobianTimeVariation(model, data, joint_id, pin.WORLD), n)
+    X_WP = data.oMi[joint_id] * X_JP
+    axes = _axes_motion(model, data, query, X_WP, J_S, n)
+    J = _spatial_to_reference(J_S, X_WP, query.reference, axes)
+    dJ = _derivatives_from_spatial(dJ_S[None], v[None], J_S, X_WP, query.reference, axes)[0]
+    return FrameMotion(J, dJ, X_WP.homogeneous, J_S[3:].copy(), dJ_S[3:].copy())
+
+
+def jacobian_partials(model: pin.Model, data: pin.Data, q: np.ndarray, query: FrameQuery) -> np.ndarray:
+    """∂J/∂qₖ for every joint k, shape (dof, 6, dof), as dJ/dt at unit rate eₖ (exact; works with mimic joints)."""
+    n = model.nv
+    joint_id, X_JP = _point_placement(model, query)
+    E = np.eye(n)
+    dJ_S = np.empty((n, 6, n))
+    for k in range(n):
+        pin.computeJointJacobiansTimeVariation(model, data, q, E[k])  # the same q each time: placements at q
+        dJ_S[k] = as_6xn(pin.getJointJacobianTimeVariation(model, data, joint_id, pin.WORLD), n)
+    J_S = as_6xn(pin.getJointJacobian(model, data, joint_id, pin.WORLD), n)
+    X_WP = data.oMi[joint_id] * X_JP
+    axes = _axes_motion(model, data, query, X_WP, J_S, n)
+    return _derivatives_from_spatial(dJ_S, E, J_S, X_WP, query.reference, axes)
+
+
+@dataclass(frozen=True)
+class _Axes:
+    """The axes a Jacobian is expressed in, when not the world's: their rotation R and angular-velocity rows."""
+
+    R: np.ndarray  # (3, 3) world ← axes
+    W: np.ndarray  # (3, n)
+
+
+def _axes_motion(model: pin.Model, data: pin.Data, query: FrameQuery, X_WP: pin.SE3, J_S: np.ndarray, n: int) -> _Axes | None:
+    """P's axes for ``local``, A's for ``expressed_in``, from the placements the caller's Pinocchio call filled."""
+    if query.reference == "local":
+        return _Axes(X_WP.rotation, J_S[3:])
+    other = _other_frame(model, query)
+    if other is None:
+        return None
+    joint_A, X_JA = other
+    W_A = as_6xn(pin.getJointJacobian(model, data, joint_A, pin.WORLD), n)[3:]
+    return _Axes((data.oMi[joint_A] * X_JA).rotation, W_A)
+
+
+def _spatial_to_reference(J_S: np.ndarray, X_WP: pin.SE3, reference: str, axes: _Axes | None) -> np.ndarray:
+    if reference == "spatial":
+        return J_S.copy()
+    J = J_S.copy()
+    J[:3] -= pin.skew(X_WP.translation) @ J_S[3:]
+    if axes is not None:
+        J = blkdiag(axes.R.T) @ J
+    return J
+
+
+def _derivatives_from_spatial(
+    dJ_S: np.ndarray, V: np.ndarray, J_S: np.ndarray, X_WP: pin.SE3, reference: str, axes: _Axes | None
+) -> np.ndarray:
+    """dJ/dt in ``reference`` for K motions: WORLD derivatives ``dJ_S`` (K, 6, n) at joint rates ``V`` (K, n).
+
+    J_P_W = [[I, −[p]×], [0, I]]·J_S, so dJ_P_W = dJ_S − [[ [p]×·dJ_S,ω + [ṗ]×·J_S,ω ]]; with other axes R,
+    J_P_A = blkdiag(Rᵀ)·J_P_W and dJ_P_A = blkdiag(Rᵀ)·(dJ_P_W − blkdiag([ω_A]×)·J_P_W).
+    """
+    if reference == "spatial":
+        return dJ_S
+    p_x = pin.skew(X_WP.translation)
+    J_P_W = J_S.copy()
+    J_P_W[:3] -= p_x @ J_S[3:]
+    p_dot = V @ J_P_W[:3].T  # (K, 3)
+    dJ_P_W = dJ_S.copy()
+    dJ_P_W[:, :3] -= p_x @ dJ_S[:, 3:] + skews(p_dot) @ J_S[3:]
+    if axes is None:
+        return dJ_P_W
+    Wx = skews(V @ axes.W.T)  # (K, 3, 3)
+    out = np.empty_like(dJ_P_W)
+    out[:, :3] = axes.R.T @ (dJ_P_W[:, :3] - Wx @ J_P_W[:3])
+    out[:, 3:] = axes.R.T @ (dJ_P_W[:, 3:] - Wx @ J_P_W[3:])
     return out
 
 
@@ -173,54 +278,45 @@ def analytical(
     J: np.ndarray,
     R_WP: np.ndarray,
     kind: str,
-    J_world_angular: np.ndarray,
+    W: np.ndarray,
+    index: int,
     dJ: np.ndarray | None = None,
-    dJ_world_angular: np.ndarray | None = None,
+    dW: np.ndarray | None = None,
     v: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """(J_A, φ, dJ_A/dt): angular rows replaced by φ̇ = B(φ)⁻¹·ω (ω in world axes).
+    """(J_A, φ, dJ_A/dt): angular rows replaced by φ̇ = B(φ)⁻¹·ω (ω = W·q̇ in world axes).
 
     The linear rows stay those of ``J`` (its reference); the angle rates do not
-    depend on the reference, since φ describes R_WP.
+    depend on the reference, since φ describes R_WP. ``index``: which
+    configuration of the batch this is (named in the error at a representation singularity).
     """
     phi = orientation.angles(kind, R_WP)
-    orientation.check_representation(kind, phi)
+    try:
+        orientation.check_representation(kind, phi)
+    except InvalidInput as exc:
+        raise ConfigurationError(exc.message, index) from None
     B_inv = np.linalg.inv(orientation.rate_map(kind, phi))
     J_A = J.copy()
-    J_A[3:] = B_inv @ J_world_angular
+    J_A[3:] = B_inv @ W
     dJ_A = None
-    if dJ is not None and dJ_world_angular is not None and v is not None:
-        phi_dot = B_inv @ (J_world_angular @ v)
+    if dJ is not None and dW is not None and v is not None:
+        phi_dot = B_inv @ (W @ v)
         dB = orientation.rate_map_dot(kind, phi, phi_dot)
         dJ_A = dJ.copy()
-        dJ_A[3:] = B_inv @ dJ_world_angular - B_inv @ dB @ B_inv @ J_world_angular
+        dJ_A[3:] = B_inv @ dW - B_inv @ dB @ B_inv @ W
     return J_A, phi, dJ_A
 
 
-def _world_angular_rows(robot: Robot, joint_id: int) -> np.ndarray:
-    """ω-rows (3 × dof, world axes) of any frame on joint ``joint_id``, from the data of the last computation."""
-    return pin.getJointJacobian(robot.model, robot.data, joint_id, pin.WORLD)[3:].reshape(3, robot.model.nv)
+def to_point_frame(reference: str, X_WP: np.ndarray, R_WA: np.ndarray | None) -> np.ndarray:
+    """6×6 map taking a wrench expressed in ``reference`` to P's origin and axes (P at pose ``X_WP``).
 
-
-def world_angular_rows(fk: FrameKinematics) -> np.ndarray:
-    """ω-rows of the query frame's Jacobian in world axes (3 × dof), from the data of the last computation."""
-    return _world_angular_rows(fk.robot, fk.joint_id)
-
-
-def to_point_frame(fk: FrameKinematics) -> np.ndarray:
-    """6×6 map taking a wrench expressed in the query's reference to P's origin and axes.
-
-    From the data of the last computation: identity for ``local``, blkdiag(R_WPᵀ)
-    for ``world``, blkdiag(R_WPᵀ·R_WA) with ``expressed_in``, and the dual
-    action of X_PW for ``spatial`` (moments about the world origin).
+    Identity for ``local``, blkdiag(R_WPᵀ) for ``world``, blkdiag(R_WPᵀ·R_WA)
+    with ``expressed_in``, and the dual action of X_PW for ``spatial`` (moments about the world origin).
     """
-    data = fk.robot.data
-    X_WP = data.oMi[fk.joint_id] * fk.X_JP
-    if fk.query.reference == "local":
+    if reference == "local":
         return np.eye(6)
-    if fk.query.reference == "spatial":
-        return X_WP.inverse().toDualActionMatrix()
-    R = X_WP.rotation.T
-    if fk.query.expressed_in_id is not None:
-        R = R @ fk.R_WA()
-    return _blkdiag(R)
+    R_WP = X_WP[:3, :3]
+    if reference == "spatial":
+        return pin.SE3(R_WP, X_WP[:3, 3]).inverse().toDualActionMatrix()
+    R = R_WP.T if R_WA is None else R_WP.T @ R_WA
+    return blkdiag(R)

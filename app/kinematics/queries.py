@@ -1,8 +1,9 @@
-"""Batched queries: arrays of joint values in, preallocated arrays out.
+"""Batched queries: arrays of joint values in, typed results out (batch axis first).
 
 ``Q`` is (B, dof) joint values (the public form: angles, metres); every
-function converts once to Pinocchio configurations and loops in C++-backed
-calls only. Results keep the batch axis first.
+function converts once to Pinocchio configurations, borrows one ``pin.Data``
+from the robot's pool and loops over the adapter in :mod:`.jacobians`, whose
+every output comes from the configuration it was given.
 """
 
 from __future__ import annotations
@@ -14,28 +15,27 @@ import pinocchio as pin
 
 from ..errors import InvalidInput
 from . import conditioning as cond
-from .jacobians import FrameKinematics, FrameQuery, analytical, to_point_frame, world_angular_rows
+from .jacobians import FrameQuery, analytical, frame_jacobian_dot, frame_jacobians, jacobian_partials, to_point_frame
+from .jacobians import frame_poses as frame_poses_at
 from .motion import InverseVelocity, generalized_gravity, joint_rates_from_twist, transmitted_wrenches
 from .robot import Robot
 
 
 def frame_poses(robot: Robot, Q: np.ndarray, frame_ids: list[int]) -> np.ndarray:
     """World poses (B, F, 4, 4) of the given frames."""
-    model, data = robot.model, robot.data
     out = np.empty((Q.shape[0], len(frame_ids), 4, 4))
-    for b, q in enumerate(robot.configurations(Q)):
-        pin.forwardKinematics(model, data, q)
-        for k, fid in enumerate(frame_ids):
-            out[b, k] = pin.updateFramePlacement(model, data, fid).homogeneous
+    with robot.data() as data:
+        for b, q in enumerate(robot.configurations(Q)):
+            out[b] = frame_poses_at(robot.model, data, q, frame_ids)
     return out
 
 
-@dataclass
+@dataclass(frozen=True)
 class JacobianBatch:
     J: np.ndarray  # (B, 6, dof)
     poses: np.ndarray | None  # (B, 4, 4), when asked for
-    dJ: np.ndarray | None = None
-    angles: np.ndarray | None = None
+    dJ: np.ndarray | None = None  # (B, 6, dof), with joint rates
+    angles: np.ndarray | None = None  # (B, 3), analytical
 
 
 def jacobians(
@@ -46,44 +46,36 @@ def jacobians(
     orientation: str | None = None,
     poses: bool = False,
 ) -> JacobianBatch:
-    """J (and dJ/dt when joint rates ``V`` are given) for every configuration; the poses X_WP with ``poses``.
+    """J (and dJ/dt when joint rates ``V`` (B, dof) are given) for every configuration; X_WP with ``poses``.
 
     With ``orientation`` the analytical Jacobian for those angles replaces the
-    angular rows (see :func:`app.kinematics.jacobians.analytical`).
+    angular rows (:func:`app.kinematics.jacobians.analytical`).
     """
-    fk = FrameKinematics(robot, query)
-    B, n = Q.shape[0], robot.dof
-    out = JacobianBatch(J=np.empty((B, 6, n)), poses=np.empty((B, 4, 4)) if poses else None)
-    if V is not None:
-        out.dJ = np.empty((B, 6, n))
-    if V is None and orientation is None:
-        fk.batch(robot.configurations(Q), out.J, out.poses)
-        return out
-    if orientation is not None:
-        out.angles = np.empty((B, 3))
-    for b, q in enumerate(robot.configurations(Q)):
+    model, Q_pin = robot.model, robot.configurations(Q)
+    with robot.data() as data:
         if V is None:
-            J, dJ = fk.jacobian(q), None
+            res = frame_jacobians(model, data, Q_pin, query, poses=poses or orientation is not None)
+            if orientation is None:
+                return JacobianBatch(res.J, res.X_WP if poses else None)
+            assert res.X_WP is not None
+            motions: list[tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray, np.ndarray | None]]
+            motions = [(res.J[b], None, res.X_WP[b], res.W[b], None) for b in range(len(Q_pin))]
         else:
-            J, dJ = fk.jacobian_and_derivative(q, V[b])
-        pose = fk.pose()
-        if orientation is not None:
-            w_rows = world_angular_rows(fk)
-            dw_rows = None
-            if V is not None:
-                dw_rows = pin.getJointJacobianTimeVariation(robot.model, robot.data, fk.joint_id, pin.WORLD)[3:]
-            try:
-                J, phi, dJ = analytical(J, pose[:3, :3], orientation, w_rows, dJ, dw_rows, None if V is None else V[b])
-            except InvalidInput as exc:
-                prefix = f"qs[{b}]: " if B > 1 else ""
-                raise InvalidInput(prefix + exc.message) from None
-            out.angles[b] = phi  # type: ignore[index]
-        out.J[b] = J
-        if out.poses is not None:
-            out.poses[b] = pose
-        if out.dJ is not None and dJ is not None:
-            out.dJ[b] = dJ
-    return out
+            motions = []
+            for q, v in zip(Q_pin, V, strict=True):
+                m = frame_jacobian_dot(model, data, q, v, query)
+                motions.append((m.J, m.dJ, m.X_WP, m.W, m.dW))
+    J = np.array([m[0] for m in motions]).reshape(len(motions), 6, robot.dof)
+    dJ = None if V is None else np.array([m[1] for m in motions]).reshape(J.shape)
+    X = np.array([m[2] for m in motions]).reshape(len(motions), 4, 4)
+    angles = None
+    if orientation is not None:
+        angles = np.empty((len(motions), 3))
+        for b, (J_b, dJ_b, X_b, W_b, dW_b) in enumerate(motions):
+            J[b], angles[b], dJ_A = analytical(J_b, X_b[:3, :3], orientation, W_b, b, dJ_b, dW_b, None if V is None else V[b])
+            if dJ is not None and dJ_A is not None:
+                dJ[b] = dJ_A
+    return JacobianBatch(J, X if poses else None, dJ, angles)
 
 
 def inverse_velocities(
@@ -96,14 +88,11 @@ def inverse_velocities(
     axes: np.ndarray | None,
     qdot_null: np.ndarray | None,
 ) -> list[InverseVelocity]:
-    fk = FrameKinematics(robot, query)
-    return [
-        joint_rates_from_twist(fk.jacobian(q), twists[b], method, damping, axes, qdot_null)
-        for b, q in enumerate(robot.configurations(Q))
-    ]
+    J = jacobians(robot, Q, query).J
+    return [joint_rates_from_twist(J[b], twists[b], method, damping, axes, qdot_null) for b in range(len(J))]
 
 
-@dataclass
+@dataclass(frozen=True)
 class TorqueBatch:
     tau: np.ndarray  # (B, dof)
     joint_wrenches: np.ndarray | None = None  # (B, dof, 6)
@@ -118,21 +107,25 @@ def torques(
             f"robot {robot.name!r} has no inertial data (every link has zero mass), so gravity torques are undefined; "
             "send gravity: false"
         )
-    fk = FrameKinematics(robot, query)
+    model, Q_pin = robot.model, robot.configurations(Q)
     B = Q.shape[0]
-    out = TorqueBatch(tau=np.empty((B, robot.dof)))
-    if joint_wrenches:
-        out.joint_wrenches = np.empty((B, robot.dof, 6))
-    for b, q in enumerate(robot.configurations(Q)):
-        J = fk.jacobian(q)
-        tau = J.T @ wrenches[b]
-        if out.joint_wrenches is not None:
-            wrench_P = to_point_frame(fk) @ wrenches[b]
-            out.joint_wrenches[b] = transmitted_wrenches(robot, q, fk.joint_id, fk.X_JP, wrench_P, gravity)
+    with robot.data() as data:
+        res = frame_jacobians(model, data, Q_pin, query, poses=joint_wrenches)
+        tau = np.einsum("bij,bi->bj", res.J, wrenches)
         if gravity:
-            tau = tau + generalized_gravity(robot, q)
-        out.tau[b] = tau
-    return out
+            for b, q in enumerate(Q_pin):
+                tau[b] += generalized_gravity(model, data, q)
+        if not joint_wrenches:
+            return TorqueBatch(tau)
+        assert res.X_WP is not None
+        frame = model.frames[query.frame_id]
+        X_JP = frame.placement if query.point is None else frame.placement * pin.SE3(np.eye(3), np.asarray(query.point, dtype=float))
+        out = np.empty((B, robot.dof, 6))
+        for b, q in enumerate(Q_pin):
+            R_WA = None if res.R_WA is None else res.R_WA[b]
+            wrench_P = to_point_frame(query.reference, res.X_WP[b], R_WA) @ wrenches[b]
+            out[b] = transmitted_wrenches(model, data, q, robot.joints, frame.parentJoint, X_JP, wrench_P, gravity)
+    return TorqueBatch(tau, out)
 
 
 def conditionings(
@@ -145,14 +138,13 @@ def conditionings(
     gradient: bool,
 ) -> cond.Conditioning:
     """Conditioning of the selected rows of J at every configuration (batch axis first)."""
-    fk = FrameKinematics(robot, query)
+    model, Q_pin = robot.model, robot.configurations(Q)
     B, n = Q.shape[0], robot.dof
-    Q_pin = robot.configurations(Q)
-    J = np.empty((B, 6, n))
-    fk.batch(Q_pin, J, None)
-    dJ = None
-    if gradient:
-        dJ = np.empty((B, n, rows.size, n))
-        for b, q in enumerate(Q_pin):
-            dJ[b] = fk.partial_derivatives(q)[:, rows, :]
+    with robot.data() as data:
+        J = frame_jacobians(model, data, Q_pin, query).J
+        dJ = None
+        if gradient:
+            dJ = np.empty((B, n, rows.size, n))
+            for b, q in enumerate(Q_pin):
+                dJ[b] = jacobian_partials(model, data, q, query)[:, rows, :]
     return cond.conditioning(J[:, rows], dJ, tolerance, singular_threshold)

@@ -1,4 +1,4 @@
-"""A loaded robot: an immutable ``pin.Model``, its joints and frames, and per-thread ``pin.Data``.
+"""A loaded robot: an immutable ``pin.Model``, its joints and frames, and a bounded pool of ``pin.Data``.
 
 Joint values in the public API are one number per degree of freedom (angles for
 revolute and continuous joints, metres for prismatic ones), in model order.
@@ -9,15 +9,33 @@ coordinate at all; :meth:`Robot.configurations` does that translation.
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from ..errors import InvalidInput, unknown
+from ..errors import InvalidRobot, unknown
 
-UNBOUNDED = 1e9  # |limit| at or beyond this is reported as no limit (null)
 _FRAME_PREFERENCE = {pin.FrameType.BODY: 0, pin.FrameType.OP_FRAME: 1, pin.FrameType.FIXED_JOINT: 2}
+
+# Joint kinds by Pinocchio joint model class (the concrete type behind the JointModel variant).
+_KINDS: dict[type, str] = {
+    **{cls: "revolute" for cls in (pin.JointModelRX, pin.JointModelRY, pin.JointModelRZ, pin.JointModelRevoluteUnaligned)},
+    **{
+        cls: "continuous"
+        for cls in (pin.JointModelRUBX, pin.JointModelRUBY, pin.JointModelRUBZ, pin.JointModelRevoluteUnboundedUnaligned)
+    },
+    **{cls: "prismatic" for cls in (pin.JointModelPX, pin.JointModelPY, pin.JointModelPZ, pin.JointModelPrismaticUnaligned)},
+}
+
+DATA_POOL_SIZE = 4  # idle pin.Data kept per robot; more are made while more requests compute at once
+
+
+def finite_limit(value: float) -> float | None:
+    """A position limit as the API reports it: None when Pinocchio holds no bound (±inf or ±max double)."""
+    return value if np.isfinite(value) and abs(value) < np.finfo(float).max else None
 
 
 @dataclass(frozen=True)
@@ -41,21 +59,19 @@ def _joint_infos(model: pin.Model) -> list[JointInfo]:
     infos = []
     for jid in range(1, model.njoints):
         jm = model.joints[jid]
-        if jm.nv == 0:  # a mimic joint: it follows another joint and has no coordinate
+        concrete = type(jm.extract())
+        if concrete is pin.JointModelMimic:  # follows another joint and has no coordinate
             continue
-        if jm.nv != 1:
-            raise InvalidInput(f"joint {model.names[jid]!r} ({jm.shortname()}) has {jm.nv} DoF; only 1-DoF joints are supported")
-        S = np.asarray(data.joints[jid].S).reshape(6)
-        short = jm.shortname()
-        if "RUB" in short or "RevoluteUnbounded" in short:
-            kind, lower, upper = "continuous", None, None
-        else:
-            kind = "prismatic" if short.startswith("JointModelP") else "revolute"
-            lo, hi = float(model.lowerPositionLimit[jm.idx_q]), float(model.upperPositionLimit[jm.idx_q])
-            lower = lo if abs(lo) < UNBOUNDED else None
-            upper = hi if abs(hi) < UNBOUNDED else None
-            if lower is not None and upper is not None and lower == upper == 0.0:
+        kind = _KINDS.get(concrete)
+        if kind is None:
+            raise InvalidRobot(f"joint {model.names[jid]!r} is a {jm.shortname()}; only 1-DoF revolute, continuous and prismatic joints are supported")
+        lower = upper = None
+        if kind != "continuous":
+            lower = finite_limit(float(model.lowerPositionLimit[jm.idx_q]))
+            upper = finite_limit(float(model.upperPositionLimit[jm.idx_q]))
+            if lower == upper == 0.0:
                 lower = upper = None  # URDF joint without <limit>: Pinocchio leaves [0, 0]
+        S = np.asarray(data.joints[jid].S).reshape(6)
         axis = S[:3] if kind == "prismatic" else S[3:]
         infos.append(
             JointInfo(
@@ -112,21 +128,18 @@ def _default_tip(model: pin.Model, frame_ids: dict[str, int]) -> str:
 
 
 class Robot:
-    """A kinematic model ready for queries. The model is never modified after construction."""
+    """A kinematic model ready for queries. The model is never modified after construction.
 
-    def __init__(
-        self,
-        model: pin.Model,
-        *,
-        name: str,
-        source: str,
-        tip_frame: str | None = None,
-        description: str = "",
-    ) -> None:
+    ``pin.Data`` is not thread-safe and its size grows like n³ in the joints, so
+    a computation borrows one with ``with robot.data() as data:``: at most
+    :data:`DATA_POOL_SIZE` idle ones are kept, however many threads have used
+    the robot; the callers bound how many compute at once.
+    """
+
+    def __init__(self, model: pin.Model, *, name: str, source: str, tip_frame: str | None = None) -> None:
         self.model = model
         self.name = name
         self.source = source
-        self.description = description
         self.joints = _joint_infos(model)
         self.dof = model.nv
         self.frame_ids = _frame_ids(model)
@@ -137,17 +150,28 @@ class Robot:
         self.tip_frame = tip_frame or _default_tip(model, self.frame_ids)
         self.has_inertia = sum(inertia.mass for inertia in model.inertias) > 0
         self.joint_names = [j.name for j in self.joints]
-        self._local = threading.local()
+        self._idle: list[pin.Data] = []
+        self._pool_lock = threading.Lock()
         self._simple = np.array([(k, j.idx_q) for k, j in enumerate(self.joints) if j.nq == 1], dtype=int).reshape(-1, 2)
         self._circular = np.array([(k, j.idx_q) for k, j in enumerate(self.joints) if j.nq == 2], dtype=int).reshape(-1, 2)
 
-    @property
-    def data(self) -> pin.Data:
-        """This thread's ``pin.Data`` (Pinocchio's Data is not thread-safe)."""
-        data = getattr(self._local, "data", None)
+    @contextmanager
+    def data(self) -> Iterator[pin.Data]:
+        """A ``pin.Data`` for this thread's computation, returned to the pool afterwards.
+
+        What it holds on entry is whatever an earlier computation left: every
+        function that reads it must first compute what it reads, from its own q.
+        """
+        with self._pool_lock:
+            data = self._idle.pop() if self._idle else None
         if data is None:
-            data = self._local.data = self.model.createData()
-        return data
+            data = self.model.createData()
+        try:
+            yield data
+        finally:
+            with self._pool_lock:
+                if len(self._idle) < DATA_POOL_SIZE:
+                    self._idle.append(data)
 
     def frame_id(self, name: str, field: str = "frame") -> int:
         """The Pinocchio frame id of ``name``, or 404 listing close names (never Pinocchio's bogus id)."""
@@ -166,29 +190,3 @@ class Robot:
             out[:, self._circular[:, 1]] = np.cos(theta)
             out[:, self._circular[:, 1] + 1] = np.sin(theta)
         return out
-
-    def joint_values(self, value: list[float] | dict[str, float], field: str = "q") -> np.ndarray:
-        """One configuration as a (dof,) array, from a list in joint order or a {name: value} object."""
-        if isinstance(value, dict):
-            missing = [n for n in self.joint_names if n not in value]
-            extra = [n for n in value if n not in self.joint_names]
-            if missing or extra:
-                parts = []
-                if missing:
-                    parts.append(f"missing {', '.join(missing)}")
-                if extra:
-                    parts.append(f"unknown {', '.join(extra)}")
-                raise InvalidInput(
-                    f"{field} names joints of robot {self.name!r}: {'; '.join(parts)}; "
-                    f"its joints are {', '.join(self.joint_names)}"
-                )
-            arr = np.array([value[n] for n in self.joint_names], dtype=float)
-        else:
-            arr = np.asarray(value, dtype=float)
-            if arr.ndim != 1 or arr.size != self.dof:
-                raise InvalidInput(self.count_message(field, arr.size))
-        return arr
-
-    def count_message(self, field: str, n: int) -> str:
-        names = ", ".join(self.joint_names)
-        return f"{field} has {n} values; robot {self.name!r} has {self.dof} joints: {names}"

@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
-import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+
+from ..config import get_settings
 
 SOURCE_ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"  # a source checkout or editable install
 ERD_SUBDIR = "cmeel.prefix/share/example-robot-data/robots"
@@ -63,9 +64,9 @@ _URDF_ARMS = [
 def dh_robots_dir() -> Path | None:
     """The folder of built-in DH tables: ``KINSERVE_ROBOTS_DIR``, the checkout's ``robots/``, or the
     copy a wheel installs under ``<prefix>/share/kinserve/robots``."""
-    override = os.environ.get("KINSERVE_ROBOTS_DIR")
-    if override:
-        return Path(override)
+    override = get_settings().robots_dir
+    if override is not None:
+        return override
     if SOURCE_ROBOTS_DIR.is_dir():
         return SOURCE_ROBOTS_DIR
     try:

@@ -11,17 +11,33 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import threading
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..errors import InvalidRobot, KinserveError, NotFound, unknown
+from pydantic import ValidationError
+
+from ..errors import KinserveError, NotFound, unknown
 from ..kinematics.robot import Robot
 from .catalog import CatalogEntry, catalog
 from .dh import build_dh_robot
+from .sources import RECORD, BuiltinRecord, DHRecord, DHTable, RobotRecord
 from .store import RobotStore
 from .urdf import UrdfLimits, build_urdf_robot
+
+log = logging.getLogger("kinserve.registry")
+
+
+def _parsed(robot_id: str, raw: dict[str, Any] | None) -> RobotRecord | None:
+    """A stored record as its typed source, or None (logged) when it does not fit the record schema."""
+    if raw is None:
+        return None
+    try:
+        return RECORD.validate_python(raw)
+    except ValidationError as exc:
+        log.warning("skipping malformed robot record %s: %s", robot_id, exc.errors(include_url=False)[:3])
+        return None
 
 
 class StoreFull(KinserveError):
@@ -44,17 +60,12 @@ class Registry:
         self._lock = threading.Lock()
 
     # -- building -------------------------------------------------------------
-    def _build(self, record: Mapping[str, Any]) -> Robot:
-        kind = record["kind"]
-        if kind == "builtin":
-            return self.builtin(record["content"])
-        if kind == "urdf":
-            return build_urdf_robot(
-                record["content"], name=record.get("name"), tip_frame=record.get("tip_frame"), limits=self.urdf_limits
-            )
-        if kind == "dh":
-            return build_dh_robot(record["content"])
-        raise InvalidRobot(f"unknown robot kind {kind!r}")
+    def _build(self, record: RobotRecord) -> Robot:
+        if isinstance(record, BuiltinRecord):
+            return self.builtin(record.content)
+        if isinstance(record, DHRecord):
+            return build_dh_robot(record.content)
+        return build_urdf_robot(record.content, name=record.name, tip_frame=record.tip_frame, limits=self.urdf_limits)
 
     def _cached(self, robot_id: str, build: Any) -> Robot:
         robot = self._cache.get(robot_id)
@@ -74,13 +85,11 @@ class Registry:
     @staticmethod
     def _build_entry(entry: CatalogEntry) -> Robot:
         if entry.source == "dh":
-            table = json.loads(entry.path.read_text())
-            return build_dh_robot(table, description=entry.description)
+            return build_dh_robot(DHTable.model_validate_json(entry.path.read_bytes()))
         return build_urdf_robot(
             entry.path.read_bytes(),
             name=entry.name,
             tip_frame=entry.tip_frame,
-            description=entry.description,
             limits=UrdfLimits(max_bytes=10_000_000, max_links=10_000, max_joints=10_000),
         )
 
@@ -97,7 +106,8 @@ class Registry:
     def get(self, robot_id: str) -> Robot:
         """A stored robot by id, or a built-in by catalog name."""
         if self.store.exists(robot_id):
-            record = self.store.read(robot_id)
+            raw = self.store.read(robot_id)
+            record = _parsed(robot_id, raw)
             if record is not None:
                 return self._cached(robot_id, lambda: self._build(record))
         if robot_id in catalog():
@@ -136,9 +146,9 @@ class Registry:
         record = {"id": robot_id, "kind": "urdf", "content": text, "name": name, "tip_frame": tip_frame}
         return robot_id, robot, self._add(record, robot)
 
-    def load_dh(self, table: Mapping[str, Any]) -> tuple[str, Robot, bool]:
-        content = json.loads(json.dumps(table))
-        robot = build_dh_robot(content)
+    def load_dh(self, table: DHTable) -> tuple[str, Robot, bool]:
+        content = table.model_dump(mode="json", exclude_none=True)
+        robot = build_dh_robot(table)
         robot_id = content_id("dh", content, None, None)
         return robot_id, robot, self._add({"id": robot_id, "kind": "dh", "content": content}, robot)
 

@@ -135,8 +135,6 @@ def build_urdf_robot(
     *,
     name: str | None = None,
     tip_frame: str | None = None,
-    source: str = "urdf",
-    description: str = "",
     limits: UrdfLimits = UrdfLimits(),
 ) -> Robot:
     """Validate a URDF document and build its :class:`Robot`; raises :class:`InvalidRobot` with the reason."""
@@ -170,4 +168,4 @@ def build_urdf_robot(
         model = pin.buildModelFromXML(etree.tostring(root, encoding="unicode"), mimic=True)
     except (RuntimeError, ValueError) as exc:
         raise InvalidRobot(f"urdf was rejected by Pinocchio's URDF parser: {pinocchio_reason(exc)}") from None
-    return Robot(model, name=name or parsed.robot.name, source=source, tip_frame=tip_frame, description=description)
+    return Robot(model, name=name or parsed.robot.name, source="urdf", tip_frame=tip_frame)

@@ -103,7 +103,7 @@ def test_npy_body_and_npy_answer(client: TestClient) -> None:
         ("", npy_bytes(np.array([[0, 0, np.inf, 0, 0, 0]])), 422, "non-finite value at (0, 2)"),
         ("", npy_bytes(np.array(["a", "b"])), 422, "expected real numbers"),
         ("", npy_bytes(np.zeros((100, 6)))[:300], 422, "not a .npy array"),
-        ("", npy_bytes(np.array([{"a": 1}], dtype=object), pickle=True), 422, "not a .npy array"),
+        ("", npy_bytes(np.array([{"a": 1}], dtype=object), pickle=True), 422, "holds object; expected real numbers"),
         ("?point=[0,0", npy_bytes(np.zeros(6)), 422, "query parameter point is not valid JSON"),
         ("?qs=[[0,0,0,0,0,0]]", npy_bytes(np.zeros(6)), 422, "drop qs from the query"),
         ("?frame=nowhere", npy_bytes(np.zeros(6)), 404, "nowhere"),

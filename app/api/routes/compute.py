@@ -1,41 +1,52 @@
-"""Kinematics of a robot at q (or a batch qs): fk, jacobian, velocity, inverse-velocity, torques, conditioning."""
+"""Kinematics of a robot at q (or a batch qs): fk, jacobian, velocity, inverse-velocity, torques, conditioning,
+and twists/wrenches moved between its frames.
+
+Each route reads its request through :func:`app.api.bodies.compute_call`,
+estimates its cost at the door (:mod:`app.api.cost`), computes a typed
+:class:`~app.api.responses.Answer` from the kinematics layer and lets
+:func:`run` write it (JSON or ``.npy``).
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Annotated, Any
 
 import numpy as np
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Depends, Request, Response
 
-from ...errors import InvalidInput
+from ...errors import ConfigurationError, InvalidInput
 from ...kinematics import queries
 from ...kinematics.jacobians import FrameQuery
 from ...kinematics.robot import Robot
-from ...kinematics.spatial import pose_outputs
-from ..batching import configurations, optional_per_configuration, per_configuration
-from ..deps import Compute, ComputeDep
-from ..offload import ONE_CALL, PER_CONFIGURATION, WITH_POSES, offload
-from ..responses import finite_json, npy_response, npy_unsupported
-from ..routing import ComputeRoute
+from ...kinematics.spatial import pose_outputs, twist_matrix, wrench_matrix
+from .. import cost
+from ..bodies import Call, compute_call, count_message
+from ..offload import offload
+from ..responses import Answer, respond
 from ..schemas import (
     ROWS,
+    ConditioningAnswer,
     ConditioningRequest,
-    ConditioningResponse,
+    FKAnswer,
     FKRequest,
-    FKResponse,
     FrameSelection,
+    InverseVelocityAnswer,
     InverseVelocityRequest,
-    InverseVelocityResponse,
+    JacobianAnswer,
     JacobianRequest,
-    JacobianResponse,
+    RobotTransformAnswer,
+    RobotTransformRequest,
+    TorquesAnswer,
     TorquesRequest,
-    TorquesResponse,
+    VelocityAnswer,
     VelocityRequest,
-    VelocityResponse,
+    answer_model,
+    compute_request_docs,
     npy_docs,
 )
 
-router = APIRouter(route_class=ComputeRoute, prefix="/robots/{robot_id}", tags=["kinematics"])  # access control: in ComputeDep
+router = APIRouter(prefix="/robots/{robot_id}", tags=["kinematics"])  # access control: in compute_call
 
 ROW_SETS = {"all": ROWS, "translation": ROWS[:3], "rotation": ROWS[3:]}
 # What rows 4–6 of an analytical Jacobian hold (`rows` keeps the contract's labels).
@@ -44,229 +55,274 @@ ANGLE_ROWS = {
     "rpy_xyz": ["r_dot", "p_dot", "y_dot"],
     "euler_zyz": ["phi_dot", "theta_dot", "psi_dot"],
 }
+MATRIX = {"twist": twist_matrix, "wrench": wrench_matrix}  # the 6×6 map that moves each kind of 6-vector
+
+
+def route(path: str, request_model: type, answer: type, summary: str, npy: str | None = None) -> Callable[[Any], Any]:
+    """``router.post`` with the documented body (JSON or ``.npy``) and answer (single or batch) of a compute route."""
+    return router.post(
+        path,
+        response_model=answer_model(answer),
+        openapi_extra=compute_request_docs(request_model),
+        responses=npy_docs(npy) if npy else None,
+        summary=summary,
+    )
+
+
+async def run(request: Request, call: Call[Any], estimate: cost.Cost, compute: Callable[[], Answer]) -> Response:
+    """Check the estimate against the limits, compute (inline or in the pool), and write the answer."""
+    cost.check(estimate, call.settings, call.describe())
+    try:
+        answer = await offload(request, compute, estimate.compute_us)
+    except ConfigurationError as exc:
+        raise InvalidInput(f"qs[{exc.index}]: {exc.message}" if call.batched else exc.message) from None
+    return respond(answer, call.batched, call.npy, call.path)
 
 
 def frame_query(robot: Robot, body: FrameSelection) -> tuple[FrameQuery, dict[str, Any]]:
     """The query a body names, and the fields that echo it back (frame, reference, expressed_in)."""
     frame = body.frame or robot.tip_frame
     reference = body.reference or "world"
-    expressed_in = None
-    if body.expressed_in is not None:
-        expressed_in = robot.frame_id(body.expressed_in, "expressed_in")
+    expressed_in = None if body.expressed_in is None else robot.frame_id(body.expressed_in, "expressed_in")
     query = FrameQuery(
         frame_id=robot.frame_id(frame),
         reference=reference,
         expressed_in_id=expressed_in,
         point=None if body.point is None else np.asarray(body.point),
     )
-    echo = {"frame": frame, "reference": reference}
-    if body.expressed_in is not None:
-        echo["expressed_in"] = body.expressed_in
-    return query, echo
+    return query, {"frame": frame, "reference": reference, "expressed_in": body.expressed_in}
 
 
-def prepare(body: Any, ctx: Compute) -> tuple[np.ndarray, bool, FrameQuery, dict[str, Any]]:
-    """(joint values (B, dof), batched, frame query, echo fields) of a compute body."""
-    Q, batched = configurations(ctx.robot, body, ctx.settings.max_batch)
-    query, echo = frame_query(ctx.robot, body)
-    return Q, batched, query, echo
+def per_configuration(
+    single: list[float] | None, many: list[list[float]] | None, call: Call[Any], size: int, name: str, what: str
+) -> np.ndarray:
+    """(B, size) array from one vector applied to every configuration, or one vector per configuration."""
+    plural = f"{name}s"
+    if single is not None and many is not None:
+        raise InvalidInput(f"give {name} or {plural}, not both")
+    if many is not None:
+        if len(many) != call.size:
+            raise InvalidInput(f"{plural} has {len(many)} entries; there are {call.size} configurations")
+        for i, row in enumerate(many):
+            if len(row) != size:
+                raise InvalidInput(f"{plural}[{i}] has {len(row)} values; expected {size} ({what})")
+        return np.asarray(many, dtype=float).reshape(call.size, size)
+    if single is None:
+        raise InvalidInput(f"{name} is required: {what}")
+    if len(single) != size:
+        raise InvalidInput(f"{name} has {len(single)} values; expected {size} ({what})")
+    return np.tile(np.asarray(single, dtype=float), (call.size, 1))
 
 
-def unbatch(result: dict[str, Any], batched: bool, fields: list[str]) -> dict[str, Any]:
-    """With a single `q`, result fields hold one value instead of a one-element list."""
-    if not batched:
-        for key in fields:
-            if result.get(key) is not None:
-                result[key] = result[key][0]
-    return result
+JOINT_RATES = "joint rates, one per joint"
 
 
-@router.post(
-    "/fk",
-    responses=npy_docs("the poses, shape (B, frames, 4, 4)"),
-    response_model=FKResponse,
-    summary="Forward kinematics: world poses of frames",
-)
-async def fk(body: FKRequest, ctx: ComputeDep) -> Response:
-    return await offload(_fk, body, ctx, cost=WITH_POSES)
-
-
-def _fk(body: FKRequest, ctx: Compute) -> Response:
-    robot, npy = ctx.robot, ctx.npy
-    Q, batched = configurations(robot, body, ctx.settings.max_batch)
-    if body.frames == "all":
-        names = robot.frames
-    else:
-        names = body.frames or [robot.tip_frame]
+# ----------------------------------------------------------------------------- fk
+@route("/fk", FKRequest, FKAnswer, "Forward kinematics: world poses of frames", "the poses, shape (B, frames, 4, 4)")
+async def fk(request: Request, call: Annotated[Call[FKRequest], Depends(compute_call(FKRequest))]) -> Response:
+    robot, body = call.robot, call.body
+    names = robot.frames if body.frames == "all" else (body.frames or [robot.tip_frame])
+    repeated = sorted({n for n in names if names.count(n) > 1}) if len(names) != len(set(names)) else []
+    if repeated:
+        raise InvalidInput(f"frames names {', '.join(map(repr, repeated))} more than once; name each frame once")
     ids = [robot.frame_id(n, "frames") for n in names]
-    T = queries.frame_poses(robot, Q, ids)
-    if npy:
-        return npy_response(T if batched else T[0])
-    per_frame = [pose_outputs(T[:, k]) for k in range(len(ids))]
-    poses = [{name: per_frame[k][b] for k, name in enumerate(names)} for b in range(Q.shape[0])]
-    return finite_json(unbatch({"poses": poses}, batched, ["poses"]), T)
+
+    def compute() -> Answer:
+        T = queries.frame_poses(robot, call.Q, ids)
+        if call.npy:
+            return Answer({"poses": T}, npy="poses")
+        per_frame = [pose_outputs(T[:, k]) for k in range(len(ids))]
+        poses = [{name: per_frame[k][b] for k, name in enumerate(names)} for b in range(call.size)]
+        return Answer({"poses": poses})
+
+    return await run(request, call, cost.poses(call.size, robot.dof, len(ids), not call.npy), compute)
 
 
-@router.post(
+# ----------------------------------------------------------------------------- jacobian
+@route(
     "/jacobian",
-    responses=npy_docs("the Jacobian, shape (B, 6, dof)"),
-    response_model=JacobianResponse,
-    summary="Jacobian of a frame or tool point, geometric or analytical, optionally with dJ/dt",
+    JacobianRequest,
+    JacobianAnswer,
+    "Jacobian of a frame or tool point, geometric or analytical, optionally with dJ/dt",
+    "the Jacobian, shape (B, 6, dof)",
 )
-async def jacobian(body: JacobianRequest, ctx: ComputeDep) -> Response:
-    return await offload(_jacobian, body, ctx, cost=jacobian_cost(body, ctx))
-
-
-def jacobian_cost(body: JacobianRequest, ctx: Compute) -> float:
-    if body.kind == "analytical" or body.qdot is not None or body.qdots is not None:
-        return PER_CONFIGURATION
-    return WITH_POSES if body.include_pose and not ctx.npy else ONE_CALL
-
-
-def _jacobian(body: JacobianRequest, ctx: Compute) -> Response:
-    robot, npy = ctx.robot, ctx.npy
-    Q, batched, query, echo = prepare(body, ctx)
-    V = optional_per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint")
+async def jacobian(request: Request, call: Annotated[Call[JacobianRequest], Depends(compute_call(JacobianRequest))]) -> Response:
+    robot, body = call.robot, call.body
+    query, echo = frame_query(robot, body)
+    V = None
+    if body.qdot is not None or body.qdots is not None:
+        V = per_configuration(body.qdot, body.qdots, call, robot.dof, "qdot", JOINT_RATES)
     orientation = body.orientation if body.kind == "analytical" else None
-    res = queries.jacobians(robot, Q, query, V, orientation, poses=body.include_pose and not npy)
-    if npy:
-        return npy_response(res.J if batched else res.J[0])
-    result = {
-        "jacobian": res.J,
-        "rows": ROWS,
-        **echo,
-        "kind": body.kind,
-        "joint_names": robot.joint_names,
-        "pose": None if res.poses is None else pose_outputs(res.poses),
-        "angles": res.angles,
-        "jacobian_dot": res.dJ,
-    }
-    if orientation is not None:
-        result["orientation"] = orientation
-        result["angle_rows"] = ANGLE_ROWS[orientation]
-    return finite_json(unbatch(result, batched, ["jacobian", "pose", "angles", "jacobian_dot"]), res.J, res.dJ)
+    with_pose = body.include_pose and not call.npy
+
+    def compute() -> Answer:
+        res = queries.jacobians(robot, call.Q, query, V, orientation, poses=with_pose)
+        common: dict[str, Any] = {
+            "rows": ROWS,
+            **echo,
+            "kind": body.kind,
+            "orientation": orientation,
+            "angle_rows": None if orientation is None else ANGLE_ROWS[orientation],
+            "joint_names": robot.joint_names,
+        }
+        fields = {
+            "jacobian": res.J,
+            "pose": None if res.poses is None else pose_outputs(res.poses),
+            "angles": res.angles,
+            "jacobian_dot": res.dJ,
+        }
+        return Answer(fields, common, npy="jacobian")
+
+    per_config = orientation is not None or V is not None
+    estimate = cost.jacobian(call.size, robot.dof, not call.npy, with_pose, per_config, V is not None)
+    return await run(request, call, estimate, compute)
 
 
-@router.post(
-    "/velocity",
-    responses=npy_docs("the twist, shape (B, 6)"),
-    response_model=VelocityResponse,
-    summary="Tip twist from joint rates: V = J·q̇",
-)
-async def velocity(body: VelocityRequest, ctx: ComputeDep) -> Response:
-    return await offload(_velocity, body, ctx, cost=ONE_CALL)
+# ----------------------------------------------------------------------------- velocity
+@route("/velocity", VelocityRequest, VelocityAnswer, "Tip twist from joint rates: V = J·q̇", "the twist, shape (B, 6)")
+async def velocity(request: Request, call: Annotated[Call[VelocityRequest], Depends(compute_call(VelocityRequest))]) -> Response:
+    robot, body = call.robot, call.body
+    query, echo = frame_query(robot, body)
+    V = per_configuration(body.qdot, body.qdots, call, robot.dof, "qdot", JOINT_RATES)
+
+    def compute() -> Answer:
+        J = queries.jacobians(robot, call.Q, query).J
+        return Answer({"twist": np.einsum("bij,bj->bi", J, V)}, echo, npy="twist")
+
+    return await run(request, call, cost.vectors(call.size, robot.dof, not call.npy, cost.ONE_CALL_US, 6, 6), compute)
 
 
-def _velocity(body: VelocityRequest, ctx: Compute) -> Response:
-    robot, npy = ctx.robot, ctx.npy
-    Q, batched, query, echo = prepare(body, ctx)
-    V = per_configuration(body.qdot, body.qdots, Q.shape[0], robot.dof, "qdot", "joint rates, one per joint")
-    J = queries.jacobians(robot, Q, query).J
-    twist = np.einsum("bij,bj->bi", J, V)
-    if npy:
-        return npy_response(twist if batched else twist[0])
-    return finite_json(unbatch({"twist": twist, **echo}, batched, ["twist"]), twist)
-
-
-@router.post(
+# ----------------------------------------------------------------------------- inverse velocity
+@route(
     "/inverse-velocity",
-    responses=npy_docs("q̇, shape (B, dof)"),
-    response_model=InverseVelocityResponse,
-    summary="Joint rates for a tip twist: pseudo-inverse or damped least squares, selected axes, null-space motion",
+    InverseVelocityRequest,
+    InverseVelocityAnswer,
+    "Joint rates for a tip twist: pseudo-inverse or damped least squares, selected axes, null-space motion",
+    "q̇, shape (B, dof)",
 )
-async def inverse_velocity(body: InverseVelocityRequest, ctx: ComputeDep) -> Response:
-    return await offload(_inverse_velocity, body, ctx, cost=PER_CONFIGURATION)
-
-
-def _inverse_velocity(body: InverseVelocityRequest, ctx: Compute) -> Response:
-    robot, npy = ctx.robot, ctx.npy
-    Q, batched, query, echo = prepare(body, ctx)
-    twists = per_configuration(body.twist, body.twists, Q.shape[0], 6, "twist", "[vx, vy, vz, wx, wy, wz]")
+async def inverse_velocity(
+    request: Request, call: Annotated[Call[InverseVelocityRequest], Depends(compute_call(InverseVelocityRequest))]
+) -> Response:
+    robot, body = call.robot, call.body
+    query, echo = frame_query(robot, body)
+    twists = per_configuration(body.twist, body.twists, call, 6, "twist", "[vx, vy, vz, wx, wy, wz]")
     null = None
     if body.qdot_null is not None:
         if len(body.qdot_null) != robot.dof:
-            raise InvalidInput(robot.count_message("qdot_null", len(body.qdot_null)))
+            raise InvalidInput(count_message(robot, "qdot_null", len(body.qdot_null)))
         null = np.asarray(body.qdot_null)
     axes = None if body.axes is None else np.asarray(body.axes, dtype=bool)
     if axes is not None and not axes.any():
         raise InvalidInput("axes selects no twist component; mark at least one of [vx, vy, vz, wx, wy, wz] true")
-    sols = queries.inverse_velocities(robot, Q, query, twists, body.method, body.damping, axes, null)
-    qdot = np.array([s.qdot for s in sols])
-    if npy:
-        return npy_response(qdot if batched else qdot[0])
-    result = {
-        "qdot": qdot,
-        "achieved_twist": np.array([s.achieved_twist for s in sols]),
-        "residual": [s.residual for s in sols],
-        "joint_names": robot.joint_names,
-        **echo,
-        "method": body.method,
-    }
-    return finite_json(unbatch(result, batched, ["qdot", "achieved_twist", "residual"]), result["qdot"], result["achieved_twist"])
+
+    def compute() -> Answer:
+        sols = queries.inverse_velocities(robot, call.Q, query, twists, body.method, body.damping, axes, null)
+        fields = {
+            "qdot": np.array([s.qdot for s in sols]),
+            "achieved_twist": np.array([s.achieved_twist for s in sols]),
+            "residual": np.array([s.residual for s in sols]),
+        }
+        return Answer(fields, {"joint_names": robot.joint_names, **echo, "method": body.method}, npy="qdot")
+
+    n = robot.dof
+    return await run(request, call, cost.vectors(call.size, n, not call.npy, cost.NUMPY_US, n + 7, n), compute)
 
 
-@router.post(
+# ----------------------------------------------------------------------------- torques
+@route(
     "/torques",
-    responses=npy_docs("τ, shape (B, dof)"),
-    response_model=TorquesResponse,
-    summary="Joint torques holding a tip wrench: τ = Jᵀ·F (+ g(q)), optionally each joint's transmitted wrench",
+    TorquesRequest,
+    TorquesAnswer,
+    "Joint torques holding a tip wrench: τ = Jᵀ·F (+ g(q)), optionally each joint's transmitted wrench",
+    "τ, shape (B, dof)",
 )
-async def torques(body: TorquesRequest, ctx: ComputeDep) -> Response:
-    return await offload(_torques, body, ctx, cost=PER_CONFIGURATION if body.joint_wrenches else ONE_CALL)
+async def torques(request: Request, call: Annotated[Call[TorquesRequest], Depends(compute_call(TorquesRequest))]) -> Response:
+    robot, body = call.robot, call.body
+    query, echo = frame_query(robot, body)
+    wrenches = per_configuration(body.wrench, body.wrenches, call, 6, "wrench", "[fx, fy, fz, nx, ny, nz]")
+
+    def compute() -> Answer:
+        res = queries.torques(robot, call.Q, query, wrenches, body.gravity, body.joint_wrenches)
+        common = {"joint_names": robot.joint_names, **echo, "gravity": body.gravity}
+        return Answer({"tau": res.tau, "joint_wrenches": res.joint_wrenches}, common, npy="tau")
+
+    n = robot.dof
+    per_config = cost.NUMPY_US if body.joint_wrenches else cost.ONE_CALL_US * (2 if body.gravity else 1)
+    values = n * (7 if body.joint_wrenches else 1)
+    return await run(request, call, cost.vectors(call.size, n, not call.npy, per_config, values, n), compute)
 
 
-def _torques(body: TorquesRequest, ctx: Compute) -> Response:
-    robot, npy = ctx.robot, ctx.npy
-    Q, batched, query, echo = prepare(body, ctx)
-    wrenches = per_configuration(body.wrench, body.wrenches, Q.shape[0], 6, "wrench", "[fx, fy, fz, nx, ny, nz]")
-    res = queries.torques(robot, Q, query, wrenches, body.gravity, body.joint_wrenches)
-    if npy:
-        return npy_response(res.tau if batched else res.tau[0])
-    result = {
-        "tau": res.tau,
-        "joint_names": robot.joint_names,
-        "joint_wrenches": res.joint_wrenches,
-        **echo,
-        "gravity": body.gravity,
-    }
-    return finite_json(unbatch(result, batched, ["tau", "joint_wrenches"]), res.tau, res.joint_wrenches)
-
-
-@router.post(
+# ----------------------------------------------------------------------------- conditioning
+@route(
     "/conditioning",
-    response_model=ConditioningResponse,
-    summary="Singular values, condition number, manipulability, ellipsoid and its gradient",
+    ConditioningRequest,
+    ConditioningAnswer,
+    "Singular values, condition number, manipulability, ellipsoid and its gradient",
 )
-async def conditioning(body: ConditioningRequest, ctx: ComputeDep) -> Response:
-    return await offload(_conditioning, body, ctx, cost=PER_CONFIGURATION)
-
-
-def _conditioning(body: ConditioningRequest, ctx: Compute) -> Response:
-    robot, npy = ctx.robot, ctx.npy
-    if npy:
-        raise npy_unsupported("/conditioning")
-    Q, batched, query, echo = prepare(body, ctx)
+async def conditioning(
+    request: Request, call: Annotated[Call[ConditioningRequest], Depends(compute_call(ConditioningRequest))]
+) -> Response:
+    robot, body = call.robot, call.body
+    query, echo = frame_query(robot, body)
     names = ROW_SETS[body.rows] if isinstance(body.rows, str) else list(dict.fromkeys(body.rows))
     if not names:
         raise InvalidInput("rows is empty; name at least one of vx, vy, vz, wx, wy, wz")
     rows = np.array([ROWS.index(n) for n in names])
-    res = queries.conditionings(robot, Q, query, rows, body.tolerance, body.singular_threshold, body.gradient)
-    keys = [
-        "singular_values",
-        "rank",
-        "condition_number",
-        "inverse_condition",
-        "manipulability",
-        "determinant",
-        "is_singular",
-        "manipulability_gradient",
-    ]
-    result: dict[str, Any] = {k: getattr(res, k) for k in keys}
-    result["condition_number"] = [None if np.isnan(c) else c for c in res.condition_number.tolist()]
-    for key in ("determinant", "manipulability_gradient"):  # not square / not asked for: null in every entry
-        if result[key] is None:
-            result[key] = [None] * Q.shape[0]
-    axes = np.swapaxes(res.ellipsoid_axes, 1, 2)  # rows: unit directions
-    result["ellipsoid"] = [{"radii": radii, "axes": a} for radii, a in zip(res.singular_values, axes, strict=True)]
-    result.update(rows=names, **echo)
-    return finite_json(unbatch(result, batched, [*keys, "ellipsoid"]), res.singular_values, res.manipulability_gradient)
+
+    def compute() -> Answer:
+        res = queries.conditionings(robot, call.Q, query, rows, body.tolerance, body.singular_threshold, body.gradient)
+        nulls = [None] * call.size  # not square / not asked for: null in every entry
+        fields: dict[str, Any] = {
+            "singular_values": res.singular_values,
+            "rank": res.rank,
+            "condition_number": [None if np.isnan(c) else c for c in res.condition_number.tolist()],
+            "inverse_condition": res.inverse_condition,
+            "manipulability": res.manipulability,
+            "determinant": nulls if res.determinant is None else res.determinant,
+            "is_singular": res.is_singular,
+            "ellipsoid": [
+                {"radii": radii, "axes": axes}
+                for radii, axes in zip(res.singular_values, np.swapaxes(res.ellipsoid_axes, 1, 2), strict=True)
+            ],  # axes as rows: unit directions
+            "manipulability_gradient": nulls if res.manipulability_gradient is None else res.manipulability_gradient,
+        }
+        return Answer(fields, {"rows": names, **echo})
+
+    estimate = cost.conditioning(call.size, robot.dof, len(names), body.gradient)
+    return await run(request, call, estimate, compute)
+
+
+# ----------------------------------------------------------------------------- frame transforms
+def _robot_transform(kind: str) -> Callable[..., Any]:
+    async def transform(
+        request: Request, call: Annotated[Call[RobotTransformRequest], Depends(compute_call(RobotTransformRequest))]
+    ) -> Response:
+        robot, body = call.robot, call.body
+        vector = body.twist if kind == "twist" else body.wrench
+        other = body.wrench if kind == "twist" else body.twist
+        if vector is None or other is not None:
+            raise InvalidInput(f"this endpoint moves a {kind}: give `{kind}` (6 numbers) and nothing else")
+        ids = [robot.frame_id(body.to_frame, "to_frame"), robot.frame_id(body.from_frame, "from_frame")]
+
+        def compute() -> Answer:
+            T = queries.frame_poses(robot, call.Q, ids)
+            T_AB = np.linalg.inv(T[:, 0]) @ T[:, 1]
+            mats = np.array([MATRIX[kind](T_AB[b], body.mode) for b in range(call.size)])
+            common = {"from_frame": body.from_frame, "to_frame": body.to_frame, "mode": body.mode}
+            return Answer({kind: mats @ np.asarray(vector), "matrix": mats}, common, npy=kind)
+
+        estimate = cost.poses(call.size, robot.dof, 2, json=False)
+        estimate = cost.Cost(estimate.compute_us + call.size * 5, estimate.work_bytes * 2, call.size * 42 * cost.JSON_NUMBER)
+        return await run(request, call, estimate, compute)
+
+    return transform
+
+
+for _kind in ("twist", "wrench"):
+    route(
+        f"/transforms/{_kind}",
+        RobotTransformRequest,
+        RobotTransformAnswer,
+        f"Move a {_kind} from one robot frame to another at q",
+        f"the moved {_kind}, shape (B, 6)",
+    )(_robot_transform(_kind))

@@ -70,7 +70,7 @@ def load_robot(body: LoadRobot, registry: RegistryDep) -> Response:
     if body.urdf is not None:
         return _loaded(*registry.load_urdf(body.urdf, body.name, body.tip_frame))
     assert body.dh is not None
-    return _loaded(*registry.load_dh(body.dh.model_dump(exclude_none=True)))
+    return _loaded(*registry.load_dh(body.dh))
 
 
 @router.post(

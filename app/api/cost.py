@@ -1,0 +1,98 @@
+"""What a compute request costs, estimated at the door before any work: compute time, working memory, answer size.
+
+Estimates are per configuration for a robot of n degrees of freedom, from
+figures measured on this 2-core machine (UR5 and 64-link DH chains, batch
+1000; Pinocchio's per-call cost grows about linearly in n). They are
+deliberately on the high side. A request whose estimate exceeds a limit is
+refused with 413 naming the limit and its ``KINSERVE_`` setting
+(``shared/API.md``, "Limits"); the same compute estimate decides whether the
+request runs inline on the event loop or in the bounded compute pool
+(:mod:`app.api.offload`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..config import Settings
+from ..errors import TooLarge
+
+JSON_NUMBER = 22  # bytes of one float64 in a JSON answer (orjson's shortest repr, separator)
+POSE_JSON = 640  # one pose object: 16 + 3 + 9 + 4 + 3 numbers and keys
+POSE_OBJECTS = 1000  # the per-pose dict and array views built while writing JSON
+POSE_ARRAY = 128  # one 4×4 float64
+ONE_CALL_US = 0.6  # one Pinocchio Jacobian call, per configuration and joint (0.55–0.93 measured)
+POSE_US = 1.5  # one pose written as JSON
+NUMPY_US = 10.0  # numpy work per configuration and joint: analytical J, dJ/dt, inverse velocity, joint wrenches
+
+
+@dataclass(frozen=True)
+class Cost:
+    """Estimated compute time (µs), working memory and answer size (bytes) of one request."""
+
+    compute_us: float
+    work_bytes: float
+    answer_bytes: float
+
+
+def check(cost: Cost, settings: Settings, what: str) -> None:
+    """413 when an estimate is over its limit; ``what`` describes the request (e.g. "1000 configurations of ur5")."""
+    if cost.answer_bytes > settings.max_answer_bytes:
+        raise TooLarge(
+            f"the answer to {what} would be about {_mb(cost.answer_bytes)}; the limit (KINSERVE_MAX_ANSWER_BYTES) is "
+            f"{_mb(settings.max_answer_bytes)}: send fewer configurations or frames per request, or ask for "
+            "Accept: application/x-npy"
+        )
+    if cost.work_bytes > settings.max_work_bytes:
+        raise TooLarge(
+            f"{what} would need about {_mb(cost.work_bytes)} of working memory; the limit (KINSERVE_MAX_WORK_BYTES) "
+            f"is {_mb(settings.max_work_bytes)}: split the batch"
+        )
+    if cost.compute_us > settings.max_compute_seconds * 1e6:
+        raise TooLarge(
+            f"{what} would take about {cost.compute_us / 1e6:.3g} s to compute; the limit (KINSERVE_MAX_COMPUTE_SECONDS) "
+            f"is {settings.max_compute_seconds:g} s: split the batch"
+        )
+
+
+def _mb(n: float) -> str:
+    return f"{n / 2**20:.1f} MiB"
+
+
+def poses(B: int, n: int, frames: int, json: bool) -> Cost:
+    """/fk and the robot transforms: ``frames`` poses per configuration."""
+    poses_ = B * frames
+    if json:
+        return Cost(B * ONE_CALL_US * n + poses_ * POSE_US, poses_ * (POSE_ARRAY + POSE_OBJECTS + POSE_JSON), poses_ * POSE_JSON)
+    return Cost(B * ONE_CALL_US * n, 2 * poses_ * POSE_ARRAY, poses_ * POSE_ARRAY)
+
+
+def jacobian(B: int, n: int, json: bool, with_pose: bool, per_configuration: bool, derivative: bool) -> Cost:
+    """/jacobian: J (and dJ/dt), poses in JSON; ``per_configuration`` for the numpy paths (analytical, dJ/dt)."""
+    matrices = 2 if derivative else 1
+    J = B * 6 * n * 8.0
+    us = B * n * (NUMPY_US if per_configuration else ONE_CALL_US)
+    if not json:
+        return Cost(us, 3 * matrices * J, J)
+    answer = B * (matrices * 6 * n * JSON_NUMBER + (POSE_JSON if with_pose else 0) + 3 * JSON_NUMBER)
+    work = 3 * matrices * J + (B * (POSE_ARRAY + POSE_OBJECTS) if with_pose else 0) + answer
+    return Cost(us + (B * POSE_US if with_pose else 0), work, answer)
+
+
+def vectors(B: int, n: int, json: bool, per_configuration: float, values: int, npy_values: int) -> Cost:
+    """/velocity, /inverse-velocity, /torques: a Jacobian per configuration, ``values`` numbers answered."""
+    J = B * 6 * n * 8.0
+    answer = B * (values * JSON_NUMBER if json else npy_values * 8)
+    return Cost(B * n * per_configuration, 4 * J + answer + B * 1000, answer)
+
+
+def conditioning(B: int, n: int, rows: int, gradient: bool) -> Cost:
+    """/conditioning: the SVD of the selected rows, and ∂J/∂q (B·n·rows·n floats, three such arrays at once)."""
+    k = min(rows, n)
+    answer = B * (k + 6 + rows * k + k + n) * JSON_NUMBER
+    work = B * 6 * n * 8 * 3 + answer
+    us = B * n * NUMPY_US
+    if gradient:
+        work += 3 * B * n * rows * n * 8
+        us += B * n * n * 0.5
+    return Cost(us, work, answer)
