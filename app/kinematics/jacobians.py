@@ -31,6 +31,7 @@ import pinocchio as pin
 
 from ..errors import ConfigurationError, InvalidInput
 from . import orientation
+from .spatial import blkdiag
 
 REFERENCES = ("world", "local", "spatial")
 
@@ -56,14 +57,6 @@ class FrameQuery:
 def as_6xn(J: np.ndarray, nv: int) -> np.ndarray:
     """A Jacobian-shaped Pinocchio answer as (6, nv): Pinocchio answers (6,) for a one-joint model. The one place."""
     return J.reshape(6, nv)
-
-
-def blkdiag(R: np.ndarray) -> np.ndarray:
-    """blkdiag(R, R): 6×6 for a 3×3 R, or (B, 6, 6) for (B, 3, 3). Changes the axes of a twist or wrench."""
-    out = np.zeros((*R.shape[:-2], 6, 6))
-    out[..., :3, :3] = R
-    out[..., 3:, 3:] = R
-    return out
 
 
 def skews(w: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InvalidInput
+from .spatial import rpy_from_rotations
 
 REPRESENTATION_SINGULARITY_TOL = 1e-8
 
@@ -19,8 +20,7 @@ REPRESENTATION_SINGULARITY_TOL = 1e-8
 def angles(kind: str, R: np.ndarray) -> np.ndarray:
     """The three angles of rotation ``R`` in convention ``kind``."""
     if kind == "rpy":
-        sy = np.hypot(R[0, 0], R[1, 0])
-        return np.array([np.arctan2(R[2, 1], R[2, 2]), np.arctan2(-R[2, 0], sy), np.arctan2(R[1, 0], R[0, 0])])
+        return rpy_from_rotations(R)
     if kind == "rpy_xyz":
         cy = np.hypot(R[0, 0], R[0, 1])
         return np.array([np.arctan2(-R[1, 2], R[2, 2]), np.arctan2(R[0, 2], cy), np.arctan2(-R[0, 1], R[0, 0])])

@@ -75,11 +75,21 @@ def matrix_from_pose(spec: Mapping[str, Any] | None, field: str = "pose") -> np.
     return T
 
 
+GIMBAL_LOCK = 1e-14  # cos(pitch) below this: roll and yaw are not separable, roll is reported as 0 (rebuilds R to ~1e-14)
+
+
 def rpy_from_rotations(R: np.ndarray) -> np.ndarray:
-    """[roll, pitch, yaw] (URDF convention) of rotations R, shape (..., 3, 3) → (..., 3)."""
-    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
-    pitch = np.arctan2(-R[..., 2, 0], np.hypot(R[..., 2, 1], R[..., 2, 2]))
-    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    """[roll, pitch, yaw] (URDF convention, R = Rz(yaw)·Ry(pitch)·Rx(roll)) of rotations R, (..., 3, 3) → (..., 3).
+
+    pitch ∈ [−π/2, π/2]. At gimbal lock (|cos pitch| < ``GIMBAL_LOCK``) only yaw − roll (pitch = π/2) or
+    yaw + roll (pitch = −π/2) is defined: roll is 0 and yaw = atan2(−R01, R11), so the angles still
+    reproduce R. The one RPY extraction of the service (poses and the analytical Jacobian's angles).
+    """
+    cos_pitch = np.hypot(R[..., 2, 1], R[..., 2, 2])
+    locked = cos_pitch < GIMBAL_LOCK
+    roll = np.where(locked, 0.0, np.arctan2(R[..., 2, 1], R[..., 2, 2]))
+    pitch = np.arctan2(-R[..., 2, 0], cos_pitch)
+    yaw = np.where(locked, np.arctan2(-R[..., 0, 1], R[..., 1, 1]), np.arctan2(R[..., 1, 0], R[..., 0, 0]))
     return np.stack([roll, pitch, yaw], axis=-1)
 
 
@@ -150,24 +160,23 @@ def pose_outputs(T: np.ndarray) -> list[dict[str, np.ndarray]]:
     return [{"matrix": m, "translation": p, "rotation": r, "quaternion": q, "rpy": e} for m, p, r, q, e in fields]
 
 
+def blkdiag(R: np.ndarray) -> np.ndarray:
+    """blkdiag(R, R): 6×6 for a 3×3 R, or (B, 6, 6) for (B, 3, 3). Changes the axes of a twist or a wrench."""
+    out = np.zeros((*R.shape[:-2], 6, 6))
+    out[..., :3, :3] = R
+    out[..., 3:, 3:] = R
+    return out
+
+
 def twist_matrix(T_AB: np.ndarray, mode: str) -> np.ndarray:
-    """6×6 map of twists [v; ω] from {B} to {A}: the adjoint (rigid) or diag(R, R) (rotate)."""
-    M = pin.SE3(T_AB[:3, :3], T_AB[:3, 3])
+    """6×6 map of twists [v; ω] from {B} to {A}: the adjoint [[R, [p]×R], [0, R]] (rigid) or diag(R, R) (rotate)."""
     if mode == "rigid":
-        return M.toActionMatrix()
-    return _rotate_only(T_AB)
+        return pin.SE3(T_AB[:3, :3], T_AB[:3, 3]).toActionMatrix()
+    return blkdiag(T_AB[:3, :3])
 
 
 def wrench_matrix(T_AB: np.ndarray, mode: str) -> np.ndarray:
-    """6×6 map of wrenches [f; n] from {B} to {A}: the dual adjoint (rigid) or diag(R, R) (rotate)."""
-    M = pin.SE3(T_AB[:3, :3], T_AB[:3, 3])
+    """6×6 map of wrenches [f; n] from {B} to {A}: the dual adjoint [[R, 0], [[p]×R, R]] (rigid) or diag(R, R)."""
     if mode == "rigid":
-        return M.toDualActionMatrix()
-    return _rotate_only(T_AB)
-
-
-def _rotate_only(T_AB: np.ndarray) -> np.ndarray:
-    out = np.zeros((6, 6))
-    out[:3, :3] = T_AB[:3, :3]
-    out[3:, 3:] = T_AB[:3, :3]
-    return out
+        return pin.SE3(T_AB[:3, :3], T_AB[:3, 3]).toDualActionMatrix()
+    return blkdiag(T_AB[:3, :3])

@@ -73,3 +73,25 @@ def test_twist_and_wrench_maps_match_craig() -> None:
         np.testing.assert_allclose(wrench_matrix(T, "rigid"), transforms.force_transform(T), atol=1e-12)
         np.testing.assert_allclose(twist_matrix(T, "rotate"), transforms.rotation_transform(T), atol=1e-12)
         np.testing.assert_allclose(wrench_matrix(T, "rotate"), transforms.rotation_transform(T), atol=1e-12)
+
+
+@pytest.mark.parametrize("pitch_sign", [1.0, -1.0])
+@pytest.mark.parametrize("gap", [0.0, 1e-16, 1e-15, 1e-14, 1e-12, 1e-9, 1e-7, 1e-4])
+def test_rpy_at_and_near_gimbal_lock_reproduce_the_rotation(pitch_sign: float, gap: float) -> None:
+    """One RPY extraction serves poses and the analytical Jacobian; at pitch = ±π/2 (and within 1e-15 … 1e-4
+    of it) the angles it gives must still rebuild R, and pitch must be right."""
+    from app.kinematics import orientation
+    from app.kinematics.spatial import rpy_from_rotations
+
+    for roll, yaw in [(0.3, -1.1), (-2.0, 2.5), (0.0, 0.7), (1.2, 0.0)]:
+        pitch = pitch_sign * (np.pi / 2 - gap)
+        R = rotations.matrix_from_angles("rpy", [roll, pitch, yaw])
+        for rpy in (rpy_from_rotations(R), rpy_from_rotations(R[None])[0], orientation.angles("rpy", R)):
+            np.testing.assert_allclose(rotations.matrix_from_angles("rpy", rpy), R, atol=1e-12)
+            assert abs(rpy[1] - pitch) < 1e-7
+        if gap >= 1e-4:  # well away from the lock the three angles themselves come back
+            np.testing.assert_allclose(rpy_from_rotations(R), [roll, pitch, yaw], atol=1e-9)
+    poses = pose_outputs(np.array([rotations.homogeneous(rotations.roty(pitch_sign * np.pi / 2) @ rotations.rotx(0.4))]))
+    np.testing.assert_allclose(
+        rotations.matrix_from_angles("rpy", poses[0]["rpy"]), rotations.roty(pitch_sign * np.pi / 2) @ rotations.rotx(0.4), atol=1e-12
+    )
