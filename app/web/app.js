@@ -1,4 +1,6 @@
 // kinserve's page: a client of the service's public endpoints like any other. No libraries.
+// Every string from the service reaches the page as text (el() or textContent), never as markup:
+// nothing here uses innerHTML, insertAdjacentHTML or outerHTML.
 "use strict";
 
 const $ = (id) => document.getElementById(id);
@@ -17,13 +19,68 @@ const state = {
   map: null, // {xs, ys, w, jx, jy}
 };
 
+// An element with properties (className, title, …) and children; strings become text nodes.
+function el(tag, props = {}, ...children) {
+  const e = Object.assign(document.createElement(tag), props);
+  e.append(...children);
+  return e;
+}
+
+// ---------------------------------------------------------------- requests (with the API token, when the service wants one)
+const TOKEN_KEY = "kinserve-token";
+let asking = null; // the open token question, shared by every request that needs it
+
+function askToken(refused) {
+  asking ??= new Promise((resolve) => {
+    const dialog = $("token-dialog");
+    $("token-message").textContent = refused
+      ? "The service refused this token. Enter it again:"
+      : "This service needs an API token (KINSERVE_API_TOKEN):";
+    $("token-input").value = "";
+    dialog.addEventListener("close", () => {
+      asking = null;
+      const token = dialog.returnValue === "ok" ? $("token-input").value.trim() : "";
+      if (token) sessionStorage.setItem(TOKEN_KEY, token);
+      resolve(Boolean(token));
+    }, { once: true });
+    dialog.showModal();
+  });
+  return asking;
+}
+
+// fetch() with the token; a 401 asks for a token (once for all requests waiting) and tries again.
+async function request(path, init = {}) {
+  for (;;) {
+    const token = sessionStorage.getItem(TOKEN_KEY);
+    const headers = new Headers(init.headers);
+    if (token) headers.set("authorization", `Bearer ${token}`);
+    const r = await fetch(path, { ...init, headers });
+    if (r.status !== 401) return r;
+    if (sessionStorage.getItem(TOKEN_KEY) !== token) continue; // a new token arrived meanwhile
+    if (!(await askToken(token !== null))) return r; // cancelled: the 401 stands
+  }
+}
+
+function detailText(detail, status) {
+  if (typeof detail === "string") return detail;
+  if (Array.isArray(detail)) { // validation errors: one "field: message (got input)" each
+    return detail.map((d) => `${d.field ?? (d.loc || []).join(".")}: ${d.msg}${d.input === undefined ? "" : ` (got ${d.input})`}`).join("; ");
+  }
+  return detail === undefined ? `HTTP ${status}` : JSON.stringify(detail);
+}
+
+// GET without a body, POST with one (JSON, or a FormData as multipart).
 async function api(path, body) {
-  const init = body === undefined ? {} : { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) };
-  const r = await fetch(path, init);
+  const init = body === undefined ? {}
+    : body instanceof FormData ? { method: "POST", body }
+    : { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) };
+  const r = await request(path, init);
   const data = await r.json().catch(() => ({}));
-  if (!r.ok) throw new Error(typeof data.detail === "string" ? data.detail : JSON.stringify(data.detail || r.status));
+  if (!r.ok) throw new Error(detailText(data.detail, r.status));
   return data;
 }
+
+const showError = (box, err) => box.replaceChildren(el("span", { className: "error" }, err.message));
 
 const fmt = (x, d = 4) => (x === null || x === undefined ? "—" : Number(x).toFixed(d));
 
@@ -31,7 +88,7 @@ const fmt = (x, d = 4) => (x === null || x === undefined ? "—" : Number(x).toF
 async function listRobots(select) {
   const [catalog, loaded] = await Promise.all([api("/robots/catalog"), api("/robots")]);
   const sel = $("robot");
-  sel.innerHTML = "";
+  sel.replaceChildren();
   const group = (label, items) => {
     const g = document.createElement("optgroup");
     g.label = label;
@@ -68,7 +125,7 @@ async function selectRobot(id) {
 // ---------------------------------------------------------------- sliders
 function buildSliders() {
   const box = $("joints");
-  box.innerHTML = "";
+  box.replaceChildren();
   state.robot.joints.forEach((j, k) => {
     const [lo, hi] = limits(j);
     const row = document.createElement("div");
@@ -145,22 +202,24 @@ async function update() {
     if (state.map) drawMap();
     document.body.dataset.updated = String(seq);
   } catch (err) {
-    if (seq === state.seq) $("conditioning").innerHTML = `<div class="error">${err.message}</div>`;
+    if (seq === state.seq) showError($("conditioning"), err);
   }
 }
 
+// A table row: a heading cell, then one cell per number.
+const numberRow = (head, xs, d) => el("tr", {}, el("th", {}, head), ...xs.map((x) => el("td", {}, fmt(x, d))));
+
 function showPose(pose) {
-  const t = pose.translation, r = pose.rpy, qq = pose.quaternion;
-  $("pose").innerHTML =
-    `<tr><th>xyz (m)</th>${t.map((x) => `<td>${fmt(x)}</td>`).join("")}</tr>` +
-    `<tr><th>rpy (rad)</th>${r.map((x) => `<td>${fmt(x)}</td>`).join("")}</tr>` +
-    `<tr><th>quat xyzw</th>${qq.map((x) => `<td>${fmt(x)}</td>`).join("")}</tr>`;
+  $("pose").replaceChildren(
+    numberRow("xyz (m)", pose.translation),
+    numberRow("rpy (rad)", pose.rpy),
+    numberRow("quat xyzw", pose.quaternion),
+  );
 }
 
 function showJacobian(jac, q) {
-  const head = `<tr><th></th>${jac.joint_names.map((n) => `<th title="${n}">${n}</th>`).join("")}</tr>`;
-  const rows = jac.jacobian.map((row, i) => `<tr><th>${jac.rows[i]}</th>${row.map((x) => `<td>${fmt(x)}</td>`).join("")}</tr>`);
-  $("jacobian").innerHTML = head + rows.join("");
+  const head = el("tr", {}, el("th"), ...jac.joint_names.map((n) => el("th", { title: n }, n)));
+  $("jacobian").replaceChildren(head, ...jac.jacobian.map((row, i) => numberRow(jac.rows[i], row)));
   $("jacobian").dataset.q = JSON.stringify(q); // the configuration these numbers belong to
   $("jacobian").dataset.reference = jac.reference;
 }
@@ -178,19 +237,23 @@ function showConditioning(c) {
   } else {
     warn.hidden = true;
   }
-  $("conditioning").innerHTML =
-    `<table><tr><th>condition number</th><td id="cond-number">${fmt(c.condition_number, 3)}</td></tr>` +
-    `<tr><th>manipulability √det(JJᵀ)</th><td id="manipulability">${fmt(c.manipulability, 6)}</td></tr>` +
-    `<tr><th>determinant</th><td>${fmt(c.determinant, 6)}</td></tr>` +
-    `<tr><th>rank</th><td>${c.rank}</td></tr></table>`;
+  const item = (label, value, id = "") => el("tr", {}, el("th", {}, label), el("td", id ? { id } : {}, value));
+  $("conditioning").replaceChildren(el("table", {},
+    item("condition number", fmt(c.condition_number, 3), "cond-number"),
+    item("manipulability √det(JJᵀ)", fmt(c.manipulability, 6), "manipulability"),
+    item("determinant", fmt(c.determinant, 6)),
+    item("rank", String(c.rank)),
+  ));
   const smax = Math.max(...c.singular_values, 1e-12);
-  $("singular-bars").innerHTML = c.singular_values
-    .map((s, i) => `<div class="bar"><span>σ${i + 1}</span><div class="fill" style="width:${(100 * s) / smax}%"></div><span>${fmt(s)}</span></div>`)
-    .join("");
+  $("singular-bars").replaceChildren(...c.singular_values.map((s, i) => {
+    const fill = el("div", { className: "fill" });
+    fill.style.width = `${(100 * s) / smax}%`; // a CSSOM property, which the page's CSP allows (a style="" attribute it would not)
+    return el("div", { className: "bar" }, el("span", {}, `σ${i + 1}`), fill, el("span", {}, fmt(s)));
+  }));
 }
 
 function showTorques(t) {
-  $("torques").innerHTML = t.joint_names.map((n, k) => `<tr><th>${n}</th><td>${fmt(t.tau[k], 4)}</td></tr>`).join("");
+  $("torques").replaceChildren(...t.joint_names.map((n, k) => numberRow(n, [t.tau[k]])));
 }
 
 // ---------------------------------------------------------------- 3D view: a stick figure, orthographic
@@ -289,7 +352,7 @@ function setupView() {
 function buildMapSelectors() {
   for (const [id, pick] of [["map-x", 0], ["map-y", 1]]) {
     const sel = $(id);
-    sel.innerHTML = "";
+    sel.replaceChildren();
     state.robot.joints.forEach((j, k) => sel.append(new Option(j.name, String(k))));
     sel.value = String(Math.min(pick, state.robot.joints.length - 1));
   }
@@ -354,7 +417,11 @@ function drawMap() {
 
 // ---------------------------------------------------------------- wiring
 function setup() {
-  $("wrench").innerHTML = WRENCH.map((n, i) => `<label>${n}<input type="number" step="any" value="${i === 2 ? -10 : 0}" aria-label="${n}"></label>`).join("");
+  $("wrench").replaceChildren(...WRENCH.map((n, i) => {
+    const input = el("input", { type: "number", step: "any", value: i === 2 ? "-10" : "0" });
+    input.setAttribute("aria-label", n);
+    return el("label", {}, n, input);
+  }));
   $("wrench").addEventListener("input", () => schedule());
   $("gravity").addEventListener("change", () => schedule(0));
   $("reference").addEventListener("change", () => schedule(0));
@@ -363,27 +430,33 @@ function setup() {
   $("random").addEventListener("click", () => setQ(state.robot.joints.map((j) => { const [lo, hi] = limits(j); return lo + Math.random() * (hi - lo); })));
   $("robot").addEventListener("change", (e) => selectRobot(e.target.value));
   $("map-draw").addEventListener("click", () => computeMap().catch((err) => { $("map-legend").textContent = err.message; }));
-  $("urdf-file").addEventListener("change", async (e) => {
-    const file = e.target.files[0];
-    if (!file) return;
-    const form = new FormData();
-    form.append("file", file);
-    const r = await fetch("/robots/upload", { method: "POST", body: form });
-    const data = await r.json();
-    if (!r.ok) { $("load-status").innerHTML = `<span class="error">${data.detail}</span>`; return; }
-    $("load-status").textContent = `loaded ${data.name} as ${data.id}`;
-    await listRobots(data.id);
-    await selectRobot(data.id);
-  });
-  $("dh-load").addEventListener("click", async () => {
+  const load = async (body) => {
     try {
-      const data = await api("/robots", { dh: JSON.parse($("dh-text").value) });
+      const data = await api(body instanceof FormData ? "/robots/upload" : "/robots", body);
       $("load-status").textContent = `loaded ${data.name} as ${data.id}`;
       await listRobots(data.id);
       await selectRobot(data.id);
     } catch (err) {
-      $("load-status").innerHTML = `<span class="error">${err.message}</span>`;
+      showError($("load-status"), err);
     }
+  };
+  $("urdf-file").addEventListener("change", (e) => {
+    const file = e.target.files[0];
+    if (!file) return;
+    const form = new FormData();
+    form.append("file", file);
+    e.target.value = ""; // the same file may be picked again
+    load(form);
+  });
+  $("dh-load").addEventListener("click", () => {
+    let dh;
+    try {
+      dh = JSON.parse($("dh-text").value);
+    } catch (err) {
+      showError($("load-status"), err);
+      return;
+    }
+    load({ dh });
   });
   setupView();
 }

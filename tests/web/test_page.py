@@ -10,6 +10,7 @@ import os
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
+from xml.sax.saxutils import quoteattr
 
 import httpx
 import numpy as np
@@ -146,3 +147,81 @@ def test_load_a_dh_table_from_the_page(page: object) -> None:
     assert "loaded planar2" in page.inner_text("#load-status")  # type: ignore[attr-defined]
     set_q(page, [0.0, 0.0])
     np.testing.assert_allclose(table(page, "#jacobian")[:, 0], [0, 2, 0, 0, 0, 1], atol=1e-4)
+
+
+# ---------------------------------------------------------------- data is text, never markup (issue #13)
+IMG = '<img src=x onerror="window.__xss=1">'
+SCRIPT = "<script>window.__xss=2</script>"
+QUOTED = "\"quoted' & <b>bold</b>"
+TIP = "<b>tip</b> & <i>co</i>"
+
+
+def hostile_urdf() -> str:
+    """A minimal valid URDF (base, two revolute joints with limits, two links) whose names are all markup."""
+    a = quoteattr
+
+    def joint(name: str, parent: str, child: str) -> str:
+        return (
+            f'<joint name={a(name)} type="revolute"><parent link={a(parent)}/><child link={a(child)}/>'
+            '<origin xyz="0 0 0.2"/><axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="1" velocity="1"/></joint>'
+        )
+
+    return (
+        f'<robot name={a(IMG)}><link name="base"/><link name={a(QUOTED)}/><link name={a(TIP)}/>'
+        f"{joint(IMG, 'base', QUOTED)}{joint(SCRIPT, QUOTED, TIP)}</robot>"
+    )
+
+
+def assert_inert(page: object) -> None:
+    """No markup from data became an element, and no script from data ran."""
+    assert page.evaluate("window.__xss") is None  # type: ignore[attr-defined]
+    counts = page.evaluate(  # type: ignore[attr-defined]
+        "() => ['img', 'script', 'b', 'i'].map(t => document.getElementsByTagName(t).length)"
+    )
+    assert counts == [0, 1, 0, 0], counts  # the one script is /static/app.js
+
+
+def test_names_from_the_service_show_as_text(page: object, server: LiveServer) -> None:
+    r = httpx.post(f"{server.url}/robots", json={"urdf": hostile_urdf()})
+    assert r.status_code in (200, 201), r.text
+    robot = r.json()
+    assert robot["name"] == IMG and [j["name"] for j in robot["joints"]] == [IMG, SCRIPT]
+    assert robot["tip_frame"] == TIP and QUOTED in robot["frames"]
+    page.reload()  # type: ignore[attr-defined]
+    page.wait_for_selector("#jacobian tr")  # type: ignore[attr-defined]
+    select_robot(page, robot["id"])
+    page.wait_for_function("() => document.querySelectorAll('#torques th').length === 2")  # type: ignore[attr-defined]
+    set_q(page, [0.3, -0.2])
+    names = [IMG, SCRIPT]
+    texts = lambda sel: page.eval_on_selector_all(sel, "els => els.map(e => e.textContent)")  # type: ignore[attr-defined]  # noqa: E731
+    assert texts("#joints .name") == names
+    assert page.eval_on_selector_all("#joints input", "els => els.map(e => e.getAttribute('aria-label'))") == names  # type: ignore[attr-defined]
+    assert texts("#jacobian tr:first-child th")[1:] == names
+    assert page.eval_on_selector_all("#jacobian tr:first-child th", "els => els.map(e => e.title)")[1:] == names  # type: ignore[attr-defined]
+    assert texts("#torques th") == names
+    assert texts("#map-x option") == names
+    assert page.text_content("#tip-name") == TIP  # type: ignore[attr-defined]
+    assert page.inner_text("#robot option:checked").startswith(IMG)  # type: ignore[attr-defined]
+    assert page.is_visible("#joints .name")  # type: ignore[attr-defined]
+    assert page.inner_text("#torques th") == IMG  # type: ignore[attr-defined]  # visible text is the raw name
+    np.testing.assert_allclose(
+        table(page, "#jacobian"),
+        httpx.post(f"{server.url}/robots/{robot['id']}/jacobian", json={"q": [0.3, -0.2]}).json()["jacobian"],
+        atol=6e-5,
+    )
+    assert_inert(page)
+
+
+def test_error_texts_show_their_markup_literally(page: object) -> None:
+    bad = quoteattr(IMG.replace("__xss=1", "__xss=3"))
+    urdf = f'<robot name="dup"><link name="base"/><link name={bad}/><link name={bad}/></robot>'
+    page.click("#load summary")  # type: ignore[attr-defined]
+    page.set_input_files("#urdf-file", files=[{"name": "dup.urdf", "mimeType": "application/xml", "buffer": urdf.encode()}])  # type: ignore[attr-defined]
+    page.wait_for_selector("#load-status .error")  # type: ignore[attr-defined]
+    assert page.inner_text("#load-status") == f"urdf: duplicate link name '{IMG.replace('__xss=1', '__xss=3')}'"  # type: ignore[attr-defined]
+    assert_inert(page)
+    page.fill("#dh-text", '{"name": "x", "convention": "<i>tag</i>", "links": [{"type": "revolute", "a": 1, "alpha": 0}]}')  # type: ignore[attr-defined]
+    page.click("#dh-load")  # type: ignore[attr-defined]
+    page.wait_for_function("() => document.querySelector('#load-status').textContent.includes('convention')")  # type: ignore[attr-defined]
+    assert "(got '<i>tag</i>')" in page.inner_text("#load-status")  # type: ignore[attr-defined]
+    assert_inert(page)
