@@ -17,8 +17,9 @@ from fastapi.staticfiles import StaticFiles
 
 from . import __version__
 from .api.deps import RegistryDep
+from .api.headers import SecurityHeaders
 from .api.limits import BodySizeLimit
-from .api.methods import AllowAllMethods
+from .api.methods import AllowAllMethods, HeadAsGet
 from .api.routes import compute, robots, transforms
 from .api.schemas import ERROR_RESPONSES, Health
 from .config import Settings, get_settings
@@ -115,5 +116,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"], allow_headers=["*"])
     app.add_middleware(AllowAllMethods)
+    app.add_middleware(HeadAsGet)
+    app.add_middleware(SecurityHeaders)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     return app

@@ -1,0 +1,154 @@
+"""The page's HTTP side (issue #13): security headers, 405 `Allow`, HEAD on every GET route, token on the GET routes."""
+
+from __future__ import annotations
+
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from app.api.headers import PAGE_CSP
+from app.config import Settings
+from app.main import WEB_DIR, create_app
+
+PAGE_FILES = ["/", "/static/app.js", "/static/style.css", "/static/index.html"]
+NOT_IN_SCHEMA_GETS = ["/", "/docs", "/redoc", "/openapi.json", "/docs/oauth2-redirect", *PAGE_FILES[1:]]
+EXAMPLE = {"robot_id": "ur5"}
+
+
+def test_page_and_static_files_carry_the_csp_and_friends(client: TestClient) -> None:
+    for path in PAGE_FILES:
+        r = client.get(path)
+        assert r.status_code == 200, path
+        csp = r.headers["content-security-policy"]
+        assert csp == PAGE_CSP
+        for directive in (
+            "script-src 'self'",
+            "style-src 'self'",
+            "object-src 'none'",
+            "base-uri 'none'",
+            "frame-ancestors 'none'",
+        ):
+            assert directive in csp
+        assert "unsafe-inline" not in csp and "unsafe-eval" not in csp and "http" not in csp
+        assert r.headers["x-content-type-options"] == "nosniff"
+        assert r.headers["referrer-policy"] == "no-referrer"
+    # a 404 under /static is a page resource too
+    assert client.get("/static/missing.js").headers["content-security-policy"] == PAGE_CSP
+
+
+def test_docs_keep_their_cdn_and_inline_script(client: TestClient) -> None:
+    for path in ("/docs", "/redoc"):
+        r = client.get(path)
+        assert r.status_code == 200 and "content-security-policy" not in r.headers
+        assert r.headers["x-content-type-options"] == "nosniff"
+    assert client.get("/health").headers["x-content-type-options"] == "nosniff"
+
+
+class _Inline(HTMLParser):
+    """Collects whatever a CSP without 'unsafe-inline' would block in a document."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.found: list[str] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        names = {k for k, _ in attrs}
+        if tag == "script" and "src" not in names:
+            self.found.append("inline <script>")
+        if tag == "style":
+            self.found.append("<style>")
+        self.found += [f"{tag} {k}=" for k in names if k == "style" or k.startswith("on")]
+        href = dict(attrs).get("href") or dict(attrs).get("src") or ""
+        if href.startswith(("http:", "https:", "//", "javascript:")):
+            self.found.append(f"{tag} loads {href}")
+
+
+def test_index_html_has_no_inline_script_style_or_handlers() -> None:
+    parser = _Inline()
+    parser.feed((WEB_DIR / "index.html").read_text())
+    assert parser.found == []
+
+
+ALLOW = [
+    ("PUT", "/robots", "GET, HEAD, POST"),
+    ("PATCH", "/robots/ur5", "DELETE, GET, HEAD"),
+    ("GET", "/robots/ur5/jacobian", "POST"),
+    ("PUT", "/robots/upload", "DELETE, GET, HEAD, POST"),  # GET/DELETE /robots/{robot_id} match it too
+    ("POST", "/robots/catalog", "DELETE, GET, HEAD"),  # /robots/{robot_id} matches this path too
+    ("POST", "/health", "GET, HEAD"),
+    ("DELETE", "/", "GET, HEAD"),
+    ("POST", "/static/app.js", "GET, HEAD"),
+    ("PUT", "/static/missing.js", "GET, HEAD"),
+    ("GET", "/transforms/twist", "POST"),
+    ("DELETE", "/robots/ur5/transforms/wrench", "POST"),
+    ("POST", "/docs", "GET, HEAD"),
+    ("POST", "/openapi.json", "GET, HEAD"),
+]
+
+
+@pytest.mark.parametrize(("method", "path", "allow"), ALLOW)
+def test_405_lists_every_method_of_the_path(client: TestClient, method: str, path: str, allow: str) -> None:
+    r = client.request(method, path)
+    assert r.status_code == 405, r.text
+    assert r.headers["allow"] == allow
+
+
+def get_paths(client: TestClient) -> list[str]:
+    schema = client.get("/openapi.json").json()
+    paths = [p.format(**EXAMPLE) for p, ops in schema["paths"].items() if "get" in ops]
+    return paths + NOT_IN_SCHEMA_GETS
+
+
+def test_every_get_route_is_tested_for_head(client: TestClient) -> None:
+    paths = get_paths(client)
+    assert {"/health", "/robots", "/robots/catalog", "/robots/ur5", "/", "/static/app.js"} <= set(paths)
+
+
+def test_head_answers_every_get_route_like_get_without_a_body(client: TestClient) -> None:
+    for path in get_paths(client):
+        got = client.get(path)
+        head = client.head(path)
+        assert got.status_code == 200, path
+        assert head.status_code == 200, (path, head.text)
+        assert head.content == b"", path
+        assert head.headers["content-type"] == got.headers["content-type"], path
+        if "content-length" in got.headers and path != "/openapi.json":
+            assert head.headers["content-length"] == got.headers["content-length"], path
+    assert client.head("/robots/no-such-robot").status_code == 404
+    assert client.head("/robots/ur5/jacobian").status_code == 405
+    assert client.head("/robots/ur5/jacobian").headers["allow"] == "POST"
+
+
+def test_openapi_has_no_head_or_duplicate_operations(client: TestClient) -> None:
+    schema = client.get("/openapi.json").json()
+    ids = [op["operationId"] for ops in schema["paths"].values() for op in ops.values()]
+    assert len(ids) == len(set(ids))
+    assert not any("head" in ops for ops in schema["paths"].values())
+
+
+@pytest.fixture
+def protected(tmp_path: Path) -> TestClient:
+    return TestClient(create_app(Settings(data_dir=tmp_path / "data", api_token="s3cret", protect_compute=True)))
+
+
+GUARDED_GETS = ["/robots", "/robots/catalog", "/robots/ur5", "/robots/no-such-robot"]
+
+
+def test_protect_compute_guards_the_robot_get_routes(protected: TestClient) -> None:
+    good = {"authorization": "Bearer s3cret"}
+    for path in GUARDED_GETS:
+        assert protected.get(path).status_code == 401, path
+        assert protected.head(path).status_code == 401, path
+        assert protected.get(path, headers={"authorization": "Bearer wrong"}).status_code == 401, path
+        assert protected.get(path, headers=good).status_code == (404 if "no-such" in path else 200), path
+    for path in ("/health", "/", "/static/app.js"):
+        assert protected.get(path).status_code == 200, path
+
+
+def test_without_protect_compute_the_get_routes_stay_open(tmp_path: Path) -> None:
+    client = TestClient(create_app(Settings(data_dir=tmp_path / "data", api_token="s3cret")))
+    for path in GUARDED_GETS[:3]:
+        assert client.get(path).status_code == 200, path
+    assert client.post("/robots", json={"builtin": "ur5"}).status_code == 401
