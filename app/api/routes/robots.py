@@ -10,7 +10,7 @@ from starlette.concurrency import run_in_threadpool
 from ...errors import InvalidInput, TooLarge
 from ...kinematics.robot import Robot
 from ...registry.catalog import catalog
-from ..deps import RegistryDep, RobotDep, SettingsDep, require_write
+from ..deps import RegistryDep, RobotDep, SettingsDep, require_compute, require_write
 from ..responses import NumpyJSONResponse
 from ..routing import OrjsonRoute
 from ..schemas import CatalogEntryOut, LoadRobot, RobotSummary
@@ -39,7 +39,12 @@ def _loaded(robot_id: str, robot: Robot, created: bool) -> Response:
     return NumpyJSONResponse(summary(robot_id, robot), status_code=201 if created else 200)
 
 
-@router.get("/catalog", response_model=list[CatalogEntryOut], summary="Built-in robots loadable by name")
+@router.get(
+    "/catalog",
+    response_model=list[CatalogEntryOut],
+    summary="Built-in robots loadable by name",
+    dependencies=[Depends(require_compute)],
+)
 def list_catalog(registry: RegistryDep) -> Response:
     out = []
     for name, entry in catalog().items():
@@ -97,12 +102,17 @@ async def upload_robot(
     return _loaded(*(await run_in_threadpool(registry.load_urdf, text, name or None, tip_frame or None)))
 
 
-@router.get("", response_model=list[RobotSummary], summary="Loaded robots")
+@router.get("", response_model=list[RobotSummary], summary="Loaded robots", dependencies=[Depends(require_compute)])
 def list_robots(registry: RegistryDep) -> Response:
     return NumpyJSONResponse([summary(robot_id, robot) for robot_id, robot in registry.loaded()])
 
 
-@router.get("/{robot_id}", response_model=RobotSummary, summary="One robot (a loaded id or a built-in name)")
+@router.get(
+    "/{robot_id}",
+    response_model=RobotSummary,
+    summary="One robot (a loaded id or a built-in name)",
+    dependencies=[Depends(require_compute)],
+)
 def get_robot_summary(robot_id: str, robot: RobotDep) -> Response:
     return NumpyJSONResponse(summary(robot_id, robot))
 
