@@ -428,7 +428,7 @@ function setup() {
   $("degrees").addEventListener("change", () => state.robot.joints.forEach((_, k) => showValue(k)));
   $("zero").addEventListener("click", () => setQ(state.robot.joints.map((j) => { const [lo, hi] = limits(j); return Math.min(hi, Math.max(lo, 0)); })));
   $("random").addEventListener("click", () => setQ(state.robot.joints.map((j) => { const [lo, hi] = limits(j); return lo + Math.random() * (hi - lo); })));
-  $("robot").addEventListener("change", (e) => selectRobot(e.target.value));
+  $("robot").addEventListener("change", (e) => selectRobot(e.target.value).catch((err) => showError($("conditioning"), err)));
   $("map-draw").addEventListener("click", () => computeMap().catch((err) => { $("map-legend").textContent = err.message; }));
   const load = async (body) => {
     try {
@@ -465,4 +465,4 @@ function setup() {
   setup();
   await listRobots();
   await selectRobot($("robot").value);
-})();
+})().catch((err) => showError($("conditioning"), err));

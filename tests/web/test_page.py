@@ -56,11 +56,19 @@ def browser() -> Iterator[object]:
         b.close()
 
 
+def watch(page: object, errors: list[str]) -> None:
+    """Collect script errors and Content-Security-Policy violations (Chromium reports those on the console)."""
+    page.on("pageerror", lambda e: errors.append(str(e)))  # type: ignore[attr-defined]
+    page.on(  # type: ignore[attr-defined]
+        "console", lambda m: errors.append(m.text) if "Content Security Policy" in m.text else None
+    )
+
+
 @pytest.fixture
 def page(browser: object, server: LiveServer) -> Iterator[object]:
     page = browser.new_page(viewport={"width": 1366, "height": 900})  # type: ignore[attr-defined]
     errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
+    watch(page, errors)
     page.goto(server.url + "/")
     page.wait_for_selector("#jacobian tr")
     yield page
@@ -225,3 +233,65 @@ def test_error_texts_show_their_markup_literally(page: object) -> None:
     page.wait_for_function("() => document.querySelector('#load-status').textContent.includes('convention')")  # type: ignore[attr-defined]
     assert "(got '<i>tag</i>')" in page.inner_text("#load-status")  # type: ignore[attr-defined]
     assert_inert(page)
+
+
+# ---------------------------------------------------------------- the API token (KINSERVE_API_TOKEN)
+TOKEN = "s3cret-token"
+
+
+@pytest.fixture(scope="module")
+def protected_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    env = {"KINSERVE_API_TOKEN": TOKEN, "KINSERVE_PROTECT_COMPUTE": "true"}
+    with live_server(tmp_path_factory.mktemp("web-token-data"), env=env) as s:
+        yield s
+
+
+def answer_token(page: object, token: str, expect: str) -> None:
+    page.wait_for_selector("#token-dialog[open]")  # type: ignore[attr-defined]
+    assert expect in page.inner_text("#token-message")  # type: ignore[attr-defined]
+    page.fill("#token-input", token)  # type: ignore[attr-defined]
+    page.click("#token-ok")  # type: ignore[attr-defined]
+
+
+def test_the_page_asks_for_the_token_and_asks_again_when_refused(browser: object, protected_server: LiveServer) -> None:
+    url = protected_server.url
+    assert httpx.get(f"{url}/robots/catalog").status_code == 401
+    page = browser.new_page(viewport={"width": 1366, "height": 900})  # type: ignore[attr-defined]
+    errors: list[str] = []
+    watch(page, errors)
+    page.goto(url + "/")
+    # cancelled: the service's 401 message shows, nothing else happens
+    page.wait_for_selector("#token-dialog[open]")
+    page.click("#token-dialog button[value=cancel]")
+    page.wait_for_selector("#conditioning .error")
+    assert "Authorization: Bearer" in page.inner_text("#conditioning")
+    # a reload asks again; a wrong token is asked for again; the right one makes the page work
+    page.reload()
+    answer_token(page, "wrong", "needs an API token")
+    page.wait_for_function("() => document.querySelector('#token-message').textContent.includes('refused')")
+    answer_token(page, TOKEN, "refused")
+    page.wait_for_selector("#jacobian tr")
+    assert page.evaluate("sessionStorage.getItem('kinserve-token')") == TOKEN
+    assert not page.is_visible("#token-dialog")
+    select_robot(page, "puma560")
+    q = [0.3, 0.6, -0.4, 0.2, 0.7, -0.1]
+    set_q(page, q)
+    auth = {"authorization": f"Bearer {TOKEN}"}
+    expected = httpx.post(f"{url}/robots/puma560/jacobian", json={"q": q}, headers=auth).json()["jacobian"]
+    np.testing.assert_allclose(table(page, "#jacobian"), expected, atol=6e-5)
+    # writes work with the same token
+    page.click("#load summary")
+    page.click("#dh-load")
+    page.wait_for_function("() => (document.body.dataset.robot || '').startsWith('dh-')")
+    # a later 401 (the token changed under the page) asks again, and the answer resumes the update
+    page.evaluate("sessionStorage.setItem('kinserve-token', 'stale')")
+    page.click("#zero")
+    answer_token(page, TOKEN, "refused")
+    set_q(page, [0.0, 0.0])
+    np.testing.assert_allclose(table(page, "#jacobian")[:, 0], [0, 2, 0, 0, 0, 1], atol=1e-4)
+    # a reload keeps the token of this tab: no question
+    page.reload()
+    page.wait_for_selector("#jacobian tr")
+    assert not page.is_visible("#token-dialog")
+    assert not errors, errors
+    page.close()
