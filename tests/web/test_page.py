@@ -10,6 +10,7 @@ import os
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
+from xml.sax.saxutils import quoteattr
 
 import httpx
 import numpy as np
@@ -55,11 +56,19 @@ def browser() -> Iterator[object]:
         b.close()
 
 
+def watch(page: object, errors: list[str]) -> None:
+    """Collect script errors and Content-Security-Policy violations (Chromium reports those on the console)."""
+    page.on("pageerror", lambda e: errors.append(str(e)))  # type: ignore[attr-defined]
+    page.on(  # type: ignore[attr-defined]
+        "console", lambda m: errors.append(m.text) if "Content Security Policy" in m.text else None
+    )
+
+
 @pytest.fixture
 def page(browser: object, server: LiveServer) -> Iterator[object]:
     page = browser.new_page(viewport={"width": 1366, "height": 900})  # type: ignore[attr-defined]
     errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
+    watch(page, errors)
     page.goto(server.url + "/")
     page.wait_for_selector("#jacobian tr")
     yield page
@@ -146,3 +155,143 @@ def test_load_a_dh_table_from_the_page(page: object) -> None:
     assert "loaded planar2" in page.inner_text("#load-status")  # type: ignore[attr-defined]
     set_q(page, [0.0, 0.0])
     np.testing.assert_allclose(table(page, "#jacobian")[:, 0], [0, 2, 0, 0, 0, 1], atol=1e-4)
+
+
+# ---------------------------------------------------------------- data is text, never markup (issue #13)
+IMG = '<img src=x onerror="window.__xss=1">'
+SCRIPT = "<script>window.__xss=2</script>"
+QUOTED = "\"quoted' & <b>bold</b>"
+TIP = "<b>tip</b> & <i>co</i>"
+
+
+def hostile_urdf() -> str:
+    """A minimal valid URDF (base, two revolute joints with limits, two links) whose names are all markup."""
+    a = quoteattr
+
+    def joint(name: str, parent: str, child: str) -> str:
+        return (
+            f'<joint name={a(name)} type="revolute"><parent link={a(parent)}/><child link={a(child)}/>'
+            '<origin xyz="0 0 0.2"/><axis xyz="0 1 0"/><limit lower="-2" upper="2" effort="1" velocity="1"/></joint>'
+        )
+
+    return (
+        f'<robot name={a(IMG)}><link name="base"/><link name={a(QUOTED)}/><link name={a(TIP)}/>'
+        f"{joint(IMG, 'base', QUOTED)}{joint(SCRIPT, QUOTED, TIP)}</robot>"
+    )
+
+
+def assert_inert(page: object) -> None:
+    """No markup from data became an element, and no script from data ran."""
+    assert page.evaluate("window.__xss") is None  # type: ignore[attr-defined]
+    counts = page.evaluate(  # type: ignore[attr-defined]
+        "() => ['img', 'script', 'b', 'i'].map(t => document.getElementsByTagName(t).length)"
+    )
+    assert counts == [0, 1, 0, 0], counts  # the one script is /static/app.js
+
+
+def test_names_from_the_service_show_as_text(page: object, server: LiveServer) -> None:
+    r = httpx.post(f"{server.url}/robots", json={"urdf": hostile_urdf()})
+    assert r.status_code in (200, 201), r.text
+    robot = r.json()
+    assert robot["name"] == IMG and [j["name"] for j in robot["joints"]] == [IMG, SCRIPT]
+    assert robot["tip_frame"] == TIP and QUOTED in robot["frames"]
+    page.reload()  # type: ignore[attr-defined]
+    page.wait_for_selector("#jacobian tr")  # type: ignore[attr-defined]
+    select_robot(page, robot["id"])
+    page.wait_for_function("() => document.querySelectorAll('#torques th').length === 2")  # type: ignore[attr-defined]
+    set_q(page, [0.3, -0.2])
+    names = [IMG, SCRIPT]
+    texts = lambda sel: page.eval_on_selector_all(sel, "els => els.map(e => e.textContent)")  # type: ignore[attr-defined]  # noqa: E731
+    assert texts("#joints .name") == names
+    assert page.eval_on_selector_all("#joints input", "els => els.map(e => e.getAttribute('aria-label'))") == names  # type: ignore[attr-defined]
+    assert texts("#jacobian tr:first-child th")[1:] == names
+    assert page.eval_on_selector_all("#jacobian tr:first-child th", "els => els.map(e => e.title)")[1:] == names  # type: ignore[attr-defined]
+    assert texts("#torques th") == names
+    assert texts("#map-x option") == names
+    assert page.text_content("#tip-name") == TIP  # type: ignore[attr-defined]
+    assert page.inner_text("#robot option:checked").startswith(IMG)  # type: ignore[attr-defined]
+    assert page.is_visible("#joints .name")  # type: ignore[attr-defined]
+    assert page.inner_text("#torques th") == IMG  # type: ignore[attr-defined]  # visible text is the raw name
+    np.testing.assert_allclose(
+        table(page, "#jacobian"),
+        httpx.post(f"{server.url}/robots/{robot['id']}/jacobian", json={"q": [0.3, -0.2]}).json()["jacobian"],
+        atol=6e-5,
+    )
+    assert_inert(page)
+
+
+def test_error_texts_show_their_markup_literally(page: object) -> None:
+    bad = quoteattr(IMG.replace("__xss=1", "__xss=3"))
+    urdf = f'<robot name="dup"><link name="base"/><link name={bad}/><link name={bad}/></robot>'
+    page.click("#load summary")  # type: ignore[attr-defined]
+    page.set_input_files("#urdf-file", files=[{"name": "dup.urdf", "mimeType": "application/xml", "buffer": urdf.encode()}])  # type: ignore[attr-defined]
+    page.wait_for_selector("#load-status .error")  # type: ignore[attr-defined]
+    assert page.inner_text("#load-status") == f"urdf: duplicate link name '{IMG.replace('__xss=1', '__xss=3')}'"  # type: ignore[attr-defined]
+    assert_inert(page)
+    page.fill("#dh-text", '{"name": "x", "convention": "<i>tag</i>", "links": [{"type": "revolute", "a": 1, "alpha": 0}]}')  # type: ignore[attr-defined]
+    page.click("#dh-load")  # type: ignore[attr-defined]
+    page.wait_for_function("() => document.querySelector('#load-status').textContent.includes('convention')")  # type: ignore[attr-defined]
+    assert "(got '<i>tag</i>')" in page.inner_text("#load-status")  # type: ignore[attr-defined]
+    assert_inert(page)
+
+
+# ---------------------------------------------------------------- the API token (KINSERVE_API_TOKEN)
+TOKEN = "s3cret-token"
+
+
+@pytest.fixture(scope="module")
+def protected_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    env = {"KINSERVE_API_TOKEN": TOKEN, "KINSERVE_PROTECT_COMPUTE": "true"}
+    with live_server(tmp_path_factory.mktemp("web-token-data"), env=env) as s:
+        yield s
+
+
+def answer_token(page: object, token: str, expect: str) -> None:
+    page.wait_for_selector("#token-dialog[open]")  # type: ignore[attr-defined]
+    assert expect in page.inner_text("#token-message")  # type: ignore[attr-defined]
+    page.fill("#token-input", token)  # type: ignore[attr-defined]
+    page.click("#token-ok")  # type: ignore[attr-defined]
+
+
+def test_the_page_asks_for_the_token_and_asks_again_when_refused(browser: object, protected_server: LiveServer) -> None:
+    url = protected_server.url
+    assert httpx.get(f"{url}/robots/catalog").status_code == 401
+    page = browser.new_page(viewport={"width": 1366, "height": 900})  # type: ignore[attr-defined]
+    errors: list[str] = []
+    watch(page, errors)
+    page.goto(url + "/")
+    # cancelled: the service's 401 message shows, nothing else happens
+    page.wait_for_selector("#token-dialog[open]")
+    page.click("#token-dialog button[value=cancel]")
+    page.wait_for_selector("#conditioning .error")
+    assert "Authorization: Bearer" in page.inner_text("#conditioning")
+    # a reload asks again; a wrong token is asked for again; the right one makes the page work
+    page.reload()
+    answer_token(page, "wrong", "needs an API token")
+    page.wait_for_function("() => document.querySelector('#token-message').textContent.includes('refused')")
+    answer_token(page, TOKEN, "refused")
+    page.wait_for_selector("#jacobian tr")
+    assert page.evaluate("sessionStorage.getItem('kinserve-token')") == TOKEN
+    assert not page.is_visible("#token-dialog")
+    select_robot(page, "puma560")
+    q = [0.3, 0.6, -0.4, 0.2, 0.7, -0.1]
+    set_q(page, q)
+    auth = {"authorization": f"Bearer {TOKEN}"}
+    expected = httpx.post(f"{url}/robots/puma560/jacobian", json={"q": q}, headers=auth).json()["jacobian"]
+    np.testing.assert_allclose(table(page, "#jacobian"), expected, atol=6e-5)
+    # writes work with the same token
+    page.click("#load summary")
+    page.click("#dh-load")
+    page.wait_for_function("() => (document.body.dataset.robot || '').startsWith('dh-')")
+    # a later 401 (the token changed under the page) asks again, and the answer resumes the update
+    page.evaluate("sessionStorage.setItem('kinserve-token', 'stale')")
+    page.click("#zero")
+    answer_token(page, TOKEN, "refused")
+    set_q(page, [0.0, 0.0])
+    np.testing.assert_allclose(table(page, "#jacobian")[:, 0], [0, 2, 0, 0, 0, 1], atol=1e-4)
+    # a reload keeps the token of this tab: no question
+    page.reload()
+    page.wait_for_selector("#jacobian tr")
+    assert not page.is_visible("#token-dialog")
+    assert not errors, errors
+    page.close()
