@@ -30,6 +30,8 @@ class Settings(BaseSettings):
     )
     protect_compute: bool = Field(False, description="with api_token set, compute endpoints need the token too")
     cors_origins: list[str] = Field(default_factory=list, description="origins allowed by CORS (JSON list)")
+    max_dof: int = Field(64, ge=1, description="most degrees of freedom a robot may have; pin.Data grows like n³")
+    max_name_chars: int = Field(256, ge=1, description="longest robot, link or joint name in a URDF, characters")
 
 
 @lru_cache(maxsize=1)

@@ -76,7 +76,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # Cheap to create (models are built on first use), so it exists even where lifespan does not run.
     app.state.registry = Registry(
         settings.data_dir,
-        UrdfLimits(settings.max_urdf_bytes, settings.max_links, settings.max_joints),
+        UrdfLimits(settings.max_urdf_bytes, settings.max_links, settings.max_joints, settings.max_dof, settings.max_name_chars),
         settings.max_robots,
     )
     app.state.settings = settings

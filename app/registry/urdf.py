@@ -1,18 +1,24 @@
 """URDF text → validated ``pin.Model``.
 
-Order of checks, cheapest and safest first: size; no document type declaration
-or entity (the vectors of XML bombs and external-entity reads) before any
-parsing; a hardened lxml parse (no DTD, no entities, no network); yourdfpy's
-own model and validation (meshes never opened); structural checks that
-yourdfpy leaves to the user (one root, no cycles, known parents and children,
-unique names, finite numbers, mimic targets); then Pinocchio, with mimic
-joints kept as mimic joints.
+Order of checks, cheapest and safest first: size; decoding (BOM, XML 1.0
+Appendix F, the declared encoding), so the checks below see the text the parser
+will see; no document type declaration or entity (the vectors of XML bombs and
+external-entity reads) outside comments, CDATA and processing instructions; a
+hardened lxml parse (no DTD, no entities, no network, depth ≤ 256) that is
+checked again for a DTD or entity node; counts (links, joints, degrees of
+freedom: ``pin.Data`` grows like n³), name lengths and joint axes on the parsed
+tree, before any model is built; yourdfpy's own model and validation (meshes
+never opened); structural checks that yourdfpy leaves to the user (one root, no
+cycles, known parents and children, unique names, finite numbers, mimic
+targets); then Pinocchio, with mimic joints kept as mimic joints.
 """
 
 from __future__ import annotations
 
+import codecs
 import math
 import re
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,31 +30,176 @@ from ..errors import InvalidRobot, TooLarge
 from ..kinematics.robot import Robot
 
 JOINT_TYPES = {"revolute", "continuous", "prismatic", "fixed"}
-_DECLARATION = re.compile(rb"<!\s*(DOCTYPE|ENTITY)", re.IGNORECASE)
+_BOMS = (
+    (codecs.BOM_UTF32_BE, "utf-32-be"),
+    (codecs.BOM_UTF32_LE, "utf-32-le"),  # before UTF-16 LE, whose BOM it starts with
+    (codecs.BOM_UTF8, "utf-8"),
+    (codecs.BOM_UTF16_BE, "utf-16-be"),
+    (codecs.BOM_UTF16_LE, "utf-16-le"),
+)
+_DECLARED = re.compile(rb"""<\?xml\s[^>]*?encoding\s*=\s*["']([A-Za-z][A-Za-z0-9._-]{0,39})["']""")
+_XINCLUDE = ("{http://www.w3.org/2001/XInclude}", "{http://www.w3.org/2003/XInclude}")
+_REFUSED_DTD = (
+    "URDF never needs a document type declaration (<!DOCTYPE or <!ENTITY), and it is refused "
+    "because entities are how XML bombs and external-entity reads work"
+)
 
 
 @dataclass(frozen=True)
 class UrdfLimits:
-    """Limits applied before any parsing work (bytes, links, joints)."""
+    """Limits applied before any model is built (bytes, links, joints, degrees of freedom, name length)."""
 
     max_bytes: int = 2_000_000
     max_links: int = 1000
     max_joints: int = 1000
+    max_dof: int = 64
+    max_name_chars: int = 256
 
 
-def _parse_xml(text: bytes) -> etree._Element:
+def decode_urdf(data: str | bytes) -> str:
+    """URDF bytes → text: a BOM, else BOM-less UTF-16/32 from the first bytes (XML 1.0 Appendix F),
+    else the XML declaration's ``encoding``, else UTF-8. Text is returned as it is, minus a BOM."""
+    if isinstance(data, str):
+        return data.removeprefix("\ufeff")
+    encoding, start = "utf-8", 0
+    for bom, name in _BOMS:
+        if data.startswith(bom):
+            encoding, start = name, len(bom)
+            break
+    else:
+        head = data[:4].ljust(4, b"\x01")
+        if head[:3] == b"\0\0\0":
+            encoding = "utf-32-be"
+        elif head[1:] == b"\0\0\0":
+            encoding = "utf-32-le"
+        elif head[0] == 0 and head[1] != 0:
+            encoding = "utf-16-be"
+        elif head[0] != 0 and head[1] == 0:
+            encoding = "utf-16-le"
+        elif declared := _DECLARED.match(data):
+            label = declared.group(1).decode("ascii")
+            try:
+                encoding = codecs.lookup(label).name
+            except LookupError:
+                raise InvalidRobot(f"urdf declares encoding {label!r}, which is not a known text encoding") from None
+            if encoding.startswith(("utf-16", "utf-32")):
+                raise InvalidRobot(
+                    f"urdf declares encoding {label!r} but its first bytes are ASCII-compatible, "
+                    "not UTF-16/32 (a UTF-16/32 file starts with a byte order mark or with '<' as 2 or 4 bytes)"
+                )
+    try:
+        return data[start:].decode(encoding)
+    except (UnicodeDecodeError, LookupError) as exc:
+        raise InvalidRobot(f"urdf is not valid {encoding} text: {exc}") from None
+
+
+def _declaration(text: str) -> str | None:
+    """The first ``<!…`` markup that is not a comment or CDATA (a DOCTYPE, ENTITY… declaration), or None.
+
+    Comments, CDATA sections and processing instructions are skipped; elsewhere in well-formed XML
+    a ``<`` can only open a tag, so this sees every declaration the parser would."""
+    i = text.find("<")
+    while i != -1:
+        if text.startswith("<!--", i):
+            end, skip = text.find("-->", i + 4), 3
+        elif text.startswith("<![CDATA[", i):
+            end, skip = text.find("]]>", i + 9), 3
+        elif text.startswith("<?", i):
+            end, skip = text.find("?>", i + 2), 2
+        elif text.startswith("<!", i):
+            return text[i : i + 40].split(">")[0]
+        else:
+            end, skip = i, 1
+        if end == -1:
+            return None  # unterminated: not well-formed, the parser refuses it
+        i = text.find("<", end + skip)
+    return None
+
+
+def _parse_xml(text: str) -> etree._Element:
+    """Parse with no DTD, no entities, no network, the default depth limit; then make sure of it."""
     parser = etree.XMLParser(
-        resolve_entities=False, no_network=True, load_dtd=False, dtd_validation=False, huge_tree=False, remove_comments=True
+        encoding="utf-8",  # the text was decoded already: a declared encoding must not re-decode it
+        resolve_entities=False,
+        no_network=True,
+        load_dtd=False,
+        dtd_validation=False,
+        huge_tree=False,
+        remove_comments=True,
+        remove_pis=True,
     )
     try:
-        root = etree.fromstring(text, parser=parser)
+        data = text.encode("utf-8")
+    except UnicodeEncodeError as exc:
+        raise InvalidRobot(f"urdf is not valid Unicode text: {exc}") from None
+    try:
+        root = etree.fromstring(data, parser=parser)
     except etree.XMLSyntaxError as exc:
         raise InvalidRobot(f"urdf is not well-formed XML: {exc}") from None
+    info = root.getroottree().docinfo
+    if (
+        info.internalDTD is not None
+        or info.externalDTD is not None
+        or info.doctype
+        or next(root.iter(etree.Entity), None) is not None
+    ):
+        raise InvalidRobot(f"urdf carries a document type declaration or entity; {_REFUSED_DTD}")
     if root.tag != "robot":
         raise InvalidRobot(f"urdf: the root element must be <robot>; got <{root.tag}>")
     if not root.get("name"):
         raise InvalidRobot("urdf: <robot> needs a name attribute")
     return root
+
+
+def _unit_axis(joint: etree._Element, where: str) -> None:
+    """Replace the joint's ``<axis xyz>`` by the unit vector along it (scaled by its largest component
+    first, so 1e200 does not overflow); refuse a malformed, non-finite, zero or denormal axis."""
+    axis = joint.find("axis")
+    text = axis.get("xyz") if axis is not None else None
+    if axis is None or text is None:
+        return  # URDF's default axis, (1, 0, 0)
+    try:
+        v = np.array([float(c) for c in text.split()], dtype=float)
+    except ValueError:
+        v = np.array([])
+    if v.shape != (3,):
+        raise InvalidRobot(f"urdf: {where} axis xyz must be 3 numbers; got {text[:80]!r}")
+    if not np.all(np.isfinite(v)):
+        raise InvalidRobot(f"urdf: {where} axis must be finite numbers; got {text[:80]!r}")
+    scale = float(np.max(np.abs(v)))
+    if scale < sys.float_info.min:
+        raise InvalidRobot(f"urdf: {where} has a zero axis ({text[:80]!r}); a movable joint needs a direction")
+    v = v / scale
+    v = v / math.sqrt(float(v @ v))
+    axis.set("xyz", " ".join(repr(float(c)) for c in v))
+
+
+def _check_tree(root: etree._Element, limits: UrdfLimits) -> None:
+    """Counts, names, XInclude and axes on the parsed XML: nothing has been built yet."""
+    links, joints = root.findall("link"), root.findall("joint")
+    if len(links) > limits.max_links:
+        raise TooLarge(f"urdf has {len(links)} links; the limit (KINSERVE_MAX_LINKS) is {limits.max_links}")
+    if len(joints) > limits.max_joints:
+        raise TooLarge(f"urdf has {len(joints)} joints; the limit (KINSERVE_MAX_JOINTS) is {limits.max_joints}")
+    movable = [j for j in joints if j.get("type") != "fixed" and j.find("mimic") is None]
+    if len(movable) > limits.max_dof:
+        raise TooLarge(
+            f"urdf has {len(movable)} degrees of freedom (movable joints that are not mimic joints); "
+            f"the limit (KINSERVE_MAX_DOF) is {limits.max_dof}, because Pinocchio's working memory grows like n³"
+        )
+    for element in root.iter():
+        if isinstance(element.tag, str) and element.tag.startswith(_XINCLUDE):
+            raise InvalidRobot(f"urdf: <xi:{etree.QName(element).localname}> (XInclude) is not supported; send one file")
+    for element in (root, *links, *joints):
+        name = element.get("name") or ""
+        if len(name) > limits.max_name_chars:
+            raise TooLarge(
+                f"urdf: a <{element.tag}> name is {len(name)} characters ({name[:40]!r}…); "
+                f"the limit (KINSERVE_MAX_NAME_CHARS) is {limits.max_name_chars}"
+            )
+    for joint in joints:
+        if joint.get("type") != "fixed":
+            _unit_axis(joint, f"joint {joint.get('name')!r}")
 
 
 def _finite(values: np.ndarray | list[float] | None, what: str) -> None:
@@ -83,12 +234,7 @@ def _check_structure(robot: yourdfpy.Robot) -> None:
         if joint.child in parent_of:
             raise InvalidRobot(f"urdf: link {joint.child!r} is the child of two joints; a URDF is a tree")
         parent_of[joint.child] = joint.parent
-        _finite(joint.origin, f"{where} origin")
-        if joint.type != "fixed":
-            axis = np.asarray(joint.axis if joint.axis is not None else [1.0, 0.0, 0.0], dtype=float)
-            _finite(axis, f"{where} axis")
-            if np.linalg.norm(axis) < 1e-9:
-                raise InvalidRobot(f"urdf: {where} has a zero axis")
+        _finite(joint.origin, f"{where} origin")  # the axis was checked and made unit on the XML tree
         if joint.limit is not None:
             for attr in ("lower", "upper", "effort", "velocity"):
                 value = getattr(joint.limit, attr, None)
@@ -106,19 +252,60 @@ def _check_structure(robot: yourdfpy.Robot) -> None:
         if not roots:
             raise InvalidRobot("urdf: every link has a parent, so the joints form a cycle; a URDF is a tree")
         raise InvalidRobot(f"urdf: {len(roots)} links have no parent ({', '.join(roots[:10])}); a URDF has exactly one root")
-    for link in link_names:  # the single root must reach every link: no cycles among the rest
-        seen_path: set[str] = set()
-        node = link
-        while node in parent_of:
-            if node in seen_path:
-                raise InvalidRobot(f"urdf: the joints form a cycle through link {node!r}; a URDF is a tree")
-            seen_path.add(node)
-            node = parent_of[node]
+    children: dict[str, list[yourdfpy.Joint]] = {}
+    for joint in sorted(robot.joints, key=lambda j: j.name):  # urdfdom's order: siblings by joint name
+        children.setdefault(joint.parent, []).append(joint)
+    order = _build_order(roots[0], children)  # joints in the depth-first order Pinocchio builds them
+    if len(order) != len(robot.joints):  # the single root must reach every link: no cycles among the rest
+        node = next(j.child for j in robot.joints if j.name not in order)
+        raise InvalidRobot(f"urdf: the joints form a cycle through link {node!r}; a URDF is a tree")
+    _check_mimics(robot.joints, order)
     for link in robot.links:
         if link.inertial is not None:
             _finite(link.inertial.origin, f"link {link.name!r} inertial origin")
             _finite([link.inertial.mass or 0.0], f"link {link.name!r} mass")
             _finite(link.inertial.inertia, f"link {link.name!r} inertia")
+
+
+def _build_order(root: str, children: dict[str, list[yourdfpy.Joint]]) -> dict[str, int]:
+    """Joint name → position in Pinocchio's depth-first build order from the root link."""
+    order: dict[str, int] = {}
+    stack = list(reversed(children.get(root, [])))
+    while stack:
+        joint = stack.pop()
+        order[joint.name] = len(order)
+        stack.extend(reversed(children.get(joint.child, [])))
+    return order
+
+
+def _check_mimics(joints: list[yourdfpy.Joint], order: dict[str, int]) -> None:
+    """Mimic joints Pinocchio can build: a movable target, not itself a mimic (no chains or cycles),
+    built before the mimic joint, and continuous exactly when the mimic joint is."""
+    by_name = {j.name: j for j in joints}
+    for joint in joints:
+        if joint.mimic is None or joint.type == "fixed":
+            continue
+        where, target = f"urdf: joint {joint.name!r} mimics", by_name[joint.mimic.joint]
+        if target is joint:
+            raise InvalidRobot(f"{where} itself; a mimic joint follows another joint")
+        if target.type == "fixed":
+            raise InvalidRobot(f"{where} {target.name!r}, which is fixed; a mimic target must be a movable joint")
+        if target.mimic is not None:
+            raise InvalidRobot(
+                f"{where} {target.name!r}, which is itself a mimic joint (of {target.mimic.joint!r}); "
+                "chains and cycles of mimic joints are not supported: mimic the joint that moves"
+            )
+        if (joint.type == "continuous") != (target.type == "continuous"):
+            raise InvalidRobot(
+                f"{where} {target.name!r}, but one is {joint.type} and the other {target.type}: Pinocchio holds a "
+                "continuous joint as (cos, sin) and any other as one number, and a mimic joint needs the size of its "
+                "target; a continuous joint can only mimic, or be mimicked by, a continuous joint"
+            )
+        if order[target.name] > order[joint.name]:
+            raise InvalidRobot(
+                f"{where} {target.name!r}, which Pinocchio builds after it (depth first from the root link, "
+                "siblings in the order of their joint names); a mimic target must come first"
+            )
 
 
 def pinocchio_reason(exc: Exception) -> str:
@@ -140,20 +327,15 @@ def build_urdf_robot(
     limits: UrdfLimits = UrdfLimits(),
 ) -> Robot:
     """Validate a URDF document and build its :class:`Robot`; raises :class:`InvalidRobot` with the reason."""
-    raw = text.encode("utf-8") if isinstance(text, str) else text
-    if len(raw) > limits.max_bytes:
-        raise TooLarge(f"urdf is {len(raw)} bytes; the limit (KINSERVE_MAX_URDF_BYTES) is {limits.max_bytes}")
-    if _DECLARATION.search(raw):
-        raise InvalidRobot(
-            "urdf carries a document type declaration (<!DOCTYPE or <!ENTITY); URDF never needs one "
-            "and it is refused because entities are how XML bombs and external-entity reads work"
-        )
-    root = _parse_xml(raw)
-    n_links, n_joints = len(root.findall("link")), len(root.findall("joint"))
-    if n_links > limits.max_links:
-        raise TooLarge(f"urdf has {n_links} links; the limit (KINSERVE_MAX_LINKS) is {limits.max_links}")
-    if n_joints > limits.max_joints:
-        raise TooLarge(f"urdf has {n_joints} joints; the limit (KINSERVE_MAX_JOINTS) is {limits.max_joints}")
+    size = len(text) if isinstance(text, bytes) else len(text.encode("utf-8", "surrogatepass"))
+    if size > limits.max_bytes:
+        raise TooLarge(f"urdf is {size} bytes; the limit (KINSERVE_MAX_URDF_BYTES) is {limits.max_bytes}")
+    decoded = decode_urdf(text)
+    declaration = _declaration(decoded)
+    if declaration is not None:
+        raise InvalidRobot(f"urdf carries a markup declaration ({declaration[:30]!r}…); {_REFUSED_DTD}")
+    root = _parse_xml(decoded)
+    _check_tree(root, limits)
     try:
         parsed = yourdfpy.URDF(
             robot=yourdfpy.URDF._parse_robot(root), build_scene_graph=False, load_meshes=False, load_collision_meshes=False

@@ -7,9 +7,10 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, File, Form, Response, UploadFile, status
 from starlette.concurrency import run_in_threadpool
 
-from ...errors import InvalidInput, TooLarge
+from ...errors import TooLarge
 from ...kinematics.robot import Robot
 from ...registry.catalog import catalog
+from ...registry.urdf import decode_urdf
 from ..deps import RegistryDep, RobotDep, SettingsDep, require_write
 from ..responses import NumpyJSONResponse
 from ..routing import OrjsonRoute
@@ -87,14 +88,16 @@ async def upload_robot(
     name: Annotated[str | None, Form(max_length=200)] = None,
     tip_frame: Annotated[str | None, Form(max_length=200)] = None,
 ) -> Response:
+    """The file's bytes are decoded as XML says (BOM, UTF-16/32 without one, the declared encoding);
+    the text is then checked, stored and built exactly like the `urdf` field of `POST /robots`."""
     raw = await file.read(settings.max_urdf_bytes + 1)
     if len(raw) > settings.max_urdf_bytes:
         raise TooLarge(f"file is over {settings.max_urdf_bytes} bytes, the limit (KINSERVE_MAX_URDF_BYTES)")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise InvalidInput(f"file is not UTF-8 text: {exc}") from None
-    return _loaded(*(await run_in_threadpool(registry.load_urdf, text, name or None, tip_frame or None)))
+
+    def load() -> tuple[str, Robot, bool]:
+        return registry.load_urdf(decode_urdf(raw), name or None, tip_frame or None)
+
+    return _loaded(*(await run_in_threadpool(load)))
 
 
 @router.get("", response_model=list[RobotSummary], summary="Loaded robots")
