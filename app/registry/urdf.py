@@ -39,6 +39,11 @@ _BOMS = (
 )
 _DECLARED = re.compile(rb"""<\?xml\s[^>]*?encoding\s*=\s*["']([A-Za-z][A-Za-z0-9._-]{0,39})["']""")
 _XINCLUDE = ("{http://www.w3.org/2001/XInclude}", "{http://www.w3.org/2003/XInclude}")
+_MARKUP = re.compile(r"<!--.*?-->|<!\[CDATA\[.*?\]\]>|<\?.*?\?>|<[!?]", re.DOTALL)  # complete ones, or an opener
+_KEEP = {  # the elements of a URDF that kinematics and dynamics read, by parent
+    "link": {"inertial"},
+    "joint": {"parent", "child", "origin", "axis", "limit", "mimic", "dynamics", "calibration", "safety_controller"},
+}
 _REFUSED_DTD = (
     "URDF never needs a document type declaration (<!DOCTYPE or <!ENTITY), and it is refused "
     "because entities are how XML bombs and external-entity reads work"
@@ -90,29 +95,28 @@ def decode_urdf(data: str | bytes) -> str:
     try:
         return data[start:].decode(encoding)
     except (UnicodeDecodeError, LookupError) as exc:
-        raise InvalidRobot(f"urdf is not valid {encoding} text: {exc}") from None
+        raise InvalidRobot(
+            f"urdf is not valid {encoding} text: {exc} (a file in another encoding needs a byte order mark "
+            'or an XML declaration naming it, e.g. <?xml version="1.0" encoding="ISO-8859-1"?>)'
+        ) from None
 
 
 def _declaration(text: str) -> str | None:
-    """The first ``<!…`` markup that is not a comment or CDATA (a DOCTYPE, ENTITY… declaration), or None.
+    """Where the first ``<!…`` markup that is not a comment or CDATA (a DOCTYPE, ENTITY… declaration)
+    starts, as ``'<!DOCTYPE' at line 3``, or None.
 
     Comments, CDATA sections and processing instructions are skipped; elsewhere in well-formed XML
-    a ``<`` can only open a tag, so this sees every declaration the parser would."""
-    i = text.find("<")
-    while i != -1:
-        if text.startswith("<!--", i):
-            end, skip = text.find("-->", i + 4), 3
-        elif text.startswith("<![CDATA[", i):
-            end, skip = text.find("]]>", i + 9), 3
-        elif text.startswith("<?", i):
-            end, skip = text.find("?>", i + 2), 2
-        elif text.startswith("<!", i):
-            return text[i : i + 40].split(">")[0]
-        else:
-            end, skip = i, 1
-        if end == -1:
-            return None  # unterminated: not well-formed, the parser refuses it
-        i = text.find("<", end + skip)
+    a ``<`` can only open a tag, so this sees every declaration the parser would. Linear time: an
+    unterminated comment, CDATA or instruction ends the scan (the parser refuses such a document)."""
+    for match in _MARKUP.finditer(text):
+        if match.end() - match.start() > 2:
+            continue  # a complete comment, CDATA section or processing instruction
+        rest = text[match.start() : match.start() + 20]
+        if rest.startswith(("<?", "<!--", "<![CDATA[")):
+            return None
+        keyword = re.match(r"<!\s*([A-Za-z]{0,12})", rest)
+        word = keyword.group(1) if keyword else ""
+        return f"'<!{word}' at line {text.count(chr(10), 0, match.start()) + 1}"
     return None
 
 
@@ -151,21 +155,31 @@ def _parse_xml(text: str) -> etree._Element:
     return root
 
 
+def _vector(element: etree._Element | None, attr: str, where: str) -> np.ndarray | None:
+    """``element``'s attribute as 3 finite numbers (None when absent); 422 naming ``where`` otherwise."""
+    text = element.get(attr) if element is not None else None
+    if text is None:
+        return None
+    words = text.split()
+    try:
+        v = np.array([float(c) for c in words[:4]], dtype=float)
+    except ValueError:
+        v = np.array([])
+    if len(words) != 3 or v.shape != (3,):
+        raise InvalidRobot(f"urdf: {where} {attr} must be 3 numbers; got {text[:80]!r}")
+    if not np.all(np.isfinite(v)):
+        raise InvalidRobot(f"urdf: {where} {attr} must be finite numbers; got {text[:80]!r}")
+    return v
+
+
 def _unit_axis(joint: etree._Element, where: str) -> None:
     """Replace the joint's ``<axis xyz>`` by the unit vector along it (scaled by its largest component
     first, so 1e200 does not overflow); refuse a malformed, non-finite, zero or denormal axis."""
     axis = joint.find("axis")
-    text = axis.get("xyz") if axis is not None else None
-    if axis is None or text is None:
+    v = _vector(axis, "xyz", f"{where} axis")
+    if axis is None or v is None:
         return  # URDF's default axis, (1, 0, 0)
-    try:
-        v = np.array([float(c) for c in text.split()], dtype=float)
-    except ValueError:
-        v = np.array([])
-    if v.shape != (3,):
-        raise InvalidRobot(f"urdf: {where} axis xyz must be 3 numbers; got {text[:80]!r}")
-    if not np.all(np.isfinite(v)):
-        raise InvalidRobot(f"urdf: {where} axis must be finite numbers; got {text[:80]!r}")
+    text = axis.get("xyz", "")
     scale = float(np.max(np.abs(v)))
     if scale < sys.float_info.min:
         raise InvalidRobot(f"urdf: {where} has a zero axis ({text[:80]!r}); a movable joint needs a direction")
@@ -175,7 +189,15 @@ def _unit_axis(joint: etree._Element, where: str) -> None:
 
 
 def _check_tree(root: etree._Element, limits: UrdfLimits) -> None:
-    """Counts, names, XInclude and axes on the parsed XML: nothing has been built yet."""
+    """Counts, names, XInclude, origins and axes on the parsed XML, which is pruned to its kinematic and
+    inertial elements (visuals, collisions, materials, transmissions, gazebo… never reach yourdfpy or
+    Pinocchio, so their number costs only the lxml parse). Nothing has been built yet."""
+    include = next(root.iter(*(f"{ns}*" for ns in _XINCLUDE)), None)
+    if include is not None:
+        raise InvalidRobot(f"urdf: <xi:{etree.QName(include).localname}> (XInclude) is not supported; send one file")
+    root[:] = list(root.iterchildren(*_KEEP))
+    for child in root:
+        child[:] = list(child.iterchildren(*_KEEP[str(child.tag)]))
     links, joints = root.findall("link"), root.findall("joint")
     if len(links) > limits.max_links:
         raise TooLarge(f"urdf has {len(links)} links; the limit (KINSERVE_MAX_LINKS) is {limits.max_links}")
@@ -187,9 +209,6 @@ def _check_tree(root: etree._Element, limits: UrdfLimits) -> None:
             f"urdf has {len(movable)} degrees of freedom (movable joints that are not mimic joints); "
             f"the limit (KINSERVE_MAX_DOF) is {limits.max_dof}, because Pinocchio's working memory grows like n³"
         )
-    for element in root.iter():
-        if isinstance(element.tag, str) and element.tag.startswith(_XINCLUDE):
-            raise InvalidRobot(f"urdf: <xi:{etree.QName(element).localname}> (XInclude) is not supported; send one file")
     for element in (root, *links, *joints):
         name = element.get("name") or ""
         if len(name) > limits.max_name_chars:
@@ -197,9 +216,15 @@ def _check_tree(root: etree._Element, limits: UrdfLimits) -> None:
                 f"urdf: a <{element.tag}> name is {len(name)} characters ({name[:40]!r}…); "
                 f"the limit (KINSERVE_MAX_NAME_CHARS) is {limits.max_name_chars}"
             )
+    for link in links:
+        for attr in ("xyz", "rpy"):
+            _vector(link.find("inertial/origin"), attr, f"link {link.get('name')!r} inertial origin")
     for joint in joints:
+        where = f"joint {joint.get('name')!r}"
+        for attr in ("xyz", "rpy"):
+            _vector(joint.find("origin"), attr, f"{where} origin")
         if joint.get("type") != "fixed":
-            _unit_axis(joint, f"joint {joint.get('name')!r}")
+            _unit_axis(joint, where)
 
 
 def _finite(values: np.ndarray | list[float] | None, what: str) -> None:
@@ -333,7 +358,7 @@ def build_urdf_robot(
     decoded = decode_urdf(text)
     declaration = _declaration(decoded)
     if declaration is not None:
-        raise InvalidRobot(f"urdf carries a markup declaration ({declaration[:30]!r}…); {_REFUSED_DTD}")
+        raise InvalidRobot(f"urdf carries a markup declaration ({declaration}); {_REFUSED_DTD}")
     root = _parse_xml(decoded)
     _check_tree(root, limits)
     try:
