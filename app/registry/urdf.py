@@ -273,6 +273,8 @@ def _check_structure(robot: yourdfpy.Robot) -> None:
                 raise InvalidRobot(f"urdf: {where} mimics unknown joint {joint.mimic.joint!r}")
             _finite([joint.mimic.multiplier or 0.0, joint.mimic.offset or 0.0], f"{where} mimic")
     roots = [n for n in link_names if n not in parent_of]
+    if not link_names:
+        raise InvalidRobot("urdf defines no <link>; a robot needs at least one link and one movable joint")
     if len(roots) != 1:
         if not roots:
             raise InvalidRobot("urdf: every link has a parent, so the joints form a cycle; a URDF is a tree")

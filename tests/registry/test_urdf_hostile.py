@@ -122,6 +122,7 @@ def test_declared_single_byte_encoding_is_honoured(client: TestClient) -> None:
         (b'<?xml version="1.0" encoding="UTF-16"?><robot name="x"/>', ["UTF-16", "ASCII-compatible"]),
         (arm(name="bras_é").encode("latin-1"), ["not valid utf-8", "XML declaration"]),
         (b"\xff\xfe<\x00r\x00o", ["not valid utf-16-le"]),
+        (b"\xef\xbb\xbf<robot name='x'/>", ["defines no <link>"]),
     ],
 )
 def test_undecodable_files_are_refused(client: TestClient, data: bytes, words: list[str]) -> None:
