@@ -115,15 +115,10 @@ def _frame_parents(model: pin.Model, frame_ids: dict[str, int]) -> dict[str, str
 
 def _default_tip(model: pin.Model, frame_ids: dict[str, int]) -> str:
     """The non-joint frame deepest in the tree (most joints above it); the last one on ties."""
-
-    def depth(jid: int) -> int:
-        n = 0
-        while jid > 0:
-            jid = model.parents[jid]
-            n += 1
-        return n
-
-    candidates = [(depth(model.frames[fid].parentJoint), fid, name) for name, fid in frame_ids.items()]
+    depth = [0] * model.njoints
+    for jid in range(1, model.njoints):  # parents come first in Pinocchio's joint order
+        depth[jid] = depth[model.parents[jid]] + 1
+    candidates = [(depth[model.frames[fid].parentJoint], fid, name) for name, fid in frame_ids.items()]
     return max(candidates)[2] if candidates else "universe"
 
 

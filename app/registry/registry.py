@@ -18,7 +18,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from ..errors import KinserveError, NotFound, unknown
+from ..errors import KinserveError, NotFound, TooLarge, unknown
 from ..kinematics.robot import Robot
 from .catalog import CatalogEntry, catalog
 from .dh import build_dh_robot
@@ -147,6 +147,11 @@ class Registry:
         return robot_id, robot, self._add(record, robot)
 
     def load_dh(self, table: DHTable) -> tuple[str, Robot, bool]:
+        if len(table.links) > self.urdf_limits.max_dof:
+            raise TooLarge(
+                f"dh.links has {len(table.links)} links; the limit (KINSERVE_MAX_DOF) is {self.urdf_limits.max_dof}, "
+                "because Pinocchio's working memory grows like n³"
+            )
         content = table.model_dump(mode="json", exclude_none=True)
         robot = build_dh_robot(table)
         robot_id = content_id("dh", content, None, None)
