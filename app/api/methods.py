@@ -64,9 +64,13 @@ class AllowAllMethods:
         self._table: RouteTable | None = None  # built on first use: routes are all registered by then
 
     def allowed(self, app: Any, path: str) -> list[str]:
+        """The methods of the most specific routes matching ``path``: ``/robots/catalog`` is the catalog
+        (GET), not a robot named "catalog" that ``/robots/{robot_id}`` could DELETE."""
         if self._table is None:
             self._table = route_table(app.router.routes)
-        return sorted({m for pattern, methods in self._table if pattern.match(path) for m in methods})
+        matches = [(pattern.groups, methods) for pattern, methods in self._table if pattern.match(path)]
+        fewest = min((groups for groups, _ in matches), default=0)
+        return sorted({m for groups, methods in matches if groups == fewest for m in methods})
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":

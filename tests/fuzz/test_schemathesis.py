@@ -50,7 +50,7 @@ schema = schemathesis.openapi.from_asgi("/openapi.json", app)
 
 
 @schema.parametrize()
-@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@settings(max_examples=200, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 def test_no_server_error_and_schema_conformance(case: schemathesis.Case) -> None:
     if "robot_id" in (case.path_parameters or {}):
         case.path_parameters["robot_id"] = "planar2"

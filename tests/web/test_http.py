@@ -75,8 +75,8 @@ ALLOW = [
     ("PUT", "/robots", "GET, HEAD, POST"),
     ("PATCH", "/robots/ur5", "DELETE, GET, HEAD"),
     ("GET", "/robots/ur5/jacobian", "POST"),
-    ("PUT", "/robots/upload", "DELETE, GET, HEAD, POST"),  # GET/DELETE /robots/{robot_id} match it too
-    ("POST", "/robots/catalog", "DELETE, GET, HEAD"),  # /robots/{robot_id} matches this path too
+    ("PUT", "/robots/upload", "POST"),  # the most specific routes: not GET/DELETE /robots/{robot_id}
+    ("POST", "/robots/catalog", "GET, HEAD"),  # the catalog, not a robot named "catalog"
     ("POST", "/health", "GET, HEAD"),
     ("DELETE", "/", "GET, HEAD"),
     ("POST", "/static/app.js", "GET, HEAD"),
