@@ -39,6 +39,7 @@ def joint_rates_from_twist(
     ``pinv``: q̇ = J⁺·V (least squares, minimum norm; Corke seed 004), σ ≤ RCOND·σmax dropped.
     ``dls``: q̇ = Jᵀ(J·Jᵀ + λ²I)⁻¹·V = Σ σᵢ/(σᵢ² + λ²)·vᵢ·uᵢᵀ·V with λ = ``damping``: finite at
     singularities for λ > 0; λ = 0 is its limit, the pseudo-inverse. Any λ, however large, stays finite.
+    Singular values at rounding level (≤ RCOND·σmax) are zeros in both methods, whose gain is 0.
     ``qdot_null`` adds (I − J⁺J)·q̇₀, its projection onto the null space of the selected rows.
     """
     mask = np.ones(6, dtype=bool) if axes is None else np.asarray(axes, dtype=bool)
@@ -49,7 +50,7 @@ def joint_rates_from_twist(
         gains = np.divide(1.0, s, out=np.zeros_like(s), where=kept)
     elif method == "dls":
         with np.errstate(over="ignore"):  # λ² = inf for absurd λ: the gain is then 0, as it tends to be
-            gains = s / (s * s + damping * damping)
+            gains = np.where(kept, s / (s * s + damping * damping), 0.0)  # σ at rounding level is a true 0
     else:
         raise InvalidInput(f"method must be 'pinv' or 'dls'; got {method!r}")
     qdot = Vt.T @ (gains * (U.T @ Vs))
