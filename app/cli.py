@@ -8,6 +8,7 @@ import os
 import uvicorn
 
 from .config import get_settings
+from .server import PROTOCOL_PATH, raise_nofile_limit
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -22,6 +23,7 @@ def main(argv: list[str] | None = None) -> None:
     # Worker processes read their settings from the environment.
     os.environ["KINSERVE_DATA_DIR"] = os.path.abspath(args.data_dir)
     os.environ["KINSERVE_LOG_LEVEL"] = args.log_level
+    raise_nofile_limit()  # inherited by worker processes; the connection cap stays at most half of it
     uvicorn.run(
         "app.main:create_app",
         factory=True,
@@ -31,6 +33,8 @@ def main(argv: list[str] | None = None) -> None:
         log_level=args.log_level,
         access_log=args.log_level.lower() in ("debug", "info", "trace"),  # formatted per request even when dropped
         timeout_graceful_shutdown=5,
+        http=PROTOCOL_PATH,  # httptools + head size limit, head/body deadlines, connection cap (app/server.py)
+        timeout_keep_alive=settings.keepalive_timeout,
     )
 
 

@@ -30,6 +30,20 @@ class Settings(BaseSettings):
     )
     protect_compute: bool = Field(False, description="with api_token set, compute endpoints need the token too")
     cors_origins: list[str] = Field(default_factory=list, description="origins allowed by CORS (JSON list)")
+    max_header_bytes: int = Field(
+        16_384, ge=1024, description="largest request line + headers, bytes (431 and close beyond)"
+    )
+    header_timeout: float = Field(
+        10.0, gt=0, description="seconds a request head may take to arrive, from the connection or its first byte (then closed)"
+    )
+    body_timeout: float = Field(30.0, gt=0, description="seconds a request body may take to arrive after its head (408 beyond)")
+    keepalive_timeout: int = Field(5, ge=1, description="seconds an idle keep-alive connection stays open")
+    max_connections: int = Field(
+        1000,
+        ge=1,
+        description="open connections per worker process; at most half the descriptor limit. Beyond it the connection "
+        "that has waited longest on its client is closed, or the new one refused with 503 if none is waiting",
+    )
 
 
 @lru_cache(maxsize=1)

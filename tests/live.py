@@ -6,8 +6,9 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +26,7 @@ def free_port() -> int:
 class LiveServer:
     url: str
     pid: int
+    stderr: Path  # the server's log so far (a file, not a pipe: a full pipe would block the server's logging)
 
 
 def rss_kib(pid: int) -> int:
@@ -47,12 +49,26 @@ def rss_kib(pid: int) -> int:
 
 
 @contextmanager
-def live_server(data_dir: Path, workers: int = 1, env: dict[str, str] | None = None) -> Iterator[LiveServer]:
-    """Run ``kinserve`` (the console script's module) and yield its URL and PID; stop it afterwards."""
+def live_server(
+    data_dir: Path,
+    workers: int = 1,
+    env: dict[str, str] | None = None,
+    args: Sequence[str] = (),
+    module: str = "app.cli",
+) -> Iterator[LiveServer]:
+    """Run ``kinserve`` (the console script's module) and yield its URL and PID; stop it afterwards.
+
+    ``args`` are appended to the command line; ``module`` runs another server
+    with the same ``--host/--port/--workers`` flags instead (``uvicorn``, with
+    ``args=["app.main:create_app", "--factory", ...]``), for comparisons.
+    """
     port = free_port()
     full_env = {**os.environ, "KINSERVE_DATA_DIR": str(data_dir), "KINSERVE_LOG_LEVEL": "warning", **(env or {})}
-    cmd = [sys.executable, "-m", "app.cli", "--host", "127.0.0.1", "--port", str(port), "--workers", str(workers)]
-    proc = subprocess.Popen(cmd, env=full_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    cmd = [sys.executable, "-m", module, "--host", "127.0.0.1", "--port", str(port), "--workers", str(workers), *args]
+    fd, name = tempfile.mkstemp(prefix="kinserve-", suffix=".log")
+    log = Path(name)
+    with os.fdopen(fd, "wb") as err:
+        proc = subprocess.Popen(cmd, env=full_env, stdout=subprocess.DEVNULL, stderr=err)
     url = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + 60
@@ -63,10 +79,9 @@ def live_server(data_dir: Path, workers: int = 1, env: dict[str, str] | None = N
             except httpx.HTTPError:
                 pass
             if proc.poll() is not None or time.monotonic() > deadline:
-                err = proc.stderr.read().decode() if proc.stderr else ""
-                raise RuntimeError(f"server did not start: {err[-2000:]}")
+                raise RuntimeError(f"server did not start: {log.read_text(errors='replace')[-2000:]}")
             time.sleep(0.1)
-        yield LiveServer(url, proc.pid)
+        yield LiveServer(url, proc.pid, log)
     finally:
         proc.terminate()
         try:
@@ -74,3 +89,4 @@ def live_server(data_dir: Path, workers: int = 1, env: dict[str, str] | None = N
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+        log.unlink(missing_ok=True)

@@ -1,0 +1,265 @@
+"""Bounded connections: a guard around uvicorn's httptools protocol.
+
+uvicorn's httptools protocol (the fast one) has no limit on the size of a
+request head and no deadline for it: four clients streaming one endless
+header line kept the parser busy copying it (``/health`` took seconds) and
+every such line grew the process by its length; idle half-sent requests held
+a descriptor each until the process ran out. :class:`GuardedHttpToolsProtocol`
+adds, per connection:
+
+* a head size limit: the request line and headers together may be at most
+  ``max_header_bytes``; beyond it the client gets 431 and the connection is
+  closed (the parser never sees more than the limit);
+* a head deadline: a request head must be complete within ``header_timeout``
+  of the connection opening or of its first byte, else the connection is
+  closed;
+* a body deadline: a request body must be complete within ``body_timeout``
+  of its head, else 408 and close;
+* a connection cap, per process: when ``max_connections`` connections are
+  open, a new one closes the connection that has waited longest on its
+  client (idle keep-alive, or a head or body still arriving); only if every
+  connection has a request being computed is the new one refused with 503.
+  So a crowd of slow or idle connections cannot lock out a new client.
+
+Idle keep-alive connections are closed by uvicorn itself
+(``timeout_keep_alive``). Deadlines are checked by one sweep per server every
+``tick`` seconds, so a request costs no timer of its own.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import resource
+import weakref
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+from uvicorn.config import Config
+from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
+from uvicorn.server import ServerState
+
+from .config import Settings, get_settings
+
+PROTOCOL_PATH = "app.server:GuardedHttpToolsProtocol"  # by path, so worker processes import it too
+
+logger = logging.getLogger("kinserve.server")
+
+COUNTED = ("431", "head_timeout", "body_timeout", "evicted", "503")  # what the guard did, logged every REPORT_EVERY s
+REPORT_EVERY = 10.0
+_IDLE, _HEAD, _BODY, _APP = range(4)  # what a connection is waiting for: nothing yet, its head, its body, the app
+
+
+def raise_nofile_limit() -> int:
+    """Raise this process's soft RLIMIT_NOFILE to its hard limit; return the soft limit now in force."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if hard == resource.RLIM_INFINITY or soft < hard:
+        target = hard if hard != resource.RLIM_INFINITY else max(soft, 1 << 20)
+        try:
+            resource.setrlimit(resource.RLIMIT_NOFILE, (target, hard))
+            soft = target
+        except (ValueError, OSError):
+            pass
+    return soft
+
+
+def connection_cap(max_connections: int, nofile_soft: int) -> int:
+    """The cap in force: the setting, but at most half the descriptor limit (files, pipes and new clients need the rest)."""
+    return max(1, min(max_connections, nofile_soft // 2))
+
+
+@dataclass(frozen=True)
+class ConnectionLimits:
+    """The per-connection bounds, from settings."""
+
+    max_header_bytes: int
+    header_timeout: float
+    body_timeout: float
+    max_connections: int
+
+    @classmethod
+    def from_settings(cls, settings: Settings) -> ConnectionLimits:
+        nofile = resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+        return cls(
+            max_header_bytes=settings.max_header_bytes,
+            header_timeout=settings.header_timeout,
+            body_timeout=settings.body_timeout,
+            max_connections=connection_cap(settings.max_connections, nofile),
+        )
+
+    @property
+    def tick(self) -> float:
+        """How often deadlines are checked: a deadline is enforced at most this late."""
+        return min(0.5, self.header_timeout / 4, self.body_timeout / 4)
+
+
+def _response(status: int, phrase: str, detail: str) -> bytes:
+    body = b'{"detail":"' + detail.encode() + b'"}'
+    head = (
+        f"HTTP/1.1 {status} {phrase}\r\ncontent-type: application/json\r\n"
+        f"content-length: {len(body)}\r\nconnection: close\r\n\r\n"
+    )
+    return head.encode() + body
+
+
+@dataclass
+class _Watch:
+    """Per server: the connections waiting on their client, oldest first, and the sweep that enforces their deadlines."""
+
+    limits: ConnectionLimits
+    waiting: dict[GuardedHttpToolsProtocol, None] = field(default_factory=dict)
+    sweep: asyncio.TimerHandle | None = None
+    next_report: float = 0.0
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(COUNTED, 0))
+
+    def start(self, loop: asyncio.AbstractEventLoop) -> None:
+        if self.sweep is None:
+            self.sweep = loop.call_later(self.limits.tick, self._sweep, loop)
+
+    def _sweep(self, loop: asyncio.AbstractEventLoop) -> None:
+        now = loop.time()
+        for conn in [c for c in self.waiting if c._expires <= now]:
+            conn.expire()
+        if now >= self.next_report and any(self.counts.values()):
+            logger.warning("connections closed by the guard in the last %.0f s: %s", REPORT_EVERY, self.counts)
+            self.counts = dict.fromkeys(COUNTED, 0)
+            self.next_report = now + REPORT_EVERY
+        self.sweep = loop.call_later(self.limits.tick, self._sweep, loop)
+
+
+_WATCHES: weakref.WeakKeyDictionary[ServerState, _Watch] = weakref.WeakKeyDictionary()
+
+
+class GuardedHttpToolsProtocol(HttpToolsProtocol):
+    """uvicorn's httptools protocol with a head size limit, head and body deadlines and a connection cap."""
+
+    limits: ClassVar[ConnectionLimits | None] = None  # read from settings on the first connection of each process
+
+    def __init__(self, config: Config, server_state: ServerState, app_state: dict[str, Any], _loop: Any = None) -> None:
+        super().__init__(config, server_state, app_state, _loop)
+        cls = type(self)
+        if cls.limits is None:
+            cls.limits = ConnectionLimits.from_settings(get_settings())
+        self._limits = cls.limits
+        watch = _WATCHES.get(server_state)
+        if watch is None:
+            watch = _WATCHES[server_state] = _Watch(self._limits)
+        self._watch = watch
+        self._phase = _IDLE
+        self._expires = float("inf")
+        self._head_bytes = 0  # bytes of the current head fed to the parser so far
+        self._heads = 0  # heads completed on this connection
+        self._refused = False
+
+    # connection life
+    def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
+        watch = self._watch
+        watch.start(self.loop)
+        if len(self.connections) >= self._limits.max_connections and not self._evict_one():
+            self._refused = True
+            self.transport = transport
+            watch.counts["503"] += 1
+            transport.write(_response(503, "Service Unavailable", "too many connections (KINSERVE_MAX_CONNECTIONS)"))
+            transport.close()
+            return
+        super().connection_made(transport)
+        self._phase = _HEAD
+        self._expires = self.loop.time() + self._limits.header_timeout
+        watch.waiting[self] = None
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._watch.waiting.pop(self, None)
+        super().connection_lost(exc)
+
+    def _evict_one(self) -> bool:
+        """Close the connection that has waited longest on its client; False if none is waiting."""
+        waiting = self._watch.waiting
+        for victim in waiting:
+            waiting.pop(victim)
+            self._watch.counts["evicted"] += 1
+            victim._close()
+            return True
+        return False
+
+    def _close(self) -> None:
+        self._watch.waiting.pop(self, None)
+        self._expires = float("inf")
+        if not self.transport.is_closing():
+            self.transport.close()
+
+    def expire(self) -> None:
+        """Called by the sweep when this connection's deadline has passed."""
+        if self._phase == _BODY and self.cycle is not None and not self.cycle.response_started:
+            self._watch.counts["body_timeout"] += 1
+            self._answer_and_close(408, "Request Timeout", "request body not complete in time (KINSERVE_BODY_TIMEOUT)")
+        else:
+            self._watch.counts["head_timeout" if self._phase == _HEAD else "body_timeout"] += 1
+            self._close()
+
+    def _answer_and_close(self, status: int, phrase: str, detail: str) -> None:
+        cycle = self.cycle
+        if cycle is not None and not cycle.response_complete:
+            if cycle.response_started:  # a response is under way: nothing more can be said
+                self._close()
+                return
+            cycle.disconnected = True  # the app now sees http.disconnect and its answer goes nowhere
+            cycle.message_event.set()
+        if not self.transport.is_closing():
+            self.transport.write(_response(status, phrase, detail))
+        self._close()
+
+    # bytes in
+    def data_received(self, data: bytes) -> None:
+        if self._refused:
+            return
+        if self._phase == _BODY or self._phase == _APP:
+            super().data_received(data)
+            return
+        budget = self._limits.max_header_bytes - self._head_bytes
+        if len(data) <= budget:
+            self._head_bytes += len(data)
+            super().data_received(data)
+            return
+        heads = self._heads
+        if budget > 0:
+            super().data_received(data[:budget])
+        if self.transport.is_closing():
+            return
+        if self._heads == heads:  # the head is still incomplete at the limit
+            self._watch.counts["431"] += 1
+            self._answer_and_close(431, "Request Header Fields Too Large", "request head over KINSERVE_MAX_HEADER_BYTES")
+            return
+        self.data_received(data[budget:])
+
+    # parser callbacks
+    def on_message_begin(self) -> None:
+        super().on_message_begin()
+        if self._phase == _IDLE:  # first byte of a keep-alive request: its head has header_timeout to arrive
+            self._phase = _HEAD
+            self._expires = self.loop.time() + self._limits.header_timeout
+
+    def on_headers_complete(self) -> None:
+        self._heads += 1
+        self._head_bytes = 0
+        self._phase = _BODY
+        self._expires = self.loop.time() + self._limits.body_timeout
+        super().on_headers_complete()
+
+    def on_message_complete(self) -> None:
+        super().on_message_complete()
+        self._head_bytes = 0
+        if self._phase == _BODY:
+            self._expires = float("inf")
+            if self.cycle is not None and self.cycle.response_complete:  # answered before its body ended
+                self._phase = _IDLE
+            else:
+                self._phase = _APP
+                self._watch.waiting.pop(self, None)  # the app has the request: not evictable
+
+    def on_response_complete(self) -> None:
+        super().on_response_complete()
+        if self._phase == _APP and not self.pipeline and not self.transport.is_closing():
+            self._phase = _IDLE
+            waiting = self._watch.waiting
+            waiting.pop(self, None)
+            waiting[self] = None  # waits on its client again, newest
