@@ -7,6 +7,7 @@ what it saw; none of them runs longer than its deadline plus a socket timeout.
 from __future__ import annotations
 
 import http.client
+import select
 import selectors
 import socket
 import time
@@ -28,12 +29,13 @@ def flood_headers(port: int, until: float) -> Counter[str]:
 
     Returns the outcomes: the status the server answered ("431"), "closed"
     when it closed without an answer, "unbounded" when a connection took
-    ``FLOOD_MAX_BYTES`` without being stopped.
+    ``FLOOD_MAX_BYTES`` without being stopped, "deadline" when ``until`` came
+    first (the server kept reading, slowly).
     """
     outcomes: Counter[str] = Counter()
     while time.monotonic() < until:
         try:
-            sock = socket.create_connection(("127.0.0.1", port), timeout=2)
+            sock = socket.create_connection(("127.0.0.1", port), timeout=0.5)
         except OSError:
             outcomes["connect failed"] += 1
             time.sleep(0.05)
@@ -44,18 +46,16 @@ def flood_headers(port: int, until: float) -> Counter[str]:
             try:
                 sock.sendall(b"GET /health HTTP/1.1\r\nHost: localhost\r\nX-Flood: ")
                 while sent < FLOOD_MAX_BYTES and time.monotonic() < until:
-                    sent += sock.send(FLOOD_CHUNK)
                     try:
-                        answer = sock.recv(64, socket.MSG_DONTWAIT)
-                    except BlockingIOError:
+                        sent += sock.send(FLOOD_CHUNK)
+                    except TimeoutError:  # the server reads slowly: keep pushing until the deadline
                         continue
-                    outcome = _status(answer)
-                    break
+                    if select.select([sock], [], [], 0)[0]:  # an answer, a FIN or a reset
+                        outcome = _status(sock.recv(64))
+                        break
                 else:
                     if sent < FLOOD_MAX_BYTES:
                         outcome = "deadline"
-            except TimeoutError:
-                outcome = "send stalled"
             except OSError:
                 outcome = "closed"
             outcomes[outcome] += 1
