@@ -157,7 +157,8 @@ def test_header_flood_and_slowloris_leave_health_fast_and_memory_flat(server: Li
           f"RSS {rss_before} → peak {peak[0]} KiB")
     assert statuses == Counter({"200": len(latencies)})
     assert p99 < 250
-    assert flood and set(flood) <= {"431", "closed"}
+    assert flood["431"] > 0 and set(flood) <= {"431", "closed", "deadline"}  # "closed": the reset beat the 431
+    assert flood["deadline"] <= 4  # only the connection each flooder had open when the run ended
     assert len(report.closed_after) >= 200  # every slow head of the first round was ended
     assert all(HEADER_TIMEOUT - 0.1 < t < HEADER_TIMEOUT + 1.5 for t in report.closed_after)
     assert all(age < HEADER_TIMEOUT + 1.5 for age in report.open_at_end)
