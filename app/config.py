@@ -30,9 +30,7 @@ class Settings(BaseSettings):
     )
     protect_compute: bool = Field(False, description="with api_token set, compute endpoints need the token too")
     cors_origins: list[str] = Field(default_factory=list, description="origins allowed by CORS (JSON list)")
-    max_header_bytes: int = Field(
-        16_384, ge=1024, description="largest request line + headers, bytes (431 and close beyond)"
-    )
+    max_header_bytes: int = Field(16_384, ge=1024, description="largest request line + headers, bytes (431 and close beyond)")
     header_timeout: float = Field(
         10.0, gt=0, description="seconds a request head may take to arrive, from the connection or its first byte (then closed)"
     )

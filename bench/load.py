@@ -2,23 +2,44 @@
 
     python bench/load.py                      # 32 clients for 30 s against a fresh server
     python bench/load.py --clients 8 --seconds 5
+    python bench/load.py --attack             # the same load with attackers running beside it
+    python bench/load.py --latency            # one request at a time: guarded httptools vs plain httptools vs h11
 
 Starts its own server (on 127.0.0.1 only), runs a fixed mix for a fixed time,
 then stops. Reports requests/s, p50/p99 latency, unexpected answers (any 5xx,
 or a status other than the one each request should get) and the server's
 resident memory before, during (every 5 s) and after, and its growth over
 the second half of the run. Exits non-zero on any unexpected answer.
+
+``--attack`` runs, in a separate process for the same time as the load: 4
+header flooders (one endless header line per connection, as fast as the
+socket takes it), 200 slowloris connections (a request head sent a byte every
+2 s) and one thread per request-level attack, each sending its request again
+and again and expecting a 4xx. It reports the well-behaved clients' p50/p99,
+the statuses each attack got, the 5xx total (must be 0) and the server's peak
+RSS (must stay under ``--max-rss-mb``, default 2048); it exits non-zero
+otherwise. On this shared machine the server runs with an address-space
+limit and is killed if its RSS passes the bound (the report then names the
+attacks in flight).
 """
 
 from __future__ import annotations
 
 import argparse
 import http.client
+import io
 import json
+import multiprocessing
+import os
+import resource
+import signal
 import sys
 import tempfile
 import threading
 import time
+from collections import Counter
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager, nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +48,8 @@ import orjson
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tests.live import live_server, rss_kib  # noqa: E402
+from tests.attacks import SlowlorisReport, flood_headers, slowloris  # noqa: E402
+from tests.live import LiveServer, live_server, rss_kib  # noqa: E402
 
 DOF = {"ur5": 6, "panda": 8, "puma560": 6, "pr2": 20, "planar2": 2, "kinova": 6}
 
@@ -64,7 +86,8 @@ def client(url: str, requests: list[tuple[str, bytes, int]], until: float, seed:
     host, port = url.removeprefix("http://").split(":")
     conn = http.client.HTTPConnection(host, int(port), timeout=30)
     rng = np.random.default_rng(seed)
-    latencies, unexpected = [], []
+    latencies: list[float] = []
+    unexpected: list[tuple] = []
     while time.perf_counter() < until:
         path, body, expected = requests[int(rng.integers(len(requests)))]
         t = time.perf_counter()
@@ -76,6 +99,7 @@ def client(url: str, requests: list[tuple[str, bytes, int]], until: float, seed:
         except (OSError, http.client.HTTPException) as exc:
             unexpected.append((path, repr(exc)))
             conn = http.client.HTTPConnection(host, int(port), timeout=30)
+            time.sleep(0.05)  # a server that is gone is not hammered
             continue
         latencies.append(time.perf_counter() - t)
         if status != expected:
@@ -94,15 +118,196 @@ def run(url: str, requests: list[tuple[str, bytes, int]], clients: int, seconds:
     return time.perf_counter() - start
 
 
+ATTACK_AS_BYTES = 8 << 30  # the attacked server's address-space limit: a runaway allocation fails instead of filling the machine
+CHAIN64 = {"dh": {"name": "chain64", "convention": "standard", "links": [{"a": 0.1, "alpha": 0.3}] * 64}}
+
+
+def npy_bomb() -> bytes:
+    """A 176-byte .npy file (one row of 6 zeros) whose header declares shape (1000000000, 6)."""
+    buf = io.BytesIO()
+    np.save(buf, np.zeros((1, 6)))
+    data = buf.getvalue()
+    head = data[:128].replace(b"(1, 6), }", b"(1000000000, 6), }").replace(b" " * 9 + b"\n", b"\n")
+    assert len(head) == 128
+    return head + data[128:]
+
+
+def chain_urdf(joints: int) -> str:
+    links = "".join(f'<link name="l{i}"/>' for i in range(joints + 1))
+    chain = "".join(
+        f'<joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/>'
+        f'<origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>'
+        for i in range(joints)
+    )
+    return f'<robot name="chain{joints}">{links}{chain}</robot>'
+
+
+def request_attacks(chain64_id: str) -> dict[str, tuple[str, bytes, str]]:
+    """Request-level attacks by name: (path, body, content type); each should get a 4xx."""
+    zeros = np.zeros
+    singular = {"q": [0, 0], "twist": [0, 0.1, 0, 0, 0, 0], "method": "dls"}
+    return {
+        "fk puma560 frames=tool x1e6 (8 MB)": (
+            "/robots/puma560/fk",
+            orjson.dumps({"q": [0] * 6, "frames": ["tool"] * 1_000_000}),
+            "application/json",
+        ),
+        "fk pr2 frames=all x10000 qs": (
+            "/robots/pr2/fk",
+            orjson.dumps({"qs": zeros((10_000, DOF["pr2"])), "frames": "all"}, option=orjson.OPT_SERIALIZE_NUMPY),
+            "application/json",
+        ),
+        "conditioning chain64 x10000 qs": (
+            f"/robots/{chain64_id}/conditioning",
+            orjson.dumps({"qs": zeros((10_000, 64))}, option=orjson.OPT_SERIALIZE_NUMPY),
+            "application/json",
+        ),
+        "jacobian ur5 .npy declaring (1e9, 6)": ("/robots/ur5/jacobian", npy_bomb(), "application/x-npy"),
+        "inverse-velocity planar2 dls damping=0 singular": (
+            "/robots/planar2/inverse-velocity",
+            orjson.dumps({**singular, "damping": 0}),
+            "application/json",
+        ),
+        "inverse-velocity planar2 dls damping=1e200": (
+            "/robots/planar2/inverse-velocity",
+            orjson.dumps({**singular, "q": [0.3, 0.5], "damping": 1e200}),
+            "application/json",
+        ),
+        "urdf 999-joint chain": ("/robots", orjson.dumps({"urdf": chain_urdf(999)}), "application/json"),
+    }
+
+
+def repeat_attack(port: int, path: str, body: bytes, content_type: str, until: float, in_flight: dict, name: str) -> dict:
+    """Send one attack again and again until ``until``; statuses counted, the slowest answer kept."""
+    statuses: Counter[str] = Counter()
+    slowest = 0.0
+    while time.monotonic() < until:
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+        t = time.perf_counter()
+        in_flight[name] = time.monotonic()
+        try:
+            conn.request("POST", path, body, {"content-type": content_type})
+            response = conn.getresponse()
+            answer = response.read()
+            statuses[str(response.status)] += 1
+            if path == "/robots" and response.status < 300:  # unload it, so the next upload does the work again
+                robot_id = orjson.loads(answer)["id"]
+                conn.request("DELETE", f"/robots/{robot_id}")
+                conn.getresponse().read()
+        except (OSError, http.client.HTTPException) as exc:
+            statuses[type(exc).__name__] += 1
+            time.sleep(0.2)
+        finally:
+            in_flight.pop(name, None)
+            conn.close()
+        slowest = max(slowest, time.perf_counter() - t)
+    return {"statuses": dict(statuses), "slowest_s": round(slowest, 2)}
+
+
+def attackers(port: int, seconds: float, chain64_id: str, out: multiprocessing.Queue) -> None:
+    """The attack process: header flooders, slowloris and the request attacks, all for ``seconds``; results on ``out``."""
+    until = time.monotonic() + seconds
+    results: dict[str, object] = {}
+    in_flight: dict[str, float] = {}
+    floods: list[Counter[str]] = []
+    loris: list[SlowlorisReport] = []
+
+    def reporter() -> None:  # names of the attacks in flight, for a report written after the server is killed
+        while time.monotonic() < until:
+            out.put(("in_flight", sorted(in_flight)))
+            time.sleep(0.5)
+
+    threads = [threading.Thread(target=lambda: floods.append(flood_headers(port, until))) for _ in range(4)]
+    threads.append(threading.Thread(target=lambda: loris.append(slowloris(port, 200, until, byte_every=2.0))))
+    for name, (path, body, ctype) in request_attacks(chain64_id).items():
+        threads.append(
+            threading.Thread(
+                target=lambda n=name, p=path, b=body, c=ctype: results.update(
+                    {n: repeat_attack(port, p, b, c, until, in_flight, n)}
+                )
+            )
+        )
+    threads.append(threading.Thread(target=reporter, daemon=True))
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=seconds + 60)
+    summary: dict[str, object] = {"header flood": dict(sum(floods, Counter()))}
+    for report in loris:
+        closed = report.closed_after
+        summary["slowloris"] = {
+            "closed": len(closed),
+            "closed_after_s": [round(min(closed), 2), round(max(closed), 2)] if closed else None,
+            "open_at_end": len(report.open_at_end),
+            "oldest_open_at_end_s": round(max(report.open_at_end, default=0), 2),
+        }
+    summary.update(results)
+    out.put(("done", summary))
+
+
+@contextmanager
+def address_space_limit(limit: int) -> Iterator[None]:
+    """Lower this process's soft RLIMIT_AS while a child is started (the child keeps it), then restore it."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    resource.setrlimit(resource.RLIMIT_AS, (limit if hard == resource.RLIM_INFINITY else min(limit, hard), hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+
+
+def latency(args: argparse.Namespace) -> None:
+    """Single-request latency, one at a time on a keep-alive connection: kinserve vs plain uvicorn httptools vs h11."""
+    uvicorn_args = ["app.main:create_app", "--factory", "--log-level", "warning", "--no-access-log", "--http"]
+    variants = {
+        "kinserve (httptools + guard)": {},
+        "uvicorn httptools (no guard)": {"module": "uvicorn", "args": [*uvicorn_args, "httptools"]},
+        "uvicorn h11": {"module": "uvicorn", "args": [*uvicorn_args, "h11"]},
+    }
+    probes = [("GET", "/health", b""), ("POST", "/robots/ur5/jacobian", b'{"q":[0,0,0,0,0,0]}')]
+    samples: dict[tuple[str, str], list[float]] = {(v, p): [] for v in variants for _, p, _ in probes}
+    with tempfile.TemporaryDirectory() as data, ExitStack() as stack:
+        conns = {}
+        for name, kw in variants.items():
+            server: LiveServer = stack.enter_context(live_server(Path(data) / name.split()[0], **kw))
+            conns[name] = http.client.HTTPConnection(*server.url.removeprefix("http://").split(":"))
+        for _ in range(args.rounds):  # rounds interleave the servers, so drift on this shared machine hits them alike
+            for name, conn in conns.items():
+                for method, path, body in probes:
+                    for i in range(args.requests + 50):
+                        t = time.perf_counter()
+                        conn.request(method, path, body, {"content-type": "application/json"})
+                        response = conn.getresponse()
+                        response.read()
+                        if i >= 50:  # the first ones warm up
+                            samples[(name, path)].append(time.perf_counter() - t)
+                        assert response.status == 200, (name, path, response.status)
+    report = {
+        f"{name} {path}": {f"p{p}_us": round(float(np.percentile(lat, p)) * 1e6) for p in (50, 99)}
+        for (name, path), lat in samples.items()
+    }
+    print(json.dumps(report, indent=2))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--clients", type=int, default=32)
     parser.add_argument("--seconds", type=float, default=30.0)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--warmup", type=float, default=10.0, help="seconds of the same load before RSS is read")
+    parser.add_argument("--attack", action="store_true", help="run the attackers beside the load (see above)")
+    parser.add_argument("--max-rss-mb", type=float, default=2048, help="with --attack: the peak RSS bound")
+    parser.add_argument("--latency", action="store_true", help="single-request latency of three server setups")
+    parser.add_argument("--rounds", type=int, default=4, help="with --latency: rounds over the servers")
+    parser.add_argument("--requests", type=int, default=500, help="with --latency: requests per endpoint per round")
     args = parser.parse_args()
+    if args.latency:
+        latency(args)
+        return
     requests = mix(np.random.default_rng(0))
-    with tempfile.TemporaryDirectory() as data, live_server(Path(data), workers=args.workers) as server:
+    with tempfile.TemporaryDirectory() as data, ExitStack() as stack:
+        with address_space_limit(ATTACK_AS_BYTES) if args.attack else nullcontext():
+            server = stack.enter_context(live_server(Path(data), workers=args.workers))
         warm = http.client.HTTPConnection(*server.url.removeprefix("http://").split(":"))
         for path, body, _ in requests:  # build every model once before measuring memory
             warm.request("POST", path, body, {"content-type": "application/json"})
@@ -110,16 +315,49 @@ def main() -> None:
         run(server.url, requests, args.clients, args.warmup, [])  # every worker thread builds its pin.Data once
         samples: list[int] = []
         stop = threading.Event()
+        killed: list[int] = []
 
         def sample() -> None:  # RSS every second: a leak grows steadily, warm-up levels off
-            while not stop.wait(1.0):
-                samples.append(rss_kib(server.pid))
+            while not stop.wait(0.25 if args.attack else 1.0):
+                rss = rss_kib(server.pid)
+                samples.append(rss)
+                if args.attack and rss > args.max_rss_mb * 1024 and not killed:
+                    killed.append(rss)
+                    os.kill(server.pid, signal.SIGKILL)  # this machine is shared: end a runaway at the bound
 
         sampler = threading.Thread(target=sample)
         rss_before = rss_kib(server.pid)
+        attack = None
+        if args.attack:
+            chain = http.client.HTTPConnection(*server.url.removeprefix("http://").split(":"))
+            chain.request("POST", "/robots", orjson.dumps(CHAIN64), {"content-type": "application/json"})
+            chain64_id = orjson.loads(chain.getresponse().read())["id"]
+            out: multiprocessing.Queue = multiprocessing.get_context("spawn").Queue()
+            port = int(server.url.rsplit(":", 1)[1])
+            attack = multiprocessing.get_context("spawn").Process(target=attackers, args=(port, args.seconds, chain64_id, out))
+            attack.start()
         sampler.start()
         sink: list = []
         elapsed = run(server.url, requests, args.clients, args.seconds, sink)
+        attack_report: dict = {}
+        in_flight: list[str] = []
+        if attack is not None:
+            deadline = time.monotonic() + 90
+            while time.monotonic() < deadline:
+                try:
+                    kind, value = out.get(timeout=1)
+                except Exception:  # queue.Empty
+                    if not attack.is_alive():
+                        break
+                    continue
+                if kind == "in_flight" and not killed:
+                    in_flight = value
+                elif kind == "done":
+                    attack_report = value
+                    break
+            attack.join(timeout=10)
+            if attack.is_alive():
+                attack.kill()
         stop.set()
         sampler.join()
         rss_after = rss_kib(server.pid)
@@ -137,12 +375,32 @@ def main() -> None:
         "rss_kib_before": rss_before,
         "rss_kib_after": rss_after,
         "rss_kib_second_half_growth": samples[-1] - samples[len(samples) // 2] if samples else None,
-        "rss_kib_every_5s": samples[4::5],
+        "rss_kib_every_5s": samples[4::5] if not args.attack else samples[19::20],
     }
+    failed = bool(unexpected)
+    if args.attack:
+        five = sum(1 for u in unexpected if len(u) == 3 and u[1] >= 500)
+        five += sum(
+            n
+            for a in attack_report.values()
+            if isinstance(a, dict) and "statuses" in a
+            for s, n in a["statuses"].items()
+            if s.isdigit() and int(s) >= 500
+        )
+        peak = max(samples, default=rss_after)
+        report |= {
+            "attacks": attack_report,
+            "5xx": five,
+            "rss_kib_peak": peak,
+            "rss_kib_bound": int(args.max_rss_mb * 1024),
+            "server_killed_at_rss_bound": bool(killed),
+            "attacks_in_flight_when_killed": in_flight if killed else None,
+        }
+        failed = failed or five > 0 or peak > args.max_rss_mb * 1024 or bool(killed) or not attack_report
     print(json.dumps(report, indent=2))
     for u in unexpected[:10]:
         print("unexpected:", u)
-    sys.exit(1 if unexpected else 0)
+    sys.exit(1 if failed else 0)
 
 
 if __name__ == "__main__":

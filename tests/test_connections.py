@@ -102,7 +102,9 @@ def test_a_connection_that_sends_nothing_is_closed_after_the_header_timeout(serv
 def test_a_slow_body_gets_408_after_the_body_timeout(server: LiveServer) -> None:
     with _connect(server, timeout=BODY_TIMEOUT + 3) as sock:
         start = time.monotonic()
-        sock.sendall(b"POST /robots/ur5/jacobian HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\nContent-Length: 100\r\n\r\n{")
+        sock.sendall(
+            b"POST /robots/ur5/jacobian HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\nContent-Length: 100\r\n\r\n{"
+        )
         answer = _read_all(sock)
         assert answer.startswith(b"HTTP/1.1 408") and b"KINSERVE_BODY_TIMEOUT" in answer
         assert BODY_TIMEOUT - 0.1 < time.monotonic() - start < BODY_TIMEOUT + 1.5
@@ -151,10 +153,12 @@ def test_header_flood_and_slowloris_leave_health_fast_and_memory_flat(server: Li
     p50, p99 = (float(np.percentile(latencies, p)) * 1e3 for p in (50, 99))
     flood = sum(floods, Counter())
     report = loris[0]
-    print(f"\n/health under attack: n={len(latencies)} p50={p50:.1f} ms p99={p99:.1f} ms max={max(latencies) * 1e3:.1f} ms; "
-          f"flood outcomes {dict(flood)}; slowloris closed {len(report.closed_after)} "
-          f"(after {min(report.closed_after, default=0):.2f}–{max(report.closed_after, default=0):.2f} s); "
-          f"RSS {rss_before} → peak {peak[0]} KiB")
+    print(
+        f"\n/health under attack: n={len(latencies)} p50={p50:.1f} ms p99={p99:.1f} ms max={max(latencies) * 1e3:.1f} ms; "
+        f"flood outcomes {dict(flood)}; slowloris closed {len(report.closed_after)} "
+        f"(after {min(report.closed_after, default=0):.2f}–{max(report.closed_after, default=0):.2f} s); "
+        f"RSS {rss_before} → peak {peak[0]} KiB"
+    )
     assert statuses == Counter({"200": len(latencies)})
     assert p99 < 250
     assert flood["431"] > 0 and set(flood) <= {"431", "closed", "deadline"}  # "closed": the reset beat the 431
