@@ -31,6 +31,7 @@ import io
 import json
 import multiprocessing
 import os
+import queue
 import resource
 import signal
 import sys
@@ -204,7 +205,7 @@ def repeat_attack(port: int, path: str, body: bytes, content_type: str, until: f
     return {"statuses": dict(statuses), "slowest_s": round(slowest, 2)}
 
 
-def attackers(port: int, seconds: float, chain64_id: str, out: multiprocessing.Queue) -> None:
+def attackers(port: int, seconds: float, chain64_id: str, only: str, out: multiprocessing.Queue) -> None:
     """The attack process: header flooders, slowloris and the request attacks, all for ``seconds``; results on ``out``."""
     until = time.monotonic() + seconds
     results: dict[str, object] = {}
@@ -219,7 +220,8 @@ def attackers(port: int, seconds: float, chain64_id: str, out: multiprocessing.Q
 
     threads = [threading.Thread(target=lambda: floods.append(flood_headers(port, until))) for _ in range(4)]
     threads.append(threading.Thread(target=lambda: loris.append(slowloris(port, 200, until, byte_every=2.0))))
-    for name, (path, body, ctype) in request_attacks(chain64_id).items():
+    chosen = {n: a for n, a in request_attacks(chain64_id).items() if not only or any(w in n for w in only.split(","))}
+    for name, (path, body, ctype) in chosen.items():
         threads.append(
             threading.Thread(
                 target=lambda n=name, p=path, b=body, c=ctype: results.update(
@@ -243,6 +245,35 @@ def attackers(port: int, seconds: float, chain64_id: str, out: multiprocessing.Q
         }
     summary.update(results)
     out.put(("done", summary))
+
+
+class AttackResults:
+    """Reads the attack process's queue while the load runs: the attacks in flight (until the server is killed), then the results."""
+
+    def __init__(self, out: multiprocessing.Queue, process: multiprocessing.process.BaseProcess, killed: list[int]) -> None:
+        self.in_flight: list[str] = []
+        self._report: dict = {}
+        self._thread = threading.Thread(target=self._read, args=(out, process, killed))
+        self._thread.start()
+
+    def _read(self, out: multiprocessing.Queue, process: multiprocessing.process.BaseProcess, killed: list[int]) -> None:
+        deadline = time.monotonic() + 600
+        while time.monotonic() < deadline:
+            try:
+                kind, value = out.get(timeout=1)
+            except queue.Empty:
+                if not process.is_alive():
+                    return
+                continue
+            if kind == "in_flight" and not killed:
+                self.in_flight = value
+            elif kind == "done":
+                self._report = value
+                return
+
+    def result(self) -> dict:
+        self._thread.join(timeout=120)
+        return self._report
 
 
 @contextmanager
@@ -297,6 +328,9 @@ def main() -> None:
     parser.add_argument("--warmup", type=float, default=10.0, help="seconds of the same load before RSS is read")
     parser.add_argument("--attack", action="store_true", help="run the attackers beside the load (see above)")
     parser.add_argument("--max-rss-mb", type=float, default=2048, help="with --attack: the peak RSS bound")
+    parser.add_argument(
+        "--attacks", default="", help="with --attack: only the request attacks whose names contain one of these (comma-separated)"
+    )
     parser.add_argument("--latency", action="store_true", help="single-request latency of three server setups")
     parser.add_argument("--rounds", type=int, default=4, help="with --latency: rounds over the servers")
     parser.add_argument("--requests", type=int, default=500, help="with --latency: requests per endpoint per round")
@@ -328,39 +362,31 @@ def main() -> None:
         sampler = threading.Thread(target=sample)
         rss_before = rss_kib(server.pid)
         attack = None
+        drain: AttackResults | None = None
         if args.attack:
             chain = http.client.HTTPConnection(*server.url.removeprefix("http://").split(":"))
             chain.request("POST", "/robots", orjson.dumps(CHAIN64), {"content-type": "application/json"})
             chain64_id = orjson.loads(chain.getresponse().read())["id"]
             out: multiprocessing.Queue = multiprocessing.get_context("spawn").Queue()
             port = int(server.url.rsplit(":", 1)[1])
-            attack = multiprocessing.get_context("spawn").Process(target=attackers, args=(port, args.seconds, chain64_id, out))
+            attack = multiprocessing.get_context("spawn").Process(
+                target=attackers, args=(port, args.seconds, chain64_id, args.attacks, out)
+            )
             attack.start()
+            drain = AttackResults(out, attack, killed)
         sampler.start()
         sink: list = []
         elapsed = run(server.url, requests, args.clients, args.seconds, sink)
-        attack_report: dict = {}
-        in_flight: list[str] = []
+        attack_report = drain.result() if drain is not None else {}
+        in_flight = drain.in_flight if drain is not None else []
         if attack is not None:
-            deadline = time.monotonic() + 90
-            while time.monotonic() < deadline:
-                try:
-                    kind, value = out.get(timeout=1)
-                except Exception:  # queue.Empty
-                    if not attack.is_alive():
-                        break
-                    continue
-                if kind == "in_flight" and not killed:
-                    in_flight = value
-                elif kind == "done":
-                    attack_report = value
-                    break
             attack.join(timeout=10)
             if attack.is_alive():
                 attack.kill()
         stop.set()
         sampler.join()
         rss_after = rss_kib(server.pid)
+        log_tail = [line for line in server.stderr.read_text(errors="replace").splitlines() if line.strip()][-12:]
     latencies = np.sort(np.concatenate([np.array(lat) for lat, _ in sink if lat]))
     unexpected = [u for _, us in sink for u in us]
     report = {
@@ -400,6 +426,8 @@ def main() -> None:
     print(json.dumps(report, indent=2))
     for u in unexpected[:10]:
         print("unexpected:", u)
+    if failed and args.attack:
+        print("server log, last lines:", *log_tail, sep="\n  ")
     sys.exit(1 if failed else 0)
 
 
