@@ -95,7 +95,7 @@ def slowloris(port: int, connections: int, until: float, byte_every: float = 1.0
 
     try:
         while (now := time.monotonic()) < until:
-            while len(opened) < connections and time.monotonic() < until:
+            for _ in range(min(20, connections - len(opened))):  # a few at a time: closes are still seen on time
                 open_one(time.monotonic())
             for key, _ in sel.select(timeout=0.05):
                 sock = key.fileobj
