@@ -36,6 +36,28 @@ class TooLarge(KinserveError):
     status_code = 413
 
 
+class StoreFull(KinserveError):
+    """The data directory holds ``KINSERVE_MAX_ROBOTS`` robots already (409); nothing was stored."""
+
+    status_code = 409
+
+
+class StorageError(KinserveError):
+    """The data directory could not be written (disk full, read-only) (507); nothing was changed."""
+
+    status_code = 507
+
+
+class StoreUnavailable(KinserveError):
+    """The data directory is missing, unreadable or its lock is stuck (503); try again once it is back."""
+
+    status_code = 503
+
+
+class BrokenRecord(NotFound):
+    """A stored record that is not a usable robot (404 with the reason); it is skipped everywhere."""
+
+
 class Unauthorized(KinserveError):
     """A missing or wrong API token (401)."""
 

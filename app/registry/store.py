@@ -1,109 +1,267 @@
 """Robots on disk: one JSON record per robot under ``<data_dir>/robots/``.
 
 Writes are atomic (a temporary file in the same folder, fsync, then ``os.link``),
-so a crash or a full disk never leaves a partial record; a record that does not
-parse is skipped with a warning. Several processes may share the folder: every
-lookup goes to the disk, the folder is the single source of truth.
+so a crash or a full disk never leaves a partial record; temporaries left by a
+killed process are swept at startup once older than a grace period. A record
+that does not parse or has the wrong shape is skipped with one warning per
+version of the file. Several processes may share the folder: every lookup goes
+to the disk, the folder is the single source of truth.
+
+The ``KINSERVE_MAX_ROBOTS`` quota is checked and the record linked while an
+exclusive ``flock`` on ``<data_dir>/.robots.lock`` is held, so it holds across threads and
+worker processes on one host (and on NFS only where the server supports locks).
 """
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import json
 import logging
 import os
 import re
 import tempfile
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from ..errors import KinserveError
+from ..errors import BrokenRecord, KinserveError, StorageError, StoreFull, StoreUnavailable
+
+__all__ = ["RobotStore", "StorageError", "StoreFull", "StoreUnavailable", "BrokenRecord", "check_record"]
 
 log = logging.getLogger("kinserve.store")
 _ID = re.compile(r"^[A-Za-z0-9_.-]{1,80}$")
+KINDS = ("builtin", "urdf", "dh")
+TMP_PREFIX, TMP_SUFFIX = ".tmp-", ".partial"
+TMP_GRACE_S = 600.0  # a temporary older than this belongs to a dead writer (a live one needs milliseconds)
+LOCK_TIMEOUT_S = 10.0  # longest wait for the quota lock before answering 503
+DEFAULT_MAX_RECORD_BYTES = 64 << 20
 
 
-class StorageError(KinserveError):
-    """The data directory could not be written (disk full, read-only): nothing was stored."""
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc)
 
-    status_code = 507
+
+def check_record(raw: Any, robot_id: str) -> str | None:
+    """Why ``raw`` (a parsed record stored as ``<robot_id>.json``) is not a usable record, or None if it is."""
+    if not isinstance(raw, dict):
+        return f"it is a JSON {type(raw).__name__}, not an object"
+    if raw.get("id") != robot_id:
+        return f"its id {str(raw.get('id'))[:100]!r} differs from its file name"
+    kind = raw.get("kind")
+    if kind not in KINDS:
+        return f"unknown kind {str(kind)[:100]!r} (expected one of {', '.join(KINDS)})"
+    if "content" not in raw:
+        return "it has no content"
+    content = raw["content"]
+    for key in ("name", "tip_frame"):
+        if raw.get(key) is not None and not isinstance(raw[key], str):
+            return f"its {key} is not a string"
+    if kind == "builtin" and content != robot_id:
+        return "a builtin record's content must be its id"
+    if kind == "urdf" and not (isinstance(content, str) and robot_id.startswith("urdf-")):
+        return "a urdf record needs text content and an id starting with 'urdf-'"
+    if kind == "dh" and not (isinstance(content, dict) and robot_id.startswith("dh-")):
+        return "a dh record needs an object as content and an id starting with 'dh-'"
+    return None
 
 
 class RobotStore:
-    """Atomic JSON records keyed by robot id."""
+    """Atomic JSON records keyed by robot id; never raises a bare ``OSError``."""
 
-    def __init__(self, data_dir: Path) -> None:
+    def __init__(
+        self, data_dir: Path, *, max_record_bytes: int = DEFAULT_MAX_RECORD_BYTES, tmp_grace_s: float = TMP_GRACE_S
+    ) -> None:
         self.folder = Path(data_dir) / "robots"
-        self.folder.mkdir(parents=True, exist_ok=True)
+        self.max_record_bytes = max_record_bytes
+        self._lock_path = Path(data_dir) / ".robots.lock"  # beside robots/, which holds records only
+        self._thread_lock = threading.Lock()
+        self._shapes: dict[str, tuple[tuple[int, int, int], str | None]] = {}  # file name → (stat key, problem)
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            log.error("the data directory %s cannot be used: %s (KINSERVE_DATA_DIR)", self.folder, _reason(exc))
+            return
+        self.sweep(tmp_grace_s)
 
+    # -- errors -----------------------------------------------------------------
+    def _unavailable(self, exc: OSError) -> StoreUnavailable:
+        return StoreUnavailable(f"the data directory {self.folder} cannot be read: {_reason(exc)} (KINSERVE_DATA_DIR)")
+
+    def _unwritable(self, what: str, exc: OSError) -> KinserveError:
+        if exc.errno in (errno.ENOENT, errno.ENOTDIR) and not self.folder.is_dir():
+            return StoreUnavailable(f"could not {what}: the data directory {self.folder} is missing (KINSERVE_DATA_DIR)")
+        return StorageError(f"could not {what} in {self.folder}: {_reason(exc)}; nothing was changed")
+
+    # -- reading ----------------------------------------------------------------
     def _path(self, robot_id: str) -> Path | None:
         return self.folder / f"{robot_id}.json" if _ID.match(robot_id) else None
 
     def exists(self, robot_id: str) -> bool:
+        """Whether a record file exists (usable or not); False, never an error, if the folder is unreadable."""
         path = self._path(robot_id)
-        return path is not None and path.is_file()
+        return path is not None and os.path.isfile(path)
+
+    def _parse(self, path: Path, robot_id: str, size: int) -> tuple[dict[str, Any] | None, str | None]:
+        """(record, None) or (None, why it is unusable); FileNotFoundError if it is gone."""
+        if size > self.max_record_bytes:
+            return None, f"it is {size} bytes, over {self.max_record_bytes}"
+        try:
+            raw = json.loads(path.read_bytes())
+        except FileNotFoundError:
+            raise
+        except (OSError, ValueError, RecursionError) as exc:  # RecursionError: nesting too deep
+            return None, f"it does not parse: {type(exc).__name__}: {str(exc)[:200]}"
+        problem = check_record(raw, robot_id)
+        return (None, problem) if problem else (raw, None)
 
     def read(self, robot_id: str) -> dict[str, Any] | None:
-        """The record, or None if absent or corrupt (corrupt ones are logged)."""
+        """The record, None if absent; :class:`BrokenRecord` (404 with the reason) if unusable."""
         path = self._path(robot_id)
         if path is None:
             return None
         try:
-            record = json.loads(path.read_text(encoding="utf-8"))
+            record, problem = self._parse(path, robot_id, path.stat().st_size)
         except FileNotFoundError:
+            if not self.folder.is_dir():
+                raise self._unavailable(FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT))) from None
             return None
-        except (OSError, ValueError) as exc:
-            log.warning("skipping unreadable robot record %s: %s", path, exc)
-            return None
-        if not isinstance(record, dict) or record.get("id") != robot_id or "kind" not in record:
-            log.warning("skipping malformed robot record %s", path)
-            return None
+        except OSError as exc:
+            record, problem = None, _reason(exc)
+        if record is None:
+            raise BrokenRecord(
+                f"robot {robot_id!r} is stored as {path} but cannot be used: {problem}; "
+                f"it is skipped (DELETE /robots/{robot_id} removes it)"
+            )
         return record
 
+    def _problem(self, entry: os.DirEntry[str], robot_id: str) -> str | None:
+        """Why the file behind ``entry`` is unusable (None if usable), read once per version of the file."""
+        st = entry.stat()
+        key = (st.st_mtime_ns, st.st_size, st.st_ino)
+        known = self._shapes.get(entry.name)
+        if known is not None and known[0] == key:
+            return known[1]
+        try:
+            _, problem = self._parse(Path(entry.path), robot_id, st.st_size)
+        except FileNotFoundError:
+            raise
+        except OSError as exc:
+            problem = _reason(exc)
+        if problem:
+            log.warning("skipping robot record %s: %s", entry.path, problem)
+        self._shapes[entry.name] = (key, problem)
+        return problem
+
     def ids(self) -> list[str]:
-        """Stored ids, oldest first."""
+        """Ids of the usable records, oldest first (503 if the folder cannot be read)."""
+        try:
+            entries = list(os.scandir(self.folder))
+        except OSError as exc:
+            raise self._unavailable(exc) from None
         stamped = []
-        for p in self.folder.glob("*.json"):
-            if not _ID.match(p.stem) or p.name.startswith("."):
+        for entry in entries:
+            stem = entry.name[:-5]
+            if not entry.name.endswith(".json") or entry.name.startswith(".") or not _ID.match(stem):
                 continue
             try:
-                stamped.append((p.stat().st_mtime_ns, p.name, p.stem))
-            except FileNotFoundError:  # deleted by another request or process meanwhile
+                if not entry.is_file() or self._problem(entry, stem):
+                    continue
+                stamped.append((entry.stat().st_mtime_ns, entry.name, stem))
+            except OSError:  # deleted by another request or process meanwhile
                 continue
+        if len(self._shapes) > 2 * len(entries) + 100:  # forget files that are gone
+            names = {e.name for e in entries}
+            self._shapes = {k: v for k, v in self._shapes.items() if k in names}
         return [stem for _, _, stem in sorted(stamped)]
 
     def count(self) -> int:
-        return len(self.ids())
+        """How many usable records there are; 0 if the folder cannot be read (see :meth:`status`). Never raises."""
+        try:
+            return len(self.ids())
+        except KinserveError:
+            return 0
 
-    def write(self, record: dict[str, Any]) -> bool:
+    def status(self) -> str:
+        """``"ok"``, or why the folder cannot be read or written (for ``/health``)."""
+        try:
+            os.scandir(self.folder).close()
+        except OSError as exc:
+            return f"unavailable: {self.folder}: {_reason(exc)}"
+        return "ok" if os.access(self.folder, os.W_OK) else f"read-only: {self.folder}"
+
+    # -- writing ----------------------------------------------------------------
+    @contextmanager
+    def _exclusive(self) -> Iterator[None]:
+        """Hold the folder's lock: this process's threads and every process that shares the folder wait."""
+        with self._thread_lock:
+            try:
+                fd = os.open(self._lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            except OSError as exc:
+                raise self._unwritable("lock the robot store", exc) from None
+            try:
+                deadline = time.monotonic() + LOCK_TIMEOUT_S
+                while True:
+                    try:
+                        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                        break
+                    except BlockingIOError:
+                        if time.monotonic() > deadline:
+                            raise StoreUnavailable(
+                                f"the lock {self._lock_path} was held by another process for over {LOCK_TIMEOUT_S:.0f} s"
+                            ) from None
+                        time.sleep(0.002)
+                yield
+            finally:
+                os.close(fd)  # releases the lock
+
+    def write(self, record: dict[str, Any], max_records: int | None = None) -> bool:
         """Store ``record`` under ``record['id']`` atomically, unless that id is stored already.
 
-        The record is written to a temporary file, flushed to disk, then linked
-        into place with ``os.link``, which fails if the name exists: of several
-        concurrent writers (threads or processes) exactly one creates the entry.
-        Returns True when this call created it.
+        The record is written to a temporary file and flushed to disk; then, under
+        the folder's lock, the quota is checked (:class:`StoreFull` when ``max_records``
+        usable records are stored) and the file linked into place with ``os.link``,
+        which fails if the name exists: of several concurrent writers exactly one
+        creates the entry. Returns True when this call created it.
         """
-        path = self._path(record["id"])
+        robot_id = record["id"]
+        path = self._path(robot_id)
         if path is None:
-            raise StorageError(f"robot id {record['id']!r} cannot be stored")
+            raise StorageError(f"robot id {robot_id!r} cannot be stored")
         payload = json.dumps(record, sort_keys=True).encode("utf-8")
-        fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=".tmp-", suffix=".partial")
-        created = True
+        what = f"store robot {robot_id!r}"
+        try:
+            fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=TMP_PREFIX, suffix=TMP_SUFFIX)
+        except OSError as exc:
+            raise self._unwritable(what, exc) from None
         try:
             with os.fdopen(fd, "wb") as fh:
                 fh.write(payload)
                 fh.flush()
                 os.fsync(fh.fileno())
-            try:
-                os.link(tmp, path)
-            except FileExistsError:
-                created = False
+            with self._exclusive():
+                if path.exists():
+                    return False
+                if max_records is not None and len(self.ids()) >= max_records:
+                    raise StoreFull(f"the store holds {max_records} robots, the limit (KINSERVE_MAX_ROBOTS); delete one first")
+                try:
+                    os.link(tmp, path)
+                except FileExistsError:
+                    return False
         except OSError as exc:
-            raise StorageError(f"could not store robot {record['id']!r} in {self.folder}: {exc.strerror or exc}") from None
+            raise self._unwritable(what, exc) from None
         finally:
             try:
                 os.unlink(tmp)
             except OSError:
                 pass
+        self._sync_folder()
+        return True
+
+    def _sync_folder(self) -> None:
         try:
             dir_fd = os.open(self.folder, os.O_RDONLY)
             try:
@@ -112,14 +270,37 @@ class RobotStore:
                 os.close(dir_fd)
         except OSError:
             pass
-        return created
 
     def delete(self, robot_id: str) -> bool:
+        """Remove the record (usable or not); False if there is none."""
         path = self._path(robot_id)
         if path is None:
             return False
         try:
             path.unlink()
-            return True
         except FileNotFoundError:
+            if not self.folder.is_dir():
+                raise self._unwritable(f"delete robot {robot_id!r}", FileNotFoundError(errno.ENOENT, "missing")) from None
             return False
+        except OSError as exc:
+            raise self._unwritable(f"delete robot {robot_id!r}", exc) from None
+        self._sync_folder()
+        return True
+
+    def sweep(self, grace_s: float = TMP_GRACE_S) -> int:
+        """Remove temporaries older than ``grace_s`` (left by a killed writer); how many were removed."""
+        removed = 0
+        cutoff = time.time() - grace_s
+        try:
+            for path in self.folder.glob(f"{TMP_PREFIX}*{TMP_SUFFIX}"):
+                try:
+                    if path.stat().st_mtime < cutoff:
+                        path.unlink()
+                        removed += 1
+                except OSError:
+                    continue
+        except OSError as exc:
+            log.warning("could not sweep temporaries in %s: %s", self.folder, _reason(exc))
+        if removed:
+            log.info("removed %d stale temporary file(s) from %s", removed, self.folder)
+        return removed
