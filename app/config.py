@@ -30,6 +30,12 @@ class Settings(BaseSettings):
     )
     protect_compute: bool = Field(False, description="with api_token set, compute endpoints need the token too")
     cors_origins: list[str] = Field(default_factory=list, description="origins allowed by CORS (JSON list)")
+    model_cache_bytes: int = Field(
+        512 << 20,
+        ge=1 << 20,
+        description="memory budget of the built-robot cache, bytes (estimated; least recently used evicted beyond; "
+        "a robot needing more on its own is refused with 413)",
+    )
 
 
 @lru_cache(maxsize=1)

@@ -78,6 +78,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         settings.data_dir,
         UrdfLimits(settings.max_urdf_bytes, settings.max_links, settings.max_joints),
         settings.max_robots,
+        model_cache_bytes=settings.model_cache_bytes,
     )
     app.state.settings = settings
 

@@ -3,29 +3,52 @@
 Ids: a built-in robot's id is its catalog name; a URDF or DH robot's id is
 ``urdf-``/``dh-`` plus the first 16 hex digits of the SHA-256 of its canonical
 source (text or table, name and tip frame), so every replica derives the same id.
-Built Pinocchio models are cached by id; since an id fixes its content, a
-cached model is never stale.
+Built robots are kept in an LRU cache bounded in bytes (``KINSERVE_MODEL_CACHE_BYTES``,
+sized by :func:`model_bytes`); since an id fixes its content, a cached model is
+never stale, and an evicted one is rebuilt from its record on demand.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import threading
-from collections.abc import Mapping
+import logging
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from ..errors import InvalidRobot, KinserveError, NotFound, unknown
+import pinocchio as pin
+
+from ..errors import BrokenRecord, InvalidRobot, KinserveError, NotFound, StoreFull, TooLarge, unknown
 from ..kinematics.robot import Robot
+from .cache import ByteLRU
 from .catalog import CatalogEntry, catalog
 from .dh import build_dh_robot
 from .store import RobotStore
 from .urdf import UrdfLimits, build_urdf_robot
 
+__all__ = ["Registry", "StoreFull", "content_id", "model_bytes", "DATA_COPIES", "DEFAULT_MODEL_CACHE_BYTES"]
 
-class StoreFull(KinserveError):
-    status_code = 409
+log = logging.getLogger("kinserve.registry")
+DATA_COPIES = 4  # pin.Data kept per robot (the robot's bounded pool)
+DEFAULT_MODEL_CACHE_BYTES = 512 << 20
+
+
+def model_bytes(model: pin.Model, data_copies: int = DATA_COPIES) -> int:
+    """Estimated resident bytes of a built robot: its ``pin.Model``, the Python side, ``data_copies`` ``pin.Data``.
+
+    Fitted to VmRSS growth over 20 copies of n-joint revolute chains (pin 4.1.0,
+    x86-64): a Model is ≈ 1.8 KB·n + 18 B·n² (joint ``supports``) + 240 B per frame
+    (n = 6: 10 KiB, 100: 0.30 MiB, 300: 2.0 MiB); a Data is ≈ 32 B·nv³ (its
+    nv×nv×nv derivative tensors) + 400 B·nv² + 16 KiB per joint + 128 B per frame
+    (measured n = 6: 108 KiB, 50: 5.2 MiB, 100: 36 MiB, 200: 257 MiB, 300: 852 MiB;
+    the fit is within −2 %…+20 % of those). Plus 64 KiB and ~600 B per frame and
+    joint for the :class:`Robot`'s Python objects.
+    """
+    nj, nv, nf = model.njoints, model.nv, model.nframes
+    model_part = 65_536 + 1_800 * nj + 18 * nj * nj + 840 * nf + 600 * nj
+    data_part = 32 * nv**3 + 400 * nv * nv + 16_384 * nj + 128 * nf
+    return model_part + data_copies * data_part
 
 
 def content_id(kind: str, content: Any, name: str | None, tip_frame: str | None) -> str:
@@ -36,12 +59,20 @@ def content_id(kind: str, content: Any, name: str | None, tip_frame: str | None)
 class Registry:
     """Loads, stores and finds robots; safe to share between threads."""
 
-    def __init__(self, data_dir: Path, urdf_limits: UrdfLimits = UrdfLimits(), max_robots: int = 1000) -> None:
-        self.store = RobotStore(data_dir)
+    def __init__(
+        self,
+        data_dir: Path,
+        urdf_limits: UrdfLimits = UrdfLimits(),
+        max_robots: int = 1000,
+        model_cache_bytes: int = DEFAULT_MODEL_CACHE_BYTES,
+    ) -> None:
+        # a stored URDF is at most 6× longer once JSON-escaped (\uXXXX)
+        self.store = RobotStore(data_dir, max_record_bytes=6 * urdf_limits.max_bytes + (1 << 20))
         self.urdf_limits = urdf_limits
         self.max_robots = max_robots
-        self._cache: dict[str, Robot] = {}
-        self._lock = threading.Lock()
+        self.model_cache_bytes = model_cache_bytes
+        self._cache: ByteLRU[Robot] = ByteLRU(model_cache_bytes, self.robot_bytes)
+        self._unbuildable: dict[str, str] = {}  # stored ids whose record failed to build → why
 
     # -- building -------------------------------------------------------------
     def _build(self, record: Mapping[str, Any]) -> Robot:
@@ -56,13 +87,37 @@ class Registry:
             return build_dh_robot(record["content"])
         raise InvalidRobot(f"unknown robot kind {kind!r}")
 
-    def _cached(self, robot_id: str, build: Any) -> Robot:
-        robot = self._cache.get(robot_id)
-        if robot is None:
-            robot = build()
-            with self._lock:
-                robot = self._cache.setdefault(robot_id, robot)
-        return robot
+    def robot_bytes(self, robot: Robot) -> int:
+        """:func:`model_bytes` of ``robot``; 413 if that alone is over ``KINSERVE_MODEL_CACHE_BYTES``."""
+        nbytes = model_bytes(robot.model)
+        if nbytes > self.model_cache_bytes:
+            raise TooLarge(
+                f"robot {robot.name!r} ({robot.dof} joints) needs about {nbytes / 2**20:.1f} MiB of model memory "
+                f"({DATA_COPIES} pin.Data), over the model cache of {self.model_cache_bytes / 2**20:.1f} MiB "
+                "(KINSERVE_MODEL_CACHE_BYTES)"
+            )
+        return nbytes
+
+    def _cached(self, robot_id: str, build: Callable[[], Robot]) -> Robot:
+        return self._cache.get_or_build(robot_id, build)
+
+    def _build_stored(self, record: Mapping[str, Any]) -> Robot:
+        """Build a stored record; any failure means the record is unusable (:class:`BrokenRecord`)."""
+        robot_id = record["id"]
+        reason = self._unbuildable.get(robot_id)
+        if reason is None:
+            try:
+                return self._build(record)
+            except Exception as exc:  # stored data is untrusted: whatever it raises, it does not build
+                reason = exc.message if isinstance(exc, KinserveError) else f"{type(exc).__name__}: {str(exc)[:200]}"
+                log.warning("skipping robot record %s: it does not build: %s", robot_id, reason)
+                if len(self._unbuildable) > 1000:
+                    self._unbuildable.clear()
+                self._unbuildable[robot_id] = reason
+        raise BrokenRecord(
+            f"robot {robot_id!r} is stored in {self.store.folder} but no longer builds: {reason}; "
+            f"it is skipped (DELETE /robots/{robot_id} removes it)"
+        )
 
     def builtin(self, name: str) -> Robot:
         """The built-in robot ``name`` (404 with close matches if there is none)."""
@@ -92,39 +147,41 @@ class Registry:
             return None
         if robot_id in catalog() or self.store.exists(robot_id):
             return robot
+        self._cache.discard(robot_id)  # deleted by another process
         return None
 
     def get(self, robot_id: str) -> Robot:
-        """A stored robot by id, or a built-in by catalog name."""
-        if self.store.exists(robot_id):
-            record = self.store.read(robot_id)
-            if record is not None:
-                return self._cached(robot_id, lambda: self._build(record))
+        """A stored robot by id, or a built-in by catalog name (404 naming the reason for an unusable record)."""
         if robot_id in catalog():
-            return self.builtin(robot_id)
+            return self.builtin(robot_id)  # a stored built-in's record only names it
+        record = self.store.read(robot_id)
+        if record is not None:
+            return self._cached(robot_id, lambda: self._build_stored(record))
         raise unknown("robot", robot_id, [*self.store.ids(), *catalog()])
 
     def loaded(self) -> list[tuple[str, Robot]]:
-        """Every stored robot that still builds, oldest first."""
+        """Every stored robot that still builds, oldest first (503 if the data directory cannot be read)."""
         out = []
         for robot_id in self.store.ids():
             try:
-                out.append((robot_id, self.get(robot_id)))
-            except KinserveError:
+                out.append((robot_id, self.cached(robot_id) or self.get(robot_id)))
+            except (NotFound, TooLarge):  # unusable (logged where found), over the model budget, or deleted meanwhile
                 continue
         return out
+
+    def cache_info(self) -> dict[str, int]:
+        """Entries and estimated bytes of the model cache, and its budget."""
+        return {"entries": len(self._cache), "bytes": self._cache.total_bytes, "max_bytes": self.model_cache_bytes}
 
     # -- changes --------------------------------------------------------------
     def _add(self, record: dict[str, Any], robot: Robot) -> bool:
         """Persist ``record`` unless already stored; True when it is new."""
         robot_id = record["id"]
-        if self.store.exists(robot_id):
-            return False
-        if self.store.count() >= self.max_robots:
-            raise StoreFull(f"the store holds {self.max_robots} robots, the limit (KINSERVE_MAX_ROBOTS); delete one first")
-        with self._lock:
-            self._cache.setdefault(robot_id, robot)
-        return self.store.write(record)
+        self.robot_bytes(robot)  # 413 before anything is stored
+        created = not self.store.exists(robot_id) and self.store.write(record, max_records=self.max_robots)
+        self._unbuildable.pop(robot_id, None)
+        self._cache.put(robot_id, robot)
+        return created
 
     def load_builtin(self, name: str) -> tuple[str, Robot, bool]:
         robot = self.builtin(name)
@@ -143,7 +200,12 @@ class Registry:
         return robot_id, robot, self._add({"id": robot_id, "kind": "dh", "content": content}, robot)
 
     def delete(self, robot_id: str) -> None:
-        if not self.store.delete(robot_id):
+        """Remove a stored robot (its record even if unusable) and forget its model (a built-in stays cached)."""
+        removed = self.store.delete(robot_id)
+        self._unbuildable.pop(robot_id, None)
+        if robot_id not in catalog():
+            self._cache.discard(robot_id)
+        if not removed:
             if robot_id in catalog():
                 raise NotFound(f"built-in robot {robot_id!r} is not loaded, so there is nothing to delete")
             raise unknown("robot", robot_id, self.store.ids())
