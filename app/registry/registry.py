@@ -19,7 +19,7 @@ from typing import Any
 
 import pinocchio as pin
 
-from ..errors import BrokenRecord, InvalidRobot, KinserveError, NotFound, StoreFull, TooLarge, unknown
+from ..errors import InvalidRobot, KinserveError, NotFound, StoreFull, TooLarge, unknown
 from ..kinematics.robot import Robot
 from .cache import ByteLRU
 from .catalog import CatalogEntry, catalog
@@ -72,7 +72,6 @@ class Registry:
         self.max_robots = max_robots
         self.model_cache_bytes = model_cache_bytes
         self._cache: ByteLRU[Robot] = ByteLRU(model_cache_bytes, self.robot_bytes)
-        self._unbuildable: dict[str, str] = {}  # stored ids whose record failed to build → why
 
     # -- building -------------------------------------------------------------
     def _build(self, record: Mapping[str, Any]) -> Robot:
@@ -102,22 +101,12 @@ class Registry:
         return self._cache.get_or_build(robot_id, build)
 
     def _build_stored(self, record: Mapping[str, Any]) -> Robot:
-        """Build a stored record; any failure means the record is unusable (:class:`BrokenRecord`)."""
-        robot_id = record["id"]
-        reason = self._unbuildable.get(robot_id)
-        if reason is None:
-            try:
-                return self._build(record)
-            except Exception as exc:  # stored data is untrusted: whatever it raises, it does not build
-                reason = exc.message if isinstance(exc, KinserveError) else f"{type(exc).__name__}: {str(exc)[:200]}"
-                log.warning("skipping robot record %s: it does not build: %s", robot_id, reason)
-                if len(self._unbuildable) > 1000:
-                    self._unbuildable.clear()
-                self._unbuildable[robot_id] = reason
-        raise BrokenRecord(
-            f"robot {robot_id!r} is stored in {self.store.folder} but no longer builds: {reason}; "
-            f"it is skipped (DELETE /robots/{robot_id} removes it)"
-        )
+        """Build a stored record; any failure means the record is unusable (:class:`BrokenRecord`, then skipped)."""
+        try:
+            return self._build(record)
+        except Exception as exc:  # stored data is untrusted: whatever it raises, it does not build
+            reason = exc.message if isinstance(exc, KinserveError) else f"{type(exc).__name__}: {str(exc)[:200]}"
+            raise self.store.reject(record["id"], f"it does not build: {reason}") from None
 
     def builtin(self, name: str) -> Robot:
         """The built-in robot ``name`` (404 with close matches if there is none)."""
@@ -179,7 +168,6 @@ class Registry:
         robot_id = record["id"]
         self.robot_bytes(robot)  # 413 before anything is stored
         created = not self.store.exists(robot_id) and self.store.write(record, max_records=self.max_robots)
-        self._unbuildable.pop(robot_id, None)
         self._cache.put(robot_id, robot)
         return created
 
@@ -202,7 +190,6 @@ class Registry:
     def delete(self, robot_id: str) -> None:
         """Remove a stored robot (its record even if unusable) and forget its model (a built-in stays cached)."""
         removed = self.store.delete(robot_id)
-        self._unbuildable.pop(robot_id, None)
         if robot_id not in catalog():
             self._cache.discard(robot_id)
         if not removed:

@@ -45,6 +45,11 @@ def _reason(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
+def _key(st: os.stat_result) -> tuple[int, int, int]:
+    """What identifies one version of a file."""
+    return (st.st_mtime_ns, st.st_size, st.st_ino)
+
+
 def check_record(raw: Any, robot_id: str) -> str | None:
     """Why ``raw`` (a parsed record stored as ``<robot_id>.json``) is not a usable record, or None if it is."""
     if not isinstance(raw, dict):
@@ -93,7 +98,9 @@ class RobotStore:
 
     def _unwritable(self, what: str, exc: OSError) -> KinserveError:
         if exc.errno in (errno.ENOENT, errno.ENOTDIR) and not self.folder.is_dir():
-            return StoreUnavailable(f"could not {what}: the data directory {self.folder} is missing (KINSERVE_DATA_DIR)")
+            return StoreUnavailable(
+                f"could not {what}: the data directory {self.folder} is unavailable: {_reason(exc)} (KINSERVE_DATA_DIR)"
+            )
         return StorageError(f"could not {what} in {self.folder}: {_reason(exc)}; nothing was changed")
 
     # -- reading ----------------------------------------------------------------
@@ -123,25 +130,46 @@ class RobotStore:
         path = self._path(robot_id)
         if path is None:
             return None
+        record: dict[str, Any] | None = None
+        problem: str | None = None
         try:
-            record, problem = self._parse(path, robot_id, path.stat().st_size)
-        except FileNotFoundError:
-            if not self.folder.is_dir():
-                raise self._unavailable(FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT))) from None
-            return None
+            st = path.stat()
+            known = self._shapes.get(path.name)
+            if known is not None and known[0] == _key(st) and known[1]:
+                problem = known[1]  # rejected before (e.g. it did not build): no second try
+            else:
+                record, problem = self._parse(path, robot_id, st.st_size)
         except OSError as exc:
-            record, problem = None, _reason(exc)
+            if not self.folder.is_dir():
+                raise self._unavailable(exc) from None
+            if isinstance(exc, FileNotFoundError):
+                return None
+            problem = _reason(exc)
         if record is None:
-            raise BrokenRecord(
-                f"robot {robot_id!r} is stored as {path} but cannot be used: {problem}; "
-                f"it is skipped (DELETE /robots/{robot_id} removes it)"
-            )
+            raise self._broken(path, problem)
         return record
+
+    def _broken(self, path: Path, problem: str | None) -> BrokenRecord:
+        robot_id = path.stem
+        return BrokenRecord(
+            f"robot {robot_id!r} is stored as {path} but cannot be used: {problem}; "
+            f"it is skipped (DELETE /robots/{robot_id} removes it)"
+        )
+
+    def reject(self, robot_id: str, problem: str) -> BrokenRecord:
+        """Mark this version of a record unusable (e.g. it does not build): skipped from now on; the error to raise."""
+        path = self.folder / f"{robot_id}.json"
+        log.warning("skipping robot record %s: %s", path, problem)
+        try:
+            self._shapes[path.name] = (_key(path.stat()), problem)
+        except OSError:
+            pass
+        return self._broken(path, problem)
 
     def _problem(self, entry: os.DirEntry[str], robot_id: str) -> str | None:
         """Why the file behind ``entry`` is unusable (None if usable), read once per version of the file."""
         st = entry.stat()
-        key = (st.st_mtime_ns, st.st_size, st.st_ino)
+        key = _key(st)
         known = self._shapes.get(entry.name)
         if known is not None and known[0] == key:
             return known[1]
@@ -280,7 +308,9 @@ class RobotStore:
             path.unlink()
         except FileNotFoundError:
             if not self.folder.is_dir():
-                raise self._unwritable(f"delete robot {robot_id!r}", FileNotFoundError(errno.ENOENT, "missing")) from None
+                raise self._unwritable(
+                    f"delete robot {robot_id!r}", FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT))
+                ) from None
             return False
         except OSError as exc:
             raise self._unwritable(f"delete robot {robot_id!r}", exc) from None
