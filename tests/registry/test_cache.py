@@ -1,0 +1,234 @@
+"""The model cache: an LRU bounded in bytes, dropped on delete, built once per id; the memory estimate behind it."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pinocchio as pin
+import pytest
+from fastapi.testclient import TestClient
+
+from app.config import Settings
+from app.errors import NotFound, TooLarge
+from app.kinematics.robot import Robot
+from app.main import create_app
+from app.registry.cache import ByteLRU
+from app.registry.registry import Registry, model_bytes
+
+from ..live import live_server, rss_kib
+
+
+def dh(k: int, links: int = 6) -> dict:
+    """A distinct DH arm per ``k``."""
+    return {"name": f"r{k}", "links": [{"a": 0.1 + k * 1e-6, "alpha": 1.57, "d": 0.2}] * links}
+
+
+def chain(n: int) -> pin.Model:
+    model = pin.Model()
+    parent = 0
+    for i in range(n):
+        parent = model.addJoint(parent, pin.JointModelRZ(), pin.SE3(np.eye(3), np.array([0.1, 0, 0])), f"j{i}")
+        model.appendBodyToJoint(parent, pin.Inertia.Random(), pin.SE3.Identity())
+        model.addFrame(pin.Frame(f"l{i}", parent, pin.SE3.Identity(), pin.FrameType.BODY))
+    return model
+
+
+# -- the LRU itself -------------------------------------------------------------------------------------------------
+def test_least_recently_used_entries_go_first_once_over_the_byte_budget() -> None:
+    cache: ByteLRU[str] = ByteLRU(10, len)
+    cache.put("a", "aaaa")
+    cache.put("b", "bbbb")
+    assert cache.get("a") == "aaaa"  # now b is the least recently used
+    cache.put("c", "cccc")
+    assert "b" not in cache and "a" in cache and "c" in cache
+    assert len(cache) == 2 and cache.total_bytes == 8
+    assert cache.put("a", "other") == "aaaa"  # the first value stays
+    cache.discard("a")
+    cache.discard("missing")
+    assert len(cache) == 1 and cache.total_bytes == 4
+
+
+def test_a_refused_value_is_not_cached() -> None:
+    def refuse(value: str) -> int:
+        raise TooLarge("too big")
+
+    cache: ByteLRU[str] = ByteLRU(10, refuse)
+    with pytest.raises(TooLarge):
+        cache.get_or_build("a", lambda: "aaaa")
+    assert len(cache) == 0 and cache.total_bytes == 0 and not cache._flights
+
+
+def test_concurrent_callers_build_one_key_once_and_distinct_keys_in_parallel() -> None:
+    cache: ByteLRU[object] = ByteLRU(1000, lambda v: 1)
+    builds: list[str] = []
+
+    def build(key: str) -> object:
+        builds.append(key)
+        time.sleep(0.2)
+        return object()
+
+    results: list[object] = []
+    keys = ["same"] * 8 + ["k1", "k2", "k3"]
+    threads = [threading.Thread(target=lambda k=k: results.append(cache.get_or_build(k, lambda: build(k)))) for k in keys]
+    start = time.monotonic()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=10)
+    assert time.monotonic() - start < 0.6  # four builds of 0.2 s ran side by side
+    assert sorted(builds) == ["k1", "k2", "k3", "same"]
+    assert len({id(r) for r in results}) == 4 and not cache._flights
+
+
+def test_a_build_may_look_up_its_own_key_and_a_failed_build_is_retried() -> None:
+    cache: ByteLRU[str] = ByteLRU(1000, len)
+    done: list[str] = []
+    nested = threading.Thread(target=lambda: done.append(cache.get_or_build("x", lambda: cache.get_or_build("x", lambda: "v"))))
+    nested.start()
+    nested.join(timeout=5)
+    assert done == ["v"]
+
+    def fail() -> str:
+        raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError):
+        cache.get_or_build("y", fail)
+    assert cache.get_or_build("y", lambda: "ok") == "ok"
+
+
+# -- the memory estimate --------------------------------------------------------------------------------------------
+MEASURE = """
+import sys
+import numpy as np, pinocchio as pin
+sys.path.insert(0, sys.argv[2])
+from tests.registry.test_cache import chain
+def rss():
+    return next(int(l.split()[1]) * 1024 for l in open("/proc/self/status") if l.startswith("VmRSS:"))
+model = chain(int(sys.argv[1]))
+before = rss()
+datas = [model.createData() for _ in range(10)]
+print((rss() - before) / 10)
+"""
+
+
+@pytest.mark.parametrize("n", [6, 40])
+def test_the_estimate_of_a_data_matches_measured_resident_memory(n: int) -> None:
+    root = str(Path(__file__).resolve().parents[2])
+    out = subprocess.run([sys.executable, "-c", MEASURE, str(n), root], capture_output=True, text=True, timeout=120, cwd=root)
+    measured = float(out.stdout.strip() or "nan")
+    model = chain(n)
+    estimate = model_bytes(model, 1) - model_bytes(model, 0)
+    assert 0.6 < measured / estimate < 1.4, (measured, estimate)
+
+
+def test_the_estimate_grows_like_the_cube_of_the_joints() -> None:
+    small, big = model_bytes(chain(10), 4), model_bytes(chain(200), 4)
+    assert 0.9 < big / (4 * 32 * 200**3) < 1.15
+    assert big > 500 * small  # 20× the joints: far beyond linear (20×) or quadratic (400×) growth
+
+
+# -- the registry's cache -------------------------------------------------------------------------------------------
+def test_deleted_robots_leave_the_cache_and_a_reloaded_id_works(tmp_path: Path) -> None:
+    registry = Registry(tmp_path)
+    first = ""
+    for k in range(40):
+        robot_id, _, created = registry.load_dh(dh(k))
+        first = first or robot_id
+        assert created and registry.get(robot_id).dof == 6
+        registry.delete(robot_id)
+        assert registry.cache_info()["entries"] == 0 and registry.cache_info()["bytes"] == 0
+    robot_id, robot, created = registry.load_dh(dh(0))
+    assert robot_id == first and created and registry.get(robot_id) is robot
+    assert registry.cache_info()["entries"] == 1
+
+
+def test_the_cache_stays_within_its_budget_and_evicted_robots_rebuild(tmp_path: Path) -> None:
+    one = model_bytes(Registry(tmp_path / "probe").load_dh(dh(0))[1].model)
+    registry = Registry(tmp_path / "data", model_cache_bytes=int(3.5 * one))
+    ur5 = registry.builtin("ur5")
+    ids = [registry.load_dh(dh(k))[0] for k in range(10)]
+    info = registry.cache_info()
+    assert info["entries"] == 3 and info["bytes"] <= info["max_bytes"]
+    assert registry.cached(ids[0]) is None and registry.cached("ur5") is None  # built-ins are evicted too
+    assert registry.get(ids[0]).dof == 6 and registry.builtin("ur5").dof == ur5.dof  # rebuilt on demand
+    assert registry.cache_info()["entries"] == 3
+    assert [robot_id for robot_id, _ in registry.loaded()] == ids
+    assert registry.cache_info()["bytes"] <= info["max_bytes"]
+
+
+def test_a_robot_deleted_by_another_process_is_forgotten(tmp_path: Path) -> None:
+    a, b = Registry(tmp_path), Registry(tmp_path)
+    robot_id, _, _ = a.load_dh(dh(1))
+    assert a.cached(robot_id) is not None
+    b.delete(robot_id)
+    assert a.cached(robot_id) is None and a.cache_info()["entries"] == 0
+    with pytest.raises(NotFound):
+        a.get(robot_id)
+    assert a.load_dh(dh(1))[2] is True and a.get(robot_id).dof == 6
+
+
+def test_concurrent_requests_build_a_stored_robot_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    robot_id, _, _ = Registry(tmp_path).load_dh(dh(2))
+    fresh = Registry(tmp_path)  # another process: the robot is stored but not built here
+    builds: list[str] = []
+    original = Registry._build
+
+    def slow_build(self: Registry, record: dict) -> Robot:
+        builds.append(record["id"])
+        time.sleep(0.1)
+        return original(self, record)
+
+    monkeypatch.setattr(Registry, "_build", slow_build)
+    robots: list[Robot] = []
+    threads = [threading.Thread(target=lambda: robots.append(fresh.get(robot_id))) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=10)
+    assert builds == [robot_id] and len(robots) == 8 and len({id(r) for r in robots}) == 1
+
+
+def test_a_robot_over_the_model_cache_budget_is_refused_with_413(tmp_path: Path) -> None:
+    settings = Settings(data_dir=tmp_path / "data", model_cache_bytes=1 << 20)
+    with TestClient(create_app(settings)) as c:
+        r = c.post("/robots", json={"dh": dh(3, links=30)})
+        assert r.status_code == 413, r.text
+        assert "KINSERVE_MODEL_CACHE_BYTES" in r.json()["detail"] and "30 joints" in r.json()["detail"]
+        assert c.get("/health").json()["robots"] == 0 and not list((tmp_path / "data" / "robots").glob("*.json"))
+        assert c.post("/robots", json={"dh": dh(3, links=2)}).status_code == 201
+        assert c.post("/robots/ur5/fk", json={"q": [0] * 6}).status_code == 200
+
+
+def test_a_stored_robot_over_a_lowered_budget_answers_413_and_is_left_out_of_listings(tmp_path: Path) -> None:
+    with TestClient(create_app(Settings(data_dir=tmp_path))) as c:
+        big = c.post("/robots", json={"dh": dh(4, links=30)}).json()["id"]
+        small = c.post("/robots", json={"dh": dh(4, links=2)}).json()["id"]
+    with TestClient(create_app(Settings(data_dir=tmp_path, model_cache_bytes=1 << 20))) as c:
+        r = c.post(f"/robots/{big}/fk", json={"q": [0] * 30})
+        assert r.status_code == 413 and "KINSERVE_MODEL_CACHE_BYTES" in r.json()["detail"]
+        assert [s["id"] for s in c.get("/robots").json()] == [small]
+        assert c.delete(f"/robots/{big}").status_code == 204
+
+
+def test_forty_load_compute_delete_cycles_keep_server_memory_flat(tmp_path: Path) -> None:
+    """Each cycle loads, uses and deletes 40 distinct robots (1600 in all): resident memory must level off."""
+    rss: list[int] = []
+    with live_server(tmp_path) as server, httpx.Client(base_url=server.url, timeout=60) as c:
+        for cycle in range(40):
+            for k in range(40):
+                r = c.post("/robots", json={"dh": dh(cycle * 40 + k)})
+                assert r.status_code == 201, r.text
+                robot_id = r.json()["id"]
+                assert c.post(f"/robots/{robot_id}/jacobian", json={"qs": [[0.1] * 6] * 50}).status_code == 200
+                assert c.delete(f"/robots/{robot_id}").status_code == 204
+            rss.append(rss_kib(server.pid))
+        assert c.get("/health").json()["robots"] == 0
+    growth_mib = (rss[-1] - rss[9]) / 1024
+    assert growth_mib < 60, json.dumps(rss)
