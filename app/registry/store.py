@@ -91,6 +91,10 @@ class RobotStore:
             log.error("the data directory %s cannot be used: %s (KINSERVE_DATA_DIR)", self.folder, _reason(exc))
             return
         self.sweep(tmp_grace_s)
+        try:
+            self.ids()  # check every record once now: the warnings show at startup and /health counts right
+        except KinserveError:
+            pass
 
     # -- errors -----------------------------------------------------------------
     def _unavailable(self, exc: OSError) -> StoreUnavailable:
@@ -166,13 +170,15 @@ class RobotStore:
             pass
         return self._broken(path, problem)
 
-    def _problem(self, entry: os.DirEntry[str], robot_id: str) -> str | None:
+    def _problem(self, entry: os.DirEntry[str], robot_id: str, read_new: bool = True) -> str | None:
         """Why the file behind ``entry`` is unusable (None if usable), read once per version of the file."""
         st = entry.stat()
         key = _key(st)
         known = self._shapes.get(entry.name)
         if known is not None and known[0] == key:
             return known[1]
+        if not read_new:
+            return None
         try:
             _, problem = self._parse(Path(entry.path), robot_id, st.st_size)
         except FileNotFoundError:
@@ -184,8 +190,12 @@ class RobotStore:
         self._shapes[entry.name] = (key, problem)
         return problem
 
-    def ids(self) -> list[str]:
-        """Ids of the usable records, oldest first (503 if the folder cannot be read)."""
+    def ids(self, read_new: bool = True) -> list[str]:
+        """Ids of the usable records, oldest first (503 if the folder cannot be read).
+
+        With ``read_new=False`` files not checked yet are not read, only those
+        known to be unusable are left out: a stat per file, cheap enough for ``/health``.
+        """
         try:
             entries = list(os.scandir(self.folder))
         except OSError as exc:
@@ -196,7 +206,7 @@ class RobotStore:
             if not entry.name.endswith(".json") or entry.name.startswith(".") or not _ID.match(stem):
                 continue
             try:
-                if not entry.is_file() or self._problem(entry, stem):
+                if not entry.is_file() or self._problem(entry, stem, read_new):
                     continue
                 stamped.append((entry.stat().st_mtime_ns, entry.name, stem))
             except OSError:  # deleted by another request or process meanwhile
@@ -207,9 +217,10 @@ class RobotStore:
         return [stem for _, _, stem in sorted(stamped)]
 
     def count(self) -> int:
-        """How many usable records there are; 0 if the folder cannot be read (see :meth:`status`). Never raises."""
+        """How many records there are, less those known to be unusable; 0 if the folder cannot be read
+        (see :meth:`status`). Only a stat per file: never blocks on reading records, never raises."""
         try:
-            return len(self.ids())
+            return len(self.ids(read_new=False))
         except KinserveError:
             return 0
 

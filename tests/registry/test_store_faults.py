@@ -296,3 +296,16 @@ def test_temporaries_of_a_writer_killed_mid_write_are_swept_at_startup(tmp_path:
         assert c.get("/robots").json() == [] and healthy(c) == 0
     store = RobotStore(data)
     assert store.sweep(0) == 1 and not fresh.exists()
+
+
+def test_records_broken_before_startup_are_reported_at_startup_and_never_counted(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    folder = tmp_path / "data" / "robots"
+    folder.mkdir(parents=True)
+    (folder / "dh-0000000000000001.json").write_text('{"id": "dh-0000000000000001", "kind": "dh"}')
+    caplog.set_level(logging.WARNING, logger="kinserve")
+    with make_client(tmp_path / "data") as c:
+        assert any("dh-0000000000000001" in rec.getMessage() and "no content" in rec.getMessage() for rec in caplog.records)
+        assert healthy(c) == 0  # before any listing
+        assert c.post("/robots", json={"dh": PLANAR}).status_code == 201 and healthy(c) == 1
