@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import logging
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -29,7 +28,6 @@ from .urdf import UrdfLimits, build_urdf_robot
 
 __all__ = ["Registry", "StoreFull", "content_id", "model_bytes", "DATA_COPIES", "DEFAULT_MODEL_CACHE_BYTES"]
 
-log = logging.getLogger("kinserve.registry")
 DATA_COPIES = 4  # pin.Data kept per robot (the robot's bounded pool)
 DEFAULT_MODEL_CACHE_BYTES = 512 << 20
 
