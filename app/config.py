@@ -50,6 +50,12 @@ class Settings(BaseSettings):
         description="open connections per worker process; at most half the descriptor limit. Beyond it the connection "
         "that has waited longest on its client is closed, or the new one refused with 503 if none is waiting",
     )
+    model_cache_bytes: int = Field(
+        512 << 20,
+        ge=1 << 20,
+        description="memory budget of the built-robot cache, bytes (estimated; least recently used evicted beyond; "
+        "a robot needing more on its own is refused with 413)",
+    )
 
 
 @lru_cache(maxsize=1)

@@ -96,6 +96,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         settings.data_dir,
         UrdfLimits(settings.max_urdf_bytes, settings.max_links, settings.max_joints, settings.max_dof, settings.max_name_chars),
         settings.max_robots,
+        model_cache_bytes=settings.model_cache_bytes,
     )
     app.state.settings = settings
 
@@ -117,7 +118,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.get("/health", response_model=Health, tags=["service"], summary="Liveness and versions")
     async def health(registry: RegistryDep) -> dict[str, object]:
-        return {"status": "ok", "version": __version__, "pinocchio_version": pin.__version__, "robots": registry.store.count()}
+        return {
+            "status": "ok",
+            "version": __version__,
+            "pinocchio_version": pin.__version__,
+            "robots": registry.store.count(),
+            "store": registry.store.status(),
+        }
 
     @app.get("/", include_in_schema=False)
     async def index() -> Response:

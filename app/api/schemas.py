@@ -97,6 +97,7 @@ class Health(BaseModel):
     version: str
     pinocchio_version: str
     robots: int = Field(description="robots loaded in the data directory")
+    store: str = Field(description='"ok", or why the data directory cannot be read ("unavailable: …") or written ("read-only: …")')
 
 
 # ----------------------------------------------------------------------------- compute bodies
