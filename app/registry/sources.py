@@ -12,7 +12,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]  # strict: true and false are not numbers
 Vector3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 MAX_DH_LINKS = 64  # the schema's bound; KINSERVE_MAX_DOF may be lower
 

@@ -21,13 +21,14 @@ from app.kinematics.robot import Robot
 from app.main import create_app
 from app.registry.cache import ByteLRU
 from app.registry.registry import Registry, model_bytes
+from app.registry.sources import DHTable
 
 from ..live import live_server, rss_kib
 
 
-def dh(k: int, links: int = 6) -> dict:
+def dh(k: int, links: int = 6) -> DHTable:
     """A distinct DH arm per ``k``."""
-    return {"name": f"r{k}", "links": [{"a": 0.1 + k * 1e-6, "alpha": 1.57, "d": 0.2}] * links}
+    return DHTable.model_validate({"name": f"r{k}", "links": [{"a": 0.1 + k * 1e-6, "alpha": 1.57, "d": 0.2}] * links})
 
 
 def chain(n: int) -> pin.Model:
@@ -181,7 +182,7 @@ def test_concurrent_requests_build_a_stored_robot_once(tmp_path: Path, monkeypat
     original = Registry._build
 
     def slow_build(self: Registry, record: dict) -> Robot:
-        builds.append(record["id"])
+        builds.append(record.id)
         time.sleep(0.1)
         return original(self, record)
 
@@ -198,18 +199,18 @@ def test_concurrent_requests_build_a_stored_robot_once(tmp_path: Path, monkeypat
 def test_a_robot_over_the_model_cache_budget_is_refused_with_413(tmp_path: Path) -> None:
     settings = Settings(data_dir=tmp_path / "data", model_cache_bytes=1 << 20)
     with TestClient(create_app(settings)) as c:
-        r = c.post("/robots", json={"dh": dh(3, links=30)})
+        r = c.post("/robots", json={"dh": dh(3, links=30).model_dump(exclude_none=True)})
         assert r.status_code == 413, r.text
         assert "KINSERVE_MODEL_CACHE_BYTES" in r.json()["detail"] and "30 joints" in r.json()["detail"]
         assert c.get("/health").json()["robots"] == 0 and not list((tmp_path / "data" / "robots").glob("*.json"))
-        assert c.post("/robots", json={"dh": dh(3, links=2)}).status_code == 201
+        assert c.post("/robots", json={"dh": dh(3, links=2).model_dump(exclude_none=True)}).status_code == 201
         assert c.post("/robots/ur5/fk", json={"q": [0] * 6}).status_code == 200
 
 
 def test_a_stored_robot_over_a_lowered_budget_answers_413_and_is_left_out_of_listings(tmp_path: Path) -> None:
     with TestClient(create_app(Settings(data_dir=tmp_path))) as c:
-        big = c.post("/robots", json={"dh": dh(4, links=30)}).json()["id"]
-        small = c.post("/robots", json={"dh": dh(4, links=2)}).json()["id"]
+        big = c.post("/robots", json={"dh": dh(4, links=30).model_dump(exclude_none=True)}).json()["id"]
+        small = c.post("/robots", json={"dh": dh(4, links=2).model_dump(exclude_none=True)}).json()["id"]
     with TestClient(create_app(Settings(data_dir=tmp_path, model_cache_bytes=1 << 20))) as c:
         r = c.post(f"/robots/{big}/fk", json={"q": [0] * 30})
         assert r.status_code == 413 and "KINSERVE_MODEL_CACHE_BYTES" in r.json()["detail"]
@@ -223,7 +224,7 @@ def test_forty_load_compute_delete_cycles_keep_server_memory_flat(tmp_path: Path
     with live_server(tmp_path) as server, httpx.Client(base_url=server.url, timeout=60) as c:
         for cycle in range(40):
             for k in range(40):
-                r = c.post("/robots", json={"dh": dh(cycle * 40 + k)})
+                r = c.post("/robots", json={"dh": dh(cycle * 40 + k).model_dump(exclude_none=True)})
                 assert r.status_code == 201, r.text
                 robot_id = r.json()["id"]
                 assert c.post(f"/robots/{robot_id}/jacobian", json={"qs": [[0.1] * 6] * 50}).status_code == 200
