@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import reprlib
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -47,6 +48,11 @@ Big batches: `Accept: application/x-npy` answers the main array as a NumPy .npy
 file, and `Content-Type: application/x-npy` sends the configurations as one
 ((dof,) for `q`, (B, dof) for `qs`) with the other fields in the query string.
 """
+
+
+SHORT = reprlib.Repr()  # the offending value in a validation error, in bounded work however big it is
+SHORT.maxlist = SHORT.maxdict = SHORT.maxtuple = 12
+SHORT.maxstring = SHORT.maxother = 200
 
 
 def tune_gc() -> None:
@@ -111,7 +117,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             loc = ".".join(str(p) for p in err.get("loc", ()) if p != "body")
             item = {"loc": list(err.get("loc", ())), "field": loc, "msg": err.get("msg", ""), "type": err.get("type", "")}
             if "input" in err:
-                text = repr(err["input"])
+                text = SHORT.repr(err["input"])  # bounded work however big the offending value is
                 item["input"] = text if len(text) <= 200 else text[:200] + "…"
             errors.append(item)
         return JSONResponse({"detail": errors}, status_code=422)

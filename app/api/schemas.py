@@ -18,7 +18,13 @@ from .responses import NPY
 __all__ = ["DHLink", "DHTable", "PoseIn"]  # re-exported: the HTTP bodies use the registry's source models
 
 Vector6 = Annotated[list[Finite], Field(min_length=6, max_length=6, description="6-vector [linear; angular]")]
-JointValues = list[Finite] | dict[str, Finite]
+# Static bounds on every list a body may carry, so validation fails at once on a list too long to be right
+# (the configured limits, e.g. KINSERVE_MAX_BATCH, are checked before validation in app/api/bodies.py).
+MAX_JOINT_VALUES = 1024  # numbers in one configuration, joint-rate or torque vector
+MAX_LIST = 100_000  # entries of a per-configuration list (qs, qdots, twists, wrenches) or of frames
+JointVector = Annotated[list[Finite], Field(max_length=MAX_JOINT_VALUES)]
+JointValues = JointVector | Annotated[dict[str, Finite], Field(max_length=MAX_JOINT_VALUES)]
+FrameName = Annotated[str, Field(max_length=1000)]
 Reference = Literal["world", "local", "spatial"]
 Mode = Literal["rigid", "rotate"]
 RowName = Literal["vx", "vy", "vz", "wx", "wy", "wz"]
@@ -105,7 +111,9 @@ class Configurations(Strict):
     """`q` for one configuration or `qs` for a batch (not both); or neither, with an application/x-npy body."""
 
     q: JointValues | None = Field(None, description=Q_DOC, examples=[[0, 0.7854, 3.1416, 0, 0.7854, 0]])
-    qs: list[JointValues] | None = Field(None, description="a batch of configurations, each like `q`")
+    qs: Annotated[list[JointValues], Field(max_length=MAX_LIST)] | None = Field(
+        None, description="a batch of configurations, each like `q`"
+    )
 
     @model_validator(mode="after")
     def _one_of_q(self, info: ValidationInfo) -> Configurations:
@@ -117,14 +125,14 @@ class Configurations(Strict):
 
 
 class FrameSelection(BaseModel):
-    frame: str | None = Field(None, description="frame whose motion is described (default: the robot's tip_frame)")
+    frame: FrameName | None = Field(None, description="frame whose motion is described (default: the robot's tip_frame)")
     reference: Reference | None = Field(
         None,
         description="world (default): frame origin, world axes (Pinocchio LOCAL_WORLD_ALIGNED, Craig ⁰J, Corke jacob0); "
         "local: frame origin, frame axes (LOCAL, Craig ᴺJ, Corke jacobe); spatial: body point at the world origin, "
         "world axes (WORLD)",
     )
-    expressed_in: str | None = Field(None, description="re-express the world result in the axes of this frame")
+    expressed_in: FrameName | None = Field(None, description="re-express the world result in the axes of this frame")
     point: Vector3 | None = Field(
         None,
         description="offset [x, y, z] in `frame`'s coordinates, m (a tool tip); the spatial Jacobian does not depend on it",
@@ -132,7 +140,7 @@ class FrameSelection(BaseModel):
 
 
 class FKRequest(Configurations):
-    frames: list[str] | Literal["all"] | None = Field(None, description="frame names, or 'all' (default: the tip frame)")
+    frames: Annotated[list[FrameName], Field(max_length=MAX_LIST)] | Literal["all"] | None = Field(None, description="frame names, or 'all' (default: the tip frame)")
 
 
 class JacobianRequest(Configurations, FrameSelection):
@@ -141,27 +149,31 @@ class JacobianRequest(Configurations, FrameSelection):
         "rpy",
         description="angles for kind=analytical: rpy [roll, pitch, yaw] R=Rz·Ry·Rx; rpy_xyz R=Rx·Ry·Rz; euler_zyz R=Rz·Ry·Rz",
     )
-    qdot: list[Finite] | None = Field(None, description="joint rates (rad/s, m/s); adds jacobian_dot = dJ/dt")
-    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
+    qdot: JointVector | None = Field(None, description="joint rates (rad/s, m/s); adds jacobian_dot = dJ/dt")
+    qdots: Annotated[list[JointVector], Field(max_length=MAX_LIST)] | None = Field(
+        None, description="joint rates per configuration of `qs`"
+    )
     include_pose: bool = Field(True, description="return `pose` (false halves the answer of a big JSON batch)")
 
 
 class VelocityRequest(Configurations, FrameSelection):
-    qdot: list[Finite] | None = Field(None, description="joint rates (rad/s, m/s), one per DoF", examples=[[0.1, 0, 0, 0, 0, 0]])
-    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
+    qdot: JointVector | None = Field(None, description="joint rates (rad/s, m/s), one per DoF", examples=[[0.1, 0, 0, 0, 0, 0]])
+    qdots: Annotated[list[JointVector], Field(max_length=MAX_LIST)] | None = Field(
+        None, description="joint rates per configuration of `qs`"
+    )
 
 
 class InverseVelocityRequest(Configurations, FrameSelection):
     twist: Vector6 | None = Field(
         None, description="requested twist [v (m/s); ω (rad/s)] in `reference`", examples=[[0, 0, 0.1, 0, 0, 0]]
     )
-    twists: list[Vector6] | None = Field(None, description="one twist per configuration of `qs`")
+    twists: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one twist per configuration of `qs`")
     method: Literal["pinv", "dls"] = Field("pinv", description="pinv: q̇ = J⁺V; dls: q̇ = Jᵀ(JJᵀ + λ²I)⁻¹V")
     damping: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(0.01, description="λ for dls")
     axes: Annotated[list[bool], Field(min_length=6, max_length=6)] | None = Field(
         None, description="which twist components to satisfy [vx, vy, vz, wx, wy, wz] (default all)"
     )
-    qdot_null: list[Finite] | None = Field(None, description="joint rates projected onto the null space (I − J⁺J)q̇₀")
+    qdot_null: JointVector | None = Field(None, description="joint rates projected onto the null space (I − J⁺J)q̇₀")
 
 
 class TorquesRequest(Configurations, FrameSelection):
@@ -171,13 +183,13 @@ class TorquesRequest(Configurations, FrameSelection):
         "of `reference` (negate it for a load applied on the robot)",
         examples=[[0, 20, 0, 0, 0, 0]],
     )
-    wrenches: list[Vector6] | None = Field(None, description="one wrench per configuration of `qs`")
+    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one wrench per configuration of `qs`")
     gravity: bool = Field(False, description="add g(q), the torques holding the links' weights")
     joint_wrenches: bool = Field(False, description="also return each joint's transmitted wrench (Craig's fᵢ, nᵢ)")
 
 
 class ConditioningRequest(Configurations, FrameSelection):
-    rows: Literal["all", "translation", "rotation"] | list[RowName] = Field(
+    rows: Literal["all", "translation", "rotation"] | Annotated[list[RowName], Field(max_length=6)] = Field(
         "all", description="rows of J to analyse: all, translation (vx..vz), rotation (wx..wz) or a list of row names"
     )
     tolerance: Annotated[float, Field(ge=0, allow_inf_nan=False)] | None = Field(
@@ -202,8 +214,8 @@ class WrenchTransformRequest(Strict):
 
 
 class RobotTransformRequest(Configurations):
-    from_frame: str = Field(description="frame B the 6-vector is given in")
-    to_frame: str = Field(description="frame A to move it to (pose ᴬT_B taken from the robot at q)")
+    from_frame: FrameName = Field(description="frame B the 6-vector is given in")
+    to_frame: FrameName = Field(description="frame A to move it to (pose ᴬT_B taken from the robot at q)")
     twist: Vector6 | None = None
     wrench: Vector6 | None = None
     mode: Mode = "rigid"

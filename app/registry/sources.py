@@ -14,6 +14,8 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
 
 Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]  # strict: true and false are not numbers
 Vector3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+Row3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+Row4 = Annotated[list[Finite], Field(min_length=4, max_length=4)]
 MAX_DH_LINKS = 64  # the schema's bound; KINSERVE_MAX_DOF may be lower
 
 
@@ -24,9 +26,13 @@ class Strict(BaseModel):
 class PoseIn(Strict):
     """A pose: `matrix` alone, or `translation` (default zero) with at most one of `rotation`, `quaternion`, `rpy`."""
 
-    matrix: list[list[Finite]] | None = Field(None, description="4×4 homogeneous transform, row-major")
+    matrix: Annotated[list[Row4], Field(min_length=4, max_length=4)] | None = Field(
+        None, description="4×4 homogeneous transform, row-major"
+    )
     translation: Vector3 | None = Field(None, description="[x, y, z], m")
-    rotation: list[list[Finite]] | None = Field(None, description="3×3 rotation matrix, row-major")
+    rotation: Annotated[list[Row3], Field(min_length=3, max_length=3)] | None = Field(
+        None, description="3×3 rotation matrix, row-major"
+    )
     quaternion: Annotated[list[Finite], Field(min_length=4, max_length=4)] | None = Field(
         None, description="[x, y, z, w], unit norm"
     )

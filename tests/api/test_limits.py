@@ -116,3 +116,22 @@ def test_pin_data_pool_is_bounded_however_many_threads_compute(client: TestClien
     for t in threads:
         t.join()
     assert len(robot._idle) <= DATA_POOL_SIZE
+
+
+@pytest.mark.parametrize(
+    "path,body",
+    [
+        ("/robots/ur5/jacobian", {"qs": [[0] * 7_000_000]}),
+        ("/robots/ur5/jacobian", {"q": [0] * 7_000_000}),
+        ("/robots/ur5/jacobian", {"q": [0] * 6, "qdot": [0] * 7_000_000}),
+        ("/robots/ur5/jacobian", {"q": [0] * 6, "point": [0] * 7_000_000}),
+        ("/transforms/twist", {"pose": {"matrix": [[0] * 7_000_000]}, "twist": [0] * 6}),
+        ("/robots", {"dh": {"name": "x", "links": [{"a": 0, "alpha": 0, "qlim": [0] * 7_000_000}]}}),
+    ],
+)
+def test_a_list_too_long_to_be_right_fails_at_once(client: TestClient, path: str, body: dict) -> None:
+    """Static bounds on every list, and a bounded echo of the offending value: a 14 MB list costs the parse only."""
+    client.post("/robots/ur5/jacobian", json={"q": [0] * 6})  # the model is built: time the request alone
+    status, text, seconds = timed(client, path, content=orjson.dumps(body), headers={"content-type": "application/json"})
+    assert status == 422 and "at most" in text and len(text) < 2000
+    assert seconds < 1.0

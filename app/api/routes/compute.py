@@ -15,7 +15,7 @@ from typing import Annotated, Any
 import numpy as np
 from fastapi import APIRouter, Depends, Request, Response
 
-from ...errors import ConfigurationError, InvalidInput
+from ...errors import ConfigurationError, InvalidInput, NotAcceptable
 from ...kinematics import queries
 from ...kinematics.jacobians import FrameQuery
 from ...kinematics.robot import Robot
@@ -263,6 +263,8 @@ async def conditioning(
     request: Request, call: Annotated[Call[ConditioningRequest], Depends(compute_call(ConditioningRequest))]
 ) -> Response:
     robot, body = call.robot, call.body
+    if call.npy:
+        raise NotAcceptable(f"{call.path} answers JSON only (it returns several fields); send Accept: application/json")
     query, echo = frame_query(robot, body)
     names = ROW_SETS[body.rows] if isinstance(body.rows, str) else list(dict.fromkeys(body.rows))
     if not names:

@@ -8,10 +8,11 @@ from fastapi import APIRouter, Depends, Response
 from ...kinematics.spatial import matrix_from_pose
 from ..deps import require_compute
 from ..responses import Answer, respond
+from ..routing import OrjsonRoute
 from ..schemas import TransformAnswer, TwistTransformRequest, WrenchTransformRequest
 from .compute import MATRIX
 
-router = APIRouter(tags=["transforms"])
+router = APIRouter(route_class=OrjsonRoute, tags=["transforms"])
 
 
 def _transform(kind: str, body: TwistTransformRequest | WrenchTransformRequest) -> Response:
