@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import http.client
-import io
 import json
 import multiprocessing
 import os
@@ -49,7 +48,7 @@ import orjson
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tests.attacks import SlowlorisReport, flood_headers, slowloris  # noqa: E402
+from tests.attacks import CHAIN64, SlowlorisReport, flood_headers, request_attacks, slowloris  # noqa: E402
 from tests.live import LiveServer, live_server, rss_kib  # noqa: E402
 
 DOF = {"ur5": 6, "panda": 8, "puma560": 6, "pr2": 20, "planar2": 2, "kinova": 6}
@@ -120,64 +119,6 @@ def run(url: str, requests: list[tuple[str, bytes, int]], clients: int, seconds:
 
 
 ATTACK_AS_BYTES = 8 << 30  # the attacked server's address-space limit: a runaway allocation fails instead of filling the machine
-CHAIN64 = {"dh": {"name": "chain64", "convention": "standard", "links": [{"a": 0.1, "alpha": 0.3}] * 64}}
-
-
-def npy_bomb() -> bytes:
-    """A 176-byte .npy file (one row of 6 zeros) whose header declares shape (1000000000, 6)."""
-    buf = io.BytesIO()
-    np.save(buf, np.zeros((1, 6)))
-    data = buf.getvalue()
-    head = data[:128].replace(b"(1, 6), }", b"(1000000000, 6), }").replace(b" " * 9 + b"\n", b"\n")
-    assert len(head) == 128
-    return head + data[128:]
-
-
-def chain_urdf(joints: int) -> str:
-    links = "".join(f'<link name="l{i}"/>' for i in range(joints + 1))
-    chain = "".join(
-        f'<joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/>'
-        f'<origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>'
-        for i in range(joints)
-    )
-    return f'<robot name="chain{joints}">{links}{chain}</robot>'
-
-
-def request_attacks(chain64_id: str) -> dict[str, tuple[str, bytes, str]]:
-    """Request-level attacks by name: (path, body, content type); each should get a 4xx."""
-    zeros = np.zeros
-    singular = {"q": [0, 0], "twist": [0, 0.1, 0, 0, 0, 0], "method": "dls"}
-    return {
-        "fk puma560 frames=tool x1e6 (8 MB)": (
-            "/robots/puma560/fk",
-            orjson.dumps({"q": [0] * 6, "frames": ["tool"] * 1_000_000}),
-            "application/json",
-        ),
-        "fk pr2 frames=all x10000 qs": (
-            "/robots/pr2/fk",
-            orjson.dumps({"qs": zeros((10_000, DOF["pr2"])), "frames": "all"}, option=orjson.OPT_SERIALIZE_NUMPY),
-            "application/json",
-        ),
-        "conditioning chain64 x10000 qs": (
-            f"/robots/{chain64_id}/conditioning",
-            orjson.dumps({"qs": zeros((10_000, 64))}, option=orjson.OPT_SERIALIZE_NUMPY),
-            "application/json",
-        ),
-        "jacobian ur5 .npy declaring (1e9, 6)": ("/robots/ur5/jacobian", npy_bomb(), "application/x-npy"),
-        "inverse-velocity planar2 dls damping=0 singular": (
-            "/robots/planar2/inverse-velocity",
-            orjson.dumps({**singular, "damping": 0}),
-            "application/json",
-        ),
-        "inverse-velocity planar2 dls damping=1e200": (
-            "/robots/planar2/inverse-velocity",
-            orjson.dumps({**singular, "q": [0.3, 0.5], "damping": 1e200}),
-            "application/json",
-        ),
-        "urdf 999-joint chain": ("/robots", orjson.dumps({"urdf": chain_urdf(999)}), "application/json"),
-    }
-
-
 def repeat_attack(port: int, path: str, body: bytes, content_type: str, until: float, in_flight: dict, name: str) -> dict:
     """Send one attack again and again until ``until``; statuses counted, the slowest answer kept."""
     statuses: Counter[str] = Counter()

@@ -7,12 +7,16 @@ what it saw; none of them runs longer than its deadline plus a socket timeout.
 from __future__ import annotations
 
 import http.client
+import io
 import select
 import selectors
 import socket
 import time
 from collections import Counter
 from dataclasses import dataclass, field
+
+import numpy as np
+import orjson
 
 FLOOD_CHUNK = b"a" * 16_384
 FLOOD_MAX_BYTES = 64 << 20  # a connection that swallows this much of one header line counts as "unbounded"
@@ -143,3 +147,65 @@ def probe_health(port: int, until: float, every: float = 0.02) -> tuple[list[flo
         latencies.append(time.perf_counter() - t)
         time.sleep(max(0.0, every - (time.perf_counter() - t)))
     return latencies, statuses
+
+
+# ----------------------------------------------------------------------------- request-level attacks
+PR2_DOF = 20
+CHAIN64 = {"dh": {"name": "chain64", "convention": "standard", "links": [{"a": 0.1, "alpha": 0.3}] * 64}}
+
+
+def npy_bomb() -> bytes:
+    """A 176-byte .npy file (one row of 6 zeros) whose header declares shape (1000000000, 6)."""
+    buf = io.BytesIO()
+    np.save(buf, np.zeros((1, 6)))
+    data = buf.getvalue()
+    head = data[:128].replace(b"(1, 6), }", b"(1000000000, 6), }").replace(b" " * 9 + b"\n", b"\n")
+    assert len(head) == 128
+    return head + data[128:]
+
+
+def chain_urdf(joints: int) -> str:
+    links = "".join(f'<link name="l{i}"/>' for i in range(joints + 1))
+    chain = "".join(
+        f'<joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/>'
+        f'<origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>'
+        for i in range(joints)
+    )
+    return f'<robot name="chain{joints}">{links}{chain}</robot>'
+
+
+def request_attacks(chain64_id: str) -> dict[str, tuple[str, bytes, str]]:
+    """Request-level attacks by name: (path, body, content type); each should get a 4xx."""
+    zeros = np.zeros
+    singular = {"q": [0, 0], "twist": [0, 0.1, 0, 0, 0, 0], "method": "dls"}
+    return {
+        "fk puma560 frames=tool x1e6 (8 MB)": (
+            "/robots/puma560/fk",
+            orjson.dumps({"q": [0] * 6, "frames": ["tool"] * 1_000_000}),
+            "application/json",
+        ),
+        "fk pr2 frames=all x10000 qs": (
+            "/robots/pr2/fk",
+            orjson.dumps({"qs": zeros((10_000, PR2_DOF)), "frames": "all"}, option=orjson.OPT_SERIALIZE_NUMPY),
+            "application/json",
+        ),
+        "conditioning chain64 x10000 qs": (
+            f"/robots/{chain64_id}/conditioning",
+            orjson.dumps({"qs": zeros((10_000, 64))}, option=orjson.OPT_SERIALIZE_NUMPY),
+            "application/json",
+        ),
+        "jacobian ur5 .npy declaring (1e9, 6)": ("/robots/ur5/jacobian", npy_bomb(), "application/x-npy"),
+        "inverse-velocity planar2 dls damping=0 singular": (
+            "/robots/planar2/inverse-velocity",
+            orjson.dumps({**singular, "damping": 0}),
+            "application/json",
+        ),
+        "inverse-velocity planar2 dls damping=1e200": (
+            "/robots/planar2/inverse-velocity",
+            orjson.dumps({**singular, "q": [0.3, 0.5], "damping": 1e200}),
+            "application/json",
+        ),
+        "urdf 999-joint chain": ("/robots", orjson.dumps({"urdf": chain_urdf(999)}), "application/json"),
+    }
+
+
