@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, ClassVar, Literal, get_args
 
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationInfo, create_model, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, create_model, model_validator
 
 from ..registry.sources import DHLink, DHTable, Finite, PoseIn, Strict, Vector3
 from .responses import NPY
@@ -24,17 +24,10 @@ MAX_JOINT_VALUES = 1024  # numbers in one configuration, joint-rate or torque ve
 MAX_LIST = 100_000  # entries of a per-configuration list (qs, qdots, twists, wrenches) or of frames
 JointVector = Annotated[list[Finite], Field(max_length=MAX_JOINT_VALUES)]
 JointObject = Annotated[dict[str, Finite], Field(max_length=MAX_JOINT_VALUES)]
-
-
-def _joint_values_form(value: Any) -> str:
-    return "object" if isinstance(value, dict) else "list"
-
-
-# One configuration: a list in joint order or a {name: value} object; errors name the form that was sent
-# (loc q.list.3), not both.
-JointValues = Annotated[
-    Annotated[JointVector, Tag("list")] | Annotated[JointObject, Tag("object")], Discriminator(_joint_values_form)
-]
+# One configuration: a list in joint order or a {name: value} object. Left to right: a list is tried first
+# (the common form; 4 ms per 10 000 rows of floats or ints, where pydantic's smart mode takes 15 ms for ints
+# and a callable discriminator 6.6 ms).
+JointValues = Annotated[JointVector | JointObject, Field(union_mode="left_to_right")]
 FrameName = Annotated[str, Field(max_length=1000)]
 Reference = Literal["world", "local", "spatial"]
 Mode = Literal["rigid", "rotate"]
