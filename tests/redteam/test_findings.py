@@ -4,11 +4,19 @@ and asserts the behaviour the contract (shared/API.md) asks for. Numbers come fr
 
 from __future__ import annotations
 
+import asyncio
 import struct
+import time
+from pathlib import Path
 
+import httpx
 import numpy as np
+import orjson
 import pytest
 from fastapi.testclient import TestClient
+
+from app.config import Settings
+from app.main import create_app
 
 JSON_FINITE_MSG = "not finite"
 HUGE = 1.7e308  # finite, inside every limit; two of them along one axis overflow to inf
@@ -60,7 +68,9 @@ def test_svd_of_an_overflowed_jacobian_is_a_422_not_500(client: TestClient, path
     assert JSON_FINITE_MSG in r.text
 
 
-@pytest.mark.parametrize("path,extra", [("fk", {}), ("fk", {"frames": "all"}), ("jacobian", {}), ("jacobian", {"reference": "local"})])
+@pytest.mark.parametrize(
+    "path,extra", [("fk", {}), ("fk", {"frames": "all"}), ("jacobian", {}), ("jacobian", {"reference": "local"})]
+)
 def test_overflowed_pose_is_not_answered_as_null(client: TestClient, path: str, extra: dict) -> None:
     """At q = [1.7e308, 1.7e308] the tool is at z = inf. orjson writes inf as null, and ensure_finite only looks at
     ndarray fields, not at the pose dicts: the answer is 200 with "matrix": [..., null] (schema: numbers).
@@ -70,3 +80,40 @@ def test_overflowed_pose_is_not_answered_as_null(client: TestClient, path: str, 
     r = client.post(f"/robots/{rid}/{path}", json={"q": [HUGE, HUGE], **extra})
     assert r.status_code == 422, r.text[:300]
     assert JSON_FINITE_MSG in r.text
+
+
+def test_a_big_fk_answer_is_not_serialised_on_the_event_loop(tmp_path: Path) -> None:
+    """pr2, frames "all" (163 frames), 640 configurations: a 250 KB request that passes every door check (answer
+    estimate 62.6 MiB < KINSERVE_MAX_ANSWER_BYTES). The compute runs in the pool, but `respond()` (orjson over 104 000
+    small pose arrays: 0.6-1.2 s) runs on the event loop, where nothing else is served meanwhile. On a live server
+    /health waited 0.6-0.8 s on a quiet machine and 1.1-3.3 s at load average 2.5 (contract, Limits: no request
+    makes /health wait more than a second). Measured here as the longest gap of a 10 ms ticker on the app's loop;
+    0.3 s leaves the 1 s budget a margin for a shared 2-core machine."""
+    rng = np.random.default_rng(0)
+    body = orjson.dumps({"qs": rng.uniform(-0.3, 0.3, (640, 20)).tolist(), "frames": "all"})
+    app = create_app(Settings(data_dir=tmp_path / "data"))
+
+    async def scenario() -> tuple[int, float]:
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://test", timeout=120) as c:
+            assert (await c.post("/robots/pr2/fk", json={"q": [0.0] * 20})).status_code == 200  # model built
+            gaps: list[float] = []
+            done = asyncio.Event()
+
+            async def ticker() -> None:
+                last = time.perf_counter()
+                while not done.is_set():
+                    await asyncio.sleep(0.01)
+                    now = time.perf_counter()
+                    gaps.append(now - last - 0.01)
+                    last = now
+
+            tick = asyncio.create_task(ticker())
+            r = await c.post("/robots/pr2/fk", content=body, headers={"content-type": "application/json"})
+            done.set()
+            await tick
+            return r.status_code, max(gaps)
+
+    status, worst = asyncio.run(scenario())
+    assert status == 200
+    assert worst < 0.3, f"the event loop was blocked for {worst:.2f} s by one /fk request"
