@@ -117,3 +117,35 @@ def test_a_big_fk_answer_is_not_serialised_on_the_event_loop(tmp_path: Path) -> 
     status, worst = asyncio.run(scenario())
     assert status == 200
     assert worst < 0.3, f"the event loop was blocked for {worst:.2f} s by one /fk request"
+
+
+@pytest.mark.parametrize("path", ["/robots", "/robots/upload"])
+def test_the_200_answer_of_loading_an_already_loaded_robot_is_documented(client: TestClient, path: str) -> None:
+    """POST /robots and /robots/upload answer 200 with a robot summary when the robot was already loaded (API.md).
+    The served document gives POST /robots's 200 a description but no schema, and /robots/upload no 200 at all:
+    schemathesis' status-code and response-schema checks flag both."""
+    urdf = (
+        "<robot name='a'><link name='l'/><link name='m'/><joint name='j' type='revolute'><axis xyz='1 0 0'/>"
+        "<limit lower='-1' upper='1' effort='1' velocity='1'/><parent link='l'/><child link='m'/></joint></robot>"
+    )
+    send = (
+        (lambda: client.post(path, json={"urdf": urdf}))
+        if path == "/robots"
+        else (lambda: client.post(path, files={"file": ("a.urdf", urdf.encode())}))
+    )
+    assert send().status_code == 201
+    assert send().status_code == 200
+    responses = client.get("/openapi.json").json()["paths"][path]["post"]["responses"]
+    assert "200" in responses
+    schema = responses["200"].get("content", {}).get("application/json", {}).get("schema", {})
+    assert schema.get("$ref", "").endswith("/RobotSummary"), responses["200"]
+
+
+def test_accept_prefers_json_when_the_client_ranks_npy_lower(client: TestClient) -> None:
+    """`Accept: application/json, application/x-npy;q=0.1` ranks JSON first (RFC 9110 §12.5.1), and `q=0` means
+    "not acceptable"; the service tests for the substring and answers .npy to both."""
+    for accept in ("application/json, application/x-npy;q=0.1", "application/x-npy;q=0, application/json"):
+        r = client.post("/robots/ur5/jacobian", json={"q": [0.0] * 6}, headers={"accept": accept})
+        assert r.status_code == 200
+        assert r.headers["content-type"].startswith("application/json"), accept
+        assert len(r.json()["jacobian"]) == 6
