@@ -86,5 +86,5 @@ def unknown(kind: str, name: str, known: Iterable[str]) -> NotFound:
     known = list(known)
     close = difflib.get_close_matches(name, known, n=5, cutoff=0.5)
     hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-    listing = "" if close or len(known) > 40 else f"; known: {', '.join(known)}"
+    listing = "" if close or not known or len(known) > 40 else f"; known: {', '.join(known)}"
     return NotFound(f"unknown {kind} {name!r}{hint}{listing}")

@@ -35,7 +35,7 @@ from ..config import Settings
 from ..errors import InvalidInput, TooLarge
 from ..kinematics.robot import Robot
 from .deps import check_token, lookup_robot
-from .responses import NPY
+from .responses import NPY, prefers_npy
 from .schemas import NPY_BODY
 
 M = TypeVar("M", bound=BaseModel)
@@ -95,9 +95,9 @@ def compute_call(model: type[M]) -> Callable[..., Awaitable[Call[M]]]:
             data = parse_json(raw)
             if isinstance(data, dict):
                 door(data, settings)
-            body = validate(model, data, "body")
+            body = validate(model, data, "body", strict=True)  # JSON has types: "false" and 0 are not booleans
             configs = from_json(robot, getattr(body, "q", None), getattr(body, "qs", None))
-        npy = NPY in request.headers.get("accept", "")
+        npy = prefers_npy(request.headers.get("accept", ""))
         return Call(robot, settings, body, configs, npy, request.url.path)
 
     return dependency
@@ -125,10 +125,13 @@ def door(data: dict[str, Any], settings: Settings) -> None:
         raise TooLarge(f"frames names {len(frames)} frames; the limit (KINSERVE_MAX_FRAMES) is {settings.max_frames}")
 
 
-def validate(model: type[M], data: Any, where: str, context: dict[str, Any] | None = None) -> M:
-    """``model`` from ``data``, or the 422 FastAPI gives for a body that does not fit (locations under ``where``)."""
+def validate(model: type[M], data: Any, where: str, context: dict[str, Any] | None = None, strict: bool = False) -> M:
+    """``model`` from ``data``, or the 422 FastAPI gives for a body that does not fit (locations under ``where``).
+
+    JSON bodies validate strictly; query-string fields (an ``.npy`` request) are text, converted by their types.
+    """
     try:
-        return model.model_validate(data, context=context)
+        return model.model_validate(data, context=context, strict=strict)
     except ValidationError as exc:
         errors = [{**e, "loc": (where, *e["loc"])} for e in exc.errors(include_url=False)]
         raise RequestValidationError(errors) from None
@@ -154,7 +157,7 @@ def joint_values(robot: Robot, value: Sequence[float] | Mapping[str, float], fie
     """One configuration as a (dof,) array, from a list in joint order or a {name: value} object."""
     if isinstance(value, Mapping):
         missing = [n for n in robot.joint_names if n not in value]
-        extra = [n for n in value if n not in robot.joint_names]
+        extra = [n for n in value if n not in robot.joint_set]
         if missing or extra:
             parts = [f"missing {', '.join(missing)}"] if missing else []
             parts += [f"unknown {', '.join(extra)}"] if extra else []
@@ -185,7 +188,7 @@ def read_npy(raw: bytes, max_batch: int) -> np.ndarray:
         raise InvalidInput(f"the application/x-npy body is not a .npy array ({exc}); send the output of numpy.save") from None
     if dtype.hasobject or dtype.kind not in "fiu":
         raise InvalidInput(f"the .npy body holds {dtype}; expected real numbers (float64)")
-    if len(shape) not in (1, 2):
+    if len(shape) not in (1, 2) or any(d < 0 for d in shape):
         raise InvalidInput(f"the .npy body has shape {shape}; expected (dof,) for q or (B, dof) for qs")
     if len(shape) == 2 and shape[0] > max_batch:
         raise TooLarge(f"qs (the .npy body) has {shape[0]} configurations; the limit (KINSERVE_MAX_BATCH) is {max_batch}")

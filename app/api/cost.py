@@ -22,7 +22,7 @@ POSE_JSON = 640  # one pose object: 16 + 3 + 9 + 4 + 3 numbers and keys
 POSE_OBJECTS = 1000  # the per-pose dict and array views built while writing JSON
 POSE_ARRAY = 128  # one 4×4 float64
 ONE_CALL_US = 0.6  # one Pinocchio Jacobian call, per configuration and joint (0.55–0.93 measured)
-POSE_US = 1.5  # one pose written as JSON
+POSE_US = 10.0  # one pose built and written as JSON (pose_outputs and orjson: 6–12 µs measured)
 NUMPY_US = 10.0  # numpy work per configuration and joint: analytical J, dJ/dt, inverse velocity, joint wrenches
 
 
@@ -94,5 +94,5 @@ def conditioning(B: int, n: int, rows: int, gradient: bool) -> Cost:
     us = B * n * NUMPY_US
     if gradient:
         work += 3 * B * n * rows * n * 8
-        us += B * n * n * 0.5
+        us += B * n * n * 1.5  # n calls of an O(n) derivative per configuration (0.72 s for 450 × 64 DoF)
     return Cost(us, work, answer)

@@ -8,6 +8,7 @@ and writes JSON, or with ``Accept: application/x-npy`` the answer's main array.
 from __future__ import annotations
 
 import io
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -16,6 +17,7 @@ import orjson
 from fastapi.responses import Response
 
 from ..errors import InvalidInput, NotAcceptable
+from ..kinematics.queries import OVERFLOW
 
 NPY = "application/x-npy"
 
@@ -46,16 +48,13 @@ class Answer:
 
 
 def ensure_finite(values: Any) -> None:
-    """422 when a computed array overflowed (finite but huge inputs): JSON has no Infinity, and NaN helps nobody."""
+    """The last check of every answer array (the kinematics layer checks its own results as it makes them)."""
     if isinstance(values, np.ndarray) and values.dtype.kind == "f" and not np.isfinite(values).all():
-        raise InvalidInput(
-            "the result is not finite: the inputs are so large that the computation overflowed; "
-            "use magnitudes in a physical range"
-        )
+        raise InvalidInput(OVERFLOW)
 
 
 def respond(answer: Answer, batched: bool, npy: bool, path: str) -> Response:
-    """``answer`` as the response: JSON, or the ``answer.npy`` array when the client accepts only ``.npy``."""
+    """``answer`` as the response: JSON, or the ``answer.npy`` array when the client prefers ``.npy``."""
     for value in answer.per_configuration.values():
         ensure_finite(value)
     if npy:
@@ -63,10 +62,57 @@ def respond(answer: Answer, batched: bool, npy: bool, path: str) -> Response:
             raise NotAcceptable(f"{path} answers JSON only (it returns several fields); send Accept: application/json")
         array = answer.per_configuration[answer.npy]
         return npy_response(array if batched else array[0])
-    content = dict(answer.common)
+    parts = [orjson.dumps(key) + b":" + _dumps(value) for key, value in answer.common.items()]
     for key, value in answer.per_configuration.items():
-        content[key] = value if batched or value is None else value[0]
-    return NumpyJSONResponse(content)
+        encoded = _sequence(value) if batched and value is not None else _dumps(value if batched or value is None else value[0])
+        parts.append(orjson.dumps(key) + b":" + encoded)
+    return Response(b"{" + b",".join(parts) + b"}", media_type="application/json")
+
+
+CHUNK_SECONDS = 0.002  # longest one encoder call may hold the GIL while a big batch answer is written
+
+
+def _dumps(value: Any) -> bytes:
+    return orjson.dumps(value, default=_default, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
+def _sequence(items: Any) -> bytes:
+    """A per-configuration list or array (batch axis first) as a JSON array, written a chunk at a time.
+
+    orjson holds the GIL for a whole call: one call over 10⁵ poses would keep the
+    event loop (and /health) waiting for a second. Chunks start at one entry and
+    double while a chunk takes under ``CHUNK_SECONDS``, so the loop gets the GIL back
+    within a few milliseconds and small answers still cost one or two calls.
+    """
+    parts, start, size, n = [], 0, 1, len(items)
+    while start < n:
+        began = time.perf_counter()
+        parts.append(_dumps(items[start : start + size])[1:-1])
+        start += size
+        if time.perf_counter() - began < CHUNK_SECONDS:
+            size *= 2
+    return b"[" + b",".join(parts) + b"]"
+
+
+def prefers_npy(accept: str) -> bool:
+    """Whether an ``Accept`` header ranks ``application/x-npy`` above JSON (RFC 9110 q-values; JSON wins ties)."""
+    npy_q = json_q = 0.0
+    for item in accept.split(","):
+        media, *params = (p.strip() for p in item.split(";"))
+        q = 1.0
+        for param in params:
+            name, _, value = param.partition("=")
+            if name.strip().lower() == "q":
+                try:
+                    q = float(value)
+                except ValueError:
+                    q = 0.0
+        media = media.lower()
+        if media == NPY:
+            npy_q = max(npy_q, q)
+        elif media in ("application/json", "application/*", "*/*"):
+            json_q = max(json_q, q)
+    return npy_q > 0 and npy_q > json_q
 
 
 def npy_response(array: np.ndarray) -> Response:

@@ -144,11 +144,15 @@ class FrameSelection(BaseModel):
 
 
 class FKRequest(Configurations):
-    frames: Annotated[list[FrameName], Field(max_length=MAX_LIST)] | Literal["all"] | None = Field(None, description="frame names, or 'all' (default: the tip frame)")
+    frames: Annotated[list[FrameName], Field(min_length=1, max_length=MAX_LIST)] | Literal["all"] | None = Field(None, description="frame names, or 'all' (default: the tip frame)")
 
 
 class JacobianRequest(Configurations, FrameSelection):
-    kind: Literal["geometric", "analytical"] = "geometric"
+    kind: Literal["geometric", "analytical"] = Field(
+        "geometric",
+        description="geometric: rows 4–6 are ω (rad/s per unit rate); analytical: rows 4–6 are the rates of the "
+        "`orientation` angles of `frame` in the world, J_A = diag(I, B(φ)⁻¹)·J",
+    )
     orientation: Literal["rpy", "rpy_xyz", "euler_zyz"] = Field(
         "rpy",
         description="angles for kind=analytical: rpy [roll, pitch, yaw] R=Rz·Ry·Rx; rpy_xyz R=Rx·Ry·Rz; euler_zyz R=Rz·Ry·Rz",
@@ -220,9 +224,9 @@ class WrenchTransformRequest(Strict):
 class RobotTransformRequest(Configurations):
     from_frame: FrameName = Field(description="frame B the 6-vector is given in")
     to_frame: FrameName = Field(description="frame A to move it to (pose ᴬT_B taken from the robot at q)")
-    twist: Vector6 | None = None
-    wrench: Vector6 | None = None
-    mode: Mode = "rigid"
+    twist: Vector6 | None = Field(None, description="ᴮV = [v (m/s); ω (rad/s)] at B's origin in B's axes (/transforms/twist)")
+    wrench: Vector6 | None = Field(None, description="ᴮF = [f (N); n (N·m)] at B's origin in B's axes (/transforms/wrench)")
+    mode: Mode = Field("rigid", description="rigid: move the reference point too (adjoint); rotate: change axes only")
 
 
 # ----------------------------------------------------------------------------- compute answers

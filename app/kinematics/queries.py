@@ -20,6 +20,18 @@ from .jacobians import frame_poses as frame_poses_at
 from .motion import InverseVelocity, generalized_gravity, joint_rates_from_twist, transmitted_wrenches
 from .robot import Robot
 
+OVERFLOW = (
+    "the result is not finite: the inputs are so large that the computation overflowed; use magnitudes in a physical range"
+)
+
+
+def ensure_finite(*arrays: np.ndarray | None) -> None:
+    """422 when a computed array overflowed (finite but huge inputs), before anything is built on it (an SVD of
+    an infinite matrix does not converge; JSON has no Infinity, and NaN helps nobody)."""
+    for array in arrays:
+        if array is not None and not np.isfinite(array).all():
+            raise InvalidInput(OVERFLOW)
+
 
 def frame_poses(robot: Robot, Q: np.ndarray, frame_ids: list[int]) -> np.ndarray:
     """World poses (B, F, 4, 4) of the given frames."""
@@ -27,6 +39,7 @@ def frame_poses(robot: Robot, Q: np.ndarray, frame_ids: list[int]) -> np.ndarray
     with robot.data() as data:
         for b, q in enumerate(robot.configurations(Q)):
             out[b] = frame_poses_at(robot.model, data, q, frame_ids)
+    ensure_finite(out)
     return out
 
 
@@ -55,6 +68,7 @@ def jacobians(
     with robot.data() as data:
         if V is None:
             res = frame_jacobians(model, data, Q_pin, query, poses=poses or orientation is not None)
+            ensure_finite(res.J, res.X_WP)
             if orientation is None:
                 return JacobianBatch(res.J, res.X_WP if poses else None)
             assert res.X_WP is not None
@@ -68,6 +82,7 @@ def jacobians(
     J = np.array([m[0] for m in motions]).reshape(len(motions), 6, robot.dof)
     dJ = None if V is None else np.array([m[1] for m in motions]).reshape(J.shape)
     X = np.array([m[2] for m in motions]).reshape(len(motions), 4, 4)
+    ensure_finite(J, dJ, X)
     angles = None
     if orientation is not None:
         angles = np.empty((len(motions), 3))
@@ -111,6 +126,7 @@ def torques(
     B = Q.shape[0]
     with robot.data() as data:
         res = frame_jacobians(model, data, Q_pin, query, poses=joint_wrenches)
+        ensure_finite(res.J, res.X_WP)
         tau = np.einsum("bij,bi->bj", res.J, wrenches)
         if gravity:
             for b, q in enumerate(Q_pin):
@@ -142,9 +158,11 @@ def conditionings(
     B, n = Q.shape[0], robot.dof
     with robot.data() as data:
         J = frame_jacobians(model, data, Q_pin, query).J
+        ensure_finite(J)
         dJ = None
         if gradient:
             dJ = np.empty((B, n, rows.size, n))
             for b, q in enumerate(Q_pin):
                 dJ[b] = jacobian_partials(model, data, q, query)[:, rows, :]
+            ensure_finite(dJ)
     return cond.conditioning(J[:, rows], dJ, tolerance, singular_threshold)

@@ -145,6 +145,7 @@ class Robot:
         self.tip_frame = tip_frame or _default_tip(model, self.frame_ids)
         self.has_inertia = sum(inertia.mass for inertia in model.inertias) > 0
         self.joint_names = [j.name for j in self.joints]
+        self.joint_set = frozenset(self.joint_names)
         self._idle: list[pin.Data] = []
         self._pool_lock = threading.Lock()
         self._simple = np.array([(k, j.idx_q) for k, j in enumerate(self.joints) if j.nq == 1], dtype=int).reshape(-1, 2)

@@ -292,6 +292,8 @@ def _check_structure(robot: yourdfpy.Robot) -> None:
             _finite(link.inertial.origin, f"link {link.name!r} inertial origin")
             _finite([link.inertial.mass or 0.0], f"link {link.name!r} mass")
             _finite(link.inertial.inertia, f"link {link.name!r} inertia")
+            if (link.inertial.mass or 0.0) < 0:
+                raise InvalidRobot(f"urdf: link {link.name!r} has mass {link.inertial.mass}; a mass is ≥ 0 kg")
 
 
 def _build_order(root: str, children: dict[str, list[yourdfpy.Joint]]) -> dict[str, int]:

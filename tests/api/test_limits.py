@@ -135,3 +135,30 @@ def test_a_list_too_long_to_be_right_fails_at_once(client: TestClient, path: str
     status, text, seconds = timed(client, path, content=orjson.dumps(body), headers={"content-type": "application/json"})
     assert status == 422 and "at most" in text and len(text) < 2000
     assert seconds < 1.0
+
+
+def test_json_bodies_are_typed_strictly(client: TestClient) -> None:
+    """JSON has booleans and numbers: "false" or 0 is not a boolean, true is not a number (query strings of an
+    .npy request are text and convert)."""
+    for bad in ({"include_pose": "false"}, {"include_pose": 0}, {"q": [True, 0, 0, 0, 0, 0]}, {"point": [0, 0, False]}):
+        r = client.post("/robots/ur5/jacobian", json={"q": [0] * 6, **bad})
+        assert r.status_code == 422, (bad, r.text)
+    buffer = io.BytesIO()
+    np.save(buffer, np.zeros(6))
+    r = client.post("/robots/ur5/jacobian?include_pose=false", content=buffer.getvalue(), headers={"content-type": "application/x-npy"})
+    assert r.status_code == 200 and r.json()["pose"] is None
+
+
+def test_small_refusals_say_what_is_wrong(client: TestClient) -> None:
+    r = client.post("/robots/ur5/fk", json={"q": [0] * 6, "frames": []})
+    assert r.status_code == 422 and "frames" in r.text
+    r = client.delete("/robots/catalog")
+    assert r.status_code == 404 and "known: " not in r.json()["detail"]
+    urdf = (
+        '<robot name="m"><link name="a"/><link name="b"><inertial><mass value="-1"/>'
+        '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>'
+        '<joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>'
+        '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'
+    )
+    r = client.post("/robots", json={"urdf": urdf})
+    assert r.status_code == 422 and "mass -1" in r.json()["detail"]

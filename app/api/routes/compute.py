@@ -72,11 +72,14 @@ def route(path: str, request_model: type, answer: type, summary: str, npy: str |
 async def run(request: Request, call: Call[Any], estimate: cost.Cost, compute: Callable[[], Answer]) -> Response:
     """Check the estimate against the limits, compute (inline or in the pool), and write the answer."""
     cost.check(estimate, call.settings, call.describe())
+
+    def answer() -> Response:  # computed and written off the event loop when big: both cost
+        return respond(compute(), call.batched, call.npy, call.path)
+
     try:
-        answer = await offload(request, compute, estimate.compute_us)
+        return await offload(request, answer, estimate.compute_us)
     except ConfigurationError as exc:
         raise InvalidInput(f"qs[{exc.index}]: {exc.message}" if call.batched else exc.message) from None
-    return respond(answer, call.batched, call.npy, call.path)
 
 
 def frame_query(robot: Robot, body: FrameSelection) -> tuple[FrameQuery, dict[str, Any]]:
@@ -247,7 +250,7 @@ async def torques(request: Request, call: Annotated[Call[TorquesRequest], Depend
         return Answer({"tau": res.tau, "joint_wrenches": res.joint_wrenches}, common, npy="tau")
 
     n = robot.dof
-    per_config = cost.NUMPY_US if body.joint_wrenches else cost.ONE_CALL_US * (2 if body.gravity else 1)
+    per_config = 3 * cost.NUMPY_US if body.joint_wrenches else cost.ONE_CALL_US * (2 if body.gravity else 1)  # two RNEAs
     values = n * (7 if body.joint_wrenches else 1)
     return await run(request, call, cost.vectors(call.size, n, not call.npy, per_config, values, n), compute)
 
@@ -277,7 +280,7 @@ async def conditioning(
         fields: dict[str, Any] = {
             "singular_values": res.singular_values,
             "rank": res.rank,
-            "condition_number": [None if np.isnan(c) else c for c in res.condition_number.tolist()],
+            "condition_number": [c if np.isfinite(c) else None for c in res.condition_number.tolist()],  # σmin ≈ 0
             "inverse_condition": res.inverse_condition,
             "manipulability": res.manipulability,
             "determinant": nulls if res.determinant is None else res.determinant,

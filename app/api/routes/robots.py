@@ -16,6 +16,9 @@ from ..responses import NumpyJSONResponse
 from ..routing import OrjsonRoute
 from ..schemas import CatalogEntryOut, LoadRobot, RobotSummary
 
+ALREADY_LOADED: dict[int | str, dict[str, Any]] = {
+    200: {"model": RobotSummary, "description": "the same robot was already loaded (same content, same id)"}
+}
 router = APIRouter(route_class=OrjsonRoute, prefix="/robots", tags=["robots"])
 
 
@@ -67,7 +70,7 @@ def list_catalog(registry: RegistryDep) -> Response:
     response_model=RobotSummary,
     status_code=201,
     summary="Load a robot: a built-in by name, a URDF document or a DH table",
-    responses={200: {"description": "the same robot was already loaded"}, 422: {"description": "malformed URDF/DH"}},
+    responses={**ALREADY_LOADED, 422: {"description": "malformed URDF/DH"}},
     dependencies=[Depends(require_write)],
 )
 def load_robot(body: LoadRobot, registry: RegistryDep) -> Response:
@@ -84,6 +87,7 @@ def load_robot(body: LoadRobot, registry: RegistryDep) -> Response:
     response_model=RobotSummary,
     status_code=201,
     summary="Load a URDF file (multipart field `file`)",
+    responses=ALREADY_LOADED,
     dependencies=[Depends(require_write)],
 )
 async def upload_robot(
