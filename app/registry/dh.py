@@ -10,6 +10,12 @@ constant only for prismatic rows, d only for revolute rows):
 Frames: ``base`` (the base pose in the world), ``link1``…``linkN`` (the
 textbook's link frames {i}) and ``tool`` = linkN·tool. Joints are ``joint1``…
 ``jointN``. These placements match the Robotics Toolbox's ``fkine``/``jacob0``.
+
+Inertial data (optional ``m``, ``r``, ``I`` per row, Corke's ``Link``) is
+given in link frame {i}: the body of joint i carries it at the placement of
+{i} in the joint frame, Tx(aᵢ)·Rx(αᵢ) for the standard convention (identity
+for the modified one, where {i} is the joint frame). A row without ``m`` is a
+massless link.
 """
 
 from __future__ import annotations
@@ -20,11 +26,19 @@ import pinocchio as pin
 from ..errors import InvalidRobot, KinserveError
 from ..kinematics.robot import Robot
 from ..kinematics.spatial import matrix_from_pose
-from .sources import DHTable
+from .sources import DHLink, DHTable
 
 
 def _se3(T: np.ndarray) -> pin.SE3:
     return pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
+
+
+def _link_inertia(link: DHLink) -> pin.Inertia:
+    """The link's spatial inertia in link frame {i}: mass m, centre of mass r, inertia I about it."""
+    if link.m is None:
+        return pin.Inertia.Zero()
+    com = np.zeros(3) if link.r is None else np.asarray(link.r, dtype=float)
+    return pin.Inertia(float(link.m), com, link.inertia_matrix())
 
 
 def build_dh_robot(table: DHTable) -> Robot:
@@ -61,7 +75,7 @@ def build_dh_robot(table: DHTable) -> Robot:
         jid = model.addJoint(
             parent_joint, joint_model, fixed, f"joint{i}", unlimited, unlimited, np.array([lower]), np.array([upper])
         )
-        model.appendBodyToJoint(jid, pin.Inertia.Zero(), pin.SE3.Identity())
+        model.appendBodyToJoint(jid, _link_inertia(link), _se3(after))
         parent_frame = model.addFrame(pin.Frame(f"link{i}", jid, parent_frame, _se3(after), pin.FrameType.OP_FRAME))
         parent_joint, carry = jid, after
     model.addFrame(pin.Frame("tool", parent_joint, parent_frame, _se3(carry @ tool), pin.FrameType.OP_FRAME))

@@ -10,10 +10,14 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
 
 Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]  # strict: true and false are not numbers
 Vector3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+Matrix3 = Annotated[list[Vector3], Field(min_length=3, max_length=3, description="3×3 matrix, row-major")]
+Inertia6 = Annotated[list[Finite], Field(min_length=6, max_length=6, description="[Ixx, Iyy, Izz, Ixy, Iyz, Ixz]")]
+SYMMETRY_TOL = 1e-9  # relative asymmetry an inertia matrix may have (rounding in a printed table)
 MAX_DH_LINKS = 64  # the schema's bound; KINSERVE_MAX_DOF may be lower
 
 
@@ -45,12 +49,48 @@ class DHLink(Strict):
     qlim: Annotated[list[Finite], Field(min_length=2, max_length=2)] | None = Field(
         None, description="[lower, upper] joint limits (rad or m), lower < upper"
     )
+    # Inertial data, Corke's DH `Link` meaning (for the dynamics endpoints); all in link frame {i}.
+    m: Annotated[float, Field(ge=0, allow_inf_nan=False, strict=True)] | None = Field(None, description="link mass, kg")
+    r: Vector3 | None = Field(None, description="centre of mass [x, y, z] in link frame {i}, m (default the origin)")
+    I: Matrix3 | Inertia6 | None = Field(  # noqa: E741 (Corke's name)
+        None,
+        description="inertia about the centre of mass in link frame {i}'s axes, kg·m²: a symmetric 3×3 matrix or "
+        "[Ixx, Iyy, Izz, Ixy, Iyz, Ixz] (default zero)",
+    )
 
     @model_validator(mode="after")
     def _ordered_limits(self) -> DHLink:
         if self.qlim is not None and not self.qlim[0] < self.qlim[1]:
             raise ValueError(f"qlim must have lower < upper; got {self.qlim}")
+        if self.m is None and (self.r is not None or self.I is not None):
+            raise ValueError("r and I describe the link's mass: give m (kg) too")
+        if self.I is not None:
+            check_inertia(self.inertia_matrix(), "I")
         return self
+
+    def inertia_matrix(self) -> np.ndarray:
+        """I as a 3×3 matrix (kg·m², about the centre of mass, link axes); zero when not given."""
+        return inertia_matrix(self.I)
+
+
+def inertia_matrix(value: list[list[float]] | list[float] | None) -> np.ndarray:
+    """A 3×3 inertia from a 3×3 list or Corke's [Ixx, Iyy, Izz, Ixy, Iyz, Ixz]; zero for None."""
+    if value is None:
+        return np.zeros((3, 3))
+    if isinstance(value[0], list):
+        return np.array(value, dtype=float)
+    xx, yy, zz, xy, yz, xz = (float(v) for v in value)  # type: ignore[arg-type]
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+def check_inertia(I: np.ndarray, field: str) -> None:
+    """ValueError unless ``I`` is a symmetric, positive semi-definite 3×3 matrix (a rotational inertia)."""
+    scale = max(float(np.abs(I).max()), 1e-300)
+    if np.abs(I - I.T).max() > SYMMETRY_TOL * scale:
+        raise ValueError(f"{field} must be symmetric; got {I.tolist()}")
+    eig = np.linalg.eigvalsh((I + I.T) / 2)
+    if eig.min() < -SYMMETRY_TOL * scale:
+        raise ValueError(f"{field} must be positive semi-definite (an inertia); its eigenvalues are {eig.tolist()}")
 
 
 class DHTable(Strict):
