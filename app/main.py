@@ -23,7 +23,7 @@ from .api.deps import RegistryDep
 from .api.headers import SecurityHeaders
 from .api.limits import BodySizeLimit
 from .api.methods import AllowAllMethods, HeadAsGet
-from .api.routes import compute, robots, transforms
+from .api.routes import compute, dynamics, robots, transforms
 from .api.schemas import COMPUTE_REQUESTS, ERROR_RESPONSES, Health
 from .config import Settings, get_settings
 from .errors import KinserveError
@@ -134,6 +134,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(robots.router)
     app.include_router(compute.router)
+    app.include_router(dynamics.router)
     app.include_router(transforms.router)
     app.openapi = lambda: openapi_document(app)  # type: ignore[method-assign]
     if settings.cors_origins:

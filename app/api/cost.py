@@ -23,6 +23,7 @@ POSE_OBJECTS = 1000  # the per-pose dict and array views built while writing JSO
 POSE_ARRAY = 128  # one 4×4 float64
 ONE_CALL_US = 0.6  # one Pinocchio Jacobian call, per configuration and joint (0.55–0.93 measured)
 POSE_US = 1.5  # one pose written as JSON
+DYNAMICS_US = 1.0  # one Pinocchio RNEA / CRBA / ABA call, per configuration and joint (0.7–0.9 measured)
 NUMPY_US = 10.0  # numpy work per configuration and joint: analytical J, dJ/dt, inverse velocity, joint wrenches
 
 
@@ -96,3 +97,10 @@ def conditioning(B: int, n: int, rows: int, gradient: bool) -> Cost:
         work += 3 * B * n * rows * n * 8
         us += B * n * n * 0.5
     return Cost(us, work, answer)
+
+
+def dynamics(B: int, n: int, json: bool, per_configuration: float, values: int, npy_values: int) -> Cost:
+    """The dynamics endpoints: ``per_configuration`` µs per joint, ``values`` numbers answered per configuration
+    (n for τ or q̈, n² per matrix), ``npy_values`` of them in an ``.npy`` answer; three arrays of them in memory."""
+    answer = B * (values * JSON_NUMBER if json else npy_values * 8)
+    return Cost(B * n * per_configuration, 3 * B * values * 8 + answer + B * 1000, answer)

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 from typing import Annotated, Any, ClassVar, Literal, get_args
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, create_model, model_validator
 
-from ..registry.sources import DHLink, DHTable, Finite, PoseIn, Strict, Vector3
+from ..registry.sources import DHLink, DHTable, Finite, Matrix3, PoseIn, Strict, Vector3, check_inertia
 from .responses import NPY
 
 __all__ = ["DHLink", "DHTable", "PoseIn"]  # re-exported: the HTTP bodies use the registry's source models
@@ -28,6 +29,7 @@ Q_DOC = (
     "Joint values, one per degree of freedom in the order of the robot's `joints` list (rad for revolute and "
     "continuous joints, m for prismatic), or an object {joint_name: value} naming every joint."
 )
+GRAVITY_DOC = "gravity acceleration [gx, gy, gz] in the world frame, m/s² (default [0, 0, -9.81])"
 NPY_BODY = "npy_body"  # validation context key: the configurations came as an application/x-npy body
 
 
@@ -174,6 +176,8 @@ class TorquesRequest(Configurations, FrameSelection):
     wrenches: list[Vector6] | None = Field(None, description="one wrench per configuration of `qs`")
     gravity: bool = Field(False, description="add g(q), the torques holding the links' weights")
     joint_wrenches: bool = Field(False, description="also return each joint's transmitted wrench (Craig's fᵢ, nᵢ)")
+    gravity_vector: Vector3 | None = Field(None, description=GRAVITY_DOC)  # used with gravity: true
+    payload: Payload | None = Field(None, description="a rigid body fixed to a frame, held too with gravity: true")
 
 
 class ConditioningRequest(Configurations, FrameSelection):
@@ -403,3 +407,95 @@ def compute_request_docs(model: type[BaseModel]) -> dict[str, Any]:
             },
         }
     }
+
+
+# ============================================================================= dynamics (shared/API.md "Dynamics")
+class Payload(Strict):
+    """A rigid body fixed to `frame` for this request only (the robot is not changed)."""
+
+    mass: Annotated[float, Field(ge=0, allow_inf_nan=False, strict=True)] = Field(description="kg", examples=[2.0])
+    com: Vector3 | None = Field(None, description="centre of mass [x, y, z] in the frame's axes, m (default the frame's origin)")
+    inertia: Matrix3 | None = Field(
+        None, description="3×3 inertia about the centre of mass in the frame's axes, kg·m², symmetric (default zero: a point mass)"
+    )
+    frame: str | None = Field(None, description="the frame it is fixed to (default the robot's tip_frame)")
+
+    @model_validator(mode="after")
+    def _physical(self) -> Payload:
+        if self.inertia is not None:
+            check_inertia(np.asarray(self.inertia, dtype=float), "payload.inertia")
+        return self
+
+
+class GravityOptions(BaseModel):
+    gravity_vector: Vector3 | None = Field(None, description=GRAVITY_DOC, examples=[[0, 0, -9.81]])
+    payload: Payload | None = Field(None, description="a rigid body fixed to a frame for this request")
+
+
+RATES = "joint rates (rad/s, m/s), one per DoF (default zero)"
+ACCELERATIONS = "joint accelerations (rad/s², m/s²), one per DoF (default zero)"
+TIP_WRENCH = (
+    "wrench [f (N); n (N·m)] the end effector applies to its environment, expressed like a twist of `reference` "
+    "(as in /torques; default none)"
+)
+
+
+class InverseDynamicsRequest(Configurations, FrameSelection, GravityOptions):
+    qdot: list[Finite] | None = Field(None, description=RATES)
+    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
+    qddot: list[Finite] | None = Field(None, description=ACCELERATIONS, examples=[[0.1, 0, 0, 0, 0, 0]])
+    qddots: list[list[Finite]] | None = Field(None, description="joint accelerations per configuration of `qs`")
+    wrench: Vector6 | None = Field(None, description=TIP_WRENCH)
+    wrenches: list[Vector6] | None = Field(None, description="one wrench per configuration of `qs`")
+
+
+class MassMatrixRequest(Configurations):
+    payload: Payload | None = Field(None, description="a rigid body fixed to a frame for this request")
+
+
+class DynamicsTermsRequest(Configurations, GravityOptions):
+    qdot: list[Finite] | None = Field(None, description=RATES)
+    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
+
+
+class ForwardDynamicsRequest(Configurations, FrameSelection, GravityOptions):
+    qdot: list[Finite] | None = Field(None, description=RATES)
+    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
+    tau: list[Finite] | None = Field(
+        None, description="joint torques (N·m) / forces (N), one per DoF (required: `tau` or `taus`)", examples=[[0, 0, 0, 0, 0, 0]]
+    )
+    taus: list[list[Finite]] | None = Field(None, description="joint torques per configuration of `qs`")
+    wrench: Vector6 | None = Field(None, description=TIP_WRENCH)
+    wrenches: list[Vector6] | None = Field(None, description="one wrench per configuration of `qs`")
+
+
+class DynamicsAnswer(Answer):
+    joint_names: list[str] = Field(description="the joint of each entry (rows and columns of matrices)")
+    gravity_vector: list[float] = Field(description="the gravity used, m/s², world frame")
+
+
+class InverseDynamicsAnswer(DynamicsAnswer):
+    PER_CONFIGURATION = ("tau",)
+    tau: list[float] = Field(description="τ = M·q̈ + C·q̇ + g + Jᵀ·F: joint torques (N·m) / forces (N)")
+
+
+class MassMatrixAnswer(Answer):
+    PER_CONFIGURATION = ("mass_matrix",)
+    mass_matrix: Matrix = Field(description="M(q), dof×dof, symmetric positive definite; kg·m², kg·m, kg")
+    joint_names: list[str] = Field(description="the joint of each row and column")
+
+
+class DynamicsTermsAnswer(DynamicsAnswer):
+    PER_CONFIGURATION = ("mass_matrix", "coriolis_matrix", "gravity_torques", "nonlinear_effects")
+    mass_matrix: Matrix = Field(description="M(q), dof×dof, symmetric")
+    coriolis_matrix: Matrix = Field(description="C(q, q̇), dof×dof: C·q̇ the Coriolis and centrifugal torques, Ṁ − 2C skew")
+    gravity_torques: list[float] = Field(description="g(q), N·m / N")
+    nonlinear_effects: list[float] = Field(description="C·q̇ + g, N·m / N")
+
+
+class ForwardDynamicsAnswer(DynamicsAnswer):
+    PER_CONFIGURATION = ("qddot",)
+    qddot: list[float] = Field(description="q̈ with M·q̈ + C·q̇ + g + Jᵀ·F = τ, rad/s² / m/s²")
+
+
+TorquesRequest.model_rebuild()  # its payload field names Payload, defined in this section

@@ -61,11 +61,6 @@ def joint_rates_from_twist(
     return InverseVelocity(qdot, achieved, float(np.linalg.norm((twist - achieved)[mask])))
 
 
-def generalized_gravity(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
-    """g(q) (dof,), the joint torques that hold the robot still against gravity (N·m, N)."""
-    return pin.computeGeneralizedGravity(model, data, q).copy()
-
-
 def transmitted_wrenches(
     model: pin.Model,
     data: pin.Data,

@@ -13,11 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..errors import InvalidInput
+from ..errors import ConfigurationError, InvalidInput
 from . import conditioning as cond
+from . import dynamics as dyn
 from .jacobians import FrameQuery, analytical, frame_jacobian_dot, frame_jacobians, jacobian_partials, to_point_frame
 from .jacobians import frame_poses as frame_poses_at
-from .motion import InverseVelocity, generalized_gravity, joint_rates_from_twist, transmitted_wrenches
+from .motion import InverseVelocity, joint_rates_from_twist, transmitted_wrenches
 from .robot import Robot
 
 
@@ -99,32 +100,43 @@ class TorqueBatch:
 
 
 def torques(
-    robot: Robot, Q: np.ndarray, query: FrameQuery, wrenches: np.ndarray, gravity: bool, joint_wrenches: bool
+    robot: Robot,
+    Q: np.ndarray,
+    query: FrameQuery,
+    wrenches: np.ndarray,
+    gravity: bool,
+    joint_wrenches: bool,
+    gravity_vector: np.ndarray | None = None,
+    payload: PayloadIn | None = None,
 ) -> TorqueBatch:
-    """τ = Jᵀ·F (+ g(q)) for the wrench F the end effector applies to its environment."""
+    """τ = Jᵀ·F (+ g(q), with the request's gravity vector and payload) for the wrench F the end effector applies
+    to its environment."""
     if gravity and not robot.has_inertia:
         raise InvalidInput(
             f"robot {robot.name!r} has no inertial data (every link has zero mass), so gravity torques are undefined; "
             "send gravity: false"
         )
+    if gravity and joint_wrenches and payload is not None:
+        raise InvalidInput("joint_wrenches does not include a payload yet; send joint_wrenches: false with a payload")
     model, Q_pin = robot.model, robot.configurations(Q)
     B = Q.shape[0]
     with robot.data() as data:
         res = frame_jacobians(model, data, Q_pin, query, poses=joint_wrenches)
-        tau = np.einsum("bij,bi->bj", res.J, wrenches)
-        if gravity:
-            for b, q in enumerate(Q_pin):
-                tau[b] += generalized_gravity(model, data, q)
-        if not joint_wrenches:
-            return TorqueBatch(tau)
-        assert res.X_WP is not None
-        frame = model.frames[query.frame_id]
-        X_JP = frame.placement if query.point is None else frame.placement * pin.SE3(np.eye(3), np.asarray(query.point, dtype=float))
-        out = np.empty((B, robot.dof, 6))
+    tau = np.einsum("bij,bi->bj", res.J, wrenches)
+    if gravity:
+        tau += gravity_torques(robot, Q_pin, gravity_vector, payload)
+    if not joint_wrenches:
+        return TorqueBatch(tau)
+    assert res.X_WP is not None
+    frame = model.frames[query.frame_id]
+    X_JP = frame.placement if query.point is None else frame.placement * pin.SE3(np.eye(3), np.asarray(query.point, dtype=float))
+    weighed = model if gravity_vector is None else dyn.with_gravity(model, gravity_vector)
+    out = np.empty((B, robot.dof, 6))
+    with robot.data() as data:
         for b, q in enumerate(Q_pin):
             R_WA = None if res.R_WA is None else res.R_WA[b]
             wrench_P = to_point_frame(query.reference, res.X_WP[b], R_WA) @ wrenches[b]
-            out[b] = transmitted_wrenches(model, data, q, robot.joints, frame.parentJoint, X_JP, wrench_P, gravity)
+            out[b] = transmitted_wrenches(weighed, data, q, robot.joints, frame.parentJoint, X_JP, wrench_P, gravity)
     return TorqueBatch(tau, out)
 
 
@@ -148,3 +160,152 @@ def conditionings(
             for b, q in enumerate(Q_pin):
                 dJ[b] = jacobian_partials(model, data, q, query)[:, rows, :]
     return cond.conditioning(J[:, rows], dJ, tolerance, singular_threshold)
+
+
+# ----------------------------------------------------------------------------- dynamics
+PARALLEL_MIN_BATCH = 16  # from this batch size τ uses pin.rneaInParallel (one thread: 1.5 vs 4.0 µs on a UR5)
+
+
+@dataclass(frozen=True)
+class PayloadIn:
+    """A payload as a request gives it: ``mass`` (kg), ``com`` (m) and ``inertia`` about it (kg·m²) in the axes of
+    frame ``frame_id``, to which it is fixed."""
+
+    frame_id: int
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+
+
+def require_inertia(robot: Robot) -> None:
+    """422 unless the robot carries inertial data, naming the links without it."""
+    if robot.has_inertia:
+        return
+    links = ", ".join(robot.massless_links) or "every link"
+    raise InvalidInput(
+        f"robot {robot.name!r} has no inertial data ({links}: no mass), so its dynamics are undefined; "
+        "give DH links m, r, I or URDF links <inertial>"
+    )
+
+
+def _dynamics_model(robot: Robot, gravity: np.ndarray | None, payload: PayloadIn | None) -> tuple[pin.Model, dyn.Payload | None]:
+    """The model to compute with (the shared one, or a private copy with the request's gravity) and the payload."""
+    require_inertia(robot)
+    model = robot.model if gravity is None else dyn.with_gravity(robot.model, gravity)
+    body = None if payload is None else dyn.payload_at(robot.model, payload.frame_id, payload.mass, payload.com, payload.inertia)
+    return model, body
+
+
+def inverse_dynamics(
+    robot: Robot,
+    Q: np.ndarray,
+    V: np.ndarray,
+    A: np.ndarray,
+    gravity: np.ndarray | None = None,
+    payload: PayloadIn | None = None,
+    query: FrameQuery | None = None,
+    wrenches: np.ndarray | None = None,
+) -> np.ndarray:
+    """τ (B, dof) = M·q̈ + C·q̇ + g (+ Jᵀ·F for the wrench F the end effector applies to its environment)."""
+    model, body = _dynamics_model(robot, gravity, payload)
+    Q_pin = robot.configurations(Q)
+    if body is None and model is robot.model and len(Q) >= PARALLEL_MIN_BATCH:
+        with robot.model_pool() as pool:  # the pool holds its own copy of the shared model, same gravity
+            tau = np.array(pin.rneaInParallel(1, pool, Q_pin.T, V.T, A.T)).reshape(robot.dof, len(Q)).T.copy()
+    else:
+        tau = np.empty((len(Q), robot.dof))
+        with robot.data() as data:
+            for b, q in enumerate(Q_pin):
+                tau[b] = dyn.inverse_dynamics(model, data, q, V[b], A[b], body)
+    if wrenches is not None and query is not None:
+        tau += _wrench_torques(robot, Q_pin, query, wrenches)
+    return tau
+
+
+def _wrench_torques(robot: Robot, Q_pin: np.ndarray, query: FrameQuery, wrenches: np.ndarray) -> np.ndarray:
+    with robot.data() as data:
+        J = frame_jacobians(robot.model, data, Q_pin, query).J
+    return np.einsum("bij,bi->bj", J, wrenches)
+
+
+def gravity_torques(robot: Robot, Q_pin: np.ndarray, gravity: np.ndarray | None, payload: PayloadIn | None) -> np.ndarray:
+    """g(q) (B, dof) at Pinocchio configurations, with the request's gravity and payload."""
+    model, body = _dynamics_model(robot, gravity, payload)
+    out = np.empty((len(Q_pin), robot.dof))
+    with robot.data() as data:
+        for b, q in enumerate(Q_pin):
+            out[b] = dyn.gravity_torques(model, data, q, body)
+    return out
+
+
+def mass_matrices(robot: Robot, Q: np.ndarray, payload: PayloadIn | None = None) -> np.ndarray:
+    """M(q) (B, dof, dof), symmetric, the payload included."""
+    model, body = _dynamics_model(robot, None, payload)
+    out = np.empty((len(Q), robot.dof, robot.dof))
+    with robot.data() as data:
+        for b, q in enumerate(robot.configurations(Q)):
+            out[b] = dyn.upper_mass_matrix(model, data, q)
+            if body is not None:  # its own Jacobian call; M's upper triangle is already copied
+                out[b] = dyn.symmetric(out[b]) + dyn.payload_mass_matrix(model, data, q, body)
+    return out if body is not None else dyn.symmetric(out)
+
+
+@dataclass(frozen=True)
+class DynamicsTerms:
+    M: np.ndarray  # (B, dof, dof)
+    C: np.ndarray  # (B, dof, dof)
+    g: np.ndarray  # (B, dof)
+    nle: np.ndarray  # (B, dof) = C·q̇ + g
+
+
+def dynamics_terms(
+    robot: Robot, Q: np.ndarray, V: np.ndarray, gravity: np.ndarray | None = None, payload: PayloadIn | None = None
+) -> DynamicsTerms:
+    """M, C (Ṁ − 2C skew), g and C·q̇ + g at every configuration."""
+    model, body = _dynamics_model(robot, gravity, payload)
+    mimic = dyn.has_mimic(model)
+    B, n = Q.shape
+    M, C, g, nle = np.empty((B, n, n)), np.empty((B, n, n)), np.empty((B, n)), np.empty((B, n))
+    zero = np.zeros(n)
+    with robot.data() as data:
+        for b, q in enumerate(robot.configurations(Q)):
+            M[b] = dyn.mass_matrix(model, data, q, body)
+            C[b] = dyn.coriolis_matrix(model, data, q, V[b], body, mimic)
+            g[b] = dyn.gravity_torques(model, data, q, body)
+            nle[b] = dyn.inverse_dynamics(model, data, q, V[b], zero, body)
+    return DynamicsTerms(M, C, g, nle)
+
+
+def forward_dynamics(
+    robot: Robot,
+    Q: np.ndarray,
+    V: np.ndarray,
+    tau: np.ndarray,
+    gravity: np.ndarray | None = None,
+    payload: PayloadIn | None = None,
+    query: FrameQuery | None = None,
+    wrenches: np.ndarray | None = None,
+) -> np.ndarray:
+    """q̈ (B, dof) with M·q̈ + C·q̇ + g + Jᵀ·F = τ (the inverse of :func:`inverse_dynamics`)."""
+    model, body = _dynamics_model(robot, gravity, payload)
+    mimic = dyn.has_mimic(model)
+    Q_pin = robot.configurations(Q)
+    tau = tau if wrenches is None or query is None else tau - _wrench_torques(robot, Q_pin, query, wrenches)
+    out = np.empty((len(Q), robot.dof))
+    with robot.data() as data:
+        for b, q in enumerate(Q_pin):
+            try:
+                out[b] = dyn.forward_dynamics(model, data, q, V[b], tau[b], body, mimic)
+            except np.linalg.LinAlgError:
+                out[b] = np.nan
+            if not np.isfinite(out[b]).all():
+                raise ConfigurationError(_singular_message(robot), b)
+    return out
+
+
+def _singular_message(robot: Robot) -> str:
+    links = f" ({', '.join(robot.massless_links)} carry no mass)" if robot.massless_links else ""
+    return (
+        f"the mass matrix of robot {robot.name!r} is singular here{links}: some joint moves no inertia, "
+        "so its acceleration is undefined"
+    )

@@ -31,6 +31,7 @@ _KINDS: dict[type, str] = {
 }
 
 DATA_POOL_SIZE = 4  # idle pin.Data kept per robot; more are made while more requests compute at once
+MODEL_POOL_SIZE = 2  # idle one-thread pin.ModelPool kept per robot (batched RNEA); made on first use
 
 
 def finite_limit(value: float) -> float | None:
@@ -113,6 +114,19 @@ def _frame_parents(model: pin.Model, frame_ids: dict[str, int]) -> dict[str, str
     return out
 
 
+def _massless_links(model: pin.Model, frame_ids: dict[str, int]) -> list[str]:
+    """The bodies that carry neither mass nor rotational inertia, by the name of their first frame (link name)."""
+    first: dict[int, str] = {}
+    for name, fid in sorted(frame_ids.items(), key=lambda item: item[1]):
+        first.setdefault(model.frames[fid].parentJoint, name)
+    out = []
+    for jid in range(1, model.njoints):
+        Y = model.inertias[jid]
+        if Y.mass == 0 and not np.asarray(Y.inertia).any():
+            out.append(first.get(jid, model.names[jid]))
+    return out
+
+
 def _default_tip(model: pin.Model, frame_ids: dict[str, int]) -> str:
     """The non-joint frame deepest in the tree (most joints above it); the last one on ties."""
     depth = [0] * model.njoints
@@ -144,8 +158,10 @@ class Robot:
             raise unknown("tip_frame", tip_frame, self.frames)
         self.tip_frame = tip_frame or _default_tip(model, self.frame_ids)
         self.has_inertia = sum(inertia.mass for inertia in model.inertias) > 0
+        self.massless_links = _massless_links(model, self.frame_ids)
         self.joint_names = [j.name for j in self.joints]
         self._idle: list[pin.Data] = []
+        self._idle_pools: list[pin.ModelPool] = []
         self._pool_lock = threading.Lock()
         self._simple = np.array([(k, j.idx_q) for k, j in enumerate(self.joints) if j.nq == 1], dtype=int).reshape(-1, 2)
         self._circular = np.array([(k, j.idx_q) for k, j in enumerate(self.joints) if j.nq == 2], dtype=int).reshape(-1, 2)
@@ -167,6 +183,21 @@ class Robot:
             with self._pool_lock:
                 if len(self._idle) < DATA_POOL_SIZE:
                     self._idle.append(data)
+
+    @contextmanager
+    def model_pool(self) -> Iterator[pin.ModelPool]:
+        """A one-thread ``pin.ModelPool`` (its own copy of the model and a data) for Pinocchio's batched
+        algorithms (``rneaInParallel``), returned to a small pool afterwards (one costs ~0.1 ms to make)."""
+        with self._pool_lock:
+            pool = self._idle_pools.pop() if self._idle_pools else None
+        if pool is None:
+            pool = pin.ModelPool(self.model, 1)
+        try:
+            yield pool
+        finally:
+            with self._pool_lock:
+                if len(self._idle_pools) < MODEL_POOL_SIZE:
+                    self._idle_pools.append(pool)
 
     def frame_id(self, name: str, field: str = "frame") -> int:
         """The Pinocchio frame id of ``name``, or 404 listing close names (never Pinocchio's bogus id)."""

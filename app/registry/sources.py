@@ -83,12 +83,12 @@ def inertia_matrix(value: list[list[float]] | list[float] | None) -> np.ndarray:
     return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
 
 
-def check_inertia(I: np.ndarray, field: str) -> None:
-    """ValueError unless ``I`` is a symmetric, positive semi-definite 3×3 matrix (a rotational inertia)."""
-    scale = max(float(np.abs(I).max()), 1e-300)
-    if np.abs(I - I.T).max() > SYMMETRY_TOL * scale:
-        raise ValueError(f"{field} must be symmetric; got {I.tolist()}")
-    eig = np.linalg.eigvalsh((I + I.T) / 2)
+def check_inertia(inertia: np.ndarray, field: str) -> None:
+    """ValueError unless ``inertia`` is a symmetric, positive semi-definite 3×3 matrix (a rotational inertia)."""
+    scale = max(float(np.abs(inertia).max()), 1e-300)
+    if np.abs(inertia - inertia.T).max() > SYMMETRY_TOL * scale:
+        raise ValueError(f"{field} must be symmetric; got {inertia.tolist()}")
+    eig = np.linalg.eigvalsh((inertia + inertia.T) / 2)
     if eig.min() < -SYMMETRY_TOL * scale:
         raise ValueError(f"{field} must be positive semi-definite (an inertia); its eigenvalues are {eig.tolist()}")
 

@@ -35,6 +35,7 @@ from ..schemas import (
     InverseVelocityRequest,
     JacobianAnswer,
     JacobianRequest,
+    Payload,
     RobotTransformAnswer,
     RobotTransformRequest,
     TorquesAnswer,
@@ -58,9 +59,11 @@ ANGLE_ROWS = {
 MATRIX = {"twist": twist_matrix, "wrench": wrench_matrix}  # the 6×6 map that moves each kind of 6-vector
 
 
-def route(path: str, request_model: type, answer: type, summary: str, npy: str | None = None) -> Callable[[Any], Any]:
-    """``router.post`` with the documented body (JSON or ``.npy``) and answer (single or batch) of a compute route."""
-    return router.post(
+def route(
+    path: str, request_model: type, answer: type, summary: str, npy: str | None = None, on: APIRouter = router
+) -> Callable[[Any], Any]:
+    """``on.post`` with the documented body (JSON or ``.npy``) and answer (single or batch) of a compute route."""
+    return on.post(
         path,
         response_model=answer_model(answer),
         openapi_extra=compute_request_docs(request_model),
@@ -115,6 +118,18 @@ def per_configuration(
 
 
 JOINT_RATES = "joint rates, one per joint"
+
+
+def payload_of(robot: Robot, payload: Payload | None) -> queries.PayloadIn | None:
+    """The request's payload with its frame resolved (404 for an unknown frame); None without one."""
+    if payload is None:
+        return None
+    return queries.PayloadIn(
+        frame_id=robot.frame_id(payload.frame or robot.tip_frame, "payload.frame"),
+        mass=payload.mass,
+        com=np.zeros(3) if payload.com is None else np.asarray(payload.com, dtype=float),
+        inertia=np.zeros((3, 3)) if payload.inertia is None else np.asarray(payload.inertia, dtype=float),
+    )
 
 
 # ----------------------------------------------------------------------------- fk
@@ -241,13 +256,16 @@ async def torques(request: Request, call: Annotated[Call[TorquesRequest], Depend
     query, echo = frame_query(robot, body)
     wrenches = per_configuration(body.wrench, body.wrenches, call, 6, "wrench", "[fx, fy, fz, nx, ny, nz]")
 
+    gravity_vector = None if body.gravity_vector is None else np.asarray(body.gravity_vector, dtype=float)
+    payload = payload_of(robot, body.payload)
+
     def compute() -> Answer:
-        res = queries.torques(robot, call.Q, query, wrenches, body.gravity, body.joint_wrenches)
+        res = queries.torques(robot, call.Q, query, wrenches, body.gravity, body.joint_wrenches, gravity_vector, payload)
         common = {"joint_names": robot.joint_names, **echo, "gravity": body.gravity}
         return Answer({"tau": res.tau, "joint_wrenches": res.joint_wrenches}, common, npy="tau")
 
     n = robot.dof
-    per_config = cost.NUMPY_US if body.joint_wrenches else cost.ONE_CALL_US * (2 if body.gravity else 1)
+    per_config = cost.NUMPY_US if body.joint_wrenches or payload else cost.ONE_CALL_US * (2 if body.gravity else 1)
     values = n * (7 if body.joint_wrenches else 1)
     return await run(request, call, cost.vectors(call.size, n, not call.npy, per_config, values, n), compute)
 
