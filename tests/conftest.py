@@ -55,7 +55,12 @@ def dh_table(name: str) -> dict:
 
 def urdf_rows(urdf: yourdfpy.URDF) -> list[dict]:
     rows = []
+    links = {link.name: link for link in urdf.robot.links}
     for j in urdf.robot.joints:
+        inertial = links[j.child].inertial
+        if inertial is not None:
+            origin = inertial.origin if inertial.origin is not None else np.eye(4)
+            inertial = (inertial.mass or 0.0, origin, inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)))
         mimic = None if j.mimic is None else (j.mimic.joint, j.mimic.multiplier or 1.0, j.mimic.offset or 0.0)
         rows.append(
             {
@@ -66,6 +71,7 @@ def urdf_rows(urdf: yourdfpy.URDF) -> list[dict]:
                 "origin": j.origin if j.origin is not None else np.eye(4),
                 "axis": j.axis,
                 "mimic": mimic,
+                "inertial": inertial,
             }
         )
     return rows

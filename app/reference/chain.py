@@ -27,8 +27,18 @@ from .rotations import homogeneous, rot_axis, skew
 
 
 @dataclass(frozen=True)
+class LinkInertia:
+    """The rigid body moving with a joint frame: ``mass`` (kg), centre of mass ``com`` (m, joint frame) and
+    ``inertia`` (3×3, kg·m²) about the centre of mass in the joint frame's axes."""
+
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+
+
+@dataclass(frozen=True)
 class ChainJoint:
-    """One joint of a :class:`Chain` (see the module docstring)."""
+    """One joint of a :class:`Chain` (see the module docstring); ``body`` is what moves with its frame."""
 
     name: str
     parent: int
@@ -38,6 +48,7 @@ class ChainJoint:
     dof: int | None
     multiplier: float = 1.0
     offset: float = 0.0
+    body: LinkInertia | None = None
 
 
 @dataclass(frozen=True)
@@ -207,6 +218,7 @@ def static_force_propagation(
 __all__ = [
     "Chain",
     "ChainJoint",
+    "LinkInertia",
     "forward_kinematics",
     "geometric_jacobian",
     "joint_poses",

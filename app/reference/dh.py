@@ -10,6 +10,10 @@ A DH row is a mapping with ``type`` ("revolute" | "prismatic"), ``a``, ``alpha``
   where row i holds αᵢ₋₁ and aᵢ₋₁ in its ``alpha`` and ``a``.
 
 Frame i is the textbook's link frame {i}; the tip is base·⁰Tₙ·tool.
+
+Optional inertial data per row, Corke's ``Link``: ``m`` (kg), ``r`` (centre of
+mass in link frame {i}, m), ``I`` (about the centre of mass in {i}'s axes,
+kg·m²: 3×3 or [Ixx, Iyy, Izz, Ixy, Iyz, Ixz]).
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from .chain import Chain, ChainJoint
+from .chain import Chain, ChainJoint, LinkInertia
 from .rotations import trans, trotx, trotz
 
 DHRow = Mapping[str, Any]
@@ -42,6 +46,23 @@ def row_theta_d(row: DHRow, qi: float) -> tuple[float, float]:
     if row["type"] == "revolute":
         return float(row["theta"]) + offset + qi, float(row["d"])
     return float(row["theta"]), float(row["d"]) + offset + qi
+
+
+def link_inertia(row: DHRow, link_to_joint: np.ndarray) -> LinkInertia | None:
+    """The row's body in its joint frame, given link frame {i}'s placement there (None without ``m``)."""
+    if row.get("m") is None:
+        return None
+    R, p = link_to_joint[:3, :3], link_to_joint[:3, 3]
+    r = np.asarray(row.get("r") or [0.0, 0.0, 0.0], dtype=float)
+    raw = row.get("I")
+    if raw is None:
+        inertia = np.zeros((3, 3))
+    elif np.ndim(raw) == 2:
+        inertia = np.asarray(raw, dtype=float)
+    else:
+        xx, yy, zz, xy, yz, xz = (float(x) for x in raw)
+        inertia = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    return LinkInertia(float(row["m"]), R @ r + p, R @ inertia @ R.T)
 
 
 def dh_forward_kinematics(
@@ -97,6 +118,7 @@ def chain_from_dh(
                 kind="revolute" if revolute else "prismatic",
                 axis=z,
                 dof=i,
+                body=link_inertia(row, after),
             )
         )
         frames[f"link{i + 1}"] = (i, after)

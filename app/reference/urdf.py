@@ -3,7 +3,10 @@
 Each row: ``name``, ``type`` (revolute | continuous | prismatic | fixed),
 ``parent`` and ``child`` link names, ``origin`` (4×4, child frame in parent
 link frame at zero joint value), ``axis`` (in the child frame) and optional
-``mimic`` = (joint name, multiplier, offset). The joint frame is the child
+``mimic`` = (joint name, multiplier, offset), and optional ``inertial`` = (mass,
+origin 4×4 of the centre-of-mass frame in the child link frame, 3×3 inertia
+about the centre of mass in that frame's axes) of the child link, as URDF
+``<inertial>`` says. The joint frame is the child
 link frame (URDF spec); a link's named frame is its joint frame, the root
 link's is the world. Continuous joints are revolute joints without limits.
 """
@@ -15,7 +18,16 @@ from typing import Any
 
 import numpy as np
 
-from .chain import Chain, ChainJoint
+from .chain import Chain, ChainJoint, LinkInertia
+
+
+def _body(inertial: Any) -> LinkInertia | None:
+    """A URDF ``<inertial>`` (mass, origin, inertia) as a body in the link (= joint) frame."""
+    if inertial is None:
+        return None
+    mass, origin, inertia = inertial
+    R, p = np.asarray(origin, dtype=float)[:3, :3], np.asarray(origin, dtype=float)[:3, 3]
+    return LinkInertia(float(mass), p, R @ np.asarray(inertia, dtype=float) @ R.T)
 
 
 def chain_from_urdf_joints(rows: Sequence[Mapping[str, Any]], dof_names: Sequence[str]) -> Chain:
@@ -54,6 +66,7 @@ def chain_from_urdf_joints(rows: Sequence[Mapping[str, Any]], dof_names: Sequenc
                     dof=None if kind == "fixed" else dof,
                     multiplier=float(multiplier),
                     offset=float(offset),
+                    body=_body(row.get("inertial")),
                 )
             )
             index = len(joints) - 1
