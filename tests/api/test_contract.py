@@ -1,7 +1,8 @@
 """Every compute answer fits the response schema the service serves in /openapi.json.
 
 Each endpoint is called with `q` and with `qs`, with every `reference`, `kind`, `orientation`, `method` and
-`rows` option, on a 1-DoF DH robot, a 6-DoF arm (UR5), a continuous-joint arm (Kinova) and a mimic-joint arm
+`rows` option, and every dynamics endpoint with and without rates, wrenches, payloads and gravity vectors, on a
+1-DoF DH robot with inertial data, a 6-DoF arm (UR5), a continuous-joint arm (Kinova) and a mimic-joint arm
 (Panda). A single answer must fit the single form of the documented response, a batch answer its batch form;
 the schemas forbid undocumented fields, so a field the documentation lacks fails here too.
 """
@@ -18,7 +19,12 @@ from fastapi.testclient import TestClient
 from app.config import Settings
 from app.main import create_app
 
-ONE_DOF = {"name": "one", "convention": "standard", "links": [{"a": 0.5, "alpha": 0.3}], "tool": {"translation": [0, 0, 0.1]}}
+ONE_DOF = {
+    "name": "one",
+    "convention": "standard",
+    "links": [{"a": 0.5, "alpha": 0.3, "m": 1.0, "r": [-0.25, 0, 0], "I": [0.001, 0.02, 0.02, 0, 0, 0]}],
+    "tool": {"translation": [0, 0, 0.1]},
+}
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +73,24 @@ def bodies(summary: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
         ("transforms/twist", {"from_frame": other, "to_frame": tip, "twist": [1, 0, 0, 0, 0, 1]}),
         ("transforms/wrench", {"from_frame": tip, "to_frame": other, "wrench": [1, 0, 0, 0, 0, 1], "mode": "rotate"}),
     ]
-    return out
+    return out + (dynamics_bodies(summary) if summary["has_inertia"] else [])
+
+
+def dynamics_bodies(summary: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    n, frames = summary["dof"], summary["frames"]
+    payload = {"mass": 1.5, "com": [0, 0, 0.05], "inertia": [[0.01, 0, 0], [0, 0.01, 0], [0, 0, 0.02]]}
+    moving = {"qdot": [0.1] * n, "wrench": [1, 0, 2, 0, 0.1, 0], "payload": payload, "gravity_vector": [0, 1, -9]}
+    return [
+        ("inverse-dynamics", {}),
+        ("inverse-dynamics", {**moving, "qddot": [0.2] * n, "reference": "local", "point": [0, 0, 0.1]}),
+        ("mass-matrix", {}),
+        ("mass-matrix", {"payload": {"mass": 1.0, "frame": frames[len(frames) // 2]}}),
+        ("dynamics-terms", {}),
+        ("dynamics-terms", {"qdot": [0.1] * n, "payload": payload, "gravity_vector": [0, 0, -1.62]}),
+        ("forward-dynamics", {"tau": [0.5] * n}),
+        ("forward-dynamics", {**moving, "tau": [0.5] * n, "reference": "spatial"}),
+        ("torques", {"wrench": [0] * 6, "gravity": True, "payload": payload, "gravity_vector": [0, 0, -9.81]}),
+    ]
 
 
 def response_schemas(document: dict[str, Any], path: str) -> tuple[dict[str, Any], dict[str, Any]]:

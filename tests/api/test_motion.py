@@ -239,7 +239,7 @@ def test_gravity_torques_are_the_gradient_of_potential_energy(client: TestClient
 
 
 def test_gravity_without_inertia_is_422(client: TestClient) -> None:
-    r = client.post("/robots/puma560/torques", json={"q": QN.tolist(), "wrench": [0] * 6, "gravity": True})
+    r = client.post("/robots/planar2/torques", json={"q": [0, 0], "wrench": [0] * 6, "gravity": True})
     assert r.status_code == 422 and "inertial" in r.json()["detail"]
 
 

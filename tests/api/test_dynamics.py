@@ -1,0 +1,274 @@
+"""The dynamics endpoints over HTTP: identities that catch frame and sign errors a reference could share.
+
+/inverse-dynamics at rest = /torques with gravity; forward ∘ inverse = identity; M symmetric positive definite;
+Ṁ − 2C skew-symmetric (Ṁ by central differences); g the gradient of the potential energy; a point payload adds
+exactly Jᵥᵀ·(−m·g); explicit payloads equal a model copy that carries them; 422s and 413s at the door.
+"""
+
+from __future__ import annotations
+
+import io
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from fastapi.testclient import TestClient
+
+from app.kinematics import dynamics as dyn
+from app.reference import dynamics as rd
+
+from ..conftest import builtin, random_q, reference_chain
+
+ARMS = ["ur5", "panda", "kinova", "puma560", "stanford", "pr2"]  # DH, URDF, continuous joints, mimic joints, a tree
+G = np.array([0.0, 0.0, -9.81])
+
+
+def post(client: TestClient, path: str, **body: Any) -> dict[str, Any]:
+    r = client.post(path, json=body)
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+def qs_for(name: str, n: int = 4, seed: int = 0) -> np.ndarray:
+    robot, rng = builtin(name), np.random.default_rng(seed)
+    return np.array([random_q(robot, rng) for _ in range(n)])
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_inverse_dynamics_at_rest_is_torques_with_gravity(client: TestClient, name: str) -> None:
+    Q = qs_for(name)
+    wrench = [3.0, -2.0, 5.0, 0.2, -0.1, 0.3]
+    for reference in ("world", "local", "spatial"):
+        extra = {"wrench": wrench, "reference": reference, "point": [0, 0, 0.05]}
+        payload = {"mass": 1.5, "com": [0, 0.01, 0.03]}
+        gravity_vector = [0.5, 0.0, -9.0]
+        tau = post(client, f"/robots/{name}/inverse-dynamics", qs=Q.tolist(), **extra, payload=payload, gravity_vector=gravity_vector)["tau"]
+        held = post(client, f"/robots/{name}/torques", qs=Q.tolist(), **extra, gravity=True, payload=payload, gravity_vector=gravity_vector)
+        np.testing.assert_allclose(tau, held["tau"], atol=1e-10)
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_forward_dynamics_inverts_inverse_dynamics(client: TestClient, name: str) -> None:
+    Q = qs_for(name, seed=1)
+    rng = np.random.default_rng(2)
+    V, A = rng.uniform(-1, 1, Q.shape), rng.uniform(-2, 2, Q.shape)
+    for extra in ({}, {"wrench": [1, 2, 3, 0.1, 0.2, 0.3], "payload": {"mass": 0.7}, "gravity_vector": [0, 9.81, 0]}):
+        tau = post(client, f"/robots/{name}/inverse-dynamics", qs=Q.tolist(), qdots=V.tolist(), qddots=A.tolist(), **extra)["tau"]
+        qddot = post(client, f"/robots/{name}/forward-dynamics", qs=Q.tolist(), qdots=V.tolist(), taus=tau, **extra)["qddot"]
+        np.testing.assert_allclose(qddot, A, atol=1e-8)
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_mass_matrix_is_symmetric_positive_definite(client: TestClient, name: str) -> None:
+    Q = qs_for(name, n=6, seed=3)
+    M = np.array(post(client, f"/robots/{name}/mass-matrix", qs=Q.tolist())["mass_matrix"])
+    assert M.shape == (6, builtin(name).dof, builtin(name).dof)
+    np.testing.assert_array_equal(M, np.swapaxes(M, 1, 2))
+    assert (np.linalg.eigvalsh(M) > 0).all()
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_mdot_minus_2c_is_skew_symmetric(client: TestClient, name: str) -> None:
+    robot = builtin(name)
+    rng = np.random.default_rng(4)
+    q, v = random_q(robot, rng), rng.uniform(-1, 1, robot.dof)
+    h = 1e-6
+    payload = {"mass": 1.2, "com": [0.01, 0, 0.04], "inertia": [[0.01, 0, 0], [0, 0.02, 0], [0, 0, 0.03]]}
+    for extra in ({}, {"payload": payload}):
+        terms = post(client, f"/robots/{name}/dynamics-terms", q=q.tolist(), qdot=v.tolist(), **extra)
+        ahead = post(client, f"/robots/{name}/mass-matrix", q=(q + h * v).tolist(), **extra)["mass_matrix"]
+        behind = post(client, f"/robots/{name}/mass-matrix", q=(q - h * v).tolist(), **extra)["mass_matrix"]
+        M_dot = (np.array(ahead) - np.array(behind)) / (2 * h)
+        C = np.array(terms["coriolis_matrix"])
+        N = M_dot - 2 * C
+        scale = max(1.0, float(np.abs(M_dot).max()))
+        np.testing.assert_allclose(N, -N.T, atol=1e-6 * scale)
+        np.testing.assert_allclose(C @ v + terms["gravity_torques"], terms["nonlinear_effects"], atol=1e-10)
+        np.testing.assert_allclose(terms["mass_matrix"], post(client, f"/robots/{name}/mass-matrix", q=q.tolist(), **extra)["mass_matrix"])
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda", "stanford", "puma560"])
+def test_gravity_torques_are_the_gradient_of_the_potential_energy(client: TestClient, name: str) -> None:
+    """g(q) = ∂U/∂q with U = −Σ mᵢ·gᵀ·p_Cᵢ, for a tilted gravity vector too (central differences of the reference U)."""
+    robot, chain = builtin(name), reference_chain(name)
+    q = random_q(robot, np.random.default_rng(5))
+    for gravity in (G, np.array([2.0, -1.0, -9.0])):
+        g = post(client, f"/robots/{name}/dynamics-terms", q=q.tolist(), gravity_vector=gravity.tolist())["gravity_torques"]
+        h = 1e-6
+        grad = [(rd.potential_energy(chain, q + h * e, gravity) - rd.potential_energy(chain, q - h * e, gravity)) / (2 * h) for e in np.eye(robot.dof)]
+        np.testing.assert_allclose(g, grad, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda", "puma560", "kinova"])
+def test_a_point_payload_adds_jv_transpose_times_its_weight(client: TestClient, name: str) -> None:
+    Q = qs_for(name, seed=6)
+    com, mass = [0.02, -0.03, 0.1], 2.0
+    gravity = np.array([0.3, -0.4, -9.7])
+    base = dict(qs=Q.tolist(), wrench=[0] * 6, gravity=True, gravity_vector=gravity.tolist())
+    plain = np.array(post(client, f"/robots/{name}/torques", **base)["tau"])
+    loaded = np.array(post(client, f"/robots/{name}/torques", **base, payload={"mass": mass, "com": com})["tau"])
+    J = np.array(post(client, f"/robots/{name}/jacobian", qs=Q.tolist(), point=com, include_pose=False)["jacobian"])
+    np.testing.assert_allclose(loaded - plain, np.einsum("bij,i->bj", J[:, :3], -mass * gravity), atol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda", "pr2", "stanford"])
+def test_explicit_payload_equals_a_model_copy_that_carries_it(name: str) -> None:
+    """The payload added explicitly (external force, Jᵀ·Y·J, one more body in C) = Pinocchio on a copy of the model
+    whose joint inertia includes it, for τ, M, C, g and q̈; the shared model is left as it was."""
+    robot = builtin(name)
+    model, data = robot.model, robot.model.createData()
+    rng = np.random.default_rng(7)
+    frame = robot.frame_ids[robot.frames[len(robot.frames) * 2 // 3]]  # not the tip: another body of the tree
+    Y = np.array([[0.02, 0.003, 0.0], [0.003, 0.01, 0.001], [0.0, 0.001, 0.03]])
+    payload = dyn.payload_at(model, frame, 1.7, np.array([0.03, 0.0, -0.02]), Y)
+    assert payload is not None
+    inertias_before = [Yi.copy() for Yi in model.inertias]
+    copy = pin.Model(model)
+    copy.inertias[payload.joint_id] = copy.inertias[payload.joint_id] + payload.inertia
+    copy_data = copy.createData()
+    mimic = dyn.has_mimic(model)
+    for _ in range(3):
+        q = robot.configurations(random_q(robot, rng)[None])[0]
+        v, a = rng.uniform(-1, 1, robot.dof), rng.uniform(-1, 1, robot.dof)
+        tau = dyn.inverse_dynamics(model, data, q, v, a, payload)
+        np.testing.assert_allclose(tau, dyn.inverse_dynamics(copy, copy_data, q, v, a), atol=1e-10)
+        np.testing.assert_allclose(dyn.mass_matrix(model, data, q, payload), dyn.mass_matrix(copy, copy_data, q), atol=1e-12)
+        C_copy = dyn.coriolis_matrix(copy, copy_data, q, v, None, mimic)
+        np.testing.assert_allclose(dyn.coriolis_matrix(model, data, q, v, payload, mimic), C_copy, atol=1e-12)
+        np.testing.assert_allclose(dyn.gravity_torques(model, data, q, payload), dyn.gravity_torques(copy, copy_data, q), atol=1e-10)
+        np.testing.assert_allclose(dyn.forward_dynamics(model, data, q, v, tau, payload, mimic), a, atol=1e-8)
+    assert all(np.array_equal(Yi, Y0) for Yi, Y0 in zip(model.inertias, inertias_before, strict=True))
+
+
+def test_gravity_vector_leaves_the_shared_model_alone(client: TestClient) -> None:
+    q = [0.1, -1.2, 1.0, -0.5, 1.3, 0.2]
+    moon = post(client, "/robots/ur5/inverse-dynamics", q=q, gravity_vector=[0, 0, -1.62])
+    earth = post(client, "/robots/ur5/inverse-dynamics", q=q)
+    assert moon["gravity_vector"] == [0, 0, -1.62] and earth["gravity_vector"] == [0, 0, -9.81]
+    np.testing.assert_allclose(np.array(moon["tau"]) * 9.81 / 1.62, earth["tau"], atol=1e-10)  # g(q) is linear in gravity
+    np.testing.assert_array_equal(builtin("ur5").model.gravity.linear, G)
+    free = post(client, "/robots/ur5/forward-dynamics", q=q, tau=[0] * 6, gravity_vector=[0, 0, 0])
+    np.testing.assert_array_equal(free["qddot"], [0] * 6)  # at rest, no torque, no gravity: no motion
+
+
+def test_payload_on_a_world_fixed_frame_changes_nothing(client: TestClient) -> None:
+    q = [0.1, -1.2, 1.0, -0.5, 1.3, 0.2]
+    plain = post(client, "/robots/ur5/inverse-dynamics", q=q)["tau"]
+    assert post(client, "/robots/ur5/inverse-dynamics", q=q, payload={"mass": 5, "frame": "world"})["tau"] == plain
+
+
+# ----------------------------------------------------------------------------- DH inertial data
+PLANAR = {"type": "revolute", "a": 1.0, "alpha": 0.0}
+
+
+def test_dh_inertia_forms_and_placement(client: TestClient) -> None:
+    """A planar 2R with point masses m at the link ends (r = 0 in link frame {i}, at the end of link i in the
+    standard convention): M₁₁ = (m₁ + m₂)l² + m₂l² + 2m₂l²cos q₂ (Craig eq. 6.60 with l₁ = l₂ = l)."""
+    def table(inertia: Any) -> dict[str, Any]:
+        return {"name": "two", "links": [{**PLANAR, "m": 2.0, "I": inertia}, {**PLANAR, "m": 1.0, "r": [0, 0, 0], "I": inertia}]}
+
+    q2 = 0.7
+    ids = [client.post("/robots", json={"dh": table(inertia)}).json()["id"] for inertia in ([0.1, 0.2, 0.3, 0, 0, 0], [[0.1, 0, 0], [0, 0.2, 0], [0, 0, 0.3]])]
+    M6, M33 = (np.array(post(client, f"/robots/{i}/mass-matrix", q=[0.3, q2])["mass_matrix"]) for i in ids)
+    np.testing.assert_array_equal(M6, M33)
+    m1, m2 = 2.0, 1.0
+    expected = np.array(
+        [[m1 + 2 * m2 + 2 * m2 * np.cos(q2) + 0.6, m2 + m2 * np.cos(q2) + 0.3], [m2 + m2 * np.cos(q2) + 0.3, m2 + 0.3]]
+    )  # + Izz of each link about its own centre
+    np.testing.assert_allclose(M6, expected, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("link", "needle"),
+    [
+        ({"r": [0, 0, 0.1]}, "give m"),
+        ({"m": 1.0, "I": [[1, 2, 0], [0, 1, 0], [0, 0, 1]]}, "symmetric"),
+        ({"m": 1.0, "I": [1, -1, 1, 0, 0, 0]}, "positive semi-definite"),
+        ({"m": -1.0}, "greater than or equal"),
+    ],
+)
+def test_bad_dh_inertia_is_422(client: TestClient, link: dict[str, Any], needle: str) -> None:
+    r = client.post("/robots", json={"dh": {"name": "bad", "links": [{**PLANAR, **link}]}})
+    assert r.status_code == 422 and needle in r.text, r.text
+
+
+@pytest.mark.parametrize(
+    ("endpoint", "extra"),
+    [("inverse-dynamics", {}), ("mass-matrix", {}), ("dynamics-terms", {}), ("forward-dynamics", {"tau": [0, 0]})],
+)
+def test_a_robot_without_inertia_is_422_naming_its_links(client: TestClient, endpoint: str, extra: dict[str, Any]) -> None:
+    r = client.post(f"/robots/planar2/{endpoint}", json={"q": [0, 0], **extra})
+    assert r.status_code == 422
+    assert "no inertial data" in r.json()["detail"] and "link1, link2" in r.json()["detail"]
+
+
+def test_forward_dynamics_with_a_massless_link_is_422(client: TestClient) -> None:
+    rid = client.post("/robots", json={"dh": {"name": "half", "links": [{**PLANAR, "m": 1.0}, PLANAR]}}).json()["id"]
+    assert client.post(f"/robots/{rid}/inverse-dynamics", json={"q": [0.1, 0.2]}).status_code == 200
+    r = client.post(f"/robots/{rid}/forward-dynamics", json={"qs": [[0.1, 0.2], [0.3, 0.4]], "tau": [0, 0]})
+    assert r.status_code == 422 and "qs[0]" in r.text and "singular" in r.text and "link2" in r.text, r.text
+
+
+@pytest.mark.parametrize(
+    ("body", "needle"),
+    [
+        ({"q": [0] * 6, "qdot": [0] * 5}, "qdot has 5 values"),
+        ({"qs": [[0] * 6] * 2, "qddots": [[0] * 6]}, "qddots has 1 entries"),
+        ({"q": [0] * 6, "payload": {"mass": 1, "frame": "nowhere"}}, "payload.frame"),
+        ({"q": [0] * 6, "payload": {"mass": 1, "inertia": [[1, 0, 0], [0, -1, 0], [0, 0, 1]]}}, "positive semi-definite"),
+        ({"q": [0] * 6, "gravity_vector": [0, 0]}, "gravity_vector"),
+    ],
+)
+def test_bad_dynamics_bodies_are_4xx_naming_the_field(client: TestClient, body: dict[str, Any], needle: str) -> None:
+    r = client.post("/robots/ur5/inverse-dynamics", json=body)
+    assert r.status_code in (404, 422) and needle in r.text, r.text
+
+
+def test_forward_dynamics_needs_tau(client: TestClient) -> None:
+    r = client.post("/robots/ur5/forward-dynamics", json={"q": [0] * 6})
+    assert r.status_code == 422 and "tau is required" in r.text
+
+
+# ----------------------------------------------------------------------------- formats and limits
+def npy(r: Any) -> np.ndarray:
+    assert r.status_code == 200 and r.headers["content-type"] == "application/x-npy", r.text
+    return np.load(io.BytesIO(r.content))
+
+
+def test_npy_answers_and_bodies(client: TestClient) -> None:
+    Q = qs_for("ur5", n=5)
+    accept = {"accept": "application/x-npy"}
+    for endpoint, field, extra in (
+        ("inverse-dynamics", "tau", {"qddot": [0.1] * 6}),
+        ("mass-matrix", "mass_matrix", {}),
+        ("dynamics-terms", "mass_matrix", {"qdot": [0.1] * 6}),
+        ("forward-dynamics", "qddot", {"tau": [1.0] * 6}),
+    ):
+        as_json = post(client, f"/robots/ur5/{endpoint}", qs=Q.tolist(), **extra)[field]
+        np.testing.assert_array_equal(npy(client.post(f"/robots/ur5/{endpoint}", json={"qs": Q.tolist(), **extra}, headers=accept)), as_json)
+        single = npy(client.post(f"/robots/ur5/{endpoint}", json={"q": Q[0].tolist(), **extra}, headers=accept))
+        np.testing.assert_array_equal(single, as_json[0])
+        buffer = io.BytesIO()
+        np.save(buffer, Q)
+        query = "&".join(f"{k}=[{','.join(map(str, v))}]" for k, v in extra.items())
+        r = client.post(f"/robots/ur5/{endpoint}?{query}", content=buffer.getvalue(), headers={**accept, "content-type": "application/x-npy"})
+        np.testing.assert_array_equal(npy(r), as_json)
+
+
+def test_big_batches_are_refused_at_the_door(client: TestClient) -> None:
+    qs = np.zeros((10_000, 20)).tolist()
+    r = client.post("/robots/pr2/mass-matrix", json={"qs": qs})
+    assert r.status_code == 413 and "KINSERVE_MAX_ANSWER_BYTES" in r.text
+    assert client.post("/robots/ur5/inverse-dynamics", json={"qs": [[0] * 6] * 10_001}).status_code == 413
+    r = client.post("/robots/ur5/inverse-dynamics", json={"qs": [[0] * 6] * 2, "qddots": [[0] * 6] * 10_001})
+    assert r.status_code == 413 and "qddots" in r.text
+
+
+def test_joint_wrenches_follow_the_gravity_vector(client: TestClient) -> None:
+    robot = builtin("ur5")
+    mass = sum(robot.model.inertias[j].mass for j in range(1, robot.model.njoints))
+    body = post(client, "/robots/ur5/torques", q=[0] * 6, wrench=[0] * 6, gravity=True, joint_wrenches=True, gravity_vector=[0, 0, -1.62])
+    assert np.linalg.norm(body["joint_wrenches"][0][:3]) == pytest.approx(mass * 1.62, rel=1e-9)
+    r = client.post("/robots/ur5/torques", json={"q": [0] * 6, "wrench": [0] * 6, "gravity": True, "joint_wrenches": True, "payload": {"mass": 1}})
+    assert r.status_code == 422 and "joint_wrenches" in r.text
