@@ -59,7 +59,11 @@ def test_dynamics_match_reference(name: str) -> None:
         close(terms.g[b], g_ref, f"{name} g at {b}")
         close(terms.g[b], rd.gravity_torques(chain, q, G), f"{name} g = −ΣJᵥᵀmg at {b}")
         close(terms.nle[b], rd.newton_euler(chain, q, v, 0 * a, G), f"{name} nle at {b}")
-        close(M_ref @ a + rd.coriolis_matrix(chain, q, v) @ v + g_ref, rd.newton_euler(chain, q, v, a, G), "reference: M·q̈ + C·q̇ + g = RNEA")
+        close(
+            M_ref @ a + rd.coriolis_matrix(chain, q, v) @ v + g_ref,
+            rd.newton_euler(chain, q, v, a, G),
+            "reference: M·q̈ + C·q̇ + g = RNEA",
+        )
 
 
 @pytest.mark.parametrize("name", DYNAMIC)
@@ -93,6 +97,8 @@ def test_reference_coriolis_is_made_of_christoffel_symbols(name: str) -> None:
     rng = np.random.default_rng(3)
     q, v = random_q(robot, rng), rng.uniform(-1, 1, robot.dof)
     h, n = 1e-6, robot.dof
-    dM = np.array([(rd.mass_matrix(chain, q + h * e) - rd.mass_matrix(chain, q - h * e)) / (2 * h) for e in np.eye(n)])  # dM[k] = ∂M/∂q_k
+    dM = np.array(
+        [(rd.mass_matrix(chain, q + h * e) - rd.mass_matrix(chain, q - h * e)) / (2 * h) for e in np.eye(n)]
+    )  # dM[k] = ∂M/∂q_k
     gamma = 0.5 * (np.transpose(dM, (1, 2, 0)) + np.transpose(dM, (1, 0, 2)) - dM)  # Γ[i, j, k]
     np.testing.assert_allclose(rd.coriolis_matrix(chain, q, v), gamma @ v, atol=1e-6)

@@ -51,6 +51,10 @@ def test_rne_inertia_gravload_match_the_toolbox(puma) -> None:  # type: ignore[n
     for b, q in enumerate(Q):
         scale = max(1.0, float(np.abs(tau[b]).max()))
         np.testing.assert_allclose(tau[b], puma.rne(q, V[b], A[b]), atol=1e-9 * scale, err_msg=f"rne at {b}")
-        np.testing.assert_allclose(M[b], puma.inertia(q), atol=1e-9 * max(1.0, float(np.abs(M[b]).max())), err_msg=f"inertia at {b}")
+        np.testing.assert_allclose(
+            M[b], puma.inertia(q), atol=1e-9 * max(1.0, float(np.abs(M[b]).max())), err_msg=f"inertia at {b}"
+        )
         np.testing.assert_allclose(terms.g[b], puma.gravload(q), atol=1e-9 * 40, err_msg=f"gravload at {b}")
-        np.testing.assert_allclose(terms.C[b] @ V[b], puma.coriolis(q, V[b]) @ V[b], atol=1e-9 * scale, err_msg=f"coriolis at {b}")
+        np.testing.assert_allclose(
+            terms.C[b] @ V[b], puma.coriolis(q, V[b]) @ V[b], atol=1e-9 * scale, err_msg=f"coriolis at {b}"
+        )

@@ -40,7 +40,8 @@ from .schemas import NPY_BODY
 
 M = TypeVar("M", bound=BaseModel)
 NPY_MAGIC = b"\x93NUMPY"
-BATCH_FIELDS = ("qs", "qdots", "qddots", "taus", "twists", "wrenches")  # one entry per configuration: bounded by KINSERVE_MAX_BATCH
+# One entry per configuration: bounded by KINSERVE_MAX_BATCH.
+BATCH_FIELDS = ("qs", "qdots", "qddots", "taus", "twists", "wrenches")
 
 
 @dataclass(frozen=True)

@@ -55,7 +55,9 @@ def payload_at(model: pin.Model, frame_id: int, mass: float, com: np.ndarray, in
     frame = model.frames[frame_id]
     if frame.parentJoint == 0:
         return None
-    return Payload(frame.parentJoint, frame.placement.act(pin.Inertia(float(mass), np.asarray(com, float), np.asarray(inertia, float))))
+    return Payload(
+        frame.parentJoint, frame.placement.act(pin.Inertia(float(mass), np.asarray(com, float), np.asarray(inertia, float)))
+    )
 
 
 def has_mimic(model: pin.Model) -> bool:
@@ -76,7 +78,9 @@ def with_gravity(model: pin.Model, gravity: np.ndarray) -> pin.Model:
     return copy
 
 
-def _payload_forces(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, a: np.ndarray, payload: Payload) -> list[pin.Force]:
+def _payload_forces(
+    model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, a: np.ndarray, payload: Payload
+) -> list[pin.Force]:
     """External forces (per joint, local frames) that stand for the payload: −(Y·(a − g) + v ×* Y·v) on its body."""
     pin.forwardKinematics(model, data, q, v, a)  # oMi, v and a of every joint at (q, v, a)
     j, Y = payload.joint_id, payload.inertia
@@ -180,7 +184,13 @@ def coriolis_matrix(
 
 
 def forward_dynamics(
-    model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray, payload: Payload | None = None, mimic: bool = False
+    model: pin.Model,
+    data: pin.Data,
+    q: np.ndarray,
+    v: np.ndarray,
+    tau: np.ndarray,
+    payload: Payload | None = None,
+    mimic: bool = False,
 ) -> np.ndarray:
     """q̈ with M(q)·q̈ + C(q, v)·v + g(q) = τ: ABA, or a Cholesky solve with mimic joints or a payload.
 

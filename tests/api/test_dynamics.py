@@ -43,8 +43,18 @@ def test_inverse_dynamics_at_rest_is_torques_with_gravity(client: TestClient, na
         extra = {"wrench": wrench, "reference": reference, "point": [0, 0, 0.05]}
         payload = {"mass": 1.5, "com": [0, 0.01, 0.03]}
         gravity_vector = [0.5, 0.0, -9.0]
-        tau = post(client, f"/robots/{name}/inverse-dynamics", qs=Q.tolist(), **extra, payload=payload, gravity_vector=gravity_vector)["tau"]
-        held = post(client, f"/robots/{name}/torques", qs=Q.tolist(), **extra, gravity=True, payload=payload, gravity_vector=gravity_vector)
+        tau = post(
+            client, f"/robots/{name}/inverse-dynamics", qs=Q.tolist(), **extra, payload=payload, gravity_vector=gravity_vector
+        )["tau"]
+        held = post(
+            client,
+            f"/robots/{name}/torques",
+            qs=Q.tolist(),
+            **extra,
+            gravity=True,
+            payload=payload,
+            gravity_vector=gravity_vector,
+        )
         np.testing.assert_allclose(tau, held["tau"], atol=1e-10)
 
 
@@ -85,7 +95,9 @@ def test_mdot_minus_2c_is_skew_symmetric(client: TestClient, name: str) -> None:
         scale = max(1.0, float(np.abs(M_dot).max()))
         np.testing.assert_allclose(N, -N.T, atol=1e-6 * scale)
         np.testing.assert_allclose(C @ v + terms["gravity_torques"], terms["nonlinear_effects"], atol=1e-10)
-        np.testing.assert_allclose(terms["mass_matrix"], post(client, f"/robots/{name}/mass-matrix", q=q.tolist(), **extra)["mass_matrix"])
+        np.testing.assert_allclose(
+            terms["mass_matrix"], post(client, f"/robots/{name}/mass-matrix", q=q.tolist(), **extra)["mass_matrix"]
+        )
 
 
 @pytest.mark.parametrize("name", ["ur5", "panda", "stanford", "puma560"])
@@ -96,7 +108,10 @@ def test_gravity_torques_are_the_gradient_of_the_potential_energy(client: TestCl
     for gravity in (G, np.array([2.0, -1.0, -9.0])):
         g = post(client, f"/robots/{name}/dynamics-terms", q=q.tolist(), gravity_vector=gravity.tolist())["gravity_torques"]
         h = 1e-6
-        grad = [(rd.potential_energy(chain, q + h * e, gravity) - rd.potential_energy(chain, q - h * e, gravity)) / (2 * h) for e in np.eye(robot.dof)]
+        grad = [
+            (rd.potential_energy(chain, q + h * e, gravity) - rd.potential_energy(chain, q - h * e, gravity)) / (2 * h)
+            for e in np.eye(robot.dof)
+        ]
         np.testing.assert_allclose(g, grad, atol=1e-6)
 
 
@@ -136,7 +151,9 @@ def test_explicit_payload_equals_a_model_copy_that_carries_it(name: str) -> None
         np.testing.assert_allclose(dyn.mass_matrix(model, data, q, payload), dyn.mass_matrix(copy, copy_data, q), atol=1e-12)
         C_copy = dyn.coriolis_matrix(copy, copy_data, q, v, None, mimic)
         np.testing.assert_allclose(dyn.coriolis_matrix(model, data, q, v, payload, mimic), C_copy, atol=1e-12)
-        np.testing.assert_allclose(dyn.gravity_torques(model, data, q, payload), dyn.gravity_torques(copy, copy_data, q), atol=1e-10)
+        np.testing.assert_allclose(
+            dyn.gravity_torques(model, data, q, payload), dyn.gravity_torques(copy, copy_data, q), atol=1e-10
+        )
         np.testing.assert_allclose(dyn.forward_dynamics(model, data, q, v, tau, payload, mimic), a, atol=1e-8)
     assert all(np.array_equal(Yi, Y0) for Yi, Y0 in zip(model.inertias, inertias_before, strict=True))
 
@@ -165,11 +182,15 @@ PLANAR = {"type": "revolute", "a": 1.0, "alpha": 0.0}
 def test_dh_inertia_forms_and_placement(client: TestClient) -> None:
     """A planar 2R with point masses m at the link ends (r = 0 in link frame {i}, at the end of link i in the
     standard convention): M₁₁ = (m₁ + m₂)l² + m₂l² + 2m₂l²cos q₂ (Craig eq. 6.60 with l₁ = l₂ = l)."""
+
     def table(inertia: Any) -> dict[str, Any]:
         return {"name": "two", "links": [{**PLANAR, "m": 2.0, "I": inertia}, {**PLANAR, "m": 1.0, "r": [0, 0, 0], "I": inertia}]}
 
     q2 = 0.7
-    ids = [client.post("/robots", json={"dh": table(inertia)}).json()["id"] for inertia in ([0.1, 0.2, 0.3, 0, 0, 0], [[0.1, 0, 0], [0, 0.2, 0], [0, 0, 0.3]])]
+    ids = [
+        client.post("/robots", json={"dh": table(inertia)}).json()["id"]
+        for inertia in ([0.1, 0.2, 0.3, 0, 0, 0], [[0.1, 0, 0], [0, 0.2, 0], [0, 0, 0.3]])
+    ]
     M6, M33 = (np.array(post(client, f"/robots/{i}/mass-matrix", q=[0.3, q2])["mass_matrix"]) for i in ids)
     np.testing.assert_array_equal(M6, M33)
     m1, m2 = 2.0, 1.0
@@ -246,13 +267,17 @@ def test_npy_answers_and_bodies(client: TestClient) -> None:
         ("forward-dynamics", "qddot", {"tau": [1.0] * 6}),
     ):
         as_json = post(client, f"/robots/ur5/{endpoint}", qs=Q.tolist(), **extra)[field]
-        np.testing.assert_array_equal(npy(client.post(f"/robots/ur5/{endpoint}", json={"qs": Q.tolist(), **extra}, headers=accept)), as_json)
+        np.testing.assert_array_equal(
+            npy(client.post(f"/robots/ur5/{endpoint}", json={"qs": Q.tolist(), **extra}, headers=accept)), as_json
+        )
         single = npy(client.post(f"/robots/ur5/{endpoint}", json={"q": Q[0].tolist(), **extra}, headers=accept))
         np.testing.assert_array_equal(single, as_json[0])
         buffer = io.BytesIO()
         np.save(buffer, Q)
         query = "&".join(f"{k}=[{','.join(map(str, v))}]" for k, v in extra.items())
-        r = client.post(f"/robots/ur5/{endpoint}?{query}", content=buffer.getvalue(), headers={**accept, "content-type": "application/x-npy"})
+        r = client.post(
+            f"/robots/ur5/{endpoint}?{query}", content=buffer.getvalue(), headers={**accept, "content-type": "application/x-npy"}
+        )
         np.testing.assert_array_equal(npy(r), as_json)
 
 
@@ -268,7 +293,12 @@ def test_big_batches_are_refused_at_the_door(client: TestClient) -> None:
 def test_joint_wrenches_follow_the_gravity_vector(client: TestClient) -> None:
     robot = builtin("ur5")
     mass = sum(robot.model.inertias[j].mass for j in range(1, robot.model.njoints))
-    body = post(client, "/robots/ur5/torques", q=[0] * 6, wrench=[0] * 6, gravity=True, joint_wrenches=True, gravity_vector=[0, 0, -1.62])
+    body = post(
+        client, "/robots/ur5/torques", q=[0] * 6, wrench=[0] * 6, gravity=True, joint_wrenches=True, gravity_vector=[0, 0, -1.62]
+    )
     assert np.linalg.norm(body["joint_wrenches"][0][:3]) == pytest.approx(mass * 1.62, rel=1e-9)
-    r = client.post("/robots/ur5/torques", json={"q": [0] * 6, "wrench": [0] * 6, "gravity": True, "joint_wrenches": True, "payload": {"mass": 1}})
+    r = client.post(
+        "/robots/ur5/torques",
+        json={"q": [0] * 6, "wrench": [0] * 6, "gravity": True, "joint_wrenches": True, "payload": {"mass": 1}},
+    )
     assert r.status_code == 422 and "joint_wrenches" in r.text

@@ -45,7 +45,9 @@ TORQUES = "joint torques, one per joint"
 WRENCH = "[fx, fy, fz, nx, ny, nz]"
 
 
-def optional(single: list[float] | None, many: list[list[float]] | None, call: Call[Any], size: int, name: str, what: str) -> np.ndarray:
+def optional(
+    single: list[float] | None, many: list[list[float]] | None, call: Call[Any], size: int, name: str, what: str
+) -> np.ndarray:
     """(B, size) from `name` or `names`, zeros when neither is given."""
     if single is None and many is None:
         return np.zeros((call.size, size))
@@ -108,14 +110,18 @@ async def inverse_dynamics(
     "Joint-space inertia matrix M(q) (CRBA), symmetric, with an optional payload",
     "M, shape (B, dof, dof)",
 )
-async def mass_matrix(request: Request, call: Annotated[Call[MassMatrixRequest], Depends(compute_call(MassMatrixRequest))]) -> Response:
+async def mass_matrix(
+    request: Request, call: Annotated[Call[MassMatrixRequest], Depends(compute_call(MassMatrixRequest))]
+) -> Response:
     robot, body = call.robot, call.body
     n = robot.dof
     queries.require_inertia(robot)
     payload = payload_of(robot, body.payload)
 
     def compute() -> Answer:
-        return Answer({"mass_matrix": queries.mass_matrices(robot, call.Q, payload)}, {"joint_names": robot.joint_names}, npy="mass_matrix")
+        return Answer(
+            {"mass_matrix": queries.mass_matrices(robot, call.Q, payload)}, {"joint_names": robot.joint_names}, npy="mass_matrix"
+        )
 
     return await run(request, call, cost.dynamics(call.size, n, not call.npy, per_joint_us(payload, 2), n * n, n * n), compute)
 
