@@ -19,7 +19,7 @@ from typing import Any
 import pinocchio as pin
 
 from ..errors import KinserveError, NotFound, StoreFull, TooLarge, unknown
-from ..kinematics.robot import DATA_POOL_SIZE, Robot
+from ..kinematics.robot import DATA_POOL_SIZE, MODEL_POOL_SIZE, Robot
 from .cache import ByteLRU
 from .catalog import CatalogEntry, catalog
 from .dh import build_dh_robot
@@ -29,7 +29,7 @@ from .urdf import UrdfLimits, build_urdf_robot
 
 __all__ = ["Registry", "StoreFull", "content_id", "model_bytes", "DATA_COPIES", "DEFAULT_MODEL_CACHE_BYTES"]
 
-DATA_COPIES = DATA_POOL_SIZE  # pin.Data kept per robot (its bounded pool)
+DATA_COPIES = DATA_POOL_SIZE + MODEL_POOL_SIZE  # pin.Data kept per robot: its pool, and one per idle pin.ModelPool
 DEFAULT_MODEL_CACHE_BYTES = 512 << 20
 
 

@@ -302,3 +302,18 @@ def test_joint_wrenches_follow_the_gravity_vector(client: TestClient) -> None:
         json={"q": [0] * 6, "wrench": [0] * 6, "gravity": True, "joint_wrenches": True, "payload": {"mass": 1}},
     )
     assert r.status_code == 422 and "joint_wrenches" in r.text
+
+
+def test_batched_rnea_on_a_one_joint_robot(client: TestClient) -> None:
+    """A batch from the batched RNEA path (≥ PARALLEL_MIN_BATCH) equals the answers one by one, on a 1-DoF model
+    (Pinocchio's shapes differ there)."""
+    link = {**PLANAR, "m": 1.0, "r": [-0.5, 0, 0], "I": [0.01, 0.02, 0.02, 0, 0, 0]}
+    upright = {"rpy": [np.pi / 2, 0, 0]}  # the arm's plane is vertical: x–z
+    rid = client.post("/robots", json={"dh": {"name": "one", "links": [link], "base": upright}}).json()["id"]
+    qs = np.linspace(-3, 3, 20)[:, None]
+    down = {"qddot": [0.5]}  # the default gravity: the model's own, so the batched path runs
+    batch = post(client, f"/robots/{rid}/inverse-dynamics", qs=qs.tolist(), **down)["tau"]
+    single = [post(client, f"/robots/{rid}/inverse-dynamics", q=q.tolist(), **down)["tau"] for q in qs]
+    np.testing.assert_allclose(batch, single, atol=1e-12)
+    expected = 9.81 * 0.5 * np.cos(qs[:, 0]) + (0.25 + 0.02) * 0.5  # m·g·(l/2)·cos q + (m·(l/2)² + Izz)·q̈
+    np.testing.assert_allclose(np.array(batch)[:, 0], expected, atol=1e-12)
