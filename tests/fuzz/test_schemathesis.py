@@ -6,7 +6,8 @@ invalid data rejected) except ``positive_data_acceptance``: a body can fit the
 JSON Schema and still be refused with 422 for what a schema cannot say (a `q`
 whose length is not the robot's DoF, a frame the robot lacks, a rotation that
 is not orthonormal). Robot ids are pinned to a built-in so the compute
-endpoints are exercised past the 404; compute operations also get
+endpoints are exercised past the 404 (the dynamics endpoints to one with
+inertial data, the PUMA 560, so they are exercised past the 422); compute operations also get
 application/x-npy bodies (valid arrays of every shape and dtype, truncated
 files, arbitrary bytes).
 """
@@ -47,13 +48,15 @@ schemathesis.openapi.media_type(
 
 app = create_app(Settings(data_dir=Path(tempfile.mkdtemp(prefix="kinserve-fuzz-"))))
 schema = schemathesis.openapi.from_asgi("/openapi.json", app)
+DYNAMICS = {"inverse-dynamics", "mass-matrix", "dynamics-terms", "forward-dynamics"}
 
 
 @schema.parametrize()
 @settings(max_examples=200, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 def test_no_server_error_and_schema_conformance(case: schemathesis.Case) -> None:
     if "robot_id" in (case.path_parameters or {}):
-        case.path_parameters["robot_id"] = "planar2"
+        dynamic = case.path.rsplit("/", 1)[-1] in DYNAMICS
+        case.path_parameters["robot_id"] = "puma560" if dynamic else "planar2"
     response = case.call()
     assert response.status_code < 500, response.text
     case.validate_response(response, excluded_checks=[schemathesis.checks.positive_data_acceptance])
