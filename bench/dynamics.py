@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from app.registry.registry import Registry  # noqa: E402
-from bench.bench import Client, per_call_us  # noqa: E402
+from bench import Client, per_call_us  # noqa: E402  (bench/bench.py: this folder is sys.path[0])
 from tests.live import live_server  # noqa: E402
 
 BATCHES = (1, 100, 1000, 10_000)

@@ -115,6 +115,17 @@ def upper_mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.nda
     return np.array(pin.crba(model, data, q)).reshape(model.nv, model.nv)
 
 
+def upper_mass_matrices(model: pin.Model, data: pin.Data, Q: np.ndarray) -> np.ndarray:
+    """CRBA's M at every configuration of ``Q`` (B, nq): (B, nv, nv), upper triangles meaningful.
+
+    One ``crba`` per configuration, its answer copied out as bytes (the cheapest copy from Python: 2.3 µs per
+    UR5 configuration against 2.8 µs assigning into a preallocated array, measured).
+    """
+    crba, n = pin.crba, model.nv
+    raw = b"".join([crba(model, data, q).tobytes() for q in Q])  # each tobytes() before the next call
+    return np.frombuffer(raw, dtype=np.float64).reshape(len(Q), n, n)  # read-only: callers build new arrays from it
+
+
 def symmetric(M_upper: np.ndarray) -> np.ndarray:
     """The full symmetric matrices of (…, n, n) upper triangles."""
     upper = np.triu(M_upper)

@@ -241,13 +241,13 @@ def gravity_torques(robot: Robot, Q_pin: np.ndarray, gravity: np.ndarray | None,
 def mass_matrices(robot: Robot, Q: np.ndarray, payload: PayloadIn | None = None) -> np.ndarray:
     """M(q) (B, dof, dof), symmetric, the payload included."""
     model, body = _dynamics_model(robot, None, payload)
-    out = np.empty((len(Q), robot.dof, robot.dof))
+    Q_pin = robot.configurations(Q)
     with robot.data() as data:
-        for b, q in enumerate(robot.configurations(Q)):
-            out[b] = dyn.upper_mass_matrix(model, data, q)
-            if body is not None:  # its own Jacobian call; M's upper triangle is already copied
-                out[b] = dyn.symmetric(out[b]) + dyn.payload_mass_matrix(model, data, q, body)
-    return out if body is not None else dyn.symmetric(out)
+        M = dyn.symmetric(dyn.upper_mass_matrices(model, data, Q_pin))
+        if body is not None:
+            for b, q in enumerate(Q_pin):
+                M[b] += dyn.payload_mass_matrix(model, data, q, body)
+    return M
 
 
 @dataclass(frozen=True)
