@@ -34,9 +34,11 @@ WEB_DIR = Path(__file__).resolve().parent / "web"  # the page at / (a client of 
 
 DESCRIPTION = """
 Forward kinematics, Jacobians (world / local / spatial / any frame; geometric or
-analytical), twist and wrench transforms, inverse velocity, static torques and
-conditioning for URDF, Denavit–Hartenberg and built-in robots, computed by
-Pinocchio and cross-checked against a textbook reference.
+analytical), twist and wrench transforms, inverse velocity, static torques,
+conditioning and rigid-body dynamics (inverse and forward dynamics, mass
+matrix, Coriolis matrix, gravity with payloads) for URDF, Denavit–Hartenberg
+and built-in robots, computed by Pinocchio and cross-checked against a
+textbook reference.
 
 Conventions: SI units; twist = [vx, vy, vz, wx, wy, wz]; wrench = [fx, fy, fz,
 nx, ny, nz]; matrices row-major; quaternion [x, y, z, w]; rpy = [roll, pitch,
