@@ -24,7 +24,7 @@ from .api.deps import RegistryDep
 from .api.headers import SecurityHeaders
 from .api.limits import BodySizeLimit
 from .api.methods import AllowAllMethods, HeadAsGet
-from .api.routes import compute, robots, transforms
+from .api.routes import compute, dynamics, robots, transforms
 from .api.schemas import COMPUTE_REQUESTS, ERROR_RESPONSES, Health
 from .config import Settings, get_settings
 from .errors import KinserveError
@@ -35,9 +35,11 @@ WEB_DIR = Path(__file__).resolve().parent / "web"  # the page at / (a client of 
 
 DESCRIPTION = """
 Forward kinematics, Jacobians (world / local / spatial / any frame; geometric or
-analytical), twist and wrench transforms, inverse velocity, static torques and
-conditioning for URDF, Denavit–Hartenberg and built-in robots, computed by
-Pinocchio and cross-checked against a textbook reference.
+analytical), twist and wrench transforms, inverse velocity, static torques,
+conditioning and rigid-body dynamics (inverse and forward dynamics, mass
+matrix, Coriolis matrix, gravity with payloads) for URDF, Denavit–Hartenberg
+and built-in robots, computed by Pinocchio and cross-checked against a
+textbook reference.
 
 Conventions: SI units; twist = [vx, vy, vz, wx, wy, wz]; wrench = [fx, fy, fz,
 nx, ny, nz]; matrices row-major; quaternion [x, y, z, w]; rpy = [roll, pitch,
@@ -140,6 +142,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(robots.router)
     app.include_router(compute.router)
+    app.include_router(dynamics.router)
     app.include_router(transforms.router)
     app.openapi = lambda: openapi_document(app)  # type: ignore[method-assign]
     if settings.cors_origins:
