@@ -20,11 +20,12 @@ from pydantic.json_schema import models_json_schema
 
 from . import __version__
 from .api.deps import RegistryDep
+from .api.docs import CONTACT, LICENSE, TAGS, add_docs, operation_id, polish
 from .api.headers import SecurityHeaders
 from .api.limits import BodySizeLimit
 from .api.methods import AllowAllMethods, HeadAsGet
 from .api.routes import compute, robots, transforms
-from .api.schemas import COMPUTE_REQUESTS, ERROR_RESPONSES, Health
+from .api.schemas import COMPUTE_REQUESTS, Health
 from .config import Settings, get_settings
 from .errors import KinserveError
 from .registry.registry import Registry
@@ -69,7 +70,14 @@ def openapi_document(app: FastAPI) -> dict[str, Any]:
     (:mod:`app.api.bodies`) and the routes reference by name."""
     if app.openapi_schema is None:
         document = get_openapi(
-            title=app.title, version=app.version, description=app.description, routes=app.routes, openapi_version=app.openapi_version
+            title=app.title,
+            version=app.version,
+            description=app.description,
+            routes=app.routes,
+            openapi_version=app.openapi_version,
+            tags=app.openapi_tags,
+            contact=app.contact,
+            license_info=app.license_info,
         )
         _, defs = models_json_schema(
             [(model, "validation") for model in COMPUTE_REQUESTS], ref_template="#/components/schemas/{model}"
@@ -77,7 +85,7 @@ def openapi_document(app: FastAPI) -> dict[str, Any]:
         schemas = document.setdefault("components", {}).setdefault("schemas", {})
         for name, schema in defs.get("$defs", {}).items():
             schemas.setdefault(name, schema)
-        app.openapi_schema = document
+        app.openapi_schema = polish(document)
     return app.openapi_schema
 
 
@@ -90,7 +98,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         tune_gc()
         yield
 
-    app = FastAPI(title="kinserve", version=__version__, description=DESCRIPTION, lifespan=lifespan, responses=ERROR_RESPONSES)
+    app = FastAPI(
+        title="kinserve",
+        version=__version__,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        docs_url=None,  # served from the package's assets instead of a CDN (app/api/docs.py)
+        redoc_url=None,
+        openapi_tags=TAGS,
+        contact=CONTACT,
+        license_info=LICENSE,
+        generate_unique_id_function=operation_id,
+    )
     # Cheap to create (models are built on first use), so it exists even where lifespan does not run.
     app.state.registry = Registry(
         settings.data_dir,
@@ -131,6 +150,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return FileResponse(WEB_DIR / "index.html")
 
     app.mount("/static", StaticFiles(directory=WEB_DIR), name="static")
+    add_docs(app)
 
     app.include_router(robots.router)
     app.include_router(compute.router)

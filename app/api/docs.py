@@ -1,0 +1,118 @@
+"""The browsable API documentation: Swagger UI at ``/docs`` and ReDoc at ``/redoc``, from files installed with
+the package, and the finishing touches of the OpenAPI document they show.
+
+The assets are vendored from npm by ``scripts/vendor_docs.sh`` (pinned versions and checksums in
+``app/web/vendor/VERSIONS``, each package's licence beside it) and served from ``/static/vendor/``: the pages
+work without internet and load scripts from this origin only, under a Content-Security-Policy
+(:mod:`app.api.headers`). Swagger UI starts from ``/static/swagger-init.js`` rather than an inline
+script; ReDoc starts itself from its ``<redoc spec-url>`` element.
+"""
+
+from __future__ import annotations
+
+from html import escape
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.responses import HTMLResponse
+
+VENDOR = "/static/vendor"
+SWAGGER_PATH, REDOC_PATH = "/docs", "/redoc"
+
+SWAGGER_PAGE = """<!doctype html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>{title} – Swagger UI</title>
+<link rel="icon" type="image/png" href="{root}{vendor}/swagger-ui/favicon-32x32.png">
+<link rel="stylesheet" href="{root}{vendor}/swagger-ui/swagger-ui.css">
+</head>
+<body>
+<div id="swagger-ui"></div>
+<script src="{root}{vendor}/swagger-ui/swagger-ui-bundle.js"></script>
+<script src="{root}/static/swagger-init.js" data-openapi-url="{root}{openapi}"></script>
+</body>
+</html>
+"""
+
+REDOC_PAGE = """<!doctype html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>{title} – ReDoc</title>
+<link rel="icon" type="image/png" href="{root}{vendor}/swagger-ui/favicon-32x32.png">
+</head>
+<body>
+<redoc spec-url="{root}{openapi}"></redoc>
+<script src="{root}{vendor}/redoc/redoc.standalone.js"></script>
+</body>
+</html>
+"""
+
+
+def add_docs(app: FastAPI) -> None:
+    """Serve ``/docs`` and ``/redoc`` from the packaged assets (create the app with ``docs_url=redoc_url=None``)."""
+
+    def page(template: str, request: Request) -> HTMLResponse:
+        root = escape(request.scope.get("root_path", "").rstrip("/"), quote=True)
+        html = template.format(title=escape(app.title), root=root, vendor=VENDOR, openapi=escape(app.openapi_url or ""))
+        return HTMLResponse(html)
+
+    @app.get(SWAGGER_PATH, include_in_schema=False)
+    async def swagger_ui(request: Request) -> HTMLResponse:
+        return page(SWAGGER_PAGE, request)
+
+    @app.get(REDOC_PATH, include_in_schema=False)
+    async def redoc(request: Request) -> HTMLResponse:
+        return page(REDOC_PAGE, request)
+
+
+def polish(document: dict[str, Any]) -> dict[str, Any]:
+    """Finishing touches FastAPI's generator cannot be told: drop the generic 422 it adds to operations that
+    have parameters but cannot answer 422 (a robot id is any string), and the schemas only that 422 used."""
+    for operations in document.get("paths", {}).values():
+        for operation in operations.values():
+            answer = operation.get("responses", {}).get("422", {})
+            schema = answer.get("content", {}).get("application/json", {}).get("schema", {})
+            if schema.get("$ref", "").endswith("/HTTPValidationError"):
+                del operation["responses"]["422"]
+    schemas = document.get("components", {}).get("schemas", {})
+    text = str(document.get("paths"))
+    for name in ("HTTPValidationError", "ValidationError"):
+        if name in schemas and f"/{name}'" not in text:
+            del schemas[name]
+    return document
+
+
+TAGS: list[dict[str, Any]] = [
+    {"name": "service", "description": "Liveness, versions and the state of the data directory."},
+    {
+        "name": "robots",
+        "description": "The robots the service knows: the built-in catalog (DH tables in `robots/` and the URDF arms "
+        "of example-robot-data, addressable by name without loading), and robots loaded from a URDF document or file "
+        "or a DH table. A loaded robot's id is derived from its content, so loading the same source twice answers "
+        "200 with the same id; loaded robots survive a restart.",
+    },
+    {
+        "name": "kinematics",
+        "description": "Computations at joint values `q` (or a batch `qs`) of one robot: forward kinematics, "
+        "Jacobians, twists from joint rates and back, static torques, conditioning, and twists or wrenches moved "
+        "between the robot's frames. SI units; twists [vx, vy, vz, wx, wy, wz], wrenches [fx, fy, fz, nx, ny, nz]. "
+        "`reference` says how 6-vectors are expressed: `world` (origin of `frame`, world axes; Pinocchio "
+        "LOCAL_WORLD_ALIGNED, Corke's jacob0), `local` (origin and axes of `frame`; LOCAL, jacobe) or `spatial` "
+        "(body point at the world origin, world axes; WORLD).",
+    },
+    {
+        "name": "transforms",
+        "description": "The 6×6 maps that move a twist or a wrench between two frames given their relative pose "
+        "ᴬT_B, no robot needed (Craig's velocity and force transforms; Pinocchio's `SE3.action` / `dualAction`).",
+    },
+]
+CONTACT = {"name": "kinserve maintainers (issues in the kinserve repository)"}
+LICENSE = {"name": "BSD-3-Clause", "identifier": "BSD-3-Clause"}
+
+
+def operation_id(route: Any) -> str:
+    """A route's operationId: its name (the endpoint function's, or the ``name=`` its decorator gives), which
+    is short and stable, e.g. ``jacobian``, instead of FastAPI's ``jacobian_robots__robot_id__jacobian_post``."""
+    return str(route.name)
