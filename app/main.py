@@ -137,6 +137,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.get("/health", response_model=Health, tags=["service"], summary="Liveness and versions")
     async def health(registry: RegistryDep) -> dict[str, object]:
+        """Answers 200 whenever the service runs: its version, Pinocchio's, how many robots are loaded and whether
+        the data directory can be read and written (`store`). Never needs a token."""
         return {
             "status": "ok",
             "version": __version__,

@@ -35,6 +35,7 @@ from ..config import Settings
 from ..errors import InvalidInput, TooLarge
 from ..kinematics.robot import Robot
 from .deps import check_token, lookup_robot
+from .examples import ROBOT_ID, ROBOT_ID_DOC
 from .responses import NPY
 from .schemas import NPY_BODY
 
@@ -81,7 +82,7 @@ class Call(Generic[M]):
 def compute_call(model: type[M]) -> Callable[..., Awaitable[Call[M]]]:
     """The dependency that reads a compute request whose body is ``model`` (JSON) or an ``.npy`` array."""
 
-    async def dependency(request: Request, robot_id: Annotated[str, Path(description="robot id or built-in name")]) -> Call[M]:
+    async def dependency(request: Request, robot_id: Annotated[str, Path(description=ROBOT_ID_DOC, openapi_examples=ROBOT_ID)]) -> Call[M]:
         settings: Settings = request.app.state.settings
         if settings.protect_compute:
             check_token(request, settings)

@@ -18,6 +18,7 @@ from ..config import Settings
 from ..errors import Unauthorized
 from ..kinematics.robot import Robot
 from ..registry.registry import Registry
+from .examples import ROBOT_ID, ROBOT_ID_DOC
 
 
 async def get_app_settings(request: Request) -> Settings:
@@ -61,7 +62,7 @@ async def lookup_robot(request: Request, robot_id: str) -> Robot:
     return robot if robot is not None else await run_in_threadpool(registry.get, robot_id)
 
 
-async def get_robot(request: Request, robot_id: Annotated[str, Path(description="robot id or built-in name")]) -> Robot:
+async def get_robot(request: Request, robot_id: Annotated[str, Path(description=ROBOT_ID_DOC, openapi_examples=ROBOT_ID)]) -> Robot:
     return await lookup_robot(request, robot_id)
 
 

@@ -34,11 +34,11 @@ NPY_BODY = "npy_body"  # validation context key: the configurations came as an a
 class PoseOut(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    matrix: list[list[float]] = Field(description="4×4 homogeneous transform ᵂT_F, row-major")
-    translation: list[float] = Field(description="[x, y, z], m, world frame")
-    rotation: list[list[float]] = Field(description="3×3 rotation ᵂR_F")
-    quaternion: list[float] = Field(description="[x, y, z, w], unit norm, w ≥ 0")
-    rpy: list[float] = Field(description="[roll, pitch, yaw], rad (URDF convention)")
+    matrix: list[list[float]] = Field(description="4×4 homogeneous transform ᵂT_F (rotation and translation in m), row-major")
+    translation: list[float] = Field(description="[x, y, z] of the frame's origin in world axes, m (3 numbers)")
+    rotation: list[list[float]] = Field(description="3×3 rotation ᵂR_F, row-major: its columns are the frame's axes in world axes")
+    quaternion: list[float] = Field(description="the rotation as [x, y, z, w] (Eigen/ROS order), unit norm, w ≥ 0 (4 numbers)")
+    rpy: list[float] = Field(description="[roll, pitch, yaw], rad, with R = Rz(yaw)·Ry(pitch)·Rx(roll) (URDF convention)")
 
 
 # ----------------------------------------------------------------------------- robots
@@ -49,7 +49,7 @@ class LoadRobot(Strict):
     urdf: str | None = Field(None, description="a URDF document (no DOCTYPE or entities)")
     name: str | None = Field(None, max_length=200, description="name for a URDF robot (default: the <robot> name)")
     tip_frame: str | None = Field(None, max_length=200, description="default frame for Jacobians (URDF only)")
-    dh: DHTable | None = None
+    dh: DHTable | None = Field(None, description="a Denavit–Hartenberg table, standard or modified (Craig) convention")
 
     @model_validator(mode="after")
     def _one_source(self) -> LoadRobot:
@@ -62,21 +62,23 @@ class LoadRobot(Strict):
 
 
 class JointOut(BaseModel):
-    name: str
-    type: Literal["revolute", "continuous", "prismatic"]
+    name: str = Field(description="joint name, as `q` objects and `joint_names` use it")
+    type: Literal["revolute", "continuous", "prismatic"] = Field(
+        description="revolute (rad), continuous (an unbounded revolute joint, rad) or prismatic (m)"
+    )
     lower: float | None = Field(description="lower limit (rad or m); null when unbounded")
     upper: float | None = Field(description="upper limit (rad or m); null when unbounded")
-    axis: list[float] = Field(description="unit axis in the joint's own frame")
+    axis: list[float] = Field(description="unit axis [x, y, z] in the joint's own frame (3 numbers)")
 
 
 class RobotSummary(BaseModel):
-    id: str = Field(description="content-derived id (a built-in's id is its name)")
-    name: str
-    source: Literal["dh", "urdf"]
-    dof: int
-    tip_frame: str
-    joints: list[JointOut]
-    frames: list[str]
+    id: str = Field(description="content-derived id (a built-in's id is its name): the `robot_id` of the compute paths")
+    name: str = Field(description="the robot's name (the URDF's <robot name> or the DH table's `name`)")
+    source: Literal["dh", "urdf"] = Field(description="what it was built from: a DH table or a URDF document")
+    dof: int = Field(description="degrees of freedom: how many numbers `q`, `qdot` and `tau` hold")
+    tip_frame: str = Field(description="the default `frame` of Jacobians, twists and wrenches")
+    joints: list[JointOut] = Field(description="the dof moving joints, in the order of `q`")
+    frames: list[str] = Field(description="every frame name (links, joints, tool): values for `frame`, `frames`, `expressed_in`")
     frame_parents: dict[str, str | None] = Field(
         description="each frame's parent frame in the kinematic tree (null at the root): join them to draw the robot"
     )
@@ -85,17 +87,17 @@ class RobotSummary(BaseModel):
 
 
 class CatalogEntryOut(BaseModel):
-    name: str
-    source: Literal["dh", "urdf"]
-    dof: int
-    description: str
-    tip_frame: str
+    name: str = Field(description='catalog name: use it as `robot_id` directly, or load it with {"builtin": name}')
+    source: Literal["dh", "urdf"] = Field(description="a DH table in robots/ or a URDF that example-robot-data ships")
+    dof: int = Field(description="degrees of freedom: how many numbers `q` holds")
+    description: str = Field(description="what the robot is")
+    tip_frame: str = Field(description="the default `frame` of Jacobians, twists and wrenches")
 
 
 class Health(BaseModel):
-    status: Literal["ok"]
-    version: str
-    pinocchio_version: str
+    status: Literal["ok"] = Field(description='"ok" whenever the service answers')
+    version: str = Field(description="kinserve's version")
+    pinocchio_version: str = Field(description="the version of Pinocchio that computes the answers")
     robots: int = Field(description="robots loaded in the data directory")
     store: str = Field(description='"ok", or why the data directory cannot be read ("unavailable: …") or written ("read-only: …")')
 
@@ -104,7 +106,7 @@ class Health(BaseModel):
 class Configurations(Strict):
     """`q` for one configuration or `qs` for a batch (not both); or neither, with an application/x-npy body."""
 
-    q: JointValues | None = Field(None, description=Q_DOC, examples=[[0, 0.7854, 3.1416, 0, 0.7854, 0]])
+    q: JointValues | None = Field(None, description=Q_DOC, examples=[[0.1, -1.0, 1.0, 0.2, 0.3, 0.0]])
     qs: list[JointValues] | None = Field(None, description="a batch of configurations, each like `q`")
 
     @model_validator(mode="after")
@@ -136,7 +138,11 @@ class FKRequest(Configurations):
 
 
 class JacobianRequest(Configurations, FrameSelection):
-    kind: Literal["geometric", "analytical"] = "geometric"
+    kind: Literal["geometric", "analytical"] = Field(
+        "geometric",
+        description="geometric: rows 4–6 are the angular velocity ω; analytical: J_A = diag(I, B(φ)⁻¹)·J, rows 4–6 "
+        "are the rates φ̇ of the `orientation` angles",
+    )
     orientation: Literal["rpy", "rpy_xyz", "euler_zyz"] = Field(
         "rpy",
         description="angles for kind=analytical: rpy [roll, pitch, yaw] R=Rz·Ry·Rx; rpy_xyz R=Rx·Ry·Rz; euler_zyz R=Rz·Ry·Rz",
@@ -204,9 +210,9 @@ class WrenchTransformRequest(Strict):
 class RobotTransformRequest(Configurations):
     from_frame: str = Field(description="frame B the 6-vector is given in")
     to_frame: str = Field(description="frame A to move it to (pose ᴬT_B taken from the robot at q)")
-    twist: Vector6 | None = None
-    wrench: Vector6 | None = None
-    mode: Mode = "rigid"
+    twist: Vector6 | None = Field(None, description="ᴮV = [v (m/s); ω (rad/s)] at B's origin in B's axes (the twist endpoint)")
+    wrench: Vector6 | None = Field(None, description="ᴮF = [f (N); n (N·m)] at B's origin in B's axes (the wrench endpoint)")
+    mode: Mode = Field("rigid", description="rigid: move the reference point too (adjoint); rotate: only change axes")
 
 
 # ----------------------------------------------------------------------------- compute answers
@@ -235,15 +241,15 @@ class FKAnswer(Answer):
 class JacobianAnswer(Echo):
     PER_CONFIGURATION = ("jacobian", "pose", "angles", "jacobian_dot")
     jacobian: Matrix = Field(description="6×dof, rows as `rows`; m/s and rad/s per unit joint rate (rad/s or m/s)")
-    rows: list[str] = Field(description="what each row holds: [vx, vy, vz, wx, wy, wz]")
-    kind: Literal["geometric", "analytical"]
+    rows: list[str] = Field(description="what each row holds: [vx, vy, vz, wx, wy, wz] (6 names)")
+    kind: Literal["geometric", "analytical"] = Field(description="as requested: geometric, or analytical (rows 4–6 are angle rates)")
     orientation: Literal["rpy", "rpy_xyz", "euler_zyz"] | None = Field(
         None, description="kind=analytical: the angles whose rates rows 4–6 hold"
     )
     angle_rows: list[str] | None = Field(
         None, description="kind=analytical: what rows 4–6 hold, e.g. roll_dot, pitch_dot, yaw_dot"
     )
-    joint_names: list[str] = Field(description="the joint of each column")
+    joint_names: list[str] = Field(description="the joint of each column (dof names)")
     pose: PoseOut | None = Field(description="pose of the (point) frame in the world; null with include_pose=false")
     angles: list[float] | None = Field(None, description="kind=analytical: the orientation angles φ of `frame`, rad")
     jacobian_dot: Matrix | None = Field(None, description="with qdot: dJ/dt at (q, qdot), 6×dof, same reference, per s")
@@ -259,14 +265,14 @@ class InverseVelocityAnswer(Echo):
     qdot: list[float] = Field(description="joint rates, rad/s or m/s, in the order of `joint_names`")
     achieved_twist: list[float] = Field(description="J·q̇, all six components [v (m/s); ω (rad/s)]")
     residual: float = Field(description="‖requested − achieved‖ over the selected axes (m/s and rad/s mixed)")
-    joint_names: list[str]
-    method: Literal["pinv", "dls"]
+    joint_names: list[str] = Field(description="the joint of each entry of `qdot` (dof names)")
+    method: Literal["pinv", "dls"] = Field(description="as requested: pseudo-inverse or damped least squares")
 
 
 class TorquesAnswer(Echo):
     PER_CONFIGURATION = ("tau", "joint_wrenches")
     tau: list[float] = Field(description="joint torques (N·m) / forces (N), in the order of `joint_names`")
-    joint_names: list[str]
+    joint_names: list[str] = Field(description="the joint of each entry of `tau` (dof names)")
     joint_wrenches: list[list[float]] | None = Field(
         None, description="with joint_wrenches: per joint, [f (N); n (N·m)] its parent link exerts on its link, in the joint's frame"
     )
@@ -307,16 +313,16 @@ class ConditioningAnswer(Echo):
 class TransformAnswer(Answer):
     """A twist or a wrench moved by a pose (no robot)."""
 
-    twist: list[float] | None = Field(None, description="ᴬV = M·ᴮV, [v; ω]")
-    wrench: list[float] | None = Field(None, description="ᴬF = M·ᴮF, [f; n]")
-    matrix: Matrix = Field(description="the 6×6 map M")
-    mode: Mode
+    twist: list[float] | None = Field(None, description="ᴬV = M·ᴮV = [v (m/s); ω (rad/s)] (6 numbers; twist endpoints only)")
+    wrench: list[float] | None = Field(None, description="ᴬF = M·ᴮF = [f (N); n (N·m)] (6 numbers; wrench endpoints only)")
+    matrix: Matrix = Field(description="the 6×6 map M, row-major (its upper-right or lower-left block carries p×R, m)")
+    mode: Mode = Field(description="as requested: rigid (adjoint) or rotate (diag(R, R))")
 
 
 class RobotTransformAnswer(TransformAnswer):
     PER_CONFIGURATION = ("twist", "wrench", "matrix")
-    from_frame: str
-    to_frame: str
+    from_frame: str = Field(description="frame B the 6-vector was given in")
+    to_frame: str = Field(description="frame A it is expressed in now")
 
 
 def batch_of(single: type[Answer]) -> type[Answer]:
@@ -341,8 +347,8 @@ def answer_model(single: type[Answer]) -> Any:
 class ValidationItem(BaseModel):
     loc: list[str | int] = Field(description="where in the request: ['body', 'q', 3]")
     field: str = Field(description="the same as a dotted path, e.g. 'q.3'")
-    msg: str
-    type: str
+    msg: str = Field(description="what is wrong, in words")
+    type: str = Field(description="pydantic's error type, e.g. 'missing', 'too_short', 'finite_number'")
     input: str | None = Field(None, description="the offending value (shortened)")
 
 
@@ -350,14 +356,15 @@ class ErrorOut(BaseModel):
     """Every error: a sentence naming the field, the expected shape and what came — or, for a body that
     does not fit the schema, one item per problem."""
 
-    detail: str | list[ValidationItem]
+    detail: str | list[ValidationItem] = Field(
+        description="a sentence naming the field, the expected shape and the actual value; or one item per problem"
+    )
 
 
 ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
     400: {"model": ErrorOut, "description": "the body is not valid JSON or multipart"},
     401: {"model": ErrorOut, "description": "a token is required (KINSERVE_API_TOKEN) and was missing or wrong"},
     404: {"model": ErrorOut, "description": "unknown robot or frame; the message lists close matches"},
-    405: {"model": ErrorOut, "description": "method not allowed on this path"},
     406: {"model": ErrorOut, "description": "the endpoint cannot answer in the format the Accept header asks for"},
     409: {"model": ErrorOut, "description": "the robot store is full (KINSERVE_MAX_ROBOTS)"},
     413: {"model": ErrorOut, "description": "body, URDF, or batch over its limit (named in the message)"},
@@ -365,8 +372,17 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
         "model": ErrorOut,
         "description": "the body does not fit: wrong shape, unknown name, non-finite number, malformed URDF/DH",
     },
+    503: {"model": ErrorOut, "description": "the data directory cannot be read now (missing, unreadable, lock stuck); retry later"},
     507: {"model": ErrorOut, "description": "the data directory could not be written; nothing was stored"},
 }
+
+
+def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """The documented error answers of an operation: only the statuses it can answer, each with the {"detail"} schema."""
+    return {code: ERROR_RESPONSES[code] for code in codes}
+
+
+COMPUTE_ERRORS = (401, 404, 413, 422, 503)  # token, robot or frame, door limits, bad body, store unreadable
 
 
 BINARY = {"type": "string", "format": "binary"}
@@ -391,14 +407,19 @@ NPY_BODY_DOC = (
 COMPUTE_REQUESTS: list[type[BaseModel]] = []  # request models read by app/api/bodies.py; main.py adds their schemas
 
 
-def compute_request_docs(model: type[BaseModel]) -> dict[str, Any]:
-    """OpenAPI ``requestBody`` of a compute route: ``model`` as JSON, or an ``.npy`` body with the rest in the query."""
-    COMPUTE_REQUESTS.append(model)
+def compute_request_docs(model: type[BaseModel], examples: dict[str, Any] | None = None) -> dict[str, Any]:
+    """OpenAPI ``requestBody`` of a compute route: ``model`` as JSON (with named ``examples``, as in
+    :mod:`app.api.examples`), or an ``.npy`` body with the rest in the query."""
+    if model not in COMPUTE_REQUESTS:
+        COMPUTE_REQUESTS.append(model)
+    json_body: dict[str, Any] = {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}}
+    if examples:
+        json_body["examples"] = examples
     return {
         "requestBody": {
             "required": True,
             "content": {
-                "application/json": {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}},
+                "application/json": json_body,
                 NPY: {"schema": {**BINARY, "description": NPY_BODY_DOC}},
             },
         }

@@ -8,12 +8,12 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api.headers import PAGE_CSP
+from app.api.headers import PAGE_CSP, REDOC_CSP
 from app.config import Settings
 from app.main import WEB_DIR, create_app
 
 PAGE_FILES = ["/", "/static/app.js", "/static/style.css", "/static/index.html"]
-NOT_IN_SCHEMA_GETS = ["/", "/docs", "/redoc", "/openapi.json", "/docs/oauth2-redirect", *PAGE_FILES[1:]]
+NOT_IN_SCHEMA_GETS = ["/", "/docs", "/redoc", "/openapi.json", "/static/swagger-init.js", *PAGE_FILES[1:]]
 EXAMPLE = {"robot_id": "ur5"}
 
 
@@ -38,12 +38,20 @@ def test_page_and_static_files_carry_the_csp_and_friends(client: TestClient) -> 
     assert client.get("/static/missing.js").headers["content-security-policy"] == PAGE_CSP
 
 
-def test_docs_keep_their_cdn_and_inline_script(client: TestClient) -> None:
+def test_docs_run_under_an_origin_only_script_policy(client: TestClient) -> None:
+    """/docs has the page's policy (Swagger UI starts from a script file); /redoc also allows inline styles and a
+    blob: worker, which ReDoc needs; neither page has inline script or loads anything from elsewhere."""
+    assert client.get("/docs").headers["content-security-policy"] == PAGE_CSP
+    assert client.get("/redoc").headers["content-security-policy"] == REDOC_CSP
+    assert "script-src 'self';" in REDOC_CSP and "'unsafe-eval'" not in REDOC_CSP
     for path in ("/docs", "/redoc"):
         r = client.get(path)
-        assert r.status_code == 200 and "content-security-policy" not in r.headers
         assert r.headers["x-content-type-options"] == "nosniff"
+        parser = _Inline()
+        parser.feed(r.text)
+        assert parser.found == [], (path, parser.found)
     assert client.get("/health").headers["x-content-type-options"] == "nosniff"
+    assert "content-security-policy" not in client.get("/health").headers
 
 
 class _Inline(HTMLParser):

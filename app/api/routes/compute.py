@@ -22,9 +22,11 @@ from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs, twist_matrix, wrench_matrix
 from .. import cost
 from ..bodies import Call, compute_call, count_message
+from ..examples import COMPUTE as EXAMPLES
 from ..offload import offload
 from ..responses import Answer, respond
 from ..schemas import (
+    COMPUTE_ERRORS,
     ROWS,
     ConditioningAnswer,
     ConditioningRequest,
@@ -43,6 +45,7 @@ from ..schemas import (
     VelocityRequest,
     answer_model,
     compute_request_docs,
+    errors,
     npy_docs,
 )
 
@@ -58,15 +61,34 @@ ANGLE_ROWS = {
 MATRIX = {"twist": twist_matrix, "wrench": wrench_matrix}  # the 6×6 map that moves each kind of 6-vector
 
 
-def route(path: str, request_model: type, answer: type, summary: str, npy: str | None = None) -> Callable[[Any], Any]:
-    """``router.post`` with the documented body (JSON or ``.npy``) and answer (single or batch) of a compute route."""
-    return router.post(
-        path,
-        response_model=answer_model(answer),
-        openapi_extra=compute_request_docs(request_model),
-        responses=npy_docs(npy) if npy else None,
-        summary=summary,
-    )
+def route(
+    path: str,
+    request_model: type,
+    answer: type,
+    summary: str,
+    npy: str | None = None,
+    *,
+    name: str | None = None,
+    description: str | None = None,
+    codes: tuple[int, ...] = COMPUTE_ERRORS,
+) -> Callable[[Any], Any]:
+    """``router.post`` with the documented body (JSON or ``.npy``, the named examples of :mod:`app.api.examples`),
+    answer (single or batch) and error statuses of a compute route. Its operationId is ``name`` or the endpoint's
+    name; its description ``description`` or the endpoint's docstring."""
+
+    def decorate(endpoint: Callable[..., Any]) -> Callable[..., Any]:
+        operation = name or endpoint.__name__
+        return router.post(
+            path,
+            response_model=answer_model(answer),
+            openapi_extra=compute_request_docs(request_model, EXAMPLES.get(operation)),
+            responses={**errors(*codes), **(npy_docs(npy) if npy else {})},
+            summary=summary,
+            name=operation,
+            description=description,
+        )(endpoint)
+
+    return decorate
 
 
 async def run(request: Request, call: Call[Any], estimate: cost.Cost, compute: Callable[[], Answer]) -> Response:
@@ -120,6 +142,13 @@ JOINT_RATES = "joint rates, one per joint"
 # ----------------------------------------------------------------------------- fk
 @route("/fk", FKRequest, FKAnswer, "Forward kinematics: world poses of frames", "the poses, shape (B, frames, 4, 4)")
 async def fk(request: Request, call: Annotated[Call[FKRequest], Depends(compute_call(FKRequest))]) -> Response:
+    """The pose ᵂT_F of each frame in `frames` (default: the tip frame) in the world frame, at `q`: a 4×4
+    matrix with its translation (m), rotation, quaternion [x, y, z, w] and roll-pitch-yaw angles (rad).
+
+    Pinocchio: `forwardKinematics` + `updateFramePlacement`; Robotics Toolbox: `fkine(q)` (a tip pose, an
+    `SE3`). With `qs` every pose becomes a list in the batch's order; with `Accept: application/x-npy` the
+    answer is one (B, frames, 4, 4) array.
+    """
     robot, body = call.robot, call.body
     names = robot.frames if body.frames == "all" else (body.frames or [robot.tip_frame])
     repeated = sorted({n for n in names if names.count(n) > 1}) if len(names) != len(set(names)) else []
@@ -147,6 +176,18 @@ async def fk(request: Request, call: Annotated[Call[FKRequest], Depends(compute_
     "the Jacobian, shape (B, 6, dof)",
 )
 async def jacobian(request: Request, call: Annotated[Call[JacobianRequest], Depends(compute_call(JacobianRequest))]) -> Response:
+    """The 6×dof Jacobian J of `frame` (default: the tip frame), optionally of a tool `point` on it, such that
+    the twist [v; ω] = J·q̇ (rows vx, vy, vz in m/s and wx, wy, wz in rad/s per unit joint rate).
+
+    `reference`: `world` (default; the velocity of the frame's origin in world axes: Craig's ⁰J, Corke's
+    `jacob0`, Pinocchio `LOCAL_WORLD_ALIGNED`), `local` (the same in the frame's own axes: Craig's ᴺJ,
+    `jacobe`, `LOCAL`) or `spatial` (the body point at the world origin: `WORLD`). `expressed_in: A`
+    gives diag(ᴬR_W, ᴬR_W)·J. `kind: analytical` maps rows 4–6 to the rates of the `orientation` angles φ,
+    J_A = diag(I, B(φ)⁻¹)·J (Corke's `jacob0(q, analytical=...)`), and answers 422 at a representation
+    singularity. With `qdot` it adds dJ/dt at (q, q̇) (Corke's `jacob0_dot`).
+
+    Pinocchio: `computeJointJacobians` + `getFrameJacobian`; dJ/dt from `computeJointJacobiansTimeVariation`.
+    """
     robot, body = call.robot, call.body
     query, echo = frame_query(robot, body)
     V = None
@@ -181,6 +222,12 @@ async def jacobian(request: Request, call: Annotated[Call[JacobianRequest], Depe
 # ----------------------------------------------------------------------------- velocity
 @route("/velocity", VelocityRequest, VelocityAnswer, "Tip twist from joint rates: V = J·q̇", "the twist, shape (B, 6)")
 async def velocity(request: Request, call: Annotated[Call[VelocityRequest], Depends(compute_call(VelocityRequest))]) -> Response:
+    """The twist V = J(q)·q̇ = [v (m/s); ω (rad/s)] of `frame` (or its tool `point`) for joint rates `qdot`
+    (rad/s, m/s), expressed as `reference` says (see `/jacobian`).
+
+    Pinocchio: `getFrameJacobian` times q̇ (the same as `getFrameVelocity` after `forwardKinematics(q, q̇)`);
+    Robotics Toolbox: `jacob0(q) @ qd`.
+    """
     robot, body = call.robot, call.body
     query, echo = frame_query(robot, body)
     V = per_configuration(body.qdot, body.qdots, call, robot.dof, "qdot", JOINT_RATES)
@@ -203,6 +250,14 @@ async def velocity(request: Request, call: Annotated[Call[VelocityRequest], Depe
 async def inverse_velocity(
     request: Request, call: Annotated[Call[InverseVelocityRequest], Depends(compute_call(InverseVelocityRequest))]
 ) -> Response:
+    """Joint rates q̇ (rad/s, m/s) that give `frame` the requested `twist` [v (m/s); ω (rad/s)] in `reference`.
+
+    `pinv` (default): q̇ = J⁺·V, the least-squares, least-norm solution; `dls`: q̇ = Jᵀ(J·Jᵀ + λ²I)⁻¹·V with
+    `damping` = λ, bounded near singularities (Corke's resolved-rate control with damping). `axes` keeps only
+    the selected rows of J and V (an under-actuated arm, position-only control); `qdot_null` adds
+    (I − J⁺J)·q̇₀, motion that does not change the twist (redundant arms). The answer gives the twist achieved,
+    J·q̇, and the residual ‖V − J·q̇‖ over the selected axes. Pinocchio: `getFrameJacobian`, then numpy's SVD.
+    """
     robot, body = call.robot, call.body
     query, echo = frame_query(robot, body)
     twists = per_configuration(body.twist, body.twists, call, 6, "twist", "[vx, vy, vz, wx, wy, wz]")
@@ -237,6 +292,14 @@ async def inverse_velocity(
     "τ, shape (B, dof)",
 )
 async def torques(request: Request, call: Annotated[Call[TorquesRequest], Depends(compute_call(TorquesRequest))]) -> Response:
+    """The joint torques (N·m) and forces (N) τ = Jᵀ·F that hold the `wrench` F = [f (N); n (N·m)] the end
+    effector applies to its environment, F expressed like a twist of `reference` (so a `local` wrench is in the
+    frame's axes at its origin or `point`); with `gravity`, plus g(q), the torques that hold the links' weight.
+
+    Pinocchio: `getFrameJacobian` (Jᵀ·F), `computeGeneralizedGravity` (g(q)), `rnea` with external forces for
+    `joint_wrenches` (the wrench each joint transmits, Craig's fᵢ and nᵢ); Robotics Toolbox: `pay(W, q)` has
+    the opposite sign (the load applied on the robot), `gravload(q)` is g(q).
+    """
     robot, body = call.robot, call.body
     query, echo = frame_query(robot, body)
     wrenches = per_configuration(body.wrench, body.wrenches, call, 6, "wrench", "[fx, fy, fz, nx, ny, nz]")
@@ -258,10 +321,19 @@ async def torques(request: Request, call: Annotated[Call[TorquesRequest], Depend
     ConditioningRequest,
     ConditioningAnswer,
     "Singular values, condition number, manipulability, ellipsoid and its gradient",
+    codes=(*COMPUTE_ERRORS, 406),
 )
 async def conditioning(
     request: Request, call: Annotated[Call[ConditioningRequest], Depends(compute_call(ConditioningRequest))]
 ) -> Response:
+    """How well conditioned the selected `rows` of the Jacobian are at `q`: singular values σ₁ ≥ … ≥ σₖ, rank,
+    condition number σmax/σmin (null at a singularity), σmin/σmax, Yoshikawa's manipulability
+    w = √det(J·Jᵀ) = σ₁·…·σₖ (Corke's `manipulability(q)`, method `yoshikawa`), det J for a square J, the
+    velocity manipulability ellipsoid (semi-axes σᵢ along the left singular vectors) and ∂w/∂q (for null-space
+    motion away from singularities). Units follow the rows: m/s per rad/s for the translational rows, rad/s per
+    rad/s for the rotational ones, so `rows: translation` or `rotation` is the meaningful choice for mixed
+    units. Pinocchio: `getFrameJacobian`; numpy's SVD. JSON only (406 to `Accept: application/x-npy`).
+    """
     robot, body = call.robot, call.body
     query, echo = frame_query(robot, body)
     names = ROW_SETS[body.rows] if isinstance(body.rows, str) else list(dict.fromkeys(body.rows))
@@ -318,6 +390,17 @@ def _robot_transform(kind: str) -> Callable[..., Any]:
     return transform
 
 
+ROBOT_TRANSFORM_DOCS = {
+    "twist": "The twist ᴮV = [v (m/s); ω (rad/s)] given at the origin of `from_frame` B in its axes, moved to "
+    "`to_frame` A with the pose ᴬT_B the robot has at `q`: `rigid` (default) applies the adjoint "
+    "ᴬV = [[R, p×R], [0, R]]·ᴮV (the same motion seen at A's origin), `rotate` only changes axes, diag(R, R). "
+    "The answer also gives the 6×6 matrix. Pinocchio: `SE3.toActionMatrix()`; Robotics Toolbox: `SE3.Ad()`.",
+    "wrench": "The wrench ᴮF = [f (N); n (N·m)] given at the origin of `from_frame` B in its axes, moved to "
+    "`to_frame` A with the pose ᴬT_B the robot has at `q`: `rigid` (default) applies ᴬF = [[R, 0], [p×R, R]]·ᴮF "
+    "(the same load about A's origin; the dual of the twist map), `rotate` only changes axes, diag(R, R). "
+    "Pinocchio: `SE3.toDualActionMatrix()`; Robotics Toolbox: `SE3.Ad().T` of the inverse pose.",
+}
+
 for _kind in ("twist", "wrench"):
     route(
         f"/transforms/{_kind}",
@@ -325,4 +408,6 @@ for _kind in ("twist", "wrench"):
         RobotTransformAnswer,
         f"Move a {_kind} from one robot frame to another at q",
         f"the moved {_kind}, shape (B, 6)",
+        name=f"robot_transform_{_kind}",
+        description=ROBOT_TRANSFORM_DOCS[_kind],
     )(_robot_transform(_kind))

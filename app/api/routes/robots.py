@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, File, Form, Response, UploadFile, status
+from fastapi import APIRouter, Body, Depends, File, Form, Path, Response, UploadFile, status
 from starlette.concurrency import run_in_threadpool
 
 from ...errors import TooLarge
@@ -12,9 +12,10 @@ from ...kinematics.robot import Robot
 from ...registry.catalog import catalog
 from ...registry.urdf import decode_urdf
 from ..deps import RegistryDep, RobotDep, SettingsDep, require_compute, require_write
+from ..examples import LOAD_ROBOT
 from ..responses import NumpyJSONResponse
 from ..routing import OrjsonRoute
-from ..schemas import CatalogEntryOut, LoadRobot, RobotSummary
+from ..schemas import CatalogEntryOut, LoadRobot, RobotSummary, errors
 
 router = APIRouter(route_class=OrjsonRoute, prefix="/robots", tags=["robots"])
 
@@ -45,8 +46,13 @@ def _loaded(robot_id: str, robot: Robot, created: bool) -> Response:
     response_model=list[CatalogEntryOut],
     summary="Built-in robots loadable by name",
     dependencies=[Depends(require_compute)],
+    operation_id="catalog",
+    responses=errors(401),
 )
 def list_catalog(registry: RegistryDep) -> Response:
+    """Every built-in robot: the DH tables in the repository's `robots/` folder (`puma560`, `stanford`, …) and
+    the arm URDFs example-robot-data ships (`ur5`, `panda`, …), with their joint counts and tip frames. Any of
+    these names works as `robot_id` in the compute paths without loading it first."""
     out = []
     for name, entry in catalog().items():
         robot = registry.builtin(name)
@@ -67,10 +73,20 @@ def list_catalog(registry: RegistryDep) -> Response:
     response_model=RobotSummary,
     status_code=201,
     summary="Load a robot: a built-in by name, a URDF document or a DH table",
-    responses={200: {"description": "the same robot was already loaded"}, 422: {"description": "malformed URDF/DH"}},
+    responses={
+        200: {"description": "the same robot was already loaded", "model": RobotSummary},
+        **errors(401, 404, 409, 413, 422, 503, 507),
+    },
     dependencies=[Depends(require_write)],
 )
-def load_robot(body: LoadRobot, registry: RegistryDep) -> Response:
+def load_robot(body: Annotated[LoadRobot, Body(openapi_examples=LOAD_ROBOT)], registry: RegistryDep) -> Response:
+    """Build a robot (a Pinocchio model) from exactly one of `builtin` (a catalog name), `urdf` (a URDF document;
+    optional `name` and `tip_frame`) or `dh` (a Denavit–Hartenberg table: `standard` ⁱ⁻¹Aᵢ = Rz(θ)·Tz(d)·Tx(a)·Rx(α)
+    or Craig's `modified` ⁱ⁻¹Tᵢ = Rx(α)·Tx(a)·Rz(θ)·Tz(d), as the Robotics Toolbox's `DHRobot` of
+    `RevoluteDH`/`RevoluteMDH` links), store it and answer its summary. The id is derived from the content: loading
+    the same source again answers 200 with the same id. Pinocchio: `buildModelFromXML` for URDF; DH tables are
+    built joint by joint. A malformed document answers 422 with the parser's reason and stores nothing.
+    """
     if body.builtin is not None:
         return _loaded(*registry.load_builtin(body.builtin))
     if body.urdf is not None:
@@ -85,6 +101,7 @@ def load_robot(body: LoadRobot, registry: RegistryDep) -> Response:
     status_code=201,
     summary="Load a URDF file (multipart field `file`)",
     dependencies=[Depends(require_write)],
+    responses={200: {"description": "the same robot was already loaded", "model": RobotSummary}, **errors(400, 401, 409, 413, 422, 503, 507)},
 )
 async def upload_robot(
     registry: RegistryDep,
@@ -93,8 +110,9 @@ async def upload_robot(
     name: Annotated[str | None, Form(max_length=200)] = None,
     tip_frame: Annotated[str | None, Form(max_length=200)] = None,
 ) -> Response:
-    """The file's bytes are decoded as XML says (BOM, UTF-16/32 without one, the declared encoding);
-    the text is then checked, stored and built exactly like the `urdf` field of `POST /robots`."""
+    """Load a URDF from a file upload (`curl -F file=@robot.urdf -F tip_frame=tool0`). The file's bytes are
+    decoded as XML says (BOM, UTF-16/32 without one, the declared encoding); the text is then checked, stored
+    and built exactly like the `urdf` field of `POST /robots`, and the answer is the same robot summary."""
     raw = await file.read(settings.max_urdf_bytes + 1)
     if len(raw) > settings.max_urdf_bytes:
         raise TooLarge(f"file is over {settings.max_urdf_bytes} bytes, the limit (KINSERVE_MAX_URDF_BYTES)")
@@ -105,8 +123,15 @@ async def upload_robot(
     return _loaded(*(await run_in_threadpool(load)))
 
 
-@router.get("", response_model=list[RobotSummary], summary="Loaded robots", dependencies=[Depends(require_compute)])
+@router.get(
+    "",
+    response_model=list[RobotSummary],
+    summary="Loaded robots",
+    dependencies=[Depends(require_compute)],
+    responses=errors(401, 503),
+)
 def list_robots(registry: RegistryDep) -> Response:
+    """The summary of every robot loaded into the data directory (built-ins answer by name without being listed)."""
     return NumpyJSONResponse([summary(robot_id, robot) for robot_id, robot in registry.loaded()])
 
 
@@ -115,14 +140,24 @@ def list_robots(registry: RegistryDep) -> Response:
     response_model=RobotSummary,
     summary="One robot (a loaded id or a built-in name)",
     dependencies=[Depends(require_compute)],
+    operation_id="get_robot",
+    responses=errors(401, 404, 413, 503),
 )
 def get_robot_summary(robot_id: str, robot: RobotDep) -> Response:
+    """The robot's summary: its joints in the order `q` takes them (type, limits in rad or m, axis), every frame
+    name, each frame's parent (to draw it), its tip frame and whether it has inertial data (for `gravity`)."""
     return NumpyJSONResponse(summary(robot_id, robot))
 
 
 @router.delete(
-    "/{robot_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Depends(require_write)], summary="Forget a loaded robot"
+    "/{robot_id}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    dependencies=[Depends(require_write)],
+    summary="Forget a loaded robot",
+    responses=errors(401, 404, 503, 507),
 )
-def delete_robot(robot_id: str, registry: RegistryDep) -> Response:
+def delete_robot(robot_id: Annotated[str, Path(description="id of a loaded robot (from POST /robots)")], registry: RegistryDep) -> Response:
+    """Remove a loaded robot from the data directory (every worker and replica forgets it). Built-in robots
+    stay addressable by name; deleting one that was never loaded answers 404."""
     registry.delete(robot_id)
     return Response(status_code=204)
