@@ -10,16 +10,61 @@ import uvicorn
 from .config import get_settings
 from .server import PROTOCOL_PATH, raise_nofile_limit
 
+EPILOG = """\
+Every other setting is a KINSERVE_* environment variable (limits, API token, CORS origins…; see the README's
+Configuration table), read by each worker. Once started: the API at http://HOST:PORT/robots…, the page at /,
+browsable API docs at /docs (Swagger UI) and /redoc (ReDoc), served from the package, no internet needed.
+
+examples:
+  kinserve                                    # 127.0.0.1:8000, robots kept in ./data
+  kinserve --port 8001 --workers 2 --data-dir /var/lib/kinserve
+  KINSERVE_API_TOKEN=s3cret kinserve --host 0.0.0.0
+"""
+
+
+def parser() -> argparse.ArgumentParser:
+    """The command line; each flag's default is its KINSERVE_* variable's value, or the built-in default."""
+    settings = get_settings()
+    cli = argparse.ArgumentParser(
+        prog="kinserve",
+        description="Serve robot kinematics over HTTP/JSON: forward kinematics, Jacobians, twists, wrenches, torques "
+        "and conditioning of URDF, DH and built-in robots, computed by Pinocchio.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    cli.add_argument(
+        "--host",
+        default=settings.host,
+        help="address to listen on; 0.0.0.0 for every interface (default: %(default)s; KINSERVE_HOST sets it)",
+    )
+    cli.add_argument("--port", type=int, default=settings.port, help="TCP port (default: %(default)s; KINSERVE_PORT sets it)")
+    cli.add_argument(
+        "--workers",
+        type=int,
+        default=settings.workers,
+        help="worker processes; they share the data directory, so a robot loaded through one is known to all "
+        "(default: %(default)s; KINSERVE_WORKERS sets it)",
+    )
+    cli.add_argument(
+        "--data-dir",
+        default=str(settings.data_dir),
+        metavar="DIR",
+        help="folder where loaded robots are kept, one JSON file each; created if missing, kept across restarts "
+        "(default: %(default)s; KINSERVE_DATA_DIR sets it)",
+    )
+    cli.add_argument(
+        "--log-level",
+        default=settings.log_level,
+        type=str.lower,
+        choices=["critical", "error", "warning", "info", "debug", "trace"],
+        help="server log level; info and below also log each request (default: %(default)s; KINSERVE_LOG_LEVEL sets it)",
+    )
+    return cli
+
 
 def main(argv: list[str] | None = None) -> None:
     settings = get_settings()
-    parser = argparse.ArgumentParser(prog="kinserve", description="Pinocchio-backed robot kinematics service")
-    parser.add_argument("--host", default=settings.host)
-    parser.add_argument("--port", type=int, default=settings.port)
-    parser.add_argument("--workers", type=int, default=settings.workers)
-    parser.add_argument("--data-dir", default=str(settings.data_dir))
-    parser.add_argument("--log-level", default=settings.log_level)
-    args = parser.parse_args(argv)
+    args = parser().parse_args(argv)
     # Worker processes read their settings from the environment.
     os.environ["KINSERVE_DATA_DIR"] = os.path.abspath(args.data_dir)
     os.environ["KINSERVE_LOG_LEVEL"] = args.log_level

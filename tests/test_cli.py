@@ -1,0 +1,26 @@
+"""`kinserve --help` describes every flag, and the flags reach the server's settings."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from app.cli import parser
+
+
+def test_help_describes_every_flag_with_its_variable_and_default() -> None:
+    cli = parser()
+    flags = [a for a in cli._actions if a.option_strings and a.dest != "help"]
+    assert {a.dest for a in flags} == {"host", "port", "workers", "data_dir", "log_level"}
+    for action in flags:
+        assert action.help and len(action.help) > 20, action.dest
+        assert f"KINSERVE_{action.dest.upper()}" in action.help and "%(default)s" in action.help, action.dest
+    text = subprocess.run([sys.executable, "-m", "app.cli", "--help"], capture_output=True, text=True, check=True).stdout
+    for words in ("--data-dir DIR", "KINSERVE_DATA_DIR", "/docs", "examples:", "(default: 8000; KINSERVE_PORT sets it)"):
+        assert words in text, words
+
+
+def test_log_level_is_case_insensitive_and_checked() -> None:
+    assert parser().parse_args(["--log-level", "WARNING"]).log_level == "warning"
+    done = subprocess.run([sys.executable, "-m", "app.cli", "--log-level", "loud"], capture_output=True, text=True)
+    assert done.returncode == 2 and "invalid choice: 'loud'" in done.stderr
