@@ -1,0 +1,36 @@
+"""kinserve's Python client: ``from kinserve import Client``.
+
+Depends only on httpx and numpy (it does not import the service). See :mod:`kinserve.client`.
+"""
+
+from .client import NPY_MIN_BATCH, Client, Robot
+from .errors import (
+    BadRequest,
+    Conflict,
+    InvalidInput,
+    KinserveError,
+    NotAcceptable,
+    NotFound,
+    ServerError,
+    StorageError,
+    TooLarge,
+    Unauthorized,
+    Unavailable,
+)
+
+__all__ = [
+    "NPY_MIN_BATCH",
+    "BadRequest",
+    "Client",
+    "Conflict",
+    "InvalidInput",
+    "KinserveError",
+    "NotAcceptable",
+    "NotFound",
+    "Robot",
+    "ServerError",
+    "StorageError",
+    "TooLarge",
+    "Unauthorized",
+    "Unavailable",
+]
