@@ -47,7 +47,7 @@ def main() -> None:
                 for client in (json_client, npy_client):
                     robot = client.robot("ur5")
                     getattr(robot, method)(Q)  # warm: the model is built, the connection open
-                    row.append(median_ms(lambda robot=robot, method=method: getattr(robot, method)(Q), args.repeat))
+                    row.append(median_ms(lambda robot=robot, method=method, Q=Q: getattr(robot, method)(Q), args.repeat))
             print(f"{B:>5} {row[0]:>12.2f} {row[1]:>11.2f} {row[2]:>11.2f} {row[3]:>10.2f}")
         json_client.close()
         npy_client.close()
