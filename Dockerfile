@@ -35,6 +35,7 @@ root = pathlib.Path(str(m.distribution('example-robot-data').locate_file('cmeel.
 shutil.rmtree(pathlib.Path(str(m.distribution('pin').locate_file('cmeel.prefix/include'))), ignore_errors=True)"
 
 COPY app ./app
+COPY kinserve ./kinserve
 RUN pip install --no-cache-dir --no-deps . \
  && rm -rf /src/build /src/*.egg-info \
  && groupadd --gid 10001 kinserve \
