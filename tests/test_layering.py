@@ -38,3 +38,16 @@ def test_kinematics_takes_arrays_not_schemas() -> None:
     """Robot sources are validated once, by the registry's pydantic models (app/registry/sources.py); the
     kinematics layer sees Pinocchio models and arrays only."""
     assert "pydantic" not in imports("kinematics")
+
+
+def test_the_client_needs_httpx_and_numpy_only() -> None:
+    """`kinserve/` (the Python client) installs without the service: httpx, numpy and the standard library."""
+    found: set[str] = set()
+    for path in (APP.parent / "kinserve").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                found |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                found.add((node.module or "").split(".")[0])
+    third_party = {n for n in found if n not in sys.stdlib_module_names and n != "__future__"}
+    assert third_party == {"httpx", "numpy"}, third_party
