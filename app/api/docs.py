@@ -10,13 +10,18 @@ script; ReDoc starts itself from its ``<redoc spec-url>`` element.
 
 from __future__ import annotations
 
+import json
 from html import escape
 from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.responses import HTMLResponse
 
+from .schemas import ERROR_RESPONSES
+
 VENDOR = "/static/vendor"
+ERROR_SCHEMA = {"$ref": "#/components/schemas/ErrorOut"}
+UNPROCESSABLE = str(ERROR_RESPONSES[422]["description"])
 SWAGGER_PATH, REDOC_PATH = "/docs", "/redoc"
 
 SWAGGER_PAGE = """<!doctype html>
@@ -68,18 +73,23 @@ def add_docs(app: FastAPI) -> None:
 
 
 def polish(document: dict[str, Any]) -> dict[str, Any]:
-    """Finishing touches FastAPI's generator cannot be told: drop the generic 422 it adds to operations that
-    have parameters but cannot answer 422 (a robot id is any string), and the schemas only that 422 used."""
+    """Finishing touches FastAPI's generator cannot be told. It adds a generic 422 (its HTTPValidationError
+    schema) to every operation with parameters that does not declare one: an operation without a body cannot
+    answer 422 (a robot id is any string), so it loses it; one with a body gets the service's {"detail"} form.
+    The schemas only that 422 used go too."""
     for operations in document.get("paths", {}).values():
         for operation in operations.values():
             answer = operation.get("responses", {}).get("422", {})
             schema = answer.get("content", {}).get("application/json", {}).get("schema", {})
             if schema.get("$ref", "").endswith("/HTTPValidationError"):
-                del operation["responses"]["422"]
+                if "requestBody" in operation:
+                    operation["responses"]["422"] = {"description": UNPROCESSABLE, "content": {"application/json": {"schema": ERROR_SCHEMA}}}
+                else:
+                    del operation["responses"]["422"]
     schemas = document.get("components", {}).get("schemas", {})
-    text = str(document.get("paths"))
-    for name in ("HTTPValidationError", "ValidationError"):
-        if name in schemas and f"/{name}'" not in text:
+    used = json.dumps(document.get("paths", {}))
+    for name in ("HTTPValidationError", "ValidationError"):  # the second is used by the first only
+        if name in schemas and f'"#/components/schemas/{name}"' not in used:
             del schemas[name]
     return document
 
