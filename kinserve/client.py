@@ -29,7 +29,7 @@ import numpy as np
 from .errors import error_for
 
 NPY = "application/x-npy"
-NPY_MIN_BATCH = 64  # configurations from which a batch travels as .npy (measured: bench/client_npy.py)
+NPY_MIN_BATCH = 32  # batch size from which .npy is faster end to end (bench/client_npy.py: at 32, 3.0 vs 3.6 ms)
 DEFAULT_URL = "http://127.0.0.1:8000"
 
 ArrayLike = Any  # a sequence of numbers, nested sequences, or a numpy array
