@@ -138,7 +138,7 @@ def test_each_operation_lists_only_errors_it_can_answer_with_the_detail_schema(a
     errors = {(m, p): {int(s) for s in op["responses"] if int(s) >= 400} for p, m, op in operations(document)}
     assert errors[("get", "/health")] == set()
     assert errors[("get", "/robots/catalog")] == {401}
-    assert errors[("post", "/transforms/twist")] == {401, 413, 422}  # no robot: no 404, no store
+    assert errors[("post", "/transforms/twist")] == {400, 401, 413, 422}  # no robot: no 404, no store; 400: not UTF-8
     assert errors[("post", "/robots/{robot_id}/jacobian")] == {401, 404, 413, 422, 503}
     assert 406 in errors[("post", "/robots/{robot_id}/conditioning")]  # the one JSON-only compute answer
     assert {409, 507} <= errors[("post", "/robots")] and 409 not in errors[("post", "/robots/{robot_id}/fk")]

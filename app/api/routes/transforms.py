@@ -28,7 +28,7 @@ def _transform(kind: str, body: TwistTransformRequest | WrenchTransformRequest) 
     "/transforms/twist",
     dependencies=[Depends(require_compute)],
     response_model=TransformAnswer,
-    responses=errors(401, 413, 422),
+    responses=errors(400, 401, 413, 422),
     summary="ᴬV = M·ᴮV for a pose ᴬT_B",
 )
 async def transform_twist(body: Annotated[TwistTransformRequest, Body(openapi_examples=TRANSFORM_TWIST)]) -> Response:
@@ -45,7 +45,7 @@ async def transform_twist(body: Annotated[TwistTransformRequest, Body(openapi_ex
     "/transforms/wrench",
     dependencies=[Depends(require_compute)],
     response_model=TransformAnswer,
-    responses=errors(401, 413, 422),
+    responses=errors(400, 401, 413, 422),
     summary="ᴬF = M·ᴮF for a pose ᴬT_B",
 )
 async def transform_wrench(body: Annotated[WrenchTransformRequest, Body(openapi_examples=TRANSFORM_WRENCH)]) -> Response:
