@@ -3,7 +3,7 @@
 Depends only on httpx and numpy (it does not import the service). See :mod:`kinserve.client`.
 """
 
-from .client import NPY_MIN_BATCH, Client, Robot
+from .client import NPY_MIN_BATCH, AsyncClient, AsyncRobot, Client, Robot
 from .errors import (
     BadRequest,
     Conflict,
@@ -20,6 +20,8 @@ from .errors import (
 
 __all__ = [
     "NPY_MIN_BATCH",
+    "AsyncClient",
+    "AsyncRobot",
     "BadRequest",
     "Client",
     "Conflict",

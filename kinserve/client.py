@@ -10,17 +10,22 @@ A (dof,) array of joint values asks for one answer, a (B, dof) array for a batch
 `qs`). Batches of at least :data:`NPY_MIN_BATCH` configurations travel as NumPy ``.npy`` both ways when the
 method's answer is one array (it is faster from there on: ``bench/client_npy.py``). Units are SI (m, rad, N,
 N·m, s); twists are [vx, vy, vz, wx, wy, wz], wrenches [fx, fy, fz, nx, ny, nz].
+
+:class:`AsyncClient` is the same on ``httpx.AsyncClient`` (``await ur5.jacob0(q)``): every method is written
+once, as a plan that yields its requests and reads their answers (:class:`RobotPlans`, :class:`ClientPlans`),
+and :func:`op` / :func:`aop` make the blocking and the awaitable method of it.
 """
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Awaitable, Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Concatenate, ParamSpec, TypeVar
 from urllib.parse import quote
 
 import httpx
@@ -32,6 +37,9 @@ NPY = "application/x-npy"
 NPY_MIN_BATCH = 32  # batch size from which .npy is faster end to end (bench/client_npy.py: at 32, 3.0 vs 3.6 ms)
 DEFAULT_URL = "http://127.0.0.1:8000"
 
+S = TypeVar("S")
+P = ParamSpec("P")
+T = TypeVar("T")
 ArrayLike = Any  # a sequence of numbers, nested sequences, or a numpy array
 Frames = str | Sequence[str] | None
 
@@ -158,13 +166,12 @@ class Calls:
         return Request("POST", self.path(endpoint), json={key: Q.tolist(), **body}), batched
 
 
-def per_configuration(name: str, value: ArrayLike | None, width: int | None = None) -> dict[str, Any]:
-    """``{name: v}`` for one vector applied to every configuration, ``{plural: V}`` for a (B, k) array."""
+def per_configuration(name: str, value: ArrayLike | None) -> dict[str, Any]:
+    """``{name: v}`` for one vector applied to every configuration, ``{plural: V}`` for a (B, k) array (the
+    service checks the lengths and answers 422 naming the field)."""
     if value is None:
         return {}
     array = np.asarray(value, dtype=float)
-    if width is not None and array.shape[-1:] != (width,):
-        raise ValueError(f"{name} has shape {array.shape}; expected ({width},) or (B, {width})")
     return {PLURAL[name] if array.ndim == 2 else name: array.tolist()}
 
 
@@ -193,24 +200,68 @@ def poses_from(answer: Any, batched: bool, names: list[str] | None, one: bool) -
     return stacked[order[0]] if one else stacked
 
 
-class Robot:
-    """A robot of the service: a loaded id or a built-in name. Methods take q as (dof,) or (B, dof) arrays."""
+Plan = Generator[Request, httpx.Response, T]  # the requests of one call, and what it makes of their answers
 
-    def __init__(self, client: Client, robot_id: str, summary: dict[str, Any] | None = None) -> None:
+
+def op(plan: Callable[Concatenate[S, P], Plan[T]]) -> Callable[Concatenate[S, P], T]:
+    """A blocking method from a plan: each request it yields is sent by the object's ``client``."""
+
+    @functools.wraps(plan)
+    def run(self: S, *args: P.args, **kwargs: P.kwargs) -> T:
+        client: Client = getattr(self, "client", None) or self  # type: ignore[assignment]  # a robot's client, or the client
+        steps = plan(self, *args, **kwargs)
+        try:
+            request = next(steps)
+            while True:
+                request = steps.send(client._send(request))
+        except StopIteration as done:
+            return done.value  # type: ignore[no-any-return]
+
+    run.__name__ = run.__qualname__ = plan.__name__.lstrip("_")
+    return run
+
+
+def aop(plan: Callable[Concatenate[S, P], Plan[T]]) -> Callable[Concatenate[S, P], Awaitable[T]]:
+    """The ``async`` twin of :func:`op`: the same plan, its requests sent by an :class:`AsyncClient`."""
+
+    @functools.wraps(plan)
+    async def run(self: S, *args: P.args, **kwargs: P.kwargs) -> T:
+        client: AsyncClient = getattr(self, "client", None) or self  # type: ignore[assignment]
+        steps = plan(self, *args, **kwargs)
+        try:
+            request = next(steps)
+            while True:
+                request = steps.send(await client._send(request))
+        except StopIteration as done:
+            return done.value  # type: ignore[no-any-return]
+
+    run.__name__ = run.__qualname__ = plan.__name__.lstrip("_")
+    return run
+
+
+class RobotPlans:
+    """What a robot's methods send and how they read the answers, once for :class:`Robot` and :class:`AsyncRobot`."""
+
+    def __init__(self, client: Any, robot_id: str, summary: dict[str, Any] | None = None) -> None:
         self.client = client
         self.id = robot_id
         self._summary = summary
         self._calls = Calls(robot_id, client.npy_min_batch)
 
     def __repr__(self) -> str:
-        return f"Robot({self.id!r})"
+        return f"{type(self).__name__}({self.id!r})"
 
     # ------------------------------------------------------------------ description
+    def _describe(self) -> Plan[dict[str, Any]]:
+        """The robot's summary (GET /robots/{id}): joints in `q` order, frames, tip_frame, has_inertia, …"""
+        if self._summary is None:
+            self._summary = (yield Request("GET", robot_path(self.id))).json()
+        return self._summary
+
     @property
     def summary(self) -> dict[str, Any]:
-        """The robot's summary (GET /robots/{id}): joints, frames, tip_frame, … (fetched once)."""
         if self._summary is None:
-            self._summary = self.client._send(Request("GET", robot_path(self.id))).json()
+            raise RuntimeError(f"the summary of {self.id!r} is not fetched yet: call describe() first")
         return self._summary
 
     @property
@@ -230,31 +281,31 @@ class Robot:
         return str(self.summary["tip_frame"])
 
     # ------------------------------------------------------------------ any endpoint
-    def compute(self, endpoint: str, q: ArrayLike | Mapping[str, float], **fields: Any) -> dict[str, Any]:
+    def _compute(self, endpoint: str, q: ArrayLike | Mapping[str, float], **fields: Any) -> Plan[dict[str, Any]]:
         """POST /robots/{id}/{endpoint} with ``q`` and ``fields``: the whole JSON answer, numbers as numpy arrays."""
         request, _ = self._calls.compute(endpoint, q, fields, want_array=False)
-        return to_numpy(self.client._send(request).json())  # type: ignore[no-any-return]
+        return to_numpy((yield request).json())  # type: ignore[no-any-return]
 
-    def _array(self, endpoint: str, q: ArrayLike | Mapping[str, float], fields: dict[str, Any], key: str) -> np.ndarray:
+    def _array(self, endpoint: str, q: ArrayLike | Mapping[str, float], fields: dict[str, Any], key: str) -> Plan[np.ndarray]:
         request, _ = self._calls.compute(endpoint, q, fields, want_array=True)
-        response = self.client._send(request)
+        response = yield request
         if response.headers.get("content-type", "").startswith(NPY):
             return npy_array(response)
         return np.asarray(response.json()[key], dtype=float)
 
     # ------------------------------------------------------------------ kinematics (toolbox names)
-    def fkine(self, q: ArrayLike | Mapping[str, float], frames: Frames = None) -> np.ndarray | dict[str, np.ndarray]:
+    def _fkine(self, q: ArrayLike | Mapping[str, float], frames: Frames = None) -> Plan[np.ndarray | dict[str, np.ndarray]]:
         """World poses ᵂT_F as 4×4 matrices (m): of the tip frame (``frames=None``) or one named frame, a (4, 4)
         array, (B, 4, 4) for a batch; with a list of names or ``"all"``, a dict {name: array}. Toolbox: ``fkine``."""
         field, one = frames_field(frames)
         request, batched = self._calls.compute("fk", q, {"frames": field}, want_array=True)
-        response = self.client._send(request)
+        response = yield request
         if response.headers.get("content-type", "").startswith(NPY):
-            names = self.frames if field == "all" else field
+            names = (yield from self._describe())["frames"] if field == "all" else field
             return poses_from(npy_array(response), batched, names, one)
         return poses_from(response.json(), batched, None, one)
 
-    def jacobian(
+    def _jacobian(
         self,
         q: ArrayLike | Mapping[str, float],
         frame: str | None = None,
@@ -263,7 +314,7 @@ class Robot:
         expressed_in: str | None = None,
         kind: str = "geometric",
         orientation: str | None = None,
-    ) -> np.ndarray:
+    ) -> Plan[np.ndarray]:
         """The 6×dof Jacobian ((B, 6, dof) for a batch) of ``frame`` (default: the tip), of a ``point`` on it
         ([x, y, z] in its axes, m), in ``reference`` world | local | spatial, optionally ``expressed_in`` another
         frame's axes; ``kind="analytical"`` for angle rates of ``orientation`` rpy | rpy_xyz | euler_zyz."""
@@ -276,36 +327,36 @@ class Robot:
             "orientation": orientation,
             "include_pose": False,
         }
-        return self._array("jacobian", q, fields, "jacobian")
+        return (yield from self._array("jacobian", q, fields, "jacobian"))
 
-    def jacob0(self, q: ArrayLike | Mapping[str, float], frame: str | None = None, point: ArrayLike | None = None) -> np.ndarray:
+    def _jacob0(self, q: ArrayLike | Mapping[str, float], frame: str | None = None, point: ArrayLike | None = None) -> Plan[np.ndarray]:
         """The Jacobian in world axes at the frame's origin (Corke's ``jacob0``, Craig's ⁰J)."""
-        return self.jacobian(q, frame, "world", point)
+        return (yield from self._jacobian(q, frame, "world", point))
 
-    def jacobe(self, q: ArrayLike | Mapping[str, float], frame: str | None = None, point: ArrayLike | None = None) -> np.ndarray:
+    def _jacobe(self, q: ArrayLike | Mapping[str, float], frame: str | None = None, point: ArrayLike | None = None) -> Plan[np.ndarray]:
         """The Jacobian in the frame's own axes (Corke's ``jacobe``, Craig's ᴺJ)."""
-        return self.jacobian(q, frame, "local", point)
+        return (yield from self._jacobian(q, frame, "local", point))
 
-    def jacob0_dot(
+    def _jacob0_dot(
         self, q: ArrayLike, qd: ArrayLike, frame: str | None = None, reference: str = "world", point: ArrayLike | None = None
-    ) -> np.ndarray:
+    ) -> Plan[np.ndarray]:
         """dJ/dt at (q, q̇), 6×dof ((B, 6, dof) for a batch), in ``reference`` (Corke's ``jacob0_dot``)."""
         fields = {"frame": frame, "reference": reference, "point": point, "include_pose": False, **per_configuration("qdot", qd)}
-        return np.asarray(self.compute("jacobian", q, **fields)["jacobian_dot"], dtype=float)
+        return np.asarray((yield from self._compute("jacobian", q, **fields))["jacobian_dot"], dtype=float)
 
-    def velocity(
+    def _velocity(
         self,
         q: ArrayLike | Mapping[str, float],
         qdot: ArrayLike,
         frame: str | None = None,
         reference: str = "world",
         point: ArrayLike | None = None,
-    ) -> np.ndarray:
+    ) -> Plan[np.ndarray]:
         """The twist J·q̇ = [v (m/s); ω (rad/s)], (6,) or (B, 6); ``qdot`` (dof,) for every configuration or (B, dof)."""
         fields = {"frame": frame, "reference": reference, "point": point, **per_configuration("qdot", qdot)}
-        return self._array("velocity", q, fields, "twist")
+        return (yield from self._array("velocity", q, fields, "twist"))
 
-    def inverse_velocity(
+    def _inverse_velocity(
         self,
         q: ArrayLike | Mapping[str, float],
         twist: ArrayLike,
@@ -316,7 +367,7 @@ class Robot:
         axes: Sequence[bool] | None = None,
         qdot_null: ArrayLike | None = None,
         point: ArrayLike | None = None,
-    ) -> np.ndarray:
+    ) -> Plan[np.ndarray]:
         """Joint rates q̇ (rad/s, m/s) for a ``twist`` [v; ω] ((6,) or (B, 6)): J⁺·V (``pinv``) or damped least
         squares (``dls``, λ = ``damping``), only the selected ``axes``, plus null-space motion ``qdot_null``."""
         fields = {
@@ -327,11 +378,11 @@ class Robot:
             "axes": None if axes is None else [bool(a) for a in axes],
             "qdot_null": qdot_null,
             "point": point,
-            **per_configuration("twist", twist, 6),
+            **per_configuration("twist", twist),
         }
-        return self._array("inverse-velocity", q, fields, "qdot")
+        return (yield from self._array("inverse-velocity", q, fields, "qdot"))
 
-    def torques(
+    def _torques(
         self,
         q: ArrayLike | Mapping[str, float],
         wrench: ArrayLike,
@@ -339,45 +390,97 @@ class Robot:
         reference: str = "world",
         point: ArrayLike | None = None,
         gravity: bool = False,
-    ) -> np.ndarray:
+    ) -> Plan[np.ndarray]:
         """τ = Jᵀ·F (N·m, N) holding the ``wrench`` F = [f; n] the tool applies to its environment (+ g(q) with
         ``gravity``), (dof,) or (B, dof). Toolbox: ``pay`` has the opposite sign; ``gravload`` is g(q)."""
-        fields = {"frame": frame, "reference": reference, "point": point, "gravity": gravity, **per_configuration("wrench", wrench, 6)}
-        return self._array("torques", q, fields, "tau")
+        fields = {"frame": frame, "reference": reference, "point": point, "gravity": gravity, **per_configuration("wrench", wrench)}
+        return (yield from self._array("torques", q, fields, "tau"))
 
-    def conditioning(
+    def _conditioning(
         self, q: ArrayLike | Mapping[str, float], frame: str | None = None, reference: str = "world", rows: str | Sequence[str] = "all", **fields: Any
-    ) -> dict[str, Any]:
+    ) -> Plan[dict[str, Any]]:
         """Singular values, rank, condition number, manipulability, determinant, ellipsoid and ∂w/∂q of the
         selected ``rows`` (all | translation | rotation | row names) of the Jacobian, as numpy arrays."""
-        return self.compute("conditioning", q, frame=frame, reference=reference, rows=rows if isinstance(rows, str) else list(rows), **fields)
+        selected = rows if isinstance(rows, str) else list(rows)
+        return (yield from self._compute("conditioning", q, frame=frame, reference=reference, rows=selected, **fields))
 
-    def manipulability(
+    def _manipulability(
         self, q: ArrayLike | Mapping[str, float], frame: str | None = None, rows: str | Sequence[str] = "all", reference: str = "world"
-    ) -> float | np.ndarray:
+    ) -> Plan[float | np.ndarray]:
         """Yoshikawa's w = √det(J·Jᵀ) of the selected ``rows`` (Corke's ``manipulability``; its ``axes="trans"``
         is ``rows="translation"``): a number, or (B,) for a batch."""
-        w = self.conditioning(q, frame, reference, rows, gradient=False)["manipulability"]
+        w = (yield from self._conditioning(q, frame, reference, rows, gradient=False))["manipulability"]
         return w if isinstance(w, np.ndarray) else float(w)
 
     # ------------------------------------------------------------------ frame transforms at q
-    def transform_twist(
+    def _transform_twist(
         self, q: ArrayLike | Mapping[str, float], twist: ArrayLike, from_frame: str, to_frame: str, mode: str = "rigid"
-    ) -> tuple[np.ndarray, np.ndarray]:
+    ) -> Plan[tuple[np.ndarray, np.ndarray]]:
         """A twist given in ``from_frame`` B moved to ``to_frame`` A at q: (ᴬV, the 6×6 matrix), batched with q."""
-        answer = self.compute("transforms/twist", q, twist=plain(np.asarray(twist, dtype=float)), from_frame=from_frame, to_frame=to_frame, mode=mode)
+        fields = {"twist": plain(np.asarray(twist, dtype=float)), "from_frame": from_frame, "to_frame": to_frame, "mode": mode}
+        answer = yield from self._compute("transforms/twist", q, **fields)
         return answer["twist"], answer["matrix"]
 
-    def transform_wrench(
+    def _transform_wrench(
         self, q: ArrayLike | Mapping[str, float], wrench: ArrayLike, from_frame: str, to_frame: str, mode: str = "rigid"
-    ) -> tuple[np.ndarray, np.ndarray]:
+    ) -> Plan[tuple[np.ndarray, np.ndarray]]:
         """A wrench given in ``from_frame`` B moved to ``to_frame`` A at q: (ᴬF, the 6×6 matrix), batched with q."""
-        answer = self.compute("transforms/wrench", q, wrench=plain(np.asarray(wrench, dtype=float)), from_frame=from_frame, to_frame=to_frame, mode=mode)
+        fields = {"wrench": plain(np.asarray(wrench, dtype=float)), "from_frame": from_frame, "to_frame": to_frame, "mode": mode}
+        answer = yield from self._compute("transforms/wrench", q, **fields)
         return answer["wrench"], answer["matrix"]
 
-    def delete(self) -> None:
+    def _delete(self) -> Plan[None]:
         """Forget this loaded robot (DELETE /robots/{id})."""
-        self.client.delete(self.id)
+        yield Request("DELETE", robot_path(self.id))
+
+
+
+class Robot(RobotPlans):
+    """A robot of the service (a loaded id or a built-in name); methods block. q is (dof,) or (B, dof)."""
+
+    client: Client
+    describe = op(RobotPlans._describe)
+    compute = op(RobotPlans._compute)
+    fkine = op(RobotPlans._fkine)
+    jacobian = op(RobotPlans._jacobian)
+    jacob0 = op(RobotPlans._jacob0)
+    jacobe = op(RobotPlans._jacobe)
+    jacob0_dot = op(RobotPlans._jacob0_dot)
+    velocity = op(RobotPlans._velocity)
+    inverse_velocity = op(RobotPlans._inverse_velocity)
+    torques = op(RobotPlans._torques)
+    conditioning = op(RobotPlans._conditioning)
+    manipulability = op(RobotPlans._manipulability)
+    transform_twist = op(RobotPlans._transform_twist)
+    transform_wrench = op(RobotPlans._transform_wrench)
+    delete = op(RobotPlans._delete)
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        """The robot's summary, fetched on first use."""
+        return self.describe()
+
+
+class AsyncRobot(RobotPlans):
+    """:class:`Robot` for an :class:`AsyncClient`: the same methods, awaited (``await robot.describe()`` before
+    reading ``dof``, ``joint_names``… of a robot from :meth:`AsyncClient.robot`)."""
+
+    client: AsyncClient
+    describe = aop(RobotPlans._describe)
+    compute = aop(RobotPlans._compute)
+    fkine = aop(RobotPlans._fkine)
+    jacobian = aop(RobotPlans._jacobian)
+    jacob0 = aop(RobotPlans._jacob0)
+    jacobe = aop(RobotPlans._jacobe)
+    jacob0_dot = aop(RobotPlans._jacob0_dot)
+    velocity = aop(RobotPlans._velocity)
+    inverse_velocity = aop(RobotPlans._inverse_velocity)
+    torques = aop(RobotPlans._torques)
+    conditioning = aop(RobotPlans._conditioning)
+    manipulability = aop(RobotPlans._manipulability)
+    transform_twist = aop(RobotPlans._transform_twist)
+    transform_wrench = aop(RobotPlans._transform_wrench)
+    delete = aop(RobotPlans._delete)
 
 
 def pose_field(pose: Any) -> Any:
@@ -385,9 +488,75 @@ def pose_field(pose: Any) -> Any:
     return pose if isinstance(pose, Mapping) else {"matrix": np.asarray(pose, dtype=float).tolist()}
 
 
-class Client:
+class ClientPlans:
+    """What the client's own methods send and how they read the answers, once for both clients."""
+
+    npy_min_batch: int
+    robot_class: type[RobotPlans] = RobotPlans  # what load_* answer
+
+    def _health(self) -> Plan[dict[str, Any]]:
+        """GET /health: status, versions, robots loaded, the data directory's state."""
+        return (yield Request("GET", "/health")).json()  # type: ignore[no-any-return]
+
+    def _catalog(self) -> Plan[list[dict[str, Any]]]:
+        """The built-in robots: name, source (dh | urdf), dof, description, tip_frame."""
+        return (yield Request("GET", "/robots/catalog")).json()  # type: ignore[no-any-return]
+
+    def _robots(self) -> Plan[list[dict[str, Any]]]:
+        """The summaries of the loaded robots."""
+        return (yield Request("GET", "/robots")).json()  # type: ignore[no-any-return]
+
+    def _loaded(self, request: Request) -> Plan[Any]:
+        summary = (yield request).json()
+        return self.robot_class(self, summary["id"], summary)
+
+    def _load_builtin(self, name: str) -> Plan[Any]:
+        """Load a built-in robot by its catalog name (built-ins also answer by name without loading)."""
+        return (yield from self._loaded(Request("POST", "/robots", json={"builtin": name})))
+
+    def _load_urdf(self, urdf: str | os.PathLike[str], name: str | None = None, tip_frame: str | None = None) -> Plan[Any]:
+        """Load a URDF: a document (text starting with ``<``) or a path to a file, which is uploaded as it is
+        (the service reads its encoding)."""
+        if isinstance(urdf, str) and urdf.lstrip().startswith("<"):
+            fields = {"urdf": urdf, "name": name, "tip_frame": tip_frame}
+            request = Request("POST", "/robots", json={k: v for k, v in fields.items() if v is not None})
+        else:
+            path = Path(urdf)
+            form = {k: v for k, v in {"name": name, "tip_frame": tip_frame}.items() if v is not None}
+            request = Request("POST", "/robots/upload", files={"file": (path.name, path.read_bytes(), "application/xml")}, data=form)
+        return (yield from self._loaded(request))
+
+    def _load_dh(self, table: Mapping[str, Any] | str | os.PathLike[str]) -> Plan[Any]:
+        """Load a DH table: a dict ({"name", "convention", "links", "base"?, "tool"?}) or a path to its JSON file."""
+        data = dict(table) if isinstance(table, Mapping) else json.loads(Path(table).read_text())
+        return (yield from self._loaded(Request("POST", "/robots", json={"dh": data})))
+
+    def _delete(self, robot: str | RobotPlans) -> Plan[None]:
+        """Forget a loaded robot (by id or handle)."""
+        yield Request("DELETE", robot_path(robot.id if isinstance(robot, RobotPlans) else robot))
+
+    def _transform_twist(self, pose: Any, twist: ArrayLike, mode: str = "rigid") -> Plan[tuple[np.ndarray, np.ndarray]]:
+        """ᴬV for a twist ᴮV and a pose ᴬT_B (a 4×4 array or a pose dict): (ᴬV, the 6×6 matrix)."""
+        body = {"pose": pose_field(pose), "twist": plain(np.asarray(twist, dtype=float)), "mode": mode}
+        answer = to_numpy((yield Request("POST", "/transforms/twist", json=body)).json())
+        return answer["twist"], answer["matrix"]
+
+    def _transform_wrench(self, pose: Any, wrench: ArrayLike, mode: str = "rigid") -> Plan[tuple[np.ndarray, np.ndarray]]:
+        """ᴬF for a wrench ᴮF and a pose ᴬT_B (a 4×4 array or a pose dict): (ᴬF, the 6×6 matrix)."""
+        body = {"pose": pose_field(pose), "wrench": plain(np.asarray(wrench, dtype=float)), "mode": mode}
+        answer = to_numpy((yield Request("POST", "/transforms/wrench", json=body)).json())
+        return answer["wrench"], answer["matrix"]
+
+
+def _http_args(url: str, token: str | None, timeout: float) -> dict[str, Any]:
+    return {"base_url": url, "headers": {"authorization": f"Bearer {token}"} if token else {}, "timeout": timeout}
+
+
+class Client(ClientPlans):
     """A client of one kinserve service. ``token`` is sent as ``Authorization: Bearer`` (KINSERVE_API_TOKEN);
     ``timeout`` is seconds per request. Use it as a context manager, or call :meth:`close`."""
+
+    robot_class = Robot
 
     def __init__(
         self,
@@ -397,9 +566,8 @@ class Client:
         npy_min_batch: int = NPY_MIN_BATCH,
         transport: httpx.BaseTransport | None = None,
     ) -> None:
-        headers = {"authorization": f"Bearer {token}"} if token else {}
         self.npy_min_batch = npy_min_batch
-        self.http = httpx.Client(base_url=url, headers=headers, timeout=timeout, transport=transport)
+        self.http = httpx.Client(transport=transport, **_http_args(url, token, timeout))
 
     def __enter__(self) -> Client:
         return self
@@ -413,59 +581,59 @@ class Client:
     def _send(self, request: Request) -> httpx.Response:
         return check(request, self.http.request(request.method, request.path, **request.send_args()))
 
-    # ------------------------------------------------------------------ service and robots
-    def health(self) -> dict[str, Any]:
-        return self._send(Request("GET", "/health")).json()  # type: ignore[no-any-return]
-
-    def catalog(self) -> list[dict[str, Any]]:
-        """The built-in robots: name, source (dh | urdf), dof, description, tip_frame."""
-        return self._send(Request("GET", "/robots/catalog")).json()  # type: ignore[no-any-return]
-
-    def robots(self) -> list[dict[str, Any]]:
-        """The summaries of the loaded robots."""
-        return self._send(Request("GET", "/robots")).json()  # type: ignore[no-any-return]
-
     def robot(self, robot_id: str) -> Robot:
         """A handle on a loaded robot's id or a built-in's name (no request until it is used)."""
         return Robot(self, robot_id)
 
-    def load_builtin(self, name: str) -> Robot:
-        return self._loaded(Request("POST", "/robots", json={"builtin": name}))
+    health = op(ClientPlans._health)
+    catalog = op(ClientPlans._catalog)
+    robots = op(ClientPlans._robots)
+    load_builtin = op(ClientPlans._load_builtin)
+    load_urdf = op(ClientPlans._load_urdf)
+    load_dh = op(ClientPlans._load_dh)
+    delete = op(ClientPlans._delete)
+    transform_twist = op(ClientPlans._transform_twist)
+    transform_wrench = op(ClientPlans._transform_wrench)
 
-    def load_urdf(self, urdf: str | os.PathLike[str], name: str | None = None, tip_frame: str | None = None) -> Robot:
-        """Load a URDF: a document (text starting with ``<``) or a path to a file, which is uploaded as it is
-        (the service reads its encoding)."""
-        if isinstance(urdf, str) and urdf.lstrip().startswith("<"):
-            fields = {"urdf": urdf, "name": name, "tip_frame": tip_frame}
-            return self._loaded(Request("POST", "/robots", json={k: v for k, v in fields.items() if v is not None}))
-        path = Path(urdf)
-        form = {k: v for k, v in {"name": name, "tip_frame": tip_frame}.items() if v is not None}
-        files = {"file": (path.name, path.read_bytes(), "application/xml")}
-        return self._loaded(Request("POST", "/robots/upload", files=files, data=form))
 
-    def load_dh(self, table: Mapping[str, Any] | str | os.PathLike[str]) -> Robot:
-        """Load a DH table: a dict ({"name", "convention", "links", "base"?, "tool"?}) or a path to its JSON file."""
-        data = dict(table) if isinstance(table, Mapping) else json.loads(Path(table).read_text())
-        return self._loaded(Request("POST", "/robots", json={"dh": data}))
+class AsyncClient(ClientPlans):
+    """:class:`Client` on ``httpx.AsyncClient``: the same methods, awaited; ``async with AsyncClient(url) as c``."""
 
-    def delete(self, robot: str | Robot) -> None:
-        """Forget a loaded robot."""
-        robot_id = robot.id if isinstance(robot, Robot) else robot
-        self._send(Request("DELETE", robot_path(robot_id)))
+    robot_class = AsyncRobot
 
-    def _loaded(self, request: Request) -> Robot:
-        summary = self._send(request).json()
-        return Robot(self, summary["id"], summary)
+    def __init__(
+        self,
+        url: str = DEFAULT_URL,
+        token: str | None = None,
+        timeout: float = 30.0,
+        npy_min_batch: int = NPY_MIN_BATCH,
+        transport: httpx.AsyncBaseTransport | None = None,
+    ) -> None:
+        self.npy_min_batch = npy_min_batch
+        self.http = httpx.AsyncClient(transport=transport, **_http_args(url, token, timeout))
 
-    # ------------------------------------------------------------------ transforms without a robot
-    def transform_twist(self, pose: Any, twist: ArrayLike, mode: str = "rigid") -> tuple[np.ndarray, np.ndarray]:
-        """ᴬV for a twist ᴮV and a pose ᴬT_B (a 4×4 array or a pose dict): (ᴬV, the 6×6 matrix)."""
-        body = {"pose": pose_field(pose), "twist": plain(np.asarray(twist, dtype=float)), "mode": mode}
-        answer = to_numpy(self._send(Request("POST", "/transforms/twist", json=body)).json())
-        return answer["twist"], answer["matrix"]
+    async def __aenter__(self) -> AsyncClient:
+        return self
 
-    def transform_wrench(self, pose: Any, wrench: ArrayLike, mode: str = "rigid") -> tuple[np.ndarray, np.ndarray]:
-        """ᴬF for a wrench ᴮF and a pose ᴬT_B (a 4×4 array or a pose dict): (ᴬF, the 6×6 matrix)."""
-        body = {"pose": pose_field(pose), "wrench": plain(np.asarray(wrench, dtype=float)), "mode": mode}
-        answer = to_numpy(self._send(Request("POST", "/transforms/wrench", json=body)).json())
-        return answer["wrench"], answer["matrix"]
+    async def __aexit__(self, *exc: object) -> None:
+        await self.aclose()
+
+    async def aclose(self) -> None:
+        await self.http.aclose()
+
+    async def _send(self, request: Request) -> httpx.Response:
+        return check(request, await self.http.request(request.method, request.path, **request.send_args()))
+
+    def robot(self, robot_id: str) -> AsyncRobot:
+        """A handle on a loaded robot's id or a built-in's name (no request until it is used)."""
+        return AsyncRobot(self, robot_id)
+
+    health = aop(ClientPlans._health)
+    catalog = aop(ClientPlans._catalog)
+    robots = aop(ClientPlans._robots)
+    load_builtin = aop(ClientPlans._load_builtin)
+    load_urdf = aop(ClientPlans._load_urdf)
+    load_dh = aop(ClientPlans._load_dh)
+    delete = aop(ClientPlans._delete)
+    transform_twist = aop(ClientPlans._transform_twist)
+    transform_wrench = aop(ClientPlans._transform_wrench)

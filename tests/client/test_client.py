@@ -3,6 +3,7 @@ both transports (JSON and .npy batches), and typed errors carrying the server's 
 
 from __future__ import annotations
 
+import asyncio
 import json
 from collections.abc import Iterator
 from pathlib import Path
@@ -12,7 +13,7 @@ import httpx
 import numpy as np
 import pytest
 
-from kinserve import Client, InvalidInput, KinserveError, NotAcceptable, NotFound, Unauthorized
+from kinserve import AsyncClient, Client, InvalidInput, KinserveError, NotAcceptable, NotFound, Unauthorized
 from kinserve.client import NPY
 
 from ..live import LiveServer, live_server
@@ -195,3 +196,27 @@ def test_a_token_is_sent_and_a_missing_one_is_a_typed_401(tmp_path: Path) -> Non
         with Client(s.url, token="s3cret") as c:
             assert c.robot("ur5").jacob0(Q).shape == (6, 6)
             assert c.load_dh({"name": "one", "convention": "standard", "links": [{"a": 1, "alpha": 0}]}).dof == 1
+
+
+def test_the_async_client_gives_the_same_answers(server: LiveServer) -> None:
+    async def main() -> None:
+        async with AsyncClient(server.url, npy_min_batch=4) as c:
+            ur5 = c.robot("ur5")
+            summary = await ur5.describe()
+            assert summary["dof"] == 6 and ur5.joint_names[0] == "shoulder_pan_joint"
+            J, Js, T = await asyncio.gather(ur5.jacob0(Q), ur5.jacobe(QS), ur5.fkine(QS, frames="all"))
+            close(J, raw(server, "jacobian", {"q": Q})["jacobian"])
+            close(Js, raw(server, "jacobian", {"qs": QS.tolist(), "reference": "local"})["jacobian"])
+            assert isinstance(T, dict)
+            close(T["tool0"], [p["tool0"]["matrix"] for p in raw(server, "fk", {"qs": QS.tolist()})["poses"]])
+            assert isinstance(await ur5.manipulability(Q), float)
+            robot = await c.load_urdf(TWO_LINK, tip_frame="tool")
+            assert robot.dof == 2 and robot.id in {r["id"] for r in await c.robots()}
+            await robot.delete()
+            with pytest.raises(InvalidInput) as bad:
+                await ur5.torques(Q, [0, 0, 1])
+            assert bad.value.status == 422 and "wrench" in str(bad.value.detail)
+            with pytest.raises(NotFound):
+                await c.delete(robot.id)
+
+    asyncio.run(main())
