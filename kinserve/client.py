@@ -19,6 +19,7 @@ and :func:`op` / :func:`aop` make the blocking and the awaitable method of it.
 from __future__ import annotations
 
 import functools
+import inspect
 import io
 import json
 import os
@@ -203,6 +204,13 @@ def poses_from(answer: Any, batched: bool, names: list[str] | None, one: bool) -
 Plan = Generator[Request, httpx.Response, T]  # the requests of one call, and what it makes of their answers
 
 
+def named(method: Any, plan: Callable[..., Any]) -> Any:
+    """``method`` as help() should show it: the plan's public name, signature (without the Plan) and docstring."""
+    method.__name__ = method.__qualname__ = plan.__name__.lstrip("_")
+    method.__signature__ = inspect.signature(plan).replace(return_annotation=inspect.Signature.empty)
+    return method
+
+
 def op(plan: Callable[Concatenate[S, P], Plan[T]]) -> Callable[Concatenate[S, P], T]:
     """A blocking method from a plan: each request it yields is sent by the object's ``client``."""
 
@@ -217,8 +225,7 @@ def op(plan: Callable[Concatenate[S, P], Plan[T]]) -> Callable[Concatenate[S, P]
         except StopIteration as done:
             return done.value  # type: ignore[no-any-return]
 
-    run.__name__ = run.__qualname__ = plan.__name__.lstrip("_")
-    return run
+    return named(run, plan)
 
 
 def aop(plan: Callable[Concatenate[S, P], Plan[T]]) -> Callable[Concatenate[S, P], Awaitable[T]]:
@@ -235,8 +242,7 @@ def aop(plan: Callable[Concatenate[S, P], Plan[T]]) -> Callable[Concatenate[S, P
         except StopIteration as done:
             return done.value  # type: ignore[no-any-return]
 
-    run.__name__ = run.__qualname__ = plan.__name__.lstrip("_")
-    return run
+    return named(run, plan)
 
 
 class RobotPlans:
