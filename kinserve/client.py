@@ -1,0 +1,645 @@
+"""A Python client of the kinserve HTTP service: numpy arrays in and out, typed errors.
+
+    from kinserve import Client
+    with Client("http://127.0.0.1:8000") as client:
+        ur5 = client.robot("ur5")
+        J = ur5.jacob0([0.1, -1.0, 1.0, 0.2, 0.3, 0.0])      # (6, 6), world axes (Corke's jacob0)
+        Js = ur5.jacob0(np.random.uniform(-3, 3, (1000, 6)))  # (1000, 6, 6): a batch, sent as .npy
+
+A (dof,) array of joint values asks for one answer, a (B, dof) array for a batch of B (the service's `q` and
+`qs`). Batches of at least :data:`NPY_MIN_BATCH` configurations travel as NumPy ``.npy`` both ways when the
+method's answer is one array (it is faster from there on: ``bench/client_npy.py``). Units are SI (m, rad, N,
+N·m, s); twists are [vx, vy, vz, wx, wy, wz], wrenches [fx, fy, fz, nx, ny, nz].
+
+:class:`AsyncClient` is the same on ``httpx.AsyncClient`` (``await ur5.jacob0(q)``): every method is written
+once, as a plan that yields its requests and reads their answers (:class:`RobotPlans`, :class:`ClientPlans`),
+and :func:`op` / :func:`aop` make the blocking and the awaitable method of it.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import io
+import json
+import os
+from collections.abc import Awaitable, Callable, Generator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Concatenate, ParamSpec, TypeVar
+from urllib.parse import quote
+
+import httpx
+import numpy as np
+
+from .errors import error_for
+
+NPY = "application/x-npy"
+NPY_MIN_BATCH = 32  # batch size from which .npy is faster end to end (bench/client_npy.py: at 32, 3.0 vs 3.6 ms)
+DEFAULT_URL = "http://127.0.0.1:8000"
+
+S = TypeVar("S")
+P = ParamSpec("P")
+T = TypeVar("T")
+ArrayLike = Any  # a sequence of numbers, nested sequences, or a numpy array
+Frames = str | Sequence[str] | None
+
+
+@dataclass
+class Request:
+    """One HTTP request of the client, built before it is sent (shared by :class:`Client` and :class:`AsyncClient`)."""
+
+    method: str
+    path: str
+    json: Any = None
+    content: bytes | None = None
+    params: dict[str, str] = field(default_factory=dict)
+    headers: dict[str, str] = field(default_factory=dict)
+    files: dict[str, Any] | None = None
+    data: dict[str, str] | None = None
+
+    def send_args(self) -> dict[str, Any]:
+        args: dict[str, Any] = {"params": self.params or None, "headers": self.headers or None}
+        if self.content is not None:
+            args["content"] = self.content
+        elif self.files is not None:
+            args["files"], args["data"] = self.files, self.data
+        elif self.json is not None:
+            args["json"] = self.json
+        return args
+
+
+def check(request: Request, response: httpx.Response) -> httpx.Response:
+    """``response``, or the typed error its status and ``{"detail"}`` stand for."""
+    if response.status_code >= 400:
+        try:
+            detail = response.json().get("detail", response.text)
+        except (ValueError, AttributeError):
+            detail = response.text
+        raise error_for(response.status_code, detail, request.method, request.path)
+    return response
+
+
+def npy_bytes(array: np.ndarray) -> bytes:
+    buffer = io.BytesIO()
+    np.save(buffer, np.ascontiguousarray(array, dtype=np.float64), allow_pickle=False)
+    return buffer.getvalue()
+
+
+def npy_array(response: httpx.Response) -> np.ndarray:
+    return np.load(io.BytesIO(response.content), allow_pickle=False)  # type: ignore[no-any-return]
+
+
+def to_numpy(value: Any) -> Any:
+    """A JSON answer with its numbers as numpy arrays: lists of numbers (nested: matrices, batches) become arrays
+    (null inside a numeric list becomes NaN); names, objects and single numbers stay as they are."""
+    if isinstance(value, dict):
+        return {k: to_numpy(v) for k, v in value.items()}
+    if isinstance(value, list):
+        if value and all(isinstance(v, dict) for v in value):
+            return [to_numpy(v) for v in value]
+        if any(isinstance(v, str) for v in _leaves(value)):
+            return value
+        try:
+            leaves = list(_leaves(value))
+            array = np.asarray(value, dtype=float if None in leaves else None)
+        except ValueError:  # ragged
+            return [to_numpy(v) for v in value]
+        return array if array.dtype != object else value
+    return value
+
+
+def _leaves(value: Any) -> Any:
+    if isinstance(value, list):
+        for v in value:
+            yield from _leaves(v)
+    else:
+        yield value
+
+
+def query_value(value: Any) -> str:
+    """A field for the query string of an ``.npy`` request: text as it is, anything else as JSON."""
+    return value if isinstance(value, str) else json.dumps(value.tolist() if isinstance(value, np.ndarray) else value)
+
+
+def plain(value: Any) -> Any:
+    """A body field as JSON-ready Python (arrays to lists)."""
+    return value.tolist() if isinstance(value, np.ndarray) else value
+
+
+PLURAL = {"qdot": "qdots", "twist": "twists", "wrench": "wrenches"}  # the fields with one row per configuration
+PLURALS = set(PLURAL.values())  # too big for the query string of an .npy request
+
+
+def robot_path(robot_id: str) -> str:
+    return f"/robots/{quote(robot_id, safe='')}"
+
+
+class Calls:
+    """Builds the requests of one robot's endpoints and reads their answers (no I/O: both clients use it)."""
+
+    def __init__(self, robot_id: str, npy_min_batch: int) -> None:
+        self.robot_id = robot_id
+        self.npy_min_batch = npy_min_batch
+
+    def path(self, endpoint: str) -> str:
+        return f"{robot_path(self.robot_id)}/{endpoint}"
+
+    def compute(self, endpoint: str, q: ArrayLike | Mapping[str, float], fields: dict[str, Any], want_array: bool) -> tuple[Request, bool]:
+        """The request for ``endpoint`` at ``q`` ((dof,), (B, dof) or {joint: value}), and whether it is a batch.
+
+        Per-configuration fields (a (B, k) array for ``qdot``, ``twist`` or ``wrench``) go as their plural
+        (``qdots``…). A batch of at least ``npy_min_batch`` configurations whose other fields are all plain goes
+        as an ``.npy`` body with the fields in the query string, and asks for an ``.npy`` answer when
+        ``want_array`` (the method returns the endpoint's main array only)."""
+        body = {k: plain(v) for k, v in fields.items() if v is not None}
+        if isinstance(q, Mapping):
+            return Request("POST", self.path(endpoint), json={"q": dict(q), **body}), False
+        Q = np.asarray(q, dtype=float)
+        if Q.ndim not in (1, 2):
+            raise ValueError(f"q has shape {Q.shape}; expected (dof,) for one configuration or (B, dof) for a batch")
+        batched = Q.ndim == 2
+        if batched and Q.shape[0] >= self.npy_min_batch and not PLURALS & body.keys():
+            headers = {"content-type": NPY, **({"accept": NPY} if want_array else {})}
+            params = {k: query_value(v) for k, v in body.items()}
+            return Request("POST", self.path(endpoint), content=npy_bytes(Q), params=params, headers=headers), True
+        key = "qs" if batched else "q"
+        return Request("POST", self.path(endpoint), json={key: Q.tolist(), **body}), batched
+
+
+def per_configuration(name: str, value: ArrayLike | None) -> dict[str, Any]:
+    """``{name: v}`` for one vector applied to every configuration, ``{plural: V}`` for a (B, k) array (the
+    service checks the lengths and answers 422 naming the field)."""
+    if value is None:
+        return {}
+    array = np.asarray(value, dtype=float)
+    return {PLURAL[name] if array.ndim == 2 else name: array.tolist()}
+
+
+def frames_field(frames: Frames) -> tuple[Any, bool]:
+    """The `frames` field, and whether the caller asked for one frame (an array) rather than several (a dict)."""
+    if frames is None:
+        return None, True
+    if isinstance(frames, str):
+        return ("all", False) if frames == "all" else ([frames], True)
+    return list(frames), False
+
+
+def poses_from(answer: Any, batched: bool, names: list[str] | None, one: bool) -> np.ndarray | dict[str, np.ndarray]:
+    """4×4 matrices from an /fk answer: JSON (poses by name) or .npy ((B,) F × 4 × 4 in the requested order)."""
+    if isinstance(answer, np.ndarray):
+        if one:
+            return answer[:, 0] if batched else answer[0]
+        assert names is not None
+        return {n: (answer[:, k] if batched else answer[k]) for k, n in enumerate(names)}
+    poses = answer["poses"]
+    order = list(poses[0] if batched else poses)
+    if batched:
+        stacked = {n: np.array([p[n]["matrix"] for p in poses], dtype=float) for n in order}
+    else:
+        stacked = {n: np.array(poses[n]["matrix"], dtype=float) for n in order}
+    return stacked[order[0]] if one else stacked
+
+
+Plan = Generator[Request, httpx.Response, T]  # the requests of one call, and what it makes of their answers
+
+
+def named(method: Any, plan: Callable[..., Any]) -> Any:
+    """``method`` as help() should show it: the plan's public name, signature (without the Plan) and docstring."""
+    method.__name__ = method.__qualname__ = plan.__name__.lstrip("_")
+    method.__signature__ = inspect.signature(plan).replace(return_annotation=inspect.Signature.empty)
+    return method
+
+
+def op(plan: Callable[Concatenate[S, P], Plan[T]]) -> Callable[Concatenate[S, P], T]:
+    """A blocking method from a plan: each request it yields is sent by the object's ``client``."""
+
+    @functools.wraps(plan)
+    def run(self: S, *args: P.args, **kwargs: P.kwargs) -> T:
+        client: Client = getattr(self, "client", None) or self  # type: ignore[assignment]  # a robot's client, or the client
+        steps = plan(self, *args, **kwargs)
+        try:
+            request = next(steps)
+            while True:
+                request = steps.send(client._send(request))
+        except StopIteration as done:
+            return done.value  # type: ignore[no-any-return]
+
+    return named(run, plan)
+
+
+def aop(plan: Callable[Concatenate[S, P], Plan[T]]) -> Callable[Concatenate[S, P], Awaitable[T]]:
+    """The ``async`` twin of :func:`op`: the same plan, its requests sent by an :class:`AsyncClient`."""
+
+    @functools.wraps(plan)
+    async def run(self: S, *args: P.args, **kwargs: P.kwargs) -> T:
+        client: AsyncClient = getattr(self, "client", None) or self  # type: ignore[assignment]
+        steps = plan(self, *args, **kwargs)
+        try:
+            request = next(steps)
+            while True:
+                request = steps.send(await client._send(request))
+        except StopIteration as done:
+            return done.value  # type: ignore[no-any-return]
+
+    return named(run, plan)
+
+
+class RobotPlans:
+    """What a robot's methods send and how they read the answers, once for :class:`Robot` and :class:`AsyncRobot`."""
+
+    def __init__(self, client: Any, robot_id: str, summary: dict[str, Any] | None = None) -> None:
+        self.client = client
+        self.id = robot_id
+        self._summary = summary
+        self._calls = Calls(robot_id, client.npy_min_batch)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.id!r})"
+
+    # ------------------------------------------------------------------ description
+    def _describe(self) -> Plan[dict[str, Any]]:
+        """The robot's summary (GET /robots/{id}): joints in `q` order, frames, tip_frame, has_inertia, …"""
+        if self._summary is None:
+            self._summary = (yield Request("GET", robot_path(self.id))).json()
+        return self._summary
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        if self._summary is None:
+            raise RuntimeError(f"the summary of {self.id!r} is not fetched yet: call describe() first")
+        return self._summary
+
+    @property
+    def dof(self) -> int:
+        return int(self.summary["dof"])
+
+    @property
+    def joint_names(self) -> list[str]:
+        return [j["name"] for j in self.summary["joints"]]
+
+    @property
+    def frames(self) -> list[str]:
+        return list(self.summary["frames"])
+
+    @property
+    def tip_frame(self) -> str:
+        return str(self.summary["tip_frame"])
+
+    # ------------------------------------------------------------------ any endpoint
+    def _compute(self, endpoint: str, q: ArrayLike | Mapping[str, float], **fields: Any) -> Plan[dict[str, Any]]:
+        """POST /robots/{id}/{endpoint} with ``q`` and ``fields``: the whole JSON answer, numbers as numpy arrays."""
+        request, _ = self._calls.compute(endpoint, q, fields, want_array=False)
+        return to_numpy((yield request).json())  # type: ignore[no-any-return]
+
+    def _array(self, endpoint: str, q: ArrayLike | Mapping[str, float], fields: dict[str, Any], key: str) -> Plan[np.ndarray]:
+        request, _ = self._calls.compute(endpoint, q, fields, want_array=True)
+        response = yield request
+        if response.headers.get("content-type", "").startswith(NPY):
+            return npy_array(response)
+        return np.asarray(response.json()[key], dtype=float)
+
+    # ------------------------------------------------------------------ kinematics (toolbox names)
+    def _fkine(self, q: ArrayLike | Mapping[str, float], frames: Frames = None) -> Plan[np.ndarray | dict[str, np.ndarray]]:
+        """World poses ᵂT_F as 4×4 matrices (m): of the tip frame (``frames=None``) or one named frame, a (4, 4)
+        array, (B, 4, 4) for a batch; with a list of names or ``"all"``, a dict {name: array}. Toolbox: ``fkine``."""
+        field, one = frames_field(frames)
+        request, batched = self._calls.compute("fk", q, {"frames": field}, want_array=True)
+        response = yield request
+        if response.headers.get("content-type", "").startswith(NPY):
+            names = (yield from self._describe())["frames"] if field == "all" else field
+            return poses_from(npy_array(response), batched, names, one)
+        return poses_from(response.json(), batched, None, one)
+
+    def _jacobian(
+        self,
+        q: ArrayLike | Mapping[str, float],
+        frame: str | None = None,
+        reference: str = "world",
+        point: ArrayLike | None = None,
+        expressed_in: str | None = None,
+        kind: str = "geometric",
+        orientation: str | None = None,
+    ) -> Plan[np.ndarray]:
+        """The 6×dof Jacobian ((B, 6, dof) for a batch) of ``frame`` (default: the tip), of a ``point`` on it
+        ([x, y, z] in its axes, m), in ``reference`` world | local | spatial, optionally ``expressed_in`` another
+        frame's axes; ``kind="analytical"`` for angle rates of ``orientation`` rpy | rpy_xyz | euler_zyz."""
+        fields = {
+            "frame": frame,
+            "reference": reference,
+            "point": point,
+            "expressed_in": expressed_in,
+            "kind": kind,
+            "orientation": orientation,
+            "include_pose": False,
+        }
+        return (yield from self._array("jacobian", q, fields, "jacobian"))
+
+    def _jacob0(self, q: ArrayLike | Mapping[str, float], frame: str | None = None, point: ArrayLike | None = None) -> Plan[np.ndarray]:
+        """The Jacobian in world axes at the frame's origin (Corke's ``jacob0``, Craig's ⁰J)."""
+        return (yield from self._jacobian(q, frame, "world", point))
+
+    def _jacobe(self, q: ArrayLike | Mapping[str, float], frame: str | None = None, point: ArrayLike | None = None) -> Plan[np.ndarray]:
+        """The Jacobian in the frame's own axes (Corke's ``jacobe``, Craig's ᴺJ)."""
+        return (yield from self._jacobian(q, frame, "local", point))
+
+    def _jacob0_dot(
+        self, q: ArrayLike, qd: ArrayLike, frame: str | None = None, reference: str = "world", point: ArrayLike | None = None
+    ) -> Plan[np.ndarray]:
+        """dJ/dt at (q, q̇), 6×dof ((B, 6, dof) for a batch), in ``reference`` (Corke's ``jacob0_dot``)."""
+        fields = {"frame": frame, "reference": reference, "point": point, "include_pose": False, **per_configuration("qdot", qd)}
+        return np.asarray((yield from self._compute("jacobian", q, **fields))["jacobian_dot"], dtype=float)
+
+    def _velocity(
+        self,
+        q: ArrayLike | Mapping[str, float],
+        qdot: ArrayLike,
+        frame: str | None = None,
+        reference: str = "world",
+        point: ArrayLike | None = None,
+    ) -> Plan[np.ndarray]:
+        """The twist J·q̇ = [v (m/s); ω (rad/s)], (6,) or (B, 6); ``qdot`` (dof,) for every configuration or (B, dof)."""
+        fields = {"frame": frame, "reference": reference, "point": point, **per_configuration("qdot", qdot)}
+        return (yield from self._array("velocity", q, fields, "twist"))
+
+    def _inverse_velocity(
+        self,
+        q: ArrayLike | Mapping[str, float],
+        twist: ArrayLike,
+        frame: str | None = None,
+        reference: str = "world",
+        method: str = "pinv",
+        damping: float | None = None,
+        axes: Sequence[bool] | None = None,
+        qdot_null: ArrayLike | None = None,
+        point: ArrayLike | None = None,
+    ) -> Plan[np.ndarray]:
+        """Joint rates q̇ (rad/s, m/s) for a ``twist`` [v; ω] ((6,) or (B, 6)): J⁺·V (``pinv``) or damped least
+        squares (``dls``, λ = ``damping``), only the selected ``axes``, plus null-space motion ``qdot_null``."""
+        fields = {
+            "frame": frame,
+            "reference": reference,
+            "method": method,
+            "damping": damping,
+            "axes": None if axes is None else [bool(a) for a in axes],
+            "qdot_null": qdot_null,
+            "point": point,
+            **per_configuration("twist", twist),
+        }
+        return (yield from self._array("inverse-velocity", q, fields, "qdot"))
+
+    def _torques(
+        self,
+        q: ArrayLike | Mapping[str, float],
+        wrench: ArrayLike,
+        frame: str | None = None,
+        reference: str = "world",
+        point: ArrayLike | None = None,
+        gravity: bool = False,
+    ) -> Plan[np.ndarray]:
+        """τ = Jᵀ·F (N·m, N) holding the ``wrench`` F = [f; n] the tool applies to its environment (+ g(q) with
+        ``gravity``), (dof,) or (B, dof). Toolbox: ``pay`` has the opposite sign; ``gravload`` is g(q)."""
+        fields = {"frame": frame, "reference": reference, "point": point, "gravity": gravity, **per_configuration("wrench", wrench)}
+        return (yield from self._array("torques", q, fields, "tau"))
+
+    def _conditioning(
+        self, q: ArrayLike | Mapping[str, float], frame: str | None = None, reference: str = "world", rows: str | Sequence[str] = "all", **fields: Any
+    ) -> Plan[dict[str, Any]]:
+        """Singular values, rank, condition number, manipulability, determinant, ellipsoid and ∂w/∂q of the
+        selected ``rows`` (all | translation | rotation | row names) of the Jacobian, as numpy arrays."""
+        selected = rows if isinstance(rows, str) else list(rows)
+        return (yield from self._compute("conditioning", q, frame=frame, reference=reference, rows=selected, **fields))
+
+    def _manipulability(
+        self, q: ArrayLike | Mapping[str, float], frame: str | None = None, rows: str | Sequence[str] = "all", reference: str = "world"
+    ) -> Plan[float | np.ndarray]:
+        """Yoshikawa's w = √det(J·Jᵀ) of the selected ``rows`` (Corke's ``manipulability``; its ``axes="trans"``
+        is ``rows="translation"``): a number, or (B,) for a batch."""
+        w = (yield from self._conditioning(q, frame, reference, rows, gradient=False))["manipulability"]
+        return w if isinstance(w, np.ndarray) else float(w)
+
+    # ------------------------------------------------------------------ frame transforms at q
+    def _transform_twist(
+        self, q: ArrayLike | Mapping[str, float], twist: ArrayLike, from_frame: str, to_frame: str, mode: str = "rigid"
+    ) -> Plan[tuple[np.ndarray, np.ndarray]]:
+        """A twist given in ``from_frame`` B moved to ``to_frame`` A at q: (ᴬV, the 6×6 matrix), batched with q."""
+        fields = {"twist": plain(np.asarray(twist, dtype=float)), "from_frame": from_frame, "to_frame": to_frame, "mode": mode}
+        answer = yield from self._compute("transforms/twist", q, **fields)
+        return answer["twist"], answer["matrix"]
+
+    def _transform_wrench(
+        self, q: ArrayLike | Mapping[str, float], wrench: ArrayLike, from_frame: str, to_frame: str, mode: str = "rigid"
+    ) -> Plan[tuple[np.ndarray, np.ndarray]]:
+        """A wrench given in ``from_frame`` B moved to ``to_frame`` A at q: (ᴬF, the 6×6 matrix), batched with q."""
+        fields = {"wrench": plain(np.asarray(wrench, dtype=float)), "from_frame": from_frame, "to_frame": to_frame, "mode": mode}
+        answer = yield from self._compute("transforms/wrench", q, **fields)
+        return answer["wrench"], answer["matrix"]
+
+    def _delete(self) -> Plan[None]:
+        """Forget this loaded robot (DELETE /robots/{id})."""
+        yield Request("DELETE", robot_path(self.id))
+
+
+
+class Robot(RobotPlans):
+    """A robot of the service (a loaded id or a built-in name); methods block. q is (dof,) or (B, dof)."""
+
+    client: Client
+    describe = op(RobotPlans._describe)
+    compute = op(RobotPlans._compute)
+    fkine = op(RobotPlans._fkine)
+    jacobian = op(RobotPlans._jacobian)
+    jacob0 = op(RobotPlans._jacob0)
+    jacobe = op(RobotPlans._jacobe)
+    jacob0_dot = op(RobotPlans._jacob0_dot)
+    velocity = op(RobotPlans._velocity)
+    inverse_velocity = op(RobotPlans._inverse_velocity)
+    torques = op(RobotPlans._torques)
+    conditioning = op(RobotPlans._conditioning)
+    manipulability = op(RobotPlans._manipulability)
+    transform_twist = op(RobotPlans._transform_twist)
+    transform_wrench = op(RobotPlans._transform_wrench)
+    delete = op(RobotPlans._delete)
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        """The robot's summary, fetched on first use."""
+        return self.describe()
+
+
+class AsyncRobot(RobotPlans):
+    """:class:`Robot` for an :class:`AsyncClient`: the same methods, awaited (``await robot.describe()`` before
+    reading ``dof``, ``joint_names``… of a robot from :meth:`AsyncClient.robot`)."""
+
+    client: AsyncClient
+    describe = aop(RobotPlans._describe)
+    compute = aop(RobotPlans._compute)
+    fkine = aop(RobotPlans._fkine)
+    jacobian = aop(RobotPlans._jacobian)
+    jacob0 = aop(RobotPlans._jacob0)
+    jacobe = aop(RobotPlans._jacobe)
+    jacob0_dot = aop(RobotPlans._jacob0_dot)
+    velocity = aop(RobotPlans._velocity)
+    inverse_velocity = aop(RobotPlans._inverse_velocity)
+    torques = aop(RobotPlans._torques)
+    conditioning = aop(RobotPlans._conditioning)
+    manipulability = aop(RobotPlans._manipulability)
+    transform_twist = aop(RobotPlans._transform_twist)
+    transform_wrench = aop(RobotPlans._transform_wrench)
+    delete = aop(RobotPlans._delete)
+
+
+def pose_field(pose: Any) -> Any:
+    """A pose input: a 4×4 array as {"matrix"}, or a dict as it is (translation + rotation | quaternion | rpy)."""
+    return pose if isinstance(pose, Mapping) else {"matrix": np.asarray(pose, dtype=float).tolist()}
+
+
+class ClientPlans:
+    """What the client's own methods send and how they read the answers, once for both clients."""
+
+    npy_min_batch: int
+    robot_class: type[RobotPlans] = RobotPlans  # what load_* answer
+
+    def _health(self) -> Plan[dict[str, Any]]:
+        """GET /health: status, versions, robots loaded, the data directory's state."""
+        return (yield Request("GET", "/health")).json()  # type: ignore[no-any-return]
+
+    def _catalog(self) -> Plan[list[dict[str, Any]]]:
+        """The built-in robots: name, source (dh | urdf), dof, description, tip_frame."""
+        return (yield Request("GET", "/robots/catalog")).json()  # type: ignore[no-any-return]
+
+    def _robots(self) -> Plan[list[dict[str, Any]]]:
+        """The summaries of the loaded robots."""
+        return (yield Request("GET", "/robots")).json()  # type: ignore[no-any-return]
+
+    def _loaded(self, request: Request) -> Plan[Any]:
+        summary = (yield request).json()
+        return self.robot_class(self, summary["id"], summary)
+
+    def _load_builtin(self, name: str) -> Plan[Any]:
+        """Load a built-in robot by its catalog name (built-ins also answer by name without loading)."""
+        return (yield from self._loaded(Request("POST", "/robots", json={"builtin": name})))
+
+    def _load_urdf(self, urdf: str | os.PathLike[str], name: str | None = None, tip_frame: str | None = None) -> Plan[Any]:
+        """Load a URDF: a document (text starting with ``<``) or a path to a file, which is uploaded as it is
+        (the service reads its encoding)."""
+        if isinstance(urdf, str) and urdf.lstrip().startswith("<"):
+            fields = {"urdf": urdf, "name": name, "tip_frame": tip_frame}
+            request = Request("POST", "/robots", json={k: v for k, v in fields.items() if v is not None})
+        else:
+            path = Path(urdf)
+            form = {k: v for k, v in {"name": name, "tip_frame": tip_frame}.items() if v is not None}
+            request = Request("POST", "/robots/upload", files={"file": (path.name, path.read_bytes(), "application/xml")}, data=form)
+        return (yield from self._loaded(request))
+
+    def _load_dh(self, table: Mapping[str, Any] | str | os.PathLike[str]) -> Plan[Any]:
+        """Load a DH table: a dict ({"name", "convention", "links", "base"?, "tool"?}) or a path to its JSON file."""
+        data = dict(table) if isinstance(table, Mapping) else json.loads(Path(table).read_text())
+        return (yield from self._loaded(Request("POST", "/robots", json={"dh": data})))
+
+    def _delete(self, robot: str | RobotPlans) -> Plan[None]:
+        """Forget a loaded robot (by id or handle)."""
+        yield Request("DELETE", robot_path(robot.id if isinstance(robot, RobotPlans) else robot))
+
+    def _transform_twist(self, pose: Any, twist: ArrayLike, mode: str = "rigid") -> Plan[tuple[np.ndarray, np.ndarray]]:
+        """ᴬV for a twist ᴮV and a pose ᴬT_B (a 4×4 array or a pose dict): (ᴬV, the 6×6 matrix)."""
+        body = {"pose": pose_field(pose), "twist": plain(np.asarray(twist, dtype=float)), "mode": mode}
+        answer = to_numpy((yield Request("POST", "/transforms/twist", json=body)).json())
+        return answer["twist"], answer["matrix"]
+
+    def _transform_wrench(self, pose: Any, wrench: ArrayLike, mode: str = "rigid") -> Plan[tuple[np.ndarray, np.ndarray]]:
+        """ᴬF for a wrench ᴮF and a pose ᴬT_B (a 4×4 array or a pose dict): (ᴬF, the 6×6 matrix)."""
+        body = {"pose": pose_field(pose), "wrench": plain(np.asarray(wrench, dtype=float)), "mode": mode}
+        answer = to_numpy((yield Request("POST", "/transforms/wrench", json=body)).json())
+        return answer["wrench"], answer["matrix"]
+
+
+def _http_args(url: str, token: str | None, timeout: float) -> dict[str, Any]:
+    return {"base_url": url, "headers": {"authorization": f"Bearer {token}"} if token else {}, "timeout": timeout}
+
+
+class Client(ClientPlans):
+    """A client of one kinserve service. ``token`` is sent as ``Authorization: Bearer`` (KINSERVE_API_TOKEN);
+    ``timeout`` is seconds per request. Use it as a context manager, or call :meth:`close`."""
+
+    robot_class = Robot
+
+    def __init__(
+        self,
+        url: str = DEFAULT_URL,
+        token: str | None = None,
+        timeout: float = 30.0,
+        npy_min_batch: int = NPY_MIN_BATCH,
+        transport: httpx.BaseTransport | None = None,
+    ) -> None:
+        self.npy_min_batch = npy_min_batch
+        self.http = httpx.Client(transport=transport, **_http_args(url, token, timeout))
+
+    def __enter__(self) -> Client:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.http.close()
+
+    def _send(self, request: Request) -> httpx.Response:
+        return check(request, self.http.request(request.method, request.path, **request.send_args()))
+
+    def robot(self, robot_id: str) -> Robot:
+        """A handle on a loaded robot's id or a built-in's name (no request until it is used)."""
+        return Robot(self, robot_id)
+
+    health = op(ClientPlans._health)
+    catalog = op(ClientPlans._catalog)
+    robots = op(ClientPlans._robots)
+    load_builtin = op(ClientPlans._load_builtin)
+    load_urdf = op(ClientPlans._load_urdf)
+    load_dh = op(ClientPlans._load_dh)
+    delete = op(ClientPlans._delete)
+    transform_twist = op(ClientPlans._transform_twist)
+    transform_wrench = op(ClientPlans._transform_wrench)
+
+
+class AsyncClient(ClientPlans):
+    """:class:`Client` on ``httpx.AsyncClient``: the same methods, awaited; ``async with AsyncClient(url) as c``."""
+
+    robot_class = AsyncRobot
+
+    def __init__(
+        self,
+        url: str = DEFAULT_URL,
+        token: str | None = None,
+        timeout: float = 30.0,
+        npy_min_batch: int = NPY_MIN_BATCH,
+        transport: httpx.AsyncBaseTransport | None = None,
+    ) -> None:
+        self.npy_min_batch = npy_min_batch
+        self.http = httpx.AsyncClient(transport=transport, **_http_args(url, token, timeout))
+
+    async def __aenter__(self) -> AsyncClient:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.aclose()
+
+    async def aclose(self) -> None:
+        await self.http.aclose()
+
+    async def _send(self, request: Request) -> httpx.Response:
+        return check(request, await self.http.request(request.method, request.path, **request.send_args()))
+
+    def robot(self, robot_id: str) -> AsyncRobot:
+        """A handle on a loaded robot's id or a built-in's name (no request until it is used)."""
+        return AsyncRobot(self, robot_id)
+
+    health = aop(ClientPlans._health)
+    catalog = aop(ClientPlans._catalog)
+    robots = aop(ClientPlans._robots)
+    load_builtin = aop(ClientPlans._load_builtin)
+    load_urdf = aop(ClientPlans._load_urdf)
+    load_dh = aop(ClientPlans._load_dh)
+    delete = aop(ClientPlans._delete)
+    transform_twist = aop(ClientPlans._transform_twist)
+    transform_wrench = aop(ClientPlans._transform_wrench)
