@@ -113,6 +113,18 @@ TAGS: list[dict[str, Any]] = [
         "(body point at the world origin, world axes; WORLD).",
     },
     {
+        "name": "dynamics",
+        "description": "Rigid-body dynamics at (q, q̇, q̈) of one robot with inertial data (URDF `<inertial>` or DH "
+        "`m`, `r`, `I`): inverse dynamics τ = M·q̈ + C·q̇ + g + Jᵀ·F (RNEA), the mass matrix (CRBA), the terms M, C, g "
+        "and C·q̇ + g, and forward dynamics (ABA). Gravity `gravity_vector` in world axes (default [0, 0, −9.81] "
+        "m/s²); a `payload` is a rigid body fixed to a frame for one request.",
+    },
+    {
+        "name": "ik",
+        "description": "Inverse kinematics: joint values that put a frame (or a tool point on it) at target poses in "
+        "the world, within the joint limits; a batch of `targets` is solved together.",
+    },
+    {
         "name": "transforms",
         "description": "The 6×6 maps that move a twist or a wrench between two frames given their relative pose "
         "ᴬT_B, no robot needed (Craig's velocity and force transforms; Pinocchio's `SE3.action` / `dualAction`).",

@@ -113,6 +113,26 @@ COMPUTE: dict[str, Examples] = {
             {"qs": QS, "from_frame": "tool0", "to_frame": "base_link", "wrench": [0, 0, 10, 0, 0, 0]},
         ),
     ),
+    "inverse_dynamics": examples(
+        ("at_rest", "The torques that hold the arm still against gravity", {"q": Q}),
+        ("moving", "τ for a motion: joint rates and accelerations", {"q": Q, "qdot": QDOT, "qddot": [0, 1.0, 0, 0, 0, 0]}),
+        ("payload", "Holding a 2 kg payload 5 cm along tool0's z axis", {"q": Q, "payload": {"mass": 2.0, "com": [0, 0, 0.05]}}),
+        ("batch", "At rest, a batch of three configurations", {"qs": QS}),
+    ),
+    "mass_matrix": examples(
+        ("single", "M(q), the joint-space inertia matrix", {"q": Q}),
+        ("payload", "With a 2 kg point payload at the tool flange", {"q": Q, "payload": {"mass": 2.0}}),
+        ("batch", "M at three configurations", {"qs": QS}),
+    ),
+    "dynamics_terms": examples(
+        ("single", "M, C, g and C·q̇ + g at (q, q̇)", {"q": Q, "qdot": QDOT}),
+        ("moon", "Gravity torques on the Moon (1.62 m/s², world −z)", {"q": Q, "gravity_vector": [0, 0, -1.62]}),
+        ("batch", "The same joint rates at three configurations", {"qs": QS, "qdot": QDOT}),
+    ),
+    "forward_dynamics": examples(
+        ("zero_torque", "Free fall: q̈ with no joint torque", {"q": Q, "tau": [0, 0, 0, 0, 0, 0]}),
+        ("batch", "The same torques at three configurations", {"qs": QS, "tau": [0, -30, -10, 0, 0, 0]}),
+    ),
 }
 
 TRANSFORM_TWIST = examples(

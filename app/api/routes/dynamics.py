@@ -85,6 +85,14 @@ def per_joint_us(payload: Any, calls: float = 1.0) -> float:
 async def inverse_dynamics(
     request: Request, call: Annotated[Call[InverseDynamicsRequest], Depends(compute_call(InverseDynamicsRequest))]
 ) -> Response:
+    """Joint torques and forces τ (N·m, N) that produce the accelerations q̈ at (q, q̇):
+    τ = M(q)·q̈ + C(q, q̇)·q̇ + g(q) + Jᵀ·F, where F is the wrench the end effector applies to its environment
+    (expressed like a twist of `reference`, as in /torques). Missing `qdot`/`qddot` are zero, so at rest this is
+    /torques with `gravity: true`. Gravity is `gravity_vector` (m/s², world axes; default [0, 0, −9.81]); a
+    `payload` is a rigid body fixed to a frame for this request only.
+
+    Pinocchio: `rnea` (`rneaInParallel` for big batches); the Robotics Toolbox's `rne`.
+    """
     robot, body = call.robot, call.body
     n = robot.dof
     queries.require_inertia(robot)
@@ -113,6 +121,11 @@ async def inverse_dynamics(
 async def mass_matrix(
     request: Request, call: Annotated[Call[MassMatrixRequest], Depends(compute_call(MassMatrixRequest))]
 ) -> Response:
+    """The joint-space inertia matrix M(q) (dof×dof, symmetric positive definite; kg·m², kg·m or kg by joint
+    kinds), such that the kinetic energy is ½·q̇ᵀ·M·q̇; a `payload` adds its inertia through its frame's Jacobian.
+
+    Pinocchio: `crba` (upper triangle, mirrored); the Robotics Toolbox's `inertia`.
+    """
     robot, body = call.robot, call.body
     n = robot.dof
     queries.require_inertia(robot)
@@ -137,6 +150,13 @@ async def mass_matrix(
 async def dynamics_terms(
     request: Request, call: Annotated[Call[DynamicsTermsRequest], Depends(compute_call(DynamicsTermsRequest))]
 ) -> Response:
+    """The terms of the equations of motion at (q, q̇): M(q), the Coriolis and centrifugal matrix C(q, q̇) (with
+    Ṁ − 2C skew-symmetric, so C·q̇ is the Coriolis and centrifugal torque), the gravity torques g(q) and the
+    nonlinear effects C·q̇ + g, with the request's `gravity_vector` and `payload`.
+
+    Pinocchio: `crba`, `computeCoriolisMatrix`, `computeGeneralizedGravity`, `nonLinearEffects`; the Robotics
+    Toolbox's `inertia`, `coriolis`, `gravload`.
+    """
     robot, body = call.robot, call.body
     n = robot.dof
     queries.require_inertia(robot)
@@ -165,6 +185,12 @@ async def dynamics_terms(
 async def forward_dynamics(
     request: Request, call: Annotated[Call[ForwardDynamicsRequest], Depends(compute_call(ForwardDynamicsRequest))]
 ) -> Response:
+    """Joint accelerations q̈ (rad/s², m/s²) for torques `tau` at (q, q̇): the inverse of /inverse-dynamics,
+    q̈ = M⁻¹·(τ − C·q̇ − g − Jᵀ·F), with the request's `gravity_vector`, `payload` and tip `wrench`.
+
+    Pinocchio: `aba` (a Cholesky solve of M where mimic joints or a payload are present); the Robotics
+    Toolbox's `accel`.
+    """
     robot, body = call.robot, call.body
     n = robot.dof
     queries.require_inertia(robot)
