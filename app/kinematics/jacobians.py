@@ -120,7 +120,8 @@ def frame_jacobians(model: pin.Model, data: pin.Data, Q: np.ndarray, query: Fram
             J_rows[b] = pin.computeFrameJacobian(model, data, q, fid, lwa)
             X_WF[b] = oMf[fid].homogeneous  # updated by this call (LOCAL_WORLD_ALIGNED)
     W = J_F[:, 3:]
-    J, X_WP = _in_reference(J_F, X_WF, query, R_WA)
+    with np.errstate(over="ignore", invalid="ignore"):  # overflowed inputs: the caller refuses non-finite results
+        J, X_WP = _in_reference(J_F, X_WF, query, R_WA)
     return FrameJacobians(J, X_WP, W, R_WA)
 
 
