@@ -23,7 +23,7 @@ from .api.deps import RegistryDep
 from .api.headers import SecurityHeaders
 from .api.limits import BodySizeLimit
 from .api.methods import AllowAllMethods, HeadAsGet
-from .api.routes import compute, robots, transforms
+from .api.routes import compute, ik, robots, transforms
 from .api.schemas import COMPUTE_REQUESTS, ERROR_RESPONSES, Health
 from .config import Settings, get_settings
 from .errors import KinserveError
@@ -34,7 +34,7 @@ WEB_DIR = Path(__file__).resolve().parent / "web"  # the page at / (a client of 
 
 DESCRIPTION = """
 Forward kinematics, Jacobians (world / local / spatial / any frame; geometric or
-analytical), twist and wrench transforms, inverse velocity, static torques and
+analytical), twist and wrench transforms, inverse velocity, inverse kinematics, static torques and
 conditioning for URDF, Denavit–Hartenberg and built-in robots, computed by
 Pinocchio and cross-checked against a textbook reference.
 
@@ -134,6 +134,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(robots.router)
     app.include_router(compute.router)
+    app.include_router(ik.router)
     app.include_router(transforms.router)
     app.openapi = lambda: openapi_document(app)  # type: ignore[method-assign]
     if settings.cors_origins:

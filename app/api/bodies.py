@@ -23,7 +23,7 @@ import io
 import math
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Annotated, Any, Generic, TypeVar
+from typing import Annotated, Any, Generic, Protocol, TypeVar
 
 import numpy as np
 import orjson
@@ -40,7 +40,21 @@ from .schemas import NPY_BODY
 
 M = TypeVar("M", bound=BaseModel)
 NPY_MAGIC = b"\x93NUMPY"
-BATCH_FIELDS = ("qs", "qdots", "twists", "wrenches")  # one entry per configuration: bounded by KINSERVE_MAX_BATCH
+BATCH_FIELDS = ("qs", "qdots", "twists", "wrenches", "targets")  # one entry per configuration (or IK target): bounded by KINSERVE_MAX_BATCH
+
+
+class Door(Protocol):
+    """What :func:`app.api.routes.compute.run` needs of a request read at the door."""
+
+    @property
+    def settings(self) -> Settings: ...
+    @property
+    def batched(self) -> bool: ...
+    @property
+    def npy(self) -> bool: ...
+    @property
+    def path(self) -> str: ...
+    def describe(self) -> str: ...
 
 
 @dataclass(frozen=True)
@@ -82,25 +96,42 @@ def compute_call(model: type[M]) -> Callable[..., Awaitable[Call[M]]]:
     """The dependency that reads a compute request whose body is ``model`` (JSON) or an ``.npy`` array."""
 
     async def dependency(request: Request, robot_id: Annotated[str, Path(description="robot id or built-in name")]) -> Call[M]:
-        settings: Settings = request.app.state.settings
-        if settings.protect_compute:
-            check_token(request, settings)
-        robot = await lookup_robot(request, robot_id)
+        settings, robot = await compute_robot(request, robot_id)
         raw = await request.body()
-        if request.headers.get("content-type", "").split(";")[0].strip().lower() == NPY:
+        if is_npy_body(request):
             array = read_npy(raw, settings.max_batch)
             body = validate(model, query_fields(request.query_params), "query", {NPY_BODY: True})
             configs = from_array(robot, array)
         else:
-            data = parse_json(raw)
-            if isinstance(data, dict):
-                door(data, settings)
-            body = validate(model, data, "body")
+            body = read_json(raw, model, settings)
             configs = from_json(robot, getattr(body, "q", None), getattr(body, "qs", None))
-        npy = NPY in request.headers.get("accept", "")
-        return Call(robot, settings, body, configs, npy, request.url.path)
+        return Call(robot, settings, body, configs, accepts_npy(request), request.url.path)
 
     return dependency
+
+
+async def compute_robot(request: Request, robot_id: str) -> tuple[Settings, Robot]:
+    """The settings and the robot of a compute request, after the token check (when compute is protected)."""
+    settings: Settings = request.app.state.settings
+    if settings.protect_compute:
+        check_token(request, settings)
+    return settings, await lookup_robot(request, robot_id)
+
+
+def is_npy_body(request: Request) -> bool:
+    return request.headers.get("content-type", "").split(";")[0].strip().lower() == NPY
+
+
+def accepts_npy(request: Request) -> bool:
+    return NPY in request.headers.get("accept", "")
+
+
+def read_json(raw: bytes, model: type[M], settings: Settings) -> M:
+    """A JSON body: parsed, its lists checked against their limits (413), then validated as ``model`` (422)."""
+    data = parse_json(raw)
+    if isinstance(data, dict):
+        door(data, settings)
+    return validate(model, data, "body")
 
 
 # ----------------------------------------------------------------------------- JSON

@@ -96,3 +96,20 @@ def conditioning(B: int, n: int, rows: int, gradient: bool) -> Cost:
         work += 3 * B * n * rows * n * 8
         us += B * n * n * 0.5
     return Cost(us, work, answer)
+
+
+IK_STEP_US = 3.0  # numpy per attempt and step of an IK batch (pose error, Jlog3, the k×k solve, limits)
+IK_LOOP_US = 300.0  # Python overhead per step of the IK batch loop, whatever the batch size
+IK_LANES = 4  # attempts of one target running at once while it restarts (app.kinematics.ik.FANOUT), as memory
+IK_MIN_LANES = 64  # app.kinematics.ik.MIN_LANES
+IK_REASON_JSON = 200  # bytes of a failure's reason
+
+
+def ik(B: int, n: int, iterations: int, attempts: int) -> Cost:
+    """/ik: at worst every target runs ``attempts`` attempts of ``iterations`` steps, each a Jacobian and a solve
+    (targets × iterations × restarts), and the loop runs that many steps one after another."""
+    steps = iterations * attempts
+    us = B * steps * (ONE_CALL_US * n + IK_STEP_US) + steps * IK_LOOP_US + B * POSE_US
+    lanes = B * IK_LANES + IK_MIN_LANES
+    answer = B * (POSE_JSON + (n + 6) * JSON_NUMBER + IK_REASON_JSON)
+    return Cost(us, lanes * (12 * 6 * n * 8 + 2 * POSE_ARRAY + 1000) + answer + B * POSE_OBJECTS, answer)

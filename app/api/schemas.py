@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, ClassVar, Literal, get_args
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, create_model, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, create_model, field_validator, model_validator
 
 from ..registry.sources import DHLink, DHTable, Finite, PoseIn, Strict, Vector3
 from .responses import NPY
@@ -391,15 +391,102 @@ NPY_BODY_DOC = (
 COMPUTE_REQUESTS: list[type[BaseModel]] = []  # request models read by app/api/bodies.py; main.py adds their schemas
 
 
-def compute_request_docs(model: type[BaseModel]) -> dict[str, Any]:
-    """OpenAPI ``requestBody`` of a compute route: ``model`` as JSON, or an ``.npy`` body with the rest in the query."""
+def compute_request_docs(model: type[BaseModel], npy: bool = True) -> dict[str, Any]:
+    """OpenAPI ``requestBody`` of a compute route: ``model`` as JSON, or (``npy``) an ``.npy`` body with the rest in the query."""
     COMPUTE_REQUESTS.append(model)
-    return {
-        "requestBody": {
-            "required": True,
-            "content": {
-                "application/json": {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}},
-                NPY: {"schema": {**BINARY, "description": NPY_BODY_DOC}},
-            },
-        }
-    }
+    content: dict[str, Any] = {"application/json": {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}}}
+    if npy:
+        content[NPY] = {"schema": {**BINARY, "description": NPY_BODY_DOC}}
+    return {"requestBody": {"required": True, "content": content}}
+
+
+# ----------------------------------------------------------------------------- inverse kinematics (POST /robots/{id}/ik)
+PositiveFinite = Annotated[float, Field(gt=0, allow_inf_nan=False, strict=True)]
+StrictInt = Annotated[int, Field(strict=True)]
+AXES_DOC = "[x, y, z, rx, ry, rz]"
+IK_SEED_DOC = (
+    "First guess: one configuration (like `q`) used for every target, or a list of them, one per target. Default: the "
+    "middle of each joint's limits (0 for unbounded joints); with `seed_from_previous`, each target after the first "
+    "starts from the previous target's answer instead"
+)
+
+
+class IKTolerance(Strict):
+    position: PositiveFinite = Field(1e-6, description="largest accepted position error, m (norm of the selected x, y, z)")
+    orientation: PositiveFinite = Field(
+        1e-6, description="largest accepted orientation error, rad (norm of the selected components of log(R_target·Rᵀ))"
+    )
+
+
+class IKRequest(Strict):
+    """Joint values that put `frame` (+ `point`) at `target`, or at each of `targets` (a batch, answered in order).
+
+    Damped least squares (Levenberg–Marquardt, λ = ½‖e‖² + 1e-9) on the pose error e = [p_target − p(q);
+    log(R_target·R(q)ᵀ)] (world axes), joints held within their limits at every step, random restarts within the
+    limits after a failed attempt (deterministic for a given `random_seed`). Targets of a batch are solved together
+    and independently: each starts from its own seed (default: the middle of the limits), not from the previous
+    target's answer, unless `seed_from_previous` is true (for a Cartesian path).
+    """
+
+    target: PoseIn | None = Field(
+        None, description="world pose of the (point) frame to reach", examples=[{"translation": [0.4, 0.1, 0.4], "rpy": [3.1416, 0, 0]}]
+    )
+    targets: list[PoseIn] | None = Field(None, description="a batch of target poses; every per-target answer field becomes a list")
+    frame: str | None = Field(None, description="frame to place (default: the robot's tip_frame)")
+    point: Vector3 | None = Field(None, description="offset [x, y, z] in `frame`'s coordinates, m (a tool tip); default its origin")
+    seed: JointValues | list[JointValues] | None = Field(None, description=IK_SEED_DOC)
+    seed_from_previous: bool = Field(
+        False,
+        description="with `targets`: target i+1 starts from target i's answer (a path; solved one after another); "
+        "target 0 from `seed` (one configuration) or the default",
+    )
+    axes: Annotated[list[bool], Field(min_length=6, max_length=6)] | None = Field(
+        None,
+        description=f"which pose error components {AXES_DOC} must vanish (default all six): "
+        "[true, true, true, false, false, false] is position only, a planar arm uses [true, true, false, false, false, true]",
+    )
+    tolerance: IKTolerance = Field(default_factory=IKTolerance, description="success thresholds (m, rad)")
+    max_iterations: Annotated[StrictInt, Field(ge=1, le=10_000)] = Field(30, description="steps per attempt")
+    restarts: Annotated[StrictInt, Field(ge=0, le=10_000)] = Field(
+        50, description="attempts from random joint values within the limits allowed after the first one fails"
+    )
+    joint_limits: bool = Field(True, description="keep every bounded joint within its lower/upper limits (and require it for success)")
+    random_seed: Annotated[StrictInt, Field(ge=0, le=2**63 - 1)] = Field(
+        0, description="seed of the random restarts: the same request with the same random_seed gives the same answer"
+    )
+
+    @model_validator(mode="after")
+    def _one_target_form(self) -> IKRequest:
+        if (self.target is None) == (self.targets is None):
+            raise ValueError("give exactly one of target (one pose) or targets (a list of them)")
+        return self
+
+    @field_validator("axes")
+    @classmethod
+    def _some_axis(cls, axes: list[bool] | None) -> list[bool] | None:
+        if axes is not None and not any(axes):
+            raise ValueError(f"axes selects no pose error component; mark at least one of {AXES_DOC} true")
+        return axes
+
+    @field_validator("targets")
+    @classmethod
+    def _some_target(cls, targets: list[PoseIn] | None) -> list[PoseIn] | None:
+        if targets is not None and not targets:
+            raise ValueError("targets is empty; give at least one pose")
+        return targets
+
+
+class IKAnswer(Answer):
+    PER_CONFIGURATION = ("q", "success", "position_error", "orientation_error", "iterations", "attempts", "reason", "pose")
+    q: list[float] = Field(
+        description="joint values (rad, m) in the order of `joint_names`: a solution, or on failure the best configuration "
+        "found; continuous (and unbounded revolute) joints in (−π, π]"
+    )
+    success: bool = Field(description="both errors within `tolerance` and, with joint_limits, every joint within its limits")
+    position_error: float = Field(description="norm of the selected components of p_target − p(q), m")
+    orientation_error: float = Field(description="norm of the selected components of log(R_target·R(q)ᵀ) (world axes), rad")
+    iterations: int = Field(description="damped least-squares steps taken, over all attempts")
+    attempts: int = Field(description="attempts started: 1 from the seed, then random restarts (several may run at once)")
+    reason: str | None = Field(description="null on success; else why: joint limits, target out of reach, iteration limit")
+    pose: PoseOut = Field(description="world pose of the (point) frame at `q`")
+    joint_names: list[str] = Field(description="the joint of each entry of `q`")

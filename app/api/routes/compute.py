@@ -21,7 +21,7 @@ from ...kinematics.jacobians import FrameQuery
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs, twist_matrix, wrench_matrix
 from .. import cost
-from ..bodies import Call, compute_call, count_message
+from ..bodies import Call, Door, compute_call, count_message
 from ..offload import offload
 from ..responses import Answer, respond
 from ..schemas import (
@@ -69,7 +69,7 @@ def route(path: str, request_model: type, answer: type, summary: str, npy: str |
     )
 
 
-async def run(request: Request, call: Call[Any], estimate: cost.Cost, compute: Callable[[], Answer]) -> Response:
+async def run(request: Request, call: Door, estimate: cost.Cost, compute: Callable[[], Answer]) -> Response:
     """Check the estimate against the limits, compute (inline or in the pool), and write the answer."""
     cost.check(estimate, call.settings, call.describe())
     try:

@@ -1,0 +1,416 @@
+"""Inverse kinematics: damped least squares (Levenberg–Marquardt) with joint limits and random restarts.
+
+The pose error at joint values q is the contract's e = [p_T − p(q); log3(R_T·R(q)ᵀ)], both parts in
+world axes (m, rad). R(q + δq) = exp([J_ω·δq]×)·R(q) for the frame's world-aligned angular rows J_ω
+(Pinocchio ``LOCAL_WORLD_ALIGNED``), so log3(R_T·R(q+δq)ᵀ) = log3(E·exp(−[J_ω·δq]×)) ≈ e_ω − Jlog3(E)·J_ω·δq
+with E = R_T·R(q)ᵀ and Jlog3 the inverse right Jacobian of SO(3) (finite for every angle ≤ π). The task
+Jacobian is therefore A = [J_v; Jlog3(E)·J_ω] and each step solves, on the rows ``axes`` selects,
+
+    δq = Aᵀ·(A·Aᵀ + λ·I)⁻¹·e,    λ = ½‖e‖² + LAMBDA_MIN   (Sugihara 2011's adaptive damping),
+
+then projects q onto the joint limits: a bounded revolute joint outside its range is moved by whole
+turns when that lands inside (TRAC-IK's wrap), else clamped. An attempt ends when both error norms are
+within tolerance, after ``max_iterations`` steps, or when the error stops falling (``STALL`` steps
+without a 0.1 % gain); a failed attempt is followed, up to ``restarts`` times, by one from joint values
+drawn uniformly within the limits by a ``numpy`` Generator seeded with ``random_seed`` (deterministic).
+The first attempt starts at the seed, so a redundant arm's answer is the minimum-norm path from it.
+
+All targets of a batch advance together: per iteration one Pinocchio call per active target (the
+adapter in :mod:`.jacobians`), then numpy batched over the active targets, so the Python overhead is
+paid per iteration, not per target.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .jacobians import FrameQuery, frame_jacobians, skews
+from .robot import Robot
+
+LAMBDA_MIN = 1e-9  # damping floor: keeps A·Aᵀ + λI invertible on a rank-deficient task (planar, 5-DoF)
+STALL = 12  # steps without a 0.1 % drop of ‖e‖² end an attempt (a local minimum, or a joint-limit corner)
+PROGRESS = 1e-3
+MAX_STEP = 1.0  # rad or m: a larger joint step is scaled down (keeps one linearisation from throwing the arm)
+AT_LIMIT = 1e-9
+STATIONARY = 1e-3  # ‖Aᵀe‖ ≤ this·‖A‖·‖e‖: the best configuration is a minimum of the error (the target is out of reach)
+UNBOUNDED_PRISMATIC = 1.0  # m either side of the seed for random restarts of a prismatic joint without limits
+TWO_PI = 2.0 * np.pi
+MIN_LANES = 64  # attempts kept running at once while targets restart (see _top_up)
+FANOUT = 4  # random attempts started at once when one fails (fewer sequential rounds for a hard target)
+
+
+@dataclass(frozen=True)
+class IKProblem:
+    """Targets (B, 4, 4) world poses of the (point) frame, seeds (B, dof) joint values, and the options."""
+
+    frame_id: int
+    point: np.ndarray | None
+    targets: np.ndarray
+    seeds: np.ndarray
+    axes: np.ndarray  # (6,) bool: [x, y, z, rx, ry, rz]
+    position_tolerance: float
+    orientation_tolerance: float
+    max_iterations: int
+    restarts: int
+    joint_limits: bool
+    random_seed: int
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Per target (batch axis first): joint values, success, error norms (m, rad), counts, reason, pose reached."""
+
+    Q: np.ndarray
+    success: np.ndarray
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+    iterations: np.ndarray
+    attempts: np.ndarray
+    reason: list[str | None]
+    poses: np.ndarray
+
+
+# ----------------------------------------------------------------------------- SO(3)
+def log3(E: np.ndarray) -> np.ndarray:
+    """Rotation vectors (angle·axis, angle in [0, π]) of rotations E (..., 3, 3).
+
+    The angle is atan2(‖v‖, (tr E − 1)/2) with v = vee(E − Eᵀ)/2 = sin θ·a, accurate at small angles;
+    near π, where v vanishes, the axis comes from the symmetric part (E + Eᵀ)/2 − cos θ·I = (1 − cos θ)·a·aᵀ.
+    """
+    v = 0.5 * np.stack([E[..., 2, 1] - E[..., 1, 2], E[..., 0, 2] - E[..., 2, 0], E[..., 1, 0] - E[..., 0, 1]], axis=-1)
+    c = np.clip(0.5 * (E[..., 0, 0] + E[..., 1, 1] + E[..., 2, 2] - 1.0), -1.0, 1.0)
+    s = np.linalg.norm(v, axis=-1)
+    theta = np.arctan2(s, c)
+    scale = np.where(s > 1e-12, theta / np.where(s > 1e-12, s, 1.0), 1.0 + theta**2 / 6.0)
+    w = v * scale[..., None]
+    near_pi = c < -0.99
+    if np.any(near_pi):
+        S = 0.5 * (E[near_pi] + np.swapaxes(E[near_pi], -1, -2)) - c[near_pi][:, None, None] * np.eye(3)
+        diag = np.diagonal(S, axis1=-2, axis2=-1)
+        k = np.argmax(diag, axis=-1)
+        col = S[np.arange(len(k)), :, k]
+        a = col / np.linalg.norm(col, axis=-1, keepdims=True)
+        a *= np.where(np.einsum("bi,bi->b", a, v[near_pi]) < 0, -1.0, 1.0)[:, None]
+        w[near_pi] = a * theta[near_pi][:, None]
+    return w
+
+
+def jlog3(w: np.ndarray) -> np.ndarray:
+    """Jr⁻¹(w) = I + ½[w]× + (1/θ² − (1 + cos θ)/(2θ sin θ))·[w]×² for rotation vectors w (..., 3), θ ≤ π:
+    d log3(E·exp([δ]×)) = Jr⁻¹(log3 E)·δ (Pinocchio's ``Jlog3``)."""
+    theta = np.linalg.norm(w, axis=-1)
+    small = theta < 1e-4
+    t = np.where(small, 1.0, theta)
+    st = np.sin(t)
+    coeff = np.where(small, 1.0 / 12.0 + theta**2 / 720.0, 1.0 / t**2 - (1.0 + np.cos(t)) / (2.0 * t * np.where(st > 1e-300, st, 1e-300)))
+    W = skews(w)
+    return np.eye(3) + 0.5 * W + coeff[..., None, None] * (W @ W)
+
+
+def pose_errors(T: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(e (B, 6), E (B, 3, 3)): the contract's pose error of poses T against targets, and E = R_T·Rᵀ."""
+    E = targets[:, :3, :3] @ np.swapaxes(T[:, :3, :3], 1, 2)
+    e = np.empty((len(T), 6))
+    e[:, :3] = targets[:, :3, 3] - T[:, :3, 3]
+    e[:, 3:] = log3(E)
+    return e, E
+
+
+# ----------------------------------------------------------------------------- joint limits
+@dataclass(frozen=True)
+class Limits:
+    """Per degree of freedom: bounds (±inf when unbounded), which are angles, which wrap to (−π, π]."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    angular: np.ndarray  # revolute or continuous
+    wrap: np.ndarray  # angular and unbounded: answered in (−π, π]
+    full_turn: np.ndarray  # angular with a range of at least a turn: never held at a limit (a turn brings it back)
+
+    @classmethod
+    def of(cls, robot: Robot) -> Limits:
+        lower = np.array([-np.inf if j.lower is None else j.lower for j in robot.joints])
+        upper = np.array([np.inf if j.upper is None else j.upper for j in robot.joints])
+        angular = np.array([j.type != "prismatic" for j in robot.joints], dtype=bool)
+        wrap = angular & ~np.isfinite(lower) & ~np.isfinite(upper)
+        return cls(lower, upper, angular, wrap, angular & (upper - lower >= TWO_PI))
+
+    def middle(self) -> np.ndarray:
+        """The default seed: the middle of each joint's limits, 0 where unbounded (clipped into one-sided ones)."""
+        both = np.isfinite(self.lower) & np.isfinite(self.upper)
+        mid = np.where(both, 0.5 * (np.where(both, self.lower, 0) + np.where(both, self.upper, 0)), 0.0)
+        return np.clip(mid, self.lower, self.upper)
+
+    def project(self, Q: np.ndarray) -> np.ndarray:
+        """Q moved into the limits: bounded angles by whole turns when that lands inside, else clamped."""
+        below, above = Q < self.lower, Q > self.upper
+        if not (below.any() or above.any()):
+            return Q
+        turned = Q + TWO_PI * np.where(below, np.ceil((self.lower - Q) / TWO_PI), np.where(above, -np.ceil((Q - self.upper) / TWO_PI), 0))
+        ok = self.angular & np.isfinite(turned) & (turned >= self.lower) & (turned <= self.upper)
+        return np.where((below | above) & ok, turned, np.clip(Q, self.lower, self.upper))
+
+    def wrapped(self, Q: np.ndarray) -> np.ndarray:
+        """Unbounded angles in (−π, π]."""
+        W = np.pi - np.mod(np.pi - Q, TWO_PI)
+        return np.where(self.wrap, W, Q)
+
+    def within(self, Q: np.ndarray) -> np.ndarray:
+        return np.all((Q >= self.lower) & (Q <= self.upper), axis=-1)
+
+    def random(self, rng: np.random.Generator, seeds: np.ndarray) -> np.ndarray:
+        """Joint values drawn uniformly within the limits: (−π, π] for unbounded angles, seed ± 1 m for unbounded slides."""
+        span = np.where(self.angular, np.pi, UNBOUNDED_PRISMATIC)
+        lo = np.where(np.isfinite(self.lower), self.lower, np.where(self.angular, -span, seeds - span))
+        hi = np.where(np.isfinite(self.upper), self.upper, np.where(self.angular, span, seeds + span))
+        lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
+        return lo + (hi - lo) * rng.random(seeds.shape)
+
+
+# ----------------------------------------------------------------------------- solver
+class _Evaluator:
+    """Pose and task Jacobian of the (point) frame at joint values, via the Pinocchio adapter."""
+
+    def __init__(self, robot: Robot, problem: IKProblem) -> None:
+        self.robot = robot
+        self.query = FrameQuery(problem.frame_id, "world", None, problem.point)
+        self.rows = np.flatnonzero(problem.axes)
+        self.linear = problem.axes[:3]
+        self.angular = problem.axes[3:]
+
+    def __call__(self, Q: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(T (A, 4, 4), e (A, 6), A_sel (A, k, dof)) at joint values Q (A, dof) for their targets."""
+        with self.robot.data() as data:
+            res = frame_jacobians(self.robot.model, data, self.robot.configurations(Q), self.query, poses=True)
+        assert res.X_WP is not None
+        e, E = pose_errors(res.X_WP, targets)
+        A = res.J  # a fresh array: the angular rows are replaced in place
+        if self.angular.any():
+            A[:, 3:] = jlog3(e[:, 3:]) @ res.J[:, 3:]
+        return res.X_WP, e, A[:, self.rows]
+
+    def norms(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(position error, orientation error): norms of the selected linear and angular components."""
+        return np.linalg.norm(e[:, :3] * self.linear, axis=1), np.linalg.norm(e[:, 3:] * self.angular, axis=1)
+
+
+def dls_steps(A: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """δq = Aᵀ(A·Aᵀ + λI)⁻¹e for each row of the batch, λ = ½‖e‖² + LAMBDA_MIN; A (B, k, n), e (B, k)."""
+    lam = 0.5 * np.einsum("bi,bi->b", e, e) + LAMBDA_MIN
+    At = np.swapaxes(A, 1, 2)
+    M = A @ At
+    k = M.shape[1]
+    M.reshape(len(M), k * k)[:, :: k + 1] += lam[:, None]
+    dq = (At @ np.linalg.solve(M, e[:, :, None]))[:, :, 0]
+    biggest = np.abs(dq).max(axis=1)
+    return dq * np.where(biggest > MAX_STEP, MAX_STEP / np.where(biggest > 0, biggest, 1.0), 1.0)[:, None]
+
+
+def first_per_group(groups: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """Indices of the entry with the smallest key in each group (the first such on ties)."""
+    order = np.lexsort((keys, groups))
+    _, first = np.unique(groups[order], return_index=True)
+    return order[first]
+
+
+def rank_in_group(groups: np.ndarray) -> np.ndarray:
+    """0, 1, 2… counting the earlier entries of the same group."""
+    order = np.argsort(groups, kind="stable")
+    sorted_groups = groups[order]
+    starts = np.flatnonzero(np.concatenate(([True], sorted_groups[1:] != sorted_groups[:-1])))
+    ranks = np.arange(len(groups)) - np.repeat(starts, np.diff(np.append(starts, len(groups))))
+    out = np.empty(len(groups), dtype=int)
+    out[order] = ranks
+    return out
+
+
+class _Lanes:
+    """Attempts in progress, one per row: its target, joint values, attempt number and progress counters."""
+
+    def __init__(self, target: np.ndarray, Q: np.ndarray, attempt: np.ndarray) -> None:
+        self.target, self.Q, self.attempt = target, Q, attempt
+        self.steps = np.zeros(len(target), dtype=int)
+        self.since = np.zeros(len(target), dtype=int)
+        self.best = np.full(len(target), np.inf)
+
+    def keep(self, rows: np.ndarray) -> None:
+        for name in ("target", "Q", "attempt", "steps", "since", "best"):
+            setattr(self, name, getattr(self, name)[rows])
+
+    def restart(self, rows: np.ndarray, Q: np.ndarray, attempt: np.ndarray) -> None:
+        self.Q[rows], self.attempt[rows] = Q, attempt
+        self.steps[rows], self.since[rows], self.best[rows] = 0, 0, np.inf
+
+    def add(self, target: np.ndarray, Q: np.ndarray, attempt: np.ndarray) -> None:
+        new = _Lanes(target, Q, attempt)
+        for name in ("target", "Q", "attempt", "steps", "since", "best"):
+            setattr(self, name, np.concatenate([getattr(self, name), getattr(new, name)]))
+
+
+def solve(robot: Robot, problem: IKProblem) -> IKResult:
+    """Solve every target of ``problem`` (see the module docstring)."""
+    B, n = problem.seeds.shape
+    limits = Limits.of(robot)
+    evaluate = _Evaluator(robot, problem)
+    rng = np.random.default_rng(problem.random_seed)
+    tol_p, tol_o = problem.position_tolerance, problem.orientation_tolerance
+    rows = evaluate.rows
+
+    seeds = limits.project(problem.seeds) if problem.joint_limits else problem.seeds.copy()
+    best_score = np.full(B, np.inf)
+    best_Q, best_T, best_e = seeds.copy(), np.zeros((B, 4, 4)), np.zeros((B, 6))
+    iterations = np.zeros(B, dtype=int)
+    attempts = np.ones(B, dtype=int)
+    stalls = np.zeros(B, dtype=int)  # attempts that ended by stalling (the others hit max_iterations)
+    success = np.zeros(B, dtype=bool)
+    lanes = _Lanes(np.arange(B), seeds.copy(), np.ones(B, dtype=int))
+
+    while lanes.target.size:
+        t = lanes.target
+        T, e, A = evaluate(lanes.Q, problem.targets[t])
+        pe, oe = evaluate.norms(e)
+        score = np.einsum("bi,bi->b", e[:, rows], e[:, rows])
+        done = (pe <= tol_p) & (oe <= tol_o)
+        if problem.joint_limits:
+            done &= limits.within(lanes.Q)
+        # the best of this iteration per target: a converged lane first (the earliest attempt), else the lowest error
+        pick = first_per_group(t, np.where(done, lanes.attempt - 1e9, score))
+        tp = t[pick]
+        better = done[pick] | (score[pick] < best_score[tp])
+        better &= ~success[tp]
+        ids, sel = tp[better], pick[better]
+        best_score[ids], best_Q[ids], best_T[ids], best_e[ids] = score[sel], lanes.Q[sel], T[sel], e[sel]
+        success[tp[done[pick]]] = True
+
+        gained = score < lanes.best * (1.0 - PROGRESS)
+        lanes.best = np.where(gained, score, lanes.best)
+        lanes.since = np.where(gained, 0, lanes.since + 1)
+        stalled = lanes.since >= STALL
+        alive = ~success[t]
+        over = alive & ((lanes.steps >= problem.max_iterations) | stalled)
+        stalls += np.bincount(t[over & stalled], minlength=B)
+        go = alive & ~over
+        if go.any():
+            g = np.flatnonzero(go)
+            Q = lanes.Q[g] + _limited_steps(A[g], e[g][:, rows], lanes.Q[g], limits, problem.joint_limits)
+            lanes.Q[g] = limits.project(Q) if problem.joint_limits else Q
+            lanes.steps[g] += 1
+            iterations += np.bincount(t[g], minlength=B)
+        lanes.keep(np.flatnonzero(go))
+        # a failed attempt is followed by random ones (FANOUT at once) while its target has restarts left
+        restarting = np.unique(t[over])
+        room = problem.restarts + 1 - attempts[restarting]
+        running = np.bincount(lanes.target, minlength=B)[restarting]
+        _spawn(lanes, restarting, np.clip(np.minimum(FANOUT - running, room), 0, None), attempts, problem, limits, rng)
+        _top_up(lanes, attempts, success, problem, limits, rng)
+
+    pe, oe = evaluate.norms(best_e)
+    reasons = _reasons(problem, limits, robot, evaluate, best_Q, success, pe, oe, attempts, stalls)
+    return IKResult(limits.wrapped(best_Q), success, pe, oe, iterations, attempts, reasons, best_T)
+
+
+def solve_path(robot: Robot, problem: IKProblem) -> IKResult:
+    """Targets one after another, each seeded with the previous answer (the first with its own seed): a path."""
+    results: list[IKResult] = []
+    seed = problem.seeds[0]
+    for b in range(len(problem.targets)):
+        one = replace(problem, targets=problem.targets[b : b + 1], seeds=seed[None], random_seed=problem.random_seed + b)
+        results.append(solve(robot, one))
+        seed = results[-1].Q[0]
+    def joined(name: str) -> np.ndarray:
+        return np.concatenate([getattr(r, name) for r in results])
+
+    return IKResult(
+        joined("Q"),
+        joined("success"),
+        joined("position_error"),
+        joined("orientation_error"),
+        joined("iterations"),
+        joined("attempts"),
+        [r.reason[0] for r in results],
+        joined("poses"),
+    )
+
+
+def _limited_steps(A: np.ndarray, e: np.ndarray, Q: np.ndarray, limits: Limits, joint_limits: bool) -> np.ndarray:
+    """DLS steps; with joint limits, a joint at a limit that the step pushes outwards is held (its column
+    zeroed and the step solved again), so the other joints take up the motion."""
+    dq = dls_steps(A, e)
+    if not joint_limits:
+        return dq
+    blocked = ((Q <= limits.lower + AT_LIMIT) & (dq < 0)) | ((Q >= limits.upper - AT_LIMIT) & (dq > 0))
+    blocked &= ~limits.full_turn
+    hit = np.flatnonzero(blocked.any(axis=1))
+    if hit.size:
+        dq[hit] = dls_steps(A[hit] * ~blocked[hit][:, None, :], e[hit])
+    return dq
+
+
+def _spawn(
+    lanes: _Lanes, targets: np.ndarray, counts: np.ndarray, attempts: np.ndarray, problem: IKProblem, limits: Limits, rng: np.random.Generator
+) -> None:
+    """Start ``counts[i]`` attempts from random joint values for ``targets[i]`` (numbered after the earlier ones)."""
+    chosen = np.repeat(targets, counts)
+    if chosen.size:
+        lanes.add(chosen, limits.random(rng, problem.seeds[chosen]), attempts[chosen] + rank_in_group(chosen) + 1)
+        attempts += np.bincount(chosen, minlength=len(attempts))
+
+
+def _top_up(lanes: _Lanes, attempts: np.ndarray, success: np.ndarray, problem: IKProblem, limits: Limits, rng: np.random.Generator) -> None:
+    """Keep at least MIN_LANES attempts running while targets restart: the tail of a batch (or a single
+    hard target) then tries many random starts per iteration for little more than the cost of one."""
+    free = MIN_LANES - len(lanes.target)
+    if free <= 0 or len(lanes.target) == 0:
+        return
+    running = np.unique(lanes.target)
+    eligible = running[(attempts[running] >= 2) & (attempts[running] <= problem.restarts) & ~success[running]]
+    if eligible.size == 0:
+        return
+    share = free // eligible.size + (np.arange(eligible.size) < free % eligible.size)
+    _spawn(lanes, eligible, np.minimum(share, problem.restarts + 1 - attempts[eligible]), attempts, problem, limits, rng)
+
+
+def _reasons(
+    problem: IKProblem,
+    limits: Limits,
+    robot: Robot,
+    evaluate: _Evaluator,
+    Q: np.ndarray,
+    success: np.ndarray,
+    pe: np.ndarray,
+    oe: np.ndarray,
+    attempts: np.ndarray,
+    stalls: np.ndarray,
+) -> list[str | None]:
+    """Why each failed target failed: joint limits blocking its best configuration, a target out of reach
+    (every attempt stopped at a minimum of the error), or the iteration limit; None for a success."""
+    reasons: list[str | None] = [None] * len(success)
+    failed = np.flatnonzero(~success)
+    if failed.size == 0:
+        return reasons
+    _, e, A = evaluate(Q[failed], problem.targets[failed])
+    e = e[:, evaluate.rows]
+    g = (np.swapaxes(A, 1, 2) @ e[:, :, None])[:, :, 0]  # the unconstrained descent direction Aᵀe
+    q = Q[failed]
+    blocked = np.zeros((len(success), Q.shape[1]), dtype=bool)
+    if problem.joint_limits:
+        tiny = 1e-6 * np.abs(g).max(axis=1, keepdims=True)
+        outwards = ((q <= limits.lower + AT_LIMIT) & (g < -tiny)) | ((q >= limits.upper - AT_LIMIT) & (g > tiny))
+        blocked[failed] = outwards & ~limits.full_turn
+    # a minimum of ‖e‖: Aᵀe (over the joints free to move) vanishes although e does not
+    free_g = np.where(blocked[failed], 0.0, g)
+    scale = np.linalg.norm(A, axis=(1, 2)) * np.linalg.norm(e, axis=1)
+    stationary = np.zeros(len(success), dtype=bool)
+    stationary[failed] = np.linalg.norm(free_g, axis=1) <= STATIONARY * np.maximum(scale, 1e-300)
+    for b in failed:
+        best = f"best position error {pe[b]:.3g} m, orientation error {oe[b]:.3g} rad after {attempts[b]} attempt{'s' if attempts[b] != 1 else ''}"
+        if blocked[b].any():
+            names = ", ".join(robot.joint_names[k] for k in np.flatnonzero(blocked[b]))
+            reasons[b] = f"joint limits: in the best configuration found, {names} at a limit would have to move outwards ({best})"
+        elif stationary[b] or stalls[b] == attempts[b]:
+            reasons[b] = f"target out of reach: every attempt stopped at a minimum of the pose error ({best})"
+        else:
+            reasons[b] = f"iteration limit: no attempt converged within max_iterations = {problem.max_iterations} ({best})"
+    return reasons
