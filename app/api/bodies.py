@@ -40,7 +40,8 @@ from .schemas import NPY_BODY
 
 M = TypeVar("M", bound=BaseModel)
 NPY_MAGIC = b"\x93NUMPY"
-BATCH_FIELDS = ("qs", "qdots", "twists", "wrenches", "targets")  # one entry per configuration (or IK target): bounded by KINSERVE_MAX_BATCH
+# One entry per configuration (or IK target): bounded by KINSERVE_MAX_BATCH.
+BATCH_FIELDS = ("qs", "qdots", "twists", "wrenches", "targets")
 
 
 class Door(Protocol):

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 from ..config import Settings
 from ..errors import TooLarge
+from ..kinematics.ik import FANOUT, MIN_LANES
 
 JSON_NUMBER = 22  # bytes of one float64 in a JSON answer (orjson's shortest repr, separator)
 POSE_JSON = 640  # one pose object: 16 + 3 + 9 + 4 + 3 numbers and keys
@@ -100,8 +101,6 @@ def conditioning(B: int, n: int, rows: int, gradient: bool) -> Cost:
 
 IK_STEP_US = 3.0  # numpy per attempt and step of an IK batch (pose error, Jlog3, the k×k solve, limits)
 IK_LOOP_US = 300.0  # Python overhead per step of the IK batch loop, whatever the batch size
-IK_LANES = 4  # attempts of one target running at once while it restarts (app.kinematics.ik.FANOUT), as memory
-IK_MIN_LANES = 64  # app.kinematics.ik.MIN_LANES
 IK_REASON_JSON = 200  # bytes of a failure's reason
 
 
@@ -110,6 +109,6 @@ def ik(B: int, n: int, iterations: int, attempts: int) -> Cost:
     (targets × iterations × restarts), and the loop runs that many steps one after another."""
     steps = iterations * attempts
     us = B * steps * (ONE_CALL_US * n + IK_STEP_US) + steps * IK_LOOP_US + B * POSE_US
-    lanes = B * IK_LANES + IK_MIN_LANES
+    lanes = B * FANOUT + MIN_LANES  # attempts running at once, at most
     answer = B * (POSE_JSON + (n + 6) * JSON_NUMBER + IK_REASON_JSON)
     return Cost(us, lanes * (12 * 6 * n * 8 + 2 * POSE_ARRAY + 1000) + answer + B * POSE_OBJECTS, answer)

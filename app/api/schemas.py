@@ -421,7 +421,7 @@ class IKTolerance(Strict):
 class IKRequest(Strict):
     """Joint values that put `frame` (+ `point`) at `target`, or at each of `targets` (a batch, answered in order).
 
-    Damped least squares (Levenberg–Marquardt, λ = ½‖e‖² + 1e-9) on the pose error e = [p_target − p(q);
+    Damped least squares (Levenberg–Marquardt, λ = 0.05·‖e‖² + 1e-9) on the pose error e = [p_target − p(q);
     log(R_target·R(q)ᵀ)] (world axes), joints held within their limits at every step, random restarts within the
     limits after a failed attempt (deterministic for a given `random_seed`). Targets of a batch are solved together
     and independently: each starts from its own seed (default: the middle of the limits), not from the previous

@@ -6,14 +6,20 @@ world axes (m, rad). R(q + δq) = exp([J_ω·δq]×)·R(q) for the frame's world
 with E = R_T·R(q)ᵀ and Jlog3 the inverse right Jacobian of SO(3) (finite for every angle ≤ π). The task
 Jacobian is therefore A = [J_v; Jlog3(E)·J_ω] and each step solves, on the rows ``axes`` selects,
 
-    δq = Aᵀ·(A·Aᵀ + λ·I)⁻¹·e,    λ = ½‖e‖² + LAMBDA_MIN   (Sugihara 2011's adaptive damping),
+    δq = Aᵀ·(A·Aᵀ + λ·I)⁻¹·e,    λ = 0.1·E + LAMBDA_MIN,  E = ½‖e‖²   (Chan–Lawrence adaptive damping,
+                                                            the Robotics Toolbox's ik_LM default; Sugihara's is λ = E)
 
 then projects q onto the joint limits: a bounded revolute joint outside its range is moved by whole
 turns when that lands inside (TRAC-IK's wrap), else clamped. An attempt ends when both error norms are
 within tolerance, after ``max_iterations`` steps, or when the error stops falling (``STALL`` steps
 without a 0.1 % gain); a failed attempt is followed, up to ``restarts`` times, by one from joint values
 drawn uniformly within the limits by a ``numpy`` Generator seeded with ``random_seed`` (deterministic).
-The first attempt starts at the seed, so a redundant arm's answer is the minimum-norm path from it.
+Once a target's first attempt has failed, ``FANOUT`` random attempts for it run at once (and the tail of a
+batch is topped up to ``MIN_LANES`` running attempts): an iteration costs little more for 100 attempts
+than for one, so a hard target takes fewer rounds. The first attempt starts at the seed, alone, so a
+redundant arm's answer is the minimum-norm path from it whenever that converges (at equal iterations the
+earliest attempt wins); joint values are held inside the limits at every step, a joint at a limit that
+the step pushes outwards dropping out of that step so the others take up the motion.
 
 All targets of a batch advance together: per iteration one Pinocchio call per active target (the
 adapter in :mod:`.jacobians`), then numpy batched over the active targets, so the Python overhead is
@@ -29,16 +35,17 @@ import numpy as np
 from .jacobians import FrameQuery, frame_jacobians, skews
 from .robot import Robot
 
+DAMPING = 0.05  # λ = DAMPING·‖e‖² + LAMBDA_MIN = 0.1·E + LAMBDA_MIN, E = ½eᵀe (Chan–Lawrence, the toolbox's k = 0.1)
 LAMBDA_MIN = 1e-9  # damping floor: keeps A·Aᵀ + λI invertible on a rank-deficient task (planar, 5-DoF)
-STALL = 12  # steps without a 0.1 % drop of ‖e‖² end an attempt (a local minimum, or a joint-limit corner)
+STALL = 8  # steps without a 0.1 % drop of ‖e‖² end an attempt (a local minimum, or a joint-limit corner)
 PROGRESS = 1e-3
 MAX_STEP = 1.0  # rad or m: a larger joint step is scaled down (keeps one linearisation from throwing the arm)
 AT_LIMIT = 1e-9
 STATIONARY = 1e-3  # ‖Aᵀe‖ ≤ this·‖A‖·‖e‖: the best configuration is a minimum of the error (the target is out of reach)
 UNBOUNDED_PRISMATIC = 1.0  # m either side of the seed for random restarts of a prismatic joint without limits
 TWO_PI = 2.0 * np.pi
-MIN_LANES = 64  # attempts kept running at once while targets restart (see _top_up)
-FANOUT = 4  # random attempts started at once when one fails (fewer sequential rounds for a hard target)
+MIN_LANES = 128  # attempts kept running at once while targets restart (see _top_up)
+FANOUT = 8  # random attempts started at once when one fails (fewer sequential rounds for a hard target)
 
 
 @dataclass(frozen=True)
@@ -197,8 +204,9 @@ class _Evaluator:
 
 
 def dls_steps(A: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """δq = Aᵀ(A·Aᵀ + λI)⁻¹e for each row of the batch, λ = ½‖e‖² + LAMBDA_MIN; A (B, k, n), e (B, k)."""
-    lam = 0.5 * np.einsum("bi,bi->b", e, e) + LAMBDA_MIN
+    """δq = Aᵀ(A·Aᵀ + λI)⁻¹e for each row of the batch, λ = DAMPING·‖e‖² + LAMBDA_MIN, each step scaled to at
+    most MAX_STEP per joint; A (B, k, n), e (B, k)."""
+    lam = DAMPING * np.einsum("bi,bi->b", e, e) + LAMBDA_MIN
     At = np.swapaxes(A, 1, 2)
     M = A @ At
     k = M.shape[1]

@@ -25,7 +25,10 @@ PLANAR = [True, True, False, False, False, True]
 NARROW = {
     "name": "narrow",
     "convention": "standard",
-    "links": [{"a": 1.0, "alpha": 0, "qlim": [-0.5, 0.5]}, {"a": 0.7, "alpha": 0, "qlim": [-0.5, 0.5]}],
+    "links": [
+        {"type": "revolute", "a": 1.0, "alpha": 0, "d": 0, "theta": 0, "qlim": [-0.5, 0.5]},
+        {"type": "revolute", "a": 0.7, "alpha": 0, "d": 0, "theta": 0, "qlim": [-0.5, 0.5]},
+    ],
 }
 
 
@@ -194,7 +197,8 @@ def test_batch_answers_keep_the_order_of_the_targets(client: TestClient) -> None
             assert p_err <= TOL * SLACK and o_err <= TOL * SLACK
     single = ik(client, "kinova", target={"matrix": Ts[0].tolist()})
     batch = ik(client, "kinova", targets=[{"matrix": Ts[0].tolist()}, {"matrix": Ts[1].tolist()}])
-    assert single["q"] == batch["q"][0] and single["iterations"] == batch["iterations"][0]
+    np.testing.assert_allclose(single["q"], batch["q"][0], atol=1e-9)  # solved alike, alone or in a batch
+    assert single["iterations"] == batch["iterations"][0]
 
 
 def test_a_redundant_arm_stays_near_its_seed(client: TestClient) -> None:
