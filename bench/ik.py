@@ -36,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 from app.kinematics import ik  # noqa: E402
 from app.kinematics.queries import frame_poses  # noqa: E402
 from app.registry.registry import Registry  # noqa: E402
-from bench.bench import Client  # noqa: E402
+from bench import Client  # noqa: E402  (bench/bench.py, next to this script)
 from tests.live import live_server  # noqa: E402
 
 ROBOTS = ("ur5", "panda", "xarm7", "kinova", "z1", "puma560")

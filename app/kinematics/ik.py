@@ -31,8 +31,9 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+import pinocchio as pin
 
-from .jacobians import FrameQuery, frame_jacobians, skews
+from .jacobians import FrameQuery, frame_jacobians, point_frame_jacobian, skews
 from .robot import Robot
 
 DAMPING = 0.05  # λ = DAMPING·‖e‖² + LAMBDA_MIN = 0.1·E + LAMBDA_MIN, E = ½eᵀe (Chan–Lawrence, the toolbox's k = 0.1)
@@ -274,6 +275,14 @@ def solve(robot: Robot, problem: IKProblem) -> IKResult:
     stalls = np.zeros(B, dtype=int)  # attempts that ended by stalling (the others hit max_iterations)
     success = np.zeros(B, dtype=bool)
     lanes = _Lanes(np.arange(B), seeds.copy(), np.ones(B, dtype=int))
+    if B == 1:  # one target: its first attempt in scalar code (no batch to amortise numpy's per-call cost over)
+        first = _scalar_attempt(robot, problem, evaluate, limits, seeds[0])
+        best_Q[0], best_T[0], best_e[0] = first.q, first.T, first.e
+        success[0], iterations[0], stalls[0] = first.success, first.steps, first.stalled
+        lanes.keep(np.zeros(0, dtype=int))
+        if not first.success:
+            _spawn(lanes, np.zeros(1, dtype=int), np.array([min(FANOUT, problem.restarts)]), attempts, problem, limits, rng)
+        best_score[0] = float(first.e[rows] @ first.e[rows])
 
     while lanes.target.size:
         t = lanes.target
@@ -317,6 +326,53 @@ def solve(robot: Robot, problem: IKProblem) -> IKResult:
     pe, oe = evaluate.norms(best_e)
     reasons = _reasons(problem, limits, robot, evaluate, best_Q, success, pe, oe, attempts, stalls)
     return IKResult(limits.wrapped(best_Q), success, pe, oe, iterations, attempts, reasons, best_T)
+
+
+@dataclass(frozen=True)
+class _Attempt:
+    success: bool
+    q: np.ndarray  # the best joint values of the attempt (the solution on success)
+    T: np.ndarray  # their pose
+    e: np.ndarray  # their pose error (6,)
+    steps: int
+    stalled: bool
+
+
+def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limits: Limits, q: np.ndarray) -> _Attempt:
+    """One attempt for the single target of ``problem`` from ``q``: the same steps as the batch loop, in scalar code."""
+    model, fid, point = robot.model, problem.frame_id, problem.point
+    target = problem.targets[0]
+    p_T, R_T = target[:3, 3], target[:3, :3]
+    rows, linear, angular = evaluate.rows, evaluate.linear, evaluate.angular
+    use_angular = bool(angular.any())
+    best_score, since, steps = np.inf, 0, 0
+    best: tuple[np.ndarray, np.ndarray, np.ndarray] = (q, np.eye(4), np.zeros(6))
+    e = np.empty(6)
+    with robot.data() as data:
+        while True:
+            J, p, R = point_frame_jacobian(model, data, robot.configurations(q[None])[0], fid, point)
+            E = R_T @ R.T
+            e[:3] = p_T - p
+            e[3:] = pin.log3(E)
+            pe, oe = float(np.linalg.norm(e[:3][linear])), float(np.linalg.norm(e[3:][angular]))
+            score = float(e[rows] @ e[rows])
+            done = pe <= problem.position_tolerance and oe <= problem.orientation_tolerance
+            if done or score < best_score:
+                T = np.eye(4)
+                T[:3, :3], T[:3, 3] = R, p
+                best = (q.copy(), T, e.copy())
+            if done:
+                return _Attempt(True, *best, steps, False)
+            since = 0 if score < best_score * (1.0 - PROGRESS) else since + 1
+            best_score = min(best_score, score)
+            if steps >= problem.max_iterations or since >= STALL:
+                return _Attempt(False, *best, steps, since >= STALL)
+            A = J.copy()
+            if use_angular:
+                A[3:] = pin.Jlog3(E) @ J[3:]
+            dq = _limited_steps(A[rows][None], e[rows][None], q[None], limits, problem.joint_limits)[0]
+            q = limits.project(q + dq) if problem.joint_limits else q + dq
+            steps += 1
 
 
 def solve_path(robot: Robot, problem: IKProblem) -> IKResult:

@@ -313,3 +313,20 @@ def to_point_frame(reference: str, X_WP: np.ndarray, R_WA: np.ndarray | None) ->
         return pin.SE3(R_WP, X_WP[:3, 3]).inverse().toDualActionMatrix()
     R = R_WP.T if R_WA is None else R_WP.T @ R_WA
     return blkdiag(R)
+
+
+def point_frame_jacobian(
+    model: pin.Model, data: pin.Data, q: np.ndarray, frame_id: int, point: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(J (6, nv) with world axes, p (3,), R (3, 3)) of the point frame (``frame_id`` + ``point`` in its
+    coordinates) at one Pinocchio configuration ``q``: the lean single-configuration form of
+    :func:`frame_jacobians` (world reference), from one ``computeFrameJacobian`` call, which places ``oMf[frame_id]``."""
+    J = as_6xn(pin.computeFrameJacobian(model, data, q, frame_id, pin.LOCAL_WORLD_ALIGNED), model.nv)
+    X = data.oMf[frame_id]
+    R, p = X.rotation, X.translation
+    if point is not None:
+        r = R @ point
+        p = p + r
+        J = J.copy()
+        J[:3] -= pin.skew(r) @ J[3:]
+    return J, p, R
