@@ -166,9 +166,9 @@ def main() -> None:
             client.post(f"/robots/{name}/ik", orjson.dumps({"target": {"matrix": T[0].tolist()}}))  # build the model
             row: dict[str, object] = {"dof": robot.dof, "targets": args.targets}
             for tol in TOLERANCES:
-                Q, ok, per = http_batches(client, name, T, tol)
-                checked = verify(robot, Q, T, tol)
-                single_ok, single_s = http_single(client, name, T[: args.single], tol)
+                Q, ok, per = http_batches(Client(server.url), name, T, tol)  # a fresh connection: the CLIK runs
+                checked = verify(robot, Q, T, tol)  # outlast the keep-alive timeout
+                single_ok, single_s = http_single(Client(server.url), name, T[: args.single], tol)
                 clik_ok, clik_s = clik(robot, T[: args.clik], tol, np.random.default_rng(1))
                 row[f"{tol:g}"] = {
                     "http_batch": {**summary(ok, per), "verified_pct": 100.0 * float(np.mean(checked)), "batch": BATCH},

@@ -180,3 +180,16 @@ def wrench_matrix(T_AB: np.ndarray, mode: str) -> np.ndarray:
     if mode == "rigid":
         return pin.SE3(T_AB[:3, :3], T_AB[:3, 3]).toDualActionMatrix()
     return blkdiag(T_AB[:3, :3])
+
+
+def valid_transforms(M: np.ndarray) -> bool:
+    """Whether every one of the homogeneous matrices M (B, 4, 4) passes :func:`matrix_from_pose`'s checks
+    (finite, last row [0, 0, 0, 1], rotation orthonormal with det +1 to 1e-6), all at once: a batch's fast path
+    (a False sends it through the per-pose checks, whose messages name the offending pose)."""
+    if M.ndim != 3 or M.shape[1:] != (4, 4) or not np.isfinite(M).all():
+        return False
+    if np.abs(M[:, 3] - [0, 0, 0, 1]).max() > 1e-9:
+        return False
+    R = M[:, :3, :3]
+    err = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max()
+    return bool(err <= ORTHONORMAL_TOL and (np.linalg.det(R) >= 0).all())

@@ -302,3 +302,15 @@ def test_answers_fit_the_served_schema(client: TestClient) -> None:
     for field in ("target", "targets", "seed", "axes", "tolerance", "max_iterations", "restarts", "joint_limits", "random_seed", "seed_from_previous"):
         assert request["properties"][field].get("description"), field
     assert "previous" in request["description"]  # says whether a batch seeds from the previous answer
+
+
+def test_bad_matrices_in_a_batch_are_named(client: TestClient) -> None:
+    good = np.eye(4).tolist()
+    for bad, named in (
+        ([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]], "targets[1].matrix must have shape [4, 4]"),
+        ([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]], "targets[1].matrix: the last row"),
+        ([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, -1, 0], [0, 0, 0, 1]], "targets[1].matrix[:3][:3] is not a rotation matrix"),
+        ([[1, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "targets[1].matrix"),
+    ):
+        r = client.post("/robots/ur5/ik", json={"targets": [{"matrix": good}, {"matrix": bad}]})
+        assert r.status_code == 422 and named in r.text, r.text

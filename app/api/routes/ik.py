@@ -20,11 +20,11 @@ from ...config import Settings
 from ...errors import InvalidInput, NotAcceptable, TooLarge
 from ...kinematics import ik
 from ...kinematics.robot import Robot
-from ...kinematics.spatial import matrix_from_pose, pose_outputs
+from ...kinematics.spatial import matrix_from_pose, pose_outputs, valid_transforms
 from .. import cost
 from ..bodies import accepts_npy, compute_robot, is_npy_body, joint_values, read_json
 from ..responses import Answer
-from ..schemas import IKAnswer, IKRequest, answer_model, compute_request_docs
+from ..schemas import IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs
 from .compute import run
 
 router = APIRouter(prefix="/robots/{robot_id}", tags=["kinematics"])
@@ -62,11 +62,23 @@ async def ik_call(request: Request, robot_id: Annotated[str, Path(description="r
     if isinstance(seed, list) and seed and isinstance(seed[0], list | dict) and len(seed) > settings.max_batch:
         raise TooLarge(f"seed has {len(seed)} entries; the limit (KINSERVE_MAX_BATCH) is {settings.max_batch}")
     if body.targets is not None:
-        targets = np.array([matrix_from_pose(vars(t), f"targets[{i}]") for i, t in enumerate(body.targets)])
+        targets = target_matrices(body.targets)
     else:
         assert body.target is not None
         targets = matrix_from_pose(vars(body.target), "target")[None]
     return IKCall(robot, settings, body, targets, request.url.path)
+
+
+def target_matrices(targets: list[PoseIn]) -> np.ndarray:
+    """(B, 4, 4) from the target poses: checked all at once when every one is a `matrix`, else one by one."""
+    if all(t.matrix is not None and t.translation is t.rotation is t.quaternion is t.rpy is None for t in targets):
+        try:
+            M = np.array([t.matrix for t in targets], dtype=float)
+        except ValueError:  # ragged: the per-pose checks say which
+            M = np.zeros(0)
+        if valid_transforms(M):
+            return M
+    return np.array([matrix_from_pose(vars(t), f"targets[{i}]") for i, t in enumerate(targets)])
 
 
 def seeds(robot: Robot, seed: Any, B: int, from_previous: bool) -> np.ndarray:
