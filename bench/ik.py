@@ -158,12 +158,11 @@ def main() -> None:
     results: dict[str, dict[str, object]] = {}
     started = time.perf_counter()
     with live_server(Path(tempfile.mkdtemp(prefix="kinserve-ik-bench-data-"))) as server:
-        client = Client(server.url)
         for name in args.robots.split(","):
             robot = registry.builtin(name)
             rng = np.random.default_rng(20261214)
             T = frame_poses(robot, sample(robot, args.targets, rng), [robot.frame_id(robot.tip_frame)])[:, 0]
-            client.post(f"/robots/{name}/ik", orjson.dumps({"target": {"matrix": T[0].tolist()}}))  # build the model
+            Client(server.url).post(f"/robots/{name}/ik", orjson.dumps({"target": {"matrix": T[0].tolist()}}))  # build the model
             row: dict[str, object] = {"dof": robot.dof, "targets": args.targets}
             for tol in TOLERANCES:
                 Q, ok, per = http_batches(Client(server.url), name, T, tol)  # a fresh connection: the CLIK runs

@@ -217,6 +217,15 @@ def dls_steps(A: np.ndarray, e: np.ndarray) -> np.ndarray:
     return dq * np.where(biggest > MAX_STEP, MAX_STEP / np.where(biggest > 0, biggest, 1.0), 1.0)[:, None]
 
 
+def _dls_step(A: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """:func:`dls_steps` for one target, A (k, n), e (k,)."""
+    M = A @ A.T
+    M.flat[:: len(M) + 1] += DAMPING * float(e @ e) + LAMBDA_MIN
+    dq = A.T @ np.linalg.solve(M, e)
+    biggest = float(np.abs(dq).max())
+    return dq * (MAX_STEP / biggest) if biggest > MAX_STEP else dq
+
+
 def first_per_group(groups: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """Indices of the entry with the smallest key in each group (the first such on ties)."""
     order = np.lexsort((keys, groups))
@@ -370,8 +379,16 @@ def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limi
             A = J.copy()
             if use_angular:
                 A[3:] = pin.Jlog3(E) @ J[3:]
-            dq = _limited_steps(A[rows][None], e[rows][None], q[None], limits, problem.joint_limits)[0]
-            q = limits.project(q + dq) if problem.joint_limits else q + dq
+            A, e_sel = A[rows], e[rows]
+            dq = _dls_step(A, e_sel)
+            if problem.joint_limits:
+                blocked = ((q <= limits.lower + AT_LIMIT) & (dq < 0)) | ((q >= limits.upper - AT_LIMIT) & (dq > 0))
+                blocked &= ~limits.full_turn
+                if blocked.any():
+                    dq = _dls_step(A * ~blocked, e_sel)
+                q = limits.project(q + dq)
+            else:
+                q = q + dq
             steps += 1
 
 
