@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 import tempfile
@@ -190,7 +191,13 @@ def main() -> None:
         json.dumps(
             {
                 "date": datetime.now(UTC).isoformat(),
-                "machine": {"python": platform.python_version(), "pinocchio": pin.__version__, "processor": platform.processor()},
+                "machine": {
+                    "python": platform.python_version(),
+                    "pinocchio": pin.__version__,
+                    "cpus": os.cpu_count(),
+                    "load_average_at_end": os.getloadavg(),  # a shared machine: other work competes for both cores
+                    "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),  # inherited by the server
+                },
                 "protocol": "TRAC-IK: FK of uniform random q within limits, seed = middle of limits, success = error <= tol "
                 "(m, rad) within limits; HTTP end to end, batches of 1000 and single requests",
                 "args": vars(args),
