@@ -352,40 +352,46 @@ def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limi
     model, fid, point = robot.model, problem.frame_id, problem.point
     target = problem.targets[0]
     p_T, R_T = target[:3, 3], target[:3, :3]
-    rows, linear, angular = evaluate.rows, evaluate.linear, evaluate.angular
-    use_angular = bool(angular.any())
+    rows = evaluate.rows
+    lin = np.flatnonzero(evaluate.linear)
+    ang = np.flatnonzero(evaluate.angular) + 3
+    tol_p2, tol_o2 = problem.position_tolerance**2, problem.orientation_tolerance**2
+    # joint values are Pinocchio's q unless a joint is continuous (cos, sin) or a coordinate is elsewhere
+    direct = model.nq == robot.dof and all(j.idx_q == k for k, j in enumerate(robot.joints))
+    bounded = limits.lower + AT_LIMIT, limits.upper - AT_LIMIT
     best_score, since, steps = np.inf, 0, 0
-    best: tuple[np.ndarray, np.ndarray, np.ndarray] = (q, np.eye(4), np.zeros(6))
+    best = (q, np.eye(3), np.zeros(3), np.zeros(6))
     e = np.empty(6)
     with robot.data() as data:
         while True:
-            J, p, R = point_frame_jacobian(model, data, robot.configurations(q[None])[0], fid, point)
+            J, p, R = point_frame_jacobian(model, data, q if direct else robot.configurations(q[None])[0], fid, point)
             E = R_T @ R.T
             e[:3] = p_T - p
             e[3:] = pin.log3(E)
-            pe, oe = float(np.linalg.norm(e[:3][linear])), float(np.linalg.norm(e[3:][angular]))
-            score = float(e[rows] @ e[rows])
-            done = pe <= problem.position_tolerance and oe <= problem.orientation_tolerance
+            e_sel = e[rows]
+            score = float(e_sel @ e_sel)
+            e_lin, e_ang = e[lin], e[ang]
+            done = float(e_lin @ e_lin) <= tol_p2 and float(e_ang @ e_ang) <= tol_o2
             if done or score < best_score:
+                best = (q.copy(), R, p, e.copy())
+            if done or steps >= problem.max_iterations or (since := 0 if score < best_score * (1.0 - PROGRESS) else since + 1) >= STALL:
+                q_best, R_best, p_best, e_best = best
                 T = np.eye(4)
-                T[:3, :3], T[:3, 3] = R, p
-                best = (q.copy(), T, e.copy())
-            if done:
-                return _Attempt(True, *best, steps, False)
-            since = 0 if score < best_score * (1.0 - PROGRESS) else since + 1
+                T[:3, :3], T[:3, 3] = R_best, p_best
+                return _Attempt(done, q_best, T, e_best, steps, not done and since >= STALL)
             best_score = min(best_score, score)
-            if steps >= problem.max_iterations or since >= STALL:
-                return _Attempt(False, *best, steps, since >= STALL)
-            A = J.copy()
-            if use_angular:
+            A = J
+            if ang.size:
+                A = J.copy()
                 A[3:] = pin.Jlog3(E) @ J[3:]
-            A, e_sel = A[rows], e[rows]
+            A = A[rows]
             dq = _dls_step(A, e_sel)
             if problem.joint_limits:
-                blocked = ((q <= limits.lower + AT_LIMIT) & (dq < 0)) | ((q >= limits.upper - AT_LIMIT) & (dq > 0))
-                blocked &= ~limits.full_turn
+                blocked = ((q <= bounded[0]) & (dq < 0)) | ((q >= bounded[1]) & (dq > 0))
                 if blocked.any():
-                    dq = _dls_step(A * ~blocked, e_sel)
+                    blocked &= ~limits.full_turn
+                    if blocked.any():
+                        dq = _dls_step(A * ~blocked, e_sel)
                 q = limits.project(q + dq)
             else:
                 q = q + dq
