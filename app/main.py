@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import reprlib
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -20,11 +21,12 @@ from pydantic.json_schema import models_json_schema
 
 from . import __version__
 from .api.deps import RegistryDep
+from .api.docs import CONTACT, LICENSE, TAGS, add_docs, operation_id, polish
 from .api.headers import SecurityHeaders
 from .api.limits import BodySizeLimit
 from .api.methods import AllowAllMethods, HeadAsGet
-from .api.routes import compute, ik, robots, transforms
-from .api.schemas import COMPUTE_REQUESTS, ERROR_RESPONSES, Health
+from .api.routes import compute, dynamics, ik, robots, transforms
+from .api.schemas import COMPUTE_REQUESTS, Health
 from .config import Settings, get_settings
 from .errors import KinserveError
 from .registry.registry import Registry
@@ -34,9 +36,11 @@ WEB_DIR = Path(__file__).resolve().parent / "web"  # the page at / (a client of 
 
 DESCRIPTION = """
 Forward kinematics, Jacobians (world / local / spatial / any frame; geometric or
-analytical), twist and wrench transforms, inverse velocity, inverse kinematics, static torques and
-conditioning for URDF, Denavit–Hartenberg and built-in robots, computed by
-Pinocchio and cross-checked against a textbook reference.
+analytical), twist and wrench transforms, inverse velocity, inverse kinematics,
+static torques, conditioning and rigid-body dynamics (inverse and forward
+dynamics, mass matrix, Coriolis matrix, gravity with payloads) for URDF,
+Denavit–Hartenberg and built-in robots, computed by Pinocchio and
+cross-checked against a textbook reference.
 
 Conventions: SI units; twist = [vx, vy, vz, wx, wy, wz]; wrench = [fx, fy, fz,
 nx, ny, nz]; matrices row-major; quaternion [x, y, z, w]; rpy = [roll, pitch,
@@ -47,6 +51,11 @@ Big batches: `Accept: application/x-npy` answers the main array as a NumPy .npy
 file, and `Content-Type: application/x-npy` sends the configurations as one
 ((dof,) for `q`, (B, dof) for `qs`) with the other fields in the query string.
 """
+
+
+SHORT = reprlib.Repr()  # the offending value in a validation error, in bounded work however big it is
+SHORT.maxlist = SHORT.maxdict = SHORT.maxtuple = 12
+SHORT.maxstring = SHORT.maxother = 200
 
 
 def tune_gc() -> None:
@@ -69,7 +78,14 @@ def openapi_document(app: FastAPI) -> dict[str, Any]:
     (:mod:`app.api.bodies`) and the routes reference by name."""
     if app.openapi_schema is None:
         document = get_openapi(
-            title=app.title, version=app.version, description=app.description, routes=app.routes, openapi_version=app.openapi_version
+            title=app.title,
+            version=app.version,
+            description=app.description,
+            routes=app.routes,
+            openapi_version=app.openapi_version,
+            tags=app.openapi_tags,
+            contact=app.contact,
+            license_info=app.license_info,
         )
         _, defs = models_json_schema(
             [(model, "validation") for model in COMPUTE_REQUESTS], ref_template="#/components/schemas/{model}"
@@ -77,7 +93,7 @@ def openapi_document(app: FastAPI) -> dict[str, Any]:
         schemas = document.setdefault("components", {}).setdefault("schemas", {})
         for name, schema in defs.get("$defs", {}).items():
             schemas.setdefault(name, schema)
-        app.openapi_schema = document
+        app.openapi_schema = polish(document)
     return app.openapi_schema
 
 
@@ -90,7 +106,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         tune_gc()
         yield
 
-    app = FastAPI(title="kinserve", version=__version__, description=DESCRIPTION, lifespan=lifespan, responses=ERROR_RESPONSES)
+    app = FastAPI(
+        title="kinserve",
+        version=__version__,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        docs_url=None,  # served from the package's assets instead of a CDN (app/api/docs.py)
+        redoc_url=None,
+        openapi_tags=TAGS,
+        contact=CONTACT,
+        license_info=LICENSE,
+        generate_unique_id_function=operation_id,
+    )
     # Cheap to create (models are built on first use), so it exists even where lifespan does not run.
     app.state.registry = Registry(
         settings.data_dir,
@@ -111,13 +138,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             loc = ".".join(str(p) for p in err.get("loc", ()) if p != "body")
             item = {"loc": list(err.get("loc", ())), "field": loc, "msg": err.get("msg", ""), "type": err.get("type", "")}
             if "input" in err:
-                text = repr(err["input"])
+                text = SHORT.repr(err["input"])  # bounded work however big the offending value is
                 item["input"] = text if len(text) <= 200 else text[:200] + "…"
             errors.append(item)
         return JSONResponse({"detail": errors}, status_code=422)
 
     @app.get("/health", response_model=Health, tags=["service"], summary="Liveness and versions")
     async def health(registry: RegistryDep) -> dict[str, object]:
+        """Answers 200 whenever the service runs: its version, Pinocchio's, how many robots are loaded and whether
+        the data directory can be read and written (`store`). Never needs a token."""
         return {
             "status": "ok",
             "version": __version__,
@@ -131,9 +160,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return FileResponse(WEB_DIR / "index.html")
 
     app.mount("/static", StaticFiles(directory=WEB_DIR), name="static")
+    add_docs(app)
 
     app.include_router(robots.router)
     app.include_router(compute.router)
+    app.include_router(dynamics.router)
     app.include_router(ik.router)
     app.include_router(transforms.router)
     app.openapi = lambda: openapi_document(app)  # type: ignore[method-assign]

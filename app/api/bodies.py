@@ -35,13 +35,14 @@ from ..config import Settings
 from ..errors import InvalidInput, TooLarge
 from ..kinematics.robot import Robot
 from .deps import check_token, lookup_robot
-from .responses import NPY
+from .examples import ROBOT_ID, ROBOT_ID_DOC
+from .responses import NPY, prefers_npy
 from .schemas import NPY_BODY
 
 M = TypeVar("M", bound=BaseModel)
 NPY_MAGIC = b"\x93NUMPY"
 # One entry per configuration (or IK target): bounded by KINSERVE_MAX_BATCH.
-BATCH_FIELDS = ("qs", "qdots", "twists", "wrenches", "targets")
+BATCH_FIELDS = ("qs", "qdots", "qddots", "taus", "twists", "wrenches", "targets")
 
 
 class Door(Protocol):
@@ -96,7 +97,7 @@ class Call(Generic[M]):
 def compute_call(model: type[M]) -> Callable[..., Awaitable[Call[M]]]:
     """The dependency that reads a compute request whose body is ``model`` (JSON) or an ``.npy`` array."""
 
-    async def dependency(request: Request, robot_id: Annotated[str, Path(description="robot id or built-in name")]) -> Call[M]:
+    async def dependency(request: Request, robot_id: Annotated[str, Path(description=ROBOT_ID_DOC, openapi_examples=ROBOT_ID)]) -> Call[M]:
         settings, robot = await compute_robot(request, robot_id)
         raw = await request.body()
         if is_npy_body(request):
@@ -124,15 +125,16 @@ def is_npy_body(request: Request) -> bool:
 
 
 def accepts_npy(request: Request) -> bool:
-    return NPY in request.headers.get("accept", "")
+    return prefers_npy(request.headers.get("accept", ""))
 
 
 def read_json(raw: bytes, model: type[M], settings: Settings) -> M:
-    """A JSON body: parsed, its lists checked against their limits (413), then validated as ``model`` (422)."""
+    """A JSON body: parsed, its lists checked against their limits (413), then validated strictly as ``model``
+    (422; JSON has types: "false" and 0 are not booleans)."""
     data = parse_json(raw)
     if isinstance(data, dict):
         door(data, settings)
-    return validate(model, data, "body")
+    return validate(model, data, "body", strict=True)
 
 
 # ----------------------------------------------------------------------------- JSON
@@ -157,10 +159,13 @@ def door(data: dict[str, Any], settings: Settings) -> None:
         raise TooLarge(f"frames names {len(frames)} frames; the limit (KINSERVE_MAX_FRAMES) is {settings.max_frames}")
 
 
-def validate(model: type[M], data: Any, where: str, context: dict[str, Any] | None = None) -> M:
-    """``model`` from ``data``, or the 422 FastAPI gives for a body that does not fit (locations under ``where``)."""
+def validate(model: type[M], data: Any, where: str, context: dict[str, Any] | None = None, strict: bool = False) -> M:
+    """``model`` from ``data``, or the 422 FastAPI gives for a body that does not fit (locations under ``where``).
+
+    JSON bodies validate strictly; query-string fields (an ``.npy`` request) are text, converted by their types.
+    """
     try:
-        return model.model_validate(data, context=context)
+        return model.model_validate(data, context=context, strict=strict)
     except ValidationError as exc:
         errors = [{**e, "loc": (where, *e["loc"])} for e in exc.errors(include_url=False)]
         raise RequestValidationError(errors) from None
@@ -186,7 +191,7 @@ def joint_values(robot: Robot, value: Sequence[float] | Mapping[str, float], fie
     """One configuration as a (dof,) array, from a list in joint order or a {name: value} object."""
     if isinstance(value, Mapping):
         missing = [n for n in robot.joint_names if n not in value]
-        extra = [n for n in value if n not in robot.joint_names]
+        extra = [n for n in value if n not in robot.joint_set]
         if missing or extra:
             parts = [f"missing {', '.join(missing)}"] if missing else []
             parts += [f"unknown {', '.join(extra)}"] if extra else []
@@ -217,7 +222,7 @@ def read_npy(raw: bytes, max_batch: int) -> np.ndarray:
         raise InvalidInput(f"the application/x-npy body is not a .npy array ({exc}); send the output of numpy.save") from None
     if dtype.hasobject or dtype.kind not in "fiu":
         raise InvalidInput(f"the .npy body holds {dtype}; expected real numbers (float64)")
-    if len(shape) not in (1, 2):
+    if len(shape) not in (1, 2) or any(d < 0 for d in shape):
         raise InvalidInput(f"the .npy body has shape {shape}; expected (dof,) for q or (B, dof) for qs")
     if len(shape) == 2 and shape[0] > max_batch:
         raise TooLarge(f"qs (the .npy body) has {shape[0]} configurations; the limit (KINSERVE_MAX_BATCH) is {max_batch}")

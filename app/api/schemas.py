@@ -10,15 +10,26 @@ from __future__ import annotations
 
 from typing import Annotated, Any, ClassVar, Literal, get_args
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, create_model, field_validator, model_validator
 
-from ..registry.sources import DHLink, DHTable, Finite, PoseIn, Strict, Vector3
+from ..registry.sources import DHLink, DHTable, Finite, Matrix3, PoseIn, Strict, Vector3, check_inertia
 from .responses import NPY
 
 __all__ = ["DHLink", "DHTable", "PoseIn"]  # re-exported: the HTTP bodies use the registry's source models
 
 Vector6 = Annotated[list[Finite], Field(min_length=6, max_length=6, description="6-vector [linear; angular]")]
-JointValues = list[Finite] | dict[str, Finite]
+# Static bounds on every list a body may carry, so validation fails at once on a list too long to be right
+# (the configured limits, e.g. KINSERVE_MAX_BATCH, are checked before validation in app/api/bodies.py).
+MAX_JOINT_VALUES = 1024  # numbers in one configuration, joint-rate or torque vector
+MAX_LIST = 100_000  # entries of a per-configuration list (qs, qdots, twists, wrenches) or of frames
+JointVector = Annotated[list[Finite], Field(max_length=MAX_JOINT_VALUES)]
+JointObject = Annotated[dict[str, Finite], Field(max_length=MAX_JOINT_VALUES)]
+# One configuration: a list in joint order or a {name: value} object. Left to right: a list is tried first
+# (the common form; 4 ms per 10 000 rows of floats or ints, where pydantic's smart mode takes 15 ms for ints
+# and a callable discriminator 6.6 ms).
+JointValues = Annotated[JointVector | JointObject, Field(union_mode="left_to_right")]
+FrameName = Annotated[str, Field(max_length=1000)]
 Reference = Literal["world", "local", "spatial"]
 Mode = Literal["rigid", "rotate"]
 RowName = Literal["vx", "vy", "vz", "wx", "wy", "wz"]
@@ -28,17 +39,18 @@ Q_DOC = (
     "Joint values, one per degree of freedom in the order of the robot's `joints` list (rad for revolute and "
     "continuous joints, m for prismatic), or an object {joint_name: value} naming every joint."
 )
+GRAVITY_DOC = "gravity acceleration [gx, gy, gz] in the world frame, m/s² (default [0, 0, -9.81])"
 NPY_BODY = "npy_body"  # validation context key: the configurations came as an application/x-npy body
 
 
 class PoseOut(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    matrix: list[list[float]] = Field(description="4×4 homogeneous transform ᵂT_F, row-major")
-    translation: list[float] = Field(description="[x, y, z], m, world frame")
-    rotation: list[list[float]] = Field(description="3×3 rotation ᵂR_F")
-    quaternion: list[float] = Field(description="[x, y, z, w], unit norm, w ≥ 0")
-    rpy: list[float] = Field(description="[roll, pitch, yaw], rad (URDF convention)")
+    matrix: list[list[float]] = Field(description="4×4 homogeneous transform ᵂT_F (rotation and translation in m), row-major")
+    translation: list[float] = Field(description="[x, y, z] of the frame's origin in world axes, m (3 numbers)")
+    rotation: list[list[float]] = Field(description="3×3 rotation ᵂR_F, row-major: its columns are the frame's axes in world axes")
+    quaternion: list[float] = Field(description="the rotation as [x, y, z, w] (Eigen/ROS order), unit norm, w ≥ 0 (4 numbers)")
+    rpy: list[float] = Field(description="[roll, pitch, yaw], rad, with R = Rz(yaw)·Ry(pitch)·Rx(roll) (URDF convention)")
 
 
 # ----------------------------------------------------------------------------- robots
@@ -49,7 +61,7 @@ class LoadRobot(Strict):
     urdf: str | None = Field(None, description="a URDF document (no DOCTYPE or entities)")
     name: str | None = Field(None, max_length=200, description="name for a URDF robot (default: the <robot> name)")
     tip_frame: str | None = Field(None, max_length=200, description="default frame for Jacobians (URDF only)")
-    dh: DHTable | None = None
+    dh: DHTable | None = Field(None, description="a Denavit–Hartenberg table, standard or modified (Craig) convention")
 
     @model_validator(mode="after")
     def _one_source(self) -> LoadRobot:
@@ -62,21 +74,23 @@ class LoadRobot(Strict):
 
 
 class JointOut(BaseModel):
-    name: str
-    type: Literal["revolute", "continuous", "prismatic"]
+    name: str = Field(description="joint name, as `q` objects and `joint_names` use it")
+    type: Literal["revolute", "continuous", "prismatic"] = Field(
+        description="revolute (rad), continuous (an unbounded revolute joint, rad) or prismatic (m)"
+    )
     lower: float | None = Field(description="lower limit (rad or m); null when unbounded")
     upper: float | None = Field(description="upper limit (rad or m); null when unbounded")
-    axis: list[float] = Field(description="unit axis in the joint's own frame")
+    axis: list[float] = Field(description="unit axis [x, y, z] in the joint's own frame (3 numbers)")
 
 
 class RobotSummary(BaseModel):
-    id: str = Field(description="content-derived id (a built-in's id is its name)")
-    name: str
-    source: Literal["dh", "urdf"]
-    dof: int
-    tip_frame: str
-    joints: list[JointOut]
-    frames: list[str]
+    id: str = Field(description="content-derived id (a built-in's id is its name): the `robot_id` of the compute paths")
+    name: str = Field(description="the robot's name (the URDF's <robot name> or the DH table's `name`)")
+    source: Literal["dh", "urdf"] = Field(description="what it was built from: a DH table or a URDF document")
+    dof: int = Field(description="degrees of freedom: how many numbers `q`, `qdot` and `tau` hold")
+    tip_frame: str = Field(description="the default `frame` of Jacobians, twists and wrenches")
+    joints: list[JointOut] = Field(description="the dof moving joints, in the order of `q`")
+    frames: list[str] = Field(description="every frame name (links, joints, tool): values for `frame`, `frames`, `expressed_in`")
     frame_parents: dict[str, str | None] = Field(
         description="each frame's parent frame in the kinematic tree (null at the root): join them to draw the robot"
     )
@@ -85,17 +99,17 @@ class RobotSummary(BaseModel):
 
 
 class CatalogEntryOut(BaseModel):
-    name: str
-    source: Literal["dh", "urdf"]
-    dof: int
-    description: str
-    tip_frame: str
+    name: str = Field(description='catalog name: use it as `robot_id` directly, or load it with {"builtin": name}')
+    source: Literal["dh", "urdf"] = Field(description="a DH table in robots/ or a URDF that example-robot-data ships")
+    dof: int = Field(description="degrees of freedom: how many numbers `q` holds")
+    description: str = Field(description="what the robot is")
+    tip_frame: str = Field(description="the default `frame` of Jacobians, twists and wrenches")
 
 
 class Health(BaseModel):
-    status: Literal["ok"]
-    version: str
-    pinocchio_version: str
+    status: Literal["ok"] = Field(description='"ok" whenever the service answers')
+    version: str = Field(description="kinserve's version")
+    pinocchio_version: str = Field(description="the version of Pinocchio that computes the answers")
     robots: int = Field(description="robots loaded in the data directory")
     store: str = Field(description='"ok", or why the data directory cannot be read ("unavailable: …") or written ("read-only: …")')
 
@@ -104,8 +118,10 @@ class Health(BaseModel):
 class Configurations(Strict):
     """`q` for one configuration or `qs` for a batch (not both); or neither, with an application/x-npy body."""
 
-    q: JointValues | None = Field(None, description=Q_DOC, examples=[[0, 0.7854, 3.1416, 0, 0.7854, 0]])
-    qs: list[JointValues] | None = Field(None, description="a batch of configurations, each like `q`")
+    q: JointValues | None = Field(None, description=Q_DOC, examples=[[0.1, -1.0, 1.0, 0.2, 0.3, 0.0]])
+    qs: Annotated[list[JointValues], Field(max_length=MAX_LIST)] | None = Field(
+        None, description="a batch of configurations, each like `q`"
+    )
 
     @model_validator(mode="after")
     def _one_of_q(self, info: ValidationInfo) -> Configurations:
@@ -117,14 +133,14 @@ class Configurations(Strict):
 
 
 class FrameSelection(BaseModel):
-    frame: str | None = Field(None, description="frame whose motion is described (default: the robot's tip_frame)")
+    frame: FrameName | None = Field(None, description="frame whose motion is described (default: the robot's tip_frame)")
     reference: Reference | None = Field(
         None,
         description="world (default): frame origin, world axes (Pinocchio LOCAL_WORLD_ALIGNED, Craig ⁰J, Corke jacob0); "
         "local: frame origin, frame axes (LOCAL, Craig ᴺJ, Corke jacobe); spatial: body point at the world origin, "
         "world axes (WORLD)",
     )
-    expressed_in: str | None = Field(None, description="re-express the world result in the axes of this frame")
+    expressed_in: FrameName | None = Field(None, description="re-express the world result in the axes of this frame")
     point: Vector3 | None = Field(
         None,
         description="offset [x, y, z] in `frame`'s coordinates, m (a tool tip); the spatial Jacobian does not depend on it",
@@ -132,36 +148,44 @@ class FrameSelection(BaseModel):
 
 
 class FKRequest(Configurations):
-    frames: list[str] | Literal["all"] | None = Field(None, description="frame names, or 'all' (default: the tip frame)")
+    frames: Annotated[list[FrameName], Field(min_length=1, max_length=MAX_LIST)] | Literal["all"] | None = Field(None, description="frame names, or 'all' (default: the tip frame)")
 
 
 class JacobianRequest(Configurations, FrameSelection):
-    kind: Literal["geometric", "analytical"] = "geometric"
+    kind: Literal["geometric", "analytical"] = Field(
+        "geometric",
+        description="geometric: rows 4–6 are ω (rad/s per unit rate); analytical: rows 4–6 are the rates of the "
+        "`orientation` angles of `frame` in the world, J_A = diag(I, B(φ)⁻¹)·J",
+    )
     orientation: Literal["rpy", "rpy_xyz", "euler_zyz"] = Field(
         "rpy",
         description="angles for kind=analytical: rpy [roll, pitch, yaw] R=Rz·Ry·Rx; rpy_xyz R=Rx·Ry·Rz; euler_zyz R=Rz·Ry·Rz",
     )
-    qdot: list[Finite] | None = Field(None, description="joint rates (rad/s, m/s); adds jacobian_dot = dJ/dt")
-    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
+    qdot: JointVector | None = Field(None, description="joint rates (rad/s, m/s); adds jacobian_dot = dJ/dt")
+    qdots: Annotated[list[JointVector], Field(max_length=MAX_LIST)] | None = Field(
+        None, description="joint rates per configuration of `qs`"
+    )
     include_pose: bool = Field(True, description="return `pose` (false halves the answer of a big JSON batch)")
 
 
 class VelocityRequest(Configurations, FrameSelection):
-    qdot: list[Finite] | None = Field(None, description="joint rates (rad/s, m/s), one per DoF", examples=[[0.1, 0, 0, 0, 0, 0]])
-    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
+    qdot: JointVector | None = Field(None, description="joint rates (rad/s, m/s), one per DoF", examples=[[0.1, 0, 0, 0, 0, 0]])
+    qdots: Annotated[list[JointVector], Field(max_length=MAX_LIST)] | None = Field(
+        None, description="joint rates per configuration of `qs`"
+    )
 
 
 class InverseVelocityRequest(Configurations, FrameSelection):
     twist: Vector6 | None = Field(
         None, description="requested twist [v (m/s); ω (rad/s)] in `reference`", examples=[[0, 0, 0.1, 0, 0, 0]]
     )
-    twists: list[Vector6] | None = Field(None, description="one twist per configuration of `qs`")
+    twists: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one twist per configuration of `qs`")
     method: Literal["pinv", "dls"] = Field("pinv", description="pinv: q̇ = J⁺V; dls: q̇ = Jᵀ(JJᵀ + λ²I)⁻¹V")
     damping: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(0.01, description="λ for dls")
     axes: Annotated[list[bool], Field(min_length=6, max_length=6)] | None = Field(
         None, description="which twist components to satisfy [vx, vy, vz, wx, wy, wz] (default all)"
     )
-    qdot_null: list[Finite] | None = Field(None, description="joint rates projected onto the null space (I − J⁺J)q̇₀")
+    qdot_null: JointVector | None = Field(None, description="joint rates projected onto the null space (I − J⁺J)q̇₀")
 
 
 class TorquesRequest(Configurations, FrameSelection):
@@ -171,13 +195,15 @@ class TorquesRequest(Configurations, FrameSelection):
         "of `reference` (negate it for a load applied on the robot)",
         examples=[[0, 20, 0, 0, 0, 0]],
     )
-    wrenches: list[Vector6] | None = Field(None, description="one wrench per configuration of `qs`")
+    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one wrench per configuration of `qs`")
     gravity: bool = Field(False, description="add g(q), the torques holding the links' weights")
     joint_wrenches: bool = Field(False, description="also return each joint's transmitted wrench (Craig's fᵢ, nᵢ)")
+    gravity_vector: Vector3 | None = Field(None, description=GRAVITY_DOC)  # used with gravity: true
+    payload: Payload | None = Field(None, description="a rigid body fixed to a frame, held too with gravity: true")
 
 
 class ConditioningRequest(Configurations, FrameSelection):
-    rows: Literal["all", "translation", "rotation"] | list[RowName] = Field(
+    rows: Literal["all", "translation", "rotation"] | Annotated[list[RowName], Field(max_length=6)] = Field(
         "all", description="rows of J to analyse: all, translation (vx..vz), rotation (wx..wz) or a list of row names"
     )
     tolerance: Annotated[float, Field(ge=0, allow_inf_nan=False)] | None = Field(
@@ -202,11 +228,11 @@ class WrenchTransformRequest(Strict):
 
 
 class RobotTransformRequest(Configurations):
-    from_frame: str = Field(description="frame B the 6-vector is given in")
-    to_frame: str = Field(description="frame A to move it to (pose ᴬT_B taken from the robot at q)")
-    twist: Vector6 | None = None
-    wrench: Vector6 | None = None
-    mode: Mode = "rigid"
+    from_frame: FrameName = Field(description="frame B the 6-vector is given in")
+    to_frame: FrameName = Field(description="frame A to move it to (pose ᴬT_B taken from the robot at q)")
+    twist: Vector6 | None = Field(None, description="ᴮV = [v (m/s); ω (rad/s)] at B's origin in B's axes (/transforms/twist)")
+    wrench: Vector6 | None = Field(None, description="ᴮF = [f (N); n (N·m)] at B's origin in B's axes (/transforms/wrench)")
+    mode: Mode = Field("rigid", description="rigid: move the reference point too (adjoint); rotate: change axes only")
 
 
 # ----------------------------------------------------------------------------- compute answers
@@ -235,15 +261,15 @@ class FKAnswer(Answer):
 class JacobianAnswer(Echo):
     PER_CONFIGURATION = ("jacobian", "pose", "angles", "jacobian_dot")
     jacobian: Matrix = Field(description="6×dof, rows as `rows`; m/s and rad/s per unit joint rate (rad/s or m/s)")
-    rows: list[str] = Field(description="what each row holds: [vx, vy, vz, wx, wy, wz]")
-    kind: Literal["geometric", "analytical"]
+    rows: list[str] = Field(description="what each row holds: [vx, vy, vz, wx, wy, wz] (6 names)")
+    kind: Literal["geometric", "analytical"] = Field(description="as requested: geometric, or analytical (rows 4–6 are angle rates)")
     orientation: Literal["rpy", "rpy_xyz", "euler_zyz"] | None = Field(
         None, description="kind=analytical: the angles whose rates rows 4–6 hold"
     )
     angle_rows: list[str] | None = Field(
         None, description="kind=analytical: what rows 4–6 hold, e.g. roll_dot, pitch_dot, yaw_dot"
     )
-    joint_names: list[str] = Field(description="the joint of each column")
+    joint_names: list[str] = Field(description="the joint of each column (dof names)")
     pose: PoseOut | None = Field(description="pose of the (point) frame in the world; null with include_pose=false")
     angles: list[float] | None = Field(None, description="kind=analytical: the orientation angles φ of `frame`, rad")
     jacobian_dot: Matrix | None = Field(None, description="with qdot: dJ/dt at (q, qdot), 6×dof, same reference, per s")
@@ -259,14 +285,14 @@ class InverseVelocityAnswer(Echo):
     qdot: list[float] = Field(description="joint rates, rad/s or m/s, in the order of `joint_names`")
     achieved_twist: list[float] = Field(description="J·q̇, all six components [v (m/s); ω (rad/s)]")
     residual: float = Field(description="‖requested − achieved‖ over the selected axes (m/s and rad/s mixed)")
-    joint_names: list[str]
-    method: Literal["pinv", "dls"]
+    joint_names: list[str] = Field(description="the joint of each entry of `qdot` (dof names)")
+    method: Literal["pinv", "dls"] = Field(description="as requested: pseudo-inverse or damped least squares")
 
 
 class TorquesAnswer(Echo):
     PER_CONFIGURATION = ("tau", "joint_wrenches")
     tau: list[float] = Field(description="joint torques (N·m) / forces (N), in the order of `joint_names`")
-    joint_names: list[str]
+    joint_names: list[str] = Field(description="the joint of each entry of `tau` (dof names)")
     joint_wrenches: list[list[float]] | None = Field(
         None, description="with joint_wrenches: per joint, [f (N); n (N·m)] its parent link exerts on its link, in the joint's frame"
     )
@@ -307,16 +333,16 @@ class ConditioningAnswer(Echo):
 class TransformAnswer(Answer):
     """A twist or a wrench moved by a pose (no robot)."""
 
-    twist: list[float] | None = Field(None, description="ᴬV = M·ᴮV, [v; ω]")
-    wrench: list[float] | None = Field(None, description="ᴬF = M·ᴮF, [f; n]")
-    matrix: Matrix = Field(description="the 6×6 map M")
-    mode: Mode
+    twist: list[float] | None = Field(None, description="ᴬV = M·ᴮV = [v (m/s); ω (rad/s)] (6 numbers; twist endpoints only)")
+    wrench: list[float] | None = Field(None, description="ᴬF = M·ᴮF = [f (N); n (N·m)] (6 numbers; wrench endpoints only)")
+    matrix: Matrix = Field(description="the 6×6 map M, row-major (its upper-right or lower-left block carries p×R, m)")
+    mode: Mode = Field(description="as requested: rigid (adjoint) or rotate (diag(R, R))")
 
 
 class RobotTransformAnswer(TransformAnswer):
     PER_CONFIGURATION = ("twist", "wrench", "matrix")
-    from_frame: str
-    to_frame: str
+    from_frame: str = Field(description="frame B the 6-vector was given in")
+    to_frame: str = Field(description="frame A it is expressed in now")
 
 
 def batch_of(single: type[Answer]) -> type[Answer]:
@@ -341,8 +367,8 @@ def answer_model(single: type[Answer]) -> Any:
 class ValidationItem(BaseModel):
     loc: list[str | int] = Field(description="where in the request: ['body', 'q', 3]")
     field: str = Field(description="the same as a dotted path, e.g. 'q.3'")
-    msg: str
-    type: str
+    msg: str = Field(description="what is wrong, in words")
+    type: str = Field(description="pydantic's error type, e.g. 'missing', 'too_short', 'finite_number'")
     input: str | None = Field(None, description="the offending value (shortened)")
 
 
@@ -350,14 +376,15 @@ class ErrorOut(BaseModel):
     """Every error: a sentence naming the field, the expected shape and what came — or, for a body that
     does not fit the schema, one item per problem."""
 
-    detail: str | list[ValidationItem]
+    detail: str | list[ValidationItem] = Field(
+        description="a sentence naming the field, the expected shape and the actual value; or one item per problem"
+    )
 
 
 ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
     400: {"model": ErrorOut, "description": "the body is not valid JSON or multipart"},
     401: {"model": ErrorOut, "description": "a token is required (KINSERVE_API_TOKEN) and was missing or wrong"},
     404: {"model": ErrorOut, "description": "unknown robot or frame; the message lists close matches"},
-    405: {"model": ErrorOut, "description": "method not allowed on this path"},
     406: {"model": ErrorOut, "description": "the endpoint cannot answer in the format the Accept header asks for"},
     409: {"model": ErrorOut, "description": "the robot store is full (KINSERVE_MAX_ROBOTS)"},
     413: {"model": ErrorOut, "description": "body, URDF, or batch over its limit (named in the message)"},
@@ -365,8 +392,17 @@ ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
         "model": ErrorOut,
         "description": "the body does not fit: wrong shape, unknown name, non-finite number, malformed URDF/DH",
     },
+    503: {"model": ErrorOut, "description": "the data directory cannot be read now (missing, unreadable, lock stuck); retry later"},
     507: {"model": ErrorOut, "description": "the data directory could not be written; nothing was stored"},
 }
+
+
+def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """The documented error answers of an operation: only the statuses it can answer, each with the {"detail"} schema."""
+    return {code: ERROR_RESPONSES[code] for code in codes}
+
+
+COMPUTE_ERRORS = (401, 404, 413, 422, 503)  # token, robot or frame, door limits, bad body, store unreadable
 
 
 BINARY = {"type": "string", "format": "binary"}
@@ -391,13 +427,110 @@ NPY_BODY_DOC = (
 COMPUTE_REQUESTS: list[type[BaseModel]] = []  # request models read by app/api/bodies.py; main.py adds their schemas
 
 
-def compute_request_docs(model: type[BaseModel], npy: bool = True) -> dict[str, Any]:
-    """OpenAPI ``requestBody`` of a compute route: ``model`` as JSON, or (``npy``) an ``.npy`` body with the rest in the query."""
-    COMPUTE_REQUESTS.append(model)
-    content: dict[str, Any] = {"application/json": {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}}}
+def compute_request_docs(model: type[BaseModel], examples: dict[str, Any] | None = None, npy: bool = True) -> dict[str, Any]:
+    """OpenAPI ``requestBody`` of a compute route: ``model`` as JSON (with named ``examples``, as in
+    :mod:`app.api.examples`), or (``npy``) an ``.npy`` body with the rest in the query."""
+    if model not in COMPUTE_REQUESTS:
+        COMPUTE_REQUESTS.append(model)
+    json_body: dict[str, Any] = {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}}
+    if examples:
+        json_body["examples"] = examples
+    content: dict[str, Any] = {"application/json": json_body}
     if npy:
         content[NPY] = {"schema": {**BINARY, "description": NPY_BODY_DOC}}
     return {"requestBody": {"required": True, "content": content}}
+
+
+# ============================================================================= dynamics (shared/API.md "Dynamics")
+class Payload(Strict):
+    """A rigid body fixed to `frame` for this request only (the robot is not changed)."""
+
+    mass: Annotated[float, Field(ge=0, allow_inf_nan=False, strict=True)] = Field(description="kg", examples=[2.0])
+    com: Vector3 | None = Field(None, description="centre of mass [x, y, z] in the frame's axes, m (default the frame's origin)")
+    inertia: Matrix3 | None = Field(
+        None, description="3×3 inertia about the centre of mass in the frame's axes, kg·m², symmetric (default zero: a point mass)"
+    )
+    frame: str | None = Field(None, description="the frame it is fixed to (default the robot's tip_frame)")
+
+    @model_validator(mode="after")
+    def _physical(self) -> Payload:
+        if self.inertia is not None:
+            check_inertia(np.asarray(self.inertia, dtype=float), "payload.inertia")
+        return self
+
+
+class GravityOptions(BaseModel):
+    gravity_vector: Vector3 | None = Field(None, description=GRAVITY_DOC, examples=[[0, 0, -9.81]])
+    payload: Payload | None = Field(None, description="a rigid body fixed to a frame for this request")
+
+
+RATES = "joint rates (rad/s, m/s), one per DoF (default zero)"
+ACCELERATIONS = "joint accelerations (rad/s², m/s²), one per DoF (default zero)"
+TIP_WRENCH = (
+    "wrench [f (N); n (N·m)] the end effector applies to its environment, expressed like a twist of `reference` "
+    "(as in /torques; default none)"
+)
+
+
+class InverseDynamicsRequest(Configurations, FrameSelection, GravityOptions):
+    qdot: list[Finite] | None = Field(None, description=RATES)
+    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
+    qddot: list[Finite] | None = Field(None, description=ACCELERATIONS, examples=[[0.1, 0, 0, 0, 0, 0]])
+    qddots: list[list[Finite]] | None = Field(None, description="joint accelerations per configuration of `qs`")
+    wrench: Vector6 | None = Field(None, description=TIP_WRENCH)
+    wrenches: list[Vector6] | None = Field(None, description="one wrench per configuration of `qs`")
+
+
+class MassMatrixRequest(Configurations):
+    payload: Payload | None = Field(None, description="a rigid body fixed to a frame for this request")
+
+
+class DynamicsTermsRequest(Configurations, GravityOptions):
+    qdot: list[Finite] | None = Field(None, description=RATES)
+    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
+
+
+class ForwardDynamicsRequest(Configurations, FrameSelection, GravityOptions):
+    qdot: list[Finite] | None = Field(None, description=RATES)
+    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
+    tau: list[Finite] | None = Field(
+        None, description="joint torques (N·m) / forces (N), one per DoF (required: `tau` or `taus`)", examples=[[0, 0, 0, 0, 0, 0]]
+    )
+    taus: list[list[Finite]] | None = Field(None, description="joint torques per configuration of `qs`")
+    wrench: Vector6 | None = Field(None, description=TIP_WRENCH)
+    wrenches: list[Vector6] | None = Field(None, description="one wrench per configuration of `qs`")
+
+
+class DynamicsAnswer(Answer):
+    joint_names: list[str] = Field(description="the joint of each entry (rows and columns of matrices)")
+    gravity_vector: list[float] = Field(description="the gravity used, m/s², world frame")
+
+
+class InverseDynamicsAnswer(DynamicsAnswer):
+    PER_CONFIGURATION = ("tau",)
+    tau: list[float] = Field(description="τ = M·q̈ + C·q̇ + g + Jᵀ·F: joint torques (N·m) / forces (N)")
+
+
+class MassMatrixAnswer(Answer):
+    PER_CONFIGURATION = ("mass_matrix",)
+    mass_matrix: Matrix = Field(description="M(q), dof×dof, symmetric positive definite; kg·m², kg·m, kg")
+    joint_names: list[str] = Field(description="the joint of each row and column")
+
+
+class DynamicsTermsAnswer(DynamicsAnswer):
+    PER_CONFIGURATION = ("mass_matrix", "coriolis_matrix", "gravity_torques", "nonlinear_effects")
+    mass_matrix: Matrix = Field(description="M(q), dof×dof, symmetric")
+    coriolis_matrix: Matrix = Field(description="C(q, q̇), dof×dof: C·q̇ the Coriolis and centrifugal torques, Ṁ − 2C skew")
+    gravity_torques: list[float] = Field(description="g(q), N·m / N")
+    nonlinear_effects: list[float] = Field(description="C·q̇ + g, N·m / N")
+
+
+class ForwardDynamicsAnswer(DynamicsAnswer):
+    PER_CONFIGURATION = ("qddot",)
+    qddot: list[float] = Field(description="q̈ with M·q̈ + C·q̇ + g + Jᵀ·F = τ, rad/s² / m/s²")
+
+
+TorquesRequest.model_rebuild()  # its payload field names Payload, defined in this section
 
 
 # ----------------------------------------------------------------------------- inverse kinematics (POST /robots/{id}/ik)

@@ -15,16 +15,18 @@ from typing import Annotated, Any
 import numpy as np
 from fastapi import APIRouter, Depends, Request, Response
 
-from ...errors import ConfigurationError, InvalidInput
+from ...errors import ConfigurationError, InvalidInput, NotAcceptable
 from ...kinematics import queries
 from ...kinematics.jacobians import FrameQuery
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs, twist_matrix, wrench_matrix
 from .. import cost
 from ..bodies import Call, Door, compute_call, count_message
+from ..examples import COMPUTE as EXAMPLES
 from ..offload import offload
 from ..responses import Answer, respond
 from ..schemas import (
+    COMPUTE_ERRORS,
     ROWS,
     ConditioningAnswer,
     ConditioningRequest,
@@ -35,6 +37,7 @@ from ..schemas import (
     InverseVelocityRequest,
     JacobianAnswer,
     JacobianRequest,
+    Payload,
     RobotTransformAnswer,
     RobotTransformRequest,
     TorquesAnswer,
@@ -43,6 +46,7 @@ from ..schemas import (
     VelocityRequest,
     answer_model,
     compute_request_docs,
+    errors,
     npy_docs,
 )
 
@@ -58,25 +62,48 @@ ANGLE_ROWS = {
 MATRIX = {"twist": twist_matrix, "wrench": wrench_matrix}  # the 6×6 map that moves each kind of 6-vector
 
 
-def route(path: str, request_model: type, answer: type, summary: str, npy: str | None = None) -> Callable[[Any], Any]:
-    """``router.post`` with the documented body (JSON or ``.npy``) and answer (single or batch) of a compute route."""
-    return router.post(
-        path,
-        response_model=answer_model(answer),
-        openapi_extra=compute_request_docs(request_model),
-        responses=npy_docs(npy) if npy else None,
-        summary=summary,
-    )
+def route(
+    path: str,
+    request_model: type,
+    answer: type,
+    summary: str,
+    npy: str | None = None,
+    *,
+    name: str | None = None,
+    description: str | None = None,
+    codes: tuple[int, ...] = COMPUTE_ERRORS,
+    on: APIRouter = router,
+) -> Callable[[Any], Any]:
+    """``on.post`` (default: this module's router) with the documented body (JSON or ``.npy``, the named examples of :mod:`app.api.examples`),
+    answer (single or batch) and error statuses of a compute route. Its operationId is ``name`` or the endpoint's
+    name; its description ``description`` or the endpoint's docstring."""
+
+    def decorate(endpoint: Callable[..., Any]) -> Callable[..., Any]:
+        operation = name or endpoint.__name__
+        return on.post(
+            path,
+            response_model=answer_model(answer),
+            openapi_extra=compute_request_docs(request_model, EXAMPLES.get(operation)),
+            responses={**errors(*codes), **(npy_docs(npy) if npy else {})},
+            summary=summary,
+            name=operation,
+            description=description,
+        )(endpoint)
+
+    return decorate
 
 
 async def run(request: Request, call: Door, estimate: cost.Cost, compute: Callable[[], Answer]) -> Response:
     """Check the estimate against the limits, compute (inline or in the pool), and write the answer."""
     cost.check(estimate, call.settings, call.describe())
+
+    def answer() -> Response:  # computed and written off the event loop when big: both cost
+        return respond(compute(), call.batched, call.npy, call.path)
+
     try:
-        answer = await offload(request, compute, estimate.compute_us)
+        return await offload(request, answer, estimate.compute_us)
     except ConfigurationError as exc:
         raise InvalidInput(f"qs[{exc.index}]: {exc.message}" if call.batched else exc.message) from None
-    return respond(answer, call.batched, call.npy, call.path)
 
 
 def frame_query(robot: Robot, body: FrameSelection) -> tuple[FrameQuery, dict[str, Any]]:
@@ -117,9 +144,28 @@ def per_configuration(
 JOINT_RATES = "joint rates, one per joint"
 
 
+def payload_of(robot: Robot, payload: Payload | None) -> queries.PayloadIn | None:
+    """The request's payload with its frame resolved (404 for an unknown frame); None without one."""
+    if payload is None:
+        return None
+    return queries.PayloadIn(
+        frame_id=robot.frame_id(payload.frame or robot.tip_frame, "payload.frame"),
+        mass=payload.mass,
+        com=np.zeros(3) if payload.com is None else np.asarray(payload.com, dtype=float),
+        inertia=np.zeros((3, 3)) if payload.inertia is None else np.asarray(payload.inertia, dtype=float),
+    )
+
+
 # ----------------------------------------------------------------------------- fk
 @route("/fk", FKRequest, FKAnswer, "Forward kinematics: world poses of frames", "the poses, shape (B, frames, 4, 4)")
 async def fk(request: Request, call: Annotated[Call[FKRequest], Depends(compute_call(FKRequest))]) -> Response:
+    """The pose ᵂT_F of each frame in `frames` (default: the tip frame) in the world frame, at `q`: a 4×4
+    matrix with its translation (m), rotation, quaternion [x, y, z, w] and roll-pitch-yaw angles (rad).
+
+    Pinocchio: `forwardKinematics` + `updateFramePlacement`; Robotics Toolbox: `fkine(q)` (a tip pose, an
+    `SE3`). With `qs` every pose becomes a list in the batch's order; with `Accept: application/x-npy` the
+    answer is one (B, frames, 4, 4) array.
+    """
     robot, body = call.robot, call.body
     names = robot.frames if body.frames == "all" else (body.frames or [robot.tip_frame])
     repeated = sorted({n for n in names if names.count(n) > 1}) if len(names) != len(set(names)) else []
@@ -147,6 +193,18 @@ async def fk(request: Request, call: Annotated[Call[FKRequest], Depends(compute_
     "the Jacobian, shape (B, 6, dof)",
 )
 async def jacobian(request: Request, call: Annotated[Call[JacobianRequest], Depends(compute_call(JacobianRequest))]) -> Response:
+    """The 6×dof Jacobian J of `frame` (default: the tip frame), optionally of a tool `point` on it, such that
+    the twist [v; ω] = J·q̇ (rows vx, vy, vz in m/s and wx, wy, wz in rad/s per unit joint rate).
+
+    `reference`: `world` (default; the velocity of the frame's origin in world axes: Craig's ⁰J, Corke's
+    `jacob0`, Pinocchio `LOCAL_WORLD_ALIGNED`), `local` (the same in the frame's own axes: Craig's ᴺJ,
+    `jacobe`, `LOCAL`) or `spatial` (the body point at the world origin: `WORLD`). `expressed_in: A`
+    gives diag(ᴬR_W, ᴬR_W)·J. `kind: analytical` maps rows 4–6 to the rates of the `orientation` angles φ,
+    J_A = diag(I, B(φ)⁻¹)·J (Corke's `jacob0(q, analytical=...)`), and answers 422 at a representation
+    singularity. With `qdot` it adds dJ/dt at (q, q̇) (Corke's `jacob0_dot`).
+
+    Pinocchio: `computeJointJacobians` + `getFrameJacobian`; dJ/dt from `computeJointJacobiansTimeVariation`.
+    """
     robot, body = call.robot, call.body
     query, echo = frame_query(robot, body)
     V = None
@@ -181,6 +239,12 @@ async def jacobian(request: Request, call: Annotated[Call[JacobianRequest], Depe
 # ----------------------------------------------------------------------------- velocity
 @route("/velocity", VelocityRequest, VelocityAnswer, "Tip twist from joint rates: V = J·q̇", "the twist, shape (B, 6)")
 async def velocity(request: Request, call: Annotated[Call[VelocityRequest], Depends(compute_call(VelocityRequest))]) -> Response:
+    """The twist V = J(q)·q̇ = [v (m/s); ω (rad/s)] of `frame` (or its tool `point`) for joint rates `qdot`
+    (rad/s, m/s), expressed as `reference` says (see `/jacobian`).
+
+    Pinocchio: `getFrameJacobian` times q̇ (the same as `getFrameVelocity` after `forwardKinematics(q, q̇)`);
+    Robotics Toolbox: `jacob0(q) @ qd`.
+    """
     robot, body = call.robot, call.body
     query, echo = frame_query(robot, body)
     V = per_configuration(body.qdot, body.qdots, call, robot.dof, "qdot", JOINT_RATES)
@@ -203,6 +267,14 @@ async def velocity(request: Request, call: Annotated[Call[VelocityRequest], Depe
 async def inverse_velocity(
     request: Request, call: Annotated[Call[InverseVelocityRequest], Depends(compute_call(InverseVelocityRequest))]
 ) -> Response:
+    """Joint rates q̇ (rad/s, m/s) that give `frame` the requested `twist` [v (m/s); ω (rad/s)] in `reference`.
+
+    `pinv` (default): q̇ = J⁺·V, the least-squares, least-norm solution; `dls`: q̇ = Jᵀ(J·Jᵀ + λ²I)⁻¹·V with
+    `damping` = λ, bounded near singularities (Corke's resolved-rate control with damping). `axes` keeps only
+    the selected rows of J and V (an under-actuated arm, position-only control); `qdot_null` adds
+    (I − J⁺J)·q̇₀, motion that does not change the twist (redundant arms). The answer gives the twist achieved,
+    J·q̇, and the residual ‖V − J·q̇‖ over the selected axes. Pinocchio: `getFrameJacobian`, then numpy's SVD.
+    """
     robot, body = call.robot, call.body
     query, echo = frame_query(robot, body)
     twists = per_configuration(body.twist, body.twists, call, 6, "twist", "[vx, vy, vz, wx, wy, wz]")
@@ -237,17 +309,31 @@ async def inverse_velocity(
     "τ, shape (B, dof)",
 )
 async def torques(request: Request, call: Annotated[Call[TorquesRequest], Depends(compute_call(TorquesRequest))]) -> Response:
+    """The joint torques (N·m) and forces (N) τ = Jᵀ·F that hold the `wrench` F = [f (N); n (N·m)] the end
+    effector applies to its environment, F expressed like a twist of `reference` (so a `local` wrench is in the
+    frame's axes at its origin or `point`); with `gravity`, plus g(q), the torques that hold the links' weight.
+
+    Pinocchio: `getFrameJacobian` (Jᵀ·F), `computeGeneralizedGravity` (g(q)), `rnea` with external forces for
+    `joint_wrenches` (the wrench each joint transmits, Craig's fᵢ and nᵢ); Robotics Toolbox: `pay(W, q)` has
+    the opposite sign (the load applied on the robot), `gravload(q)` is g(q).
+    """
     robot, body = call.robot, call.body
     query, echo = frame_query(robot, body)
     wrenches = per_configuration(body.wrench, body.wrenches, call, 6, "wrench", "[fx, fy, fz, nx, ny, nz]")
 
+    gravity_vector = None if body.gravity_vector is None else np.asarray(body.gravity_vector, dtype=float)
+    payload = payload_of(robot, body.payload)
+
     def compute() -> Answer:
-        res = queries.torques(robot, call.Q, query, wrenches, body.gravity, body.joint_wrenches)
+        res = queries.torques(robot, call.Q, query, wrenches, body.gravity, body.joint_wrenches, gravity_vector, payload)
         common = {"joint_names": robot.joint_names, **echo, "gravity": body.gravity}
         return Answer({"tau": res.tau, "joint_wrenches": res.joint_wrenches}, common, npy="tau")
 
     n = robot.dof
-    per_config = cost.NUMPY_US if body.joint_wrenches else cost.ONE_CALL_US * (2 if body.gravity else 1)
+    if body.joint_wrenches:
+        per_config = 3 * cost.NUMPY_US  # two RNEAs and numpy per configuration
+    else:
+        per_config = cost.NUMPY_US if payload else cost.ONE_CALL_US * (2 if body.gravity else 1)
     values = n * (7 if body.joint_wrenches else 1)
     return await run(request, call, cost.vectors(call.size, n, not call.npy, per_config, values, n), compute)
 
@@ -258,11 +344,22 @@ async def torques(request: Request, call: Annotated[Call[TorquesRequest], Depend
     ConditioningRequest,
     ConditioningAnswer,
     "Singular values, condition number, manipulability, ellipsoid and its gradient",
+    codes=(*COMPUTE_ERRORS, 406),
 )
 async def conditioning(
     request: Request, call: Annotated[Call[ConditioningRequest], Depends(compute_call(ConditioningRequest))]
 ) -> Response:
+    """How well conditioned the selected `rows` of the Jacobian are at `q`: singular values σ₁ ≥ … ≥ σₖ, rank,
+    condition number σmax/σmin (null at a singularity), σmin/σmax, Yoshikawa's manipulability
+    w = √det(J·Jᵀ) = σ₁·…·σₖ (Corke's `manipulability(q)`, method `yoshikawa`), det J for a square J, the
+    velocity manipulability ellipsoid (semi-axes σᵢ along the left singular vectors) and ∂w/∂q (for null-space
+    motion away from singularities). Units follow the rows: m/s per rad/s for the translational rows, rad/s per
+    rad/s for the rotational ones, so `rows: translation` or `rotation` is the meaningful choice for mixed
+    units. Pinocchio: `getFrameJacobian`; numpy's SVD. JSON only (406 to `Accept: application/x-npy`).
+    """
     robot, body = call.robot, call.body
+    if call.npy:
+        raise NotAcceptable(f"{call.path} answers JSON only (it returns several fields); send Accept: application/json")
     query, echo = frame_query(robot, body)
     names = ROW_SETS[body.rows] if isinstance(body.rows, str) else list(dict.fromkeys(body.rows))
     if not names:
@@ -275,7 +372,7 @@ async def conditioning(
         fields: dict[str, Any] = {
             "singular_values": res.singular_values,
             "rank": res.rank,
-            "condition_number": [None if np.isnan(c) else c for c in res.condition_number.tolist()],
+            "condition_number": [c if np.isfinite(c) else None for c in res.condition_number.tolist()],  # σmin ≈ 0
             "inverse_condition": res.inverse_condition,
             "manipulability": res.manipulability,
             "determinant": nulls if res.determinant is None else res.determinant,
@@ -318,6 +415,17 @@ def _robot_transform(kind: str) -> Callable[..., Any]:
     return transform
 
 
+ROBOT_TRANSFORM_DOCS = {
+    "twist": "The twist ᴮV = [v (m/s); ω (rad/s)] given at the origin of `from_frame` B in its axes, moved to "
+    "`to_frame` A with the pose ᴬT_B the robot has at `q`: `rigid` (default) applies the adjoint "
+    "ᴬV = [[R, p×R], [0, R]]·ᴮV (the same motion seen at A's origin), `rotate` only changes axes, diag(R, R). "
+    "The answer also gives the 6×6 matrix. Pinocchio: `SE3.toActionMatrix()`; Robotics Toolbox: `SE3.Ad()`.",
+    "wrench": "The wrench ᴮF = [f (N); n (N·m)] given at the origin of `from_frame` B in its axes, moved to "
+    "`to_frame` A with the pose ᴬT_B the robot has at `q`: `rigid` (default) applies ᴬF = [[R, 0], [p×R, R]]·ᴮF "
+    "(the same load about A's origin; the dual of the twist map), `rotate` only changes axes, diag(R, R). "
+    "Pinocchio: `SE3.toDualActionMatrix()`; Robotics Toolbox: `SE3.Ad().T` of the inverse pose.",
+}
+
 for _kind in ("twist", "wrench"):
     route(
         f"/transforms/{_kind}",
@@ -325,4 +433,6 @@ for _kind in ("twist", "wrench"):
         RobotTransformAnswer,
         f"Move a {_kind} from one robot frame to another at q",
         f"the moved {_kind}, shape (B, 6)",
+        name=f"robot_transform_{_kind}",
+        description=ROBOT_TRANSFORM_DOCS[_kind],
     )(_robot_transform(_kind))

@@ -23,8 +23,10 @@ from ...kinematics.robot import Robot
 from ...kinematics.spatial import matrix_from_pose, pose_outputs, valid_transforms
 from .. import cost
 from ..bodies import accepts_npy, compute_robot, is_npy_body, joint_values, read_json
+from ..examples import IK as IK_EXAMPLES
+from ..examples import ROBOT_ID, ROBOT_ID_DOC
 from ..responses import Answer
-from ..schemas import IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs
+from ..schemas import COMPUTE_ERRORS, IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs, errors
 from .compute import run
 
 router = APIRouter(prefix="/robots/{robot_id}", tags=["kinematics"])
@@ -50,7 +52,7 @@ class IKCall:
         return f"{B} IK target{'s' if B != 1 else ''} of robot {self.robot.name!r}"
 
 
-async def ik_call(request: Request, robot_id: Annotated[str, Path(description="robot id or built-in name")]) -> IKCall:
+async def ik_call(request: Request, robot_id: Annotated[str, Path(description=ROBOT_ID_DOC, openapi_examples=ROBOT_ID)]) -> IKCall:
     settings, robot = await compute_robot(request, robot_id)
     if is_npy_body(request):
         raise InvalidInput(f"{request.url.path} takes a JSON body (target poses); application/x-npy bodies are joint values")
@@ -97,10 +99,34 @@ def seeds(robot: Robot, seed: Any, B: int, from_previous: bool) -> np.ndarray:
 @router.post(
     "/ik",
     response_model=answer_model(IKAnswer),
-    openapi_extra=compute_request_docs(IKRequest, npy=False),
+    openapi_extra=compute_request_docs(IKRequest, IK_EXAMPLES, npy=False),
+    responses=errors(*COMPUTE_ERRORS, 406),
     summary="Inverse kinematics: joint values that put a frame (or tool point) at a target pose",
+    name="ik",
 )
 async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(ik_call)]) -> Response:
+    """Joint values q that put `frame` (+ `point`) at `target` (or each of `targets`), in the world frame.
+
+    Damped least squares (Levenberg–Marquardt with Chan–Lawrence damping λ = 0.1·E + 1e-9, E = ½‖e‖²) on the
+    pose error e = [p_target − p(q); log(R_target·R(q)ᵀ)], both in world axes, with Pinocchio's
+    `computeFrameJacobian(LOCAL_WORLD_ALIGNED)` and `log3`/`Jlog3` (the Jacobian of the angular error); `axes`
+    selects the rows. With `joint_limits` every step stays inside the limits (a joint at a limit drops out of
+    a step that pushes it outwards; a revolute joint is turned by 2π when that lands inside, as TRAC-IK does).
+    A failed attempt (iteration limit, or no progress) is followed by up to `restarts` attempts from random
+    joint values within the limits, drawn from `random_seed`: the same request gives the same answer.
+    The first attempt starts at the seed (default the middle of the limits), so a redundant arm answers near it.
+
+    Targets of a batch are solved together, each from its own seed (the same configuration for all, one per
+    target, or the default), never from another target's answer, unless `seed_from_previous` is true (a
+    Cartesian path: each target then starts at the previous answer, solved one after another).
+
+    `position_error` (m) and `orientation_error` (rad) are the norms of the selected components; `success` needs
+    both within `tolerance` (default 1e-6 m, 1e-6 rad, on the error itself, not on ½eᵀe like the toolbox's `tol`)
+    and the joints within their limits. A target nobody can reach is an answer: status 200, `success` false, the
+    best q found and a `reason` (joint limits, target out of reach, iteration limit). Continuous joints answer
+    angles in (−π, π]. JSON only (no `.npy` body or answer). 413 before any work when targets × max_iterations ×
+    (restarts + 1) would exceed KINSERVE_MAX_COMPUTE_SECONDS, or `targets` exceeds KINSERVE_MAX_BATCH.
+    """
     robot, body = call.robot, call.body
     frame = body.frame or robot.tip_frame
     B = len(call.targets)
