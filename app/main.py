@@ -25,7 +25,7 @@ from .api.docs import CONTACT, LICENSE, TAGS, add_docs, operation_id, polish
 from .api.headers import SecurityHeaders
 from .api.limits import BodySizeLimit
 from .api.methods import AllowAllMethods, HeadAsGet
-from .api.routes import compute, dynamics, robots, transforms
+from .api.routes import compute, dynamics, ik, robots, transforms
 from .api.schemas import COMPUTE_REQUESTS, Health
 from .config import Settings, get_settings
 from .errors import KinserveError
@@ -36,11 +36,11 @@ WEB_DIR = Path(__file__).resolve().parent / "web"  # the page at / (a client of 
 
 DESCRIPTION = """
 Forward kinematics, Jacobians (world / local / spatial / any frame; geometric or
-analytical), twist and wrench transforms, inverse velocity, static torques,
-conditioning and rigid-body dynamics (inverse and forward dynamics, mass
-matrix, Coriolis matrix, gravity with payloads) for URDF, Denavit–Hartenberg
-and built-in robots, computed by Pinocchio and cross-checked against a
-textbook reference.
+analytical), twist and wrench transforms, inverse velocity, inverse kinematics,
+static torques, conditioning and rigid-body dynamics (inverse and forward
+dynamics, mass matrix, Coriolis matrix, gravity with payloads) for URDF,
+Denavit–Hartenberg and built-in robots, computed by Pinocchio and
+cross-checked against a textbook reference.
 
 Conventions: SI units; twist = [vx, vy, vz, wx, wy, wz]; wrench = [fx, fy, fz,
 nx, ny, nz]; matrices row-major; quaternion [x, y, z, w]; rpy = [roll, pitch,
@@ -165,6 +165,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(robots.router)
     app.include_router(compute.router)
     app.include_router(dynamics.router)
+    app.include_router(ik.router)
     app.include_router(transforms.router)
     app.openapi = lambda: openapi_document(app)  # type: ignore[method-assign]
     if settings.cors_origins:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 from ..config import Settings
 from ..errors import TooLarge
+from ..kinematics.ik import FANOUT, MIN_LANES
 
 JSON_NUMBER = 22  # bytes of one float64 in a JSON answer (orjson's shortest repr, separator)
 POSE_JSON = 640  # one pose object: 16 + 3 + 9 + 4 + 3 numbers and keys
@@ -104,3 +105,18 @@ def dynamics(B: int, n: int, json: bool, per_configuration: float, values: int, 
     (n for τ or q̈, n² per matrix), ``npy_values`` of them in an ``.npy`` answer; three arrays of them in memory."""
     answer = B * (values * JSON_NUMBER if json else npy_values * 8)
     return Cost(B * n * per_configuration, 3 * B * values * 8 + answer + B * 1000, answer)
+
+
+IK_STEP_US = 3.0  # numpy per attempt and step of an IK batch (pose error, Jlog3, the k×k solve, limits)
+IK_LOOP_US = 300.0  # Python overhead per step of the IK batch loop, whatever the batch size
+IK_REASON_JSON = 200  # bytes of a failure's reason
+
+
+def ik(B: int, n: int, iterations: int, attempts: int) -> Cost:
+    """/ik: at worst every target runs ``attempts`` attempts of ``iterations`` steps, each a Jacobian and a solve
+    (targets × iterations × restarts), and the loop runs that many steps one after another."""
+    steps = iterations * attempts
+    us = B * steps * (ONE_CALL_US * n + IK_STEP_US) + steps * IK_LOOP_US + B * POSE_US
+    lanes = B * FANOUT + MIN_LANES  # attempts running at once, at most
+    answer = B * (POSE_JSON + (n + 6) * JSON_NUMBER + IK_REASON_JSON)
+    return Cost(us, lanes * (12 * 6 * n * 8 + 2 * POSE_ARRAY + 1000) + answer + B * POSE_OBJECTS, answer)

@@ -176,3 +176,31 @@ LOAD_ROBOT = examples(
     ),
     ("urdf", "A URDF document: a 0.5 m pendulum", {"urdf": ONE_LINK_URDF, "tip_frame": "tip"}),
 )
+
+# POST /robots/{id}/ik (its batch axis is `targets`, not `qs`). IK_TARGET: the UR5's tool0 at Q (rounded).
+IK_TARGET = {"translation": [0.605, 0.2494, 0.3492], "rpy": [1.6306, -0.191, 2.9359]}
+IK: Examples = examples(
+    ("pose", "Joint values putting tool0 at a pose (default seed: the middle of the limits)", {"target": IK_TARGET}),
+    (
+        "batch",
+        "Two targets at once, tolerance 1e-5 m / 1e-5 rad, each seeded with a configuration",
+        {
+            "targets": [IK_TARGET, {"translation": [0.45, -0.15, 0.35], "rpy": [3.1416, 0, 0]}],
+            "seed": [Q, Q],
+            "tolerance": {"position": 1e-5, "orientation": 1e-5},
+        },
+    ),
+    (
+        "position_only",
+        "Position only (orientation free), a tool point 10 cm along tool0's z",
+        {"target": {"translation": [0.4, 0.2, 0.3]}, "axes": [True, True, True, False, False, False], "point": [0, 0, 0.1]},
+    ),
+    (
+        "path",
+        "A Cartesian path: each target seeded with the previous answer",
+        {
+            "targets": [{"translation": [0.4, y, 0.3], "rpy": [3.1416, 0, 0]} for y in (-0.1, 0.0, 0.1)],
+            "seed_from_previous": True,
+        },
+    ),
+)

@@ -1,0 +1,161 @@
+"""Inverse kinematics: ``POST /robots/{id}/ik`` (``shared/API.md``, "Inverse kinematics").
+
+The body is read like every compute body (:mod:`app.api.bodies`: token, robot, a `targets` list over
+``KINSERVE_MAX_BATCH`` refused with 413 before validation, the same 422 format) but its batch axis is
+`targets`, poses rather than configurations, so it has its own small dependency and no ``.npy`` form.
+The cost (targets × iterations × attempts) is checked and offloaded by :func:`.compute.run`; the
+solver is :mod:`app.kinematics.ik`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Annotated, Any
+
+import numpy as np
+from fastapi import APIRouter, Depends, Path, Request, Response
+
+from ...config import Settings
+from ...errors import InvalidInput, NotAcceptable, TooLarge
+from ...kinematics import ik
+from ...kinematics.robot import Robot
+from ...kinematics.spatial import matrix_from_pose, pose_outputs, valid_transforms
+from .. import cost
+from ..bodies import accepts_npy, compute_robot, is_npy_body, joint_values, read_json
+from ..examples import IK as IK_EXAMPLES
+from ..examples import ROBOT_ID, ROBOT_ID_DOC
+from ..responses import Answer
+from ..schemas import COMPUTE_ERRORS, IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs, errors
+from .compute import run
+
+router = APIRouter(prefix="/robots/{robot_id}", tags=["kinematics"])
+
+
+@dataclass(frozen=True)
+class IKCall:
+    """An IK request after the door: the robot, the validated body, the target poses (B, 4, 4)."""
+
+    robot: Robot
+    settings: Settings
+    body: IKRequest
+    targets: np.ndarray
+    path: str
+    npy: bool = False  # JSON answers only
+
+    @property
+    def batched(self) -> bool:
+        return self.body.targets is not None
+
+    def describe(self) -> str:
+        B = len(self.targets)
+        return f"{B} IK target{'s' if B != 1 else ''} of robot {self.robot.name!r}"
+
+
+async def ik_call(request: Request, robot_id: Annotated[str, Path(description=ROBOT_ID_DOC, openapi_examples=ROBOT_ID)]) -> IKCall:
+    settings, robot = await compute_robot(request, robot_id)
+    if is_npy_body(request):
+        raise InvalidInput(f"{request.url.path} takes a JSON body (target poses); application/x-npy bodies are joint values")
+    if accepts_npy(request):
+        raise NotAcceptable(f"{request.url.path} answers JSON only (it returns several fields); send Accept: application/json")
+    raw = await request.body()
+    body = read_json(raw, IKRequest, settings)
+    seed = body.seed
+    if isinstance(seed, list) and seed and isinstance(seed[0], list | dict) and len(seed) > settings.max_batch:
+        raise TooLarge(f"seed has {len(seed)} entries; the limit (KINSERVE_MAX_BATCH) is {settings.max_batch}")
+    if body.targets is not None:
+        targets = target_matrices(body.targets)
+    else:
+        assert body.target is not None
+        targets = matrix_from_pose(vars(body.target), "target")[None]
+    return IKCall(robot, settings, body, targets, request.url.path)
+
+
+def target_matrices(targets: list[PoseIn]) -> np.ndarray:
+    """(B, 4, 4) from the target poses: checked all at once when every one is a `matrix`, else one by one."""
+    if all(t.matrix is not None and t.translation is t.rotation is t.quaternion is t.rpy is None for t in targets):
+        try:
+            M = np.array([t.matrix for t in targets], dtype=float)
+        except ValueError:  # ragged: the per-pose checks say which
+            M = np.zeros(0)
+        if valid_transforms(M):
+            return M
+    return np.array([matrix_from_pose(vars(t), f"targets[{i}]") for i, t in enumerate(targets)])
+
+
+def seeds(robot: Robot, seed: Any, B: int, from_previous: bool) -> np.ndarray:
+    """(B, dof) first guesses: the default, one configuration for every target, or one per target."""
+    if seed is None:
+        return np.tile(ik.Limits.of(robot).middle(), (B, 1))
+    if isinstance(seed, Sequence) and seed and isinstance(seed[0], Sequence | Mapping):
+        if from_previous:
+            raise InvalidInput("seed_from_previous starts each target from the previous answer; give one seed configuration, not a list")
+        if len(seed) != B:
+            raise InvalidInput(f"seed has {len(seed)} configurations; there {'is' if B == 1 else 'are'} {B} target{'s' if B != 1 else ''}")
+        return np.stack([joint_values(robot, s, f"seed[{i}]") for i, s in enumerate(seed)])
+    return np.tile(joint_values(robot, seed, "seed"), (B, 1))
+
+
+@router.post(
+    "/ik",
+    response_model=answer_model(IKAnswer),
+    openapi_extra=compute_request_docs(IKRequest, IK_EXAMPLES, npy=False),
+    responses=errors(*COMPUTE_ERRORS, 406),
+    summary="Inverse kinematics: joint values that put a frame (or tool point) at a target pose",
+    name="ik",
+)
+async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(ik_call)]) -> Response:
+    """Joint values q that put `frame` (+ `point`) at `target` (or each of `targets`), in the world frame.
+
+    Damped least squares (Levenberg–Marquardt with Chan–Lawrence damping λ = 0.1·E + 1e-9, E = ½‖e‖²) on the
+    pose error e = [p_target − p(q); log(R_target·R(q)ᵀ)], both in world axes, with Pinocchio's
+    `computeFrameJacobian(LOCAL_WORLD_ALIGNED)` and `log3`/`Jlog3` (the Jacobian of the angular error); `axes`
+    selects the rows. With `joint_limits` every step stays inside the limits (a joint at a limit drops out of
+    a step that pushes it outwards; a revolute joint is turned by 2π when that lands inside, as TRAC-IK does).
+    A failed attempt (iteration limit, or no progress) is followed by up to `restarts` attempts from random
+    joint values within the limits, drawn from `random_seed`: the same request gives the same answer.
+    The first attempt starts at the seed (default the middle of the limits), so a redundant arm answers near it.
+
+    Targets of a batch are solved together, each from its own seed (the same configuration for all, one per
+    target, or the default), never from another target's answer, unless `seed_from_previous` is true (a
+    Cartesian path: each target then starts at the previous answer, solved one after another).
+
+    `position_error` (m) and `orientation_error` (rad) are the norms of the selected components; `success` needs
+    both within `tolerance` (default 1e-6 m, 1e-6 rad, on the error itself, not on ½eᵀe like the toolbox's `tol`)
+    and the joints within their limits. A target nobody can reach is an answer: status 200, `success` false, the
+    best q found and a `reason` (joint limits, target out of reach, iteration limit). Continuous joints answer
+    angles in (−π, π]. JSON only (no `.npy` body or answer). 413 before any work when targets × max_iterations ×
+    (restarts + 1) would exceed KINSERVE_MAX_COMPUTE_SECONDS, or `targets` exceeds KINSERVE_MAX_BATCH.
+    """
+    robot, body = call.robot, call.body
+    frame = body.frame or robot.tip_frame
+    B = len(call.targets)
+    problem = ik.IKProblem(
+        frame_id=robot.frame_id(frame),
+        point=None if body.point is None else np.asarray(body.point, dtype=float),
+        targets=call.targets,
+        seeds=seeds(robot, body.seed, B, body.seed_from_previous),
+        axes=np.ones(6, dtype=bool) if body.axes is None else np.asarray(body.axes, dtype=bool),
+        position_tolerance=body.tolerance.position,
+        orientation_tolerance=body.tolerance.orientation,
+        max_iterations=body.max_iterations,
+        restarts=body.restarts,
+        joint_limits=body.joint_limits,
+        random_seed=body.random_seed,
+    )
+
+    def compute() -> Answer:
+        res = ik.solve_path(robot, problem) if body.seed_from_previous and B > 1 else ik.solve(robot, problem)
+        fields = {
+            "q": res.Q,
+            "success": res.success.tolist(),
+            "position_error": res.position_error,
+            "orientation_error": res.orientation_error,
+            "iterations": res.iterations.tolist(),
+            "attempts": res.attempts.tolist(),
+            "reason": res.reason,
+            "pose": pose_outputs(res.poses),
+        }
+        return Answer(fields, {"joint_names": robot.joint_names})
+
+    return await run(request, call, cost.ik(B, robot.dof, body.max_iterations, body.restarts + 1), compute)
