@@ -127,7 +127,7 @@ def plain(value: Any) -> Any:
     return value.tolist() if isinstance(value, np.ndarray) else value
 
 
-PLURAL = {"qdot": "qdots", "twist": "twists", "wrench": "wrenches"}  # the fields with one row per configuration
+PLURAL = {"qdot": "qdots", "qddot": "qddots", "tau": "taus", "twist": "twists", "wrench": "wrenches"}  # one row per configuration
 PLURALS = set(PLURAL.values())  # too big for the query string of an .npy request
 
 
@@ -435,6 +435,42 @@ class RobotPlans:
         answer = yield from self._compute("transforms/wrench", q, **fields)
         return answer["wrench"], answer["matrix"]
 
+    # ------------------------------------------------------------------ inverse kinematics
+    def _ik(self, target: Any, seed: ArrayLike | None = None, **fields: Any) -> Plan[dict[str, Any]]:
+        """Joint values that put ``frame`` (default the tip) at ``target``, a world pose (a 4×4 array, or a dict of
+        the contract's pose forms), or at each of a list of them (a batch). ``fields``: point, axes, tolerance,
+        max_iterations, restarts, joint_limits, random_seed, seed_from_previous. The whole answer (q, success,
+        position_error, orientation_error, reason, pose…) with numbers as numpy arrays. Toolbox: ``ikine_LM``."""
+        many = isinstance(target, Sequence) and not isinstance(target, Mapping) and np.ndim(target) != 2
+        many = many or (isinstance(target, np.ndarray) and target.ndim == 3)
+        body: dict[str, Any] = {k: plain(v) for k, v in fields.items() if v is not None}
+        if many:
+            body["targets"] = [pose_field(t) for t in target]
+        else:
+            body["target"] = pose_field(target)
+        if seed is not None:
+            body["seed"] = plain(np.asarray(seed, dtype=float))
+        return to_numpy((yield Request("POST", self._calls.path("ik"), json=body)).json())  # type: ignore[no-any-return]
+
+    # ------------------------------------------------------------------ dynamics
+    def _inverse_dynamics(
+        self, q: ArrayLike | Mapping[str, float], qdot: ArrayLike | None = None, qddot: ArrayLike | None = None, **fields: Any
+    ) -> Plan[np.ndarray]:
+        """τ = M·q̈ + C·q̇ + g (N·m, N), (dof,) or (B, dof); ``fields``: wrench, gravity_vector, payload… Toolbox: ``rne``."""
+        fields = {**fields, **per_configuration("qdot", qdot), **per_configuration("qddot", qddot)}
+        return (yield from self._array("inverse-dynamics", q, fields, "tau"))
+
+    def _mass_matrix(self, q: ArrayLike | Mapping[str, float], payload: Mapping[str, Any] | None = None) -> Plan[np.ndarray]:
+        """M(q), (dof, dof) or (B, dof, dof). Toolbox: ``inertia``."""
+        return (yield from self._array("mass-matrix", q, {"payload": payload}, "mass_matrix"))
+
+    def _forward_dynamics(
+        self, q: ArrayLike | Mapping[str, float], tau: ArrayLike, qdot: ArrayLike | None = None, **fields: Any
+    ) -> Plan[np.ndarray]:
+        """q̈ for torques ``tau`` at (q, q̇), (dof,) or (B, dof). Toolbox: ``accel``."""
+        fields = {**fields, **per_configuration("tau", tau), **per_configuration("qdot", qdot)}
+        return (yield from self._array("forward-dynamics", q, fields, "qddot"))
+
     def _delete(self) -> Plan[None]:
         """Forget this loaded robot (DELETE /robots/{id})."""
         yield Request("DELETE", robot_path(self.id))
@@ -459,6 +495,13 @@ class Robot(RobotPlans):
     manipulability = op(RobotPlans._manipulability)
     transform_twist = op(RobotPlans._transform_twist)
     transform_wrench = op(RobotPlans._transform_wrench)
+    ik = op(RobotPlans._ik)
+    inverse_dynamics = op(RobotPlans._inverse_dynamics)
+    rne = inverse_dynamics
+    mass_matrix = op(RobotPlans._mass_matrix)
+    inertia = mass_matrix
+    forward_dynamics = op(RobotPlans._forward_dynamics)
+    accel = forward_dynamics
     delete = op(RobotPlans._delete)
 
     @property
@@ -486,6 +529,13 @@ class AsyncRobot(RobotPlans):
     manipulability = aop(RobotPlans._manipulability)
     transform_twist = aop(RobotPlans._transform_twist)
     transform_wrench = aop(RobotPlans._transform_wrench)
+    ik = aop(RobotPlans._ik)
+    inverse_dynamics = aop(RobotPlans._inverse_dynamics)
+    rne = inverse_dynamics
+    mass_matrix = aop(RobotPlans._mass_matrix)
+    inertia = mass_matrix
+    forward_dynamics = aop(RobotPlans._forward_dynamics)
+    accel = forward_dynamics
     delete = aop(RobotPlans._delete)
 
 

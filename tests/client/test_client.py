@@ -220,3 +220,26 @@ def test_the_async_client_gives_the_same_answers(server: LiveServer) -> None:
                 await c.delete(robot.id)
 
     asyncio.run(main())
+
+
+def test_ik_and_dynamics_from_the_client_match_the_raw_answers(server) -> None:  # type: ignore[no-untyped-def]
+    """The client's ik (toolbox: ikine_LM) and dynamics (rne, inertia, accel) equal the raw HTTP answers."""
+    import httpx
+    import numpy as np
+
+    from kinserve import Client
+
+    q = [0.1, -1.0, 1.0, 0.2, 0.3, 0.0]
+    with Client(server.url) as client:
+        ur5 = client.robot("ur5")
+        T = ur5.fkine(q)
+        answer = ur5.ik(T, seed=[0, -0.9, 0.9, 0.1, 0.2, 0])
+        assert answer["success"] and np.allclose(ur5.fkine(answer["q"]), T, atol=1e-6)
+        batch = ur5.ik([T, ur5.fkine([0.2, -1.1, 1.2, 0.1, 0.4, 0.1])])
+        assert len(batch["q"]) == 2 and all(batch["success"])
+        raw = httpx.post(f"{server.url}/robots/ur5/inverse-dynamics", json={"q": q, "qdot": [0.1] * 6}).json()["tau"]
+        np.testing.assert_allclose(ur5.rne(q, qdot=[0.1] * 6), raw, atol=1e-12)
+        M = ur5.inertia(np.array([q, q]))
+        assert M.shape == (2, 6, 6) and np.allclose(M[0], M[0].T)
+        qddot = ur5.accel(q, tau=ur5.rne(q, qdot=[0.1] * 6, qddot=[1, 0, 0, 0, 0, 0]), qdot=[0.1] * 6)
+        np.testing.assert_allclose(qddot, [1, 0, 0, 0, 0, 0], atol=1e-9)
