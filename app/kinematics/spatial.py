@@ -85,12 +85,16 @@ def rpy_from_rotations(R: np.ndarray) -> np.ndarray:
     yaw + roll (pitch = −π/2) is defined: roll is 0 and yaw = atan2(−R01, R11), so the angles still
     reproduce R. The one RPY extraction of the service (poses and the analytical Jacobian's angles).
     """
+    out = np.empty((*R.shape[:-2], 3))
     cos_pitch = np.hypot(R[..., 2, 1], R[..., 2, 2])
+    out[..., 0] = np.arctan2(R[..., 2, 1], R[..., 2, 2])
+    out[..., 1] = np.arctan2(-R[..., 2, 0], cos_pitch)
+    out[..., 2] = np.arctan2(R[..., 1, 0], R[..., 0, 0])
     locked = cos_pitch < GIMBAL_LOCK
-    roll = np.where(locked, 0.0, np.arctan2(R[..., 2, 1], R[..., 2, 2]))
-    pitch = np.arctan2(-R[..., 2, 0], cos_pitch)
-    yaw = np.where(locked, np.arctan2(-R[..., 0, 1], R[..., 1, 1]), np.arctan2(R[..., 1, 0], R[..., 0, 0]))
-    return np.stack([roll, pitch, yaw], axis=-1)
+    if locked.any():  # rare: only then the second branch is computed
+        out[locked, 0] = 0.0
+        out[locked, 2] = np.arctan2(-R[..., 0, 1], R[..., 1, 1])[locked]
+    return out
 
 
 def quaternions_from_rotations(R: np.ndarray) -> np.ndarray:
