@@ -78,7 +78,7 @@ def with_gravity(model: pin.Model, gravity: np.ndarray) -> pin.Model:
     return copy
 
 
-def _payload_forces(
+def payload_forces(
     model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, a: np.ndarray, payload: Payload
 ) -> list[pin.Force]:
     """External forces (per joint, local frames) that stand for the payload: −(Y·(a − g) + v ×* Y·v) on its body."""
@@ -98,7 +98,7 @@ def inverse_dynamics(
     """τ = M(q)·a + C(q, v)·v + g(q) (nv,), the payload's body included."""
     if payload is None:
         return pin.rnea(model, data, q, v, a).copy()
-    fext = _payload_forces(model, data, q, v, a, payload)
+    fext = payload_forces(model, data, q, v, a, payload)
     return pin.rnea(model, data, q, v, a, fext).copy()
 
 

@@ -70,16 +70,17 @@ def transmitted_wrenches(
     X_JP: pin.SE3,
     wrench_P: np.ndarray,
     gravity: bool,
+    loads: list[pin.Force] | None = None,
 ) -> np.ndarray:
     """Craig's [fᵢ; nᵢ] per degree of freedom: the wrench joint i's parent exerts on its link, in joint i's frame.
 
     ``wrench_P`` is the wrench the end effector applies to its environment, at
     the point frame P (placement ``X_JP`` in joint ``joint_id``) in P's axes. Computed with RNEA at rest at
     ``q``: the environment pushes back with −F on the frame's body; with ``gravity`` the links' weights are
-    included too.
+    included too, and ``loads`` (per joint, in its frame, acting on its body: a payload's weight).
     """
-    f_ext = [pin.Force.Zero() for _ in range(model.njoints)]
-    f_ext[joint_id] = X_JP.act(pin.Force(-wrench_P[:3], -wrench_P[3:]))
+    f_ext = [pin.Force(f) for f in loads] if loads is not None else [pin.Force.Zero() for _ in range(model.njoints)]
+    f_ext[joint_id] = f_ext[joint_id] + X_JP.act(pin.Force(-wrench_P[:3], -wrench_P[3:]))
     zero = np.zeros(model.nv)
     pin.rnea(model, data, q, zero, zero, f_ext)
     loaded = np.array([data.f[j.id].vector for j in joints]).reshape(len(joints), 6)

@@ -131,8 +131,6 @@ def torques(
             f"robot {robot.name!r} has no inertial data (every link has zero mass), so gravity torques are undefined; "
             "send gravity: false"
         )
-    if gravity and joint_wrenches and payload is not None:
-        raise InvalidInput("joint_wrenches does not include a payload yet; send joint_wrenches: false with a payload")
     model, Q_pin = robot.model, robot.configurations(Q)
     B = Q.shape[0]
     with robot.data() as data:
@@ -147,12 +145,17 @@ def torques(
     frame = model.frames[query.frame_id]
     X_JP = frame.placement if query.point is None else frame.placement * pin.SE3(np.eye(3), np.asarray(query.point, dtype=float))
     weighed = model if gravity_vector is None else dyn.with_gravity(model, gravity_vector)
+    body = None
+    if gravity and payload is not None:
+        body = dyn.payload_at(model, payload.frame_id, payload.mass, payload.com, payload.inertia)
     out = np.empty((B, robot.dof, 6))
+    zero = np.zeros(robot.dof)
     with robot.data() as data:
         for b, q in enumerate(Q_pin):
             R_WA = None if res.R_WA is None else res.R_WA[b]
             wrench_P = to_point_frame(query.reference, res.X_WP[b], R_WA) @ wrenches[b]
-            out[b] = transmitted_wrenches(weighed, data, q, robot.joints, frame.parentJoint, X_JP, wrench_P, gravity)
+            loads = None if body is None else dyn.payload_forces(weighed, data, q, zero, zero, body)  # its weight
+            out[b] = transmitted_wrenches(weighed, data, q, robot.joints, frame.parentJoint, X_JP, wrench_P, gravity, loads)
     return TorqueBatch(tau, out)
 
 

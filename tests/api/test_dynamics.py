@@ -297,11 +297,17 @@ def test_joint_wrenches_follow_the_gravity_vector(client: TestClient) -> None:
         client, "/robots/ur5/torques", q=[0] * 6, wrench=[0] * 6, gravity=True, joint_wrenches=True, gravity_vector=[0, 0, -1.62]
     )
     assert np.linalg.norm(body["joint_wrenches"][0][:3]) == pytest.approx(mass * 1.62, rel=1e-9)
-    r = client.post(
+    loaded = post(
+        client,
         "/robots/ur5/torques",
-        json={"q": [0] * 6, "wrench": [0] * 6, "gravity": True, "joint_wrenches": True, "payload": {"mass": 1}},
+        q=[0] * 6,
+        wrench=[0] * 6,
+        gravity=True,
+        joint_wrenches=True,
+        gravity_vector=[0, 0, -1.62],
+        payload={"mass": 1},
     )
-    assert r.status_code == 422 and "joint_wrenches" in r.text
+    assert np.linalg.norm(loaded["joint_wrenches"][0][:3]) == pytest.approx((mass + 1) * 1.62, rel=1e-9)  # the base carries it
 
 
 def test_batched_rnea_on_a_one_joint_robot(client: TestClient) -> None:
@@ -317,3 +323,31 @@ def test_batched_rnea_on_a_one_joint_robot(client: TestClient) -> None:
     np.testing.assert_allclose(batch, single, atol=1e-12)
     expected = 9.81 * 0.5 * np.cos(qs[:, 0]) + (0.25 + 0.02) * 0.5  # m·g·(l/2)·cos q + (m·(l/2)² + Izz)·q̈
     np.testing.assert_allclose(np.array(batch)[:, 0], expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["ur5", "puma560", "panda"])
+def test_joint_wrenches_carry_the_payload_like_a_model_that_has_it(name: str) -> None:
+    """With gravity, a payload's weight reaches every joint's transmitted wrench (Craig's fᵢ, nᵢ) exactly as on a
+    copy of the model whose tip body includes the payload; τ too."""
+    from app.kinematics import queries
+    from app.kinematics.jacobians import FrameQuery
+    from app.kinematics.robot import Robot
+
+    robot = builtin(name)
+    tip = robot.frame_id(robot.tip_frame)
+    mass, com, Y = 1.3, np.array([0.01, -0.02, 0.05]), np.diag([0.002, 0.003, 0.001])
+    payload = dyn.payload_at(robot.model, tip, mass, com, Y)
+    assert payload is not None
+    copy = pin.Model(robot.model)
+    copy.inertias[payload.joint_id] = copy.inertias[payload.joint_id] + payload.inertia
+    carrying = Robot(copy, name=f"{name}+payload", source="test", tip_frame=robot.tip_frame)
+    rng = np.random.default_rng(11)
+    Q = np.array([random_q(robot, rng) for _ in range(4)])
+    wrenches = rng.normal(size=(4, 6))
+    for reference in ("world", "local"):
+        query = FrameQuery(tip, reference, point=np.array([0.0, 0.0, 0.03]))
+        explicit = queries.torques(robot, Q, query, wrenches, True, True, payload=queries.PayloadIn(tip, mass, com, Y))
+        expected = queries.torques(carrying, Q, query, wrenches, True, True)
+        assert explicit.joint_wrenches is not None and expected.joint_wrenches is not None
+        np.testing.assert_allclose(explicit.joint_wrenches, expected.joint_wrenches, atol=1e-10)
+        np.testing.assert_allclose(explicit.tau, expected.tau, atol=1e-10)
