@@ -24,7 +24,7 @@ POSE_OBJECTS = 1000  # the per-pose dict and array views built while writing JSO
 POSE_ARRAY = 128  # one 4×4 float64
 ONE_CALL_US = 0.6  # one Pinocchio Jacobian call, per configuration and joint (0.55–0.93 measured)
 POSE_US = 10.0  # one pose built and written as JSON (pose_outputs and orjson: 6–12 µs measured)
-DYNAMICS_US = 1.0  # one Pinocchio RNEA / CRBA / ABA call, per configuration and joint (0.7–0.9 measured)
+DYNAMICS_US = 0.5  # one Pinocchio RNEA / CRBA call, per configuration and joint (UR5: rnea 2.4, crba 2.0 µs a configuration)
 NUMPY_US = 10.0  # numpy work per configuration and joint: analytical J, dJ/dt, inverse velocity, joint wrenches
 
 

@@ -136,7 +136,7 @@ async def mass_matrix(
             {"mass_matrix": queries.mass_matrices(robot, call.Q, payload)}, {"joint_names": robot.joint_names}, npy="mass_matrix"
         )
 
-    return await run(request, call, cost.dynamics(call.size, n, not call.npy, per_joint_us(payload, 2), n * n, n * n), compute)
+    return await run(request, call, cost.dynamics(call.size, n, not call.npy, per_joint_us(payload, 1), n * n, n * n), compute)
 
 
 # ----------------------------------------------------------------------------- dynamics terms
