@@ -140,6 +140,25 @@ def test_a_target_out_of_reach_answers_the_best_configuration_and_why(client: Te
     np.testing.assert_allclose(body["pose"]["matrix"], reached, atol=1e-9)
 
 
+@pytest.mark.parametrize("name", ["ur5", "panda", "puma560"])
+@pytest.mark.parametrize("options", [{"restarts": 0}, {"restarts": 0, "max_iterations": 3}, {"restarts": 2, "max_iterations": 4}])
+def test_a_failed_answer_is_one_configuration(client: TestClient, name: str, options: dict[str, int]) -> None:
+    """The pose and errors answered for a failure are those of the answered q (the best found), not of the
+    last iterate: single and batched, by the reference FK. (The single-target path once answered the pose of
+    its last step, read from a view into Pinocchio's data that the next step overwrote.)"""
+    far = {"translation": [2.5, 0.4, 0.3]}
+    near = {"matrix": reference_pose(name, random_q(builtin(name), np.random.default_rng(5))).tolist()}
+    for body in (ik(client, name, target=far, **options), ik(client, name, targets=[far, near, far], **options)):
+        single = not isinstance(body["success"], list)
+        answers = [body] if single else [{k: v[b] for k, v in body.items() if isinstance(v, list) and k != "joint_names"} for b in range(3)]
+        for answer, target in zip(answers, [far] if single else [far, near, far], strict=True):
+            reached = reference_pose(name, np.array(answer["q"]))
+            np.testing.assert_allclose(answer["pose"]["matrix"], reached, atol=1e-9)
+            if "translation" in target:
+                assert answer["success"] is False
+                assert answer["position_error"] == pytest.approx(np.linalg.norm(reached[:3, 3] - target["translation"]), abs=1e-9)
+
+
 def test_a_target_reachable_only_outside_the_limits(client: TestClient) -> None:
     robot_id = client.post("/robots", json={"dh": NARROW}).json()["id"]
     q_out = np.array([1.2, 0.3])  # joint 1 beyond its 0.5 rad
