@@ -10,6 +10,11 @@ solve succeeds when the position error ≤ tol m and the rotation angle ≤ tol 
 1e-5) with every joint within its limits. Reported per robot and tolerance: success %, mean and p99 time per
 target. The service is measured end to end over loopback HTTP (a keep-alive raw-socket client; JSON encoded
 and decoded with orjson): batches of 1000 targets per request, and single-target requests (p50/p99).
+The Robotics Toolbox's C++ ``ik_LM`` (Chan damping k = 0.1, ``joint_limits=True``, 30 steps per search and
+51 searches like the service's 30 iterations and 50 restarts, its ``tol`` on E = ½eᵀe set to ½·tol² so that
+E ≤ tol means ‖e‖ ≤ tol) runs in this process on the toolbox's ETS model of the same URDF (visuals stripped;
+FK checked against ours to 1e-9 first) or its DH PUMA 560, when the toolbox is importable (``pip install
+-e '.[bench]'``, or ``KINSERVE_RTB_PATH=/dir`` holding it); its answers are verified here by our FK.
 The Pinocchio CLIK loop is the shape of Pinocchio's example (``log6`` error in the frame, ``Jlog6``, damped
 pseudo-inverse, ``integrate``) with a unit step, random restarts within the limits and a solution outside the
 limits rejected, timed in this process. Published figures are printed beside them, not measured here.
@@ -24,6 +29,8 @@ import platform
 import sys
 import tempfile
 import time
+import warnings
+import xml.etree.ElementTree as ET
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -36,6 +43,7 @@ sys.path.insert(0, str(ROOT))
 
 from app.kinematics import ik  # noqa: E402
 from app.kinematics.queries import frame_poses  # noqa: E402
+from app.registry.catalog import catalog  # noqa: E402
 from app.registry.registry import Registry  # noqa: E402
 from bench import Client  # noqa: E402  (bench/bench.py, next to this script)
 from tests.live import live_server  # noqa: E402
@@ -137,6 +145,56 @@ def clik(robot: ik.Robot, T: np.ndarray, tol: float, rng: np.random.Generator, i
     return ok, seconds
 
 
+def toolbox_model(name: str, robot: ik.Robot) -> tuple[object, np.ndarray, np.ndarray] | None:
+    """(the toolbox's ETS to our tip frame, indices of its joints among ours, our world in its base frame),
+    or None without the toolbox (or a model of the robot in it)."""
+    path = os.environ.get("KINSERVE_RTB_PATH")
+    if path and path not in sys.path:
+        sys.path.append(path)  # after the virtualenv: the service's own numpy is used
+    try:
+        import roboticstoolbox as rtb
+    except ImportError:
+        return None
+    entry = catalog()[name]
+    if entry.source == "dh":  # of the DH built-ins, the toolbox ships the PUMA 560
+        if name != "puma560":
+            return None
+        ets = rtb.models.DH.Puma560().ets()  # its base is on the floor (d1 = 0.672 m), ours (mdl_puma560) at the shoulder
+    else:
+        tree = ET.parse(entry.path)  # the toolbox resolves package:// meshes through ROS: drop what is not kinematics
+        for link in tree.getroot().iter("link"):
+            for element in link.findall("visual") + link.findall("collision"):
+                link.remove(element)
+        stripped = Path(tempfile.mkdtemp(prefix="kinserve-ik-rtb-")) / f"{name}.urdf"
+        tree.write(stripped)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            ets = rtb.Robot.URDF(str(stripped)).ets(end=robot.tip_frame)
+    joints = np.arange(ets.n)  # the arm's joints come first in both orders; checked by FK below
+    q = sample(robot, 3, np.random.default_rng(0))
+    ours = frame_poses(robot, q, [robot.frame_id(robot.tip_frame)])[:, 0]
+    theirs = np.array([ets.fkine(x[joints]).A for x in q])
+    base = theirs[0] @ np.linalg.inv(ours[0])  # their world in ours: a constant transform, or the models differ
+    if not np.allclose(base @ ours, theirs, atol=1e-9):
+        raise SystemExit(f"the toolbox's model of {name} disagrees with ours by {np.abs(base @ ours - theirs).max():.3g}")
+    return ets, joints, base
+
+
+def toolbox_ik(model: tuple[object, np.ndarray, np.ndarray], robot: ik.Robot, T: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """The toolbox's ik_LM on every target from the middle of the limits: (success verified by our FK, seconds)."""
+    ets, joints, base = model
+    middle = ik.Limits.of(robot).middle()
+    q0 = middle[joints]
+    Q = np.tile(middle, (len(T), 1))
+    seconds = np.zeros(len(T))
+    for b, M in enumerate(T):
+        t0 = time.perf_counter()
+        answer = ets.ik_LM(base @ M, q0=q0, ilimit=30, slimit=51, tol=0.5 * tol**2, joint_limits=True, k=0.1, method="chan")  # type: ignore[attr-defined]
+        seconds[b] = time.perf_counter() - t0
+        Q[b, joints] = answer.q
+    return verify(robot, Q, T, tol), seconds
+
+
 def joint_values(robot: ik.Robot, q: np.ndarray) -> np.ndarray:
     """Pinocchio q → joint values (continuous joints as angles); bounded angles are not wrapped (as the example)."""
     out = np.empty(robot.dof)
@@ -165,11 +223,13 @@ def main() -> None:
             T = frame_poses(robot, sample(robot, args.targets, rng), [robot.frame_id(robot.tip_frame)])[:, 0]
             Client(server.url).post(f"/robots/{name}/ik", orjson.dumps({"target": {"matrix": T[0].tolist()}}))  # build the model
             row: dict[str, object] = {"dof": robot.dof, "targets": args.targets}
+            toolbox = toolbox_model(name, robot)
             for tol in TOLERANCES:
                 Q, ok, per = http_batches(Client(server.url), name, T, tol)  # a fresh connection: the CLIK runs
                 checked = verify(robot, Q, T, tol)  # outlast the keep-alive timeout
                 single_ok, single_s = http_single(Client(server.url), name, T[: args.single], tol)
                 clik_ok, clik_s = clik(robot, T[: args.clik], tol, np.random.default_rng(1))
+                peer = toolbox_ik(toolbox, robot, T, tol) if toolbox is not None else None
                 row[f"{tol:g}"] = {
                     "http_batch": {**summary(ok, per), "verified_pct": 100.0 * float(np.mean(checked)), "batch": BATCH},
                     "http_single": {
@@ -179,6 +239,8 @@ def main() -> None:
                     },
                     "pinocchio_clik": {**summary(clik_ok, clik_s), "targets": len(clik_s)},
                 }
+                if peer is not None:
+                    row[f"{tol:g}"]["toolbox_ik_lm"] = {**summary(*peer), "targets": len(T)}  # type: ignore[index]
                 print_row(name, tol, row[f"{tol:g}"])  # type: ignore[arg-type]
             results[name] = row
     print("\nPublished anchors (not measured here):")
@@ -217,12 +279,14 @@ HEADER_PRINTED = False
 def print_row(name: str, tol: float, row: dict[str, dict[str, float]]) -> None:
     global HEADER_PRINTED
     if not HEADER_PRINTED:
-        print(f"{'robot':<8} {'tol':>6} | {'HTTP batch 1000: ok %':>21} {'mean ms':>8} | {'single: ok %':>12} {'p50 ms':>7} {'p99 ms':>7} | {'Pinocchio CLIK: ok %':>20} {'mean ms':>8} {'p99 ms':>7}")
+        print(f"{'robot':<8} {'tol':>6} | {'HTTP batch 1000: ok %':>21} {'mean ms':>8} | {'single: ok %':>12} {'p50 ms':>7} {'p99 ms':>7} | {'Pinocchio CLIK: ok %':>20} {'mean ms':>8} {'p99 ms':>7} | {'toolbox ik_LM: ok %':>19} {'mean ms':>8} {'p99 ms':>7}")
         HEADER_PRINTED = True
     b, s, c = row["http_batch"], row["http_single"], row["pinocchio_clik"]
     print(
         f"{name:<8} {tol:>6g} | {b['success_pct']:>21.2f} {b['mean_ms']:>8.3f} | {s['success_pct']:>12.2f} {s['p50_ms']:>7.2f} {s['p99_ms']:>7.2f} | "
-        f"{c['success_pct']:>20.2f} {c['mean_ms']:>8.3f} {c['p99_ms']:>7.2f}",
+        f"{c['success_pct']:>20.2f} {c['mean_ms']:>8.3f} {c['p99_ms']:>7.2f} | " + (
+            f"{t['success_pct']:>19.2f} {t['mean_ms']:>8.3f} {t['p99_ms']:>7.2f}" if (t := row.get("toolbox_ik_lm")) else f"{'(no toolbox)':>37}"
+        ),
         flush=True,
     )
 

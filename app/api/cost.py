@@ -110,6 +110,7 @@ def dynamics(B: int, n: int, json: bool, per_configuration: float, values: int, 
 IK_STEP_US = 3.0  # numpy per attempt and step of an IK batch (pose error, Jlog3, the k×k solve, limits)
 IK_LOOP_US = 300.0  # Python overhead per step of the IK batch loop, whatever the batch size
 IK_REASON_JSON = 200  # bytes of a failure's reason
+IK_SCALAR_STEP_US = 80.0  # one step of a single target's first attempt, in scalar code (35–60 µs measured)
 
 
 def ik(B: int, n: int, iterations: int, attempts: int) -> Cost:
@@ -120,3 +121,8 @@ def ik(B: int, n: int, iterations: int, attempts: int) -> Cost:
     lanes = B * FANOUT + MIN_LANES  # attempts running at once, at most
     answer = B * (POSE_JSON + (n + 6) * JSON_NUMBER + IK_REASON_JSON)
     return Cost(us, lanes * (12 * 6 * n * 8 + 2 * POSE_ARRAY + 1000) + answer + B * POSE_OBJECTS, answer)
+
+
+def ik_first_attempt(n: int, iterations: int) -> float:
+    """µs of a single target's first attempt (:func:`app.kinematics.ik.first_attempt`): ``iterations`` steps."""
+    return iterations * (IK_SCALAR_STEP_US + ONE_CALL_US * n) + POSE_US

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import eigenpy
 import numpy as np
 import pinocchio as pin
 
@@ -46,6 +47,7 @@ STATIONARY = 1e-3  # ‖Aᵀe‖ ≤ this·‖A‖·‖e‖: the best configurat
 UNBOUNDED_PRISMATIC = 1.0  # m either side of the seed for random restarts of a prismatic joint without limits
 TWO_PI = 2.0 * np.pi
 MIN_LANES = 128  # attempts kept running at once while targets restart (see _top_up)
+_EYE = [np.eye(k) for k in range(7)]
 FANOUT = 8  # random attempts started at once when one fails (fewer sequential rounds for a hard target)
 
 
@@ -218,10 +220,12 @@ def dls_steps(A: np.ndarray, e: np.ndarray) -> np.ndarray:
 
 
 def _dls_step(A: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """:func:`dls_steps` for one target, A (k, n), e (k,)."""
+    """:func:`dls_steps` for one target, A (k, n), e (k,): A·Aᵀ + λI is symmetric positive definite, so
+    Eigen's Cholesky (eigenpy, Pinocchio's own binding: 2 µs against numpy's 8 µs for a 6×6) solves it."""
     M = A @ A.T
-    M.flat[:: len(M) + 1] += DAMPING * float(e @ e) + LAMBDA_MIN
-    dq = A.T @ np.linalg.solve(M, e)
+    M += (DAMPING * float(e @ e) + LAMBDA_MIN) * _EYE[len(M)]
+    llt = eigenpy.LLT(M)
+    dq = A.T @ (llt.solve(e) if llt.info() == eigenpy.ComputationInfo.Success else np.linalg.solve(M, e))
     biggest = float(np.abs(dq).max())
     return dq * (MAX_STEP / biggest) if biggest > MAX_STEP else dq
 
@@ -267,8 +271,18 @@ class _Lanes:
             setattr(self, name, np.concatenate([getattr(self, name), getattr(new, name)]))
 
 
-def solve(robot: Robot, problem: IKProblem) -> IKResult:
-    """Solve every target of ``problem`` (see the module docstring)."""
+def first_attempt(robot: Robot, problem: IKProblem) -> Attempt:
+    """The first attempt for the single target of ``problem``, from its seed (at most ``max_iterations`` steps):
+    the part of :func:`solve` that usually answers, run on its own so the caller can decide where the rest runs."""
+    assert len(problem.targets) == 1
+    limits = Limits.of(robot)
+    seed = limits.project(problem.seeds) if problem.joint_limits else problem.seeds.copy()
+    return _scalar_attempt(robot, problem, _Evaluator(robot, problem), limits, seed[0])
+
+
+def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKResult:
+    """Solve every target of ``problem`` (see the module docstring); for a single target, ``first`` is its
+    :func:`first_attempt` when the caller has already run it."""
     B, n = problem.seeds.shape
     limits = Limits.of(robot)
     evaluate = _Evaluator(robot, problem)
@@ -285,7 +299,7 @@ def solve(robot: Robot, problem: IKProblem) -> IKResult:
     success = np.zeros(B, dtype=bool)
     lanes = _Lanes(np.arange(B), seeds.copy(), np.ones(B, dtype=int))
     if B == 1:  # one target: its first attempt in scalar code (no batch to amortise numpy's per-call cost over)
-        first = _scalar_attempt(robot, problem, evaluate, limits, seeds[0])
+        first = first or _scalar_attempt(robot, problem, evaluate, limits, seeds[0])
         best_Q[0], best_T[0], best_e[0] = first.q, first.T, first.e
         success[0], iterations[0], stalls[0] = first.success, first.steps, first.stalled
         lanes.keep(np.zeros(0, dtype=int))
@@ -338,7 +352,9 @@ def solve(robot: Robot, problem: IKProblem) -> IKResult:
 
 
 @dataclass(frozen=True)
-class _Attempt:
+class Attempt:
+    """One attempt's outcome: its best joint values (the solution on success), their pose and error, steps taken."""
+
     success: bool
     q: np.ndarray  # the best joint values of the attempt (the solution on success)
     T: np.ndarray  # their pose
@@ -347,7 +363,7 @@ class _Attempt:
     stalled: bool
 
 
-def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limits: Limits, q: np.ndarray) -> _Attempt:
+def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limits: Limits, q: np.ndarray) -> Attempt:
     """One attempt for the single target of ``problem`` from ``q``: the same steps as the batch loop, in scalar code."""
     model, fid, point = robot.model, problem.frame_id, problem.point
     target = problem.targets[0]
@@ -378,7 +394,7 @@ def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limi
                 q_best, R_best, p_best, e_best = best
                 T = np.eye(4)
                 T[:3, :3], T[:3, 3] = R_best, p_best
-                return _Attempt(done, q_best, T, e_best, steps, not done and since >= STALL)
+                return Attempt(done, q_best, T, e_best, steps, not done and since >= STALL)
             best_score = min(best_score, score)
             A = J
             if ang.size:

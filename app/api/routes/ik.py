@@ -10,7 +10,7 @@ solver is :mod:`app.kinematics.ik`.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Annotated, Any
 
 import numpy as np
@@ -25,6 +25,7 @@ from .. import cost
 from ..bodies import accepts_npy, compute_robot, is_npy_body, joint_values, read_json
 from ..examples import IK as IK_EXAMPLES
 from ..examples import ROBOT_ID, ROBOT_ID_DOC
+from ..offload import INLINE_BUDGET_US
 from ..responses import Answer
 from ..schemas import COMPUTE_ERRORS, IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs, errors
 from .compute import run
@@ -144,8 +145,19 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
         random_seed=body.random_seed,
     )
 
+    path = body.seed_from_previous and B > 1
+    estimate = cost.ik(B, robot.dof, body.max_iterations, body.restarts + 1)
+    first: ik.Attempt | None = None
+    if B == 1 and cost.ik_first_attempt(robot.dof, body.max_iterations) <= INLINE_BUDGET_US:
+        # the first attempt from the seed usually answers: run it inline (its few steps cost less than the
+        # hop to the compute pool, 0.3–1 ms) and leave only the restarts, when needed, to the pool
+        cost.check(estimate, call.settings, call.describe())
+        first = ik.first_attempt(robot, problem)
+        if first.success or problem.restarts == 0:
+            estimate = replace(estimate, compute_us=cost.POSE_US)
+
     def compute() -> Answer:
-        res = ik.solve_path(robot, problem) if body.seed_from_previous and B > 1 else ik.solve(robot, problem)
+        res = ik.solve_path(robot, problem) if path else ik.solve(robot, problem, first)
         fields = {
             "q": res.Q,
             "success": res.success.tolist(),
@@ -158,4 +170,4 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
         }
         return Answer(fields, {"joint_names": robot.joint_names})
 
-    return await run(request, call, cost.ik(B, robot.dof, body.max_iterations, body.restarts + 1), compute)
+    return await run(request, call, estimate, compute)
