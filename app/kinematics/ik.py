@@ -318,7 +318,7 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
         # the best of this iteration per target: a converged lane first (the earliest attempt), else the lowest error
         pick = first_per_group(t, np.where(done, lanes.attempt - 1e9, score))
         tp = t[pick]
-        better = done[pick] | (score[pick] < best_score[tp])
+        better = done[pick] | (score[pick] < best_score[tp]) | (iterations[tp] == 0)  # a first evaluation always counts
         better &= ~success[tp]
         ids, sel = tp[better], pick[better]
         best_score[ids], best_Q[ids], best_T[ids], best_e[ids] = score[sel], lanes.Q[sel], T[sel], e[sel]
@@ -388,7 +388,7 @@ def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limi
             score = float(e_sel @ e_sel)
             e_lin, e_ang = e[lin], e[ang]
             done = float(e_lin @ e_lin) <= tol_p2 and float(e_ang @ e_ang) <= tol_o2
-            if done or score < best_score:
+            if done or score < best_score or steps == 0:  # the first evaluation is the best so far, even at inf
                 best = (q.copy(), R, p, e.copy())
             if done or steps >= problem.max_iterations or (since := 0 if score < best_score * (1.0 - PROGRESS) else since + 1) >= STALL:
                 q_best, R_best, p_best, e_best = best

@@ -68,8 +68,9 @@ def skews(w: np.ndarray) -> np.ndarray:
 
 
 def _supported_by_every_joint(model: pin.Model, frame_id: int) -> bool:
-    """Every joint moves the frame (a serial chain to it), so the whole-model Jacobian has no foreign columns."""
-    return len(model.supports[model.frames[frame_id].parentJoint]) == model.njoints and model.nv > 1
+    """Every joint moves the frame (a serial chain to it) and none mimics another, so the whole-model Jacobian
+    ``data.J`` has exactly the frame's columns (with a mimic joint it has one per joint: ``nvExtended``)."""
+    return len(model.supports[model.frames[frame_id].parentJoint]) == model.njoints and model.nvExtended == model.nv > 1
 
 
 def _other_frame(model: pin.Model, query: FrameQuery) -> tuple[int, pin.SE3] | None:

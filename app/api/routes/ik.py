@@ -30,6 +30,8 @@ from ..responses import Answer
 from ..schemas import COMPUTE_ERRORS, IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs, errors
 from .compute import run
 
+MAX_TARGET_DISTANCE = 1e100  # m: ‖e‖² of a farther target overflows float64 (at ~1.3e154 m), and with it the damping
+
 router = APIRouter(prefix="/robots/{robot_id}", tags=["kinematics"])
 
 
@@ -69,6 +71,13 @@ async def ik_call(request: Request, robot_id: Annotated[str, Path(description=RO
     else:
         assert body.target is not None
         targets = matrix_from_pose(vars(body.target), "target")[None]
+    far = np.flatnonzero(np.abs(targets[:, :3, 3]).max(axis=1) > MAX_TARGET_DISTANCE)
+    if far.size:
+        where = "target" if body.targets is None else f"targets[{far[0]}]"
+        raise InvalidInput(
+            f"{where}: translation {targets[far[0], :3, 3].tolist()} m is beyond ±{MAX_TARGET_DISTANCE:g} m, where the squared "
+            "pose error would overflow; give the target in metres"
+        )
     return IKCall(robot, settings, body, targets, request.url.path)
 
 
@@ -125,7 +134,7 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
     both within `tolerance` (default 1e-6 m, 1e-6 rad, on the error itself, not on ½eᵀe like the toolbox's `tol`)
     and the joints within their limits. A target nobody can reach is an answer: status 200, `success` false, the
     best q found and a `reason` (joint limits, target out of reach, iteration limit). Continuous joints answer
-    angles in (−π, π]. JSON only (no `.npy` body or answer). 413 before any work when targets × max_iterations ×
+    angles in (−π, π]. A target translation beyond ±1e100 m answers 422 (its squared error would overflow). JSON only (no `.npy` body or answer). 413 before any work when targets × max_iterations ×
     (restarts + 1) would exceed KINSERVE_MAX_COMPUTE_SECONDS, or `targets` exceeds KINSERVE_MAX_BATCH.
     """
     robot, body = call.robot, call.body
