@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import difflib
+import heapq
+import os
 from collections.abc import Iterable
 
 
@@ -81,10 +83,28 @@ class Unauthorized(KinserveError):
     status_code = 401
 
 
+MATCH_CHARS = 32  # characters of a name compared: difflib's ratio costs O(length²) in Python
+MATCH_CANDIDATES = 200  # names compared at most, the nearest by shared prefix and length
+
+
+def close_matches(name: str, known: list[str]) -> list[str]:
+    """Up to 5 of ``known`` that look like ``name`` (case-insensitive), in bounded time whatever the names: a few
+    ms for a robot's thousands of frames with names of any length."""
+    key = name[:MATCH_CHARS].lower()
+    if len(known) > MATCH_CANDIDATES:
+
+        def nearness(candidate: str) -> tuple[int, int]:
+            return -len(os.path.commonprefix([key, candidate[:MATCH_CHARS].lower()])), abs(len(candidate) - len(name))
+
+        known = heapq.nsmallest(MATCH_CANDIDATES, known, key=nearness)
+    by_key = {candidate[:MATCH_CHARS].lower(): candidate for candidate in reversed(known)}  # the first of equal keys
+    return [by_key[match] for match in difflib.get_close_matches(key, list(by_key), n=5, cutoff=0.5)]
+
+
 def unknown(kind: str, name: str, known: Iterable[str]) -> NotFound:
     """A :class:`NotFound` naming ``name`` and the closest of ``known``."""
     known = list(known)
-    close = difflib.get_close_matches(name, known, n=5, cutoff=0.5)
+    close = close_matches(name, known)
     hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
     listing = "" if close or not known or len(known) > 40 else f"; known: {', '.join(known)}"
     return NotFound(f"unknown {kind} {name!r}{hint}{listing}")

@@ -194,7 +194,7 @@ def joint_values(robot: Robot, value: Sequence[float] | Mapping[str, float], fie
         extra = [n for n in value if n not in robot.joint_set]
         if missing or extra:
             parts = [f"missing {', '.join(missing)}"] if missing else []
-            parts += [f"unknown {', '.join(extra)}"] if extra else []
+            parts += [f"unknown {_some(extra)}"] if extra else []
             raise InvalidInput(
                 f"{field} names joints of robot {robot.name!r}: {'; '.join(parts)}; its joints are {', '.join(robot.joint_names)}"
             )
@@ -202,6 +202,12 @@ def joint_values(robot: Robot, value: Sequence[float] | Mapping[str, float], fie
     if len(value) != robot.dof:
         raise InvalidInput(count_message(robot, field, len(value)))
     return np.asarray(value, dtype=float)
+
+
+def _some(names: list[str], shown: int = 10, chars: int = 64) -> str:
+    """Names for a message, bounded: the first ``shown`` (each cut at ``chars``) and how many more."""
+    listed = ", ".join(repr(n if len(n) <= chars else n[:chars] + "…") for n in names[:shown])
+    return listed + (f" and {len(names) - shown} more" if len(names) > shown else "")
 
 
 def count_message(robot: Robot, field: str, n: int) -> str:

@@ -202,3 +202,13 @@ def test_broken_urdfs_answer_422_with_a_reason(client: TestClient, urdf: str) ->
 )
 def test_broken_dh_tables_answer_422(client: TestClient, table: dict) -> None:
     assert client.post("/robots", json={"dh": table}).status_code == 422
+
+
+def test_unknown_joint_names_are_echoed_within_bounds(client: TestClient) -> None:
+    """A {name: value} configuration naming 1000 joints of 200 characters: the 422 names the first few, not all."""
+    names = [f"{i:04d}" + "x" * 196 for i in range(1000)]
+    r = client.post("/robots/ur5/fk", json={"q": dict.fromkeys(names, 0.0)})
+    assert r.status_code == 422
+    detail = r.json()["detail"]
+    assert "unknown '0000" in detail and "and 990 more" in detail and "shoulder_pan_joint" in detail
+    assert len(detail) < 3000, len(detail)
