@@ -29,7 +29,7 @@ fetch() {  # name version sha512 -> $work/name/ (the unpacked tarball)
 fetch swagger-ui-dist "$SWAGGER_UI" "$SWAGGER_UI_SHA512"
 fetch redoc "$REDOC" "$REDOC_SHA512"
 
-rm -rf "$dest"
+rm -rf "$dest/swagger-ui" "$dest/redoc"  # the page's modules (scripts/vendor_page.sh) stay
 mkdir -p "$dest/swagger-ui" "$dest/redoc"
 s=$work/swagger-ui-dist
 cp "$s/swagger-ui-bundle.js" "$s/swagger-ui-bundle.js.LICENSE.txt" "$s/swagger-ui.css" "$s/favicon-32x32.png" \
@@ -39,8 +39,10 @@ sed -i '/^\/\/# sourceMappingURL=/d' "$dest/swagger-ui/swagger-ui-bundle.js" "$d
 r=$work/redoc
 cp "$r/bundles/redoc.standalone.js" "$r/bundles/redoc.standalone.js.LICENSE.txt" "$r/LICENSE" "$dest/redoc/"
 sed -i '/^\/\/# sourceMappingURL=/d' "$dest/redoc/redoc.standalone.js"
-cat > "$dest/VERSIONS" <<TXT
+{ cat <<TXT
 swagger-ui-dist $SWAGGER_UI Apache-2.0 sha512-$SWAGGER_UI_SHA512
 redoc $REDOC MIT sha512-$REDOC_SHA512
 TXT
-du -sb "$dest"
+  grep -v -e '^swagger-ui-dist ' -e '^redoc ' "$dest/VERSIONS" 2>/dev/null || true; } > "$work/VERSIONS"
+cp "$work/VERSIONS" "$dest/VERSIONS"
+du -sb "$dest/swagger-ui" "$dest/redoc"
