@@ -25,7 +25,7 @@ from .api.docs import CONTACT, LICENSE, TAGS, add_docs, operation_id, polish
 from .api.headers import SecurityHeaders
 from .api.limits import BodySizeLimit
 from .api.methods import AllowAllMethods, HeadAsGet
-from .api.routes import compute, dynamics, ik, robots, transforms
+from .api.routes import compute, dynamics, ik, robots, transforms, visual
 from .api.schemas import COMPUTE_REQUESTS, Health
 from .config import Settings, get_settings
 from .errors import KinserveError
@@ -163,6 +163,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     add_docs(app)
 
     app.include_router(robots.router)
+    app.include_router(visual.router)
     app.include_router(compute.router)
     app.include_router(dynamics.router)
     app.include_router(ik.router)

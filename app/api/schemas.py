@@ -96,6 +96,22 @@ class RobotSummary(BaseModel):
     )
     builtin: str | None = Field(None, description="catalog name when this is a built-in robot")
     has_inertia: bool = Field(description="whether gravity torques can be computed")
+    task_space: list[str] = Field(
+        description="the rows of the tip Jacobian [vx, vy, vz, wx, wy, wz] the joints can move at all "
+        "(a planar arm in the xy plane: vx, vy, wz)"
+    )
+    task_rows: list[str] = Field(
+        description="the rows to analyse by default (`rows` of /conditioning): at most dof independent rows of "
+        "the task space, taken in order (planar2: vx, vy; a 5-DoF arm: position and the two rotations it controls)"
+    )
+    opening_q: list[float] = Field(
+        description="a configuration away from singularities to start from (rad or m, in the order of `q`): the "
+        "SRDF's named pose where a built-in ships a good one, else the documented default"
+    )
+    opening_source: str = Field(
+        description='where opening_q comes from: "srdf:<group_state name>" or "default" (a fixed list of bent '
+        "poses, the first with σmin/σmax ≥ 0.05 on task_rows)"
+    )
 
 
 class CatalogEntryOut(BaseModel):

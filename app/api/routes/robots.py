@@ -9,8 +9,10 @@ from starlette.concurrency import run_in_threadpool
 
 from ...errors import TooLarge
 from ...kinematics.robot import Robot
+from ...kinematics.task import presentation
 from ...registry.catalog import catalog
 from ...registry.urdf import decode_urdf
+from ...registry.visual import named_poses
 from ..deps import RegistryDep, RobotDep, SettingsDep, require_compute, require_write
 from ..examples import LOAD_ROBOT
 from ..responses import NumpyJSONResponse
@@ -24,6 +26,7 @@ router = APIRouter(route_class=OrjsonRoute, prefix="/robots", tags=["robots"])
 
 
 def summary(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[str, Any]:
+    shown = presentation(robot, named_poses(robot_id))
     return {
         "id": robot_id,
         "name": robot.name,
@@ -37,6 +40,10 @@ def summary(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[str
         "frame_parents": robot.frame_parents,
         "builtin": builtin if builtin is not None else (robot_id if robot_id in catalog() else None),
         "has_inertia": robot.has_inertia,
+        "task_space": shown.task_space,
+        "task_rows": shown.task_rows,
+        "opening_q": shown.opening.q,
+        "opening_source": shown.opening.source,
     }
 
 
