@@ -19,20 +19,29 @@ RUN apt-get update \
  && apt-get install -y --no-install-recommends libgomp1 \
  && rm -rf /var/lib/apt/lists/*
 
-# Dependencies first, so a code change does not reinstall Pinocchio. The meshes that
-# example-robot-data ships (~400 MB) and the C++ headers of Pinocchio's wheels (~200 MB)
-# are removed: kinserve never opens a mesh nor compiles against Pinocchio.
+# Dependencies first, so a code change does not reinstall Pinocchio. Of the meshes that
+# example-robot-data ships (~410 MB) only the visual meshes of the built-in URDF arms stay
+# (the page draws them, GET /robots/{id}/meshes/…: 133 files, ~119 MB); the list below is
+# the catalog's (app/registry/catalog.py; tests/registry/test_visual.py checks they agree).
+# The C++ headers of Pinocchio's wheels (~200 MB) are removed: nothing compiles against them.
 WORKDIR /src
 COPY pyproject.toml README.md ./
 COPY robots ./robots
+COPY scripts/prune_meshes.py ./
 RUN mkdir app && printf '__version__ = "0"\n' > app/__init__.py \
  && pip install --no-cache-dir . \
  && pip uninstall --yes kinserve \
  && rm -rf /src/app /src/build \
- && python -c "import pathlib, shutil, importlib.metadata as m; \
-root = pathlib.Path(str(m.distribution('example-robot-data').locate_file('cmeel.prefix/share/example-robot-data/robots'))); \
-[shutil.rmtree(p) for p in list(root.glob('*/*meshes')) + list(root.glob('*/*/meshes'))]; \
-shutil.rmtree(pathlib.Path(str(m.distribution('pin').locate_file('cmeel.prefix/include'))), ignore_errors=True)"
+ && python -c "import pathlib, shutil, importlib.metadata as m; shutil.rmtree(pathlib.Path(str(m.distribution('pin').locate_file('cmeel.prefix/include'))), ignore_errors=True)" \
+ && python prune_meshes.py \
+    ur_description/urdf/ur3_robot.urdf ur_description/urdf/ur5_robot.urdf ur_description/urdf/ur10_robot.urdf \
+    ur_description/urdf/ur5_gripper.urdf panda_description/urdf/panda.urdf z1_description/urdf/z1.urdf \
+    xarm_description/urdf/xarm7.urdf so_arm_description/urdf/so100.urdf so_arm_description/urdf/so101.urdf \
+    kinova_description/robots/kinova.urdf baxter_description/urdf/baxter.urdf pr2_description/urdf/pr2.urdf \
+    double_pendulum_description/urdf/double_pendulum.urdf \
+    double_pendulum_description/urdf/double_pendulum_continuous.urdf \
+    finger_edu_description/robots/finger_edu.urdf asr_twodof_description/urdf/TwoDofs.urdf \
+ && rm prune_meshes.py
 
 COPY app ./app
 COPY kinserve ./kinserve

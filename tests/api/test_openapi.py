@@ -29,6 +29,8 @@ OPERATION_IDS = {
     "upload_robot",
     "get_robot",
     "delete_robot",
+    "robot_urdf",
+    "robot_mesh",
     "fk",
     "jacobian",
     "velocity",

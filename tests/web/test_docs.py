@@ -14,7 +14,7 @@ import pytest
 from ..live import LiveServer
 from .test_page import browser, server  # noqa: F401  (module fixtures: one server, one browser)
 
-OPERATIONS = 22  # every operation of the document (tests/api/test_openapi.py names them)
+OPERATIONS = 24  # every operation of the document (tests/api/test_openapi.py names them)
 LOOPBACK = {"127.0.0.1", "localhost", "[::1]", "::1"}
 REDOC_LOGO = "logo-mini.svg"  # ReDoc's footer logo is a CDN image: the policy refuses it and ReDoc hides it
 

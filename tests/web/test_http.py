@@ -14,7 +14,7 @@ from app.main import WEB_DIR, create_app
 
 PAGE_FILES = ["/", "/static/app.js", "/static/style.css", "/static/index.html"]
 NOT_IN_SCHEMA_GETS = ["/", "/docs", "/redoc", "/openapi.json", "/static/swagger-init.js", *PAGE_FILES[1:]]
-EXAMPLE = {"robot_id": "ur5"}
+EXAMPLE = {"robot_id": "ur5", "path": "example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"}
 
 
 def test_page_and_static_files_carry_the_csp_and_friends(client: TestClient) -> None:
@@ -141,7 +141,7 @@ def protected(tmp_path: Path) -> TestClient:
     return TestClient(create_app(Settings(data_dir=tmp_path / "data", api_token="s3cret", protect_compute=True)))
 
 
-GUARDED_GETS = ["/robots", "/robots/catalog", "/robots/ur5", "/robots/no-such-robot"]
+GUARDED_GETS = ["/robots", "/robots/catalog", "/robots/ur5", "/robots/ur5/urdf", f"/robots/ur5/meshes/{EXAMPLE['path']}", "/robots/no-such-robot"]
 
 
 def test_protect_compute_guards_the_robot_get_routes(protected: TestClient) -> None:

@@ -1,0 +1,48 @@
+"""The robot summary's task space, task rows and opening pose (what the page starts from)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from app.registry.catalog import catalog
+
+
+def test_planar_and_five_axis_arms_name_their_task_space(client: TestClient) -> None:
+    planar2 = client.get("/robots/planar2").json()
+    assert planar2["task_space"] == ["vx", "vy", "wz"] and planar2["task_rows"] == ["vx", "vy"]
+    assert client.get("/robots/planar3").json()["task_rows"] == ["vx", "vy", "wz"]
+    scara = client.get("/robots/scara").json()
+    assert scara["task_space"] == ["vx", "vy", "vz", "wz"] == scara["task_rows"]
+    so100 = client.get("/robots/so100").json()  # 5 arm joints and a jaw: position and two rotations
+    assert so100["task_rows"][:3] == ["vx", "vy", "vz"] and len(so100["task_rows"]) == 5
+    assert client.get("/robots/ur5").json()["task_rows"] == ["vx", "vy", "vz", "wx", "wy", "wz"]
+
+
+def test_planar2_rows_have_nonzero_manipulability_where_all_six_have_none(client: TestClient) -> None:
+    q = client.get("/robots/planar2").json()["opening_q"]
+    task = client.post("/robots/planar2/conditioning", json={"q": q, "rows": ["vx", "vy"]}).json()
+    every = client.post("/robots/planar2/conditioning", json={"q": q}).json()
+    assert every["manipulability"] == 0.0
+    # planar2 (a1 = a2 = 1 m): w = a1·a2·|sin q2|
+    assert task["manipulability"] == pytest.approx(abs(np.sin(q[1])), rel=1e-9)
+    assert not task["is_singular"]
+
+
+def test_the_panda_opens_at_its_srdf_default_pose(client: TestClient) -> None:
+    panda = client.get("/robots/panda").json()
+    assert panda["opening_source"] == "srdf:default"
+    assert panda["opening_q"][:7] == pytest.approx([0, -0.785398, 0, -2.35619, 0, 1.5707, 0.785398])
+
+
+@pytest.mark.parametrize("name", sorted(catalog()))
+def test_every_built_in_opens_within_its_limits_away_from_singularities(client: TestClient, name: str) -> None:
+    robot = client.get(f"/robots/{name}").json()
+    q = robot["opening_q"]
+    assert len(q) == robot["dof"]
+    for value, joint in zip(q, robot["joints"], strict=True):
+        assert (joint["lower"] is None or value >= joint["lower"] - 1e-9) and (joint["upper"] is None or value <= joint["upper"] + 1e-9)
+    c = client.post(f"/robots/{name}/conditioning", json={"q": q, "rows": robot["task_rows"], "gradient": False}).json()
+    assert not c["is_singular"] and c["inverse_condition"] > 0.02, (name, c["inverse_condition"])
+    assert robot["opening_source"] == "default" or robot["opening_source"].startswith("srdf:")
