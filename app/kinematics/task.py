@@ -21,11 +21,12 @@ and ±0.6 of the half-range, alternating likewise.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
 import weakref
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
+
 from .jacobians import FrameQuery, frame_jacobians
 from .robot import Robot
 
