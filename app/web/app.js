@@ -1,88 +1,31 @@
-// kinserve's page: a client of the service's public endpoints like any other. No libraries.
-// Every string from the service reaches the page as text (el() or textContent), never as markup:
-// nothing here uses innerHTML, insertAdjacentHTML or outerHTML.
-"use strict";
+// kinserve's page: a client of the service's public endpoints like any other (three.js and urdf-loader, vendored,
+// draw the robot). Every string from the service reaches the page as text (el() or textContent), never as markup.
+import { $, api, el, fmt, showError } from "./api.js";
+import { GRID, clearMap, drawMap } from "./map.js";
+import { View } from "./scene.js";
 
-const $ = (id) => document.getElementById(id);
 const ROWS = ["vx", "vy", "vz", "wx", "wy", "wz"];
-const WRENCH = ["fx", "fy", "fz", "nx", "ny", "nz"];
+const ROW_TITLES = {
+  vx: "linear velocity along world x (m/s)", vy: "linear velocity along world y (m/s)", vz: "linear velocity along world z (m/s)",
+  wx: "angular velocity about world x (rad/s)", wy: "angular velocity about world y (rad/s)", wz: "angular velocity about world z (rad/s)",
+};
+const WRENCH = [["fx", "N"], ["fy", "N"], ["fz", "N"], ["nx", "N·m"], ["ny", "N·m"], ["nz", "N·m"]];
 const NEAR_SINGULAR = 0.02; // σmin/σmax below this: "near a singularity"
+const DEG = 180 / Math.PI;
 
 const state = {
   robot: null, // robot summary
   q: [],
-  view: { az: -0.8, el: 0.45, zoom: 1 },
+  rows: [], // rows of J analysed (conditioning, ellipsoid, map)
   poses: null, // frame name → 4×4
-  ellipsoid: null, // {radii, axes}
   seq: 0, // latest update issued
   timer: null,
   map: null, // {xs, ys, w, jx, jy}
+  selection: 0, // bumped per robot choice: answers for an earlier robot are dropped
+  ik: { busy: false, pending: null, count: 0, last: null },
+  ellipsoid: { kind: "none", radii: [] },
 };
-
-// An element with properties (className, title, …) and children; strings become text nodes.
-function el(tag, props = {}, ...children) {
-  const e = Object.assign(document.createElement(tag), props);
-  e.append(...children);
-  return e;
-}
-
-// ---------------------------------------------------------------- requests (with the API token, when the service wants one)
-const TOKEN_KEY = "kinserve-token";
-let asking = null; // the open token question, shared by every request that needs it
-
-function askToken(refused) {
-  asking ??= new Promise((resolve) => {
-    const dialog = $("token-dialog");
-    $("token-message").textContent = refused
-      ? "The service refused this token. Enter it again:"
-      : "This service needs an API token (KINSERVE_API_TOKEN):";
-    $("token-input").value = "";
-    dialog.addEventListener("close", () => {
-      asking = null;
-      const token = dialog.returnValue === "ok" ? $("token-input").value.trim() : "";
-      if (token) sessionStorage.setItem(TOKEN_KEY, token);
-      resolve(Boolean(token));
-    }, { once: true });
-    dialog.showModal();
-  });
-  return asking;
-}
-
-// fetch() with the token; a 401 asks for a token (once for all requests waiting) and tries again.
-async function request(path, init = {}) {
-  for (;;) {
-    const token = sessionStorage.getItem(TOKEN_KEY);
-    const headers = new Headers(init.headers);
-    if (token) headers.set("authorization", `Bearer ${token}`);
-    const r = await fetch(path, { ...init, headers });
-    if (r.status !== 401) return r;
-    if (sessionStorage.getItem(TOKEN_KEY) !== token) continue; // a new token arrived meanwhile
-    if (!(await askToken(token !== null))) return r; // cancelled: the 401 stands
-  }
-}
-
-function detailText(detail, status) {
-  if (typeof detail === "string") return detail;
-  if (Array.isArray(detail)) { // validation errors: one "field: message (got input)" each
-    return detail.map((d) => `${d.field ?? (d.loc || []).join(".")}: ${d.msg}${d.input === undefined ? "" : ` (got ${d.input})`}`).join("; ");
-  }
-  return detail === undefined ? `HTTP ${status}` : JSON.stringify(detail);
-}
-
-// GET without a body, POST with one (JSON, or a FormData as multipart).
-async function api(path, body) {
-  const init = body === undefined ? {}
-    : body instanceof FormData ? { method: "POST", body }
-    : { method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body) };
-  const r = await request(path, init);
-  const data = await r.json().catch(() => ({}));
-  if (!r.ok) throw new Error(detailText(data.detail, r.status));
-  return data;
-}
-
-const showError = (box, err) => box.replaceChildren(el("span", { className: "error" }, err.message));
-
-const fmt = (x, d = 4) => (x === null || x === undefined ? "—" : Number(x).toFixed(d));
+let view = null;
 
 // ---------------------------------------------------------------- robots
 async function listRobots(select) {
@@ -98,7 +41,8 @@ async function listRobots(select) {
   group("built-in", catalog.map((e) => [e.name, `${e.name} (${e.dof} DoF, ${e.source})`]));
   const own = loaded.filter((r) => !r.builtin);
   if (own.length) group("loaded", own.map((r) => [r.id, `${r.name} (${r.dof} DoF) ${r.id}`]));
-  sel.value = select || (state.robot ? state.robot.id : "puma560");
+  const first = catalog.some((e) => e.name === "ur5") ? "ur5" : catalog[0]?.name;
+  sel.value = select || (state.robot ? state.robot.id : first);
   if (!sel.value) sel.selectedIndex = 0;
 }
 
@@ -107,64 +51,130 @@ function limits(joint) {
   return [joint.lower ?? -unbounded, joint.upper ?? unbounded];
 }
 
+const hasMeshes = (robot) => robot.builtin !== null && robot.source === "urdf";
+
 async function selectRobot(id) {
-  state.robot = await api(`/robots/${encodeURIComponent(id)}`);
-  state.q = state.robot.joints.map((j) => {
-    const [lo, hi] = limits(j);
-    return lo <= 0 && 0 <= hi ? 0 : (lo + hi) / 2;
-  });
+  const selection = ++state.selection;
+  const robot = await api(`/robots/${encodeURIComponent(id)}`);
+  if (selection !== state.selection) return;
+  state.robot = robot;
+  state.q = robot.opening_q.slice();
+  state.rows = robot.task_rows.slice();
   state.map = null;
-  $("tip-name").textContent = state.robot.tip_frame;
+  $("tip-name").textContent = robot.tip_frame;
+  $("robot-note").textContent = `opens at ${robot.opening_source === "default" ? "the default pose" : `the SRDF pose "${robot.opening_source.slice(5)}"`}`;
+  $("opening").title = `the robot's opening pose (${robot.opening_source})`;
+  // position only by default when the arm cannot set every task-space row at once (planar2, a 5-DoF arm)
+  $("position-only").checked = robot.task_rows.length < robot.task_space.length;
+  state.ik.last = null;
+  $("ik-status").textContent = "";
   buildSliders();
+  buildRows();
   buildMapSelectors();
   clearMap();
-  document.body.dataset.robot = state.robot.id; // ready: sliders belong to this robot
+  // the view: sizes from how far the frames reach at the opening pose, then meshes or capsules
+  view.clearRobot();
+  view.showGhost(false);
+  const fk = await api(`/robots/${encodeURIComponent(id)}/fk`, { q: state.q, frames: "all" });
+  if (selection !== state.selection) return;
+  const origins = Object.values(fk.poses).map((p) => [p.matrix[0][3], p.matrix[1][3], p.matrix[2][3]]);
+  const extent = Math.max(0.3, ...origins.map((p) => Math.hypot(...p)));
+  const planar = !robot.task_space.includes("vz") && !robot.task_space.includes("wx") && !robot.task_space.includes("wy");
+  view.frame(extent, planar);
+  if (hasMeshes(robot)) {
+    await view.loadUrdf(id, () => { document.body.dataset.meshes = String(view.meshCount); });
+  } else {
+    view.buildCapsules(robot.frame_parents, new Set(robot.joints.map((j) => j.name)), extent);
+  }
+  if (selection !== state.selection) return;
+  document.body.dataset.robot = robot.id; // ready: sliders belong to this robot
   schedule(0);
 }
 
-// ---------------------------------------------------------------- sliders
+// ---------------------------------------------------------------- joints: slider + number box, limits shown
+const unitOf = (joint) => (joint.type === "prismatic" ? [1, "m"] : $("degrees").checked ? [DEG, "°"] : [1, "rad"]);
+
 function buildSliders() {
   const box = $("joints");
   box.replaceChildren();
   state.robot.joints.forEach((j, k) => {
     const [lo, hi] = limits(j);
-    const row = document.createElement("div");
-    row.className = "joint";
-    const name = document.createElement("span");
-    name.className = "name";
-    name.textContent = j.name;
-    name.title = `${j.name} (${j.type})`;
-    const input = document.createElement("input");
-    Object.assign(input, { type: "range", min: lo, max: hi, step: "any", value: state.q[k] });
-    input.dataset.joint = String(k);
-    input.setAttribute("aria-label", j.name);
-    const out = document.createElement("output");
-    input.addEventListener("input", () => {
-      state.q[k] = Number(input.value);
+    const slider = el("input", { type: "range", min: lo, max: hi, step: "any", value: state.q[k] });
+    slider.dataset.joint = String(k);
+    slider.setAttribute("aria-label", j.name);
+    const number = el("input", { type: "number", className: "value" });
+    number.setAttribute("aria-label", `${j.name} value`);
+    const unit = el("span", { className: "unit" });
+    const range = el("span", { className: "limits" });
+    slider.addEventListener("input", () => {
+      state.q[k] = Number(slider.value);
+      view.showGhost(false);
       showValue(k);
       schedule();
     });
-    row.append(name, input, out);
-    box.append(row);
+    number.addEventListener("change", () => {
+      const [f] = unitOf(j);
+      const v = Number(number.value) / f;
+      if (!Number.isFinite(v)) return showValue(k);
+      state.q[k] = Math.min(hi, Math.max(lo, v));
+      slider.value = state.q[k];
+      showValue(k);
+      schedule(0);
+    });
+    const name = el("span", { className: "name", title: `${j.name} (${j.type})` }, j.name);
+    box.append(el("div", { className: "joint" }, name, slider, number, unit, range));
     showValue(k);
   });
 }
 
 function showValue(k) {
-  const joint = state.robot.joints[k];
-  const out = $("joints").children[k].querySelector("output");
-  const v = state.q[k];
-  if (joint.type === "prismatic") out.textContent = `${v.toFixed(3)} m`;
-  else out.textContent = $("degrees").checked ? `${((v * 180) / Math.PI).toFixed(1)}°` : `${v.toFixed(3)} rad`;
+  const j = state.robot.joints[k];
+  const row = $("joints").children[k];
+  const [f, u] = unitOf(j);
+  const digits = u === "°" ? 1 : 3;
+  const number = row.querySelector("input.value");
+  number.step = u === "°" ? "0.1" : "0.001";
+  if (document.activeElement !== number) number.value = (state.q[k] * f).toFixed(digits);
+  row.querySelector(".unit").textContent = u;
+  const [lo, hi] = limits(j);
+  row.querySelector(".limits").textContent = j.type === "continuous"
+    ? `continuous (slider ±${(Math.PI * f).toFixed(digits - 1 < 0 ? 0 : digits - 1)} ${u})`
+    : `${j.lower === null ? "no limit, slider " : ""}${(lo * f).toFixed(digits)} … ${(hi * f).toFixed(digits)} ${u}`;
 }
 
 function setQ(q) {
-  state.q = q;
-  [...$("joints").querySelectorAll("input")].forEach((input, k) => {
-    input.value = q[k];
+  state.q = q.slice();
+  view.showGhost(false);
+  [...$("joints").querySelectorAll("input[type=range]")].forEach((input, k) => {
+    input.value = state.q[k];
     showValue(k);
   });
   schedule(0);
+}
+
+// ---------------------------------------------------------------- rows of J to analyse
+function buildRows() {
+  const box = $("rows");
+  box.replaceChildren(...ROWS.map((row) => {
+    const moves = state.robot.task_space.includes(row);
+    const input = el("input", { type: "checkbox", value: row, checked: state.rows.includes(row), disabled: !moves });
+    input.addEventListener("change", () => {
+      state.rows = ROWS.filter((r) => box.querySelector(`input[value=${r}]`).checked);
+      state.map = null;
+      clearMap();
+      schedule(0);
+    });
+    const title = moves ? ROW_TITLES[row] : `${ROW_TITLES[row]}: this arm cannot move its tip this way`;
+    return el("label", { title, className: moves ? "" : "off" }, input, row);
+  }));
+}
+
+function rowsNote() {
+  const n = state.robot.dof, m = state.rows.length;
+  const space = state.robot.task_space.join(", ");
+  if (!m) return "Select at least one row.";
+  if (m > n) return `${m} rows but ${n} joints: J·Jᵀ is singular, so w = 0 whatever q is; select at most ${n} rows (task space: ${space}).`;
+  return `Analysing ${state.rows.join(", ")} (task space: ${space}).`;
 }
 
 // ---------------------------------------------------------------- live update (debounced, latest wins)
@@ -173,33 +183,32 @@ function schedule(delay = 60) {
   state.timer = setTimeout(update, delay);
 }
 
-function wrenchValues() {
-  return [...$("wrench").querySelectorAll("input")].map((i) => Number(i.value) || 0);
-}
+const wrenchValues = () => [...$("wrench").querySelectorAll("input")].map((i) => Number(i.value) || 0);
+const translationRows = () => state.rows.filter((r) => r[0] === "v");
 
 async function update() {
-  if (!state.robot) return;
+  if (!state.robot || document.body.dataset.robot !== state.robot.id) return;
   const seq = ++state.seq;
   const id = encodeURIComponent(state.robot.id);
-  const q = state.q.slice();
+  const q = state.q.slice(), rows = state.rows.slice(), trans = translationRows();
   const reference = $("reference").value;
   try {
     const [fk, jac, cond, ell, tq] = await Promise.all([
       api(`/robots/${id}/fk`, { q, frames: "all" }),
       api(`/robots/${id}/jacobian`, { q, reference }),
-      api(`/robots/${id}/conditioning`, { q, gradient: false }),
-      api(`/robots/${id}/conditioning`, { q, rows: "translation", gradient: false }),
+      rows.length ? api(`/robots/${id}/conditioning`, { q, rows, gradient: false }) : null,
+      trans.length ? api(`/robots/${id}/conditioning`, { q, rows: trans, gradient: false }) : null,
       api(`/robots/${id}/torques`, { q, wrench: wrenchValues(), gravity: $("gravity").checked && state.robot.has_inertia }),
     ]);
     if (seq !== state.seq) return; // a newer configuration is on its way
     state.poses = Object.fromEntries(Object.entries(fk.poses).map(([k, p]) => [k, p.matrix]));
-    state.ellipsoid = ell.ellipsoid;
+    view.setPoses(state.poses, state.robot.tip_frame);
+    showEllipsoid(trans, ell);
     showPose(jac.pose);
     showJacobian(jac, q);
-    showConditioning(cond);
+    showConditioning(cond, rows);
     showTorques(tq);
-    draw();
-    if (state.map) drawMap();
+    if (state.map) redrawMap();
     document.body.dataset.updated = String(seq);
   } catch (err) {
     if (seq === state.seq) showError($("conditioning"), err);
@@ -210,9 +219,10 @@ async function update() {
 const numberRow = (head, xs, d) => el("tr", {}, el("th", {}, head), ...xs.map((x) => el("td", {}, fmt(x, d))));
 
 function showPose(pose) {
+  const deg = $("degrees").checked;
   $("pose").replaceChildren(
     numberRow("xyz (m)", pose.translation),
-    numberRow("rpy (rad)", pose.rpy),
+    numberRow(deg ? "rpy (°)" : "rpy (rad)", deg ? pose.rpy.map((a) => a * DEG) : pose.rpy, deg ? 2 : 4),
     numberRow("quat xyzw", pose.quaternion),
   );
 }
@@ -224,18 +234,24 @@ function showJacobian(jac, q) {
   $("jacobian").dataset.reference = jac.reference;
 }
 
-function showConditioning(c) {
+function showConditioning(c, rows) {
+  $("rows-note").textContent = rowsNote();
   const warn = $("warning");
-  if (c.is_singular) {
+  const tooMany = rows.length > state.robot.dof;
+  warn.hidden = true;
+  if (!c) {
+    $("conditioning").replaceChildren();
+    $("singular-bars").replaceChildren();
+    return;
+  }
+  if (c.is_singular && !tooMany) {
     warn.hidden = false;
     warn.className = "warning";
-    warn.textContent = `Singular configuration: rank ${c.rank} of ${c.singular_values.length}; some tip motions are impossible here.`;
-  } else if (c.inverse_condition < NEAR_SINGULAR) {
+    warn.textContent = `Singular configuration: rank ${c.rank} of ${c.singular_values.length} (rows ${rows.join(", ")}); some tip motions are impossible here.`;
+  } else if (!tooMany && c.inverse_condition < NEAR_SINGULAR) {
     warn.hidden = false;
     warn.className = "warning near";
-    warn.textContent = `Near a singularity: condition number ${fmt(c.condition_number, 1)}.`;
-  } else {
-    warn.hidden = true;
+    warn.textContent = `Near a singularity: condition number ${fmt(c.condition_number, 1)} (rows ${rows.join(", ")}).`;
   }
   const item = (label, value, id = "") => el("tr", {}, el("th", {}, label), el("td", id ? { id } : {}, value));
   $("conditioning").replaceChildren(el("table", {},
@@ -252,100 +268,69 @@ function showConditioning(c) {
   }));
 }
 
+function showEllipsoid(rows, ell) {
+  const kind = $("ellipsoid-kind").value;
+  const force = kind === "force";
+  state.ellipsoid = view.setEllipsoid(kind === "none" ? [] : rows, ell && ell.ellipsoid, force);
+  const legend = $("ellipsoid-legend");
+  if (state.ellipsoid.kind === "none") {
+    legend.textContent = kind === "none" || !rows.length ? "" : "no ellipsoid: the translation rows have no extent here";
+    return;
+  }
+  const radii = state.ellipsoid.radii.map((r) => r.toPrecision(3)).join(", ");
+  legend.textContent = force
+    ? `force ellipsoid (${rows.join(", ")}): semi-axes ${radii} N per N·m of joint torque, drawn ×${state.ellipsoid.scale.toPrecision(2)}`
+    : `velocity ellipsoid (${rows.join(", ")}): semi-axes ${radii} m/s per rad/s, drawn ×${state.ellipsoid.scale.toPrecision(2)}`;
+}
+
 function showTorques(t) {
-  $("torques").replaceChildren(...t.joint_names.map((n, k) => numberRow(n, [t.tau[k]])));
+  $("torques").replaceChildren(...t.joint_names.map((n, k) => el("tr", {},
+    el("th", {}, n), el("td", {}, fmt(t.tau[k])),
+    el("td", { className: "unit" }, state.robot.joints[k].type === "prismatic" ? "N" : "N·m"))));
 }
 
-// ---------------------------------------------------------------- 3D view: a stick figure, orthographic
-function project(p, canvas) {
-  const { az, el, zoom } = state.view;
-  const x1 = Math.cos(az) * p[0] - Math.sin(az) * p[1];
-  const y1 = Math.sin(az) * p[0] + Math.cos(az) * p[1];
-  const depth = Math.cos(el) * y1 - Math.sin(el) * p[2];
-  const up = Math.sin(el) * y1 + Math.cos(el) * p[2];
-  const s = (zoom * Math.min(canvas.width, canvas.height)) / (1.8 * state.extent);
-  return [canvas.width / 2 + s * x1, canvas.height * 0.62 - s * up, depth];
+// ---------------------------------------------------------------- drag the tool: /ik with seed = the current q
+function ikAxes() {
+  const rows = state.robot.task_rows.length ? state.robot.task_rows : ROWS;
+  let axes = ROWS.map((r) => rows.includes(r));
+  if ($("position-only").checked && axes.slice(0, 3).some(Boolean)) axes = axes.map((a, i) => a && i < 3);
+  return axes;
 }
 
-function draw() {
-  const canvas = $("view"), ctx = canvas.getContext("2d");
-  ctx.clearRect(0, 0, canvas.width, canvas.height);
-  if (!state.poses) return;
-  const pos = Object.fromEntries(Object.entries(state.poses).map(([k, T]) => [k, [T[0][3], T[1][3], T[2][3]]]));
-  state.extent = Math.max(0.3, ...Object.values(pos).map((p) => Math.hypot(...p)));
-  const P = (p) => project(p, canvas);
-  // ground grid
-  ctx.strokeStyle = "#e4e7ec";
-  ctx.lineWidth = 1;
-  const g = state.extent;
-  for (let i = -4; i <= 4; i++) {
-    line(ctx, P([(i * g) / 4, -g, 0]), P([(i * g) / 4, g, 0]));
-    line(ctx, P([-g, (i * g) / 4, 0]), P([g, (i * g) / 4, 0]));
-  }
-  // links: each frame joined to its parent frame
-  ctx.strokeStyle = "#3b4656";
-  ctx.lineWidth = 3;
-  for (const [name, parent] of Object.entries(state.robot.frame_parents)) {
-    if (parent && pos[name] && pos[parent]) line(ctx, P(pos[parent]), P(pos[name]));
-  }
-  ctx.fillStyle = "#3b4656";
-  for (const p of Object.values(pos)) {
-    const [x, y] = P(p);
-    ctx.fillRect(x - 2, y - 2, 4, 4);
-  }
-  // tip frame axes
-  const tip = state.poses[state.robot.tip_frame];
-  const o = pos[state.robot.tip_frame];
-  const len = 0.15 * state.extent;
-  ["#d33", "#2a2", "#23d"].forEach((color, c) => {
-    ctx.strokeStyle = color;
-    ctx.lineWidth = 2;
-    line(ctx, P(o), P([o[0] + len * tip[0][c], o[1] + len * tip[1][c], o[2] + len * tip[2][c]]));
-  });
-  // velocity manipulability ellipsoid of the tip (translation rows): its three principal ellipses
-  if (state.ellipsoid && state.ellipsoid.radii.length === 3) {
-    const { radii, axes } = state.ellipsoid;
-    const scale = (0.25 * state.extent) / Math.max(...radii, 1e-9);
-    ctx.strokeStyle = "rgba(42,109,244,0.8)";
-    ctx.lineWidth = 1.5;
-    for (const [a, b] of [[0, 1], [1, 2], [0, 2]]) {
-      ctx.beginPath();
-      for (let t = 0; t <= 64; t++) {
-        const th = (2 * Math.PI * t) / 64;
-        const ca = Math.cos(th) * radii[a] * scale, sb = Math.sin(th) * radii[b] * scale;
-        const p = [0, 1, 2].map((i) => o[i] + ca * axes[a][i] + sb * axes[b][i]);
-        const [x, y] = P(p);
-        t ? ctx.lineTo(x, y) : ctx.moveTo(x, y);
-      }
-      ctx.stroke();
+function onGizmoMove() {
+  state.ik.pending = view.targetPose();
+  pumpIk();
+}
+
+// One request in flight; while it runs the newest target waits, and older ones are dropped.
+async function pumpIk() {
+  const ik = state.ik;
+  if (ik.busy || !ik.pending || !state.robot) return;
+  const target = ik.pending, robot = state.robot;
+  ik.pending = null;
+  ik.busy = true;
+  try {
+    const res = await api(`/robots/${encodeURIComponent(robot.id)}/ik`, {
+      target, seed: state.q, axes: ikAxes(), restarts: 0, max_iterations: 60,
+    });
+    if (robot !== state.robot) return;
+    ik.last = { target, success: res.success, reason: res.reason, q: res.q };
+    if (res.success) {
+      view.showGhost(false);
+      $("ik-status").textContent = `IK: reached in ${res.iterations} steps (position error ${(res.position_error * 1000).toFixed(3)} mm)`;
+      setQ(res.q);
+    } else {
+      view.showGhost(true);
+      $("ik-status").textContent = `IK: this target cannot be reached — ${res.reason}`;
     }
+  } catch (err) {
+    $("ik-status").textContent = `IK: ${err.message}`;
+  } finally {
+    ik.busy = false;
+    ik.count += 1;
+    document.body.dataset.ik = String(ik.count);
+    if (ik.pending) pumpIk();
   }
-}
-
-function line(ctx, a, b) {
-  ctx.beginPath();
-  ctx.moveTo(a[0], a[1]);
-  ctx.lineTo(b[0], b[1]);
-  ctx.stroke();
-}
-
-function setupView() {
-  const canvas = $("view");
-  let drag = null;
-  canvas.addEventListener("pointerdown", (e) => { drag = [e.clientX, e.clientY]; canvas.setPointerCapture(e.pointerId); });
-  canvas.addEventListener("pointerup", () => { drag = null; });
-  canvas.addEventListener("pointermove", (e) => {
-    if (!drag) return;
-    state.view.az += (e.clientX - drag[0]) * 0.01;
-    state.view.el = Math.max(-1.5, Math.min(1.5, state.view.el + (e.clientY - drag[1]) * 0.01));
-    drag = [e.clientX, e.clientY];
-    draw();
-  });
-  canvas.addEventListener("wheel", (e) => {
-    e.preventDefault();
-    state.view.zoom = Math.max(0.2, Math.min(8, state.view.zoom * Math.exp(-e.deltaY * 0.001)));
-    draw();
-  }, { passive: false });
 }
 
 // ---------------------------------------------------------------- manipulability map
@@ -358,19 +343,12 @@ function buildMapSelectors() {
   }
 }
 
-function clearMap() {
-  const c = $("map");
-  c.getContext("2d").clearRect(0, 0, c.width, c.height);
-  $("map-legend").textContent = "";
-  delete c.dataset.rendered;
-}
-
 async function computeMap() {
   const jx = Number($("map-x").value), jy = Number($("map-y").value);
-  const n = 31;
+  if (!state.rows.length) throw new Error("select at least one row of J");
   const [x0, x1] = limits(state.robot.joints[jx]), [y0, y1] = limits(state.robot.joints[jy]);
-  const xs = [...Array(n).keys()].map((i) => x0 + ((x1 - x0) * i) / (n - 1));
-  const ys = [...Array(n).keys()].map((i) => y0 + ((y1 - y0) * i) / (n - 1));
+  const xs = [...Array(GRID).keys()].map((i) => x0 + ((x1 - x0) * i) / (GRID - 1));
+  const ys = [...Array(GRID).keys()].map((i) => y0 + ((y1 - y0) * i) / (GRID - 1));
   const qs = [];
   for (const y of ys) for (const x of xs) {
     const q = state.q.slice();
@@ -379,53 +357,63 @@ async function computeMap() {
     qs.push(q);
   }
   $("map-legend").textContent = "computing…";
-  const res = await api(`/robots/${encodeURIComponent(state.robot.id)}/conditioning`, { qs, gradient: false });
-  state.map = { xs, ys, w: res.manipulability, jx, jy };
-  drawMap();
+  const rows = state.rows.slice();
+  const res = await api(`/robots/${encodeURIComponent(state.robot.id)}/conditioning`, { qs, rows, gradient: false });
+  state.map = { xs, ys, w: res.manipulability, jx, jy, rows };
+  redrawMap();
 }
 
-function color(t) { // dark blue → yellow
-  const stops = [[0.27, 0.0, 0.33], [0.23, 0.32, 0.55], [0.13, 0.57, 0.55], [0.37, 0.79, 0.38], [0.99, 0.91, 0.14]];
-  const x = Math.max(0, Math.min(0.9999, t)) * (stops.length - 1), i = Math.floor(x), f = x - i;
-  return stops[i].map((c, k) => Math.round(255 * (c + f * (stops[i + 1][k] - c))));
+function redrawMap() {
+  const m = state.map, joints = state.robot.joints;
+  const wmax = drawMap($("map"), m, (k) => unitOf(joints[k]), state.q, joints.map((j) => j.name));
+  const where = `x: ${joints[m.jx].name}, y: ${joints[m.jy].name}; rows ${m.rows.join(", ")}`;
+  let text;
+  if (wmax > 1e-9) text = `${where}; colour √(w / ${wmax.toPrecision(3)}), dark = near singular; ○ = current q`;
+  else if (m.rows.length > state.robot.dof) text = `${where}: w = 0 by definition (${m.rows.length} rows, ${state.robot.dof} joints); select fewer rows`;
+  else text = `${where}: w = 0 over the whole slice: the other joints hold the arm at a singularity whatever these two do`;
+  $("map-legend").textContent = text;
 }
 
-function drawMap() {
-  const { xs, ys, w, jx, jy } = state.map;
-  const canvas = $("map"), ctx = canvas.getContext("2d");
-  const n = xs.length, cw = canvas.width / n, ch = canvas.height / ys.length;
-  const wmax = Math.max(...w, 1e-12);
-  for (let r = 0; r < ys.length; r++) for (let c = 0; c < n; c++) {
-    const [R, G, B] = color(Math.sqrt(w[r * n + c] / wmax));
-    ctx.fillStyle = `rgb(${R},${G},${B})`;
-    ctx.fillRect(c * cw, canvas.height - (r + 1) * ch, cw + 1, ch + 1);
-  }
-  // the current configuration
-  const px = ((state.q[jx] - xs[0]) / (xs[n - 1] - xs[0])) * canvas.width;
-  const py = canvas.height - ((state.q[jy] - ys[0]) / (ys[ys.length - 1] - ys[0])) * canvas.height;
-  ctx.strokeStyle = "#fff";
-  ctx.lineWidth = 2;
-  ctx.beginPath();
-  ctx.arc(px, py, 6, 0, 2 * Math.PI);
-  ctx.stroke();
-  const names = state.robot.joints;
-  $("map-legend").textContent = wmax < 1e-9
-    ? `x: ${names[jx].name}, y: ${names[jy].name}: w = 0 over the whole slice (the other joints hold the arm at a singularity)`
-    : `x: ${names[jx].name}, y: ${names[jy].name}; colour: √(w / ${wmax.toPrecision(3)}), dark = near singular; ○ = current q`;
-  canvas.dataset.rendered = String(w.length);
+// ---------------------------------------------------------------- a read-only hook for tests (numbers, no handles)
+function debugHook() {
+  const hook = {
+    meshes: () => view.meshCount,
+    meshesPending: () => view.meshPending,
+    meshErrors: () => view.meshErrors.slice(),
+    tipMatrix: () => View.rowMajor(view.tip),
+    linkMatrix: (name) => (view.links.has(name) ? View.rowMajor(view.links.get(name)) : null),
+    target: () => view.targetPose(),
+    toClient: (p) => view.toClient(p),
+    q: () => state.q.slice(),
+    rows: () => state.rows.slice(),
+    ellipsoid: () => ({ kind: state.ellipsoid.kind, radii: state.ellipsoid.radii.slice() }),
+    ik: () => (state.ik.last ? { ...state.ik.last } : null),
+    ghost: () => view.ghost.visible,
+    dragging: () => view.dragging,
+  };
+  Object.defineProperty(window, "kinserveDebug", { value: Object.freeze(hook), writable: false, configurable: false });
 }
 
 // ---------------------------------------------------------------- wiring
 function setup() {
-  $("wrench").replaceChildren(...WRENCH.map((n, i) => {
+  view = new View($("view"));
+  view.gizmo.addEventListener("objectChange", onGizmoMove);
+  $("wrench").replaceChildren(...WRENCH.map(([n, unit], i) => {
     const input = el("input", { type: "number", step: "any", value: i === 2 ? "-10" : "0" });
-    input.setAttribute("aria-label", n);
-    return el("label", {}, n, input);
+    input.setAttribute("aria-label", `${n} (${unit})`);
+    return el("label", {}, n, input, el("span", { className: "unit" }, unit));
   }));
   $("wrench").addEventListener("input", () => schedule());
   $("gravity").addEventListener("change", () => schedule(0));
   $("reference").addEventListener("change", () => schedule(0));
-  $("degrees").addEventListener("change", () => state.robot.joints.forEach((_, k) => showValue(k)));
+  $("ellipsoid-kind").addEventListener("change", () => schedule(0));
+  $("gizmo-mode").addEventListener("change", (e) => view.gizmo.setMode(e.target.value));
+  $("degrees").addEventListener("change", () => {
+    state.robot.joints.forEach((_, k) => showValue(k));
+    if (state.map) redrawMap();
+    schedule(0);
+  });
+  $("opening").addEventListener("click", () => setQ(state.robot.opening_q));
   $("zero").addEventListener("click", () => setQ(state.robot.joints.map((j) => { const [lo, hi] = limits(j); return Math.min(hi, Math.max(lo, 0)); })));
   $("random").addEventListener("click", () => setQ(state.robot.joints.map((j) => { const [lo, hi] = limits(j); return lo + Math.random() * (hi - lo); })));
   $("robot").addEventListener("change", (e) => selectRobot(e.target.value).catch((err) => showError($("conditioning"), err)));
@@ -441,10 +429,10 @@ function setup() {
     }
   };
   $("urdf-file").addEventListener("change", (e) => {
-    const file = e.target.files[0];
-    if (!file) return;
+    const f = e.target.files[0];
+    if (!f) return;
     const form = new FormData();
-    form.append("file", file);
+    form.append("file", f);
     e.target.value = ""; // the same file may be picked again
     load(form);
   });
@@ -458,7 +446,7 @@ function setup() {
     }
     load({ dh });
   });
-  setupView();
+  debugHook();
 }
 
 (async () => {
