@@ -43,7 +43,7 @@ async function listRobots(select) {
   if (own.length) group("loaded", own.map((r) => [r.id, `${r.name} (${r.dof} DoF) ${r.id}`]));
   const first = catalog.some((e) => e.name === "ur5") ? "ur5" : catalog[0]?.name;
   sel.value = select || (state.robot ? state.robot.id : first);
-  if (!sel.value) sel.selectedIndex = 0;
+  if (!sel.value) sel.value = first;
 }
 
 function limits(joint) {
@@ -70,6 +70,7 @@ async function selectRobot(id) {
   $("ik-status").textContent = "";
   buildSliders();
   buildRows();
+  gizmoAxes();
   buildMapSelectors();
   clearMap();
   // the view: sizes from how far the frames reach at the opening pose, then meshes or capsules
@@ -84,7 +85,7 @@ async function selectRobot(id) {
   if (hasMeshes(robot)) {
     await view.loadUrdf(id, () => { document.body.dataset.meshes = String(view.meshCount); });
   } else {
-    view.buildCapsules(robot.frame_parents, new Set(robot.joints.map((j) => j.name)), extent);
+    view.buildCapsules(robot.frame_parents, robot.tip_frame, extent);
   }
   if (selection !== state.selection) return;
   document.body.dataset.robot = robot.id; // ready: sliders belong to this robot
@@ -139,7 +140,8 @@ function showValue(k) {
   const [lo, hi] = limits(j);
   row.querySelector(".limits").textContent = j.type === "continuous"
     ? `continuous (slider ±${(Math.PI * f).toFixed(digits - 1 < 0 ? 0 : digits - 1)} ${u})`
-    : `${j.lower === null ? "no limit, slider " : ""}${(lo * f).toFixed(digits)} … ${(hi * f).toFixed(digits)} ${u}`;
+    : j.lower === null ? `no limit (slider ±${(hi * f).toFixed(digits)} ${u})`
+    : `${(lo * f).toFixed(digits)} … ${(hi * f).toFixed(digits)} ${u}`;
 }
 
 function setQ(q) {
@@ -297,6 +299,10 @@ function ikAxes() {
   return axes;
 }
 
+function gizmoAxes() {
+  view.setGizmoAxes(ikAxes(), $("gizmo-mode").value);
+}
+
 function onGizmoMove() {
   state.ik.pending = view.targetPose();
   pumpIk();
@@ -378,6 +384,7 @@ function redrawMap() {
 function debugHook() {
   const hook = {
     meshes: () => view.meshCount,
+    meshFiles: () => view.meshFiles,
     meshesPending: () => view.meshPending,
     meshErrors: () => view.meshErrors.slice(),
     tipMatrix: () => View.rowMajor(view.tip),
@@ -388,6 +395,7 @@ function debugHook() {
     rows: () => state.rows.slice(),
     ellipsoid: () => ({ kind: state.ellipsoid.kind, radii: state.ellipsoid.radii.slice() }),
     ik: () => (state.ik.last ? { ...state.ik.last } : null),
+    ikIdle: () => !state.ik.busy && !state.ik.pending,
     ghost: () => view.ghost.visible,
     dragging: () => view.dragging,
   };
@@ -407,7 +415,8 @@ function setup() {
   $("gravity").addEventListener("change", () => schedule(0));
   $("reference").addEventListener("change", () => schedule(0));
   $("ellipsoid-kind").addEventListener("change", () => schedule(0));
-  $("gizmo-mode").addEventListener("change", (e) => view.gizmo.setMode(e.target.value));
+  $("gizmo-mode").addEventListener("change", gizmoAxes);
+  $("position-only").addEventListener("change", gizmoAxes);
   $("degrees").addEventListener("change", () => {
     state.robot.joints.forEach((_, k) => showValue(k));
     if (state.map) redrawMap();
@@ -451,6 +460,6 @@ function setup() {
 
 (async () => {
   setup();
-  await listRobots();
+  await listRobots(new URLSearchParams(window.location.search).get("robot")); // /?robot=panda opens the panda
   await selectRobot($("robot").value);
 })().catch((err) => showError($("conditioning"), err));

@@ -72,6 +72,7 @@ export class View {
     this.links = new Map(); // frame name → Group placed at that frame's /fk pose
     this.capsules = []; // [parent frame, child frame, mesh]
     this.meshCount = 0; // loaded mesh objects of the current robot
+    this.meshFiles = 0; // mesh files they came from
     this.meshPending = 0;
     this.meshErrors = [];
     this.extent = 1;
@@ -106,6 +107,7 @@ export class View {
     this.links.clear();
     this.capsules = [];
     this.meshCount = 0;
+    this.meshFiles = 0;
     this.meshPending = 0;
     this.meshErrors = [];
   }
@@ -138,6 +140,7 @@ export class View {
         if (generation !== this.generation) return;
         const object = binary ? new THREE.Mesh(new STLLoader().parse(data), material) : new ColladaLoader().parse(data, "").scene;
         object.traverse((o) => { if (o.isMesh) this.meshCount += 1; });
+        this.meshFiles += 1;
         done(object);
       }).catch((err) => {
         this.meshErrors.push(String(err.message || err));
@@ -155,24 +158,23 @@ export class View {
     }
   }
 
-  // A DH table or an uploaded URDF: a capsule from each frame to its parent frame, and small axes at each joint.
-  buildCapsules(frameParents, jointFrames, extent) {
+  // A DH table or an uploaded URDF: a capsule from each frame to its parent frame, a ball and small axes at each
+  // frame (the link frames; the tip's axes are drawn bigger).
+  buildCapsules(frameParents, tipName, extent) {
     const radius = 0.025 * extent;
     const material = new THREE.MeshStandardMaterial({ color: 0x8b97a8, roughness: 0.6, metalness: 0.1 });
     const cylinder = new THREE.CylinderGeometry(radius, radius, 1, 20, 1, true);
-    const ball = new THREE.SphereGeometry(radius, 20, 12);
+    const ball = new THREE.SphereGeometry(radius * 1.25, 20, 12);
+    const joint = new THREE.MeshStandardMaterial({ color: INK, roughness: 0.5 });
     for (const [child, parent] of Object.entries(frameParents)) {
+      const g = this.linkGroup(child);
+      g.add(new THREE.Mesh(ball, joint));
+      if (child !== tipName) g.add(new THREE.AxesHelper(0.1 * extent));
       if (!parent) continue;
       const mesh = new THREE.Mesh(cylinder, material);
       mesh.matrixAutoUpdate = false;
       this.robot.add(mesh);
       this.capsules.push([parent, child, mesh]);
-    }
-    const joint = new THREE.MeshStandardMaterial({ color: INK, roughness: 0.5 });
-    for (const name of Object.keys(frameParents)) {
-      const g = this.linkGroup(name);
-      g.add(new THREE.Mesh(ball, jointFrames.has(name) ? joint : material));
-      if (jointFrames.has(name)) g.add(new THREE.AxesHelper(0.12 * extent));
     }
   }
 
@@ -217,9 +219,9 @@ export class View {
     this.tipAxes.scale.setScalar(0.18 * extent);
     this.ghostAxes.scale.setScalar(0.12 * extent);
     this.ghostBall.scale.setScalar(0.03 * extent);
-    const d = 2.6 * extent;
-    const dir = planar ? new THREE.Vector3(0.25, -0.55, 1) : new THREE.Vector3(1, -1.25, 0.75);
-    this.orbit.target.set(0, 0, planar ? 0 : 0.35 * extent);
+    const d = (planar ? 2.4 : 2.0) * extent;
+    const dir = planar ? new THREE.Vector3(0, -0.45, 1) : new THREE.Vector3(1, -1.25, 0.75); // planar: from above, x to the right
+    this.orbit.target.set(0, 0, planar ? 0 : 0.3 * extent);
     this.camera.position.copy(this.orbit.target).addScaledVector(dir.normalize(), d);
     this.camera.near = extent / 200;
     this.camera.far = extent * 60;
@@ -286,6 +288,16 @@ export class View {
   }
 
   // ---------------------------------------------------------------- the gizmo's target
+  // Show only the gizmo handles of the pose components IK solves for (axes: [x, y, z, rx, ry, rz]).
+  setGizmoAxes(axes, mode) {
+    const offset = mode === "rotate" ? 3 : 0;
+    this.gizmo.setMode(mode);
+    this.gizmo.showX = axes[offset];
+    this.gizmo.showY = axes[offset + 1];
+    this.gizmo.showZ = axes[offset + 2];
+    this.render();
+  }
+
   targetPose() {
     const p = this.target.position, q = this.target.quaternion;
     return { translation: [p.x, p.y, p.z], quaternion: [q.x, q.y, q.z, q.w] };

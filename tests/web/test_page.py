@@ -20,9 +20,12 @@ from ..live import LiveServer, live_server
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 ARTIFACTS = Path(__file__).parent / "artifacts"
+# WebGL without a GPU: ANGLE on SwiftShader (Chromium's software Vulkan), asked for explicitly, since the automatic
+# fallback to it is deprecated and warns.
 ARGS = [
     "--no-sandbox",
-    "--disable-gpu",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
     "--disable-background-networking",
     "--disable-component-update",
     "--disable-sync",
@@ -56,20 +59,28 @@ def browser() -> Iterator[object]:
         b.close()
 
 
-def watch(page: object, errors: list[str]) -> None:
-    """Collect script errors and Content-Security-Policy violations (Chromium reports those on the console)."""
+def watch(page: object, errors: list[str], http_errors: bool = True) -> None:
+    """Collect script errors, Content-Security-Policy violations and every other console error (Chromium reports
+    those on the console); with ``http_errors=False`` the console's "Failed to load resource" lines of answers the
+    test expects (401, 422) are left out."""
+
+    def console(m: object) -> None:
+        text, kind = m.text, m.type  # type: ignore[attr-defined]
+        if "Content Security Policy" in text:
+            errors.append(text)
+        elif kind == "error" and (http_errors or not text.startswith("Failed to load resource")):
+            errors.append(text)
+
     page.on("pageerror", lambda e: errors.append(str(e)))  # type: ignore[attr-defined]
-    page.on(  # type: ignore[attr-defined]
-        "console", lambda m: errors.append(m.text) if "Content Security Policy" in m.text else None
-    )
+    page.on("console", console)  # type: ignore[attr-defined]
 
 
 @pytest.fixture
 def page(browser: object, server: LiveServer) -> Iterator[object]:
     page = browser.new_page(viewport={"width": 1366, "height": 900})  # type: ignore[attr-defined]
     errors: list[str] = []
-    watch(page, errors)
-    page.goto(server.url + "/")
+    watch(page, errors, http_errors=False)
+    page.goto(server.url + "/?robot=puma560")  # a DH robot: no meshes to load for these tests
     page.wait_for_selector("#jacobian tr")
     yield page
     assert not errors, errors
@@ -80,7 +91,7 @@ def set_q(page: object, q: list[float]) -> None:
     """Move every slider as a person would (value + input event), then wait for the panels to follow."""
     before = page.evaluate("document.body.dataset.updated")  # type: ignore[attr-defined]
     page.evaluate(  # type: ignore[attr-defined]
-        """q => document.querySelectorAll('#joints input').forEach((s, k) => {
+        """q => document.querySelectorAll('#joints input[type=range]').forEach((s, k) => {
             s.value = q[k]; s.dispatchEvent(new Event('input', {bubbles: true})); })""",
         q,
     )
@@ -186,7 +197,7 @@ def assert_inert(page: object) -> None:
     counts = page.evaluate(  # type: ignore[attr-defined]
         "() => ['img', 'script', 'b', 'i'].map(t => document.getElementsByTagName(t).length)"
     )
-    assert counts == [0, 1, 0, 0], counts  # the one script is /static/app.js
+    assert counts == [0, 1, 0, 0], counts  # the one script is /static/app.js (a module; it imports the others)
 
 
 def test_names_from_the_service_show_as_text(page: object, server: LiveServer) -> None:
@@ -203,7 +214,7 @@ def test_names_from_the_service_show_as_text(page: object, server: LiveServer) -
     names = [IMG, SCRIPT]
     texts = lambda sel: page.eval_on_selector_all(sel, "els => els.map(e => e.textContent)")  # type: ignore[attr-defined]  # noqa: E731
     assert texts("#joints .name") == names
-    assert page.eval_on_selector_all("#joints input", "els => els.map(e => e.getAttribute('aria-label'))") == names  # type: ignore[attr-defined]
+    assert page.eval_on_selector_all("#joints input[type=range]", "els => els.map(e => e.getAttribute('aria-label'))") == names  # type: ignore[attr-defined]
     assert texts("#jacobian tr:first-child th")[1:] == names
     assert page.eval_on_selector_all("#jacobian tr:first-child th", "els => els.map(e => e.title)")[1:] == names  # type: ignore[attr-defined]
     assert texts("#torques th") == names
@@ -258,8 +269,8 @@ def test_the_page_asks_for_the_token_and_asks_again_when_refused(browser: object
     assert httpx.get(f"{url}/robots/catalog").status_code == 401
     page = browser.new_page(viewport={"width": 1366, "height": 900})  # type: ignore[attr-defined]
     errors: list[str] = []
-    watch(page, errors)
-    page.goto(url + "/")
+    watch(page, errors, http_errors=False)  # the 401s are the point
+    page.goto(url + "/?robot=puma560")
     # cancelled: the service's 401 message shows, nothing else happens
     page.wait_for_selector("#token-dialog[open]")
     page.click("#token-dialog button[value=cancel]")
