@@ -111,6 +111,17 @@ J = json.load(sys.stdin)["jacobian"]
 assert abs(J[0][0] - 0.15005) < 1e-4 and abs(J[1][0] - 0.5963) < 1e-4, J'
 say "Jacobians are right"
 
+# the page's 3D view: a built-in's URDF and every visual mesh it names are in the image (scripts/prune_meshes.py)
+curl -fsS "$url/robots/panda/urdf" | python3 -c '
+import sys, xml.etree.ElementTree as ET
+uris = {m.get("filename") for m in ET.fromstring(sys.stdin.read()).iterfind(".//visual/geometry/mesh")}
+print("\n".join(sorted(u.removeprefix("package://") for u in uris)))' | while read -r mesh; do
+  curl -fsS -o /dev/null "$url/robots/panda/meshes/$mesh" || fail "the image lacks the panda mesh $mesh"
+done
+[[ $(curl -s -o /dev/null -w '%{http_code}' "$url/robots/panda/meshes/example-robot-data/robots/panda_description/meshes/collision/hand.stl") == 404 ]] ||
+  fail "a collision mesh is served"
+say "the panda's URDF and visual meshes are served"
+
 say "restart on the same data volume"
 stop_server
 start_server

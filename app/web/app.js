@@ -68,6 +68,7 @@ async function selectRobot(id) {
   $("position-only").checked = robot.task_rows.length < robot.task_space.length;
   state.ik.last = null;
   $("ik-status").textContent = "";
+  $("meshes").disabled = !hasMeshes(robot); // only the built-in URDF robots have meshes to draw
   buildSliders();
   buildRows();
   gizmoAxes();
@@ -82,7 +83,7 @@ async function selectRobot(id) {
   const extent = Math.max(0.3, ...origins.map((p) => Math.hypot(...p)));
   const planar = !robot.task_space.includes("vz") && !robot.task_space.includes("wx") && !robot.task_space.includes("wy");
   view.frame(extent, planar);
-  if (hasMeshes(robot)) {
+  if (hasMeshes(robot) && $("meshes").checked) {
     await view.loadUrdf(id, () => { document.body.dataset.meshes = String(view.meshCount); });
   } else {
     view.buildCapsules(robot.frame_parents, robot.tip_frame, extent);
@@ -422,6 +423,7 @@ function setup() {
     if (state.map) redrawMap();
     schedule(0);
   });
+  $("meshes").addEventListener("change", () => selectRobot(state.robot.id).catch((err) => showError($("conditioning"), err)));
   $("opening").addEventListener("click", () => setQ(state.robot.opening_q));
   $("zero").addEventListener("click", () => setQ(state.robot.joints.map((j) => { const [lo, hi] = limits(j); return Math.min(hi, Math.max(lo, 0)); })));
   $("random").addEventListener("click", () => setQ(state.robot.joints.map((j) => { const [lo, hi] = limits(j); return lo + Math.random() * (hi - lo); })));
@@ -460,6 +462,8 @@ function setup() {
 
 (async () => {
   setup();
-  await listRobots(new URLSearchParams(window.location.search).get("robot")); // /?robot=panda opens the panda
+  const params = new URLSearchParams(window.location.search); // /?robot=panda opens the panda; &meshes=0 without meshes
+  if (params.get("meshes") === "0") $("meshes").checked = false;
+  await listRobots(params.get("robot"));
   await selectRobot($("robot").value);
 })().catch((err) => showError($("conditioning"), err));

@@ -36,12 +36,13 @@ DH_TABLE = {  # a spatial three-joint DH arm, loaded from the page like a user's
 class Page:
     """A page with its console errors, opened at one robot, with the debug hook's numbers at hand."""
 
-    def __init__(self, browser: Any, server: LiveServer, robot: str | None, size: tuple[int, int] = SIZES[0]) -> None:  # noqa: F811
+    def __init__(self, context: Any, server: LiveServer, query: str, size: tuple[int, int] = SIZES[0]) -> None:
         self.server = server
         self.errors: list[str] = []
-        self.page = browser.new_page(viewport={"width": size[0], "height": size[1]})
+        self.page = context.new_page()
+        self.page.set_viewport_size({"width": size[0], "height": size[1]})
         watch(self.page, self.errors)
-        self.page.goto(server.url + "/" + (f"?robot={robot}" if robot else ""))
+        self.page.goto(f"{server.url}/?robot={query}")
         self.page.wait_for_function("() => document.body.dataset.updated !== undefined")
 
     def hook(self, expression: str, arg: Any = None) -> Any:
@@ -74,12 +75,20 @@ class Page:
         assert not self.errors, self.errors
 
 
+@pytest.fixture(scope="module")
+def context(browser: Any) -> Iterator[Any]:  # noqa: F811
+    """One browser context for these tests: the vendored modules and meshes are fetched once (HTTP cache)."""
+    context = browser.new_context()
+    yield context
+    context.close()
+
+
 @pytest.fixture
-def opened(browser: Any, server: LiveServer) -> Iterator[Any]:  # noqa: F811
+def opened(context: Any, server: LiveServer) -> Iterator[Any]:  # noqa: F811
     pages: list[Page] = []
 
-    def open_page(robot: str | None, size: tuple[int, int] = SIZES[0]) -> Page:
-        pages.append(Page(browser, server, robot, size))
+    def open_page(query: str, size: tuple[int, int] = SIZES[0]) -> Page:
+        pages.append(Page(context, server, query, size))
         return pages[-1]
 
     yield open_page
@@ -225,8 +234,11 @@ def test_a_dh_table_loaded_from_the_page_draws_as_capsules(opened: Any) -> None:
 @pytest.mark.parametrize("robot", ["baxter", "pr2"])
 def test_many_joints_fit_a_1366_window(opened: Any, robot: str) -> None:
     """Arms with many joints (the Jacobian's columns scroll inside their panel, not the page)."""
-    p = opened(robot)
+    p = opened(f"{robot}&meshes=0")  # the layout is the point here (baxter's meshes take seconds to parse)
     p.page.wait_for_selector("#jacobian tr")
+    tip = httpx.get(f"{p.server.url}/robots/{robot}").json()["tip_frame"]
+    assert p.hook("meshes()") == 0 and p.hook("linkMatrix(a)", tip) is not None  # frames and capsules instead
+    assert_tip_axes_at_fk(p, tip)
     p.no_horizontal_scroll()
     scroll = p.page.eval_on_selector(".jacobian-scroll", "e => [e.scrollWidth, e.clientWidth]")
     assert scroll[0] > scroll[1]  # the table is wider than its panel, and scrolls there
