@@ -36,7 +36,7 @@ DH_TABLE = {  # a spatial three-joint DH arm, loaded from the page like a user's
 class Page:
     """A page with its console errors, opened at one robot, with the debug hook's numbers at hand."""
 
-    def __init__(self, context: Any, server: LiveServer, query: str, size: tuple[int, int] = SIZES[0]) -> None:
+    def __init__(self, context: Any, server: LiveServer, query: str, size: tuple[int, int] = SIZES[0]) -> None:  # noqa: F811
         self.server = server
         self.errors: list[str] = []
         self.page = context.new_page()
