@@ -160,3 +160,36 @@ def test_without_protect_compute_the_get_routes_stay_open(tmp_path: Path) -> Non
     for path in GUARDED_GETS[:3]:
         assert client.get(path).status_code == 200, path
     assert client.post("/robots", json={"builtin": "ur5"}).status_code == 401
+
+
+def test_every_module_the_page_imports_is_served_as_javascript_from_this_origin(client: TestClient) -> None:
+    """The page is ES modules (app.js → api.js, scene.js, map.js → the vendored three.js and urdf-loader): every
+    import, followed from app.js, is a relative path that answers 200 as JavaScript under the page's policy."""
+    import posixpath
+    import re
+
+    todo, seen = ["/static/app.js"], set()
+    while todo:
+        path = todo.pop()
+        if path in seen:
+            continue
+        seen.add(path)
+        r = client.get(path)
+        assert r.status_code == 200, path
+        assert r.headers["content-type"].startswith("text/javascript"), (path, r.headers["content-type"])
+        assert r.headers["content-security-policy"] == PAGE_CSP
+        for spec in re.findall(r"^(?:import|export)\b[^;]*?\bfrom\s+['\"]([^'\"]+)['\"]", r.text, re.M | re.S):
+            assert spec.startswith("./") or spec.startswith("../"), (path, spec)  # no bare or remote specifier
+            todo.append(posixpath.normpath(posixpath.join(posixpath.dirname(path), spec)))
+    assert "/static/vendor/three/build/three.core.js" in seen and "/static/vendor/urdf-loader/URDFLoader.js" in seen
+    assert len(seen) >= 15, sorted(seen)
+
+
+def test_the_vendored_page_modules_are_pinned_with_their_licences() -> None:
+    versions = (WEB_DIR / "vendor/VERSIONS").read_text()
+    assert "three 0.187.0 MIT sha512-" in versions and "urdf-loader 0.13.1 Apache-2.0 sha512-" in versions
+    assert "Copyright" in (WEB_DIR / "vendor/three/LICENSE").read_text()
+    assert "Apache License" in (WEB_DIR / "vendor/urdf-loader/LICENSE").read_text()
+    assert "California Institute of Technology" in (WEB_DIR / "vendor/urdf-loader/LICENSE-NOTICE.md").read_text()
+    script = (WEB_DIR.parents[1] / "scripts/vendor_page.sh").read_text()
+    assert "THREE=0.187.0" in script and "URDF_LOADER=0.13.1" in script

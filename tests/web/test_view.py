@@ -10,6 +10,7 @@ import json
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from typing import Any
+from urllib.parse import urlsplit
 
 import httpx
 import numpy as np
@@ -36,14 +37,24 @@ DH_TABLE = {  # a spatial three-joint DH arm, loaded from the page like a user's
 class Page:
     """A page with its console errors, opened at one robot, with the debug hook's numbers at hand."""
 
-    def __init__(self, context: Any, server: LiveServer, query: str, size: tuple[int, int] = SIZES[0]) -> None:  # noqa: F811
+    def __init__(self, context: Any, server: LiveServer, query: str, size: tuple[int, int], offline: bool) -> None:  # noqa: F811
         self.server = server
         self.errors: list[str] = []
         self.page = context.new_page()
         self.page.set_viewport_size({"width": size[0], "height": size[1]})
         watch(self.page, self.errors)
+        self.outside: list[str] = []  # requests beyond the loopback server: aborted, and a failure (the page is offline)
+        if offline:  # (Playwright's routing turns the HTTP cache off, so only where it is the point)
+            self.page.route("**/*", self._only_loopback)
         self.page.goto(f"{server.url}/?robot={query}")
         self.page.wait_for_function("() => document.body.dataset.updated !== undefined")
+
+    def _only_loopback(self, route: Any) -> None:
+        if urlsplit(route.request.url).hostname == "127.0.0.1":
+            route.continue_()
+        else:
+            self.outside.append(route.request.url)
+            route.abort()
 
     def hook(self, expression: str, arg: Any = None) -> Any:
         return self.page.evaluate(f"a => window.kinserveDebug.{expression}", arg)
@@ -73,6 +84,7 @@ class Page:
     def close(self) -> None:
         self.page.close()
         assert not self.errors, self.errors
+        assert not self.outside, self.outside
 
 
 @pytest.fixture(scope="module")
@@ -87,8 +99,8 @@ def context(browser: Any) -> Iterator[Any]:  # noqa: F811
 def opened(context: Any, server: LiveServer) -> Iterator[Any]:  # noqa: F811
     pages: list[Page] = []
 
-    def open_page(query: str, size: tuple[int, int] = SIZES[0]) -> Page:
-        pages.append(Page(context, server, query, size))
+    def open_page(query: str, size: tuple[int, int] = SIZES[0], offline: bool = False) -> Page:
+        pages.append(Page(context, server, query, size, offline))
         return pages[-1]
 
     yield open_page
@@ -104,7 +116,7 @@ def assert_tip_axes_at_fk(p: Page, tip: str) -> None:
 
 @pytest.mark.parametrize("robot", ["ur5", "panda"])
 def test_urdf_robot_meshes_tip_axes_and_screenshots(opened: Any, robot: str) -> None:
-    p = opened(robot)
+    p = opened(robot, offline=True)  # everything, meshes included, from the service itself
     p.wait_meshes()
     visuals = ET.parse(catalog()[robot].path).getroot().findall(".//visual/geometry/mesh")
     assert {v.get("filename", "").removeprefix("package://") for v in visuals} == set(mesh_files(robot))
