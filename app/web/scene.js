@@ -234,6 +234,10 @@ export class View {
   // `rows`: the translation rows analysed (some of vx, vy, vz); `radii`/`axes`: /conditioning's ellipsoid
   // (axes in the space of those rows); force: radii 1/σ. Drawn at a scale that makes the largest 0.3·extent.
   setEllipsoid(rows, ellipsoid, force) {
+    this.ellipsoid.traverse((o) => { // rebuilt on every update: free the previous one's GPU buffers
+      if (o.geometry) o.geometry.dispose();
+      if (o.material) o.material.dispose();
+    });
     this.ellipsoid.clear();
     const info = { kind: "none", radii: [] };
     if (!ellipsoid || !rows.length) return info;
