@@ -8,6 +8,7 @@ import os
 import uvicorn
 
 from .config import get_settings
+from .logs import log_config
 from .server import PROTOCOL_PATH, raise_nofile_limit
 
 EPILOG = """\
@@ -76,7 +77,8 @@ def main(argv: list[str] | None = None) -> None:
         port=args.port,
         workers=args.workers,
         log_level=args.log_level,
-        access_log=args.log_level.lower() in ("debug", "info", "trace"),  # formatted per request even when dropped
+        access_log=False,  # kinserve.access logs each request instead, with its X-Request-ID (app/api/observe.py)
+        log_config=log_config(settings.log_format, args.log_level),
         timeout_graceful_shutdown=5,
         http=PROTOCOL_PATH,  # httptools + head size limit, head/body deadlines, connection cap (app/server.py)
         timeout_keep_alive=settings.keepalive_timeout,

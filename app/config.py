@@ -56,6 +56,25 @@ class Settings(BaseSettings):
         description="memory budget of the built-robot cache, bytes (estimated; least recently used evicted beyond; "
         "a robot needing more on its own is refused with 413)",
     )
+    store: str = Field(
+        "dir",
+        pattern=r"^(dir|s3://[a-z0-9][a-z0-9.-]{1,61}[a-z0-9](/[A-Za-z0-9!_.*'()/-]*)?)$",
+        description="where robot records live: `dir` (KINSERVE_DATA_DIR, one JSON file each) or "
+        "`s3://bucket[/prefix]`, an S3-compatible object store shared by replicas (credentials from the standard "
+        "AWS_* variables)",
+    )
+    s3_endpoint_url: str | None = Field(
+        None, description="URL of the S3-compatible store (MinIO, SeaweedFS, Ceph RGW…); unset: AWS_ENDPOINT_URL or AWS S3"
+    )
+    store_timeout: float = Field(5.0, gt=0, le=120, description="seconds one object-store call may take (then 503)")
+    store_ttl: float = Field(
+        5.0,
+        ge=0,
+        le=3600,
+        description="seconds a replica trusts that a robot it has built is still stored before asking the object "
+        "store again: a delete through another replica answers 404 here within this time",
+    )
+    log_format: str = Field("text", pattern="^(text|json)$", description="`json`: one JSON object per log line")
 
 
 @lru_cache(maxsize=1)

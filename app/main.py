@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import pinocchio as pin
-from fastapi import FastAPI, Request
+from fastapi import Depends, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.openapi.utils import get_openapi
@@ -19,17 +19,19 @@ from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from pydantic.json_schema import models_json_schema
 
-from . import __version__
-from .api.deps import RegistryDep
+from . import __version__, metrics
+from .api.deps import RegistryDep, require_compute
 from .api.docs import CONTACT, LICENSE, TAGS, add_docs, operation_id, polish
 from .api.headers import SecurityHeaders
 from .api.limits import BodySizeLimit
 from .api.methods import AllowAllMethods, HeadAsGet
+from .api.observe import Observe
 from .api.routes import compute, dynamics, ik, robots, transforms
 from .api.schemas import COMPUTE_REQUESTS, Health
 from .config import Settings, get_settings
-from .errors import KinserveError
-from .registry.registry import Registry
+from .errors import KinserveError, StorageError, StoreUnavailable
+from .registry.registry import Registry, record_bytes
+from .registry.store import open_store
 from .registry.urdf import UrdfLimits
 
 WEB_DIR = Path(__file__).resolve().parent / "web"  # the page at / (a client of the public endpoints)
@@ -119,16 +121,23 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         generate_unique_id_function=operation_id,
     )
     # Cheap to create (models are built on first use), so it exists even where lifespan does not run.
-    app.state.registry = Registry(
+    limits = UrdfLimits(settings.max_urdf_bytes, settings.max_links, settings.max_joints, settings.max_dof, settings.max_name_chars)
+    registry = Registry(
         settings.data_dir,
-        UrdfLimits(settings.max_urdf_bytes, settings.max_links, settings.max_joints, settings.max_dof, settings.max_name_chars),
+        limits,
         settings.max_robots,
         model_cache_bytes=settings.model_cache_bytes,
+        store=open_store(settings, record_bytes(limits)),
     )
+    app.state.registry = registry
     app.state.settings = settings
+    metrics.watch_cache(registry.cache_info)
 
     @app.exception_handler(KinserveError)
     async def kinserve_error(request: Request, exc: KinserveError) -> JSONResponse:
+        if isinstance(exc, StoreUnavailable | StorageError):
+            error = "unavailable" if isinstance(exc, StoreUnavailable) else "storage"
+            metrics.STORE_ERRORS.labels(registry.store.backend, error).inc()
         return JSONResponse({"detail": exc.message}, status_code=exc.status_code)
 
     @app.exception_handler(RequestValidationError)
@@ -146,7 +155,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.get("/health", response_model=Health, tags=["service"], summary="Liveness and versions")
     async def health(registry: RegistryDep) -> dict[str, object]:
         """Answers 200 whenever the service runs: its version, Pinocchio's, how many robots are loaded and whether
-        the data directory can be read and written (`store`). Never needs a token."""
+        the robot store (the data directory, or the object store of `KINSERVE_STORE`) can be used (`store`). Never
+        needs a token; with an object store the count and status are at most `KINSERVE_STORE_TTL` seconds old."""
         return {
             "status": "ok",
             "version": __version__,
@@ -154,6 +164,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             "robots": registry.store.count(),
             "store": registry.store.status(),
         }
+
+    # Not in the OpenAPI document on purpose: it is Prometheus' text format for scrapers, not part of the JSON API.
+    # Open like /health (route templates and counts only), unless KINSERVE_PROTECT_COMPUTE asks for the token.
+    @app.get("/metrics", include_in_schema=False, dependencies=[Depends(require_compute)])
+    async def prometheus_metrics() -> Response:
+        return Response(metrics.exposition(), media_type=metrics.CONTENT_TYPE_LATEST)
 
     @app.get("/", include_in_schema=False)
     async def index() -> Response:
@@ -174,4 +190,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(HeadAsGet)
     app.add_middleware(SecurityHeaders)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(Observe)  # the outermost: it times and counts every answer, 413s from the body limit included
     return app

@@ -105,4 +105,5 @@ class HeadAsGet:
                 message = {"type": "http.response.body", "body": b"", "more_body": False}
             await send(message)
 
-        await self.app(dict(scope, method="GET"), receive, headless)
+        scope["method"] = "GET"  # in place: the router writes the matched route into this scope (app.api.observe reads it)
+        await self.app(scope, receive, headless)

@@ -5,7 +5,12 @@ Ids: a built-in robot's id is its catalog name; a URDF or DH robot's id is
 source (text or table, name and tip frame), so every replica derives the same id.
 Built robots are kept in an LRU cache bounded in bytes (``KINSERVE_MODEL_CACHE_BYTES``,
 sized by :func:`model_bytes`); since an id fixes its content, a cached model is
-never stale, and an evicted one is rebuilt from its record on demand.
+never stale, and an evicted one is rebuilt from its record on demand. Records
+live in a :class:`Store` (a data directory or an object store shared by
+replicas); each replica's cache is read-through: a miss reads the record and
+builds it, and a hit is used while the store still holds the record
+(:meth:`Store.known`: a stat, or within ``KINSERVE_STORE_TTL`` of the last time
+the object store was asked), so a delete elsewhere answers 404 here too.
 """
 
 from __future__ import annotations
@@ -20,14 +25,15 @@ import pinocchio as pin
 
 from ..errors import KinserveError, NotFound, StoreFull, TooLarge, unknown
 from ..kinematics.robot import DATA_POOL_SIZE, MODEL_POOL_SIZE, Robot
+from ..metrics import HITS, MISSES
 from .cache import ByteLRU
 from .catalog import CatalogEntry, catalog
 from .dh import build_dh_robot
 from .sources import RECORD, BuiltinRecord, DHRecord, DHTable, RobotRecord
-from .store import RobotStore
+from .store import RobotStore, Store
 from .urdf import UrdfLimits, build_urdf_robot
 
-__all__ = ["Registry", "StoreFull", "content_id", "model_bytes", "DATA_COPIES", "DEFAULT_MODEL_CACHE_BYTES"]
+__all__ = ["Registry", "StoreFull", "content_id", "model_bytes", "record_bytes", "DATA_COPIES", "DEFAULT_MODEL_CACHE_BYTES"]
 
 DATA_COPIES = DATA_POOL_SIZE + MODEL_POOL_SIZE  # pin.Data kept per robot: its pool, and one per idle pin.ModelPool
 DEFAULT_MODEL_CACHE_BYTES = 512 << 20
@@ -55,6 +61,11 @@ def content_id(kind: str, content: Any, name: str | None, tip_frame: str | None)
     return f"{kind}-{hashlib.sha256(canonical.encode('utf-8')).hexdigest()[:16]}"
 
 
+def record_bytes(urdf_limits: UrdfLimits) -> int:
+    """The largest stored record to read: a stored URDF is at most 6× longer once JSON-escaped (\\uXXXX)."""
+    return 6 * urdf_limits.max_bytes + (1 << 20)
+
+
 class Registry:
     """Loads, stores and finds robots; safe to share between threads."""
 
@@ -64,9 +75,10 @@ class Registry:
         urdf_limits: UrdfLimits = UrdfLimits(),
         max_robots: int = 1000,
         model_cache_bytes: int = DEFAULT_MODEL_CACHE_BYTES,
+        store: Store | None = None,
     ) -> None:
-        # a stored URDF is at most 6× longer once JSON-escaped (\uXXXX)
-        self.store = RobotStore(data_dir, max_record_bytes=6 * urdf_limits.max_bytes + (1 << 20))
+        """``store`` defaults to the filesystem store in ``data_dir``."""
+        self.store: Store = store if store is not None else RobotStore(data_dir, max_record_bytes=record_bytes(urdf_limits))
         self.urdf_limits = urdf_limits
         self.max_robots = max_robots
         self.model_cache_bytes = model_cache_bytes
@@ -92,7 +104,16 @@ class Registry:
         return nbytes
 
     def _cached(self, robot_id: str, build: Callable[[], Robot]) -> Robot:
-        return self._cache.get_or_build(robot_id, build)
+        robot = self._cache.get(robot_id)
+        if robot is not None:
+            HITS.inc()
+            return robot
+
+        def counted() -> Robot:
+            MISSES.inc()
+            return build()
+
+        return self._cache.get_or_build(robot_id, counted)
 
     def _build_stored(self, record: Mapping[str, Any]) -> Robot:
         """Build a stored record; any failure means the record is unusable (:class:`BrokenRecord`, then skipped)."""
@@ -126,15 +147,24 @@ class Registry:
         robot = self._cache.get(robot_id)
         if robot is None:
             return None
-        if robot_id in catalog() or self.store.exists(robot_id):
+        stored = robot_id in catalog() or self.store.known(robot_id)
+        if stored:
+            HITS.inc()
             return robot
-        self._cache.discard(robot_id)  # deleted by another process
-        return None
+        if stored is False:
+            self._cache.discard(robot_id)  # deleted by another process
+        return None  # None: only the object store can tell; get() asks it
 
     def get(self, robot_id: str) -> Robot:
         """A stored robot by id, or a built-in by catalog name (404 naming the reason for an unusable record)."""
         if robot_id in catalog():
             return self.builtin(robot_id)  # a stored built-in's record only names it
+        robot = self._cache.get(robot_id)
+        if robot is not None:
+            if self.store.exists(robot_id):  # in an object store, a HEAD once per KINSERVE_STORE_TTL
+                HITS.inc()
+                return robot
+            self._cache.discard(robot_id)  # deleted through another process or replica
         record = self.store.read(robot_id)
         if record is not None:
             return self._cached(robot_id, lambda: self._build_stored(record))

@@ -1,4 +1,5 @@
-"""Robots on disk: one JSON record per robot under ``<data_dir>/robots/``.
+"""The robot store interface (:class:`Store`) and its filesystem backend: one JSON record per robot under
+``<data_dir>/robots/``. The object-store backend is :mod:`app.registry.s3store`; :func:`open_store` picks one.
 
 Writes are atomic (a temporary file in the same folder, fsync, then ``os.link``),
 so a crash or a full disk never leaves a partial record; temporaries left by a
@@ -26,11 +27,11 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from ..errors import BrokenRecord, KinserveError, StorageError, StoreFull, StoreUnavailable
 
-__all__ = ["RobotStore", "StorageError", "StoreFull", "StoreUnavailable", "BrokenRecord", "check_record"]
+__all__ = ["Store", "RobotStore", "open_store", "StorageError", "StoreFull", "StoreUnavailable", "BrokenRecord", "check_record"]
 
 log = logging.getLogger("kinserve.store")
 _ID = re.compile(r"^[A-Za-z0-9_.-]{1,80}$")
@@ -74,8 +75,57 @@ def check_record(raw: Any, robot_id: str) -> str | None:
     return None
 
 
+class Store(Protocol):
+    """Immutable JSON records keyed by robot id (ids derive from content, so a record never changes).
+
+    Errors are :class:`StoreUnavailable` (503: try again), :class:`StorageError` (507: nothing changed),
+    :class:`StoreFull` (409) and :class:`BrokenRecord` (404 naming the reason); never a bare ``OSError``.
+    """
+
+    backend: str  # "dir" or "s3": the label of this store's metrics
+
+    def known(self, robot_id: str) -> bool | None:
+        """Whether the record exists as far as can be told without a network round trip (a stat at most):
+        True, False, or None when only the store can tell (then :meth:`exists` asks it); never raises."""
+        ...
+
+    def exists(self, robot_id: str) -> bool:
+        """Whether the record exists (usable or not); may ask the store."""
+        ...
+
+    def read(self, robot_id: str) -> dict[str, Any] | None:
+        """The record, None if absent; :class:`BrokenRecord` if unusable."""
+        ...
+
+    def reject(self, robot_id: str, problem: str) -> BrokenRecord:
+        """Mark this version of a record unusable (skipped from now on); the error to raise."""
+        ...
+
+    def ids(self) -> list[str]:
+        """Ids of the usable records, oldest first."""
+        ...
+
+    def count(self) -> int:
+        """How many records there are (for ``/health``): cheap, never raises (0 when unknown)."""
+        ...
+
+    def status(self) -> str:
+        """``"ok"`` or why the store cannot be used (for ``/health``): cheap, never raises."""
+        ...
+
+    def write(self, record: dict[str, Any], max_records: int | None = None) -> bool:
+        """Create the record unless its id is stored; True when this call created it (:class:`StoreFull` at the quota)."""
+        ...
+
+    def delete(self, robot_id: str) -> bool:
+        """Remove the record (usable or not); False if there was none."""
+        ...
+
+
 class RobotStore:
-    """Atomic JSON records keyed by robot id; never raises a bare ``OSError``."""
+    """The filesystem backend: atomic JSON records keyed by robot id; never raises a bare ``OSError``."""
+
+    backend = "dir"
 
     def __init__(
         self, data_dir: Path, *, max_record_bytes: int = DEFAULT_MAX_RECORD_BYTES, tmp_grace_s: float = TMP_GRACE_S
@@ -115,6 +165,10 @@ class RobotStore:
         """Whether a record file exists (usable or not); False, never an error, if the folder is unreadable."""
         path = self._path(robot_id)
         return path is not None and os.path.isfile(path)
+
+    def known(self, robot_id: str) -> bool:
+        """:meth:`exists`: a stat, cheap enough for every request, so another process's delete shows at once."""
+        return self.exists(robot_id)
 
     def _parse(self, path: Path, robot_id: str, size: int) -> tuple[dict[str, Any] | None, str | None]:
         """(record, None) or (None, why it is unusable); FileNotFoundError if it is gone."""
@@ -345,3 +399,12 @@ class RobotStore:
         if removed:
             log.info("removed %d stale temporary file(s) from %s", removed, self.folder)
         return removed
+
+
+def open_store(settings: Any, max_record_bytes: int = DEFAULT_MAX_RECORD_BYTES) -> Store:
+    """The store ``KINSERVE_STORE`` names: ``dir`` (``KINSERVE_DATA_DIR``) or ``s3://bucket[/prefix]``."""
+    if settings.store == "dir":
+        return RobotStore(settings.data_dir, max_record_bytes=max_record_bytes)
+    from .s3store import S3Store  # boto3 is imported only when an object store is configured
+
+    return S3Store.from_settings(settings, max_record_bytes=max_record_bytes)

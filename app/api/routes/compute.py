@@ -20,9 +20,11 @@ from ...kinematics import queries
 from ...kinematics.jacobians import FrameQuery
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs, twist_matrix, wrench_matrix
+from ...metrics import CONFIGURATIONS
 from .. import cost
 from ..bodies import Call, Door, compute_call, count_message
 from ..examples import COMPUTE as EXAMPLES
+from ..observe import route_label
 from ..offload import offload
 from ..responses import Answer, respond
 from ..schemas import (
@@ -101,9 +103,11 @@ async def run(request: Request, call: Door, estimate: cost.Cost, compute: Callab
         return respond(compute(), call.batched, call.npy, call.path)
 
     try:
-        return await offload(request, answer, estimate.compute_us)
+        response = await offload(request, answer, estimate.compute_us)
     except ConfigurationError as exc:
         raise InvalidInput(f"qs[{exc.index}]: {exc.message}" if call.batched else exc.message) from None
+    CONFIGURATIONS.labels(route_label(request.scope)).inc(call.size)
+    return response
 
 
 def frame_query(robot: Robot, body: FrameSelection) -> tuple[FrameQuery, dict[str, Any]]:

@@ -47,6 +47,10 @@ class IKCall:
     def batched(self) -> bool:
         return self.body.targets is not None
 
+    @property
+    def size(self) -> int:
+        return len(self.targets)
+
     def describe(self) -> str:
         B = len(self.targets)
         return f"{B} IK target{'s' if B != 1 else ''} of robot {self.robot.name!r}"
