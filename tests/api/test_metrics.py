@@ -1,0 +1,149 @@
+"""Operability: Prometheus metrics at /metrics, X-Request-ID, structured (JSON) logs."""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+import time
+from pathlib import Path
+
+import httpx
+
+import pytest
+from fastapi.testclient import TestClient
+from prometheus_client.parser import text_string_to_metric_families
+
+from app.config import Settings
+from app.logs import REQUEST_ID, JsonFormatter, RequestIdFilter, log_config
+from app.main import create_app
+
+from ..live import live_server
+
+FK = "/robots/{robot_id}/fk"
+
+
+def samples(c: TestClient) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
+    r = c.get("/metrics")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/plain"), r.text
+    return {
+        (s.name, tuple(sorted(s.labels.items()))): s.value for family in text_string_to_metric_families(r.text) for s in family.samples
+    }
+
+
+def value(c: TestClient, name: str, **labels: str) -> float:
+    return samples(c).get((name, tuple(sorted(labels.items()))), 0.0)
+
+
+def test_requests_latency_and_configurations_are_counted_by_route_template(client: TestClient) -> None:
+    before = samples(client)
+    r = client.post("/robots/ur5/fk", json={"qs": [[0.0] * 6] * 3})
+    assert r.status_code == 200
+    assert client.post("/robots/puma560/jacobian", json={"q": [0.0] * 6}).status_code == 200
+    after = samples(client)
+
+    def delta(name: str, **labels: str) -> float:
+        key = (name, tuple(sorted(labels.items())))
+        return after.get(key, 0.0) - before.get(key, 0.0)
+
+    assert delta("kinserve_http_requests_total", method="POST", route=FK, status="200") == 1
+    assert delta("kinserve_configurations_total", route=FK) == 3
+    assert delta("kinserve_configurations_total", route="/robots/{robot_id}/jacobian") == 1
+    assert delta("kinserve_http_request_duration_seconds_count", method="POST", route=FK) == 1
+    assert delta("kinserve_http_request_duration_seconds_bucket", method="POST", route=FK, le="+Inf") == 1
+    assert "/robots/ur5/fk" not in client.get("/metrics").text  # templates, never raw paths
+
+
+def test_unknown_paths_and_methods_share_one_label_so_a_scrape_stays_bounded(client: TestClient) -> None:
+    client.get("/nope/0")
+    size = len(client.get("/metrics").text.splitlines())
+    for k in range(200):
+        assert client.get(f"/nope/{k}/x{k}").status_code == 404
+        client.request("BREW", f"/coffee{k}")
+    text = client.get("/metrics").text
+    assert len(text.splitlines()) <= size + 40  # new series for 'other' methods and statuses only, not one per path
+    assert "/nope/" not in text and "coffee" not in text and "BREW" not in text
+    assert value(client, "kinserve_http_requests_total", method="GET", route="<unmatched>", status="404") >= 200
+    assert client.head("/health").status_code == 200
+    assert value(client, "kinserve_http_requests_total", method="HEAD", route="/health", status="200") == 1
+
+
+def test_model_cache_hits_and_misses_are_counted(client: TestClient) -> None:
+    robot_id = client.post("/robots", json={"dh": {"name": "m", "links": [{"a": 0.7, "alpha": 0}]}}).json()["id"]
+    hits, misses = (value(client, "kinserve_model_cache_lookups_total", result=r) for r in ("hit", "miss"))
+    client.app.state.registry._cache.discard(robot_id)  # type: ignore[attr-defined]  # as if evicted
+    for _ in range(3):
+        assert client.post(f"/robots/{robot_id}/fk", json={"q": [0.1]}).status_code == 200
+    assert value(client, "kinserve_model_cache_lookups_total", result="miss") == misses + 1  # rebuilt once
+    assert value(client, "kinserve_model_cache_lookups_total", result="hit") >= hits + 2
+    assert value(client, "kinserve_model_cache_entries") >= 1 and value(client, "kinserve_model_cache_bytes") > 0
+
+
+def test_store_errors_are_counted(tmp_path: Path) -> None:
+    (tmp_path / "file").write_text("")
+    with TestClient(create_app(Settings(data_dir=tmp_path / "file" / "data"))) as c:
+        before = value(c, "kinserve_store_errors_total", backend="dir", error="unavailable")
+        assert c.get("/robots").status_code == 503
+        assert value(c, "kinserve_store_errors_total", backend="dir", error="unavailable") == before + 1
+
+
+def test_metrics_need_the_token_only_where_compute_does(tmp_path: Path) -> None:
+    with TestClient(create_app(Settings(data_dir=tmp_path, api_token="s3cret"))) as c:  # type: ignore[arg-type]
+        assert c.get("/metrics").status_code == 200
+    with TestClient(create_app(Settings(data_dir=tmp_path, api_token="s3cret", protect_compute=True))) as c:  # type: ignore[arg-type]
+        assert c.get("/metrics").status_code == 401
+        assert c.get("/metrics", headers={"Authorization": "Bearer s3cret"}).status_code == 200
+    assert "/metrics" not in TestClient(create_app(Settings(data_dir=tmp_path))).get("/openapi.json").json()["paths"]
+
+
+@pytest.mark.parametrize(
+    ("sent", "echoed"),
+    [("abc-123_X.y:z", True), ("0f8fad5b-d9cb-469f-a165-70867728950e", True), ("has space", False), ("x" * 129, False), ("ü", False)],
+)
+def test_a_safe_request_id_is_echoed_and_any_other_replaced(client: TestClient, sent: str, echoed: bool) -> None:
+    r = client.get("/health", headers={"X-Request-ID": sent.encode("utf-8")})  # type: ignore[dict-item]
+    rid = r.headers["x-request-id"]
+    assert (rid == sent) is echoed
+    if not echoed:
+        assert re.fullmatch(r"[0-9a-f]{32}", rid), rid
+
+
+def test_each_request_gets_an_id_that_is_returned_and_logged(client: TestClient, caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.INFO, logger="kinserve.access")
+    ids = {client.get("/robots/ur5").headers["x-request-id"] for _ in range(3)}
+    assert len(ids) == 3 and all(re.fullmatch(r"[0-9a-f]{32}", i) for i in ids)
+    logged = [rec for rec in caplog.records if rec.name == "kinserve.access"]
+    assert {getattr(rec, "route", None) for rec in logged} == {"/robots/{robot_id}"}
+    assert all(getattr(rec, "status", None) == 200 for rec in logged)
+    token = REQUEST_ID.set("req-1")
+    try:
+        rec = logging.LogRecord("kinserve.store", logging.WARNING, __file__, 1, "store %s", ("down",), None)
+        RequestIdFilter().filter(rec)
+    finally:
+        REQUEST_ID.reset(token)
+    assert rec.request_id == "req-1"  # type: ignore[attr-defined]
+
+
+def test_json_logs_are_one_object_per_line_with_the_request_fields() -> None:
+    rec = logging.LogRecord("kinserve.access", logging.INFO, __file__, 1, "%s %s %d", ("GET", "/health", 200), None)
+    rec.request_id, rec.route, rec.status, rec.duration_ms = "abc", "/health", 200, 0.42  # type: ignore[attr-defined]
+    line = JsonFormatter().format(rec)
+    assert "\n" not in line
+    out = json.loads(line)
+    assert out["message"] == "GET /health 200" and out["level"] == "info" and out["logger"] == "kinserve.access"
+    assert out["request_id"] == "abc" and out["route"] == "/health" and out["status"] == 200 and out["duration_ms"] == 0.42
+    assert log_config("json", "info")["formatters"]["main"] == {"()": "app.logs.JsonFormatter"}
+
+
+def test_a_server_with_json_logs_writes_each_request_as_json_with_its_id(tmp_path: Path) -> None:
+    with live_server(tmp_path, env={"KINSERVE_LOG_FORMAT": "json", "KINSERVE_LOG_LEVEL": "info"}) as server:
+        r = httpx.post(f"{server.url}/robots/ur5/fk", json={"q": [0] * 6}, headers={"X-Request-ID": "trace-42"}, timeout=30)
+        assert r.status_code == 200 and r.headers["x-request-id"] == "trace-42"
+        deadline = time.monotonic() + 10
+        while "trace-42" not in server.stderr.read_text() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        lines = [json.loads(line) for line in server.stderr.read_text().splitlines() if line.startswith("{")]
+    [access] = [line for line in lines if line.get("request_id") == "trace-42"]
+    assert access["logger"] == "kinserve.access" and access["route"] == FK and access["status"] == 200
+    assert access["path"] == "/robots/ur5/fk" and access["duration_ms"] > 0
+    assert any(line["logger"].startswith("uvicorn") for line in lines)  # the server's own lines are JSON too
