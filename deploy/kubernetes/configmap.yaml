@@ -1,0 +1,18 @@
+# Settings every replica reads (KINSERVE_* variables; see the README's Configuration table).
+apiVersion: v1
+kind: ConfigMap
+metadata:
+  name: kinserve
+  labels: {app.kubernetes.io/name: kinserve}
+data:
+  KINSERVE_STORE: "s3://kinserve/robots-v1"          # the bucket (and prefix) every replica shares
+  KINSERVE_S3_ENDPOINT_URL: "http://seaweedfs-s3:8333" # remove for AWS S3; any S3-compatible store otherwise
+  AWS_REGION: "us-east-1"
+  KINSERVE_STORE_TTL: "5"                            # a delete through one replica is 404 on all within 5 s
+  KINSERVE_STORE_TIMEOUT: "5"
+  KINSERVE_WORKERS: "1"                              # one process per pod: replicas scale out, /metrics is whole
+  KINSERVE_COMPUTE_THREADS: "2"
+  KINSERVE_MODEL_CACHE_BYTES: "268435456"            # 256 MiB of built models per pod
+  KINSERVE_MAX_WORK_BYTES: "134217728"               # 128 MiB of working memory per request
+  KINSERVE_LOG_FORMAT: "json"
+  KINSERVE_LOG_LEVEL: "info"
