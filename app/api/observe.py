@@ -52,7 +52,8 @@ class Observe:
         start = time.perf_counter()
         rid = request_id(scope)
         token = REQUEST_ID.set(rid)
-        method = scope["method"] if scope["method"] in METHODS else "other"
+        sent_method = scope["method"][:16]  # read now: HeadAsGet turns HEAD into GET in the scope
+        method = sent_method if sent_method in METHODS else "other"
         status = 500  # if the app fails before it answers, the server answers 500
         header = (b"x-request-id", rid.encode("ascii"))
 
@@ -74,10 +75,10 @@ class Observe:
                 path = route_path(scope)[:200]
                 log.info(
                     "%s %s %d %.1f ms",
-                    scope["method"][:16],
+                    sent_method,
                     path,
                     status,
                     elapsed * 1e3,
-                    extra={"method": scope["method"][:16], "path": path, "route": route, "status": status, "duration_ms": round(elapsed * 1e3, 3)},
+                    extra={"method": sent_method, "path": path, "route": route, "status": status, "duration_ms": round(elapsed * 1e3, 3)},
                 )
             REQUEST_ID.reset(token)
