@@ -9,7 +9,8 @@ Panda URDF into the bucket through the first replica, then:
 
 1. **throughput**: ``--clients`` keep-alive connections (in two client processes) post a 10-configuration
    ``/jacobian`` of the stored robots for ``--seconds``, first all to replica A, then half to A and half to
-   B (client-side round robin, no proxy in the way);
+   B (client-side round robin, no proxy in the way); and, for comparison, to one replica keeping the same
+   robots in a data directory;
 2. **cold cache**: a third replica starts and answers one request for a built-in robot (the process's own
    first-request costs, no store); then the first request for each stored robot there reads its record
    from the bucket and builds the model, the next ones are warm; both are timed, with the store's share
@@ -134,6 +135,16 @@ def cold(url: str, robot_id: str, body: bytes) -> dict[str, float]:
     }
 
 
+def load_robots(url: str, sources: list[dict[str, Any]]) -> list[tuple[str, bytes]]:
+    """Load each source through ``url``; the (path, body) of a 10-configuration /jacobian of each."""
+    bodies = []
+    for source in sources:
+        robot = httpx.post(f"{url}/robots", json=source, timeout=60).json()
+        batch = {"qs": [[0.01 * (k + j) for j in range(robot["dof"])] for k in range(10)]}
+        bodies.append((f"/robots/{robot['id']}/jacobian", json.dumps(batch).encode()))
+    return bodies
+
+
 def main() -> None:
     cli = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     cli.add_argument("--seconds", type=float, default=10.0)
@@ -148,16 +159,16 @@ def main() -> None:
         a = stack.enter_context(live_server(Path(tmp) / "a", env=env))
         b = stack.enter_context(live_server(Path(tmp) / "b", env=env))
         urdf = {"urdf": panda.path.read_text(), "tip_frame": panda.tip_frame}
-        bodies = []
-        for source in ({"dh": DH6}, urdf):
-            robot = httpx.post(f"{a.url}/robots", json=source, timeout=60).json()
-            batch = {"qs": [[0.01 * (k + j) for j in range(robot["dof"])] for k in range(10)]}
-            bodies.append((f"/robots/{robot['id']}/jacobian", json.dumps(batch).encode()))
+        bodies = load_robots(a.url, [{"dh": DH6}, urdf])
         (dh_path, _), (panda_path, _) = bodies
         dh_id, panda_id = dh_path.split("/")[2], panda_path.split("/")[2]
         throughput([a.url, b.url], bodies, args.clients, 2.0)  # warm-up: both replicas build both robots
         one = throughput([a.url], bodies, args.clients, args.seconds)
         two = throughput([a.url, b.url], bodies, args.clients, args.seconds)
+        with live_server(Path(tmp) / "dir") as local:  # the same, robots in a data directory (no object store)
+            local_bodies = load_robots(local.url, [{"dh": DH6}, urdf])
+            throughput([local.url], local_bodies, args.clients, 2.0)
+            one_dir = throughput([local.url], local_bodies, args.clients, args.seconds)
         fresh = stack.enter_context(live_server(Path(tmp) / "c", env=env))
         process_first = cold(fresh.url, "ur5", json.dumps({"qs": [[0.1] * 6] * 10}).encode())  # a built-in: no store
         cold_dh = cold(fresh.url, dh_id, bodies[0][1])
@@ -174,6 +185,8 @@ def main() -> None:
         "one_replica": one,
         "two_replicas": two,
         "two_over_one": round(two["requests_per_s"] / one["requests_per_s"], 2),
+        "one_replica_data_directory": one_dir,
+        "object_store_over_data_directory": round(one["requests_per_s"] / one_dir["requests_per_s"], 2),
         "fresh_replica_first_request_builtin_ur5": process_first,
         "cold_first_request": {"dh6": cold_dh, "panda_urdf": cold_panda},
     }
