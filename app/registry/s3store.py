@@ -224,7 +224,7 @@ class S3Store:
     def ids(self) -> list[str]:
         """Ids of the records, oldest first, less the versions known to be unusable; the listing pages through the bucket."""
         stamped = []
-        start = time.perf_counter()
+        start, asked = time.perf_counter(), time.monotonic()  # what the listing shows was true when it was asked
         try:
             pages = self.client.get_paginator("list_objects_v2").paginate(
                 Bucket=self.bucket, Prefix=self._records, PaginationConfig={"PageSize": self.page_size}
@@ -246,6 +246,8 @@ class S3Store:
         finally:
             STORE_SECONDS.labels("list").observe(time.perf_counter() - start)
         self._health = (len(stamped), "ok", time.monotonic())
+        for _, stem in stamped:  # seen: GET /robots need not ask again for each
+            self._seen[stem] = max(self._seen.get(stem, asked), asked)
         return [stem for _, stem in sorted(stamped)]
 
     def _probe(self) -> None:
