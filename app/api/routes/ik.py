@@ -10,7 +10,7 @@ solver is :mod:`app.kinematics.ik`.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Annotated, Any
 
 import numpy as np
@@ -25,9 +25,12 @@ from .. import cost
 from ..bodies import accepts_npy, compute_robot, is_npy_body, joint_values, read_json
 from ..examples import IK as IK_EXAMPLES
 from ..examples import ROBOT_ID, ROBOT_ID_DOC
+from ..offload import INLINE_BUDGET_US
 from ..responses import Answer
 from ..schemas import COMPUTE_ERRORS, IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs, errors
 from .compute import run
+
+MAX_TARGET_DISTANCE = 1e100  # m: ‖e‖² of a farther target overflows float64 (at ~1.3e154 m), and with it the damping
 
 router = APIRouter(prefix="/robots/{robot_id}", tags=["kinematics"])
 
@@ -72,6 +75,13 @@ async def ik_call(request: Request, robot_id: Annotated[str, Path(description=RO
     else:
         assert body.target is not None
         targets = matrix_from_pose(vars(body.target), "target")[None]
+    far = np.flatnonzero(np.abs(targets[:, :3, 3]).max(axis=1) > MAX_TARGET_DISTANCE)
+    if far.size:
+        where = "target" if body.targets is None else f"targets[{far[0]}]"
+        raise InvalidInput(
+            f"{where}: translation {targets[far[0], :3, 3].tolist()} m is beyond ±{MAX_TARGET_DISTANCE:g} m, where the squared "
+            "pose error would overflow; give the target in metres"
+        )
     return IKCall(robot, settings, body, targets, request.url.path)
 
 
@@ -128,7 +138,7 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
     both within `tolerance` (default 1e-6 m, 1e-6 rad, on the error itself, not on ½eᵀe like the toolbox's `tol`)
     and the joints within their limits. A target nobody can reach is an answer: status 200, `success` false, the
     best q found and a `reason` (joint limits, target out of reach, iteration limit). Continuous joints answer
-    angles in (−π, π]. JSON only (no `.npy` body or answer). 413 before any work when targets × max_iterations ×
+    angles in (−π, π]. A target translation beyond ±1e100 m answers 422 (its squared error would overflow). JSON only (no `.npy` body or answer). 413 before any work when targets × max_iterations ×
     (restarts + 1) would exceed KINSERVE_MAX_COMPUTE_SECONDS, or `targets` exceeds KINSERVE_MAX_BATCH.
     """
     robot, body = call.robot, call.body
@@ -148,8 +158,19 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
         random_seed=body.random_seed,
     )
 
+    path = body.seed_from_previous and B > 1
+    estimate = cost.ik(B, robot.dof, body.max_iterations, body.restarts + 1)
+    first: ik.Attempt | None = None
+    if B == 1 and cost.ik_first_attempt(robot.dof, body.max_iterations) <= INLINE_BUDGET_US:
+        # the first attempt from the seed usually answers: run it inline (its few steps cost less than the
+        # hop to the compute pool, 0.3–1 ms) and leave only the restarts, when needed, to the pool
+        cost.check(estimate, call.settings, call.describe())
+        first = ik.first_attempt(robot, problem)
+        if first.success or problem.restarts == 0:
+            estimate = replace(estimate, compute_us=cost.POSE_US)
+
     def compute() -> Answer:
-        res = ik.solve_path(robot, problem) if body.seed_from_previous and B > 1 else ik.solve(robot, problem)
+        res = ik.solve_path(robot, problem) if path else ik.solve(robot, problem, first)
         fields = {
             "q": res.Q,
             "success": res.success.tolist(),
@@ -162,4 +183,4 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
         }
         return Answer(fields, {"joint_names": robot.joint_names})
 
-    return await run(request, call, cost.ik(B, robot.dof, body.max_iterations, body.restarts + 1), compute)
+    return await run(request, call, estimate, compute)
