@@ -8,12 +8,15 @@ import os
 import uvicorn
 
 from .config import get_settings
+from .logs import log_config
 from .server import PROTOCOL_PATH, raise_nofile_limit
 
 EPILOG = """\
 Every other setting is a KINSERVE_* environment variable (limits, API token, CORS origins…; see the README's
 Configuration table), read by each worker. Once started: the API at http://HOST:PORT/robots…, the page at /,
-browsable API docs at /docs (Swagger UI) and /redoc (ReDoc), served from the package, no internet needed.
+browsable API docs at /docs (Swagger UI) and /redoc (ReDoc), served from the package, no internet needed;
+Prometheus metrics at /metrics. KINSERVE_STORE=s3://bucket/prefix keeps robots in an S3-compatible object store
+that several replicas share (KINSERVE_S3_ENDPOINT_URL and the AWS_* variables say where and as whom).
 
 examples:
   kinserve                                    # 127.0.0.1:8000, robots kept in ./data
@@ -76,7 +79,8 @@ def main(argv: list[str] | None = None) -> None:
         port=args.port,
         workers=args.workers,
         log_level=args.log_level,
-        access_log=args.log_level.lower() in ("debug", "info", "trace"),  # formatted per request even when dropped
+        access_log=False,  # kinserve.access logs each request instead, with its X-Request-ID (app/api/observe.py)
+        log_config=log_config(settings.log_format, args.log_level),
         timeout_graceful_shutdown=5,
         http=PROTOCOL_PATH,  # httptools + head size limit, head/body deadlines, connection cap (app/server.py)
         timeout_keep_alive=settings.keepalive_timeout,
