@@ -47,7 +47,6 @@ STATIONARY = 1e-3  # ‖Aᵀe‖ ≤ this·‖A‖·‖e‖: the best configurat
 UNBOUNDED_PRISMATIC = 1.0  # m either side of the seed for random restarts of a prismatic joint without limits
 TWO_PI = 2.0 * np.pi
 MIN_LANES = 128  # attempts kept running at once while targets restart (see _top_up)
-_EYE = [np.eye(k) for k in range(7)]
 FANOUT = 8  # random attempts started at once when one fails (fewer sequential rounds for a hard target)
 
 
@@ -223,7 +222,7 @@ def _dls_step(A: np.ndarray, e: np.ndarray) -> np.ndarray:
     """:func:`dls_steps` for one target, A (k, n), e (k,): A·Aᵀ + λI is symmetric positive definite, so
     Eigen's Cholesky (eigenpy, Pinocchio's own binding: 2 µs against numpy's 8 µs for a 6×6) solves it."""
     M = A @ A.T
-    M += (DAMPING * float(e @ e) + LAMBDA_MIN) * _EYE[len(M)]
+    M.flat[:: len(M) + 1] += DAMPING * float(e @ e) + LAMBDA_MIN
     llt = eigenpy.LLT(M)
     dq = A.T @ (llt.solve(e) if llt.info() == eigenpy.ComputationInfo.Success else np.linalg.solve(M, e))
     biggest = float(np.abs(dq).max())

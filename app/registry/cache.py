@@ -38,6 +38,11 @@ class ByteLRU(Generic[V]):
     def __len__(self) -> int:
         return len(self._entries)
 
+    def keys(self) -> list[str]:
+        """The cached keys, least recently used first."""
+        with self._lock:
+            return list(self._entries)
+
     def __contains__(self, key: str) -> bool:
         return key in self._entries
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Callable, Mapping
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,7 @@ __all__ = ["Registry", "StoreFull", "content_id", "model_bytes", "record_bytes",
 
 DATA_COPIES = DATA_POOL_SIZE + MODEL_POOL_SIZE  # pin.Data kept per robot: its pool, and one per idle pin.ModelPool
 DEFAULT_MODEL_CACHE_BYTES = 512 << 20
+SUMMARY_CACHE_BYTES = 64 << 20  # listed robots' descriptions (≤ 70 kB each, even at the URDF limits: 1000 entries fit)
 
 
 def model_bytes(model: pin.Model, data_copies: int = DATA_COPIES) -> int:
@@ -83,6 +85,7 @@ class Registry:
         self.max_robots = max_robots
         self.model_cache_bytes = model_cache_bytes
         self._cache: ByteLRU[Robot] = ByteLRU(model_cache_bytes, self.robot_bytes)
+        self._summaries: ByteLRU[dict[str, Any]] = ByteLRU(SUMMARY_CACHE_BYTES, lambda d: len(json.dumps(d)))
 
     # -- building -------------------------------------------------------------
     def _build(self, record: RobotRecord) -> Robot:
@@ -168,14 +171,25 @@ class Registry:
         record = self.store.read(robot_id)
         if record is not None:
             return self._cached(robot_id, lambda: self._build_stored(record))
-        raise unknown("robot", robot_id, [*self.store.ids(), *catalog()])
+        raise unknown("robot", robot_id, [*self._seen_ids(), *catalog()])
 
-    def loaded(self) -> list[tuple[str, Robot]]:
-        """Every stored robot that still builds, oldest first (503 if the data directory cannot be read)."""
+    def _seen_ids(self) -> list[str]:
+        """Ids this process has used lately (for a 404's close matches): no store call, so a stream of unknown ids
+        costs the object store nothing."""
+        return list(dict.fromkeys([*self._summaries.keys(), *self._cache.keys()]))
+
+    def listing(self, describe: Callable[[str, Robot], dict[str, Any]]) -> list[dict[str, Any]]:
+        """``describe(id, robot)`` of every stored robot that still builds, oldest first (503 if the store cannot
+        be read). Each robot is built and described once per process: descriptions are kept apart from the
+        models (in ``SUMMARY_CACHE_BYTES``), so a listing does not rebuild what the model cache has evicted."""
+
+        def described(robot_id: str) -> dict[str, Any]:
+            return describe(robot_id, self.cached(robot_id) or self.get(robot_id))
+
         out = []
         for robot_id in self.store.ids():
             try:
-                out.append((robot_id, self.cached(robot_id) or self.get(robot_id)))
+                out.append(self._summaries.get_or_build(robot_id, partial(described, robot_id)))
             except (NotFound, TooLarge):  # unusable (logged where found), over the model budget, or deleted meanwhile
                 continue
         return out
@@ -219,7 +233,8 @@ class Registry:
         removed = self.store.delete(robot_id)
         if robot_id not in catalog():
             self._cache.discard(robot_id)
+        self._summaries.discard(robot_id)
         if not removed:
             if robot_id in catalog():
                 raise NotFound(f"built-in robot {robot_id!r} is not loaded, so there is nothing to delete")
-            raise unknown("robot", robot_id, self.store.ids())
+            raise unknown("robot", robot_id, self._seen_ids())

@@ -160,7 +160,7 @@ def test_the_cache_stays_within_its_budget_and_evicted_robots_rebuild(tmp_path: 
     assert registry.cached(ids[0]) is None and registry.cached("ur5") is None  # built-ins are evicted too
     assert registry.get(ids[0]).dof == 6 and registry.builtin("ur5").dof == ur5.dof  # rebuilt on demand
     assert registry.cache_info()["entries"] == 3
-    assert [robot_id for robot_id, _ in registry.loaded()] == ids
+    assert [d["id"] for d in registry.listing(lambda robot_id, robot: {"id": robot_id, "dof": robot.dof})] == ids
     assert registry.cache_info()["bytes"] <= info["max_bytes"]
 
 

@@ -139,7 +139,7 @@ async def upload_robot(
 )
 def list_robots(registry: RegistryDep) -> Response:
     """The summary of every robot loaded into the data directory (built-ins answer by name without being listed)."""
-    return NumpyJSONResponse([summary(robot_id, robot) for robot_id, robot in registry.loaded()])
+    return NumpyJSONResponse(registry.listing(summary))
 
 
 @router.get(
