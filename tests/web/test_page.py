@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -19,7 +20,8 @@ import pytest
 from ..live import LiveServer, live_server
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-ARTIFACTS = Path(__file__).parent / "artifacts"
+# Screenshots go to a temporary folder; KINSERVE_ARTIFACTS=tests/web/artifacts refreshes the committed examples.
+ARTIFACTS = Path(os.environ.get("KINSERVE_ARTIFACTS") or Path(tempfile.gettempdir()) / "kinserve-artifacts")
 # WebGL without a GPU: ANGLE on SwiftShader (Chromium's software Vulkan), asked for explicitly, since the automatic
 # fallback to it is deprecated and warns.
 ARGS = [

@@ -74,7 +74,7 @@ class Page:
         assert widths[0] <= widths[1], widths
 
     def shoot(self, name: str) -> None:
-        """A viewport screenshot (JPEG: a few tens of kB) to tests/web/artifacts/."""
+        """A viewport screenshot (JPEG: a few tens of kB) to ARTIFACTS (see test_page)."""
         ARTIFACTS.mkdir(exist_ok=True)
         self.page.wait_for_timeout(150)  # one more animation frame drawn
         path = ARTIFACTS / f"{name}.jpg"
