@@ -174,9 +174,10 @@ class Registry:
         raise unknown("robot", robot_id, [*self._seen_ids(), *catalog()])
 
     def _seen_ids(self) -> list[str]:
-        """Ids this process has used lately (for a 404's close matches): no store call, so a stream of unknown ids
-        costs the object store nothing."""
-        return list(dict.fromkeys([*self._summaries.keys(), *self._cache.keys()]))
+        """Stored robots this process has used lately (for a 404's close matches): no store call, so a stream of
+        unknown ids costs the object store nothing."""
+        builtins = catalog()
+        return [i for i in dict.fromkeys([*self._summaries.keys(), *self._cache.keys()]) if i not in builtins]
 
     def listing(self, describe: Callable[[str, Robot], dict[str, Any]]) -> list[dict[str, Any]]:
         """``describe(id, robot)`` of every stored robot that still builds, oldest first (503 if the store cannot
@@ -237,4 +238,4 @@ class Registry:
         if not removed:
             if robot_id in catalog():
                 raise NotFound(f"built-in robot {robot_id!r} is not loaded, so there is nothing to delete")
-            raise unknown("robot", robot_id, self._seen_ids())
+            raise unknown("robot", robot_id, self.store.ids())
