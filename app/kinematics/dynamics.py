@@ -110,26 +110,18 @@ def gravity_torques(model: pin.Model, data: pin.Data, q: np.ndarray, payload: Pa
     return inverse_dynamics(model, data, q, zero, zero, payload)
 
 
-def upper_mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
-    """CRBA's M(q) (nv, nv); only its upper triangle is meaningful (see :func:`symmetric`)."""
-    return np.array(pin.crba(model, data, q)).reshape(model.nv, model.nv)
+def mass_matrices(model: pin.Model, data: pin.Data, Q: np.ndarray) -> np.ndarray:
+    """CRBA's M at every configuration of ``Q`` (B, nq): (B, nv, nv), symmetric, read-only.
 
-
-def upper_mass_matrices(model: pin.Model, data: pin.Data, Q: np.ndarray) -> np.ndarray:
-    """CRBA's M at every configuration of ``Q`` (B, nq): (B, nv, nv), upper triangles meaningful.
-
-    One ``crba`` per configuration, its answer copied out as bytes (the cheapest copy from Python: 2.3 µs per
-    UR5 configuration against 2.8 µs assigning into a preallocated array, measured).
+    Pinocchio's Python ``crba`` answers the full symmetric matrix (its binding mirrors the upper triangle that
+    the C++ algorithm fills, ``make_symmetric``, and returns a copy), so nothing is mirrored here; the tests
+    check M symmetric on every built-in robot. One ``crba`` per configuration, each answer copied out as bytes
+    and joined: 1.13 ms for 1000 UR5 configurations against 1.03 ms for the bare loop and 1.35 ms assigning
+    into a preallocated (B, nv, nv) array (measured).
     """
     crba, n = pin.crba, model.nv
-    raw = b"".join([crba(model, data, q).tobytes() for q in Q])  # each tobytes() before the next call
-    return np.frombuffer(raw, dtype=np.float64).reshape(len(Q), n, n)  # read-only: callers build new arrays from it
-
-
-def symmetric(M_upper: np.ndarray) -> np.ndarray:
-    """The full symmetric matrices of (…, n, n) upper triangles."""
-    upper = np.triu(M_upper)
-    return upper + np.swapaxes(np.triu(M_upper, 1), -1, -2)
+    raw = b"".join([crba(model, data, q).tobytes() for q in Q])
+    return np.frombuffer(raw, dtype=np.float64).reshape(len(Q), n, n)
 
 
 def payload_mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray, payload: Payload) -> np.ndarray:
@@ -141,7 +133,7 @@ def payload_mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray, payload
 
 def mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray, payload: Payload | None = None) -> np.ndarray:
     """M(q) (nv, nv), symmetric, the payload included."""
-    M = symmetric(upper_mass_matrix(model, data, q))
+    M = pin.crba(model, data, q)  # full and symmetric: see mass_matrices
     if payload is not None:
         M += payload_mass_matrix(model, data, q, payload)
     return M

@@ -264,10 +264,9 @@ def mass_matrices(robot: Robot, Q: np.ndarray, payload: PayloadIn | None = None)
     model, body = _dynamics_model(robot, None, payload)
     Q_pin = robot.configurations(Q)
     with robot.data() as data:
-        M = dyn.symmetric(dyn.upper_mass_matrices(model, data, Q_pin))
+        M = dyn.mass_matrices(model, data, Q_pin)
         if body is not None:
-            for b, q in enumerate(Q_pin):
-                M[b] += dyn.payload_mass_matrix(model, data, q, body)
+            M = M + np.array([dyn.payload_mass_matrix(model, data, q, body) for q in Q_pin]).reshape(M.shape)
     return M
 
 
