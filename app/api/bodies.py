@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Annotated, Any, Generic, Protocol, TypeVar
@@ -209,10 +210,19 @@ def count_message(robot: Robot, field: str, n: int) -> str:
 
 
 # ----------------------------------------------------------------------------- .npy
-def read_npy(raw: bytes, max_batch: int) -> np.ndarray:
-    """The array of an ``.npy`` body, its header checked (dtype, shape, batch limit, length) before allocation."""
-    if not raw.startswith(NPY_MAGIC):
-        raise InvalidInput("the application/x-npy body is not a .npy file (no \\x93NUMPY header); send the output of numpy.save")
+# What numpy.save writes for a float64 C-order (dof,) or (B, dof) array (format 1.0): parsed here in 1 µs,
+# where numpy's header reader (ast.literal_eval) takes 25 µs. Anything else goes to numpy's reader.
+F8_HEADER = re.compile(rb"\{'descr': '<f8', 'fortran_order': False, 'shape': \((\d+)(?:, (\d+))?,?\), \} *\n")
+
+
+def parse_npy_header(raw: bytes) -> tuple[tuple[int, ...], bool, np.dtype[Any], int]:
+    """(shape, Fortran order, dtype, data offset) of an ``.npy`` body that starts with the magic string."""
+    if raw[6:8] == b"\x01\x00":
+        end = 10 + int.from_bytes(raw[8:10], "little")
+        match = F8_HEADER.fullmatch(raw, 10, end)
+        if match is not None:
+            shape = tuple(int(d) for d in match.groups() if d is not None)
+            return shape, False, np.dtype(np.float64), end
     stream = io.BytesIO(raw)
     try:
         version = np.lib.format.read_magic(stream)
@@ -220,6 +230,14 @@ def read_npy(raw: bytes, max_batch: int) -> np.ndarray:
         shape, fortran, dtype = read_header(stream, max_header_size=10_000)
     except (ValueError, OSError, EOFError, SyntaxError) as exc:
         raise InvalidInput(f"the application/x-npy body is not a .npy array ({exc}); send the output of numpy.save") from None
+    return shape, fortran, dtype, stream.tell()
+
+
+def read_npy(raw: bytes, max_batch: int) -> np.ndarray:
+    """The array of an ``.npy`` body, its header checked (dtype, shape, batch limit, length) before allocation."""
+    if not raw.startswith(NPY_MAGIC):
+        raise InvalidInput("the application/x-npy body is not a .npy file (no \\x93NUMPY header); send the output of numpy.save")
+    shape, fortran, dtype, offset = parse_npy_header(raw)
     if dtype.hasobject or dtype.kind not in "fiu":
         raise InvalidInput(f"the .npy body holds {dtype}; expected real numbers (float64)")
     if len(shape) not in (1, 2) or any(d < 0 for d in shape):
@@ -227,13 +245,13 @@ def read_npy(raw: bytes, max_batch: int) -> np.ndarray:
     if len(shape) == 2 and shape[0] > max_batch:
         raise TooLarge(f"qs (the .npy body) has {shape[0]} configurations; the limit (KINSERVE_MAX_BATCH) is {max_batch}")
     count = math.prod(shape)
-    data_bytes = len(raw) - stream.tell()
+    data_bytes = len(raw) - offset
     if data_bytes != count * dtype.itemsize:
         raise InvalidInput(
             f"the application/x-npy body is not a .npy array (its header declares shape {shape} of {dtype}, "
             f"{count * dtype.itemsize} bytes, and {data_bytes} follow); send the output of numpy.save"
         )
-    array = np.frombuffer(raw, dtype=dtype, count=count, offset=stream.tell())
+    array = np.frombuffer(raw, dtype=dtype, count=count, offset=offset)
     return array.reshape(shape, order="F" if fortran else "C").astype(float)
 
 

@@ -123,3 +123,38 @@ def test_npy_body_batch_limit(tmp_path) -> None:  # type: ignore[no-untyped-def]
     with TestClient(create_app(Settings(data_dir=tmp_path, max_batch=10))) as small:
         r = small.post("/robots/ur5/jacobian", content=npy_bytes(np.zeros((11, 6))), headers=NPY_BODY)
     assert r.status_code == 413 and "KINSERVE_MAX_BATCH" in r.json()["detail"] and "10" in r.json()["detail"]
+
+
+@pytest.mark.parametrize(
+    "array",
+    [
+        np.random.default_rng(1).uniform(-3, 3, (7, 6)),  # what numpy.save writes for float64: the fast header path
+        np.random.default_rng(2).uniform(-3, 3, 6),
+        np.random.default_rng(3).uniform(-3, 3, (7, 6)).astype(np.float32),  # the rest: numpy's header reader
+        np.asfortranarray(np.random.default_rng(4).uniform(-3, 3, (7, 6))),
+        np.random.default_rng(5).uniform(-3, 3, (7, 6)).astype(">f8"),
+        np.arange(42, dtype=np.int64).reshape(7, 6),
+    ],
+    ids=["f8", "f8-single", "f4", "fortran", "big-endian", "int64"],
+)
+@pytest.mark.parametrize("version", [(1, 0), (2, 0)])
+def test_npy_body_reads_what_numpy_reads(array: np.ndarray, version: tuple[int, int]) -> None:
+    from app.api.bodies import read_npy
+
+    buffer = io.BytesIO()
+    np.lib.format.write_array(buffer, array, version=version)
+    raw = buffer.getvalue()
+    got = read_npy(raw, 100)
+    assert got.dtype == np.float64
+    np.testing.assert_array_equal(got, np.load(io.BytesIO(raw)).astype(float))
+
+
+@pytest.mark.parametrize("shape", [(1000, 6, 6), (6,), (3, 6), (0, 6), (2, 1, 4)])
+def test_npy_answer_is_what_numpy_save_writes(shape: tuple[int, ...]) -> None:
+    from app.api.responses import npy_response
+
+    array = np.random.default_rng(len(shape)).uniform(-1, 1, shape)
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    assert npy_response(array).body == buffer.getvalue()
+    assert npy_response(array.T).body == npy_response(np.ascontiguousarray(array.T)).body  # any layout in, C order out
