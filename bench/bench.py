@@ -1,15 +1,18 @@
 """Benchmark: the service over loopback HTTP against raw Pinocchio and the Robotics Toolbox, in one run.
 
-    python bench/bench.py            # full run (~4 minutes), table + bench/results/<date>.json
+    python bench/bench.py            # full run (~7 minutes), table + bench/results/<date>.json
     python bench/bench.py --quick    # fewer repetitions
+    KINSERVE_RTB_PATH=/dir python bench/bench.py   # the toolbox from a folder (see bench/peers.py)
 
-Prints µs per Jacobian in-process (raw Pinocchio; RTB DH and ETS if the
-`bench` extra is installed), single-request latency and requests/s at
+Prints µs per call in-process (raw Pinocchio: UR5 Jacobian, RNEA, CRBA; the
+toolbox's DH PUMA 560 ``jacob0`` (DH and ETS), ``rne`` and ``inertia`` if
+installed: bench/peers.py), single-request latency and requests/s at
 concurrency 1 and 8, batch throughput (configurations/s end to end, the
-client decoding with orjson) for /jacobian, /torques and /conditioning at
-batch sizes 1 to 10 000, with 1 and 2 workers (both servers up, measured in
-alternating rounds), and the ratios. Numbers are measured, not asserted: this
-is a script, not a test.
+client decoding with orjson or ``numpy.load``) for /jacobian, /torques,
+/conditioning, /inverse-dynamics and /mass-matrix at batch sizes 1 to
+10 000, with 1 and 2 workers (both servers up, measured in alternating
+rounds), and the ratios. Numbers are measured, not asserted: this is a
+script, not a test.
 """
 
 from __future__ import annotations
@@ -39,57 +42,31 @@ import pinocchio as pin
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from app.registry.registry import Registry  # noqa: E402
+from peers import in_process_us  # noqa: E402  (bench/peers.py: this folder is sys.path[0])
+
 from tests.live import live_server  # noqa: E402
 
 BATCHES = (1, 100, 1000, 10_000)
 ENDPOINTS = ("jacobian", "torques", "conditioning")
 NPY_ENDPOINTS = ("jacobian", "torques")  # answered as application/x-npy too
-# The UR5 Jacobian rows compared with raw Pinocchio and the toolbox, and their names in the ratios.
-JACOBIAN_ROWS = {
-    "jacobian": "json",
-    "jacobian (no pose)": "json_no_pose",
-    "jacobian (npy)": "npy_answer",
-    "jacobian (npy in+out)": "npy_both",
+DYNAMICS = ("inverse-dynamics", "mass-matrix")  # JSON, .npy answers, .npy both ways
+# The UR5 rows compared at a batch of 1000 with an in-process peer: row -> (name in the ratios, raw Pinocchio's
+# µs per configuration, the toolbox's µs per call, the toolbox peer's name in the ratios).
+RATIO_ROWS = {
+    "jacobian": ("json", "raw_pinocchio_jacobian_us", "rtb_ets_jacob0_us", "rtb_ets"),
+    "jacobian (no pose)": ("json_no_pose", "raw_pinocchio_jacobian_us", "rtb_ets_jacob0_us", "rtb_ets"),
+    "jacobian (npy)": ("npy_answer", "raw_pinocchio_jacobian_us", "rtb_ets_jacob0_us", "rtb_ets"),
+    "jacobian (npy in+out)": ("npy_both", "raw_pinocchio_jacobian_us", "rtb_ets_jacob0_us", "rtb_ets"),
+    **{
+        f"{ep}{variant}": (f"{ep.replace('-', '_')}_{slug}", raw, rtb, name)
+        for ep, raw, rtb, name in (
+            ("inverse-dynamics", "raw_pinocchio_rnea_us", "rtb_puma_rne_us", "rtb_rne"),
+            ("mass-matrix", "raw_pinocchio_crba_us", "rtb_puma_inertia_us", "rtb_inertia"),
+        )
+        for variant, slug in (("", "json"), (" (npy)", "npy_answer"), (" (npy in+out)", "npy_both"))
+    },
 }
-
-
-def per_call_us(fn, n: int) -> float:
-    fn()
-    best = float("inf")
-    for _ in range(5):
-        t = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = min(best, (time.perf_counter() - t) / n)
-    return best * 1e6
-
-
-def raw_pinocchio_us(quick: bool) -> float:
-    robot = Registry(Path(tempfile.mkdtemp())).builtin("ur5")
-    model, data = robot.model, robot.model.createData()
-    fid = robot.frame_id("tool0")
-    Q = robot.configurations(np.random.default_rng(0).uniform(-3, 3, (1000, 6)))
-
-    def loop() -> None:
-        for q in Q:
-            pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
-
-    return per_call_us(loop, 3 if quick else 10) / len(Q)
-
-
-def toolbox_us(quick: bool) -> dict[str, float | None]:
-    try:
-        import roboticstoolbox as rtb
-    except ImportError:
-        return {"rtb_dh_jacob0_us": None, "rtb_ets_jacob0_us": None}
-    puma = rtb.models.DH.Puma560()
-    ets = puma.ets()
-    q = puma.qn
-    return {
-        "rtb_dh_jacob0_us": per_call_us(lambda: puma.jacob0(q), 20 if quick else 100),
-        "rtb_ets_jacob0_us": per_call_us(lambda: ets.jacob0(q), 500 if quick else 3000),
-    }
+ID_QUERY = {"qdot": [0.1, 0.2, 0.3, 0.1, 0.2, 0.3], "qddot": [1, 0, 1, 0, 1, 0]}  # one q̇, q̈ for an .npy body
 
 
 class Client:
@@ -137,9 +114,15 @@ class Client:
         return chunk
 
 
-def request_for(endpoint: str, Q: np.ndarray, pose: bool = True, npy_body: bool = False) -> tuple[str, bytes, str]:
+def request_for(
+    endpoint: str, Q: np.ndarray, pose: bool = True, npy_body: bool = False, rates: np.ndarray | None = None
+) -> tuple[str, bytes, str]:
     """(path, body, content type) of a request for the configurations ``Q`` (B, 6), encoded as a numpy client
-    would: orjson straight from the array, or ``numpy.save`` for an application/x-npy body."""
+    would: orjson straight from the array, or ``numpy.save`` for an application/x-npy body.
+
+    /inverse-dynamics carries ``rates`` (2, B, 6), q̇ and q̈ per configuration, in a JSON body; an ``.npy``
+    body holds the qs only, with one q̇ and q̈ (:data:`ID_QUERY`) in the query string.
+    """
     extra: dict[str, object] = {"wrench": [0, 0, 10, 0, 0, 0]} if endpoint == "torques" else {}
     if not pose:
         extra["include_pose"] = False
@@ -147,8 +130,12 @@ def request_for(endpoint: str, Q: np.ndarray, pose: bool = True, npy_body: bool 
     if npy_body:
         buffer = io.BytesIO()
         np.save(buffer, Q[0] if len(Q) == 1 else Q)
+        extra |= ID_QUERY if endpoint == "inverse-dynamics" else {}
         query = "&".join(f"{k}={orjson.dumps(v).decode()}" for k, v in extra.items())
         return f"{path}?{query}" if query else path, buffer.getvalue(), "application/x-npy"
+    if rates is not None:
+        V, A = rates
+        extra |= {"qdot": V[0], "qddot": A[0]} if len(Q) == 1 else {"qdots": V, "qddots": A}
     key, value = ("q", Q[0]) if len(Q) == 1 else ("qs", Q)
     return path, orjson.dumps({key: value, **extra}, option=orjson.OPT_SERIALIZE_NUMPY), "application/json"
 
@@ -233,12 +220,14 @@ def batch_rate(
 ) -> float:
     """Configurations/s end to end: encoding the request, the round trip, decoding the answer."""
     client = Client(url)
-    Q = np.random.default_rng(size).uniform(-3, 3, (size, 6))
-    client.post(*request_for(endpoint, Q, pose, npy_body), npy=npy)
+    rng = np.random.default_rng(size)
+    Q = rng.uniform(-3, 3, (size, 6))
+    rates = rng.uniform(-1, 1, (2, size, 6)) if endpoint == "inverse-dynamics" else None
+    client.post(*request_for(endpoint, Q, pose, npy_body, rates), npy=npy)
     n, elapsed = 0, 0.0
     while elapsed < min_seconds or n < 3:
         t = time.perf_counter()
-        client.post(*request_for(endpoint, Q, pose, npy_body), npy=npy)
+        client.post(*request_for(endpoint, Q, pose, npy_body, rates), npy=npy)
         elapsed += time.perf_counter() - t
         n += 1
     return n * size / elapsed
@@ -253,16 +242,16 @@ def measure_round(url: str, quick: bool) -> dict[str, object]:
     for ep in NPY_ENDPOINTS:
         rates[f"{ep} (npy)"] = {str(n): batch_rate(url, ep, n, span, npy=True) for n in BATCHES}
         rates[f"{ep} (npy in+out)"] = {str(n): batch_rate(url, ep, n, span, npy=True, npy_body=True) for n in BATCHES}
+    for ep in DYNAMICS:
+        rates[ep] = {str(n): batch_rate(url, ep, n, span) for n in BATCHES}
+        rates[f"{ep} (npy)"] = {str(n): batch_rate(url, ep, n, span, npy=True) for n in BATCHES}
+        rates[f"{ep} (npy in+out)"] = {str(n): batch_rate(url, ep, n, span, npy=True, npy_body=True) for n in BATCHES}
     return {
         "latency": latency_samples(url, seconds),
         "requests_per_s_c1": throughput(url, 1, seconds),
         "requests_per_s_c8": throughput(url, 8, seconds),
         "batch_configs_per_s": rates,
     }
-
-
-def in_process_us(quick: bool) -> dict[str, float | None]:
-    return {"raw_pinocchio_jacobian_us": raw_pinocchio_us(quick), **toolbox_us(quick)}
 
 
 def measure_services(quick: bool, rounds: int) -> tuple[dict[str, float | None], dict[int, dict[str, object]]]:
@@ -328,37 +317,33 @@ def main() -> None:
     result.update(peers)
     result["service"] = {str(w): s for w, s in services.items()}
 
-    raw = peers["raw_pinocchio_jacobian_us"]
-    ets = peers["rtb_ets_jacob0_us"]
-    assert raw is not None
     one = services[1]
     rows = one["batch_configs_per_s"]
     ratios: dict[str, float | None] = {}
-    for row, slug in JACOBIAN_ROWS.items():
+    for row, (slug, raw_key, rtb_key, rtb_name) in RATIO_ROWS.items():
         rate = rows[row]["1000"]  # type: ignore[index]
-        ratios[f"batch1000_{slug}_vs_raw_pinocchio"] = rate / (1e6 / raw)
-        ratios[f"batch1000_{slug}_vs_rtb_ets"] = None if ets is None else rate / (1e6 / ets)
+        raw, rtb = peers[raw_key], peers[rtb_key]
+        ratios[f"batch1000_{slug}_vs_raw_pinocchio"] = None if raw is None else rate * raw / 1e6
+        ratios[f"batch1000_{slug}_vs_{rtb_name}"] = None if rtb is None else rate * rtb / 1e6
     ratios["two_workers_vs_one_c8"] = services[2]["requests_per_s_c8"] / one["requests_per_s_c8"]  # type: ignore[operator]
     result["ratios"] = ratios
 
     print(f"machine: {result['machine']}, pinocchio {pin.__version__}")
-    print(f"in-process µs per UR5/PUMA Jacobian: raw Pinocchio {raw:.2f}", end="")
-    if ets is not None:
-        print(f", RTB DH {result['rtb_dh_jacob0_us']:.1f}, RTB ETS {ets:.2f}")
-    else:
-        print(" (RTB not installed: pip install -e '.[bench]')")
+    print("in-process µs (raw Pinocchio: per UR5 configuration, batch 1000; toolbox: per PUMA 560 call):")
+    for key, value in peers.items():
+        print(f"  {key:<32} {'n/a (pip install -e .[bench], or KINSERVE_RTB_PATH)' if value is None else f'{value:.2f}'}")
     for w, s in services.items():
         lat = s["latency_c1"]
         print(
             f"\n{w} worker(s): single /jacobian p50 {lat['p50_ms']:.3f} ms, p99 {lat['p99_ms']:.3f} ms; "  # type: ignore[index]
             f"requests/s c1 {s['requests_per_s_c1']:.0f}, c8 {s['requests_per_s_c8']:.0f}"
         )
-        print(f"  {'configs/s':<24}" + "".join(f"{b:>12}" for b in BATCHES))
+        print(f"  {'configs/s':<30}" + "".join(f"{b:>12}" for b in BATCHES))
         for ep, row in s["batch_configs_per_s"].items():  # type: ignore[attr-defined]
-            print(f"  {ep:<24}" + "".join(f"{row[str(b)]:>12.0f}" for b in BATCHES))
+            print(f"  {ep:<30}" + "".join(f"{row[str(b)]:>12.0f}" for b in BATCHES))
     print("\nratios:")
     for key, value in ratios.items():
-        print(f"  {key:<40} {'n/a' if value is None else f'{value:.3f}'}")
+        print(f"  {key:<56} {'n/a' if value is None else f'{value:.3f}'}")
 
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"bench-{datetime.now(UTC):%Y%m%dT%H%M%SZ}.json"
