@@ -313,7 +313,9 @@ def main() -> None:
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
         "pinocchio": pin.__version__,
     }
+    load_before = os.getloadavg()  # the machine may be shared: say how busy it was
     peers, services = measure_services(args.quick, args.rounds)
+    result["load_average_1_5_15_min"] = {"start": load_before, "end": os.getloadavg()}
     result.update(peers)
     result["service"] = {str(w): s for w, s in services.items()}
 
@@ -328,7 +330,7 @@ def main() -> None:
     ratios["two_workers_vs_one_c8"] = services[2]["requests_per_s_c8"] / one["requests_per_s_c8"]  # type: ignore[operator]
     result["ratios"] = ratios
 
-    print(f"machine: {result['machine']}, pinocchio {pin.__version__}")
+    print(f"machine: {result['machine']}, pinocchio {pin.__version__}, load average {result['load_average_1_5_15_min']}")
     print("in-process µs (raw Pinocchio: per UR5 configuration, batch 1000; toolbox: per PUMA 560 call):")
     for key, value in peers.items():
         print(f"  {key:<32} {'n/a (pip install -e .[bench], or KINSERVE_RTB_PATH)' if value is None else f'{value:.2f}'}")
