@@ -41,6 +41,8 @@ import pinocchio as pin
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from peers import toolbox  # noqa: E402
+
 from app.kinematics import ik  # noqa: E402
 from app.kinematics.queries import frame_poses  # noqa: E402
 from app.registry.catalog import catalog  # noqa: E402
@@ -148,12 +150,8 @@ def clik(robot: ik.Robot, T: np.ndarray, tol: float, rng: np.random.Generator, i
 def toolbox_model(name: str, robot: ik.Robot) -> tuple[object, np.ndarray, np.ndarray] | None:
     """(the toolbox's ETS to our tip frame, indices of its joints among ours, our world in its base frame),
     or None without the toolbox (or a model of the robot in it)."""
-    path = os.environ.get("KINSERVE_RTB_PATH")
-    if path and path not in sys.path:
-        sys.path.append(path)  # after the virtualenv: the service's own numpy is used
-    try:
-        import roboticstoolbox as rtb
-    except ImportError:
+    rtb = toolbox()
+    if rtb is None:
         return None
     entry = catalog()[name]
     if entry.source == "dh":  # of the DH built-ins, the toolbox ships the PUMA 560
