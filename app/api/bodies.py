@@ -220,7 +220,7 @@ def count_message(robot: Robot, field: str, n: int) -> str:
 # ----------------------------------------------------------------------------- .npy
 # What numpy.save writes for a float64 C-order (dof,) or (B, dof) array (format 1.0): parsed here in 1 µs,
 # where numpy's header reader (ast.literal_eval) takes 25 µs. Anything else goes to numpy's reader.
-F8_HEADER = re.compile(rb"\{'descr': '<f8', 'fortran_order': False, 'shape': \((\d+)(?:, (\d+))?,?\), \} *\n")
+F8_HEADER = re.compile(rb"\{'descr': '<f8', 'fortran_order': False, 'shape': \((\d{1,18})(?:, (\d{1,18}))?,?\), \} *\n")
 
 
 def parse_npy_header(raw: bytes) -> tuple[tuple[int, ...], bool, np.dtype[Any], int]:
@@ -237,7 +237,7 @@ def parse_npy_header(raw: bytes) -> tuple[tuple[int, ...], bool, np.dtype[Any], 
         read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
         shape, fortran, dtype = read_header(stream, max_header_size=10_000)
     except (ValueError, OSError, EOFError, SyntaxError) as exc:
-        raise InvalidInput(f"the application/x-npy body is not a .npy array ({exc}); send the output of numpy.save") from None
+        raise InvalidInput(f"the application/x-npy body is not a .npy array ({str(exc)[:200]}); send the output of numpy.save") from None
     return shape, fortran, dtype, stream.tell()
 
 

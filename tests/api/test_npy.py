@@ -158,3 +158,17 @@ def test_npy_answer_is_what_numpy_save_writes(shape: tuple[int, ...]) -> None:
     np.save(buffer, array)
     assert npy_response(array).body == buffer.getvalue()
     assert npy_response(array.T).body == npy_response(np.ascontiguousarray(array.T)).body  # any layout in, C order out
+
+
+@pytest.mark.parametrize("digits", [19, 5000])
+def test_npy_header_with_an_enormous_dimension_is_a_422(client: TestClient, digits: int) -> None:
+    """A float64 header whose shape has a 19- or 5000-digit dimension (int() refuses over 4300 digits): 422 with
+    a bounded message, never a 500."""
+    header = b"{'descr': '<f8', 'fortran_order': False, 'shape': (" + b"9" * digits + b", 6), }"
+    header += b" " * ((64 - (10 + len(header) + 1) % 64) % 64) + b"\n"
+    body = b"\x93NUMPY\x01\x00" + len(header).to_bytes(2, "little") + header
+    r = TestClient(client.app, raise_server_exceptions=False).post(
+        "/robots/ur5/jacobian", content=body, headers={"content-type": "application/x-npy"}
+    )
+    assert r.status_code in (413, 422), r.text[:300]
+    assert len(r.text) < 1000
