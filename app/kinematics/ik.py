@@ -14,7 +14,8 @@ turns when that lands inside (TRAC-IK's wrap), else clamped. An attempt ends whe
 within tolerance, after ``max_iterations`` steps, or when the error stops falling (``STALL`` steps
 without a 0.1 % gain); a failed attempt is followed, up to ``restarts`` times, by one from joint values
 drawn uniformly within the limits by a ``numpy`` Generator seeded with ``random_seed`` (deterministic).
-Once a target's first attempt has failed, ``FANOUT`` random attempts for it run at once (and the tail of a
+Once a target's first attempt has failed, ``FANOUT`` random attempts for it run at once (``BATCH_FANOUT`` in a
+batch of several targets, whose rounds are shared anyway; and the tail of a
 batch is topped up to ``MIN_LANES`` running attempts): an iteration costs little more for 100 attempts
 than for one, so a hard target takes fewer rounds. The first attempt starts at the seed, alone, so a
 redundant arm's answer is the minimum-norm path from it whenever that converges (at equal iterations the
@@ -47,7 +48,8 @@ STATIONARY = 1e-3  # ‖Aᵀe‖ ≤ this·‖A‖·‖e‖: the best configurat
 UNBOUNDED_PRISMATIC = 1.0  # m either side of the seed for random restarts of a prismatic joint without limits
 TWO_PI = 2.0 * np.pi
 MIN_LANES = 128  # attempts kept running at once while targets restart (see _top_up)
-FANOUT = 8  # random attempts started at once when one fails (fewer sequential rounds for a hard target)
+FANOUT = 8  # random attempts started at once when a single target's attempt fails (fewer rounds: lower latency)
+BATCH_FANOUT = 3  # the same in a batch, where rounds are shared: 12–17 % fewer evaluations than 8, as many successes
 
 
 @dataclass(frozen=True)
@@ -297,6 +299,7 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
     stalls = np.zeros(B, dtype=int)  # attempts that ended by stalling (the others hit max_iterations)
     success = np.zeros(B, dtype=bool)
     lanes = _Lanes(np.arange(B), seeds.copy(), np.ones(B, dtype=int))
+    fanout = FANOUT if B == 1 else BATCH_FANOUT
     if B == 1:  # one target: its first attempt in scalar code (no batch to amortise numpy's per-call cost over)
         first = first or _scalar_attempt(robot, problem, evaluate, limits, seeds[0])
         best_Q[0], best_T[0], best_e[0] = first.q, first.T, first.e
@@ -338,11 +341,11 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
             lanes.steps[g] += 1
             iterations += np.bincount(t[g], minlength=B)
         lanes.keep(np.flatnonzero(go))
-        # a failed attempt is followed by random ones (FANOUT at once) while its target has restarts left
+        # a failed attempt is followed by random ones (fanout at once) while its target has restarts left
         restarting = np.unique(t[over])
         room = problem.restarts + 1 - attempts[restarting]
         running = np.bincount(lanes.target, minlength=B)[restarting]
-        _spawn(lanes, restarting, np.clip(np.minimum(FANOUT - running, room), 0, None), attempts, problem, limits, rng)
+        _spawn(lanes, restarting, np.clip(np.minimum(fanout - running, room), 0, None), attempts, problem, limits, rng)
         _top_up(lanes, attempts, success, problem, limits, rng)
 
     pe, oe = evaluate.norms(best_e)
