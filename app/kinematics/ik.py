@@ -29,6 +29,7 @@ paid per iteration, not per target.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, replace
 
 import eigenpy
@@ -142,11 +143,22 @@ class Limits:
 
     @classmethod
     def of(cls, robot: Robot) -> Limits:
+        """The robot's limits, built once per robot and kept while it is (read-only arrays)."""
+        found = _LIMITS.get(robot)
+        if found is None:
+            found = _LIMITS[robot] = cls._build(robot)
+        return found
+
+    @classmethod
+    def _build(cls, robot: Robot) -> Limits:
         lower = np.array([-np.inf if j.lower is None else j.lower for j in robot.joints])
         upper = np.array([np.inf if j.upper is None else j.upper for j in robot.joints])
         angular = np.array([j.type != "prismatic" for j in robot.joints], dtype=bool)
         wrap = angular & ~np.isfinite(lower) & ~np.isfinite(upper)
-        return cls(lower, upper, angular, wrap, angular & (upper - lower >= TWO_PI))
+        arrays = (lower, upper, angular, wrap, angular & (upper - lower >= TWO_PI))
+        for a in arrays:
+            a.flags.writeable = False
+        return cls(*arrays)
 
     def middle(self) -> np.ndarray:
         """The default seed: the middle of each joint's limits, 0 where unbounded (clipped into one-sided ones)."""
@@ -178,6 +190,9 @@ class Limits:
         hi = np.where(np.isfinite(self.upper), self.upper, np.where(self.angular, span, seeds + span))
         lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
         return lo + (hi - lo) * rng.random(seeds.shape)
+
+
+_LIMITS: weakref.WeakKeyDictionary[Robot, Limits] = weakref.WeakKeyDictionary()
 
 
 # ----------------------------------------------------------------------------- solver
