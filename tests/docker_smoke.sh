@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Smoke test of the Docker image: build, start, health check, load a URDF and a
 # DH robot, ask for a Jacobian, restart on the same data volume, check both
-# robots are still there and the service does not run as root.
+# robots are still there and the service does not run as root; then two
+# containers of it on one object-store bucket (tests/docker_scaled.py).
 #
 #   bash tests/docker_smoke.sh
 #
@@ -130,4 +131,12 @@ expected=$(printf '%s\n' "$urdf_id" "$dh_id" | sort | tr '\n' ' ' | sed 's/ $//'
 [[ $ids == "$expected" ]] || fail "after restart the robots are [$ids], expected [$expected]"
 post "/robots/$urdf_id/fk" '{"q": [0.3]}' >/dev/null
 say "both robots survived the restart"
+stop_server
+
+say "scaled out: two containers of the image on one SeaweedFS bucket"
+if [[ $engine == docker ]]; then
+  python3 "$repo/tests/docker_scaled.py" docker "$image"
+else
+  python3 "$repo/tests/docker_scaled.py" "$shared/docker/run-image.sh" "$image"
+fi
 echo "docker smoke: 1 passed, 0 failed"
