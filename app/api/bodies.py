@@ -236,8 +236,10 @@ def parse_npy_header(raw: bytes) -> tuple[tuple[int, ...], bool, np.dtype[Any], 
         version = np.lib.format.read_magic(stream)
         read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
         shape, fortran, dtype = read_header(stream, max_header_size=10_000)
-    except (ValueError, OSError, EOFError, SyntaxError) as exc:
+    except Exception as exc:  # noqa: BLE001  numpy's reader parses client bytes: any failure (tokenize too) is theirs
         raise InvalidInput(f"the application/x-npy body is not a .npy array ({str(exc)[:200]}); send the output of numpy.save") from None
+    if not all(type(d) is int for d in shape):  # bool is an int to numpy's reader: (True, 6) passes it
+        raise InvalidInput(f"the .npy body has shape {str(shape)[:200]}; its dimensions must be integers")
     return shape, fortran, dtype, stream.tell()
 
 

@@ -20,7 +20,7 @@ from ..metrics import LATENCY, REQUESTS, UNMATCHED
 from .methods import route_path
 
 log = logging.getLogger("kinserve.access")
-SAFE_ID = re.compile(rb"^[A-Za-z0-9._:=+/-]{1,128}$")
+SAFE_ID = re.compile(rb"[A-Za-z0-9._:=+/-]{1,128}")  # used with fullmatch (a "$" would let a final \n through)
 METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "DELETE", "PATCH", "OPTIONS"})
 
 
@@ -35,7 +35,7 @@ def route_label(scope: Scope) -> str:
 def request_id(scope: Scope) -> str:
     for name, value in scope.get("headers", ()):
         if name == b"x-request-id":
-            return value.decode("ascii") if SAFE_ID.match(value) else uuid.uuid4().hex
+            return value.decode("ascii") if SAFE_ID.fullmatch(value) else uuid.uuid4().hex
     return uuid.uuid4().hex
 
 
@@ -69,10 +69,12 @@ class Observe:
         finally:
             elapsed = time.perf_counter() - start
             route = route_label(scope)
+            if status == 405:  # a method the route does not serve: one label, however many methods clients try
+                method = "other"
             REQUESTS.labels(method, route, str(status)).inc()
             LATENCY.labels(method, route).observe(elapsed)
             if log.isEnabledFor(logging.INFO):
-                path = route_path(scope)[:200]
+                path = route_path(scope)[:200].encode("unicode_escape").decode("ascii")  # a %0A forges no log line
                 log.info(
                     "%s %s %d %.1f ms",
                     sent_method,

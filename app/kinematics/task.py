@@ -60,9 +60,14 @@ def tip_jacobians(robot: Robot, Q: np.ndarray) -> np.ndarray:
 
 
 def _samples(robot: Robot) -> np.ndarray:
+    """Configurations spread over the limits, each joint within a turn (or ±1 m) of its range's middle: wider
+    ranges add no direction, and a ±1e308 range would overflow."""
     lo, hi = _limits(robot)
+    mid, half = lo / 2 + hi / 2, hi / 2 - lo / 2  # no overflow, however wide
+    reach = np.array([1.0 if j.type == "prismatic" else np.pi for j in robot.joints])
+    half = np.minimum(half, reach)
     rng = np.random.default_rng(20250614)  # fixed: the same robot always gets the same rows
-    return lo + (hi - lo) * rng.uniform(0.1, 0.9, size=(SAMPLES, robot.dof))
+    return mid + half * rng.uniform(-0.8, 0.8, size=(SAMPLES, robot.dof))
 
 
 def task_space(robot: Robot) -> tuple[list[str], list[str]]:

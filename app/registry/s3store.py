@@ -49,6 +49,9 @@ from ..errors import BrokenRecord, KinserveError, StorageError, StoreFull, Store
 from ..metrics import STORE_SECONDS
 from .store import _ID, DEFAULT_MAX_RECORD_BYTES, LOCK_TIMEOUT_S, check_record
 
+ATTEMPTS = 2  # tries of one store call (botocore's total_max_attempts): one retry, then 503
+CALLS_UNDER_LOCK = 3  # a writer holding the quota lock: HEAD (is it stored?), the listing (count), the PUT
+
 log = logging.getLogger("kinserve.store")
 _UNAVAILABLE_CODES = {"SlowDown", "RequestTimeout", "ServiceUnavailable", "InternalError", "ConditionalRequestConflict"}
 _CREDENTIAL_CODES = {"AccessDenied", "InvalidAccessKeyId", "SignatureDoesNotMatch", "ExpiredToken", "InvalidToken"}
@@ -76,7 +79,9 @@ class S3Store:
         self.prefix = prefix.strip("/") + "/" if prefix.strip("/") else ""
         self.where = f"s3://{bucket}/{self.prefix}" + (f" at {endpoint}" if endpoint else "")
         self.ttl = ttl
-        self.lease_s = 3 * timeout + 5  # a writer holding the lock finishes within three calls' timeouts
+        # a live writer holding the lock makes CALLS_UNDER_LOCK calls, each tried ATTEMPTS times with a connect and
+        # a read timeout: only a lock older than all of that (65 s at the default 5 s) is a dead writer's
+        self.lease_s = CALLS_UNDER_LOCK * ATTEMPTS * 2 * timeout + 5
         self.max_record_bytes = max_record_bytes
         self._records = f"{self.prefix}robots/"
         self._lock_key = f"{self.prefix}locks/quota"
@@ -98,7 +103,7 @@ class S3Store:
         config = Config(
             connect_timeout=settings.store_timeout,
             read_timeout=settings.store_timeout,
-            retries={"max_attempts": 2, "mode": "standard"},  # one retry: a store that is down answers 503 quickly
+            retries={"total_max_attempts": ATTEMPTS, "mode": "standard"},  # one retry: a store that is down answers 503 quickly
             max_pool_connections=32,
         )
         client = boto3.session.Session().client("s3", endpoint_url=settings.s3_endpoint_url, config=config)
@@ -168,7 +173,7 @@ class S3Store:
         return True if seen is not None and time.monotonic() - seen < self.ttl else None
 
     def exists(self, robot_id: str) -> bool:
-        if not _ID.match(robot_id):
+        if not _ID.fullmatch(robot_id):
             return False
         if self.known(robot_id):
             return True
@@ -180,7 +185,7 @@ class S3Store:
         return True
 
     def read(self, robot_id: str) -> dict[str, Any] | None:
-        if not _ID.match(robot_id):
+        if not _ID.fullmatch(robot_id):
             return None
         what = f"read robot {robot_id!r}"
         got = self._call("get", what, self.client.get_object, absent=(404,), Key=self._key(robot_id))
@@ -233,7 +238,7 @@ class S3Store:
                 for item in page.get("Contents", ()):
                     name = str(item["Key"])[len(self._records) :]
                     stem = name[:-5]
-                    if not name.endswith(".json") or not _ID.match(stem):
+                    if not name.endswith(".json") or not _ID.fullmatch(stem):
                         continue
                     broken = self._broken.get(stem)
                     if broken is not None and broken[0] == item.get("ETag"):
@@ -281,9 +286,11 @@ class S3Store:
     @contextmanager
     def _quota_lock(self) -> Iterator[None]:
         """Hold the lock object: every writer of every replica sharing the bucket waits (503 after LOCK_TIMEOUT_S)."""
-        with self._writers:
+        deadline = time.monotonic() + LOCK_TIMEOUT_S  # one deadline for the whole wait, this process's queue included
+        if not self._writers.acquire(timeout=LOCK_TIMEOUT_S):
+            raise StoreUnavailable(f"other writers of this replica held the quota lock of {self.where} for over {LOCK_TIMEOUT_S:.0f} s; try again")
+        try:
             owner = json.dumps({"host": socket.gethostname(), "pid": os.getpid(), "token": uuid.uuid4().hex}).encode()
-            deadline = time.monotonic() + LOCK_TIMEOUT_S
             pause = 0.005
             while not self._put_new(self._lock_key, owner, "lock", "lock the robot store"):
                 self._break_stale_lock()
@@ -301,6 +308,8 @@ class S3Store:
                     self.client.delete_object(Bucket=self.bucket, Key=self._lock_key)
                 except (ClientError, BotoCoreError, OSError) as exc:  # it expires after lease_s
                     log.warning("could not release the quota lock s3://%s/%s: %s", self.bucket, self._lock_key, exc)
+        finally:
+            self._writers.release()
 
     def _break_stale_lock(self) -> None:
         head = self._call("head", "look at the quota lock", self.client.head_object, absent=(404,), Key=self._lock_key)
@@ -316,7 +325,7 @@ class S3Store:
 
     def write(self, record: dict[str, Any], max_records: int | None = None) -> bool:
         robot_id = record["id"]
-        if not _ID.match(robot_id):
+        if not _ID.fullmatch(robot_id):
             raise StorageError(f"robot id {robot_id!r} cannot be stored")
         payload = json.dumps(record, sort_keys=True).encode("utf-8")
         with self._quota_lock():
@@ -329,7 +338,7 @@ class S3Store:
         return created
 
     def delete(self, robot_id: str) -> bool:
-        if not _ID.match(robot_id):
+        if not _ID.fullmatch(robot_id):
             return False
         what = f"delete robot {robot_id!r}"
         self._seen.pop(robot_id, None)  # ask the store, not the memory of it

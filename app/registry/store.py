@@ -34,7 +34,7 @@ from ..errors import BrokenRecord, KinserveError, StorageError, StoreFull, Store
 __all__ = ["Store", "RobotStore", "open_store", "StorageError", "StoreFull", "StoreUnavailable", "BrokenRecord", "check_record"]
 
 log = logging.getLogger("kinserve.store")
-_ID = re.compile(r"^[A-Za-z0-9_.-]{1,80}$")
+_ID = re.compile(r"[A-Za-z0-9_.-]{1,80}")  # used with fullmatch
 KINDS = ("builtin", "urdf", "dh")
 TMP_PREFIX, TMP_SUFFIX = ".tmp-", ".partial"
 TMP_GRACE_S = 600.0  # a temporary older than this belongs to a dead writer (a live one needs milliseconds)
@@ -159,7 +159,7 @@ class RobotStore:
 
     # -- reading ----------------------------------------------------------------
     def _path(self, robot_id: str) -> Path | None:
-        return self.folder / f"{robot_id}.json" if _ID.match(robot_id) else None
+        return self.folder / f"{robot_id}.json" if _ID.fullmatch(robot_id) else None
 
     def exists(self, robot_id: str) -> bool:
         """Whether a record file exists (usable or not); False, never an error, if the folder is unreadable."""
@@ -257,7 +257,7 @@ class RobotStore:
         stamped = []
         for entry in entries:
             stem = entry.name[:-5]
-            if not entry.name.endswith(".json") or entry.name.startswith(".") or not _ID.match(stem):
+            if not entry.name.endswith(".json") or entry.name.startswith(".") or not _ID.fullmatch(stem):
                 continue
             try:
                 if not entry.is_file() or self._problem(entry, stem, read_new):
@@ -290,13 +290,15 @@ class RobotStore:
     @contextmanager
     def _exclusive(self) -> Iterator[None]:
         """Hold the folder's lock: this process's threads and every process that shares the folder wait."""
-        with self._thread_lock:
+        deadline = time.monotonic() + LOCK_TIMEOUT_S  # one deadline for the whole wait, this process's queue included
+        if not self._thread_lock.acquire(timeout=LOCK_TIMEOUT_S):
+            raise StoreUnavailable(f"other writers of this process held the lock {self._lock_path} for over {LOCK_TIMEOUT_S:.0f} s")
+        try:
             try:
                 fd = os.open(self._lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
             except OSError as exc:
                 raise self._unwritable("lock the robot store", exc) from None
             try:
-                deadline = time.monotonic() + LOCK_TIMEOUT_S
                 while True:
                     try:
                         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -310,6 +312,8 @@ class RobotStore:
                 yield
             finally:
                 os.close(fd)  # releases the lock
+        finally:
+            self._thread_lock.release()
 
     def write(self, record: dict[str, Any], max_records: int | None = None) -> bool:
         """Store ``record`` under ``record['id']`` atomically, unless that id is stored already.

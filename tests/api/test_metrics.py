@@ -54,7 +54,9 @@ def test_requests_latency_and_configurations_are_counted_by_route_template(clien
 
 
 def test_unknown_paths_and_methods_share_one_label_so_a_scrape_stays_bounded(client: TestClient) -> None:
-    client.get("/nope/0")
+    client.get("/nope/0")  # every series this test makes exists once before the baseline (metrics are per process)
+    client.request("BREW", "/coffee")
+    client.get("/metrics")
     size = len(client.get("/metrics").text.splitlines())
     for k in range(200):
         assert client.get(f"/nope/{k}/x{k}").status_code == 404
@@ -63,8 +65,9 @@ def test_unknown_paths_and_methods_share_one_label_so_a_scrape_stays_bounded(cli
     assert len(text.splitlines()) <= size + 40  # new series for 'other' methods and statuses only, not one per path
     assert "/nope/" not in text and "coffee" not in text and "BREW" not in text
     assert value(client, "kinserve_http_requests_total", method="GET", route="<unmatched>", status="404") >= 200
+    heads = value(client, "kinserve_http_requests_total", method="HEAD", route="/health", status="200")
     assert client.head("/health").status_code == 200
-    assert value(client, "kinserve_http_requests_total", method="HEAD", route="/health", status="200") == 1
+    assert value(client, "kinserve_http_requests_total", method="HEAD", route="/health", status="200") == heads + 1
 
 
 def test_model_cache_hits_and_misses_are_counted(client: TestClient) -> None:

@@ -8,21 +8,59 @@ paths and anything else not on the list answer 404.
 
 from __future__ import annotations
 
-from typing import Annotated
+from pathlib import Path as Path_
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, Path
-from fastapi.responses import FileResponse
+from fastapi import APIRouter, Depends, Path, Request
+from fastapi.responses import FileResponse, JSONResponse, Response
 
 from ...errors import NotFound
 from ...registry.visual import MEDIA_TYPES, mesh_files, urdf_entry
 from ..deps import require_compute
 from ..examples import ROBOT_ID, ROBOT_ID_DOC, examples
-from ..schemas import errors
+from ..schemas import ErrorOut, errors
 
 router = APIRouter(prefix="/robots", tags=["robots"], dependencies=[Depends(require_compute)])
-CACHE = {"cache-control": "public, max-age=86400"}  # package files: they change only with the installed package
+MAX_AGE = 86400  # package files: they change only with the installed package
 MESH_EXAMPLE = "example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"
+RANGES: dict[int | str, dict[str, Any]] = {
+    206: {"description": "the byte ranges asked for by a `Range: bytes=start-end` header"},
+    400: {"model": ErrorOut, "description": "a Range header that is not `bytes=start-end[, …]`"},
+    416: {"model": ErrorOut, "description": "every range asked for lies past the end of the file (`Content-Range: bytes */size`)"},
+}
 RobotId = Annotated[str, Path(description=ROBOT_ID_DOC, openapi_examples=ROBOT_ID)]
+
+
+def _file(request: Request, file: Path_, media_type: str) -> Response:
+    """The file, whole or the byte ranges asked for; a Range that is not ``bytes=start-end[, …]`` answers 400 and
+    one past the end 416, as JSON. Behind the token (KINSERVE_PROTECT_COMPUTE) it is ``private`` to shared caches."""
+    settings = request.app.state.settings
+    scope = "private" if settings.api_token and settings.protect_compute else "public"
+    wanted = request.headers.get("range")
+    if wanted is not None:
+        size = file.stat().st_size
+        problem = _range_problem(wanted, size)
+        if problem is not None:
+            status, text = problem
+            return JSONResponse({"detail": text}, status_code=status, headers={"content-range": f"bytes */{size}"} if status == 416 else None)
+    return FileResponse(file, media_type=media_type, headers={"cache-control": f"{scope}, max-age={MAX_AGE}"})
+
+
+def _range_problem(value: str, size: int) -> tuple[int, str] | None:
+    """(400 or 416, why) for a Range header this file cannot be served by, None when it can."""
+    unit, _, spec = value.partition("=")
+    malformed = (400, f"Range must be bytes=start-end (either may be omitted, several separated by commas); got {value[:100]!r}")
+    if unit.strip().lower() != "bytes" or not spec.strip():
+        return malformed
+    satisfiable = False
+    for part in spec.split(","):
+        start, dash, end = part.strip().partition("-")
+        if not dash or not (start or end) or any(x and (not x.isdigit() or len(x) > 18) for x in (start, end)):
+            return malformed
+        if start and end and int(end) < int(start):
+            return malformed
+        satisfiable |= int(start) < size if start else int(end) > 0
+    return None if satisfiable else (416, f"Range {value[:100]!r} lies past the end of the {size}-byte file")
 
 
 def _no_visual(robot_id: str) -> NotFound:
@@ -37,16 +75,16 @@ def _no_visual(robot_id: str) -> NotFound:
     summary="The URDF document of a built-in URDF robot",
     operation_id="robot_urdf",
     response_class=FileResponse,
-    responses={200: {"content": {"application/xml": {}}, "description": "the URDF document"}, **errors(401, 404)},
+    responses={200: {"content": {"application/xml": {}}, "description": "the URDF document"}, **RANGES, **errors(401, 404)},
 )
-def robot_urdf(robot_id: RobotId) -> FileResponse:
+def robot_urdf(request: Request, robot_id: RobotId) -> Response:
     """The URDF file a built-in URDF robot (`ur5`, `panda`, …) is built from, as example-robot-data ships it,
     so a viewer (the page's urdf-loader) can draw it; its `package://` mesh URIs resolve through
     `GET /robots/{robot_id}/meshes/{path}`. Uploaded URDFs and DH tables answer 404."""
     entry = urdf_entry(robot_id)
     if entry is None:
         raise _no_visual(robot_id)
-    return FileResponse(entry.path, media_type="application/xml", headers=CACHE)
+    return _file(request, entry.path, "application/xml")
 
 
 @router.get(
@@ -56,10 +94,12 @@ def robot_urdf(robot_id: RobotId) -> FileResponse:
     response_class=FileResponse,
     responses={
         200: {"content": {t: {} for t in sorted(set(MEDIA_TYPES.values()))}, "description": "the mesh file"},
+        **RANGES,
         **errors(401, 404),
     },
 )
 def robot_mesh(
+    request: Request,
     robot_id: RobotId,
     path: Annotated[
         str,
@@ -68,7 +108,7 @@ def robot_mesh(
             openapi_examples=examples(("ur5-base", "the UR5's base (COLLADA)", MESH_EXAMPLE)),
         ),
     ],
-) -> FileResponse:
+) -> Response:
     """One mesh file a built-in URDF robot's `<visual>` elements name: `path` is the URI after `package://`
     (`package://example-robot-data/robots/…/base.dae` → `example-robot-data/robots/…/base.dae`), served from the
     installed example-robot-data package. Only the files on the list built from that robot's own URDF are served:
@@ -80,4 +120,4 @@ def robot_mesh(
     file = files.get(path)
     if file is None:
         raise NotFound(f"robot {robot_id!r} has no mesh {path[:200]!r}: its URDF names {len(files)} mesh files")
-    return FileResponse(file, media_type=MEDIA_TYPES[file.suffix.lower()], headers=CACHE)
+    return _file(request, file, MEDIA_TYPES[file.suffix.lower()])
