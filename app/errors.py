@@ -107,4 +107,5 @@ def unknown(kind: str, name: str, known: Iterable[str]) -> NotFound:
     close = close_matches(name, known)
     hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
     listing = "" if close or not known or len(known) > 40 else f"; known: {', '.join(known)}"
-    return NotFound(f"unknown {kind} {name!r}{hint}{listing}")
+    shown = name if len(name) <= 200 else name[:200] + "…"  # the client's text, echoed within bounds
+    return NotFound(f"unknown {kind} {shown!r}{hint}{listing}")

@@ -212,3 +212,10 @@ def test_unknown_joint_names_are_echoed_within_bounds(client: TestClient) -> Non
     detail = r.json()["detail"]
     assert "unknown '0000" in detail and "and 990 more" in detail and "shoulder_pan_joint" in detail
     assert len(detail) < 3000, len(detail)
+
+
+@pytest.mark.parametrize("suffix", ["", "/jacobian", "/urdf"])
+def test_an_enormous_robot_id_is_echoed_within_bounds(client: TestClient, suffix: str) -> None:
+    path = "/robots/" + "x" * 50_000 + suffix
+    r = client.post(path, json={"q": [0]}) if suffix == "/jacobian" else client.get(path)
+    assert r.status_code == 404 and "xxxx" in r.json()["detail"] and len(r.text) < 1000

@@ -65,7 +65,7 @@ def _range_problem(value: str, size: int) -> tuple[int, str] | None:
 
 def _no_visual(robot_id: str) -> NotFound:
     return NotFound(
-        f"robot {robot_id!r} has no URDF or meshes to serve: only the built-in URDF robots do "
+        f"robot {robot_id[:200]!r} has no URDF or meshes to serve: only the built-in URDF robots do "
         "(uploaded URDFs and DH tables are drawn as link frames)"
     )
 
