@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from ..config import Settings
 from ..errors import TooLarge
-from ..kinematics.ik import FANOUT, MIN_LANES
+from ..kinematics.ik import FANOUT, MIN_LANES, NEAREST_CHUNK, TABLE_SIZE
 
 JSON_NUMBER = 22  # bytes of one float64 in a JSON answer (orjson's shortest repr, separator)
 POSE_JSON = 640  # one pose object: 16 + 3 + 9 + 4 + 3 numbers and keys
@@ -110,6 +110,7 @@ def dynamics(B: int, n: int, json: bool, per_configuration: float, values: int, 
 IK_STEP_US = 3.0  # numpy per attempt and step of an IK batch (pose error, Jlog3, the k×k solve, limits)
 IK_LOOP_US = 300.0  # Python overhead per step of the IK batch loop, whatever the batch size
 IK_REASON_JSON = 200  # bytes of a failure's reason
+IK_RANK_US = 0.05  # one target against one seed-table entry (a 12-term product and its partition: 0.014 µs measured)
 IK_SCALAR_STEP_US = 80.0  # one step of a single target's first attempt, in scalar code (35–60 µs measured)
 
 
@@ -120,7 +121,11 @@ def ik(B: int, n: int, iterations: int, attempts: int) -> Cost:
     us = B * steps * (ONE_CALL_US * n + IK_STEP_US) + steps * IK_LOOP_US + B * POSE_US
     lanes = B * FANOUT + MIN_LANES  # attempts running at once, at most
     answer = B * (POSE_JSON + (n + 6) * JSON_NUMBER + IK_REASON_JSON)
-    return Cost(us, lanes * (12 * 6 * n * 8 + 2 * POSE_ARRAY + 1000) + answer + B * POSE_OBJECTS, answer)
+    work = lanes * (12 * 6 * n * 8 + 2 * POSE_ARRAY + 1000) + answer + B * POSE_OBJECTS
+    if attempts > 1:  # restarts may build the robot's seed table and rank it against every target
+        us += TABLE_SIZE * (ONE_CALL_US * n + IK_STEP_US) + B * TABLE_SIZE * IK_RANK_US
+        work += TABLE_SIZE * (n + 12) * 8 * 3 + 4 * NEAREST_CHUNK * TABLE_SIZE * 8
+    return Cost(us, work, answer)
 
 
 def ik_first_attempt(n: int, iterations: int) -> float:

@@ -597,7 +597,10 @@ class IKRequest(Strict):
     tolerance: IKTolerance = Field(default_factory=IKTolerance, description="success thresholds (m, rad)")
     max_iterations: Annotated[StrictInt, Field(ge=1, le=10_000)] = Field(30, description="steps per attempt")
     restarts: Annotated[StrictInt, Field(ge=0, le=10_000)] = Field(
-        50, description="attempts from random joint values within the limits allowed after the first one fails"
+        50,
+        description="attempts from random joint values within the limits allowed after the first one fails: the first 3 "
+        "start at the configurations nearest the target in a fixed table of 1024 drawn uniformly within the limits, "
+        "the later ones at draws from random_seed",
     )
     joint_limits: bool = Field(True, description="keep every bounded joint within its lower/upper limits (and require it for success)")
     random_seed: Annotated[StrictInt, Field(ge=0, le=2**63 - 1)] = Field(

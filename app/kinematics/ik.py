@@ -13,14 +13,17 @@ then projects q onto the joint limits: a bounded revolute joint outside its rang
 turns when that lands inside (TRAC-IK's wrap), else clamped. An attempt ends when both error norms are
 within tolerance, after ``max_iterations`` steps, or when the error stops falling (``STALL`` steps
 without a 0.1 % gain); a failed attempt is followed, up to ``restarts`` times, by one from joint values
-drawn uniformly within the limits by a ``numpy`` Generator seeded with ``random_seed`` (deterministic).
-Once a target's first attempt has failed, ``FANOUT`` random attempts for it run at once (``BATCH_FANOUT`` in a
-batch of several targets, whose rounds are shared anyway; and the tail of a
-batch is topped up to ``MIN_LANES`` running attempts): an iteration costs little more for 100 attempts
-than for one, so a hard target takes fewer rounds. The first attempt starts at the seed, alone, so a
-redundant arm's answer is the minimum-norm path from it whenever that converges (at equal iterations the
-earliest attempt wins); joint values are held inside the limits at every step, a joint at a limit that
-the step pushes outwards dropping out of that step so the others take up the motion.
+drawn uniformly within the limits. The first ``NEAREST`` restarts of a target start at the entries of a
+table of such draws (:class:`SeedTable`, TABLE_SIZE configurations from a fixed generator, one table per
+robot and frame) whose poses are nearest the target — a start near the goal converges in a few steps —
+and every later one at a fresh draw from a ``numpy`` Generator seeded with ``random_seed``: the same
+request gives the same answer, in every process. Once a target's first attempt has failed, ``FANOUT``
+restarts for it run at once (``BATCH_FANOUT`` in a batch of several targets, whose rounds are shared
+anyway; and the tail of a batch is topped up to ``MIN_LANES`` running attempts): an iteration costs
+little more for 100 attempts than for one, so a hard target takes fewer rounds. The first attempt starts
+at the seed, alone, so a redundant arm's answer is the minimum-norm path from it whenever that converges
+(at equal iterations the earliest attempt wins); joint values are held inside the limits at every step, a
+joint at a limit that the step pushes outwards dropping out of that step so the others take up the motion.
 
 All targets of a batch advance together: per iteration one Pinocchio call per active target (the
 adapter in :mod:`.jacobians`), then numpy batched over the active targets, so the Python overhead is
@@ -36,12 +39,12 @@ import eigenpy
 import numpy as np
 import pinocchio as pin
 
-from .jacobians import FrameQuery, frame_jacobians, point_frame_jacobian, skews
+from .jacobians import point_frame_jacobian, point_frame_jacobians, skews
 from .robot import Robot
 
 DAMPING = 0.05  # λ = DAMPING·‖e‖² + LAMBDA_MIN = 0.1·E + LAMBDA_MIN, E = ½eᵀe (Chan–Lawrence, the toolbox's k = 0.1)
 LAMBDA_MIN = 1e-9  # damping floor: keeps A·Aᵀ + λI invertible on a rank-deficient task (planar, 5-DoF)
-STALL = 8  # steps without a 0.1 % drop of ‖e‖² end an attempt (a local minimum, or a joint-limit corner)
+STALL = 4  # steps without a 0.1 % drop of ‖e‖² end an attempt (a local minimum, or a joint-limit corner)
 PROGRESS = 1e-3
 MAX_STEP = 1.0  # rad or m: a larger joint step is scaled down (keeps one linearisation from throwing the arm)
 AT_LIMIT = 1e-9
@@ -51,6 +54,12 @@ TWO_PI = 2.0 * np.pi
 MIN_LANES = 128  # attempts kept running at once while targets restart (see _top_up)
 FANOUT = 8  # random attempts started at once when a single target's attempt fails (fewer rounds: lower latency)
 BATCH_FANOUT = 3  # the same in a batch, where rounds are shared: 12–17 % fewer evaluations than 8, as many successes
+TABLE_SIZE = 1024  # joint values drawn once per robot and frame whose frame poses rank restart starts (see SeedTable)
+TABLE_SEED = 0x6B696E73  # the table's generator ("kins"): the same table in every process, so every replica answers alike
+TABLE_FRAMES = 8  # tables kept per robot (the most recently built)
+NEAREST = 3  # a target's first restarts start at the table entries nearest its pose, the later ones at random
+ANGLE_LENGTH = 0.3  # m per rad: the weight of the rotation angle against the distance when ranking table entries
+NEAREST_CHUNK = 256  # targets ranked at once (a chunk × TABLE_SIZE distance matrix: 2 MiB)
 
 
 @dataclass(frozen=True)
@@ -195,31 +204,116 @@ class Limits:
 _LIMITS: weakref.WeakKeyDictionary[Robot, Limits] = weakref.WeakKeyDictionary()
 
 
+# ----------------------------------------------------------------------------- restart starts
+@dataclass(frozen=True)
+class SeedTable:
+    """TABLE_SIZE joint values drawn uniformly within the limits by a fixed generator, and the world pose of one
+    frame at each: a restart starts at the entries whose poses are nearest its target (a start near the goal
+    converges in a few steps and 68–84 % of the time where a uniform random one does 27–62 %: bench/ik.py robots)."""
+
+    Q: np.ndarray  # (K, dof) joint values
+    p: np.ndarray  # (K, 3) frame origin, world (m)
+    R: np.ndarray  # (K, 3, 3) frame axes, world
+
+    @classmethod
+    def of(cls, robot: Robot, frame_id: int) -> SeedTable:
+        """The robot's table for ``frame_id``, built on first use and kept while the robot is (TABLE_FRAMES frames)."""
+        tables = _TABLES.setdefault(robot, {})
+        found = tables.get(frame_id)
+        if found is None:
+            limits = Limits.of(robot)
+            Q = limits.random(np.random.default_rng(TABLE_SEED), np.tile(limits.middle(), (TABLE_SIZE, 1)))
+            with robot.data() as data:
+                _, p, R = point_frame_jacobians(robot.model, data, robot.configurations(Q), frame_id, None)
+            found = cls(Q, np.ascontiguousarray(p), np.ascontiguousarray(R))
+            while len(tables) >= TABLE_FRAMES:
+                del tables[next(iter(tables))]
+            tables[frame_id] = found
+        return found
+
+    def nearest(self, targets: np.ndarray, point: np.ndarray | None, axes: np.ndarray, count: int) -> np.ndarray:
+        """(F, count) indices of the entries nearest each target (F, 4, 4) of the point frame, nearest first, by
+        d² = ‖Δp‖² over the selected position axes + ANGLE_LENGTH²·(2·sin(θ/2))² when a rotation axis is selected
+        (θ the angle between the rotations, over all three axes: a ranking, not an error). With (2·sin(θ/2))² =
+        3 − tr(R_T·Rᵀ), d² = ‖p_T‖² + ‖p‖² − 2·(p_T·p + ½·ANGLE_LENGTH²·vec R_T·vec R) + 3·ANGLE_LENGTH²: one product."""
+        p = self.p if point is None else self.p + self.R @ point
+        b = p * axes[:3]
+        weight = 0.5 * ANGLE_LENGTH**2 if axes[3:].any() else 0.0
+        G = np.concatenate([b, weight * self.R.reshape(len(p), 9)], axis=1)  # (K, 12)
+        c = np.einsum("ki,ki->k", b, b)
+        out = np.empty((len(targets), min(count, len(p))), dtype=int)
+        for start in range(0, len(targets), NEAREST_CHUNK):
+            T = targets[start : start + NEAREST_CHUNK]
+            F = np.concatenate([T[:, :3, 3] * axes[:3], T[:, :3, :3].reshape(len(T), 9)], axis=1)
+            d = c[None] - 2.0 * (F @ G.T)  # d² less the terms that are the same for every entry
+            k = out.shape[1]
+            part = np.argpartition(d, k - 1, axis=1)[:, :k]
+            order = np.argsort(np.take_along_axis(d, part, axis=1), axis=1, kind="stable")
+            out[start : start + len(T)] = np.take_along_axis(part, order, axis=1)
+        return out
+
+
+_TABLES: weakref.WeakKeyDictionary[Robot, dict[int, SeedTable]] = weakref.WeakKeyDictionary()
+
+
+class _Starts:
+    """Where restart attempts begin: attempt 2…NEAREST+1 of a target at its NEAREST nearest table entries (the
+    table is built on the first restart), every later one at joint values drawn uniformly within the limits by
+    the request's generator (``random_seed``): the same request starts the same attempts."""
+
+    def __init__(self, robot: Robot, problem: IKProblem, limits: Limits) -> None:
+        self.robot, self.problem, self.limits = robot, problem, limits
+        self.rng = np.random.default_rng(problem.random_seed)
+        self.table: SeedTable | None = None
+        self.near = np.full((len(problem.targets), NEAREST), -1)
+
+    def __call__(self, targets: np.ndarray, numbers: np.ndarray) -> np.ndarray:
+        """Joint values (M, dof) to start attempt ``numbers[i]`` (2, 3, …) of target ``targets[i]``."""
+        Q = self.limits.random(self.rng, self.problem.seeds[targets])
+        ranked = np.flatnonzero(numbers - 2 < NEAREST)
+        if ranked.size:
+            if self.table is None:
+                self.table = SeedTable.of(self.robot, self.problem.frame_id)
+            t = targets[ranked]
+            new = np.unique(t[self.near[t, 0] < 0])
+            if new.size:
+                self.near[new] = self.table.nearest(self.problem.targets[new], self.problem.point, self.problem.axes, NEAREST)
+            Q[ranked] = self.table.Q[self.near[t, numbers[ranked] - 2]]
+        return Q
+
+
 # ----------------------------------------------------------------------------- solver
 class _Evaluator:
-    """Pose and task Jacobian of the (point) frame at joint values, via the Pinocchio adapter."""
+    """Pose error and task Jacobian of the (point) frame at joint values, via the Pinocchio adapter."""
 
     def __init__(self, robot: Robot, problem: IKProblem) -> None:
         self.robot = robot
-        self.query = FrameQuery(problem.frame_id, "world", None, problem.point)
+        self.frame_id, self.point = problem.frame_id, problem.point
         self.rows = np.flatnonzero(problem.axes)
+        self.every_row = bool(problem.axes.all())
         self.linear = problem.axes[:3]
         self.angular = problem.axes[3:]
+        self.p_T = np.ascontiguousarray(problem.targets[:, :3, 3])
+        self.R_T = np.ascontiguousarray(problem.targets[:, :3, :3])
 
-    def __call__(self, Q: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(T (A, 4, 4), e (A, 6), A_sel (A, k, dof)) at joint values Q (A, dof) for their targets."""
+    def __call__(self, Q: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(p (A, 3), R (A, 3, 3), e (A, 6), A_sel (A, k, dof)) at joint values Q (A, dof) for targets ``t`` (A,):
+        the frame's world position and axes, the pose error, the task Jacobian's selected rows."""
         with self.robot.data() as data:
-            res = frame_jacobians(self.robot.model, data, self.robot.configurations(Q), self.query, poses=True)
-        assert res.X_WP is not None
-        e, E = pose_errors(res.X_WP, targets)
-        A = res.J  # a fresh array: the angular rows are replaced in place
+            J, p, R = point_frame_jacobians(self.robot.model, data, self.robot.configurations(Q), self.frame_id, self.point)
+        e = np.empty((len(Q), 6))
+        e[:, :3] = self.p_T[t] - p
+        e[:, 3:] = log3(self.R_T[t] @ np.swapaxes(R, 1, 2))
         if self.angular.any():
-            A[:, 3:] = jlog3(e[:, 3:]) @ res.J[:, 3:]
-        return res.X_WP, e, A[:, self.rows]
+            J[:, 3:] = jlog3(e[:, 3:]) @ J[:, 3:]
+        return p, R, e, J if self.every_row else J[:, self.rows]
 
     def norms(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(position error, orientation error): norms of the selected linear and angular components."""
-        return np.linalg.norm(e[:, :3] * self.linear, axis=1), np.linalg.norm(e[:, 3:] * self.angular, axis=1)
+        lin, ang = e[:, :3], e[:, 3:]
+        if not self.every_row:
+            lin, ang = lin * self.linear, ang * self.angular
+        return np.sqrt(np.einsum("bi,bi->b", lin, lin)), np.sqrt(np.einsum("bi,bi->b", ang, ang))
 
 
 def dls_steps(A: np.ndarray, e: np.ndarray) -> np.ndarray:
@@ -302,13 +396,13 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
     B, n = problem.seeds.shape
     limits = Limits.of(robot)
     evaluate = _Evaluator(robot, problem)
-    rng = np.random.default_rng(problem.random_seed)
+    starts = _Starts(robot, problem, limits)
     tol_p, tol_o = problem.position_tolerance, problem.orientation_tolerance
     rows = evaluate.rows
 
     seeds = limits.project(problem.seeds) if problem.joint_limits else problem.seeds.copy()
     best_score = np.full(B, np.inf)
-    best_Q, best_T, best_e = seeds.copy(), np.zeros((B, 4, 4)), np.zeros((B, 6))
+    best_Q, best_p, best_R, best_e = seeds.copy(), np.zeros((B, 3)), np.tile(np.eye(3), (B, 1, 1)), np.zeros((B, 6))
     iterations = np.zeros(B, dtype=int)
     attempts = np.ones(B, dtype=int)
     stalls = np.zeros(B, dtype=int)  # attempts that ended by stalling (the others hit max_iterations)
@@ -317,18 +411,19 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
     fanout = FANOUT if B == 1 else BATCH_FANOUT
     if B == 1:  # one target: its first attempt in scalar code (no batch to amortise numpy's per-call cost over)
         first = first or _scalar_attempt(robot, problem, evaluate, limits, seeds[0])
-        best_Q[0], best_T[0], best_e[0] = first.q, first.T, first.e
+        best_Q[0], best_p[0], best_R[0], best_e[0] = first.q, first.T[:3, 3], first.T[:3, :3], first.e
         success[0], iterations[0], stalls[0] = first.success, first.steps, first.stalled
         lanes.keep(np.zeros(0, dtype=int))
         if not first.success:
-            _spawn(lanes, np.zeros(1, dtype=int), np.array([min(FANOUT, problem.restarts)]), attempts, problem, limits, rng)
+            _spawn(lanes, np.zeros(1, dtype=int), np.array([min(FANOUT, problem.restarts)]), attempts, starts)
         best_score[0] = float(first.e[rows] @ first.e[rows])
 
     while lanes.target.size:
         t = lanes.target
-        T, e, A = evaluate(lanes.Q, problem.targets[t])
+        p, R, e, A = evaluate(lanes.Q, t)
         pe, oe = evaluate.norms(e)
-        score = np.einsum("bi,bi->b", e[:, rows], e[:, rows])
+        e_sel = e if evaluate.every_row else e[:, rows]
+        score = np.einsum("bi,bi->b", e_sel, e_sel)
         done = (pe <= tol_p) & (oe <= tol_o)
         if problem.joint_limits:
             done &= limits.within(lanes.Q)
@@ -338,7 +433,7 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
         better = done[pick] | (score[pick] < best_score[tp]) | (iterations[tp] == 0)  # a first evaluation always counts
         better &= ~success[tp]
         ids, sel = tp[better], pick[better]
-        best_score[ids], best_Q[ids], best_T[ids], best_e[ids] = score[sel], lanes.Q[sel], T[sel], e[sel]
+        best_score[ids], best_Q[ids], best_p[ids], best_R[ids], best_e[ids] = score[sel], lanes.Q[sel], p[sel], R[sel], e[sel]
         success[tp[done[pick]]] = True
 
         gained = score < lanes.best * (1.0 - PROGRESS)
@@ -349,23 +444,27 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
         over = alive & ((lanes.steps >= problem.max_iterations) | stalled)
         stalls += np.bincount(t[over & stalled], minlength=B)
         go = alive & ~over
-        if go.any():
-            g = np.flatnonzero(go)
-            Q = lanes.Q[g] + _limited_steps(A[g], e[g][:, rows], lanes.Q[g], limits, problem.joint_limits)
+        every = bool(go.all())
+        if every or go.any():
+            g = slice(None) if every else np.flatnonzero(go)  # every lane steps (early rounds): no copies
+            Q = lanes.Q[g] + _limited_steps(A[g], e_sel[g], lanes.Q[g], limits, problem.joint_limits)
             lanes.Q[g] = limits.project(Q) if problem.joint_limits else Q
             lanes.steps[g] += 1
             iterations += np.bincount(t[g], minlength=B)
-        lanes.keep(np.flatnonzero(go))
+        if not every:
+            lanes.keep(np.flatnonzero(go))
         # a failed attempt is followed by random ones (fanout at once) while its target has restarts left
         restarting = np.unique(t[over])
         room = problem.restarts + 1 - attempts[restarting]
         running = np.bincount(lanes.target, minlength=B)[restarting]
-        _spawn(lanes, restarting, np.clip(np.minimum(fanout - running, room), 0, None), attempts, problem, limits, rng)
-        _top_up(lanes, attempts, success, problem, limits, rng)
+        _spawn(lanes, restarting, np.clip(np.minimum(fanout - running, room), 0, None), attempts, starts)
+        _top_up(lanes, attempts, success, problem, starts)
 
     pe, oe = evaluate.norms(best_e)
     reasons = _reasons(problem, limits, robot, evaluate, best_Q, success, pe, oe, attempts, stalls)
-    return IKResult(limits.wrapped(best_Q), success, pe, oe, iterations, attempts, reasons, best_T)
+    poses = np.zeros((B, 4, 4))
+    poses[:, :3, :3], poses[:, :3, 3], poses[:, 3, 3] = best_R, best_p, 1.0
+    return IKResult(limits.wrapped(best_Q), success, pe, oe, iterations, attempts, reasons, poses)
 
 
 @dataclass(frozen=True)
@@ -468,19 +567,18 @@ def _limited_steps(A: np.ndarray, e: np.ndarray, Q: np.ndarray, limits: Limits, 
     return dq
 
 
-def _spawn(
-    lanes: _Lanes, targets: np.ndarray, counts: np.ndarray, attempts: np.ndarray, problem: IKProblem, limits: Limits, rng: np.random.Generator
-) -> None:
-    """Start ``counts[i]`` attempts from random joint values for ``targets[i]`` (numbered after the earlier ones)."""
+def _spawn(lanes: _Lanes, targets: np.ndarray, counts: np.ndarray, attempts: np.ndarray, starts: _Starts) -> None:
+    """Start ``counts[i]`` attempts for ``targets[i]`` (numbered after the earlier ones), where ``starts`` says."""
     chosen = np.repeat(targets, counts)
     if chosen.size:
-        lanes.add(chosen, limits.random(rng, problem.seeds[chosen]), attempts[chosen] + rank_in_group(chosen) + 1)
+        numbers = attempts[chosen] + rank_in_group(chosen) + 1
+        lanes.add(chosen, starts(chosen, numbers), numbers)
         attempts += np.bincount(chosen, minlength=len(attempts))
 
 
-def _top_up(lanes: _Lanes, attempts: np.ndarray, success: np.ndarray, problem: IKProblem, limits: Limits, rng: np.random.Generator) -> None:
+def _top_up(lanes: _Lanes, attempts: np.ndarray, success: np.ndarray, problem: IKProblem, starts: _Starts) -> None:
     """Keep at least MIN_LANES attempts running while targets restart: the tail of a batch (or a single
-    hard target) then tries many random starts per iteration for little more than the cost of one."""
+    hard target) then tries many starts per iteration for little more than the cost of one."""
     free = MIN_LANES - len(lanes.target)
     if free <= 0 or len(lanes.target) == 0:
         return
@@ -489,7 +587,7 @@ def _top_up(lanes: _Lanes, attempts: np.ndarray, success: np.ndarray, problem: I
     if eligible.size == 0:
         return
     share = free // eligible.size + (np.arange(eligible.size) < free % eligible.size)
-    _spawn(lanes, eligible, np.minimum(share, problem.restarts + 1 - attempts[eligible]), attempts, problem, limits, rng)
+    _spawn(lanes, eligible, np.minimum(share, problem.restarts + 1 - attempts[eligible]), attempts, starts)
 
 
 def _reasons(
@@ -510,7 +608,7 @@ def _reasons(
     failed = np.flatnonzero(~success)
     if failed.size == 0:
         return reasons
-    _, e, A = evaluate(Q[failed], problem.targets[failed])
+    _, _, e, A = evaluate(Q[failed], failed)
     e = e[:, evaluate.rows]
     g = (np.swapaxes(A, 1, 2) @ e[:, :, None])[:, :, 0]  # the unconstrained descent direction Aᵀe
     q = Q[failed]

@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
+import yourdfpy
 
-from app.kinematics import ik
+from app.kinematics import ik, jacobians
+from app.kinematics.queries import frame_poses
+from app.kinematics.robot import Robot
+from app.reference.chain import forward_kinematics
+from app.reference.urdf import chain_from_urdf_joints
+from app.registry.registry import Registry
 
-from ..conftest import builtin, random_q
+from ..conftest import builtin, random_q, sample_frames, urdf_rows
 
 
 @pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-5, 0.3, 2.0, 3.0, np.pi - 1e-3, np.pi - 1e-7, np.pi])
@@ -36,13 +44,13 @@ def test_task_jacobian_is_the_derivative_of_the_pose_error() -> None:
     target[:3, 3] = [0.3, 0.2, 0.5]
     problem = ik.IKProblem(robot.frame_id(robot.tip_frame), np.array([0, 0.05, 0.1]), target[None], q[None], np.ones(6, bool), 1e-6, 1e-6, 10, 0, True, 0)
     evaluate = ik._Evaluator(robot, problem)
-    _, _, A = evaluate(q[None], target[None])
+    _, _, _, A = evaluate(q[None], np.zeros(1, dtype=int))
     h = 1e-6
     numeric = np.empty((6, robot.dof))
     for k in range(robot.dof):
         dq = np.zeros(robot.dof)
         dq[k] = h
-        numeric[:, k] = (evaluate(q[None] + dq, target[None])[1][0] - evaluate(q[None] - dq, target[None])[1][0]) / (2 * h)
+        numeric[:, k] = (evaluate(q[None] + dq, np.zeros(1, dtype=int))[2][0] - evaluate(q[None] - dq, np.zeros(1, dtype=int))[2][0]) / (2 * h)
     np.testing.assert_allclose(-A[0], numeric, atol=1e-7)
 
 
@@ -74,3 +82,144 @@ def test_limits_turn_clamp_and_wrap() -> None:
     np.testing.assert_allclose(W[:, 2], [np.pi, np.pi, -np.pi + 0.1])
     draws = limits.random(np.random.default_rng(0), np.zeros((1000, 4)))
     assert limits.within(draws).all() and np.abs(draws[:, 2]).max() <= np.pi
+
+
+# ----------------------------------------------------------------------------- the batch adapter of the inner loop
+MIMIC_CHAIN = """<robot name="mimic_chain"><link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="tip"/>
+<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+<joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.3 0 0"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+<joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0.3 0 0"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/>
+<mimic joint="j2" multiplier="2" offset="0.1"/></joint>
+<joint name="t" type="fixed"><parent link="l3"/><child link="tip"/><origin xyz="0.2 0 0.05" rpy="0.3 -0.2 0.5"/></joint>
+</robot>"""
+
+
+def mimic_chain(tmp_path: Path) -> Robot:
+    _, robot, _ = Registry(tmp_path).load_urdf(MIMIC_CHAIN, tip_frame="tip")
+    return robot
+
+
+def check_against_adapter(robot: Robot, frames: list[str], serial: bool | None, monkeypatch: pytest.MonkeyPatch) -> None:
+    """point_frame_jacobians = frame_jacobians (world reference, the point, poses) at 5 random configurations, and
+    its linear rows = central differences of its position; ``serial`` False forces the computeFrameJacobian path."""
+    if serial is False:
+        monkeypatch.setattr(jacobians, "_supported_by_every_joint", lambda model, frame_id: False)
+    rng = np.random.default_rng(11)
+    values = np.stack([random_q(robot, rng) for _ in range(5)])
+    Q = robot.configurations(values)
+    for frame in frames:
+        fid = robot.frame_id(frame)
+        for point in (None, np.array([0.05, -0.1, 0.2])):
+            with robot.data() as data:
+                J, p, R = jacobians.point_frame_jacobians(robot.model, data, Q, fid, point)
+                expected = jacobians.frame_jacobians(robot.model, data, Q, jacobians.FrameQuery(fid, "world", None, point), poses=True)
+            assert expected.X_WP is not None
+            np.testing.assert_allclose(J, expected.J, atol=1e-12)
+            np.testing.assert_allclose(p, expected.X_WP[:, :3, 3], atol=1e-12)
+            np.testing.assert_allclose(R, expected.X_WP[:, :3, :3], atol=1e-12)
+            h = 1e-6
+            for k in range(robot.dof):
+                step = np.zeros(robot.dof)
+                step[k] = h
+                with robot.data() as data:
+                    _, p_plus, _ = jacobians.point_frame_jacobians(robot.model, data, robot.configurations(values + step), fid, point)
+                    _, p_minus, _ = jacobians.point_frame_jacobians(robot.model, data, robot.configurations(values - step), fid, point)
+                np.testing.assert_allclose(J[:, :3, k], (p_plus - p_minus) / (2 * h), atol=1e-7)
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda", "puma560", "baxter", "planar2"])
+@pytest.mark.parametrize("serial", [None, False], ids=["chosen", "computeFrameJacobian"])
+def test_point_frame_jacobians_match_the_adapter_and_differences(name: str, serial: bool | None, monkeypatch: pytest.MonkeyPatch) -> None:
+    robot = builtin(name)
+    check_against_adapter(robot, sample_frames(robot, 3), serial, monkeypatch)
+
+
+@pytest.mark.parametrize("serial", [None, False], ids=["chosen", "computeFrameJacobian"])
+def test_point_frame_jacobians_on_a_mimic_chain(tmp_path: Path, serial: bool | None, monkeypatch: pytest.MonkeyPatch) -> None:
+    robot = mimic_chain(tmp_path)
+    assert robot.dof == 2
+    check_against_adapter(robot, ["tip", "l2"], serial, monkeypatch)
+
+
+def test_ik_on_a_mimic_chain_reaches_what_the_reference_chain_reaches(tmp_path: Path) -> None:
+    """A reachable position of the coupled chain (FK of random joint values) is found; the answer's tip position,
+    from the textbook chain built from the URDF by yourdfpy, is the target's."""
+    robot = mimic_chain(tmp_path)
+    path = tmp_path / "mimic.urdf"
+    path.write_text(MIMIC_CHAIN)
+    parsed = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
+    chain = chain_from_urdf_joints(urdf_rows(parsed), robot.joint_names)
+    rng = np.random.default_rng(4)
+    values = np.stack([random_q(robot, rng) for _ in range(20)])
+    T = np.stack([forward_kinematics(chain, q)["tip"] for q in values])
+    fid = robot.frame_id("tip")
+    problem = ik.IKProblem(fid, None, T, np.zeros((20, 2)), np.array([1, 1, 1, 0, 0, 0], bool), 1e-6, 1e-6, 30, 50, True, 0)
+    res = ik.solve(robot, problem)
+    assert res.success.all()
+    reached = np.stack([forward_kinematics(chain, q)["tip"] for q in res.Q])
+    np.testing.assert_allclose(reached[:, :3, 3], T[:, :3, 3], atol=1.01e-6)
+
+
+# ----------------------------------------------------------------------------- where restarts start
+def brute_force_nearest(table: ik.SeedTable, target: np.ndarray, point: np.ndarray | None, axes: np.ndarray) -> np.ndarray:
+    """The documented ranking written out: ‖Δp‖² over the selected axes + (0.3·2·sin(θ/2))², θ from log3."""
+    p = table.p if point is None else table.p + table.R @ point
+    d2 = (((p - target[:3, 3]) * axes[:3]) ** 2).sum(axis=1)
+    if axes[3:].any():
+        angle = np.linalg.norm(ik.log3(target[:3, :3][None] @ np.swapaxes(table.R, 1, 2)), axis=1)
+        d2 += (ik.ANGLE_LENGTH * 2 * np.sin(angle / 2)) ** 2
+    return np.argsort(d2, kind="stable")[: ik.NEAREST]
+
+
+@pytest.mark.parametrize(
+    "axes", [[1, 1, 1, 1, 1, 1], [1, 1, 1, 0, 0, 0], [1, 1, 0, 0, 0, 1]], ids=["pose", "position", "planar"]
+)
+@pytest.mark.parametrize("point", [None, [0.0, 0.05, 0.1]], ids=["frame", "point"])
+def test_seed_table_ranks_entries_by_the_documented_distance(axes: list[int], point: list[float] | None) -> None:
+    robot = builtin("panda")
+    fid = robot.frame_id(robot.tip_frame)
+    table = ik.SeedTable.of(robot, fid)
+    mask, offset = np.array(axes, dtype=bool), None if point is None else np.array(point)
+    rng = np.random.default_rng(8)
+    targets = frame_poses(robot, np.stack([random_q(robot, rng) for _ in range(40)]), [fid])[:, 0]
+    found = table.nearest(targets, offset, mask, ik.NEAREST)
+    for target, row in zip(targets, found, strict=True):
+        np.testing.assert_array_equal(row, brute_force_nearest(table, target, offset, mask))
+
+
+def test_seed_table_is_fixed_within_the_limits_and_its_poses_are_fk() -> None:
+    robot = builtin("z1")
+    fid = robot.frame_id(robot.tip_frame)
+    table = ik.SeedTable.of(robot, fid)
+    ik._TABLES.pop(robot)
+    again = ik.SeedTable.of(robot, fid)
+    assert again is not table
+    np.testing.assert_array_equal(again.Q, table.Q)  # the same generator in every process: replicas agree
+    assert table.Q.shape == (ik.TABLE_SIZE, robot.dof) and ik.Limits.of(robot).within(table.Q).all()
+    poses = frame_poses(robot, table.Q[:50], [fid])[:, 0]
+    np.testing.assert_allclose(table.p[:50], poses[:, :3, 3], atol=1e-12)
+    np.testing.assert_allclose(table.R[:50], poses[:, :3, :3], atol=1e-12)
+
+
+def test_restarts_start_at_the_nearest_entries_then_at_seeded_draws() -> None:
+    robot = builtin("ur5")
+    fid = robot.frame_id(robot.tip_frame)
+    limits = ik.Limits.of(robot)
+    rng = np.random.default_rng(9)
+    targets = frame_poses(robot, np.stack([random_q(robot, rng) for _ in range(3)]), [fid])[:, 0]
+
+    def problem(seed: int) -> ik.IKProblem:
+        return ik.IKProblem(fid, None, targets, np.tile(limits.middle(), (3, 1)), np.ones(6, bool), 1e-6, 1e-6, 30, 50, True, seed)
+
+    table = ik.SeedTable.of(robot, fid)
+    who, numbers = np.array([0, 0, 0, 0, 0, 2, 2]), np.array([2, 3, 4, 5, 6, 2, 7])
+    starts = ik._Starts(robot, problem(5), limits)(who, numbers)
+    for row, (b, n) in enumerate(zip(who, numbers, strict=True)):
+        if n - 2 < ik.NEAREST:
+            np.testing.assert_array_equal(starts[row], table.Q[brute_force_nearest(table, targets[b], None, np.ones(6, bool))[n - 2]])
+    assert limits.within(starts).all()
+    np.testing.assert_array_equal(starts, ik._Starts(robot, problem(5), limits)(who, numbers))  # the same request, the same starts
+    other = ik._Starts(robot, problem(6), limits)(who, numbers)
+    random_rows = numbers - 2 >= ik.NEAREST
+    np.testing.assert_array_equal(other[~random_rows], starts[~random_rows])  # the table does not depend on random_seed
+    assert not np.allclose(other[random_rows], starts[random_rows])  # the later draws do

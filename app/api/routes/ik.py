@@ -127,7 +127,9 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
     selects the rows. With `joint_limits` every step stays inside the limits (a joint at a limit drops out of
     a step that pushes it outwards; a revolute joint is turned by 2π when that lands inside, as TRAC-IK does).
     A failed attempt (iteration limit, or no progress) is followed by up to `restarts` attempts from random
-    joint values within the limits, drawn from `random_seed`: the same request gives the same answer.
+    joint values within the limits: the first 3 from the entries nearest the target's pose in a table of 1024
+    configurations drawn uniformly within the limits once per robot and frame (a fixed generator: the same
+    table in every replica), the later ones drawn from `random_seed`: the same request gives the same answer.
     The first attempt starts at the seed (default the middle of the limits), so a redundant arm answers near it.
 
     Targets of a batch are solved together, each from its own seed (the same configuration for all, one per
