@@ -39,7 +39,7 @@ import eigenpy
 import numpy as np
 import pinocchio as pin
 
-from .jacobians import point_frame_jacobian, point_frame_jacobians, skews
+from .jacobians import PointFrame, point_frame_jacobian, point_frame_jacobians
 from .robot import Robot
 
 DAMPING = 0.05  # λ = DAMPING·‖e‖² + LAMBDA_MIN = 0.1·E + LAMBDA_MIN, E = ½eᵀe (Chan–Lawrence, the toolbox's k = 0.1)
@@ -100,14 +100,14 @@ def log3(E: np.ndarray) -> np.ndarray:
     The angle is atan2(‖v‖, (tr E − 1)/2) with v = vee(E − Eᵀ)/2 = sin θ·a, accurate at small angles;
     near π, where v vanishes, the axis comes from the symmetric part (E + Eᵀ)/2 − cos θ·I = (1 − cos θ)·a·aᵀ.
     """
-    v = 0.5 * np.stack([E[..., 2, 1] - E[..., 1, 2], E[..., 0, 2] - E[..., 2, 0], E[..., 1, 0] - E[..., 0, 1]], axis=-1)
-    c = np.clip(0.5 * (E[..., 0, 0] + E[..., 1, 1] + E[..., 2, 2] - 1.0), -1.0, 1.0)
-    s = np.linalg.norm(v, axis=-1)
+    flat = E.reshape(*E.shape[:-2], 9)
+    v = 0.5 * (flat[..., _VEE_PLUS] - flat[..., _VEE_MINUS])
+    c = np.minimum(np.maximum(0.5 * (flat[..., 0] + flat[..., 4] + flat[..., 8] - 1.0), -1.0), 1.0)
+    s = np.sqrt(np.einsum("...i,...i->...", v, v))
     theta = np.arctan2(s, c)
-    scale = np.where(s > 1e-12, theta / np.where(s > 1e-12, s, 1.0), 1.0 + theta**2 / 6.0)
-    w = v * scale[..., None]
+    w = v * np.where(s > 1e-12, theta / np.maximum(s, 1e-12), 1.0 + theta * theta / 6.0)[..., None]
     near_pi = c < -0.99
-    if np.any(near_pi):
+    if near_pi.any():
         S = 0.5 * (E[near_pi] + np.swapaxes(E[near_pi], -1, -2)) - c[near_pi][:, None, None] * np.eye(3)
         diag = np.diagonal(S, axis1=-2, axis2=-1)
         k = np.argmax(diag, axis=-1)
@@ -118,16 +118,24 @@ def log3(E: np.ndarray) -> np.ndarray:
     return w
 
 
+_VEE_PLUS, _VEE_MINUS = [7, 2, 3], [5, 6, 1]  # vee(E − Eᵀ): (E₂₁ − E₁₂, E₀₂ − E₂₀, E₁₀ − E₀₁) in row-major order
+_SKEW_FROM, _SKEW_SIGN = [0, 2, 1, 2, 0, 0, 1, 0, 0], np.array([0.0, -1, 1, 1, 0, -1, -1, 1, 0])  # [w]× row-major
+
+
 def jlog3(w: np.ndarray) -> np.ndarray:
-    """Jr⁻¹(w) = I + ½[w]× + (1/θ² − (1 + cos θ)/(2θ sin θ))·[w]×² for rotation vectors w (..., 3), θ ≤ π:
-    d log3(E·exp([δ]×)) = Jr⁻¹(log3 E)·δ (Pinocchio's ``Jlog3``)."""
-    theta = np.linalg.norm(w, axis=-1)
+    """Jr⁻¹(w) = I + ½[w]× + c·[w]×² with c = 1/θ² − (1 + cos θ)/(2θ sin θ), for rotation vectors w (..., 3),
+    θ ≤ π: d log3(E·exp([δ]×)) = Jr⁻¹(log3 E)·δ (Pinocchio's ``Jlog3``); [w]×² = w·wᵀ − θ²·I."""
+    theta2 = np.einsum("...i,...i->...", w, w)
+    theta = np.sqrt(theta2)
     small = theta < 1e-4
     t = np.where(small, 1.0, theta)
     st = np.sin(t)
-    coeff = np.where(small, 1.0 / 12.0 + theta**2 / 720.0, 1.0 / t**2 - (1.0 + np.cos(t)) / (2.0 * t * np.where(st > 1e-300, st, 1e-300)))
-    W = skews(w)
-    return np.eye(3) + 0.5 * W + coeff[..., None, None] * (W @ W)
+    c = np.where(small, 1.0 / 12.0 + theta2 / 720.0, 1.0 / (t * t) - (1.0 + np.cos(t)) / (2.0 * t * np.maximum(st, 1e-300)))
+    out = c[..., None, None] * (w[..., :, None] * w[..., None, :])
+    out += (0.5 * (w[..., _SKEW_FROM] * _SKEW_SIGN)).reshape(*w.shape[:-1], 3, 3)
+    diagonal = out.reshape(*w.shape[:-1], 9)[..., ::4]
+    diagonal += (1.0 - c * theta2)[..., None]
+    return out
 
 
 def pose_errors(T: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -224,7 +232,7 @@ class SeedTable:
             limits = Limits.of(robot)
             Q = limits.random(np.random.default_rng(TABLE_SEED), np.tile(limits.middle(), (TABLE_SIZE, 1)))
             with robot.data() as data:
-                _, p, R = point_frame_jacobians(robot.model, data, robot.configurations(Q), frame_id, None)
+                _, p, R = point_frame_jacobians(robot.model, data, robot.configurations(Q), PointFrame.of(robot.model, frame_id, None))
             found = cls(Q, np.ascontiguousarray(p), np.ascontiguousarray(R))
             while len(tables) >= TABLE_FRAMES:
                 del tables[next(iter(tables))]
@@ -288,7 +296,8 @@ class _Evaluator:
 
     def __init__(self, robot: Robot, problem: IKProblem) -> None:
         self.robot = robot
-        self.frame_id, self.point = problem.frame_id, problem.point
+        self.where = PointFrame.of(robot.model, problem.frame_id, problem.point)
+        self.direct = robot.model.nq == robot.dof and all(j.idx_q == k for k, j in enumerate(robot.joints))  # q is Pinocchio's
         self.rows = np.flatnonzero(problem.axes)
         self.every_row = bool(problem.axes.all())
         self.linear = problem.axes[:3]
@@ -300,7 +309,7 @@ class _Evaluator:
         """(p (A, 3), R (A, 3, 3), e (A, 6), A_sel (A, k, dof)) at joint values Q (A, dof) for targets ``t`` (A,):
         the frame's world position and axes, the pose error, the task Jacobian's selected rows."""
         with self.robot.data() as data:
-            J, p, R = point_frame_jacobians(self.robot.model, data, self.robot.configurations(Q), self.frame_id, self.point)
+            J, p, R = point_frame_jacobians(self.robot.model, data, Q if self.direct else self.robot.configurations(Q), self.where)
         e = np.empty((len(Q), 6))
         e[:, :3] = self.p_T[t] - p
         e[:, 3:] = log3(self.R_T[t] @ np.swapaxes(R, 1, 2))
@@ -343,19 +352,25 @@ def _dls_step(A: np.ndarray, e: np.ndarray) -> np.ndarray:
 def first_per_group(groups: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """Indices of the entry with the smallest key in each group (the first such on ties)."""
     order = np.lexsort((keys, groups))
-    _, first = np.unique(groups[order], return_index=True)
-    return order[first]
+    sorted_groups = groups[order]
+    return order[_starts_of_runs(sorted_groups)]
 
 
 def rank_in_group(groups: np.ndarray) -> np.ndarray:
     """0, 1, 2… counting the earlier entries of the same group."""
     order = np.argsort(groups, kind="stable")
-    sorted_groups = groups[order]
-    starts = np.flatnonzero(np.concatenate(([True], sorted_groups[1:] != sorted_groups[:-1])))
+    starts = _starts_of_runs(groups[order])
     ranks = np.arange(len(groups)) - np.repeat(starts, np.diff(np.append(starts, len(groups))))
     out = np.empty(len(groups), dtype=int)
     out[order] = ranks
     return out
+
+
+def _starts_of_runs(sorted_values: np.ndarray) -> np.ndarray:
+    """Where each run of equal values starts in a sorted array."""
+    if sorted_values.size == 0:
+        return np.zeros(0, dtype=int)
+    return np.flatnonzero(np.concatenate(([True], sorted_values[1:] != sorted_values[:-1])))
 
 
 class _Lanes:
@@ -454,10 +469,11 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
         if not every:
             lanes.keep(np.flatnonzero(go))
         # a failed attempt is followed by random ones (fanout at once) while its target has restarts left
-        restarting = np.unique(t[over])
-        room = problem.restarts + 1 - attempts[restarting]
-        running = np.bincount(lanes.target, minlength=B)[restarting]
-        _spawn(lanes, restarting, np.clip(np.minimum(fanout - running, room), 0, None), attempts, starts)
+        if over.any():
+            restarting = np.unique(t[over])
+            room = problem.restarts + 1 - attempts[restarting]
+            running = np.bincount(lanes.target, minlength=B)[restarting]
+            _spawn(lanes, restarting, np.maximum(np.minimum(fanout - running, room), 0), attempts, starts)
         _top_up(lanes, attempts, success, problem, starts)
 
     pe, oe = evaluate.norms(best_e)

@@ -340,38 +340,55 @@ def to_point_frame(reference: str, X_WP: np.ndarray, R_WA: np.ndarray | None) ->
     return blkdiag(R)
 
 
-def point_frame_jacobians(
-    model: pin.Model, data: pin.Data, Q: np.ndarray, frame_id: int, point: np.ndarray | None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(J (B, 6, nv) with world axes, p (B, 3), R (B, 3, 3)) of the point frame (``frame_id`` + ``point`` in its
-    coordinates) at every Pinocchio configuration of ``Q`` (B, nq): the batch form of :func:`point_frame_jacobian`
-    with the fewest numpy calls per configuration (the inner loop of IK). A serial chain to the frame reads the
-    whole-model spatial Jacobian ``data.J`` and the parent joint's ``oMi`` that ``computeJointJacobians`` fills;
-    any other frame ``computeFrameJacobian(LOCAL_WORLD_ALIGNED)`` and the ``oMf`` it places. Inputs are finite."""
+@dataclass(frozen=True)
+class PointFrame:
+    """A point frame (``frame_id`` + ``point`` in its coordinates) as :func:`point_frame_jacobians` reads it, looked
+    up once: whether every joint moves it (the serial-chain path), its parent joint and its placement there."""
+
+    frame_id: int
+    point: np.ndarray | None
+    serial: bool
+    joint: int
+    R_JP: np.ndarray | None  # rotation of P in the parent joint's frame; None when the identity
+    p_JP: np.ndarray  # origin of P in the parent joint's frame (m)
+
+    @classmethod
+    def of(cls, model: pin.Model, frame_id: int, point: np.ndarray | None) -> PointFrame:
+        frame = model.frames[frame_id]
+        point = None if point is None else np.asarray(point, dtype=float)
+        X_JP = frame.placement if point is None else frame.placement * pin.SE3(np.eye(3), point)
+        R = X_JP.rotation
+        return cls(frame_id, point, _supported_by_every_joint(model, frame_id), frame.parentJoint, None if (R == np.eye(3)).all() else R, X_JP.translation)
+
+
+def point_frame_jacobians(model: pin.Model, data: pin.Data, Q: np.ndarray, where: PointFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(J (B, 6, nv) with world axes, p (B, 3), R (B, 3, 3)) of the point frame at every Pinocchio configuration
+    of ``Q`` (B, nq): the batch form of :func:`point_frame_jacobian` with the fewest numpy calls per configuration
+    (the inner loop of IK). A serial chain to the frame reads the whole-model spatial Jacobian ``data.J`` and the
+    parent joint's ``oMi`` that ``computeJointJacobians`` fills; any other frame ``computeFrameJacobian
+    (LOCAL_WORLD_ALIGNED)`` and the ``oMf`` it places. Inputs are finite."""
     B, n = len(Q), model.nv
-    frame = model.frames[frame_id]
     J = np.empty((B, 6, n))
     H = np.empty((B, 4, 4))
-    if _supported_by_every_joint(model, frame_id):
-        J_all, X_WJ = data.J, data.oMi[frame.parentJoint]  # references into ``data``, read after each call
+    if where.serial:
+        J_all, X_WJ = data.J, data.oMi[where.joint]  # references into ``data``, read after each call
         for b, q in enumerate(Q):
             pin.computeJointJacobians(model, data, q)
             J[b] = J_all
             H[b] = X_WJ.homogeneous
-        X_JP = frame.placement if point is None else frame.placement * pin.SE3(np.eye(3), np.asarray(point, dtype=float))
         R_J = H[:, :3, :3]
-        R = R_J if np.array_equal(X_JP.rotation, np.eye(3)) else R_J @ X_JP.rotation
-        p = H[:, :3, 3] + R_J @ X_JP.translation
+        R = R_J if where.R_JP is None else R_J @ where.R_JP
+        p = H[:, :3, 3] + R_J @ where.p_JP
         J[:, :3] -= skews(p) @ J[:, 3:]  # the spatial Jacobian's velocity at the world origin → at P: v_P = v_O + ω × p
         return J, p, R
-    X = data.oMf[frame_id]  # a reference into ``data``: updated by each call (LOCAL_WORLD_ALIGNED)
+    X = data.oMf[where.frame_id]  # a reference into ``data``: updated by each call (LOCAL_WORLD_ALIGNED)
     rows = J[:, :, 0] if n == 1 else J  # Pinocchio answers (6,) for one joint: see as_6xn
     for b, q in enumerate(Q):
-        rows[b] = pin.computeFrameJacobian(model, data, q, frame_id, pin.LOCAL_WORLD_ALIGNED)
+        rows[b] = pin.computeFrameJacobian(model, data, q, where.frame_id, pin.LOCAL_WORLD_ALIGNED)
         H[b] = X.homogeneous
     R, p = H[:, :3, :3], H[:, :3, 3]
-    if point is not None:
-        r = R @ np.asarray(point, dtype=float)
+    if where.point is not None:
+        r = R @ where.point
         p = p + r
         J[:, :3] -= skews(r) @ J[:, 3:]  # v_P = v_F + ω × r
     return J, p, R

@@ -111,7 +111,7 @@ def check_against_adapter(robot: Robot, frames: list[str], serial: bool | None, 
         fid = robot.frame_id(frame)
         for point in (None, np.array([0.05, -0.1, 0.2])):
             with robot.data() as data:
-                J, p, R = jacobians.point_frame_jacobians(robot.model, data, Q, fid, point)
+                J, p, R = jacobians.point_frame_jacobians(robot.model, data, Q, jacobians.PointFrame.of(robot.model, fid, point))
                 expected = jacobians.frame_jacobians(robot.model, data, Q, jacobians.FrameQuery(fid, "world", None, point), poses=True)
             assert expected.X_WP is not None
             np.testing.assert_allclose(J, expected.J, atol=1e-12)
@@ -122,8 +122,9 @@ def check_against_adapter(robot: Robot, frames: list[str], serial: bool | None, 
                 step = np.zeros(robot.dof)
                 step[k] = h
                 with robot.data() as data:
-                    _, p_plus, _ = jacobians.point_frame_jacobians(robot.model, data, robot.configurations(values + step), fid, point)
-                    _, p_minus, _ = jacobians.point_frame_jacobians(robot.model, data, robot.configurations(values - step), fid, point)
+                    where = jacobians.PointFrame.of(robot.model, fid, point)
+                    _, p_plus, _ = jacobians.point_frame_jacobians(robot.model, data, robot.configurations(values + step), where)
+                    _, p_minus, _ = jacobians.point_frame_jacobians(robot.model, data, robot.configurations(values - step), where)
                 np.testing.assert_allclose(J[:, :3, k], (p_plus - p_minus) / (2 * h), atol=1e-7)
 
 
