@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from ..config import Settings
 from ..errors import TooLarge
-from ..kinematics.ik import FANOUT, MIN_LANES, NEAREST_CHUNK, TABLE_SIZE
+from ..kinematics.ik import FANOUT, NEAREST_CHUNK, TABLE_SIZE
 
 JSON_NUMBER = 22  # bytes of one float64 in a JSON answer (orjson's shortest repr, separator)
 POSE_JSON = 640  # one pose object: 16 + 3 + 9 + 4 + 3 numbers and keys
@@ -119,7 +119,7 @@ def ik(B: int, n: int, iterations: int, attempts: int) -> Cost:
     (targets × iterations × restarts), and the loop runs that many steps one after another."""
     steps = iterations * attempts
     us = B * steps * (ONE_CALL_US * n + IK_STEP_US) + steps * IK_LOOP_US + B * POSE_US
-    lanes = B * FANOUT + MIN_LANES  # attempts running at once, at most
+    lanes = B * FANOUT  # attempts running at once, at most
     answer = B * (POSE_JSON + (n + 6) * JSON_NUMBER + IK_REASON_JSON)
     work = lanes * (12 * 6 * n * 8 + 2 * POSE_ARRAY + 1000) + answer + B * POSE_OBJECTS
     if attempts > 1:  # restarts may build the robot's seed table and rank it against every target

@@ -16,14 +16,15 @@ without a 0.1 % gain); a failed attempt is followed, up to ``restarts`` times, b
 drawn uniformly within the limits. The first ``NEAREST`` restarts of a target start at the entries of a
 table of such draws (:class:`SeedTable`, TABLE_SIZE configurations from a fixed generator, one table per
 robot and frame) whose poses are nearest the target — a start near the goal converges in a few steps —
-and every later one at a fresh draw from a ``numpy`` Generator seeded with ``random_seed``: the same
-request gives the same answer, in every process. Once a target's first attempt has failed, ``FANOUT``
-restarts for it run at once (``BATCH_FANOUT`` in a batch of several targets, whose rounds are shared
-anyway; and the tail of a batch is topped up to ``MIN_LANES`` running attempts): an iteration costs
-little more for 100 attempts than for one, so a hard target takes fewer rounds. The first attempt starts
-at the seed, alone, so a redundant arm's answer is the minimum-norm path from it whenever that converges
-(at equal iterations the earliest attempt wins); joint values are held inside the limits at every step, a
-joint at a limit that the step pushes outwards dropping out of that step so the others take up the motion.
+all at once; every later one at joint values that :func:`uniforms` derives from (``random_seed``, the
+target's number, the attempt's number), with as many running at once as the target has made (doubling,
+at most ``FANOUT``): an iteration costs little more for many attempts than for one, so a hard target
+takes few rounds. A target's starts and schedule depend on nothing else, so it gets the same answer in any
+batch (and a batch split across processes the same answers), and the same request the same answer, in
+every process. The first attempt starts at the seed, alone, so a redundant arm's answer is the
+minimum-norm path from it whenever that converges (at equal iterations the earliest attempt wins); joint
+values are held inside the limits at every step, a joint at a limit that the step pushes outwards dropping
+out of that step so the others take up the motion.
 
 All targets of a batch advance together: per iteration one Pinocchio call per active target (the
 adapter in :mod:`.jacobians`), then numpy batched over the active targets, so the Python overhead is
@@ -51,9 +52,7 @@ AT_LIMIT = 1e-9
 STATIONARY = 1e-3  # ‖Aᵀe‖ ≤ this·‖A‖·‖e‖: the best configuration is a minimum of the error (the target is out of reach)
 UNBOUNDED_PRISMATIC = 1.0  # m either side of the seed for random restarts of a prismatic joint without limits
 TWO_PI = 2.0 * np.pi
-MIN_LANES = 128  # attempts kept running at once while targets restart (see _top_up)
-FANOUT = 8  # random attempts started at once when a single target's attempt fails (fewer rounds: lower latency)
-BATCH_FANOUT = 3  # the same in a batch, where rounds are shared: 12–17 % fewer evaluations than 8, as many successes
+FANOUT = 16  # most restarts of one target running at once: after its NEAREST table starts, as many as it has made
 TABLE_SIZE = 1024  # joint values drawn once per robot and frame whose frame poses rank restart starts (see SeedTable)
 TABLE_SEED = 0x6B696E73  # the table's generator ("kins"): the same table in every process, so every replica answers alike
 TABLE_FRAMES = 8  # tables kept per robot (the most recently built)
@@ -77,6 +76,7 @@ class IKProblem:
     restarts: int
     joint_limits: bool
     random_seed: int
+    first_target: int = 0  # the number of targets[0] in the whole request (a part of a batch solved elsewhere)
 
 
 @dataclass(frozen=True)
@@ -202,11 +202,15 @@ class Limits:
 
     def random(self, rng: np.random.Generator, seeds: np.ndarray) -> np.ndarray:
         """Joint values drawn uniformly within the limits: (−π, π] for unbounded angles, seed ± 1 m for unbounded slides."""
+        return self.at(rng.random(seeds.shape), seeds)
+
+    def at(self, u: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+        """Joint values at fractions ``u`` ∈ [0, 1) of each range (unbounded: (−π, π] for angles, seed ± 1 m for slides)."""
         span = np.where(self.angular, np.pi, UNBOUNDED_PRISMATIC)
         lo = np.where(np.isfinite(self.lower), self.lower, np.where(self.angular, -span, seeds - span))
         hi = np.where(np.isfinite(self.upper), self.upper, np.where(self.angular, span, seeds + span))
         lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
-        return lo + (hi - lo) * rng.random(seeds.shape)
+        return lo + (hi - lo) * u
 
 
 _LIMITS: weakref.WeakKeyDictionary[Robot, Limits] = weakref.WeakKeyDictionary()
@@ -266,28 +270,52 @@ _TABLES: weakref.WeakKeyDictionary[Robot, dict[int, SeedTable]] = weakref.WeakKe
 
 class _Starts:
     """Where restart attempts begin: attempt 2…NEAREST+1 of a target at its NEAREST nearest table entries (the
-    table is built on the first restart), every later one at joint values drawn uniformly within the limits by
-    the request's generator (``random_seed``): the same request starts the same attempts."""
+    table is built on the first restart), every later one at joint values uniform within the limits, drawn by
+    :func:`uniforms` from (``random_seed``, the target's number, the attempt's number): a target's starts depend
+    on nothing else, so it gets the same answer in any batch, and the same request the same answer."""
 
     def __init__(self, robot: Robot, problem: IKProblem, limits: Limits) -> None:
         self.robot, self.problem, self.limits = robot, problem, limits
-        self.rng = np.random.default_rng(problem.random_seed)
         self.table: SeedTable | None = None
         self.near = np.full((len(problem.targets), NEAREST), -1)
 
     def __call__(self, targets: np.ndarray, numbers: np.ndarray) -> np.ndarray:
         """Joint values (M, dof) to start attempt ``numbers[i]`` (2, 3, …) of target ``targets[i]``."""
-        Q = self.limits.random(self.rng, self.problem.seeds[targets])
-        ranked = np.flatnonzero(numbers - 2 < NEAREST)
-        if ranked.size:
+        problem = self.problem
+        Q = np.empty((len(targets), problem.seeds.shape[1]))
+        ranked = numbers - 2 < NEAREST
+        if ranked.any():
             if self.table is None:
-                self.table = SeedTable.of(self.robot, self.problem.frame_id)
+                self.table = SeedTable.of(self.robot, problem.frame_id)
             t = targets[ranked]
             new = np.unique(t[self.near[t, 0] < 0])
             if new.size:
-                self.near[new] = self.table.nearest(self.problem.targets[new], self.problem.point, self.problem.axes, NEAREST)
+                self.near[new] = self.table.nearest(problem.targets[new], problem.point, problem.axes, NEAREST)
             Q[ranked] = self.table.Q[self.near[t, numbers[ranked] - 2]]
+        drawn = ~ranked
+        if drawn.any():
+            t = targets[drawn]
+            u = uniforms(problem.random_seed, problem.first_target + t, numbers[drawn], Q.shape[1])
+            Q[drawn] = self.limits.at(u, problem.seeds[t])
         return Q
+
+
+_MIX = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB))
+
+
+def uniforms(seed: int, targets: np.ndarray, attempts: np.ndarray, n: int) -> np.ndarray:
+    """(M, n) numbers uniform in [0, 1), one row per (target, attempt) pair, a pure function of (seed, target,
+    attempt, joint): SplitMix64's finaliser over the four combined (a counter-based generator, vectorised)."""
+    golden, m1, m2 = _MIX
+    with np.errstate(over="ignore"):  # uint64 arithmetic wraps by design
+        x = np.uint64(seed % 2**64) * m1
+        x = x + targets.astype(np.uint64)[:, None] * golden + attempts.astype(np.uint64)[:, None] * m2
+        x = x + (np.arange(n, dtype=np.uint64)[None, :] + np.uint64(1)) * (golden * m1)
+        for _ in range(2):  # two rounds of the finaliser: neighbouring counters decorrelate
+            x = (x ^ (x >> np.uint64(30))) * m1
+            x = (x ^ (x >> np.uint64(27))) * m2
+            x = x ^ (x >> np.uint64(31))
+    return (x >> np.uint64(11)).astype(float) * 2.0**-53
 
 
 # ----------------------------------------------------------------------------- solver
@@ -423,14 +451,13 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
     stalls = np.zeros(B, dtype=int)  # attempts that ended by stalling (the others hit max_iterations)
     success = np.zeros(B, dtype=bool)
     lanes = _Lanes(np.arange(B), seeds.copy(), np.ones(B, dtype=int))
-    fanout = FANOUT if B == 1 else BATCH_FANOUT
     if B == 1:  # one target: its first attempt in scalar code (no batch to amortise numpy's per-call cost over)
         first = first or _scalar_attempt(robot, problem, evaluate, limits, seeds[0])
         best_Q[0], best_p[0], best_R[0], best_e[0] = first.q, first.T[:3, 3], first.T[:3, :3], first.e
         success[0], iterations[0], stalls[0] = first.success, first.steps, first.stalled
         lanes.keep(np.zeros(0, dtype=int))
         if not first.success:
-            _spawn(lanes, np.zeros(1, dtype=int), np.array([min(FANOUT, problem.restarts)]), attempts, starts)
+            _spawn(lanes, np.zeros(1, dtype=int), np.array([min(NEAREST, problem.restarts)]), attempts, starts)
         best_score[0] = float(first.e[rows] @ first.e[rows])
 
     while lanes.target.size:
@@ -468,13 +495,16 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
             iterations += np.bincount(t[g], minlength=B)
         if not every:
             lanes.keep(np.flatnonzero(go))
-        # a failed attempt is followed by random ones (fanout at once) while its target has restarts left
+        # a failed attempt is followed by others while its target has restarts left: its NEAREST table starts at
+        # once, then as many running as it has made (doubling, at most FANOUT): a hard target takes few rounds,
+        # and the schedule depends on the target's own attempts only (no batch changes its answer)
         if over.any():
             restarting = np.unique(t[over])
+            restarting = restarting[~success[restarting]]
             room = problem.restarts + 1 - attempts[restarting]
             running = np.bincount(lanes.target, minlength=B)[restarting]
-            _spawn(lanes, restarting, np.maximum(np.minimum(fanout - running, room), 0), attempts, starts)
-        _top_up(lanes, attempts, success, problem, starts)
+            wanted = np.where(attempts[restarting] <= NEAREST, NEAREST, np.minimum(attempts[restarting], FANOUT))
+            _spawn(lanes, restarting, np.maximum(np.minimum(wanted - running, room), 0), attempts, starts)
 
     pe, oe = evaluate.norms(best_e)
     reasons = _reasons(problem, limits, robot, evaluate, best_Q, success, pe, oe, attempts, stalls)
@@ -590,20 +620,6 @@ def _spawn(lanes: _Lanes, targets: np.ndarray, counts: np.ndarray, attempts: np.
         numbers = attempts[chosen] + rank_in_group(chosen) + 1
         lanes.add(chosen, starts(chosen, numbers), numbers)
         attempts += np.bincount(chosen, minlength=len(attempts))
-
-
-def _top_up(lanes: _Lanes, attempts: np.ndarray, success: np.ndarray, problem: IKProblem, starts: _Starts) -> None:
-    """Keep at least MIN_LANES attempts running while targets restart: the tail of a batch (or a single
-    hard target) then tries many starts per iteration for little more than the cost of one."""
-    free = MIN_LANES - len(lanes.target)
-    if free <= 0 or len(lanes.target) == 0:
-        return
-    running = np.unique(lanes.target)
-    eligible = running[(attempts[running] >= 2) & (attempts[running] <= problem.restarts) & ~success[running]]
-    if eligible.size == 0:
-        return
-    share = free // eligible.size + (np.arange(eligible.size) < free % eligible.size)
-    _spawn(lanes, eligible, np.minimum(share, problem.restarts + 1 - attempts[eligible]), attempts, starts)
 
 
 def _reasons(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -224,3 +225,34 @@ def test_restarts_start_at_the_nearest_entries_then_at_seeded_draws() -> None:
     random_rows = numbers - 2 >= ik.NEAREST
     np.testing.assert_array_equal(other[~random_rows], starts[~random_rows])  # the table does not depend on random_seed
     assert not np.allclose(other[random_rows], starts[random_rows])  # the later draws do
+
+
+@pytest.mark.parametrize("name", ["z1", "puma560", "kinova"])
+def test_a_target_gets_the_same_answer_in_any_batch(name: str) -> None:
+    """A target's starts and restart schedule depend only on (random_seed, its number, its attempts): the batch
+    solved whole or in parts of two or more (numbered by first_target) gives every target the same answer, bit
+    for bit (a part of one target runs its first attempt in scalar code, equal to rounding)."""
+    robot = builtin(name)
+    fid = robot.frame_id(robot.tip_frame)
+    limits = ik.Limits.of(robot)
+    rng = np.random.default_rng(12)
+    T = frame_poses(robot, np.stack([random_q(robot, rng) for _ in range(60)]), [fid])[:, 0]
+    whole = ik.IKProblem(fid, None, T, np.tile(limits.middle(), (60, 1)), np.ones(6, bool), 1e-6, 1e-6, 30, 50, True, 7)
+    res = ik.solve(robot, whole)
+    assert (res.attempts > 1).sum() >= 3 and res.attempts.max() > 1 + ik.NEAREST  # restarts, table and drawn ones
+    for lo, hi in [(0, 17), (17, 19), (19, 60)]:
+        part = ik.solve(robot, replace(whole, targets=T[lo:hi], seeds=whole.seeds[lo:hi], first_target=lo))
+        for name_ in ("Q", "success", "position_error", "orientation_error", "iterations", "attempts", "poses"):
+            np.testing.assert_array_equal(getattr(part, name_), getattr(res, name_)[lo:hi], err_msg=name_)
+        assert part.reason == res.reason[lo:hi]
+
+
+def test_uniforms_are_a_function_of_seed_target_attempt_and_joint() -> None:
+    u = ik.uniforms(3, np.array([0, 0, 1, 5]), np.array([5, 6, 5, 5]), 7)
+    assert u.shape == (4, 7) and (u >= 0).all() and (u < 1).all()
+    np.testing.assert_array_equal(u[2], ik.uniforms(3, np.array([1]), np.array([5]), 7)[0])
+    assert len(np.unique(u)) == u.size  # every row and joint differs
+    assert not np.array_equal(u, ik.uniforms(4, np.array([0, 0, 1, 5]), np.array([5, 6, 5, 5]), 7))
+    big = ik.uniforms(2**63 - 1, np.arange(20000) % 100, np.arange(20000) // 100 + 2, 6)  # the largest random_seed
+    assert abs(big.mean() - 0.5) < 0.01 and abs(big.var() - 1 / 12) < 0.005
+    assert np.histogram(big, bins=10, range=(0, 1))[0].min() > 0.09 * big.size
