@@ -308,8 +308,8 @@ def uniforms(seed: int, targets: np.ndarray, attempts: np.ndarray, n: int) -> np
     attempt, joint): SplitMix64's finaliser over the four combined (a counter-based generator, vectorised)."""
     golden, m1, m2 = _MIX
     with np.errstate(over="ignore"):  # uint64 arithmetic wraps by design
-        x = np.uint64(seed % 2**64) * m1
-        x = x + targets.astype(np.uint64)[:, None] * golden + attempts.astype(np.uint64)[:, None] * m2
+        start = np.uint64(seed % 2**64) * m1
+        x: np.ndarray = start + targets.astype(np.uint64)[:, None] * golden + attempts.astype(np.uint64)[:, None] * m2
         x = x + (np.arange(n, dtype=np.uint64)[None, :] + np.uint64(1)) * (golden * m1)
         for _ in range(2):  # two rounds of the finaliser: neighbouring counters decorrelate
             x = (x ^ (x >> np.uint64(30))) * m1
