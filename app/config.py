@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from functools import lru_cache
 from pathlib import Path
 
@@ -75,6 +76,13 @@ class Settings(BaseSettings):
         "store again: a delete through another replica answers 404 here within this time",
     )
     log_format: str = Field("text", pattern="^(text|json)$", description="`json`: one JSON object per log line")
+    ik_processes: int = Field(
+        default_factory=lambda: 1 if (os.cpu_count() or 1) >= 2 else 0,
+        ge=0,
+        le=64,
+        description="worker processes that share an IK batch of 128 or more targets with the request's thread "
+        "(default 1 on a machine of two or more cores, else 0: none); each adds ~100 MiB",
+    )
 
 
 @lru_cache(maxsize=1)

@@ -26,6 +26,7 @@ from .api.headers import SecurityHeaders
 from .api.limits import BodySizeLimit
 from .api.methods import AllowAllMethods, HeadAsGet
 from .api.observe import Observe
+from .api.parallel import IKProcesses
 from .api.routes import compute, dynamics, ik, robots, transforms, visual
 from .api.schemas import COMPUTE_REQUESTS, Health
 from .config import Settings, get_settings
@@ -107,6 +108,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         logging.getLogger("kinserve").setLevel(settings.log_level.upper())
         tune_gc()
         yield
+        app.state.ik_processes.shutdown()
 
     app = FastAPI(
         title="kinserve",
@@ -131,6 +133,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.registry = registry
     app.state.settings = settings
+    app.state.ik_processes = IKProcesses(settings.ik_processes, 2 * settings.max_compute_seconds + 5)  # started on first use
     metrics.watch_cache(registry.cache_info)
 
     @app.exception_handler(KinserveError)

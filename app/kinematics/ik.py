@@ -92,6 +92,12 @@ class IKResult:
     reason: list[str | None]
     poses: np.ndarray
 
+    @classmethod
+    def joined(cls, parts: list[IKResult]) -> IKResult:
+        """The results of consecutive parts of a batch as one, in order."""
+        arrays = {name: np.concatenate([getattr(r, name) for r in parts]) for name in ("Q", "success", "position_error", "orientation_error", "iterations", "attempts", "poses")}
+        return cls(reason=[why for r in parts for why in r.reason], **arrays)
+
 
 # ----------------------------------------------------------------------------- SO(3)
 def log3(E: np.ndarray) -> np.ndarray:
@@ -581,22 +587,15 @@ def solve_path(robot: Robot, problem: IKProblem) -> IKResult:
     results: list[IKResult] = []
     seed = problem.seeds[0]
     for b in range(len(problem.targets)):
-        one = replace(problem, targets=problem.targets[b : b + 1], seeds=seed[None], random_seed=problem.random_seed + b)
+        one = replace(problem, targets=problem.targets[b : b + 1], seeds=seed[None], first_target=problem.first_target + b)
         results.append(solve(robot, one))
         seed = results[-1].Q[0]
-    def joined(name: str) -> np.ndarray:
-        return np.concatenate([getattr(r, name) for r in results])
+    return IKResult.joined(results)
 
-    return IKResult(
-        joined("Q"),
-        joined("success"),
-        joined("position_error"),
-        joined("orientation_error"),
-        joined("iterations"),
-        joined("attempts"),
-        [r.reason[0] for r in results],
-        joined("poses"),
-    )
+
+def part(problem: IKProblem, lo: int, hi: int) -> IKProblem:
+    """Targets lo…hi − 1 of ``problem`` as a problem of their own, numbered as in the whole (the same answers)."""
+    return replace(problem, targets=problem.targets[lo:hi], seeds=problem.seeds[lo:hi], first_target=problem.first_target + lo)
 
 
 def _limited_steps(A: np.ndarray, e: np.ndarray, Q: np.ndarray, limits: Limits, joint_limits: bool) -> np.ndarray:

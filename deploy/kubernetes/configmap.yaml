@@ -12,6 +12,7 @@ data:
   KINSERVE_STORE_TIMEOUT: "5"
   KINSERVE_WORKERS: "1"                              # one process per pod: replicas scale out, /metrics is whole
   KINSERVE_COMPUTE_THREADS: "2"
+  KINSERVE_IK_PROCESSES: "0"                         # replicas scale out; "1" shares big IK batches with a second core (+~100 MiB)
   KINSERVE_MODEL_CACHE_BYTES: "268435456"            # 256 MiB of built models per pod
   KINSERVE_MAX_WORK_BYTES: "134217728"               # 128 MiB of working memory per request
   KINSERVE_LOG_FORMAT: "json"

@@ -26,6 +26,7 @@ from ..bodies import accepts_npy, compute_robot, is_npy_body, joint_values, read
 from ..examples import IK as IK_EXAMPLES
 from ..examples import ROBOT_ID, ROBOT_ID_DOC
 from ..offload import INLINE_BUDGET_US
+from ..parallel import IKProcesses
 from ..responses import Answer
 from ..schemas import COMPUTE_ERRORS, IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs, errors
 from .compute import run
@@ -171,8 +172,15 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
         if first.success or problem.restarts == 0:
             estimate = replace(estimate, compute_us=cost.POSE_US)
 
+    processes: IKProcesses = request.app.state.ik_processes
+
     def compute() -> Answer:
-        res = ik.solve_path(robot, problem) if path else ik.solve(robot, problem, first)
+        if path:
+            res = ik.solve_path(robot, problem)
+        elif B == 1:
+            res = ik.solve(robot, problem, first)
+        else:
+            res = processes.solve(robot, problem)  # shared with the worker processes when the batch is large
         fields = {
             "q": res.Q,
             "success": res.success.tolist(),

@@ -1,0 +1,187 @@
+"""Large IK batches shared with worker processes: the request's thread solves one part of the targets while
+each of ``KINSERVE_IK_PROCESSES`` worker processes solves another.
+
+Pinocchio holds the GIL (:mod:`app.api.offload`), so only processes solve in parallel. A target's answer
+depends on nothing but (``random_seed``, its number in the request, its own attempts)
+(:mod:`app.kinematics.ik`), so a split batch answers exactly what one thread would, bit for bit. The pool
+starts on the first batch big enough to share (``SPLIT_MIN`` targets), which the thread solves alone while
+the workers start; a worker that fails, or takes longer than the request may, leaves its part to the thread
+and the pool is made again on a later batch. Workers are forked from a clean forkserver process, never from
+the threaded server; each part carries the robot as its pickled Pinocchio model (18–80 kB for the built-ins),
+and a worker keeps the last ``WORKER_ROBOTS`` it rebuilt. A model with mimic joints is always solved in the
+thread: Pinocchio 4.1 restores a pickled mimic joint without its link to the joint it follows (a segfault).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import multiprocessing
+import os
+import pickle
+import threading
+import time
+import weakref
+from collections import OrderedDict
+from concurrent.futures import Future, ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ..kinematics import ik
+from ..kinematics.robot import Robot
+
+SPLIT_MIN = 128  # targets: below this a batch is solved in the thread (a part costs ~1 ms to send and collect)
+WORKER_ROBOTS = 4  # robots a worker keeps rebuilt
+START_SECONDS = 60.0  # longest a worker may take to start (import Pinocchio) before the pool is given up
+WATCH_SECONDS = 1.0  # how often a worker checks that its server is still there
+
+log = logging.getLogger("kinserve")
+
+
+class IKProcesses:
+    """The worker processes of one app (none when ``processes`` is 0); thread-safe."""
+
+    def __init__(self, processes: int, deadline_seconds: float) -> None:
+        self.processes = processes
+        self.deadline_seconds = deadline_seconds  # the longest a part may take: the request's compute limit
+        self._lock = threading.Lock()
+        self._pool: ProcessPoolExecutor | None = None
+        self._ready = threading.Event()
+
+    def solve(self, robot: Robot, problem: ik.IKProblem) -> ik.IKResult:
+        """:func:`app.kinematics.ik.solve`, its targets shared with the workers when there are enough of them."""
+        B = len(problem.targets)
+        if self.processes == 0 or B < SPLIT_MIN or not splittable(robot):
+            return ik.solve(robot, problem)
+        pool = self._started()
+        if pool is None:
+            return ik.solve(robot, problem)
+        bounds = np.linspace(0, B, self.processes + 2).round().astype(int)
+        key, recipe = _recipe(robot)
+        sent: list[tuple[int, int, Future[ik.IKResult] | None]] = []
+        for lo, hi in zip(bounds[1:-1], bounds[2:], strict=True):
+            try:
+                sent.append((lo, hi, pool.submit(_solve_part, key, recipe, ik.part(problem, lo, hi))))
+            except RuntimeError as exc:  # a broken or shut-down pool
+                self._lost(pool, exc)
+                sent.append((lo, hi, None))
+        results = [ik.solve(robot, ik.part(problem, 0, bounds[1]))]
+        for lo, hi, future in sent:
+            results.append(self._collect(pool, future) or ik.solve(robot, ik.part(problem, lo, hi)))
+        return ik.IKResult.joined(results)
+
+    def shutdown(self) -> None:
+        """Stop the workers (the app is stopping)."""
+        with self._lock:
+            pool, self._pool = self._pool, None
+            self._ready.clear()
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+    def _started(self) -> ProcessPoolExecutor | None:
+        """The pool once its workers have started; else start it (in the background) and answer None."""
+        with self._lock:
+            if self._pool is not None:
+                return self._pool if self._ready.is_set() else None
+            context = multiprocessing.get_context("forkserver")
+            context.set_forkserver_preload(["app.api.parallel"])
+            self._pool = pool = ProcessPoolExecutor(self.processes, mp_context=context, initializer=_watch, initargs=(os.getpid(),))
+        threading.Thread(target=self._start, args=(pool,), name="kinserve-ik-start", daemon=True).start()
+        return None
+
+    def _start(self, pool: ProcessPoolExecutor) -> None:
+        """Start the workers (the forkserver first: about a second, Pinocchio's import) away from any request."""
+        try:
+            warm = [pool.submit(_ready) for _ in range(self.processes)]
+            for future in warm:
+                future.result(timeout=START_SECONDS)
+        except Exception as exc:  # noqa: BLE001  (whatever stopped a worker: the thread solves alone)
+            self._lost(pool, exc)
+            return
+        with self._lock:
+            if self._pool is pool:
+                self._ready.set()
+
+    def _collect(self, pool: ProcessPoolExecutor, future: Future[ik.IKResult] | None) -> ik.IKResult | None:
+        if future is None:
+            return None
+        try:
+            return future.result(timeout=self.deadline_seconds)
+        except Exception as exc:  # noqa: BLE001  (a worker's failure is the thread's work, never the client's error)
+            self._lost(pool, exc)
+            return None
+
+    def _lost(self, pool: ProcessPoolExecutor, exc: BaseException) -> None:
+        """Give up ``pool`` (a worker failed or hung): the thread solves alone until a later batch makes a new one."""
+        log.warning("IK worker processes unavailable (%s: %s); solving in the request's thread", type(exc).__name__, exc)
+        with self._lock:
+            if self._pool is pool:
+                self._pool = None
+                self._ready.clear()
+        for process in list(getattr(pool, "_processes", {}).values()):  # a hung worker would never exit by itself
+            process.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def splittable(robot: Robot) -> bool:
+    """Whether the robot's model survives pickling (no mimic joints: see the module docstring)."""
+    return robot.model.nvExtended == robot.model.nv
+
+
+_RECIPES: weakref.WeakKeyDictionary[Robot, tuple[str, bytes]] = weakref.WeakKeyDictionary()
+
+
+def _recipe(robot: Robot) -> tuple[str, bytes]:
+    """(digest, pickle) of what a worker rebuilds the robot from, made once per robot."""
+    found = _RECIPES.get(robot)
+    if found is None:
+        recipe = pickle.dumps((robot.model, robot.name, robot.source, robot.tip_frame))
+        found = _RECIPES[robot] = (hashlib.sha256(recipe).hexdigest(), recipe)
+    return found
+
+
+# ----------------------------------------------------------------------------- in the worker processes
+_ROBOTS: OrderedDict[str, Robot] = OrderedDict()
+
+
+def _ready() -> bool:
+    return True
+
+
+def _watch(server: int) -> None:
+    """Exit when the server process is gone (killed, so it could not stop its workers): a worker holds its own
+    queue's write end, so no end of file would ever tell it."""
+
+    def watch() -> None:
+        while True:
+            time.sleep(WATCH_SECONDS)
+            if not _running(server):
+                os._exit(0)
+
+    threading.Thread(target=watch, name="kinserve-ik-watch", daemon=True).start()
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` still runs (a killed one that its parent has not reaped yet does not)."""
+    try:
+        os.kill(pid, 0)
+    except (ProcessLookupError, PermissionError):  # gone, or the pid is now another user's
+        return False
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):  # no /proc (not Linux): the signal test is all there is
+        return True
+
+
+def _solve_part(key: str, recipe: bytes, problem: ik.IKProblem) -> ik.IKResult:
+    robot = _ROBOTS.pop(key, None)
+    if robot is None:
+        model, name, source, tip_frame = pickle.loads(recipe)
+        assert isinstance(model, pin.Model)
+        robot = Robot(model, name=name, source=source, tip_frame=tip_frame)
+    _ROBOTS[key] = robot
+    while len(_ROBOTS) > WORKER_ROBOTS:
+        _ROBOTS.popitem(last=False)
+    return ik.solve(robot, problem)

@@ -1,0 +1,167 @@
+"""IK batches shared with worker processes (app.api.parallel): the same answers as one thread, bit for bit;
+failures fall back to the thread; workers never outlive their server."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from concurrent.futures import Future
+from pathlib import Path
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+
+from app.api import parallel
+from app.kinematics import ik
+from app.kinematics.queries import frame_poses
+from app.kinematics.robot import Robot
+from app.reference.chain import forward_kinematics
+from tests.conftest import builtin, random_q, reference_chain
+from tests.live import live_server
+
+
+def batch(robot: Robot, n: int, seed: int = 3) -> ik.IKProblem:
+    fid = robot.frame_id(robot.tip_frame)
+    rng = np.random.default_rng(seed)
+    targets = frame_poses(robot, np.stack([random_q(robot, rng) for _ in range(n)]), [fid])[:, 0]
+    seeds = np.tile(ik.Limits.of(robot).middle(), (n, 1))
+    return ik.IKProblem(fid, None, targets, seeds, np.ones(6, bool), 1e-6, 1e-6, 30, 50, True, 11)
+
+
+def started(processes: parallel.IKProcesses, robot: Robot, problem: ik.IKProblem) -> None:
+    """Solve once (which starts the pool in the background) and wait until the workers are up."""
+    processes.solve(robot, problem)
+    assert processes._ready.wait(60), "the worker processes did not start"
+
+
+def assert_same(a: ik.IKResult, b: ik.IKResult) -> None:
+    for name in ("Q", "success", "position_error", "orientation_error", "iterations", "attempts", "poses"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.reason == b.reason
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_split_batch_answers_what_one_thread_answers(workers: int) -> None:
+    robot = builtin("z1")
+    problem = batch(robot, 300)
+    processes = parallel.IKProcesses(workers, 60)
+    try:
+        started(processes, robot, problem)
+        calls: list[int] = []
+        real = parallel._solve_part  # the parts really go out: count them on the way (in this process)
+        submitted = processes._pool.submit  # type: ignore[union-attr]
+
+        def counting(fn: Any, *args: Any) -> Future[Any]:
+            calls.append(len(args[2].targets))
+            return submitted(fn, *args)
+
+        processes._pool.submit = counting  # type: ignore[union-attr,method-assign]
+        split = processes.solve(robot, problem)
+        assert len(calls) == workers and sum(calls) < 300 and real is parallel._solve_part
+        assert_same(split, ik.solve(robot, problem))
+        chain = reference_chain("z1")  # and the answers are right: the textbook FK of each q is its target
+        for q, target, ok in zip(split.Q[:40], problem.targets[:40], split.success[:40], strict=True):
+            if ok:
+                np.testing.assert_allclose(forward_kinematics(chain, q)[robot.tip_frame][:3, 3], target[:3, 3], atol=1.01e-6)
+        assert split.success.mean() >= 0.99
+    finally:
+        processes.shutdown()
+
+
+def test_small_batches_mimic_joints_and_no_workers_stay_in_the_thread() -> None:
+    robot = builtin("ur5")
+    off = parallel.IKProcesses(0, 60)
+    assert_same(off.solve(robot, batch(robot, 200)), ik.solve(robot, batch(robot, 200)))
+    assert off._pool is None
+    on = parallel.IKProcesses(1, 60)
+    on.solve(robot, batch(robot, parallel.SPLIT_MIN - 1))
+    assert on._pool is None  # too small to share: no pool was even started
+    panda = builtin("panda")  # its fingers: one mimics the other
+    assert not parallel.splittable(panda) and parallel.splittable(robot)
+    on.solve(panda, batch(panda, parallel.SPLIT_MIN))
+    assert on._pool is None
+
+
+class FailingPool:
+    """Stands in for a pool whose workers died: every part fails, as a BrokenProcessPool would."""
+
+    def __init__(self) -> None:
+        self.shut = False
+
+    def submit(self, fn: Any, *args: Any) -> Future[Any]:
+        future: Future[Any] = Future()
+        future.set_exception(RuntimeError("a worker died"))
+        return future
+
+    def shutdown(self, wait: bool = True, cancel_futures: bool = False) -> None:
+        self.shut = True
+
+
+def test_a_failed_worker_leaves_its_part_to_the_thread() -> None:
+    robot = builtin("ur5")
+    problem = batch(robot, 200)
+    processes = parallel.IKProcesses(2, 60)
+    pool = FailingPool()
+    processes._pool = pool  # type: ignore[assignment]
+    processes._ready.set()
+    assert_same(processes.solve(robot, problem), ik.solve(robot, problem))
+    assert pool.shut and processes._pool is None and not processes._ready.is_set()  # made again on a later batch
+
+
+def worker_pids(server_pid: int) -> set[int]:
+    """The worker processes of a server: forkserver children whose ancestry includes the server."""
+    out = subprocess.run(["ps", "-eo", "pid=,ppid=,args="], capture_output=True, text=True, check=True).stdout
+    rows = [line.split(None, 2) for line in out.splitlines() if line.strip()]
+    parent = {int(pid): int(ppid) for pid, ppid, *_ in rows}
+    forkserver = {int(pid) for pid, _, *rest in rows if rest and "multiprocessing.forkserver" in rest[0]}
+    found = set()
+    for pid in forkserver:
+        p, seen = pid, set()
+        while p in parent and p not in seen and p > 1:
+            seen.add(p)
+            if p == server_pid:
+                found.add(pid)
+                break
+            p = parent[p]
+    return found
+
+
+def test_the_service_shares_big_batches_and_its_workers_die_with_it(tmp_path: Path) -> None:
+    """Over HTTP with KINSERVE_IK_PROCESSES=1: a 300-target batch answers what the solver in this process
+    answers; killing the server (SIGKILL: no shutdown) takes its worker processes with it within seconds."""
+    robot = builtin("ur5")
+    problem = batch(robot, 300)
+    body = {"targets": [{"matrix": m} for m in problem.targets.tolist()], "random_seed": 11}
+    expected = ik.solve(robot, problem)
+    with live_server(tmp_path, env={"KINSERVE_IK_PROCESSES": "1"}) as server:
+        with httpx.Client(base_url=server.url, timeout=60) as client:
+            first = client.post("/robots/ur5/ik", json=body)  # starts the pool; solved in the thread meanwhile
+            assert first.status_code == 200, first.text
+            deadline = time.monotonic() + 60
+            while not worker_pids(server.pid) and time.monotonic() < deadline:
+                time.sleep(0.2)
+            assert worker_pids(server.pid), "no worker process started"
+            time.sleep(2)  # the worker has imported Pinocchio and answered its warm-up
+            answer = client.post("/robots/ur5/ik", json=body).json()
+        np.testing.assert_array_equal(np.array(answer["q"]), ik.Limits.of(robot).wrapped(expected.Q))
+        assert answer["success"] == expected.success.tolist() and answer["attempts"] == expected.attempts.tolist()
+        np.testing.assert_array_equal(np.array(first.json()["q"]), np.array(answer["q"]))
+        workers = worker_pids(server.pid)
+        os.kill(server.pid, signal.SIGKILL)
+        deadline = time.monotonic() + 15
+        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(pid) for pid in workers), "a worker process outlived its server"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] if Path(f"/proc/{pid}/stat").exists() else "X"
+    return state not in ("Z", "X")
