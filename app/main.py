@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import re
 import reprlib
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -58,6 +59,15 @@ file, and `Content-Type: application/x-npy` sends the configurations as one
 SHORT = reprlib.Repr()  # the offending value in a validation error, in bounded work however big it is
 SHORT.maxlist = SHORT.maxdict = SHORT.maxtuple = 12
 SHORT.maxstring = SHORT.maxother = 200
+# pydantic names the branch of a union in an error's location ('list[float]', "literal['all']"); the documented
+# location is the request's own path (['body', 'q', 3], 'q.3'), so branches move to the message
+UNION_BRANCH = re.compile(r"[a-z][a-z_-]*\[.*\]")
+
+
+def request_location(loc: tuple[Any, ...]) -> tuple[list[Any], list[str]]:
+    """(the location in the request, the union branches it went through) of a validation error."""
+    path = [p for p in loc if not (isinstance(p, str) and UNION_BRANCH.fullmatch(p))]
+    return path, [p for p in loc if isinstance(p, str) and UNION_BRANCH.fullmatch(p)]
 
 
 def tune_gc() -> None:
@@ -144,8 +154,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
         errors = []
         for err in exc.errors():
-            loc = ".".join(str(p) for p in err.get("loc", ()) if p != "body")
-            item = {"loc": list(err.get("loc", ())), "field": loc, "msg": err.get("msg", ""), "type": err.get("type", "")}
+            path, branches = request_location(tuple(err.get("loc", ())))
+            msg = err.get("msg", "") if not branches else f"as {branches[-1]}: {err.get('msg', '')}"
+            field = ".".join(str(p) for p in path if p != "body")
+            item = {"loc": path, "field": field, "msg": msg, "type": err.get("type", "")}
             if "input" in err:
                 text = SHORT.repr(err["input"])  # bounded work however big the offending value is
                 item["input"] = text if len(text) <= 200 else text[:200] + "…"

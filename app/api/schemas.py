@@ -76,7 +76,8 @@ class LoadRobot(Strict):
 class JointOut(BaseModel):
     name: str = Field(description="joint name, as `q` objects and `joint_names` use it")
     type: Literal["revolute", "continuous", "prismatic"] = Field(
-        description="revolute (rad), continuous (an unbounded revolute joint, rad) or prismatic (m)"
+        description="revolute (rad), continuous (a URDF continuous joint: unbounded, rad) or prismatic (m); a DH "
+        "revolute row without qlim is revolute with null limits"
     )
     lower: float | None = Field(description="lower limit (rad or m); null when unbounded")
     upper: float | None = Field(description="upper limit (rad or m); null when unbounded")
@@ -136,7 +137,9 @@ class Configurations(Strict):
 
     q: JointValues | None = Field(None, description=Q_DOC, examples=[[0.1, -1.0, 1.0, 0.2, 0.3, 0.0]])
     qs: Annotated[list[JointValues], Field(max_length=MAX_LIST)] | None = Field(
-        None, description="a batch of configurations, each like `q`"
+        None,
+        description="a batch of configurations, each like `q`: every per-configuration answer field becomes a list in the "
+        "same order (batch axis first); fields that echo the request (frame, reference, rows, joint_names…) stay single",
     )
 
     @model_validator(mode="after")
@@ -156,7 +159,11 @@ class FrameSelection(BaseModel):
         "local: frame origin, frame axes (LOCAL, Craig ᴺJ, Corke jacobe); spatial: body point at the world origin, "
         "world axes (WORLD)",
     )
-    expressed_in: FrameName | None = Field(None, description="re-express the world result in the axes of this frame")
+    expressed_in: FrameName | None = Field(
+        None,
+        description="another frame A: the world result re-expressed in A's axes, diag(ᴬR_W, ᴬR_W)·J (same point, other "
+        "axes); with reference world only (422 with local or spatial)",
+    )
     point: Vector3 | None = Field(
         None,
         description="offset [x, y, z] in `frame`'s coordinates, m (a tool tip); the spatial Jacobian does not depend on it",
@@ -171,7 +178,8 @@ class JacobianRequest(Configurations, FrameSelection):
     kind: Literal["geometric", "analytical"] = Field(
         "geometric",
         description="geometric: rows 4–6 are ω (rad/s per unit rate); analytical: rows 4–6 are the rates of the "
-        "`orientation` angles of `frame` in the world, J_A = diag(I, B(φ)⁻¹)·J",
+        "`orientation` angles φ of `frame`'s world orientation ᵂR, J_A = diag(I, B(φ)⁻¹)·J with B(φ)⁻¹ applied to ω in "
+        "world axes whatever the `reference` (rows 1–3 stay those of `reference`)",
     )
     orientation: Literal["rpy", "rpy_xyz", "euler_zyz"] = Field(
         "rpy",
@@ -185,7 +193,9 @@ class JacobianRequest(Configurations, FrameSelection):
 
 
 class VelocityRequest(Configurations, FrameSelection):
-    qdot: JointVector | None = Field(None, description="joint rates (rad/s, m/s), one per DoF", examples=[[0.1, 0, 0, 0, 0, 0]])
+    qdot: JointVector | None = Field(
+        None, description="joint rates (rad/s, m/s), one per DoF (required: `qdot` or `qdots`)", examples=[[0.1, 0, 0, 0, 0, 0]]
+    )
     qdots: Annotated[list[JointVector], Field(max_length=MAX_LIST)] | None = Field(
         None, description="joint rates per configuration of `qs`"
     )
@@ -193,7 +203,9 @@ class VelocityRequest(Configurations, FrameSelection):
 
 class InverseVelocityRequest(Configurations, FrameSelection):
     twist: Vector6 | None = Field(
-        None, description="requested twist [v (m/s); ω (rad/s)] in `reference`", examples=[[0, 0, 0.1, 0, 0, 0]]
+        None,
+        description="requested twist [v (m/s); ω (rad/s)] in `reference` (required: `twist` or `twists`)",
+        examples=[[0, 0, 0.1, 0, 0, 0]],
     )
     twists: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one twist per configuration of `qs`")
     method: Literal["pinv", "dls"] = Field("pinv", description="pinv: q̇ = J⁺V; dls: q̇ = Jᵀ(JJᵀ + λ²I)⁻¹V")
@@ -208,7 +220,7 @@ class TorquesRequest(Configurations, FrameSelection):
     wrench: Vector6 | None = Field(
         None,
         description="wrench [f (N); n (N·m)] the end effector applies to its environment, expressed like a twist "
-        "of `reference` (negate it for a load applied on the robot)",
+        "of `reference` (negate it for a load applied on the robot); required: `wrench` or `wrenches`, also with gravity",
         examples=[[0, 20, 0, 0, 0, 0]],
     )
     wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one wrench per configuration of `qs`")

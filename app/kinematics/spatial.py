@@ -68,7 +68,10 @@ def matrix_from_pose(spec: Mapping[str, Any] | None, field: str = "pose") -> np.
         quat = _array(spec["quaternion"], (4,), f"{field}.quaternion")
         norm = np.linalg.norm(quat)
         if abs(norm - 1.0) > 1e-6:
-            raise InvalidInput(f"{field}.quaternion [x, y, z, w] must have unit norm; got norm {norm:.6g}")
+            raise InvalidInput(
+                f"{field}.quaternion [x, y, z, w] must have unit norm (within 1e-6); got norm {norm:.12g} "
+                f"(|norm − 1| = {abs(norm - 1.0):.3g})"
+            )
         T[:3, :3] = pin.Quaternion(quat[3], quat[0], quat[1], quat[2]).normalized().matrix()
     elif "rpy" in keys:
         T[:3, :3] = pin.rpy.rpyToMatrix(_array(spec["rpy"], (3,), f"{field}.rpy"))

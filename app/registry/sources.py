@@ -28,7 +28,8 @@ class Strict(BaseModel):
 
 
 class PoseIn(Strict):
-    """A pose: `matrix` alone, or `translation` (default zero) with at most one of `rotation`, `quaternion`, `rpy`."""
+    """A pose: `matrix` alone, or `translation` (default zero) with at most one of `rotation`, `quaternion`, `rpy`
+    (none: the identity rotation)."""
 
     matrix: Annotated[list[Row4], Field(min_length=4, max_length=4)] | None = Field(
         None, description="4×4 homogeneous transform, row-major"
@@ -100,11 +101,15 @@ def check_inertia(inertia: np.ndarray, field: str) -> None:
 
 
 class DHTable(Strict):
-    name: str = Field(min_length=1, max_length=200, pattern=r"\S")
+    name: str = Field(min_length=1, max_length=200, pattern=r"\S", description="the robot's name (at most 200 characters)")
     convention: Literal["standard", "modified"] = Field(
         "standard", description="standard: Rz(θ)Tz(d)Tx(a)Rx(α); modified (Craig): Rx(αᵢ₋₁)Tx(aᵢ₋₁)Rz(θᵢ)Tz(dᵢ)"
     )
-    links: list[DHLink] = Field(min_length=1, max_length=MAX_DH_LINKS)
+    links: list[DHLink] = Field(
+        min_length=1,
+        max_length=MAX_DH_LINKS,
+        description="one row per joint, base to tip (1 to 64 rows): joint i moves frame linki (`q[i-1]`, rad or m)",
+    )
     base: PoseIn | None = Field(None, description="pose of the base in the world")
     tool: PoseIn | None = Field(None, description="pose of the tool in the last link frame")
     description: str | None = Field(None, max_length=2000, description="free text (the built-in tables carry one)")

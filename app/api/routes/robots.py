@@ -114,8 +114,10 @@ async def upload_robot(
     registry: RegistryDep,
     settings: SettingsDep,
     file: Annotated[UploadFile, File(description="the URDF file")],
-    name: Annotated[str | None, Form(max_length=200)] = None,
-    tip_frame: Annotated[str | None, Form(max_length=200)] = None,
+    name: Annotated[str | None, Form(max_length=200, description="name for the robot (default: the <robot> name)")] = None,
+    tip_frame: Annotated[
+        str | None, Form(max_length=200, description="default frame of Jacobians, twists and wrenches (a frame of the URDF)")
+    ] = None,
 ) -> Response:
     """Load a URDF from a file upload (`curl -F file=@robot.urdf -F tip_frame=tool0`). The file's bytes are
     decoded as XML says (BOM, UTF-16/32 without one, the declared encoding); the text is then checked, stored
