@@ -157,7 +157,8 @@ class FrameSelection(BaseModel):
         None,
         description="world (default): frame origin, world axes (Pinocchio LOCAL_WORLD_ALIGNED, Craig ⁰J, Corke jacob0); "
         "local: frame origin, frame axes (LOCAL, Craig ᴺJ, Corke jacobe); spatial: body point at the world origin, "
-        "world axes (WORLD)",
+        "world axes (WORLD). The world is the URDF's root link, or the frame a DH table's `base` pose is given in "
+        "(as Corke's jacob0 with robot.base)",
     )
     expressed_in: FrameName | None = Field(
         None,
@@ -612,8 +613,10 @@ class IKRequest(Strict):
         50, description="attempts from random joint values within the limits allowed after the first one fails"
     )
     joint_limits: bool = Field(True, description="keep every bounded joint within its lower/upper limits (and require it for success)")
-    random_seed: Annotated[StrictInt, Field(ge=0, le=2**63 - 1)] = Field(
-        0, description="seed of the random restarts: the same request with the same random_seed gives the same answer"
+    random_seed: Annotated[StrictInt, Field(ge=-(2**63), le=2**63 - 1)] = Field(
+        0,
+        description="seed of the random restarts, any 64-bit integer (default 0): the same request with the same "
+        "random_seed gives the same answer",
     )
 
     @model_validator(mode="after")

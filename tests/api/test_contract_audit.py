@@ -177,3 +177,37 @@ def test_required_six_vectors_say_so_in_the_schema(client: TestClient) -> None:
     for path, body in (("torques", {"gravity": True}), ("velocity", {}), ("inverse-velocity", {})):
         r = client.post(f"/robots/ur5/{path}", json={"q": Q, **body})
         assert r.status_code == 422 and "is required" in r.json()["detail"]
+
+
+def test_random_seed_takes_any_integer(client: TestClient) -> None:
+    """API.md: "`random_seed?` (integer; the same request with the same `random_seed` gives the same answer …)".
+    A negative integer answered 422 (the schema took 0 … 2⁶³ − 1 only)."""
+    body = {"target": {"translation": [0.3, 0.2, 0.5]}, "axes": [True, True, True, False, False, False], "max_iterations": 3}
+    answers = [client.post("/robots/panda/ik", json={**body, "random_seed": seed}) for seed in (-7, -7, -(2**63), 2**63 - 1)]
+    assert [r.status_code for r in answers] == [200] * 4, answers[0].text
+    assert answers[0].json() == answers[1].json()
+    assert client.post("/robots/panda/ik", json={**body, "random_seed": 2**63}).status_code == 422  # beyond 64 bits
+
+
+def test_world_axes_of_a_dh_robot_with_a_base_pose_are_the_world_not_the_base(client: TestClient) -> None:
+    """API.md: `world` is "velocity of the origin of `frame`, axes of the world (base) frame", and a DH table's
+    `base` is a pose. With a base turned 90° about x the two differ: the service answers world axes (the frame
+    /fk poses are given in, as Corke's jacob0 with robot.base), checked by finite differences of /fk."""
+    table = {
+        "name": "turned",
+        "convention": "standard",
+        "links": [{"a": 0.4, "alpha": 0.3}, {"a": 0.3, "alpha": 0, "d": 0.1}],
+        "base": {"translation": [0.1, 0, 0.2], "rpy": [np.pi / 2, 0, 0]},
+    }
+    robot = client.post("/robots", json={"dh": table}).json()["id"]
+    q, h = [0.4, -0.7], 1e-6
+    J = np.array(client.post(f"/robots/{robot}/jacobian", json={"q": q}).json()["jacobian"])
+    for k in range(2):
+        qp, qm = list(q), list(q)
+        qp[k] += h
+        qm[k] -= h
+        pp, pm = (np.array(client.post(f"/robots/{robot}/fk", json={"q": x}).json()["poses"]["tool"]["translation"]) for x in (qp, qm))
+        assert np.abs(J[:3, k] - (pp - pm) / (2 * h)).max() < 1e-6
+    assert np.abs(J[3:, 0] - [0, -1, 0]).max() < 1e-12  # joint 1 turns about the base's z, world −y
+    described = schema(client)["components"]["schemas"]["JacobianRequest"]["properties"]["reference"]["description"]
+    assert "`base` pose is given in" in described

@@ -155,7 +155,7 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
         max_iterations=body.max_iterations,
         restarts=body.restarts,
         joint_limits=body.joint_limits,
-        random_seed=body.random_seed,
+        random_seed=body.random_seed % 2**64,  # numpy's generators take non-negative seeds: int64 → uint64, one to one
     )
 
     path = body.seed_from_previous and B > 1
