@@ -17,6 +17,7 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.responses import HTMLResponse
 
+from .field_examples import add_field_examples
 from .schemas import ERROR_RESPONSES
 
 VENDOR = "/static/vendor"
@@ -76,7 +77,7 @@ def polish(document: dict[str, Any]) -> dict[str, Any]:
     """Finishing touches FastAPI's generator cannot be told. It adds a generic 422 (its HTTPValidationError
     schema) to every operation with parameters that does not declare one: an operation without a body cannot
     answer 422 (a robot id is any string), so it loses it; one with a body gets the service's {"detail"} form.
-    The schemas only that 422 used go too."""
+    The schemas only that 422 used go too, and every field without an example gets one (:mod:`.field_examples`)."""
     for operations in document.get("paths", {}).values():
         for operation in operations.values():
             answer = operation.get("responses", {}).get("422", {})
@@ -91,6 +92,7 @@ def polish(document: dict[str, Any]) -> dict[str, Any]:
     for name in ("HTTPValidationError", "ValidationError"):  # the second is used by the first only
         if name in schemas and f'"#/components/schemas/{name}"' not in used:
             del schemas[name]
+    add_field_examples(schemas)  # an example for every field
     return document
 
 

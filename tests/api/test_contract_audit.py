@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import jsonschema
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
@@ -39,6 +40,25 @@ def test_every_request_field_and_parameter_is_described(client: TestClient) -> N
         if not parameter.get("description")
     ]
     assert bare == []
+
+
+def test_every_field_has_an_example_that_fits_its_schema(client: TestClient) -> None:
+    """API.md: "must describe every field below with units, shapes and an example". 325 properties of the served
+    schemas had no example (the operations had named examples, the fields none); each one's example must be valid
+    for the field's own schema (type, shape, enum), so a wrong example fails here."""
+    components = schema(client)["components"]
+    missing, invalid = [], []
+    for name, component in components["schemas"].items():
+        for field, prop in component.get("properties", {}).items():
+            examples = prop.get("examples", [prop["example"]] if "example" in prop else [])
+            if not examples:
+                missing.append(f"{name}.{field}")
+            for value in examples:
+                try:
+                    jsonschema.validate(value, {**{k: v for k, v in prop.items() if k != "examples"}, "components": components})
+                except jsonschema.ValidationError as exc:
+                    invalid.append(f"{name}.{field}: {exc.message[:120]}")
+    assert missing == [] and invalid == []
 
 
 # ----------------------------------------------------------------------------- errors name the actual value
