@@ -621,6 +621,29 @@ def _spawn(lanes: _Lanes, targets: np.ndarray, counts: np.ndarray, attempts: np.
         attempts += np.bincount(chosen, minlength=len(attempts))
 
 
+def reach(robot: Robot, frame_id: int, point: np.ndarray | None) -> tuple[np.ndarray, float]:
+    """(o, R): the point frame is never farther than R (m) from o, the world position of the origin of the first
+    joint that moves it. Each joint turns about an axis through its origin or slides along one, so the distance
+    from a joint's origin to the next one's is fixed (a slide adds its travel): R is the sum along the chain
+    (infinite with an unbounded slide or a mimic joint, whose travel follows another joint's)."""
+    model = robot.model
+    frame = model.frames[frame_id]
+    X_JP = frame.placement if point is None else frame.placement * pin.SE3(np.eye(3), np.asarray(point, dtype=float))
+    chain = [j for j in model.supports[frame.parentJoint] if j > 0]
+    if not chain:  # nothing moves the frame: it stays at its placement
+        return np.asarray(X_JP.translation, dtype=float).copy(), 0.0
+    joints = {info.id: info for info in robot.joints}
+    radius = float(np.linalg.norm(X_JP.translation)) + sum(float(np.linalg.norm(model.jointPlacements[j].translation)) for j in chain[1:])
+    for j in chain:
+        info = joints.get(j)
+        if info is None:  # a mimic joint
+            return np.zeros(3), np.inf
+        if info.type == "prismatic":
+            lower, upper = info.lower, info.upper
+            radius += np.inf if lower is None or upper is None else max(abs(lower), abs(upper))
+    return np.asarray(model.jointPlacements[chain[0]].translation, dtype=float).copy(), radius
+
+
 def _reasons(
     problem: IKProblem,
     limits: Limits,
@@ -653,9 +676,16 @@ def _reasons(
     scale = np.linalg.norm(A, axis=(1, 2)) * np.linalg.norm(e, axis=1)
     stationary = np.zeros(len(success), dtype=bool)
     stationary[failed] = np.linalg.norm(free_g, axis=1) <= STATIONARY * np.maximum(scale, 1e-300)
+    origin, radius = reach(robot, problem.frame_id, problem.point)
+    beyond = np.linalg.norm(problem.targets[:, :3, 3] - origin, axis=1) - radius if evaluate.linear.all() else np.full(len(success), -np.inf)
     for b in failed:
         best = f"best position error {pe[b]:.3g} m, orientation error {oe[b]:.3g} rad after {attempts[b]} attempt{'s' if attempts[b] != 1 else ''}"
-        if blocked[b].any():
+        if beyond[b] > problem.position_tolerance:
+            reasons[b] = (
+                f"target out of reach: it is {beyond[b] + radius:.4g} m from the origin of the first joint that moves the frame, "
+                f"which the frame is never farther from than {radius:.4g} m ({best})"
+            )
+        elif blocked[b].any():
             names = ", ".join(robot.joint_names[k] for k in np.flatnonzero(blocked[b]))
             reasons[b] = f"joint limits: in the best configuration found, {names} at a limit would have to move outwards ({best})"
         elif stationary[b] or stalls[b] == attempts[b]:

@@ -96,11 +96,6 @@ def test_validation_errors_locate_the_field_as_a_request_path(client: TestClient
 
 
 # ----------------------------------------------------------------------------- IK reasons (the solver: app/kinematics/ik.py)
-@pytest.mark.xfail(
-    strict=True,
-    reason="app/kinematics/ik.py (being rewritten; not edited here): a target 4 m beyond the UR5's reach answers "
-    "'iteration limit' after the random restarts, not 'target out of reach' (restarts=0 does say out of reach)",
-)
 def test_a_target_far_out_of_reach_says_so(client: TestClient) -> None:
     """API.md: "On failure `q` is the best configuration found and `reason` says why (iteration limit, target out
     of reach, joint limits…)". The UR5 reaches less than 1 m from its base (independent bound: the norm of the

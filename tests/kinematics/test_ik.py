@@ -256,3 +256,32 @@ def test_uniforms_are_a_function_of_seed_target_attempt_and_joint() -> None:
     big = ik.uniforms(2**63 - 1, np.arange(20000) % 100, np.arange(20000) // 100 + 2, 6)  # the largest random_seed
     assert abs(big.mean() - 0.5) < 0.01 and abs(big.var() - 1 / 12) < 0.005
     assert np.histogram(big, bins=10, range=(0, 1))[0].min() > 0.09 * big.size
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda", "baxter", "rrp", "stanford", "kinova", "planar2"])
+def test_reach_bounds_every_configuration(name: str) -> None:
+    """reach(): no sampled configuration puts the tool point farther than R from o, and R is not vacuous."""
+    robot = builtin(name)
+    fid = robot.frame_id(robot.tip_frame)
+    point = np.array([0.02, -0.03, 0.05])
+    origin, radius = ik.reach(robot, fid, point)
+    rng = np.random.default_rng(2)
+    Q = ik.Limits.of(robot).random(rng, np.zeros((2000, robot.dof)))
+    with robot.data() as data:
+        _, p, _ = jacobians.point_frame_jacobians(robot.model, data, robot.configurations(Q), jacobians.PointFrame.of(robot.model, fid, point))
+    distance = np.linalg.norm(p - origin, axis=1)
+    assert np.isfinite(radius) and distance.max() <= radius + 1e-12
+    assert distance.max() >= 0.5 * radius
+
+
+def test_a_target_beyond_reach_says_so_whatever_the_restarts() -> None:
+    robot = builtin("ur5")
+    fid = robot.frame_id(robot.tip_frame)
+    origin, radius = ik.reach(robot, fid, None)
+    T = np.eye(4)
+    T[:3, 3] = origin + [radius + 0.5, 0, 0]
+    for restarts in (0, 50):
+        problem = ik.IKProblem(fid, None, T[None], ik.Limits.of(robot).middle()[None], np.array([1, 1, 1, 0, 0, 0], bool), 1e-6, 1e-6, 30, restarts, True, 0)
+        res = ik.solve(robot, problem)
+        assert not res.success[0] and res.position_error[0] >= 0.5
+        assert res.reason[0] is not None and res.reason[0].startswith("target out of reach: it is"), res.reason[0]
