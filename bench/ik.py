@@ -43,6 +43,7 @@ sys.path.insert(0, str(ROOT))
 
 from peers import toolbox  # noqa: E402
 
+from app.config import Settings  # noqa: E402
 from app.kinematics import ik  # noqa: E402
 from app.kinematics.queries import frame_poses  # noqa: E402
 from app.registry.catalog import catalog  # noqa: E402
@@ -214,22 +215,31 @@ def main() -> None:
     registry = Registry(Path(tempfile.mkdtemp(prefix="kinserve-ik-bench-")))
     results: dict[str, dict[str, object]] = {}
     started = time.perf_counter()
-    with live_server(Path(tempfile.mkdtemp(prefix="kinserve-ik-bench-data-"))) as server:
+    single_process = {"KINSERVE_IK_PROCESSES": "0"}  # the same service with its batches solved in the request's thread only
+    with (
+        live_server(Path(tempfile.mkdtemp(prefix="kinserve-ik-bench-data-"))) as server,
+        live_server(Path(tempfile.mkdtemp(prefix="kinserve-ik-bench-data1-")), env=single_process) as one_process,
+    ):
         for name in args.robots.split(","):
             robot = registry.builtin(name)
             rng = np.random.default_rng(20261214)
             T = frame_poses(robot, sample(robot, args.targets, rng), [robot.frame_id(robot.tip_frame)])[:, 0]
-            Client(server.url).post(f"/robots/{name}/ik", orjson.dumps({"target": {"matrix": T[0].tolist()}}))  # build the model
+            for url in (server.url, one_process.url):  # build the model; start the default server's IK worker processes
+                Client(url).post(f"/robots/{name}/ik", orjson.dumps({"targets": [{"matrix": m} for m in T[:BATCH].tolist()]}))
+            time.sleep(2.0)  # the workers import Pinocchio in the background
             row: dict[str, object] = {"dof": robot.dof, "targets": args.targets}
             toolbox = toolbox_model(name, robot)
             for tol in TOLERANCES:
                 Q, ok, per = http_batches(Client(server.url), name, T, tol)  # a fresh connection: the CLIK runs
                 checked = verify(robot, Q, T, tol)  # outlast the keep-alive timeout
+                Q1, ok1, per1 = http_batches(Client(one_process.url), name, T, tol)
+                assert np.array_equal(Q1, Q), "the batch split across processes answered differently"
                 single_ok, single_s = http_single(Client(server.url), name, T[: args.single], tol)
                 clik_ok, clik_s = clik(robot, T[: args.clik], tol, np.random.default_rng(1))
                 peer = toolbox_ik(toolbox, robot, T, tol) if toolbox is not None else None
                 row[f"{tol:g}"] = {
                     "http_batch": {**summary(ok, per), "verified_pct": 100.0 * float(np.mean(checked)), "batch": BATCH},
+                    "http_batch_one_process": {**summary(ok1, per1), "batch": BATCH, "KINSERVE_IK_PROCESSES": 0},
                     "http_single": {
                         **summary(single_ok, single_s),
                         "p50_ms": 1e3 * float(np.percentile(single_s, 50)),
@@ -257,6 +267,7 @@ def main() -> None:
                     "cpus": os.cpu_count(),
                     "load_average_at_end": os.getloadavg(),  # a shared machine: other work competes for both cores
                     "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),  # inherited by the server
+                    "KINSERVE_IK_PROCESSES": Settings().ik_processes,  # the default server's (the other runs with 0)
                 },
                 "protocol": "TRAC-IK: FK of uniform random q within limits, seed = middle of limits, success = error <= tol "
                 "(m, rad) within limits; HTTP end to end, batches of 1000 and single requests",
@@ -277,11 +288,11 @@ HEADER_PRINTED = False
 def print_row(name: str, tol: float, row: dict[str, dict[str, float]]) -> None:
     global HEADER_PRINTED
     if not HEADER_PRINTED:
-        print(f"{'robot':<8} {'tol':>6} | {'HTTP batch 1000: ok %':>21} {'mean ms':>8} | {'single: ok %':>12} {'p50 ms':>7} {'p99 ms':>7} | {'Pinocchio CLIK: ok %':>20} {'mean ms':>8} {'p99 ms':>7} | {'toolbox ik_LM: ok %':>19} {'mean ms':>8} {'p99 ms':>7}")
+        print(f"{'robot':<8} {'tol':>6} | {'HTTP batch 1000: ok %':>21} {'mean ms':>8} {'1 proc':>7} | {'single: ok %':>12} {'p50 ms':>7} {'p99 ms':>7} | {'Pinocchio CLIK: ok %':>20} {'mean ms':>8} {'p99 ms':>7} | {'toolbox ik_LM: ok %':>19} {'mean ms':>8} {'p99 ms':>7}")
         HEADER_PRINTED = True
-    b, s, c = row["http_batch"], row["http_single"], row["pinocchio_clik"]
+    b, b1, s, c = row["http_batch"], row["http_batch_one_process"], row["http_single"], row["pinocchio_clik"]
     print(
-        f"{name:<8} {tol:>6g} | {b['success_pct']:>21.2f} {b['mean_ms']:>8.3f} | {s['success_pct']:>12.2f} {s['p50_ms']:>7.2f} {s['p99_ms']:>7.2f} | "
+        f"{name:<8} {tol:>6g} | {b['success_pct']:>21.2f} {b['mean_ms']:>8.3f} {b1['mean_ms']:>7.3f} | {s['success_pct']:>12.2f} {s['p50_ms']:>7.2f} {s['p99_ms']:>7.2f} | "
         f"{c['success_pct']:>20.2f} {c['mean_ms']:>8.3f} {c['p99_ms']:>7.2f} | " + (
             f"{t['success_pct']:>19.2f} {t['mean_ms']:>8.3f} {t['p99_ms']:>7.2f}" if (t := row.get("toolbox_ik_lm")) else f"{'(no toolbox)':>37}"
         ),
