@@ -420,10 +420,6 @@ class _Lanes:
         for name in ("target", "Q", "attempt", "steps", "since", "best"):
             setattr(self, name, getattr(self, name)[rows])
 
-    def restart(self, rows: np.ndarray, Q: np.ndarray, attempt: np.ndarray) -> None:
-        self.Q[rows], self.attempt[rows] = Q, attempt
-        self.steps[rows], self.since[rows], self.best[rows] = 0, 0, np.inf
-
     def add(self, target: np.ndarray, Q: np.ndarray, attempt: np.ndarray) -> None:
         new = _Lanes(target, Q, attempt)
         for name in ("target", "Q", "attempt", "steps", "since", "best"):
