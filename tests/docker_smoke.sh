@@ -112,6 +112,26 @@ J = json.load(sys.stdin)["jacobian"]
 assert abs(J[0][0] - 0.15005) < 1e-4 and abs(J[1][0] - 0.5963) < 1e-4, J'
 say "Jacobians are right"
 
+# a big IK batch twice: the first starts the IK worker processes (KINSERVE_IK_PROCESSES), the second is shared with them
+python3 - "$url" <<'PY' || fail "IK batches in the image"
+import json, sys, time, urllib.request
+url = sys.argv[1]
+def post(path, body):
+    request = urllib.request.Request(url + path, json.dumps(body).encode(), {"content-type": "application/json"})
+    return json.load(urllib.request.urlopen(request, timeout=120))
+qs = [[0.1 * (k % 7) - 0.3, -1.0 + 0.01 * k, 1.0, 0.2, 0.3 + 0.002 * k, 0.0] for k in range(200)]
+poses = post("/robots/ur5/fk", {"qs": qs, "frames": ["tool0"]})["poses"]
+targets = [{"matrix": p["tool0"]["matrix"]} for p in poses]
+first = post("/robots/ur5/ik", {"targets": targets})
+time.sleep(3)
+second = post("/robots/ur5/ik", {"targets": targets})
+assert first["q"] == second["q"], "the shared batch answered differently"
+assert sum(second["success"]) >= 198, sum(second["success"])
+PY
+log_text() { if [[ $engine == docker ]]; then docker logs kinserve-smoke 2>&1; else cat "$data/server.log"; fi; }
+if log_text | grep -q "IK worker processes unavailable"; then log_text | tail -20; fail "the IK worker processes did not run in the image"; fi
+say "IK batches of 200 are solved alike with the worker processes"
+
 # the page's 3D view: a built-in's URDF and every visual mesh it names are in the image (scripts/prune_meshes.py)
 curl -fsS "$url/robots/panda/urdf" | python3 -c '
 import sys, xml.etree.ElementTree as ET
