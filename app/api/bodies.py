@@ -157,6 +157,9 @@ def door(data: dict[str, Any], settings: Settings) -> None:
         value = data.get(name)
         if isinstance(value, list) and len(value) > settings.max_batch:
             raise TooLarge(f"{name} has {len(value)} entries; the limit (KINSERVE_MAX_BATCH) is {settings.max_batch}")
+    seed = data.get("seed")  # IK: a list of configurations is a batch (one number per joint is not)
+    if isinstance(seed, list) and len(seed) > settings.max_batch and seed and isinstance(seed[0], list | dict):
+        raise TooLarge(f"seed has {len(seed)} configurations; the limit (KINSERVE_MAX_BATCH) is {settings.max_batch}")
     frames = data.get("frames")
     if isinstance(frames, list) and len(frames) > settings.max_frames:
         raise TooLarge(f"frames names {len(frames)} frames; the limit (KINSERVE_MAX_FRAMES) is {settings.max_frames}")

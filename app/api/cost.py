@@ -12,11 +12,12 @@ request runs inline on the event loop or in the bounded compute pool
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from ..config import Settings
 from ..errors import TooLarge
-from ..kinematics.ik import FANOUT, MIN_LANES
+from ..kinematics.ik import BATCH_FANOUT, MIN_LANES
 
 JSON_NUMBER = 22  # bytes of one float64 in a JSON answer (orjson's shortest repr, separator)
 POSE_JSON = 640  # one pose object: 16 + 3 + 9 + 4 + 3 numbers and keys
@@ -111,16 +112,27 @@ IK_STEP_US = 3.0  # numpy per attempt and step of an IK batch (pose error, Jlog3
 IK_LOOP_US = 300.0  # Python overhead per step of the IK batch loop, whatever the batch size
 IK_REASON_JSON = 200  # bytes of a failure's reason
 IK_SCALAR_STEP_US = 80.0  # one step of a single target's first attempt, in scalar code (35–60 µs measured)
+IK_RESTART_STEP_US = 20.0  # numpy per attempt and step of a single target's restarts (UR5, 128 at once: 13–19 µs measured)
 
 
-def ik(B: int, n: int, iterations: int, attempts: int) -> Cost:
-    """/ik: at worst every target runs ``attempts`` attempts of ``iterations`` steps, each a Jacobian and a solve
-    (targets × iterations × restarts), and the loop runs that many steps one after another."""
-    steps = iterations * attempts
-    us = B * steps * (ONE_CALL_US * n + IK_STEP_US) + steps * IK_LOOP_US + B * POSE_US
-    lanes = B * FANOUT + MIN_LANES  # attempts running at once, at most
+def ik(B: int, n: int, iterations: int, attempts: int, path: bool = False) -> Cost:
+    """/ik: at worst every target runs ``attempts`` attempts of ``iterations`` steps, each a Jacobian and a solve.
+
+    A batch (targets × iterations × attempts) is costed as if its loop ran that many steps one after another.
+    A single target (and each target of a `seed_from_previous` path, solved one after another: B times one)
+    runs its first attempt in scalar code, then its restarts ``MIN_LANES`` at a time: rounds of loop steps."""
     answer = B * (POSE_JSON + (n + 6) * JSON_NUMBER + IK_REASON_JSON)
-    return Cost(us, lanes * (12 * 6 * n * 8 + 2 * POSE_ARRAY + 1000) + answer + B * POSE_OBJECTS, answer)
+    restarts = attempts - 1
+    one = B == 1 or path
+    # attempts held at once: a single target's restarts topped up to MIN_LANES; in a batch BATCH_FANOUT per target
+    lanes = (MIN_LANES if restarts else 1) if one else B * min(BATCH_FANOUT, max(restarts, 1)) + (MIN_LANES if restarts else 0)
+    work = lanes * (12 * 6 * n * 8 + 2 * POSE_ARRAY + 1000) + answer + B * POSE_OBJECTS
+    if one:
+        rounds = math.ceil(restarts / MIN_LANES) + 1 if restarts else 0
+        lane_steps = restarts * iterations * (ONE_CALL_US * n + IK_RESTART_STEP_US)
+        return Cost(B * (ik_first_attempt(n, iterations) + lane_steps + rounds * iterations * IK_LOOP_US), work, answer)
+    steps = iterations * attempts
+    return Cost(B * steps * (ONE_CALL_US * n + IK_STEP_US) + steps * IK_LOOP_US + B * POSE_US, work, answer)
 
 
 def ik_first_attempt(n: int, iterations: int) -> float:

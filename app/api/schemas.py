@@ -29,6 +29,7 @@ JointObject = Annotated[dict[str, Finite], Field(max_length=MAX_JOINT_VALUES)]
 # (the common form; 4 ms per 10 000 rows of floats or ints, where pydantic's smart mode takes 15 ms for ints
 # and a callable discriminator 6.6 ms).
 JointValues = Annotated[JointVector | JointObject, Field(union_mode="left_to_right")]
+JointVectors = Annotated[list[JointVector], Field(max_length=MAX_LIST)]  # one joint vector per configuration of `qs`
 FrameName = Annotated[str, Field(max_length=1000)]
 Reference = Literal["world", "local", "spatial"]
 Mode = Literal["rigid", "rotate"]
@@ -178,7 +179,7 @@ class JacobianRequest(Configurations, FrameSelection):
         description="angles for kind=analytical: rpy [roll, pitch, yaw] R=Rz·Ry·Rx; rpy_xyz R=Rx·Ry·Rz; euler_zyz R=Rz·Ry·Rz",
     )
     qdot: JointVector | None = Field(None, description="joint rates (rad/s, m/s); adds jacobian_dot = dJ/dt")
-    qdots: Annotated[list[JointVector], Field(max_length=MAX_LIST)] | None = Field(
+    qdots: JointVectors | None = Field(
         None, description="joint rates per configuration of `qs`"
     )
     include_pose: bool = Field(True, description="return `pose` (false halves the answer of a big JSON batch)")
@@ -186,7 +187,7 @@ class JacobianRequest(Configurations, FrameSelection):
 
 class VelocityRequest(Configurations, FrameSelection):
     qdot: JointVector | None = Field(None, description="joint rates (rad/s, m/s), one per DoF", examples=[[0.1, 0, 0, 0, 0, 0]])
-    qdots: Annotated[list[JointVector], Field(max_length=MAX_LIST)] | None = Field(
+    qdots: JointVectors | None = Field(
         None, description="joint rates per configuration of `qs`"
     )
 
@@ -489,12 +490,12 @@ TIP_WRENCH = (
 
 
 class InverseDynamicsRequest(Configurations, FrameSelection, GravityOptions):
-    qdot: list[Finite] | None = Field(None, description=RATES)
-    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
-    qddot: list[Finite] | None = Field(None, description=ACCELERATIONS, examples=[[0.1, 0, 0, 0, 0, 0]])
-    qddots: list[list[Finite]] | None = Field(None, description="joint accelerations per configuration of `qs`")
+    qdot: JointVector | None = Field(None, description=RATES)
+    qdots: JointVectors | None = Field(None, description="joint rates per configuration of `qs`")
+    qddot: JointVector | None = Field(None, description=ACCELERATIONS, examples=[[0.1, 0, 0, 0, 0, 0]])
+    qddots: JointVectors | None = Field(None, description="joint accelerations per configuration of `qs`")
     wrench: Vector6 | None = Field(None, description=TIP_WRENCH)
-    wrenches: list[Vector6] | None = Field(None, description="one wrench per configuration of `qs`")
+    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one wrench per configuration of `qs`")
 
 
 class MassMatrixRequest(Configurations):
@@ -502,19 +503,19 @@ class MassMatrixRequest(Configurations):
 
 
 class DynamicsTermsRequest(Configurations, GravityOptions):
-    qdot: list[Finite] | None = Field(None, description=RATES)
-    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
+    qdot: JointVector | None = Field(None, description=RATES)
+    qdots: JointVectors | None = Field(None, description="joint rates per configuration of `qs`")
 
 
 class ForwardDynamicsRequest(Configurations, FrameSelection, GravityOptions):
-    qdot: list[Finite] | None = Field(None, description=RATES)
-    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
-    tau: list[Finite] | None = Field(
+    qdot: JointVector | None = Field(None, description=RATES)
+    qdots: JointVectors | None = Field(None, description="joint rates per configuration of `qs`")
+    tau: JointVector | None = Field(
         None, description="joint torques (N·m) / forces (N), one per DoF (required: `tau` or `taus`)", examples=[[0, 0, 0, 0, 0, 0]]
     )
-    taus: list[list[Finite]] | None = Field(None, description="joint torques per configuration of `qs`")
+    taus: JointVectors | None = Field(None, description="joint torques per configuration of `qs`")
     wrench: Vector6 | None = Field(None, description=TIP_WRENCH)
-    wrenches: list[Vector6] | None = Field(None, description="one wrench per configuration of `qs`")
+    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one wrench per configuration of `qs`")
 
 
 class DynamicsAnswer(Answer):
@@ -560,10 +561,15 @@ IK_SEED_DOC = (
 )
 
 
+MAX_TOLERANCE = 1e100  # m or rad: the solver compares squared errors with its square (a bigger one overflows float64)
+Tolerance = Annotated[PositiveFinite, Field(le=MAX_TOLERANCE)]
+
+
 class IKTolerance(Strict):
-    position: PositiveFinite = Field(1e-6, description="largest accepted position error, m (norm of the selected x, y, z)")
-    orientation: PositiveFinite = Field(
-        1e-6, description="largest accepted orientation error, rad (norm of the selected components of log(R_target·Rᵀ))"
+    position: Tolerance = Field(1e-6, description="largest accepted position error, m (norm of the selected x, y, z), at most 1e100")
+    orientation: Tolerance = Field(
+        1e-6,
+        description="largest accepted orientation error, rad (norm of the selected components of log(R_target·Rᵀ)), at most 1e100",
     )
 
 
@@ -580,10 +586,12 @@ class IKRequest(Strict):
     target: PoseIn | None = Field(
         None, description="world pose of the (point) frame to reach", examples=[{"translation": [0.4, 0.1, 0.4], "rpy": [3.1416, 0, 0]}]
     )
-    targets: list[PoseIn] | None = Field(None, description="a batch of target poses; every per-target answer field becomes a list")
+    targets: Annotated[list[PoseIn], Field(max_length=MAX_LIST)] | None = Field(
+        None, description="a batch of target poses; every per-target answer field becomes a list"
+    )
     frame: str | None = Field(None, description="frame to place (default: the robot's tip_frame)")
     point: Vector3 | None = Field(None, description="offset [x, y, z] in `frame`'s coordinates, m (a tool tip); default its origin")
-    seed: JointValues | list[JointValues] | None = Field(None, description=IK_SEED_DOC)
+    seed: JointValues | Annotated[list[JointValues], Field(max_length=MAX_LIST)] | None = Field(None, description=IK_SEED_DOC)
     seed_from_previous: bool = Field(
         False,
         description="with `targets`: target i+1 starts from target i's answer (a path; solved one after another); "

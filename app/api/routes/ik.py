@@ -17,7 +17,7 @@ import numpy as np
 from fastapi import APIRouter, Depends, Path, Request, Response
 
 from ...config import Settings
-from ...errors import InvalidInput, NotAcceptable, TooLarge
+from ...errors import InvalidInput, NotAcceptable
 from ...kinematics import ik
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import matrix_from_pose, pose_outputs, valid_transforms
@@ -67,9 +67,6 @@ async def ik_call(request: Request, robot_id: Annotated[str, Path(description=RO
         raise NotAcceptable(f"{request.url.path} answers JSON only (it returns several fields); send Accept: application/json")
     raw = await request.body()
     body = read_json(raw, IKRequest, settings)
-    seed = body.seed
-    if isinstance(seed, list) and seed and isinstance(seed[0], list | dict) and len(seed) > settings.max_batch:
-        raise TooLarge(f"seed has {len(seed)} entries; the limit (KINSERVE_MAX_BATCH) is {settings.max_batch}")
     if body.targets is not None:
         targets = target_matrices(body.targets)
     else:
@@ -159,7 +156,7 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
     )
 
     path = body.seed_from_previous and B > 1
-    estimate = cost.ik(B, robot.dof, body.max_iterations, body.restarts + 1)
+    estimate = cost.ik(B, robot.dof, body.max_iterations, body.restarts + 1, path)
     first: ik.Attempt | None = None
     if B == 1 and cost.ik_first_attempt(robot.dof, body.max_iterations) <= INLINE_BUDGET_US:
         # the first attempt from the seed usually answers: run it inline (its few steps cost less than the

@@ -26,14 +26,14 @@ MESH_EXAMPLE = "example-robot-data/robots/ur_description/meshes/ur5/visual/base.
 RANGES: dict[int | str, dict[str, Any]] = {
     206: {"description": "the byte ranges asked for by a `Range: bytes=start-end` header"},
     400: {"model": ErrorOut, "description": "a Range header that is not `bytes=start-end[, …]`"},
-    416: {"model": ErrorOut, "description": "every range asked for lies past the end of the file (`Content-Range: bytes */size`)"},
+    416: {"model": ErrorOut, "description": "a range asked for lies past the end of the file (`Content-Range: bytes */size`)"},
 }
 RobotId = Annotated[str, Path(description=ROBOT_ID_DOC, openapi_examples=ROBOT_ID)]
 
 
 def _file(request: Request, file: Path_, media_type: str) -> Response:
     """The file, whole or the byte ranges asked for; a Range that is not ``bytes=start-end[, …]`` answers 400 and
-    one past the end 416, as JSON. Behind the token (KINSERVE_PROTECT_COMPUTE) it is ``private`` to shared caches."""
+    one with a range past the end 416, as JSON. Behind the token (KINSERVE_PROTECT_COMPUTE) it is ``private`` to shared caches."""
     settings = request.app.state.settings
     scope = "private" if settings.api_token and settings.protect_compute else "public"
     wanted = request.headers.get("range")
@@ -52,15 +52,16 @@ def _range_problem(value: str, size: int) -> tuple[int, str] | None:
     malformed = (400, f"Range must be bytes=start-end (either may be omitted, several separated by commas); got {value[:100]!r}")
     if unit.strip().lower() != "bytes" or not spec.strip():
         return malformed
-    satisfiable = False
+    past_the_end = False
     for part in spec.split(","):
         start, dash, end = part.strip().partition("-")
         if not dash or not (start or end) or any(x and (not x.isdigit() or len(x) > 18) for x in (start, end)):
             return malformed
         if start and end and int(end) < int(start):
             return malformed
-        satisfiable |= int(start) < size if start else int(end) > 0
-    return None if satisfiable else (416, f"Range {value[:100]!r} lies past the end of the {size}-byte file")
+        past_the_end |= int(start) >= size if start else int(end) == 0
+    # FileResponse refuses the whole header when any one range lies past the end: say so here, as JSON
+    return (416, f"Range {value[:100]!r} lies past the end of the {size}-byte file") if past_the_end else None
 
 
 def _no_visual(robot_id: str) -> NotFound:

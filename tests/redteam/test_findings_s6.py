@@ -1,0 +1,205 @@
+"""Red-team findings, session 6 (main at a105ee6): each test reproduces one defect found by probing as a hostile
+client or a careful user, and asserts what shared/API.md asks for. Numbers come from an independent source
+(app.reference's textbook chains, plain arithmetic) or from the served OpenAPI document."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from app.config import Settings
+from app.main import create_app
+from app.reference.chain import forward_kinematics
+from app.registry.visual import mesh_files
+from tests.conftest import builtin, reference_chain
+
+UR5_BASE = "example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"
+POSITION_ONLY = [True, True, True, False, False, False]
+
+
+def quiet(client: TestClient) -> TestClient:
+    """The same app, answering a server error as the 500 a client sees instead of raising it into the test."""
+    return TestClient(client.app, raise_server_exceptions=False)
+
+
+def client_with(tmp_path: Path, **settings: Any) -> TestClient:
+    return TestClient(create_app(Settings(data_dir=tmp_path / "data", **settings)))
+
+
+def load_dh(client: TestClient, table: dict[str, Any]) -> str:
+    r = client.post("/robots", json={"dh": table})
+    assert r.status_code == 201, r.text
+    return str(r.json()["id"])
+
+
+def locations(r: Any) -> list[list[Any]]:
+    detail = r.json()["detail"]
+    assert isinstance(detail, list), detail
+    return [e["loc"] for e in detail]
+
+
+# ----------------------------------------------------------------------------- F1: a huge IK tolerance is a 500
+@pytest.mark.parametrize("field", ["position", "orientation"])
+def test_an_ik_tolerance_whose_square_overflows_is_a_422_naming_it(client: TestClient, field: str) -> None:
+    """{"target": …, "tolerance": {"position": 1e300}} (finite and positive, so the schema accepted it): the single
+    target's first attempt squares the tolerance as a Python float, ``1e300**2`` raises OverflowError: 500.
+    Expected: 422 naming tolerance.<field> (or an answer); never a 500 (API.md, Errors)."""
+    body = {"target": {"translation": [0.4, 0.1, 0.4]}, "tolerance": {field: 1e300}}
+    r = quiet(client).post("/robots/ur5/ik", json=body)
+    assert r.status_code == 422, r.text[:300]
+    assert ["body", "tolerance", field] in locations(r)
+
+
+def test_the_largest_accepted_ik_tolerance_answers(client: TestClient) -> None:
+    """At the bound (1e100 m) every pose is within tolerance: success at the seed, the answer schema-valid."""
+    body = {"target": {"translation": [0.4, 0.1, 0.4]}, "tolerance": {"position": 1e100, "orientation": 1e100}}
+    r = client.post("/robots/ur5/ik", json=body)
+    assert r.status_code == 200, r.text[:300]
+    assert r.json()["success"] is True and r.json()["iterations"] == 0
+
+
+# ----------------------------------------------------------------------------- F2: seed_from_previous costs B × one
+SLIDE = {"name": "slide", "links": [{"type": "prismatic", "a": 0, "alpha": 0}]}
+
+
+def test_an_ik_path_is_costed_as_targets_solved_one_after_another(tmp_path: Path) -> None:
+    """seed_from_previous solves the targets one after another, each a single target whose first attempt runs in
+    scalar code (IK_SCALAR_STEP_US = 80 µs a step), but the door costed it as one shared batch (3.6 µs per target
+    and step for one joint, the 300 µs loop step paid once). A one-joint slide sent to z = 190 m and back, 40
+    times (918 damped steps each, no stall): estimated 0.44 s, computed in 2.4 s; 4500 such targets were
+    estimated at 16.5 s (under the 30 s limit) and would compute for about 4 minutes. Expected: 413 naming
+    KINSERVE_MAX_COMPUTE_SECONDS before any work, as for every request whose cost is over the limit."""
+    with client_with(tmp_path, max_compute_seconds=1.0) as c:
+        rid = load_dh(c, SLIDE)
+        targets = [{"translation": [0.0, 0.0, 190.0 * (i % 2)]} for i in range(1, 41)]
+        body = {"targets": targets, "restarts": 0, "max_iterations": 1000, "axes": POSITION_ONLY, "seed_from_previous": True}
+        start = time.perf_counter()
+        r = c.post(f"/robots/{rid}/ik", json=body)
+        elapsed = time.perf_counter() - start
+    assert r.status_code == 413, f"{r.status_code} after {elapsed:.1f} s: {r.text[:200]}"
+    assert "KINSERVE_MAX_COMPUTE_SECONDS" in r.json()["detail"]
+
+
+def test_one_leg_of_the_same_path_is_served_and_lands_on_the_target(tmp_path: Path) -> None:
+    """The same request with two targets (0.1 s of work) is under the limit and answers the textbook joint values
+    (a slide along z: q = z)."""
+    with client_with(tmp_path, max_compute_seconds=1.0) as c:
+        rid = load_dh(c, SLIDE)
+        targets = [{"translation": [0.0, 0.0, 190.0]}, {"translation": [0.0, 0.0, 0.0]}]
+        body = {"targets": targets, "restarts": 0, "max_iterations": 1000, "axes": POSITION_ONLY, "seed_from_previous": True}
+        r = c.post(f"/robots/{rid}/ik", json=body)
+    assert r.status_code == 200, r.text[:300]
+    np.testing.assert_allclose(np.array(r.json()["q"])[:, 0], [190.0, 0.0], atol=1e-6)
+    assert r.json()["success"] == [True, True]
+
+
+# ----------------------------------------------------------------------------- F3: a batch's lanes are FANOUT 8 each
+def test_an_ik_batch_without_restarts_is_not_refused_for_restarts_it_cannot_run(tmp_path: Path) -> None:
+    """cost.ik counted B × FANOUT + MIN_LANES attempts in memory at once (FANOUT = 8, a single target's fan-out),
+    whatever `restarts` says: with restarts = 0 exactly B attempts run (and a batch fans out BATCH_FANOUT = 3).
+    At the defaults a batch of 10 000 targets (KINSERVE_MAX_BATCH) with restarts 0 was refused with 413 ("about
+    380 MiB of working memory") for ~47 MiB of lanes. Here the same at a 16 MiB work limit: 1000 reachable UR5
+    targets, restarts 0, estimated 38 MiB (refused) for 4.7 MiB of lanes. Expected: 200, and each answered pose
+    that of its q (textbook UR5 chain)."""
+    rng = np.random.default_rng(6)
+    Q = rng.uniform(-0.5, 0.5, (1000, 6))
+    chain, tip = reference_chain("ur5"), builtin("ur5").tip_frame
+    targets = [{"matrix": forward_kinematics(chain, q)[tip].tolist()} for q in Q]
+    with client_with(tmp_path, max_work_bytes=16 * 2**20) as c:
+        r = c.post("/robots/ur5/ik", json={"targets": targets, "restarts": 0, "seed": Q[0].tolist()})
+    assert r.status_code == 200, r.text[:300]
+    answer = r.json()
+    for k in (0, 1, 500, 999):
+        T = forward_kinematics(chain, np.array(answer["q"][k]))[tip]
+        np.testing.assert_allclose(np.array(answer["pose"][k]["matrix"]), T, atol=1e-9)
+    assert sum(answer["success"]) > 900  # from one seed in ±0.5 rad of each target's q
+
+
+# ----------------------------------------------------------------------------- F4: a multi-range with one past the end
+@pytest.mark.parametrize("range_header", ["bytes=0-10, 99999999-", "bytes=99999999-, 0-10", "bytes=0-10, -0"])
+def test_a_range_list_with_one_range_past_the_end_answers_json(client: TestClient, range_header: str) -> None:
+    """_range_problem answers 416 (JSON) only when every range lies past the end; FileResponse refuses the header
+    when any one does, with its own empty text/plain 416. API.md: "Every error answers JSON {"detail": …}"."""
+    assert UR5_BASE in mesh_files("ur5")
+    size = mesh_files("ur5")[UR5_BASE].stat().st_size
+    r = client.get(f"/robots/ur5/meshes/{UR5_BASE}", headers={"Range": range_header})
+    assert r.status_code == 416
+    assert r.headers["content-type"].startswith("application/json"), (r.headers["content-type"], r.text)
+    assert r.headers["content-range"] == f"bytes */{size}"
+    assert "past the end" in r.json()["detail"]
+
+
+def test_a_range_list_within_the_file_is_still_served(client: TestClient) -> None:
+    r = client.get(f"/robots/ur5/meshes/{UR5_BASE}", headers={"Range": "bytes=0-9, 20-29"})
+    assert r.status_code == 206 and r.headers["content-type"].startswith("multipart/byteranges")
+    whole = mesh_files("ur5")[UR5_BASE].read_bytes()
+    assert whole[:10] in r.content and whole[20:30] in r.content
+
+
+# ----------------------------------------------------------------------------- F5/F6: lists validated before their bound
+def unbounded_arrays(doc: dict[str, Any], schema: Any, where: str, seen: frozenset[str] = frozenset()) -> set[str]:
+    """Paths of the arrays without maxItems in a request body schema (following $refs once)."""
+    found: set[str] = set()
+    if isinstance(schema, dict):
+        if "$ref" in schema:
+            name = schema["$ref"].rsplit("/", 1)[-1]
+            return set() if name in seen else unbounded_arrays(doc, doc["components"]["schemas"][name], name, seen | {name})
+        if schema.get("type") == "array" and "maxItems" not in schema:
+            found.add(where)
+        for key, value in schema.items():
+            if key not in ("examples", "example", "default"):
+                found |= unbounded_arrays(doc, value, f"{where}.{key}", seen)
+    elif isinstance(schema, list):
+        for i, value in enumerate(schema):
+            found |= unbounded_arrays(doc, value, f"{where}[{i}]", seen)
+    return found
+
+
+def test_every_list_a_compute_body_carries_has_a_static_bound(client: TestClient) -> None:
+    """schemas.py: "Static bounds on every list a body may carry, so validation fails at once on a list too long to
+    be right". The dynamics bodies (qdot, qddot, tau and their per-configuration lists, wrenches) and IK's
+    `targets` and list of `seed`s had none: a 14 MB body {"q": …, "qdot": [0, 0, … 7 million]} kept the event
+    loop for 1.1 s validating it before the route said "qdot has 7000000 values" (a `qs` row of the same size: 0.26 s,
+    stopped at 1024), over the contract's one second of /health."""
+    doc = client.get("/openapi.json").json()
+    found: set[str] = set()
+    for template, operations in doc["paths"].items():
+        for method, op in operations.items():
+            schema = op.get("requestBody", {}).get("content", {}).get("application/json", {}).get("schema")
+            if schema is not None and template.startswith("/robots/{robot_id}/"):
+                found |= unbounded_arrays(doc, schema, f"{method.upper()} {template}")
+    assert not found, sorted(found)
+
+
+@pytest.mark.parametrize(
+    ("path", "field", "extra"),
+    [
+        ("inverse-dynamics", "qdot", {}),
+        ("inverse-dynamics", "qddot", {}),
+        ("dynamics-terms", "qdot", {}),
+        ("forward-dynamics", "tau", {}),
+        ("forward-dynamics", "qdot", {"tau": [0.0] * 6}),
+    ],
+)
+def test_a_dynamics_vector_over_the_joint_bound_is_refused_by_the_schema(client: TestClient, path: str, field: str, extra: dict) -> None:
+    """The bound the kinematics bodies give a joint vector (1024 numbers, refused at the 1025th as `too_long`)."""
+    r = client.post(f"/robots/ur5/{path}", json={"q": [0.0] * 6, field: [0.0] * 1025, **extra})
+    assert r.status_code == 422
+    errors = r.json()["detail"]
+    assert any(e["loc"] == ["body", field] and e["type"] == "too_long" for e in errors), errors
+
+
+def test_a_list_of_ik_seeds_over_the_batch_limit_is_refused_before_validation(tmp_path: Path) -> None:
+    """`targets` over KINSERVE_MAX_BATCH is refused with 413 at the door, before validation; a list of `seed`s
+    was validated first (2 million one-number seeds: 1.7 s of the event loop) and only then counted. So a list
+    over the limit with one bad entry answered the validation's 422 instead of the 413, after the full walk."""
+    with client_with(tmp_path, max_batch=10) as c:
+        seeds: list[Any] = [[0.0] * 6] * 11 + [["not a number"] * 6]
+        r = c.post("/robots/ur5/ik", json={"targets": [{"translation": [0.4, 0.1, 0.4]}] * 10, "seed": seeds})
+    assert r.status_code == 413, r.text[:300]
+    assert "seed has 12 configurations" in r.json()["detail"] and "KINSERVE_MAX_BATCH" in r.json()["detail"]
