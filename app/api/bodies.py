@@ -105,7 +105,9 @@ def compute_call(model: type[M]) -> Callable[..., Awaitable[Call[M]]]:
         raw = await request.body()
         if is_npy_body(request):
             array = read_npy(raw, settings.max_batch)
-            body = validate(model, query_fields(request.query_params), "query", {NPY_BODY: True})
+            fields = query_fields(request.query_params)
+            door(fields, settings)  # the query's lists (frames, qdots…) have the limits of a JSON body's
+            body = validate(model, fields, "query", {NPY_BODY: True})
             configs = from_array(robot, array)
         else:
             body = read_json(raw, model, settings)

@@ -319,8 +319,21 @@ def forward_dynamics(
             except np.linalg.LinAlgError:
                 out[b] = np.nan
             if not np.isfinite(out[b]).all():
-                raise ConfigurationError(_singular_message(robot), b)
+                raise ConfigurationError(_singular_message(robot) if _singular(model, data, q, body) else OVERFLOW, b)
     return out
+
+
+def _singular(model: pin.Model, data: pin.Data, q: np.ndarray, payload: dyn.Payload | None) -> bool:
+    """Whether M(q) (the payload's share included) is finite and not positive definite, so q̈ is undefined; a
+    non-finite q̈ from a positive definite (or overflowed) M comes from inputs too large for float64."""
+    M = dyn.mass_matrix(model, data, q, payload)
+    if not np.isfinite(M).all():
+        return False
+    try:
+        np.linalg.cholesky(M)
+    except np.linalg.LinAlgError:
+        return True
+    return False
 
 
 def _singular_message(robot: Robot) -> str:

@@ -4,6 +4,8 @@ client or a careful user, and asserts what shared/API.md asks for. Numbers come 
 
 from __future__ import annotations
 
+import io
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -20,6 +22,7 @@ from tests.conftest import builtin, reference_chain
 
 UR5_BASE = "example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"
 POSITION_ONLY = [True, True, True, False, False, False]
+NPY = {"content-type": "application/x-npy"}
 
 
 def quiet(client: TestClient) -> TestClient:
@@ -203,3 +206,36 @@ def test_a_list_of_ik_seeds_over_the_batch_limit_is_refused_before_validation(tm
         r = c.post("/robots/ur5/ik", json={"targets": [{"translation": [0.4, 0.1, 0.4]}] * 10, "seed": seeds})
     assert r.status_code == 413, r.text[:300]
     assert "seed has 12 configurations" in r.json()["detail"] and "KINSERVE_MAX_BATCH" in r.json()["detail"]
+
+
+# ----------------------------------------------------------------------------- F7: the .npy form skips the door
+def test_frames_in_the_query_of_an_npy_body_have_the_json_limit(tmp_path: Path) -> None:
+    """compute_call runs ``door`` (KINSERVE_MAX_FRAMES, KINSERVE_MAX_BATCH on lists) on a JSON body only: the same
+    `frames` list in the query string of an ``.npy`` request was served whatever its length (JSON: 413)."""
+    buffer = io.BytesIO()
+    np.save(buffer, np.zeros((2, 6)))
+    frames = ["base_link", "tool0", "wrist_1_link"]
+    with client_with(tmp_path, max_frames=2) as c:
+        as_json = c.post("/robots/ur5/fk", json={"qs": [[0.0] * 6] * 2, "frames": frames})
+        as_npy = c.post(
+            "/robots/ur5/fk", content=buffer.getvalue(), headers=NPY, params={"frames": json.dumps(frames)}
+        )
+    assert as_json.status_code == 413
+    assert as_npy.status_code == 413, as_npy.text[:200]
+    assert "KINSERVE_MAX_FRAMES" in as_npy.json()["detail"]
+
+
+# ----------------------------------------------------------------------------- F8: an overflow called a singular M
+@pytest.mark.parametrize(
+    "extra",
+    [{"tau": [1e308] * 6}, {"tau": [0.0] * 6, "qdot": [1e200] * 6}, {"tau": [0.0] * 6, "qdot": [1e200] * 6, "payload": {"mass": 2.0}}],
+    ids=["tau", "qdot", "qdot-payload"],
+)
+def test_forward_dynamics_that_overflows_does_not_blame_the_mass_matrix(client: TestClient, extra: dict) -> None:
+    """Every non-finite q̈ was answered "the mass matrix of robot 'ur5' is singular here: some joint moves no
+    inertia", including q̈ that overflowed from finite but huge inputs, where the UR5's M(q) (every link has mass)
+    is positive definite: the client is sent looking for a massless link. Expected: the overflow 422 every other
+    endpoint gives ("the result is not finite ..."); a truly singular M still says singular (tests/api)."""
+    r = client.post("/robots/ur5/forward-dynamics", json={"q": [0.1] * 6, **extra})
+    assert r.status_code == 422
+    assert "not finite" in r.json()["detail"] and "singular" not in r.json()["detail"], r.json()["detail"]
