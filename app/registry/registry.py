@@ -204,7 +204,8 @@ class Registry:
         """Persist ``record`` unless already stored; True when it is new."""
         robot_id = record["id"]
         self.robot_bytes(robot)  # 413 before anything is stored
-        created = not self.store.exists(robot_id) and self.store.write(record, max_records=self.max_robots)
+        # fresh: a record this process saw may have been deleted through another replica since (then store it again)
+        created = not self.store.exists(robot_id, fresh=True) and self.store.write(record, max_records=self.max_robots)
         self._cache.put(robot_id, robot)
         return created
 

@@ -172,10 +172,11 @@ class S3Store:
         seen = self._seen.get(robot_id)
         return True if seen is not None and time.monotonic() - seen < self.ttl else None
 
-    def exists(self, robot_id: str) -> bool:
+    def exists(self, robot_id: str, fresh: bool = False) -> bool:
+        """Whether the record exists: True within the TTL of having seen it (unless ``fresh``), else a HEAD."""
         if not _ID.fullmatch(robot_id):
             return False
-        if self.known(robot_id):
+        if not fresh and self.known(robot_id):
             return True
         head = self._call("head", f"look up robot {robot_id!r}", self.client.head_object, absent=(404,), Key=self._key(robot_id))
         if head is None:
@@ -329,7 +330,7 @@ class S3Store:
             raise StorageError(f"robot id {robot_id!r} cannot be stored")
         payload = json.dumps(record, sort_keys=True).encode("utf-8")
         with self._quota_lock():
-            if self.exists(robot_id):
+            if self.exists(robot_id, fresh=True):  # not from memory: another replica may have deleted it
                 return False
             if max_records is not None and len(self.ids()) >= max_records:
                 raise StoreFull(f"the store holds {max_records} robots, the limit (KINSERVE_MAX_ROBOTS); delete one first")
@@ -341,8 +342,7 @@ class S3Store:
         if not _ID.fullmatch(robot_id):
             return False
         what = f"delete robot {robot_id!r}"
-        self._seen.pop(robot_id, None)  # ask the store, not the memory of it
-        existed = self.exists(robot_id)
+        existed = self.exists(robot_id, fresh=True)  # ask the store, not the memory of it
         if existed:
             self._call("delete", what, self.client.delete_object, Key=self._key(robot_id))
         self._seen.pop(robot_id, None)

@@ -89,8 +89,9 @@ class Store(Protocol):
         True, False, or None when only the store can tell (then :meth:`exists` asks it); never raises."""
         ...
 
-    def exists(self, robot_id: str) -> bool:
-        """Whether the record exists (usable or not); may ask the store."""
+    def exists(self, robot_id: str, fresh: bool = False) -> bool:
+        """Whether the record exists (usable or not); may ask the store. ``fresh``: ask it, whatever this process
+        remembers (before a write: another replica may have deleted the record since)."""
         ...
 
     def read(self, robot_id: str) -> dict[str, Any] | None:
@@ -161,8 +162,9 @@ class RobotStore:
     def _path(self, robot_id: str) -> Path | None:
         return self.folder / f"{robot_id}.json" if _ID.fullmatch(robot_id) else None
 
-    def exists(self, robot_id: str) -> bool:
-        """Whether a record file exists (usable or not); False, never an error, if the folder is unreadable."""
+    def exists(self, robot_id: str, fresh: bool = False) -> bool:
+        """Whether a record file exists (usable or not); False, never an error, if the folder is unreadable.
+        Always a stat: fresh either way."""
         path = self._path(robot_id)
         return path is not None and os.path.isfile(path)
 

@@ -7,6 +7,8 @@ from __future__ import annotations
 import io
 import json
 import time
+import uuid
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +21,7 @@ from app.main import create_app
 from app.reference.chain import forward_kinematics
 from app.registry.visual import mesh_files
 from tests.conftest import builtin, reference_chain
+from tests.seaweed import BUCKET, SeaweedFS, need_weed, seaweedfs
 
 UR5_BASE = "example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"
 POSITION_ONLY = [True, True, True, False, False, False]
@@ -239,3 +242,58 @@ def test_forward_dynamics_that_overflows_does_not_blame_the_mass_matrix(client: 
     r = client.post("/robots/ur5/forward-dynamics", json={"q": [0.1] * 6, **extra})
     assert r.status_code == 422
     assert "not finite" in r.json()["detail"] and "singular" not in r.json()["detail"], r.json()["detail"]
+
+
+# ----------------------------------------------------------------------------- F9: a reload after a delete elsewhere
+@pytest.fixture(scope="module")
+def weed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SeaweedFS]:
+    binary = need_weed()
+    with seaweedfs(tmp_path_factory.mktemp("seaweedfs"), binary) as store:
+        yield store
+
+
+def replica(weed: SeaweedFS, prefix: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> TestClient:
+    """An in-process replica on s3://kinserve/<prefix> (its own store object and model cache), TTL 30 s."""
+    for name in ("AWS_ACCESS_KEY_ID", "AWS_SECRET_ACCESS_KEY", "AWS_DEFAULT_REGION"):
+        monkeypatch.setenv(name, weed.env[name])
+    settings = Settings(
+        data_dir=tmp_path, store=f"s3://{BUCKET}/{prefix}", s3_endpoint_url=weed.endpoint, store_timeout=10, store_ttl=30  # type: ignore[arg-type]
+    )
+    return TestClient(create_app(settings))
+
+
+def test_reloading_a_robot_another_replica_deleted_stores_it_again(
+    weed: SeaweedFS, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Replica A loads a robot, replica B deletes it, A loads it again: A answered 200 ("already loaded") and
+    wrote nothing, because Registry._add and S3Store.write ask ``exists``, which trusts A's memory of having seen
+    the record for KINSERVE_STORE_TTL. The robot is then gone from the bucket though its client was told it is
+    stored: B (and A once the TTL is over) answer 404. README: loaded robots survive; a load answers 201 when new.
+    Expected: the second load stores it again (201), and B finds it."""
+    prefix = f"s6-{uuid.uuid4().hex[:10]}"
+    with replica(weed, prefix, tmp_path / "a", monkeypatch) as a, replica(weed, prefix, tmp_path / "b", monkeypatch) as b:
+        first = a.post("/robots", json={"dh": SLIDE})
+        assert first.status_code == 201, first.text
+        robot_id = first.json()["id"]
+        assert b.delete(f"/robots/{robot_id}").status_code == 204
+        again = a.post("/robots", json={"dh": SLIDE})
+        assert again.status_code == 201, again.text
+        assert b.get(f"/robots/{robot_id}").status_code == 200
+        assert f"{prefix}/robots/{robot_id}.json" in weed.keys(prefix)
+
+
+# ----------------------------------------------------------------------------- F10: single-target restarts overcosted
+def test_a_single_target_with_a_thousand_restarts_is_served(client: TestClient) -> None:
+    """cost.ik charged every attempt's steps the 300 µs loop step one after another (iterations × attempts × 300 µs),
+    though a single target's restarts run MIN_LANES = 128 at once: {"target": …, "restarts": 1000,
+    "max_iterations": 100} (restarts ≤ 10 000 documented) was refused with 413 ("about 30.7 s", the limit 30 s);
+    it computes in 0.5 s. Expected: 200, and for a target 2 m away from a UR5 (reach about 0.95 m) an answer that
+    says so, with the error of its own pose."""
+    r = client.post("/robots/ur5/ik", json={"target": {"translation": [2.0, 0.0, 0.3]}, "restarts": 1000, "max_iterations": 100})
+    assert r.status_code == 200, r.text[:300]
+    answer = r.json()
+    assert answer["success"] is False and answer["attempts"] == 1001
+    assert answer["reason"].startswith("target out of reach")
+    reached = np.array(answer["pose"]["translation"])
+    assert answer["position_error"] == pytest.approx(float(np.linalg.norm(np.array([2.0, 0.0, 0.3]) - reached)), rel=1e-9)
+    assert answer["position_error"] > 2.0 - 1.0  # the UR5's reach from its shoulder is under 1 m
