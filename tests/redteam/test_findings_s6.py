@@ -297,3 +297,29 @@ def test_a_single_target_with_a_thousand_restarts_is_served(client: TestClient) 
     reached = np.array(answer["pose"]["translation"])
     assert answer["position_error"] == pytest.approx(float(np.linalg.norm(np.array([2.0, 0.0, 0.3]) - reached)), rel=1e-9)
     assert answer["position_error"] > 2.0 - 1.0  # the UR5's reach from its shoulder is under 1 m
+
+
+# ----------------------------------------------------------------------------- F11: a continuous joint's huge seed
+WHEEL = """<robot name="wheel"><link name="base"/><link name="l1"/><link name="tip"/>
+<joint name="c1" type="continuous"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/></joint>
+<joint name="f" type="fixed"><parent link="l1"/><child link="tip"/><origin xyz="1 0 0"/></joint></robot>"""
+
+
+@pytest.mark.parametrize("seed", [1e12, 1e15, 1e300])
+def test_the_ik_pose_is_the_pose_of_the_answered_q_from_a_huge_continuous_seed(client: TestClient, seed: float) -> None:
+    """A continuous joint (a 1 m arm turning about z: tip = [cos q, sin q, 0]) seeded at 1e15 rad: the solver's
+    steps are computed at q ≈ 1e15, the answer's q is then wrapped into (−π, π] by float64 arithmetic (off by the
+    error of 2π times 1.6e14 turns), so `pose` and `position_error` are not those of `q`: pose x −0.0389, the
+    answered q's tip x −0.0943; position_error 0.0389 m, the true 0.0944 m; at 1e12 rad success false for a
+    reachable target. Expected: the pose of q, its true error, and success (the target [0, 1, 0] is reachable)."""
+    rid = client.post("/robots", json={"urdf": WHEEL, "tip_frame": "tip"}).json()["id"]
+    body = {"target": {"translation": [0.0, 1.0, 0.0]}, "seed": [seed], "restarts": 0, "axes": [True, True, False, False, False, False]}
+    r = client.post(f"/robots/{rid}/ik", json=body)
+    assert r.status_code == 200, r.text[:300]
+    answer = r.json()
+    (q,) = answer["q"]
+    assert -np.pi < q <= np.pi
+    tip = np.array([np.cos(q), np.sin(q), 0.0])
+    np.testing.assert_allclose(answer["pose"]["translation"], tip, atol=1e-12)
+    assert answer["position_error"] == pytest.approx(float(np.hypot(tip[0], tip[1] - 1.0)), rel=1e-6, abs=1e-15)
+    assert answer["success"] is True

@@ -95,16 +95,19 @@ def target_matrices(targets: list[PoseIn]) -> np.ndarray:
 
 
 def seeds(robot: Robot, seed: Any, B: int, from_previous: bool) -> np.ndarray:
-    """(B, dof) first guesses: the default, one configuration for every target, or one per target."""
+    """(B, dof) first guesses: the default, one configuration for every target, or one per target; continuous
+    joints' angles in (−π, π] (the answer's are: from a seed of 1e15 rad the answered q, wrapped, and the pose,
+    computed at the unwrapped q, would differ by float64's error of the turns in between)."""
+    limits = ik.Limits.of(robot)
     if seed is None:
-        return np.tile(ik.Limits.of(robot).middle(), (B, 1))
+        return np.tile(limits.middle(), (B, 1))
     if isinstance(seed, Sequence) and seed and isinstance(seed[0], Sequence | Mapping):
         if from_previous:
             raise InvalidInput("seed_from_previous starts each target from the previous answer; give one seed configuration, not a list")
         if len(seed) != B:
             raise InvalidInput(f"seed has {len(seed)} configurations; there {'is' if B == 1 else 'are'} {B} target{'s' if B != 1 else ''}")
-        return np.stack([joint_values(robot, s, f"seed[{i}]") for i, s in enumerate(seed)])
-    return np.tile(joint_values(robot, seed, "seed"), (B, 1))
+        return limits.wrapped(np.stack([joint_values(robot, s, f"seed[{i}]") for i, s in enumerate(seed)]))
+    return np.tile(limits.wrapped(joint_values(robot, seed, "seed")), (B, 1))
 
 
 @router.post(
