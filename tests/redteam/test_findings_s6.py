@@ -323,3 +323,26 @@ def test_the_ik_pose_is_the_pose_of_the_answered_q_from_a_huge_continuous_seed(c
     np.testing.assert_allclose(answer["pose"]["translation"], tip, atol=1e-12)
     assert answer["position_error"] == pytest.approx(float(np.hypot(tip[0], tip[1] - 1.0)), rel=1e-6, abs=1e-15)
     assert answer["success"] is True
+
+
+# ----------------------------------------------------------------------------- F12 (solver, xfail): squared errors underflow
+@pytest.mark.xfail(
+    strict=True,
+    reason="app/kinematics/ik.py compares and reports squared error norms (float(e @ e), np.linalg.norm): below "
+    "~1e-154 m they underflow to 0, so a 1.4e-200 m error is answered 0.0 and passes a 1e-210 m tolerance",
+)
+def test_ik_errors_below_the_square_root_of_the_smallest_double_are_not_zero(client: TestClient) -> None:
+    """A planar arm of two 1e-200 m links at q = 0 (tip [2e-200, 0, 0]), target [1e-200, 1e-200, 0], restarts 0,
+    position tolerance 1e-210 m: the answer is success true, iterations 0, position_error 0.0, though its own pose
+    is |[−1e-200, 1e-200]| = 1.414e-200 m from the target. Expected: the error of the answered pose (or a 422 for a
+    tolerance or robot below the solver's range)."""
+    rid = load_dh(client, {"name": "tiny", "links": [{"a": 1e-200, "alpha": 0}, {"a": 1e-200, "alpha": 0}]})
+    body = {"target": {"translation": [1e-200, 1e-200, 0]}, "restarts": 0, "seed": [0.0, 0.0], "max_iterations": 1}
+    body["tolerance"] = {"position": 1e-210, "orientation": 1e-6}
+    r = client.post(f"/robots/{rid}/ik", json=body)
+    assert r.status_code == 200, r.text[:300]
+    answer = r.json()
+    reached = np.array(answer["pose"]["translation"])
+    true_error = float(np.hypot(*(reached[:2] / 1e-200 - [1.0, 1.0]))) * 1e-200
+    assert answer["position_error"] == pytest.approx(true_error, rel=1e-9)
+    assert answer["success"] is (true_error <= 1e-210)
