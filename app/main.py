@@ -55,6 +55,14 @@ file, and `Content-Type: application/x-npy` sends the configurations as one
 """
 
 
+MAX_ERRORS = 50  # validation problems listed in one 422
+MAX_LOC_CHARS = 100  # characters of one location part (a key a client made up) in a 422
+
+
+def _short(part: object) -> object:
+    return part if not isinstance(part, str) or len(part) <= MAX_LOC_CHARS else part[:MAX_LOC_CHARS] + "…"
+
+
 SHORT = reprlib.Repr()  # the offending value in a validation error, in bounded work however big it is
 SHORT.maxlist = SHORT.maxdict = SHORT.maxtuple = 12
 SHORT.maxstring = SHORT.maxother = 200
@@ -143,13 +151,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
         errors = []
-        for err in exc.errors():
-            loc = ".".join(str(p) for p in err.get("loc", ()) if p != "body")
-            item = {"loc": list(err.get("loc", ())), "field": loc, "msg": err.get("msg", ""), "type": err.get("type", "")}
+        found = exc.errors()
+        for err in found[:MAX_ERRORS]:
+            where = [_short(p) for p in err.get("loc", ())]  # a made-up key is a location too: bounded
+            loc = ".".join(str(p) for p in where if p != "body")
+            item = {"loc": where, "field": loc, "msg": str(err.get("msg", ""))[:2000], "type": err.get("type", "")}
             if "input" in err:
                 text = SHORT.repr(err["input"])  # bounded work however big the offending value is
                 item["input"] = text if len(text) <= 200 else text[:200] + "…"
             errors.append(item)
+        if len(found) > MAX_ERRORS:
+            more = f"and {len(found) - MAX_ERRORS} more problems (the first {MAX_ERRORS} are listed)"
+            errors.append({"loc": ["body"], "field": "", "msg": more, "type": "too_many_errors"})
         return JSONResponse({"detail": errors}, status_code=422)
 
     @app.get("/health", response_model=Health, tags=["service"], summary="Liveness and versions")

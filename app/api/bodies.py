@@ -37,6 +37,7 @@ from ..errors import InvalidInput, TooLarge
 from ..kinematics.robot import Robot
 from .deps import check_token, lookup_robot
 from .examples import ROBOT_ID, ROBOT_ID_DOC
+from .fields import unknown_fields
 from .responses import NPY, prefers_npy
 from .schemas import NPY_BODY
 
@@ -172,6 +173,9 @@ def validate(model: type[M], data: Any, where: str, context: dict[str, Any] | No
 
     JSON bodies validate strictly; query-string fields (an ``.npy`` request) are text, converted by their types.
     """
+    unknown = unknown_fields(model, data)
+    if unknown:  # before pydantic, which would report every one of them (seconds for a body of made-up keys)
+        raise RequestValidationError([{**e, "loc": (where, *e["loc"])} for e in unknown])
     try:
         return model.model_validate(data, context=context, strict=strict)
     except ValidationError as exc:

@@ -20,16 +20,17 @@ __all__ = ["DHLink", "DHTable", "PoseIn"]  # re-exported: the HTTP bodies use th
 
 Vector6 = Annotated[list[Finite], Field(min_length=6, max_length=6, description="6-vector [linear; angular]")]
 # Static bounds on every list a body may carry, so validation fails at once on a list too long to be right
-# (the configured limits, e.g. KINSERVE_MAX_BATCH, are checked before validation in app/api/bodies.py).
+# (the configured limits, e.g. KINSERVE_MAX_BATCH, are checked before validation in app/api/bodies.py); the long
+# lists stop at their first bad entry (fail_fast): 1500 rows of 1024 strings were 1.5 million errors, 23 s to build.
 MAX_JOINT_VALUES = 1024  # numbers in one configuration, joint-rate or torque vector
 MAX_LIST = 100_000  # entries of a per-configuration list (qs, qdots, twists, wrenches) or of frames
-JointVector = Annotated[list[Finite], Field(max_length=MAX_JOINT_VALUES)]
+JointVector = Annotated[list[Finite], Field(max_length=MAX_JOINT_VALUES, fail_fast=True)]
 JointObject = Annotated[dict[str, Finite], Field(max_length=MAX_JOINT_VALUES)]
 # One configuration: a list in joint order or a {name: value} object. Left to right: a list is tried first
 # (the common form; 4 ms per 10 000 rows of floats or ints, where pydantic's smart mode takes 15 ms for ints
 # and a callable discriminator 6.6 ms).
 JointValues = Annotated[JointVector | JointObject, Field(union_mode="left_to_right")]
-JointVectors = Annotated[list[JointVector], Field(max_length=MAX_LIST)]  # one joint vector per configuration of `qs`
+JointVectors = Annotated[list[JointVector], Field(max_length=MAX_LIST, fail_fast=True)]  # one joint vector per configuration of `qs`
 FrameName = Annotated[str, Field(max_length=1000)]
 Reference = Literal["world", "local", "spatial"]
 Mode = Literal["rigid", "rotate"]
@@ -136,7 +137,7 @@ class Configurations(Strict):
     """`q` for one configuration or `qs` for a batch (not both); or neither, with an application/x-npy body."""
 
     q: JointValues | None = Field(None, description=Q_DOC, examples=[[0.1, -1.0, 1.0, 0.2, 0.3, 0.0]])
-    qs: Annotated[list[JointValues], Field(max_length=MAX_LIST)] | None = Field(
+    qs: Annotated[list[JointValues], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(
         None, description="a batch of configurations, each like `q`"
     )
 
@@ -165,7 +166,7 @@ class FrameSelection(BaseModel):
 
 
 class FKRequest(Configurations):
-    frames: Annotated[list[FrameName], Field(min_length=1, max_length=MAX_LIST)] | Literal["all"] | None = Field(None, description="frame names, or 'all' (default: the tip frame)")
+    frames: Annotated[list[FrameName], Field(min_length=1, max_length=MAX_LIST, fail_fast=True)] | Literal["all"] | None = Field(None, description="frame names, or 'all' (default: the tip frame)")
 
 
 class JacobianRequest(Configurations, FrameSelection):
@@ -196,7 +197,7 @@ class InverseVelocityRequest(Configurations, FrameSelection):
     twist: Vector6 | None = Field(
         None, description="requested twist [v (m/s); ω (rad/s)] in `reference`", examples=[[0, 0, 0.1, 0, 0, 0]]
     )
-    twists: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one twist per configuration of `qs`")
+    twists: Annotated[list[Vector6], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(None, description="one twist per configuration of `qs`")
     method: Literal["pinv", "dls"] = Field("pinv", description="pinv: q̇ = J⁺V; dls: q̇ = Jᵀ(JJᵀ + λ²I)⁻¹V")
     damping: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(0.01, description="λ for dls")
     axes: Annotated[list[bool], Field(min_length=6, max_length=6)] | None = Field(
@@ -212,7 +213,7 @@ class TorquesRequest(Configurations, FrameSelection):
         "of `reference` (negate it for a load applied on the robot)",
         examples=[[0, 20, 0, 0, 0, 0]],
     )
-    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one wrench per configuration of `qs`")
+    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(None, description="one wrench per configuration of `qs`")
     gravity: bool = Field(False, description="add g(q), the torques holding the links' weights")
     joint_wrenches: bool = Field(False, description="also return each joint's transmitted wrench (Craig's fᵢ, nᵢ)")
     gravity_vector: Vector3 | None = Field(None, description=GRAVITY_DOC)  # used with gravity: true
@@ -495,7 +496,7 @@ class InverseDynamicsRequest(Configurations, FrameSelection, GravityOptions):
     qddot: JointVector | None = Field(None, description=ACCELERATIONS, examples=[[0.1, 0, 0, 0, 0, 0]])
     qddots: JointVectors | None = Field(None, description="joint accelerations per configuration of `qs`")
     wrench: Vector6 | None = Field(None, description=TIP_WRENCH)
-    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one wrench per configuration of `qs`")
+    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(None, description="one wrench per configuration of `qs`")
 
 
 class MassMatrixRequest(Configurations):
@@ -515,7 +516,7 @@ class ForwardDynamicsRequest(Configurations, FrameSelection, GravityOptions):
     )
     taus: JointVectors | None = Field(None, description="joint torques per configuration of `qs`")
     wrench: Vector6 | None = Field(None, description=TIP_WRENCH)
-    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one wrench per configuration of `qs`")
+    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(None, description="one wrench per configuration of `qs`")
 
 
 class DynamicsAnswer(Answer):
@@ -586,12 +587,12 @@ class IKRequest(Strict):
     target: PoseIn | None = Field(
         None, description="world pose of the (point) frame to reach", examples=[{"translation": [0.4, 0.1, 0.4], "rpy": [3.1416, 0, 0]}]
     )
-    targets: Annotated[list[PoseIn], Field(max_length=MAX_LIST)] | None = Field(
+    targets: Annotated[list[PoseIn], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(
         None, description="a batch of target poses; every per-target answer field becomes a list"
     )
     frame: str | None = Field(None, description="frame to place (default: the robot's tip_frame)")
     point: Vector3 | None = Field(None, description="offset [x, y, z] in `frame`'s coordinates, m (a tool tip); default its origin")
-    seed: JointValues | Annotated[list[JointValues], Field(max_length=MAX_LIST)] | None = Field(None, description=IK_SEED_DOC)
+    seed: JointValues | Annotated[list[JointValues], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(None, description=IK_SEED_DOC)
     seed_from_previous: bool = Field(
         False,
         description="with `targets`: target i+1 starts from target i's answer (a path; solved one after another); "

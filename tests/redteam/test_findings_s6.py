@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import orjson
 import pytest
 from fastapi.testclient import TestClient
 
@@ -346,3 +347,46 @@ def test_ik_errors_below_the_square_root_of_the_smallest_double_are_not_zero(cli
     true_error = float(np.hypot(*(reached[:2] / 1e-200 - [1.0, 1.0]))) * 1e-200
     assert answer["position_error"] == pytest.approx(true_error, rel=1e-9)
     assert answer["success"] is (true_error <= 1e-210)
+
+
+# ----------------------------------------------------------------------------- F13/F14: millions of validation errors
+def test_a_batch_of_bad_rows_answers_a_short_422_naming_the_first(client: TestClient) -> None:
+    """{"qs": [["x"] * 1024] * 1500} (6 MB, inside every limit): pydantic reported every bad number of every row,
+    twice (the list and the {name: value} form of the union): 1.5 million errors, 23.6 s of the event loop and a
+    231 MB 422. Here 300 rows (4.7 s, 46 MB before). Expected: a 422 naming qs.0, a few items, a few kilobytes."""
+    body = orjson.dumps({"qs": [["x"] * 1024] * 300})
+    r = client.post("/robots/ur5/jacobian", content=body, headers={"content-type": "application/json"})
+    assert r.status_code == 422
+    detail = r.json()["detail"]
+    assert detail[0]["loc"][:3] == ["body", "qs", 0], detail[0]
+    assert len(detail) <= 51 and len(r.content) < 20_000, (len(detail), len(r.content))
+
+
+@pytest.mark.parametrize(
+    ("path", "body"),
+    [
+        ("/robots/ur5/jacobian", {"q": [0.0] * 6}),
+        ("/robots/ur5/ik", {"target": {"translation": [0.4, 0.1, 0.4]}}),
+        ("/robots", {"builtin": "ur5"}),
+        ("/transforms/twist", {"pose": {"translation": [0, 0, 1]}, "twist": [1, 0, 0, 0, 0, 0]}),
+    ],
+    ids=["compute", "ik", "load", "transform"],
+)
+def test_a_body_of_made_up_keys_answers_a_short_422(client: TestClient, path: str, body: dict) -> None:
+    """100 000 keys no schema knows (1.1 MB): one `extra_forbidden` error each, built at 3 µs apiece on the event
+    loop (400 000 keys: 4.4 s and a 48 MB 422 on /jacobian, 2.1 s on POST /robots). Expected: a 422 naming the
+    first few and saying how many there are and which fields the body has; a few kilobytes."""
+    raw = orjson.dumps({**body, **{f"k{i}": 0 for i in range(100_000)}})
+    r = client.post(path, content=raw, headers={"content-type": "application/json"})
+    assert r.status_code == 422
+    detail = r.json()["detail"]
+    assert detail[0]["loc"] == ["body", "k0"] and detail[0]["type"] == "extra_forbidden", detail[0]
+    assert "100000 unknown fields" in detail[-1]["msg"], detail[-1]
+    assert len(detail) <= 11 and len(r.content) < 5_000, (len(detail), len(r.content))
+
+
+def test_a_made_up_key_is_echoed_within_bounds(client: TestClient) -> None:
+    """A 300 000-character unknown key was echoed twice (loc and field): a 600 kB 422 for a 300 kB body."""
+    r = client.post("/robots/ur5/jacobian", json={"q": [0.0] * 6, "z" * 300_000: 1})
+    assert r.status_code == 422
+    assert len(r.content) < 1_000 and r.json()["detail"][0]["field"].startswith("zzz"), len(r.content)

@@ -15,6 +15,7 @@ from ...registry.urdf import decode_urdf
 from ...registry.visual import named_poses
 from ..deps import RegistryDep, RobotDep, SettingsDep, require_compute, require_write
 from ..examples import LOAD_ROBOT
+from ..fields import known_fields
 from ..responses import NumpyJSONResponse
 from ..routing import OrjsonRoute
 from ..schemas import CatalogEntryOut, LoadRobot, RobotSummary, errors
@@ -84,7 +85,7 @@ def list_catalog(registry: RegistryDep) -> Response:
     status_code=201,
     summary="Load a robot: a built-in by name, a URDF document or a DH table",
     responses={**ALREADY_LOADED, **errors(401, 404, 409, 413, 422, 503, 507)},
-    dependencies=[Depends(require_write)],
+    dependencies=[Depends(require_write), Depends(known_fields(LoadRobot))],
 )
 def load_robot(body: Annotated[LoadRobot, Body(openapi_examples=LOAD_ROBOT)], registry: RegistryDep) -> Response:
     """Build a robot (a Pinocchio model) from exactly one of `builtin` (a catalog name), `urdf` (a URDF document;

@@ -10,6 +10,7 @@ from fastapi import APIRouter, Body, Depends, Response
 from ...kinematics.spatial import matrix_from_pose
 from ..deps import require_compute
 from ..examples import TRANSFORM_TWIST, TRANSFORM_WRENCH
+from ..fields import known_fields
 from ..responses import Answer, respond
 from ..routing import OrjsonRoute
 from ..schemas import TransformAnswer, TwistTransformRequest, WrenchTransformRequest, errors
@@ -27,7 +28,7 @@ def _transform(kind: str, body: TwistTransformRequest | WrenchTransformRequest) 
 
 @router.post(
     "/transforms/twist",
-    dependencies=[Depends(require_compute)],
+    dependencies=[Depends(require_compute), Depends(known_fields(TwistTransformRequest))],
     response_model=TransformAnswer,
     responses=errors(400, 401, 413, 422),
     summary="ᴬV = M·ᴮV for a pose ᴬT_B",
@@ -44,7 +45,7 @@ async def transform_twist(body: Annotated[TwistTransformRequest, Body(openapi_ex
 
 @router.post(
     "/transforms/wrench",
-    dependencies=[Depends(require_compute)],
+    dependencies=[Depends(require_compute), Depends(known_fields(WrenchTransformRequest))],
     response_model=TransformAnswer,
     responses=errors(400, 401, 413, 422),
     summary="ᴬF = M·ᴮF for a pose ᴬT_B",
