@@ -71,12 +71,13 @@ class DHLink(Strict):
         if self.m is None and (self.r is not None or self.I is not None):
             raise ValueError("r and I describe the link's mass: give m (kg) too")
         if self.I is not None:
-            check_inertia(self.inertia_matrix(), "I")
+            check_inertia(inertia_matrix(self.I), "I")
         return self
 
     def inertia_matrix(self) -> np.ndarray:
-        """I as a 3×3 matrix (kg·m², about the centre of mass, link axes); zero when not given."""
-        return inertia_matrix(self.I)
+        """I as a 3×3 matrix (kg·m², about the centre of mass, link axes), made exactly positive semi-definite
+        (:func:`nearest_inertia`); zero when not given."""
+        return nearest_inertia(inertia_matrix(self.I))
 
 
 def inertia_matrix(value: list[list[float]] | list[float] | None) -> np.ndarray:
@@ -87,6 +88,19 @@ def inertia_matrix(value: list[list[float]] | list[float] | None) -> np.ndarray:
         return np.array(value, dtype=float)
     xx, yy, zz, xy, yz, xz = (float(v) for v in value)  # type: ignore[arg-type]
     return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+def nearest_inertia(inertia: np.ndarray) -> np.ndarray:
+    """The symmetric positive semi-definite matrix nearest to an accepted inertia (:func:`check_inertia` lets
+    asymmetry and negative eigenvalues of SYMMETRY_TOL × its scale through, as rounding in a printed table):
+    Pinocchio refuses any negative eigenvalue ("The 3d inertia should be positive", even −1e-300).
+    The matrix itself when it already is one."""
+    sym = (inertia + inertia.T) / 2
+    eig, vec = np.linalg.eigh(sym)
+    if eig.min() >= 0 and np.array_equal(sym, inertia):
+        return inertia
+    psd = (vec * np.maximum(eig, 0.0)) @ vec.T
+    return (psd + psd.T) / 2 + np.diag(np.maximum(0.0, -np.diagonal(psd)))  # no diagonal entry below 0 either
 
 
 def check_inertia(inertia: np.ndarray, field: str) -> None:

@@ -19,6 +19,7 @@ from fastapi.testclient import TestClient
 
 from app.config import Settings
 from app.main import create_app
+from app.reference import dynamics as rd
 from app.reference.chain import forward_kinematics
 from app.registry.visual import mesh_files
 from tests.conftest import builtin, reference_chain
@@ -390,3 +391,32 @@ def test_a_made_up_key_is_echoed_within_bounds(client: TestClient) -> None:
     r = client.post("/robots/ur5/jacobian", json={"q": [0.0] * 6, "z" * 300_000: 1})
     assert r.status_code == 422
     assert len(r.content) < 1_000 and r.json()["detail"][0]["field"].startswith("zzz"), len(r.content)
+
+
+# ----------------------------------------------------------------------------- F15: an accepted inertia Pinocchio refuses
+ROUNDED_I = [[0.02, 0.0, 0.0], [0.0, 0.02, 0.0], [0.0, 0.0, -1e-12]]  # a thin rod's inertia, its zero printed as −1e-12
+
+
+@pytest.mark.parametrize("path", ["mass-matrix", "inverse-dynamics", "dynamics-terms", "forward-dynamics"])
+def test_a_payload_inertia_within_the_rounding_tolerance_answers(client: TestClient, path: str) -> None:
+    """check_inertia accepts eigenvalues down to −1e-9 × the matrix's scale ("rounding in a printed table"), but
+    Pinocchio's Inertia refuses any negative one (RuntimeError "The 3d inertia should be positive"): 500 for a
+    payload inertia diag(0.02, 0.02, −1e-12), and for the same `I` in a DH link, at POST /robots. Expected: the
+    answer for the nearest physical inertia, diag(0.02, 0.02, 0): the reference model's M with that payload."""
+    q = np.array([0.1, -0.4, 0.7, 0.2, -0.3, 0.5])
+    payload = {"mass": 1.5, "com": [0.0, 0.0, 0.1], "inertia": ROUNDED_I}
+    extra = {"tau": [0.0] * 6} if path == "forward-dynamics" else {}
+    r = quiet(client).post(f"/robots/ur5/{path}", json={"q": q.tolist(), "payload": payload, **extra})
+    assert r.status_code == 200, r.text[:300]
+    if path == "mass-matrix":
+        loaded = rd.with_payload(reference_chain("ur5"), builtin("ur5").tip_frame, 1.5, np.array([0, 0, 0.1]), np.diag([0.02, 0.02, 0.0]))
+        np.testing.assert_allclose(r.json()["mass_matrix"], rd.mass_matrix(loaded, q), atol=1e-9)
+
+
+def test_a_dh_link_inertia_within_the_rounding_tolerance_loads(client: TestClient) -> None:
+    table = {"name": "rod", "links": [{"a": 0.5, "alpha": 0, "m": 1.0, "r": [-0.25, 0, 0], "I": ROUNDED_I}]}
+    r = quiet(client).post("/robots", json={"dh": table})
+    assert r.status_code == 201, r.text[:300]
+    # one revolute joint about z: M = I_zz + m·r² = 0 + 1·0.25² (the rod's own Izz rounds to 0)
+    M = client.post(f"/robots/{r.json()['id']}/mass-matrix", json={"q": [0.3]}).json()["mass_matrix"]
+    assert M[0][0] == pytest.approx(0.0625, abs=1e-12)

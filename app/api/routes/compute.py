@@ -21,6 +21,7 @@ from ...kinematics.jacobians import FrameQuery
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs, twist_matrix, wrench_matrix
 from ...metrics import CONFIGURATIONS
+from ...registry.sources import nearest_inertia
 from .. import cost
 from ..bodies import Call, Door, compute_call, count_message
 from ..examples import COMPUTE as EXAMPLES
@@ -156,7 +157,7 @@ def payload_of(robot: Robot, payload: Payload | None) -> queries.PayloadIn | Non
         frame_id=robot.frame_id(payload.frame or robot.tip_frame, "payload.frame"),
         mass=payload.mass,
         com=np.zeros(3) if payload.com is None else np.asarray(payload.com, dtype=float),
-        inertia=np.zeros((3, 3)) if payload.inertia is None else np.asarray(payload.inertia, dtype=float),
+        inertia=np.zeros((3, 3)) if payload.inertia is None else nearest_inertia(np.asarray(payload.inertia, dtype=float)),
     )
 
 
