@@ -27,6 +27,8 @@ ONE_CALL_US = 0.6  # one Pinocchio Jacobian call, per configuration and joint (0
 POSE_US = 10.0  # one pose built and written as JSON (pose_outputs and orjson: 6–12 µs measured)
 DYNAMICS_US = 0.5  # one Pinocchio RNEA / CRBA call, per configuration and joint (UR5: rnea 2.4, crba 2.0 µs a configuration)
 NUMPY_US = 10.0  # numpy work per configuration and joint: analytical J, dJ/dt, inverse velocity, joint wrenches
+MIMIC_CRBA_US = 0.3  # per configuration and nvExtended², M with mimic joints (0.09 measured, 0.13 at load average 6)
+MIMIC_CORIOLIS_US = 0.6  # the same for /dynamics-terms: CRBA and the per-body Coriolis sum (0.2, 0.37 at load 6)
 
 
 @dataclass(frozen=True)
@@ -101,11 +103,20 @@ def conditioning(B: int, n: int, rows: int, gradient: bool) -> Cost:
     return Cost(us, work, answer)
 
 
-def dynamics(B: int, n: int, json: bool, per_configuration: float, values: int, npy_values: int) -> Cost:
+def dynamics(
+    B: int, n: int, json: bool, per_configuration: float, values: int, npy_values: int, joints: int | None = None, squared: float = 0.0
+) -> Cost:
     """The dynamics endpoints: ``per_configuration`` µs per joint, ``values`` numbers answered per configuration
-    (n for τ or q̈, n² per matrix), ``npy_values`` of them in an ``.npy`` answer; three arrays of them in memory."""
+    (n for τ or q̈, n² per matrix), ``npy_values`` of them in an ``.npy`` answer; three arrays of them in memory.
+
+    ``joints`` counts the model's joints, mimic ones included (Pinocchio's ``nvExtended``; default n): its
+    algorithms run over every joint, and with mimic joints CRBA (M, and the Cholesky solve of forward dynamics)
+    and the per-body Coriolis sum work on nvExtended² matrices: ``squared`` µs per configuration and joint² then
+    (measured 90–370 ms a configuration for 64 DoF and 935 mimic joints, where n alone said 2 ms)."""
+    N = joints or n
     answer = B * (values * JSON_NUMBER if json else npy_values * 8)
-    return Cost(B * n * per_configuration, 3 * B * values * 8 + answer + B * 1000, answer)
+    us = B * N * per_configuration + (B * squared * N * N if N > n else 0.0)
+    return Cost(us, 3 * B * values * 8 + answer + B * 1000, answer)
 
 
 IK_STEP_US = 3.0  # numpy per attempt and step of an IK batch (pose error, Jlog3, the k×k solve, limits)

@@ -420,3 +420,39 @@ def test_a_dh_link_inertia_within_the_rounding_tolerance_loads(client: TestClien
     # one revolute joint about z: M = I_zz + m·r² = 0 + 1·0.25² (the rod's own Izz rounds to 0)
     M = client.post(f"/robots/{r.json()['id']}/mass-matrix", json={"q": [0.3]}).json()["mass_matrix"]
     assert M[0][0] == pytest.approx(0.0625, abs=1e-12)
+
+
+# ----------------------------------------------------------------------------- F16: dynamics of many mimic joints
+def mimic_heavy_urdf(moving: int = 64, joints: int = 999) -> str:
+    """A serial chain of ``joints`` revolute joints with mass, all but the first ``moving`` mimicking joint j0
+    (inside KINSERVE_MAX_DOF = 64 and KINSERVE_MAX_JOINTS = 1000)."""
+    limit = '<limit lower="-3" upper="3" effort="1" velocity="1"/>'
+    inertial = '<inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+    links = "".join(f'<link name="l{i}">{inertial}</link>' for i in range(joints + 1))
+    chain = "".join(
+        f'<joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/><origin xyz="0.001 0 0.001"/>'
+        f'<axis xyz="0 1 0"/>{limit}' + ('<mimic joint="j0" multiplier="0.01"/>' if i >= moving else "") + "</joint>"
+        for i in range(joints)
+    )
+    return f'<robot name="mimics">{links}{chain}</robot>'
+
+
+@pytest.mark.parametrize(
+    ("path", "extra"), [("mass-matrix", {}), ("dynamics-terms", {"qdot": [0.1] * 64}), ("forward-dynamics", {"tau": [0.0] * 64})]
+)
+def test_dynamics_of_a_robot_with_many_mimic_joints_is_costed_by_all_its_joints(tmp_path: Path, path: str, extra: dict) -> None:
+    """cost.dynamics counted the 64 degrees of freedom, but Pinocchio's CRBA (and the Cholesky solve of forward
+    dynamics, and the per-body Coriolis sum) runs over all 999 joints of this chain, 935 of them mimic joints,
+    on nvExtended² matrices: 90 ms (M, q̈) to 190–370 ms (C) a configuration, estimated at 0.03–2 ms. So 10 000
+    configurations (KINSERVE_MAX_BATCH) were estimated at 0.3–21 s, under the 30 s limit, for 15 minutes to an hour
+    of compute. Here 20 configurations against a 1 s limit (2–7 s of work): expected 413 before any work."""
+    with client_with(tmp_path, max_compute_seconds=1.0) as c:
+        r = c.post("/robots", json={"urdf": mimic_heavy_urdf()})
+        assert r.status_code == 201, r.text[:300]
+        assert r.json()["dof"] == 64
+        body = {"qs": np.random.default_rng(0).uniform(-1, 1, (20, 64)).tolist(), **extra}
+        start = time.perf_counter()
+        answer = c.post(f"/robots/{r.json()['id']}/{path}", json=body)
+        elapsed = time.perf_counter() - start
+    assert answer.status_code == 413, f"{answer.status_code} after {elapsed:.1f} s"
+    assert "KINSERVE_MAX_COMPUTE_SECONDS" in answer.json()["detail"]

@@ -107,7 +107,8 @@ async def inverse_dynamics(
         return Answer({"tau": tau}, {"joint_names": robot.joint_names, "gravity_vector": echo}, npy="tau")
 
     us = per_joint_us(payload, 1 + (cost.ONE_CALL_US if wrenches is not None else 0.0))
-    return await run(request, call, cost.dynamics(call.size, n, not call.npy, us, n, n), compute)
+    joints = robot.model.nvExtended
+    return await run(request, call, cost.dynamics(call.size, n, not call.npy, us, n, n, joints), compute)
 
 
 # ----------------------------------------------------------------------------- mass matrix
@@ -136,7 +137,8 @@ async def mass_matrix(
             {"mass_matrix": queries.mass_matrices(robot, call.Q, payload)}, {"joint_names": robot.joint_names}, npy="mass_matrix"
         )
 
-    return await run(request, call, cost.dynamics(call.size, n, not call.npy, per_joint_us(payload, 1), n * n, n * n), compute)
+    estimate = cost.dynamics(call.size, n, not call.npy, per_joint_us(payload, 1), n * n, n * n, robot.model.nvExtended, cost.MIMIC_CRBA_US)
+    return await run(request, call, estimate, compute)
 
 
 # ----------------------------------------------------------------------------- dynamics terms
@@ -171,7 +173,8 @@ async def dynamics_terms(
 
     # Coriolis: Pinocchio's, or (mimic joints, payload) a numpy sum over the bodies
     us = 6 * cost.DYNAMICS_US + 3 * cost.NUMPY_US
-    return await run(request, call, cost.dynamics(call.size, n, not call.npy, us, 2 * n * n + 2 * n, n * n), compute)
+    estimate = cost.dynamics(call.size, n, not call.npy, us, 2 * n * n + 2 * n, n * n, robot.model.nvExtended, cost.MIMIC_CORIOLIS_US)
+    return await run(request, call, estimate, compute)
 
 
 # ----------------------------------------------------------------------------- forward dynamics
@@ -205,4 +208,5 @@ async def forward_dynamics(
         return Answer({"qddot": qddot}, {"joint_names": robot.joint_names, "gravity_vector": echo}, npy="qddot")
 
     us = per_joint_us(payload, 6) + cost.NUMPY_US  # ABA, or CRBA + RNEA + Cholesky
-    return await run(request, call, cost.dynamics(call.size, n, not call.npy, us, n, n), compute)
+    estimate = cost.dynamics(call.size, n, not call.npy, us, n, n, robot.model.nvExtended, cost.MIMIC_CRBA_US)
+    return await run(request, call, estimate, compute)
