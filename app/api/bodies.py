@@ -37,6 +37,7 @@ from ..errors import InvalidInput, TooLarge
 from ..kinematics.robot import Robot
 from .deps import check_token, lookup_robot
 from .examples import ROBOT_ID, ROBOT_ID_DOC
+from .fields import unknown_fields
 from .responses import NPY, prefers_npy
 from .schemas import NPY_BODY
 
@@ -105,7 +106,9 @@ def compute_call(model: type[M]) -> Callable[..., Awaitable[Call[M]]]:
         raw = await request.body()
         if is_npy_body(request):
             array = read_npy(raw, settings.max_batch)
-            body = validate(model, query_fields(request.query_params), "query", {NPY_BODY: True})
+            fields = query_fields(request.query_params)
+            door(fields, settings)  # the query's lists (frames, qdots…) have the limits of a JSON body's
+            body = validate(model, fields, "query", {NPY_BODY: True})
             configs = from_array(robot, array)
         else:
             body = read_json(raw, model, settings)
@@ -157,6 +160,9 @@ def door(data: dict[str, Any], settings: Settings) -> None:
         value = data.get(name)
         if isinstance(value, list) and len(value) > settings.max_batch:
             raise TooLarge(f"{name} has {len(value)} entries; the limit (KINSERVE_MAX_BATCH) is {settings.max_batch}")
+    seed = data.get("seed")  # IK: a list of configurations is a batch (one number per joint is not)
+    if isinstance(seed, list) and len(seed) > settings.max_batch and seed and isinstance(seed[0], list | dict):
+        raise TooLarge(f"seed has {len(seed)} configurations; the limit (KINSERVE_MAX_BATCH) is {settings.max_batch}")
     frames = data.get("frames")
     if isinstance(frames, list) and len(frames) > settings.max_frames:
         raise TooLarge(f"frames names {len(frames)} frames; the limit (KINSERVE_MAX_FRAMES) is {settings.max_frames}")
@@ -167,6 +173,9 @@ def validate(model: type[M], data: Any, where: str, context: dict[str, Any] | No
 
     JSON bodies validate strictly; query-string fields (an ``.npy`` request) are text, converted by their types.
     """
+    unknown = unknown_fields(model, data)
+    if unknown:  # before pydantic, which would report every one of them (seconds for a body of made-up keys)
+        raise RequestValidationError([{**e, "loc": (where, *e["loc"])} for e in unknown])
     try:
         return model.model_validate(data, context=context, strict=strict)
     except ValidationError as exc:

@@ -12,11 +12,12 @@ request runs inline on the event loop or in the bounded compute pool
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from ..config import Settings
 from ..errors import TooLarge
-from ..kinematics.ik import FANOUT, NEAREST_CHUNK, TABLE_SIZE
+from ..kinematics.ik import FANOUT, NEAREST, NEAREST_CHUNK, TABLE_SIZE
 
 JSON_NUMBER = 22  # bytes of one float64 in a JSON answer (orjson's shortest repr, separator)
 POSE_JSON = 640  # one pose object: 16 + 3 + 9 + 4 + 3 numbers and keys
@@ -26,6 +27,8 @@ ONE_CALL_US = 0.6  # one Pinocchio Jacobian call, per configuration and joint (0
 POSE_US = 10.0  # one pose built and written as JSON (pose_outputs and orjson: 6–12 µs measured)
 DYNAMICS_US = 0.5  # one Pinocchio RNEA / CRBA call, per configuration and joint (UR5: rnea 2.4, crba 2.0 µs a configuration)
 NUMPY_US = 10.0  # numpy work per configuration and joint: analytical J, dJ/dt, inverse velocity, joint wrenches
+MIMIC_CRBA_US = 0.3  # per configuration and nvExtended², M with mimic joints (0.09 measured, 0.13 at load average 6)
+MIMIC_CORIOLIS_US = 0.6  # the same for /dynamics-terms: CRBA and the per-body Coriolis sum (0.2, 0.37 at load 6)
 
 
 @dataclass(frozen=True)
@@ -100,11 +103,20 @@ def conditioning(B: int, n: int, rows: int, gradient: bool) -> Cost:
     return Cost(us, work, answer)
 
 
-def dynamics(B: int, n: int, json: bool, per_configuration: float, values: int, npy_values: int) -> Cost:
+def dynamics(
+    B: int, n: int, json: bool, per_configuration: float, values: int, npy_values: int, joints: int | None = None, squared: float = 0.0
+) -> Cost:
     """The dynamics endpoints: ``per_configuration`` µs per joint, ``values`` numbers answered per configuration
-    (n for τ or q̈, n² per matrix), ``npy_values`` of them in an ``.npy`` answer; three arrays of them in memory."""
+    (n for τ or q̈, n² per matrix), ``npy_values`` of them in an ``.npy`` answer; three arrays of them in memory.
+
+    ``joints`` counts the model's joints, mimic ones included (Pinocchio's ``nvExtended``; default n): its
+    algorithms run over every joint, and with mimic joints CRBA (M, and the Cholesky solve of forward dynamics)
+    and the per-body Coriolis sum work on nvExtended² matrices: ``squared`` µs per configuration and joint² then
+    (measured 90–370 ms a configuration for 64 DoF and 935 mimic joints, where n alone said 2 ms)."""
+    N = joints or n
     answer = B * (values * JSON_NUMBER if json else npy_values * 8)
-    return Cost(B * n * per_configuration, 3 * B * values * 8 + answer + B * 1000, answer)
+    us = B * N * per_configuration + (B * squared * N * N if N > n else 0.0)
+    return Cost(us, 3 * B * values * 8 + answer + B * 1000, answer)
 
 
 IK_STEP_US = 3.0  # numpy per attempt and step of an IK batch (pose error, Jlog3, the k×k solve, limits)
@@ -112,20 +124,32 @@ IK_LOOP_US = 300.0  # Python overhead per step of the IK batch loop, whatever th
 IK_REASON_JSON = 200  # bytes of a failure's reason
 IK_RANK_US = 0.05  # one target against one seed-table entry (a 12-term product and its partition: 0.014 µs measured)
 IK_SCALAR_STEP_US = 80.0  # one step of a single target's first attempt, in scalar code (35–60 µs measured)
+IK_RESTART_STEP_US = 20.0  # numpy per attempt and step of a single target's restarts (UR5, 128 at once: 13–19 µs measured)
+IK_RAMP_WAVES = 3  # waves while a single target's restarts double towards FANOUT at once (3 → 6 → 12 → 16)
 
 
-def ik(B: int, n: int, iterations: int, attempts: int) -> Cost:
-    """/ik: at worst every target runs ``attempts`` attempts of ``iterations`` steps, each a Jacobian and a solve
-    (targets × iterations × restarts), and the loop runs that many steps one after another."""
-    steps = iterations * attempts
-    us = B * steps * (ONE_CALL_US * n + IK_STEP_US) + steps * IK_LOOP_US + B * POSE_US
-    lanes = B * FANOUT  # attempts running at once, at most
+def ik(B: int, n: int, iterations: int, attempts: int, path: bool = False) -> Cost:
+    """/ik: at worst every target runs ``attempts`` attempts of ``iterations`` steps, each a Jacobian and a solve.
+
+    A batch (targets × iterations × attempts) is costed as if its loop ran that many steps one after another.
+    A single target (and each target of a `seed_from_previous` path, solved one after another: B times one)
+    runs its first attempt in scalar code, then its restarts in waves (its NEAREST table starts, then doubling
+    to FANOUT at a time): rounds of loop steps. Restarts may build the robot's seed table and rank it."""
     answer = B * (POSE_JSON + (n + 6) * JSON_NUMBER + IK_REASON_JSON)
-    work = lanes * (12 * 6 * n * 8 + 2 * POSE_ARRAY + 1000) + answer + B * POSE_OBJECTS
-    if attempts > 1:  # restarts may build the robot's seed table and rank it against every target
-        us += TABLE_SIZE * (ONE_CALL_US * n + IK_STEP_US) + B * TABLE_SIZE * IK_RANK_US
+    restarts = attempts - 1
+    one = B == 1 or path
+    at_once = min(FANOUT, max(restarts, 1))  # attempts of one target running at once, at most
+    work = (at_once if one else B * at_once) * (12 * 6 * n * 8 + 2 * POSE_ARRAY + 1000) + answer + B * POSE_OBJECTS
+    table_us = 0.0
+    if restarts:
+        table_us = TABLE_SIZE * (ONE_CALL_US * n + IK_STEP_US) + B * TABLE_SIZE * IK_RANK_US
         work += TABLE_SIZE * (n + 12) * 8 * 3 + 4 * NEAREST_CHUNK * TABLE_SIZE * 8
-    return Cost(us, work, answer)
+    if one:
+        waves = 1 + math.ceil(max(restarts - NEAREST, 0) / FANOUT) + IK_RAMP_WAVES if restarts else 0
+        lane_steps = restarts * iterations * (ONE_CALL_US * n + IK_RESTART_STEP_US)
+        return Cost(B * (ik_first_attempt(n, iterations) + lane_steps + waves * iterations * IK_LOOP_US) + table_us, work, answer)
+    steps = iterations * attempts
+    return Cost(B * steps * (ONE_CALL_US * n + IK_STEP_US) + steps * IK_LOOP_US + B * POSE_US + table_us, work, answer)
 
 
 def ik_first_attempt(n: int, iterations: int) -> float:

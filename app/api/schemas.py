@@ -20,15 +20,17 @@ __all__ = ["DHLink", "DHTable", "PoseIn"]  # re-exported: the HTTP bodies use th
 
 Vector6 = Annotated[list[Finite], Field(min_length=6, max_length=6, description="6-vector [linear; angular]")]
 # Static bounds on every list a body may carry, so validation fails at once on a list too long to be right
-# (the configured limits, e.g. KINSERVE_MAX_BATCH, are checked before validation in app/api/bodies.py).
+# (the configured limits, e.g. KINSERVE_MAX_BATCH, are checked before validation in app/api/bodies.py); the long
+# lists stop at their first bad entry (fail_fast): 1500 rows of 1024 strings were 1.5 million errors, 23 s to build.
 MAX_JOINT_VALUES = 1024  # numbers in one configuration, joint-rate or torque vector
 MAX_LIST = 100_000  # entries of a per-configuration list (qs, qdots, twists, wrenches) or of frames
-JointVector = Annotated[list[Finite], Field(max_length=MAX_JOINT_VALUES)]
+JointVector = Annotated[list[Finite], Field(max_length=MAX_JOINT_VALUES, fail_fast=True)]
 JointObject = Annotated[dict[str, Finite], Field(max_length=MAX_JOINT_VALUES)]
 # One configuration: a list in joint order or a {name: value} object. Left to right: a list is tried first
 # (the common form; 4 ms per 10 000 rows of floats or ints, where pydantic's smart mode takes 15 ms for ints
 # and a callable discriminator 6.6 ms).
 JointValues = Annotated[JointVector | JointObject, Field(union_mode="left_to_right")]
+JointVectors = Annotated[list[JointVector], Field(max_length=MAX_LIST, fail_fast=True)]  # one joint vector per configuration of `qs`
 FrameName = Annotated[str, Field(max_length=1000)]
 Reference = Literal["world", "local", "spatial"]
 Mode = Literal["rigid", "rotate"]
@@ -136,7 +138,7 @@ class Configurations(Strict):
     """`q` for one configuration or `qs` for a batch (not both); or neither, with an application/x-npy body."""
 
     q: JointValues | None = Field(None, description=Q_DOC, examples=[[0.1, -1.0, 1.0, 0.2, 0.3, 0.0]])
-    qs: Annotated[list[JointValues], Field(max_length=MAX_LIST)] | None = Field(
+    qs: Annotated[list[JointValues], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(
         None,
         description="a batch of configurations, each like `q`: every per-configuration answer field becomes a list in the "
         "same order (batch axis first); fields that echo the request (frame, reference, rows, joint_names…) stay single",
@@ -172,7 +174,7 @@ class FrameSelection(BaseModel):
 
 
 class FKRequest(Configurations):
-    frames: Annotated[list[FrameName], Field(min_length=1, max_length=MAX_LIST)] | Literal["all"] | None = Field(None, description="frame names, or 'all' (default: the tip frame)")
+    frames: Annotated[list[FrameName], Field(min_length=1, max_length=MAX_LIST, fail_fast=True)] | Literal["all"] | None = Field(None, description="frame names, or 'all' (default: the tip frame)")
 
 
 class JacobianRequest(Configurations, FrameSelection):
@@ -187,7 +189,7 @@ class JacobianRequest(Configurations, FrameSelection):
         description="angles for kind=analytical: rpy [roll, pitch, yaw] R=Rz·Ry·Rx; rpy_xyz R=Rx·Ry·Rz; euler_zyz R=Rz·Ry·Rz",
     )
     qdot: JointVector | None = Field(None, description="joint rates (rad/s, m/s); adds jacobian_dot = dJ/dt")
-    qdots: Annotated[list[JointVector], Field(max_length=MAX_LIST)] | None = Field(
+    qdots: JointVectors | None = Field(
         None, description="joint rates per configuration of `qs`"
     )
     include_pose: bool = Field(True, description="return `pose` (false halves the answer of a big JSON batch)")
@@ -197,7 +199,7 @@ class VelocityRequest(Configurations, FrameSelection):
     qdot: JointVector | None = Field(
         None, description="joint rates (rad/s, m/s), one per DoF (required: `qdot` or `qdots`)", examples=[[0.1, 0, 0, 0, 0, 0]]
     )
-    qdots: Annotated[list[JointVector], Field(max_length=MAX_LIST)] | None = Field(
+    qdots: JointVectors | None = Field(
         None, description="joint rates per configuration of `qs`"
     )
 
@@ -208,7 +210,7 @@ class InverseVelocityRequest(Configurations, FrameSelection):
         description="requested twist [v (m/s); ω (rad/s)] in `reference` (required: `twist` or `twists`)",
         examples=[[0, 0, 0.1, 0, 0, 0]],
     )
-    twists: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one twist per configuration of `qs`")
+    twists: Annotated[list[Vector6], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(None, description="one twist per configuration of `qs`")
     method: Literal["pinv", "dls"] = Field("pinv", description="pinv: q̇ = J⁺V; dls: q̇ = Jᵀ(JJᵀ + λ²I)⁻¹V")
     damping: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(0.01, description="λ for dls")
     axes: Annotated[list[bool], Field(min_length=6, max_length=6)] | None = Field(
@@ -224,7 +226,7 @@ class TorquesRequest(Configurations, FrameSelection):
         "of `reference` (negate it for a load applied on the robot); required: `wrench` or `wrenches`, also with gravity",
         examples=[[0, 20, 0, 0, 0, 0]],
     )
-    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST)] | None = Field(None, description="one wrench per configuration of `qs`")
+    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(None, description="one wrench per configuration of `qs`")
     gravity: bool = Field(False, description="add g(q), the torques holding the links' weights")
     joint_wrenches: bool = Field(False, description="also return each joint's transmitted wrench (Craig's fᵢ, nᵢ)")
     gravity_vector: Vector3 | None = Field(None, description=GRAVITY_DOC)  # used with gravity: true
@@ -502,12 +504,12 @@ TIP_WRENCH = (
 
 
 class InverseDynamicsRequest(Configurations, FrameSelection, GravityOptions):
-    qdot: list[Finite] | None = Field(None, description=RATES)
-    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
-    qddot: list[Finite] | None = Field(None, description=ACCELERATIONS, examples=[[0.1, 0, 0, 0, 0, 0]])
-    qddots: list[list[Finite]] | None = Field(None, description="joint accelerations per configuration of `qs`")
+    qdot: JointVector | None = Field(None, description=RATES)
+    qdots: JointVectors | None = Field(None, description="joint rates per configuration of `qs`")
+    qddot: JointVector | None = Field(None, description=ACCELERATIONS, examples=[[0.1, 0, 0, 0, 0, 0]])
+    qddots: JointVectors | None = Field(None, description="joint accelerations per configuration of `qs`")
     wrench: Vector6 | None = Field(None, description=TIP_WRENCH)
-    wrenches: list[Vector6] | None = Field(None, description="one wrench per configuration of `qs`")
+    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(None, description="one wrench per configuration of `qs`")
 
 
 class MassMatrixRequest(Configurations):
@@ -515,19 +517,19 @@ class MassMatrixRequest(Configurations):
 
 
 class DynamicsTermsRequest(Configurations, GravityOptions):
-    qdot: list[Finite] | None = Field(None, description=RATES)
-    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
+    qdot: JointVector | None = Field(None, description=RATES)
+    qdots: JointVectors | None = Field(None, description="joint rates per configuration of `qs`")
 
 
 class ForwardDynamicsRequest(Configurations, FrameSelection, GravityOptions):
-    qdot: list[Finite] | None = Field(None, description=RATES)
-    qdots: list[list[Finite]] | None = Field(None, description="joint rates per configuration of `qs`")
-    tau: list[Finite] | None = Field(
+    qdot: JointVector | None = Field(None, description=RATES)
+    qdots: JointVectors | None = Field(None, description="joint rates per configuration of `qs`")
+    tau: JointVector | None = Field(
         None, description="joint torques (N·m) / forces (N), one per DoF (required: `tau` or `taus`)", examples=[[0, 0, 0, 0, 0, 0]]
     )
-    taus: list[list[Finite]] | None = Field(None, description="joint torques per configuration of `qs`")
+    taus: JointVectors | None = Field(None, description="joint torques per configuration of `qs`")
     wrench: Vector6 | None = Field(None, description=TIP_WRENCH)
-    wrenches: list[Vector6] | None = Field(None, description="one wrench per configuration of `qs`")
+    wrenches: Annotated[list[Vector6], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(None, description="one wrench per configuration of `qs`")
 
 
 class DynamicsAnswer(Answer):
@@ -573,10 +575,15 @@ IK_SEED_DOC = (
 )
 
 
+MAX_TOLERANCE = 1e100  # m or rad: the solver compares squared errors with its square (a bigger one overflows float64)
+Tolerance = Annotated[PositiveFinite, Field(le=MAX_TOLERANCE)]
+
+
 class IKTolerance(Strict):
-    position: PositiveFinite = Field(1e-6, description="largest accepted position error, m (norm of the selected x, y, z)")
-    orientation: PositiveFinite = Field(
-        1e-6, description="largest accepted orientation error, rad (norm of the selected components of log(R_target·Rᵀ))"
+    position: Tolerance = Field(1e-6, description="largest accepted position error, m (norm of the selected x, y, z), at most 1e100")
+    orientation: Tolerance = Field(
+        1e-6,
+        description="largest accepted orientation error, rad (norm of the selected components of log(R_target·Rᵀ)), at most 1e100",
     )
 
 
@@ -593,10 +600,12 @@ class IKRequest(Strict):
     target: PoseIn | None = Field(
         None, description="world pose of the (point) frame to reach", examples=[{"translation": [0.4, 0.1, 0.4], "rpy": [3.1416, 0, 0]}]
     )
-    targets: list[PoseIn] | None = Field(None, description="a batch of target poses; every per-target answer field becomes a list")
+    targets: Annotated[list[PoseIn], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(
+        None, description="a batch of target poses; every per-target answer field becomes a list"
+    )
     frame: str | None = Field(None, description="frame to place (default: the robot's tip_frame)")
     point: Vector3 | None = Field(None, description="offset [x, y, z] in `frame`'s coordinates, m (a tool tip); default its origin")
-    seed: JointValues | list[JointValues] | None = Field(None, description=IK_SEED_DOC)
+    seed: JointValues | Annotated[list[JointValues], Field(max_length=MAX_LIST, fail_fast=True)] | None = Field(None, description=IK_SEED_DOC)
     seed_from_previous: bool = Field(
         False,
         description="with `targets`: target i+1 starts from target i's answer (a path; solved one after another); "

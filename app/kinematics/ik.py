@@ -33,6 +33,7 @@ paid per iteration, not per target.
 
 from __future__ import annotations
 
+import math
 import weakref
 from dataclasses import dataclass, replace
 
@@ -356,7 +357,7 @@ class _Evaluator:
         lin, ang = e[:, :3], e[:, 3:]
         if not self.every_row:
             lin, ang = lin * self.linear, ang * self.angular
-        return np.sqrt(np.einsum("bi,bi->b", lin, lin)), np.sqrt(np.einsum("bi,bi->b", ang, ang))
+        return np.hypot.reduce(lin, axis=1), np.hypot.reduce(ang, axis=1)  # scaled: no square under- or overflows
 
 
 def dls_steps(A: np.ndarray, e: np.ndarray) -> np.ndarray:
@@ -535,7 +536,7 @@ def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limi
     rows = evaluate.rows
     lin = np.flatnonzero(evaluate.linear)
     ang = np.flatnonzero(evaluate.angular) + 3
-    tol_p2, tol_o2 = problem.position_tolerance**2, problem.orientation_tolerance**2
+    tol_p, tol_o = problem.position_tolerance, problem.orientation_tolerance
     # joint values are Pinocchio's q unless a joint is continuous (cos, sin) or a coordinate is elsewhere
     direct = model.nq == robot.dof and all(j.idx_q == k for k, j in enumerate(robot.joints))
     bounded = limits.lower + AT_LIMIT, limits.upper - AT_LIMIT
@@ -551,7 +552,7 @@ def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limi
             e_sel = e[rows]
             score = float(e_sel @ e_sel)
             e_lin, e_ang = e[lin], e[ang]
-            done = float(e_lin @ e_lin) <= tol_p2 and float(e_ang @ e_ang) <= tol_o2
+            done = math.hypot(*e_lin) <= tol_p and math.hypot(*e_ang) <= tol_o  # hypot: no square underflows (1e-200 m)
             if done or score < best_score or steps == 0:  # the first evaluation is the best so far, even at inf
                 best = (q.copy(), R, p, e.copy())
             if done or steps >= problem.max_iterations or (since := 0 if score < best_score * (1.0 - PROGRESS) else since + 1) >= STALL:

@@ -17,7 +17,7 @@ import numpy as np
 from fastapi import APIRouter, Depends, Path, Request, Response
 
 from ...config import Settings
-from ...errors import InvalidInput, NotAcceptable, TooLarge
+from ...errors import InvalidInput, NotAcceptable
 from ...kinematics import ik
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import matrix_from_pose, pose_outputs, valid_transforms
@@ -68,9 +68,6 @@ async def ik_call(request: Request, robot_id: Annotated[str, Path(description=RO
         raise NotAcceptable(f"{request.url.path} answers JSON only (it returns several fields); send Accept: application/json")
     raw = await request.body()
     body = read_json(raw, IKRequest, settings)
-    seed = body.seed
-    if isinstance(seed, list) and seed and isinstance(seed[0], list | dict) and len(seed) > settings.max_batch:
-        raise TooLarge(f"seed has {len(seed)} entries; the limit (KINSERVE_MAX_BATCH) is {settings.max_batch}")
     if body.targets is not None:
         targets = target_matrices(body.targets)
     else:
@@ -99,16 +96,19 @@ def target_matrices(targets: list[PoseIn]) -> np.ndarray:
 
 
 def seeds(robot: Robot, seed: Any, B: int, from_previous: bool) -> np.ndarray:
-    """(B, dof) first guesses: the default, one configuration for every target, or one per target."""
+    """(B, dof) first guesses: the default, one configuration for every target, or one per target; continuous
+    joints' angles in (−π, π] (the answer's are: from a seed of 1e15 rad the answered q, wrapped, and the pose,
+    computed at the unwrapped q, would differ by float64's error of the turns in between)."""
+    limits = ik.Limits.of(robot)
     if seed is None:
-        return np.tile(ik.Limits.of(robot).middle(), (B, 1))
+        return np.tile(limits.middle(), (B, 1))
     if isinstance(seed, Sequence) and seed and isinstance(seed[0], Sequence | Mapping):
         if from_previous:
             raise InvalidInput("seed_from_previous starts each target from the previous answer; give one seed configuration, not a list")
         if len(seed) != B:
             raise InvalidInput(f"seed has {len(seed)} configurations; there {'is' if B == 1 else 'are'} {B} target{'s' if B != 1 else ''}")
-        return np.stack([joint_values(robot, s, f"seed[{i}]") for i, s in enumerate(seed)])
-    return np.tile(joint_values(robot, seed, "seed"), (B, 1))
+        return limits.wrapped(np.stack([joint_values(robot, s, f"seed[{i}]") for i, s in enumerate(seed)]))
+    return np.tile(limits.wrapped(joint_values(robot, seed, "seed")), (B, 1))
 
 
 @router.post(
@@ -165,7 +165,7 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
     )
 
     path = body.seed_from_previous and B > 1
-    estimate = cost.ik(B, robot.dof, body.max_iterations, body.restarts + 1)
+    estimate = cost.ik(B, robot.dof, body.max_iterations, body.restarts + 1, path)
     first: ik.Attempt | None = None
     if B == 1 and cost.ik_first_attempt(robot.dof, body.max_iterations) <= INLINE_BUDGET_US:
         # the first attempt from the seed usually answers: run it inline (its few steps cost less than the
