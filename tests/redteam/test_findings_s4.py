@@ -275,4 +275,5 @@ def test_ik_answer_from_a_seed_whose_squared_error_overflows_is_consistent(clien
     a = r.json()
     fk = client.post(f"/robots/{rid}/fk", json={"q": a["q"]}).json()["poses"]["tool"]
     np.testing.assert_allclose(a["pose"]["matrix"], fk["matrix"], rtol=1e-12, atol=1e-9)
-    assert a["position_error"] == pytest.approx(float(np.linalg.norm(np.array(target) - fk["translation"])), rel=1e-9)
+    # the distance, scaled (np.linalg.norm squares: |1e200|² overflows to inf although the distance is 1e200 m)
+    assert a["position_error"] == pytest.approx(float(np.hypot.reduce(np.array(target) - fk["translation"])), rel=1e-9)
