@@ -165,3 +165,23 @@ def _alive(pid: int) -> bool:
         return False
     state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] if Path(f"/proc/{pid}/stat").exists() else "X"
     return state not in ("Z", "X")
+
+
+def test_sharing_pauses_when_no_core_is_idle(monkeypatch: pytest.MonkeyPatch) -> None:
+    """When the thread's own part got less than BUSY_SHARE of a core, batches stay in the thread for ALONE_SECONDS
+    (the same answers either way)."""
+    robot = builtin("ur5")
+    problem = batch(robot, 200)
+    processes = parallel.IKProcesses(1, 60)
+    pool = FailingPool()
+    processes._pool = pool  # type: ignore[assignment]
+    processes._ready.set()
+    monkeypatch.setattr(parallel.time, "thread_time", lambda: 0.0)  # as if the thread never got the CPU
+    assert_same(processes.solve(robot, problem), ik.solve(robot, problem))
+    assert processes._alone_until > time.monotonic() + parallel.ALONE_SECONDS - 5
+    submitted: list[object] = []
+    processes._pool = pool  # type: ignore[assignment]
+    processes._ready.set()
+    pool.submit = lambda *args: submitted.append(args)  # type: ignore[method-assign,assignment,return-value]
+    processes.solve(robot, problem)
+    assert submitted == []  # paused: nothing was sent

@@ -5,8 +5,11 @@ Pinocchio holds the GIL (:mod:`app.api.offload`), so only processes solve in par
 depends on nothing but (``random_seed``, its number in the request, its own attempts)
 (:mod:`app.kinematics.ik`), so a split batch answers exactly what one thread would, bit for bit. The pool
 starts on the first batch big enough to share (``SPLIT_MIN`` targets), which the thread solves alone while
-the workers start; a worker that fails, or takes longer than the request may, leaves its part to the thread
-and the pool is made again on a later batch. Workers are forked from a clean forkserver process, never from
+the workers start. Sharing pays only when a core is idle: when the thread's own part got less than
+``BUSY_SHARE`` of a core (its CPU time against the time it took: the workers and other work competed for
+it), batches are solved in the thread alone for ``ALONE_SECONDS`` before sharing is tried again. A worker
+that fails, or takes longer than the request may, leaves its part to the thread and the pool is made again
+on a later batch. Workers are forked from a clean forkserver process, never from
 the threaded server; each part carries the robot as its pickled Pinocchio model (18–80 kB for the built-ins),
 and a worker keeps the last ``WORKER_ROBOTS`` it rebuilt. A model with mimic joints is always solved in the
 thread: Pinocchio 4.1 restores a pickled mimic joint without its link to the joint it follows (a segfault).
@@ -36,6 +39,8 @@ SPLIT_MIN = 128  # targets: below this a batch is solved in the thread (a part c
 WORKER_ROBOTS = 4  # robots a worker keeps rebuilt
 START_SECONDS = 60.0  # longest a worker may take to start (import Pinocchio) before the pool is given up
 WATCH_SECONDS = 1.0  # how often a worker checks that its server is still there
+BUSY_SHARE = 0.75  # the thread's own part got less of a core than this (CPU time / wall time): no core was idle
+ALONE_SECONDS = 20.0  # then batches are solved in the thread alone for this long before sharing is tried again
 
 log = logging.getLogger("kinserve")
 
@@ -49,11 +54,12 @@ class IKProcesses:
         self._lock = threading.Lock()
         self._pool: ProcessPoolExecutor | None = None
         self._ready = threading.Event()
+        self._alone_until = 0.0  # time.monotonic() before which batches are not shared (no idle core last time)
 
     def solve(self, robot: Robot, problem: ik.IKProblem) -> ik.IKResult:
         """:func:`app.kinematics.ik.solve`, its targets shared with the workers when there are enough of them."""
         B = len(problem.targets)
-        if self.processes == 0 or B < SPLIT_MIN or not splittable(robot):
+        if self.processes == 0 or B < SPLIT_MIN or not splittable(robot) or time.monotonic() < self._alone_until:
             return ik.solve(robot, problem)
         pool = self._started()
         if pool is None:
@@ -67,18 +73,22 @@ class IKProcesses:
             except RuntimeError as exc:  # a broken or shut-down pool
                 self._lost(pool, exc)
                 sent.append((lo, hi, None))
+        began, cpu = time.perf_counter(), time.thread_time()
         results = [ik.solve(robot, ik.part(problem, 0, bounds[1]))]
+        if time.thread_time() - cpu < BUSY_SHARE * (time.perf_counter() - began):  # the workers took this thread's core:
+            with self._lock:  # no core was idle, so sharing only added a wait; solve alone for a while
+                self._alone_until = time.monotonic() + ALONE_SECONDS
         for lo, hi, future in sent:
             results.append(self._collect(pool, future) or ik.solve(robot, ik.part(problem, lo, hi)))
         return ik.IKResult.joined(results)
 
     def shutdown(self) -> None:
-        """Stop the workers (the app is stopping)."""
+        """Stop the workers (the app is stopping): parts not started are cancelled, a running one is finished."""
         with self._lock:
             pool, self._pool = self._pool, None
             self._ready.clear()
         if pool is not None:
-            pool.shutdown(wait=False, cancel_futures=True)
+            pool.shutdown(wait=True, cancel_futures=True)
 
     def _started(self) -> ProcessPoolExecutor | None:
         """The pool once its workers have started; else start it (in the background) and answer None."""
