@@ -174,6 +174,7 @@ BY_NAME: dict[str, Any] = {
     "joints": [{"name": "shoulder_pan_joint", "type": "revolute", "lower": -6.2832, "upper": 6.2832, "axis": [0.0, 0.0, 1.0]}],
     "frame_parents": {"world": None, "world_joint": "world", "base_link": "world_joint"},
     "has_inertia": True,
+    "has_meshes": True,
     "task_space": ROWS,
     "task_rows": ROWS,
     "opening_q": [0.8, -0.8, 0.8, -0.8, 0.8, -0.8],

@@ -97,6 +97,10 @@ class RobotSummary(BaseModel):
     )
     builtin: str | None = Field(None, description="catalog name when this is a built-in robot")
     has_inertia: bool = Field(description="whether gravity torques can be computed")
+    has_meshes: bool = Field(
+        description="whether GET /robots/{id}/meshes/… serves its visual meshes (the curated built-in URDF arms); "
+        "else a viewer draws its link frames"
+    )
     task_space: list[str] = Field(
         description="the rows of the tip Jacobian [vx, vy, vz, wx, wy, wz] the joints can move at all "
         "(a planar arm in the xy plane: vx, vy, wz)"

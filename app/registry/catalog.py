@@ -1,8 +1,11 @@
-"""Built-in robots: the DH tables in ``robots/`` and the arm URDFs example-robot-data ships.
+"""Built-in robots: the DH tables in ``robots/`` and every URDF example-robot-data ships that builds.
 
 example-robot-data's PyPI wheel carries data only; its URDFs live under the
 installed distribution's ``cmeel.prefix/share/example-robot-data/robots``,
-located through ``importlib.metadata`` (never a machine path).
+located through ``importlib.metadata`` (never a machine path). Which of them
+are built-ins, under which names, with which tip frames and DoF, is read from
+the checked-in manifest (:mod:`.erd_manifest`): listing the catalog builds no
+model. Only the curated arms' meshes are served (and kept in the image).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from ..config import get_settings
+from .erd_manifest import installed_version, manifest
 
 SOURCE_ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"  # a source checkout or editable install
 ERD_SUBDIR = "cmeel.prefix/share/example-robot-data/robots"
@@ -28,37 +32,8 @@ class CatalogEntry:
     description: str
     path: Path
     tip_frame: str | None = None
-
-
-# name, path under example-robot-data's robots/, tool flange frame, description
-_URDF_ARMS = [
-    ("ur3", "ur_description/urdf/ur3_robot.urdf", "tool0", "Universal Robots UR3, 6-axis arm"),
-    ("ur5", "ur_description/urdf/ur5_robot.urdf", "tool0", "Universal Robots UR5, 6-axis arm"),
-    ("ur10", "ur_description/urdf/ur10_robot.urdf", "tool0", "Universal Robots UR10, 6-axis arm"),
-    ("ur5_gripper", "ur_description/urdf/ur5_gripper.urdf", "tool0", "UR5 with a gripper"),
-    ("panda", "panda_description/urdf/panda.urdf", "panda_link8", "Franka Emika Panda, 7-axis arm with a mimic-joint gripper"),
-    ("z1", "z1_description/urdf/z1.urdf", "link06", "Unitree Z1, 6-axis arm with gripper"),
-    ("xarm7", "xarm_description/urdf/xarm7.urdf", "link_eef", "UFactory xArm 7, 7-axis arm"),
-    ("so100", "so_arm_description/urdf/so100.urdf", "gripper", "SO-100 low-cost 5-axis arm with jaw"),
-    ("so101", "so_arm_description/urdf/so101.urdf", "gripper_frame_link", "SO-101 low-cost 5-axis arm with jaw"),
-    ("kinova", "kinova_description/robots/kinova.urdf", "j2s6s200_end_effector", "Kinova Jaco j2s6s200, continuous joints"),
-    ("baxter", "baxter_description/urdf/baxter.urdf", "right_gripper", "Rethink Baxter, two 7-axis arms (tree)"),
-    (
-        "pr2",
-        "pr2_description/urdf/pr2.urdf",
-        "r_gripper_tool_frame",
-        "Willow Garage PR2 upper body, fixed base (tree, mimic joints)",
-    ),
-    ("double_pendulum", "double_pendulum_description/urdf/double_pendulum.urdf", "link2", "planar double pendulum"),
-    (
-        "double_pendulum_continuous",
-        "double_pendulum_description/urdf/double_pendulum_continuous.urdf",
-        "link2",
-        "double pendulum with continuous joints",
-    ),
-    ("finger_edu", "finger_edu_description/robots/finger_edu.urdf", "finger_tip_link", "TriFinger educational finger, 3 axes"),
-    ("asr_twodof", "asr_twodof_description/urdf/TwoDofs.urdf", "Tip", "two-axis planar arm"),
-]
+    dof: int | None = None  # None: not known without building (a DH table's links, or the manifest of another version)
+    meshes: bool = False  # whether its visual meshes are served (the curated arms)
 
 
 def dh_robots_dir() -> Path | None:
@@ -91,15 +66,24 @@ def example_robot_data_dir() -> Path | None:
 
 @lru_cache(maxsize=1)
 def catalog() -> dict[str, CatalogEntry]:
-    """All built-in robots by name: DH files first, then the URDF arms that are installed."""
+    """All built-in robots by name: DH files first, then the manifest's URDFs that are installed (the curated arms
+    first). The manifest's DoF is used only when it was generated from the installed example-robot-data version."""
     entries: dict[str, CatalogEntry] = {}
     folder = dh_robots_dir()
     for path in sorted(folder.glob("*.json")) if folder else []:
         table = json.loads(path.read_text())
-        entries[path.stem] = CatalogEntry(path.stem, "dh", table.get("description", ""), path, "tool")
+        links = table.get("links")
+        dof = len(links) if isinstance(links, list) else None
+        entries[path.stem] = CatalogEntry(path.stem, "dh", table.get("description", ""), path, "tool", dof)
     erd = example_robot_data_dir()
     if erd is not None:
-        for name, rel, tip, description in _URDF_ARMS:
-            if (erd / rel).is_file():
-                entries[name] = CatalogEntry(name, "urdf", description, erd / rel, tip)
+        known = manifest()
+        current = known.get("example_robot_data") == installed_version()
+        for item in known["robots"]:
+            path = erd / item["file"]
+            if item["name"] not in entries and path.is_file():
+                dof = item["dof"] if current else None
+                entries[item["name"]] = CatalogEntry(
+                    item["name"], "urdf", item["description"], path, item["tip_frame"], dof, bool(item["curated"])
+                )
     return entries

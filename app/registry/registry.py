@@ -30,6 +30,7 @@ from ..metrics import HITS, MISSES
 from .cache import ByteLRU
 from .catalog import CatalogEntry, catalog
 from .dh import build_dh_robot
+from .erd_manifest import BUILTIN_LIMITS
 from .sources import RECORD, BuiltinRecord, DHRecord, DHTable, RobotRecord
 from .store import RobotStore, Store
 from .urdf import UrdfLimits, build_urdf_robot
@@ -137,12 +138,7 @@ class Registry:
     def _build_entry(entry: CatalogEntry) -> Robot:
         if entry.source == "dh":
             return build_dh_robot(DHTable.model_validate_json(entry.path.read_bytes()))
-        return build_urdf_robot(
-            entry.path.read_bytes(),
-            name=entry.name,
-            tip_frame=entry.tip_frame,
-            limits=UrdfLimits(max_bytes=10_000_000, max_links=10_000, max_joints=10_000),
-        )
+        return build_urdf_robot(entry.path.read_bytes(), name=entry.name, tip_frame=entry.tip_frame, limits=BUILTIN_LIMITS)
 
     # -- queries --------------------------------------------------------------
     def cached(self, robot_id: str) -> Robot | None:

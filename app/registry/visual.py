@@ -1,7 +1,9 @@
 """What the page needs to draw a built-in URDF robot as it looks: its URDF, the mesh files it names, its SRDF poses.
 
-Only built-in URDF robots have meshes here, and only the files their own
-URDF's ``<visual>`` elements name are served: :func:`mesh_files` reads the
+Only the curated built-in URDF arms have meshes here (``CatalogEntry.meshes``:
+the other example-robot-data robots' meshes add ~204 MB, so the image prunes
+them and no environment serves them), and only the files their own URDF's
+``<visual>`` elements name are served: :func:`mesh_files` reads the
 URDF once and maps each ``package://<package>/<path>`` URI (minus the scheme)
 to the file under the installed example-robot-data folder. A client's path is
 only ever a key into that map; it never reaches the file system.
@@ -46,11 +48,11 @@ def visual_mesh_uris(urdf: Path) -> list[str]:
 def mesh_files(robot_id: str) -> dict[str, Path]:
     """The allow-list of ``robot_id``'s mesh files: ``<package>/<path>`` (the URI after ``package://``) → file.
 
-    Empty for robots that are not built-in URDFs. A URI whose file is missing, outside the package folder, or
+    Empty for robots that are not built-in URDFs and for built-ins whose meshes are not shipped. A URI whose file is missing, outside the package folder, or
     of a package other than example-robot-data is left off.
     """
     entry, root = urdf_entry(robot_id), package_root()
-    if entry is None or root is None:
+    if entry is None or not entry.meshes or root is None:
         return {}
     files: dict[str, Path] = {}
     for uri in visual_mesh_uris(entry.path):

@@ -51,7 +51,7 @@ function limits(joint) {
   return [joint.lower ?? -unbounded, joint.upper ?? unbounded];
 }
 
-const hasMeshes = (robot) => robot.builtin !== null && robot.source === "urdf";
+const hasMeshes = (robot) => robot.has_meshes === true; // the curated built-in URDF arms; others draw link frames
 
 async function selectRobot(id) {
   const selection = ++state.selection;
@@ -68,7 +68,7 @@ async function selectRobot(id) {
   $("position-only").checked = robot.task_rows.length < robot.task_space.length;
   state.ik.last = null;
   $("ik-status").textContent = "";
-  $("meshes").disabled = !hasMeshes(robot); // only the built-in URDF robots have meshes to draw
+  $("meshes").disabled = !hasMeshes(robot); // only the curated built-in URDF arms have meshes to draw
   buildSliders();
   buildRows();
   gizmoAxes();

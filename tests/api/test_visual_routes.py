@@ -8,7 +8,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.registry.catalog import catalog
-from app.registry.visual import mesh_files
+from app.registry.visual import mesh_files, visual_mesh_uris
 
 UR5_BASE = "example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"
 PANDA_HAND = "example-robot-data/robots/panda_description/meshes/visual/hand.dae"
@@ -67,3 +67,17 @@ def test_robots_without_meshes_answer_404(client: TestClient) -> None:
     urdf = client.post("/robots", json={"urdf": catalog()["ur5"].path.read_text()}).json()  # the same URDF, uploaded
     assert client.get(f"/robots/{urdf['id']}/urdf").status_code == 404
     assert client.get(f"/robots/{urdf['id']}/meshes/{UR5_BASE}").status_code == 404
+
+
+def test_built_ins_whose_meshes_are_not_shipped_answer_a_clear_404(client: TestClient) -> None:
+    """go1's URDF names meshes, but only the curated arms' are shipped: the mesh route says so (never a 500), the
+    URDF is still served, and the summary's has_meshes tells the page to draw link frames instead."""
+    go1 = catalog()["go1"]
+    uri = visual_mesh_uris(go1.path)[0].removeprefix("package://")
+    r = client.get(f"/robots/go1/meshes/{uri}")
+    assert r.status_code == 404
+    assert "go1" in r.json()["detail"] and "only the curated arms' meshes are shipped" in r.json()["detail"]
+    assert client.get("/robots/go1/urdf").content == go1.path.read_bytes()
+    assert client.get("/robots/go1").json()["has_meshes"] is False
+    assert client.get("/robots/ur5").json()["has_meshes"] is True
+    assert client.get("/robots/puma560").json()["has_meshes"] is False

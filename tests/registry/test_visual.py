@@ -35,14 +35,27 @@ def test_srdf_named_poses_put_the_preferred_names_first() -> None:
     assert [name for name, _ in named_poses("z1")][:2] == ["arm_up", "home"]
 
 
+def test_only_the_curated_arms_serve_meshes() -> None:
+    """The other example-robot-data robots' visual meshes would add ~204 MB to the image (329 files, measured with
+    scripts/prune_meshes.py's kept_files): they are pruned there and served nowhere, so every environment agrees."""
+    with_meshes = {n for n, e in catalog().items() if e.meshes}
+    assert len(with_meshes) == 16 and {"ur5", "panda", "pr2", "baxter"} <= with_meshes
+    assert all(catalog()[n].source == "urdf" for n in with_meshes)
+    for name in ("go1", "talos_reduced", "ur3_gripper"):
+        entry = catalog()[name]
+        assert not entry.meshes and visual_mesh_uris(entry.path), name  # its URDF names meshes; none is served
+        assert mesh_files(name) == {}
+    assert all(mesh_files(n) for n in with_meshes)
+
+
 def test_the_dockerfile_keeps_the_meshes_of_every_built_in_urdf() -> None:
     """The image prunes example-robot-data to the visual meshes of the URDFs the Dockerfile lists: that list must be
-    the catalog's, or a robot would lose its meshes in the image."""
+    the catalog's robots with meshes (the curated arms), or a robot would lose its meshes in the image."""
     text = (ROOT / "Dockerfile").read_text()
     listed = set(re.findall(r"[\w-]+/(?:urdf|robots)/[\w-]+\.urdf", text))
     root = example_robot_data_dir()
     assert root is not None
-    built_in = {str(e.path.relative_to(root)) for e in catalog().values() if e.source == "urdf"}
+    built_in = {str(e.path.relative_to(root)) for e in catalog().values() if e.meshes}
     assert listed == built_in
     assert "scripts/prune_meshes.py" in (ROOT / ".dockerignore").read_text()
     sys.path.insert(0, str(ROOT / "scripts"))

@@ -7,12 +7,12 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body, Depends, File, Form, Path, Response, UploadFile, status
 from starlette.concurrency import run_in_threadpool
 
-from ...errors import TooLarge
+from ...errors import KinserveError, TooLarge
 from ...kinematics.robot import Robot
 from ...kinematics.task import presentation
 from ...registry.catalog import catalog
 from ...registry.urdf import decode_urdf
-from ...registry.visual import named_poses
+from ...registry.visual import mesh_files, named_poses
 from ..deps import RegistryDep, RobotDep, SettingsDep, require_compute, require_write
 from ..examples import LOAD_ROBOT
 from ..responses import NumpyJSONResponse
@@ -40,6 +40,7 @@ def summary(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[str
         "frame_parents": robot.frame_parents,
         "builtin": builtin if builtin is not None else (robot_id if robot_id in catalog() else None),
         "has_inertia": robot.has_inertia,
+        "has_meshes": bool(mesh_files(robot_id)),
         "task_space": shown.task_space,
         "task_rows": shown.task_rows,
         "opening_q": shown.opening.q,
@@ -61,20 +62,20 @@ def _loaded(robot_id: str, robot: Robot, created: bool) -> Response:
 )
 def list_catalog(registry: RegistryDep) -> Response:
     """Every built-in robot: the DH tables in the repository's `robots/` folder (`puma560`, `stanford`, …) and
-    the arm URDFs example-robot-data ships (`ur5`, `panda`, …), with their joint counts and tip frames. Any of
-    these names works as `robot_id` in the compute paths without loading it first."""
+    every URDF example-robot-data ships that builds (`ur5`, `panda`, `go1`, `talos_reduced`, …), with their joint
+    counts and tip frames. Any of these names works as `robot_id` in the compute paths without loading it first.
+    Served from the catalog's manifest: no model is built (except where the installed example-robot-data is not
+    the version the manifest was made from)."""
     out = []
     for name, entry in catalog().items():
-        robot = registry.builtin(name)
-        out.append(
-            {
-                "name": name,
-                "source": entry.source,
-                "dof": robot.dof,
-                "description": entry.description,
-                "tip_frame": robot.tip_frame,
-            }
-        )
+        dof, tip = entry.dof, entry.tip_frame
+        if dof is None or tip is None:
+            try:
+                robot = registry.builtin(name)
+            except KinserveError:
+                continue  # a file of another example-robot-data version that does not build: not a built-in here
+            dof, tip = robot.dof, robot.tip_frame
+        out.append({"name": name, "source": entry.source, "dof": dof, "description": entry.description, "tip_frame": tip})
     return NumpyJSONResponse(out)
 
 

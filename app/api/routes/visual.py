@@ -15,6 +15,7 @@ from fastapi import APIRouter, Depends, Path, Request
 from fastapi.responses import FileResponse, JSONResponse, Response
 
 from ...errors import NotFound
+from ...registry.catalog import catalog
 from ...registry.visual import MEDIA_TYPES, mesh_files, urdf_entry
 from ..deps import require_compute
 from ..examples import ROBOT_ID, ROBOT_ID_DOC, examples
@@ -64,6 +65,13 @@ def _range_problem(value: str, size: int) -> tuple[int, str] | None:
 
 
 def _no_visual(robot_id: str) -> NotFound:
+    entry = urdf_entry(robot_id)
+    if entry is not None:
+        return NotFound(
+            f"built-in robot {robot_id!r} has no meshes to serve: only the curated arms' meshes are shipped "
+            f"({', '.join(n for n, e in catalog().items() if e.meshes)}); its URDF is at /robots/{robot_id}/urdf, "
+            "and the page draws it as link frames"
+        )
     return NotFound(
         f"robot {robot_id[:200]!r} has no URDF or meshes to serve: only the built-in URDF robots do "
         "(uploaded URDFs and DH tables are drawn as link frames)"
@@ -109,7 +117,8 @@ def robot_mesh(
         ),
     ],
 ) -> Response:
-    """One mesh file a built-in URDF robot's `<visual>` elements name: `path` is the URI after `package://`
+    """One mesh file a curated built-in URDF arm's `<visual>` elements name (the other example-robot-data robots'
+    meshes are not shipped: 404, and the summary's `has_meshes` is false): `path` is the URI after `package://`
     (`package://example-robot-data/robots/…/base.dae` → `example-robot-data/robots/…/base.dae`), served from the
     installed example-robot-data package. Only the files on the list built from that robot's own URDF are served:
     any other path (`..`, absolute, another robot's mesh) answers 404. STL as `model/stl`, COLLADA as
