@@ -88,13 +88,17 @@ def reference_chain(name: str) -> Chain:
     return chain_from_urdf_joints(urdf_rows(urdf), builtin(name).joint_names)
 
 
+HUGE_LIMIT = 1e3  # rad or m: a limit beyond it stands for "unbounded" (iris's rotors: ±1e16 rad)
+
+
 def random_q(robot: Robot, rng: np.random.Generator) -> np.ndarray:
-    """A configuration inside the joint limits (±π, ±0.5 m where unbounded)."""
+    """A configuration inside the joint limits (±π, ±0.5 m where unbounded or beyond ±:data:`HUGE_LIMIT`: at
+    q ≈ 1e15 a step of 1e-6 is lost to rounding, and no finite difference or tolerance means anything)."""
     q = np.empty(robot.dof)
     for k, j in enumerate(robot.joints):
         default = 0.5 if j.type == "prismatic" else np.pi
-        lo = j.lower if j.lower is not None else -default
-        hi = j.upper if j.upper is not None else default
+        lo = j.lower if j.lower is not None and j.lower > -HUGE_LIMIT else -default
+        hi = j.upper if j.upper is not None and j.upper < HUGE_LIMIT else default
         q[k] = rng.uniform(lo, hi)
     return q
 

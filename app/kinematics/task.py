@@ -8,6 +8,11 @@ a 5-DoF arm: vx, vy, vz and the two rotations it controls). The conditioning
 of these rows is the one that means something for the arm: with all six rows
 a 2-joint arm's manipulability is 0 everywhere.
 
+A row counts as raising the rank only by more than :data:`RANK_TOL` of the
+Jacobian's largest entry: less is a rounding of the file, not a direction
+(borinot's axes are tilted 3.7e-6 rad off y by an ``rpy`` of 1.5708 for π/2,
+which would make vy a task row of its planar xz arm).
+
 Opening pose: the first named pose given (an SRDF ``group_state``) that lies
 within the joint limits and is not near a singularity of the task rows
 (σmin/σmax ≥ :data:`GOOD_RATIO`); else the first of the default candidates
@@ -16,7 +21,12 @@ from zero: qᵢ = ±a, the sign alternating from joint to joint (first +, then
 the pattern shifted by one joint), a = 0.4, 0.8, 1.2 rad (or m for prismatic
 joints, ×0.25), clamped into the limits; the zero pose (clamped) comes first;
 then, for arms whose limits are one-sided, the middle of the limits plus ±0.3
-and ±0.6 of the half-range, alternating likewise.
+and ±0.6 of the half-range, alternating likewise. Only when even the best of
+them is below :data:`FLOOR_RATIO` are :data:`SEARCH_SAMPLES` seeded random
+configurations within the limits tried as well, and the best of all is taken
+(hextilt_flying_arm_5, a 0.3 m arm whose metre-per-radian rows are small next
+to its rotation rows, reaches σmin/σmax ≈ 0.029 at best anywhere: it opens at
+≈ 0.028; the candidates' best was 0.0097).
 """
 
 from __future__ import annotations
@@ -36,6 +46,9 @@ SAMPLES = 4  # generic configurations the rank tests use
 AMPLITUDES = (0.4, 0.8, 1.2)  # rad; prismatic joints move a quarter of it in m
 PRISMATIC_SCALE = 0.25
 MID_FRACTIONS = (0.3, 0.6)  # of the half-range, about the middle of the limits
+RANK_TOL = 1e-6  # of the Jacobian's largest entry: a smaller singular value is no direction
+FLOOR_RATIO = 0.02  # below it even at the best candidate: search random configurations too
+SEARCH_SAMPLES = 256
 
 
 @dataclass(frozen=True)
@@ -59,15 +72,15 @@ def tip_jacobians(robot: Robot, Q: np.ndarray) -> np.ndarray:
         return frame_jacobians(robot.model, data, robot.configurations(Q), query).J
 
 
-def _samples(robot: Robot) -> np.ndarray:
-    """Configurations spread over the limits, each joint within a turn (or ±1 m) of its range's middle: wider
-    ranges add no direction, and a ±1e308 range would overflow."""
+def _samples(robot: Robot, n: int = SAMPLES, spread: float = 0.8) -> np.ndarray:
+    """``n`` configurations spread over the limits (``spread`` of each half-range), each joint within a turn (or
+    ±1 m) of its range's middle: wider ranges add no direction, and a ±1e308 range would overflow."""
     lo, hi = _limits(robot)
     mid, half = lo / 2 + hi / 2, hi / 2 - lo / 2  # no overflow, however wide
     reach = np.array([1.0 if j.type == "prismatic" else np.pi for j in robot.joints])
     half = np.minimum(half, reach)
-    rng = np.random.default_rng(20250614)  # fixed: the same robot always gets the same rows
-    return mid + half * rng.uniform(-0.8, 0.8, size=(SAMPLES, robot.dof))
+    rng = np.random.default_rng(20250614)  # fixed: the same robot always gets the same rows and poses
+    return mid + half * rng.uniform(-spread, spread, size=(n, robot.dof))
 
 
 def task_space(robot: Robot) -> tuple[list[str], list[str]]:
@@ -81,7 +94,7 @@ def task_space(robot: Robot) -> tuple[list[str], list[str]]:
     rank = 0
     for i in moving:
         trial = kept + [i]
-        r = max(int(np.linalg.matrix_rank(Jb[trial], tol=1e-8 * scale)) for Jb in J)
+        r = max(int(np.linalg.matrix_rank(Jb[trial], tol=RANK_TOL * scale)) for Jb in J)
         if r > rank:
             kept, rank = trial, r
         if rank == robot.dof:
@@ -127,6 +140,9 @@ def opening_pose(robot: Robot, named: Iterable[tuple[str, Mapping[str, float]]] 
     candidates = default_candidates(robot)
     r = ratios(robot, candidates, rows)
     good = np.flatnonzero(r >= GOOD_RATIO)
+    if not good.size and r.max() < FLOOR_RATIO:
+        candidates = np.vstack([candidates, np.clip(_samples(robot, SEARCH_SAMPLES, 1.0), lo, hi)])
+        r = ratios(robot, candidates, rows)
     best = int(good[0]) if good.size else int(np.argmax(r))
     return Opening([float(x) for x in candidates[best]], "default")
 

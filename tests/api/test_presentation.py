@@ -46,3 +46,20 @@ def test_every_built_in_opens_within_its_limits_away_from_singularities(client: 
     c = client.post(f"/robots/{name}/conditioning", json={"q": q, "rows": robot["task_rows"], "gradient": False}).json()
     assert not c["is_singular"] and c["inverse_condition"] > 0.02, (name, c["inverse_condition"])
     assert robot["opening_source"] == "default" or robot["opening_source"].startswith("srdf:")
+
+
+def test_a_rounded_axis_is_no_task_row_and_a_short_arm_opens_at_its_best(client: TestClient) -> None:
+    """borinot's two joints turn about y but for an rpy of 1.5708 ≈ π/2 (3.7e-6 rad off): its task rows are the xz
+    plane's, not a vy of 1e-6. hextilt's 5-joint arm (0.3 m) reaches σmin/σmax ≈ 0.029 at best within its limits,
+    so no default candidate reaches 0.05 and the best of 256 seeded random configurations is its opening pose."""
+    borinot = client.get("/robots/borinot_flying_arm_2").json()
+    assert borinot["task_rows"] == ["vx", "vz"]
+    hextilt = client.get("/robots/hextilt_flying_arm_5").json()
+    assert hextilt["opening_source"] == "default" and hextilt["task_rows"] == ["vx", "vy", "vz", "wx", "wy"]
+    c = client.post("/robots/hextilt_flying_arm_5/conditioning", json={"q": hextilt["opening_q"], "rows": hextilt["task_rows"]})
+    assert 0.02 < c.json()["inverse_condition"] < 0.05
+    rng = np.random.default_rng(0)
+    lo, hi = np.array([[j["lower"], j["upper"]] for j in hextilt["joints"]]).T
+    qs = (lo + (hi - lo) * rng.uniform(size=(200, 5))).tolist()
+    scan = client.post("/robots/hextilt_flying_arm_5/conditioning", json={"qs": qs, "rows": hextilt["task_rows"], "gradient": False})
+    assert max(scan.json()["inverse_condition"]) < 0.03  # the arm itself, not the search, caps it
