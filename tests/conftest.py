@@ -25,6 +25,9 @@ ROBOTS_DIR = Path(__file__).resolve().parents[1] / "robots"
 BUILTINS = sorted(catalog())
 DH_BUILTINS = sorted(n for n, e in catalog().items() if e.source == "dh")
 URDF_BUILTINS = sorted(n for n, e in catalog().items() if e.source == "urdf")
+# The example-robot-data URDFs beyond the 16 curated arms (quadrupeds, humanoids, hands, mobile manipulators:
+# 43, up to 48 joints): heavy tests that use the Python reference per configuration check fewer on these.
+ERD_EXTRA = frozenset(n for n, e in catalog().items() if e.source == "urdf" and not e.curated)
 
 
 @pytest.fixture

@@ -1,7 +1,13 @@
 """Pinocchio-backed dynamics against the textbook reference (:mod:`app.reference.dynamics`) on every built-in robot
 with inertial data: τ (RNEA), M, C, g and q̈ at seeded random (q, q̇, q̈), with and without a payload and with
 another gravity vector; and the reference's C against Christoffel symbols of its own M by finite differences.
-Tolerance 1e-9 relative to the size of each answer."""
+Tolerance 1e-9 relative to the size of each answer.
+
+Every built-in with inertial data is checked. On the DH tables and the 16 curated arms all 20 configurations of
+the main test are compared with the reference; on the other example-robot-data robots (:data:`ERD_EXTRA`: trees
+of up to 48 joints, where the reference's Python RNEA, M and C cost ~0.3 s per configuration) Pinocchio still
+computes all 20 (the batched path) and the first :data:`N_REFERENCE_EXTRA` are compared, which keeps this file
+at about a minute instead of two and a half."""
 
 from __future__ import annotations
 
@@ -10,12 +16,17 @@ import zlib
 import numpy as np
 import pytest
 
+from app.errors import ConfigurationError
 from app.kinematics import queries
 from app.reference import dynamics as rd
 
-from .conftest import BUILTINS, builtin, random_q, reference_chain
+from .conftest import BUILTINS, ERD_EXTRA, builtin, random_q, reference_chain
 
 N_CONFIGS = 20  # ≥ queries.PARALLEL_MIN_BATCH: the batched RNEA path runs too
+N_REFERENCE_EXTRA = 4  # of them compared with the reference on ERD_EXTRA robots
+# Robots whose mass matrix is singular: a movable joint carries no mass (romeo_laas_small's l_/r_gripper_joint),
+# so q̈ is undefined and forward dynamics answers a 422 naming those joints instead.
+SINGULAR_M = {"romeo_laas_small": ("l_gripper_joint", "r_gripper_joint")}
 TOL = 1e-9
 G = np.array([0.0, 0.0, -9.81])
 DYNAMIC = [n for n in BUILTINS if builtin(n).has_inertia]
@@ -48,7 +59,7 @@ def test_dynamics_match_reference(name: str) -> None:
     M = queries.mass_matrices(robot, Q)
     terms = queries.dynamics_terms(robot, Q, V)
     close(tau_loop, tau[:3], f"{name}: batched RNEA vs loop")
-    for b in range(N_CONFIGS):
+    for b in range(N_REFERENCE_EXTRA if name in ERD_EXTRA else N_CONFIGS):
         q, v, a = Q[b], V[b], A[b]
         M_ref = rd.mass_matrix(chain, q)
         g_ref = rd.newton_euler(chain, q, 0 * v, 0 * a, G)
@@ -78,16 +89,23 @@ def test_payload_and_gravity_vector_match_reference(name: str) -> None:
     tau = queries.inverse_dynamics(robot, Q, V, A, gravity, payload)
     M = queries.mass_matrices(robot, Q, payload)
     terms = queries.dynamics_terms(robot, Q, V, gravity, payload)
-    qdd = queries.forward_dynamics(robot, Q, V, tau, gravity, payload)
-    qdd_plain = queries.forward_dynamics(robot, Q, V, queries.inverse_dynamics(robot, Q, V, A, gravity), gravity)
+    if name in SINGULAR_M:
+        with pytest.raises(ConfigurationError, match="mass matrix .* is singular") as refused:
+            queries.forward_dynamics(robot, Q, V, tau, gravity, payload)
+        assert all(joint in refused.value.message for joint in SINGULAR_M[name])
+        assert min(np.linalg.svd(rd.mass_matrix(chain, Q[0]), compute_uv=False)) < 1e-12  # the reference's M too
+    else:
+        qdd = queries.forward_dynamics(robot, Q, V, tau, gravity, payload)
+        qdd_plain = queries.forward_dynamics(robot, Q, V, queries.inverse_dynamics(robot, Q, V, A, gravity), gravity)
     for b in range(len(Q)):
         q, v, a = Q[b], V[b], A[b]
         close(tau[b], rd.newton_euler(loaded, q, v, a, gravity), f"{name} τ with payload at {b}")
         close(M[b], rd.mass_matrix(loaded, q), f"{name} M with payload at {b}")
         close(terms.C[b], rd.coriolis_matrix(loaded, q, v), f"{name} C with payload at {b}")
         close(terms.g[b], rd.gravity_torques(loaded, q, gravity), f"{name} g with payload at {b}")
-    np.testing.assert_allclose(qdd, A, atol=1e-7, err_msg=f"{name}: forward ∘ inverse with payload")
-    np.testing.assert_allclose(qdd_plain, A, atol=1e-7, err_msg=f"{name}: forward ∘ inverse")
+    if name not in SINGULAR_M:
+        np.testing.assert_allclose(qdd, A, atol=1e-7, err_msg=f"{name}: forward ∘ inverse with payload")
+        np.testing.assert_allclose(qdd_plain, A, atol=1e-7, err_msg=f"{name}: forward ∘ inverse")
 
 
 @pytest.mark.parametrize("name", ["puma560", "stanford", "ur5", "panda"])

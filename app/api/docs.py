@@ -100,8 +100,8 @@ TAGS: list[dict[str, Any]] = [
     {"name": "service", "description": "Liveness, versions and the state of the data directory."},
     {
         "name": "robots",
-        "description": "The robots the service knows: the built-in catalog (DH tables in `robots/` and the URDF arms "
-        "of example-robot-data, addressable by name without loading), and robots loaded from a URDF document or file "
+        "description": "The robots the service knows: the built-in catalog (DH tables in `robots/` and every URDF "
+        "example-robot-data ships that builds, addressable by name without loading), and robots loaded from a URDF document or file "
         "or a DH table. A loaded robot's id is derived from its content, so loading the same source twice answers "
         "200 with the same id; loaded robots survive a restart.",
     },

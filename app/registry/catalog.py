@@ -33,7 +33,7 @@ class CatalogEntry:
     path: Path
     tip_frame: str | None = None
     dof: int | None = None  # None: not known without building (a DH table's links, or the manifest of another version)
-    meshes: bool = False  # whether its visual meshes are served (the curated arms)
+    curated: bool = False  # one of the 16 hand-picked URDF arms (app/registry/erd_manifest.py CURATED): its meshes are served
 
 
 def dh_robots_dir() -> Path | None:

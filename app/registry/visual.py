@@ -1,6 +1,6 @@
 """What the page needs to draw a built-in URDF robot as it looks: its URDF, the mesh files it names, its SRDF poses.
 
-Only the curated built-in URDF arms have meshes here (``CatalogEntry.meshes``:
+Only the curated built-in URDF arms have meshes here (``CatalogEntry.curated``:
 the other example-robot-data robots' meshes add ~204 MB, so the image prunes
 them and no environment serves them), and only the files their own URDF's
 ``<visual>`` elements name are served: :func:`mesh_files` reads the
@@ -52,7 +52,7 @@ def mesh_files(robot_id: str) -> dict[str, Path]:
     of a package other than example-robot-data is left off.
     """
     entry, root = urdf_entry(robot_id), package_root()
-    if entry is None or not entry.meshes or root is None:
+    if entry is None or not entry.curated or root is None:
         return {}
     files: dict[str, Path] = {}
     for uri in visual_mesh_uris(entry.path):

@@ -46,7 +46,7 @@ def test_every_urdf_the_package_ships_is_a_built_in_or_refused_with_a_reason() -
 def test_the_curated_arms_are_unchanged_and_the_others_follow_the_naming_rule() -> None:
     for name, rel, tip, description in CURATED:
         entry = catalog()[name]
-        assert (entry.source, entry.tip_frame, entry.description, entry.meshes) == ("urdf", tip, description, True)
+        assert (entry.source, entry.tip_frame, entry.description, entry.curated) == ("urdf", tip, description, True)
         assert entry.path.as_posix().endswith(rel)
     others = {e["file"]: e for e in manifest()["robots"] if not e["curated"]}
     by_file = {f: e["name"] for f, e in others.items()}
@@ -58,7 +58,7 @@ def test_the_curated_arms_are_unchanged_and_the_others_follow_the_naming_rule() 
     assert by_file["alexander_description/urdf/alexander_v1.lowerBodyOnly.urdf"] == "alexander_v1_lowerbodyonly"
     assert catalog_names(["a_description/urdf/ur5.urdf"], {"ur5"}) == {"a_description/urdf/ur5.urdf": "a_ur5"}
     for entry in others.values():
-        assert entry["description"].endswith(f"(example-robot-data {entry['file']})") and not catalog()[entry["name"]].meshes
+        assert entry["description"].endswith(f"(example-robot-data {entry['file']})") and not catalog()[entry["name"]].curated
     assert others["tiago_pro_description/robots/tiago_pro.urdf"]["tip_frame"] == "arm_right_tool_link"  # a tool frame
     assert others["go1_description/urdf/go1.urdf"]["tip_frame"] == "RR_foot"  # else the deepest frame
 

@@ -38,12 +38,12 @@ def test_srdf_named_poses_put_the_preferred_names_first() -> None:
 def test_only_the_curated_arms_serve_meshes() -> None:
     """The other example-robot-data robots' visual meshes would add ~204 MB to the image (329 files, measured with
     scripts/prune_meshes.py's kept_files): they are pruned there and served nowhere, so every environment agrees."""
-    with_meshes = {n for n, e in catalog().items() if e.meshes}
+    with_meshes = {n for n, e in catalog().items() if e.curated}
     assert len(with_meshes) == 16 and {"ur5", "panda", "pr2", "baxter"} <= with_meshes
     assert all(catalog()[n].source == "urdf" for n in with_meshes)
     for name in ("go1", "talos_reduced", "ur3_gripper"):
         entry = catalog()[name]
-        assert not entry.meshes and visual_mesh_uris(entry.path), name  # its URDF names meshes; none is served
+        assert not entry.curated and visual_mesh_uris(entry.path), name  # its URDF names meshes; none is served
         assert mesh_files(name) == {}
     assert all(mesh_files(n) for n in with_meshes)
 
@@ -55,7 +55,7 @@ def test_the_dockerfile_keeps_the_meshes_of_every_built_in_urdf() -> None:
     listed = set(re.findall(r"[\w-]+/(?:urdf|robots)/[\w-]+\.urdf", text))
     root = example_robot_data_dir()
     assert root is not None
-    built_in = {str(e.path.relative_to(root)) for e in catalog().values() if e.meshes}
+    built_in = {str(e.path.relative_to(root)) for e in catalog().values() if e.curated}
     assert listed == built_in
     assert "scripts/prune_meshes.py" in (ROOT / ".dockerignore").read_text()
     sys.path.insert(0, str(ROOT / "scripts"))

@@ -254,3 +254,19 @@ def test_many_joints_fit_a_1366_window(opened: Any, robot: str) -> None:
     p.no_horizontal_scroll()
     scroll = p.page.eval_on_selector(".jacobian-scroll", "e => [e.scrollWidth, e.clientWidth]")
     assert scroll[0] > scroll[1]  # the table is wider than its panel, and scrolls there
+
+
+@pytest.mark.parametrize("robot", ["go1", "tiago"])
+def test_a_built_in_whose_meshes_are_not_shipped_draws_its_link_frames(opened: Any, robot: str) -> None:
+    """Only the curated arms' meshes are shipped (tests/registry/test_visual.py): the other built-ins open with the
+    meshes box disabled and capsules on their link frames; no mesh is asked for and nothing fails (Page.close
+    asserts no console error). tiago: 48 joints in a 1366 window."""
+    p = opened(robot)
+    p.page.wait_for_selector("#jacobian tr")
+    summary = httpx.get(f"{p.server.url}/robots/{robot}").json()
+    assert summary["has_meshes"] is False and p.page.is_disabled("#meshes")
+    assert p.hook("meshes()") == 0 and p.hook("meshFiles()") == 0
+    assert p.hook("linkMatrix(a)", summary["tip_frame"]) is not None
+    assert_tip_axes_at_fk(p, summary["tip_frame"])
+    p.no_horizontal_scroll()
+    p.shoot(f"no-meshes-{robot}")

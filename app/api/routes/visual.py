@@ -69,7 +69,7 @@ def _no_visual(robot_id: str) -> NotFound:
     if entry is not None:
         return NotFound(
             f"built-in robot {robot_id!r} has no meshes to serve: only the curated arms' meshes are shipped "
-            f"({', '.join(n for n, e in catalog().items() if e.meshes)}); its URDF is at /robots/{robot_id}/urdf, "
+            f"({', '.join(n for n, e in catalog().items() if e.curated)}); its URDF is at /robots/{robot_id}/urdf, "
             "and the page draws it as link frames"
         )
     return NotFound(
