@@ -62,7 +62,8 @@ def assert_within_limits(name: str, q: list[float]) -> None:
 # ----------------------------------------------------------------------------- round trips
 @pytest.mark.parametrize("name", BUILTINS)
 def test_round_trip_on_every_builtin_robot(client: TestClient, name: str) -> None:
-    """Random q within the limits → reference FK → IK (full pose, default seed, joint limits) → reference FK."""
+    """Random q within the limits → reference FK → IK (full pose, default seed, joint limits) → reference FK.
+    Every built-in: the example-robot-data quadrupeds and humanoids (a foot or a hand as tip) converge too."""
     robot = builtin(name)
     rng = np.random.default_rng(sum(map(ord, name)))
     targets = [reference_pose(name, random_q(robot, rng)) for _ in range(3)]

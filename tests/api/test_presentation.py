@@ -1,4 +1,6 @@
-"""The robot summary's task space, task rows and opening pose (what the page starts from)."""
+"""The robot summary's task space, task rows and opening pose (what the page starts from).
+
+The opening-pose guarantee is checked on every built-in (66, cheap: one summary and one conditioning each)."""
 
 from __future__ import annotations
 
