@@ -44,13 +44,17 @@ def assert_same(a: ik.IKResult, b: ik.IKResult) -> None:
     assert a.reason == b.reason
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_a_split_batch_answers_what_one_thread_answers(workers: int) -> None:
-    robot = builtin("z1")
+@pytest.mark.parametrize(("name", "workers", "by_name"), [("z1", 1, False), ("z1", 2, False), ("panda", 1, True)])
+def test_a_split_batch_answers_what_one_thread_answers(name: str, workers: int, by_name: bool) -> None:
+    """z1 goes to the workers as its pickled model; panda (a mimic finger: its pickle would not restore) by its
+    catalog name, rebuilt there from the same file."""
+    robot = builtin(name)
     problem = batch(robot, 300)
     processes = parallel.IKProcesses(workers, 60)
+    builtin_name = name if by_name else None
     try:
-        started(processes, robot, problem)
+        processes.solve(robot, problem, builtin_name)  # starts the pool in the background
+        assert processes._ready.wait(60), "the worker processes did not start"
         calls: list[int] = []
         real = parallel._solve_part  # the parts really go out: count them on the way (in this process)
         submitted = processes._pool.submit  # type: ignore[union-attr]
@@ -60,10 +64,11 @@ def test_a_split_batch_answers_what_one_thread_answers(workers: int) -> None:
             return submitted(fn, *args)
 
         processes._pool.submit = counting  # type: ignore[union-attr,method-assign]
-        split = processes.solve(robot, problem)
+        processes._alone_until = 0.0  # whatever this busy machine made of the first batch
+        split = processes.solve(robot, problem, builtin_name)
         assert len(calls) == workers and sum(calls) < 300 and real is parallel._solve_part
         assert_same(split, ik.solve(robot, problem))
-        chain = reference_chain("z1")  # and the answers are right: the textbook FK of each q is its target
+        chain = reference_chain(name)  # and the answers are right: the textbook FK of each q is its target
         for q, target, ok in zip(split.Q[:40], problem.targets[:40], split.success[:40], strict=True):
             if ok:
                 np.testing.assert_allclose(forward_kinematics(chain, q)[robot.tip_frame][:3, 3], target[:3, 3], atol=1.01e-6)
@@ -80,7 +85,7 @@ def test_small_batches_mimic_joints_and_no_workers_stay_in_the_thread() -> None:
     on = parallel.IKProcesses(1, 60)
     on.solve(robot, batch(robot, parallel.SPLIT_MIN - 1))
     assert on._pool is None  # too small to share: no pool was even started
-    panda = builtin("panda")  # its fingers: one mimics the other
+    panda = builtin("panda")  # its fingers: one mimics the other; not a built-in by name here (a loaded copy)
     assert not parallel.splittable(panda) and parallel.splittable(robot)
     on.solve(panda, batch(panda, parallel.SPLIT_MIN))
     assert on._pool is None

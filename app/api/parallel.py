@@ -10,9 +10,10 @@ the workers start. Sharing pays only when a core is idle: when the thread's own 
 it), batches are solved in the thread alone for ``ALONE_SECONDS`` before sharing is tried again. A worker
 that fails, or takes longer than the request may, leaves its part to the thread and the pool is made again
 on a later batch. Workers are forked from a clean forkserver process, never from
-the threaded server; each part carries the robot as its pickled Pinocchio model (18–80 kB for the built-ins),
-and a worker keeps the last ``WORKER_ROBOTS`` it rebuilt. A model with mimic joints is always solved in the
-thread: Pinocchio 4.1 restores a pickled mimic joint without its link to the joint it follows (a segfault).
+the threaded server; each part carries the robot as its pickled Pinocchio model (18–80 kB for the built-in arms),
+and a worker keeps the last ``WORKER_ROBOTS`` it rebuilt; a built-in is rebuilt from its catalog entry instead.
+A loaded model with mimic joints is always solved in the thread: Pinocchio 4.1 restores a pickled mimic joint
+without its link to the joint it follows (a segfault).
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ import pinocchio as pin
 
 from ..kinematics import ik
 from ..kinematics.robot import Robot
+from ..registry.catalog import catalog
+from ..registry.registry import Registry
 
 SPLIT_MIN = 128  # targets: below this a batch is solved in the thread (a part costs ~1 ms to send and collect)
 WORKER_ROBOTS = 4  # robots a worker keeps rebuilt
@@ -56,20 +59,22 @@ class IKProcesses:
         self._ready = threading.Event()
         self._alone_until = 0.0  # time.monotonic() before which batches are not shared (no idle core last time)
 
-    def solve(self, robot: Robot, problem: ik.IKProblem) -> ik.IKResult:
-        """:func:`app.kinematics.ik.solve`, its targets shared with the workers when there are enough of them."""
+    def solve(self, robot: Robot, problem: ik.IKProblem, builtin: str | None = None) -> ik.IKResult:
+        """:func:`app.kinematics.ik.solve`, its targets shared with the workers when there are enough of them;
+        ``builtin`` names the catalog entry the robot is (a worker then builds it from the same file)."""
         B = len(problem.targets)
-        if self.processes == 0 or B < SPLIT_MIN or not splittable(robot) or time.monotonic() < self._alone_until:
+        if self.processes == 0 or B < SPLIT_MIN or time.monotonic() < self._alone_until:
             return ik.solve(robot, problem)
-        pool = self._started()
-        if pool is None:
+        recipe = _recipe(robot, builtin)
+        pool = None if recipe is None else self._started()
+        if pool is None or recipe is None:
             return ik.solve(robot, problem)
+        key, recipe_bytes = recipe
         bounds = np.linspace(0, B, self.processes + 2).round().astype(int)
-        key, recipe = _recipe(robot)
         sent: list[tuple[int, int, Future[ik.IKResult] | None]] = []
         for lo, hi in zip(bounds[1:-1], bounds[2:], strict=True):
             try:
-                sent.append((lo, hi, pool.submit(_solve_part, key, recipe, ik.part(problem, lo, hi))))
+                sent.append((lo, hi, pool.submit(_solve_part, key, recipe_bytes, ik.part(problem, lo, hi))))
             except RuntimeError as exc:  # a broken or shut-down pool
                 self._lost(pool, exc)
                 sent.append((lo, hi, None))
@@ -143,11 +148,16 @@ def splittable(robot: Robot) -> bool:
 _RECIPES: weakref.WeakKeyDictionary[Robot, tuple[str, bytes]] = weakref.WeakKeyDictionary()
 
 
-def _recipe(robot: Robot) -> tuple[str, bytes]:
-    """(digest, pickle) of what a worker rebuilds the robot from, made once per robot."""
+def _recipe(robot: Robot, builtin: str | None) -> tuple[str, bytes] | None:
+    """(key, pickle) of what a worker rebuilds the robot from, made once per robot: a built-in's catalog name,
+    else the pickled model; None for a model that does not survive pickling."""
+    if builtin is not None and builtin in catalog():
+        return f"builtin:{builtin}", pickle.dumps(("builtin", builtin))
     found = _RECIPES.get(robot)
     if found is None:
-        recipe = pickle.dumps((robot.model, robot.name, robot.source, robot.tip_frame))
+        if not splittable(robot):
+            return None
+        recipe = pickle.dumps(("model", (robot.model, robot.name, robot.source, robot.tip_frame)))
         found = _RECIPES[robot] = (hashlib.sha256(recipe).hexdigest(), recipe)
     return found
 
@@ -188,9 +198,13 @@ def _running(pid: int) -> bool:
 def _solve_part(key: str, recipe: bytes, problem: ik.IKProblem) -> ik.IKResult:
     robot = _ROBOTS.pop(key, None)
     if robot is None:
-        model, name, source, tip_frame = pickle.loads(recipe)
-        assert isinstance(model, pin.Model)
-        robot = Robot(model, name=name, source=source, tip_frame=tip_frame)
+        kind, what = pickle.loads(recipe)
+        if kind == "builtin":
+            robot = Registry.build_entry(catalog()[what])
+        else:
+            model, name, source, tip_frame = what
+            assert isinstance(model, pin.Model)
+            robot = Robot(model, name=name, source=source, tip_frame=tip_frame)
     _ROBOTS[key] = robot
     while len(_ROBOTS) > WORKER_ROBOTS:
         _ROBOTS.popitem(last=False)

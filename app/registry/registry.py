@@ -132,10 +132,11 @@ class Registry:
         entry = catalog().get(name)
         if entry is None:
             raise unknown("built-in robot", name, catalog())
-        return self._cached(name, lambda: self._build_entry(entry))
+        return self._cached(name, lambda: self.build_entry(entry))
 
     @staticmethod
-    def _build_entry(entry: CatalogEntry) -> Robot:
+    def build_entry(entry: CatalogEntry) -> Robot:
+        """The robot of a catalog entry, built from its file."""
         if entry.source == "dh":
             return build_dh_robot(DHTable.model_validate_json(entry.path.read_bytes()))
         return build_urdf_robot(entry.path.read_bytes(), name=entry.name, tip_frame=entry.tip_frame, limits=BUILTIN_LIMITS)

@@ -176,6 +176,7 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
             estimate = replace(estimate, compute_us=cost.POSE_US)
 
     processes: IKProcesses = request.app.state.ik_processes
+    builtin = request.path_params.get("robot_id")  # a catalog name, when it is one (a worker builds it by name)
 
     def compute() -> Answer:
         if path:
@@ -183,7 +184,7 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
         elif B == 1:
             res = ik.solve(robot, problem, first)
         else:
-            res = processes.solve(robot, problem)  # shared with the worker processes when the batch is large
+            res = processes.solve(robot, problem, builtin)  # shared with the worker processes when the batch is large
         fields = {
             "q": res.Q,
             "success": res.success.tolist(),
