@@ -126,7 +126,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         logging.getLogger("kinserve").setLevel(settings.log_level.upper())
         tune_gc()
         yield
-        app.state.ik_processes.shutdown()
 
     app = FastAPI(
         title="kinserve",
@@ -151,7 +150,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.registry = registry
     app.state.settings = settings
-    app.state.ik_processes = IKProcesses(settings.ik_processes, 2 * settings.max_compute_seconds + 5)  # started on first use
+    app.state.ik_processes = IKProcesses.shared(settings.ik_processes, 2 * settings.max_compute_seconds + 5)  # started on first use
     metrics.watch_cache(registry.cache_info)
 
     @app.exception_handler(KinserveError)

@@ -190,3 +190,31 @@ def test_sharing_pauses_when_no_core_is_idle(monkeypatch: pytest.MonkeyPatch) ->
     pool.submit = lambda *args: submitted.append(args)  # type: ignore[method-assign,assignment,return-value]
     processes.solve(robot, problem)
     assert submitted == []  # paused: nothing was sent
+
+
+def test_a_stopped_server_takes_its_workers_with_it(tmp_path: Path) -> None:
+    """SIGTERM (uvicorn's graceful stop, as `docker stop` sends): the server exits and its workers with it."""
+    robot = builtin("ur5")
+    body = {"targets": [{"matrix": m} for m in batch(robot, 200).targets.tolist()]}
+    with live_server(tmp_path, env={"KINSERVE_IK_PROCESSES": "1"}) as server:
+        with httpx.Client(base_url=server.url, timeout=60) as client:
+            assert client.post("/robots/ur5/ik", json=body).status_code == 200
+            deadline = time.monotonic() + 60
+            while not worker_pids(server.pid) and time.monotonic() < deadline:
+                time.sleep(0.2)
+            workers = worker_pids(server.pid)
+            assert workers, "no worker process started"
+    # live_server has sent SIGTERM and waited for the server to exit
+    deadline = time.monotonic() + 10
+    while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(_alive(pid) for pid in workers), "a worker process outlived its stopped server"
+
+
+def test_every_app_of_a_process_shares_one_pool(tmp_path: Path) -> None:
+    from app.config import Settings
+    from app.main import create_app
+
+    a, b = (create_app(Settings(ik_processes=1, data_dir=tmp_path / name)) for name in "ab")
+    assert a.state.ik_processes is b.state.ik_processes  # a test suite's hundreds of apps: one pool of workers
+    assert create_app(Settings(ik_processes=0, data_dir=tmp_path / "c")).state.ik_processes is not a.state.ik_processes

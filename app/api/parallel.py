@@ -49,7 +49,18 @@ log = logging.getLogger("kinserve")
 
 
 class IKProcesses:
-    """The worker processes of one app (none when ``processes`` is 0); thread-safe."""
+    """A pool of worker processes (none when ``processes`` is 0); thread-safe. :meth:`shared` gives every app of a
+    server process the same one, so however many apps a process makes (a test suite makes hundreds), it runs at
+    most ``processes`` workers; they stop when the process exits (or within a second of its death)."""
+
+    @classmethod
+    def shared(cls, processes: int, deadline_seconds: float) -> IKProcesses:
+        """The process-wide pool for these settings."""
+        with _SHARED_LOCK:
+            found = _SHARED.get((processes, deadline_seconds))
+            if found is None:
+                found = _SHARED[(processes, deadline_seconds)] = cls(processes, deadline_seconds)
+            return found
 
     def __init__(self, processes: int, deadline_seconds: float) -> None:
         self.processes = processes
@@ -88,7 +99,8 @@ class IKProcesses:
         return ik.IKResult.joined(results)
 
     def shutdown(self) -> None:
-        """Stop the workers (the app is stopping): parts not started are cancelled, a running one is finished."""
+        """Stop the workers (tests; a server's shared pool stops when the process exits): parts not started are
+        cancelled, a running one is finished."""
         with self._lock:
             pool, self._pool = self._pool, None
             self._ready.clear()
@@ -138,6 +150,10 @@ class IKProcesses:
         for process in list(getattr(pool, "_processes", {}).values()):  # a hung worker would never exit by itself
             process.terminate()
         pool.shutdown(wait=False, cancel_futures=True)
+
+
+_SHARED: dict[tuple[int, float], IKProcesses] = {}
+_SHARED_LOCK = threading.Lock()
 
 
 def splittable(robot: Robot) -> bool:
