@@ -8,6 +8,7 @@ import signal
 import subprocess
 import time
 from concurrent.futures import Future
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
@@ -94,12 +95,13 @@ def test_small_batches_mimic_joints_and_no_workers_stay_in_the_thread() -> None:
 class FailingPool:
     """Stands in for a pool whose workers died: every part fails, as a BrokenProcessPool would."""
 
-    def __init__(self) -> None:
+    def __init__(self, error: Exception | None = None) -> None:
         self.shut = False
+        self.error = error or BrokenProcessPool("a worker died")
 
     def submit(self, fn: Any, *args: Any) -> Future[Any]:
         future: Future[Any] = Future()
-        future.set_exception(RuntimeError("a worker died"))
+        future.set_exception(self.error)
         return future
 
     def shutdown(self, wait: bool = True, cancel_futures: bool = False) -> None:
@@ -115,6 +117,17 @@ def test_a_failed_worker_leaves_its_part_to_the_thread() -> None:
     processes._ready.set()
     assert_same(processes.solve(robot, problem), ik.solve(robot, problem))
     assert pool.shut and processes._pool is None and not processes._ready.is_set()  # made again on a later batch
+
+
+def test_a_part_that_raises_is_solved_again_in_the_thread_and_the_pool_kept() -> None:
+    robot = builtin("ur5")
+    problem = batch(robot, 200)
+    processes = parallel.IKProcesses(1, 60)
+    pool = FailingPool(ValueError("the part's own error"))
+    processes._pool = pool  # type: ignore[assignment]
+    processes._ready.set()
+    assert_same(processes.solve(robot, problem), ik.solve(robot, problem))
+    assert not pool.shut and processes._pool is pool
 
 
 def worker_pids(server_pid: int) -> set[int]:

@@ -28,6 +28,7 @@ import time
 import weakref
 from collections import OrderedDict
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import numpy as np
@@ -136,8 +137,10 @@ class IKProcesses:
             return None
         try:
             return future.result(timeout=self.deadline_seconds)
-        except Exception as exc:  # noqa: BLE001  (a worker's failure is the thread's work, never the client's error)
+        except (BrokenProcessPool, TimeoutError) as exc:  # a worker died or hung: give up the pool
             self._lost(pool, exc)
+            return None
+        except Exception:  # noqa: BLE001  (the part itself raised: the thread solves it again and says why)
             return None
 
     def _lost(self, pool: ProcessPoolExecutor, exc: BaseException) -> None:
