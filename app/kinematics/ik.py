@@ -350,7 +350,9 @@ class _Evaluator:
         e[:, 3:] = log3(self.R_T[t] @ np.swapaxes(R, 1, 2))
         if self.angular.any():
             J[:, 3:] = jlog3(e[:, 3:]) @ J[:, 3:]
-        return p, R, e, J if self.every_row else J[:, self.rows]
+        # np.take, not J[:, rows]: a fancy index lays the result out with a row stride of the batch size, and the
+        # batched matmuls of a step round differently by layout (a target's answer would depend on its batch)
+        return p, R, e, J if self.every_row else J.take(self.rows, axis=1)
 
     def norms(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(position error, orientation error): norms of the selected linear and angular components."""
@@ -467,7 +469,7 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
         t = lanes.target
         p, R, e, A = evaluate(lanes.Q, t)
         pe, oe = evaluate.norms(e)
-        e_sel = e if evaluate.every_row else e[:, rows]
+        e_sel = e if evaluate.every_row else e.take(rows, axis=1)  # C order whatever the batch (see _Evaluator)
         score = np.einsum("bi,bi->b", e_sel, e_sel)
         done = (pe <= tol_p) & (oe <= tol_o)
         if problem.joint_limits:
@@ -660,7 +662,7 @@ def _reasons(
     if failed.size == 0:
         return reasons
     _, _, e, A = evaluate(Q[failed], failed)
-    e = e[:, evaluate.rows]
+    e = e.take(evaluate.rows, axis=1)
     g = (np.swapaxes(A, 1, 2) @ e[:, :, None])[:, :, 0]  # the unconstrained descent direction Aᵀe
     q = Q[failed]
     blocked = np.zeros((len(success), Q.shape[1]), dtype=bool)
