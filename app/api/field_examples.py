@@ -69,6 +69,30 @@ PAYLOAD = {"mass": 2.0, "com": [0.0, 0.0, 0.05], "inertia": [[0.01, 0, 0], [0, 0
 DH_LINK = {"type": "revolute", "a": 0.4318, "alpha": 0.0, "d": 0.0, "theta": 0.0, "offset": 0.0, "qlim": [-0.7854, 3.927]}
 URDF = '<robot name="one"><link name="base"/><link name="arm"/><joint name="j1" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint></robot>'
 
+ELLIPSOID = {  # /conditioning at Q: the 6×6 Jacobian's singular values and left singular vectors (columns)
+    "radii": SIGMA,
+    "axes": [
+        [-0.0253, 0.0025, 0.27, 0.0328, -0.9616, 0.025],
+        [0.1668, -0.3193, -0.0034, -0.0797, -0.033, -0.9289],
+        [-0.3482, -0.1062, 0.8524, 0.2679, 0.2557, -0.0612],
+        [0.3479, -0.7783, -0.0658, 0.4272, -0.0074, 0.2939],
+        [0.5612, 0.5299, 0.084, 0.6149, 0.0276, -0.1354],
+        [0.6437, -0.016, 0.4349, -0.6002, 0.089, 0.1678],
+    ],
+}
+TRANSLATION_ELLIPSOID = {  # /conditioning at Q with rows "translation"
+    "radii": [0.7689, 0.6535, 0.2331],
+    "axes": [[-0.3166, 0.1524, 0.9362], [-0.3518, 0.8978, -0.2651], [-0.8809, -0.4133, -0.2306]],
+}
+TOOL_TO_BASE = [  # /robots/ur5/transforms/twist at Q, tool0 → base_link, rigid
+    [-0.9611, 0.1977, 0.1928, -0.0227, 0.2375, -0.3567],
+    [0.2006, 0.0198, 0.9795, -0.4504, -0.5239, 0.1028],
+    [0.1898, 0.9801, -0.0587, 0.3611, -0.0373, 0.5445],
+    [0.0, 0.0, 0.0, -0.9611, 0.1977, 0.1928],
+    [0.0, 0.0, 0.0, 0.2006, 0.0198, 0.9795],
+    [0.0, 0.0, 0.0, 0.1898, 0.9801, -0.0587],
+]
+
 BY_NAME: dict[str, Any] = {
     # configurations, rates, torques (rad, m; per second; N·m, N)
     "q": Q,
@@ -133,7 +157,7 @@ BY_NAME: dict[str, Any] = {
     "manipulability": 0.025,
     "determinant": -0.025,
     "is_singular": False,
-    "ellipsoid": {"radii": SIGMA[:3], "axes": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]},
+    "ellipsoid": TRANSLATION_ELLIPSOID,
     "radii": SIGMA,
     "manipulability_gradient": [0.0, 0.011, 0.0122, -0.0038, 0.0808, 0.0],
     "singular_threshold": 1e-6,
@@ -210,7 +234,23 @@ BY_NAME: dict[str, Any] = {
     "input": "'x'",
 }
 
-BY_FIELD: dict[str, Any] = {  # where one name means another thing
+BY_FIELD: dict[str, Any] = {  # where one name means another thing (an answer's field named like a request's)
+    "InverseDynamicsAnswer.tau": [0.0, -39.1453, -15.6492, 0.0347, 0.0, 0.0],  # at rest at Q
+    "InverseVelocityAnswer.qdot": [0.0, 0.0, -0.2549, 0.2549, 0.0, 0.0],  # for 10 cm/s along world z at Q
+    "VelocityAnswer.twist": [-0.0249, 0.0605, 0.0, 0.0386, 0.1959, 0.0883],  # J·QDOT at Q
+    "TorquesAnswer.joint_wrenches": [  # 20 N along world y at tool0, at Q
+        [1.9967, 19.9001, 0.0, -5.1746, 0.5192, 12.1007],
+        [1.6801, 19.9001, 1.0788, -11.0389, 0.5192, 7.6147],
+        [0.0, 19.9001, 1.9967, -7.5633, -0.1949, 1.9422],
+        [-1.9569, 19.9001, -0.3967, -1.9516, -0.1949, -0.1482],
+        [4.0114, 19.5896, -0.3967, -1.8868, 0.3797, -0.3301],
+        [4.0114, 19.5896, -0.3967, -0.0326, 0.0, -0.3301],
+    ],
+    "ConditioningAnswer.ellipsoid": ELLIPSOID,
+    "RobotTransformAnswer.twist": [0.0193, 0.0979, -0.0059, 0.0, 0.0, 0.0],  # tool0's [0, 0, 0.1, 0, 0, 0] at base_link
+    "RobotTransformAnswer.wrench": [3.9535, 0.3967, 19.6013, 4.7505, -10.4789, -0.7461],  # tool0's [0, 20, 0, 0, 0, 0]
+    "RobotTransformAnswer.matrix": TOOL_TO_BASE,
+    "TransformAnswer.wrench": [0.0, 0.0, -9.81, -1.962, 0.981, 0.0],  # [0, 0, −9.81, 0, 0, 0] through POSE
     "ForwardDynamicsAnswer.qddot": [1.415, 9.274, 11.341, -20.371, 1.387, -0.151],
     "IKAnswer.q": [-0.022944, -0.047559, -1.838353, 0.315116, -1.570789, -1.59374],
     "IKTolerance.position": 1e-6,
@@ -221,15 +261,14 @@ BY_FIELD: dict[str, Any] = {  # where one name means another thing
     "ConditioningRequest.rows": "translation",
     "InverseVelocityRequest.axes": [True, True, True, False, False, False],
     "IKRequest.axes": [True, True, True, False, False, False],
-    "Ellipsoid.axes": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-    "Ellipsoid.radii": SIGMA[:3],
+    "Ellipsoid.axes": TRANSLATION_ELLIPSOID["axes"],
+    "Ellipsoid.radii": TRANSLATION_ELLIPSOID["radii"],
     "TwistTransformRequest.pose": POSE,
     "WrenchTransformRequest.pose": POSE,
     "TwistTransformRequest.twist": [0.1, 0.0, 0.0, 0.0, 0.0, 1.0],
     "WrenchTransformRequest.wrench": [0.0, 0.0, -9.81, 0.0, 0.0, 0.0],
     "TransformAnswer.twist": [0.2, 0.0, 0.0, 0.0, 0.0, 1.0],
     "TransformAnswer.matrix": TWIST_MATRIX,
-    "RobotTransformAnswer.matrix": TWIST_MATRIX,
     "PoseIn.matrix": [[1.0, 0.0, 0.0, 0.4], [0.0, -1.0, 0.0, 0.1], [0.0, 0.0, -1.0, 0.4], [0.0, 0.0, 0.0, 1.0]],
     "PoseIn.rotation": [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
     "PoseIn.translation": [0.4, 0.1, 0.4],

@@ -4,8 +4,11 @@ and asserts what shared/API.md asks for."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
+from fastapi.testclient import TestClient
 
 from app.kinematics import ik
 from app.kinematics.queries import frame_poses
@@ -39,3 +42,60 @@ def test_f1_ik_with_some_axes_answers_a_target_the_same_in_any_batch(name: str, 
     for field in RESULT_FIELDS:
         np.testing.assert_array_equal(getattr(split, field), getattr(whole, field), err_msg=field)
     assert split.reason == whole.reason
+
+
+# ----------------------------------------------------------------------------- OpenAPI field examples
+Q = [0.1, -1.0, 1.0, 0.2, 0.3, 0.0]
+QDOT = [0.1, 0.0, 0.0, 0.0, 0.0, 0.2]
+POSE = {"translation": [0.1, 0.2, 0.3], "rpy": [0.0, 0.0, 1.5708]}
+TOOL_TO_BASE = {"q": Q, "from_frame": "tool0", "to_frame": "base_link"}
+ANSWERED_BY = [  # (answer schema, the request its field examples answer, its fields that request answers)
+    ("FKAnswer", "/robots/ur5/fk", {"q": Q}, None),
+    ("JacobianAnswer", "/robots/ur5/jacobian", {"q": Q, "qdot": QDOT}, ("jacobian", "jacobian_dot")),
+    ("VelocityAnswer", "/robots/ur5/velocity", {"q": Q, "qdot": QDOT}, None),
+    ("InverseVelocityAnswer", "/robots/ur5/inverse-velocity", {"q": Q, "twist": [0, 0, 0.1, 0, 0, 0]}, None),
+    ("TorquesAnswer", "/robots/ur5/torques", {"q": Q, "wrench": [0, 20, 0, 0, 0, 0], "joint_wrenches": True}, None),
+    ("ConditioningAnswer", "/robots/ur5/conditioning", {"q": Q}, None),
+    ("InverseDynamicsAnswer", "/robots/ur5/inverse-dynamics", {"q": Q}, None),
+    ("MassMatrixAnswer", "/robots/ur5/mass-matrix", {"q": Q}, None),
+    ("DynamicsTermsAnswer", "/robots/ur5/dynamics-terms", {"q": Q, "qdot": QDOT}, None),
+    ("ForwardDynamicsAnswer", "/robots/ur5/forward-dynamics", {"q": Q, "tau": [0] * 6}, None),
+    ("RobotTransformAnswer", "/robots/ur5/transforms/twist", {**TOOL_TO_BASE, "twist": [0, 0, 0.1, 0, 0, 0]}, ("twist", "matrix")),
+    ("RobotTransformAnswer", "/robots/ur5/transforms/wrench", {**TOOL_TO_BASE, "wrench": [0, 20, 0, 0, 0, 0]}, ("wrench",)),
+    ("TransformAnswer", "/transforms/twist", {"pose": POSE, "twist": [0.1, 0, 0, 0, 0, 1]}, ("twist", "matrix")),
+    ("TransformAnswer", "/transforms/wrench", {"pose": POSE, "wrench": [0, 0, -9.81, 0, 0, 0]}, ("wrench",)),
+]
+
+
+def _numbers(value: object) -> list[float]:
+    """The numbers of a JSON value in document order (dict values by key), for comparing examples with answers."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return []
+    if isinstance(value, int | float):
+        return [float(value)]
+    if isinstance(value, dict):
+        return [x for k in sorted(value) for x in _numbers(value[k])]
+    assert isinstance(value, list)
+    return [x for v in value for x in _numbers(v)]
+
+
+@pytest.mark.parametrize(("schema_name", "path", "body", "fields"), ANSWERED_BY, ids=[f"{a[0]}:{a[1]}" for a in ANSWERED_BY])
+def test_f2_answer_field_examples_are_the_ur5_answers_they_claim(client: TestClient, schema_name: str, path: str, body: dict[str, Any], fields: tuple[str, ...] | None) -> None:
+    """F2: app/api/field_examples.py says its values "are those of the built-in UR5 at q = [0.1, −1.0, 1.0, 0.2,
+    0.3, 0.0] rad (rounded)", but answers' fields were looked up by name and got the *request* field of that name:
+    InverseDynamicsAnswer.tau showed /torques' Jᵀ·F (12.1007, …; the answer at rest is 0, −39.1453, …),
+    InverseVelocityAnswer.qdot the request's joint rates, VelocityAnswer.twist and RobotTransformAnswer.twist/
+    wrench the request's vectors, TransformAnswer.wrench a /torques wrench, the ellipsoid 3 of 6 radii and
+    identity axes, joint_wrenches the first joint's row six times, RobotTransformAnswer.matrix the adjoint of
+    a made-up pose. Each example must be the answer (to its 4 printed decimals) of the request it documents."""
+    properties = client.get("/openapi.json").json()["components"]["schemas"][schema_name]["properties"]
+    answer = client.post(path, json=body)
+    assert answer.status_code == 200, answer.text
+    got = answer.json()
+    wrong = []
+    for field in fields or tuple(properties):
+        example = properties[field]["examples"][0]
+        expected, actual = _numbers(example), _numbers(got[field])
+        if expected and (len(expected) != len(actual) or not np.allclose(expected, actual, rtol=1e-3, atol=1e-3)):
+            wrong.append(f"{field}: example {str(example)[:80]}, answer {str(got[field])[:80]}")
+    assert wrong == []
