@@ -542,7 +542,7 @@ def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limi
     # joint values are Pinocchio's q unless a joint is continuous (cos, sin) or a coordinate is elsewhere
     direct = model.nq == robot.dof and all(j.idx_q == k for k, j in enumerate(robot.joints))
     bounded = limits.lower + AT_LIMIT, limits.upper - AT_LIMIT
-    best_score, since, steps = np.inf, 0, 0
+    best_score, reference, since, steps = np.inf, np.inf, 0, 0
     best = (q, np.eye(3), np.zeros(3), np.zeros(6))
     e = np.empty(6)
     with robot.data() as data:
@@ -557,7 +557,9 @@ def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limi
             done = math.hypot(*e_lin) <= tol_p and math.hypot(*e_ang) <= tol_o  # hypot: no square underflows (1e-200 m)
             if done or score < best_score or steps == 0:  # the first evaluation is the best so far, even at inf
                 best = (q.copy(), R, p, e.copy())
-            if done or steps >= problem.max_iterations or (since := 0 if score < best_score * (1.0 - PROGRESS) else since + 1) >= STALL:
+            if not done:  # progress as the batch loop counts it: against the last score that gained, not the lowest
+                reference, since = (score, 0) if score < reference * (1.0 - PROGRESS) else (reference, since + 1)
+            if done or steps >= problem.max_iterations or since >= STALL:
                 q_best, R_best, p_best, e_best = best
                 T = np.eye(4)
                 T[:3, :3], T[:3, 3] = R_best, p_best

@@ -99,3 +99,26 @@ def test_f2_answer_field_examples_are_the_ur5_answers_they_claim(client: TestCli
         if expected and (len(expected) != len(actual) or not np.allclose(expected, actual, rtol=1e-3, atol=1e-3)):
             wrong.append(f"{field}: example {str(example)[:80]}, answer {str(got[field])[:80]}")
     assert wrong == []
+
+
+# ----------------------------------------------------------------------------- a single target's scalar first attempt
+def test_f3_a_single_targets_first_attempt_stops_where_the_batch_loop_stops() -> None:
+    """F3: a single target's first attempt runs in scalar code (`_scalar_attempt`), documented as "the same steps as
+    the batch loop", but it measured stalling against the lowest score so far while the batch loop measures it
+    against the last score that gained PROGRESS: on z1, first attempts stopped after 8/11/13/9 steps alone and
+    10/14/29/11 in a batch (q up to 0.93 rad apart), so `targets: [T]` and `targets: [T, U]` answered T with
+    different iterations, errors and reasons, against the IK docs ("it gets the same answer whatever else the
+    batch holds"). The steps must be the batch loop's (q equal up to rounding)."""
+    robot = builtin("z1")
+    fid = robot.frame_id(robot.tip_frame)
+    rng = np.random.default_rng(3)
+    n = 120
+    targets = frame_poses(robot, np.stack([random_q(robot, rng) for _ in range(n)]), [fid])[:, 0]
+    targets[::4, :3, 3] += 0.3  # a quarter out of reach: their first attempts stall
+    seeds = np.tile(ik.Limits.of(robot).middle(), (n, 1))
+    ones = np.ones(6, dtype=bool)
+    pairs = ik.solve(robot, ik.IKProblem(fid, None, np.repeat(targets, 2, axis=0), np.repeat(seeds, 2, axis=0), ones, 1e-6, 1e-6, 30, 0, True, 9))
+    for k in range(n):
+        alone = ik.first_attempt(robot, ik.IKProblem(fid, None, targets[k : k + 1], seeds[k : k + 1], ones, 1e-6, 1e-6, 30, 0, True, 9))
+        assert (k, alone.steps, alone.success) == (k, pairs.iterations[2 * k], pairs.success[2 * k])
+        np.testing.assert_allclose(alone.q, pairs.Q[2 * k], atol=1e-9, err_msg=f"target {k}")
