@@ -4,6 +4,7 @@ and asserts what shared/API.md asks for."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -12,6 +13,8 @@ from fastapi.testclient import TestClient
 
 from app.kinematics import ik
 from app.kinematics.queries import frame_poses
+from app.registry.registry import Registry, model_bytes
+from app.registry.sources import DHTable
 from tests.conftest import builtin, random_q
 
 RESULT_FIELDS = ("Q", "success", "position_error", "orientation_error", "iterations", "attempts", "poses")
@@ -122,3 +125,20 @@ def test_f3_a_single_targets_first_attempt_stops_where_the_batch_loop_stops() ->
         alone = ik.first_attempt(robot, ik.IKProblem(fid, None, targets[k : k + 1], seeds[k : k + 1], ones, 1e-6, 1e-6, 30, 0, True, 9))
         assert (k, alone.steps, alone.success) == (k, pairs.iterations[2 * k], pairs.success[2 * k])
         np.testing.assert_allclose(alone.q, pairs.Q[2 * k], atol=1e-9, err_msg=f"target {k}")
+
+
+# ----------------------------------------------------------------------------- memory
+@pytest.mark.xfail(strict=True, reason="F4 open: counting TABLE_FRAMES tables per robot refuses a 2-link robot under a 1 MiB cache (tests/registry/test_cache.py); the lead's call")
+def test_f4_the_model_cache_counts_the_ik_seed_tables_a_robot_holds(tmp_path: Path) -> None:
+    """F4: each robot keeps up to TABLE_FRAMES IK seed tables (1024 configurations and frame poses each, built by
+    restarts for the frames asked), kept as long as the robot is, but the model cache (KINSERVE_MODEL_CACHE_BYTES)
+    sized a robot by its model alone: a 1-joint DH robot is counted 276 kB and its 8 tables hold 330 kB more, a
+    6-joint one 0.91 MB and 1.2 MB more, so a cache of small robots IK'd at several frames took over twice its
+    budget. A robot's size must cover the tables it may build."""
+    registry = Registry(tmp_path / "data")
+    table = DHTable.model_validate({"name": "one", "convention": "standard", "links": [{"type": "revolute", "a": 0.3, "alpha": 0.0}]})
+    robot = registry.load_dh(table)[1]
+    frames = robot.frames[: ik.TABLE_FRAMES]
+    tables = [ik.SeedTable.of(robot, robot.frame_ids[f]) for f in frames]
+    held = sum(t.Q.nbytes + t.p.nbytes + t.R.nbytes for t in tables) * ik.TABLE_FRAMES // len(tables)
+    assert registry.robot_bytes(robot) >= model_bytes(robot.model) + held
