@@ -350,7 +350,9 @@ class _Evaluator:
         e[:, 3:] = log3(self.R_T[t] @ np.swapaxes(R, 1, 2))
         if self.angular.any():
             J[:, 3:] = jlog3(e[:, 3:]) @ J[:, 3:]
-        return p, R, e, J if self.every_row else J[:, self.rows]
+        # np.take, not J[:, rows]: a fancy index lays the result out with a row stride of the batch size, and the
+        # batched matmuls of a step round differently by layout (a target's answer would depend on its batch)
+        return p, R, e, J if self.every_row else J.take(self.rows, axis=1)
 
     def norms(self, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(position error, orientation error): norms of the selected linear and angular components."""
@@ -467,7 +469,7 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
         t = lanes.target
         p, R, e, A = evaluate(lanes.Q, t)
         pe, oe = evaluate.norms(e)
-        e_sel = e if evaluate.every_row else e[:, rows]
+        e_sel = e if evaluate.every_row else e.take(rows, axis=1)  # C order whatever the batch (see _Evaluator)
         score = np.einsum("bi,bi->b", e_sel, e_sel)
         done = (pe <= tol_p) & (oe <= tol_o)
         if problem.joint_limits:
@@ -540,7 +542,7 @@ def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limi
     # joint values are Pinocchio's q unless a joint is continuous (cos, sin) or a coordinate is elsewhere
     direct = model.nq == robot.dof and all(j.idx_q == k for k, j in enumerate(robot.joints))
     bounded = limits.lower + AT_LIMIT, limits.upper - AT_LIMIT
-    best_score, since, steps = np.inf, 0, 0
+    best_score, reference, since, steps = np.inf, np.inf, 0, 0
     best = (q, np.eye(3), np.zeros(3), np.zeros(6))
     e = np.empty(6)
     with robot.data() as data:
@@ -555,7 +557,9 @@ def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limi
             done = math.hypot(*e_lin) <= tol_p and math.hypot(*e_ang) <= tol_o  # hypot: no square underflows (1e-200 m)
             if done or score < best_score or steps == 0:  # the first evaluation is the best so far, even at inf
                 best = (q.copy(), R, p, e.copy())
-            if done or steps >= problem.max_iterations or (since := 0 if score < best_score * (1.0 - PROGRESS) else since + 1) >= STALL:
+            if not done:  # progress as the batch loop counts it: against the last score that gained, not the lowest
+                reference, since = (score, 0) if score < reference * (1.0 - PROGRESS) else (reference, since + 1)
+            if done or steps >= problem.max_iterations or since >= STALL:
                 q_best, R_best, p_best, e_best = best
                 T = np.eye(4)
                 T[:3, :3], T[:3, 3] = R_best, p_best
@@ -660,7 +664,7 @@ def _reasons(
     if failed.size == 0:
         return reasons
     _, _, e, A = evaluate(Q[failed], failed)
-    e = e[:, evaluate.rows]
+    e = e.take(evaluate.rows, axis=1)
     g = (np.swapaxes(A, 1, 2) @ e[:, :, None])[:, :, 0]  # the unconstrained descent direction Aᵀe
     q = Q[failed]
     blocked = np.zeros((len(success), Q.shape[1]), dtype=bool)
