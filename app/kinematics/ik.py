@@ -20,8 +20,8 @@ all at once; every later one at joint values that :func:`uniforms` derives from 
 target's number, the attempt's number), with as many running at once as the target has made (doubling,
 at most ``FANOUT``): an iteration costs little more for many attempts than for one, so a hard target
 takes few rounds. A target's starts and schedule depend on nothing else, so it gets the same answer in any
-batch (and a batch split across processes the same answers), and the same request the same answer, in
-every process. The first attempt starts at the seed, alone, so a redundant arm's answer is the
+batch of two or more (and a batch split across processes the same answers; a target alone runs its first
+attempt in scalar code, equal to rounding), and the same request the same answer, in every process. The first attempt starts at the seed, alone, so a redundant arm's answer is the
 minimum-norm path from it whenever that converges (at equal iterations the earliest attempt wins); joint
 values are held inside the limits at every step, a joint at a limit that the step pushes outwards dropping
 out of that step so the others take up the motion.
@@ -56,7 +56,7 @@ TWO_PI = 2.0 * np.pi
 FANOUT = 16  # most restarts of one target running at once: after its NEAREST table starts, as many as it has made
 TABLE_SIZE = 1024  # joint values drawn once per robot and frame whose frame poses rank restart starts (see SeedTable)
 TABLE_SEED = 0x6B696E73  # the table's generator ("kins"): the same table in every process, so every replica answers alike
-TABLE_FRAMES = 8  # tables kept per robot (the most recently built)
+TABLE_FRAMES = 2  # tables kept per robot (the most recently built: the tip and one other frame, say a tool's)
 NEAREST = 3  # a target's first restarts start at the table entries nearest its pose, the later ones at random
 ANGLE_LENGTH = 0.3  # m per rad: the weight of the rotation angle against the distance when ranking table entries
 NEAREST_CHUNK = 256  # targets ranked at once (a chunk × TABLE_SIZE distance matrix: 2 MiB)
@@ -264,7 +264,9 @@ class SeedTable:
         for start in range(0, len(targets), NEAREST_CHUNK):
             T = targets[start : start + NEAREST_CHUNK]
             F = np.concatenate([T[:, :3, 3] * axes[:3], T[:, :3, :3].reshape(len(T), 9)], axis=1)
-            d = c[None] - 2.0 * (F @ G.T)  # d² less the terms that are the same for every entry
+            if len(F) == 1:  # a lone row would go through gemv, which rounds otherwise than the gemm of a chunk
+                F = np.concatenate([F, F])
+            d = (c[None] - 2.0 * (F @ G.T))[: len(T)]  # d² less the terms that are the same for every entry
             k = out.shape[1]
             part = np.argpartition(d, k - 1, axis=1)[:, :k]
             order = np.argsort(np.take_along_axis(d, part, axis=1), axis=1, kind="stable")
@@ -275,11 +277,16 @@ class SeedTable:
 _TABLES: weakref.WeakKeyDictionary[Robot, dict[int, SeedTable]] = weakref.WeakKeyDictionary()
 
 
+def table_bytes(dof: int) -> int:
+    """The most memory the seed tables of a robot of ``dof`` joint values hold (TABLE_FRAMES of them: Q, p, R)."""
+    return TABLE_FRAMES * TABLE_SIZE * (dof + 12) * 8
+
+
 class _Starts:
     """Where restart attempts begin: attempt 2…NEAREST+1 of a target at its NEAREST nearest table entries (the
     table is built on the first restart), every later one at joint values uniform within the limits, drawn by
     :func:`uniforms` from (``random_seed``, the target's number, the attempt's number): a target's starts depend
-    on nothing else, so it gets the same answer in any batch, and the same request the same answer."""
+    on nothing else, so it gets the same answer in any batch of two or more, and the same request the same answer."""
 
     def __init__(self, robot: Robot, problem: IKProblem, limits: Limits) -> None:
         self.robot, self.problem, self.limits = robot, problem, limits

@@ -25,6 +25,7 @@ from typing import Any
 import pinocchio as pin
 
 from ..errors import KinserveError, NotFound, StoreFull, TooLarge, unknown
+from ..kinematics.ik import table_bytes
 from ..kinematics.robot import DATA_POOL_SIZE, MODEL_POOL_SIZE, Robot
 from ..metrics import HITS, MISSES
 from .cache import ByteLRU
@@ -97,7 +98,8 @@ class Registry:
         return build_urdf_robot(record.content, name=record.name, tip_frame=record.tip_frame, limits=self.urdf_limits)
 
     def robot_bytes(self, robot: Robot) -> int:
-        """:func:`model_bytes` of ``robot``; 413 if that alone is over ``KINSERVE_MODEL_CACHE_BYTES``."""
+        """What ``robot`` may hold in the cache: :func:`model_bytes` and the IK seed tables it may build; 413 if
+        the model alone is over ``KINSERVE_MODEL_CACHE_BYTES``."""
         nbytes = model_bytes(robot.model)
         if nbytes > self.model_cache_bytes:
             raise TooLarge(
@@ -105,7 +107,7 @@ class Registry:
                 f"({DATA_COPIES} pin.Data), over the model cache of {self.model_cache_bytes / 2**20:.1f} MiB "
                 "(KINSERVE_MODEL_CACHE_BYTES)"
             )
-        return nbytes
+        return nbytes + table_bytes(robot.dof)
 
     def _cached(self, robot_id: str, build: Callable[[], Robot]) -> Robot:
         robot = self._cache.get(robot_id)

@@ -128,7 +128,6 @@ def test_f3_a_single_targets_first_attempt_stops_where_the_batch_loop_stops() ->
 
 
 # ----------------------------------------------------------------------------- memory
-@pytest.mark.xfail(strict=True, reason="F4 open: counting TABLE_FRAMES tables per robot refuses a 2-link robot under a 1 MiB cache (tests/registry/test_cache.py); the lead's call")
 def test_f4_the_model_cache_counts_the_ik_seed_tables_a_robot_holds(tmp_path: Path) -> None:
     """F4: each robot keeps up to TABLE_FRAMES IK seed tables (1024 configurations and frame poses each, built by
     restarts for the frames asked), kept as long as the robot is, but the model cache (KINSERVE_MODEL_CACHE_BYTES)

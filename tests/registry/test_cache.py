@@ -151,7 +151,8 @@ def test_deleted_robots_leave_the_cache_and_a_reloaded_id_works(tmp_path: Path) 
 
 
 def test_the_cache_stays_within_its_budget_and_evicted_robots_rebuild(tmp_path: Path) -> None:
-    one = model_bytes(Registry(tmp_path / "probe").load_dh(dh(0))[1].model)
+    probe = Registry(tmp_path / "probe")
+    one = probe.robot_bytes(probe.load_dh(dh(0))[1])  # its model and the IK seed tables it may build
     registry = Registry(tmp_path / "data", model_cache_bytes=int(3.5 * one))
     ur5 = registry.builtin("ur5")
     ids = [registry.load_dh(dh(k))[0] for k in range(10)]

@@ -137,7 +137,8 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
     target, or the default), never from another target's answer, unless `seed_from_previous` is true (a
     Cartesian path: each target then starts at the previous answer, solved one after another). A target's
     restarts depend only on `random_seed`, its position in `targets` and its own attempts, so it gets the same
-    answer whatever else the batch holds; a batch of 128 targets or more is shared between the request's thread
+    answer whatever else a batch of two or more holds (alone, its first attempt runs in scalar code: the same to
+    rounding); a batch of 128 targets or more is shared between the request's thread
     and `KINSERVE_IK_PROCESSES` worker processes (default 1 on two or more cores), with the same answers.
 
     `position_error` (m) and `orientation_error` (rad) are the norms of the selected components; `success` needs
