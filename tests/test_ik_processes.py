@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
 import time
 from concurrent.futures import Future
 from concurrent.futures.process import BrokenProcessPool
@@ -22,7 +21,7 @@ from app.kinematics.queries import frame_poses
 from app.kinematics.robot import Robot
 from app.reference.chain import forward_kinematics
 from tests.conftest import builtin, random_q, reference_chain
-from tests.live import live_server
+from tests.live import LiveServer, live_server
 
 
 def batch(robot: Robot, n: int, seed: int = 3) -> ik.IKProblem:
@@ -131,13 +130,22 @@ def test_a_part_that_raises_is_solved_again_in_the_thread_and_the_pool_kept() ->
 
 
 def worker_pids(server_pid: int) -> set[int]:
-    """The worker processes of a server: forkserver children whose ancestry includes the server."""
-    out = subprocess.run(["ps", "-eo", "pid=,ppid=,args="], capture_output=True, text=True, check=True).stdout
-    rows = [line.split(None, 2) for line in out.splitlines() if line.strip()]
-    parent = {int(pid): int(ppid) for pid, ppid, *_ in rows}
-    forkserver = {int(pid) for pid, _, *rest in rows if rest and "multiprocessing.forkserver" in rest[0]}
+    """The worker processes of a server (and their forkserver): its descendants whose command line is the
+    forkserver's, read from /proc (``ps`` cuts its last column to $COLUMNS, 80 on some CI machines)."""
+    parent: dict[int, int] = {}
+    command: dict[int, bytes] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            parent[int(entry.name)] = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            command[int(entry.name)] = (entry / "cmdline").read_bytes()
+        except (OSError, IndexError, ValueError):  # exited while we looked
+            continue
     found = set()
-    for pid in forkserver:
+    for pid, cmdline in command.items():
+        if b"multiprocessing.forkserver" not in cmdline:
+            continue
         p, seen = pid, set()
         while p in parent and p not in seen and p > 1:
             seen.add(p)
@@ -146,6 +154,15 @@ def worker_pids(server_pid: int) -> set[int]:
                 break
             p = parent[p]
     return found
+
+
+def wait_for_workers(server: LiveServer) -> set[int]:
+    """The server's worker processes once at least one runs (60 s at most); the server's log if none does."""
+    deadline = time.monotonic() + 60
+    while not (workers := worker_pids(server.pid)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert workers, f"no worker process started; the server said: {server.stderr.read_text(errors='replace')[-2000:]}"
+    return workers
 
 
 def test_the_service_shares_big_batches_and_its_workers_die_with_it(tmp_path: Path) -> None:
@@ -159,10 +176,7 @@ def test_the_service_shares_big_batches_and_its_workers_die_with_it(tmp_path: Pa
         with httpx.Client(base_url=server.url, timeout=60) as client:
             first = client.post("/robots/ur5/ik", json=body)  # starts the pool; solved in the thread meanwhile
             assert first.status_code == 200, first.text
-            deadline = time.monotonic() + 60
-            while not worker_pids(server.pid) and time.monotonic() < deadline:
-                time.sleep(0.2)
-            assert worker_pids(server.pid), "no worker process started"
+            wait_for_workers(server)
             time.sleep(2)  # the worker has imported Pinocchio and answered its warm-up
             answer = client.post("/robots/ur5/ik", json=body).json()
         np.testing.assert_array_equal(np.array(answer["q"]), ik.Limits.of(robot).wrapped(expected.Q))
@@ -212,11 +226,7 @@ def test_a_stopped_server_takes_its_workers_with_it(tmp_path: Path) -> None:
     with live_server(tmp_path, env={"KINSERVE_IK_PROCESSES": "1"}) as server:
         with httpx.Client(base_url=server.url, timeout=60) as client:
             assert client.post("/robots/ur5/ik", json=body).status_code == 200
-            deadline = time.monotonic() + 60
-            while not worker_pids(server.pid) and time.monotonic() < deadline:
-                time.sleep(0.2)
-            workers = worker_pids(server.pid)
-            assert workers, "no worker process started"
+            workers = wait_for_workers(server)
     # live_server has sent SIGTERM and waited for the server to exit
     deadline = time.monotonic() + 10
     while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
