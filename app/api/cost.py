@@ -60,23 +60,36 @@ def check(cost: Cost, settings: Settings, what: str) -> None:
         )
 
 
+def mimic_us(n: int, joints: int | None) -> float:
+    """µs per configuration that a model's mimic joints add to one Pinocchio pass: each is one more joint to
+    visit, at ``ONE_CALL_US``, besides the n degrees of freedom that every estimate counts (a chain of 64 DoF
+    and 935 mimic joints: /fk 12.6 times, /jacobian 5–6 times its 64-DoF estimate without this)."""
+    return ONE_CALL_US * max((joints or n) - n, 0)
+
+
 def _mb(n: float) -> str:
     return f"{n / 2**20:.1f} MiB"
 
 
-def poses(B: int, n: int, frames: int, json: bool) -> Cost:
-    """/fk and the robot transforms: ``frames`` poses per configuration."""
+def poses(B: int, n: int, frames: int, json: bool, joints: int | None = None) -> Cost:
+    """/fk and the robot transforms: ``frames`` poses per configuration.
+
+    ``joints``, here and below, counts what Pinocchio's algorithms run over, mimic joints included
+    (``Robot.work_joints``; default n): see :func:`mimic_us`."""
     poses_ = B * frames
+    us = B * (ONE_CALL_US * n + mimic_us(n, joints))
     if json:
-        return Cost(B * ONE_CALL_US * n + poses_ * POSE_US, poses_ * (POSE_ARRAY + POSE_OBJECTS + POSE_JSON), poses_ * POSE_JSON)
-    return Cost(B * ONE_CALL_US * n, 2 * poses_ * POSE_ARRAY, poses_ * POSE_ARRAY)
+        return Cost(us + poses_ * POSE_US, poses_ * (POSE_ARRAY + POSE_OBJECTS + POSE_JSON), poses_ * POSE_JSON)
+    return Cost(us, 2 * poses_ * POSE_ARRAY, poses_ * POSE_ARRAY)
 
 
-def jacobian(B: int, n: int, json: bool, with_pose: bool, per_configuration: bool, derivative: bool) -> Cost:
+def jacobian(
+    B: int, n: int, json: bool, with_pose: bool, per_configuration: bool, derivative: bool, joints: int | None = None
+) -> Cost:
     """/jacobian: J (and dJ/dt), poses in JSON; ``per_configuration`` for the numpy paths (analytical, dJ/dt)."""
     matrices = 2 if derivative else 1
     J = B * 6 * n * 8.0
-    us = B * n * (NUMPY_US if per_configuration else ONE_CALL_US)
+    us = B * (n * (NUMPY_US if per_configuration else ONE_CALL_US) + mimic_us(n, joints))
     if not json:
         return Cost(us, 3 * matrices * J, J)
     answer = B * (matrices * 6 * n * JSON_NUMBER + (POSE_JSON if with_pose else 0) + 3 * JSON_NUMBER)
@@ -84,19 +97,21 @@ def jacobian(B: int, n: int, json: bool, with_pose: bool, per_configuration: boo
     return Cost(us + (B * POSE_US if with_pose else 0), work, answer)
 
 
-def vectors(B: int, n: int, json: bool, per_configuration: float, values: int, npy_values: int) -> Cost:
+def vectors(
+    B: int, n: int, json: bool, per_configuration: float, values: int, npy_values: int, joints: int | None = None
+) -> Cost:
     """/velocity, /inverse-velocity, /torques: a Jacobian per configuration, ``values`` numbers answered."""
     J = B * 6 * n * 8.0
     answer = B * (values * JSON_NUMBER if json else npy_values * 8)
-    return Cost(B * n * per_configuration, 4 * J + answer + B * 1000, answer)
+    return Cost(B * (n * per_configuration + mimic_us(n, joints)), 4 * J + answer + B * 1000, answer)
 
 
-def conditioning(B: int, n: int, rows: int, gradient: bool) -> Cost:
+def conditioning(B: int, n: int, rows: int, gradient: bool, joints: int | None = None) -> Cost:
     """/conditioning: the SVD of the selected rows, and ∂J/∂q (B·n·rows·n floats, three such arrays at once)."""
     k = min(rows, n)
     answer = B * (k + 6 + rows * k + k + n) * JSON_NUMBER
     work = B * 6 * n * 8 * 3 + answer
-    us = B * n * NUMPY_US
+    us = B * (n * NUMPY_US + mimic_us(n, joints))
     if gradient:
         work += 3 * B * n * rows * n * 8
         us += B * n * n * 1.5  # n calls of an O(n) derivative per configuration (0.72 s for 450 × 64 DoF)
@@ -104,7 +119,14 @@ def conditioning(B: int, n: int, rows: int, gradient: bool) -> Cost:
 
 
 def dynamics(
-    B: int, n: int, json: bool, per_configuration: float, values: int, npy_values: int, joints: int | None = None, squared: float = 0.0
+    B: int,
+    n: int,
+    json: bool,
+    per_configuration: float,
+    values: int,
+    npy_values: int,
+    joints: int | None = None,
+    squared: float = 0.0,
 ) -> Cost:
     """The dynamics endpoints: ``per_configuration`` µs per joint, ``values`` numbers answered per configuration
     (n for τ or q̈, n² per matrix), ``npy_values`` of them in an ``.npy`` answer; three arrays of them in memory.
@@ -128,13 +150,14 @@ IK_RESTART_STEP_US = 20.0  # numpy per attempt and step of a single target's res
 IK_RAMP_WAVES = 3  # waves while a single target's restarts double towards FANOUT at once (3 → 6 → 12 → 16)
 
 
-def ik(B: int, n: int, iterations: int, attempts: int, path: bool = False) -> Cost:
+def ik(B: int, n: int, iterations: int, attempts: int, path: bool = False, joints: int | None = None) -> Cost:
     """/ik: at worst every target runs ``attempts`` attempts of ``iterations`` steps, each a Jacobian and a solve.
 
     A batch (targets × iterations × attempts) is costed as if its loop ran that many steps one after another.
     A single target (and each target of a `seed_from_previous` path, solved one after another: B times one)
     runs its first attempt in scalar code, then its restarts in waves (its NEAREST table starts, then doubling
     to FANOUT at a time): rounds of loop steps. Restarts may build the robot's seed table and rank it."""
+    call_us = ONE_CALL_US * (joints or n)  # one Pinocchio Jacobian call, per target and step
     answer = B * (POSE_JSON + (n + 6) * JSON_NUMBER + IK_REASON_JSON)
     restarts = attempts - 1
     one = B == 1 or path
@@ -142,14 +165,18 @@ def ik(B: int, n: int, iterations: int, attempts: int, path: bool = False) -> Co
     work = (at_once if one else B * at_once) * (12 * 6 * n * 8 + 2 * POSE_ARRAY + 1000) + answer + B * POSE_OBJECTS
     table_us = 0.0
     if restarts:
-        table_us = TABLE_SIZE * (ONE_CALL_US * n + IK_STEP_US) + B * TABLE_SIZE * IK_RANK_US
+        table_us = TABLE_SIZE * (call_us + IK_STEP_US) + B * TABLE_SIZE * IK_RANK_US
         work += TABLE_SIZE * (n + 12) * 8 * 3 + 4 * NEAREST_CHUNK * TABLE_SIZE * 8
     if one:
         waves = 1 + math.ceil(max(restarts - NEAREST, 0) / FANOUT) + IK_RAMP_WAVES if restarts else 0
-        lane_steps = restarts * iterations * (ONE_CALL_US * n + IK_RESTART_STEP_US)
-        return Cost(B * (ik_first_attempt(n, iterations) + lane_steps + waves * iterations * IK_LOOP_US) + table_us, work, answer)
+        lane_steps = restarts * iterations * (call_us + IK_RESTART_STEP_US)
+        return Cost(
+            B * (ik_first_attempt(joints or n, iterations) + lane_steps + waves * iterations * IK_LOOP_US) + table_us,
+            work,
+            answer,
+        )
     steps = iterations * attempts
-    return Cost(B * steps * (ONE_CALL_US * n + IK_STEP_US) + steps * IK_LOOP_US + B * POSE_US + table_us, work, answer)
+    return Cost(B * steps * (call_us + IK_STEP_US) + steps * IK_LOOP_US + B * POSE_US + table_us, work, answer)
 
 
 def ik_first_attempt(n: int, iterations: int) -> float:

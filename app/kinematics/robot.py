@@ -65,7 +65,9 @@ def _joint_infos(model: pin.Model) -> list[JointInfo]:
             continue
         kind = _KINDS.get(concrete)
         if kind is None:
-            raise InvalidRobot(f"joint {model.names[jid]!r} is a {jm.shortname()}; only 1-DoF revolute, continuous and prismatic joints are supported")
+            raise InvalidRobot(
+                f"joint {model.names[jid]!r} is a {jm.shortname()}; only 1-DoF revolute, continuous and prismatic joints are supported"
+            )
         lower = upper = None
         if kind != "continuous":
             lower = finite_limit(float(model.lowerPositionLimit[jm.idx_q]))
@@ -151,6 +153,7 @@ class Robot:
         self.source = source
         self.joints = _joint_infos(model)
         self.dof = model.nv
+        self.work_joints = model.nvExtended  # what Pinocchio's algorithms run over: the DoF and every mimic joint
         self.frame_ids = _frame_ids(model)
         self.frames = list(self.frame_ids)
         self.frame_parents = _frame_parents(model, self.frame_ids)

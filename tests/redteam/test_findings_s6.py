@@ -451,3 +451,27 @@ def test_dynamics_of_a_robot_with_many_mimic_joints_is_costed_by_all_its_joints(
         elapsed = time.perf_counter() - start
     assert answer.status_code == 413, f"{answer.status_code} after {elapsed:.1f} s"
     assert "KINSERVE_MAX_COMPUTE_SECONDS" in answer.json()["detail"]
+
+
+@pytest.mark.parametrize(
+    ("path", "extra"),
+    [
+        ("fk", {}),
+        ("jacobian", {}),
+        ("velocity", {"qdot": [0.1] * 64}),
+        ("torques", {"wrench": [1, 0, 0, 0, 0, 0]}),
+    ],
+)
+def test_kinematics_of_a_robot_with_many_mimic_joints_is_costed_by_all_its_joints(tmp_path: Path, path: str, extra: dict) -> None:
+    """The kinematics routes counted only the 64 DoF too; Pinocchio's passes visit all 999 joints: /fk took 12.6
+    times its estimate, /jacobian, /velocity and /torques 5–6 times (0.2–0.4 ms a configuration here). 3000
+    configurations were estimated at 0.1–0.2 s and took 0.5–1.2 s: against a 0.4 s limit, now a 413 before any
+    work. The same batch of the 64-DoF chain with no mimic joint still passes (the estimate did not just grow)."""
+    qs = np.random.default_rng(0).uniform(-1, 1, (3000, 64)).tolist()
+    with client_with(tmp_path, max_compute_seconds=0.4) as c:
+        heavy = c.post("/robots", json={"urdf": mimic_heavy_urdf()}).json()["id"]
+        light = c.post("/robots", json={"urdf": mimic_heavy_urdf(joints=64)}).json()["id"]
+        answer = c.post(f"/robots/{heavy}/{path}", json={"qs": qs, **extra})
+        assert answer.status_code == 413, answer.text[:300]
+        assert "KINSERVE_MAX_COMPUTE_SECONDS" in answer.json()["detail"]
+        assert c.post(f"/robots/{light}/{path}", json={"qs": qs, **extra}).status_code == 200

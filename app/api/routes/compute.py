@@ -186,7 +186,7 @@ async def fk(request: Request, call: Annotated[Call[FKRequest], Depends(compute_
         poses = [{name: per_frame[k][b] for k, name in enumerate(names)} for b in range(call.size)]
         return Answer({"poses": poses})
 
-    return await run(request, call, cost.poses(call.size, robot.dof, len(ids), not call.npy), compute)
+    return await run(request, call, cost.poses(call.size, robot.dof, len(ids), not call.npy, robot.work_joints), compute)
 
 
 # ----------------------------------------------------------------------------- jacobian
@@ -237,7 +237,7 @@ async def jacobian(request: Request, call: Annotated[Call[JacobianRequest], Depe
         return Answer(fields, common, npy="jacobian")
 
     per_config = orientation is not None or V is not None
-    estimate = cost.jacobian(call.size, robot.dof, not call.npy, with_pose, per_config, V is not None)
+    estimate = cost.jacobian(call.size, robot.dof, not call.npy, with_pose, per_config, V is not None, robot.work_joints)
     return await run(request, call, estimate, compute)
 
 
@@ -258,7 +258,9 @@ async def velocity(request: Request, call: Annotated[Call[VelocityRequest], Depe
         J = queries.jacobians(robot, call.Q, query).J
         return Answer({"twist": np.einsum("bij,bj->bi", J, V)}, echo, npy="twist")
 
-    return await run(request, call, cost.vectors(call.size, robot.dof, not call.npy, cost.ONE_CALL_US, 6, 6), compute)
+    return await run(
+        request, call, cost.vectors(call.size, robot.dof, not call.npy, cost.ONE_CALL_US, 6, 6, robot.work_joints), compute
+    )
 
 
 # ----------------------------------------------------------------------------- inverse velocity
@@ -302,7 +304,7 @@ async def inverse_velocity(
         return Answer(fields, {"joint_names": robot.joint_names, **echo, "method": body.method}, npy="qdot")
 
     n = robot.dof
-    return await run(request, call, cost.vectors(call.size, n, not call.npy, cost.NUMPY_US, n + 7, n), compute)
+    return await run(request, call, cost.vectors(call.size, n, not call.npy, cost.NUMPY_US, n + 7, n, robot.work_joints), compute)
 
 
 # ----------------------------------------------------------------------------- torques
@@ -340,7 +342,7 @@ async def torques(request: Request, call: Annotated[Call[TorquesRequest], Depend
     else:
         per_config = cost.NUMPY_US if payload else cost.ONE_CALL_US * (2 if body.gravity else 1)
     values = n * (7 if body.joint_wrenches else 1)
-    return await run(request, call, cost.vectors(call.size, n, not call.npy, per_config, values, n), compute)
+    return await run(request, call, cost.vectors(call.size, n, not call.npy, per_config, values, n, robot.work_joints), compute)
 
 
 # ----------------------------------------------------------------------------- conditioning
@@ -390,7 +392,7 @@ async def conditioning(
         }
         return Answer(fields, {"rows": names, **echo})
 
-    estimate = cost.conditioning(call.size, robot.dof, len(names), body.gradient)
+    estimate = cost.conditioning(call.size, robot.dof, len(names), body.gradient, robot.work_joints)
     return await run(request, call, estimate, compute)
 
 
@@ -413,7 +415,7 @@ def _robot_transform(kind: str) -> Callable[..., Any]:
             common = {"from_frame": body.from_frame, "to_frame": body.to_frame, "mode": body.mode}
             return Answer({kind: mats @ np.asarray(vector), "matrix": mats}, common, npy=kind)
 
-        estimate = cost.poses(call.size, robot.dof, 2, json=False)
+        estimate = cost.poses(call.size, robot.dof, 2, json=False, joints=robot.work_joints)
         estimate = cost.Cost(estimate.compute_us + call.size * 5, estimate.work_bytes * 2, call.size * 42 * cost.JSON_NUMBER)
         return await run(request, call, estimate, compute)
 

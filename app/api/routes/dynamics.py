@@ -107,7 +107,7 @@ async def inverse_dynamics(
         return Answer({"tau": tau}, {"joint_names": robot.joint_names, "gravity_vector": echo}, npy="tau")
 
     us = per_joint_us(payload, 1 + (cost.ONE_CALL_US if wrenches is not None else 0.0))
-    joints = robot.model.nvExtended
+    joints = robot.work_joints
     return await run(request, call, cost.dynamics(call.size, n, not call.npy, us, n, n, joints), compute)
 
 
@@ -137,7 +137,9 @@ async def mass_matrix(
             {"mass_matrix": queries.mass_matrices(robot, call.Q, payload)}, {"joint_names": robot.joint_names}, npy="mass_matrix"
         )
 
-    estimate = cost.dynamics(call.size, n, not call.npy, per_joint_us(payload, 1), n * n, n * n, robot.model.nvExtended, cost.MIMIC_CRBA_US)
+    estimate = cost.dynamics(
+        call.size, n, not call.npy, per_joint_us(payload, 1), n * n, n * n, robot.work_joints, cost.MIMIC_CRBA_US
+    )
     return await run(request, call, estimate, compute)
 
 
@@ -173,7 +175,7 @@ async def dynamics_terms(
 
     # Coriolis: Pinocchio's, or (mimic joints, payload) a numpy sum over the bodies
     us = 6 * cost.DYNAMICS_US + 3 * cost.NUMPY_US
-    estimate = cost.dynamics(call.size, n, not call.npy, us, 2 * n * n + 2 * n, n * n, robot.model.nvExtended, cost.MIMIC_CORIOLIS_US)
+    estimate = cost.dynamics(call.size, n, not call.npy, us, 2 * n * n + 2 * n, n * n, robot.work_joints, cost.MIMIC_CORIOLIS_US)
     return await run(request, call, estimate, compute)
 
 
@@ -208,5 +210,5 @@ async def forward_dynamics(
         return Answer({"qddot": qddot}, {"joint_names": robot.joint_names, "gravity_vector": echo}, npy="qddot")
 
     us = per_joint_us(payload, 6) + cost.NUMPY_US  # ABA, or CRBA + RNEA + Cholesky
-    estimate = cost.dynamics(call.size, n, not call.npy, us, n, n, robot.model.nvExtended, cost.MIMIC_CRBA_US)
+    estimate = cost.dynamics(call.size, n, not call.npy, us, n, n, robot.work_joints, cost.MIMIC_CRBA_US)
     return await run(request, call, estimate, compute)

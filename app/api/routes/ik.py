@@ -60,7 +60,9 @@ class IKCall:
         return f"{B} IK target{'s' if B != 1 else ''} of robot {self.robot.name!r}"
 
 
-async def ik_call(request: Request, robot_id: Annotated[str, Path(description=ROBOT_ID_DOC, openapi_examples=ROBOT_ID)]) -> IKCall:
+async def ik_call(
+    request: Request, robot_id: Annotated[str, Path(description=ROBOT_ID_DOC, openapi_examples=ROBOT_ID)]
+) -> IKCall:
     settings, robot = await compute_robot(request, robot_id)
     if is_npy_body(request):
         raise InvalidInput(f"{request.url.path} takes a JSON body (target poses); application/x-npy bodies are joint values")
@@ -104,9 +106,13 @@ def seeds(robot: Robot, seed: Any, B: int, from_previous: bool) -> np.ndarray:
         return np.tile(limits.middle(), (B, 1))
     if isinstance(seed, Sequence) and seed and isinstance(seed[0], Sequence | Mapping):
         if from_previous:
-            raise InvalidInput("seed_from_previous starts each target from the previous answer; give one seed configuration, not a list")
+            raise InvalidInput(
+                "seed_from_previous starts each target from the previous answer; give one seed configuration, not a list"
+            )
         if len(seed) != B:
-            raise InvalidInput(f"seed has {len(seed)} configurations; there {'is' if B == 1 else 'are'} {B} target{'s' if B != 1 else ''}")
+            raise InvalidInput(
+                f"seed has {len(seed)} configurations; there {'is' if B == 1 else 'are'} {B} target{'s' if B != 1 else ''}"
+            )
         return limits.wrapped(np.stack([joint_values(robot, s, f"seed[{i}]") for i, s in enumerate(seed)]))
     return np.tile(limits.wrapped(joint_values(robot, seed, "seed")), (B, 1))
 
@@ -166,9 +172,9 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
     )
 
     path = body.seed_from_previous and B > 1
-    estimate = cost.ik(B, robot.dof, body.max_iterations, body.restarts + 1, path)
+    estimate = cost.ik(B, robot.dof, body.max_iterations, body.restarts + 1, path, robot.work_joints)
     first: ik.Attempt | None = None
-    if B == 1 and cost.ik_first_attempt(robot.dof, body.max_iterations) <= INLINE_BUDGET_US:
+    if B == 1 and cost.ik_first_attempt(robot.work_joints, body.max_iterations) <= INLINE_BUDGET_US:
         # the first attempt from the seed usually answers: run it inline (its few steps cost less than the
         # hop to the compute pool, 0.3–1 ms) and leave only the restarts, when needed, to the pool
         cost.check(estimate, call.settings, call.describe())
