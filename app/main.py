@@ -29,7 +29,7 @@ from .api.methods import AllowAllMethods, HeadAsGet
 from .api.observe import Observe
 from .api.parallel import IKProcesses
 from .api.routes import compute, dynamics, ik, robots, transforms, visual
-from .api.schemas import COMPUTE_REQUESTS, Health
+from .api.schemas import COMPUTE_REQUESTS, ChoiceError, Health
 from .config import Settings, get_settings
 from .errors import KinserveError, StorageError, StoreUnavailable
 from .registry.registry import Registry, record_bytes
@@ -169,6 +169,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             where = [_short(p) for p in path]  # a made-up key is a location too: bounded
             msg = str(err.get("msg", ""))[:2000]
             msg = msg if not branches else f"as {branches[-1]}: {msg}"
+            cause = (err.get("ctx") or {}).get("error")
+            if isinstance(cause, ChoiceError):  # a check across fields: located at the field it names
+                where = [*where, cause.field]
             field = ".".join(str(p) for p in where if p != "body")
             item = {"loc": where, "field": field, "msg": msg, "type": err.get("type", "")}
             if "input" in err:

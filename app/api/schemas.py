@@ -45,6 +45,20 @@ GRAVITY_DOC = "gravity acceleration [gx, gy, gz] in the world frame, m/s² (defa
 NPY_BODY = "npy_body"  # validation context key: the configurations came as an application/x-npy body
 
 
+class ChoiceError(ValueError):
+    """A check across fields (pydantic places it at the body), naming the ``field`` a client should fix:
+    the first alternative when none was given, the second when more than one was (``app.main`` reports it)."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(message)
+        self.field = field
+
+
+def choice(names: tuple[str, ...], given: list[str], message: str) -> ChoiceError:
+    """The error for ``given`` (fewer or more than one of ``names``)."""
+    return ChoiceError(given[1] if len(given) > 1 else names[0], message)
+
+
 class PoseOut(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -67,11 +81,12 @@ class LoadRobot(Strict):
 
     @model_validator(mode="after")
     def _one_source(self) -> LoadRobot:
-        given = [k for k in ("builtin", "urdf", "dh") if getattr(self, k) is not None]
+        sources = ("builtin", "urdf", "dh")
+        given = [k for k in sources if getattr(self, k) is not None]
         if len(given) != 1:
-            raise ValueError(f"give exactly one of builtin, urdf, dh; got {given or 'none'}")
+            raise choice(sources, given, f"give exactly one of builtin, urdf, dh; got {given or 'none'}")
         if (self.name is not None or self.tip_frame is not None) and self.urdf is None:
-            raise ValueError("name and tip_frame apply to a urdf robot only")
+            raise ChoiceError("name" if self.name is not None else "tip_frame", "name and tip_frame apply to a urdf robot only")
         return self
 
 
@@ -153,7 +168,8 @@ class Configurations(Strict):
         if info.context and info.context.get(NPY_BODY):
             return self  # the configurations are the body; q and qs cannot also be in the query (checked there)
         if (self.q is None) == (self.qs is None):
-            raise ValueError("give exactly one of q (one configuration) or qs (a list of them)")
+            given = [k for k in ("q", "qs") if getattr(self, k) is not None]
+            raise choice(("q", "qs"), given, "give exactly one of q (one configuration) or qs (a list of them)")
         return self
 
 
@@ -638,7 +654,8 @@ class IKRequest(Strict):
     @model_validator(mode="after")
     def _one_target_form(self) -> IKRequest:
         if (self.target is None) == (self.targets is None):
-            raise ValueError("give exactly one of target (one pose) or targets (a list of them)")
+            given = [k for k in ("target", "targets") if getattr(self, k) is not None]
+            raise choice(("target", "targets"), given, "give exactly one of target (one pose) or targets (a list of them)")
         return self
 
     @field_validator("axes")

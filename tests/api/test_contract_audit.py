@@ -81,6 +81,14 @@ def test_a_refused_quaternion_names_its_actual_norm(client: TestClient) -> None:
         ("/robots/ur5/fk", {"qs": [[0] * 6, [0, 0, 0, "x", 0, 0]]}, "qs.1.3"),
         ("/robots/ur5/conditioning", {"q": Q, "rows": ["vx", "vq"]}, "rows.1"),
         ("/robots", {"dh": {"name": "x", "links": [{"a": 0, "alpha": 0, "m": 1, "I": [1, 2]}]}}, "dh.links.0.I"),
+        # checks across fields name the field to fix (they answered an empty `field`): the first alternative
+        # when none was given, the second when both were
+        ("/robots/ur5/fk", {}, "q"),
+        ("/robots/ur5/jacobian", {"q": Q, "qs": [Q]}, "qs"),
+        ("/robots/ur5/ik", {"random_seed": 3}, "target"),
+        ("/robots", {}, "builtin"),
+        ("/robots", {"builtin": "ur5", "dh": {"name": "x", "links": [{"a": 0, "alpha": 0}]}}, "dh"),
+        ("/robots", {"builtin": "ur5", "tip_frame": "tool0"}, "tip_frame"),
     ],
 )
 def test_validation_errors_locate_the_field_as_a_request_path(client: TestClient, path: str, body: dict[str, Any], field: str) -> None:
