@@ -471,6 +471,23 @@ class RobotPlans:
         fields = {**fields, **per_configuration("tau", tau), **per_configuration("qdot", qdot)}
         return (yield from self._array("forward-dynamics", q, fields, "qddot"))
 
+    def _dynamics_terms(
+        self, q: ArrayLike | Mapping[str, float], qdot: ArrayLike | None = None, **fields: Any
+    ) -> Plan[dict[str, Any]]:
+        """M(q), C(q, q̇) (C·q̇ the Coriolis and centrifugal torques, Ṁ − 2C skew), g(q) and C·q̇ + g, as numpy
+        arrays under ``mass_matrix``, ``coriolis_matrix``, ``gravity_torques``, ``nonlinear_effects``; ``fields``:
+        gravity_vector, payload."""
+        return (yield from self._compute("dynamics-terms", q, **fields, **per_configuration("qdot", qdot)))
+
+    def _coriolis(self, q: ArrayLike | Mapping[str, float], qdot: ArrayLike, **fields: Any) -> Plan[np.ndarray]:
+        """C(q, q̇), (dof, dof) or (B, dof, dof). Toolbox: ``coriolis``."""
+        return (yield from self._dynamics_terms(q, qdot, **fields))["coriolis_matrix"]  # type: ignore[no-any-return]
+
+    def _gravload(self, q: ArrayLike | Mapping[str, float], **fields: Any) -> Plan[np.ndarray]:
+        """g(q) (N·m, N), the torques that hold the links' weight, (dof,) or (B, dof); ``fields``: gravity_vector,
+        payload. Toolbox: ``gravload``."""
+        return (yield from self._dynamics_terms(q, **fields))["gravity_torques"]  # type: ignore[no-any-return]
+
     def _delete(self) -> Plan[None]:
         """Forget this loaded robot (DELETE /robots/{id})."""
         yield Request("DELETE", robot_path(self.id))
@@ -502,6 +519,9 @@ class Robot(RobotPlans):
     inertia = mass_matrix
     forward_dynamics = op(RobotPlans._forward_dynamics)
     accel = forward_dynamics
+    dynamics_terms = op(RobotPlans._dynamics_terms)
+    coriolis = op(RobotPlans._coriolis)
+    gravload = op(RobotPlans._gravload)
     delete = op(RobotPlans._delete)
 
     @property
@@ -536,6 +556,9 @@ class AsyncRobot(RobotPlans):
     inertia = mass_matrix
     forward_dynamics = aop(RobotPlans._forward_dynamics)
     accel = forward_dynamics
+    dynamics_terms = aop(RobotPlans._dynamics_terms)
+    coriolis = aop(RobotPlans._coriolis)
+    gravload = aop(RobotPlans._gravload)
     delete = aop(RobotPlans._delete)
 
 

@@ -243,3 +243,26 @@ def test_ik_and_dynamics_from_the_client_match_the_raw_answers(server) -> None: 
         assert M.shape == (2, 6, 6) and np.allclose(M[0], M[0].T)
         qddot = ur5.accel(q, tau=ur5.rne(q, qdot=[0.1] * 6, qddot=[1, 0, 0, 0, 0, 0]), qdot=[0.1] * 6)
         np.testing.assert_allclose(qddot, [1, 0, 0, 0, 0, 0], atol=1e-9)
+
+
+def test_dynamics_terms_from_the_client_are_the_toolbox_quantities(server) -> None:  # type: ignore[no-untyped-def]
+    """dynamics_terms, coriolis and gravload (the toolbox's names) against rne from the same client: g(q) is
+    rne at rest, C(q, q̇)·q̇ + g is rne with q̈ = 0, and a batch answers row by row."""
+    import numpy as np
+
+    from kinserve import Client
+
+    q, qdot = [0.1, -1.0, 1.0, 0.2, 0.3, 0.0], [0.3, -0.2, 0.5, 0.1, -0.4, 0.2]
+    with Client(server.url) as client:
+        ur5 = client.robot("ur5")
+        g = ur5.gravload(q)
+        np.testing.assert_allclose(g, ur5.rne(q), atol=1e-10)
+        assert np.abs(g).max() > 1  # a UR5 arm out of the vertical holds its weight
+        C = ur5.coriolis(q, qdot)
+        assert C.shape == (6, 6)
+        np.testing.assert_allclose(C @ qdot + g, ur5.rne(q, qdot=qdot), atol=1e-10)
+        terms = ur5.dynamics_terms(np.array([q, q]), qdot=np.array([qdot, [0.0] * 6]))
+        assert terms["mass_matrix"].shape == (2, 6, 6)
+        np.testing.assert_allclose(terms["coriolis_matrix"][0], C, atol=1e-12)
+        np.testing.assert_allclose(terms["nonlinear_effects"][1], g, atol=1e-10)  # at rest: only gravity
+        np.testing.assert_allclose(ur5.gravload(q, gravity_vector=[0, 0, 0]), 0, atol=1e-12)
