@@ -416,7 +416,10 @@ def answer_model(single: type[Answer]) -> Any:
 
 
 class ValidationItem(BaseModel):
-    loc: list[str | int] = Field(description="where in the request: ['body', 'q', 3]")
+    loc: list[str | int] = Field(
+        description="where in the request: ['body', 'q', 3]; for a rule across fields (exactly one of q or qs), "
+        "the field to fix: the first alternative when none was given, the second when both were"
+    )
     field: str = Field(description="the same as a dotted path, e.g. 'q.3'")
     msg: str = Field(description="what is wrong, in words")
     type: str = Field(description="pydantic's error type, e.g. 'missing', 'too_short', 'finite_number'")
