@@ -1,0 +1,98 @@
+"""Numerical audit, session 8 (main at 1cd64e4): answers over HTTP against an independent source (app/reference,
+central differences of the service's own FK, hand-derived values), on robots built to hit the frame and joint
+conventions that kinematics software gets wrong: URDF axes that are not unit length or not along z, joint origins
+with rpy, fixed joints between movable ones, prismatic and continuous joints, mimic joints with a multiplier ≠ 1
+(negative too) and an offset ≠ 0, followed by more movable joints."""
+
+from __future__ import annotations
+
+import io
+from typing import Any
+
+import numpy as np
+import pytest
+import yourdfpy
+from fastapi.testclient import TestClient
+
+from app.reference import dynamics as rd
+from app.reference.chain import Chain
+from app.reference.urdf import chain_from_urdf_joints
+from tests.conftest import urdf_rows
+
+G = np.array([0.0, 0.0, -9.81])
+_INERTIA = '<inertia ixx="0.01" ixy="0.001" ixz="0.002" iyy="0.02" iyz="0.003" izz="0.03"/>'
+# (name, type, parent, child, origin xyz, origin rpy, axis, mimic (joint, multiplier, offset))
+_JOINTS = [
+    ("j1", "revolute", "base", "l1", "0.1 0 0.2", "0.3 -0.2 0.5", "0 2 2", None),
+    ("j2", "prismatic", "l1", "l2", "0 0.1 0.3", "0.1 0.4 -0.3", "1 1 0", None),
+    ("f1", "fixed", "l2", "l3", "0.05 0 0.1", "0 1.2 0", None, None),
+    ("j3", "continuous", "l3", "l4", "0.2 0 0", "0.5 0 0", "0 0 -1", None),
+    ("m1", "revolute", "l4", "l5", "0 0.15 0", "0 0 0.7", "3 0 0", ("j1", -1.5, 0.3)),
+    ("j4", "revolute", "l5", "l6", "0 0 0.25", "-0.4 0.2 0", "0 1 0", None),
+    ("m2", "prismatic", "l6", "l7", "0.1 0 0", "0 0 0", "0 0 1", ("j2", 2.0, 0.1)),
+    ("ft", "fixed", "l7", "tip", "0.1 0.2 0.3", "0.2 -0.5 1.0", None, None),
+]
+DOF_NAMES = ["j1", "j2", "j3", "j4"]
+
+
+def _probe_urdf() -> str:
+    links = ["base", *(j[3] for j in _JOINTS)]
+    xml = '<robot name="probe">'
+    for i, link in enumerate(links):
+        inertial = (
+            f'<inertial><origin xyz="0.01 0.02 0.03" rpy="0.1 0.2 0.3"/><mass value="{0.5 + 0.3 * i}"/>{_INERTIA}</inertial>'
+            if i
+            else ""
+        )
+        xml += f'<link name="{link}">{inertial}</link>'
+    for name, kind, parent, child, xyz, rpy, axis, mimic in _JOINTS:
+        xml += f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+        xml += f'<origin xyz="{xyz}" rpy="{rpy}"/>'
+        xml += f'<axis xyz="{axis}"/>' if axis else ""
+        xml += '<limit lower="-3" upper="3" effort="10" velocity="1"/>' if kind in ("revolute", "prismatic") else ""
+        xml += f'<mimic joint="{mimic[0]}" multiplier="{mimic[1]}" offset="{mimic[2]}"/>' if mimic else ""
+        xml += "</joint>"
+    return xml + "</robot>"
+
+
+PROBE_URDF = _probe_urdf()
+
+
+def post(client: TestClient, path: str, **body: Any) -> dict[str, Any]:
+    r = client.post(path, json=body)
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+def probe_chain() -> Chain:
+    urdf = yourdfpy.URDF.load(io.BytesIO(PROBE_URDF.encode()), build_scene_graph=False, load_meshes=False)
+    return chain_from_urdf_joints(urdf_rows(urdf), DOF_NAMES)
+
+
+@pytest.fixture
+def probe(client: TestClient) -> str:
+    r = client.post("/robots", json={"urdf": PROBE_URDF, "tip_frame": "tip"})
+    assert r.status_code == 201, r.text
+    return str(r.json()["id"])
+
+
+# ----------------------------------------------------------------------------- N1: M with a mimic joint mid-chain
+@pytest.mark.xfail(
+    strict=True,
+    reason="N1: Pinocchio 4.1's crba (LOCAL convention, the default) with a mimic joint followed by a movable joint "
+    "adds to M on every call with the same Data: /mass-matrix drifts request after request, forward dynamics 422s",
+)
+def test_n1_mass_matrix_with_a_mid_chain_mimic_joint_stays_right_call_after_call(client: TestClient, probe: str) -> None:
+    chain = probe_chain()
+    rng = np.random.default_rng(1)
+    for _ in range(4):  # the same pooled Data serves every call
+        q = rng.uniform(-1.2, 1.2, 4)
+        M = np.array(post(client, f"/robots/{probe}/mass-matrix", q=q.tolist())["mass_matrix"])
+        np.testing.assert_allclose(M, rd.mass_matrix(chain, q), atol=1e-8)
+        terms = post(client, f"/robots/{probe}/dynamics-terms", q=q.tolist())
+        np.testing.assert_allclose(terms["mass_matrix"], rd.mass_matrix(chain, q), atol=1e-8)
+        qdd = rng.normal(size=4)
+        tau = post(client, f"/robots/{probe}/inverse-dynamics", q=q.tolist(), qddot=qdd.tolist())["tau"]
+        np.testing.assert_allclose(tau, rd.mass_matrix(chain, q) @ qdd + rd.gravity_torques(chain, q, G), atol=1e-8)
+        back = post(client, f"/robots/{probe}/forward-dynamics", q=q.tolist(), tau=tau)["qddot"]
+        np.testing.assert_allclose(back, qdd, atol=1e-8)
