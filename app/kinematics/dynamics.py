@@ -21,7 +21,11 @@ inertia includes the payload.
 
 Pinocchio 4.1 with mimic joints: ``aba`` refuses them and
 ``computeCoriolisMatrix`` answers a C with C·q̇ + g ≠ nle (measured on Panda
-and PR2); ``rnea``, ``crba`` and the joint Jacobians handle them. So forward
+and PR2); ``crba`` in its default LOCAL convention adds to M on every call
+with the same Data when a movable joint follows the mimic joint (measured: the
+mimicked joint's row drifts by the same amount each call), so such models run
+``crba`` in the WORLD convention, which is right and as fast (:func:`crba_of`);
+``rnea`` and the joint Jacobians handle them. So forward
 dynamics solves M·q̈ = τ − nle there, and C comes from the per-body sum
 C = Σᵢ Jᵢᵀ·(Yᵢ·J̇ᵢ + Bᵢ·Jᵢ) with world-frame spatial quantities (Jᵢ the
 WORLD Jacobian of body i, vᵢ = Jᵢ·q̇, Ẏᵢ = vᵢ×*·Yᵢ − Yᵢ·vᵢ×, hᵢ = Yᵢ·vᵢ and
@@ -31,6 +35,7 @@ Bᵢ = ½(Ẏᵢ + F(hᵢ)), F(h)·v = v ×* h; Echeandia & Wensing 2021), which
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -110,6 +115,14 @@ def gravity_torques(model: pin.Model, data: pin.Data, q: np.ndarray, payload: Pa
     return inverse_dynamics(model, data, q, zero, zero, payload)
 
 
+def crba_of(model: pin.Model) -> Callable[[pin.Model, pin.Data, np.ndarray], np.ndarray]:
+    """``pin.crba`` for ``model``: the WORLD convention when it has a mimic joint (LOCAL accumulates there: module
+    docstring), else the default (LOCAL; both agree to 1e-14 on the built-ins, within 20 % in time)."""
+    if not has_mimic(model):
+        return pin.crba
+    return lambda model, data, q: pin.crba(model, data, q, pin.Convention.WORLD)
+
+
 def mass_matrices(model: pin.Model, data: pin.Data, Q: np.ndarray) -> np.ndarray:
     """CRBA's M at every configuration of ``Q`` (B, nq): (B, nv, nv), symmetric, read-only.
 
@@ -119,7 +132,7 @@ def mass_matrices(model: pin.Model, data: pin.Data, Q: np.ndarray) -> np.ndarray
     and joined: 1.13 ms for 1000 UR5 configurations against 1.03 ms for the bare loop and 1.35 ms assigning
     into a preallocated (B, nv, nv) array (measured).
     """
-    crba, n = pin.crba, model.nv
+    crba, n = crba_of(model), model.nv
     raw = b"".join([crba(model, data, q).tobytes() for q in Q])
     return np.frombuffer(raw, dtype=np.float64).reshape(len(Q), n, n)
 
@@ -133,7 +146,7 @@ def payload_mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray, payload
 
 def mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray, payload: Payload | None = None) -> np.ndarray:
     """M(q) (nv, nv), symmetric, the payload included."""
-    M = pin.crba(model, data, q)  # full and symmetric: see mass_matrices
+    M = crba_of(model)(model, data, q)  # full and symmetric: see mass_matrices
     if payload is not None:
         M += payload_mass_matrix(model, data, q, payload)
     return M

@@ -77,12 +77,10 @@ def probe(client: TestClient) -> str:
 
 
 # ----------------------------------------------------------------------------- N1: M with a mimic joint mid-chain
-@pytest.mark.xfail(
-    strict=True,
-    reason="N1: Pinocchio 4.1's crba (LOCAL convention, the default) with a mimic joint followed by a movable joint "
-    "adds to M on every call with the same Data: /mass-matrix drifts request after request, forward dynamics 422s",
-)
 def test_n1_mass_matrix_with_a_mid_chain_mimic_joint_stays_right_call_after_call(client: TestClient, probe: str) -> None:
+    """N1: Pinocchio 4.1's crba (LOCAL convention, its default) with a mimic joint followed by a movable joint adds to
+    M on every call with the same Data: /mass-matrix drifted call after call (34 kg·m² off by the fourth), and forward
+    dynamics answered 422 "singular" for a positive definite M. Fixed by the WORLD convention for such models."""
     chain = probe_chain()
     rng = np.random.default_rng(1)
     for _ in range(4):  # the same pooled Data serves every call
