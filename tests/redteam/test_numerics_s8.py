@@ -94,3 +94,31 @@ def test_n1_mass_matrix_with_a_mid_chain_mimic_joint_stays_right_call_after_call
         np.testing.assert_allclose(tau, rd.mass_matrix(chain, q) @ qdd + rd.gravity_torques(chain, q, G), atol=1e-8)
         back = post(client, f"/robots/{probe}/forward-dynamics", q=q.tolist(), tau=tau)["qddot"]
         np.testing.assert_allclose(back, qdd, atol=1e-8)
+
+
+@pytest.mark.parametrize("frame", ["tip", "l5", "m2"])  # the tip, and the bodies of the two mimic joints
+def test_dynamics_of_a_mid_chain_mimic_robot_with_a_payload_match_the_reference(
+    client: TestClient, probe: str, frame: str
+) -> None:
+    """The N1 robot (mimic joints with multipliers −1.5 and 2, offsets 0.3 and 0.1, joints after them) with a payload
+    on a mimic joint's body: M, C (its Ṁ − 2C skew), g with a tilted gravity, τ and q̈ against Newton–Euler."""
+    mass, com, inertia = 1.7, np.array([0.03, -0.02, 0.05]), np.array([[0.02, 0.001, 0], [0.001, 0.03, 0.002], [0, 0.002, 0.01]])
+    chain = rd.with_payload(probe_chain(), frame, mass, com, inertia)
+    payload = {"mass": mass, "com": com.tolist(), "inertia": inertia.tolist(), "frame": frame}
+    gravity = np.array([1.0, -2.0, -9.0])
+    rng = np.random.default_rng(4)
+    for _ in range(2):
+        q, qd, qdd = rng.uniform(-1.2, 1.2, 4), rng.normal(size=4), rng.normal(size=4)
+        extra = {"payload": payload, "gravity_vector": gravity.tolist()}
+        terms = post(client, f"/robots/{probe}/dynamics-terms", q=q.tolist(), qdot=qd.tolist(), **extra)
+        np.testing.assert_allclose(terms["mass_matrix"], rd.mass_matrix(chain, q), atol=1e-10)
+        np.testing.assert_allclose(terms["coriolis_matrix"], rd.coriolis_matrix(chain, q, qd), atol=1e-10)
+        np.testing.assert_allclose(terms["gravity_torques"], rd.gravity_torques(chain, q, gravity), atol=1e-10)
+        h = 1e-6
+        M_dot = (rd.mass_matrix(chain, q + h * qd) - rd.mass_matrix(chain, q - h * qd)) / (2 * h)
+        N = M_dot - 2 * np.array(terms["coriolis_matrix"])
+        np.testing.assert_allclose(N, -N.T, atol=1e-7)
+        tau = post(client, f"/robots/{probe}/inverse-dynamics", q=q.tolist(), qdot=qd.tolist(), qddot=qdd.tolist(), **extra)["tau"]
+        np.testing.assert_allclose(tau, rd.newton_euler(chain, q, qd, qdd, gravity), atol=1e-10)
+        back = post(client, f"/robots/{probe}/forward-dynamics", q=q.tolist(), qdot=qd.tolist(), tau=tau, **extra)["qddot"]
+        np.testing.assert_allclose(back, qdd, atol=1e-9)
