@@ -122,3 +122,44 @@ def test_dynamics_of_a_mid_chain_mimic_robot_with_a_payload_match_the_reference(
         np.testing.assert_allclose(tau, rd.newton_euler(chain, q, qd, qdd, gravity), atol=1e-10)
         back = post(client, f"/robots/{probe}/forward-dynamics", q=q.tolist(), qdot=qd.tolist(), tau=tau, **extra)["qddot"]
         np.testing.assert_allclose(back, qdd, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------- N2: M when a mimic joint's body branches
+_LINK = '<inertial><origin xyz="0.1 0.05 0.02"/><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.015"/></inertial>'
+
+
+def _branching_mimic_urdf() -> str:
+    """a → m (mimics a: multiplier −1.5, offset 0.2) → two children c and d: the mimic joint's body branches."""
+    joints = [("a", "b", "l1", ""), ("m", "l1", "l2", '<mimic joint="a" multiplier="-1.5" offset="0.2"/>'), ("c", "l2", "l3", ""), ("d", "l2", "l4", "")]
+    xml = '<robot name="branching_mimic"><link name="b"/>' + "".join(f'<link name="l{i}">{_LINK}</link>' for i in range(1, 5))
+    for name, parent, child, mimic in joints:
+        xml += (
+            f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+            '<origin xyz="0.2 0.1 0" rpy="0.3 0 0"/><axis xyz="0 0 1"/><limit lower="-5" upper="5" effort="1" velocity="1"/>'
+            f"{mimic}</joint>"
+        )
+    return xml + "</robot>"
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="N2: Pinocchio 4.1's crba (either convention, fresh Data too) is wrong when a mimic joint's body has two "
+    "child joints: M is off by 0.07 kg·m², so /mass-matrix, /dynamics-terms and forward dynamics are wrong",
+)
+def test_n2_mass_matrix_when_a_mimic_joints_body_branches(client: TestClient) -> None:
+    """N2: rnea, the Jacobians and C are right on this robot; crba's M is not (found by fuzzing random trees with
+    mimic joints against the Newton–Euler reference)."""
+    xml = _branching_mimic_urdf()
+    rid = client.post("/robots", json={"urdf": xml}).json()["id"]
+    urdf = yourdfpy.URDF.load(io.BytesIO(xml.encode()), build_scene_graph=False, load_meshes=False)
+    chain = chain_from_urdf_joints(urdf_rows(urdf), ["a", "c", "d"])
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        q, qd = rng.uniform(-1.5, 1.5, 3), rng.normal(size=3)
+        M = post(client, f"/robots/{rid}/mass-matrix", q=q.tolist())["mass_matrix"]
+        np.testing.assert_allclose(M, rd.mass_matrix(chain, q), atol=1e-10)
+        terms = post(client, f"/robots/{rid}/dynamics-terms", q=q.tolist(), qdot=qd.tolist())
+        np.testing.assert_allclose(terms["mass_matrix"], rd.mass_matrix(chain, q), atol=1e-10)
+        tau = rd.newton_euler(chain, q, qd, np.zeros(3), G)
+        qdd = post(client, f"/robots/{rid}/forward-dynamics", q=q.tolist(), qdot=qd.tolist(), tau=(tau + [1.0, -2.0, 0.5]).tolist())
+        np.testing.assert_allclose(qdd["qddot"], np.linalg.solve(rd.mass_matrix(chain, q), [1.0, -2.0, 0.5]), atol=1e-9)
