@@ -21,11 +21,13 @@ inertia includes the payload.
 
 Pinocchio 4.1 with mimic joints: ``aba`` refuses them and
 ``computeCoriolisMatrix`` answers a C with C·q̇ + g ≠ nle (measured on Panda
-and PR2); ``crba`` in its default LOCAL convention adds to M on every call
-with the same Data when a movable joint follows the mimic joint (measured: the
-mimicked joint's row drifts by the same amount each call), so such models run
-``crba`` in the WORLD convention, which is right and as fast (:func:`crba_of`);
-``rnea`` and the joint Jacobians handle them. So forward
+and PR2); ``crba`` is wrong with them too: in its default LOCAL convention it adds
+to M on every call with the same Data when a movable joint follows the mimic
+joint, and in either convention, fresh Data too, M is off when the mimic
+joint's body has two child joints (measured against the Newton–Euler
+reference; ``rnea`` is right there). ``rnea`` and the joint Jacobians handle
+mimic joints, so M comes from the per-body sum M = Σᵢ Jᵢᵀ·Yᵢ·Jᵢ (body
+Jacobians and inertias in each joint's frame: :class:`MassMatrixByBodies`). So forward
 dynamics solves M·q̈ = τ − nle there, and C comes from the per-body sum
 C = Σᵢ Jᵢᵀ·(Yᵢ·J̇ᵢ + Bᵢ·Jᵢ) with world-frame spatial quantities (Jᵢ the
 WORLD Jacobian of body i, vᵢ = Jᵢ·q̇, Ẏᵢ = vᵢ×*·Yᵢ − Yᵢ·vᵢ×, hᵢ = Yᵢ·vᵢ and
@@ -115,16 +117,36 @@ def gravity_torques(model: pin.Model, data: pin.Data, q: np.ndarray, payload: Pa
     return inverse_dynamics(model, data, q, zero, zero, payload)
 
 
-def crba_of(model: pin.Model) -> Callable[[pin.Model, pin.Data, np.ndarray], np.ndarray]:
-    """``pin.crba`` for ``model``: the WORLD convention when it has a mimic joint (LOCAL accumulates there: module
-    docstring), else the default (LOCAL; both agree to 1e-14 on the built-ins, within 20 % in time)."""
-    if not has_mimic(model):
-        return pin.crba
-    return lambda model, data, q: pin.crba(model, data, q, pin.Convention.WORLD)
+MassMatrixAlgorithm = Callable[[pin.Model, pin.Data, np.ndarray], np.ndarray]  # (model, data, q) → M (nv, nv)
+
+
+class MassMatrixByBodies:
+    """M(q) = Σᵢ Jᵢᵀ·Yᵢ·Jᵢ (nv, nv) over the bodies i, Jᵢ the body Jacobian (LOCAL) of joint i and Yᵢ its spatial
+    inertia in the joint's frame (constant): for models with mimic joints, where Pinocchio 4.1's ``crba`` is wrong
+    (module docstring). Built once per model and request; exactly symmetric. Panda and PR2: 14 and 38 µs a
+    configuration against crba's 1.3 and 6.6 µs (measured), the price of a right answer on the few robots with mimic joints."""
+
+    def __init__(self, model: pin.Model) -> None:
+        self.bodies = [j for j in range(1, model.njoints) if model.inertias[j].mass != 0.0 or model.inertias[j].inertia.any()]
+        self.Y = np.array([model.inertias[j].matrix() for j in self.bodies]).reshape(len(self.bodies), 6, 6)
+
+    def __call__(self, model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
+        n, k = model.nv, len(self.bodies)
+        pin.computeJointJacobians(model, data, q)  # placements and the Jacobian of every joint at q
+        J = np.array([pin.getJointJacobian(model, data, j, pin.LOCAL) for j in self.bodies]).reshape(k, 6, n)
+        M = (np.swapaxes(J, 1, 2) @ self.Y @ J).sum(axis=0)
+        return (M + M.T) / 2
+
+
+def crba_of(model: pin.Model) -> MassMatrixAlgorithm:
+    """The mass-matrix algorithm for ``model``: ``pin.crba``, or :class:`MassMatrixByBodies` when it has a mimic
+    joint (``crba`` is wrong there: module docstring)."""
+    return MassMatrixByBodies(model) if has_mimic(model) else pin.crba
 
 
 def mass_matrices(model: pin.Model, data: pin.Data, Q: np.ndarray) -> np.ndarray:
-    """CRBA's M at every configuration of ``Q`` (B, nq): (B, nv, nv), symmetric, read-only.
+    """M at every configuration of ``Q`` (B, nq): (B, nv, nv), symmetric, read-only (CRBA, or the per-body sum
+    with mimic joints: :func:`crba_of`).
 
     Pinocchio's Python ``crba`` answers the full symmetric matrix (its binding mirrors the upper triangle that
     the C++ algorithm fills, ``make_symmetric``, and returns a copy), so nothing is mirrored here; the tests
@@ -144,9 +166,11 @@ def payload_mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray, payload
     return J.T @ payload.inertia.matrix() @ J
 
 
-def mass_matrix(model: pin.Model, data: pin.Data, q: np.ndarray, payload: Payload | None = None) -> np.ndarray:
-    """M(q) (nv, nv), symmetric, the payload included."""
-    M = crba_of(model)(model, data, q)  # full and symmetric: see mass_matrices
+def mass_matrix(
+    model: pin.Model, data: pin.Data, q: np.ndarray, payload: Payload | None = None, crba: MassMatrixAlgorithm | None = None
+) -> np.ndarray:
+    """M(q) (nv, nv), symmetric, the payload included; ``crba``: :func:`crba_of` the model, made once per request."""
+    M = (crba or crba_of(model))(model, data, q)  # full and symmetric: see mass_matrices
     if payload is not None:
         M += payload_mass_matrix(model, data, q, payload)
     return M
@@ -207,6 +231,7 @@ def forward_dynamics(
     tau: np.ndarray,
     payload: Payload | None = None,
     mimic: bool = False,
+    crba: MassMatrixAlgorithm | None = None,
 ) -> np.ndarray:
     """q̈ with M(q)·q̈ + C(q, v)·v + g(q) = τ: ABA, or a Cholesky solve with mimic joints or a payload.
 
@@ -214,7 +239,7 @@ def forward_dynamics(
     """
     if payload is None and not mimic:
         return pin.aba(model, data, q, v, tau).copy()
-    M = mass_matrix(model, data, q, payload)
+    M = mass_matrix(model, data, q, payload, crba)
     nle = inverse_dynamics(model, data, q, v, np.zeros(model.nv), payload)
     L = np.linalg.cholesky(M)
     return np.linalg.solve(L.T, np.linalg.solve(L, tau - nle))

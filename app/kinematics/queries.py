@@ -283,13 +283,13 @@ def dynamics_terms(
 ) -> DynamicsTerms:
     """M, C (Ṁ − 2C skew), g and C·q̇ + g at every configuration."""
     model, body = _dynamics_model(robot, gravity, payload)
-    mimic = dyn.has_mimic(model)
+    mimic, crba = dyn.has_mimic(model), dyn.crba_of(model)
     B, n = Q.shape
     M, C, g, nle = np.empty((B, n, n)), np.empty((B, n, n)), np.empty((B, n)), np.empty((B, n))
     zero = np.zeros(n)
     with robot.data() as data:
         for b, q in enumerate(robot.configurations(Q)):
-            M[b] = dyn.mass_matrix(model, data, q, body)
+            M[b] = dyn.mass_matrix(model, data, q, body, crba)
             C[b] = dyn.coriolis_matrix(model, data, q, V[b], body, mimic)
             g[b] = dyn.gravity_torques(model, data, q, body)
             nle[b] = dyn.inverse_dynamics(model, data, q, V[b], zero, body)
@@ -308,14 +308,14 @@ def forward_dynamics(
 ) -> np.ndarray:
     """q̈ (B, dof) with M·q̈ + C·q̇ + g + Jᵀ·F = τ (the inverse of :func:`inverse_dynamics`)."""
     model, body = _dynamics_model(robot, gravity, payload)
-    mimic = dyn.has_mimic(model)
+    mimic, crba = dyn.has_mimic(model), dyn.crba_of(model)
     Q_pin = robot.configurations(Q)
     tau = tau if wrenches is None or query is None else tau - _wrench_torques(robot, Q_pin, query, wrenches)
     out = np.empty((len(Q), robot.dof))
     with robot.data() as data:
         for b, q in enumerate(Q_pin):
             try:
-                out[b] = dyn.forward_dynamics(model, data, q, V[b], tau[b], body, mimic)
+                out[b] = dyn.forward_dynamics(model, data, q, V[b], tau[b], body, mimic, crba)
             except np.linalg.LinAlgError:
                 out[b] = np.nan
             if not np.isfinite(out[b]).all():

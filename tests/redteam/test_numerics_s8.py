@@ -141,14 +141,11 @@ def _branching_mimic_urdf() -> str:
     return xml + "</robot>"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="N2: Pinocchio 4.1's crba (either convention, fresh Data too) is wrong when a mimic joint's body has two "
-    "child joints: M is off by 0.07 kg·m², so /mass-matrix, /dynamics-terms and forward dynamics are wrong",
-)
 def test_n2_mass_matrix_when_a_mimic_joints_body_branches(client: TestClient) -> None:
-    """N2: rnea, the Jacobians and C are right on this robot; crba's M is not (found by fuzzing random trees with
-    mimic joints against the Newton–Euler reference)."""
+    """N2: Pinocchio 4.1's crba (either convention, fresh Data too) is wrong when a mimic joint's body has two child
+    joints: M was off by 0.06 kg·m², so /mass-matrix, /dynamics-terms and forward dynamics were wrong, while rnea, the
+    Jacobians and C were right (found by fuzzing random trees with mimic joints against the Newton–Euler reference).
+    Fixed: M = Σ Jᵢᵀ·Yᵢ·Jᵢ from the joint Jacobians for models with mimic joints."""
     xml = _branching_mimic_urdf()
     rid = client.post("/robots", json={"urdf": xml}).json()["id"]
     urdf = yourdfpy.URDF.load(io.BytesIO(xml.encode()), build_scene_graph=False, load_meshes=False)

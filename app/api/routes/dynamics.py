@@ -125,7 +125,8 @@ async def mass_matrix(
     """The joint-space inertia matrix M(q) (dof×dof, symmetric positive definite; kg·m², kg·m or kg by joint
     kinds), such that the kinetic energy is ½·q̇ᵀ·M·q̇; a `payload` adds its inertia through its frame's Jacobian.
 
-    Pinocchio: `crba` (whose Python binding mirrors the upper triangle it computes); the Robotics Toolbox's `inertia`.
+    Pinocchio: `crba` (whose Python binding mirrors the upper triangle it computes), or with mimic joints, where
+    Pinocchio 4.1's `crba` is wrong, Σᵢ Jᵢᵀ·Yᵢ·Jᵢ from its joint Jacobians; the Robotics Toolbox's `inertia`.
     """
     robot, body = call.robot, call.body
     n = robot.dof
