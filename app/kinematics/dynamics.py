@@ -123,7 +123,7 @@ MassMatrixAlgorithm = Callable[[pin.Model, pin.Data, np.ndarray], np.ndarray]  #
 class MassMatrixByBodies:
     """M(q) = Σᵢ Jᵢᵀ·Yᵢ·Jᵢ (nv, nv) over the bodies i, Jᵢ the body Jacobian (LOCAL) of joint i and Yᵢ its spatial
     inertia in the joint's frame (constant): for models with mimic joints, where Pinocchio 4.1's ``crba`` is wrong
-    (module docstring). Built once per model and request; exactly symmetric. Panda and PR2: 14 and 38 µs a
+    (module docstring). Built once per model and request; exactly symmetric. Panda and PR2: 12 and 31 µs a
     configuration against crba's 1.3 and 6.6 µs (measured), the price of a right answer on the few robots with mimic joints."""
 
     def __init__(self, model: pin.Model) -> None:
@@ -134,7 +134,7 @@ class MassMatrixByBodies:
         n, k = model.nv, len(self.bodies)
         pin.computeJointJacobians(model, data, q)  # placements and the Jacobian of every joint at q
         J = np.array([pin.getJointJacobian(model, data, j, pin.LOCAL) for j in self.bodies]).reshape(k, 6, n)
-        M = (np.swapaxes(J, 1, 2) @ self.Y @ J).sum(axis=0)
+        M = J.reshape(6 * k, n).T @ (self.Y @ J).reshape(6 * k, n)  # Σᵢ Jᵢᵀ·(Yᵢ·Jᵢ) as one product
         return (M + M.T) / 2
 
 
