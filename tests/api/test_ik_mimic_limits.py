@@ -1,0 +1,181 @@
+"""IK keeps mimic joints within their own URDF limits (``joint_limits: true``).
+
+A URDF mimic joint (value a·q_leader + b) has its own ``<limit>``, which Pinocchio 4.1 drops (the joint has no
+coordinate), so they must reach the leader's bounds some other way. COUPLED is a 2-DoF arm whose mimic limits are
+tighter than what the leaders' own limits allow: m1 = −1.5·j1 + 0.3 ∈ [−3, 3] ⇔ j1 ∈ [−1.8, 2.2] (j1's own
+[−2.5, 2.5]); m2 = 2·j2 + 0.5 ∈ [−1, 2] ⇔ j2 ∈ [−0.75, 0.75] (j2's own [−1, 1]). The tip is
+Rz(φ1)·(1 + 0.5·cos φ2, 0, −0.5·sin φ2) with φ1 = j1 + m1 = 0.3 − 0.5·j1 and φ2 = j2 + m2 = 3·j2 + 0.5, so a
+target's position fixes φ1 and φ2 modulo 2π, and within the leaders' own limits (φ1 spans 2.5 rad, φ2 6 rad) one
+(j1, j2) reaches it: a target whose solution puts a mimic joint outside its limits cannot be reached within
+them. Targets come from the textbook chain built from the URDF by yourdfpy (app/reference), not Pinocchio.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yourdfpy
+from fastapi.testclient import TestClient
+
+from app.config import Settings
+from app.main import create_app
+from app.reference.chain import forward_kinematics
+from app.reference.urdf import chain_from_urdf_joints
+
+from ..conftest import urdf_rows
+
+
+def joint(name: str, parent: str, child: str, axis: str, lower: float, upper: float, extra: str = "") -> str:
+    return (
+        f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>{extra}<axis xyz="{axis}"/>'
+        f'<limit lower="{lower}" upper="{upper}" effort="1" velocity="1"/>'
+    )
+
+
+COUPLED = (
+    '<robot name="coupled"><link name="base"/><link name="a"/><link name="b"/><link name="c"/><link name="d"/><link name="tip"/>'
+    + joint("j1", "base", "a", "0 0 1", -2.5, 2.5) + "</joint>"
+    + joint("m1", "a", "b", "0 0 1", -3, 3) + '<mimic joint="j1" multiplier="-1.5" offset="0.3"/></joint>'
+    + joint("j2", "b", "c", "0 1 0", -1, 1, '<origin xyz="1 0 0"/>') + "</joint>"
+    + joint("m2", "c", "d", "0 1 0", -1, 2) + '<mimic joint="j2" multiplier="2" offset="0.5"/></joint>'
+    + '<joint name="t" type="fixed"><parent link="d"/><child link="tip"/><origin xyz="0.5 0 0"/></joint></robot>'
+)  # fmt: skip
+MIMICS = {"m1": ("j1", -1.5, 0.3, -3.0, 3.0), "m2": ("j2", 2.0, 0.5, -1.0, 2.0)}  # mimic: leader, a, b, lower, upper
+LEADER_BOUNDS = np.array([[-2.5, 2.5], [-1.0, 1.0]])
+ALLOWED = np.array([[-1.8, 2.2], [-0.75, 0.75]])  # the leaders' values that keep every joint within its limits
+VIOLATED = "keeps a mimic joint outside its URDF limits: Pinocchio 4.1 drops them and IK did not carry them"
+
+
+@pytest.fixture(scope="module")
+def chain(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    path = tmp_path_factory.mktemp("coupled") / "coupled.urdf"
+    path.write_text(COUPLED)
+    parsed = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
+    return chain_from_urdf_joints(urdf_rows(parsed), ["j1", "j2"])
+
+
+def tip(chain: Any, q: np.ndarray) -> np.ndarray:
+    return forward_kinematics(chain, np.asarray(q, dtype=float))["tip"]
+
+
+def mimic_values(q: list[float]) -> dict[str, float]:
+    values = dict(zip(["j1", "j2"], q, strict=True))
+    return {name: a * values[leader] + b for name, (leader, a, b, _, _) in MIMICS.items()}
+
+
+def within_every_limit(q: list[float]) -> bool:
+    own = all(lo <= v <= hi for v, (lo, hi) in zip(q, LEADER_BOUNDS, strict=True))
+    return own and all(MIMICS[name][3] <= v <= MIMICS[name][4] for name, v in mimic_values(q).items())
+
+
+def load(client: TestClient) -> str:
+    r = client.post("/robots", json={"urdf": COUPLED, "tip_frame": "tip"})
+    assert r.status_code in (200, 201), r.text
+    return str(r.json()["id"])
+
+
+def ik(client: TestClient, robot: str, **body: Any) -> dict[str, Any]:
+    r = client.post(f"/robots/{robot}/ik", json=body)
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+def test_the_pinocchio_model_couples_as_the_urdf_says(client: TestClient, chain: Any) -> None:
+    """The premise: the served FK is the textbook chain's (mimic a and b applied) and the tip is the formula above."""
+    robot = load(client)
+    q = [2.22, 0.3]
+    phi1, phi2 = 0.3 - 0.5 * q[0], 3 * q[1] + 0.5
+    expected = [np.cos(phi1) * (1 + 0.5 * np.cos(phi2)), np.sin(phi1) * (1 + 0.5 * np.cos(phi2)), -0.5 * np.sin(phi2)]
+    np.testing.assert_allclose(tip(chain, np.array(q))[:3, 3], expected, atol=1e-12)
+    r = client.post(f"/robots/{robot}/fk", json={"q": q, "frames": ["tip"]})
+    assert r.status_code == 200, r.text
+    np.testing.assert_allclose(r.json()["poses"]["tip"]["matrix"], tip(chain, np.array(q)), atol=1e-12)
+
+
+GRID = np.array([[j1, j2] for j1 in (-2.4, -2.0, -1.5, -0.5, 0.5, 1.5, 2.1, 2.35) for j2 in (-0.95, -0.85, -0.6, 0.0, 0.6, 0.85, 0.95)])
+
+
+@pytest.mark.xfail(strict=True, reason=VIOLATED)
+def test_every_success_keeps_the_mimic_joints_within_their_limits(client: TestClient, chain: Any) -> None:
+    """Targets at joint values across the leaders' own limits: those whose one solution keeps both mimic joints
+    within their limits are reached there; the others fail (``joint limits``), their best q within every limit."""
+    robot = load(client)
+    body = ik(client, robot, targets=[{"matrix": tip(chain, q).tolist()} for q in GRID])
+    inside = np.all((GRID >= ALLOWED[:, 0]) & (GRID <= ALLOWED[:, 1]), axis=1)
+    assert 0 < inside.sum() < len(GRID)
+    for k, q_star in enumerate(GRID):
+        q = body["q"][k]
+        assert within_every_limit(q), (q_star.tolist(), q, mimic_values(q))
+        assert body["success"][k] == inside[k], (q_star.tolist(), q, mimic_values(q), body["reason"][k])
+        if inside[k]:
+            np.testing.assert_allclose(q, q_star, atol=1e-5)
+        else:
+            assert body["reason"][k].startswith("joint limits"), body["reason"][k]
+
+
+@pytest.mark.xfail(strict=True, reason=VIOLATED)
+@pytest.mark.parametrize(
+    "q_star",
+    [[2.22, 0.0], [-1.9, 0.2], [0.4, 0.8], [-0.3, -0.8]],
+    ids=["m1=-3.03<-3", "m1=3.15>3", "m2=2.1>2", "m2=-1.1<-1"],
+)
+def test_a_target_reachable_only_outside_the_mimic_limits(client: TestClient, chain: Any, q_star: list[float]) -> None:
+    """Reachable only with a mimic joint outside its limits (each leader within its own): success false with
+    joint_limits, the best q within every limit; success true without, at q*."""
+    robot = load(client)
+    target = {"matrix": tip(chain, np.array(q_star)).tolist()}
+    free = ik(client, robot, target=target, joint_limits=False)
+    assert free["success"], free["reason"]
+    np.testing.assert_allclose(free["q"], q_star, atol=1e-5)
+    assert not within_every_limit(free["q"])
+    bounded = ik(client, robot, target=target)
+    assert within_every_limit(bounded["q"]), (bounded["q"], mimic_values(bounded["q"]))
+    assert not bounded["success"], (bounded["q"], mimic_values(bounded["q"]))
+    assert bounded["reason"].startswith("joint limits"), bounded["reason"]
+
+
+@pytest.mark.xfail(strict=True, reason=VIOLATED)
+def test_the_default_seed_is_the_middle_of_the_limits_every_joint_allows(client: TestClient, chain: Any) -> None:
+    """``max_iterations: 1, restarts: 0`` at the target of the middle: the seed is [0.2, 0] (the middle of
+    [−1.8, 2.2] × [−0.75, 0.75]), not j1's own middle 0; that seed already reaches it."""
+    robot = load(client)
+    body = ik(client, robot, target={"matrix": tip(chain, np.array([0.2, 0.0])).tolist()}, max_iterations=1, restarts=0)
+    assert body["success"] and body["iterations"] == 0, body
+    np.testing.assert_allclose(body["q"], [0.2, 0.0], atol=1e-12)
+
+
+@pytest.mark.xfail(strict=True, reason=VIOLATED)
+def test_the_limits_survive_a_restart_and_a_cache_eviction(tmp_path: Path, chain: Any) -> None:
+    """A robot rebuilt from its stored record (a new process on the same data directory; a model cache that holds
+    one robot, so using another evicts it) still keeps its mimic joints within their limits."""
+    target = {"matrix": tip(chain, np.array([2.22, 0.0])).tolist()}
+    with TestClient(create_app(Settings(data_dir=tmp_path / "data"))) as first:
+        robot = load(first)
+    app = create_app(Settings(data_dir=tmp_path / "data", model_cache_bytes=1 << 20))
+    with TestClient(app) as second:
+        for _ in range(2):
+            body = ik(second, robot, target=target)
+            assert not body["success"] and within_every_limit(body["q"]), body
+            assert second.post("/robots/ur5/fk", json={"q": [0] * 6}).status_code == 200
+            assert robot not in app.state.registry._cache  # evicted by ur5: the next request rebuilds it
+
+
+@pytest.mark.xfail(strict=True, reason="a URDF whose mimic limits no leader value satisfies is accepted")
+@pytest.mark.parametrize(
+    ("mimic", "limit"),
+    [('multiplier="0" offset="0.5"', (-0.2, 0.2)), ('multiplier="1" offset="0"', (2.6, 3.0)), ('multiplier="-2" offset="1"', (6.5, 7.0))],
+    ids=["a=0, b outside", "beyond the leader's upper", "negative a, beyond the leader's lower"],
+)
+def test_mimic_limits_no_leader_value_satisfies_are_refused(client: TestClient, mimic: str, limit: tuple[float, float]) -> None:
+    """j1 ∈ [−2.5, 2.5]: a·j1 + b never reaches m1's limits, so no configuration is within the limits: 422 naming m1."""
+    urdf = (
+        '<robot name="empty"><link name="base"/><link name="a"/><link name="b"/>'
+        + joint("j1", "base", "a", "0 0 1", -2.5, 2.5) + "</joint>"
+        + joint("m1", "a", "b", "0 0 1", *limit) + f'<mimic joint="j1" {mimic}/></joint></robot>'
+    )  # fmt: skip
+    r = client.post("/robots", json={"urdf": urdf})
+    assert r.status_code == 422, r.text
+    assert "'m1'" in r.text and "'j1'" in r.text, r.text
