@@ -593,8 +593,8 @@ StrictInt = Annotated[int, Field(strict=True)]
 AXES_DOC = "[x, y, z, rx, ry, rz]"
 IK_SEED_DOC = (
     "First guess: one configuration (like `q`) used for every target, or a list of them, one per target. Default: the "
-    "middle of each joint's limits (0 for unbounded joints); with `seed_from_previous`, each target after the first "
-    "starts from the previous target's answer instead"
+    "middle of each joint's limits (as its mimic joints' narrow them, see `joint_limits`; 0 for unbounded joints); with "
+    "`seed_from_previous`, each target after the first starts from the previous target's answer instead"
 )
 
 
@@ -647,7 +647,15 @@ class IKRequest(Strict):
         "start at the configurations nearest the target in a fixed table of 1024 drawn uniformly within the limits, "
         "the later ones at draws from random_seed",
     )
-    joint_limits: bool = Field(True, description="keep every bounded joint within its lower/upper limits (and require it for success)")
+    joint_limits: bool = Field(
+        True,
+        description="keep every bounded joint within its lower/upper limits (and require it for success), mimic joints "
+        "included: a URDF mimic joint a·q_leader + b keeps its own `<limit>` (which Pinocchio drops) by bounding its leader "
+        "to [(lower − b)/a, (upper − b)/a] (swapped for a < 0) within the leader's own limits; these narrowed bounds are "
+        "also what the default seed (their middle) and the restarts draw within. A continuous mimic joint has no limits, nor "
+        "has one with lower = upper = 0 (as for any joint); a URDF whose mimic limits no value of the leader satisfies is "
+        "refused when loaded (422)",
+    )
     random_seed: Annotated[StrictInt, Field(ge=-(2**63), le=2**63 - 1)] = Field(
         0,
         description="seed of the random restarts, any 64-bit integer (default 0): the same request with the same "
@@ -682,7 +690,9 @@ class IKAnswer(Answer):
         description="joint values (rad, m) in the order of `joint_names`: a solution, or on failure the best configuration "
         "found; continuous (and unbounded revolute) joints in (−π, π]"
     )
-    success: bool = Field(description="both errors within `tolerance` and, with joint_limits, every joint within its limits")
+    success: bool = Field(
+        description="both errors within `tolerance` and, with joint_limits, every joint within its limits (mimic joints included)"
+    )
     position_error: float = Field(description="norm of the selected components of p_target − p(q), m")
     orientation_error: float = Field(description="norm of the selected components of log(R_target·R(q)ᵀ) (world axes), rad")
     iterations: int = Field(description="damped least-squares steps taken, over all attempts")

@@ -41,8 +41,9 @@ import eigenpy
 import numpy as np
 import pinocchio as pin
 
+from ..errors import InvalidRobot
 from .jacobians import PointFrame, point_frame_jacobian, point_frame_jacobians
-from .robot import Robot
+from .robot import MimicLimits, Robot
 
 DAMPING = 0.05  # λ = DAMPING·‖e‖² + LAMBDA_MIN = 0.1·E + LAMBDA_MIN, E = ½eᵀe (Chan–Lawrence, the toolbox's k = 0.1)
 LAMBDA_MIN = 1e-9  # damping floor: keeps A·Aᵀ + λI invertible on a rank-deficient task (planar, 5-DoF)
@@ -157,13 +158,19 @@ def pose_errors(T: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndar
 # ----------------------------------------------------------------------------- joint limits
 @dataclass(frozen=True)
 class Limits:
-    """Per degree of freedom: bounds (±inf when unbounded), which are angles, which wrap to (−π, π]."""
+    """Per degree of freedom: bounds (±inf when unbounded), which are angles, which wrap to (−π, π].
+
+    A joint's bounds are its own limits intersected with those of the mimic joints that follow it (a mimic joint
+    a·q + b within [lower, upper] holds q within [(lower − b)/a, (upper − b)/a], swapped for a < 0): so "every
+    joint within its limits" includes the mimic joints, whose limits Pinocchio drops."""
 
     lower: np.ndarray
     upper: np.ndarray
     angular: np.ndarray  # revolute or continuous
     wrap: np.ndarray  # angular and unbounded: answered in (−π, π]
     full_turn: np.ndarray  # angular with a range of at least a turn: never held at a limit (a turn brings it back)
+    lower_by: tuple[str | None, ...] = ()  # per DoF: the mimic joint whose limit its lower bound is (None: its own)
+    upper_by: tuple[str | None, ...] = ()
 
     @classmethod
     def of(cls, robot: Robot) -> Limits:
@@ -175,14 +182,32 @@ class Limits:
 
     @classmethod
     def _build(cls, robot: Robot) -> Limits:
+        """The joints' own limits, narrowed by their mimic joints' (:class:`InvalidRobot` when nothing is left)."""
         lower = np.array([-np.inf if j.lower is None else j.lower for j in robot.joints])
         upper = np.array([np.inf if j.upper is None else j.upper for j in robot.joints])
+        lower_by: list[str | None] = [None] * robot.dof
+        upper_by: list[str | None] = [None] * robot.dof
+        index = {name: k for k, name in enumerate(robot.joint_names)}
+        for mimic in robot.mimic_limits:
+            k = index[mimic.leader]
+            lo, hi = mimic_range(mimic)
+            if lo > lower[k] and not _mimic_within(mimic, lower[k]):  # a bound that already keeps it in stays as it is
+                lower[k], lower_by[k] = lo, mimic.name
+            if hi < upper[k] and not _mimic_within(mimic, upper[k]):
+                upper[k], upper_by[k] = hi, mimic.name
+            if not lower[k] <= upper[k]:
+                raise InvalidRobot(
+                    f"mimic joint {mimic.name!r} = {mimic.multiplier!r}·{mimic.leader!r} + {mimic.offset!r} has limits "
+                    f"[{mimic.lower!r}, {mimic.upper!r}] that no value of {mimic.leader!r} within its own limits "
+                    f"{_interval(robot.joints[k].lower, robot.joints[k].upper)} (and those of the joints that mimic it) "
+                    "satisfies, so no configuration is within the joint limits"
+                )
         angular = np.array([j.type != "prismatic" for j in robot.joints], dtype=bool)
         wrap = angular & ~np.isfinite(lower) & ~np.isfinite(upper)
         arrays = (lower, upper, angular, wrap, angular & (upper - lower >= TWO_PI))
         for a in arrays:
             a.flags.writeable = False
-        return cls(*arrays)
+        return cls(*arrays, lower_by=tuple(lower_by), upper_by=tuple(upper_by))
 
     def middle(self) -> np.ndarray:
         """The default seed: the middle of each joint's limits, 0 where unbounded (clipped into one-sided ones)."""
@@ -221,6 +246,34 @@ class Limits:
 
 
 _LIMITS: weakref.WeakKeyDictionary[Robot, Limits] = weakref.WeakKeyDictionary()
+
+
+def mimic_range(mimic: MimicLimits) -> tuple[float, float]:
+    """The leader values q that keep a·q + b (rad or m) within the mimic joint's [lower, upper]:
+    [(lower − b)/a, (upper − b)/a], swapped for a < 0, each end moved inwards by the ulps that rounding may need so
+    that a·q + b itself is within; (−inf, inf) for a = 0 with b within the limits, empty (inf, −inf) with b outside."""
+    a, b = mimic.multiplier, mimic.offset
+    if a == 0.0:
+        return (-math.inf, math.inf) if _mimic_within(mimic, 0.0) else (math.inf, -math.inf)
+    lo, hi = sorted(((mimic.lower - b) / a, (mimic.upper - b) / a))
+    for _ in range(8):  # one or two ulps at most
+        if not math.isfinite(lo) or _mimic_within(mimic, lo):
+            break
+        lo = math.nextafter(lo, math.inf)
+    for _ in range(8):
+        if not math.isfinite(hi) or _mimic_within(mimic, hi):
+            break
+        hi = math.nextafter(hi, -math.inf)
+    return lo + 0.0, hi + 0.0  # + 0.0: no −0.0 (0/−1) as a bound, nor in an answer held at it
+
+
+def _mimic_within(mimic: MimicLimits, q: float) -> bool:
+    value = mimic.multiplier * q + mimic.offset  # as Pinocchio's JointModelMimic computes it
+    return bool(mimic.lower <= value <= mimic.upper)
+
+
+def _interval(lower: float | None, upper: float | None) -> str:
+    return f"[{-math.inf if lower is None else lower!r}, {math.inf if upper is None else upper!r}]"
 
 
 # ----------------------------------------------------------------------------- restart starts
@@ -694,10 +747,17 @@ def _reasons(
                 f"which the frame is never farther from than {radius:.4g} m ({best})"
             )
         elif blocked[b].any():
-            names = ", ".join(robot.joint_names[k] for k in np.flatnonzero(blocked[b]))
+            names = ", ".join(_at_limit(robot, limits, int(k), float(Q[b, k])) for k in np.flatnonzero(blocked[b]))
             reasons[b] = f"joint limits: in the best configuration found, {names} at a limit would have to move outwards ({best})"
         elif stationary[b] or stalls[b] == attempts[b]:
             reasons[b] = f"target out of reach: every attempt stopped at a minimum of the pose error ({best})"
         else:
             reasons[b] = f"iteration limit: no attempt converged within max_iterations = {problem.max_iterations} ({best})"
     return reasons
+
+
+def _at_limit(robot: Robot, limits: Limits, k: int, q: float) -> str:
+    """Joint k's name, and the mimic joint whose limit holds it there if one does."""
+    near_lower = abs(q - limits.lower[k]) <= abs(q - limits.upper[k])
+    by = (limits.lower_by if near_lower else limits.upper_by)[k] if limits.lower_by else None
+    return robot.joint_names[k] if by is None else f"{robot.joint_names[k]} (bounded there by mimic joint {by}'s limits)"

@@ -3,7 +3,8 @@
 Joint values in the public API are one number per degree of freedom (angles for
 revolute and continuous joints, metres for prismatic ones), in model order.
 Pinocchio stores a continuous joint as (cos θ, sin θ) and a mimic joint as no
-coordinate at all; :meth:`Robot.configurations` does that translation.
+coordinate at all; :meth:`Robot.configurations` does that translation. Pinocchio also drops a mimic joint's
+position limits: the Robot carries them (:class:`MimicLimits`, from the URDF) for IK's bounds.
 """
 
 from __future__ import annotations
@@ -52,6 +53,19 @@ class JointInfo:
     nq: int
     idx_v: int
     id: int  # Pinocchio joint id
+
+
+@dataclass(frozen=True)
+class MimicLimits:
+    """A mimic joint's own position limits, which Pinocchio drops (the joint has no coordinate): the joint
+    ``name`` takes ``multiplier``·q[leader] + ``offset`` (rad or m) and must stay within [``lower``, ``upper``]."""
+
+    name: str
+    leader: str  # the degree of freedom it follows (a name in Robot.joint_names)
+    multiplier: float
+    offset: float
+    lower: float
+    upper: float
 
 
 def _joint_infos(model: pin.Model) -> list[JointInfo]:
@@ -147,7 +161,10 @@ class Robot:
     the robot; the callers bound how many compute at once.
     """
 
-    def __init__(self, model: pin.Model, *, name: str, source: str, tip_frame: str | None = None) -> None:
+    def __init__(
+        self, model: pin.Model, *, name: str, source: str, tip_frame: str | None = None, mimic_limits: tuple[MimicLimits, ...] = ()
+    ) -> None:
+        """``mimic_limits``: the limits of the mimic joints that have any (from the URDF; the model has none)."""
         self.model = model
         self.name = name
         self.source = source
@@ -164,6 +181,10 @@ class Robot:
         self.massless_links = _massless_links(model, self.frame_ids)
         self.joint_names = [j.name for j in self.joints]
         self.joint_set = frozenset(self.joint_names)
+        for mimic in mimic_limits:
+            if mimic.leader not in self.joint_set:
+                raise InvalidRobot(f"mimic joint {mimic.name!r} follows {mimic.leader!r}, which is not a degree of freedom")
+        self.mimic_limits = tuple(mimic_limits)
         self._idle: list[pin.Data] = []
         self._idle_pools: list[pin.ModelPool] = []
         self._pool_lock = threading.Lock()

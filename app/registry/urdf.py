@@ -10,7 +10,8 @@ freedom: ``pin.Data`` grows like n³), name lengths and joint axes on the parsed
 tree, before any model is built; yourdfpy's own model and validation (meshes
 never opened); structural checks that yourdfpy leaves to the user (one root, no
 cycles, known parents and children, unique names, finite numbers, mimic
-targets); then Pinocchio, with mimic joints kept as mimic joints.
+targets); then Pinocchio, with mimic joints kept as mimic joints, whose ``<limit>`` (which Pinocchio drops)
+the :class:`Robot` carries for IK, refused when no value of the joint they follow satisfies them.
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ import yourdfpy
 from lxml import etree
 
 from ..errors import InvalidRobot, TooLarge
-from ..kinematics.robot import Robot
+from ..kinematics.ik import Limits
+from ..kinematics.robot import MimicLimits, Robot, finite_limit
 
 JOINT_TYPES = {"revolute", "continuous", "prismatic", "fixed"}
 _BOMS = (
@@ -337,6 +339,32 @@ def _check_mimics(joints: list[yourdfpy.Joint], order: dict[str, int]) -> None:
             )
 
 
+def _mimic_limits(joints: list[yourdfpy.Joint]) -> tuple[MimicLimits, ...]:
+    """The ``<limit>`` of every revolute or prismatic mimic joint, which Pinocchio drops (a mimic joint has no
+    coordinate of its own). A continuous one has none; lower = upper = 0 is read as no limits, as on any joint
+    (it is what Pinocchio holds for a joint without ``<limit>``)."""
+    out = []
+    for joint in joints:
+        if joint.mimic is None or joint.type not in ("revolute", "prismatic") or joint.limit is None:
+            continue
+        lower = None if joint.limit.lower is None else finite_limit(float(joint.limit.lower))
+        upper = None if joint.limit.upper is None else finite_limit(float(joint.limit.upper))
+        if lower == upper == 0.0 or lower is upper is None:
+            continue
+        multiplier, offset = joint.mimic.multiplier, joint.mimic.offset
+        out.append(
+            MimicLimits(
+                name=joint.name,
+                leader=joint.mimic.joint,
+                multiplier=1.0 if multiplier is None else float(multiplier),
+                offset=0.0 if offset is None else float(offset),
+                lower=-math.inf if lower is None else lower,
+                upper=math.inf if upper is None else upper,
+            )
+        )
+    return tuple(out)
+
+
 def pinocchio_reason(exc: Exception) -> str:
     """The 'message' and 'hint' of a Pinocchio exception, without C++ file paths and signatures."""
     lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
@@ -379,4 +407,6 @@ def build_urdf_robot(
         model = pin.buildModelFromXML(etree.tostring(root, encoding="unicode"), mimic=True)
     except (RuntimeError, ValueError) as exc:
         raise InvalidRobot(f"urdf was rejected by Pinocchio's URDF parser: {pinocchio_reason(exc)}") from None
-    return Robot(model, name=name or parsed.robot.name, source="urdf", tip_frame=tip_frame)
+    robot = Robot(model, name=name or parsed.robot.name, source="urdf", tip_frame=tip_frame, mimic_limits=_mimic_limits(parsed.robot.joints))
+    Limits.of(robot)  # 422 now if the mimic joints' limits leave a joint no value (IK would answer it on every target)
+    return robot

@@ -21,11 +21,16 @@ import yourdfpy
 from fastapi.testclient import TestClient
 
 from app.config import Settings
+from app.kinematics import ik as solver
+from app.kinematics import jacobians
+from app.kinematics.robot import Robot
 from app.main import create_app
 from app.reference.chain import forward_kinematics
 from app.reference.urdf import chain_from_urdf_joints
+from app.registry.catalog import catalog
+from app.registry.registry import Registry
 
-from ..conftest import urdf_rows
+from ..conftest import builtin, urdf_rows
 
 
 def joint(name: str, parent: str, child: str, axis: str, lower: float, upper: float, extra: str = "") -> str:
@@ -46,7 +51,6 @@ COUPLED = (
 MIMICS = {"m1": ("j1", -1.5, 0.3, -3.0, 3.0), "m2": ("j2", 2.0, 0.5, -1.0, 2.0)}  # mimic: leader, a, b, lower, upper
 LEADER_BOUNDS = np.array([[-2.5, 2.5], [-1.0, 1.0]])
 ALLOWED = np.array([[-1.8, 2.2], [-0.75, 0.75]])  # the leaders' values that keep every joint within its limits
-VIOLATED = "keeps a mimic joint outside its URDF limits: Pinocchio 4.1 drops them and IK did not carry them"
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +102,6 @@ def test_the_pinocchio_model_couples_as_the_urdf_says(client: TestClient, chain:
 GRID = np.array([[j1, j2] for j1 in (-2.4, -2.0, -1.5, -0.5, 0.5, 1.5, 2.1, 2.35) for j2 in (-0.95, -0.85, -0.6, 0.0, 0.6, 0.85, 0.95)])
 
 
-@pytest.mark.xfail(strict=True, reason=VIOLATED)
 def test_every_success_keeps_the_mimic_joints_within_their_limits(client: TestClient, chain: Any) -> None:
     """Targets at joint values across the leaders' own limits: those whose one solution keeps both mimic joints
     within their limits are reached there; the others fail (``joint limits``), their best q within every limit."""
@@ -116,7 +119,6 @@ def test_every_success_keeps_the_mimic_joints_within_their_limits(client: TestCl
             assert body["reason"][k].startswith("joint limits"), body["reason"][k]
 
 
-@pytest.mark.xfail(strict=True, reason=VIOLATED)
 @pytest.mark.parametrize(
     "q_star",
     [[2.22, 0.0], [-1.9, 0.2], [0.4, 0.8], [-0.3, -0.8]],
@@ -137,7 +139,6 @@ def test_a_target_reachable_only_outside_the_mimic_limits(client: TestClient, ch
     assert bounded["reason"].startswith("joint limits"), bounded["reason"]
 
 
-@pytest.mark.xfail(strict=True, reason=VIOLATED)
 def test_the_default_seed_is_the_middle_of_the_limits_every_joint_allows(client: TestClient, chain: Any) -> None:
     """``max_iterations: 1, restarts: 0`` at the target of the middle: the seed is [0.2, 0] (the middle of
     [−1.8, 2.2] × [−0.75, 0.75]), not j1's own middle 0; that seed already reaches it."""
@@ -147,7 +148,6 @@ def test_the_default_seed_is_the_middle_of_the_limits_every_joint_allows(client:
     np.testing.assert_allclose(body["q"], [0.2, 0.0], atol=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason=VIOLATED)
 def test_the_limits_survive_a_restart_and_a_cache_eviction(tmp_path: Path, chain: Any) -> None:
     """A robot rebuilt from its stored record (a new process on the same data directory; a model cache that holds
     one robot, so using another evicts it) still keeps its mimic joints within their limits."""
@@ -163,7 +163,6 @@ def test_the_limits_survive_a_restart_and_a_cache_eviction(tmp_path: Path, chain
             assert robot not in app.state.registry._cache  # evicted by ur5: the next request rebuilds it
 
 
-@pytest.mark.xfail(strict=True, reason="a URDF whose mimic limits no leader value satisfies is accepted")
 @pytest.mark.parametrize(
     ("mimic", "limit"),
     [('multiplier="0" offset="0.5"', (-0.2, 0.2)), ('multiplier="1" offset="0"', (2.6, 3.0)), ('multiplier="-2" offset="1"', (6.5, 7.0))],
@@ -179,3 +178,68 @@ def test_mimic_limits_no_leader_value_satisfies_are_refused(client: TestClient, 
     r = client.post("/robots", json={"urdf": urdf})
     assert r.status_code == 422, r.text
     assert "'m1'" in r.text and "'j1'" in r.text, r.text
+
+
+# ----------------------------------------------------------------------------- the built-ins with mimic joints
+CONSISTENT = {"panda": 1, "panda_collision": 1, "baxter": 2, "tiago_pro": 10}  # their mimic joints with limits
+
+
+def own_bounds(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    lower = np.array([-np.inf if j.lower is None else j.lower for j in robot.joints])
+    return lower, np.array([np.inf if j.upper is None else j.upper for j in robot.joints])
+
+
+@pytest.mark.parametrize("name", sorted(CONSISTENT))
+def test_consistent_mimic_limits_leave_the_bounds_as_they_were(name: str) -> None:
+    """Each mimic joint's limits are a·(its leader's) + b exactly (±1, 0): the IK bounds are the joints' own, bit
+    for bit, so nothing IK answers changes. Built as an IK worker process rebuilds a built-in (its catalog entry)."""
+    robot = Registry.build_entry(catalog()[name])
+    assert len(robot.mimic_limits) == CONSISTENT[name]
+    limits, (lower, upper) = solver.Limits.of(robot), own_bounds(robot)
+    assert np.array_equal(limits.lower, lower) and np.array_equal(limits.upper, upper)
+    for m in robot.mimic_limits:
+        lo, hi = solver.mimic_range(m)
+        k = robot.joint_names.index(m.leader)
+        assert (lo, hi) == (lower[k], upper[k]), m
+
+
+def test_panda_ik_answers_as_without_mimic_limits() -> None:
+    """panda (panda_finger_joint2 = panda_finger_joint1, both [0, 0.04]): the same answers, bit for bit, as the same
+    model with no mimic limits, for a batch and for a lone target (its scalar first attempt), from the default seed."""
+    panda = builtin("panda")
+    bare = Robot(panda.model, name="panda", source="urdf", tip_frame=panda.tip_frame)
+    assert bare.mimic_limits == () and panda.mimic_limits
+    rng = np.random.default_rng(7)
+    lower, upper = own_bounds(panda)
+    Q = rng.uniform(lower, upper, (12, panda.dof))
+    with panda.data() as data:
+        _, p, R = jacobians.point_frame_jacobians(
+            panda.model, data, panda.configurations(Q), jacobians.PointFrame.of(panda.model, panda.frame_id(panda.tip_frame), None)
+        )
+    T = np.tile(np.eye(4), (len(Q), 1, 1))
+    T[:, :3, :3], T[:, :3, 3] = R, p
+    T[-1, :3, 3] += 2.0  # out of reach: every restart runs
+    seeds = np.tile(solver.Limits.of(panda).middle(), (len(Q), 1))
+    for targets, seed in ((T, seeds), (T[:1], seeds[:1])):
+        problem = solver.IKProblem(panda.frame_id(panda.tip_frame), None, targets, seed, np.ones(6, bool), 1e-6, 1e-6, 30, 10, True, 0)
+        a, b = solver.solve(panda, problem), solver.solve(bare, problem)
+        for field in ("Q", "success", "position_error", "orientation_error", "iterations", "attempts", "poses"):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), field
+        assert a.reason == b.reason
+        assert a.success[:11].all() and not a.success[11:].any()
+
+
+def test_pr2_gripper_limits_hold_its_leader_closed() -> None:
+    """pr2's example-robot-data URDF gives r_gripper_r_parallel_root_joint = −1·r_gripper_l_finger_joint the limits
+    [0, 0.548] of its leader: only a closed gripper (leader 0) keeps it within them (and likewise on the left),
+    so IK holds those two leaders at 0. Every other bound is the joint's own."""
+    pr2 = builtin("pr2")
+    limits, (lower, upper) = solver.Limits.of(pr2), own_bounds(pr2)
+    pinned = {"r_gripper_l_finger_joint": "r_gripper_r_parallel_root_joint", "l_gripper_l_finger_joint": "l_gripper_r_parallel_root_joint"}
+    for k, name in enumerate(pr2.joint_names):
+        if name in pinned:
+            assert (lower[k], upper[k]) == (0.0, 0.548)
+            assert (limits.lower[k], limits.upper[k]) == (0.0, 0.0) and limits.upper_by[k] == pinned[name]
+            assert str(limits.upper[k]) == "0.0"  # not −0.0
+        else:
+            assert (limits.lower[k], limits.upper[k]) == (lower[k], upper[k]), name

@@ -144,8 +144,9 @@ def test_point_frame_jacobians_on_a_mimic_chain(tmp_path: Path, serial: bool | N
 
 
 def test_ik_on_a_mimic_chain_reaches_what_the_reference_chain_reaches(tmp_path: Path) -> None:
-    """A reachable position of the coupled chain (FK of random joint values) is found; the answer's tip position,
-    from the textbook chain built from the URDF by yourdfpy, is the target's."""
+    """A reachable position of the coupled chain (FK of random joint values within every joint's limits: j3 =
+    2·j2 + 0.1 ∈ [−3, 3] holds j2 in [−1.55, 1.45]) is found, with j3 within its limits too; the answer's tip
+    position, from the textbook chain built from the URDF by yourdfpy, is the target's."""
     robot = mimic_chain(tmp_path)
     path = tmp_path / "mimic.urdf"
     path.write_text(MIMIC_CHAIN)
@@ -153,11 +154,13 @@ def test_ik_on_a_mimic_chain_reaches_what_the_reference_chain_reaches(tmp_path: 
     chain = chain_from_urdf_joints(urdf_rows(parsed), robot.joint_names)
     rng = np.random.default_rng(4)
     values = np.stack([random_q(robot, rng) for _ in range(20)])
+    values[:, 1] = rng.uniform(-1.55, 1.45, 20)
     T = np.stack([forward_kinematics(chain, q)["tip"] for q in values])
     fid = robot.frame_id("tip")
     problem = ik.IKProblem(fid, None, T, np.zeros((20, 2)), np.array([1, 1, 1, 0, 0, 0], bool), 1e-6, 1e-6, 30, 50, True, 0)
     res = ik.solve(robot, problem)
     assert res.success.all()
+    assert np.all(np.abs(res.Q[:, 0]) <= 3) and np.all(np.abs(2 * res.Q[:, 1] + 0.1) <= 3)
     reached = np.stack([forward_kinematics(chain, q)["tip"] for q in res.Q])
     np.testing.assert_allclose(reached[:, :3, 3], T[:, :3, 3], atol=1.01e-6)
 

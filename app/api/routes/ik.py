@@ -132,7 +132,8 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
     pose error e = [p_target − p(q); log(R_target·R(q)ᵀ)], both in world axes, with Pinocchio's
     `computeFrameJacobian(LOCAL_WORLD_ALIGNED)` and `log3`/`Jlog3` (the Jacobian of the angular error); `axes`
     selects the rows. With `joint_limits` every step stays inside the limits (a joint at a limit drops out of
-    a step that pushes it outwards; a revolute joint is turned by 2π when that lands inside, as TRAC-IK does).
+    a step that pushes it outwards; a revolute joint is turned by 2π when that lands inside, as TRAC-IK does),
+    a URDF mimic joint's too (its leader's bounds narrowed to keep it within its own `<limit>`).
     A failed attempt (iteration limit, or no progress) is followed by up to `restarts` attempts from random
     joint values within the limits: the first 3 from the entries nearest the target's pose in a table of 1024
     configurations drawn uniformly within the limits once per robot and frame (a fixed generator: the same
