@@ -1,0 +1,67 @@
+"""Red-team findings on inverse kinematics, session 8 (main at 10a5620): each test reproduces one wrong answer
+(or a crash) of ``POST /robots/{id}/ik`` against shared/API.md "Inverse kinematics", verified by the textbook FK
+of app/reference or by hand."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from app.reference import chain as rc
+from app.reference.rotations import quaternion_from_matrix
+from tests.conftest import builtin, random_q, reference_chain
+
+ONE_AXIS = [[i == k for i in range(6)] for k in range(6)]
+
+
+def _reference_pose(name: str, q: list[float], frame: str | None = None) -> np.ndarray:
+    return rc.forward_kinematics(reference_chain(name), np.asarray(q, dtype=float))[frame or builtin(name).tip_frame]
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """log(R) (angle·axis, angle in [0, π]) from the reference quaternion [x, y, z, w], w ≥ 0: 2·atan2(‖v‖, w)·v/‖v‖."""
+    quat = quaternion_from_matrix(R)
+    s = float(np.linalg.norm(quat[:3]))
+    return np.zeros(3) if s == 0 else 2.0 * np.arctan2(s, quat[3]) * quat[:3] / s
+
+
+def pose_error(T: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The contract's e = [p_T − p; log(R_T·Rᵀ)] (world axes) of pose T against ``target``."""
+    return np.concatenate([target[:3, 3] - T[:3, 3], rotation_vector(target[:3, :3] @ T[:3, :3].T)])
+
+
+@pytest.fixture
+def lenient(settings: Any) -> Any:
+    """A client that answers a server error as a 500 instead of raising it in the test."""
+    from app.main import create_app
+
+    with TestClient(create_app(settings), raise_server_exceptions=False) as c:
+        yield c
+
+
+# ----------------------------------------------------------------------------- K1: one selected axis
+@pytest.mark.xfail(strict=True, reason="K1: eigenpy's LLT.solve answers a (1, 1) array for a 1-vector, the step broadcasts to (n, n): 500")
+@pytest.mark.parametrize("axes", ONE_AXIS, ids=[f"axis{k}" for k in range(6)])
+@pytest.mark.parametrize("path", [False, True], ids=["single", "seed_from_previous"])
+def test_k1_a_single_selected_axis_is_solved_not_a_500(lenient: TestClient, axes: list[bool], path: bool) -> None:
+    """K1: `axes` selecting one component (say `[false, false, true, false, false, false]`: only the height) is a
+    valid request (API.md: 422 only when all are false), and a batch of two answers it, but a single target (and
+    every target of a `seed_from_previous` path, solved one at a time) answered 500: the scalar first attempt
+    solves the 1×1 damped system with eigenpy's LLT, whose `solve` returns a (1, 1) array for a length-1
+    vector, so the step Aᵀ·x became (n, 1), q + δq an (n, n) matrix, and Pinocchio refused it."""
+    q = random_q(builtin("ur5"), np.random.default_rng(31))
+    T = _reference_pose("ur5", q.tolist())
+    target = {"matrix": T.tolist()}
+    body: dict[str, Any] = {"axes": axes}
+    body.update({"targets": [target, target], "seed_from_previous": True} if path else {"target": target})
+    r = lenient.post("/robots/ur5/ik", json=body)
+    assert r.status_code == 200, r.text[:200]
+    answers = r.json()
+    for k in range(2 if path else 1):
+        q_k = answers["q"][k] if path else answers["q"]
+        ok = answers["success"][k] if path else answers["success"]
+        assert ok
+        assert abs(pose_error(_reference_pose("ur5", q_k), T)[axes.index(True)]) <= 1e-6
