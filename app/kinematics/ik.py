@@ -441,7 +441,8 @@ def _dls_step(A: np.ndarray, e: np.ndarray) -> np.ndarray:
     M = A @ A.T
     M.flat[:: len(M) + 1] += DAMPING * float(e @ e) + LAMBDA_MIN
     llt = eigenpy.LLT(M)
-    dq = A.T @ (llt.solve(e) if llt.info() == eigenpy.ComputationInfo.Success else np.linalg.solve(M, e))
+    x = llt.solve(e) if llt.info() == eigenpy.ComputationInfo.Success else np.linalg.solve(M, e)
+    dq = A.T @ x.reshape(len(e))  # eigenpy answers a (1, 1) array for a 1-vector (one selected axis)
     biggest = float(np.abs(dq).max())
     return dq * (MAX_STEP / biggest) if biggest > MAX_STEP else dq
 

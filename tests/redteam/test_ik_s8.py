@@ -43,7 +43,6 @@ def lenient(settings: Any) -> Any:
 
 
 # ----------------------------------------------------------------------------- K1: one selected axis
-@pytest.mark.xfail(strict=True, reason="K1: eigenpy's LLT.solve answers a (1, 1) array for a 1-vector, the step broadcasts to (n, n): 500")
 @pytest.mark.parametrize("axes", ONE_AXIS, ids=[f"axis{k}" for k in range(6)])
 @pytest.mark.parametrize("path", [False, True], ids=["single", "seed_from_previous"])
 def test_k1_a_single_selected_axis_is_solved_not_a_500(lenient: TestClient, axes: list[bool], path: bool) -> None:
