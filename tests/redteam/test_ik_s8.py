@@ -64,3 +64,25 @@ def test_k1_a_single_selected_axis_is_solved_not_a_500(lenient: TestClient, axes
         ok = answers["success"][k] if path else answers["success"]
         assert ok
         assert abs(pose_error(_reference_pose("ur5", q_k), T)[axes.index(True)]) <= 1e-6
+
+
+# ----------------------------------------------------------------------------- K2: a continuous joint at −π
+@pytest.mark.xfail(strict=True, reason="K2: Limits.wrapped maps angles just above π to exactly −π (np.mod rounds to 2π)")
+def test_k2_a_continuous_joint_never_answers_minus_pi(client: TestClient) -> None:
+    """K2: API.md: "Continuous joints answer angles in (−π, π]". `Limits.wrapped` computes π − mod(π − q, 2π), and
+    for q a rounding above π (the last steps of a solve converging onto π from the seed side) mod(−4.4e-16, 2π)
+    rounds to 2π exactly: the answer was −3.141592653589793, the one angle the contract excludes. Found on
+    double_pendulum_continuous with targets at joint1 = π and tolerance 1e-12 (about 1 target in 400)."""
+    cases = [  # (seed, joint values of the target): found by a sweep of seeds near π
+        ([3.141308244429158, -1.6168209007776948], [np.pi, -1.6161467460375154]),
+        ([3.1410107902054394, 2.110526213851832], [np.pi, 2.111255473405542]),
+        ([3.1411216179260153, -0.9502703601632962], [np.pi, -0.9495440987631882]),
+    ]
+    tight = {"position": 1e-12, "orientation": 1e-12}
+    for seed, q_target in cases:
+        target = {"matrix": _reference_pose("double_pendulum_continuous", q_target).tolist()}
+        for body in ({"target": target}, {"targets": [target, target]}):
+            answer = client.post("/robots/double_pendulum_continuous/ik", json={**body, "seed": seed, "tolerance": tight}).json()
+            q = answer["q"] if "target" in body else answer["q"][0]
+            assert answer["success"] if "target" in body else answer["success"][0]
+            assert all(-np.pi < v <= np.pi for v in q), q
