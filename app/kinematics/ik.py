@@ -225,8 +225,9 @@ class Limits:
         return np.where((below | above) & ok, turned, np.clip(Q, self.lower, self.upper))
 
     def wrapped(self, Q: np.ndarray) -> np.ndarray:
-        """Unbounded angles in (−π, π]."""
+        """Unbounded angles in (−π, π] (np.mod(−4e-16, 2π) rounds to 2π: a q a rounding above π came out −π)."""
         W = np.pi - np.mod(np.pi - Q, TWO_PI)
+        W = np.where(W <= -np.pi, W + TWO_PI, W)
         return np.where(self.wrap, W, Q)
 
     def within(self, Q: np.ndarray) -> np.ndarray:

@@ -67,7 +67,6 @@ def test_k1_a_single_selected_axis_is_solved_not_a_500(lenient: TestClient, axes
 
 
 # ----------------------------------------------------------------------------- K2: a continuous joint at −π
-@pytest.mark.xfail(strict=True, reason="K2: Limits.wrapped maps angles just above π to exactly −π (np.mod rounds to 2π)")
 def test_k2_a_continuous_joint_never_answers_minus_pi(client: TestClient) -> None:
     """K2: API.md: "Continuous joints answer angles in (−π, π]". `Limits.wrapped` computes π − mod(π − q, 2π), and
     for q a rounding above π (the last steps of a solve converging onto π from the seed side) mod(−4.4e-16, 2π)
