@@ -4,15 +4,19 @@ of app/reference or by hand."""
 
 from __future__ import annotations
 
+from concurrent.futures import Future
 from typing import Any
 
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
+from app.api import parallel
+from app.kinematics import ik
 from app.reference import chain as rc
 from app.reference.rotations import quaternion_from_matrix
 from tests.conftest import builtin, random_q, reference_chain
+from tests.test_ik_processes import batch as parallel_batch
 
 ONE_AXIS = [[i == k for i in range(6)] for k in range(6)]
 
@@ -85,3 +89,42 @@ def test_k2_a_continuous_joint_never_answers_minus_pi(client: TestClient) -> Non
             q = answer["q"] if "target" in body else answer["q"][0]
             assert answer["success"] if "target" in body else answer["success"][0]
             assert all(-np.pi < v <= np.pi for v in q), q
+
+
+# ----------------------------------------------------------------------------- K3: parts of one target
+class _InThread:
+    """Stands in for the worker pool: each part is solved at once, in this process (as a worker would)."""
+
+    def __init__(self) -> None:
+        self.sizes: list[int] = []
+
+    def submit(self, fn: Any, *args: Any) -> Future[Any]:
+        self.sizes.append(len(args[2].targets))
+        future: Future[Any] = Future()
+        future.set_result(fn(*args))
+        return future
+
+    def shutdown(self, wait: bool = True, cancel_futures: bool = False) -> None:
+        pass
+
+
+@pytest.mark.xfail(strict=True, reason="K3: 64 workers split 128 targets into parts of one, which ik.solve solves in scalar code")
+@pytest.mark.parametrize("name", ["ur5", "kinova"])
+def test_k3_a_batch_split_over_many_workers_answers_what_one_thread_answers(name: str) -> None:
+    """K3: app/api/parallel.py promises a split batch "answers exactly what one thread would, bit for bit", and
+    KINSERVE_IK_PROCESSES takes up to 64. The split is linspace(0, B, processes + 2): 128 targets over 64 workers
+    and the thread make 65 parts of 1 or 2 targets, and a part of one target is solved by `ik.solve` in scalar
+    code (its first attempt: "equal to rounding", not bit for bit). UR5: q of 1 target in 128 differed by
+    2.2e-15 rad from the one-thread answer, kinova's by 3.1e-15 (z1: 2 targets)."""
+    robot = builtin(name)
+    problem = parallel_batch(robot, 128)
+    processes = parallel.IKProcesses(64, 60)
+    pool = _InThread()
+    processes._pool = pool  # type: ignore[assignment]
+    processes._ready.set()
+    split = processes.solve(robot, problem)
+    assert pool.sizes, "the batch was not shared"
+    whole = ik.solve(robot, problem)
+    for field in ("Q", "success", "position_error", "orientation_error", "iterations", "attempts", "poses"):
+        np.testing.assert_array_equal(getattr(split, field), getattr(whole, field), err_msg=field)
+    assert split.reason == whole.reason
