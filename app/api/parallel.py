@@ -40,6 +40,7 @@ from ..registry.catalog import catalog
 from ..registry.registry import Registry
 
 SPLIT_MIN = 128  # targets: below this a batch is solved in the thread (a part costs ~1 ms to send and collect)
+MIN_PART = 2  # fewest targets in a part (one alone is solved in scalar code: see IKProcesses.solve)
 WORKER_ROBOTS = 4  # robots a worker keeps rebuilt
 START_SECONDS = 60.0  # longest a worker may take to start (import Pinocchio) before the pool is given up
 WATCH_SECONDS = 1.0  # how often a worker checks that its server is still there
@@ -82,7 +83,10 @@ class IKProcesses:
         if pool is None or recipe is None:
             return ik.solve(robot, problem)
         key, recipe_bytes = recipe
-        bounds = np.linspace(0, B, self.processes + 2).round().astype(int)
+        # at least MIN_PART targets a part: ik.solve runs a lone target's first attempt in scalar code (the same
+        # to rounding only), so a part of one would answer otherwise than the whole batch in one thread
+        parts = min(self.processes + 1, B // MIN_PART)
+        bounds = np.linspace(0, B, parts + 1).round().astype(int)
         sent: list[tuple[int, int, Future[ik.IKResult] | None]] = []
         for lo, hi in zip(bounds[1:-1], bounds[2:], strict=True):
             try:

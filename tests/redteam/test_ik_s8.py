@@ -108,7 +108,6 @@ class _InThread:
         pass
 
 
-@pytest.mark.xfail(strict=True, reason="K3: 64 workers split 128 targets into parts of one, which ik.solve solves in scalar code")
 @pytest.mark.parametrize("name", ["ur5", "kinova"])
 def test_k3_a_batch_split_over_many_workers_answers_what_one_thread_answers(name: str) -> None:
     """K3: app/api/parallel.py promises a split batch "answers exactly what one thread would, bit for bit", and
