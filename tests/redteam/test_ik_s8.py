@@ -127,3 +127,32 @@ def test_k3_a_batch_split_over_many_workers_answers_what_one_thread_answers(name
     for field in ("Q", "success", "position_error", "orientation_error", "iterations", "attempts", "poses"):
         np.testing.assert_array_equal(getattr(split, field), getattr(whole, field), err_msg=field)
     assert split.reason == whole.reason
+
+
+# ----------------------------------------------------------------------------- K4: success against the answered error
+_DISAGREE = [  # planar2's tool is at exactly (2, 0, 0) at the default seed q = 0; e = target − (2, 0, 0) exactly
+    [2.000065540518764, -1.8160172726167745e-05, 9.918737534611899e-06],
+    [1.9999906995778962, -7.319166055056706e-05, -1.9377402710574155e-05],
+    [2.0000693996741266, -7.510793349690404e-05, 4.671809221474068e-05],
+]
+
+
+@pytest.mark.xfail(strict=True, reason="K4: a single target's success is judged with math.hypot, its position_error answered with np.hypot")
+@pytest.mark.parametrize("translation", _DISAGREE)
+def test_k4_success_means_the_answered_errors_are_within_tolerance(client: TestClient, translation: list[float]) -> None:
+    """K4: API.md: success means both errors are within `tolerance`. A single target's first attempt judged
+    convergence with `math.hypot(*e)` (CPython's own vector norm) and the answer reported
+    `np.hypot.reduce(e)` (libm's hypot, nested), which differ in the last bit for about 1 error vector in 6: with
+    the tolerance between the two, `success: true` came with `position_error` 1 ulp above `tolerance.position`
+    (planar2 from q = 0, tolerance 6.872941748335804e-05, position_error 6.872941748335805e-05). A batch judges
+    with the norm it reports (no contradiction there)."""
+    import math
+
+    e = np.asarray(translation) - [2.0, 0.0, 0.0]
+    tolerance = math.hypot(*e)
+    assert tolerance < float(np.hypot.reduce(e))  # the case: the two norms straddle the tolerance
+    answer = client.post(
+        "/robots/planar2/ik",
+        json={"target": {"translation": translation}, "axes": [True, True, True, False, False, False], "tolerance": {"position": tolerance}},
+    ).json()
+    assert not answer["success"] or answer["position_error"] <= tolerance, (answer["success"], answer["position_error"], tolerance)
