@@ -33,7 +33,6 @@ paid per iteration, not per target.
 
 from __future__ import annotations
 
-import math
 import weakref
 from dataclasses import dataclass, replace
 
@@ -615,8 +614,8 @@ def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limi
             e[3:] = pin.log3(E)
             e_sel = e[rows]
             score = float(e_sel @ e_sel)
-            e_lin, e_ang = e[lin], e[ang]
-            done = math.hypot(*e_lin) <= tol_p and math.hypot(*e_ang) <= tol_o  # hypot: no square underflows (1e-200 m)
+            # the norms the answer reports (_Evaluator.norms: libm's hypot, nested; math.hypot differs in the last bit)
+            done = _norm(e[lin]) <= tol_p and _norm(e[ang]) <= tol_o  # hypot: no square underflows (1e-200 m)
             if done or score < best_score or steps == 0:  # the first evaluation is the best so far, even at inf
                 best = (q.copy(), R, p, e.copy())
             if not done:  # progress as the batch loop counts it: against the last score that gained, not the lowest
@@ -643,6 +642,11 @@ def _scalar_attempt(robot: Robot, problem: IKProblem, evaluate: _Evaluator, limi
             else:
                 q = q + dq
             steps += 1
+
+
+def _norm(v: np.ndarray) -> float:
+    """‖v‖ as :meth:`_Evaluator.norms` computes it (np.hypot.reduce; 0 for no components)."""
+    return float(np.hypot.reduce(v)) if v.size else 0.0
 
 
 def solve_path(robot: Robot, problem: IKProblem) -> IKResult:

@@ -137,7 +137,6 @@ _DISAGREE = [  # planar2's tool is at exactly (2, 0, 0) at the default seed q = 
 ]
 
 
-@pytest.mark.xfail(strict=True, reason="K4: a single target's success is judged with math.hypot, its position_error answered with np.hypot")
 @pytest.mark.parametrize("translation", _DISAGREE)
 def test_k4_success_means_the_answered_errors_are_within_tolerance(client: TestClient, translation: list[float]) -> None:
     """K4: API.md: success means both errors are within `tolerance`. A single target's first attempt judged
