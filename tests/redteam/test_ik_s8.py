@@ -154,4 +154,5 @@ def test_k4_success_means_the_answered_errors_are_within_tolerance(client: TestC
         "/robots/planar2/ik",
         json={"target": {"translation": translation}, "axes": [True, True, True, False, False, False], "tolerance": {"position": tolerance}},
     ).json()
-    assert not answer["success"] or answer["position_error"] <= tolerance, (answer["success"], answer["position_error"], tolerance)
+    # planar2 has no joint limits: success is exactly "the answered position error is within the tolerance"
+    assert answer["success"] == (answer["position_error"] <= tolerance), (answer["success"], answer["position_error"], tolerance)
