@@ -33,6 +33,7 @@ paid per iteration, not per target.
 
 from __future__ import annotations
 
+import math
 import weakref
 from dataclasses import dataclass, replace
 
