@@ -436,7 +436,7 @@ class RobotPlans:
         return answer["wrench"], answer["matrix"]
 
     # ------------------------------------------------------------------ inverse kinematics
-    def _ik(self, target: Any, seed: ArrayLike | None = None, **fields: Any) -> Plan[dict[str, Any]]:
+    def _ik(self, target: Any, seed: ArrayLike | Mapping[str, float] | None = None, **fields: Any) -> Plan[dict[str, Any]]:
         """Joint values that put ``frame`` (default the tip) at ``target``, a world pose (a 4×4 array, or a dict of
         the contract's pose forms), or at each of a list of them (a batch). ``fields``: point, axes, tolerance,
         max_iterations, restarts, joint_limits, random_seed, seed_from_previous. The whole answer (q, success,
@@ -448,7 +448,9 @@ class RobotPlans:
             body["targets"] = [pose_field(t) for t in target]
         else:
             body["target"] = pose_field(target)
-        if seed is not None:
+        if isinstance(seed, Mapping):  # {joint_name: value}, as q may be
+            body["seed"] = {name: float(value) for name, value in seed.items()}
+        elif seed is not None:
             body["seed"] = plain(np.asarray(seed, dtype=float))
         return to_numpy((yield Request("POST", self._calls.path("ik"), json=body)).json())  # type: ignore[no-any-return]
 

@@ -34,6 +34,7 @@ paid per iteration, not per target.
 from __future__ import annotations
 
 import math
+import threading
 import weakref
 from dataclasses import dataclass, replace
 
@@ -299,9 +300,10 @@ class SeedTable:
             with robot.data() as data:
                 _, p, R = point_frame_jacobians(robot.model, data, robot.configurations(Q), PointFrame.of(robot.model, frame_id, None))
             found = cls(Q, np.ascontiguousarray(p), np.ascontiguousarray(R))
-            while len(tables) >= TABLE_FRAMES:
-                del tables[next(iter(tables))]
-            tables[frame_id] = found
+            with _TABLES_LOCK:  # two requests may build tables of the same robot at once
+                while len(tables) >= TABLE_FRAMES:
+                    del tables[next(iter(tables))]
+                tables[frame_id] = found
         return found
 
     def nearest(self, targets: np.ndarray, point: np.ndarray | None, axes: np.ndarray, count: int) -> np.ndarray:
@@ -329,6 +331,7 @@ class SeedTable:
 
 
 _TABLES: weakref.WeakKeyDictionary[Robot, dict[int, SeedTable]] = weakref.WeakKeyDictionary()
+_TABLES_LOCK = threading.Lock()
 
 
 def table_bytes(dof: int) -> int:

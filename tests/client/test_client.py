@@ -235,6 +235,8 @@ def test_ik_and_dynamics_from_the_client_match_the_raw_answers(server) -> None: 
         T = ur5.fkine(q)
         answer = ur5.ik(T, seed=[0, -0.9, 0.9, 0.1, 0.2, 0])
         assert answer["success"] and np.allclose(ur5.fkine(answer["q"]), T, atol=1e-6)
+        by_name = ur5.ik(T, seed=dict(zip(ur5.joint_names, [0, -0.9, 0.9, 0.1, 0.2, 0], strict=True)))  # as q may be
+        np.testing.assert_array_equal(by_name["q"], answer["q"])
         batch = ur5.ik([T, ur5.fkine([0.2, -1.1, 1.2, 0.1, 0.4, 0.1])])
         assert len(batch["q"]) == 2 and all(batch["success"])
         raw = httpx.post(f"{server.url}/robots/ur5/inverse-dynamics", json={"q": q, "qdot": [0.1] * 6}).json()["tau"]
