@@ -185,6 +185,10 @@ def conditionings(
 
 # ----------------------------------------------------------------------------- dynamics
 PARALLEL_MIN_BATCH = 16  # from this batch size τ uses pin.rneaInParallel (one thread: 1.5 vs 4.0 µs on a UR5)
+# pin.rneaInParallel holds the GIL for the whole call (0.2 µs per configuration and joint, mimic joints
+# included): one call over 10 000 configurations of a 1000-joint chain held it 2 s, and the event loop with it.
+# So it runs over chunks of at most this many configuration-joints (≈ 2 ms each).
+PARALLEL_CHUNK_JOINTS = 10_000
 
 
 @dataclass(frozen=True)
@@ -231,8 +235,12 @@ def inverse_dynamics(
     model, body = _dynamics_model(robot, gravity, payload)
     Q_pin = robot.configurations(Q)
     if body is None and model is robot.model and len(Q) >= PARALLEL_MIN_BATCH:
+        tau = np.empty((len(Q), robot.dof))
+        step = max(PARALLEL_MIN_BATCH, PARALLEL_CHUNK_JOINTS // model.njoints)
         with robot.model_pool() as pool:  # the pool holds its own copy of the shared model, same gravity
-            tau = np.array(pin.rneaInParallel(1, pool, Q_pin.T, V.T, A.T)).reshape(robot.dof, len(Q)).T.copy()
+            for lo in range(0, len(Q), step):
+                hi = min(lo + step, len(Q))
+                tau[lo:hi] = np.array(pin.rneaInParallel(1, pool, Q_pin[lo:hi].T, V[lo:hi].T, A[lo:hi].T)).reshape(robot.dof, hi - lo).T
     else:
         tau = np.empty((len(Q), robot.dof))
         with robot.data() as data:

@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-import pytest
 from fastapi.testclient import TestClient
 
 from app.config import Settings
@@ -57,7 +56,6 @@ def longest_gil_hold() -> Iterator[Callable[[], float]]:
 
 
 # ----------------------------------------------------------------------------- F1: one rneaInParallel per batch
-@pytest.mark.xfail(strict=True, reason="F1: one rneaInParallel call over the whole batch holds the GIL for seconds")
 def test_f1_inverse_dynamics_of_a_big_batch_does_not_hold_the_gil_for_seconds(tmp_path: Path) -> None:
     """F1: /inverse-dynamics ran a batch of 16 or more configurations as ONE `pin.rneaInParallel` call, which
     holds the GIL from start to end. On the 999-joint chain (64 DoF, 935 mimic joints) 10 000 configurations
