@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+import pytest
 from fastapi.testclient import TestClient
 
 from app.config import Settings
@@ -79,3 +80,75 @@ def test_f1_inverse_dynamics_of_a_big_batch_does_not_hold_the_gil_for_seconds(tm
     zero = np.zeros(64)
     for b in (0, 1, 4999, 9999):
         np.testing.assert_array_equal(tau[b], pin.rnea(robot.model, data, robot.configurations(Q[b : b + 1])[0], zero, zero))
+
+
+# ----------------------------------------------------------------------------- F2: inertials Pinocchio drops
+def two_link(l1_inertial: str) -> str:
+    """Two revolute joints (x, then y 0.3 m along x); link l1 carries ``l1_inertial``, l2 a unit mass."""
+    unit = '<inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial>'
+    limit = '<limit lower="-2" upper="2" effort="1" velocity="1"/>'
+    return (
+        f'<robot name="t"><link name="base"/><link name="l1">{l1_inertial}</link><link name="l2">{unit}</link>'
+        f'<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.5"/><axis xyz="1 0 0"/>{limit}</joint>'
+        f'<joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.3 0 0"/><axis xyz="0 1 0"/>{limit}</joint></robot>'
+    )
+
+
+def inertial(mass: str = "1", ixx: str = "0.2", com: str = "0 0 0.1", inertia: str | None = None) -> str:
+    inertia = f'<inertia ixx="{ixx}" iyy="0.3" izz="0.4" ixy="0" ixz="0" iyz="0"/>' if inertia is None else inertia
+    return f'<inertial><origin xyz="{com}"/><mass value="{mass}"/>{inertia}</inertial>'
+
+
+def reference_mass_matrix(text: str, q: np.ndarray) -> np.ndarray:
+    """M(q) of the document as yourdfpy (the service's validator) reads it, by the textbook algorithm."""
+    import yourdfpy
+
+    from app.reference import dynamics as rd
+    from app.reference.urdf import chain_from_urdf_joints
+    from tests.conftest import urdf_rows
+
+    parsed = yourdfpy.URDF.load(io.StringIO(text), build_scene_graph=False, load_meshes=False)
+    return rd.mass_matrix(chain_from_urdf_joints(urdf_rows(parsed), ["j1", "j2"]), q)
+
+
+F2 = pytest.mark.xfail(strict=True, reason="F2: urdfdom drops an <inertial> it cannot read; the service builds the model without it")
+
+
+@pytest.mark.parametrize(
+    "l1",
+    [
+        pytest.param(inertial(mass="1 "), id="mass-space", marks=F2),  # Python's float reads 1, urdfdom's stream refuses it
+        pytest.param(inertial(ixx="0.2 "), id="ixx-space", marks=F2),
+        pytest.param(inertial(com="0 0 0.1 "), id="com-space"),  # a vector: urdfdom splits it at spaces
+        pytest.param(inertial(mass="1_0"), id="mass-underscore", marks=F2),  # Python's float reads 10
+        pytest.param(inertial(mass="\u0662"), id="mass-arabic", marks=F2),  # Arabic-Indic two: Python's float reads 2
+        pytest.param(inertial(ixx="2e-1\u00a0"), id="ixx-nbsp", marks=F2),
+        pytest.param(inertial(inertia='<inertia ixx="0.2" iyy="0.3" izz="0.4" ixy="0" ixz="0"/>'), id="no-iyz", marks=F2),
+        pytest.param(
+            '<inertial><origin xyz="0 0 0.1"/><inertia ixx="0.2" iyy="0.3" izz="0.4" ixy="0" ixz="0" iyz="0"/></inertial>',
+            id="no-mass",
+            marks=F2,
+        ),
+        pytest.param(
+            '<inertial><origin xyz="0 0 0.1"/><mass/><inertia ixx="0.2" iyy="0.3" izz="0.4" ixy="0" ixz="0" iyz="0"/></inertial>',
+            id="mass-no-value",
+            marks=F2,
+        ),
+    ],
+)
+def test_f2_an_inertial_pinocchio_cannot_read_is_refused_or_read_as_written(client: TestClient, l1: str) -> None:
+    """F2: the service validates a URDF with yourdfpy (Python's float) and computes with Pinocchio (urdfdom, a C++
+    stream that must end at the number's end). Where urdfdom cannot read a link's <inertial> it prints an error
+    and builds the model without it: with `<mass value="1 "/>` (a trailing space) link l1 had no mass and no
+    inertia, and /mass-matrix answered M₁₁ = 0.1 where the document says 0.31 (l1: 0.2 + 1 kg·(0.1 m)², l2: 0.1); the
+    same for `1_0` (10 to Python), Arabic digits, an <inertia> without iyz, an <inertial> without <mass>.
+    Expected: a 422 naming the link, or the dynamics of the document as written."""
+    text = two_link(l1)
+    r = client.post("/robots", json={"urdf": text})
+    if r.status_code == 422:
+        assert "l1" in r.json()["detail"], r.text
+        return
+    assert r.status_code == 201, r.text[:300]
+    q = np.array([0.3, -0.7])
+    M = client.post(f"/robots/{r.json()['id']}/mass-matrix", json={"q": q.tolist()}).json()["mass_matrix"]
+    np.testing.assert_allclose(M, reference_mass_matrix(text, q), rtol=0, atol=1e-12)
