@@ -44,6 +44,17 @@ _KEEP = {  # the elements of a URDF that kinematics and dynamics read, by parent
     "link": {"inertial"},
     "joint": {"parent", "child", "origin", "axis", "limit", "mimic", "dynamics", "calibration", "safety_controller"},
 }
+# A number as urdfdom's C++ stream reads it, and nothing Python's float reads beyond (1_0, ١, " 1 ", "inf").
+# (NaN and infinity pass here to be refused as not finite.)
+_NUMBER = re.compile(r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|nan|inf|infinity)", re.IGNORECASE)
+_ASCII_SPACE = str.maketrans("\t\n\r", "   ")
+_JOINT_NUMBERS = {  # the numbers urdfdom reads from a joint's elements, besides origin and axis
+    "limit": ("lower", "upper", "effort", "velocity"),
+    "mimic": ("multiplier", "offset"),
+    "dynamics": ("damping", "friction"),
+    "safety_controller": ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"),
+    "calibration": ("rising", "falling", "reference_position"),
+}
 _REFUSED_DTD = (
     "URDF never needs a document type declaration (<!DOCTYPE or <!ENTITY), and it is refused "
     "because entities are how XML bombs and external-entity reads work"
@@ -155,31 +166,81 @@ def _parse_xml(text: str) -> etree._Element:
     return root
 
 
-def _vector(element: etree._Element | None, attr: str, where: str) -> np.ndarray | None:
-    """``element``'s attribute as 3 finite numbers (None when absent); 422 naming ``where`` otherwise."""
-    text = element.get(attr) if element is not None else None
-    if text is None:
+def _words(text: str) -> list[str]:
+    """``text`` split at ASCII whitespace (Python's ``str.split`` also splits at U+00A0 and the like)."""
+    return text.translate(_ASCII_SPACE).split(" ") if text else []
+
+
+def _numbers(text: str, count: int) -> list[float] | None:
+    """``count`` numbers in the plain decimal form urdfdom's C++ stream reads (ASCII digits, no ``_``),
+    separated by ASCII whitespace; None when ``text`` is anything else (Python's ``float`` reads more)."""
+    words = [w for w in _words(text) if w]
+    if len(words) != count or not all(_NUMBER.fullmatch(w) for w in words):
         return None
-    words = text.split()
-    try:
-        v = np.array([float(c) for c in words[:4]], dtype=float)
-    except ValueError:
-        v = np.array([])
-    if len(words) != 3 or v.shape != (3,):
+    return [float(w) for w in words]
+
+
+def _vector(element: etree._Element | None, attr: str, where: str) -> np.ndarray | None:
+    """``element``'s attribute as 3 finite numbers (None when absent), rewritten as Python reads them so that
+    yourdfpy and Pinocchio see the same; 422 naming ``where`` otherwise."""
+    text = element.get(attr) if element is not None else None
+    if element is None or text is None:
+        return None
+    values = _numbers(text, 3)
+    if values is None:
         raise InvalidRobot(f"urdf: {where} {attr} must be 3 numbers; got {text[:80]!r}")
+    v = np.array(values)
     if not np.all(np.isfinite(v)):
         raise InvalidRobot(f"urdf: {where} {attr} must be finite numbers; got {text[:80]!r}")
+    element.set(attr, " ".join(repr(c) for c in values))
     return v
+
+
+def _scalars(element: etree._Element, where: str, attrs: tuple[str, ...], required: bool = False) -> None:
+    """Each of ``element``'s ``attrs`` one finite number, rewritten as Python reads it (urdfdom refuses a
+    trailing space, ``1_0`` or non-ASCII digits that Python's ``float`` reads, and then drops a link's
+    <inertial> silently); with ``required``, every one of them present (as urdfdom requires)."""
+    tag = element.tag
+    for attr in attrs:
+        text = element.get(attr)
+        if text is None:
+            if required:
+                raise InvalidRobot(f"urdf: {where} <{tag}> needs {', '.join(attrs)}; {attr} is missing")
+            continue
+        values = _numbers(text, 1)
+        if values is None:
+            raise InvalidRobot(f"urdf: {where} <{tag}> {attr} must be a number (e.g. 0.25 or 1e-3); got {text[:80]!r}")
+        if not math.isfinite(values[0]):
+            raise InvalidRobot(f"urdf: {where} <{tag}> {attr} must be finite; got {text[:80]!r}")
+        element.set(attr, repr(values[0]))
+
+
+def _inertial(link: etree._Element) -> None:
+    """A link's <inertial> as urdfdom reads it, or a 422 naming the link: a <mass value> and an <inertia>
+    with all six moments (urdfdom drops an <inertial> without them, and Pinocchio builds the link massless)."""
+    inertial = link.find("inertial")
+    if inertial is None:
+        return
+    where = f"link {link.get('name')!r} inertial"
+    for attr in ("xyz", "rpy"):
+        _vector(inertial.find("origin"), attr, f"{where} origin")
+    mass = inertial.find("mass")
+    if mass is None:
+        raise InvalidRobot(f"urdf: {where} has no <mass value=...>; an <inertial> needs one (kg)")
+    _scalars(mass, where, ("value",), required=True)
+    inertia = inertial.find("inertia")
+    if inertia is not None:
+        _scalars(inertia, where, ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"), required=True)
 
 
 def _unit_axis(joint: etree._Element, where: str) -> None:
     """Replace the joint's ``<axis xyz>`` by the unit vector along it (scaled by its largest component
     first, so 1e200 does not overflow); refuse a malformed, non-finite, zero or denormal axis."""
     axis = joint.find("axis")
+    text = axis.get("xyz", "") if axis is not None else ""
     v = _vector(axis, "xyz", f"{where} axis")
     if axis is None or v is None:
         return  # URDF's default axis, (1, 0, 0)
-    text = axis.get("xyz", "")
     scale = float(np.max(np.abs(v)))
     if scale < sys.float_info.min:
         raise InvalidRobot(f"urdf: {where} has a zero axis ({text[:80]!r}); a movable joint needs a direction")
@@ -217,12 +278,15 @@ def _check_tree(root: etree._Element, limits: UrdfLimits) -> None:
                 f"the limit (KINSERVE_MAX_NAME_CHARS) is {limits.max_name_chars}"
             )
     for link in links:
-        for attr in ("xyz", "rpy"):
-            _vector(link.find("inertial/origin"), attr, f"link {link.get('name')!r} inertial origin")
+        _inertial(link)
     for joint in joints:
         where = f"joint {joint.get('name')!r}"
         for attr in ("xyz", "rpy"):
             _vector(joint.find("origin"), attr, f"{where} origin")
+        for tag, attrs in _JOINT_NUMBERS.items():
+            element = joint.find(tag)
+            if element is not None:
+                _scalars(element, where, attrs)
         if joint.get("type") != "fixed":
             _unit_axis(joint, where)
 

@@ -4,10 +4,6 @@ client or a careful user, and asserts what shared/API.md asks for."""
 from __future__ import annotations
 
 import io
-import threading
-import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -33,49 +29,32 @@ def npy(array: np.ndarray) -> bytes:
     return buffer.getvalue()
 
 
-@contextmanager
-def longest_gil_hold() -> Iterator[Callable[[], float]]:
-    """The longest a 1 ms sleeper thread waited for the GIL while the block ran (what an event loop waits, s)."""
-    gaps: list[float] = []
-    stop = threading.Event()
-
-    def tick() -> None:
-        last = time.perf_counter()
-        while not stop.is_set():
-            time.sleep(0.001)
-            now = time.perf_counter()
-            gaps.append(now - last)
-            last = now
-
-    thread = threading.Thread(target=tick)
-    thread.start()
-    try:
-        yield lambda: max(gaps, default=0.0)
-    finally:
-        stop.set()
-        thread.join()
-
-
 # ----------------------------------------------------------------------------- F1: one rneaInParallel per batch
-def test_f1_inverse_dynamics_of_a_big_batch_does_not_hold_the_gil_for_seconds(tmp_path: Path) -> None:
+def test_f1_inverse_dynamics_of_a_big_batch_does_not_hold_the_gil_for_seconds(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """F1: /inverse-dynamics ran a batch of 16 or more configurations as ONE `pin.rneaInParallel` call, which
-    holds the GIL from start to end. On the 999-joint chain (64 DoF, 935 mimic joints) 10 000 configurations
-    (KINSERVE_MAX_BATCH; estimated at 5 s, under the 30 s limit) held it for 2.0 s: a live server's /health took
-    1.9 s to answer (shared/API.md: never more than a second). Expected: the event loop gets the GIL back within
-    a fraction of a second, and the answer is the same, bit for bit, as Pinocchio's rnea one configuration at a
-    time."""
+    holds the GIL from start to end (0.2 µs per configuration and joint). On the 999-joint chain (64 DoF, 935
+    mimic joints) 10 000 configurations (KINSERVE_MAX_BATCH; estimated at 5 s, under the 30 s limit) held it
+    for 2.0 s: a live server's /health took 1.9 s to answer (shared/API.md: never more than a second; 0.03 s
+    with the batch in chunks). Expected: no single call over more than 50 000 configuration-joints (≈ 10 ms),
+    and the answer the same, bit for bit, as Pinocchio's rnea one configuration at a time."""
+    calls: list[int] = []
+    parallel = pin.rneaInParallel
+
+    def counted(threads: int, pool: Any, q: np.ndarray, *rest: Any) -> Any:
+        calls.append(q.shape[1] * pool.getModel(0).njoints)
+        return parallel(threads, pool, q, *rest)
+
+    monkeypatch.setattr(pin, "rneaInParallel", counted)
     with client_with(tmp_path) as c:
         r = c.post("/robots", json={"urdf": mimic_heavy_urdf()})
         assert r.status_code == 201, r.text[:300]
         rid = r.json()["id"]
         Q = np.random.default_rng(0).uniform(-1, 1, (10_000, 64))
-        with longest_gil_hold() as longest:
-            answer = c.post(f"/robots/{rid}/inverse-dynamics", content=npy(Q), headers=NPY)
-            held = longest()
+        answer = c.post(f"/robots/{rid}/inverse-dynamics", content=npy(Q), headers=NPY)
         assert answer.status_code == 200, answer.text[:300]
         tau = np.load(io.BytesIO(answer.content))
         robot = c.app.state.registry.get(rid)  # type: ignore[attr-defined]
-    assert held < 0.3, f"the GIL was held for {held:.2f} s in one call"
+    assert calls and max(calls) <= 50_000, f"{len(calls)} calls, the largest over {max(calls, default=0)} configuration-joints"
     data = robot.model.createData()
     zero = np.zeros(64)
     for b in (0, 1, 4999, 9999):
@@ -111,28 +90,26 @@ def reference_mass_matrix(text: str, q: np.ndarray) -> np.ndarray:
     return rd.mass_matrix(chain_from_urdf_joints(urdf_rows(parsed), ["j1", "j2"]), q)
 
 
-F2 = pytest.mark.xfail(strict=True, reason="F2: urdfdom drops an <inertial> it cannot read; the service builds the model without it")
 
 
 @pytest.mark.parametrize(
     "l1",
     [
-        pytest.param(inertial(mass="1 "), id="mass-space", marks=F2),  # Python's float reads 1, urdfdom's stream refuses it
-        pytest.param(inertial(ixx="0.2 "), id="ixx-space", marks=F2),
+        pytest.param(inertial(mass="1 "), id="mass-space"),  # Python's float reads 1, urdfdom's stream refuses it
+        pytest.param(inertial(ixx="0.2 "), id="ixx-space"),
         pytest.param(inertial(com="0 0 0.1 "), id="com-space"),  # a vector: urdfdom splits it at spaces
-        pytest.param(inertial(mass="1_0"), id="mass-underscore", marks=F2),  # Python's float reads 10
-        pytest.param(inertial(mass="\u0662"), id="mass-arabic", marks=F2),  # Arabic-Indic two: Python's float reads 2
-        pytest.param(inertial(ixx="2e-1\u00a0"), id="ixx-nbsp", marks=F2),
-        pytest.param(inertial(inertia='<inertia ixx="0.2" iyy="0.3" izz="0.4" ixy="0" ixz="0"/>'), id="no-iyz", marks=F2),
+        pytest.param(inertial(mass="1_0"), id="mass-underscore"),  # Python's float reads 10
+        pytest.param(inertial(mass="\u0662"), id="mass-arabic"),  # Arabic-Indic two: Python's float reads 2
+        pytest.param(inertial(ixx="2e-1\u00a0"), id="ixx-nbsp"),
+        pytest.param(inertial(inertia='<inertia ixx="0.2" iyy="0.3" izz="0.4" ixy="0" ixz="0"/>'), id="no-iyz"),
+        pytest.param('<inertial><origin xyz="0 0 0.1"/><mass value="1"/></inertial>', id="no-inertia"),  # a point mass
         pytest.param(
             '<inertial><origin xyz="0 0 0.1"/><inertia ixx="0.2" iyy="0.3" izz="0.4" ixy="0" ixz="0" iyz="0"/></inertial>',
             id="no-mass",
-            marks=F2,
         ),
         pytest.param(
             '<inertial><origin xyz="0 0 0.1"/><mass/><inertia ixx="0.2" iyy="0.3" izz="0.4" ixy="0" ixz="0" iyz="0"/></inertial>',
             id="mass-no-value",
-            marks=F2,
         ),
     ],
 )
@@ -152,3 +129,40 @@ def test_f2_an_inertial_pinocchio_cannot_read_is_refused_or_read_as_written(clie
     q = np.array([0.3, -0.7])
     M = client.post(f"/robots/{r.json()['id']}/mass-matrix", json={"q": q.tolist()}).json()["mass_matrix"]
     np.testing.assert_allclose(M, reference_mass_matrix(text, q), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("attr", "value", "words"),
+    [
+        ("lower", "-1_0", ["joint 'j1'", "lower", "'-1_0'"]),
+        ("upper", "\u0661", ["joint 'j1'", "upper", "number"]),
+        ("effort", "1e999", ["joint 'j1'", "effort", "finite"]),
+        ("velocity", "", ["joint 'j1'", "velocity", "number"]),
+    ],
+)
+def test_f2_a_joint_number_urdfdom_cannot_read_names_the_joint_and_attribute(client: TestClient, attr: str, value: str, words: list[str]) -> None:
+    """F2 (the message): where urdfdom refused a number of a joint's <limit> (or <mimic>, <dynamics>…), the 422
+    said only "The XML stream does not contain a valid URDF model." (urdfdom's reason went to the server's
+    stderr). Expected: the joint and the attribute named, with the value."""
+    text = two_link(inertial()).replace('<limit lower="-2" upper="2" effort="1" velocity="1"/>', "LIMIT", 1)
+    limit = {"lower": "-2", "upper": "2", "effort": "1", "velocity": "1", attr: value}
+    text = text.replace("LIMIT", "<limit " + " ".join(f'{k}="{v}"' for k, v in limit.items()) + "/>")
+    r = client.post("/robots", json={"urdf": text})
+    assert r.status_code == 422, r.text[:300]
+    assert all(w in r.json()["detail"] for w in words), r.json()["detail"]
+
+
+def test_f2_joint_numbers_with_surrounding_spaces_are_read_as_written(client: TestClient) -> None:
+    """A trailing space after a limit or mimic number (which urdfdom's stream refused, answering the generic
+    422) is read as the number it follows, by both parsers."""
+    text = two_link(inertial()).replace('lower="-2" upper="2"', 'lower=" -1.5 " upper="1.25 "', 1)
+    text = text.replace('<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><mimic joint="j1" multiplier="2 " offset=" 0.5"/>')
+    r = client.post("/robots", json={"urdf": text})
+    assert r.status_code == 201, r.text[:300]
+    assert [(j["name"], j["lower"], j["upper"]) for j in r.json()["joints"]] == [("j1", -1.5, 1.25)]
+    pose = client.post(f"/robots/{r.json()['id']}/fk", json={"q": [0.25], "frames": ["l2"]}).json()["poses"]["l2"]
+    # j1 turns 0.25 rad about x at (0, 0, 0.5); l2 sits 0.3 m along x (unmoved by Rx), turned 2·0.25 + 0.5 about y
+    np.testing.assert_allclose(pose["translation"], [0.3, 0.0, 0.5], atol=1e-15)
+    Rx = np.array([[1, 0, 0], [0, np.cos(0.25), -np.sin(0.25)], [0, np.sin(0.25), np.cos(0.25)]])
+    c, s = np.cos(1.0), np.sin(1.0)
+    np.testing.assert_allclose(pose["rotation"], Rx @ np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]), atol=1e-15)
