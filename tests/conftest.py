@@ -64,7 +64,10 @@ def urdf_rows(urdf: yourdfpy.URDF) -> list[dict]:
         if inertial is not None:
             origin = inertial.origin if inertial.origin is not None else np.eye(4)
             inertial = (inertial.mass or 0.0, origin, inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)))
-        mimic = None if j.mimic is None else (j.mimic.joint, j.mimic.multiplier or 1.0, j.mimic.offset or 0.0)
+        mimic = None
+        if j.mimic is not None:  # absent attributes are None (URDF defaults 1, 0); a multiplier of 0 is 0, not 1
+            multiplier = 1.0 if j.mimic.multiplier is None else j.mimic.multiplier
+            mimic = (j.mimic.joint, multiplier, j.mimic.offset or 0.0)
         rows.append(
             {
                 "name": j.name,

@@ -166,3 +166,17 @@ def test_f2_joint_numbers_with_surrounding_spaces_are_read_as_written(client: Te
     Rx = np.array([[1, 0, 0], [0, np.cos(0.25), -np.sin(0.25)], [0, np.sin(0.25), np.cos(0.25)]])
     c, s = np.cos(1.0), np.sin(1.0)
     np.testing.assert_allclose(pose["rotation"], Rx @ np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]), atol=1e-15)
+
+
+# ----------------------------------------------------------------------------- F3: the tests' own URDF reference
+def test_f3_the_reference_reads_a_mimic_multiplier_of_zero_as_zero() -> None:
+    """F3 (tests only): ``tests.conftest.urdf_rows`` read `<mimic multiplier="0">` as 1 (``multiplier or 1.0``),
+    so the textbook reference disagreed with the service by 0.32 m on such a joint and a test of it would have
+    blamed the right answer. Expected: the mimic joint held at its offset."""
+    import yourdfpy
+
+    from tests.conftest import urdf_rows
+
+    text = two_link(inertial()).replace('<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><mimic joint="j1" multiplier="0" offset="0.5"/>')
+    rows = urdf_rows(yourdfpy.URDF.load(io.StringIO(text), build_scene_graph=False, load_meshes=False))
+    assert [r["mimic"] for r in rows] == [None, ("j1", 0.0, 0.5)]
