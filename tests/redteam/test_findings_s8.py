@@ -180,3 +180,49 @@ def test_f3_the_reference_reads_a_mimic_multiplier_of_zero_as_zero() -> None:
     text = two_link(inertial()).replace('<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><mimic joint="j1" multiplier="0" offset="0.5"/>')
     rows = urdf_rows(yourdfpy.URDF.load(io.StringIO(text), build_scene_graph=False, load_meshes=False))
     assert [r["mimic"] for r in rows] == [None, ("j1", 0.0, 0.5)]
+
+
+# ----------------------------------------------------------------------------- F4: the answer's copies
+def _peak_rss_mib(pid: int) -> int:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) // 1024
+    raise AssertionError("no VmHWM")
+
+
+@pytest.mark.xfail(strict=True, reason="F4: the JSON answer is copied three or four times while written; the estimate counts one")
+@pytest.mark.parametrize("limit_mib", [200, 256])
+def test_f4_an_accepted_request_stays_within_the_working_memory_limit(tmp_path: Path, limit_mib: int) -> None:
+    """F4: /fk of every PR2 frame (163) for 623 configurations (a 61 MiB answer, under the 64 MiB limit) was
+    estimated at 171 MiB of working memory and accepted under KINSERVE_MAX_WORK_BYTES = 200 or 256 MiB, and the
+    server's peak RSS grew by 354 MiB: the JSON answer was concatenated field by field and bracket by bracket,
+    three or four copies of it at once, and the estimate counted one. Expected (shared/API.md, Limits): a request
+    whose working memory would exceed the limit is refused with 413; one that is served stays within it."""
+    import http.client
+
+    import orjson
+
+    from tests.live import live_server
+
+    env = {"KINSERVE_MAX_WORK_BYTES": str(limit_mib * 2**20)}
+    with live_server(tmp_path / "data", env=env) as srv:
+        port = int(srv.url.rsplit(":", 1)[1])
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
+
+        def post(body: dict[str, Any]) -> tuple[int, bytes]:
+            conn.request("POST", "/robots/pr2/fk", orjson.dumps(body), {"content-type": "application/json"})
+            response = conn.getresponse()
+            return response.status, response.read()
+
+        assert post({"q": [0.0] * 20})[0] == 200  # PR2 built, its data made: what stays
+        qs = np.random.default_rng(0).uniform(-0.1, 0.1, (623, 20)).tolist()
+        before = _peak_rss_mib(srv.pid)
+        status, text = post({"qs": qs, "frames": "all"})
+        grown = _peak_rss_mib(srv.pid) - before
+        conn.close()
+    if status == 413:
+        assert b"KINSERVE_MAX_WORK_BYTES" in text, text[:300]
+        return
+    assert status == 200, text[:300]
+    assert len(text) > 60 * 2**20
+    assert grown <= limit_mib, f"served, and the peak RSS grew by {grown} MiB (limit {limit_mib} MiB)"
