@@ -48,9 +48,10 @@ def check(cost: Cost, settings: Settings, what: str) -> None:
             f"{_mb(settings.max_answer_bytes)}: send fewer configurations or frames per request, or ask for "
             "Accept: application/x-npy"
         )
-    if cost.work_bytes > settings.max_work_bytes:
+    work = cost.work_bytes + cost.answer_bytes  # the response body, joined beside the fragments it is made of
+    if work > settings.max_work_bytes:
         raise TooLarge(
-            f"{what} would need about {_mb(cost.work_bytes)} of working memory; the limit (KINSERVE_MAX_WORK_BYTES) "
+            f"{what} would need about {_mb(work)} of working memory; the limit (KINSERVE_MAX_WORK_BYTES) "
             f"is {_mb(settings.max_work_bytes)}: split the batch"
         )
     if cost.compute_us > settings.max_compute_seconds * 1e6:

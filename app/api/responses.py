@@ -63,11 +63,24 @@ def respond(answer: Answer, batched: bool, npy: bool, path: str) -> Response:
             raise NotAcceptable(f"{path} answers JSON only (it returns several fields); send Accept: application/json")
         array = answer.per_configuration[answer.npy]
         return npy_response(array if batched else array[0])
-    parts = [orjson.dumps(key) + b":" + _dumps(value) for key, value in answer.common.items()]
+    # one list of fragments joined once: the body is the only copy of the answer beside them (concatenating
+    # field by field held three or four copies of a 60 MiB answer at once)
+    parts: list[bytes | memoryview] = [b"{"]
+    for key, value in answer.common.items():
+        parts += [orjson.dumps(key), b":", _dumps(value), b","]
     for key, value in answer.per_configuration.items():
-        encoded = _sequence(value) if batched and value is not None else _dumps(value if batched or value is None else value[0])
-        parts.append(orjson.dumps(key) + b":" + encoded)
-    return Response(b"{" + b",".join(parts) + b"}", media_type="application/json")
+        parts += [orjson.dumps(key), b":"]
+        if batched and value is not None:
+            _sequence(value, parts)
+        else:
+            parts.append(_dumps(value if batched or value is None else value[0]))
+        parts.append(b",")
+    if len(parts) > 1:
+        parts.pop()  # the last field's comma
+    parts.append(b"}")
+    body = b"".join(parts)
+    del parts
+    return Response(body, media_type="application/json")
 
 
 CHUNK_SECONDS = 0.002  # longest one encoder call may hold the GIL while a big batch answer is written
@@ -77,22 +90,27 @@ def _dumps(value: Any) -> bytes:
     return orjson.dumps(value, default=_default, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
-def _sequence(items: Any) -> bytes:
-    """A per-configuration list or array (batch axis first) as a JSON array, written a chunk at a time.
+def _sequence(items: Any, parts: list[bytes | memoryview]) -> None:
+    """A per-configuration list or array (batch axis first) as a JSON array, written a chunk at a time onto
+    ``parts`` (the fragments of the answer, joined once).
 
     orjson holds the GIL for a whole call: one call over 10⁵ poses would keep the
     event loop (and /health) waiting for a second. Chunks start at one entry and
     double while a chunk takes under ``CHUNK_SECONDS``, so the loop gets the GIL back
     within a few milliseconds and small answers still cost one or two calls.
     """
-    parts, start, size, n = [], 0, 1, len(items)
+    start, size, n = 0, 1, len(items)
+    parts.append(b"[")
     while start < n:
         began = time.perf_counter()
-        parts.append(_dumps(items[start : start + size])[1:-1])
+        chunk = _dumps(items[start : start + size])
+        parts += [memoryview(chunk)[1:-1], b","]  # a view: no copy of the chunk without its brackets
         start += size
         if time.perf_counter() - began < CHUNK_SECONDS:
             size *= 2
-    return b"[" + b",".join(parts) + b"]"
+    if n:
+        parts.pop()
+    parts.append(b"]")
 
 
 def prefers_npy(accept: str) -> bool:

@@ -190,7 +190,6 @@ def _peak_rss_mib(pid: int) -> int:
     raise AssertionError("no VmHWM")
 
 
-@pytest.mark.xfail(strict=True, reason="F4: the JSON answer is copied three or four times while written; the estimate counts one")
 @pytest.mark.parametrize("limit_mib", [200, 256])
 def test_f4_an_accepted_request_stays_within_the_working_memory_limit(tmp_path: Path, limit_mib: int) -> None:
     """F4: /fk of every PR2 frame (163) for 623 configurations (a 61 MiB answer, under the 64 MiB limit) was
