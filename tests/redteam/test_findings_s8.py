@@ -4,6 +4,9 @@ client or a careful user, and asserts what shared/API.md asks for."""
 from __future__ import annotations
 
 import io
+import threading
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -225,3 +228,62 @@ def test_f4_an_accepted_request_stays_within_the_working_memory_limit(tmp_path: 
     assert status == 200, text[:300]
     assert len(text) > 60 * 2**20
     assert grown <= limit_mib, f"served, and the peak RSS grew by {grown} MiB (limit {limit_mib} MiB)"
+
+
+# ----------------------------------------------------------------------------- F5: unbounded concurrent builds
+class _Overlap:
+    """Wraps a build function: counts how many run at once (each lingers 0.2 s, the GIL released)."""
+
+    def __init__(self, build: Callable[..., Any]) -> None:
+        self.build, self.now, self.most = build, 0, 0
+        self.lock = threading.Lock()
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        with self.lock:
+            self.now += 1
+            self.most = max(self.most, self.now)
+        try:
+            time.sleep(0.2)
+            return self.build(*args, **kwargs)
+        finally:
+            with self.lock:
+                self.now -= 1
+
+
+def _distinct_urdfs(n: int) -> list[str]:
+    return [two_link(inertial()).replace('<robot name="t">', f'<robot name="t{i}">') for i in range(n)]
+
+
+@pytest.mark.xfail(strict=True, reason="F5: robots are built in the unbounded thread pool, any number at once")
+@pytest.mark.parametrize("how", ["upload", "post", "evicted"])
+def test_f5_robots_are_built_a_few_at_a_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, how: str) -> None:
+    """F5: loading a robot (POST /robots, /robots/upload) and rebuilding an evicted one on its next request ran
+    in the thread pool of plain routes (40 threads), as many at once as requests came. 30 clients uploading
+    the 999-joint mimic chain at once (0.3 s of CPU and ~115 MiB each to build) took a live server's peak RSS
+    from 205 MiB to 1.8 GiB and its /health to 4.6 s; 30 requests on 30 such robots evicted from the 512 MiB
+    model cache: 2.0 GiB and 3.8 s. Expected: builds share the compute pool (KINSERVE_COMPUTE_THREADS = 2 at
+    once), which bounds their memory and leaves the event loop the GIL."""
+    import app.registry.registry as registry_module
+
+    overlap = _Overlap(registry_module.build_urdf_robot)
+    monkeypatch.setattr(registry_module, "build_urdf_robot", overlap)
+    texts = _distinct_urdfs(8)
+    with client_with(tmp_path, model_cache_bytes=1 << 20) as c:  # 1 MiB: about one such robot stays built
+        if how == "evicted":
+            ids = [c.post("/robots", json={"urdf": t}).json()["id"] for t in texts]
+            overlap.most = 0
+
+        def one(k: int) -> int:
+            if how == "upload":
+                return c.post("/robots/upload", files={"file": ("r.urdf", texts[k].encode())}).status_code
+            if how == "post":
+                return c.post("/robots", json={"urdf": texts[k]}).status_code
+            return c.post(f"/robots/{ids[k]}/fk", json={"q": [0.1, 0.2]}).status_code
+
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(8) as pool:
+            statuses = list(pool.map(one, range(8)))
+        threads = c.app.state.settings.compute_threads  # type: ignore[attr-defined]
+    assert set(statuses) <= {200, 201}, statuses
+    assert overlap.most <= threads, f"{overlap.most} robots were built at once (KINSERVE_COMPUTE_THREADS = {threads})"
