@@ -3,7 +3,7 @@
 They are ``async def`` on purpose: each is a few microseconds of work, and a
 plain ``def`` dependency would cost a thread-pool hop per request. Building a
 robot's model the first time it is used is the one slow step; it runs in the
-thread pool.
+compute pool (:func:`app.api.offload.in_pool`), a few at a time.
 """
 
 from __future__ import annotations
@@ -12,13 +12,13 @@ import hmac
 from typing import Annotated
 
 from fastapi import Depends, Path, Request
-from starlette.concurrency import run_in_threadpool
 
 from ..config import Settings
 from ..errors import Unauthorized
 from ..kinematics.robot import Robot
 from ..registry.registry import Registry
 from .examples import ROBOT_ID, ROBOT_ID_DOC
+from .offload import in_pool
 
 
 async def get_app_settings(request: Request) -> Settings:
@@ -56,10 +56,10 @@ async def require_compute(request: Request, settings: SettingsDep) -> None:
 
 
 async def lookup_robot(request: Request, robot_id: str) -> Robot:
-    """The robot ``robot_id`` names (404 with close matches); building its model runs in the thread pool."""
+    """The robot ``robot_id`` names (404 with close matches); building its model runs in the compute pool."""
     registry: Registry = request.app.state.registry
     robot = registry.cached(robot_id)
-    return robot if robot is not None else await run_in_threadpool(registry.get, robot_id)
+    return robot if robot is not None else await in_pool(request, lambda: registry.get(robot_id))
 
 
 async def get_robot(request: Request, robot_id: Annotated[str, Path(description=ROBOT_ID_DOC, openapi_examples=ROBOT_ID)]) -> Robot:

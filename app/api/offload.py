@@ -27,8 +27,10 @@ T = TypeVar("T")
 INLINE_BUDGET_US = sys.getswitchinterval() * 1e6
 
 
-def _limiter(request: Request) -> anyio.CapacityLimiter:
-    """The app's compute pool limiter, made on first use (it must be made inside the event loop)."""
+def compute_limiter(request: Request) -> anyio.CapacityLimiter:
+    """The app's compute pool limiter, made on first use (it must be made inside the event loop). Building a
+    robot's model is compute too (0.3 s of CPU and ~115 MiB for the largest URDF accepted): it takes the same
+    pool, so neither the number of builds at once nor their memory grows with the number of clients."""
     state = request.app.state
     limiter = getattr(state, "compute_limiter", None)
     if limiter is None:
@@ -40,4 +42,9 @@ async def offload(request: Request, fn: Callable[[], T], compute_us: float) -> T
     """``fn()``, inline when its estimated compute is under the switch interval, else in the compute pool."""
     if compute_us <= INLINE_BUDGET_US:
         return fn()
-    return await anyio.to_thread.run_sync(fn, limiter=_limiter(request))
+    return await in_pool(request, fn)
+
+
+async def in_pool(request: Request, fn: Callable[[], T]) -> T:
+    """``fn()`` in the compute pool, waiting for a free thread (KINSERVE_COMPUTE_THREADS at once)."""
+    return await anyio.to_thread.run_sync(fn, limiter=compute_limiter(request))

@@ -254,7 +254,6 @@ def _distinct_urdfs(n: int) -> list[str]:
     return [two_link(inertial()).replace('<robot name="t">', f'<robot name="t{i}">') for i in range(n)]
 
 
-@pytest.mark.xfail(strict=True, reason="F5: robots are built in the unbounded thread pool, any number at once")
 @pytest.mark.parametrize("how", ["upload", "post", "evicted"])
 def test_f5_robots_are_built_a_few_at_a_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, how: str) -> None:
     """F5: loading a robot (POST /robots, /robots/upload) and rebuilding an evicted one on its next request ran

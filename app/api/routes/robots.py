@@ -4,8 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Depends, File, Form, Path, Response, UploadFile, status
-from starlette.concurrency import run_in_threadpool
+from fastapi import APIRouter, Body, Depends, File, Form, Path, Request, Response, UploadFile, status
 
 from ...errors import KinserveError, TooLarge
 from ...kinematics.robot import Robot
@@ -16,6 +15,7 @@ from ...registry.visual import mesh_files, named_poses
 from ..deps import RegistryDep, RobotDep, SettingsDep, require_compute, require_write
 from ..examples import LOAD_ROBOT
 from ..fields import known_fields
+from ..offload import in_pool
 from ..responses import NumpyJSONResponse
 from ..routing import OrjsonRoute
 from ..schemas import CatalogEntryOut, LoadRobot, RobotSummary, errors
@@ -88,7 +88,7 @@ def list_catalog(registry: RegistryDep) -> Response:
     responses={**ALREADY_LOADED, **errors(401, 404, 409, 413, 422, 503, 507)},
     dependencies=[Depends(require_write), Depends(known_fields(LoadRobot))],
 )
-def load_robot(body: Annotated[LoadRobot, Body(openapi_examples=LOAD_ROBOT)], registry: RegistryDep) -> Response:
+async def load_robot(request: Request, body: Annotated[LoadRobot, Body(openapi_examples=LOAD_ROBOT)], registry: RegistryDep) -> Response:
     """Build a robot (a Pinocchio model) from exactly one of `builtin` (a catalog name), `urdf` (a URDF document;
     optional `name` and `tip_frame`) or `dh` (a Denavit–Hartenberg table: `standard` ⁱ⁻¹Aᵢ = Rz(θ)·Tz(d)·Tx(a)·Rx(α)
     or Craig's `modified` ⁱ⁻¹Tᵢ = Rx(α)·Tx(a)·Rz(θ)·Tz(d), as the Robotics Toolbox's `DHRobot` of
@@ -96,12 +96,16 @@ def load_robot(body: Annotated[LoadRobot, Body(openapi_examples=LOAD_ROBOT)], re
     the same source again answers 200 with the same id. Pinocchio: `buildModelFromXML` for URDF; DH tables are
     built joint by joint. A malformed document answers 422 with the parser's reason and stores nothing.
     """
-    if body.builtin is not None:
-        return _loaded(*registry.load_builtin(body.builtin))
-    if body.urdf is not None:
-        return _loaded(*registry.load_urdf(body.urdf, body.name, body.tip_frame))
-    assert body.dh is not None
-    return _loaded(*registry.load_dh(body.dh))
+
+    def load() -> Response:  # in the compute pool: a build is compute, a few at a time whatever the clients
+        if body.builtin is not None:
+            return _loaded(*registry.load_builtin(body.builtin))
+        if body.urdf is not None:
+            return _loaded(*registry.load_urdf(body.urdf, body.name, body.tip_frame))
+        assert body.dh is not None
+        return _loaded(*registry.load_dh(body.dh))
+
+    return await in_pool(request, load)
 
 
 @router.post(
@@ -113,6 +117,7 @@ def load_robot(body: Annotated[LoadRobot, Body(openapi_examples=LOAD_ROBOT)], re
     responses={**ALREADY_LOADED, **errors(400, 401, 409, 413, 422, 503, 507)},
 )
 async def upload_robot(
+    request: Request,
     registry: RegistryDep,
     settings: SettingsDep,
     file: Annotated[UploadFile, File(description="the URDF file")],
@@ -128,10 +133,10 @@ async def upload_robot(
     if len(raw) > settings.max_urdf_bytes:
         raise TooLarge(f"file is over {settings.max_urdf_bytes} bytes, the limit (KINSERVE_MAX_URDF_BYTES)")
 
-    def load() -> tuple[str, Robot, bool]:
-        return registry.load_urdf(decode_urdf(raw), name or None, tip_frame or None)
+    def load() -> Response:  # in the compute pool, as POST /robots
+        return _loaded(*registry.load_urdf(decode_urdf(raw), name or None, tip_frame or None))
 
-    return _loaded(*(await run_in_threadpool(load)))
+    return await in_pool(request, load)
 
 
 @router.get(
