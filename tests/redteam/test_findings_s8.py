@@ -286,3 +286,41 @@ def test_f5_robots_are_built_a_few_at_a_time(tmp_path: Path, monkeypatch: pytest
         threads = c.app.state.settings.compute_threads  # type: ignore[attr-defined]
     assert set(statuses) <= {200, 201}, statuses
     assert overlap.most <= threads, f"{overlap.most} robots were built at once (KINSERVE_COMPUTE_THREADS = {threads})"
+
+
+# ----------------------------------------------------------------------------- F6: the Data of mimic joints
+MEASURE_MIMIC_DATA = """
+import sys
+sys.path.insert(0, sys.argv[3])
+from tests.redteam.test_findings_s6 import mimic_heavy_urdf
+from app.registry.urdf import build_urdf_robot
+def rss():
+    return next(int(l.split()[1]) * 1024 for l in open("/proc/self/status") if l.startswith("VmRSS:"))
+model = build_urdf_robot(mimic_heavy_urdf(int(sys.argv[1]), int(sys.argv[2]))).model
+before = rss()
+datas = [model.createData() for _ in range(5)]
+print((rss() - before) / 5)
+"""
+
+
+@pytest.mark.xfail(strict=True, reason="F6: model_bytes counts a Data by nv; with mimic joints it grows with nvExtended")
+@pytest.mark.parametrize(("moving", "joints"), [(64, 999), (20, 999)])
+def test_f6_the_model_memory_estimate_counts_mimic_joints(moving: int, joints: int) -> None:
+    """F6: the model cache (KINSERVE_MODEL_CACHE_BYTES) counts each robot by `model_bytes`, whose `pin.Data`
+    term is fitted to chains without mimic joints (32·nv³ + 400·nv² + 16 KiB per joint). A Data of the
+    999-joint chain with 935 mimic joints measured 45 MiB for an estimate of 25 (20 DoF and 979 mimic joints:
+    30 for 16): Pinocchio sizes part of it by nvExtended (999), so the cache held about twice its budget."""
+    import subprocess
+    import sys
+
+    from app.registry.registry import model_bytes
+    from app.registry.urdf import build_urdf_robot
+
+    root = str(Path(__file__).resolve().parents[2])
+    out = subprocess.run(
+        [sys.executable, "-c", MEASURE_MIMIC_DATA, str(moving), str(joints), root], capture_output=True, text=True, timeout=120, cwd=root
+    )
+    measured = float(out.stdout.strip() or "nan")
+    model = build_urdf_robot(mimic_heavy_urdf(moving, joints)).model
+    estimate = model_bytes(model, 1) - model_bytes(model, 0)
+    assert 0.7 < measured / estimate < 1.4, (measured / 2**20, estimate / 2**20)
