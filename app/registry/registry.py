@@ -51,12 +51,16 @@ def model_bytes(model: pin.Model, data_copies: int = DATA_COPIES) -> int:
     (n = 6: 10 KiB, 100: 0.30 MiB, 300: 2.0 MiB); a Data is ≈ 32 B·nv³ (its
     nv×nv×nv derivative tensors) + 400 B·nv² + 16 KiB per joint + 128 B per frame
     (measured n = 6: 108 KiB, 50: 5.2 MiB, 100: 36 MiB, 200: 257 MiB, 300: 852 MiB;
-    the fit is within −2 %…+20 % of those). Plus 64 KiB and ~600 B per frame and
+    the fit is within −2 %…+20 % of those). With mimic joints part of a Data is
+    sized by ``nvExtended`` (the joints, mimic ones included): + 16 B·(nvE² − nv²) +
+    96 B·nv·(nvE − nv) (measured 64 DoF and 999 joints: 45 MiB; 20 and 999: 30 MiB;
+    64 and 500: 23 MiB; within −13 %…+5 %). Plus 64 KiB and ~600 B per frame and
     joint for the :class:`Robot`'s Python objects.
     """
-    nj, nv, nf = model.njoints, model.nv, model.nframes
+    nj, nv, nf, ne = model.njoints, model.nv, model.nframes, model.nvExtended
     model_part = 65_536 + 1_800 * nj + 18 * nj * nj + 840 * nf + 600 * nj
     data_part = 32 * nv**3 + 400 * nv * nv + 16_384 * nj + 128 * nf
+    data_part += 16 * (ne * ne - nv * nv) + 96 * nv * (ne - nv)  # mimic joints: part of a Data is sized by nvExtended
     return model_part + data_copies * data_part
 
 

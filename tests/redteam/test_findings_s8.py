@@ -303,7 +303,6 @@ print((rss() - before) / 5)
 """
 
 
-@pytest.mark.xfail(strict=True, reason="F6: model_bytes counts a Data by nv; with mimic joints it grows with nvExtended")
 @pytest.mark.parametrize(("moving", "joints"), [(64, 999), (20, 999)])
 def test_f6_the_model_memory_estimate_counts_mimic_joints(moving: int, joints: int) -> None:
     """F6: the model cache (KINSERVE_MODEL_CACHE_BYTES) counts each robot by `model_bytes`, whose `pin.Data`
