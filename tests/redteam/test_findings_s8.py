@@ -323,3 +323,49 @@ def test_f6_the_model_memory_estimate_counts_mimic_joints(moving: int, joints: i
     model = build_urdf_robot(mimic_heavy_urdf(moving, joints)).model
     estimate = model_bytes(model, 1) - model_bytes(model, 0)
     assert 0.7 < measured / estimate < 1.4, (measured / 2**20, estimate / 2**20)
+
+
+# ----------------------------------------------------------------------------- F7: the IK seed tables' bookkeeping
+@pytest.mark.xfail(strict=True, reason="F7: unguarded eviction of the seed tables raises under concurrency")
+def test_f7_seed_tables_built_for_several_frames_at_once_never_raise(monkeypatch: pytest.MonkeyPatch) -> None:
+    """F7: `SeedTable.of` keeps TABLE_FRAMES tables per robot in a plain dict and evicts the oldest with
+    `del tables[next(iter(tables))]`, unguarded: two threads evicting at once pick the same key and the second
+    raises KeyError (or RuntimeError: the dict changed while another thread iterated it), a 500 to an IK request
+    with restarts while another solves the same robot for another frame (the compute pool runs two at once).
+    Here 6 threads build tables of 12 frames (4 entries each, so the bookkeeping is most of the time; the GIL
+    switched every microsecond): 2–6 errors in 18 000 calls on main. Expected: none, and each table the same."""
+    import sys
+    from collections import Counter
+
+    from app.kinematics import ik
+    from tests.conftest import shared_registry
+
+    monkeypatch.setattr(ik, "TABLE_SIZE", 4)
+    robot = shared_registry().builtin("ur5")
+    frames = [robot.frame_id(f) for f in robot.frames[:12]]
+    errors: Counter[str] = Counter()
+    tables: dict[int, np.ndarray] = {}
+
+    def work(k: int) -> None:
+        for i in range(3000):
+            frame = frames[(i * 7 + k) % len(frames)]
+            try:
+                table = ik.SeedTable.of(robot, frame)
+            except Exception as exc:  # noqa: BLE001  what a request would have answered 500 for
+                errors[type(exc).__name__] += 1
+                continue
+            first = tables.setdefault(frame, table.p)
+            if not np.array_equal(first, table.p):
+                errors["different table"] += 1
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        threads = [threading.Thread(target=work, args=(k,)) for k in range(6)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert not errors, dict(errors)
