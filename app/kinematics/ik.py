@@ -34,6 +34,7 @@ paid per iteration, not per target.
 from __future__ import annotations
 
 import math
+import threading
 import weakref
 from dataclasses import dataclass, replace
 
@@ -237,17 +238,22 @@ class SeedTable:
     @classmethod
     def of(cls, robot: Robot, frame_id: int) -> SeedTable:
         """The robot's table for ``frame_id``, built on first use and kept while the robot is (TABLE_FRAMES frames)."""
-        tables = _TABLES.setdefault(robot, {})
-        found = tables.get(frame_id)
-        if found is None:
-            limits = Limits.of(robot)
-            Q = limits.random(np.random.default_rng(TABLE_SEED), np.tile(limits.middle(), (TABLE_SIZE, 1)))
-            with robot.data() as data:
-                _, p, R = point_frame_jacobians(robot.model, data, robot.configurations(Q), PointFrame.of(robot.model, frame_id, None))
-            found = cls(Q, np.ascontiguousarray(p), np.ascontiguousarray(R))
-            while len(tables) >= TABLE_FRAMES:
-                del tables[next(iter(tables))]
-            tables[frame_id] = found
+        with _TABLES_LOCK:
+            found = _TABLES.setdefault(robot, {}).get(frame_id)
+        if found is not None:
+            return found
+        limits = Limits.of(robot)  # built outside the lock (milliseconds); the same table whoever builds it
+        Q = limits.random(np.random.default_rng(TABLE_SEED), np.tile(limits.middle(), (TABLE_SIZE, 1)))
+        with robot.data() as data:
+            _, p, R = point_frame_jacobians(robot.model, data, robot.configurations(Q), PointFrame.of(robot.model, frame_id, None))
+        built = cls(Q, np.ascontiguousarray(p), np.ascontiguousarray(R))
+        with _TABLES_LOCK:  # threads evicting at once picked the same oldest key: KeyError
+            tables = _TABLES.setdefault(robot, {})
+            found = tables.get(frame_id)
+            if found is None:
+                while len(tables) >= TABLE_FRAMES:
+                    del tables[next(iter(tables))]
+                found = tables[frame_id] = built
         return found
 
     def nearest(self, targets: np.ndarray, point: np.ndarray | None, axes: np.ndarray, count: int) -> np.ndarray:
@@ -275,6 +281,7 @@ class SeedTable:
 
 
 _TABLES: weakref.WeakKeyDictionary[Robot, dict[int, SeedTable]] = weakref.WeakKeyDictionary()
+_TABLES_LOCK = threading.Lock()  # the tables of every robot: looked up, added and evicted under it
 
 
 def table_bytes(dof: int) -> int:

@@ -326,14 +326,13 @@ def test_f6_the_model_memory_estimate_counts_mimic_joints(moving: int, joints: i
 
 
 # ----------------------------------------------------------------------------- F7: the IK seed tables' bookkeeping
-@pytest.mark.xfail(strict=True, reason="F7: unguarded eviction of the seed tables raises under concurrency")
 def test_f7_seed_tables_built_for_several_frames_at_once_never_raise(monkeypatch: pytest.MonkeyPatch) -> None:
     """F7: `SeedTable.of` keeps TABLE_FRAMES tables per robot in a plain dict and evicts the oldest with
     `del tables[next(iter(tables))]`, unguarded: two threads evicting at once pick the same key and the second
     raises KeyError (or RuntimeError: the dict changed while another thread iterated it), a 500 to an IK request
     with restarts while another solves the same robot for another frame (the compute pool runs two at once).
     Here 6 threads build tables of 12 frames (4 entries each, so the bookkeeping is most of the time; the GIL
-    switched every microsecond): 2–6 errors in 18 000 calls on main. Expected: none, and each table the same."""
+    switched every microsecond): 1–7 errors in 18 000 calls on main (none in one run of six), 11–18 in 60 000; 36 000 here. Expected: none, and each table the same."""
     import sys
     from collections import Counter
 
@@ -347,7 +346,7 @@ def test_f7_seed_tables_built_for_several_frames_at_once_never_raise(monkeypatch
     tables: dict[int, np.ndarray] = {}
 
     def work(k: int) -> None:
-        for i in range(3000):
+        for i in range(6000):
             frame = frames[(i * 7 + k) % len(frames)]
             try:
                 table = ik.SeedTable.of(robot, frame)
