@@ -6,9 +6,12 @@ will see; no document type declaration or entity (the vectors of XML bombs and
 external-entity reads) outside comments, CDATA and processing instructions; a
 hardened lxml parse (no DTD, no entities, no network, depth ≤ 256) that is
 checked again for a DTD or entity node; counts (links, joints, degrees of
-freedom: ``pin.Data`` grows like n³), name lengths and joint axes on the parsed
-tree, before any model is built; yourdfpy's own model and validation (meshes
-never opened); structural checks that yourdfpy leaves to the user (one root, no
+freedom: ``pin.Data`` grows like n³), name lengths, joint axes and every number
+Pinocchio reads (urdfdom's plain decimal form only, then rewritten as Python reads
+it, so that yourdfpy and Pinocchio read the same document; an <inertial> needs
+<mass value>, an <inertia> all six moments: urdfdom otherwise drops the link's
+mass) on the parsed tree, before any model is built; yourdfpy's own model and
+validation (meshes never opened); structural checks that yourdfpy leaves to the user (one root, no
 cycles, known parents and children, unique names, finite numbers, mimic
 targets); then Pinocchio, with mimic joints kept as mimic joints.
 """
