@@ -368,3 +368,31 @@ def test_f7_seed_tables_built_for_several_frames_at_once_never_raise(monkeypatch
     finally:
         sys.setswitchinterval(interval)
     assert not errors, dict(errors)
+
+
+# ----------------------------------------------------------------------------- F8: an <axis> without xyz
+@pytest.mark.xfail(strict=True, reason="F8: <axis/> without xyz: urdfdom leaves a zero axis, yourdfpy reads (1, 0, 0)")
+def test_f8_an_axis_element_without_xyz_is_refused_or_read_as_the_reference_reads_it(client: TestClient) -> None:
+    """F8: for `<axis/>` (the element, no `xyz`) yourdfpy and the tests' reference read URDF's default (1, 0, 0),
+    but urdfdom only applies that default when the element is absent and otherwise leaves (0, 0, 0): Pinocchio
+    built a joint that moves nothing, the summary listed its axis as [0, 0, 0] and /fk answered poses 0.27 m
+    and 0.27 rad from the reference's (j2 at −0.3 rad). The service refuses a zero axis written out
+    (`xyz="0 0 0"`) with a 422; this is the same joint. Expected: a 422 naming the joint and its axis, or the
+    reference's pose."""
+    import yourdfpy
+
+    from app.reference.chain import forward_kinematics
+    from app.reference.urdf import chain_from_urdf_joints
+    from tests.conftest import urdf_rows
+
+    text = two_link(inertial()).replace('<axis xyz="0 1 0"/>', "<axis/>", 1)
+    r = client.post("/robots", json={"urdf": text})
+    if r.status_code == 422:
+        assert "j2" in r.json()["detail"] and "axis" in r.json()["detail"], r.text
+        return
+    assert r.status_code == 201, r.text[:300]
+    q = np.array([0.4, -0.3])
+    got = client.post(f"/robots/{r.json()['id']}/fk", json={"q": q.tolist(), "frames": ["l2"]}).json()["poses"]["l2"]["matrix"]
+    parsed = yourdfpy.URDF.load(io.StringIO(text), build_scene_graph=False, load_meshes=False)
+    expected = forward_kinematics(chain_from_urdf_joints(urdf_rows(parsed), ["j1", "j2"]), q)["l2"]
+    np.testing.assert_allclose(got, expected, atol=1e-12)
