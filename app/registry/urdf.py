@@ -240,10 +240,16 @@ def _unit_axis(joint: etree._Element, where: str) -> None:
     """Replace the joint's ``<axis xyz>`` by the unit vector along it (scaled by its largest component
     first, so 1e200 does not overflow); refuse a malformed, non-finite, zero or denormal axis."""
     axis = joint.find("axis")
-    text = axis.get("xyz", "") if axis is not None else ""
-    v = _vector(axis, "xyz", f"{where} axis")
-    if axis is None or v is None:
+    if axis is None:
         return  # URDF's default axis, (1, 0, 0)
+    text = axis.get("xyz")
+    if text is None:  # urdfdom applies the default only without the element: it would build a zero axis
+        raise InvalidRobot(
+            f"urdf: {where} has an <axis> without xyz; give its direction (e.g. xyz=\"0 0 1\"), or leave out the "
+            "element for URDF's default (1, 0, 0)"
+        )
+    v = _vector(axis, "xyz", f"{where} axis")
+    assert v is not None
     scale = float(np.max(np.abs(v)))
     if scale < sys.float_info.min:
         raise InvalidRobot(f"urdf: {where} has a zero axis ({text[:80]!r}); a movable joint needs a direction")

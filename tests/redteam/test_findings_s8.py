@@ -371,7 +371,6 @@ def test_f7_seed_tables_built_for_several_frames_at_once_never_raise(monkeypatch
 
 
 # ----------------------------------------------------------------------------- F8: an <axis> without xyz
-@pytest.mark.xfail(strict=True, reason="F8: <axis/> without xyz: urdfdom leaves a zero axis, yourdfpy reads (1, 0, 0)")
 def test_f8_an_axis_element_without_xyz_is_refused_or_read_as_the_reference_reads_it(client: TestClient) -> None:
     """F8: for `<axis/>` (the element, no `xyz`) yourdfpy and the tests' reference read URDF's default (1, 0, 0),
     but urdfdom only applies that default when the element is absent and otherwise leaves (0, 0, 0): Pinocchio
