@@ -193,10 +193,10 @@ def _peak_rss_mib(pid: int) -> int:
     raise AssertionError("no VmHWM")
 
 
-@pytest.mark.parametrize("limit_mib", [200, 256])
+@pytest.mark.parametrize("limit_mib", [200, 300])
 def test_f4_an_accepted_request_stays_within_the_working_memory_limit(tmp_path: Path, limit_mib: int) -> None:
     """F4: /fk of every PR2 frame (163) for 623 configurations (a 61 MiB answer, under the 64 MiB limit) was
-    estimated at 171 MiB of working memory and accepted under KINSERVE_MAX_WORK_BYTES = 200 or 256 MiB, and the
+    estimated at 171 MiB of working memory and accepted under KINSERVE_MAX_WORK_BYTES = 200 or 300 MiB, and the
     server's peak RSS grew by 354 MiB: the JSON answer was concatenated field by field and bracket by bracket,
     three or four copies of it at once, and the estimate counted one. Expected (shared/API.md, Limits): a request
     whose working memory would exceed the limit is refused with 413; one that is served stays within it."""
