@@ -395,3 +395,43 @@ def test_f8_an_axis_element_without_xyz_is_refused_or_read_as_the_reference_read
     parsed = yourdfpy.URDF.load(io.StringIO(text), build_scene_graph=False, load_meshes=False)
     expected = forward_kinematics(chain_from_urdf_joints(urdf_rows(parsed), ["j1", "j2"]), q)["l2"]
     np.testing.assert_allclose(got, expected, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- F9: one limiter, several event loops
+SEVERAL_LOOPS = """
+import sys, tempfile, pathlib
+sys.path.insert(0, sys.argv[1])
+from concurrent.futures import ThreadPoolExecutor
+import numpy as np
+from fastapi.testclient import TestClient
+from app.config import Settings
+from app.main import create_app
+c = TestClient(create_app(Settings(data_dir=pathlib.Path(tempfile.mkdtemp()))))  # not entered: a loop per request
+Q = np.random.default_rng(0).uniform(-1, 1, (3000, 6)).tolist()
+def one(k):
+    if k % 2:
+        return c.post("/robots/ur5/jacobian", json={"qs": Q}).status_code
+    return c.post("/robots", json={"dh": {"name": f"a{k}", "links": [{"a": 1 + k / 1000, "alpha": 0}, {"a": 0.5, "alpha": 0}]}}).status_code
+with ThreadPoolExecutor(16) as pool:
+    print(sorted(set(pool.map(one, range(16)))))
+"""
+
+
+@pytest.mark.xfail(strict=True, reason="F9: the compute pool's CapacityLimiter is shared by event loops; a waiter in one is never woken")
+def test_f9_an_app_driven_from_several_event_loops_answers_concurrent_requests() -> None:
+    """F9: the compute pool's `anyio.CapacityLimiter` was made once per app, in whichever event loop came
+    first, and awaited from every loop the app runs in. A `TestClient` used without `with` (as the suite's own
+    in-process replicas are) runs each request in its own loop: 16 threads posting offloaded /jacobian batches
+    to one such client hung for good (a waiter in one loop is never woken by a release in another), and
+    POST /robots, now in the same pool, hung the suite's test_max_robots_holds_across_two_replicas.
+    Expected: every request answers (a limiter per event loop; a server runs one loop per process)."""
+    import subprocess
+    import sys
+
+    root = str(Path(__file__).resolve().parents[2])
+    try:
+        out = subprocess.run([sys.executable, "-c", SEVERAL_LOOPS, root], capture_output=True, text=True, timeout=90, cwd=root)
+    except subprocess.TimeoutExpired:
+        pytest.fail("16 concurrent requests through one app from several event loops did not answer in 90 s")
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "[200, 201]", out.stdout
