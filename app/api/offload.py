@@ -14,7 +14,10 @@ once (others wait their turn), which bounds the working memory and the
 
 from __future__ import annotations
 
+import asyncio
 import sys
+import threading
+import weakref
 from collections.abc import Callable
 from typing import TypeVar
 
@@ -25,16 +28,33 @@ from starlette.requests import Request
 T = TypeVar("T")
 
 INLINE_BUDGET_US = sys.getswitchinterval() * 1e6
+_MAKING = threading.Lock()  # the limiters of apps driven from several threads' event loops are made under it
 
 
 def compute_limiter(request: Request) -> anyio.CapacityLimiter:
-    """The app's compute pool limiter, made on first use (it must be made inside the event loop). Building a
-    robot's model is compute too (0.3 s of CPU and ~115 MiB for the largest URDF accepted): it takes the same
-    pool, so neither the number of builds at once nor their memory grows with the number of clients."""
+    """The app's compute pool limiter in the running event loop, made there on first use. Building a robot's
+    model is compute too (0.3 s of CPU and ~115 MiB for the largest URDF accepted): it takes the same pool, so
+    neither the number of builds at once nor their memory grows with the number of clients.
+
+    One limiter per event loop: a server runs one loop per process, but an app driven from several (a
+    ``TestClient`` used without ``with`` runs each request in a loop of its own) must not share one, whose
+    waiters in one loop a release in another never wakes (they hung for good)."""
     state = request.app.state
-    limiter = getattr(state, "compute_limiter", None)
+    limiters: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, anyio.CapacityLimiter] | None = getattr(
+        state, "compute_limiters", None
+    )
+    if limiters is None:
+        with _MAKING:
+            limiters = getattr(state, "compute_limiters", None)
+            if limiters is None:
+                limiters = state.compute_limiters = weakref.WeakKeyDictionary()
+    loop = asyncio.get_running_loop()
+    limiter = limiters.get(loop)
     if limiter is None:
-        limiter = state.compute_limiter = anyio.CapacityLimiter(state.settings.compute_threads)
+        with _MAKING:
+            limiter = limiters.get(loop)
+            if limiter is None:
+                limiter = limiters[loop] = anyio.CapacityLimiter(state.settings.compute_threads)
     return limiter
 
 

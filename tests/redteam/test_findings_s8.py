@@ -417,7 +417,6 @@ with ThreadPoolExecutor(16) as pool:
 """
 
 
-@pytest.mark.xfail(strict=True, reason="F9: the compute pool's CapacityLimiter is shared by event loops; a waiter in one is never woken")
 def test_f9_an_app_driven_from_several_event_loops_answers_concurrent_requests() -> None:
     """F9: the compute pool's `anyio.CapacityLimiter` was made once per app, in whichever event loop came
     first, and awaited from every loop the app runs in. A `TestClient` used without `with` (as the suite's own
