@@ -56,7 +56,7 @@ _JOINT_NUMBERS = {  # the numbers urdfdom reads from a joint's elements, besides
     "mimic": ("multiplier", "offset"),
     "dynamics": ("damping", "friction"),
     "safety_controller": ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"),
-    "calibration": ("rising", "falling", "reference_position"),
+    "calibration": ("rising", "falling"),
 }
 _REFUSED_DTD = (
     "URDF never needs a document type declaration (<!DOCTYPE or <!ENTITY), and it is refused "
