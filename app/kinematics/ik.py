@@ -196,7 +196,7 @@ class Limits:
                 lower[k], lower_by[k] = lo, mimic.name
             if hi < upper[k] and not _mimic_within(mimic, upper[k]):
                 upper[k], upper_by[k] = hi, mimic.name
-            if not lower[k] <= upper[k]:
+            if not (lower[k] <= upper[k] and lower[k] < math.inf and upper[k] > -math.inf):  # [-inf, -inf]: no float
                 raise InvalidRobot(
                     f"mimic joint {mimic.name!r} = {mimic.multiplier!r}·{mimic.leader!r} + {mimic.offset!r} has limits "
                     f"[{mimic.lower!r}, {mimic.upper!r}] that no value of {mimic.leader!r} within its own limits "

@@ -20,17 +20,10 @@ def _tiny_multiplier_urdf(leader_limit: str) -> str:
     )
 
 
-G1 = "G1: mimic limits whose leader range overflows to [-inf, -inf] are accepted on a leader without limits"
-
-
 @pytest.mark.parametrize(
     "leader_limit",
     [
-        pytest.param(
-            '<limit lower="0" upper="0" effort="1" velocity="1"/>',
-            id="leader-unbounded",
-            marks=pytest.mark.xfail(strict=True, reason=G1),
-        ),
+        pytest.param('<limit lower="0" upper="0" effort="1" velocity="1"/>', id="leader-unbounded"),
         pytest.param('<limit lower="-3" upper="3" effort="1" velocity="1"/>', id="leader-bounded"),
     ],
 )
@@ -40,7 +33,8 @@ def test_g1_mimic_limits_no_finite_leader_value_satisfies_are_refused_at_load(cl
     [(lower − b)/a, (upper − b)/a] overflows to [−inf, −inf]; on a leader without limits (−inf, inf) the
     intersection check `lower <= upper` held (−inf <= −inf), so the robot loaded with bounds [−inf, −inf], a
     default seed of −inf, and every IK with joint limits answered 422 'the result is not finite: the inputs are so
-    large that the computation overflowed' — a reason about the request for a defect of the robot."""
+    large that the computation overflowed' — a reason about the request for a defect of the robot. Fixed: a
+    leader's bounds must hold a float (lower <= upper, lower < inf, upper > -inf)."""
     r = client.post("/robots", json={"urdf": _tiny_multiplier_urdf(leader_limit), "tip_frame": "l2"})
     assert r.status_code == 422, r.text
     detail = r.json()["detail"]
