@@ -3,8 +3,16 @@ merged in session 8 (8c27655..5e5e23b), and asserts what shared/API.md asks for.
 
 from __future__ import annotations
 
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+
+from tests.redteam.test_findings_s8 import client_with
 
 
 # ----------------------------------------------------------------------------- G1: mimic limits no finite q satisfies
@@ -39,3 +47,41 @@ def test_g1_mimic_limits_no_finite_leader_value_satisfies_are_refused_at_load(cl
     assert r.status_code == 422, r.text
     detail = r.json()["detail"]
     assert "'m'" in str(detail) and "'a'" in str(detail), detail
+
+
+# ----------------------------------------------------------------------------- G2: store I/O in the compute pool
+@pytest.mark.xfail(strict=True, reason="G2: a robot lookup's store call runs in the compute pool: a slow store starves every compute")
+def test_g2_a_slow_store_does_not_hold_the_compute_pool(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """G2: since robot builds take the compute pool (f5c792f), the whole of a lookup runs there, the store's own
+    calls included: reading an evicted or unknown robot's record (an S3 GET: up to 2 attempts × 5 s connect + 5 s
+    read) and, for POST /robots, the existence check and the locked write. With KINSERVE_COMPUTE_THREADS = 2, two
+    requests waiting on a slow store held both compute threads, and a /fk on a cached built-in, which never touches
+    the store, waited for them (1.5 s here, the store's delay; before f5c792f those calls ran in the plain thread
+    pool). The store's waits must not hold compute threads; the build itself may."""
+    with client_with(tmp_path, compute_threads=2) as client:
+        registry = client.app.state.registry  # type: ignore[attr-defined]
+        assert client.post("/robots", json={"builtin": "ur5"}).status_code in (200, 201)
+        real_read = registry.store.read
+
+        def slow_read(robot_id: str) -> Any:
+            if robot_id.startswith("urdf-0000"):
+                time.sleep(1.5)  # a slow object store
+            return real_read(robot_id)
+
+        monkeypatch.setattr(registry.store, "read", slow_read)
+        rng = np.random.default_rng(0)
+        qs = rng.uniform(-3, 3, (3000, 6)).tolist()  # estimated well over the switch interval: offloaded
+        waiting = [
+            threading.Thread(target=client.post, args=(f"/robots/urdf-0000{k}/fk",), kwargs={"json": {"q": [0] * 6}})
+            for k in range(2)
+        ]
+        for t in waiting:
+            t.start()
+        time.sleep(0.3)  # both lookups are in the store now
+        began = time.perf_counter()
+        r = client.post("/robots/ur5/fk", json={"qs": qs})
+        took = time.perf_counter() - began
+        for t in waiting:
+            t.join()
+        assert r.status_code == 200, r.text
+        assert took < 0.8, f"/fk of a cached built-in waited {took:.2f} s for two store reads"
