@@ -12,13 +12,14 @@ import hmac
 from typing import Annotated
 
 from fastapi import Depends, Path, Request
+from starlette.concurrency import run_in_threadpool
 
 from ..config import Settings
 from ..errors import Unauthorized
 from ..kinematics.robot import Robot
 from ..registry.registry import Registry
 from .examples import ROBOT_ID, ROBOT_ID_DOC
-from .offload import in_pool
+from .offload import from_worker
 
 
 async def get_app_settings(request: Request) -> Settings:
@@ -56,10 +57,11 @@ async def require_compute(request: Request, settings: SettingsDep) -> None:
 
 
 async def lookup_robot(request: Request, robot_id: str) -> Robot:
-    """The robot ``robot_id`` names (404 with close matches); building its model runs in the compute pool."""
+    """The robot ``robot_id`` names (404 with close matches): the store is asked in the thread pool, and building
+    its model runs in the compute pool."""
     registry: Registry = request.app.state.registry
     robot = registry.cached(robot_id)
-    return robot if robot is not None else await in_pool(request, lambda: registry.get(robot_id))
+    return robot if robot is not None else await run_in_threadpool(registry.get, robot_id, from_worker(request))
 
 
 async def get_robot(request: Request, robot_id: Annotated[str, Path(description=ROBOT_ID_DOC, openapi_examples=ROBOT_ID)]) -> Robot:

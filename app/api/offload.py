@@ -68,3 +68,14 @@ async def offload(request: Request, fn: Callable[[], T], compute_us: float) -> T
 async def in_pool(request: Request, fn: Callable[[], T]) -> T:
     """``fn()`` in the compute pool, waiting for a free thread (KINSERVE_COMPUTE_THREADS at once)."""
     return await anyio.to_thread.run_sync(fn, limiter=compute_limiter(request))
+
+
+def from_worker(request: Request) -> Callable[[Callable[[], T]], T]:
+    """For code in a plain worker thread (``run_in_threadpool``): ``fn()`` run in the compute pool, waited for there.
+    A robot lookup or load waits on the store in the plain pool and takes a compute thread only to build a model,
+    so a slow store (an S3 call waits up to 2 × 10 s) never holds the threads every compute request needs."""
+
+    def run(fn: Callable[[], T]) -> T:
+        return anyio.from_thread.run(in_pool, request, fn)
+
+    return run

@@ -41,6 +41,12 @@ __all__ = ["Registry", "StoreFull", "content_id", "model_bytes", "record_bytes",
 DATA_COPIES = DATA_POOL_SIZE + MODEL_POOL_SIZE  # pin.Data kept per robot: its pool, and one per idle pin.ModelPool
 DEFAULT_MODEL_CACHE_BYTES = 512 << 20
 SUMMARY_CACHE_BYTES = 64 << 20  # listed robots' descriptions (≤ 70 kB each, even at the URDF limits: 1000 entries fit)
+Compute = Callable[[Callable[[], Robot]], Robot]  # runs a model build (the API: in its compute pool, a few at a time)
+
+
+def inline(build: Callable[[], Robot]) -> Robot:
+    """A build run where it is asked for (scripts, tests, listings)."""
+    return build()
 
 
 def model_bytes(model: pin.Model, data_copies: int = DATA_COPIES) -> int:
@@ -113,7 +119,7 @@ class Registry:
             )
         return nbytes + table_bytes(robot.dof)
 
-    def _cached(self, robot_id: str, build: Callable[[], Robot]) -> Robot:
+    def _cached(self, robot_id: str, build: Callable[[], Robot], compute: Compute = inline) -> Robot:
         robot = self._cache.get(robot_id)
         if robot is not None:
             HITS.inc()
@@ -121,7 +127,7 @@ class Registry:
 
         def counted() -> Robot:
             MISSES.inc()
-            return build()
+            return compute(build)
 
         return self._cache.get_or_build(robot_id, counted)
 
@@ -133,12 +139,12 @@ class Registry:
             reason = exc.message if isinstance(exc, KinserveError) else f"{type(exc).__name__}: {str(exc)[:300]}"
             raise self.store.reject(record["id"], f"it does not build: {reason}") from None
 
-    def builtin(self, name: str) -> Robot:
-        """The built-in robot ``name`` (404 with close matches if there is none)."""
+    def builtin(self, name: str, compute: Compute = inline) -> Robot:
+        """The built-in robot ``name`` (404 with close matches if there is none); built by ``compute``."""
         entry = catalog().get(name)
         if entry is None:
             raise unknown("built-in robot", name, catalog())
-        return self._cached(name, lambda: self.build_entry(entry))
+        return self._cached(name, lambda: self.build_entry(entry), compute)
 
     @staticmethod
     def build_entry(entry: CatalogEntry) -> Robot:
@@ -161,10 +167,11 @@ class Registry:
             self._cache.discard(robot_id)  # deleted by another process
         return None  # None: only the object store can tell; get() asks it
 
-    def get(self, robot_id: str) -> Robot:
-        """A stored robot by id, or a built-in by catalog name (404 naming the reason for an unusable record)."""
+    def get(self, robot_id: str, compute: Compute = inline) -> Robot:
+        """A stored robot by id, or a built-in by catalog name (404 naming the reason for an unusable record); a
+        model not cached is built by ``compute`` (the store's calls are not: they wait on I/O, not on a CPU)."""
         if robot_id in catalog():
-            return self.builtin(robot_id)  # a stored built-in's record only names it
+            return self.builtin(robot_id, compute)  # a stored built-in's record only names it
         robot = self._cache.get(robot_id)
         if robot is not None:
             if self.store.exists(robot_id):  # in an object store, a HEAD once per KINSERVE_STORE_TTL
@@ -173,7 +180,7 @@ class Registry:
             self._cache.discard(robot_id)  # deleted through another process or replica
         record = self.store.read(robot_id)
         if record is not None:
-            return self._cached(robot_id, lambda: self._build_stored(record))
+            return self._cached(robot_id, lambda: self._build_stored(record), compute)
         raise unknown("robot", robot_id, [*self._seen_ids(), *catalog()])
 
     def _seen_ids(self) -> list[str]:
@@ -212,24 +219,26 @@ class Registry:
         self._cache.put(robot_id, robot)
         return created
 
-    def load_builtin(self, name: str) -> tuple[str, Robot, bool]:
-        robot = self.builtin(name)
+    def load_builtin(self, name: str, compute: Compute = inline) -> tuple[str, Robot, bool]:
+        robot = self.builtin(name, compute)
         return name, robot, self._add({"id": name, "kind": "builtin", "content": name}, robot)
 
-    def load_urdf(self, text: str, name: str | None = None, tip_frame: str | None = None) -> tuple[str, Robot, bool]:
-        robot = build_urdf_robot(text, name=name, tip_frame=tip_frame, limits=self.urdf_limits)
+    def load_urdf(
+        self, text: str, name: str | None = None, tip_frame: str | None = None, compute: Compute = inline
+    ) -> tuple[str, Robot, bool]:
+        robot = compute(lambda: build_urdf_robot(text, name=name, tip_frame=tip_frame, limits=self.urdf_limits))
         robot_id = content_id("urdf", text, name, tip_frame)
         record = {"id": robot_id, "kind": "urdf", "content": text, "name": name, "tip_frame": tip_frame}
         return robot_id, robot, self._add(record, robot)
 
-    def load_dh(self, table: DHTable) -> tuple[str, Robot, bool]:
+    def load_dh(self, table: DHTable, compute: Compute = inline) -> tuple[str, Robot, bool]:
         if len(table.links) > self.urdf_limits.max_dof:
             raise TooLarge(
                 f"dh.links has {len(table.links)} links; the limit (KINSERVE_MAX_DOF) is {self.urdf_limits.max_dof}, "
                 "because Pinocchio's working memory grows like n³"
             )
         content = table.model_dump(mode="json", exclude_none=True)
-        robot = build_dh_robot(table)
+        robot = compute(lambda: build_dh_robot(table))
         robot_id = content_id("dh", content, None, None)
         return robot_id, robot, self._add({"id": robot_id, "kind": "dh", "content": content}, robot)
 

@@ -50,14 +50,14 @@ def test_g1_mimic_limits_no_finite_leader_value_satisfies_are_refused_at_load(cl
 
 
 # ----------------------------------------------------------------------------- G2: store I/O in the compute pool
-@pytest.mark.xfail(strict=True, reason="G2: a robot lookup's store call runs in the compute pool: a slow store starves every compute")
 def test_g2_a_slow_store_does_not_hold_the_compute_pool(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """G2: since robot builds take the compute pool (f5c792f), the whole of a lookup runs there, the store's own
     calls included: reading an evicted or unknown robot's record (an S3 GET: up to 2 attempts × 5 s connect + 5 s
     read) and, for POST /robots, the existence check and the locked write. With KINSERVE_COMPUTE_THREADS = 2, two
     requests waiting on a slow store held both compute threads, and a /fk on a cached built-in, which never touches
-    the store, waited for them (1.5 s here, the store's delay; before f5c792f those calls ran in the plain thread
-    pool). The store's waits must not hold compute threads; the build itself may."""
+    the store, waited for them (1.25 s measured; before f5c792f those calls ran in the plain thread pool). The
+    store's waits must not hold compute threads; the build itself may. Fixed: lookups and loads run in the plain
+    thread pool and hand only the model build to the compute pool (offload.from_worker)."""
     with client_with(tmp_path, compute_threads=2) as client:
         registry = client.app.state.registry  # type: ignore[attr-defined]
         assert client.post("/robots", json={"builtin": "ur5"}).status_code in (200, 201)

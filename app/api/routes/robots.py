@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, File, Form, Path, Request, Response, UploadFile, status
+from starlette.concurrency import run_in_threadpool
 
 from ...errors import KinserveError, TooLarge
 from ...kinematics.robot import Robot
@@ -15,7 +16,7 @@ from ...registry.visual import mesh_files, named_poses
 from ..deps import RegistryDep, RobotDep, SettingsDep, require_compute, require_write
 from ..examples import LOAD_ROBOT
 from ..fields import known_fields
-from ..offload import in_pool
+from ..offload import from_worker
 from ..responses import NumpyJSONResponse
 from ..routing import OrjsonRoute
 from ..schemas import CatalogEntryOut, LoadRobot, RobotSummary, errors
@@ -97,15 +98,17 @@ async def load_robot(request: Request, body: Annotated[LoadRobot, Body(openapi_e
     built joint by joint. A malformed document answers 422 with the parser's reason and stores nothing.
     """
 
-    def load() -> Response:  # in the compute pool: a build is compute, a few at a time whatever the clients
-        if body.builtin is not None:
-            return _loaded(*registry.load_builtin(body.builtin))
-        if body.urdf is not None:
-            return _loaded(*registry.load_urdf(body.urdf, body.name, body.tip_frame))
-        assert body.dh is not None
-        return _loaded(*registry.load_dh(body.dh))
+    compute = from_worker(request)  # the build in the compute pool, a few at a time; the store's calls not there
 
-    return await in_pool(request, load)
+    def load() -> Response:
+        if body.builtin is not None:
+            return _loaded(*registry.load_builtin(body.builtin, compute))
+        if body.urdf is not None:
+            return _loaded(*registry.load_urdf(body.urdf, body.name, body.tip_frame, compute))
+        assert body.dh is not None
+        return _loaded(*registry.load_dh(body.dh, compute))
+
+    return await run_in_threadpool(load)
 
 
 @router.post(
@@ -133,10 +136,10 @@ async def upload_robot(
     if len(raw) > settings.max_urdf_bytes:
         raise TooLarge(f"file is over {settings.max_urdf_bytes} bytes, the limit (KINSERVE_MAX_URDF_BYTES)")
 
-    def load() -> Response:  # in the compute pool, as POST /robots
-        return _loaded(*registry.load_urdf(decode_urdf(raw), name or None, tip_frame or None))
+    def load() -> Response:  # the build in the compute pool, as POST /robots
+        return _loaded(*registry.load_urdf(decode_urdf(raw), name or None, tip_frame or None, from_worker(request)))
 
-    return await in_pool(request, load)
+    return await run_in_threadpool(load)
 
 
 @router.get(
