@@ -50,8 +50,9 @@ _KEEP = {  # the elements of a URDF that kinematics and dynamics read, by parent
     "joint": {"parent", "child", "origin", "axis", "limit", "mimic", "dynamics", "calibration", "safety_controller"},
 }
 # A number as urdfdom's C++ stream reads it, and nothing Python's float reads beyond (1_0, ١, " 1 ", "inf").
-# (NaN and infinity pass here to be refused as not finite.)
-_NUMBER = re.compile(r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|nan|inf|infinity)", re.IGNORECASE)
+# (NaN and infinity pass here to be refused as not finite.) No two runs of digits may meet without a "." between
+# them: [0-9]+\.?[0-9]* split a long run of digits every way before failing (O(n²) under the GIL, G3).
+_NUMBER = re.compile(r"[+-]?(?:(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|nan|inf|infinity)", re.IGNORECASE)
 _ASCII_SPACE = str.maketrans("\t\n\r", "   ")
 _JOINT_NUMBERS = {  # the numbers urdfdom reads from a joint's elements, besides origin and axis
     "limit": ("lower", "upper", "effort", "velocity"),

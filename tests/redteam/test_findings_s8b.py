@@ -88,13 +88,13 @@ def test_g2_a_slow_store_does_not_hold_the_compute_pool(tmp_path: Path, monkeypa
 
 
 # ----------------------------------------------------------------------------- G3: the number pattern backtracks
-@pytest.mark.xfail(strict=True, reason="G3: urdf._NUMBER backtracks quadratically on a long run of digits that is not a number")
 def test_g3_a_long_malformed_number_is_refused_in_linear_time(client: TestClient) -> None:
     """G3: the pattern of urdfdom's decimal form (70edb7b) read ``[0-9]+\\.?[0-9]*``: on digits followed by anything
     that is not a number, the two runs of digits split the input in every way before failing, O(n²) under the
     GIL. Measured: 1 000 digits 0.024 s, 4 000 0.39 s, 16 000 4.1 s; a 2 MB URDF (KINSERVE_MAX_URDF_BYTES) of one
     such attribute would hold the GIL, and the whole server with it (/health too), for hours. 12 000 digits and an
-    'x' must answer the 422 at once."""
+    'x' must answer the 422 at once (2.36 s before the fix). Fixed: [0-9]+(?:\\.[0-9]*)?, the same language
+    (checked on 200 000 random words), linear: a million digits 0.08 s."""
     digits = "1" * 12_000 + "x"
     urdf = (
         '<robot name="long"><link name="b"/><link name="l1"/><joint name="j" type="revolute"><parent link="b"/>'
