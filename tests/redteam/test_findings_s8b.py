@@ -106,3 +106,32 @@ def test_g3_a_long_malformed_number_is_refused_in_linear_time(client: TestClient
     assert r.status_code == 422, r.text
     assert "lower must be a number" in r.text
     assert took < 0.3, f"{took:.2f} s to refuse one malformed number"
+
+
+# ----------------------------------------------------------------------------- G4: a locked mimic joint
+LOCKED_MIMIC = (
+    '<robot name="locked_mimic"><link name="b"/><link name="l1"/><link name="l2"/>'
+    '<joint name="a" type="revolute"><parent link="b"/><child link="l1"/><origin xyz="0 0 0.3"/><axis xyz="0 0 1"/>'
+    '<limit lower="-3" upper="3" effort="1" velocity="1"/></joint>'
+    '<joint name="m" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.3 0 0"/><axis xyz="0 0 1"/>'
+    '<limit lower="0.9" upper="0.9" effort="1" velocity="1"/><mimic joint="a" multiplier="0.7" offset="0.2"/></joint>'
+    '<link name="tip"/><joint name="t" type="fixed"><parent link="l2"/><child link="tip"/><origin xyz="0.2 0 0"/></joint>'
+    "</robot>"
+)
+
+
+@pytest.mark.xfail(strict=True, reason="G4: a mimic joint locked by lower = upper loads only when a float leader value hits it exactly")
+def test_g4_a_mimic_joint_locked_by_its_limits_loads_and_holds_its_leader(client: TestClient) -> None:
+    """G4: m = 0.7·a + 0.2 with limits [0.9, 0.9] (a joint locked by its limits) holds a at 1; but 0.7·1.0 + 0.2 is
+    0.8999999999999999 and no float within 8 ulps of 1 gives 0.9 exactly, so mimic_range's ends crossed and the URDF
+    (which loaded before 389ef1a, and which Pinocchio and yourdfpy read) answered 422 'no configuration is within the
+    joint limits' — /fk and every other endpoint lost with it. 39 % of random locked mimic joints (20 000 draws of
+    a, b, v) were refused so. The leader must be held at the float nearest (v − b)/a instead."""
+    r = client.post("/robots", json={"urdf": LOCKED_MIMIC, "tip_frame": "tip"})
+    assert r.status_code in (200, 201), r.text
+    rid = r.json()["id"]
+    fk = client.post(f"/robots/{rid}/fk", json={"q": [0.5], "frames": ["tip"]})
+    assert fk.status_code == 200, fk.text
+    ik = client.post(f"/robots/{rid}/ik", json={"target": {"matrix": fk.json()["poses"]["tip"]["matrix"]}})
+    assert ik.status_code == 200, ik.text
+    assert ik.json()["q"][0] == pytest.approx(1.0, abs=1e-12)  # held where the locked mimic joint allows
