@@ -253,11 +253,13 @@ _LIMITS: weakref.WeakKeyDictionary[Robot, Limits] = weakref.WeakKeyDictionary()
 def mimic_range(mimic: MimicLimits) -> tuple[float, float]:
     """The leader values q that keep a·q + b (rad or m) within the mimic joint's [lower, upper]:
     [(lower − b)/a, (upper − b)/a], swapped for a < 0, each end moved inwards by the ulps that rounding may need so
-    that a·q + b itself is within; (−inf, inf) for a = 0 with b within the limits, empty (inf, −inf) with b outside."""
+    that a·q + b itself is within; (−inf, inf) for a = 0 with b within the limits, empty (inf, −inf) with b outside.
+    Where no float q puts a·q + b within limits a few ulps wide (lower = upper: a joint locked by its limits), the
+    ends would cross: then the q nearest the real range, (lower − b)/a rounded, at both ends (G4)."""
     a, b = mimic.multiplier, mimic.offset
     if a == 0.0:
         return (-math.inf, math.inf) if _mimic_within(mimic, 0.0) else (math.inf, -math.inf)
-    lo, hi = sorted(((mimic.lower - b) / a, (mimic.upper - b) / a))
+    lo, hi = raw = sorted(((mimic.lower - b) / a, (mimic.upper - b) / a))
     for _ in range(8):  # one or two ulps at most
         if not math.isfinite(lo) or _mimic_within(mimic, lo):
             break
@@ -266,6 +268,8 @@ def mimic_range(mimic: MimicLimits) -> tuple[float, float]:
         if not math.isfinite(hi) or _mimic_within(mimic, hi):
             break
         hi = math.nextafter(hi, -math.inf)
+    if lo > hi and mimic.lower <= mimic.upper:  # a real range no float reaches exactly: its nearest float
+        lo = hi = raw[0] + (raw[1] - raw[0]) / 2
     return lo + 0.0, hi + 0.0  # + 0.0: no −0.0 (0/−1) as a bound, nor in an answer held at it
 
 

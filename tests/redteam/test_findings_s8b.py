@@ -120,13 +120,13 @@ LOCKED_MIMIC = (
 )
 
 
-@pytest.mark.xfail(strict=True, reason="G4: a mimic joint locked by lower = upper loads only when a float leader value hits it exactly")
 def test_g4_a_mimic_joint_locked_by_its_limits_loads_and_holds_its_leader(client: TestClient) -> None:
     """G4: m = 0.7·a + 0.2 with limits [0.9, 0.9] (a joint locked by its limits) holds a at 1; but 0.7·1.0 + 0.2 is
     0.8999999999999999 and no float within 8 ulps of 1 gives 0.9 exactly, so mimic_range's ends crossed and the URDF
     (which loaded before 389ef1a, and which Pinocchio and yourdfpy read) answered 422 'no configuration is within the
     joint limits' — /fk and every other endpoint lost with it. 39 % of random locked mimic joints (20 000 draws of
-    a, b, v) were refused so. The leader must be held at the float nearest (v − b)/a instead."""
+    a, b, v) were refused so. The leader must be held at the float nearest (v − b)/a instead. Fixed in
+    ik.mimic_range: ends that rounding alone crossed become the rounded (lower − b)/a (its midpoint to upper)."""
     r = client.post("/robots", json={"urdf": LOCKED_MIMIC, "tip_frame": "tip"})
     assert r.status_code in (200, 201), r.text
     rid = r.json()["id"]
