@@ -3,7 +3,8 @@
 They are ``async def`` on purpose: each is a few microseconds of work, and a
 plain ``def`` dependency would cost a thread-pool hop per request. Building a
 robot's model the first time it is used is the one slow step; it runs in the
-compute pool (:func:`app.api.offload.in_pool`), a few at a time.
+compute pool (:func:`app.api.offload.from_worker`), a few at a time, while the
+store is asked in the plain thread pool (a slow store holds no compute thread).
 """
 
 from __future__ import annotations
