@@ -73,6 +73,17 @@ class StoreUnavailable(KinserveError):
     status_code = 503
 
 
+class Busy(KinserveError):
+    """The service is at a budget summed over the requests in flight (503 with ``Retry-After``); nothing was
+    done, and the same request can be sent again after ``retry_after`` seconds."""
+
+    status_code = 503
+
+    def __init__(self, message: str, retry_after: int = 1) -> None:
+        super().__init__(message)
+        self.retry_after = retry_after
+
+
 class BrokenRecord(NotFound):
     """A stored record that is not a usable robot (404 with the reason); it is skipped everywhere."""
 

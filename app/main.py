@@ -31,7 +31,7 @@ from .api.parallel import IKProcesses
 from .api.routes import compute, dynamics, ik, robots, transforms, visual
 from .api.schemas import COMPUTE_REQUESTS, ChoiceError, Health
 from .config import Settings, get_settings
-from .errors import KinserveError, StorageError, StoreUnavailable
+from .errors import Busy, KinserveError, StorageError, StoreUnavailable
 from .registry.registry import Registry, record_bytes
 from .registry.store import open_store
 from .registry.urdf import UrdfLimits
@@ -158,7 +158,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if isinstance(exc, StoreUnavailable | StorageError):
             error = "unavailable" if isinstance(exc, StoreUnavailable) else "storage"
             metrics.STORE_ERRORS.labels(registry.store.backend, error).inc()
-        return JSONResponse({"detail": exc.message}, status_code=exc.status_code)
+        headers = {"Retry-After": str(exc.retry_after)} if isinstance(exc, Busy) else None
+        return JSONResponse({"detail": exc.message}, status_code=exc.status_code, headers=headers)
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
