@@ -90,6 +90,15 @@ class AllowAllMethods:
 
 
 class HeadAsGet:
+    """Runs a ``HEAD`` request as ``GET`` on a copy of the scope and drops the body.
+
+    The server's own scope keeps ``HEAD``: uvicorn then sends the GET's status
+    and headers (``Content-Length`` included) without a body and keeps the
+    connection. Rewriting its scope in place made it expect the body the
+    headers announce, fail with a traceback and drop the connection. The
+    matched route is copied back, for the metrics' labels (app.api.observe).
+    """
+
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
 
@@ -105,5 +114,9 @@ class HeadAsGet:
                 message = {"type": "http.response.body", "body": b"", "more_body": False}
             await send(message)
 
-        scope["method"] = "GET"  # in place: the router writes the matched route into this scope (app.api.observe reads it)
-        await self.app(scope, receive, headless)
+        as_get = dict(scope, method="GET")
+        try:
+            await self.app(as_get, receive, headless)
+        finally:
+            if "route" in as_get:
+                scope["route"] = as_get["route"]

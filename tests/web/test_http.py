@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import http.client
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -11,6 +12,8 @@ from fastapi.testclient import TestClient
 from app.api.headers import PAGE_CSP, REDOC_CSP
 from app.config import Settings
 from app.main import WEB_DIR, create_app
+
+from ..live import live_server
 
 PAGE_FILES = ["/", "/static/app.js", "/static/style.css", "/static/index.html"]
 NOT_IN_SCHEMA_GETS = ["/", "/docs", "/redoc", "/openapi.json", "/static/swagger-init.js", *PAGE_FILES[1:]]
@@ -127,6 +130,42 @@ def test_head_answers_every_get_route_like_get_without_a_body(client: TestClient
     assert client.head("/robots/no-such-robot").status_code == 404
     assert client.head("/robots/ur5/jacobian").status_code == 405
     assert client.head("/robots/ur5/jacobian").headers["allow"] == "POST"
+
+
+LIVE_HEADS = ["/health", "/robots/catalog", "/static/app.js", "/openapi.json"]
+
+
+def test_head_over_a_socket_keeps_the_connection_and_logs_only_the_access_line(tmp_path: Path) -> None:
+    """Through uvicorn: each HEAD answers the GET's status and headers without a body on one keep-alive
+    connection, the next request on it is served, and the server logs one access line per request, no error."""
+    with live_server(tmp_path / "data", env={"KINSERVE_LOG_LEVEL": "info"}) as server:
+        conn = http.client.HTTPConnection(server.url.removeprefix("http://"), timeout=30)
+        conn.connect()
+        sock = conn.sock
+        for path in LIVE_HEADS:
+            conn.request("HEAD", path)
+            head = conn.getresponse()
+            assert (head.status, head.read()) == (200, b""), path
+            assert head.getheader("connection") is None, path
+            conn.request("GET", path)
+            got = conn.getresponse()
+            body = got.read()
+            assert got.status == 200 and body, path
+            assert head.getheader("content-type") == got.getheader("content-type"), path
+            assert head.getheader("content-length") in (None, str(len(body))), path
+        conn.request("GET", "/health")
+        after = conn.getresponse()
+        assert after.status == 200 and after.read().startswith(b"{"), "a GET after the HEADs"
+        assert conn.sock is sock, "the connection was reopened: the server dropped it"
+        conn.close()
+        log = server.stderr.read_text()
+    assert "Traceback" not in log, log[-3000:]
+    served = [line for line in log.splitlines() if "kinserve.access" in line]
+    logged = [line.split("] ", 1)[1].rsplit(" ", 3)[0] for line in served]  # "HEAD /health" from "...] HEAD /health 200 0.5 ms"
+    assert [m for m in logged if m.startswith("HEAD ")] == [f"HEAD {p}" for p in LIVE_HEADS], log[-3000:]
+    assert "GET /static/app.js" in logged, log[-3000:]  # the path sent, not the one the mount left in the scope
+    others = [line for line in log.splitlines() if line not in served and " INFO uvicorn.error " not in line]
+    assert others == [], others
 
 
 def test_openapi_has_no_head_or_duplicate_operations(client: TestClient) -> None:
