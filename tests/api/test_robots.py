@@ -6,6 +6,7 @@ import json
 import threading
 from pathlib import Path
 
+import httpx
 from fastapi.testclient import TestClient
 
 from app.config import Settings
@@ -13,6 +14,7 @@ from app.main import create_app
 from app.registry.catalog import catalog
 
 from ..conftest import dh_table
+from ..live import live_server
 
 UR5_URDF = catalog()["ur5"].path.read_text()
 
@@ -103,6 +105,30 @@ def test_upload_urdf_file(client: TestClient) -> None:
     assert [(j["name"], j["type"]) for j in body["joints"]] == [("j1", "revolute"), ("j2", "revolute"), ("j4", "continuous")]
     assert body["joints"][2]["lower"] is None and body["joints"][2]["axis"] == [1, 0, 0]
     assert body["joints"][1]["lower"] == -2 and body["joints"][1]["axis"] == [0, 1, 0]
+
+
+TWO_LINK = (Path(__file__).resolve().parents[2] / "robots" / "examples" / "two_link.urdf").read_bytes()
+REPEATED_PARTS = {  # the repeated field: the multipart parts sent
+    "file": [("file", ("a.urdf", TWO_LINK)), ("file", ("b.urdf", MIMIC_URDF.encode()))],
+    "name": [("file", ("a.urdf", TWO_LINK)), ("name", (None, b"one")), ("name", (None, b"two"))],
+    "tip_frame": [("file", ("a.urdf", TWO_LINK)), ("tip_frame", (None, b"tool")), ("tip_frame", (None, b"tool"))],
+}
+
+
+def test_upload_with_a_repeated_part_is_refused_naming_it(tmp_path: Path) -> None:
+    """Over a socket: a second `file`, `name` or `tip_frame` part answers 422 naming it and loads nothing
+    (it was the last part that loaded); the same upload with each part once loads."""
+    with live_server(tmp_path / "data") as server, httpx.Client(base_url=server.url, timeout=30) as http:
+        for field, parts in REPEATED_PARTS.items():
+            r = http.post("/robots/upload", files=parts)
+            assert r.status_code == 422, (field, r.text)
+            [error] = r.json()["detail"]
+            assert error["field"] == field and error["type"] == "duplicate_part", error
+            assert f"'{field}' was sent 2 times" in error["msg"], error
+        assert http.get("/robots").json() == []
+        r = http.post("/robots/upload", files=REPEATED_PARTS["name"][:2] + [("tip_frame", (None, b"tool"))])
+        assert r.status_code == 201, r.text
+        assert r.json()["name"] == "one" and r.json()["tip_frame"] == "tool"
 
 
 def test_mimic_of_a_continuous_joint_is_refused_clearly(client: TestClient) -> None:

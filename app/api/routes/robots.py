@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, File, Form, Path, Request, Response, UploadFile, status
+from fastapi.exceptions import RequestValidationError
 from starlette.concurrency import run_in_threadpool
 
 from ...errors import KinserveError, TooLarge
@@ -111,12 +112,28 @@ async def load_robot(request: Request, body: Annotated[LoadRobot, Body(openapi_e
     return await run_in_threadpool(load)
 
 
+UPLOAD_PARTS = ("file", "name", "tip_frame")  # the upload's form fields, each single-valued
+
+
+async def single_parts(request: Request) -> None:
+    """422 naming each form field of the upload sent more than once (FastAPI would keep the last one silently).
+    The form is the one FastAPI already parsed for the route (Starlette keeps it on the request)."""
+    form = await request.form()
+    errors = [
+        {"type": "duplicate_part", "loc": ("body", key), "msg": f"the multipart field {key!r} was sent {n} times; send it once", "input": n}
+        for key in UPLOAD_PARTS
+        if (n := len(form.getlist(key))) > 1
+    ]
+    if errors:
+        raise RequestValidationError(errors)
+
+
 @router.post(
     "/upload",
     response_model=RobotSummary,
     status_code=201,
     summary="Load a URDF file (multipart field `file`)",
-    dependencies=[Depends(require_write)],
+    dependencies=[Depends(require_write), Depends(single_parts)],
     responses={**ALREADY_LOADED, **errors(400, 401, 409, 413, 422, 503, 507)},
 )
 async def upload_robot(
@@ -131,7 +148,8 @@ async def upload_robot(
 ) -> Response:
     """Load a URDF from a file upload (`curl -F file=@robot.urdf -F tip_frame=tool0`). The file's bytes are
     decoded as XML says (BOM, UTF-16/32 without one, the declared encoding); the text is then checked, stored
-    and built exactly like the `urdf` field of `POST /robots`, and the answer is the same robot summary."""
+    and built exactly like the `urdf` field of `POST /robots`, and the answer is the same robot summary. Each of
+    `file`, `name` and `tip_frame` is sent at most once: a repeated part answers 422 naming it."""
     raw = await file.read(settings.max_urdf_bytes + 1)
     if len(raw) > settings.max_urdf_bytes:
         raise TooLarge(f"file is over {settings.max_urdf_bytes} bytes, the limit (KINSERVE_MAX_URDF_BYTES)")
