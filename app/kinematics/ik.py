@@ -37,6 +37,7 @@ import math
 import threading
 import weakref
 from dataclasses import dataclass, replace
+from fractions import Fraction
 
 import eigenpy
 import numpy as np
@@ -55,6 +56,7 @@ AT_LIMIT = 1e-9
 STATIONARY = 1e-3  # ‖Aᵀe‖ ≤ this·‖A‖·‖e‖: the best configuration is a minimum of the error (the target is out of reach)
 UNBOUNDED_PRISMATIC = 1.0  # m either side of the seed for random restarts of a prismatic joint without limits
 TWO_PI = 2.0 * np.pi
+MAX_TURNS = 4  # whole turns either side of 0 at most that restarts draw an unbounded leader over (its mimic joints' period)
 FANOUT = 16  # most restarts of one target running at once: after its NEAREST table starts, as many as it has made
 TABLE_SIZE = 1024  # joint values drawn once per robot and frame whose frame poses rank restart starts (see SeedTable)
 TABLE_SEED = 0x6B696E73  # the table's generator ("kins"): the same table in every process, so every replica answers alike
@@ -161,7 +163,8 @@ def pose_errors(T: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndar
 class Limits:
     """Per degree of freedom: bounds (±inf when unbounded), which are angles, which wrap to (−π, π].
 
-    A joint's bounds are its own limits intersected with those of the mimic joints that follow it (a mimic joint
+    An unbounded angle wraps unless it drives a mimic joint that a whole turn of it does not bring back (a·q + b
+    with a non-integer a, or a prismatic one): its answer stays the angle it converged at. A joint's bounds are its own limits intersected with those of the mimic joints that follow it (a mimic joint
     a·q + b within [lower, upper] holds q within [(lower − b)/a, (upper − b)/a], swapped for a < 0): so "every
     joint within its limits" includes the mimic joints, whose limits Pinocchio drops."""
 
@@ -172,6 +175,7 @@ class Limits:
     full_turn: np.ndarray  # angular with a range of at least a turn: never held at a limit (a turn brings it back)
     lower_by: tuple[str | None, ...] = ()  # per DoF: the mimic joint whose limit its lower bound is (None: its own)
     upper_by: tuple[str | None, ...] = ()
+    span: np.ndarray | None = None  # per DoF: restarts of an unbounded joint draw within ± this (rad or m; None: π or 1 m)
 
     @classmethod
     def of(cls, robot: Robot) -> Limits:
@@ -204,11 +208,18 @@ class Limits:
                     "satisfies, so no configuration is within the joint limits"
                 )
         angular = np.array([j.type != "prismatic" for j in robot.joints], dtype=bool)
-        wrap = angular & ~np.isfinite(lower) & ~np.isfinite(upper)
+        periodic, turns = angular.copy(), np.ones(robot.dof, dtype=int)
+        for follower in robot.mimic_joints:  # a·q + b: a turn of q is a·2π of the follower, a prismatic one a·2π m
+            k = index[follower.leader]
+            if angular[k] and not (follower.angular and float(follower.multiplier).is_integer()):
+                periodic[k] = False
+                turns[k] = min(MAX_TURNS, math.lcm(int(turns[k]), _period(follower.multiplier) if follower.angular else 1))
+        wrap = periodic & ~np.isfinite(lower) & ~np.isfinite(upper)
+        span = np.where(angular, np.pi * turns, UNBOUNDED_PRISMATIC)
         arrays = (lower, upper, angular, wrap, angular & (upper - lower >= TWO_PI))
-        for a in arrays:
+        for a in (*arrays, span):
             a.flags.writeable = False
-        return cls(*arrays, lower_by=tuple(lower_by), upper_by=tuple(upper_by))
+        return cls(*arrays, lower_by=tuple(lower_by), upper_by=tuple(upper_by), span=span)
 
     def middle(self) -> np.ndarray:
         """The default seed: the middle of each joint's limits, 0 where unbounded (clipped into one-sided ones)."""
@@ -235,12 +246,14 @@ class Limits:
         return np.all((Q >= self.lower) & (Q <= self.upper), axis=-1)
 
     def random(self, rng: np.random.Generator, seeds: np.ndarray) -> np.ndarray:
-        """Joint values drawn uniformly within the limits: (−π, π] for unbounded angles, seed ± 1 m for unbounded slides."""
+        """Joint values drawn uniformly within the limits: (−π, π] for unbounded angles (a mimic leader: ± ``span``),
+        seed ± 1 m for unbounded slides."""
         return self.at(rng.random(seeds.shape), seeds)
 
     def at(self, u: np.ndarray, seeds: np.ndarray) -> np.ndarray:
-        """Joint values at fractions ``u`` ∈ [0, 1) of each range (unbounded: (−π, π] for angles, seed ± 1 m for slides)."""
-        span = np.where(self.angular, np.pi, UNBOUNDED_PRISMATIC)
+        """Joint values at fractions ``u`` ∈ [0, 1) of each range (unbounded: (−π, π] for angles, or ± ``span`` for a
+        mimic leader that a turn does not bring back, seed ± 1 m for slides)."""
+        span = np.where(self.angular, np.pi, UNBOUNDED_PRISMATIC) if self.span is None else self.span
         lo = np.where(np.isfinite(self.lower), self.lower, np.where(self.angular, -span, seeds - span))
         hi = np.where(np.isfinite(self.upper), self.upper, np.where(self.angular, span, seeds + span))
         lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
@@ -271,6 +284,13 @@ def mimic_range(mimic: MimicLimits) -> tuple[float, float]:
     if lo > hi and mimic.lower <= mimic.upper:  # a real range no float reaches exactly: its nearest float
         lo = hi = raw[0] + (raw[1] - raw[0]) / 2
     return lo + 0.0, hi + 0.0  # + 0.0: no −0.0 (0/−1) as a bound, nor in an answer held at it
+
+
+def _period(multiplier: float) -> int:
+    """The whole turns of a leader after which its angular mimic joint a·q + b is back where it was: the
+    denominator of a = p/d, or MAX_TURNS when none up to it is exact (a irrational, or a long fraction)."""
+    ratio = Fraction(multiplier).limit_denominator(MAX_TURNS)
+    return ratio.denominator if abs(float(ratio) - multiplier) <= 1e-12 * abs(multiplier) else MAX_TURNS
 
 
 def _mimic_within(mimic: MimicLimits, q: float) -> bool:

@@ -3,7 +3,9 @@
 Joint values in the public API are one number per degree of freedom (angles for
 revolute and continuous joints, metres for prismatic ones), in model order.
 Pinocchio stores a continuous joint as (cos θ, sin θ) and a mimic joint as no
-coordinate at all; :meth:`Robot.configurations` does that translation. Pinocchio also drops a mimic joint's
+coordinate at all; :meth:`Robot.configurations` does that translation. A continuous joint in a mimic pair
+is built as an unbounded revolute joint instead (its angle θ itself: a mimic joint of (cos θ, sin θ) would
+follow θ only modulo 2π), and still called continuous. Pinocchio also drops a mimic joint's
 position limits: the Robot carries them (:class:`MimicLimits`, from the URDF) for IK's bounds.
 """
 
@@ -68,7 +70,19 @@ class MimicLimits:
     upper: float
 
 
-def _joint_infos(model: pin.Model) -> list[JointInfo]:
+@dataclass(frozen=True)
+class MimicJoint:
+    """A mimic joint: ``name`` takes ``multiplier``·q[leader] + ``offset`` (rad or m); ``angular`` unless prismatic."""
+
+    name: str
+    leader: str  # the degree of freedom it follows (a name in Robot.joint_names)
+    multiplier: float
+    offset: float
+    angular: bool
+
+
+def _joint_infos(model: pin.Model, continuous: frozenset[str] = frozenset()) -> list[JointInfo]:
+    """The degrees of freedom; a revolute joint named in ``continuous`` is a continuous one built by angle."""
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
     infos = []
@@ -82,6 +96,8 @@ def _joint_infos(model: pin.Model) -> list[JointInfo]:
             raise InvalidRobot(
                 f"joint {model.names[jid]!r} is a {jm.shortname()}; only 1-DoF revolute, continuous and prismatic joints are supported"
             )
+        if kind == "revolute" and model.names[jid] in continuous:
+            kind = "continuous"
         lower = upper = None
         if kind != "continuous":
             lower = finite_limit(float(model.lowerPositionLimit[jm.idx_q]))
@@ -162,13 +178,23 @@ class Robot:
     """
 
     def __init__(
-        self, model: pin.Model, *, name: str, source: str, tip_frame: str | None = None, mimic_limits: tuple[MimicLimits, ...] = ()
+        self,
+        model: pin.Model,
+        *,
+        name: str,
+        source: str,
+        tip_frame: str | None = None,
+        mimic_limits: tuple[MimicLimits, ...] = (),
+        mimic_joints: tuple[MimicJoint, ...] = (),
+        continuous: frozenset[str] = frozenset(),
     ) -> None:
-        """``mimic_limits``: the limits of the mimic joints that have any (from the URDF; the model has none)."""
+        """``mimic_limits``: the limits of the mimic joints that have any (from the URDF; the model has none);
+        ``mimic_joints``: every mimic joint; ``continuous``: the continuous joints the model holds by angle, as
+        unbounded revolute joints (nq = 1), because they take part in a mimic pair."""
         self.model = model
         self.name = name
         self.source = source
-        self.joints = _joint_infos(model)
+        self.joints = _joint_infos(model, continuous)
         self.dof = model.nv
         self.work_joints = model.nvExtended  # what Pinocchio's algorithms run over: the DoF and every mimic joint
         self.frame_ids = _frame_ids(model)
@@ -181,10 +207,12 @@ class Robot:
         self.massless_links = _massless_links(model, self.frame_ids)
         self.joint_names = [j.name for j in self.joints]
         self.joint_set = frozenset(self.joint_names)
-        for mimic in mimic_limits:
-            if mimic.leader not in self.joint_set:
-                raise InvalidRobot(f"mimic joint {mimic.name!r} follows {mimic.leader!r}, which is not a degree of freedom")
+        followed = [(m.name, m.leader) for m in mimic_limits] + [(m.name, m.leader) for m in mimic_joints]
+        for follower, leader in followed:
+            if leader not in self.joint_set:
+                raise InvalidRobot(f"mimic joint {follower!r} follows {leader!r}, which is not a degree of freedom")
         self.mimic_limits = tuple(mimic_limits)
+        self.mimic_joints = tuple(mimic_joints)
         self._idle: list[pin.Data] = []
         self._idle_pools: list[pin.ModelPool] = []
         self._pool_lock = threading.Lock()

@@ -13,8 +13,9 @@ it, so that yourdfpy and Pinocchio read the same document; an <inertial> needs
 mass) on the parsed tree, before any model is built; yourdfpy's own model and
 validation (meshes never opened); structural checks that yourdfpy leaves to the user (one root, no
 cycles, known parents and children, unique names, finite numbers, mimic
-targets); then Pinocchio, with mimic joints kept as mimic joints, whose ``<limit>`` (which Pinocchio drops)
-the :class:`Robot` carries for IK, refused when no value of the joint they follow satisfies them.
+targets); then Pinocchio, with mimic joints kept as mimic joints (a continuous joint in a mimic pair built by angle),
+whose ``<limit>`` (which Pinocchio drops) the :class:`Robot` carries for IK, refused when no value of the joint
+they follow satisfies them.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from lxml import etree
 
 from ..errors import InvalidRobot, TooLarge
 from ..kinematics.ik import Limits
-from ..kinematics.robot import MimicLimits, Robot, finite_limit
+from ..kinematics.robot import MimicJoint, MimicLimits, Robot, finite_limit
 
 JOINT_TYPES = {"revolute", "continuous", "prismatic", "fixed"}
 _BOMS = (
@@ -61,6 +62,7 @@ _JOINT_NUMBERS = {  # the numbers urdfdom reads from a joint's elements, besides
     "safety_controller": ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"),
     "calibration": ("rising", "falling"),
 }
+_MAX_DOUBLE = repr(sys.float_info.max)  # the largest number urdfdom reads ("inf" it does not)
 _REFUSED_DTD = (
     "URDF never needs a document type declaration (<!DOCTYPE or <!ENTITY), and it is refused "
     "because entities are how XML bombs and external-entity reads work"
@@ -384,8 +386,9 @@ def _build_order(root: str, children: dict[str, list[yourdfpy.Joint]]) -> dict[s
 
 
 def _check_mimics(joints: list[yourdfpy.Joint], order: dict[str, int]) -> None:
-    """Mimic joints Pinocchio can build: a movable target, not itself a mimic (no chains or cycles),
-    built before the mimic joint, and continuous exactly when the mimic joint is."""
+    """Mimic joints Pinocchio can build: a movable target, not itself a mimic (no chains or cycles), built
+    before the mimic joint (continuous ones are built by angle, :func:`_continuous_by_angle`, so any pair of
+    revolute and continuous joints is one)."""
     by_name = {j.name: j for j in joints}
     for joint in joints:
         if joint.mimic is None or joint.type == "fixed":
@@ -400,17 +403,35 @@ def _check_mimics(joints: list[yourdfpy.Joint], order: dict[str, int]) -> None:
                 f"{where} {target.name!r}, which is itself a mimic joint (of {target.mimic.joint!r}); "
                 "chains and cycles of mimic joints are not supported: mimic the joint that moves"
             )
-        if (joint.type == "continuous") != (target.type == "continuous"):
-            raise InvalidRobot(
-                f"{where} {target.name!r}, but one is {joint.type} and the other {target.type}: Pinocchio holds a "
-                "continuous joint as (cos, sin) and any other as one number, and a mimic joint needs the size of its "
-                "target; a continuous joint can only mimic, or be mimicked by, a continuous joint"
-            )
         if order[target.name] > order[joint.name]:
             raise InvalidRobot(
                 f"{where} {target.name!r}, which Pinocchio builds after it (depth first from the root link, "
                 "siblings in the order of their joint names); a mimic target must come first"
             )
+
+
+def _continuous_by_angle(root: etree._Element, joints: list[yourdfpy.Joint]) -> frozenset[str]:
+    """The continuous joints that mimic, or are mimicked by, another joint, rewritten in ``root`` as revolute
+    joints with limits ±max double (unbounded: :func:`finite_limit` reads them as none), and their names.
+
+    Pinocchio holds a continuous joint as (cos θ, sin θ), and a mimic joint of one takes a·atan2(sin θ, cos θ) + b:
+    θ modulo 2π, wrong for a non-integer a once θ leaves (−π, π]; nor can a continuous joint mimic a revolute one
+    or the reverse (a mimic joint needs its leader's size). Built by angle (nq = 1), the follower takes a·θ + b
+    for every θ; the :class:`Robot` still calls them continuous (angles, no limits)."""
+    leaders = {j.mimic.joint for j in joints if j.mimic is not None and j.type != "fixed"}
+    names = frozenset(
+        j.name for j in joints if j.type == "continuous" and (j.name in leaders or j.mimic is not None)
+    )
+    for element in root.iterchildren("joint"):
+        if element.get("name") not in names:
+            continue
+        element.set("type", "revolute")
+        limit = element.find("limit")
+        if limit is None:  # urdfdom requires a revolute joint's <limit> with effort and velocity: none, as before
+            limit = etree.SubElement(element, "limit", effort=_MAX_DOUBLE, velocity=_MAX_DOUBLE)
+        limit.set("lower", f"-{_MAX_DOUBLE}")
+        limit.set("upper", _MAX_DOUBLE)
+    return names
 
 
 def _mimic_limits(joints: list[yourdfpy.Joint]) -> tuple[MimicLimits, ...]:
@@ -437,6 +458,21 @@ def _mimic_limits(joints: list[yourdfpy.Joint]) -> tuple[MimicLimits, ...]:
             )
         )
     return tuple(out)
+
+
+def _mimic_joints(joints: list[yourdfpy.Joint]) -> tuple[MimicJoint, ...]:
+    """Every movable mimic joint: what it follows, how, and whether it is an angle."""
+    return tuple(
+        MimicJoint(
+            name=j.name,
+            leader=j.mimic.joint,
+            multiplier=1.0 if j.mimic.multiplier is None else float(j.mimic.multiplier),
+            offset=0.0 if j.mimic.offset is None else float(j.mimic.offset),
+            angular=j.type != "prismatic",
+        )
+        for j in joints
+        if j.mimic is not None and j.type != "fixed"
+    )
 
 
 def pinocchio_reason(exc: Exception) -> str:
@@ -477,10 +513,19 @@ def build_urdf_robot(
     _check_structure(parsed.robot)
     if not any(j.type != "fixed" for j in parsed.robot.joints):
         raise InvalidRobot("urdf has no movable joint (revolute, continuous or prismatic): there is nothing to move")
+    continuous = _continuous_by_angle(root, parsed.robot.joints)
     try:
         model = pin.buildModelFromXML(etree.tostring(root, encoding="unicode"), mimic=True)
     except (RuntimeError, ValueError) as exc:
         raise InvalidRobot(f"urdf was rejected by Pinocchio's URDF parser: {pinocchio_reason(exc)}") from None
-    robot = Robot(model, name=name or parsed.robot.name, source="urdf", tip_frame=tip_frame, mimic_limits=_mimic_limits(parsed.robot.joints))
+    robot = Robot(
+        model,
+        name=name or parsed.robot.name,
+        source="urdf",
+        tip_frame=tip_frame,
+        mimic_limits=_mimic_limits(parsed.robot.joints),
+        mimic_joints=_mimic_joints(parsed.robot.joints),
+        continuous=continuous,
+    )
     Limits.of(robot)  # 422 now if the mimic joints' limits leave a joint no value (IK would answer it on every target)
     return robot

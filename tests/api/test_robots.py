@@ -105,13 +105,6 @@ def test_upload_urdf_file(client: TestClient) -> None:
     assert body["joints"][1]["lower"] == -2 and body["joints"][1]["axis"] == [0, 1, 0]
 
 
-def test_mimic_of_a_continuous_joint_is_refused_clearly(client: TestClient) -> None:
-    text = MIMIC_URDF.replace('name="j2" type="revolute"', 'name="j2" type="continuous"')
-    r = client.post("/robots", json={"urdf": text})
-    assert r.status_code == 422
-    assert "Pinocchio" in r.json()["detail"] and "/project/" not in r.json()["detail"] and "size" in r.json()["detail"]
-
-
 def test_robots_survive_restart_and_are_shared(tmp_path: Path) -> None:
     settings = Settings(data_dir=tmp_path)
     with TestClient(create_app(settings)) as a:

@@ -82,10 +82,12 @@ def test_an_unbounded_leader_is_bounded_by_its_mimic_joint_and_no_longer_wrapped
 
 
 def test_mimic_joints_without_limits_constrain_nothing() -> None:
-    """A continuous mimic joint has no limits, nor has one with lower = upper = 0 (as for any joint); a prismatic
+    """A continuous mimic joint has no limits (nor bounds its leader), nor has one with lower = upper = 0 (as for any joint); a prismatic
     mimic joint of a prismatic leader narrows it like a revolute one."""
     robot = build_urdf_robot(urdf("", mimic("m", "b", "a", -1.5, 0.3, "", kind="continuous"), leader_type="continuous"))
-    assert robot.mimic_limits == () and ik.Limits.of(robot).wrap[0]
+    limits = ik.Limits.of(robot)
+    assert robot.mimic_limits == () and not np.isfinite(limits.lower[0]) and not np.isfinite(limits.upper[0])
+    assert not limits.wrap[0]  # a turn of the leader moves its mimic joint 1.5 turns: its angle is kept, not wrapped
     robot = build_urdf_robot(urdf(limit(-2, 2), mimic("m", "b", "a", 1, 0.5, limit(0, 0))))
     assert robot.mimic_limits == () and (ik.Limits.of(robot).lower[0], ik.Limits.of(robot).upper[0]) == (-2.0, 2.0)
     robot = build_urdf_robot(urdf(limit(0, 0.5), mimic("m", "b", "a", 2, -0.1, limit(-0.1, 0.5), kind="prismatic"), "prismatic"))
