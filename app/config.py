@@ -21,6 +21,26 @@ class Settings(BaseSettings):
     data_dir: Path = Field(Path("data"), description="where loaded robots are stored (one JSON file each)")
     log_level: str = Field("info", pattern="^(critical|error|warning|info|debug|trace)$")
     max_body_bytes: int = Field(16_000_000, ge=1024, description="largest request body, bytes (413 beyond)")
+    inline_body_bytes: int = Field(
+        512 * 1024,
+        ge=0,
+        description="JSON compute bodies up to this size, bytes, are parsed on the event loop (about 5 ms, one thread "
+        "switch interval, at ~100 MB/s); bigger ones in a thread, KINSERVE_BODY_PARSERS at a time",
+    )
+    body_parsers: int = Field(
+        1,
+        ge=1,
+        le=64,
+        description="JSON bodies over KINSERVE_INLINE_BODY_BYTES parsed at once per worker process (orjson and pydantic "
+        "hold the GIL while they parse: each one parsing delays the event loop)",
+    )
+    max_pending_body_bytes: int = Field(
+        64 * 2**20,
+        ge=0,
+        description="per worker process, bytes of request bodies over KINSERVE_INLINE_BODY_BYTES held at once, from "
+        "their first byte until their request ends (buffered, parsed, waiting or computing); a body that would pass it "
+        "answers 503 with Retry-After, before it is read when it declares its Content-Length; one body is always taken",
+    )
     max_urdf_bytes: int = Field(2_000_000, ge=1024, description="largest URDF document, bytes")
     max_links: int = Field(1000, ge=1, description="most links a URDF may have")
     max_joints: int = Field(1000, ge=1, description="most joints a URDF may have")

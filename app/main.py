@@ -222,6 +222,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(AllowAllMethods)
     app.add_middleware(HeadAsGet)
     app.add_middleware(SecurityHeaders)
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(
+        BodySizeLimit,
+        max_bytes=settings.max_body_bytes,
+        inline_bytes=settings.inline_body_bytes,
+        max_pending_bytes=settings.max_pending_body_bytes,
+    )
     app.add_middleware(Observe)  # the outermost: it times and counts every answer, 413s from the body limit included
     return app

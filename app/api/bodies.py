@@ -3,7 +3,8 @@
 One seam. :func:`compute_call` makes the FastAPI dependency of a compute
 route: it reads the body itself, refuses oversized lists (batch, frames)
 before any validation runs over them, validates the route's request model
-(the same model, and the same error format, for both forms), and yields a
+(the same model, and the same error format, for both forms; a big JSON body
+off the event loop, :func:`app.api.offload.read_body`), and yields a
 :class:`Call` whose :class:`Configurations` hold the joint values as one
 (B, dof) array. The routes document their body with
 :func:`app.api.schemas.compute_request_docs`.
@@ -38,6 +39,7 @@ from ..kinematics.robot import Robot
 from .deps import check_token, lookup_robot
 from .examples import ROBOT_ID, ROBOT_ID_DOC
 from .fields import unknown_fields
+from .offload import read_body
 from .responses import NPY, prefers_npy
 from .schemas import NPY_BODY
 
@@ -104,15 +106,19 @@ def compute_call(model: type[M]) -> Callable[..., Awaitable[Call[M]]]:
     async def dependency(request: Request, robot_id: Annotated[str, Path(description=ROBOT_ID_DOC, openapi_examples=ROBOT_ID)]) -> Call[M]:
         settings, robot = await compute_robot(request, robot_id)
         raw = await request.body()
-        if is_npy_body(request):
+        if is_npy_body(request):  # a copy and a finiteness check at memory speed: inline whatever its size
             array = read_npy(raw, settings.max_batch)
             fields = query_fields(request.query_params)
             door(fields, settings)  # the query's lists (frames, qdots…) have the limits of a JSON body's
             body = validate(model, fields, "query", {NPY_BODY: True})
             configs = from_array(robot, array)
         else:
-            body = read_json(raw, model, settings)
-            configs = from_json(robot, getattr(body, "q", None), getattr(body, "qs", None))
+
+            def read() -> tuple[M, Configurations]:
+                body = read_json(raw, model, settings)
+                return body, from_json(robot, getattr(body, "q", None), getattr(body, "qs", None))
+
+            body, configs = await read_body(request, len(raw), read)
         return Call(robot, settings, body, configs, accepts_npy(request), request.url.path)
 
     return dependency
@@ -134,12 +140,14 @@ def accepts_npy(request: Request) -> bool:
     return prefers_npy(request.headers.get("accept", ""))
 
 
-def read_json(raw: bytes, model: type[M], settings: Settings) -> M:
-    """A JSON body: parsed, its lists checked against their limits (413), then validated strictly as ``model``
-    (422; JSON has types: "false" and 0 are not booleans)."""
+def read_json(raw: bytes, model: type[M], settings: Settings, at_door: Callable[[dict[str, Any]], None] | None = None) -> M:
+    """A JSON body: parsed, its lists checked against their limits (413) and by ``at_door`` (a route's cost check
+    from the raw counts), then validated strictly as ``model`` (422; JSON has types: "false" and 0 are not booleans)."""
     data = parse_json(raw)
     if isinstance(data, dict):
         door(data, settings)
+        if at_door is not None:
+            at_door(data)
     return validate(model, data, "body", strict=True)
 
 

@@ -1,9 +1,16 @@
-"""Request body size limit, enforced while the body streams in (also for chunked uploads).
+"""Request body limits, enforced while the body streams in (also for chunked uploads).
 
 The body is read up to the limit before the application sees any of it: a
 declared Content-Length over the limit is refused at once, and a chunked
 body is refused as soon as the running count passes the limit, so no route
 ever parses an oversized body.
+
+Big bodies (over ``KINSERVE_INLINE_BODY_BYTES``) are also counted against a
+per-process budget, ``KINSERVE_MAX_PENDING_BODY_BYTES``, from their first
+byte until their request ends: one that would pass it answers 503 with
+``Retry-After`` (before any of it is read when it declares its length), so
+many clients sending big bodies at once cannot pile up gigabytes of buffers
+and parsed lists behind the compute pool. Small bodies are never counted.
 """
 
 from __future__ import annotations
@@ -11,55 +18,104 @@ from __future__ import annotations
 import orjson
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from ..errors import Busy
+
+RETRY_AFTER = 1  # s: a big body in flight takes about this long to parse and compute
+
 
 class BodySizeLimit:
-    """ASGI middleware: 413 as soon as a body exceeds ``max_bytes``."""
+    """ASGI middleware: 413 as soon as a body exceeds ``max_bytes``; 503 when a body over ``inline_bytes`` would
+    take the bytes of such bodies held at once past ``max_pending_bytes``."""
 
-    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+    def __init__(self, app: ASGIApp, max_bytes: int, inline_bytes: int | None = None, max_pending_bytes: int = 0) -> None:
         self.app = app
         self.max_bytes = max_bytes
+        self.inline_bytes = max_bytes if inline_bytes is None else inline_bytes  # default: no body is counted
+        self.max_pending_bytes = max_pending_bytes
+        self.pending = 0  # bytes of big bodies held now by this process's requests
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        declared = 0
         for name, value in scope.get("headers", []):
-            if name == b"content-length" and value.isdigit() and int(value) > self.max_bytes:
-                await self._reject(send)
-                return
-        chunks: list[bytes] = []
-        seen = 0
-        while True:
-            message = await receive()
-            if message["type"] != "http.request":
-                break  # client went away; let the app see the disconnect
-            chunk = message.get("body", b"")
-            seen += len(chunk)
-            if seen > self.max_bytes:
-                await self._reject(send)
-                return
-            chunks.append(chunk)
-            if not message.get("more_body", False):
-                break
-        body = b"".join(chunks)
-        delivered = False
+            if name == b"content-length" and value.isdigit():
+                declared = int(value)
+                if declared > self.max_bytes:
+                    await self._reject(send)
+                    return
+        held = 0  # bytes of this body counted in self.pending
+        try:
+            if declared > self.inline_bytes:
+                if not self._take(held, declared):
+                    await self._busy(send)
+                    return
+                held = declared
+            chunks: list[bytes] = []
+            seen = 0
+            while True:
+                message = await receive()
+                if message["type"] != "http.request":
+                    break  # client went away; let the app see the disconnect
+                chunk = message.get("body", b"")
+                seen += len(chunk)
+                if seen > self.max_bytes:
+                    await self._reject(send)
+                    return
+                if seen > held and seen > self.inline_bytes:  # a chunked body, counted as it streams
+                    if not self._take(held, seen - held):
+                        await self._busy(send)
+                        return
+                    held = seen
+                chunks.append(chunk)
+                if not message.get("more_body", False):
+                    break
+            body = b"".join(chunks)
+            del chunks
+            delivered = False
 
-        async def replay() -> Message:
-            nonlocal delivered
-            if not delivered:
-                delivered = True
-                return {"type": "http.request", "body": body, "more_body": False}
-            return await receive()
+            async def replay() -> Message:
+                nonlocal delivered
+                if not delivered:
+                    delivered = True
+                    return {"type": "http.request", "body": body, "more_body": False}
+                return await receive()
 
-        await self.app(scope, replay, send)
+            await self.app(scope, replay, send)
+        finally:
+            self.pending -= held
+
+    def _take(self, held: int, more: int) -> bool:
+        """Count ``more`` bytes of a body that holds ``held`` already; False (nothing counted) if that would pass
+        the budget while other bodies hold some of it (a body alone is always taken)."""
+        if self.pending > held and self.pending + more > self.max_pending_bytes:
+            return False
+        self.pending += more
+        return True
+
+    async def _busy(self, send: Send) -> None:
+        busy = Busy(
+            f"this worker holds {self.pending} bytes of request bodies over {self.inline_bytes} bytes; the limit "
+            f"(KINSERVE_MAX_PENDING_BODY_BYTES) is {self.max_pending_bytes}: retry in {RETRY_AFTER} s",
+            retry_after=RETRY_AFTER,
+        )
+        await self._answer(send, busy.status_code, busy.message, [(b"retry-after", str(busy.retry_after).encode())])
 
     async def _reject(self, send: Send) -> None:
-        payload = orjson.dumps({"detail": f"request body is over {self.max_bytes} bytes, the limit (KINSERVE_MAX_BODY_BYTES)"})
+        await self._answer(send, 413, f"request body is over {self.max_bytes} bytes, the limit (KINSERVE_MAX_BODY_BYTES)")
+
+    async def _answer(self, send: Send, status: int, detail: str, headers: list[tuple[bytes, bytes]] | None = None) -> None:
+        payload = orjson.dumps({"detail": detail})
         await send(
             {
                 "type": "http.response.start",
-                "status": 413,
-                "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(payload)).encode())],
+                "status": status,
+                "headers": [
+                    (b"content-type", b"application/json"),
+                    (b"content-length", str(len(payload)).encode()),
+                    *(headers or []),
+                ],
             }
         )
         await send({"type": "http.response.body", "body": payload})

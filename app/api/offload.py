@@ -10,6 +10,9 @@ request queued behind it waits no longer than it would behind a batch in the
 pool. At most ``KINSERVE_COMPUTE_THREADS`` requests compute in the pool at
 once (others wait their turn), which bounds the working memory and the
 ``pin.Data`` in use at any moment.
+
+Big JSON bodies are parsed the same way (:func:`read_body`): inline when small,
+else in a thread, a bounded number at a time.
 """
 
 from __future__ import annotations
@@ -34,28 +37,47 @@ _MAKING = threading.Lock()  # the limiters of apps driven from several threads' 
 def compute_limiter(request: Request) -> anyio.CapacityLimiter:
     """The app's compute pool limiter in the running event loop, made there on first use. Building a robot's
     model is compute too (0.3 s of CPU and ~115 MiB for the largest URDF accepted): it takes the same pool, so
-    neither the number of builds at once nor their memory grows with the number of clients.
+    neither the number of builds at once nor their memory grows with the number of clients."""
+    return loop_limiter(request, "compute_limiters", request.app.state.settings.compute_threads)
+
+
+def parse_limiter(request: Request) -> anyio.CapacityLimiter:
+    """The limiter of big-body parses in the running event loop (``KINSERVE_BODY_PARSERS`` at once)."""
+    return loop_limiter(request, "parse_limiters", request.app.state.settings.body_parsers)
+
+
+def loop_limiter(request: Request, name: str, size: int) -> anyio.CapacityLimiter:
+    """The app's limiter ``name`` of ``size`` threads in the running event loop, made there on first use.
 
     One limiter per event loop: a server runs one loop per process, but an app driven from several (a
     ``TestClient`` used without ``with`` runs each request in a loop of its own) must not share one, whose
     waiters in one loop a release in another never wakes (they hung for good)."""
     state = request.app.state
-    limiters: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, anyio.CapacityLimiter] | None = getattr(
-        state, "compute_limiters", None
-    )
+    limiters: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, anyio.CapacityLimiter] | None = getattr(state, name, None)
     if limiters is None:
         with _MAKING:
-            limiters = getattr(state, "compute_limiters", None)
+            limiters = getattr(state, name, None)
             if limiters is None:
-                limiters = state.compute_limiters = weakref.WeakKeyDictionary()
+                limiters = weakref.WeakKeyDictionary()
+                setattr(state, name, limiters)
     loop = asyncio.get_running_loop()
     limiter = limiters.get(loop)
     if limiter is None:
         with _MAKING:
             limiter = limiters.get(loop)
             if limiter is None:
-                limiter = limiters[loop] = anyio.CapacityLimiter(state.settings.compute_threads)
+                limiter = limiters[loop] = anyio.CapacityLimiter(size)
     return limiter
+
+
+async def read_body(request: Request, size: int, fn: Callable[[], T]) -> T:
+    """``fn()``, the parse and validation of a JSON body of ``size`` bytes: inline up to ``KINSERVE_INLINE_BODY_BYTES``
+    (a thread hop costs more than such a parse), else in a thread, ``KINSERVE_BODY_PARSERS`` at a time. orjson and
+    pydantic hold the GIL while they run, so each parse in a thread still delays the loop: the bound keeps that to
+    one parse's pieces (≈ 70 ms for the 13 MB of 10 000 configurations of 64 joints), not one per client."""
+    if size <= request.app.state.settings.inline_body_bytes:
+        return fn()
+    return await anyio.to_thread.run_sync(fn, limiter=parse_limiter(request))
 
 
 async def offload(request: Request, fn: Callable[[], T], compute_us: float) -> T:

@@ -3,7 +3,8 @@
 The body is read like every compute body (:mod:`app.api.bodies`: token, robot, a `targets` list over
 ``KINSERVE_MAX_BATCH`` refused with 413 before validation, the same 422 format) but its batch axis is
 `targets`, poses rather than configurations, so it has its own small dependency and no ``.npy`` form.
-The cost (targets × iterations × attempts) is checked and offloaded by :func:`.compute.run`; the
+The cost (targets × iterations × attempts) is estimated and checked from the raw body's counts, before
+any target is validated or converted (:func:`door_estimate`); :func:`.compute.run` offloads it. The
 solver is :mod:`app.kinematics.ik`.
 """
 
@@ -13,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Annotated, Any
 
+import annotated_types
 import numpy as np
 from fastapi import APIRouter, Depends, Path, Request, Response
 
@@ -25,7 +27,7 @@ from .. import cost
 from ..bodies import accepts_npy, compute_robot, is_npy_body, joint_values, read_json
 from ..examples import IK as IK_EXAMPLES
 from ..examples import ROBOT_ID, ROBOT_ID_DOC
-from ..offload import INLINE_BUDGET_US
+from ..offload import INLINE_BUDGET_US, read_body
 from ..parallel import IKProcesses
 from ..responses import Answer
 from ..schemas import COMPUTE_ERRORS, IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs, errors
@@ -38,12 +40,15 @@ router = APIRouter(prefix="/robots/{robot_id}", tags=["kinematics"])
 
 @dataclass(frozen=True)
 class IKCall:
-    """An IK request after the door: the robot, the validated body, the target poses (B, 4, 4)."""
+    """An IK request after the door: the robot, the validated body, the target poses (B, 4, 4), the first guesses
+    (B, dof) and the cost estimated at the door."""
 
     robot: Robot
     settings: Settings
     body: IKRequest
     targets: np.ndarray
+    seeds: np.ndarray
+    estimate: cost.Cost
     path: str
     npy: bool = False  # JSON answers only
 
@@ -56,8 +61,11 @@ class IKCall:
         return len(self.targets)
 
     def describe(self) -> str:
-        B = len(self.targets)
-        return f"{B} IK target{'s' if B != 1 else ''} of robot {self.robot.name!r}"
+        return describe(self.robot, len(self.targets))
+
+
+def describe(robot: Robot, B: int) -> str:
+    return f"{B} IK target{'s' if B != 1 else ''} of robot {robot.name!r}"
 
 
 async def ik_call(
@@ -69,7 +77,20 @@ async def ik_call(
     if accepts_npy(request):
         raise NotAcceptable(f"{request.url.path} answers JSON only (it returns several fields); send Accept: application/json")
     raw = await request.body()
-    body = read_json(raw, IKRequest, settings)
+    return await read_body(request, len(raw), lambda: read_ik(raw, robot, settings, request.url.path))
+
+
+def read_ik(raw: bytes, robot: Robot, settings: Settings, path: str) -> IKCall:
+    """An IK body: parsed, its cost checked from the raw counts (413 before any per-target work), validated, and
+    its targets and seeds made arrays."""
+    estimates: list[cost.Cost] = []
+
+    def check_cost(data: dict[str, Any]) -> None:
+        B, estimate = door_estimate(robot, data)
+        cost.check(estimate, settings, describe(robot, B))
+        estimates.append(estimate)
+
+    body = read_json(raw, IKRequest, settings, check_cost)
     if body.targets is not None:
         targets = target_matrices(body.targets)
     else:
@@ -82,7 +103,28 @@ async def ik_call(
             f"{where}: translation {targets[far[0], :3, 3].tolist()} m is beyond ±{MAX_TARGET_DISTANCE:g} m, where the squared "
             "pose error would overflow; give the target in metres"
         )
-    return IKCall(robot, settings, body, targets, request.url.path)
+    first = seeds(robot, body.seed, len(targets), body.seed_from_previous)
+    return IKCall(robot, settings, body, targets, first, estimates[0], path)
+
+
+def door_estimate(robot: Robot, data: dict[str, Any]) -> tuple[int, cost.Cost]:
+    """(targets, estimated cost) of an IK body from its raw counts: len(targets), max_iterations, restarts and
+    seed_from_previous, read before any per-target validation. For a body that validates these are its fields'
+    values, so this is the estimate the request runs with; an invalid count is taken at its default (422 follows)."""
+    targets = data.get("targets")
+    B = len(targets) if isinstance(targets, list) else 1
+    path = data.get("seed_from_previous") is True and B > 1
+    iterations, restarts = raw_count(data, "max_iterations"), raw_count(data, "restarts")
+    return B, cost.ik(B, robot.dof, iterations, restarts + 1, path, robot.work_joints)
+
+
+def raw_count(data: dict[str, Any], name: str) -> int:
+    """``data[name]`` when IKRequest takes it (an int within the field's bounds), else the field's default."""
+    field = IKRequest.model_fields[name]
+    value = data.get(name, field.default)
+    low = next(m.ge for m in field.metadata if isinstance(m, annotated_types.Ge))
+    high = next(m.le for m in field.metadata if isinstance(m, annotated_types.Le))
+    return value if type(value) is int and low <= value <= high else int(field.default)
 
 
 def target_matrices(targets: list[PoseIn]) -> np.ndarray:
@@ -162,7 +204,7 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
         frame_id=robot.frame_id(frame),
         point=None if body.point is None else np.asarray(body.point, dtype=float),
         targets=call.targets,
-        seeds=seeds(robot, body.seed, B, body.seed_from_previous),
+        seeds=call.seeds,
         axes=np.ones(6, dtype=bool) if body.axes is None else np.asarray(body.axes, dtype=bool),
         position_tolerance=body.tolerance.position,
         orientation_tolerance=body.tolerance.orientation,
@@ -173,7 +215,7 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
     )
 
     path = body.seed_from_previous and B > 1
-    estimate = cost.ik(B, robot.dof, body.max_iterations, body.restarts + 1, path, robot.work_joints)
+    estimate = call.estimate  # from the raw counts, checked at the door (run checks it again: the same answer)
     first: ik.Attempt | None = None
     if B == 1 and cost.ik_first_attempt(robot.work_joints, body.max_iterations) <= INLINE_BUDGET_US:
         # the first attempt from the seed usually answers: run it inline (its few steps cost less than the
