@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Annotated, Any
+from typing import Annotated, Any, cast
 
 import annotated_types
 import numpy as np
@@ -122,8 +122,8 @@ def raw_count(data: dict[str, Any], name: str) -> int:
     """``data[name]`` when IKRequest takes it (an int within the field's bounds), else the field's default."""
     field = IKRequest.model_fields[name]
     value = data.get(name, field.default)
-    low = next(m.ge for m in field.metadata if isinstance(m, annotated_types.Ge))
-    high = next(m.le for m in field.metadata if isinstance(m, annotated_types.Le))
+    low = cast(int, next(m.ge for m in field.metadata if isinstance(m, annotated_types.Ge)))
+    high = cast(int, next(m.le for m in field.metadata if isinstance(m, annotated_types.Le)))
     return value if type(value) is int and low <= value <= high else int(field.default)
 
 
