@@ -26,6 +26,12 @@ class Settings(BaseSettings):
     max_joints: int = Field(1000, ge=1, description="most joints a URDF may have")
     max_batch: int = Field(10_000, ge=1, description="most configurations in one `qs` batch")
     max_robots: int = Field(1000, ge=1, description="most robots kept in the data directory")
+    list_page_bytes: int = Field(
+        1 << 20,
+        ge=4096,
+        description="a page of GET /robots ends once its summaries pass this many bytes (JSON; at least one summary "
+        "a page; default 1 MiB)",
+    )
     max_frames: int = Field(256, ge=1, description="most frames named in one request (`frames`)")
     max_answer_bytes: int = Field(64 * 2**20, ge=2**16, description="largest estimated answer of one request, bytes")
     max_work_bytes: int = Field(256 * 2**20, ge=2**20, description="largest estimated working memory of one request, bytes")

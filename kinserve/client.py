@@ -584,8 +584,17 @@ class ClientPlans:
         return (yield Request("GET", "/robots/catalog")).json()  # type: ignore[no-any-return]
 
     def _robots(self) -> Plan[list[dict[str, Any]]]:
-        """The summaries of the loaded robots."""
-        return (yield Request("GET", "/robots")).json()  # type: ignore[no-any-return]
+        """The summaries of the loaded robots, in id order: every page of ``GET /robots``, following each
+        answer's ``Link: <…>; rel="next"`` until the last page."""
+        out: list[dict[str, Any]] = []
+        params: dict[str, str] = {}
+        while True:
+            response = yield Request("GET", "/robots", params=params)
+            out.extend(response.json())
+            cursor = response.links.get("next", {}).get("url")
+            if cursor is None:
+                return out
+            params = dict(httpx.URL(cursor).params)
 
     def _loaded(self, request: Request) -> Plan[Any]:
         summary = (yield request).json()

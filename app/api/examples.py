@@ -33,6 +33,9 @@ def examples(*items: tuple[str, str, Any]) -> Examples:
 
 ROBOT_ID = examples((ROBOT, "UR5, a built-in robot (6 joints)", ROBOT))
 ROBOT_ID_DOC = "a loaded robot's id (from POST /robots) or a built-in robot's name (GET /robots/catalog)"
+LIST_LIMIT = examples(("default", "100 summaries a page", 100), ("few", "a page of 10", 10))
+LIST_CURSOR = examples(("next", "the page after robot dh-0123456789abcdef", "dh-0123456789abcdef"))
+LIST_VIEW = examples(("full", "whole summaries", "full"), ("compact", "counts instead of joint and frame lists", "compact"))
 
 COMPUTE: dict[str, Examples] = {
     "fk": examples(

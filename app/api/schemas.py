@@ -101,17 +101,14 @@ class JointOut(BaseModel):
     axis: list[float] = Field(description="unit axis [x, y, z] in the joint's own frame (3 numbers)")
 
 
-class RobotSummary(BaseModel):
+class RobotBasics(BaseModel):
+    """What every view of a robot summary holds."""
+
     id: str = Field(description="content-derived id (a built-in's id is its name): the `robot_id` of the compute paths")
     name: str = Field(description="the robot's name (the URDF's <robot name> or the DH table's `name`)")
     source: Literal["dh", "urdf"] = Field(description="what it was built from: a DH table or a URDF document")
     dof: int = Field(description="degrees of freedom: how many numbers `q`, `qdot` and `tau` hold")
     tip_frame: str = Field(description="the default `frame` of Jacobians, twists and wrenches")
-    joints: list[JointOut] = Field(description="the dof moving joints, in the order of `q`")
-    frames: list[str] = Field(description="every frame name (links, joints, tool): values for `frame`, `frames`, `expressed_in`")
-    frame_parents: dict[str, str | None] = Field(
-        description="each frame's parent frame in the kinematic tree (null at the root): join them to draw the robot"
-    )
     builtin: str | None = Field(None, description="catalog name when this is a built-in robot")
     has_inertia: bool = Field(description="whether gravity torques can be computed")
     has_meshes: bool = Field(
@@ -134,6 +131,21 @@ class RobotSummary(BaseModel):
         description='where opening_q comes from: "srdf:<group_state name>" or "default" (a fixed list of bent '
         "poses, the first with σmin/σmax ≥ 0.05 on task_rows)"
     )
+
+
+class RobotSummary(RobotBasics):
+    joints: list[JointOut] = Field(description="the dof moving joints, in the order of `q`")
+    frames: list[str] = Field(description="every frame name (links, joints, tool): values for `frame`, `frames`, `expressed_in`")
+    frame_parents: dict[str, str | None] = Field(
+        description="each frame's parent frame in the kinematic tree (null at the root): join them to draw the robot"
+    )
+
+
+class CompactRobotSummary(RobotBasics):
+    """A robot summary with counts instead of its joint and frame lists (`GET /robots?view=compact`)."""
+
+    joint_count: int = Field(description="how many moving joints `joints` lists (as many as `dof`)", examples=[6])
+    frame_count: int = Field(description="how many frames `frames` lists (links, joints, tool)", examples=[22])
 
 
 class CatalogEntryOut(BaseModel):

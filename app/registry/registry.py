@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -34,13 +34,14 @@ from .dh import build_dh_robot
 from .erd_manifest import BUILTIN_LIMITS
 from .sources import RECORD, BuiltinRecord, DHRecord, DHTable, RobotRecord
 from .store import RobotStore, Store
+from .summary import describe, stored, with_summary
 from .urdf import UrdfLimits, build_urdf_robot
 
 __all__ = ["Registry", "StoreFull", "content_id", "model_bytes", "record_bytes", "DATA_COPIES", "DEFAULT_MODEL_CACHE_BYTES"]
 
 DATA_COPIES = DATA_POOL_SIZE + MODEL_POOL_SIZE  # pin.Data kept per robot: its pool, and one per idle pin.ModelPool
 DEFAULT_MODEL_CACHE_BYTES = 512 << 20
-SUMMARY_CACHE_BYTES = 64 << 20  # listed robots' descriptions (≤ 70 kB each, even at the URDF limits: 1000 entries fit)
+SUMMARY_CACHE_BYTES = 64 << 20  # listed robots' summaries (a few kB each; ~1.7 MB at 1000 links of 250-character names)
 Compute = Callable[[Callable[[], Robot]], Robot]  # runs a model build (the API: in its compute pool, a few at a time)
 
 
@@ -76,8 +77,18 @@ def content_id(kind: str, content: Any, name: str | None, tip_frame: str | None)
 
 
 def record_bytes(urdf_limits: UrdfLimits) -> int:
-    """The largest stored record to read: a stored URDF is at most 6× longer once JSON-escaped (\\uXXXX)."""
-    return 6 * urdf_limits.max_bytes + (1 << 20)
+    """The largest stored record to read: a stored URDF is at most 6× longer once JSON-escaped (\\uXXXX), and its
+    summary holds each frame's name about three times (``frames``, ``frame_parents``' keys and values) and each
+    moving joint's once, at most 12 bytes a character (an escaped surrogate pair): 19 MB at the default limits."""
+    name = 12 * urdf_limits.max_name_chars + 8
+    frames = urdf_limits.max_links + urdf_limits.max_joints + 2  # links, joints, the universe and a DH tool
+    summary = 3 * frames * name + urdf_limits.max_dof * (name + 200) + (64 << 10)
+    return 6 * urdf_limits.max_bytes + summary + (1 << 20)
+
+
+def source_of(record: Mapping[str, Any]) -> dict[str, Any]:
+    """A stored record without the summary stored beside it: what the robot is built from."""
+    return {k: v for k, v in record.items() if k != "summary"}
 
 
 class Registry:
@@ -134,7 +145,7 @@ class Registry:
     def _build_stored(self, record: Mapping[str, Any]) -> Robot:
         """Build a stored record; any failure means the record is unusable (:class:`BrokenRecord`, then skipped)."""
         try:
-            return self._build(RECORD.validate_python(record))  # the same DH model as a body or a built-in file
+            return self._build(RECORD.validate_python(source_of(record)))  # the same DH model as a body or a built-in file
         except Exception as exc:  # stored data is untrusted: whatever it raises, it does not build
             reason = exc.message if isinstance(exc, KinserveError) else f"{type(exc).__name__}: {str(exc)[:300]}"
             raise self.store.reject(record["id"], f"it does not build: {reason}") from None
@@ -189,21 +200,40 @@ class Registry:
         builtins = catalog()
         return [i for i in dict.fromkeys([*self._summaries.keys(), *self._cache.keys()]) if i not in builtins]
 
-    def listing(self, describe: Callable[[str, Robot], dict[str, Any]]) -> list[dict[str, Any]]:
-        """``describe(id, robot)`` of every stored robot that still builds, oldest first (503 if the store cannot
-        be read). Each robot is built and described once per process: descriptions are kept apart from the
-        models (in ``SUMMARY_CACHE_BYTES``), so a listing does not rebuild what the model cache has evicted."""
+    def summary(self, robot_id: str, robot: Robot) -> dict[str, Any]:
+        """The summary of ``robot`` stored as ``robot_id`` (:func:`describe`), kept for the listing."""
+        return self._summaries.get_or_build(robot_id, lambda: describe(robot_id, robot))
 
-        def described(robot_id: str) -> dict[str, Any]:
-            return describe(robot_id, self.cached(robot_id) or self.get(robot_id))
+    def _listed(self, robot_id: str) -> dict[str, Any]:
+        """A stored robot's summary for the listing: described from its model when that is built, else read from
+        its record (stored there at load); a record without one (stored by an older version) is built here."""
+        robot = self.cached(robot_id)
+        if robot is not None:
+            return describe(robot_id, robot)
+        record = self.store.read(robot_id)
+        if record is None:
+            raise NotFound(f"robot {robot_id!r} was deleted meanwhile")
+        kept = stored(record)
+        if kept is None:
+            return describe(robot_id, self._cached(robot_id, lambda: self._build_stored(record)))
+        try:  # the source's shape, without a build: a record that would not validate is not listed
+            RECORD.validate_python(source_of(record))
+        except ValueError as exc:
+            raise self.store.reject(robot_id, f"it does not build: {str(exc)[:300]}") from None
+        return kept
 
-        out = []
-        for robot_id in self.store.ids():
+    def summaries(self, after: str | None = None) -> Iterator[tuple[dict[str, Any], bool]]:
+        """The summary of each stored robot whose id sorts after ``after`` (all if None), in id order, and whether
+        more ids follow it; 503 if the store cannot be listed. Unusable records, robots over the model budget and
+        robots deleted meanwhile are skipped. Summaries are kept apart from the models (``SUMMARY_CACHE_BYTES``),
+        so listing again rebuilds nothing the model cache has evicted."""
+        ids = sorted(i for i in self.store.ids() if after is None or i > after)
+        for k, robot_id in enumerate(ids):
             try:
-                out.append(self._summaries.get_or_build(robot_id, partial(described, robot_id)))
+                value = self._summaries.get_or_build(robot_id, partial(self._listed, robot_id))
             except (NotFound, TooLarge):  # unusable (logged where found), over the model budget, or deleted meanwhile
                 continue
-        return out
+            yield value, k + 1 < len(ids)
 
     def cache_info(self) -> dict[str, int]:
         """Entries and estimated bytes of the model cache, and its budget."""
@@ -214,9 +244,11 @@ class Registry:
         """Persist ``record`` unless already stored; True when it is new."""
         robot_id = record["id"]
         self.robot_bytes(robot)  # 413 before anything is stored
+        record = with_summary(record, robot)  # so a listing after a restart need not build it
         # fresh: a record this process saw may have been deleted through another replica since (then store it again)
         created = not self.store.exists(robot_id, fresh=True) and self.store.write(record, max_records=self.max_robots)
         self._cache.put(robot_id, robot)
+        self._summaries.put(robot_id, record["summary"]["robot"])
         return created
 
     def load_builtin(self, name: str, compute: Compute = inline) -> tuple[str, Robot, bool]:

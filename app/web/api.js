@@ -64,6 +64,20 @@ export async function api(path, body) {
   return data;
 }
 
+// Every page of a paged GET (GET /robots): the arrays concatenated, following each answer's
+// `Link: <…>; rel="next"` header until the last page.
+export async function pages(path) {
+  const out = [];
+  for (let next = path; next;) {
+    const r = await request(next);
+    const data = await r.json().catch(() => ({}));
+    if (!r.ok) throw new Error(detailText(data.detail, r.status));
+    out.push(...data);
+    next = /<([^>]*)>;\s*rel="next"/.exec(r.headers.get("link") || "")?.[1];
+  }
+  return out;
+}
+
 // A file the service serves (a URDF, a mesh): its text or bytes.
 export async function file(path, kind = "text") {
   const r = await request(path);

@@ -1,6 +1,6 @@
 // kinserve's page: a client of the service's public endpoints like any other (three.js and urdf-loader, vendored,
 // draw the robot). Every string from the service reaches the page as text (el() or textContent), never as markup.
-import { $, api, el, fmt, showError } from "./api.js";
+import { $, api, el, fmt, pages, showError } from "./api.js";
 import { GRID, clearMap, drawMap } from "./map.js";
 import { View } from "./scene.js";
 
@@ -29,7 +29,7 @@ let view = null;
 
 // ---------------------------------------------------------------- robots
 async function listRobots(select) {
-  const [catalog, loaded] = await Promise.all([api("/robots/catalog"), api("/robots")]);
+  const [catalog, loaded] = await Promise.all([api("/robots/catalog"), pages("/robots?view=compact")]);
   const sel = $("robot");
   sel.replaceChildren();
   const group = (label, items) => {

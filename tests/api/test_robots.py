@@ -123,7 +123,7 @@ def test_robots_survive_restart_and_are_shared(tmp_path: Path) -> None:
             assert b.delete(f"/robots/{dh_id}").status_code == 204
         assert a.get(f"/robots/{dh_id}").status_code == 404
     with TestClient(create_app(settings)) as c:  # a restart
-        assert [r["id"] for r in c.get("/robots").json()] == [urdf_id, "panda"]
+        assert [r["id"] for r in c.get("/robots").json()] == sorted([urdf_id, "panda"])  # id order
         r = c.post(f"/robots/{urdf_id}/fk", json={"q": [0.1, 0.2, 0.3]})
         assert r.status_code == 200
     assert not list((tmp_path / "robots").glob(".tmp-*"))

@@ -161,7 +161,7 @@ def test_the_cache_stays_within_its_budget_and_evicted_robots_rebuild(tmp_path: 
     assert registry.cached(ids[0]) is None and registry.cached("ur5") is None  # built-ins are evicted too
     assert registry.get(ids[0]).dof == 6 and registry.builtin("ur5").dof == ur5.dof  # rebuilt on demand
     assert registry.cache_info()["entries"] == 3
-    assert [d["id"] for d in registry.listing(lambda robot_id, robot: {"id": robot_id, "dof": robot.dof})] == ids
+    assert [s["id"] for s, _ in registry.summaries()] == sorted(ids)
     assert registry.cache_info()["bytes"] <= info["max_bytes"]
 
 
@@ -208,15 +208,17 @@ def test_a_robot_over_the_model_cache_budget_is_refused_with_413(tmp_path: Path)
         assert c.post("/robots/ur5/fk", json={"q": [0] * 6}).status_code == 200
 
 
-def test_a_stored_robot_over_a_lowered_budget_answers_413_and_is_left_out_of_listings(tmp_path: Path) -> None:
+def test_a_stored_robot_over_a_lowered_budget_answers_413_and_stays_listed_until_deleted(tmp_path: Path) -> None:
+    """Its summary is stored with it, so the listing shows it without building it; computing answers 413."""
     with TestClient(create_app(Settings(data_dir=tmp_path))) as c:
         big = c.post("/robots", json={"dh": dh(4, links=30).model_dump(exclude_none=True)}).json()["id"]
         small = c.post("/robots", json={"dh": dh(4, links=2).model_dump(exclude_none=True)}).json()["id"]
     with TestClient(create_app(Settings(data_dir=tmp_path, model_cache_bytes=1 << 20))) as c:
         r = c.post(f"/robots/{big}/fk", json={"q": [0] * 30})
         assert r.status_code == 413 and "KINSERVE_MODEL_CACHE_BYTES" in r.json()["detail"]
-        assert [s["id"] for s in c.get("/robots").json()] == [small]
+        assert [s["id"] for s in c.get("/robots").json()] == sorted([big, small])
         assert c.delete(f"/robots/{big}").status_code == 204
+        assert [s["id"] for s in c.get("/robots").json()] == [small]
 
 
 def test_forty_load_compute_delete_cycles_keep_server_memory_flat(tmp_path: Path) -> None:

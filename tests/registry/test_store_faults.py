@@ -23,7 +23,9 @@ from fastapi.testclient import TestClient
 
 from app.config import Settings
 from app.main import create_app
+from app.registry.registry import record_bytes
 from app.registry.store import RobotStore
+from app.registry.urdf import UrdfLimits
 
 from ..live import live_server
 
@@ -48,6 +50,10 @@ def healthy(c: TestClient | httpx.Client) -> int:
 
 # -- 1. malformed records -------------------------------------------------------------------------------------------
 DEEP = "[" * 3000 + "]" * 3000
+DEFAULTS = Settings()
+RECORD_LIMIT = record_bytes(  # the largest record read with KINSERVE_MAX_URDF_BYTES = 1024, as below
+    UrdfLimits(1024, DEFAULTS.max_links, DEFAULTS.max_joints, DEFAULTS.max_dof, DEFAULTS.max_name_chars)
+)
 MALFORMED: dict[str, tuple[str, bytes, str]] = {
     # case: (file stem, file bytes, words the 404 must give)
     "not json": ("urdf-0000000000000001", b'{"id": "urdf-0000000000000001", "kind": "urdf", "content": ', "does not parse"),
@@ -86,7 +92,7 @@ MALFORMED: dict[str, tuple[str, bytes, str]] = {
         json.dumps({"id": "dh-000000000000000c", "kind": "dh", "content": {"name": "x", "links": []}}).encode(),
         "does not build",
     ),
-    "over the record size limit": ("urdf-000000000000000d", b" " * (6 * 1024 + (1 << 20) + 1), "bytes, over"),
+    "over the record size limit": ("urdf-000000000000000d", b" " * (RECORD_LIMIT + 1), "bytes, over"),
 }
 
 

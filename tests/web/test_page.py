@@ -308,3 +308,21 @@ def test_the_page_asks_for_the_token_and_asks_again_when_refused(browser: object
     assert not page.is_visible("#token-dialog")
     assert not errors, errors
     page.close()
+
+
+def test_the_robot_menu_lists_loaded_robots_from_every_page(browser: object, tmp_path: Path) -> None:
+    """With KINSERVE_LIST_PAGE_BYTES at its least (4 KiB), each page of GET /robots holds one 30-joint DH robot:
+    the menu's "loaded" group still lists all four, following the Link headers."""
+    links = [{"a": 0.1, "alpha": 0.3}] * 30
+    with live_server(tmp_path / "data", env={"KINSERVE_LIST_PAGE_BYTES": "4096"}) as srv:
+        with httpx.Client(base_url=srv.url) as http:
+            ids = sorted(http.post("/robots", json={"dh": {"name": f"arm{i}", "links": links}}).json()["id"] for i in range(4))
+            assert "link" in http.get("/robots").headers
+        page = browser.new_page()  # type: ignore[attr-defined]
+        errors: list[str] = []
+        watch(page, errors)
+        page.goto(srv.url + "/?robot=puma560")
+        page.wait_for_selector("#jacobian tr")
+        listed = page.eval_on_selector_all("#robot optgroup[label=loaded] option", "os => os.map(o => o.value)")
+        page.close()
+    assert listed == ids and not errors, (listed, errors)

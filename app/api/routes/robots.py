@@ -2,24 +2,24 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Body, Depends, File, Form, Path, Request, Response, UploadFile, status
+import orjson
+from fastapi import APIRouter, Body, Depends, File, Form, Path, Query, Request, Response, UploadFile, status
 from starlette.concurrency import run_in_threadpool
 
 from ...errors import KinserveError, TooLarge
 from ...kinematics.robot import Robot
-from ...kinematics.task import presentation
 from ...registry.catalog import catalog
+from ...registry.summary import describe
 from ...registry.urdf import decode_urdf
-from ...registry.visual import mesh_files, named_poses
 from ..deps import RegistryDep, RobotDep, SettingsDep, require_compute, require_write
-from ..examples import LOAD_ROBOT
+from ..examples import LIST_CURSOR, LIST_LIMIT, LIST_VIEW, LOAD_ROBOT
 from ..fields import known_fields
 from ..offload import from_worker
 from ..responses import NumpyJSONResponse
 from ..routing import OrjsonRoute
-from ..schemas import CatalogEntryOut, LoadRobot, RobotSummary, errors
+from ..schemas import CatalogEntryOut, CompactRobotSummary, LoadRobot, RobotSummary, errors
 
 ALREADY_LOADED: dict[int | str, dict[str, Any]] = {
     200: {"model": RobotSummary, "description": "the same robot was already loaded (same content, same id)"}
@@ -27,31 +27,26 @@ ALREADY_LOADED: dict[int | str, dict[str, Any]] = {
 router = APIRouter(route_class=OrjsonRoute, prefix="/robots", tags=["robots"])
 
 
-def summary(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[str, Any]:
-    shown = presentation(robot, named_poses(robot_id))
-    return {
-        "id": robot_id,
-        "name": robot.name,
-        "source": robot.source,
-        "dof": robot.dof,
-        "tip_frame": robot.tip_frame,
-        "joints": [
-            {"name": j.name, "type": j.type, "lower": j.lower, "upper": j.upper, "axis": list(j.axis)} for j in robot.joints
-        ],
-        "frames": robot.frames,
-        "frame_parents": robot.frame_parents,
-        "builtin": builtin if builtin is not None else (robot_id if robot_id in catalog() else None),
-        "has_inertia": robot.has_inertia,
-        "has_meshes": bool(mesh_files(robot_id)),
-        "task_space": shown.task_space,
-        "task_rows": shown.task_rows,
-        "opening_q": shown.opening.q,
-        "opening_source": shown.opening.source,
+MAX_LIST_LIMIT = 1000  # most summaries a page of GET /robots may be asked for (KINSERVE_MAX_ROBOTS' default)
+LIST_ID = r"^[A-Za-z0-9_.-]{1,80}$"  # a robot id: the store's keys
+LINK_HEADER = {
+    "Link": {
+        "description": 'where the next page is, when there is one (RFC 8288): `</robots?cursor=<last id>&limit=…>; rel="next"`, '
+        "the same query with `cursor` set to the last id of this page; absent on the last page",
+        "schema": {"type": "string"},
+        "example": '</robots?limit=100&cursor=urdf-0123456789abcdef>; rel="next"',
     }
+}
 
 
-def _loaded(robot_id: str, robot: Robot, created: bool) -> Response:
-    return NumpyJSONResponse(summary(robot_id, robot), status_code=201 if created else 200)
+def _loaded(registry: RegistryDep, robot_id: str, robot: Robot, created: bool) -> Response:
+    return NumpyJSONResponse(registry.summary(robot_id, robot), status_code=201 if created else 200)
+
+
+def compact(summary: dict[str, Any]) -> dict[str, Any]:
+    """A summary with counts (``joint_count``, ``frame_count``) instead of its joint and frame lists."""
+    out = {k: v for k, v in summary.items() if k not in ("joints", "frames", "frame_parents")}
+    return {**out, "joint_count": len(summary["joints"]), "frame_count": len(summary["frames"])}
 
 
 @router.get(
@@ -102,11 +97,11 @@ async def load_robot(request: Request, body: Annotated[LoadRobot, Body(openapi_e
 
     def load() -> Response:
         if body.builtin is not None:
-            return _loaded(*registry.load_builtin(body.builtin, compute))
+            return _loaded(registry, *registry.load_builtin(body.builtin, compute))
         if body.urdf is not None:
-            return _loaded(*registry.load_urdf(body.urdf, body.name, body.tip_frame, compute))
+            return _loaded(registry, *registry.load_urdf(body.urdf, body.name, body.tip_frame, compute))
         assert body.dh is not None
-        return _loaded(*registry.load_dh(body.dh, compute))
+        return _loaded(registry, *registry.load_dh(body.dh, compute))
 
     return await run_in_threadpool(load)
 
@@ -137,21 +132,59 @@ async def upload_robot(
         raise TooLarge(f"file is over {settings.max_urdf_bytes} bytes, the limit (KINSERVE_MAX_URDF_BYTES)")
 
     def load() -> Response:  # the build in the compute pool, as POST /robots
-        return _loaded(*registry.load_urdf(decode_urdf(raw), name or None, tip_frame or None, from_worker(request)))
+        return _loaded(registry, *registry.load_urdf(decode_urdf(raw), name or None, tip_frame or None, from_worker(request)))
 
     return await run_in_threadpool(load)
 
 
 @router.get(
     "",
-    response_model=list[RobotSummary],
-    summary="Loaded robots",
+    response_model=list[RobotSummary] | list[CompactRobotSummary],
+    summary="Loaded robots, a page at a time",
     dependencies=[Depends(require_compute)],
-    responses=errors(401, 503),
+    responses={200: {"description": "a page of robot summaries, in id order", "headers": LINK_HEADER}, **errors(401, 422, 503)},
 )
-def list_robots(registry: RegistryDep) -> Response:
-    """The summary of every robot loaded into the data directory (built-ins answer by name without being listed)."""
-    return NumpyJSONResponse(registry.listing(summary))
+def list_robots(
+    request: Request,
+    registry: RegistryDep,
+    settings: SettingsDep,
+    limit: Annotated[
+        int, Query(ge=1, le=MAX_LIST_LIMIT, description="most summaries on this page (1 to 1000)", openapi_examples=LIST_LIMIT)
+    ] = 100,
+    cursor: Annotated[
+        str | None,
+        Query(
+            pattern=LIST_ID,
+            description="where this page starts: after this robot id (the `cursor` of the `Link` header's next page; "
+            "absent: the first page)",
+            openapi_examples=LIST_CURSOR,
+        ),
+    ] = None,
+    view: Annotated[
+        Literal["full", "compact"],
+        Query(description="`full`: whole summaries; `compact`: `joint_count` and `frame_count` instead of `joints`, "
+        "`frames` and `frame_parents`", openapi_examples=LIST_VIEW),
+    ] = "full",
+) -> Response:
+    """The summaries of the robots loaded into the store (built-ins answer by name without being listed), sorted by
+    id, a page at a time: a page ends after `limit` summaries, or once its summaries pass `KINSERVE_LIST_PAGE_BYTES`
+    (1 MiB; at least one summary a page). When more follow, the `Link` header names the next page (`rel="next"`,
+    RFC 8288: the same query with `cursor` set to this page's last id); robots loaded or deleted meanwhile show or
+    not, and none is listed twice. A summary is stored with its robot at load, so listing builds no model (except
+    robots stored by a version older than the listing's, built once per process)."""
+    parts: list[bytes] = []
+    size, more, last = 0, False, ""
+    for value, follows in registry.summaries(cursor):
+        parts.append(orjson.dumps(compact(value) if view == "compact" else value))
+        size, last = size + len(parts[-1]) + 1, value["id"]
+        if len(parts) >= limit or size > settings.list_page_bytes:
+            more = follows  # ids after this one (if all turn out unusable, the next page is empty)
+            break
+    headers = {}
+    if more:
+        query = request.url.include_query_params(cursor=last).query
+        headers["Link"] = f'<{request.url.path}?{query}>; rel="next"'
+    return Response(b"[" + b",".join(parts) + b"]", media_type="application/json", headers=headers)
 
 
 @router.get(
@@ -165,7 +198,7 @@ def list_robots(registry: RegistryDep) -> Response:
 def get_robot_summary(robot_id: str, robot: RobotDep) -> Response:
     """The robot's summary: its joints in the order `q` takes them (type, limits in rad or m, axis), every frame
     name, each frame's parent (to draw it), its tip frame and whether it has inertial data (for `gravity`)."""
-    return NumpyJSONResponse(summary(robot_id, robot))
+    return NumpyJSONResponse(describe(robot_id, robot))
 
 
 @router.delete(
