@@ -29,10 +29,11 @@ class Settings(BaseSettings):
     )
     body_parsers: int = Field(
         1,
-        ge=1,
+        ge=0,
         le=64,
-        description="JSON bodies over KINSERVE_INLINE_BODY_BYTES parsed at once per worker process (orjson and pydantic "
-        "hold the GIL while they parse: each one parsing delays the event loop)",
+        description="worker processes per server worker that parse JSON bodies over KINSERVE_INLINE_BODY_BYTES (orjson "
+        "and pydantic hold the GIL while they parse, so in a thread a parse stops the event loop; ~100 MiB each, "
+        "started on the first such body); 0: parse them in a thread, one at a time",
     )
     max_pending_body_bytes: int = Field(
         64 * 2**20,

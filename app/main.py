@@ -5,7 +5,6 @@ from __future__ import annotations
 import gc
 import logging
 import re
-import reprlib
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -23,11 +22,13 @@ from pydantic.json_schema import models_json_schema
 from . import __version__, metrics
 from .api.deps import RegistryDep, require_compute
 from .api.docs import CONTACT, LICENSE, TAGS, add_docs, operation_id, polish
+from .api.echo import echo
 from .api.headers import SecurityHeaders
 from .api.limits import BodySizeLimit
 from .api.methods import AllowAllMethods, HeadAsGet
 from .api.observe import Observe
 from .api.parallel import IKProcesses
+from .api.parsing import ParseProcesses
 from .api.routes import compute, dynamics, ik, robots, transforms, visual
 from .api.schemas import COMPUTE_REQUESTS, ChoiceError, Health
 from .config import Settings, get_settings
@@ -65,9 +66,6 @@ def _short(part: object) -> object:
     return part if not isinstance(part, str) or len(part) <= MAX_LOC_CHARS else part[:MAX_LOC_CHARS] + "…"
 
 
-SHORT = reprlib.Repr()  # the offending value in a validation error, in bounded work however big it is
-SHORT.maxlist = SHORT.maxdict = SHORT.maxtuple = 12
-SHORT.maxstring = SHORT.maxother = 200
 # pydantic names the branch of a union in an error's location ('list[float]', "literal['all']"); the documented
 # location is the request's own path (['body', 'q', 3], 'q.3'), so branches move to the message
 UNION_BRANCH = re.compile(r"[a-z][a-z_-]*\[.*\]")
@@ -125,6 +123,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         logging.getLogger("kinserve").setLevel(settings.log_level.upper())
         tune_gc()
+        app.state.parse_processes.start()  # in the background, so it is ready before the first big body
         yield
 
     app = FastAPI(
@@ -151,6 +150,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.registry = registry
     app.state.settings = settings
     app.state.ik_processes = IKProcesses.shared(settings.ik_processes, 2 * settings.max_compute_seconds + 5)  # started on first use
+    app.state.parse_processes = ParseProcesses.shared(settings.body_parsers)  # started by the lifespan, or the first big body
     metrics.watch_cache(registry.cache_info)
 
     @app.exception_handler(KinserveError)
@@ -176,8 +176,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             field = ".".join(str(p) for p in where if p != "body")
             item = {"loc": where, "field": field, "msg": msg, "type": err.get("type", "")}
             if "input" in err:
-                text = SHORT.repr(err["input"])  # bounded work however big the offending value is
-                item["input"] = text if len(text) <= 200 else text[:200] + "…"
+                item["input"] = echo(err["input"])  # bounded work however big the offending value is
             errors.append(item)
         if len(found) > MAX_ERRORS:
             more = f"and {len(found) - MAX_ERRORS} more problems (the first {MAX_ERRORS} are listed)"

@@ -11,14 +11,20 @@ or a status other than the one each request should get) and the server's
 resident memory before, during (every 5 s) and after, and its growth over
 the second half of the run. Exits non-zero on any unexpected answer.
 
-``--attack`` runs, in a separate process for the same time as the load: 4
-header flooders (one endless header line per connection, as fast as the
-socket takes it), 200 slowloris connections (a request head sent a byte every
-2 s) and one thread per request-level attack, each sending its request again
-and again and expecting a 4xx. It reports the well-behaved clients' p50/p99,
-the statuses each attack got, the 5xx total (must be 0) and the server's peak
-RSS (must stay under ``--max-rss-mb``, default 2048); it exits non-zero
-otherwise. On this shared machine the server runs with an address-space
+``--attack`` first runs the load alone for up to 10 s (its p99 is reported
+beside the attacked one), then runs, in a separate process for the same time
+as the load: 4 header flooders (one endless header line per connection, as
+fast as the socket takes it), 200 slowloris connections (a request head sent
+a byte every 2 s), one thread per request-level attack, each sending its
+request again and again and expecting a 4xx, and the attacks that only harm
+many at once: 100 connections that ask a 64-joint chain's Jacobian at 6 000
+configurations (a 49 MB answer) and never read it, 8 clients sending 13 MB
+``/fk`` bodies, 4 clients sending ``/ik`` batches of 10 000 targets (413), 2
+connections sending HEAD after HEAD, and a ``/health`` prober. It reports the
+well-behaved clients' p50/p99, the statuses each attack got, the 5xx total
+(must be 0; a 503 with ``Retry-After`` is a budget answering, not counted),
+``/health``'s p99 (must stay under 250 ms) and the server's peak RSS (must
+stay under ``--max-rss-mb``, default 2048); it exits non-zero otherwise. On this shared machine the server runs with an address-space
 limit and is killed if its RSS passes the bound (the report then names the
 attacks in flight).
 """
@@ -48,7 +54,19 @@ import orjson
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tests.attacks import CHAIN64, SlowlorisReport, flood_headers, request_attacks, slowloris  # noqa: E402
+from tests.attacks import (  # noqa: E402
+    CHAIN64,
+    SlowlorisReport,
+    SlowReaderReport,
+    flood_headers,
+    head_flood,
+    probe_health,
+    repeat_posts,
+    request_attacks,
+    slow_readers,
+    slowloris,
+    sum_attacks,
+)
 from tests.live import LiveServer, live_server, rss_kib  # noqa: E402
 
 DOF = {"ur5": 6, "panda": 8, "puma560": 6, "pr2": 20, "planar2": 2, "kinova": 6}
@@ -119,6 +137,9 @@ def run(url: str, requests: list[tuple[str, bytes, int]], clients: int, seconds:
 
 
 ATTACK_AS_BYTES = 8 << 30  # the attacked server's address-space limit: a runaway allocation fails instead of filling the machine
+HEALTH_P99_BOUND_S = 0.25  # with --attack: /health's p99 under every attack at once
+
+
 def repeat_attack(port: int, path: str, body: bytes, content_type: str, until: float, in_flight: dict, name: str) -> dict:
     """Send one attack again and again until ``until``; statuses counted, the slowest answer kept."""
     statuses: Counter[str] = Counter()
@@ -170,12 +191,40 @@ def attackers(port: int, seconds: float, chain64_id: str, only: str, out: multip
                 )
             )
         )
+    sums = sum_attacks(chain64_id)
+    readers: list[SlowReaderReport] = []
+    posts: dict[str, list[Counter[str]]] = {}
+    heads: list[Counter[str]] = []
+    health: list[tuple[list[float], Counter[str]]] = []
+    for name, (path, body) in sums.items():
+        if only and not any(w in name for w in only.split(",")):
+            continue
+        if name.startswith("slow readers"):
+            threads.append(threading.Thread(target=lambda p=path, b=body: readers.append(slow_readers(port, p, b, 100, until))))
+            continue
+        posts[name] = []
+        for _ in range(8 if name.startswith("big bodies") else 4):
+            threads.append(threading.Thread(target=lambda n=name, p=path, b=body: posts[n].append(repeat_posts(port, p, b, until))))
+    threads += [threading.Thread(target=lambda: heads.append(head_flood(port, until))) for _ in range(2)]
+    threads.append(threading.Thread(target=lambda: health.append(probe_health(port, until))))
     threads.append(threading.Thread(target=reporter, daemon=True))
     for t in threads:
         t.start()
     for t in threads:
         t.join(timeout=seconds + 60)
     summary: dict[str, object] = {"header flood": dict(sum(floods, Counter()))}
+    for reader in readers:
+        summary["slow readers jacobian chain64 x6000"] = {"statuses": dict(reader.answers), "unread 200s ended": dict(reader.unread)}
+    for name, counters in posts.items():
+        summary[name] = {"statuses": dict(sum(counters, Counter()))}
+    summary["head flood"] = {"statuses": dict(sum(heads, Counter()))}
+    for latencies, statuses in health:
+        summary["health probe"] = {
+            "statuses": dict(statuses),
+            "p50_ms": round(float(np.percentile(latencies, 50)) * 1e3, 1) if latencies else None,
+            "p99_ms": round(float(np.percentile(latencies, 99)) * 1e3, 1) if latencies else None,
+            "max_ms": round(max(latencies) * 1e3, 1) if latencies else None,
+        }
     for report in loris:
         closed = report.closed_after
         summary["slowloris"] = {
@@ -301,6 +350,9 @@ def main() -> None:
                     os.kill(server.pid, signal.SIGKILL)  # this machine is shared: end a runaway at the bound
 
         sampler = threading.Thread(target=sample)
+        alone: list = []
+        if args.attack:  # the same load without attackers first, for its p99 beside the attacked one
+            run(server.url, requests, args.clients, min(args.seconds, 10.0), alone)
         rss_before = rss_kib(server.pid)
         attack = None
         drain: AttackResults | None = None
@@ -355,7 +407,12 @@ def main() -> None:
             if s.isdigit() and int(s) >= 500
         )
         peak = max(samples, default=rss_after)
+        alone_latencies = np.concatenate([np.array(lat) for lat, _ in alone if lat])
+        health = attack_report.get("health probe", {})
         report |= {
+            "p99_ms_without_attackers": round(float(np.percentile(alone_latencies, 99)) * 1e3, 2),
+            "health_p99_ms": health.get("p99_ms"),
+            "health_p99_bound_ms": HEALTH_P99_BOUND_S * 1e3,
             "attacks": attack_report,
             "5xx": five,
             "rss_kib_peak": peak,
@@ -363,7 +420,8 @@ def main() -> None:
             "server_killed_at_rss_bound": bool(killed),
             "attacks_in_flight_when_killed": in_flight if killed else None,
         }
-        failed = failed or five > 0 or peak > args.max_rss_mb * 1024 or bool(killed) or not attack_report
+        slow_health = health.get("p99_ms") is None or health["p99_ms"] > HEALTH_P99_BOUND_S * 1e3
+        failed = failed or five > 0 or peak > args.max_rss_mb * 1024 or bool(killed) or not attack_report or slow_health
     print(json.dumps(report, indent=2))
     for u in unexpected[:10]:
         print("unexpected:", u)

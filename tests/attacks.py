@@ -149,6 +149,165 @@ def probe_health(port: int, until: float, every: float = 0.02) -> tuple[list[flo
     return latencies, statuses
 
 
+def answer_label(head: bytes) -> str:
+    """How an answer's first bytes count: its status, "503 retry-after" for a 503 that says when to retry (the
+    budgets summed over requests in flight answer that), or "closed" for none."""
+    status = _status(head)
+    if status == "503" and b"\r\nretry-after:" in head.split(b"\r\n\r\n", 1)[0].lower():
+        return "503 retry-after"
+    return status
+
+
+def request_bytes(method: str, path: str, body: bytes = b"", content_type: str = "application/json") -> bytes:
+    """One HTTP/1.1 request, keep-alive, with its Content-Length."""
+    head = f"{method} {path} HTTP/1.1\r\nHost: localhost\r\nContent-Type: {content_type}\r\nContent-Length: {len(body)}\r\n\r\n"
+    return head.encode() + body
+
+
+@dataclass
+class SlowReaderReport:
+    """How the answers began (``answer_label``), and how each 200 that was never read ended when it was read at
+    last: "cut" (the server closed it before the whole answer was sent), "whole" (all of it had waited for the reader)."""
+
+    answers: Counter[str] = field(default_factory=Counter)
+    unread: Counter[str] = field(default_factory=Counter)
+
+
+def slow_readers(port: int, path: str, body: bytes, connections: int, until: float, rcvbuf: int = 4096) -> SlowReaderReport:
+    """Keep ``connections`` connections open that each send ``body`` to ``path`` with a ``rcvbuf``-byte receive buffer
+    and read only the first bytes of the answer: a 200 is then left unread until ``until``; others are closed and
+    opened again. At ``until`` every unread 200 is read to its end (or the server's close), to see how it ended."""
+    report = SlowReaderReport()
+    request = request_bytes("POST", path, body)
+    unread: list[tuple[socket.socket, bytes]] = []  # a 200 left unread, and what was read of it
+    waiting: dict[socket.socket, float] = {}  # sent, no answer yet -> when sent
+    sel = selectors.DefaultSelector()
+    try:
+        while time.monotonic() < until:
+            while len(unread) + len(waiting) < connections and time.monotonic() < until:
+                try:
+                    sock = socket.socket()
+                    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
+                    sock.settimeout(10)
+                    sock.connect(("127.0.0.1", port))
+                    sock.sendall(request)
+                except OSError:
+                    report.answers["connect failed"] += 1
+                    sock.close()
+                    time.sleep(0.1)
+                    break
+                sock.setblocking(False)
+                waiting[sock] = time.monotonic()
+                sel.register(sock, selectors.EVENT_READ)
+            for key, _ in sel.select(timeout=0.05):
+                sock = key.fileobj
+                assert isinstance(sock, socket.socket)
+                try:
+                    data = sock.recv(512)
+                except BlockingIOError:
+                    continue
+                except OSError:
+                    data = b""
+                sel.unregister(sock)
+                del waiting[sock]
+                label = answer_label(data)
+                report.answers[label] += 1
+                if label == "200":
+                    unread.append((sock, data))
+                else:
+                    sock.close()
+    finally:
+        for sock in waiting:
+            sock.close()
+        sel.close()
+    for sock, first in unread:
+        report.unread[_how_it_ends(sock, first)] += 1
+        sock.close()
+    return report
+
+
+def _how_it_ends(sock: socket.socket, first: bytes, patience: float = 5.0) -> str:
+    """Read an unread answer on: "whole" once its Content-Length has come, "cut" when the server closed the
+    connection first, "stalled" when nothing came for ``patience`` s."""
+    head, _, rest = first.partition(b"\r\n\r\n")
+    length = _content_length(head)
+    got = len(rest)
+    sock.settimeout(patience)
+    try:
+        while length is None or got < length:
+            chunk = sock.recv(1 << 20)
+            if not chunk:
+                return "cut"
+            got += len(chunk)
+    except TimeoutError:
+        return "stalled"
+    except OSError:
+        return "cut"  # reset
+    return "whole"
+
+
+def _content_length(head: bytes) -> int | None:
+    for line in head.split(b"\r\n"):
+        if line.lower().startswith(b"content-length:"):
+            return int(line.split(b":", 1)[1])
+    return None
+
+
+def repeat_posts(port: int, path: str, body: bytes, until: float) -> Counter[str]:
+    """POST ``body`` to ``path`` on fresh connections until ``until``; each answer counted by ``answer_label``."""
+    answers: Counter[str] = Counter()
+    request = request_bytes("POST", path, body)
+    while time.monotonic() < until:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=60) as sock:
+                sock.sendall(request)
+                answers[answer_label(_read_answer(sock))] += 1
+        except OSError as exc:
+            answers[type(exc).__name__] += 1
+            time.sleep(0.1)
+    return answers
+
+
+def _read_answer(sock: socket.socket) -> bytes:
+    """An answer's head, its body read and dropped (by its Content-Length, or until the server closes)."""
+    data = b""
+    while b"\r\n\r\n" not in data:
+        chunk = sock.recv(65536)
+        if not chunk:
+            return data
+        data += chunk
+    head, _, rest = data.partition(b"\r\n\r\n")
+    length, got = _content_length(head), len(rest)
+    while length is None or got < length:
+        chunk = sock.recv(1 << 20)
+        if not chunk:
+            break
+        got += len(chunk)
+    return head + b"\r\n\r\n"
+
+
+def head_flood(port: int, until: float, paths: tuple[str, ...] = ("/health", "/robots/catalog", "/openapi.json")) -> Counter[str]:
+    """``HEAD`` requests one after another on one keep-alive connection, reopened only when the server drops it;
+    answers counted by ``answer_label``, and "dropped" for each connection the server ended."""
+    answers: Counter[str] = Counter()
+    k = 0
+    while time.monotonic() < until:
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+        try:
+            while time.monotonic() < until:
+                conn.request("HEAD", paths[k % len(paths)])
+                k += 1
+                r = conn.getresponse()
+                r.read()
+                answers[str(r.status)] += 1
+        except (OSError, http.client.HTTPException):
+            answers["dropped"] += 1
+            time.sleep(0.05)
+        finally:
+            conn.close()
+    return answers
+
+
 # ----------------------------------------------------------------------------- request-level attacks
 PR2_DOF = 20
 CHAIN64 = {"dh": {"name": "chain64", "convention": "standard", "links": [{"a": 0.1, "alpha": 0.3}] * 64}}
@@ -209,3 +368,23 @@ def request_attacks(chain64_id: str) -> dict[str, tuple[str, bytes, str]]:
     }
 
 
+
+
+def sum_attacks(chain64_id: str) -> dict[str, tuple[str, bytes]]:
+    """Requests each within every per-request limit, harmful only many at once: (path, body) by name."""
+    rng = np.random.default_rng(1)
+    target = {"translation": [0.4, 0.1, 0.4], "rpy": [0.0, 3.0, 0.0]}
+    return {
+        # a 49 MB JSON answer each: sent to readers that never read it
+        "slow readers jacobian chain64 x6000": (
+            f"/robots/{chain64_id}/jacobian",
+            orjson.dumps({"qs": rng.uniform(-3, 3, (6000, 64))}, option=orjson.OPT_SERIALIZE_NUMPY),
+        ),
+        # a 13 MB body each, accepted, parsed and computed
+        "big bodies fk chain64 x10000": (
+            f"/robots/{chain64_id}/fk",
+            orjson.dumps({"qs": rng.uniform(-3, 3, (10_000, 64))}, option=orjson.OPT_SERIALIZE_NUMPY),
+        ),
+        # refused for its cost (413), which must be known before any target is read
+        "ik ur5 x10000 targets": ("/robots/ur5/ik", orjson.dumps({"targets": [target] * 10_000, "restarts": 8})),
+    }

@@ -4,7 +4,7 @@ One seam. :func:`compute_call` makes the FastAPI dependency of a compute
 route: it reads the body itself, refuses oversized lists (batch, frames)
 before any validation runs over them, validates the route's request model
 (the same model, and the same error format, for both forms; a big JSON body
-off the event loop, :func:`app.api.offload.read_body`), and yields a
+in a worker process, :mod:`app.api.parsing`), and yields a
 :class:`Call` whose :class:`Configurations` hold the joint values as one
 (B, dof) array. The routes document their body with
 :func:`app.api.schemas.compute_request_docs`.
@@ -74,6 +74,20 @@ class Configurations:
 
 
 @dataclass(frozen=True)
+class Joints:
+    """What reading joint values needs of a robot: its name and joints (a :class:`Robot` has them too)."""
+
+    name: str
+    dof: int
+    joint_names: list[str]
+    joint_set: frozenset[str]
+
+    @classmethod
+    def of(cls, robot: Robot) -> Joints:
+        return cls(robot.name, robot.dof, robot.joint_names, robot.joint_set)
+
+
+@dataclass(frozen=True)
 class Call(Generic[M]):
     """One compute request after the door: the robot, the validated body, the configurations, the answer format."""
 
@@ -113,12 +127,17 @@ def compute_call(model: type[M]) -> Callable[..., Awaitable[Call[M]]]:
             body = validate(model, fields, "query", {NPY_BODY: True})
             configs = from_array(robot, array)
         else:
+            parsed = None
+            if len(raw) > settings.inline_body_bytes:  # in a parse worker process, when its pool is ready
+                parsed = await request.app.state.parse_processes.parse(raw, model, settings, robot)
+            if parsed is None:
 
-            def read() -> tuple[M, Configurations]:
-                body = read_json(raw, model, settings)
-                return body, from_json(robot, getattr(body, "q", None), getattr(body, "qs", None))
+                def read() -> tuple[M, Configurations]:
+                    body = read_json(raw, model, settings)
+                    return body, from_json(robot, getattr(body, "q", None), getattr(body, "qs", None))
 
-            body, configs = await read_body(request, len(raw), read)
+                parsed = await read_body(request, len(raw), read)
+            body, configs = parsed
         return Call(robot, settings, body, configs, accepts_npy(request), request.url.path)
 
     return dependency
@@ -191,7 +210,7 @@ def validate(model: type[M], data: Any, where: str, context: dict[str, Any] | No
         raise RequestValidationError(errors) from None
 
 
-def from_json(robot: Robot, q: Any, qs: Sequence[Any] | None) -> Configurations:
+def from_json(robot: Robot | Joints, q: Any, qs: Sequence[Any] | None) -> Configurations:
     """(B, dof) joint values from `q` or `qs` (lists in joint order, or {name: value} objects)."""
     if q is not None:
         return Configurations(joint_values(robot, q, "q")[None, :], False)
@@ -207,7 +226,7 @@ def from_json(robot: Robot, q: Any, qs: Sequence[Any] | None) -> Configurations:
     return Configurations(Q, True)
 
 
-def joint_values(robot: Robot, value: Sequence[float] | Mapping[str, float], field: str) -> np.ndarray:
+def joint_values(robot: Robot | Joints, value: Sequence[float] | Mapping[str, float], field: str) -> np.ndarray:
     """One configuration as a (dof,) array, from a list in joint order or a {name: value} object."""
     if isinstance(value, Mapping):
         missing = [n for n in robot.joint_names if n not in value]
@@ -230,7 +249,7 @@ def _some(names: list[str], shown: int = 10, chars: int = 64) -> str:
     return listed + (f" and {len(names) - shown} more" if len(names) > shown else "")
 
 
-def count_message(robot: Robot, field: str, n: int) -> str:
+def count_message(robot: Robot | Joints, field: str, n: int) -> str:
     return f"{field} has {n} values; robot {robot.name!r} has {robot.dof} joints: {', '.join(robot.joint_names)}"
 
 

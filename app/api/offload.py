@@ -42,8 +42,9 @@ def compute_limiter(request: Request) -> anyio.CapacityLimiter:
 
 
 def parse_limiter(request: Request) -> anyio.CapacityLimiter:
-    """The limiter of big-body parses in the running event loop (``KINSERVE_BODY_PARSERS`` at once)."""
-    return loop_limiter(request, "parse_limiters", request.app.state.settings.body_parsers)
+    """The limiter of big-body parses in threads in the running event loop (``KINSERVE_BODY_PARSERS`` at once, at
+    least one: the parse processes' pool is not ready, or there is none)."""
+    return loop_limiter(request, "parse_limiters", max(1, request.app.state.settings.body_parsers))
 
 
 def loop_limiter(request: Request, name: str, size: int) -> anyio.CapacityLimiter:

@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import hashlib
 import logging
-import multiprocessing
-import os
 import pickle
 import threading
 import time
@@ -29,7 +27,6 @@ import weakref
 from collections import OrderedDict
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -38,22 +35,23 @@ from ..kinematics import ik
 from ..kinematics.robot import Robot
 from ..registry.catalog import catalog
 from ..registry.registry import Registry
+from .workers import WorkerProcesses
 
 SPLIT_MIN = 128  # targets: below this a batch is solved in the thread (a part costs ~1 ms to send and collect)
 MIN_PART = 2  # fewest targets in a part (one alone is solved in scalar code: see IKProcesses.solve)
 WORKER_ROBOTS = 4  # robots a worker keeps rebuilt
-START_SECONDS = 60.0  # longest a worker may take to start (import Pinocchio) before the pool is given up
-WATCH_SECONDS = 1.0  # how often a worker checks that its server is still there
 BUSY_SHARE = 0.75  # the thread's own part got less of a core than this (CPU time / wall time): no core was idle
 ALONE_SECONDS = 20.0  # then batches are solved in the thread alone for this long before sharing is tried again
 
 log = logging.getLogger("kinserve")
 
 
-class IKProcesses:
-    """A pool of worker processes (none when ``processes`` is 0); thread-safe. :meth:`shared` gives every app of a
+class IKProcesses(WorkerProcesses):
+    """A pool of IK worker processes (none when ``processes`` is 0); thread-safe. :meth:`shared` gives every app of a
     server process the same one, so however many apps a process makes (a test suite makes hundreds), it runs at
     most ``processes`` workers; they stop when the process exits (or within a second of its death)."""
+
+    what = "IK worker processes"
 
     @classmethod
     def shared(cls, processes: int, deadline_seconds: float) -> IKProcesses:
@@ -65,11 +63,8 @@ class IKProcesses:
             return found
 
     def __init__(self, processes: int, deadline_seconds: float) -> None:
-        self.processes = processes
+        super().__init__(processes)
         self.deadline_seconds = deadline_seconds  # the longest a part may take: the request's compute limit
-        self._lock = threading.Lock()
-        self._pool: ProcessPoolExecutor | None = None
-        self._ready = threading.Event()
         self._alone_until = 0.0  # time.monotonic() before which batches are not shared (no idle core last time)
 
     def solve(self, robot: Robot, problem: ik.IKProblem, builtin: str | None = None) -> ik.IKResult:
@@ -103,39 +98,6 @@ class IKProcesses:
             results.append(self._collect(pool, future) or ik.solve(robot, ik.part(problem, lo, hi)))
         return ik.IKResult.joined(results)
 
-    def shutdown(self) -> None:
-        """Stop the workers (tests; a server's shared pool stops when the process exits): parts not started are
-        cancelled, a running one is finished."""
-        with self._lock:
-            pool, self._pool = self._pool, None
-            self._ready.clear()
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
-
-    def _started(self) -> ProcessPoolExecutor | None:
-        """The pool once its workers have started; else start it (in the background) and answer None."""
-        with self._lock:
-            if self._pool is not None:
-                return self._pool if self._ready.is_set() else None
-            context = multiprocessing.get_context("forkserver")
-            context.set_forkserver_preload(["app.api.parallel"])
-            self._pool = pool = ProcessPoolExecutor(self.processes, mp_context=context, initializer=_watch, initargs=(os.getpid(),))
-        threading.Thread(target=self._start, args=(pool,), name="kinserve-ik-start", daemon=True).start()
-        return None
-
-    def _start(self, pool: ProcessPoolExecutor) -> None:
-        """Start the workers (the forkserver first: about a second, Pinocchio's import) away from any request."""
-        try:
-            warm = [pool.submit(_ready) for _ in range(self.processes)]
-            for future in warm:
-                future.result(timeout=START_SECONDS)
-        except Exception as exc:  # noqa: BLE001  (whatever stopped a worker: the thread solves alone)
-            self._lost(pool, exc)
-            return
-        with self._lock:
-            if self._pool is pool:
-                self._ready.set()
-
     def _collect(self, pool: ProcessPoolExecutor, future: Future[ik.IKResult] | None) -> ik.IKResult | None:
         if future is None:
             return None
@@ -146,17 +108,6 @@ class IKProcesses:
             return None
         except Exception:  # noqa: BLE001  (the part itself raised: the thread solves it again and says why)
             return None
-
-    def _lost(self, pool: ProcessPoolExecutor, exc: BaseException) -> None:
-        """Give up ``pool`` (a worker failed or hung): the thread solves alone until a later batch makes a new one."""
-        log.warning("IK worker processes unavailable (%s: %s); solving in the request's thread", type(exc).__name__, exc)
-        with self._lock:
-            if self._pool is pool:
-                self._pool = None
-                self._ready.clear()
-        for process in list(getattr(pool, "_processes", {}).values()):  # a hung worker would never exit by itself
-            process.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
 
 
 _SHARED: dict[tuple[int, float], IKProcesses] = {}
@@ -187,35 +138,6 @@ def _recipe(robot: Robot, builtin: str | None) -> tuple[str, bytes] | None:
 
 # ----------------------------------------------------------------------------- in the worker processes
 _ROBOTS: OrderedDict[str, Robot] = OrderedDict()
-
-
-def _ready() -> bool:
-    return True
-
-
-def _watch(server: int) -> None:
-    """Exit when the server process is gone (killed, so it could not stop its workers): a worker holds its own
-    queue's write end, so no end of file would ever tell it."""
-
-    def watch() -> None:
-        while True:
-            time.sleep(WATCH_SECONDS)
-            if not _running(server):
-                os._exit(0)
-
-    threading.Thread(target=watch, name="kinserve-ik-watch", daemon=True).start()
-
-
-def _running(pid: int) -> bool:
-    """Whether process ``pid`` still runs (a killed one that its parent has not reaped yet does not)."""
-    try:
-        os.kill(pid, 0)
-    except (ProcessLookupError, PermissionError):  # gone, or the pid is now another user's
-        return False
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except (OSError, IndexError):  # no /proc (not Linux): the signal test is all there is
-        return True
 
 
 def _solve_part(key: str, recipe: bytes, problem: ik.IKProblem) -> ik.IKResult:

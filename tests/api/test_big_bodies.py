@@ -15,10 +15,15 @@ from collections import Counter
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import orjson
 import pytest
+from fastapi.testclient import TestClient
+
+from app.config import Settings
+from app.main import create_app
 
 from ..attacks import CHAIN64, probe_health
 from ..live import LiveServer, live_server, rss_kib
@@ -107,3 +112,49 @@ def test_ik_batches_over_the_cost_limit_are_refused_before_any_target_is_read(se
     assert [status for status, _, _ in answers] == [413] * 16, answers[:2]
     assert all(b"IK targets of robot" in head and b"the limit (KINSERVE_MAX_" in head for _, _, head in answers), answers[0]
     assert max(latencies) < HEALTH_BOUND_S, f"/health took {max(latencies):.2f} s"
+
+
+UR5_JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+UR5_QS = QS[:6000, :6]
+BIG_CASES = {  # over KINSERVE_INLINE_BODY_BYTES: parsed in a worker process
+    "qs as lists": {"qs": UR5_QS.tolist(), "frames": ["tool0", "wrist_1_link"]},
+    "qs as joint objects": {"qs": [dict(zip(UR5_JOINTS, row, strict=True)) for row in UR5_QS.tolist()]},
+    "a row too short": {"qs": UR5_QS.tolist()[:-1] + [[0.0] * 5]},
+    "a long list in a single q": {"q": [0.0] * 200_000},
+    "a string among the numbers": {"qs": UR5_QS.tolist()[:-1] + [[0.0] * 5 + ["x"]]},
+    "an unknown field": {"qs": UR5_QS.tolist(), "nope": 1},
+    "over KINSERVE_MAX_BATCH": {"qs": QS[:, :6].tolist() + [[0.0] * 6]},
+}
+
+
+def counted(submit: Any, calls: list[str]) -> Any:
+    """``submit`` that first notes the name of each function it is given."""
+
+    def submit_counted(fn: Any, *args: Any) -> Any:
+        calls.append(fn.__name__)
+        return submit(fn, *args)
+
+    return submit_counted
+
+
+def test_big_bodies_answer_the_same_from_a_parse_process_as_from_a_thread(tmp_path: Path) -> None:
+    """Every answer (200 bytes, 413 and 422 details, an echoed input) is the same with KINSERVE_BODY_PARSERS = 1
+    (a worker process, once ready) as with 0 (a thread), and the worker process really parsed them."""
+    bodies = {name: orjson.dumps(body) for name, body in BIG_CASES.items()}
+    assert all(len(raw) > Settings().inline_body_bytes for raw in bodies.values())
+    answers = {}
+    for parsers in (0, 1):
+        with TestClient(create_app(Settings(data_dir=tmp_path / str(parsers), body_parsers=parsers))) as client:
+            pool = client.app.state.parse_processes  # type: ignore[attr-defined]
+            assert pool._ready.wait(60) is bool(parsers)
+            calls: list[str] = []
+            if parsers:
+                pool._pool.submit = counted(pool._pool.submit, calls)
+            for name, raw in bodies.items():
+                r = client.post("/robots/ur5/fk", content=raw, headers={"content-type": "application/json"})
+                answers.setdefault(name, []).append((r.status_code, r.content))
+            assert calls == (["parse_compute_body"] * len(bodies) if parsers else [])
+    for name, (thread, process) in answers.items():
+        assert thread == process, name
+    assert [answers[n][0][0] for n in BIG_CASES] == [200, 200, 422, 422, 422, 422, 413]
+    assert b"'x'" in answers["a string among the numbers"][0][1]
