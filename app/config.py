@@ -51,6 +51,23 @@ class Settings(BaseSettings):
         description="open connections per worker process; at most half the descriptor limit. Beyond it the connection "
         "that has waited longest on its client is closed, or the new one refused with 503 if none is waiting",
     )
+    max_pending_answer_bytes: int = Field(
+        256 * 2**20,
+        ge=2**16,
+        description="answer bytes per worker process reserved by compute requests admitted and not yet sent, bytes: "
+        "a request's estimated answer is reserved at the door and released once its last byte is handed to the "
+        "connection or the connection closes; a request that would exceed it answers 503 with Retry-After (one "
+        "request alone is always admitted within KINSERVE_MAX_ANSWER_BYTES)",
+    )
+    min_send_rate: int = Field(
+        65_536,
+        ge=1,
+        description="slowest an answer may drain to its client, bytes/s: a connection whose answer waits in the "
+        "server's send buffer and drains less than this rate times KINSERVE_SEND_GRACE over that time is closed",
+    )
+    send_grace: float = Field(
+        10.0, gt=0, description="seconds over which an answer's drain rate is measured against KINSERVE_MIN_SEND_RATE"
+    )
     model_cache_bytes: int = Field(
         512 << 20,
         ge=1 << 20,

@@ -19,7 +19,14 @@ adds, per connection:
   open, a new one closes the connection that has waited longest on its
   client (idle keep-alive, or a head or body still arriving); only if every
   connection has a request being computed is the new one refused with 503.
-  So a crowd of slow or idle connections cannot lock out a new client.
+  So a crowd of slow or idle connections cannot lock out a new client;
+* a send deadline, as a minimum drain rate: while an answer waits in the
+  connection's write buffer (the transport has paused writing, above its
+  high-water mark), the bytes it drains are measured over windows of
+  ``send_grace`` s; a window that drained less than ``min_send_rate`` bytes/s
+  aborts the connection, which frees the buffered answer (``close()`` would
+  wait for a client that never reads). A client that asks for a big answer
+  and never reads it holds its memory for ``send_grace`` s at most.
 
 Idle keep-alive connections are closed by uvicorn itself
 (``timeout_keep_alive``). Deadlines are checked by one sweep per server every
@@ -45,7 +52,14 @@ PROTOCOL_PATH = "app.server:GuardedHttpToolsProtocol"  # by path, so worker proc
 
 logger = logging.getLogger("kinserve.server")
 
-COUNTED = ("431", "head_timeout", "body_timeout", "evicted", "503")  # what the guard did, logged every REPORT_EVERY s
+COUNTED = (
+    "431",
+    "head_timeout",
+    "body_timeout",
+    "send_timeout",
+    "evicted",
+    "503",
+)  # what the guard did, logged every REPORT_EVERY s
 REPORT_EVERY = 10.0
 _IDLE, _HEAD, _BODY, _APP = range(4)  # what a connection is waiting for: nothing yet, its head, its body, the app
 
@@ -76,6 +90,8 @@ class ConnectionLimits:
     header_timeout: float
     body_timeout: float
     max_connections: int
+    min_send_rate: float = 65_536.0  # bytes/s
+    send_grace: float = 10.0  # s
 
     @classmethod
     def from_settings(cls, settings: Settings) -> ConnectionLimits:
@@ -85,12 +101,14 @@ class ConnectionLimits:
             header_timeout=settings.header_timeout,
             body_timeout=settings.body_timeout,
             max_connections=connection_cap(settings.max_connections, nofile),
+            min_send_rate=float(settings.min_send_rate),
+            send_grace=settings.send_grace,
         )
 
     @property
     def tick(self) -> float:
-        """How often deadlines are checked: a deadline is enforced at most this late."""
-        return min(0.5, self.header_timeout / 4, self.body_timeout / 4)
+        """How often deadlines are checked (s): a deadline is enforced at most this late."""
+        return min(0.5, self.header_timeout / 4, self.body_timeout / 4, self.send_grace / 4)
 
 
 def _response(status: int, phrase: str, detail: str) -> bytes:
@@ -104,10 +122,12 @@ def _response(status: int, phrase: str, detail: str) -> bytes:
 
 @dataclass
 class _Watch:
-    """Per server: the connections waiting on their client, oldest first, and the sweep that enforces their deadlines."""
+    """Per server: the connections waiting on their client, oldest first, those whose answer waits to drain,
+    and the sweep that enforces their deadlines."""
 
     limits: ConnectionLimits
     waiting: dict[GuardedHttpToolsProtocol, None] = field(default_factory=dict)
+    sending: dict[GuardedHttpToolsProtocol, None] = field(default_factory=dict)
     sweep: asyncio.TimerHandle | None = None
     next_report: float = 0.0
     counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(COUNTED, 0))
@@ -120,6 +140,10 @@ class _Watch:
         now = loop.time()
         for conn in [c for c in self.waiting if c._expires <= now]:
             conn.expire()
+        if self.sending:
+            grace = self.limits.send_grace
+            for conn in [c for c in self.sending if now - c._send_since >= grace]:
+                conn.check_drain(now)
         if now >= self.next_report and any(self.counts.values()):
             logger.warning("connections closed by the guard in the last %.0f s: %s", REPORT_EVERY, self.counts)
             self.counts = dict.fromkeys(COUNTED, 0)
@@ -131,7 +155,8 @@ _WATCHES: weakref.WeakKeyDictionary[ServerState, _Watch] = weakref.WeakKeyDictio
 
 
 class GuardedHttpToolsProtocol(HttpToolsProtocol):
-    """uvicorn's httptools protocol with a head size limit, head and body deadlines and a connection cap."""
+    """uvicorn's httptools protocol with a head size limit, head and body deadlines, a connection cap and a send
+    deadline."""
 
     limits: ClassVar[ConnectionLimits | None] = None  # read from settings on the first connection of each process
 
@@ -150,6 +175,8 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         self._head_bytes = 0  # bytes of the current head fed to the parser so far
         self._heads = 0  # heads completed on this connection
         self._refused = False
+        self._send_since = 0.0  # loop time the current drain window began (while writing is paused)
+        self._send_mark = 0  # bytes in the write buffer then
 
     # connection life
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
@@ -169,7 +196,33 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
 
     def connection_lost(self, exc: Exception | None) -> None:
         self._watch.waiting.pop(self, None)
+        self._watch.sending.pop(self, None)
         super().connection_lost(exc)
+
+    # bytes out
+    def pause_writing(self) -> None:
+        """The write buffer is over its high-water mark: measure how fast it drains from now on."""
+        super().pause_writing()
+        self._send_since = self.loop.time()
+        self._send_mark = self.transport.get_write_buffer_size()
+        self._watch.sending[self] = None
+
+    def resume_writing(self) -> None:
+        super().resume_writing()
+        self._watch.sending.pop(self, None)
+
+    def check_drain(self, now: float) -> None:
+        """Called by the sweep ``send_grace`` s into a drain window: abort the connection if its write buffer drained
+        slower than ``min_send_rate`` over the window, else start the next window."""
+        left = self.transport.get_write_buffer_size()
+        if self._send_mark - left < self._limits.min_send_rate * (now - self._send_since):
+            self._watch.counts["send_timeout"] += 1
+            self._watch.waiting.pop(self, None)
+            self._watch.sending.pop(self, None)
+            self._expires = float("inf")
+            self.transport.abort()  # close() would wait for the buffer to drain, which it does not
+        else:
+            self._send_since, self._send_mark = now, left
 
     def _evict_one(self) -> bool:
         """Close the connection that has waited longest on its client; False if none is waiting."""

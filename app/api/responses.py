@@ -2,7 +2,10 @@
 
 Compute routes build an :class:`Answer` of arrays with the batch axis first;
 :func:`respond` checks them finite, drops the batch axis for a single `q`,
-and writes JSON, or with ``Accept: application/x-npy`` the answer's main array.
+and writes JSON, or with ``Accept: application/x-npy`` the answer's main array,
+as an :class:`AnswerResponse`: sent in pieces, each handed to the connection once
+the one before has drained, and releasing its reservation of the answer budget
+(:mod:`app.api.budget`) when the last has.
 """
 
 from __future__ import annotations
@@ -16,11 +19,15 @@ from typing import Any
 import numpy as np
 import orjson
 from fastapi.responses import Response
+from starlette.types import Receive, Scope, Send
 
 from ..errors import InvalidInput, NotAcceptable
 from ..kinematics.queries import OVERFLOW
+from .budget import Reservation
 
 NPY = "application/x-npy"
+SEND_PIECE = 1 << 20  # bytes of a big body handed to the connection at once
+SENT_AT_ONCE = 1 << 16  # bytes: a body up to this size is sent in one message (uvicorn's write buffer high-water mark)
 
 
 def _default(obj: Any) -> Any:
@@ -36,6 +43,36 @@ class NumpyJSONResponse(Response):
 
     def render(self, content: Any) -> bytes:
         return orjson.dumps(content, default=_default, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
+class AnswerResponse(Response):
+    """A compute answer's response. A body over ``SENT_AT_ONCE`` is sent as views of ``SEND_PIECE`` bytes and
+    an empty last message: the server hands each piece to the connection once the one before has drained to
+    its client (uvicorn awaits the write buffer's low-water mark before each message), so when the last message
+    returns, at most ``SENT_AT_ONCE`` bytes of the answer are still unsent, or the connection is gone. Then the
+    answer's :attr:`reservation` is released, however the sending ended."""
+
+    reservation: Reservation | None = None
+
+    def hold(self, reservation: Reservation) -> None:
+        """Hold ``reservation``, set to the body's exact size, until the body is sent."""
+        reservation.resize(len(self.body))
+        self.reservation = reservation
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        try:
+            body = self.body
+            if len(body) <= SENT_AT_ONCE:
+                await super().__call__(scope, receive, send)
+                return
+            await send({"type": "http.response.start", "status": self.status_code, "headers": self.raw_headers})
+            view = memoryview(body)
+            for start in range(0, len(view), SEND_PIECE):
+                await send({"type": "http.response.body", "body": view[start : start + SEND_PIECE], "more_body": True})
+            await send({"type": "http.response.body", "body": b"", "more_body": False})
+        finally:
+            if self.reservation is not None:
+                self.reservation.release()
 
 
 @dataclass(frozen=True)
@@ -54,7 +91,7 @@ def ensure_finite(values: Any) -> None:
         raise InvalidInput(OVERFLOW)
 
 
-def respond(answer: Answer, batched: bool, npy: bool, path: str) -> Response:
+def respond(answer: Answer, batched: bool, npy: bool, path: str) -> AnswerResponse:
     """``answer`` as the response: JSON, or the ``answer.npy`` array when the client prefers ``.npy``."""
     for value in answer.per_configuration.values():
         ensure_finite(value)
@@ -80,7 +117,7 @@ def respond(answer: Answer, batched: bool, npy: bool, path: str) -> Response:
     parts.append(b"}")
     body = b"".join(parts)
     del parts
-    return Response(body, media_type="application/json")
+    return AnswerResponse(body, media_type="application/json")
 
 
 CHUNK_SECONDS = 0.002  # longest one encoder call may hold the GIL while a big batch answer is written
@@ -134,14 +171,14 @@ def prefers_npy(accept: str) -> bool:
     return npy_q > 0 and npy_q > json_q
 
 
-def npy_response(array: np.ndarray) -> Response:
+def npy_response(array: np.ndarray) -> AnswerResponse:
     """An array as a NumPy ``.npy`` file (``Accept: application/x-npy``): float64, C order.
 
     The bytes ``numpy.save`` writes, put together directly: the header (made once per shape) and the array's
     memory, copied once (10 µs for 1000 6×6 matrices, against 26 µs through ``numpy.save``).
     """
     array = np.ascontiguousarray(array, dtype=np.float64)
-    return Response(b"".join((npy_header(array.shape), array.reshape(-1).data)), media_type=NPY)
+    return AnswerResponse(b"".join((npy_header(array.shape), array.reshape(-1).data)), media_type=NPY)
 
 
 @lru_cache(maxsize=256)

@@ -24,10 +24,11 @@ from ...metrics import CONFIGURATIONS
 from ...registry.sources import nearest_inertia
 from .. import cost
 from ..bodies import Call, Door, compute_call, count_message
+from ..budget import AnswerBudget
 from ..examples import COMPUTE as EXAMPLES
 from ..observe import route_label
 from ..offload import offload
-from ..responses import Answer, respond
+from ..responses import Answer, AnswerResponse, respond
 from ..schemas import (
     COMPUTE_ERRORS,
     ROWS,
@@ -97,16 +98,26 @@ def route(
 
 
 async def run(request: Request, call: Door, estimate: cost.Cost, compute: Callable[[], Answer]) -> Response:
-    """Check the estimate against the limits, compute (inline or in the pool), and write the answer."""
-    cost.check(estimate, call.settings, call.describe())
+    """Check the estimate against the limits, reserve its answer bytes in the process's answer budget (503 when
+    the answers not yet sent would exceed it), compute (inline or in the pool), and write the answer, which
+    releases the reservation once sent (or here, if the request fails)."""
+    what = call.describe()
+    cost.check(estimate, call.settings, what)
+    budget: AnswerBudget = request.app.state.answer_budget
+    reservation = budget.reserve(estimate.answer_bytes, what)
 
-    def answer() -> Response:  # computed and written off the event loop when big: both cost
+    def answer() -> AnswerResponse:  # computed and written off the event loop when big: both cost
         return respond(compute(), call.batched, call.npy, call.path)
 
     try:
-        response = await offload(request, answer, estimate.compute_us)
-    except ConfigurationError as exc:
-        raise InvalidInput(f"qs[{exc.index}]: {exc.message}" if call.batched else exc.message) from None
+        try:
+            response = await offload(request, answer, estimate.compute_us)
+        except ConfigurationError as exc:
+            raise InvalidInput(f"qs[{exc.index}]: {exc.message}" if call.batched else exc.message) from None
+    except BaseException:
+        reservation.release()
+        raise
+    response.hold(reservation)
     CONFIGURATIONS.labels(route_label(request.scope)).inc(call.size)
     return response
 
