@@ -71,7 +71,8 @@ def test_the_memory_limit_covers_the_memory_model() -> None:
     resources = kinds["Deployment"]["spec"]["template"]["spec"]["containers"][0]["resources"]
     assert config["KINSERVE_WORKERS"] == "1"
     worst = 200 + int(config["KINSERVE_MODEL_CACHE_BYTES"]) / MIB + int(config["KINSERVE_COMPUTE_THREADS"]) * int(config["KINSERVE_MAX_WORK_BYTES"]) / MIB
-    assert worst <= _mib(resources["limits"]["memory"]) - 128  # room for answers being written
+    worst += int(config["KINSERVE_MAX_PENDING_ANSWER_BYTES"]) / MIB  # answers admitted and not yet sent
+    assert worst <= _mib(resources["limits"]["memory"]) - 128
     assert _mib(resources["requests"]["memory"]) >= 200 + int(config["KINSERVE_MODEL_CACHE_BYTES"]) / MIB
     assert kinds["HorizontalPodAutoscaler"]["spec"]["metrics"][0]["resource"]["name"] == "cpu"
     assert kinds["PodDisruptionBudget"]["spec"]["minAvailable"] < kinds["HorizontalPodAutoscaler"]["spec"]["minReplicas"]

@@ -15,5 +15,6 @@ data:
   KINSERVE_IK_PROCESSES: "0"                         # replicas scale out; "1" shares big IK batches with a second core (+~100 MiB)
   KINSERVE_MODEL_CACHE_BYTES: "268435456"            # 256 MiB of built models per pod
   KINSERVE_MAX_WORK_BYTES: "134217728"               # 128 MiB of working memory per request
+  KINSERVE_MAX_PENDING_ANSWER_BYTES: "134217728"     # 128 MiB of answers admitted and not yet sent per pod
   KINSERVE_LOG_FORMAT: "json"
   KINSERVE_LOG_LEVEL: "info"

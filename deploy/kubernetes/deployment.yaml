@@ -2,8 +2,9 @@
 #
 # Memory model per pod (one worker): ~200 MiB for the interpreter, Pinocchio and FastAPI, plus the model
 # cache (KINSERVE_MODEL_CACHE_BYTES, 256 MiB), plus up to KINSERVE_COMPUTE_THREADS requests of at most
-# KINSERVE_MAX_WORK_BYTES working memory each (2 × 128 MiB): 712 MiB at worst, under the 1 GiB limit with
-# room for answers being written. The request (512 MiB) is the usual working set: baseline and a warm cache.
+# KINSERVE_MAX_WORK_BYTES working memory each (2 × 128 MiB), plus the answers admitted and not yet sent
+# (KINSERVE_MAX_PENDING_ANSWER_BYTES, 128 MiB): 840 MiB at worst, under the 1 GiB limit with room to spare.
+# The request (512 MiB) is the usual working set: baseline and a warm cache.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
