@@ -26,7 +26,8 @@ adds, per connection:
   ``send_grace`` s; a window that drained less than ``min_send_rate`` bytes/s
   aborts the connection, which frees the buffered answer (``close()`` would
   wait for a client that never reads). A client that asks for a big answer
-  and never reads it holds its memory for ``send_grace`` s at most.
+  and never reads it holds its memory for one window (plus a sweep tick), or
+  two if it read fast enough during the first.
 
 Idle keep-alive connections are closed by uvicorn itself
 (``timeout_keep_alive``). Deadlines are checked by one sweep per server every
