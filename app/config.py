@@ -67,7 +67,21 @@ class Settings(BaseSettings):
     s3_endpoint_url: str | None = Field(
         None, description="URL of the S3-compatible store (MinIO, SeaweedFS, Ceph RGW…); unset: AWS_ENDPOINT_URL or AWS S3"
     )
-    store_timeout: float = Field(5.0, gt=0, le=120, description="seconds one object-store call may take (then 503)")
+    store_timeout: float = Field(
+        5.0,
+        gt=0,
+        le=120,
+        description="seconds one object-store call may take as a whole, its one retry and every byte of its answer "
+        "included (then 503); the quota lock's lease is sized from it",
+    )
+    store_threads: int = Field(
+        16,
+        ge=1,
+        le=32,
+        description="object-store calls in flight at once per worker, calls past their KINSERVE_STORE_TIMEOUT that "
+        "have not returned yet included (beyond it 503 with Retry-After at once); below the 40 threads that also "
+        "serve the routes needing no store",
+    )
     store_ttl: float = Field(
         5.0,
         ge=0,
