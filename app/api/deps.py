@@ -4,7 +4,11 @@ They are ``async def`` on purpose: each is a few microseconds of work, and a
 plain ``def`` dependency would cost a thread-pool hop per request. Building a
 robot's model the first time it is used is the one slow step; it runs in the
 compute pool (:func:`app.api.offload.from_worker`), a few at a time, while the
-store is asked in the plain thread pool (a slow store holds no compute thread).
+store is asked from the plain thread pool (a slow store holds no compute thread).
+An object store's calls run on its own bounded pool, each waited for at most
+KINSERVE_STORE_TIMEOUT, and answer 503 at once when that pool is full
+(:class:`app.registry.s3store.CallPool`): lookups waiting on a hung store hold
+at most KINSERVE_STORE_THREADS of the plain pool's threads.
 """
 
 from __future__ import annotations

@@ -220,7 +220,7 @@ class S3Store:
         from botocore.config import Config
 
         bucket, _, prefix = settings.store.removeprefix("s3://").partition("/")
-        per_wait = settings.store_timeout / (2 * ATTEMPTS)  # a connect and a read wait per attempt: all within the deadline
+        per_wait = settings.store_timeout / ATTEMPTS  # a connection or an answer that stalls this long is tried again in time
         config = Config(
             connect_timeout=per_wait,
             read_timeout=per_wait,
