@@ -79,6 +79,7 @@ LEASE_SLACK_S = 5.0  # added to a lease: what a writer's own work between its ca
 LEASE_MARGIN_S = 2.0  # a writer finishes this long before its lease ends: the store's clock counts whole seconds
 RELEASE_RETRY_S = 0.5  # how often a lock this process could not delete is tried again
 DEFAULT_STORE_THREADS = 16
+IDLE_THREAD_S = 30.0  # a call thread without a call this long ends
 
 log = logging.getLogger("kinserve.store")
 _UNAVAILABLE_CODES = {"SlowDown", "RequestTimeout", "ServiceUnavailable", "InternalError", "ConditionalRequestConflict"}
@@ -95,8 +96,8 @@ class CallTimedOut(StoreUnavailable):
 
 class CallPool:
     """Threads for object-store calls: at most ``size`` calls at once, a call its caller stopped waiting for
-    counted until it returns (a Python thread cannot be cancelled). Daemon threads, started as needed: a call
-    that hangs does not hold up the process's exit."""
+    counted until it returns (a Python thread cannot be cancelled). Daemon threads, started as needed and ended
+    after IDLE_THREAD_S without a call: a call that hangs does not hold up the process's exit."""
 
     def __init__(self, size: int) -> None:
         self.size = size
@@ -124,7 +125,16 @@ class CallPool:
 
     def _work(self) -> None:
         while True:
-            self._one(*self._jobs.get())  # in a function of its own: an idle thread keeps no answer alive
+            try:
+                item = self._jobs.get(timeout=IDLE_THREAD_S)
+            except queue.Empty:
+                with self._lock:
+                    if self._threads > self._busy:  # a thread for each call in flight stays
+                        self._threads -= 1
+                        return
+                continue
+            self._one(*item)
+            del item  # an idle thread keeps no call alive
 
     def _one(self, future: Future[Any], job: Callable[[], Any]) -> None:
         try:

@@ -76,11 +76,14 @@ def servers(weed: SeaweedFS, tmp_path_factory: pytest.TempPathFactory) -> Iterat
         yield a, b, front
 
 
-def timed(method: str, url: str, **kw: Any) -> tuple[int | None, float, httpx.Response | None]:
+CLIENT = httpx.Client(timeout=10, limits=httpx.Limits(max_connections=64))  # made once: a client costs ~20 ms of CPU
+
+
+def timed(method: str, url: str, client: httpx.Client = CLIENT, **kw: Any) -> tuple[int | None, float, httpx.Response | None]:
     """(status, seconds, answer) of one request; status None when it did not answer within 10 s."""
     start = time.monotonic()
     try:
-        r = httpx.request(method, url, timeout=10, **kw)
+        r = client.request(method, url, **kw)
     except httpx.TimeoutException:
         return None, time.monotonic() - start, None
     return r.status_code, time.monotonic() - start, r
@@ -129,9 +132,10 @@ def test_a_store_answering_byte_by_byte_holds_at_most_the_store_threads_and_no_r
         with ThreadPoolExecutor(45) as pool:
             lookups = [pool.submit(timed, "GET", f"{a.url}/robots/dh-{k:016x}") for k in range(45)]  # 45 unknown robots
             time.sleep(0.5)  # every lookup waits on (or was refused by) the dripping store
-            builtin = timed("POST", f"{a.url}/robots/puma560/fk", json={"q": [0.1] * 6})  # its first use: built now
-            mesh = timed("GET", f"{a.url}/robots/ur5/meshes/{MESH}")
-            health = timed("GET", f"{a.url}/health")
+            with httpx.Client(timeout=10) as other:  # connections of their own
+                builtin = timed("POST", f"{a.url}/robots/puma560/fk", json={"q": [0.1] * 6}, client=other)  # first use: built now
+                mesh = timed("GET", f"{a.url}/robots/ur5/meshes/{MESH}", client=other)
+                health = timed("GET", f"{a.url}/health", client=other)
             answers = [f.result() for f in lookups]
     finally:
         front.drip = 0.0
