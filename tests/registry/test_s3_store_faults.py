@@ -193,22 +193,22 @@ def test_a_writer_whose_lock_was_taken_over_stores_nothing_and_leaves_the_new_lo
 def test_two_writers_racing_with_slow_calls_and_a_paged_listing_never_exceed_max_robots(
     weed: SeaweedFS, proxy: StoreProxy, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Writer A's calls take 0.15 s or more each and its count pages through the records one key per page, so it
-    holds the lock for about 18 s, over 12 × its 0.8 s call deadline + 5 s; writer B's calls are fast and it
+    """Writer A's calls take 0.1 s or more each and its count pages through the records one key per page, so it
+    holds the lock for about 13 s, over 12 × its 0.5 s call deadline + 5 s; writer B's calls are fast and it
     keeps trying while A holds the lock."""
     for name in ("AWS_ACCESS_KEY_ID", "AWS_SECRET_ACCESS_KEY", "AWS_DEFAULT_REGION"):
         monkeypatch.setenv(name, weed.env[name])
     monkeypatch.setattr(S3Store, "page_size", 1)
-    prefix, limit = f"t-{uuid.uuid4().hex[:10]}", 110
+    prefix, limit = f"t-{uuid.uuid4().hex[:10]}", 120
     client = weed.client()
     for k in range(1, limit):  # one short of the limit; B's record sorts first, A's last
         client.put_object(
             Bucket=BUCKET, Key=f"{prefix}/robots/dh-{k:016x}.json", Body=json.dumps(record(f"dh-{k:016x}")).encode()
         )
-    settings = {"store_timeout": 0.8, "max_robots": limit}
+    settings = {"store_timeout": 0.5, "max_robots": limit}
     slow = store_for(proxy.endpoint, prefix, **settings)
     fast = store_for(weed.endpoint, prefix, **settings)
-    proxy.delay = 0.15
+    proxy.delay = 0.1
 
     def write(store: S3Store, robot_id: str, after: float) -> str:
         time.sleep(after)
