@@ -84,6 +84,10 @@ def main(argv: list[str] | None = None) -> None:
         timeout_graceful_shutdown=5,
         http=PROTOCOL_PATH,  # httptools + head size limit, head/body deadlines, connection cap (app/server.py)
         timeout_keep_alive=settings.keepalive_timeout,
+        # asyncio's loop, not uvloop: libuv accepts one connection per loop turn, so under load new connections
+        # waited seconds behind attackers' (a fresh /health p99 of 4.9 s under bench/load.py --attack, 0.38 s
+        # with asyncio, which accepts every waiting connection each turn), and bench/bench.py measured no loss
+        loop="asyncio",
     )
 
 

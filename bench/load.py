@@ -20,7 +20,7 @@ request again and again and expecting a 4xx, and the attacks that only harm
 many at once: 100 connections that ask a 64-joint chain's Jacobian at 6 000
 configurations (a 49 MB answer) and never read it, 8 clients sending 13 MB
 ``/fk`` bodies, 4 clients sending ``/ik`` batches of 10 000 targets (413), 2
-connections sending HEAD after HEAD, and a ``/health`` prober. It reports the
+connections sending HEAD after HEAD; a ``/health`` prober runs in a process of its own. It reports the
 well-behaved clients' p50/p99, the statuses each attack got, the 5xx total
 (must be 0; a 503 with ``Retry-After`` is a budget answering, not counted),
 ``/health``'s p99 (must stay under 250 ms) and the server's peak RSS (must
@@ -152,7 +152,8 @@ def repeat_attack(port: int, path: str, body: bytes, content_type: str, until: f
             conn.request("POST", path, body, {"content-type": content_type})
             response = conn.getresponse()
             answer = response.read()
-            statuses[str(response.status)] += 1
+            retry = response.status == 503 and response.getheader("retry-after") is not None
+            statuses["503 retry-after" if retry else str(response.status)] += 1
             if path == "/robots" and response.status < 300:  # unload it, so the next upload does the work again
                 robot_id = orjson.loads(answer)["id"]
                 conn.request("DELETE", f"/robots/{robot_id}")
@@ -195,7 +196,6 @@ def attackers(port: int, seconds: float, chain64_id: str, only: str, out: multip
     readers: list[SlowReaderReport] = []
     posts: dict[str, list[Counter[str]]] = {}
     heads: list[Counter[str]] = []
-    health: list[tuple[list[float], Counter[str]]] = []
     for name, (path, body) in sums.items():
         if only and not any(w in name for w in only.split(",")):
             continue
@@ -206,7 +206,6 @@ def attackers(port: int, seconds: float, chain64_id: str, only: str, out: multip
         for _ in range(8 if name.startswith("big bodies") else 4):
             threads.append(threading.Thread(target=lambda n=name, p=path, b=body: posts[n].append(repeat_posts(port, p, b, until))))
     threads += [threading.Thread(target=lambda: heads.append(head_flood(port, until))) for _ in range(2)]
-    threads.append(threading.Thread(target=lambda: health.append(probe_health(port, until))))
     threads.append(threading.Thread(target=reporter, daemon=True))
     for t in threads:
         t.start()
@@ -218,13 +217,6 @@ def attackers(port: int, seconds: float, chain64_id: str, only: str, out: multip
     for name, counters in posts.items():
         summary[name] = {"statuses": dict(sum(counters, Counter()))}
     summary["head flood"] = {"statuses": dict(sum(heads, Counter()))}
-    for latencies, statuses in health:
-        summary["health probe"] = {
-            "statuses": dict(statuses),
-            "p50_ms": round(float(np.percentile(latencies, 50)) * 1e3, 1) if latencies else None,
-            "p99_ms": round(float(np.percentile(latencies, 99)) * 1e3, 1) if latencies else None,
-            "max_ms": round(max(latencies) * 1e3, 1) if latencies else None,
-        }
     for report in loris:
         closed = report.closed_after
         summary["slowloris"] = {
@@ -235,6 +227,30 @@ def attackers(port: int, seconds: float, chain64_id: str, only: str, out: multip
         }
     summary.update(results)
     out.put(("done", summary))
+
+
+def prober(port: int, seconds: float, out: multiprocessing.Queue) -> None:
+    """``GET /health`` every 20 ms for ``seconds``, in a process of its own (a thread beside the attackers or the
+    clients would time their GIL too); its latencies' summary on ``out``."""
+    latencies, statuses = probe_health(port, time.monotonic() + seconds)
+    percentile = lambda p: round(float(np.percentile(latencies, p)) * 1e3, 1) if latencies else None  # noqa: E731
+    out.put({"statuses": dict(statuses), "p50_ms": percentile(50), "p99_ms": percentile(99), "max_ms": percentile(100)})
+
+
+@contextmanager
+def probing(port: int, seconds: float, into: dict) -> Iterator[None]:
+    """Run :func:`prober` for ``seconds`` beside the block; its summary lands in ``into["health probe"]``."""
+    out: multiprocessing.Queue = multiprocessing.get_context("spawn").Queue()
+    process = multiprocessing.get_context("spawn").Process(target=prober, args=(port, seconds, out))
+    process.start()
+    try:
+        yield
+    finally:
+        try:
+            into["health probe"] = out.get(timeout=seconds + 60)
+        except queue.Empty:
+            into["health probe"] = {}
+        process.join(timeout=10)
 
 
 class AttackResults:
@@ -351,8 +367,12 @@ def main() -> None:
 
         sampler = threading.Thread(target=sample)
         alone: list = []
+        health_alone: dict = {}
+        port = int(server.url.rsplit(":", 1)[1])
         if args.attack:  # the same load without attackers first, for its p99 beside the attacked one
-            run(server.url, requests, args.clients, min(args.seconds, 10.0), alone)
+            seconds = min(args.seconds, 10.0)
+            with probing(port, seconds, health_alone):
+                run(server.url, requests, args.clients, seconds, alone)
         rss_before = rss_kib(server.pid)
         attack = None
         drain: AttackResults | None = None
@@ -361,7 +381,6 @@ def main() -> None:
             chain.request("POST", "/robots", orjson.dumps(CHAIN64), {"content-type": "application/json"})
             chain64_id = orjson.loads(chain.getresponse().read())["id"]
             out: multiprocessing.Queue = multiprocessing.get_context("spawn").Queue()
-            port = int(server.url.rsplit(":", 1)[1])
             attack = multiprocessing.get_context("spawn").Process(
                 target=attackers, args=(port, args.seconds, chain64_id, args.attacks, out)
             )
@@ -369,7 +388,9 @@ def main() -> None:
             drain = AttackResults(out, attack, killed)
         sampler.start()
         sink: list = []
-        elapsed = run(server.url, requests, args.clients, args.seconds, sink)
+        health_attacked: dict = {}
+        with probing(port, args.seconds, health_attacked) if args.attack else nullcontext():
+            elapsed = run(server.url, requests, args.clients, args.seconds, sink)
         attack_report = drain.result() if drain is not None else {}
         in_flight = drain.in_flight if drain is not None else []
         if attack is not None:
@@ -408,10 +429,11 @@ def main() -> None:
         )
         peak = max(samples, default=rss_after)
         alone_latencies = np.concatenate([np.array(lat) for lat, _ in alone if lat])
-        health = attack_report.get("health probe", {})
+        health = health_attacked.get("health probe", {})
         report |= {
             "p99_ms_without_attackers": round(float(np.percentile(alone_latencies, 99)) * 1e3, 2),
-            "health_p99_ms": health.get("p99_ms"),
+            "health": health,
+            "health_without_attackers": health_alone.get("health probe"),
             "health_p99_bound_ms": HEALTH_P99_BOUND_S * 1e3,
             "attacks": attack_report,
             "5xx": five,
