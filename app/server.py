@@ -62,6 +62,7 @@ COUNTED = (
     "503",
 )  # what the guard did, logged every REPORT_EVERY s
 REPORT_EVERY = 10.0
+WRITE_BUFFER_HIGH = 2 << 20  # bytes a connection buffers before writing pauses (asyncio: 64 KiB)
 _IDLE, _HEAD, _BODY, _APP = range(4)  # what a connection is waiting for: nothing yet, its head, its body, the app
 
 
@@ -191,6 +192,7 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
             transport.close()
             return
         super().connection_made(transport)
+        transport.set_write_buffer_limits(high=WRITE_BUFFER_HIGH)
         self._phase = _HEAD
         self._expires = self.loop.time() + self._limits.header_timeout
         watch.waiting[self] = None

@@ -53,7 +53,8 @@ class Observe:
         rid = request_id(scope)
         token = REQUEST_ID.set(rid)
         sent_method = scope["method"][:16]
-        sent_path = route_path(scope)  # read now: a mount rewrites root_path
+        logged = log.isEnabledFor(logging.INFO)
+        sent_path = route_path(scope) if logged else ""  # read now: a mount rewrites root_path
         method = sent_method if sent_method in METHODS else "other"
         status = 500  # if the app fails before it answers, the server answers 500
         header = (b"x-request-id", rid.encode("ascii"))
@@ -74,7 +75,7 @@ class Observe:
                 method = "other"
             REQUESTS.labels(method, route, str(status)).inc()
             LATENCY.labels(method, route).observe(elapsed)
-            if log.isEnabledFor(logging.INFO):
+            if logged:
                 path = sent_path[:200].encode("unicode_escape").decode("ascii")  # a %0A forges no log line
                 log.info(
                     "%s %s %d %.1f ms",

@@ -27,7 +27,7 @@ from .budget import Reservation
 
 NPY = "application/x-npy"
 SEND_PIECE = 1 << 20  # bytes of a big body handed to the connection at once
-SENT_AT_ONCE = 1 << 16  # bytes: a body up to this size is sent in one message (uvicorn's write buffer high-water mark)
+SENT_AT_ONCE = 1 << 16  # bytes: a body up to this size is sent in one message
 
 
 def _default(obj: Any) -> Any:
@@ -47,9 +47,9 @@ class NumpyJSONResponse(Response):
 
 class AnswerResponse(Response):
     """A compute answer's response. A body over ``SENT_AT_ONCE`` is sent as views of ``SEND_PIECE`` bytes and
-    an empty last message: the server hands each piece to the connection once the one before has drained to
-    its client (uvicorn awaits the write buffer's low-water mark before each message), so when the last message
-    returns, at most ``SENT_AT_ONCE`` bytes of the answer are still unsent, or the connection is gone. Then the
+    an empty last message: uvicorn hands a message to the connection only while its write buffer is under the
+    high-water mark (:data:`app.server.WRITE_BUFFER_HIGH`, 2 MiB), else once it has drained to a quarter of it,
+    so when the last message returns, at most that much of the answer is still unsent, or the connection is gone. Then the
     answer's :attr:`reservation` is released, however the sending ended."""
 
     reservation: Reservation | None = None
