@@ -72,6 +72,8 @@ def test_the_memory_limit_covers_the_memory_model() -> None:
     assert config["KINSERVE_WORKERS"] == "1"
     worst = 200 + int(config["KINSERVE_MODEL_CACHE_BYTES"]) / MIB + int(config["KINSERVE_COMPUTE_THREADS"]) * int(config["KINSERVE_MAX_WORK_BYTES"]) / MIB
     worst += int(config["KINSERVE_MAX_PENDING_ANSWER_BYTES"]) / MIB  # answers admitted and not yet sent
+    worst += int(config["KINSERVE_MAX_PENDING_BODY_BYTES"]) / MIB  # big bodies received and not yet answered
+    worst += 150 * int(config["KINSERVE_BODY_PARSERS"]) + 150 * int(config["KINSERVE_IK_PROCESSES"])  # worker processes
     assert worst <= _mib(resources["limits"]["memory"]) - 128
     assert _mib(resources["requests"]["memory"]) >= 200 + int(config["KINSERVE_MODEL_CACHE_BYTES"]) / MIB
     assert kinds["HorizontalPodAutoscaler"]["spec"]["metrics"][0]["resource"]["name"] == "cpu"
