@@ -11,8 +11,10 @@ import io
 import select
 import selectors
 import socket
+import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -126,6 +128,26 @@ def slowloris(port: int, connections: int, until: float, byte_every: float = 1.0
             sock.close()
         sel.close()
     return report
+
+
+def probe_until(
+    port: int, stop: threading.Event, latencies: list[float], every: float = 0.02, each: Callable[[], None] | None = None
+) -> None:
+    """A well-behaved client until ``stop`` is set: ``GET /health`` on a fresh connection every ``every`` s, each
+    latency appended to ``latencies`` (s; a failure counts as 99 s), then ``each()`` if given."""
+    while not stop.is_set():
+        t = time.perf_counter()
+        try:
+            conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+            conn.request("GET", "/health")
+            ok = conn.getresponse().status == 200
+            conn.close()
+        except (OSError, http.client.HTTPException):
+            ok = False
+        latencies.append(time.perf_counter() - t if ok else 99.0)
+        if each is not None:
+            each()
+        stop.wait(every)
 
 
 def probe_health(port: int, until: float, every: float = 0.02) -> tuple[list[float], Counter[str]]:

@@ -9,14 +9,13 @@ from __future__ import annotations
 
 import http.client
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import orjson
 import pytest
 
-from .attacks import CHAIN64, request_attacks
+from .attacks import CHAIN64, probe_until, request_attacks
 from .live import LiveServer, live_server, rss_kib
 
 RSS_BOUND_KIB = 1_500_000  # far below what any of these did before (2–24 GB), far above the idle ~250 MB
@@ -42,21 +41,6 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[LiveServe
         yield srv, chain64
 
 
-def probe(port: int, stop: threading.Event, worst: list[float]) -> None:
-    """/health every 20 ms on fresh connections; the slowest answer (a failure counts as 99 s)."""
-    while not stop.is_set():
-        t = time.perf_counter()
-        try:
-            conn = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
-            conn.request("GET", "/health")
-            ok = conn.getresponse().status == 200
-            conn.close()
-        except (OSError, http.client.HTTPException):
-            ok = False
-        worst.append(time.perf_counter() - t if ok else 99.0)
-        stop.wait(0.02)
-
-
 @pytest.mark.parametrize("name", sorted(EXPECTED))
 def test_attack_is_refused_while_health_answers(server: tuple[LiveServer, str], name: str) -> None:
     srv, chain64 = server
@@ -64,7 +48,7 @@ def test_attack_is_refused_while_health_answers(server: tuple[LiveServer, str], 
     path, body, content_type = request_attacks(chain64)[name]
     status, words = EXPECTED[name]
     stop, times = threading.Event(), []  # type: ignore[var-annotated]
-    prober = threading.Thread(target=probe, args=(port, stop, times))
+    prober = threading.Thread(target=probe_until, args=(port, stop, times))
     prober.start()
     try:
         for _ in range(3):

@@ -20,7 +20,7 @@ import numpy as np
 import orjson
 import pytest
 
-from ..attacks import CHAIN64
+from ..attacks import CHAIN64, probe_until
 from ..live import LiveServer, live_server, rss_kib
 
 ATTACKERS = 24
@@ -110,21 +110,10 @@ def test_answers_never_read_are_refused_over_the_budget_and_closed_below_the_sen
     health: list[float] = []
     peak = [rss_before]
 
-    def probe() -> None:
-        while not stop.is_set():
-            began = time.perf_counter()
-            try:
-                conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
-                conn.request("GET", "/health")
-                ok = conn.getresponse().status == 200
-                conn.close()
-            except (OSError, http.client.HTTPException):
-                ok = False
-            health.append(time.perf_counter() - began if ok else 99.0)
-            peak[0] = max(peak[0], rss_kib(srv.pid))
-            stop.wait(0.05)
+    def sample_rss() -> None:
+        peak[0] = max(peak[0], rss_kib(srv.pid))
 
-    prober = threading.Thread(target=probe)
+    prober = threading.Thread(target=probe_until, args=(port, stop, health, 0.05, sample_rss))
     prober.start()
     attackers: list[socket.socket] = []
     try:
