@@ -27,21 +27,10 @@ from app.config import Settings
 from app.main import create_app
 
 from ..live import LiveServer, live_server
-from ..seaweed import BUCKET, SeaweedFS, need_weed, seaweedfs
+from ..seaweed import BUCKET, SeaweedFS
+from .conftest import dh
 
 TTL = 1.0  # KINSERVE_STORE_TTL of the servers here: how long a delete elsewhere may take to show
-
-
-def dh(k: int) -> dict:
-    """A distinct two-link planar arm per ``k`` (link lengths 1 + k/1000 and 0.5 m)."""
-    return {"name": f"arm{k}", "links": [{"a": 1 + k / 1000, "alpha": 0}, {"a": 0.5, "alpha": 0}]}
-
-
-@pytest.fixture(scope="module")
-def weed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SeaweedFS]:
-    binary = need_weed()
-    with seaweedfs(tmp_path_factory.mktemp("seaweedfs"), binary) as store:
-        yield store
 
 
 @pytest.fixture

@@ -28,23 +28,12 @@ from app.errors import KinserveError, StoreFull
 from app.registry.s3store import S3Store
 
 from ..live import LiveServer, live_server
-from ..seaweed import BUCKET, SeaweedFS, StoreProxy, need_weed, seaweedfs
+from ..seaweed import BUCKET, SeaweedFS, StoreProxy
+from .conftest import dh
 
 TIMEOUT = 2.0  # KINSERVE_STORE_TIMEOUT of the servers here, s
 THREADS = 4  # KINSERVE_STORE_THREADS of the servers here
 MESH = "example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"
-
-
-def dh(k: int) -> dict:
-    """A distinct two-link planar arm per ``k`` (link lengths 1 + k/1000 and 0.5 m)."""
-    return {"name": f"arm{k}", "links": [{"a": 1 + k / 1000, "alpha": 0}, {"a": 0.5, "alpha": 0}]}
-
-
-@pytest.fixture(scope="module")
-def weed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SeaweedFS]:
-    binary = need_weed()
-    with seaweedfs(tmp_path_factory.mktemp("seaweedfs"), binary) as store:
-        yield store
 
 
 @pytest.fixture
