@@ -2,7 +2,7 @@
 
 A bounded number of examples per operation, every default check (no server
 error, documented status codes, content types, headers and response schemas,
-invalid data rejected) except ``positive_data_acceptance``: a body can fit the
+invalid data rejected, with 413 counted as a rejection) except ``positive_data_acceptance``: a body can fit the
 JSON Schema and still be refused with 422 for what a schema cannot say (a `q`
 whose length is not the robot's DoF, a frame the robot lacks, a rotation that
 is not orthonormal). Robot ids are pinned to a built-in so the compute
@@ -25,6 +25,7 @@ schemathesis = pytest.importorskip("schemathesis")
 from hypothesis import HealthCheck, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from hypothesis.extra import numpy as hnp  # noqa: E402
+from schemathesis.config import SchemathesisConfig  # noqa: E402
 
 from app.config import Settings  # noqa: E402
 from app.main import create_app  # noqa: E402
@@ -47,7 +48,12 @@ schemathesis.openapi.media_type(
 )
 
 app = create_app(Settings(data_dir=Path(tempfile.mkdtemp(prefix="kinserve-fuzz-"))))
-schema = schemathesis.openapi.from_asgi("/openapi.json", app)
+# Invalid data must be refused with one of schemathesis' usual statuses, or 413: a request's cost is checked from
+# its counts before the rest of it is validated (an IK batch's from len(targets), max_iterations and restarts), so
+# an invalid request that is also too costly answers 413, the limit, first.
+REJECTED = ["400", "401", "403", "404", "405", "406", "409", "413", "415", "422", "428", "429", "5xx"]
+CONFIG = SchemathesisConfig.from_dict({"checks": {"negative_data_rejection": {"expected-statuses": REJECTED}}})
+schema = schemathesis.openapi.from_asgi("/openapi.json", app, config=CONFIG)
 DYNAMICS = {"inverse-dynamics", "mass-matrix", "dynamics-terms", "forward-dynamics"}
 
 
