@@ -7,6 +7,7 @@ import os
 
 import uvicorn
 
+from .api.workers import start_forkserver
 from .config import get_settings
 from .logs import log_config
 from .server import PROTOCOL_PATH, raise_nofile_limit
@@ -72,6 +73,8 @@ def main(argv: list[str] | None = None) -> None:
     os.environ["KINSERVE_DATA_DIR"] = os.path.abspath(args.data_dir)
     os.environ["KINSERVE_LOG_LEVEL"] = args.log_level
     raise_nofile_limit()  # inherited by worker processes; the connection cap stays at most half of it
+    if args.workers == 1 and (settings.body_parsers or settings.ik_processes):
+        start_forkserver()  # its imports run beside the server's own, so startup waits less for the parse workers
     uvicorn.run(
         "app.main:create_app",
         factory=True,

@@ -10,6 +10,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
 
+import anyio
 import pinocchio as pin
 from fastapi import Depends, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -38,6 +39,7 @@ from .registry.registry import Registry, record_bytes
 from .registry.store import open_store
 from .registry.urdf import UrdfLimits
 
+PARSERS_START_SECONDS = 30.0  # longest startup waits for the parse worker processes (then they start in the background)
 WEB_DIR = Path(__file__).resolve().parent / "web"  # the page at / (a client of the public endpoints)
 
 DESCRIPTION = """
@@ -124,7 +126,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         logging.getLogger("kinserve").setLevel(settings.log_level.upper())
         tune_gc()
-        app.state.parse_processes.start()  # in the background, so it is ready before the first big body
+        # before the first request: ready for the first big body, and the process tree (and its memory) complete
+        await anyio.to_thread.run_sync(app.state.parse_processes.start, PARSERS_START_SECONDS)
         yield
 
     app = FastAPI(

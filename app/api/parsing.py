@@ -5,9 +5,9 @@ joints): in a thread, such a parse still stops the event loop, and ``/health``, 
 ``KINSERVE_INLINE_BODY_BYTES`` is parsed, checked at the door (:func:`app.api.bodies.door`) and validated in
 one of ``KINSERVE_BODY_PARSERS`` worker processes (:class:`app.api.workers.WorkerProcesses`), which answers the
 validated body without its joint values and those values as one (B, dof) array: taking them back costs the
-server a copy. Errors (413, 422) come back as they were raised, a 422's inputs as their text (:mod:`app.api.echo`). The pool starts with the app (in the
-background); until it is ready, or once it has failed, a big body is parsed in a thread instead, one at a time
-(:func:`app.api.offload.read_body`).
+server a copy. Errors (413, 422) come back as they were raised, a 422's inputs as their text (:mod:`app.api.echo`). The pool starts with the app (startup
+waits for it, up to 30 s: ``app.main.PARSERS_START_SECONDS``); until it is ready, or once it has failed, a big body is parsed
+in a thread instead, one at a time (:func:`app.api.offload.read_body`).
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Worker processes for work that would hold the server's GIL too long: IK batches (:mod:`app.api.parallel`) and
 big JSON bodies (:mod:`app.api.parsing`).
 
-A :class:`WorkerProcesses` pool starts on first use (or :meth:`~WorkerProcesses.start`), in the background (the
-request that asked, and any while it starts, do the work in their own thread), from a clean forkserver process, never forked from the threaded
+A :class:`WorkerProcesses` pool starts on first use, in the background (the request that asked, and any while
+it starts, do the work in their own thread), or when :meth:`~WorkerProcesses.start` asks, from a clean forkserver process, never forked from the threaded
 server. A worker exits within ``WATCH_SECONDS`` of its server's death. A pool whose worker fails or hangs is
 given up and made again on a later use.
 """
@@ -15,6 +15,7 @@ import os
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import forkserver
 from pathlib import Path
 
 START_SECONDS = 60.0  # longest a worker may take to start (import Pinocchio) before the pool is given up
@@ -22,6 +23,14 @@ WATCH_SECONDS = 1.0  # how often a worker checks that its server is still there
 PRELOAD = ["app.api.parallel", "app.api.parsing"]  # what the forkserver imports once, for every worker it forks
 
 log = logging.getLogger("kinserve")
+
+
+def start_forkserver() -> None:
+    """Start this process's forkserver now, importing ``PRELOAD`` in the background, so that a pool made later
+    (the server's, while it starts) forks its workers at once."""
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(PRELOAD)
+    forkserver.ensure_running()
 
 
 class WorkerProcesses:
@@ -35,9 +44,15 @@ class WorkerProcesses:
         self._pool: ProcessPoolExecutor | None = None
         self._ready = threading.Event()
 
-    def start(self) -> None:
-        """Start the workers in the background now, rather than on first use."""
+    def start(self, wait_seconds: float = 0.0) -> bool:
+        """Start the workers now rather than on first use, and wait up to ``wait_seconds`` for them; whether they
+        are ready (False at once when there are none, or once starting them has failed)."""
         self._started()
+        deadline = time.monotonic() + wait_seconds
+        while not self._ready.wait(0.05):
+            if self._pool is None or time.monotonic() >= deadline:
+                return False
+        return True
 
     def shutdown(self) -> None:
         """Stop the workers (tests; a server's shared pool stops when the process exits): work not started is
