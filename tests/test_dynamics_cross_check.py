@@ -26,7 +26,7 @@ N_CONFIGS = 20  # ≥ queries.PARALLEL_MIN_BATCH: the batched RNEA path runs too
 N_REFERENCE_EXTRA = 4  # of them compared with the reference on ERD_EXTRA robots
 # Robots whose mass matrix is singular: a movable joint carries no mass (romeo_laas_small's l_/r_gripper_joint),
 # so q̈ is undefined and forward dynamics answers a 422 naming those joints instead.
-SINGULAR_M = {"romeo_laas_small": ("l_gripper_joint", "r_gripper_joint")}
+SINGULAR_M = {"romeo_laas_small": ("l_gripper_joint", "r_gripper_joint"), "romeo": ("LHand", "RHand", "LThumb1", "RThumb3")}
 TOL = 1e-9
 G = np.array([0.0, 0.0, -9.81])
 DYNAMIC = [n for n in BUILTINS if builtin(n).has_inertia]

@@ -62,6 +62,7 @@ _JOINT_NUMBERS = {  # the numbers urdfdom reads from a joint's elements, besides
     "safety_controller": ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"),
     "calibration": ("rising", "falling"),
 }
+BUILD_NAME = "kinserve-build-order-"  # joints renamed so while Pinocchio builds them (see _named_in_order)
 _MAX_DOUBLE = repr(sys.float_info.max)  # the largest number urdfdom reads ("inf" it does not)
 _REFUSED_DTD = (
     "URDF never needs a document type declaration (<!DOCTYPE or <!ENTITY), and it is refused "
@@ -313,8 +314,10 @@ def _finite(values: np.ndarray | list[float] | None, what: str) -> None:
         raise InvalidRobot(f"urdf: {what} must be finite numbers; got {arr.tolist()}")
 
 
-def _check_structure(robot: yourdfpy.Robot) -> None:
-    """What a kinematic tree needs and yourdfpy does not check."""
+def _check_structure(robot: yourdfpy.Robot) -> dict[str, int]:
+    """What a kinematic tree needs and yourdfpy does not check; the order to build its joints in (joint name →
+    position): Pinocchio's, depth first from the root link with siblings by joint name, except that a sibling
+    whose subtree holds a mimic joint's leader goes before the one holding the mimic joint."""
     link_names = [link.name for link in robot.links]
     joint_names = [joint.name for joint in robot.joints]
     for kind, names in (("link", link_names), ("joint", joint_names)):
@@ -360,11 +363,12 @@ def _check_structure(robot: yourdfpy.Robot) -> None:
     children: dict[str, list[yourdfpy.Joint]] = {}
     for joint in sorted(robot.joints, key=lambda j: j.name):  # urdfdom's order: siblings by joint name
         children.setdefault(joint.parent, []).append(joint)
-    order = _build_order(roots[0], children)  # joints in the depth-first order Pinocchio builds them
-    if len(order) != len(robot.joints):  # the single root must reach every link: no cycles among the rest
-        node = next(j.child for j in robot.joints if j.name not in order)
+    reached = _build_order(roots[0], children, {})
+    if len(reached) != len(robot.joints):  # the single root must reach every link: no cycles among the rest
+        node = next(j.child for j in robot.joints if j.name not in reached)
         raise InvalidRobot(f"urdf: the joints form a cycle through link {node!r}; a URDF is a tree")
-    _check_mimics(robot.joints, order)
+    _check_mimics(robot.joints)
+    order = _build_order(roots[0], children, _sibling_precedence(robot.joints, roots[0], children))
     for link in robot.links:
         if link.inertial is not None:
             _finite(link.inertial.origin, f"link {link.name!r} inertial origin")
@@ -372,23 +376,75 @@ def _check_structure(robot: yourdfpy.Robot) -> None:
             _finite(link.inertial.inertia, f"link {link.name!r} inertia")
             if (link.inertial.mass or 0.0) < 0:
                 raise InvalidRobot(f"urdf: link {link.name!r} has mass {link.inertial.mass}; a mass is ≥ 0 kg")
-
-
-def _build_order(root: str, children: dict[str, list[yourdfpy.Joint]]) -> dict[str, int]:
-    """Joint name → position in Pinocchio's depth-first build order from the root link."""
-    order: dict[str, int] = {}
-    stack = list(reversed(children.get(root, [])))
-    while stack:
-        joint = stack.pop()
-        order[joint.name] = len(order)
-        stack.extend(reversed(children.get(joint.child, [])))
     return order
 
 
-def _check_mimics(joints: list[yourdfpy.Joint], order: dict[str, int]) -> None:
-    """Mimic joints Pinocchio can build: a movable target, not itself a mimic (no chains or cycles), built
-    before the mimic joint (continuous ones are built by angle, :func:`_continuous_by_angle`, so any pair of
-    revolute and continuous joints is one)."""
+def _build_order(root: str, children: dict[str, list[yourdfpy.Joint]], before: dict[str, set[str]]) -> dict[str, int]:
+    """Joint name → position in a depth-first build order from the root link: siblings by joint name, except that
+    a sibling goes after those that ``before`` names for it. Raises if ``before`` orders some siblings in a cycle."""
+    order: dict[str, int] = {}
+    stack = list(reversed(_siblings_in_order(root, children.get(root, []), before)))
+    while stack:
+        joint = stack.pop()
+        order[joint.name] = len(order)
+        stack.extend(reversed(_siblings_in_order(joint.child, children.get(joint.child, []), before)))
+    return order
+
+
+def _siblings_in_order(link: str, siblings: list[yourdfpy.Joint], before: dict[str, set[str]]) -> list[yourdfpy.Joint]:
+    """``siblings`` (by joint name) reordered so that each comes after those ``before`` names for it."""
+    names = {j.name for j in siblings}
+    waiting = {j.name: before.get(j.name, set()) & names for j in siblings}
+    if not any(waiting.values()):
+        return siblings
+    out: list[yourdfpy.Joint] = []
+    while waiting:
+        ready = next((j for j in siblings if j.name in waiting and not waiting[j.name]), None)
+        if ready is None:
+            stuck = sorted(waiting)
+            raise InvalidRobot(
+                f"urdf: the mimic joints below link {link!r} need each of the branches starting at joints "
+                f"{', '.join(map(repr, stuck[:6]))} built before another (a leader before its mimic joints), "
+                "which no build order can do"
+            )
+        out.append(ready)
+        del waiting[ready.name]
+        for names_left in waiting.values():
+            names_left.discard(ready.name)
+    return out
+
+
+def _sibling_precedence(joints: list[yourdfpy.Joint], root: str, children: dict[str, list[yourdfpy.Joint]]) -> dict[str, set[str]]:
+    """Sibling joint → the siblings that must be built before it, so that every mimic joint's leader comes before
+    it (Pinocchio needs the leader's coordinate first): the branches holding the leader and the mimic joint meet
+    at a link, and there the leader's goes first. A leader above its mimic joint always comes first; one below
+    it never can (422)."""
+    path: dict[str, tuple[str, ...]] = {}  # joint → the joints from the root down to it
+    stack: list[tuple[yourdfpy.Joint, tuple[str, ...]]] = [(j, ()) for j in children.get(root, [])]
+    while stack:
+        joint, above = stack.pop()
+        path[joint.name] = (*above, joint.name)
+        stack.extend((j, path[joint.name]) for j in children.get(joint.child, []))
+    before: dict[str, set[str]] = {}
+    for joint in joints:
+        if joint.mimic is None or joint.type == "fixed":
+            continue
+        follower, leader = path[joint.name], path[joint.mimic.joint]
+        if joint.name in leader:
+            raise InvalidRobot(
+                f"urdf: joint {joint.name!r} mimics {joint.mimic.joint!r}, which is below it in the tree; "
+                "a mimic joint needs its leader built first, so a leader must not move with its mimic joint"
+            )
+        if leader[-1] in follower:
+            continue  # the leader is above: depth first builds it first
+        split = next(i for i, (a, b) in enumerate(zip(follower, leader, strict=False)) if a != b)
+        before.setdefault(follower[split], set()).add(leader[split])
+    return before
+
+
+def _check_mimics(joints: list[yourdfpy.Joint]) -> None:
+    """Mimic joints Pinocchio can build: a movable target, not itself a mimic (no chains or cycles); continuous
+    ones are built by angle (:func:`_continuous_by_angle`), so any pair of revolute and continuous joints is one."""
     by_name = {j.name: j for j in joints}
     for joint in joints:
         if joint.mimic is None or joint.type == "fixed":
@@ -402,11 +458,6 @@ def _check_mimics(joints: list[yourdfpy.Joint], order: dict[str, int]) -> None:
             raise InvalidRobot(
                 f"{where} {target.name!r}, which is itself a mimic joint (of {target.mimic.joint!r}); "
                 "chains and cycles of mimic joints are not supported: mimic the joint that moves"
-            )
-        if order[target.name] > order[joint.name]:
-            raise InvalidRobot(
-                f"{where} {target.name!r}, which Pinocchio builds after it (depth first from the root link, "
-                "siblings in the order of their joint names); a mimic target must come first"
             )
 
 
@@ -475,6 +526,37 @@ def _mimic_joints(joints: list[yourdfpy.Joint]) -> tuple[MimicJoint, ...]:
     )
 
 
+def _named_in_order(root: etree._Element, order: dict[str, int]) -> dict[str, str]:
+    """Make Pinocchio build the joints in ``order``: when it is not Pinocchio's own (siblings by joint name), every
+    joint of ``root`` (and every mimic reference) is renamed ``BUILD_NAME`` + its position, which sorts siblings
+    so; the names given (new → old), to be put back on the model (:func:`_restore_names`)."""
+    joints = list(root.iterchildren("joint"))
+    siblings: dict[str | None, list[str]] = {}
+    for element in joints:
+        parent = element.find("parent")
+        siblings.setdefault(None if parent is None else parent.get("link"), []).append(element.get("name") or "")
+    if all(sorted(names) == sorted(names, key=order.__getitem__) for names in siblings.values()):
+        return {}
+    new = {name: f"{BUILD_NAME}{position:06d}" for name, position in order.items()}
+    for element in joints:
+        element.set("name", new[element.get("name") or ""])
+        mimic = element.find("mimic")
+        if mimic is not None and mimic.get("joint") in new:
+            mimic.set("joint", new[mimic.get("joint") or ""])
+    return {v: k for k, v in new.items()}
+
+
+def _restore_names(model: pin.Model, renamed: dict[str, str]) -> None:
+    """Give the joints, and their frames, of a model built by :func:`_named_in_order` their own names back."""
+    if not renamed:
+        return
+    for index, name in enumerate(model.names):
+        model.names[index] = renamed.get(name, name)
+    for frame in model.frames:
+        if frame.type in (pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT) and frame.name in renamed:
+            frame.name = renamed[frame.name]
+
+
 def pinocchio_reason(exc: Exception) -> str:
     """The 'message' and 'hint' of a Pinocchio exception, without C++ file paths and signatures."""
     lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
@@ -510,14 +592,19 @@ def build_urdf_robot(
     if not parsed.validate(validation_fn=lambda errors: not errors):
         reasons = "; ".join(str(e) for e in parsed._errors[:5])
         raise InvalidRobot(f"urdf failed yourdfpy validation: {reasons}")
-    _check_structure(parsed.robot)
+    order = _check_structure(parsed.robot)
     if not any(j.type != "fixed" for j in parsed.robot.joints):
         raise InvalidRobot("urdf has no movable joint (revolute, continuous or prismatic): there is nothing to move")
     continuous = _continuous_by_angle(root, parsed.robot.joints)
+    renamed = _named_in_order(root, order)
     try:
         model = pin.buildModelFromXML(etree.tostring(root, encoding="unicode"), mimic=True)
     except (RuntimeError, ValueError) as exc:
-        raise InvalidRobot(f"urdf was rejected by Pinocchio's URDF parser: {pinocchio_reason(exc)}") from None
+        reason = pinocchio_reason(exc)
+        for new, old in renamed.items():
+            reason = reason.replace(new, old)
+        raise InvalidRobot(f"urdf was rejected by Pinocchio's URDF parser: {reason}") from None
+    _restore_names(model, renamed)
     robot = Robot(
         model,
         name=name or parsed.robot.name,

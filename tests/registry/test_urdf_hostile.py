@@ -292,11 +292,11 @@ def mimic(**targets: str) -> str:
         (mimic(j2="j3"), ["joint 'j2' mimics 'j3'", "itself a mimic joint", "cycles"]),
         (mimic(j1="j2", j2="j1"), ["joint 'j1' mimics 'j2'", "itself a mimic joint", "cycles"]),
         (mimic(j1="j3"), ["joint 'j1' mimics 'j3'", "itself a mimic joint (of 'j2')", "chains"]),
-        (mimic(j1="j2"), ["joint 'j1' mimics 'j2'", "builds after it"]),
+        (mimic(j1="j2"), ["joint 'j1' mimics 'j2', which is below it"]),
         (MIMIC_URDF.replace('name="j2" type="revolute"', 'name="j2" type="fixed"'), ["mimics 'j2', which is fixed"]),
         (MIMIC_URDF.replace('<mimic joint="j2"', '<mimic joint="nope"'), ["joint 'j3' mimics unknown joint 'nope'"]),
     ],
-    ids=["self", "two-cycle", "cycle", "chain", "build-order", "fixed-target", "unknown"],
+    ids=["self", "two-cycle", "cycle", "chain", "leader-below", "fixed-target", "unknown"],
 )
 def test_bad_mimic_joints_are_refused_naming_the_joint(client: TestClient, text: str, words: list[str]) -> None:
     assert_refused(client, *timed(client.post, "/robots", json={"urdf": text}), 422, *words)
