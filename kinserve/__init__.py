@@ -1,6 +1,7 @@
 """kinserve's Python client: ``from kinserve import Client``.
 
-Depends only on httpx and numpy (it does not import the service). See :mod:`kinserve.client`.
+Depends only on httpx and numpy (it does not import the service; ``load_xacro`` needs the ``xacro`` extra). See
+:mod:`kinserve.client`.
 """
 
 from .client import NPY_MIN_BATCH, AsyncClient, AsyncRobot, Client, Robot
@@ -17,6 +18,7 @@ from .errors import (
     Unauthorized,
     Unavailable,
 )
+from .expand import XacroError, expand_xacro
 
 __all__ = [
     "NPY_MIN_BATCH",
@@ -35,4 +37,6 @@ __all__ = [
     "TooLarge",
     "Unauthorized",
     "Unavailable",
+    "XacroError",
+    "expand_xacro",
 ]

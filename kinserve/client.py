@@ -33,6 +33,7 @@ import httpx
 import numpy as np
 
 from .errors import error_for
+from .expand import expand_xacro
 
 NPY = "application/x-npy"
 NPY_MIN_BATCH = 32  # batch size from which .npy is faster end to end (bench/client_npy.py: at 32, 3.0 vs 3.6 ms)
@@ -616,6 +617,19 @@ class ClientPlans:
             request = Request("POST", "/robots/upload", files={"file": (path.name, path.read_bytes(), "application/xml")}, data=form)
         return (yield from self._loaded(request))
 
+    def _load_xacro(
+        self,
+        path: str | os.PathLike[str],
+        mappings: Mapping[str, str] | None = None,
+        package_dirs: Mapping[str, str | os.PathLike[str]] | None = None,
+        name: str | None = None,
+        tip_frame: str | None = None,
+    ) -> Plan[Any]:
+        """Expand a xacro file here (:func:`kinserve.expand.expand_xacro`: ``mappings`` are its ``name:=value``
+        arguments, ``package_dirs`` where each ``$(find pkg)`` is), then load the URDF it makes."""
+        urdf = expand_xacro(path, mappings, package_dirs)
+        return (yield from self._load_urdf(urdf, name, tip_frame))
+
     def _load_dh(self, table: Mapping[str, Any] | str | os.PathLike[str]) -> Plan[Any]:
         """Load a DH table: a dict ({"name", "convention", "links", "base"?, "tool"?}) or a path to its JSON file."""
         data = dict(table) if isinstance(table, Mapping) else json.loads(Path(table).read_text())
@@ -680,6 +694,7 @@ class Client(ClientPlans):
     robots = op(ClientPlans._robots)
     load_builtin = op(ClientPlans._load_builtin)
     load_urdf = op(ClientPlans._load_urdf)
+    load_xacro = op(ClientPlans._load_xacro)
     load_dh = op(ClientPlans._load_dh)
     delete = op(ClientPlans._delete)
     transform_twist = op(ClientPlans._transform_twist)
@@ -723,6 +738,7 @@ class AsyncClient(ClientPlans):
     robots = aop(ClientPlans._robots)
     load_builtin = aop(ClientPlans._load_builtin)
     load_urdf = aop(ClientPlans._load_urdf)
+    load_xacro = aop(ClientPlans._load_xacro)
     load_dh = aop(ClientPlans._load_dh)
     delete = aop(ClientPlans._delete)
     transform_twist = aop(ClientPlans._transform_twist)

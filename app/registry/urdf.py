@@ -62,6 +62,10 @@ _JOINT_NUMBERS = {  # the numbers urdfdom reads from a joint's elements, besides
     "safety_controller": ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"),
     "calibration": ("rising", "falling"),
 }
+_ROOT_TAG = re.compile(r"(?:\s|<\?.*?\?>|<!--.*?-->)*<robot(?=[\s/>])", re.DOTALL)  # the prolog, then the root's name
+_PREFIXED = re.compile(r"[<\s]/?([A-Za-z_][\w.-]*):[A-Za-z_]")  # a prefixed element or attribute name (or text like it)
+_MAX_UNDECLARED = 64  # undeclared prefixes declared for a document at most
+UNDECLARED_NAMESPACE = "urn:kinserve:undeclared:"  # + the prefix: where an undeclared prefix's names are put
 BUILD_NAME = "kinserve-build-order-"  # joints renamed so while Pinocchio builds them (see _named_in_order)
 _MAX_DOUBLE = repr(sys.float_info.max)  # the largest number urdfdom reads ("inf" it does not)
 _REFUSED_DTD = (
@@ -159,7 +163,13 @@ def _parse_xml(text: str) -> etree._Element:
     try:
         root = etree.fromstring(data, parser=parser)
     except etree.XMLSyntaxError as exc:
-        raise InvalidRobot(f"urdf is not well-formed XML: {exc}") from None
+        declared = _declare_prefixes(text, exc)
+        if declared is None:
+            raise InvalidRobot(f"urdf is not well-formed XML: {exc}") from None
+        try:
+            root = etree.fromstring(declared.encode("utf-8"), parser=parser)
+        except etree.XMLSyntaxError as again:
+            raise InvalidRobot(f"urdf is not well-formed XML: {again}") from None
     info = root.getroottree().docinfo
     if (
         info.internalDTD is not None
@@ -168,11 +178,51 @@ def _parse_xml(text: str) -> etree._Element:
         or next(root.iter(etree.Entity), None) is not None
     ):
         raise InvalidRobot(f"urdf carries a document type declaration or entity; {_REFUSED_DTD}")
+    xacro = _xacro(root)
+    if xacro is not None:
+        raise InvalidRobot(
+            f"urdf is a xacro file, not URDF ({xacro}); the service never runs xacro, which evaluates the file's "
+            "expressions: expand it first, on your machine (pip install xacro; xacro robot.urdf.xacro > robot.urdf), "
+            "or load it with kinserve's Client.load_xacro(path, mappings=..., package_dirs=...)"
+        )
     if root.tag != "robot":
         raise InvalidRobot(f"urdf: the root element must be <robot>; got <{root.tag}>")
     if not root.get("name"):
         raise InvalidRobot("urdf: <robot> needs a name attribute")
     return root
+
+
+def _xacro(root: etree._Element) -> str | None:
+    """What makes ``root`` a xacro document, with its line, or None: the xacro namespace (declared or not),
+    a ``<xacro:…>`` element or attribute, or a ``${…}`` / ``$(…)`` substitution in an attribute."""
+    for element in root.iter(etree.Element):
+        qname = etree.QName(element)
+        if element.prefix == "xacro" or "xacro" in (qname.namespace or ""):
+            return f"<xacro:{qname.localname}> at line {element.sourceline}"
+        for attr, value in element.attrib.items():
+            if "xacro" in (etree.QName(attr).namespace or ""):
+                return f"attribute xacro:{etree.QName(attr).localname} of <{qname.localname}> at line {element.sourceline}"
+            if "${" in value or "$(" in value:
+                return f"{value[:60]!r} in attribute {etree.QName(attr).localname!r} of <{qname.localname}> at line {element.sourceline}"
+    if any(prefix == "xacro" or "xacro" in (uri or "") for prefix, uri in root.nsmap.items()):
+        return "it declares the xacro namespace, xmlns:xacro"
+    return None
+
+
+def _declare_prefixes(text: str, error: etree.XMLSyntaxError) -> str | None:
+    """``text`` with a declaration on its root element for every namespace prefix it uses undeclared, when that is
+    why it did not parse (``<sensor:camera>`` in Gazebo extensions: urdfdom reads past them, and so does the
+    service, since it keeps only kinematic and inertial elements); else None."""
+    if not any(entry.type_name == "NS_ERR_UNDEFINED_NAMESPACE" for entry in error.error_log):
+        return None
+    root = _ROOT_TAG.match(text)
+    if root is None:
+        return None
+    used = set(_PREFIXED.findall(text)) - {"xml", "xmlns"}
+    declared = set(re.findall(r"xmlns:([A-Za-z_][\w.-]*)\s*=", text[root.end() : text.find(">", root.end())]))
+    missing = sorted(used - declared)[:_MAX_UNDECLARED]
+    declarations = "".join(f' xmlns:{prefix}="{UNDECLARED_NAMESPACE}{prefix}"' for prefix in missing)
+    return text[: root.end()] + declarations + text[root.end() :]
 
 
 def _words(text: str) -> list[str]:

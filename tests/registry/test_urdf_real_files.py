@@ -1,0 +1,70 @@
+"""Patterns of real URDF files that Pinocchio builds and the service now reads the same way.
+
+- Gazebo extensions with namespace prefixes the file never declares (`<sensor:camera>` in the Fetch robot's
+  URDF): urdfdom reads past them, and so does the service (they are not kinematics).
+- xacro documents, which the service refuses (422 naming what makes them xacro) rather than evaluate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from app.kinematics import queries
+from app.registry.urdf import build_urdf_robot
+
+TWO_JOINTS = """<?xml version="1.0"?>
+<!-- a comment that mentions <robot before the root -->
+<robot name="fetchlike"{declarations}>
+  <link name="base"/><link name="upper"/><link name="head"/>
+  <joint name="pan" type="revolute"><parent link="base"/><child link="upper"/><origin xyz="0 0 0.5"/>
+    <axis xyz="0 0 1"/><limit lower="-1.5" upper="1.5" effort="1" velocity="1"/></joint>
+  <joint name="tilt" type="revolute"><parent link="upper"/><child link="head"/><origin xyz="0.1 0 0.05"/>
+    <axis xyz="0 1 0"/><limit lower="-0.7" upper="1.2" effort="1" velocity="1"/></joint>
+  {extensions}
+</robot>"""
+GAZEBO = """<gazebo reference="head"><sensor:camera name="head_camera" gz:update_rate="15">
+    <sensor:image format="R8G8B8"/></sensor:camera><controller:gazebo_ros_camera/></gazebo>"""
+
+
+def head_pose(q: np.ndarray) -> np.ndarray:
+    """The head link in the world, by hand: Rz(pan) at 0.5 m up, then Ry(tilt) 0.1 m out and 0.05 m up."""
+    pan, tilt = q
+    Rz = np.array([[np.cos(pan), -np.sin(pan), 0], [np.sin(pan), np.cos(pan), 0], [0, 0, 1]])
+    Ry = np.array([[np.cos(tilt), 0, np.sin(tilt)], [0, 1, 0], [-np.sin(tilt), 0, np.cos(tilt)]])
+    T = np.eye(4)
+    T[:3, :3] = Rz @ Ry
+    T[:3, 3] = Rz @ np.array([0.1, 0, 0.05]) + np.array([0, 0, 0.5])
+    return T
+
+
+@pytest.mark.parametrize("declarations", ["", ' xmlns:gz="urn:example:gz"'], ids=["none-declared", "one-declared"])
+def test_undeclared_namespace_prefixes_in_extensions_are_read_past(declarations: str) -> None:
+    robot = build_urdf_robot(TWO_JOINTS.format(declarations=declarations, extensions=GAZEBO))
+    assert robot.joint_names == ["pan", "tilt"]
+    q = np.array([0.7, -0.4])
+    np.testing.assert_allclose(queries.frame_poses(robot, q[None], [robot.frame_id("head")])[0, 0], head_pose(q), rtol=0, atol=1e-12)
+
+
+def test_a_document_that_is_not_well_formed_is_still_refused(client: TestClient) -> None:
+    broken = TWO_JOINTS.format(declarations="", extensions=GAZEBO + "<sensor:open>")
+    answer = client.post("/robots", json={"urdf": broken})
+    assert answer.status_code == 422 and "not well-formed XML" in answer.json()["detail"], answer.text
+
+
+@pytest.mark.parametrize(
+    ("extensions", "words"),
+    [
+        ('<xacro:property name="r" value="0.1"/>', "<xacro:property> at line 9"),
+        ('<link name="tool"><visual><geometry><sphere radius="${r}"/></geometry></visual></link>', "'${r}' in attribute 'radius' of <sphere>"),
+        ('<link name="tool"><visual><geometry><mesh filename="$(find arm)/m.stl"/></geometry></visual></link>', "'$(find arm)/m.stl'"),
+    ],
+    ids=["element", "expression", "substitution"],
+)
+def test_xacro_is_refused_naming_what_makes_it_xacro(client: TestClient, extensions: str, words: str) -> None:
+    answer = client.post("/robots", json={"urdf": TWO_JOINTS.format(declarations="", extensions=extensions)})
+    assert answer.status_code == 422, answer.text
+    detail = answer.json()["detail"]
+    assert "is a xacro file" in detail and words in detail and "load_xacro" in detail, detail
+    assert client.get("/robots").json() == []
