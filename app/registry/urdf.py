@@ -193,8 +193,9 @@ def _parse_xml(text: str) -> etree._Element:
 
 
 def _xacro(root: etree._Element) -> str | None:
-    """What makes ``root`` a xacro document, with its line, or None: the xacro namespace (declared or not),
-    a ``<xacro:…>`` element or attribute, or a ``${…}`` / ``$(…)`` substitution in an attribute."""
+    """What makes ``root`` a xacro document, with its line, or None: a ``<xacro:…>`` element or attribute, or a
+    ``${…}`` / ``$(…)`` substitution in an attribute. (A declared ``xmlns:xacro`` alone is not: xacro's output
+    keeps it.)"""
     for element in root.iter(etree.Element):
         qname = etree.QName(element)
         if element.prefix == "xacro" or "xacro" in (qname.namespace or ""):
@@ -204,8 +205,6 @@ def _xacro(root: etree._Element) -> str | None:
                 return f"attribute xacro:{etree.QName(attr).localname} of <{qname.localname}> at line {element.sourceline}"
             if "${" in value or "$(" in value:
                 return f"{value[:60]!r} in attribute {etree.QName(attr).localname!r} of <{qname.localname}> at line {element.sourceline}"
-    if any(prefix == "xacro" or "xacro" in (uri or "") for prefix, uri in root.nsmap.items()):
-        return "it declares the xacro namespace, xmlns:xacro"
     return None
 
 
