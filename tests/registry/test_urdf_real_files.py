@@ -39,8 +39,13 @@ def head_pose(q: np.ndarray) -> np.ndarray:
     return T
 
 
-@pytest.mark.parametrize("declarations", ["", ' xmlns:gz="urn:example:gz"'], ids=["none-declared", "one-declared"])
+@pytest.mark.parametrize(
+    "declarations",
+    ["", ' xmlns:gz="urn:example:gz"', ' xmlns:xacro="http://www.ros.org/wiki/xacro"'],
+    ids=["none-declared", "one-declared", "xacro-output"],
+)
 def test_undeclared_namespace_prefixes_in_extensions_are_read_past(declarations: str) -> None:
+    """Also in xacro's output, which keeps the xmlns:xacro declaration (and is URDF, not xacro)."""
     robot = build_urdf_robot(TWO_JOINTS.format(declarations=declarations, extensions=GAZEBO))
     assert robot.joint_names == ["pan", "tilt"]
     q = np.array([0.7, -0.4])
