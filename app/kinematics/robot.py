@@ -202,7 +202,8 @@ class Robot:
         self.frame_parents = _frame_parents(model, self.frame_ids)
         if tip_frame is not None and tip_frame not in self.frame_ids:
             raise unknown("tip_frame", tip_frame, self.frames)
-        self.tip_frame = tip_frame or _default_tip(model, self.frame_ids)
+        self.default_tip = _default_tip(model, self.frame_ids)  # the tip when none is named
+        self.tip_frame = tip_frame or self.default_tip
         self.has_inertia = sum(inertia.mass for inertia in model.inertias) > 0
         self.massless_links = _massless_links(model, self.frame_ids)
         self.joint_names = [j.name for j in self.joints]

@@ -259,6 +259,7 @@ class Registry:
         self, text: str, name: str | None = None, tip_frame: str | None = None, compute: Compute = inline
     ) -> tuple[str, Robot, bool]:
         robot = compute(lambda: build_urdf_robot(text, name=name, tip_frame=tip_frame, limits=self.urdf_limits))
+        tip_frame = None if tip_frame == robot.default_tip else tip_frame  # equal meaning, equal id
         robot_id = content_id("urdf", text, name, tip_frame)
         record = {"id": robot_id, "kind": "urdf", "content": text, "name": name, "tip_frame": tip_frame}
         return robot_id, robot, self._add(record, robot)

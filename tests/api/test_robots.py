@@ -85,6 +85,18 @@ def test_urdf_content_id_is_stable(client: TestClient) -> None:
     assert r1.json()["id"].startswith("urdf-") and r1.json()["name"] == "my-ur5"
 
 
+def test_naming_the_default_tip_frame_gives_the_same_id(client: TestClient) -> None:
+    """Equal meaning, equal id: the tip a URDF gets by default, named or not, is one robot (one /robots entry)."""
+    plain = client.post("/robots", json={"urdf": MIMIC_URDF})
+    assert plain.status_code == 201, plain.text
+    default = plain.json()["tip_frame"]
+    named = client.post("/robots", json={"urdf": MIMIC_URDF, "tip_frame": default})
+    assert named.status_code == 200 and named.json()["id"] == plain.json()["id"], named.text
+    other = client.post("/robots", json={"urdf": MIMIC_URDF, "tip_frame": "a"})
+    assert other.status_code == 201 and other.json()["id"] != plain.json()["id"]
+    assert len(client.get("/robots").json()) == 2
+
+
 def test_dh_robot_frames_and_joints(client: TestClient) -> None:
     table = dh_table("stanford")
     table.pop("description")
