@@ -342,8 +342,11 @@ def _check_tree(root: etree._Element, limits: UrdfLimits) -> None:
                 f"the limit (KINSERVE_MAX_NAME_CHARS) is {limits.max_name_chars}"
             )
     for link in links:
+        if not link.get("name"):
+            raise InvalidRobot(f"urdf: the <link> at line {link.sourceline} has no name attribute; every link needs one")
         _inertial(link)
     for joint in joints:
+        _joint_elements(joint)
         where = f"joint {joint.get('name')!r}"
         for attr in ("xyz", "rpy"):
             _vector(joint.find("origin"), attr, f"{where} origin")
@@ -353,6 +356,38 @@ def _check_tree(root: etree._Element, limits: UrdfLimits) -> None:
                 _scalars(element, where, attrs)
         if joint.get("type") != "fixed":
             _unit_axis(joint, where)
+
+
+def _joint_elements(joint: etree._Element) -> None:
+    """What urdfdom requires of a ``<joint>``, in the service's words with the joint's name and line: a name, a
+    known type, ``<parent link>`` and ``<child link>``, and for a revolute or prismatic joint a ``<limit>`` with
+    ``effort``, ``velocity``, ``lower`` and ``upper`` (effort and velocity for any other joint's ``<limit>``)."""
+    line, kind = joint.sourceline, joint.get("type")
+    if not joint.get("name"):
+        raise InvalidRobot(f"urdf: the <joint> at line {line} has no name attribute; every joint needs one")
+    where = f"joint {joint.get('name')!r} (line {line})"
+    if kind not in JOINT_TYPES | {"floating", "planar"}:
+        raise InvalidRobot(f"urdf: {where} has unknown type {kind!r}; expected one of {sorted(JOINT_TYPES)}")
+    for end in ("parent", "child"):
+        element = joint.find(end)
+        if element is None or not element.get("link"):
+            raise InvalidRobot(f"urdf: {where} needs <{end} link=\"...\">, the name of its {end} link")
+    limit = joint.find("limit")
+    if limit is None:
+        if kind in ("revolute", "prismatic"):
+            raise InvalidRobot(
+                f"urdf: {where} is {kind} and has no <limit>; a {kind} joint needs "
+                '<limit lower="..." upper="..." effort="..." velocity="..."> (a joint without bounds is continuous)'
+            )
+        return
+    required = ("lower", "upper", "effort", "velocity") if kind in ("revolute", "prismatic") else ("effort", "velocity")
+    missing = [attr for attr in required if limit.get(attr) is None]
+    if missing:
+        because = (
+            "; Pinocchio would read a missing bound as 0, a joint that cannot move within its limits"
+            if {"lower", "upper"} & set(missing) else ""
+        )
+        raise InvalidRobot(f"urdf: {where} <limit> has no {' and no '.join(missing)}; give {' and '.join(missing)}{because}")
 
 
 def _finite(values: np.ndarray | list[float] | None, what: str) -> None:
@@ -637,10 +672,10 @@ def build_urdf_robot(
             robot=yourdfpy.URDF._parse_robot(root), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
         )
     except (ValueError, TypeError, KeyError, AttributeError, IndexError) as exc:
-        raise InvalidRobot(f"urdf could not be read by yourdfpy: {type(exc).__name__}: {exc}") from None
+        raise InvalidRobot(f"urdf could not be read: {exc}") from None
     if not parsed.validate(validation_fn=lambda errors: not errors):
         reasons = "; ".join(str(e) for e in parsed._errors[:5])
-        raise InvalidRobot(f"urdf failed yourdfpy validation: {reasons}")
+        raise InvalidRobot(f"urdf is incomplete: {reasons}")
     order = _check_structure(parsed.robot)
     if not any(j.type != "fixed" for j in parsed.robot.joints):
         raise InvalidRobot("urdf has no movable joint (revolute, continuous or prismatic): there is nothing to move")

@@ -3,6 +3,7 @@
 - Gazebo extensions with namespace prefixes the file never declares (`<sensor:camera>` in the Fetch robot's
   URDF): urdfdom reads past them, and so does the service (they are not kinematics).
 - xacro documents, which the service refuses (422 naming what makes them xacro) rather than evaluate.
+- What urdfdom requires of a joint, refused in the service's words with the joint's name, line and attribute.
 """
 
 from __future__ import annotations
@@ -73,3 +74,29 @@ def test_xacro_is_refused_naming_what_makes_it_xacro(client: TestClient, extensi
     detail = answer.json()["detail"]
     assert "is a xacro file" in detail and words in detail and "load_xacro" in detail, detail
     assert client.get("/robots").json() == []
+
+
+ONE_JOINT = """<robot name="one">
+  <link name="base"/><link name="arm"/>
+  <joint {joint}><parent link="base"/><child link="arm"/>{limit}</joint>
+</robot>"""
+
+
+@pytest.mark.parametrize(
+    ("joint", "limit", "words"),
+    [
+        ('name="j" type="revolute"', '<limit effort="1" velocity="1"/>', "joint 'j' (line 3) <limit> has no lower and no upper"),
+        ('name="j" type="prismatic"', '<limit lower="0" upper="1" velocity="1"/>', "joint 'j' (line 3) <limit> has no effort"),
+        ('name="j" type="revolute"', "", "joint 'j' (line 3) is revolute and has no <limit>"),
+        ('name="j" type="continuous"', '<limit effort="1"/>', "joint 'j' (line 3) <limit> has no velocity"),
+        ('name="j" type="screw"', "", "joint 'j' (line 3) has unknown type 'screw'"),
+        ('type="revolute"', '<limit lower="0" upper="1" effort="1" velocity="1"/>', "the <joint> at line 3 has no name"),
+    ],
+    ids=["no-bounds", "no-effort", "no-limit", "continuous-no-velocity", "unknown-type", "no-name"],
+)
+def test_refusals_name_the_joint_its_line_and_the_attribute(client: TestClient, joint: str, limit: str, words: str) -> None:
+    """In the service's words: never a library's name or exception class."""
+    answer = client.post("/robots", json={"urdf": ONE_JOINT.format(joint=joint, limit=limit)})
+    assert answer.status_code == 422, answer.text
+    detail = answer.json()["detail"]
+    assert words in detail and "yourdfpy" not in detail and "Error" not in detail, detail
