@@ -40,14 +40,25 @@ def test_kinematics_takes_arrays_not_schemas() -> None:
     assert "pydantic" not in imports("kinematics")
 
 
-def test_the_client_needs_httpx_and_numpy_only() -> None:
-    """`kinserve/` (the Python client) installs without the service: httpx, numpy and the standard library."""
+def _modules(nodes: list[ast.AST]) -> set[str]:
+    """The top-level names of the third-party modules that ``nodes`` import."""
     found: set[str] = set()
+    for node in nodes:
+        if isinstance(node, ast.Import):
+            found |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0:
+            found.add((node.module or "").split(".")[0])
+    return {n for n in found if n not in sys.stdlib_module_names and n != "__future__"}
+
+
+def test_the_client_needs_httpx_and_numpy_only() -> None:
+    """`kinserve/` (the Python client) installs without the service: httpx, numpy and the standard library at
+    import; its optional extra (`xacro`, for `load_xacro`) only inside the function that uses it."""
+    at_import: set[str] = set()
+    anywhere: set[str] = set()
     for path in (APP.parent / "kinserve").rglob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Import):
-                found |= {a.name.split(".")[0] for a in node.names}
-            elif isinstance(node, ast.ImportFrom) and node.level == 0:
-                found.add((node.module or "").split(".")[0])
-    third_party = {n for n in found if n not in sys.stdlib_module_names and n != "__future__"}
-    assert third_party == {"httpx", "numpy"}, third_party
+        tree = ast.parse(path.read_text())
+        at_import |= _modules(list(tree.body))
+        anywhere |= _modules(list(ast.walk(tree)))
+    assert at_import == {"httpx", "numpy"}, at_import
+    assert anywhere == {"httpx", "numpy", "xacro"}, anywhere
