@@ -111,6 +111,12 @@ class RobotBasics(BaseModel):
     tip_frame: str = Field(description="the default `frame` of Jacobians, twists and wrenches")
     builtin: str | None = Field(None, description="catalog name when this is a built-in robot")
     has_inertia: bool = Field(description="whether gravity torques can be computed")
+    warnings: list[str] = Field(
+        default_factory=list,
+        description="how the source was read where it could be read more than one way, a sentence per joint "
+        "(a URDF <limit> without lower or upper: read as 0, as urdfdom does); empty for most robots",
+        examples=[[]],
+    )
     has_meshes: bool = Field(
         description="whether GET /robots/{id}/meshes/… serves its visual meshes (the curated built-in URDF arms); "
         "else a viewer draws its link frames"

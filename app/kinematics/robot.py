@@ -81,8 +81,11 @@ class MimicJoint:
     angular: bool
 
 
-def _joint_infos(model: pin.Model, continuous: frozenset[str] = frozenset()) -> list[JointInfo]:
-    """The degrees of freedom; a revolute joint named in ``continuous`` is a continuous one built by angle."""
+def _joint_infos(
+    model: pin.Model, continuous: frozenset[str] = frozenset(), held_at_zero: frozenset[str] = frozenset()
+) -> list[JointInfo]:
+    """The degrees of freedom; a revolute joint named in ``continuous`` is a continuous one built by angle; one
+    named in ``held_at_zero`` has the limits [0, 0] (which are otherwise read as none)."""
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
     infos = []
@@ -102,8 +105,8 @@ def _joint_infos(model: pin.Model, continuous: frozenset[str] = frozenset()) -> 
         if kind != "continuous":
             lower = finite_limit(float(model.lowerPositionLimit[jm.idx_q]))
             upper = finite_limit(float(model.upperPositionLimit[jm.idx_q]))
-            if lower == upper == 0.0:
-                lower = upper = None  # URDF joint without <limit>: Pinocchio leaves [0, 0]
+            if lower == upper == 0.0 and model.names[jid] not in held_at_zero:
+                lower = upper = None  # a URDF <limit lower="0" upper="0">: written for "no limits" (double_pendulum)
         S = np.asarray(data.joints[jid].S).reshape(6)
         axis = S[:3] if kind == "prismatic" else S[3:]
         infos.append(
@@ -187,14 +190,19 @@ class Robot:
         mimic_limits: tuple[MimicLimits, ...] = (),
         mimic_joints: tuple[MimicJoint, ...] = (),
         continuous: frozenset[str] = frozenset(),
+        held_at_zero: frozenset[str] = frozenset(),
+        warnings: tuple[str, ...] = (),
     ) -> None:
         """``mimic_limits``: the limits of the mimic joints that have any (from the URDF; the model has none);
         ``mimic_joints``: every mimic joint; ``continuous``: the continuous joints the model holds by angle, as
-        unbounded revolute joints (nq = 1), because they take part in a mimic pair."""
+        unbounded revolute joints (nq = 1), because they take part in a mimic pair; ``held_at_zero``: the joints
+        whose limits are [0, 0] (a URDF ``<limit>`` without lower or upper); ``warnings``: what the summary says
+        about how the source was read."""
         self.model = model
         self.name = name
         self.source = source
-        self.joints = _joint_infos(model, continuous)
+        self.joints = _joint_infos(model, continuous, held_at_zero)
+        self.warnings = warnings
         self.dof = model.nv
         self.work_joints = model.nvExtended  # what Pinocchio's algorithms run over: the DoF and every mimic joint
         self.frame_ids = _frame_ids(model)

@@ -23,9 +23,9 @@ __all__ = ["MADE_BY", "describe", "stored", "with_summary"]
 MADE_BY = f"kinserve {__version__}, pinocchio {pin.__version__}"  # what a stored summary must have been made by
 KEYS = frozenset(
     ("id", "name", "source", "dof", "tip_frame", "joints", "frames", "frame_parents", "builtin", "has_inertia")
-    + ("has_meshes", "task_space", "task_rows", "opening_q", "opening_source")
+    + ("has_meshes", "task_space", "task_rows", "opening_q", "opening_source", "warnings")
 )
-LISTS = ("joints", "frames", "task_space", "task_rows", "opening_q")
+LISTS = ("joints", "frames", "task_space", "task_rows", "opening_q", "warnings")
 
 
 def describe(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[str, Any]:
@@ -49,6 +49,7 @@ def describe(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[st
         "task_rows": shown.task_rows,
         "opening_q": shown.opening.q,
         "opening_source": shown.opening.source,
+        "warnings": list(robot.warnings),
     }
 
 

@@ -313,10 +313,11 @@ def _unit_axis(joint: etree._Element, where: str) -> None:
     axis.set("xyz", " ".join(repr(float(c)) for c in v))
 
 
-def _check_tree(root: etree._Element, limits: UrdfLimits) -> None:
+def _check_tree(root: etree._Element, limits: UrdfLimits) -> dict[str, str]:
     """Counts, names, XInclude, origins and axes on the parsed XML, which is pruned to its kinematic and
     inertial elements (visuals, collisions, materials, transmissions, gazebo… never reach yourdfpy or
-    Pinocchio, so their number costs only the lxml parse). Nothing has been built yet."""
+    Pinocchio, so their number costs only the lxml parse). Nothing has been built yet. Answers the joints whose
+    ``<limit>`` had no lower or upper (joint → which), now 0 as urdfdom reads them."""
     include = next(root.iter(*(f"{ns}*" for ns in _XINCLUDE)), None)
     if include is not None:
         raise InvalidRobot(f"urdf: <xi:{etree.QName(include).localname}> (XInclude) is not supported; send one file")
@@ -345,8 +346,11 @@ def _check_tree(root: etree._Element, limits: UrdfLimits) -> None:
         if not link.get("name"):
             raise InvalidRobot(f"urdf: the <link> at line {link.sourceline} has no name attribute; every link needs one")
         _inertial(link)
+    zero_bounds: dict[str, str] = {}
     for joint in joints:
-        _joint_elements(joint)
+        missing = _joint_elements(joint)
+        if missing is not None and joint.find("mimic") is None:  # a mimic joint's 0/0 limits are no limits
+            zero_bounds[joint.get("name") or ""] = missing
         where = f"joint {joint.get('name')!r}"
         for attr in ("xyz", "rpy"):
             _vector(joint.find("origin"), attr, f"{where} origin")
@@ -356,12 +360,14 @@ def _check_tree(root: etree._Element, limits: UrdfLimits) -> None:
                 _scalars(element, where, attrs)
         if joint.get("type") != "fixed":
             _unit_axis(joint, where)
+    return zero_bounds
 
 
-def _joint_elements(joint: etree._Element) -> None:
+def _joint_elements(joint: etree._Element) -> str | None:
     """What urdfdom requires of a ``<joint>``, in the service's words with the joint's name and line: a name, a
     known type, ``<parent link>`` and ``<child link>``, and for a revolute or prismatic joint a ``<limit>`` with
-    ``effort``, ``velocity``, ``lower`` and ``upper`` (effort and velocity for any other joint's ``<limit>``)."""
+    ``effort`` and ``velocity`` (any ``<limit>`` needs those two). A revolute or prismatic ``<limit>`` without
+    ``lower`` or ``upper`` (the URDF spec allows it) gets 0 for it, as urdfdom reads it; which ones, or None."""
     line, kind = joint.sourceline, joint.get("type")
     if not joint.get("name"):
         raise InvalidRobot(f"urdf: the <joint> at line {line} has no name attribute; every joint needs one")
@@ -379,15 +385,16 @@ def _joint_elements(joint: etree._Element) -> None:
                 f"urdf: {where} is {kind} and has no <limit>; a {kind} joint needs "
                 '<limit lower="..." upper="..." effort="..." velocity="..."> (a joint without bounds is continuous)'
             )
-        return
-    required = ("lower", "upper", "effort", "velocity") if kind in ("revolute", "prismatic") else ("effort", "velocity")
-    missing = [attr for attr in required if limit.get(attr) is None]
+        return None
+    missing = [attr for attr in ("effort", "velocity") if limit.get(attr) is None]
     if missing:
-        because = (
-            "; Pinocchio would read a missing bound as 0, a joint that cannot move within its limits"
-            if {"lower", "upper"} & set(missing) else ""
-        )
-        raise InvalidRobot(f"urdf: {where} <limit> has no {' and no '.join(missing)}; give {' and '.join(missing)}{because}")
+        raise InvalidRobot(f"urdf: {where} <limit> has no {' and no '.join(missing)}; give {' and '.join(missing)}")
+    bounds = [attr for attr in ("lower", "upper") if limit.get(attr) is None]
+    if kind not in ("revolute", "prismatic") or not bounds:
+        return None
+    for attr in bounds:
+        limit.set(attr, "0")  # as urdfdom reads it (and yourdfpy then accepts it)
+    return " and ".join(bounds)
 
 
 def _finite(values: np.ndarray | list[float] | None, what: str) -> None:
@@ -666,7 +673,7 @@ def build_urdf_robot(
     if declaration is not None:
         raise InvalidRobot(f"urdf carries a markup declaration ({declaration}); {_REFUSED_DTD}")
     root = _parse_xml(decoded)
-    _check_tree(root, limits)
+    zero_bounds = _check_tree(root, limits)
     try:
         parsed = yourdfpy.URDF(
             robot=yourdfpy.URDF._parse_robot(root), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
@@ -697,6 +704,12 @@ def build_urdf_robot(
         mimic_limits=_mimic_limits(parsed.robot.joints),
         mimic_joints=_mimic_joints(parsed.robot.joints),
         continuous=continuous,
+        held_at_zero=frozenset(zero_bounds),
+        warnings=tuple(
+            f"joint {joint!r}: its <limit> has no {which}, read as 0 as urdfdom reads it, so IK with joint_limits holds "
+            "the joint at 0 (FK and Jacobians take any value); pass joint_limits: false, or give the file lower and upper"
+            for joint, which in zero_bounds.items()
+        ),
     )
     Limits.of(robot)  # 422 now if the mimic joints' limits leave a joint no value (IK would answer it on every target)
     return robot

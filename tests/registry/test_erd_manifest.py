@@ -34,11 +34,11 @@ def test_every_urdf_the_package_ships_is_a_built_in_or_refused_with_a_reason() -
     listed = [e["file"] for e in manifest()["robots"]]
     refused = {r["file"]: r for r in manifest()["refused"]}
     assert sorted(listed + list(refused)) == files and not set(listed) & set(refused)
-    assert len(files) == 69 and len(listed) == 62 and len(refused) == 7  # 16 curated + 46 more
+    assert len(files) == 69 and len(listed) == 64 and len(refused) == 5  # 16 curated + 48 more
     names = {e["name"]: e for e in manifest()["robots"]}
     assert {n: catalog()[n].path.relative_to(robots).as_posix() for n in names} == {n: e["file"] for n, e in names.items()}
     assert set(REQUIRED) <= set(catalog())
-    assert not set(names) & {n for n, e in catalog().items() if e.source == "dh"}  # 62 URDF names + 7 DH names
+    assert not set(names) & {n for n, e in catalog().items() if e.source == "dh"}  # 64 URDF names + 7 DH names
     assert len(catalog()) == len(names) + len(list(dh_robots_dir().glob("*.json")))  # type: ignore[union-attr]
     assert all(r["status"] in (413, 422) and r["reason"] for r in refused.values())
 

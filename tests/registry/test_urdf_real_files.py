@@ -4,6 +4,8 @@
   URDF): urdfdom reads past them, and so does the service (they are not kinematics).
 - xacro documents, which the service refuses (422 naming what makes them xacro) rather than evaluate.
 - What urdfdom requires of a joint, refused in the service's words with the joint's name, line and attribute.
+- A `<limit>` without `lower`/`upper` (the URDF spec allows it; centauro's wheels, quadruped's knees): read as 0,
+  as urdfdom does, said in the summary's `warnings`; IK with `joint_limits` holds the joint at 0.
 """
 
 from __future__ import annotations
@@ -85,14 +87,13 @@ ONE_JOINT = """<robot name="one">
 @pytest.mark.parametrize(
     ("joint", "limit", "words"),
     [
-        ('name="j" type="revolute"', '<limit effort="1" velocity="1"/>', "joint 'j' (line 3) <limit> has no lower and no upper"),
         ('name="j" type="prismatic"', '<limit lower="0" upper="1" velocity="1"/>', "joint 'j' (line 3) <limit> has no effort"),
         ('name="j" type="revolute"', "", "joint 'j' (line 3) is revolute and has no <limit>"),
         ('name="j" type="continuous"', '<limit effort="1"/>', "joint 'j' (line 3) <limit> has no velocity"),
         ('name="j" type="screw"', "", "joint 'j' (line 3) has unknown type 'screw'"),
         ('type="revolute"', '<limit lower="0" upper="1" effort="1" velocity="1"/>', "the <joint> at line 3 has no name"),
     ],
-    ids=["no-bounds", "no-effort", "no-limit", "continuous-no-velocity", "unknown-type", "no-name"],
+    ids=["no-effort", "no-limit", "continuous-no-velocity", "unknown-type", "no-name"],
 )
 def test_refusals_name_the_joint_its_line_and_the_attribute(client: TestClient, joint: str, limit: str, words: str) -> None:
     """In the service's words: never a library's name or exception class."""
@@ -100,3 +101,29 @@ def test_refusals_name_the_joint_its_line_and_the_attribute(client: TestClient, 
     assert answer.status_code == 422, answer.text
     detail = answer.json()["detail"]
     assert words in detail and "yourdfpy" not in detail and "Error" not in detail, detail
+
+
+NO_BOUNDS = TWO_JOINTS.format(declarations="", extensions="").replace(
+    '<limit lower="-0.7" upper="1.2" effort="1" velocity="1"/>', '<limit effort="1" velocity="1"/>'
+)
+
+
+def test_a_limit_without_bounds_is_read_as_zero_and_said(client: TestClient) -> None:
+    loaded = client.post("/robots", json={"urdf": NO_BOUNDS, "tip_frame": "head"})
+    assert loaded.status_code == 201, loaded.text
+    summary = loaded.json()
+    joints = {j["name"]: j for j in summary["joints"]}
+    assert (joints["tilt"]["lower"], joints["tilt"]["upper"]) == (0.0, 0.0) and (joints["pan"]["lower"], joints["pan"]["upper"]) == (-1.5, 1.5)
+    assert len(summary["warnings"]) == 1 and summary["warnings"][0].startswith("joint 'tilt': its <limit> has no lower and upper")
+    assert "joint_limits: false" in summary["warnings"][0]
+    robot_id = summary["id"]
+    q = [0.7, -0.4]
+    fk = client.post(f"/robots/{robot_id}/fk", json={"q": q, "frames": ["head"]})  # FK takes any value
+    np.testing.assert_allclose(fk.json()["poses"]["head"]["matrix"], head_pose(np.array(q)), rtol=0, atol=1e-12)
+    target = {"target": {"matrix": head_pose(np.array(q)).tolist()}}
+    held = client.post(f"/robots/{robot_id}/ik", json=target).json()  # within limits: tilt stays 0, the target is missed
+    assert held["q"][1] == 0.0 and not held["success"], held
+    free = client.post(f"/robots/{robot_id}/ik", json={**target, "joint_limits": False, "seed": [0.5, -0.2]}).json()
+    assert free["success"], free
+    np.testing.assert_allclose(head_pose(np.array(free["q"])), head_pose(np.array(q)), rtol=0, atol=1e-6)
+    assert client.get(f"/robots/{robot_id}").json()["warnings"] == summary["warnings"]
