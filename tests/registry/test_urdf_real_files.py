@@ -127,3 +127,13 @@ def test_a_limit_without_bounds_is_read_as_zero_and_said(client: TestClient) -> 
     assert free["success"], free
     np.testing.assert_allclose(head_pose(np.array(free["q"])), head_pose(np.array(q)), rtol=0, atol=1e-6)
     assert client.get(f"/robots/{robot_id}").json()["warnings"] == summary["warnings"]
+
+
+def test_a_robot_without_a_movable_joint_is_refused_saying_why(client: TestClient) -> None:
+    """A sensor head or a vacuum gripper (example-robot-data's quadrotor_base, iris_simple): every joint fixed.
+    Refused rather than loaded with dof 0, since every route but /fk would have nothing to answer."""
+    rigid = TWO_JOINTS.format(declarations="", extensions="").replace('type="revolute"', 'type="fixed"')
+    answer = client.post("/robots", json={"urdf": rigid})
+    assert answer.status_code == 422, answer.text
+    assert "no movable joint (revolute, continuous or prismatic)" in answer.json()["detail"]
+    assert client.get("/robots").json() == []
