@@ -68,7 +68,8 @@ CURATED = [
     ("asr_twodof", "asr_twodof_description/urdf/TwoDofs.urdf", "Tip", "two-axis planar arm"),
 ]
 
-# What each other file is (the description adds "(example-robot-data <folder>/<file>)"). Legged robots and mobile
+# What each other file is (its description, with ", from example-robot-data"; every loadable file has one, and
+# the drift test fails on a new one until it is described here). Legged robots and mobile
 # bases are fixed-base here (the service has no floating joint): their trunk, pelvis or base is the root link.
 WHAT = {
     "a1_description/urdf/a1.urdf": "Unitree A1 quadruped, trunk fixed",
@@ -198,7 +199,7 @@ def generate(robots: Path, taken: set[str]) -> dict[str, Any]:
             name, tip, description = curated[rel]
         else:
             name, tip = names[rel], robot.tip_frame
-            description = f"{WHAT.get(rel, Path(rel).stem)} (example-robot-data {rel})"
+            description = f"{WHAT[rel]}, from example-robot-data"
         entries.append({"name": name, "file": rel, "dof": robot.dof, "tip_frame": tip, "description": description, "curated": rel in curated})
     order = {name: k for k, (name, *_) in enumerate(CURATED)}
     entries.sort(key=lambda e: (order.get(e["name"], len(order)), e["name"]))

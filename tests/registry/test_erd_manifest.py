@@ -58,7 +58,8 @@ def test_the_curated_arms_are_unchanged_and_the_others_follow_the_naming_rule() 
     assert by_file["alexander_description/urdf/alexander_v1.lowerBodyOnly.urdf"] == "alexander_v1_lowerbodyonly"
     assert catalog_names(["a_description/urdf/ur5.urdf"], {"ur5"}) == {"a_description/urdf/ur5.urdf": "a_ur5"}
     for entry in others.values():
-        assert entry["description"].endswith(f"(example-robot-data {entry['file']})") and not catalog()[entry["name"]].curated
+        assert entry["description"].endswith(", from example-robot-data") and not catalog()[entry["name"]].curated
+        assert "/" not in entry["description"] and ".urdf" not in entry["description"]  # speaks to users, not of files
     assert others["tiago_pro_description/robots/tiago_pro.urdf"]["tip_frame"] == "arm_right_tool_link"  # a tool frame
     assert others["go1_description/urdf/go1.urdf"]["tip_frame"] == "RR_foot"  # else the deepest frame
 
