@@ -241,3 +241,20 @@ def test_every_app_of_a_process_shares_one_pool(tmp_path: Path) -> None:
     a, b = (create_app(Settings(ik_processes=1, data_dir=tmp_path / name)) for name in "ab")
     assert a.state.ik_processes is b.state.ik_processes  # a test suite's hundreds of apps: one pool of workers
     assert create_app(Settings(ik_processes=0, data_dir=tmp_path / "c")).state.ik_processes is not a.state.ik_processes
+
+
+def test_a_worker_rebuilds_a_loaded_robot_with_what_its_model_does_not_hold() -> None:
+    """A loaded URDF travels to a worker as its pickled model and the rest: a joint whose <limit> has no bounds
+    stays held at 0 there (its model says [0, 0], which alone reads as no limits), so IK answers alike."""
+    from app.registry.urdf import build_urdf_robot
+    from tests.registry.test_urdf_real_files import NO_BOUNDS
+
+    robot = build_urdf_robot(NO_BOUNDS, tip_frame="head")
+    key, recipe = parallel._recipe(robot, None)  # type: ignore[misc]
+    problem = batch(robot, 8)
+    answer = parallel._solve_part(key, recipe, problem)
+    rebuilt = parallel._ROBOTS[key]
+    assert [(j.name, j.lower, j.upper) for j in rebuilt.joints] == [(j.name, j.lower, j.upper) for j in robot.joints]
+    assert rebuilt.warnings == robot.warnings and rebuilt.joints[1].lower == rebuilt.joints[1].upper == 0.0
+    np.testing.assert_array_equal(answer.Q, ik.solve(robot, problem).Q)
+    assert np.all(answer.Q[:, 1] == 0.0)

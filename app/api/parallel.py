@@ -131,7 +131,7 @@ def _recipe(robot: Robot, builtin: str | None) -> tuple[str, bytes] | None:
     if found is None:
         if not splittable(robot):
             return None
-        recipe = pickle.dumps(("model", (robot.model, robot.name, robot.source, robot.tip_frame, robot.mimic_limits)))
+        recipe = pickle.dumps(("model", (robot.model, robot.rebuild_args())))
         found = _RECIPES[robot] = (hashlib.sha256(recipe).hexdigest(), recipe)
     return found
 
@@ -147,9 +147,9 @@ def _solve_part(key: str, recipe: bytes, problem: ik.IKProblem) -> ik.IKResult:
         if kind == "builtin":
             robot = Registry.build_entry(catalog()[what])
         else:
-            model, name, source, tip_frame, mimic_limits = what  # the mimic joints' limits: the model has none
+            model, args = what  # what the model does not hold: the mimic joints' limits, joints held at 0…
             assert isinstance(model, pin.Model)
-            robot = Robot(model, name=name, source=source, tip_frame=tip_frame, mimic_limits=mimic_limits)
+            robot = Robot(model, **args)
     _ROBOTS[key] = robot
     while len(_ROBOTS) > WORKER_ROBOTS:
         _ROBOTS.popitem(last=False)

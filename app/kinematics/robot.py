@@ -15,6 +15,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -202,7 +203,7 @@ class Robot:
         self.name = name
         self.source = source
         self.joints = _joint_infos(model, continuous, held_at_zero)
-        self.warnings = warnings
+        self.continuous, self.held_at_zero, self.warnings = continuous, held_at_zero, warnings
         self.dof = model.nv
         self.work_joints = model.nvExtended  # what Pinocchio's algorithms run over: the DoF and every mimic joint
         self.frame_ids = _frame_ids(model)
@@ -227,6 +228,20 @@ class Robot:
         self._pool_lock = threading.Lock()
         self._simple = np.array([(k, j.idx_q) for k, j in enumerate(self.joints) if j.nq == 1], dtype=int).reshape(-1, 2)
         self._circular = np.array([(k, j.idx_q) for k, j in enumerate(self.joints) if j.nq == 2], dtype=int).reshape(-1, 2)
+
+    def rebuild_args(self) -> dict[str, Any]:
+        """Everything but the model that ``Robot(model, **args)`` needs to be this robot again (what a worker
+        process rebuilds it from, beside the pickled model)."""
+        return {
+            "name": self.name,
+            "source": self.source,
+            "tip_frame": self.tip_frame,
+            "mimic_limits": self.mimic_limits,
+            "mimic_joints": self.mimic_joints,
+            "continuous": self.continuous,
+            "held_at_zero": self.held_at_zero,
+            "warnings": self.warnings,
+        }
 
     @contextmanager
     def data(self) -> Iterator[pin.Data]:
