@@ -284,6 +284,7 @@ BY_FIELD: dict[str, Any] = {  # where one name means another thing (an answer's 
     "LoadRobot.name": "my_arm",
     "LoadRobot.tip_frame": "arm",
     "Body_upload_robot.tip_frame": "tool0",
+    "Body_upload_robot.locked_joints": '{"panda_finger_joint1": 0.02}',
     "TorquesRequest.joint_wrenches": False,
 }
 

@@ -13,6 +13,7 @@ from typing import Annotated, Any, ClassVar, Literal, get_args
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, create_model, field_validator, model_validator
 
+from ..registry.locking import MAX_LOCKED
 from ..registry.sources import DHLink, DHTable, Finite, Matrix3, PoseIn, Strict, Vector3, check_inertia
 from .responses import NPY
 
@@ -70,6 +71,9 @@ class PoseOut(BaseModel):
 
 
 # ----------------------------------------------------------------------------- robots
+LockedJoints = Annotated[dict[Annotated[str, Field(max_length=200)], Finite], Field(max_length=MAX_LOCKED)]  # joint → rad or m
+
+
 class LoadRobot(Strict):
     """Exactly one of `builtin`, `urdf`, `dh`."""
 
@@ -77,6 +81,13 @@ class LoadRobot(Strict):
     urdf: str | None = Field(None, description="a URDF document (no DOCTYPE or entities)")
     name: str | None = Field(None, max_length=200, description="name for a URDF robot (default: the <robot> name)")
     tip_frame: str | None = Field(None, max_length=200, description="default frame for Jacobians (URDF only)")
+    locked_joints: LockedJoints | None = Field(
+        None,
+        description="URDF only: joints to fix at these values (rad or m; a continuous joint's angle). They leave `joints`, "
+        "`q` and every Jacobian's columns (a reduced model); a mimic joint is locked with its leader (lock the leader); "
+        "part of the robot's id",
+        examples=[{"panda_finger_joint1": 0.02}],
+    )
     dh: DHTable | None = Field(None, description="a Denavit–Hartenberg table, standard or modified (Craig) convention")
 
     @model_validator(mode="after")
@@ -85,8 +96,9 @@ class LoadRobot(Strict):
         given = [k for k in sources if getattr(self, k) is not None]
         if len(given) != 1:
             raise choice(sources, given, f"give exactly one of builtin, urdf, dh; got {given or 'none'}")
-        if (self.name is not None or self.tip_frame is not None) and self.urdf is None:
-            raise ChoiceError("name" if self.name is not None else "tip_frame", "name and tip_frame apply to a urdf robot only")
+        for field in ("name", "tip_frame", "locked_joints"):
+            if getattr(self, field) is not None and self.urdf is None:
+                raise ChoiceError(field, "name, tip_frame and locked_joints apply to a urdf robot only")
         return self
 
 
@@ -111,6 +123,12 @@ class RobotBasics(BaseModel):
     tip_frame: str = Field(description="the default `frame` of Jacobians, twists and wrenches")
     builtin: str | None = Field(None, description="catalog name when this is a built-in robot")
     has_inertia: bool = Field(description="whether gravity torques can be computed")
+    locked_joints: dict[str, float] = Field(
+        default_factory=dict,
+        description="the joints fixed at load (`locked_joints`), at their values (rad or m), mimic joints locked with "
+        "their leaders included; empty when none",
+        examples=[{}],
+    )
     warnings: list[str] = Field(
         default_factory=list,
         description="how the source was read where it could be read more than one way, a sentence per joint "

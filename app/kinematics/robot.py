@@ -12,7 +12,7 @@ position limits: the Robot carries them (:class:`MimicLimits`, from the URDF) fo
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -193,17 +193,19 @@ class Robot:
         continuous: frozenset[str] = frozenset(),
         held_at_zero: frozenset[str] = frozenset(),
         warnings: tuple[str, ...] = (),
+        locked_joints: Mapping[str, float] | None = None,
     ) -> None:
         """``mimic_limits``: the limits of the mimic joints that have any (from the URDF; the model has none);
         ``mimic_joints``: every mimic joint; ``continuous``: the continuous joints the model holds by angle, as
         unbounded revolute joints (nq = 1), because they take part in a mimic pair; ``held_at_zero``: the joints
         whose limits are [0, 0] (a URDF ``<limit>`` without lower or upper); ``warnings``: what the summary says
-        about how the source was read."""
+        about how the source was read; ``locked_joints``: the joints the model has fixed, at their values (rad or m)."""
         self.model = model
         self.name = name
         self.source = source
         self.joints = _joint_infos(model, continuous, held_at_zero)
         self.continuous, self.held_at_zero, self.warnings = continuous, held_at_zero, warnings
+        self.locked_joints = dict(locked_joints or {})
         self.dof = model.nv
         self.work_joints = model.nvExtended  # what Pinocchio's algorithms run over: the DoF and every mimic joint
         self.frame_ids = _frame_ids(model)
@@ -241,6 +243,7 @@ class Robot:
             "continuous": self.continuous,
             "held_at_zero": self.held_at_zero,
             "warnings": self.warnings,
+            "locked_joints": self.locked_joints,
         }
 
     @contextmanager

@@ -71,8 +71,11 @@ def model_bytes(model: pin.Model, data_copies: int = DATA_COPIES) -> int:
     return model_part + data_copies * data_part
 
 
-def content_id(kind: str, content: Any, name: str | None, tip_frame: str | None) -> str:
-    canonical = json.dumps({"kind": kind, "content": content, "name": name, "tip_frame": tip_frame}, sort_keys=True)
+def content_id(kind: str, content: Any, name: str | None, tip_frame: str | None, **more: Any) -> str:
+    """The id of a source: a hash of everything it is built from (``more``: further fields, which count only when
+    given, so the ids of sources without them stay what they were)."""
+    given = {k: v for k, v in more.items() if v}
+    canonical = json.dumps({"kind": kind, "content": content, "name": name, "tip_frame": tip_frame, **given}, sort_keys=True)
     return f"{kind}-{hashlib.sha256(canonical.encode('utf-8')).hexdigest()[:16]}"
 
 
@@ -116,7 +119,9 @@ class Registry:
             return self.builtin(record.content)
         if isinstance(record, DHRecord):
             return build_dh_robot(record.content)
-        return build_urdf_robot(record.content, name=record.name, tip_frame=record.tip_frame, limits=self.urdf_limits)
+        return build_urdf_robot(
+            record.content, name=record.name, tip_frame=record.tip_frame, limits=self.urdf_limits, locked_joints=record.locked_joints
+        )
 
     def robot_bytes(self, robot: Robot) -> int:
         """What ``robot`` may hold in the cache: :func:`model_bytes` and the IK seed tables it may build; 413 if
@@ -256,12 +261,22 @@ class Registry:
         return name, robot, self._add({"id": name, "kind": "builtin", "content": name}, robot)
 
     def load_urdf(
-        self, text: str, name: str | None = None, tip_frame: str | None = None, compute: Compute = inline
+        self,
+        text: str,
+        name: str | None = None,
+        tip_frame: str | None = None,
+        compute: Compute = inline,
+        locked_joints: Mapping[str, float] | None = None,
     ) -> tuple[str, Robot, bool]:
-        robot = compute(lambda: build_urdf_robot(text, name=name, tip_frame=tip_frame, limits=self.urdf_limits))
+        locks = dict(sorted((locked_joints or {}).items()))
+        robot = compute(
+            lambda: build_urdf_robot(text, name=name, tip_frame=tip_frame, limits=self.urdf_limits, locked_joints=locks)
+        )
         tip_frame = None if tip_frame == robot.default_tip else tip_frame  # equal meaning, equal id
-        robot_id = content_id("urdf", text, name, tip_frame)
-        record = {"id": robot_id, "kind": "urdf", "content": text, "name": name, "tip_frame": tip_frame}
+        robot_id = content_id("urdf", text, name, tip_frame, locked_joints=locks)
+        record: dict[str, Any] = {"id": robot_id, "kind": "urdf", "content": text, "name": name, "tip_frame": tip_frame}
+        if locks:
+            record["locked_joints"] = locks
         return robot_id, robot, self._add(record, robot)
 
     def load_dh(self, table: DHTable, compute: Compute = inline) -> tuple[str, Robot, bool]:

@@ -154,6 +154,7 @@ class UrdfRecord(Strict):
     content: str = Field(description="the URDF document")
     name: str | None = None
     tip_frame: str | None = None
+    locked_joints: dict[str, float] | None = None
 
 
 class DHRecord(Strict):

@@ -23,7 +23,7 @@ __all__ = ["MADE_BY", "describe", "stored", "with_summary"]
 MADE_BY = f"kinserve {__version__}, pinocchio {pin.__version__}"  # what a stored summary must have been made by
 KEYS = frozenset(
     ("id", "name", "source", "dof", "tip_frame", "joints", "frames", "frame_parents", "builtin", "has_inertia")
-    + ("has_meshes", "task_space", "task_rows", "opening_q", "opening_source", "warnings")
+    + ("has_meshes", "task_space", "task_rows", "opening_q", "opening_source", "locked_joints", "warnings")
 )
 LISTS = ("joints", "frames", "task_space", "task_rows", "opening_q", "warnings")
 
@@ -49,6 +49,7 @@ def describe(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[st
         "task_rows": shown.task_rows,
         "opening_q": shown.opening.q,
         "opening_source": shown.opening.source,
+        "locked_joints": robot.locked_joints,
         "warnings": list(robot.warnings),
     }
 
@@ -66,6 +67,6 @@ def stored(record: dict[str, Any]) -> dict[str, Any] | None:
     value = kept.get("robot")
     if not isinstance(value, dict) or value.keys() != KEYS or value["id"] != record["id"]:
         return None
-    if not all(isinstance(value[k], list) for k in LISTS) or not isinstance(value["frame_parents"], dict):
+    if not all(isinstance(value[k], list) for k in LISTS) or not all(isinstance(value[k], dict) for k in ("frame_parents", "locked_joints")):
         return None
     return value

@@ -24,6 +24,7 @@ import codecs
 import math
 import re
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +35,7 @@ from lxml import etree
 from ..errors import InvalidRobot, TooLarge
 from ..kinematics.ik import Limits
 from ..kinematics.robot import MimicJoint, MimicLimits, Robot, finite_limit
+from . import locking
 
 JOINT_TYPES = {"revolute", "continuous", "prismatic", "fixed"}
 _BOMS = (
@@ -663,8 +665,10 @@ def build_urdf_robot(
     name: str | None = None,
     tip_frame: str | None = None,
     limits: UrdfLimits = UrdfLimits(),
+    locked_joints: Mapping[str, float] | None = None,
 ) -> Robot:
-    """Validate a URDF document and build its :class:`Robot`; raises :class:`InvalidRobot` with the reason."""
+    """Validate a URDF document and build its :class:`Robot`, with ``locked_joints`` fixed at their values
+    (:mod:`app.registry.locking`); raises :class:`InvalidRobot` with the reason."""
     size = len(text) if isinstance(text, bytes) else len(text.encode("utf-8", "surrogatepass"))
     if size > limits.max_bytes:
         raise TooLarge(f"urdf is {size} bytes; the limit (KINSERVE_MAX_URDF_BYTES) is {limits.max_bytes}")
@@ -686,7 +690,10 @@ def build_urdf_robot(
     order = _check_structure(parsed.robot)
     if not any(j.type != "fixed" for j in parsed.robot.joints):
         raise InvalidRobot("urdf has no movable joint (revolute, continuous or prismatic): there is nothing to move")
-    continuous = _continuous_by_angle(root, parsed.robot.joints)
+    locked = locking.locks(parsed.robot.joints, locked_joints or {}, frozenset(zero_bounds))
+    joints = [j for j in parsed.robot.joints if j.mimic is None or j.mimic.joint not in locked]  # the mimic pairs kept
+    locking.unmimic(root, {j.name for j in parsed.robot.joints if j not in joints})
+    continuous = _continuous_by_angle(root, joints)
     renamed = _named_in_order(root, order)
     try:
         model = pin.buildModelFromXML(etree.tostring(root, encoding="unicode"), mimic=True)
@@ -696,20 +703,26 @@ def build_urdf_robot(
             reason = reason.replace(new, old)
         raise InvalidRobot(f"urdf was rejected by Pinocchio's URDF parser: {reason}") from None
     _restore_names(model, renamed)
+    if locked:
+        model = locking.reduced(model, locked)
+        if model.nv == 0:
+            raise InvalidRobot("locked_joints locks every movable joint: there is nothing left to move")
     robot = Robot(
         model,
         name=name or parsed.robot.name,
         source="urdf",
         tip_frame=tip_frame,
-        mimic_limits=_mimic_limits(parsed.robot.joints),
-        mimic_joints=_mimic_joints(parsed.robot.joints),
-        continuous=continuous,
-        held_at_zero=frozenset(zero_bounds),
+        mimic_limits=_mimic_limits(joints),
+        mimic_joints=_mimic_joints(joints),
+        continuous=continuous - locked.keys(),
+        held_at_zero=frozenset(zero_bounds) - locked.keys(),
         warnings=tuple(
             f"joint {joint!r}: its <limit> has no {which}, read as 0 as urdfdom reads it, so IK with joint_limits holds "
             "the joint at 0 (FK and Jacobians take any value); pass joint_limits: false, or give the file lower and upper"
             for joint, which in zero_bounds.items()
+            if joint not in locked
         ),
+        locked_joints=locked,
     )
     Limits.of(robot)  # 422 now if the mimic joints' limits leave a joint no value (IK would answer it on every target)
     return robot

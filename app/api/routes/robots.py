@@ -7,6 +7,7 @@ from typing import Annotated, Any, Literal
 import orjson
 from fastapi import APIRouter, Body, Depends, File, Form, Path, Query, Request, Response, UploadFile, status
 from fastapi.exceptions import RequestValidationError
+from pydantic import TypeAdapter, ValidationError
 from starlette.concurrency import run_in_threadpool
 
 from ...errors import KinserveError, TooLarge
@@ -20,7 +21,7 @@ from ..fields import known_fields
 from ..offload import from_worker
 from ..responses import NumpyJSONResponse
 from ..routing import OrjsonRoute
-from ..schemas import CatalogEntryOut, CompactRobotSummary, LoadRobot, RobotSummary, errors
+from ..schemas import CatalogEntryOut, CompactRobotSummary, LoadRobot, LockedJoints, RobotSummary, errors
 
 ALREADY_LOADED: dict[int | str, dict[str, Any]] = {
     200: {"model": RobotSummary, "description": "the same robot was already loaded (same content, same id)"}
@@ -100,14 +101,15 @@ async def load_robot(request: Request, body: Annotated[LoadRobot, Body(openapi_e
         if body.builtin is not None:
             return _loaded(registry, *registry.load_builtin(body.builtin, compute))
         if body.urdf is not None:
-            return _loaded(registry, *registry.load_urdf(body.urdf, body.name, body.tip_frame, compute))
+            return _loaded(registry, *registry.load_urdf(body.urdf, body.name, body.tip_frame, compute, body.locked_joints))
         assert body.dh is not None
         return _loaded(registry, *registry.load_dh(body.dh, compute))
 
     return await run_in_threadpool(load)
 
 
-UPLOAD_PARTS = ("file", "name", "tip_frame")  # the upload's form fields, each single-valued
+UPLOAD_PARTS = ("file", "name", "tip_frame", "locked_joints")  # the upload's form fields, each single-valued
+LOCKS: TypeAdapter[dict[str, float]] = TypeAdapter(LockedJoints)  # the JSON body's locked_joints, as JSON text
 
 
 async def single_parts(request: Request) -> None:
@@ -140,17 +142,33 @@ async def upload_robot(
     tip_frame: Annotated[
         str | None, Form(max_length=200, description="default frame of Jacobians, twists and wrenches (a frame of the URDF)")
     ] = None,
+    locked_joints: Annotated[
+        str | None,
+        Form(
+            max_length=1 << 20,
+            description='joints to fix, as JSON text: {"joint": value} (rad or m), as `locked_joints` of POST /robots',
+        ),
+    ] = None,
 ) -> Response:
     """Load a URDF from a file upload (`curl -F file=@robot.urdf -F tip_frame=tool0`). The file's bytes are
     decoded as XML says (BOM, UTF-16/32 without one, the declared encoding); the text is then checked, stored
     and built exactly like the `urdf` field of `POST /robots`, and the answer is the same robot summary. Each of
-    `file`, `name` and `tip_frame` is sent at most once: a repeated part answers 422 naming it."""
+    `file`, `name`, `tip_frame` and `locked_joints` is sent at most once: a repeated part answers 422 naming it."""
+    try:
+        locks = LOCKS.validate_json(locked_joints) if locked_joints else None
+    except ValidationError as exc:
+        raise RequestValidationError(
+            [{**e, "loc": ("body", "locked_joints", *e["loc"]), "msg": f"locked_joints (JSON text of {{joint: value}}): {e['msg']}"}
+             for e in exc.errors(include_url=False)]
+        ) from None
     raw = await file.read(settings.max_urdf_bytes + 1)
     if len(raw) > settings.max_urdf_bytes:
         raise TooLarge(f"file is over {settings.max_urdf_bytes} bytes, the limit (KINSERVE_MAX_URDF_BYTES)")
 
     def load() -> Response:  # the build in the compute pool, as POST /robots
-        return _loaded(registry, *registry.load_urdf(decode_urdf(raw), name or None, tip_frame or None, from_worker(request)))
+        return _loaded(
+            registry, *registry.load_urdf(decode_urdf(raw), name or None, tip_frame or None, from_worker(request), locks)
+        )
 
     return await run_in_threadpool(load)
 
