@@ -605,15 +605,24 @@ class ClientPlans:
         """Load a built-in robot by its catalog name (built-ins also answer by name without loading)."""
         return (yield from self._loaded(Request("POST", "/robots", json={"builtin": name})))
 
-    def _load_urdf(self, urdf: str | os.PathLike[str], name: str | None = None, tip_frame: str | None = None) -> Plan[Any]:
+    def _load_urdf(
+        self,
+        urdf: str | os.PathLike[str],
+        name: str | None = None,
+        tip_frame: str | None = None,
+        locked_joints: Mapping[str, float] | None = None,
+    ) -> Plan[Any]:
         """Load a URDF: a document (text starting with ``<``) or a path to a file, which is uploaded as it is
-        (the service reads its encoding)."""
+        (the service reads its encoding). ``locked_joints``: joints fixed at these values (rad or m), which leave
+        ``q`` and the Jacobians' columns."""
+        locks = None if locked_joints is None else {k: float(v) for k, v in locked_joints.items()}
         if isinstance(urdf, str) and urdf.lstrip().startswith("<"):
-            fields = {"urdf": urdf, "name": name, "tip_frame": tip_frame}
+            fields = {"urdf": urdf, "name": name, "tip_frame": tip_frame, "locked_joints": locks}
             request = Request("POST", "/robots", json={k: v for k, v in fields.items() if v is not None})
         else:
             path = Path(urdf)
-            form = {k: v for k, v in {"name": name, "tip_frame": tip_frame}.items() if v is not None}
+            given = {"name": name, "tip_frame": tip_frame, "locked_joints": None if locks is None else json.dumps(locks)}
+            form = {k: v for k, v in given.items() if v is not None}
             request = Request("POST", "/robots/upload", files={"file": (path.name, path.read_bytes(), "application/xml")}, data=form)
         return (yield from self._loaded(request))
 
@@ -624,11 +633,12 @@ class ClientPlans:
         package_dirs: Mapping[str, str | os.PathLike[str]] | None = None,
         name: str | None = None,
         tip_frame: str | None = None,
+        locked_joints: Mapping[str, float] | None = None,
     ) -> Plan[Any]:
         """Expand a xacro file here (:func:`kinserve.expand.expand_xacro`: ``mappings`` are its ``name:=value``
         arguments, ``package_dirs`` where each ``$(find pkg)`` is), then load the URDF it makes."""
         urdf = expand_xacro(path, mappings, package_dirs)
-        return (yield from self._load_urdf(urdf, name, tip_frame))
+        return (yield from self._load_urdf(urdf, name, tip_frame, locked_joints))
 
     def _load_dh(self, table: Mapping[str, Any] | str | os.PathLike[str]) -> Plan[Any]:
         """Load a DH table: a dict ({"name", "convention", "links", "base"?, "tool"?}) or a path to its JSON file."""

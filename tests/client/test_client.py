@@ -124,6 +124,9 @@ def test_robots_load_list_and_delete(client: Client, server: LiveServer, tmp_pat
     from_text = client.load_urdf(text, tip_frame="tool")
     assert from_file.id == from_text.id and from_file.dof == 2 and from_file.joint_names == ["shoulder", "elbow"]
     close(from_file.jacob0([0, 0])[1], [0.7, 0.3])  # the vy row of a 0.4 + 0.3 m planar arm stretched along x
+    bent = client.load_urdf(TWO_LINK, tip_frame="tool", locked_joints={"elbow": np.pi / 2})
+    assert bent.joint_names == ["shoulder"] and bent.id == client.load_urdf(text, tip_frame="tool", locked_joints={"elbow": np.pi / 2}).id
+    close(bent.jacob0([0])[:2, 0], [-0.3, 0.4])  # the tip at (0.4, 0.3): ω = z moves it along (−0.3, 0.4)
     table = {"name": "rr", "convention": "modified", "links": [{"a": 0, "alpha": 0}, {"a": 0.5, "alpha": 0}]}
     dh = client.load_dh(table)
     (tmp_path / "rr.json").write_text(json.dumps(table))
