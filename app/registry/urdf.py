@@ -1,11 +1,11 @@
 """URDF text → validated ``pin.Model``.
 
-Order of checks, cheapest and safest first: size; decoding (BOM, XML 1.0
-Appendix F, the declared encoding), so the checks below see the text the parser
+Order of checks, cheapest and safest first: size; the XML read safely (:mod:`app.registry.xmlread`: decoding
+(BOM, XML 1.0 Appendix F, the declared encoding), so the checks below see the text the parser
 will see; no document type declaration or entity (the vectors of XML bombs and
 external-entity reads) outside comments, CDATA and processing instructions; a
 hardened lxml parse (no DTD, no entities, no network, depth ≤ 256) that is
-checked again for a DTD or entity node; counts (links, joints, degrees of
+checked again for a DTD or entity node; xacro refused); counts (links, joints, degrees of
 freedom: ``pin.Data`` grows like n³), name lengths, joint axes and every number
 Pinocchio reads (urdfdom's plain decimal form only, then rewritten as Python reads
 it, so that yourdfpy and Pinocchio read the same document; an <inertial> needs
@@ -20,7 +20,6 @@ they follow satisfies them.
 
 from __future__ import annotations
 
-import codecs
 import math
 import re
 import sys
@@ -36,18 +35,10 @@ from ..errors import InvalidRobot, TooLarge
 from ..kinematics.ik import Limits
 from ..kinematics.robot import MimicJoint, MimicLimits, Robot, finite_limit
 from . import locking
+from .xmlread import read_xml
 
 JOINT_TYPES = {"revolute", "continuous", "prismatic", "fixed"}
-_BOMS = (
-    (codecs.BOM_UTF32_BE, "utf-32-be"),
-    (codecs.BOM_UTF32_LE, "utf-32-le"),  # before UTF-16 LE, whose BOM it starts with
-    (codecs.BOM_UTF8, "utf-8"),
-    (codecs.BOM_UTF16_BE, "utf-16-be"),
-    (codecs.BOM_UTF16_LE, "utf-16-le"),
-)
-_DECLARED = re.compile(rb"""<\?xml\s[^>]*?encoding\s*=\s*["']([A-Za-z][A-Za-z0-9._-]{0,39})["']""")
 _XINCLUDE = ("{http://www.w3.org/2001/XInclude}", "{http://www.w3.org/2003/XInclude}")
-_MARKUP = re.compile(r"<!--.*?-->|<!\[CDATA\[.*?\]\]>|<\?.*?\?>|<[!?]", re.DOTALL)  # complete ones, or an opener
 _KEEP = {  # the elements of a URDF that kinematics and dynamics read, by parent
     "link": {"inertial"},
     "joint": {"parent", "child", "origin", "axis", "limit", "mimic", "dynamics", "calibration", "safety_controller"},
@@ -64,16 +55,8 @@ _JOINT_NUMBERS = {  # the numbers urdfdom reads from a joint's elements, besides
     "safety_controller": ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"),
     "calibration": ("rising", "falling"),
 }
-_ROOT_TAG = re.compile(r"(?:\s|<\?.*?\?>|<!--.*?-->)*<robot(?=[\s/>])", re.DOTALL)  # the prolog, then the root's name
-_PREFIXED = re.compile(r"[<\s]/?([A-Za-z_][\w.-]*):[A-Za-z_]")  # a prefixed element or attribute name (or text like it)
-_MAX_UNDECLARED = 64  # undeclared prefixes declared for a document at most
-UNDECLARED_NAMESPACE = "urn:kinserve:undeclared:"  # + the prefix: where an undeclared prefix's names are put
 BUILD_NAME = "kinserve-build-order-"  # joints renamed so while Pinocchio builds them (see _named_in_order)
 _MAX_DOUBLE = repr(sys.float_info.max)  # the largest number urdfdom reads ("inf" it does not)
-_REFUSED_DTD = (
-    "URDF never needs a document type declaration (<!DOCTYPE or <!ENTITY), and it is refused "
-    "because entities are how XML bombs and external-entity reads work"
-)
 
 
 @dataclass(frozen=True)
@@ -85,145 +68,6 @@ class UrdfLimits:
     max_joints: int = 1000
     max_dof: int = 64
     max_name_chars: int = 256
-
-
-def decode_urdf(data: str | bytes) -> str:
-    """URDF bytes → text: a BOM, else BOM-less UTF-16/32 from the first bytes (XML 1.0 Appendix F),
-    else the XML declaration's ``encoding``, else UTF-8. Text is returned as it is, minus a BOM."""
-    if isinstance(data, str):
-        return data.removeprefix("\ufeff")
-    encoding, start = "utf-8", 0
-    for bom, name in _BOMS:
-        if data.startswith(bom):
-            encoding, start = name, len(bom)
-            break
-    else:
-        head = data[:4].ljust(4, b"\x01")
-        if head[:3] == b"\0\0\0":
-            encoding = "utf-32-be"
-        elif head[1:] == b"\0\0\0":
-            encoding = "utf-32-le"
-        elif head[0] == 0 and head[1] != 0:
-            encoding = "utf-16-be"
-        elif head[0] != 0 and head[1] == 0:
-            encoding = "utf-16-le"
-        elif declared := _DECLARED.match(data):
-            label = declared.group(1).decode("ascii")
-            try:
-                encoding = codecs.lookup(label).name
-            except LookupError:
-                raise InvalidRobot(f"urdf declares encoding {label!r}, which is not a known text encoding") from None
-            if encoding.startswith(("utf-16", "utf-32")):
-                raise InvalidRobot(
-                    f"urdf declares encoding {label!r} but its first bytes are ASCII-compatible, "
-                    "not UTF-16/32 (a UTF-16/32 file starts with a byte order mark or with '<' as 2 or 4 bytes)"
-                )
-    try:
-        return data[start:].decode(encoding)
-    except (UnicodeDecodeError, LookupError) as exc:
-        raise InvalidRobot(
-            f"urdf is not valid {encoding} text: {exc} (a file in another encoding needs a byte order mark "
-            'or an XML declaration naming it, e.g. <?xml version="1.0" encoding="ISO-8859-1"?>)'
-        ) from None
-
-
-def _declaration(text: str) -> str | None:
-    """Where the first ``<!…`` markup that is not a comment or CDATA (a DOCTYPE, ENTITY… declaration)
-    starts, as ``'<!DOCTYPE' at line 3``, or None.
-
-    Comments, CDATA sections and processing instructions are skipped; elsewhere in well-formed XML
-    a ``<`` can only open a tag, so this sees every declaration the parser would. Linear time: an
-    unterminated comment, CDATA or instruction ends the scan (the parser refuses such a document)."""
-    for match in _MARKUP.finditer(text):
-        if match.end() - match.start() > 2:
-            continue  # a complete comment, CDATA section or processing instruction
-        rest = text[match.start() : match.start() + 20]
-        if rest.startswith(("<?", "<!--", "<![CDATA[")):
-            return None
-        keyword = re.match(r"<!\s*([A-Za-z]{0,12})", rest)
-        word = keyword.group(1) if keyword else ""
-        return f"'<!{word}' at line {text.count(chr(10), 0, match.start()) + 1}"
-    return None
-
-
-def _parse_xml(text: str) -> etree._Element:
-    """Parse with no DTD, no entities, no network, the default depth limit; then make sure of it."""
-    parser = etree.XMLParser(
-        encoding="utf-8",  # the text was decoded already: a declared encoding must not re-decode it
-        resolve_entities=False,
-        no_network=True,
-        load_dtd=False,
-        dtd_validation=False,
-        huge_tree=False,
-        remove_comments=True,
-        remove_pis=True,
-    )
-    try:
-        data = text.encode("utf-8")
-    except UnicodeEncodeError as exc:
-        raise InvalidRobot(f"urdf is not valid Unicode text: {exc}") from None
-    try:
-        root = etree.fromstring(data, parser=parser)
-    except etree.XMLSyntaxError as exc:
-        declared = _declare_prefixes(text, exc)
-        if declared is None:
-            raise InvalidRobot(f"urdf is not well-formed XML: {exc}") from None
-        try:
-            root = etree.fromstring(declared.encode("utf-8"), parser=parser)
-        except etree.XMLSyntaxError as again:
-            raise InvalidRobot(f"urdf is not well-formed XML: {again}") from None
-    info = root.getroottree().docinfo
-    if (
-        info.internalDTD is not None
-        or info.externalDTD is not None
-        or info.doctype
-        or next(root.iter(etree.Entity), None) is not None
-    ):
-        raise InvalidRobot(f"urdf carries a document type declaration or entity; {_REFUSED_DTD}")
-    xacro = _xacro(root)
-    if xacro is not None:
-        raise InvalidRobot(
-            f"urdf is a xacro file, not URDF ({xacro}); the service never runs xacro, which evaluates the file's "
-            "expressions: expand it first, on your machine (pip install xacro; xacro robot.urdf.xacro > robot.urdf), "
-            "or load it with kinserve's Client.load_xacro(path, mappings=..., package_dirs=...)"
-        )
-    if root.tag != "robot":
-        raise InvalidRobot(f"urdf: the root element must be <robot>; got <{root.tag}>")
-    if not root.get("name"):
-        raise InvalidRobot("urdf: <robot> needs a name attribute")
-    return root
-
-
-def _xacro(root: etree._Element) -> str | None:
-    """What makes ``root`` a xacro document, with its line, or None: a ``<xacro:…>`` element or attribute, or a
-    ``${…}`` / ``$(…)`` substitution in an attribute. (A declared ``xmlns:xacro`` alone is not: xacro's output
-    keeps it.)"""
-    for element in root.iter(etree.Element):
-        qname = etree.QName(element)
-        if element.prefix == "xacro" or "xacro" in (qname.namespace or ""):
-            return f"<xacro:{qname.localname}> at line {element.sourceline}"
-        for attr, value in element.attrib.items():
-            if "xacro" in (etree.QName(attr).namespace or ""):
-                return f"attribute xacro:{etree.QName(attr).localname} of <{qname.localname}> at line {element.sourceline}"
-            if "${" in value or "$(" in value:
-                return f"{value[:60]!r} in attribute {etree.QName(attr).localname!r} of <{qname.localname}> at line {element.sourceline}"
-    return None
-
-
-def _declare_prefixes(text: str, error: etree.XMLSyntaxError) -> str | None:
-    """``text`` with a declaration on its root element for every namespace prefix it uses undeclared, when that is
-    why it did not parse (``<sensor:camera>`` in Gazebo extensions: urdfdom reads past them, and so does the
-    service, since it keeps only kinematic and inertial elements); else None."""
-    if not any(entry.type_name == "NS_ERR_UNDEFINED_NAMESPACE" for entry in error.error_log):
-        return None
-    root = _ROOT_TAG.match(text)
-    if root is None:
-        return None
-    used = set(_PREFIXED.findall(text)) - {"xml", "xmlns"}
-    declared = set(re.findall(r"xmlns:([A-Za-z_][\w.-]*)\s*=", text[root.end() : text.find(">", root.end())]))
-    missing = sorted(used - declared)[:_MAX_UNDECLARED]
-    declarations = "".join(f' xmlns:{prefix}="{UNDECLARED_NAMESPACE}{prefix}"' for prefix in missing)
-    return text[: root.end()] + declarations + text[root.end() :]
 
 
 def _words(text: str) -> list[str]:
@@ -672,11 +516,7 @@ def build_urdf_robot(
     size = len(text) if isinstance(text, bytes) else len(text.encode("utf-8", "surrogatepass"))
     if size > limits.max_bytes:
         raise TooLarge(f"urdf is {size} bytes; the limit (KINSERVE_MAX_URDF_BYTES) is {limits.max_bytes}")
-    decoded = decode_urdf(text)
-    declaration = _declaration(decoded)
-    if declaration is not None:
-        raise InvalidRobot(f"urdf carries a markup declaration ({declaration}); {_REFUSED_DTD}")
-    root = _parse_xml(decoded)
+    root = read_xml(text)
     zero_bounds = _check_tree(root, limits)
     try:
         parsed = yourdfpy.URDF(

@@ -19,7 +19,7 @@ from httpx import Response
 
 from app.config import Settings
 from app.main import create_app
-from app.registry import urdf as urdf_module
+from app.registry import xmlread
 
 from ..api.test_robots import MIMIC_URDF
 
@@ -156,7 +156,7 @@ def test_doctype_text_in_comments_cdata_and_pis_is_not_a_doctype(client: TestCli
 def test_parser_refuses_a_dtd_even_if_the_text_check_is_fooled(
     client: TestClient, monkeypatch: pytest.MonkeyPatch, text: str
 ) -> None:
-    monkeypatch.setattr(urdf_module, "_declaration", lambda text: None)
+    monkeypatch.setattr(xmlread, "_declaration", lambda text: None)
     r, elapsed = timed(client.post, "/robots", json={"urdf": text})
     assert_refused(client, r, elapsed, 422, "entity")  # ours, or libxml2's "references external entity"
     assert "root:" not in r.text

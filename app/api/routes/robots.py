@@ -14,7 +14,7 @@ from ...errors import KinserveError, TooLarge
 from ...kinematics.robot import Robot
 from ...registry.catalog import catalog
 from ...registry.summary import describe
-from ...registry.urdf import decode_urdf
+from ...registry.xmlread import decode_urdf
 from ..deps import RegistryDep, RobotDep, SettingsDep, require_compute, require_write
 from ..examples import LIST_CURSOR, LIST_LIMIT, LIST_VIEW, LOAD_ROBOT
 from ..fields import known_fields
