@@ -285,6 +285,9 @@ BY_FIELD: dict[str, Any] = {  # where one name means another thing (an answer's 
     "LoadRobot.tip_frame": "arm",
     "Body_upload_robot.tip_frame": "tool0",
     "Body_upload_robot.locked_joints": '{"panda_finger_joint1": 0.02}',
+    "Body_upload_robot.srdf": '<robot name="panda"><group name="arm"><chain base_link="panda_link0" tip_link="panda_link8"/></group></robot>',
+    "Body_upload_robot.group": "arm",
+    "LoadRobot.srdf": '<robot name="panda"><group name="arm"><chain base_link="panda_link0" tip_link="panda_link8"/></group></robot>',
     "TorquesRequest.joint_wrenches": False,
 }
 

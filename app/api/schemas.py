@@ -88,6 +88,18 @@ class LoadRobot(Strict):
         "part of the robot's id",
         examples=[{"panda_finger_joint1": 0.02}],
     )
+    srdf: str | None = Field(
+        None,
+        description="URDF only: the robot's SRDF (MoveIt): its groups and group states are read (the summary's `groups`, "
+        "`named_poses`), and without `tip_frame` its end effector's parent link is the tip; part of the robot's id",
+    )
+    group: str | None = Field(
+        None,
+        max_length=200,
+        description="URDF with `srdf` only: keep this SRDF group's joints free and lock every other joint at its value in "
+        "the SRDF's group state `default` (whatever group that state is of), else 0; `locked_joints` overrides",
+        examples=["arm"],
+    )
     dh: DHTable | None = Field(None, description="a Denavit–Hartenberg table, standard or modified (Craig) convention")
 
     @model_validator(mode="after")
@@ -96,9 +108,9 @@ class LoadRobot(Strict):
         given = [k for k in sources if getattr(self, k) is not None]
         if len(given) != 1:
             raise choice(sources, given, f"give exactly one of builtin, urdf, dh; got {given or 'none'}")
-        for field in ("name", "tip_frame", "locked_joints"):
+        for field in ("name", "tip_frame", "locked_joints", "srdf", "group"):
             if getattr(self, field) is not None and self.urdf is None:
-                raise ChoiceError(field, "name, tip_frame and locked_joints apply to a urdf robot only")
+                raise ChoiceError(field, "name, tip_frame, locked_joints, srdf and group apply to a urdf robot only")
         return self
 
 
@@ -127,6 +139,16 @@ class RobotBasics(BaseModel):
         default_factory=dict,
         description="the joints fixed at load (`locked_joints`), at their values (rad or m), mimic joints locked with "
         "their leaders included; empty when none",
+        examples=[{}],
+    )
+    groups: dict[str, list[str]] = Field(
+        default_factory=dict,
+        description="the SRDF's planning groups and their joints (degrees of freedom, in the order of `q`); empty without an SRDF",
+        examples=[{}],
+    )
+    named_poses: dict[str, dict[str, float]] = Field(
+        default_factory=dict,
+        description="named configurations (the SRDF's group states, or a built-in's shipped SRDF): joint → rad or m",
         examples=[{}],
     )
     warnings: list[str] = Field(

@@ -194,18 +194,23 @@ class Robot:
         held_at_zero: frozenset[str] = frozenset(),
         warnings: tuple[str, ...] = (),
         locked_joints: Mapping[str, float] | None = None,
+        groups: Mapping[str, list[str]] | None = None,
+        named_poses: Mapping[str, dict[str, float]] | None = None,
     ) -> None:
         """``mimic_limits``: the limits of the mimic joints that have any (from the URDF; the model has none);
         ``mimic_joints``: every mimic joint; ``continuous``: the continuous joints the model holds by angle, as
         unbounded revolute joints (nq = 1), because they take part in a mimic pair; ``held_at_zero``: the joints
         whose limits are [0, 0] (a URDF ``<limit>`` without lower or upper); ``warnings``: what the summary says
-        about how the source was read; ``locked_joints``: the joints the model has fixed, at their values (rad or m)."""
+        about how the source was read; ``locked_joints``: the joints the model has fixed, at their values (rad or m);
+        ``groups`` and ``named_poses``: the SRDF's groups (their joints) and group states (joint → rad or m)."""
         self.model = model
         self.name = name
         self.source = source
         self.joints = _joint_infos(model, continuous, held_at_zero)
         self.continuous, self.held_at_zero, self.warnings = continuous, held_at_zero, warnings
         self.locked_joints = dict(locked_joints or {})
+        self.groups = dict(groups or {})
+        self.named_poses = dict(named_poses or {})
         self.dof = model.nv
         self.work_joints = model.nvExtended  # what Pinocchio's algorithms run over: the DoF and every mimic joint
         self.frame_ids = _frame_ids(model)
@@ -244,6 +249,8 @@ class Robot:
             "held_at_zero": self.held_at_zero,
             "warnings": self.warnings,
             "locked_joints": self.locked_joints,
+            "groups": self.groups,
+            "named_poses": self.named_poses,
         }
 
     @contextmanager

@@ -10,7 +10,7 @@ joint and locked too. A mimic joint cannot be locked on its own (lock its leader
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 
 import numpy as np
 import pinocchio as pin
@@ -22,9 +22,15 @@ from ..errors import InvalidRobot, close_matches
 MAX_LOCKED = 10_000  # entries of locked_joints at most (a URDF has at most KINSERVE_MAX_JOINTS joints)
 
 
-def locks(joints: list[yourdfpy.Joint], locked: Mapping[str, float], held_at_zero: frozenset[str]) -> dict[str, float]:
+def locks(
+    joints: list[yourdfpy.Joint],
+    locked: Mapping[str, float],
+    held_at_zero: frozenset[str],
+    unchecked: Collection[str] = (),
+) -> dict[str, float]:
     """Every joint to lock, with its value: ``locked`` (checked: a movable joint that is no mimic joint, a finite
-    value within its limits) and the mimic joints of those, at a·value + b. 422 naming the joint otherwise."""
+    value within its limits, except for the joints of ``unchecked``, whose values come from an SRDF group) and the
+    mimic joints of those, at a·value + b. 422 naming the joint otherwise."""
     by_name = {j.name: j for j in joints}
     out: dict[str, float] = {}
     for name, value in locked.items():
@@ -43,7 +49,7 @@ def locks(joints: list[yourdfpy.Joint], locked: Mapping[str, float], held_at_zer
         if not math.isfinite(value):
             raise InvalidRobot(f"{where} needs a finite value (rad or m); got {value}")
         lower, upper = _bounds(joint, held_at_zero)
-        if not lower <= value <= upper:
+        if name not in unchecked and not lower <= value <= upper:
             raise InvalidRobot(f"{where}: {value} is outside its limits [{lower}, {upper}]")
         out[name] = float(value)
     for joint in joints:

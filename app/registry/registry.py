@@ -120,7 +120,13 @@ class Registry:
         if isinstance(record, DHRecord):
             return build_dh_robot(record.content)
         return build_urdf_robot(
-            record.content, name=record.name, tip_frame=record.tip_frame, limits=self.urdf_limits, locked_joints=record.locked_joints
+            record.content,
+            name=record.name,
+            tip_frame=record.tip_frame,
+            limits=self.urdf_limits,
+            locked_joints=record.locked_joints,
+            srdf=record.srdf,
+            group=record.group,
         )
 
     def robot_bytes(self, robot: Robot) -> int:
@@ -267,16 +273,16 @@ class Registry:
         tip_frame: str | None = None,
         compute: Compute = inline,
         locked_joints: Mapping[str, float] | None = None,
+        srdf: str | None = None,
+        group: str | None = None,
     ) -> tuple[str, Robot, bool]:
-        locks = dict(sorted((locked_joints or {}).items()))
-        robot = compute(
-            lambda: build_urdf_robot(text, name=name, tip_frame=tip_frame, limits=self.urdf_limits, locked_joints=locks)
-        )
+        """Load a URDF (with its locks and SRDF: :func:`build_urdf_robot`); (id, robot, whether it is new)."""
+        more: dict[str, Any] = {"locked_joints": dict(sorted((locked_joints or {}).items())), "srdf": srdf, "group": group}
+        robot = compute(lambda: build_urdf_robot(text, name=name, tip_frame=tip_frame, limits=self.urdf_limits, **more))
         tip_frame = None if tip_frame == robot.default_tip else tip_frame  # equal meaning, equal id
-        robot_id = content_id("urdf", text, name, tip_frame, locked_joints=locks)
+        robot_id = content_id("urdf", text, name, tip_frame, **more)
         record: dict[str, Any] = {"id": robot_id, "kind": "urdf", "content": text, "name": name, "tip_frame": tip_frame}
-        if locks:
-            record["locked_joints"] = locks
+        record.update({k: v for k, v in more.items() if v})
         return robot_id, robot, self._add(record, robot)
 
     def load_dh(self, table: DHTable, compute: Compute = inline) -> tuple[str, Robot, bool]:

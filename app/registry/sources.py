@@ -155,6 +155,8 @@ class UrdfRecord(Strict):
     name: str | None = None
     tip_frame: str | None = None
     locked_joints: dict[str, float] | None = None
+    srdf: str | None = None
+    group: str | None = None
 
 
 class DHRecord(Strict):

@@ -23,14 +23,16 @@ __all__ = ["MADE_BY", "describe", "stored", "with_summary"]
 MADE_BY = f"kinserve {__version__}, pinocchio {pin.__version__}"  # what a stored summary must have been made by
 KEYS = frozenset(
     ("id", "name", "source", "dof", "tip_frame", "joints", "frames", "frame_parents", "builtin", "has_inertia")
-    + ("has_meshes", "task_space", "task_rows", "opening_q", "opening_source", "locked_joints", "warnings")
+    + ("has_meshes", "task_space", "task_rows", "opening_q", "opening_source", "locked_joints", "groups", "named_poses", "warnings")
 )
 LISTS = ("joints", "frames", "task_space", "task_rows", "opening_q", "warnings")
+DICTS = ("frame_parents", "locked_joints", "groups", "named_poses")
 
 
 def describe(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[str, Any]:
     """The summary of ``robot`` stored as ``robot_id``: plain JSON values (the schema is the API's ``RobotSummary``)."""
-    shown = presentation(robot, named_poses(robot_id))
+    poses = named_poses(robot_id) or tuple(robot.named_poses.items())  # a built-in's shipped SRDF, or the robot's own
+    shown = presentation(robot, poses)
     return {
         "id": robot_id,
         "name": robot.name,
@@ -50,6 +52,8 @@ def describe(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[st
         "opening_q": shown.opening.q,
         "opening_source": shown.opening.source,
         "locked_joints": robot.locked_joints,
+        "groups": robot.groups,
+        "named_poses": dict(poses),
         "warnings": list(robot.warnings),
     }
 
@@ -67,6 +71,6 @@ def stored(record: dict[str, Any]) -> dict[str, Any] | None:
     value = kept.get("robot")
     if not isinstance(value, dict) or value.keys() != KEYS or value["id"] != record["id"]:
         return None
-    if not all(isinstance(value[k], list) for k in LISTS) or not all(isinstance(value[k], dict) for k in ("frame_parents", "locked_joints")):
+    if not all(isinstance(value[k], list) for k in LISTS) or not all(isinstance(value[k], dict) for k in DICTS):
         return None
     return value

@@ -31,10 +31,11 @@ import pinocchio as pin
 import yourdfpy
 from lxml import etree
 
-from ..errors import InvalidRobot, TooLarge
+from ..errors import InvalidRobot, TooLarge, close_matches
 from ..kinematics.ik import Limits
 from ..kinematics.robot import MimicJoint, MimicLimits, Robot, finite_limit
 from . import locking
+from .srdf import Srdf, read_srdf
 from .xmlread import read_xml
 
 JOINT_TYPES = {"revolute", "continuous", "prismatic", "fixed"}
@@ -503,6 +504,29 @@ def pinocchio_reason(exc: Exception) -> str:
     return text[:300]
 
 
+def _read_srdf(text: str | bytes, joints: list[yourdfpy.Joint], dofs: list[str], limits: UrdfLimits) -> Srdf:
+    """The SRDF, within the size a URDF may have."""
+    size = len(text) if isinstance(text, bytes) else len(text.encode("utf-8", "surrogatepass"))
+    if size > limits.max_bytes:
+        raise TooLarge(f"srdf is {size} bytes; the limit (KINSERVE_MAX_URDF_BYTES) is {limits.max_bytes}")
+    return read_srdf(text, joints, dofs)
+
+
+def _group_locks(semantic: Srdf | None, group: str, dofs: list[str]) -> dict[str, float]:
+    """The locks that keep only ``group``'s joints free: every other degree of freedom at its value in the SRDF's
+    ``default`` state (whatever group that state is of), else 0."""
+    if semantic is None:
+        raise InvalidRobot("group names a group of an SRDF: send the robot's srdf with it")
+    if group not in semantic.groups:
+        close = close_matches(group, list(semantic.groups))
+        raise InvalidRobot(f"group {group[:200]!r} is not a group of the srdf; its groups: {', '.join(map(repr, close or list(semantic.groups)[:20]))}")
+    free = set(semantic.groups[group])
+    if not free:
+        raise InvalidRobot(f"srdf group {group!r} has no movable joint: there would be nothing to move")
+    default = semantic.named_poses().get("default", {})
+    return {joint: default.get(joint, 0.0) for joint in dofs if joint not in free}
+
+
 def build_urdf_robot(
     text: str | bytes,
     *,
@@ -510,9 +534,13 @@ def build_urdf_robot(
     tip_frame: str | None = None,
     limits: UrdfLimits = UrdfLimits(),
     locked_joints: Mapping[str, float] | None = None,
+    srdf: str | bytes | None = None,
+    group: str | None = None,
 ) -> Robot:
     """Validate a URDF document and build its :class:`Robot`, with ``locked_joints`` fixed at their values
-    (:mod:`app.registry.locking`); raises :class:`InvalidRobot` with the reason."""
+    (:mod:`app.registry.locking`), and its ``srdf`` (:mod:`app.registry.srdf`): with ``group``, every joint
+    outside that group is locked at its value in the SRDF's ``default`` state, else 0; without ``tip_frame``,
+    an end effector's parent link is the tip. Raises :class:`InvalidRobot` with the reason."""
     size = len(text) if isinstance(text, bytes) else len(text.encode("utf-8", "surrogatepass"))
     if size > limits.max_bytes:
         raise TooLarge(f"urdf is {size} bytes; the limit (KINSERVE_MAX_URDF_BYTES) is {limits.max_bytes}")
@@ -530,7 +558,10 @@ def build_urdf_robot(
     order = _check_structure(parsed.robot)
     if not any(j.type != "fixed" for j in parsed.robot.joints):
         raise InvalidRobot("urdf has no movable joint (revolute, continuous or prismatic): there is nothing to move")
-    locked = locking.locks(parsed.robot.joints, locked_joints or {}, frozenset(zero_bounds))
+    dofs = sorted((j.name for j in parsed.robot.joints if j.type != "fixed" and j.mimic is None), key=order.__getitem__)
+    semantic = None if srdf is None else _read_srdf(srdf, parsed.robot.joints, dofs, limits)
+    by_group = {} if group is None else _group_locks(semantic, group, dofs)
+    locked = locking.locks(parsed.robot.joints, {**by_group, **(locked_joints or {})}, frozenset(zero_bounds), by_group.keys())
     joints = [j for j in parsed.robot.joints if j.mimic is None or j.mimic.joint not in locked]  # the mimic pairs kept
     locking.unmimic(root, {j.name for j in parsed.robot.joints if j not in joints})
     continuous = _continuous_by_angle(root, joints)
@@ -547,6 +578,8 @@ def build_urdf_robot(
         model = locking.reduced(model, locked)
         if model.nv == 0:
             raise InvalidRobot("locked_joints locks every movable joint: there is nothing left to move")
+    if tip_frame is None and semantic is not None:
+        tip_frame = semantic.tip(group)
     robot = Robot(
         model,
         name=name or parsed.robot.name,
@@ -563,6 +596,8 @@ def build_urdf_robot(
             if joint not in locked
         ),
         locked_joints=locked,
+        groups={} if semantic is None else semantic.groups,
+        named_poses={} if semantic is None else semantic.named_poses(),
     )
     Limits.of(robot)  # 422 now if the mimic joints' limits leave a joint no value (IK would answer it on every target)
     return robot

@@ -101,14 +101,16 @@ async def load_robot(request: Request, body: Annotated[LoadRobot, Body(openapi_e
         if body.builtin is not None:
             return _loaded(registry, *registry.load_builtin(body.builtin, compute))
         if body.urdf is not None:
-            return _loaded(registry, *registry.load_urdf(body.urdf, body.name, body.tip_frame, compute, body.locked_joints))
+            return _loaded(
+                registry, *registry.load_urdf(body.urdf, body.name, body.tip_frame, compute, body.locked_joints, body.srdf, body.group)
+            )
         assert body.dh is not None
         return _loaded(registry, *registry.load_dh(body.dh, compute))
 
     return await run_in_threadpool(load)
 
 
-UPLOAD_PARTS = ("file", "name", "tip_frame", "locked_joints")  # the upload's form fields, each single-valued
+UPLOAD_PARTS = ("file", "name", "tip_frame", "locked_joints", "srdf", "group")  # the upload's form fields, each single-valued
 LOCKS: TypeAdapter[dict[str, float]] = TypeAdapter(LockedJoints)  # the JSON body's locked_joints, as JSON text
 
 
@@ -149,11 +151,16 @@ async def upload_robot(
             description='joints to fix, as JSON text: {"joint": value} (rad or m), as `locked_joints` of POST /robots',
         ),
     ] = None,
+    srdf: Annotated[
+        str | None, Form(description="the robot's SRDF, as text (curl: -F 'srdf=<robot.srdf'), as `srdf` of POST /robots")
+    ] = None,
+    group: Annotated[str | None, Form(max_length=200, description="an SRDF group to keep free, as `group` of POST /robots")] = None,
 ) -> Response:
     """Load a URDF from a file upload (`curl -F file=@robot.urdf -F tip_frame=tool0`). The file's bytes are
     decoded as XML says (BOM, UTF-16/32 without one, the declared encoding); the text is then checked, stored
     and built exactly like the `urdf` field of `POST /robots`, and the answer is the same robot summary. Each of
-    `file`, `name`, `tip_frame` and `locked_joints` is sent at most once: a repeated part answers 422 naming it."""
+    `file`, `name`, `tip_frame`, `locked_joints`, `srdf` and `group` is sent at most once: a repeated part answers
+    422 naming it."""
     try:
         locks = LOCKS.validate_json(locked_joints) if locked_joints else None
     except ValidationError as exc:
@@ -167,7 +174,8 @@ async def upload_robot(
 
     def load() -> Response:  # the build in the compute pool, as POST /robots
         return _loaded(
-            registry, *registry.load_urdf(decode_urdf(raw), name or None, tip_frame or None, from_worker(request), locks)
+            registry,
+            *registry.load_urdf(decode_urdf(raw), name or None, tip_frame or None, from_worker(request), locks, srdf or None, group or None),
         )
 
     return await run_in_threadpool(load)
