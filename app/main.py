@@ -137,6 +137,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
         docs_url=None,  # served from the package's assets instead of a CDN (app/api/docs.py)
         redoc_url=None,
+        openapi_url=None,  # rendered once and served by app/api/docs.py
         openapi_tags=TAGS,
         contact=CONTACT,
         license_info=LICENSE,

@@ -14,7 +14,8 @@ import json
 from html import escape
 from typing import Any
 
-from fastapi import FastAPI, Request
+import orjson
+from fastapi import FastAPI, Request, Response
 from fastapi.responses import HTMLResponse
 
 from .field_examples import add_field_examples
@@ -23,7 +24,8 @@ from .schemas import ERROR_RESPONSES
 VENDOR = "/static/vendor"
 ERROR_SCHEMA = {"$ref": "#/components/schemas/ErrorOut"}
 UNPROCESSABLE = str(ERROR_RESPONSES[422]["description"])
-SWAGGER_PATH, REDOC_PATH = "/docs", "/redoc"
+SWAGGER_PATH, REDOC_PATH, OPENAPI_PATH = "/docs", "/redoc", "/openapi.json"
+MAX_RENDERED = 8  # mount points whose rendered OpenAPI document is kept
 
 SWAGGER_PAGE = """<!doctype html>
 <html lang="en">
@@ -57,7 +59,25 @@ REDOC_PAGE = """<!doctype html>
 
 
 def add_docs(app: FastAPI) -> None:
-    """Serve ``/docs`` and ``/redoc`` from the packaged assets (create the app with ``docs_url=redoc_url=None``)."""
+    """Serve ``/docs`` and ``/redoc`` from the packaged assets (create the app with ``docs_url=redoc_url=None``),
+    and ``/openapi.json`` rendered once (create it with ``openapi_url=None``): FastAPI's own route encodes the
+    whole document again for every request, ≈ 5 ms on the event loop each (a HEAD flood of it took a twentieth
+    of the loop's time under ``bench/load.py --attack``)."""
+    app.openapi_url = OPENAPI_PATH
+    rendered: dict[str, bytes] = {}  # root_path → the document's bytes (one per mount point: a handful at most)
+
+    @app.get(OPENAPI_PATH, include_in_schema=False)
+    async def openapi(request: Request) -> Response:
+        root = request.scope.get("root_path", "").rstrip("/")
+        body = rendered.get(root)
+        if body is None:
+            document = app.openapi()
+            if root and app.root_path_in_servers and root not in {s.get("url") for s in document.get("servers", [])}:
+                document = {**document, "servers": [{"url": root}, *document.get("servers", [])]}  # as FastAPI's route
+            body = orjson.dumps(document)
+            if len(rendered) < MAX_RENDERED:
+                rendered[root] = body
+        return Response(body, media_type="application/json")
 
     def page(template: str, request: Request) -> HTMLResponse:
         root = escape(request.scope.get("root_path", "").rstrip("/"), quote=True)

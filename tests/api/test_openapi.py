@@ -220,3 +220,19 @@ def test_the_example_urdf_uploads_and_the_inline_one_loads(api: tuple[TestClient
     np.testing.assert_allclose(answer["pose"]["translation"], [0.7, 0, 0.1], atol=1e-12)
     np.testing.assert_allclose(answer["jacobian"][1], [0.7, 0.3], atol=1e-12)
     assert client.post("/robots", json={"urdf": ONE_LINK_URDF}).status_code in (200, 201)
+
+
+def test_the_document_is_rendered_once_per_mount_point(settings: Settings, monkeypatch: pytest.MonkeyPatch) -> None:
+    """/openapi.json is encoded once (FastAPI's route encoded it for every request, ≈ 5 ms of the event loop);
+    under a proxy's root_path it names that mount point in `servers`, as FastAPI's route does."""
+    app = create_app(settings)
+    with TestClient(app) as client, TestClient(app, root_path="/kinserve") as mounted:
+        first = client.get("/openapi.json")
+        assert first.status_code == 200 and first.headers["content-type"] == "application/json"
+        under = mounted.get("/openapi.json").json()
+        monkeypatch.setattr(app, "openapi", lambda: pytest.fail("the document was built again"))
+        again = client.get("/openapi.json")
+        assert again.content == first.content and "servers" not in first.json()
+        assert under["servers"] == [{"url": "/kinserve"}] and under["paths"] == first.json()["paths"]
+        assert mounted.get("/openapi.json").json() == under
+        assert client.head("/openapi.json").status_code == 200
