@@ -123,6 +123,15 @@ class JointOut(BaseModel):
     lower: float | None = Field(description="lower limit (rad or m); null when unbounded")
     upper: float | None = Field(description="upper limit (rad or m); null when unbounded")
     axis: list[float] = Field(description="unit axis [x, y, z] in the joint's own frame (3 numbers)")
+    velocity: float | None = Field(None, description="velocity limit (rad/s or m/s: the URDF's <limit velocity>); null when none", examples=[3.15])
+    effort: float | None = Field(None, description="effort limit (N·m or N: the URDF's <limit effort>); null when none", examples=[150.0])
+
+
+class MimicJointOut(BaseModel):
+    name: str = Field(description="the mimic joint: it has no coordinate of its own", examples=["panda_finger_joint2"])
+    leader: str = Field(description="the joint it follows (one of `joints`)", examples=["panda_finger_joint1"])
+    multiplier: float = Field(description="a in θ = a·θ_leader + b", examples=[1.0])
+    offset: float = Field(description="b in θ = a·θ_leader + b (rad or m)", examples=[0.0])
 
 
 class RobotBasics(BaseModel):
@@ -135,6 +144,9 @@ class RobotBasics(BaseModel):
     tip_frame: str = Field(description="the default `frame` of Jacobians, twists and wrenches")
     builtin: str | None = Field(None, description="catalog name when this is a built-in robot")
     has_inertia: bool = Field(description="whether gravity torques can be computed")
+    mimic_joints: list[MimicJointOut] = Field(
+        default_factory=list, description="the URDF's mimic joints, which move with their leaders", examples=[[]]
+    )
     locked_joints: dict[str, float] = Field(
         default_factory=dict,
         description="the joints fixed at load (`locked_joints`), at their values (rad or m), mimic joints locked with "

@@ -45,7 +45,8 @@ def finite_limit(value: float) -> float | None:
 
 @dataclass(frozen=True)
 class JointInfo:
-    """One degree of freedom: name, kind, limits (None when unbounded) and axis in the joint frame."""
+    """One degree of freedom: name, kind, limits (None when unbounded), axis in the joint frame, and its velocity
+    and effort limits (the URDF's ``<limit velocity effort>``)."""
 
     name: str
     type: str  # "revolute" | "continuous" | "prismatic"
@@ -56,6 +57,8 @@ class JointInfo:
     nq: int
     idx_v: int
     id: int  # Pinocchio joint id
+    velocity: float | None = None  # velocity limit (rad/s or m/s), None when the model has none
+    effort: float | None = None  # effort limit (N·m or N), None when the model has none
 
 
 @dataclass(frozen=True)
@@ -121,6 +124,8 @@ def _joint_infos(
                 nq=jm.nq,
                 idx_v=jm.idx_v,
                 id=jid,
+                velocity=finite_limit(float(model.velocityLimit[jm.idx_v])),
+                effort=finite_limit(float(model.effortLimit[jm.idx_v])),
             )
         )
     return infos

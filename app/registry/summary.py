@@ -23,9 +23,9 @@ __all__ = ["MADE_BY", "describe", "stored", "with_summary"]
 MADE_BY = f"kinserve {__version__}, pinocchio {pin.__version__}"  # what a stored summary must have been made by
 KEYS = frozenset(
     ("id", "name", "source", "dof", "tip_frame", "joints", "frames", "frame_parents", "builtin", "has_inertia")
-    + ("has_meshes", "task_space", "task_rows", "opening_q", "opening_source", "locked_joints", "groups", "named_poses", "warnings")
+    + ("has_meshes", "task_space", "task_rows", "opening_q", "opening_source", "mimic_joints", "locked_joints", "groups", "named_poses", "warnings")
 )
-LISTS = ("joints", "frames", "task_space", "task_rows", "opening_q", "warnings")
+LISTS = ("joints", "frames", "task_space", "task_rows", "opening_q", "mimic_joints", "warnings")
 DICTS = ("frame_parents", "locked_joints", "groups", "named_poses")
 
 
@@ -40,7 +40,8 @@ def describe(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[st
         "dof": robot.dof,
         "tip_frame": robot.tip_frame,
         "joints": [
-            {"name": j.name, "type": j.type, "lower": j.lower, "upper": j.upper, "axis": list(j.axis)} for j in robot.joints
+            {"name": j.name, "type": j.type, "lower": j.lower, "upper": j.upper, "axis": list(j.axis), "velocity": j.velocity, "effort": j.effort}
+            for j in robot.joints
         ],
         "frames": robot.frames,
         "frame_parents": robot.frame_parents,
@@ -51,6 +52,7 @@ def describe(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[st
         "task_rows": shown.task_rows,
         "opening_q": shown.opening.q,
         "opening_source": shown.opening.source,
+        "mimic_joints": [{"name": m.name, "leader": m.leader, "multiplier": m.multiplier, "offset": m.offset} for m in robot.mimic_joints],
         "locked_joints": robot.locked_joints,
         "groups": robot.groups,
         "named_poses": dict(poses),

@@ -230,3 +230,21 @@ def test_concurrent_loads_of_the_same_robot_store_one_entry(settings: Settings) 
         assert sorted(codes) == [200] * 7 + [201] and len(c.get("/robots").json()) == 1
         files = list((settings.data_dir / "robots").glob("*.json"))
         assert len(files) == 1 and json.loads(files[0].read_text())["kind"] == "urdf"
+
+
+def test_summaries_carry_velocity_and_effort_limits_and_the_mimic_joints(client: TestClient) -> None:
+    """Each joint's <limit velocity effort> as the file writes it (read here with ElementTree), null for a DH row;
+    each mimic joint with its leader, multiplier and offset."""
+    import xml.etree.ElementTree as ET
+
+    limits = {j.get("name"): j.find("limit") for j in ET.fromstring(UR5_URDF).findall("joint")}
+    ur5 = client.get("/robots/ur5").json()
+    for joint in ur5["joints"]:
+        limit = limits[joint["name"]]
+        assert limit is not None
+        assert (joint["velocity"], joint["effort"]) == (float(limit.get("velocity")), float(limit.get("effort")))
+    assert ur5["mimic_joints"] == []
+    loaded = client.post("/robots", json={"urdf": MIMIC_URDF}).json()
+    assert loaded["mimic_joints"] == [{"name": "j3", "leader": "j2", "multiplier": -2.0, "offset": 0.1}]
+    assert {(j["name"], j["velocity"], j["effort"]) for j in loaded["joints"] if j["name"] != "j4"} == {("j1", 1.0, 1.0), ("j2", 1.0, 1.0)}
+    assert all(j["velocity"] is None and j["effort"] is None for j in client.get("/robots/puma560").json()["joints"])
