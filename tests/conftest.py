@@ -91,7 +91,7 @@ def reference_chain(name: str) -> Chain:
         t = dh_table(name)
         return chain_from_dh(t["links"], t["convention"])
     urdf = yourdfpy.URDF.load(str(entry.path), build_scene_graph=False, load_meshes=False)
-    return chain_from_urdf_joints(urdf_rows(urdf), builtin(name).joint_names)
+    return chain_from_urdf_joints(urdf_rows(urdf), builtin(name).joint_names, builtin(name).locked_joints)
 
 
 HUGE_LIMIT = 1e3  # rad or m: a limit beyond it stands for "unbounded" (iris's rotors: ±1e16 rad)

@@ -62,7 +62,7 @@ class Chain:
     def joint_value(self, j: int, q: np.ndarray) -> float:
         joint = self.joints[j]
         if joint.dof is None:
-            return 0.0
+            return joint.offset  # a joint fixed at a value (0 for a fixed joint)
         return joint.multiplier * float(q[joint.dof]) + joint.offset
 
     def local_transform(self, j: int, q: np.ndarray) -> np.ndarray:

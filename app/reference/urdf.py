@@ -30,8 +30,11 @@ def _body(inertial: Any) -> LinkInertia | None:
     return LinkInertia(float(mass), p, R @ np.asarray(inertia, dtype=float) @ R.T)
 
 
-def chain_from_urdf_joints(rows: Sequence[Mapping[str, Any]], dof_names: Sequence[str]) -> Chain:
-    """The tree of ``rows``; ``dof_names`` orders the independent coordinates q."""
+def chain_from_urdf_joints(
+    rows: Sequence[Mapping[str, Any]], dof_names: Sequence[str], locked: Mapping[str, float] | None = None
+) -> Chain:
+    """The tree of ``rows``; ``dof_names`` orders the independent coordinates q; ``locked`` joints are held at
+    their values (rad or m: mimic joints of a locked joint named with theirs)."""
     by_child = {row["child"]: row for row in rows}
     children: dict[str, list[Mapping[str, Any]]] = {}
     for row in rows:
@@ -50,7 +53,9 @@ def chain_from_urdf_joints(rows: Sequence[Mapping[str, Any]], dof_names: Sequenc
         for row in children.get(link, []):
             kind = "revolute" if row["type"] == "continuous" else row["type"]
             multiplier, offset, dof = 1.0, 0.0, dof_index.get(row["name"])
-            if row.get("mimic") is not None:
+            if locked and row["name"] in locked:
+                offset = float(locked[row["name"]])
+            elif row.get("mimic") is not None:
                 target, multiplier, offset = row["mimic"]
                 dof = dof_index[target]
             axis = np.asarray(row.get("axis") if row.get("axis") is not None else [1.0, 0.0, 0.0], dtype=float)

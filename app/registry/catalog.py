@@ -34,6 +34,7 @@ class CatalogEntry:
     tip_frame: str | None = None
     dof: int | None = None  # None: not known without building (a DH table's links, or the manifest of another version)
     curated: bool = False  # one of the 16 hand-picked URDF arms (app/registry/erd_manifest.py CURATED): its meshes are served
+    group: str | None = None  # a variant: the SRDF group kept free, every other joint locked (erd_manifest.VARIANTS)
 
 
 def dh_robots_dir() -> Path | None:
@@ -84,6 +85,6 @@ def catalog() -> dict[str, CatalogEntry]:
             if item["name"] not in entries and path.is_file():
                 dof = item["dof"] if current else None
                 entries[item["name"]] = CatalogEntry(
-                    item["name"], "urdf", item["description"], path, item["tip_frame"], dof, bool(item["curated"])
+                    item["name"], "urdf", item["description"], path, item["tip_frame"], dof, bool(item["curated"]), item.get("group")
                 )
     return entries

@@ -68,6 +68,12 @@ CURATED = [
     ("asr_twodof", "asr_twodof_description/urdf/TwoDofs.urdf", "Tip", "two-axis planar arm"),
 ]
 
+# Built-in variants: (name, the curated arm it is a variant of, the SRDF group kept free, tip frame, description).
+# Every joint outside the group is locked at its value in the SRDF's `default` state (app/registry/urdf.py).
+VARIANTS = [
+    ("panda_arm", "panda", "arm", "panda_link8", "Franka Emika Panda arm, 7 axes, the fingers locked at the SRDF's default (1 mm)"),
+]
+
 # What each other file is (its description, with ", from example-robot-data"; every loadable file has one, and
 # the drift test fails on a new one until it is described here). Legged robots and mobile
 # bases are fixed-base here (the service has no floating joint): their trunk, pelvis or base is the root link.
@@ -141,6 +147,15 @@ TIPS = {
 }
 
 
+def srdf_path(urdf: Path) -> Path | None:
+    """The SRDF beside a built-in URDF (``<description>/srdf/<urdf stem>.srdf``), if it ships one."""
+    folder = urdf.parent.parent / "srdf"
+    for stem in (urdf.stem, urdf.stem.removesuffix("_robot")):
+        if (folder / f"{stem}.srdf").is_file():
+            return folder / f"{stem}.srdf"
+    return None
+
+
 def slug(text: str) -> str:
     """Lowercase, each run of characters other than a-z and 0-9 one ``_``, none at the ends."""
     return re.sub(r"[^a-z0-9]+", "_", text.lower()).strip("_")
@@ -201,6 +216,14 @@ def generate(robots: Path, taken: set[str]) -> dict[str, Any]:
             name, tip = names[rel], robot.tip_frame
             description = f"{WHAT[rel]}, from example-robot-data"
         entries.append({"name": name, "file": rel, "dof": robot.dof, "tip_frame": tip, "description": description, "curated": rel in curated})
+    for name, base, group, tip, description in VARIANTS:
+        rel = next(r for n, r, *_ in CURATED if n == base)
+        srdf = srdf_path(robots / rel)
+        assert srdf is not None, f"{rel} ships no SRDF"
+        robot = build_urdf_robot((robots / rel).read_bytes(), tip_frame=tip, limits=BUILTIN_LIMITS, srdf=srdf.read_bytes(), group=group)
+        entries.append(
+            {"name": name, "file": rel, "dof": robot.dof, "tip_frame": tip, "description": description, "curated": True, "group": group}
+        )
     order = {name: k for k, (name, *_) in enumerate(CURATED)}
     entries.sort(key=lambda e: (order.get(e["name"], len(order)), e["name"]))
     return {

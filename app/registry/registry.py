@@ -31,7 +31,7 @@ from ..metrics import HITS, MISSES
 from .cache import ByteLRU
 from .catalog import CatalogEntry, catalog
 from .dh import build_dh_robot
-from .erd_manifest import BUILTIN_LIMITS
+from .erd_manifest import BUILTIN_LIMITS, srdf_path
 from .sources import RECORD, BuiltinRecord, DHRecord, DHTable, RobotRecord
 from .store import RobotStore, Store
 from .summary import describe, stored, with_summary
@@ -173,7 +173,15 @@ class Registry:
         """The robot of a catalog entry, built from its file."""
         if entry.source == "dh":
             return build_dh_robot(DHTable.model_validate_json(entry.path.read_bytes()))
-        return build_urdf_robot(entry.path.read_bytes(), name=entry.name, tip_frame=entry.tip_frame, limits=BUILTIN_LIMITS)
+        srdf = srdf_path(entry.path) if entry.group is not None else None
+        return build_urdf_robot(
+            entry.path.read_bytes(),
+            name=entry.name,
+            tip_frame=entry.tip_frame,
+            limits=BUILTIN_LIMITS,
+            srdf=None if srdf is None else srdf.read_bytes(),
+            group=entry.group,
+        )
 
     # -- queries --------------------------------------------------------------
     def cached(self, robot_id: str) -> Robot | None:

@@ -18,6 +18,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from .catalog import CatalogEntry, catalog, example_robot_data_dir
+from .erd_manifest import srdf_path
 
 PACKAGE = "example-robot-data"  # the ROS package name the built-in URDFs' mesh URIs use
 MEDIA_TYPES = {".stl": "model/stl", ".dae": "model/vnd.collada+xml", ".obj": "model/obj", ".ply": "application/octet-stream"}
@@ -64,15 +65,6 @@ def mesh_files(robot_id: str) -> dict[str, Path]:
         if path.is_relative_to(root) and path.is_file():
             files[key] = path
     return files
-
-
-def srdf_path(urdf: Path) -> Path | None:
-    """The SRDF beside a built-in URDF (``<description>/srdf/<urdf stem>.srdf``), if it ships one."""
-    folder = urdf.parent.parent / "srdf"
-    for stem in (urdf.stem, urdf.stem.removesuffix("_robot")):
-        if (folder / f"{stem}.srdf").is_file():
-            return folder / f"{stem}.srdf"
-    return None
 
 
 @lru_cache(maxsize=64)

@@ -14,9 +14,8 @@ from fastapi.testclient import TestClient
 
 from app.kinematics import queries
 from app.registry.catalog import catalog
-from app.registry.erd_manifest import BUILTIN_LIMITS
+from app.registry.erd_manifest import BUILTIN_LIMITS, srdf_path
 from app.registry.urdf import build_urdf_robot
-from app.registry.visual import srdf_path
 
 PANDA = catalog()["panda"].path.read_text()
 SRDF_PATH = srdf_path(catalog()["panda"].path)

@@ -31,15 +31,16 @@ def test_every_urdf_the_package_ships_is_a_built_in_or_refused_with_a_reason() -
     robots = example_robot_data_dir()
     assert robots is not None
     files = sorted(p.relative_to(robots).as_posix() for p in robots.rglob("*.urdf"))
-    listed = [e["file"] for e in manifest()["robots"]]
+    listed = [e["file"] for e in manifest()["robots"] if "group" not in e]  # variants share their arm's file
     refused = {r["file"]: r for r in manifest()["refused"]}
     assert sorted(listed + list(refused)) == files and not set(listed) & set(refused)
     assert len(files) == 69 and len(listed) == 64 and len(refused) == 5  # 16 curated + 48 more
     names = {e["name"]: e for e in manifest()["robots"]}
     assert {n: catalog()[n].path.relative_to(robots).as_posix() for n in names} == {n: e["file"] for n, e in names.items()}
     assert set(REQUIRED) <= set(catalog())
-    assert not set(names) & {n for n, e in catalog().items() if e.source == "dh"}  # 64 URDF names + 7 DH names
+    assert not set(names) & {n for n, e in catalog().items() if e.source == "dh"}  # 65 URDF names (a variant too) + 7 DH names
     assert len(catalog()) == len(names) + len(list(dh_robots_dir().glob("*.json")))  # type: ignore[union-attr]
+    assert [(e["name"], e["group"], e["dof"]) for e in manifest()["robots"] if "group" in e] == [("panda_arm", "arm", 7)]
     assert all(r["status"] in (413, 422) and r["reason"] for r in refused.values())
 
 
