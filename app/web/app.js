@@ -70,6 +70,7 @@ async function selectRobot(id) {
   $("ik-status").textContent = "";
   $("meshes").disabled = !hasMeshes(robot); // only the curated built-in URDF arms have meshes to draw
   buildSliders();
+  buildNamedPoses();
   buildRows();
   gizmoAxes();
   buildMapSelectors();
@@ -143,6 +144,20 @@ function showValue(k) {
     ? `continuous (slider ±${(Math.PI * f).toFixed(digits - 1 < 0 ? 0 : digits - 1)} ${u})`
     : j.lower === null ? `no limit (slider ±${(hi * f).toFixed(digits)} ${u})`
     : `${(lo * f).toFixed(digits)} … ${(hi * f).toFixed(digits)} ${u}`;
+}
+
+// the SRDF's named poses, a button each: the joints a pose names take its values, the others keep theirs
+function buildNamedPoses() {
+  const box = $("named-poses");
+  box.replaceChildren();
+  for (const [name, values] of Object.entries(state.robot.named_poses || {})) {
+    if (!state.robot.joints.some((j) => j.name in values)) continue;
+    const button = document.createElement("button");
+    button.textContent = name;
+    button.dataset.pose = name;
+    button.addEventListener("click", () => setQ(state.robot.joints.map((j, k) => (j.name in values ? values[j.name] : state.q[k]))));
+    box.append(button);
+  }
 }
 
 function setQ(q) {

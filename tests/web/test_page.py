@@ -326,3 +326,22 @@ def test_the_robot_menu_lists_loaded_robots_from_every_page(browser: object, tmp
         listed = page.eval_on_selector_all("#robot optgroup[label=loaded] option", "os => os.map(o => o.value)")
         page.close()
     assert listed == ids and not errors, (listed, errors)
+
+
+def test_named_poses_are_buttons_that_set_the_joints(page: object, server: LiveServer) -> None:
+    """panda_arm's SRDF names one pose, "default": its button sets the arm to it (the Jacobian the page shows is
+    the service's at that pose); a robot without named poses has no such buttons."""
+    select_robot(page, "panda_arm")
+    poses = httpx.get(f"{server.url}/robots/panda_arm").json()["named_poses"]
+    assert page.eval_on_selector_all("#named-poses button", "bs => bs.map(b => b.dataset.pose)") == list(poses) == ["default"]  # type: ignore[attr-defined]
+    set_q(page, [0.1, 0.2, 0.1, -1.0, 0.1, 1.0, 0.2])
+    page.click("#named-poses button[data-pose=default]")  # type: ignore[attr-defined]
+    q = [poses["default"][f"panda_joint{k}"] for k in range(1, 8)]
+    page.wait_for_function(  # type: ignore[attr-defined]
+        "q => JSON.stringify(JSON.parse(document.querySelector('#jacobian').dataset.q).map(x => +x.toFixed(6))) === JSON.stringify(q.map(x => +x.toFixed(6)))",
+        arg=q,
+    )
+    expected = httpx.post(f"{server.url}/robots/panda_arm/jacobian", json={"q": q}).json()["jacobian"]
+    np.testing.assert_allclose(table(page, "#jacobian"), expected, atol=6e-5)
+    select_robot(page, "puma560")
+    assert page.eval_on_selector_all("#named-poses button", "bs => bs.length") == 0  # type: ignore[attr-defined]
