@@ -132,6 +132,13 @@ PLURAL = {"qdot": "qdots", "qddot": "qddots", "tau": "taus", "twist": "twists", 
 PLURALS = set(PLURAL.values())  # too big for the query string of an .npy request
 
 
+def _text(document: str | os.PathLike[str]) -> str:
+    """An XML document given as text (starting with ``<``) or as the path of a file holding it."""
+    if isinstance(document, str) and document.lstrip().startswith("<"):
+        return document
+    return Path(document).read_text()
+
+
 def robot_path(robot_id: str) -> str:
     return f"/robots/{quote(robot_id, safe='')}"
 
@@ -611,17 +618,27 @@ class ClientPlans:
         name: str | None = None,
         tip_frame: str | None = None,
         locked_joints: Mapping[str, float] | None = None,
+        srdf: str | os.PathLike[str] | None = None,
+        group: str | None = None,
     ) -> Plan[Any]:
         """Load a URDF: a document (text starting with ``<``) or a path to a file, which is uploaded as it is
         (the service reads its encoding). ``locked_joints``: joints fixed at these values (rad or m), which leave
-        ``q`` and the Jacobians' columns."""
+        ``q`` and the Jacobians' columns; ``srdf`` (a document or a path): its groups and named poses, and with
+        ``group`` only that group's joints free."""
         locks = None if locked_joints is None else {k: float(v) for k, v in locked_joints.items()}
+        semantic = None if srdf is None else _text(srdf)
         if isinstance(urdf, str) and urdf.lstrip().startswith("<"):
-            fields = {"urdf": urdf, "name": name, "tip_frame": tip_frame, "locked_joints": locks}
+            fields = {"urdf": urdf, "name": name, "tip_frame": tip_frame, "locked_joints": locks, "srdf": semantic, "group": group}
             request = Request("POST", "/robots", json={k: v for k, v in fields.items() if v is not None})
         else:
             path = Path(urdf)
-            given = {"name": name, "tip_frame": tip_frame, "locked_joints": None if locks is None else json.dumps(locks)}
+            given = {
+                "name": name,
+                "tip_frame": tip_frame,
+                "locked_joints": None if locks is None else json.dumps(locks),
+                "srdf": semantic,
+                "group": group,
+            }
             form = {k: v for k, v in given.items() if v is not None}
             request = Request("POST", "/robots/upload", files={"file": (path.name, path.read_bytes(), "application/xml")}, data=form)
         return (yield from self._loaded(request))
@@ -634,11 +651,14 @@ class ClientPlans:
         name: str | None = None,
         tip_frame: str | None = None,
         locked_joints: Mapping[str, float] | None = None,
+        srdf: str | os.PathLike[str] | None = None,
+        group: str | None = None,
     ) -> Plan[Any]:
         """Expand a xacro file here (:func:`kinserve.expand.expand_xacro`: ``mappings`` are its ``name:=value``
-        arguments, ``package_dirs`` where each ``$(find pkg)`` is), then load the URDF it makes."""
+        arguments, ``package_dirs`` where each ``$(find pkg)`` is), then load the URDF it makes (the other
+        arguments as :meth:`load_urdf`'s)."""
         urdf = expand_xacro(path, mappings, package_dirs)
-        return (yield from self._load_urdf(urdf, name, tip_frame, locked_joints))
+        return (yield from self._load_urdf(urdf, name, tip_frame, locked_joints, srdf, group))
 
     def _load_dh(self, table: Mapping[str, Any] | str | os.PathLike[str]) -> Plan[Any]:
         """Load a DH table: a dict ({"name", "convention", "links", "base"?, "tool"?}) or a path to its JSON file."""

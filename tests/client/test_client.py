@@ -127,6 +127,12 @@ def test_robots_load_list_and_delete(client: Client, server: LiveServer, tmp_pat
     bent = client.load_urdf(TWO_LINK, tip_frame="tool", locked_joints={"elbow": np.pi / 2})
     assert bent.joint_names == ["shoulder"] and bent.id == client.load_urdf(text, tip_frame="tool", locked_joints={"elbow": np.pi / 2}).id
     close(bent.jacob0([0])[:2, 0], [-0.3, 0.4])  # the tip at (0.4, 0.3): ω = z moves it along (−0.3, 0.4)
+    srdf = '<robot name="two_link"><group name="shoulder_only"><joint name="shoulder"/></group></robot>'
+    (tmp_path / "two_link.srdf").write_text(srdf)
+    grouped = client.load_urdf(TWO_LINK, tip_frame="tool", srdf=tmp_path / "two_link.srdf", group="shoulder_only")
+    assert grouped.joint_names == ["shoulder"] and grouped.summary["groups"] == {"shoulder_only": ["shoulder"]}
+    assert client.load_urdf(text, tip_frame="tool", srdf=srdf, group="shoulder_only").id == grouped.id
+    close(grouped.jacob0([0])[:2, 0], [0.0, 0.7])  # the elbow locked at 0: the arm stretched 0.7 m along x
     table = {"name": "rr", "convention": "modified", "links": [{"a": 0, "alpha": 0}, {"a": 0.5, "alpha": 0}]}
     dh = client.load_dh(table)
     (tmp_path / "rr.json").write_text(json.dumps(table))
