@@ -16,6 +16,8 @@ import yourdfpy
 from ..errors import InvalidRobot
 from .xmlread import read_xml
 
+MAX_NESTING = 64  # subgroups within subgroups at most
+
 
 @dataclass(frozen=True)
 class Srdf:
@@ -45,7 +47,6 @@ def read_srdf(text: str | bytes, joints: list[yourdfpy.Joint], order: list[str])
     root = read_xml(text, "srdf")
     by_name = {j.name: j for j in joints}
     above = {j.child: j for j in joints}  # link → the joint above it
-    movable = set(order)
     elements = {g.get("name") or "": g for g in root.iterchildren("group")}
 
     def link_joint(link: str, where: str) -> yourdfpy.Joint | None:
@@ -53,12 +54,18 @@ def read_srdf(text: str | bytes, joints: list[yourdfpy.Joint], order: list[str])
             raise InvalidRobot(f"srdf: {where} names link {link[:200]!r}, which the URDF does not have")
         return above.get(link)
 
+    resolved: dict[str, set[str]] = {}
+
     def group_joints(name: str, seen: tuple[str, ...]) -> set[str]:
+        if name in resolved:
+            return resolved[name]
         if name in seen:
-            raise InvalidRobot(f"srdf: group {name!r} contains itself (through {' → '.join(seen)})")
+            raise InvalidRobot(f"srdf: group {name[:200]!r} contains itself (through {' → '.join(s[:40] for s in seen[-5:])})")
+        if len(seen) >= MAX_NESTING:
+            raise InvalidRobot(f"srdf: groups nest more than {MAX_NESTING} deep (through {' → '.join(s[:40] for s in seen[-5:])})")
         element = elements.get(name)
         if element is None:
-            raise InvalidRobot(f"srdf: group {seen[-1]!r} names subgroup {name[:200]!r}, which the SRDF does not define")
+            raise InvalidRobot(f"srdf: group {seen[-1][:200]!r} names subgroup {name[:200]!r}, which the SRDF does not define")
         where = f"group {name!r}"
         out: set[str] = set()
         for joint in element.iterchildren("joint"):
@@ -82,10 +89,10 @@ def read_srdf(text: str | bytes, joints: list[yourdfpy.Joint], order: list[str])
             out.update(path)
         for sub in element.iterchildren("group"):
             out |= group_joints(sub.get("name") or "", (*seen, name))
+        resolved[name] = out
         return out
 
     groups = {name: [j for j in order if j in group_joints(name, ())] for name in elements}
-    del movable
     states = []
     for state in root.iterchildren("group_state"):
         name, group = state.get("name") or "", state.get("group") or ""

@@ -88,8 +88,10 @@ def test_srdf_and_group_load_over_http_into_the_summary_and_the_id(client: TestC
         ({"srdf": CHAINS.replace('tip_link="panda_link8"', 'tip_link="panda_link0"').replace('base_link="panda_link0"', 'base_link="panda_link8"')}, "link 'panda_link8' is not above link 'panda_link0'"),
         ({"srdf": '<robot name="p" xmlns:xacro="http://www.ros.org/wiki/xacro"><xacro:include filename="x"/></robot>'}, "srdf is a xacro file"),
         ({"srdf": "<robot name='p'><group name='g'>"}, "srdf is not well-formed XML"),
+        ({"srdf": "<robot name='p'><group name='a'><group name='b'/></group><group name='b'><group name='a'/></group></robot>"}, "contains itself"),
+        ({"srdf": "<robot name='p'>" + "".join(f"<group name='g{k}'><group name='g{k + 1}'/></group>" for k in range(5000)) + "</robot>"}, "nest more than 64 deep"),
     ],
-    ids=["group-without-srdf", "unknown-group", "unknown-joint", "unknown-link", "upside-down-chain", "xacro", "not-xml"],
+    ids=["group-without-srdf", "unknown-group", "unknown-joint", "unknown-link", "upside-down-chain", "xacro", "not-xml", "cycle", "too-deep"],
 )
 def test_a_bad_srdf_or_group_is_refused_saying_what(client: TestClient, body: dict, words: str) -> None:
     answer = client.post("/robots", json={"urdf": PANDA, **body})
