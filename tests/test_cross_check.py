@@ -5,7 +5,7 @@ at 20 seeded random configurations, for the tip and a spread of other frames:
 poses, Jacobians in world / local / spatial / expressed_in, tool points, and
 the two reference algorithms against each other. Tolerance 1e-9.
 
-Every built-in means every one: the 7 DH tables, the 16 curated arms and the 48 other example-robot-data robots
+Every built-in means every one: the 7 DH tables, the 16 curated arms, the panda_arm variant and the 48 other example-robot-data robots
 (trees of up to 48 joints; about a minute more than the 23 alone on 2 cores: the reference is plain Python).
 """
 

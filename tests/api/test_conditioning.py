@@ -1,6 +1,6 @@
 """/conditioning: the seeds' numbers, known singularities, identities, and ∂w/∂q against finite differences.
 
-The gradient test runs on every built-in, the 43 example-robot-data robots beyond the curated arms included
+The gradient test runs on every built-in, the 48 example-robot-data robots beyond the curated arms included
 (quadrupeds' feet, humanoids' hands, tiago's 48 joints: ~12 s more for the file on 2 cores)."""
 
 from __future__ import annotations

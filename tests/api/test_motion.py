@@ -1,6 +1,6 @@
 """/velocity, /inverse-velocity, /transforms/*, /torques against the reference and the seeds' numbers.
 
-Craig's force propagation is checked on every built-in, the 43 example-robot-data robots beyond the curated arms
+Craig's force propagation is checked on every built-in, the 48 example-robot-data robots beyond the curated arms
 included (~6 s more for the file); the potential-energy gradient stays on five arms (yourdfpy's inertials)."""
 
 from __future__ import annotations

@@ -37,9 +37,12 @@ def test_srdf_named_poses_put_the_preferred_names_first() -> None:
 
 def test_only_the_curated_arms_serve_meshes() -> None:
     """The other example-robot-data robots' visual meshes would add ~204 MB to the image (329 files, measured with
-    scripts/prune_meshes.py's kept_files): they are pruned there and served nowhere, so every environment agrees."""
+    scripts/prune_meshes.py's kept_files): they are pruned there and served nowhere, so every environment agrees.
+    A variant of a curated arm (panda_arm) serves that arm's meshes."""
     with_meshes = {n for n, e in catalog().items() if e.curated}
-    assert len(with_meshes) == 16 and {"ur5", "panda", "pr2", "baxter"} <= with_meshes
+    variants = {n for n in with_meshes if catalog()[n].group is not None}  # drawn with their arm's meshes
+    assert len(with_meshes - variants) == 16 and {"ur5", "panda", "pr2", "baxter"} <= with_meshes and variants == {"panda_arm"}
+    assert mesh_files("panda_arm") == mesh_files("panda")
     assert all(catalog()[n].source == "urdf" for n in with_meshes)
     for name in ("go1", "talos_reduced", "ur3_gripper"):
         entry = catalog()[name]
