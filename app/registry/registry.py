@@ -33,6 +33,7 @@ from .catalog import CatalogEntry, catalog
 from .dh import build_dh_robot
 from .erd_manifest import BUILTIN_LIMITS, srdf_path
 from .sources import RECORD, BuiltinRecord, DHRecord, DHTable, RobotRecord
+from .srdf import MAX_GROUPS, MAX_STATES
 from .store import RobotStore, Store
 from .summary import describe, stored, with_summary
 from .urdf import UrdfLimits, build_urdf_robot
@@ -80,13 +81,18 @@ def content_id(kind: str, content: Any, name: str | None, tip_frame: str | None,
 
 
 def record_bytes(urdf_limits: UrdfLimits) -> int:
-    """The largest stored record to read: a stored URDF is at most 6× longer once JSON-escaped (\\uXXXX), and its
-    summary holds each frame's name about three times (``frames``, ``frame_parents``' keys and values) and each
-    moving joint's once, at most 12 bytes a character (an escaped surrogate pair): 19 MB at the default limits."""
+    """The largest stored record to read (and to write: :func:`app.registry.store.record_payload`). Its URDF and
+    SRDF are at most 6× longer once JSON-escaped (a control character becomes six), and its summary holds each
+    frame's name about three times (``frames``, ``frame_parents``' keys and values), each moving joint's, each
+    mimic or locked joint's with its leader, each SRDF group's and named pose's joints, at most 12 bytes a
+    character (an escaped surrogate pair): 63 MB at the default limits."""
     name = 12 * urdf_limits.max_name_chars + 8
     frames = urdf_limits.max_links + urdf_limits.max_joints + 2  # links, joints, the universe and a DH tool
-    summary = 3 * frames * name + urdf_limits.max_dof * (name + 200) + (64 << 10)
-    return 6 * urdf_limits.max_bytes + summary + (1 << 20)
+    dofs = urdf_limits.max_dof * (3 * name + 600)  # joints, with limits and axis, and a warning each
+    mimic_or_locked = urdf_limits.max_joints * (2 * name + 80)
+    semantic = (MAX_GROUPS + MAX_STATES) * (name + urdf_limits.max_dof * (name + 30))
+    summary = 3 * frames * name + dofs + mimic_or_locked + semantic + (64 << 10)
+    return 2 * 6 * urdf_limits.max_bytes + summary + (1 << 20)
 
 
 def source_of(record: Mapping[str, Any]) -> dict[str, Any]:

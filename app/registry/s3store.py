@@ -69,7 +69,7 @@ from botocore.exceptions import BotoCoreError, ClientError
 
 from ..errors import BrokenRecord, Busy, KinserveError, StorageError, StoreFull, StoreUnavailable
 from ..metrics import STORE_SECONDS
-from .store import _ID, DEFAULT_MAX_RECORD_BYTES, LOCK_TIMEOUT_S, check_record
+from .store import _ID, DEFAULT_MAX_RECORD_BYTES, LOCK_TIMEOUT_S, check_record, record_payload
 
 ATTEMPTS = 2  # tries of one store call (botocore's total_max_attempts): one retry, both within the call's deadline
 # a writer holding the quota lock: the lock's own PUT, HEAD (is the record stored?), HEAD (is the lock still its
@@ -596,7 +596,7 @@ class S3Store:
         robot_id = record["id"]
         if not _ID.fullmatch(robot_id):
             raise StorageError(f"robot id {robot_id!r} cannot be stored")
-        payload = json.dumps(record, sort_keys=True).encode("utf-8")
+        payload = record_payload(record, self.max_record_bytes)
         with self._quota_lock() as held:
             if self.exists(robot_id, fresh=True):  # not from memory: another replica may have deleted it
                 return False

@@ -4,7 +4,8 @@ link pairs whose collisions are disabled.
 A group's joints are, as MoveIt reads them: its ``<joint name>``s, the joint above each ``<link name>``, the joints
 from ``<chain base_link tip_link>``'s base down to its tip, and those of its ``<group name>`` subgroups; only
 movable joints are kept, in the order ``q`` takes them. A ``<group_state>`` gives joint values (rad or m) by name;
-joints with several values (a floating base) are left out. Every name must be the URDF's (422 naming it).
+joints with several values (a floating base) or that are no degree of freedom are left out. At most
+``MAX_GROUPS`` groups and ``MAX_STATES`` states (413), since the summary lists each. Every name must be the URDF's (422 naming it).
 """
 
 from __future__ import annotations
@@ -13,10 +14,11 @@ from dataclasses import dataclass, field
 
 import yourdfpy
 
-from ..errors import InvalidRobot
+from ..errors import InvalidRobot, TooLarge
 from .xmlread import read_xml
 
-MAX_NESTING = 64  # subgroups within subgroups at most
+MAX_GROUPS = 32  # groups an SRDF may define (each is listed in the summary with its joints; subgroups nest no deeper)
+MAX_STATES = 32  # group states an SRDF may define (each is listed in the summary as a named pose)
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,11 @@ def read_srdf(text: str | bytes, joints: list[yourdfpy.Joint], order: list[str])
     by_name = {j.name: j for j in joints}
     above = {j.child: j for j in joints}  # link → the joint above it
     elements = {g.get("name") or "": g for g in root.iterchildren("group")}
+    states_given = sum(1 for _ in root.iterchildren("group_state"))
+    for what, count, limit in (("groups", len(elements), MAX_GROUPS), ("group states", states_given, MAX_STATES)):
+        if count > limit:
+            raise TooLarge(f"srdf has {count} {what}; at most {limit} are read (each is listed in the robot's summary)")
+    dof_set = set(order)
 
     def link_joint(link: str, where: str) -> yourdfpy.Joint | None:
         if link not in above and link not in {j.parent for j in joints}:
@@ -61,8 +68,6 @@ def read_srdf(text: str | bytes, joints: list[yourdfpy.Joint], order: list[str])
             return resolved[name]
         if name in seen:
             raise InvalidRobot(f"srdf: group {name[:200]!r} contains itself (through {' → '.join(s[:40] for s in seen[-5:])})")
-        if len(seen) >= MAX_NESTING:
-            raise InvalidRobot(f"srdf: groups nest more than {MAX_NESTING} deep (through {' → '.join(s[:40] for s in seen[-5:])})")
         element = elements.get(name)
         if element is None:
             raise InvalidRobot(f"srdf: group {seen[-1][:200]!r} names subgroup {name[:200]!r}, which the SRDF does not define")
@@ -101,8 +106,8 @@ def read_srdf(text: str | bytes, joints: list[yourdfpy.Joint], order: list[str])
             jname, parts = joint.get("name") or "", (joint.get("value") or "").split()
             if jname not in by_name:
                 raise InvalidRobot(f"srdf: group_state {name!r} names joint {jname[:200]!r}, which the URDF does not have")
-            if len(parts) != 1:
-                continue
+            if len(parts) != 1 or jname not in dof_set:
+                continue  # a floating base's several values, or a joint that is no degree of freedom (fixed, mimic)
             try:
                 value = float(parts[0])
             except ValueError:

@@ -29,7 +29,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Protocol
 
-from ..errors import BrokenRecord, KinserveError, StorageError, StoreFull, StoreUnavailable
+from ..errors import BrokenRecord, KinserveError, StorageError, StoreFull, StoreUnavailable, TooLarge
 
 __all__ = ["Store", "RobotStore", "open_store", "StorageError", "StoreFull", "StoreUnavailable", "BrokenRecord", "check_record"]
 
@@ -73,6 +73,18 @@ def check_record(raw: Any, robot_id: str) -> str | None:
     if kind == "dh" and not (isinstance(content, dict) and robot_id.startswith("dh-")):
         return "a dh record needs an object as content and an id starting with 'dh-'"
     return None
+
+
+def record_payload(record: dict[str, Any], max_record_bytes: int) -> bytes:
+    """``record`` as the bytes a store writes; 413 when they are more than the store reads back (such a record
+    would be stored and then refused on every read: the robot lost at the next restart)."""
+    payload = json.dumps(record, sort_keys=True).encode("utf-8")
+    if len(payload) > max_record_bytes:
+        raise TooLarge(
+            f"robot {record['id']!r} would be stored as {len(payload)} bytes, over the {max_record_bytes} a stored "
+            "record may have (from KINSERVE_MAX_URDF_BYTES and the name and count limits); send a smaller URDF or SRDF"
+        )
+    return payload
 
 
 class Store(Protocol):
@@ -330,7 +342,7 @@ class RobotStore:
         path = self._path(robot_id)
         if path is None:
             raise StorageError(f"robot id {robot_id!r} cannot be stored")
-        payload = json.dumps(record, sort_keys=True).encode("utf-8")
+        payload = record_payload(record, self.max_record_bytes)
         what = f"store robot {robot_id!r}"
         try:
             fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=TMP_PREFIX, suffix=TMP_SUFFIX)

@@ -89,11 +89,26 @@ def test_srdf_and_group_load_over_http_into_the_summary_and_the_id(client: TestC
         ({"srdf": '<robot name="p" xmlns:xacro="http://www.ros.org/wiki/xacro"><xacro:include filename="x"/></robot>'}, "srdf is a xacro file"),
         ({"srdf": "<robot name='p'><group name='g'>"}, "srdf is not well-formed XML"),
         ({"srdf": "<robot name='p'><group name='a'><group name='b'/></group><group name='b'><group name='a'/></group></robot>"}, "contains itself"),
-        ({"srdf": "<robot name='p'>" + "".join(f"<group name='g{k}'><group name='g{k + 1}'/></group>" for k in range(5000)) + "</robot>"}, "nest more than 64 deep"),
     ],
-    ids=["group-without-srdf", "unknown-group", "unknown-joint", "unknown-link", "upside-down-chain", "xacro", "not-xml", "cycle", "too-deep"],
+    ids=["group-without-srdf", "unknown-group", "unknown-joint", "unknown-link", "upside-down-chain", "xacro", "not-xml", "cycle"],
 )
 def test_a_bad_srdf_or_group_is_refused_saying_what(client: TestClient, body: dict, words: str) -> None:
     answer = client.post("/robots", json={"urdf": PANDA, **body})
     assert answer.status_code == 422 and words in answer.json()["detail"], answer.text
     assert client.get("/robots").json() == []
+
+
+def test_an_srdf_with_more_groups_or_states_than_the_summary_lists_is_refused(client: TestClient) -> None:
+    """At most 32 groups and 32 group states (each is listed in the summary, stored with the robot): 413. So
+    subgroups nest at most 32 deep (5000 nested groups were a RecursionError before any bound)."""
+    groups = "".join(f"<group name='g{k}'><joint name='panda_joint1'/></group>" for k in range(33))
+    states = "".join(f"<group_state name='s{k}' group='g'><joint name='panda_joint1' value='0'/></group_state>" for k in range(33))
+    too_deep = "".join(f"<group name='g{k}'><group name='g{k + 1}'/></group>" for k in range(5000))
+    for srdf, words in ((groups, "33 groups; at most 32"), (states, "33 group states; at most 32"), (too_deep, "5000 groups")):
+        answer = client.post("/robots", json={"urdf": PANDA, "srdf": f"<robot name='panda'>{srdf}</robot>"})
+        assert answer.status_code == 413 and words in answer.json()["detail"], answer.text
+    fits = "".join(f"<group name='g{k}'><joint name='panda_joint1'/></group>" for k in range(32))
+    assert client.post("/robots", json={"urdf": PANDA, "srdf": f"<robot name='panda'>{fits}</robot>"}).status_code == 201
+    nested = "".join(f"<group name='n{k}'><group name='n{k + 1}'/></group>" for k in range(31)) + "<group name='n31'><joint name='panda_joint2'/></group>"
+    deep = client.post("/robots", json={"urdf": PANDA, "srdf": f"<robot name='panda'>{nested}</robot>"})
+    assert deep.status_code == 201 and deep.json()["groups"]["n0"] == ["panda_joint2"], deep.text  # 32 deep: every group resolved

@@ -219,3 +219,14 @@ def test_the_data_directory_stays_the_default(tmp_path: Path) -> None:
     with TestClient(create_app(Settings(data_dir=tmp_path))) as c:
         assert c.post("/robots", json={"dh": dh(500)}).status_code == 201
         assert len(list((tmp_path / "robots").glob("*.json"))) == 1 and c.get("/health").json()["store"] == "ok"
+
+
+def test_a_record_the_store_would_not_read_back_is_refused_before_it_is_written(
+    weed: SeaweedFS, prefix: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """413 naming the sizes, and nothing in the bucket: stored, it would be refused on every read (lost)."""
+    with app_on(weed, prefix, monkeypatch) as c:
+        c.app.state.registry.store.max_record_bytes = 500  # type: ignore[attr-defined]  (a DH record with its summary is more)
+        r = c.post("/robots", json={"dh": dh(300)})
+        assert r.status_code == 413 and "over the 500 a stored record may have" in r.json()["detail"], r.text
+        assert weed.keys(f"{prefix}/robots/") == [] and weed.keys(f"{prefix}/locks/") == []

@@ -315,3 +315,13 @@ def test_records_broken_before_startup_are_reported_at_startup_and_never_counted
         assert any("dh-0000000000000001" in rec.getMessage() and "no content" in rec.getMessage() for rec in caplog.records)
         assert healthy(c) == 0  # before any listing
         assert c.post("/robots", json={"dh": PLANAR}).status_code == 201 and healthy(c) == 1
+
+
+def test_a_record_the_store_would_not_read_back_is_refused_before_it_is_written(tmp_path: Path) -> None:
+    """The filesystem store writes nothing it would refuse to read: 413 naming the sizes, no file left."""
+    app = create_app(Settings(data_dir=tmp_path))
+    with TestClient(app) as client:
+        app.state.registry.store.max_record_bytes = 500  # a DH record with its summary is more
+        r = client.post("/robots", json={"dh": {"name": "rr", "links": [{"a": 1, "alpha": 0}, {"a": 0.5, "alpha": 0}]}})
+        assert r.status_code == 413 and "over the 500 a stored record may have" in r.json()["detail"], r.text
+        assert list((tmp_path / "robots").glob("*")) == [] and client.get("/robots").json() == []
