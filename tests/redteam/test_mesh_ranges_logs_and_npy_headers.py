@@ -1,7 +1,7 @@
-"""Red-team findings, session 5 (main at 03be69c): the surfaces merged today (mesh/URDF routes, /metrics and
+"""Mesh and URDF routes (ranges, caching), /metrics and
 X-Request-ID, the object store, the .npy header fast path, the summary's task space and opening pose), probed as
 a hostile client. Each test reproduces one defect and asserts what shared/API.md (or the module's own
-documentation) asks for; each fails on 03be69c."""
+documentation) asks for."""
 
 from __future__ import annotations
 

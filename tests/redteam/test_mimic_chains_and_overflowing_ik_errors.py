@@ -1,4 +1,6 @@
-"""Red-team findings, session 4 (main at 1d7cc94): each test reproduces one defect found by probing as a hostile
+"""Serial chains with mimic joints (every Jacobian endpoint, tip velocity), IK answers whose squared error
+overflows, listing without rebuilding models, unknown frame names that must not block the event loop: each test
+reproduces one defect found by probing as a hostile
 client or a careful user, and asserts what shared/API.md asks for. Numbers come from an independent source
 (app.reference's textbook chain built from the URDF with yourdfpy, or finite differences)."""
 

@@ -1,5 +1,7 @@
-"""Red-team findings, session 8 (main at 1cd64e4): each test reproduces one defect found by probing as a hostile
-client or a careful user, and asserts what shared/API.md asks for."""
+"""Big inverse-dynamics batches that must not hold the GIL for seconds, URDF numbers and inertials read as urdfdom
+reads them, the reference's mimic multiplier of zero, working-memory limits, builds a few at a time, and the model
+memory estimate with mimic joints: each test reproduces a defect found by probing as a hostile client or a careful
+user, and asserts what shared/API.md asks for."""
 
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ from fastapi.testclient import TestClient
 
 from app.config import Settings
 from app.main import create_app
-from tests.redteam.test_findings_s6 import mimic_heavy_urdf
+from tests.redteam.test_ik_tolerances_paths_and_list_bounds import mimic_heavy_urdf
 
 NPY = {"content-type": "application/x-npy", "accept": "application/x-npy"}
 
@@ -33,7 +35,7 @@ def npy(array: np.ndarray) -> bytes:
 
 
 # ----------------------------------------------------------------------------- F1: one rneaInParallel per batch
-def test_f1_inverse_dynamics_of_a_big_batch_does_not_hold_the_gil_for_seconds(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_inverse_dynamics_of_a_big_batch_does_not_hold_the_gil_for_seconds(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """F1: /inverse-dynamics ran a batch of 16 or more configurations as ONE `pin.rneaInParallel` call, which
     holds the GIL from start to end (0.2 µs per configuration and joint). On the 999-joint chain (64 DoF, 935
     mimic joints) 10 000 configurations (KINSERVE_MAX_BATCH; estimated at 5 s, under the 30 s limit) held it
@@ -116,7 +118,7 @@ def reference_mass_matrix(text: str, q: np.ndarray) -> np.ndarray:
         ),
     ],
 )
-def test_f2_an_inertial_pinocchio_cannot_read_is_refused_or_read_as_written(client: TestClient, l1: str) -> None:
+def test_an_inertial_pinocchio_cannot_read_is_refused_or_read_as_written(client: TestClient, l1: str) -> None:
     """F2: the service validates a URDF with yourdfpy (Python's float) and computes with Pinocchio (urdfdom, a C++
     stream that must end at the number's end). Where urdfdom cannot read a link's <inertial> it prints an error
     and builds the model without it: with `<mass value="1 "/>` (a trailing space) link l1 had no mass and no
@@ -143,7 +145,7 @@ def test_f2_an_inertial_pinocchio_cannot_read_is_refused_or_read_as_written(clie
         ("velocity", "", ["joint 'j1'", "velocity", "number"]),
     ],
 )
-def test_f2_a_joint_number_urdfdom_cannot_read_names_the_joint_and_attribute(client: TestClient, attr: str, value: str, words: list[str]) -> None:
+def test_a_joint_number_urdfdom_cannot_read_names_the_joint_and_attribute(client: TestClient, attr: str, value: str, words: list[str]) -> None:
     """F2 (the message): where urdfdom refused a number of a joint's <limit> (or <mimic>, <dynamics>…), the 422
     said only "The XML stream does not contain a valid URDF model." (urdfdom's reason went to the server's
     stderr). Expected: the joint and the attribute named, with the value."""
@@ -155,7 +157,7 @@ def test_f2_a_joint_number_urdfdom_cannot_read_names_the_joint_and_attribute(cli
     assert all(w in r.json()["detail"] for w in words), r.json()["detail"]
 
 
-def test_f2_joint_numbers_with_surrounding_spaces_are_read_as_written(client: TestClient) -> None:
+def test_joint_numbers_with_surrounding_spaces_are_read_as_written(client: TestClient) -> None:
     """A trailing space after a limit or mimic number (which urdfdom's stream refused, answering the generic
     422) is read as the number it follows, by both parsers."""
     text = two_link(inertial()).replace('lower="-2" upper="2"', 'lower=" -1.5 " upper="1.25 "', 1)
@@ -172,7 +174,7 @@ def test_f2_joint_numbers_with_surrounding_spaces_are_read_as_written(client: Te
 
 
 # ----------------------------------------------------------------------------- F3: the tests' own URDF reference
-def test_f3_the_reference_reads_a_mimic_multiplier_of_zero_as_zero() -> None:
+def test_the_reference_reads_a_mimic_multiplier_of_zero_as_zero() -> None:
     """F3 (tests only): ``tests.conftest.urdf_rows`` read `<mimic multiplier="0">` as 1 (``multiplier or 1.0``),
     so the textbook reference disagreed with the service by 0.32 m on such a joint and a test of it would have
     blamed the right answer. Expected: the mimic joint held at its offset."""
@@ -194,7 +196,7 @@ def _peak_rss_mib(pid: int) -> int:
 
 
 @pytest.mark.parametrize("limit_mib", [200, 300])
-def test_f4_an_accepted_request_stays_within_the_working_memory_limit(tmp_path: Path, limit_mib: int) -> None:
+def test_an_accepted_request_stays_within_the_working_memory_limit(tmp_path: Path, limit_mib: int) -> None:
     """F4: /fk of every PR2 frame (163) for 623 configurations (a 61 MiB answer, under the 64 MiB limit) was
     estimated at 171 MiB of working memory and accepted under KINSERVE_MAX_WORK_BYTES = 200 or 300 MiB, and the
     server's peak RSS grew by 354 MiB: the JSON answer was concatenated field by field and bracket by bracket,
@@ -255,7 +257,7 @@ def _distinct_urdfs(n: int) -> list[str]:
 
 
 @pytest.mark.parametrize("how", ["upload", "post", "evicted"])
-def test_f5_robots_are_built_a_few_at_a_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, how: str) -> None:
+def test_robots_are_built_a_few_at_a_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, how: str) -> None:
     """F5: loading a robot (POST /robots, /robots/upload) and rebuilding an evicted one on its next request ran
     in the thread pool of plain routes (40 threads), as many at once as requests came. 30 clients uploading
     the 999-joint mimic chain at once (0.3 s of CPU and ~115 MiB each to build) took a live server's peak RSS
@@ -292,7 +294,7 @@ def test_f5_robots_are_built_a_few_at_a_time(tmp_path: Path, monkeypatch: pytest
 MEASURE_MIMIC_DATA = """
 import sys
 sys.path.insert(0, sys.argv[3])
-from tests.redteam.test_findings_s6 import mimic_heavy_urdf
+from tests.redteam.test_ik_tolerances_paths_and_list_bounds import mimic_heavy_urdf
 from app.registry.urdf import build_urdf_robot
 def rss():
     return next(int(l.split()[1]) * 1024 for l in open("/proc/self/status") if l.startswith("VmRSS:"))
@@ -304,7 +306,7 @@ print((rss() - before) / 5)
 
 
 @pytest.mark.parametrize(("moving", "joints"), [(64, 999), (20, 999)])
-def test_f6_the_model_memory_estimate_counts_mimic_joints(moving: int, joints: int) -> None:
+def test_the_model_memory_estimate_counts_mimic_joints(moving: int, joints: int) -> None:
     """F6: the model cache (KINSERVE_MODEL_CACHE_BYTES) counts each robot by `model_bytes`, whose `pin.Data`
     term is fitted to chains without mimic joints (32·nv³ + 400·nv² + 16 KiB per joint). A Data of the
     999-joint chain with 935 mimic joints measured 45 MiB for an estimate of 25 (20 DoF and 979 mimic joints:
@@ -326,7 +328,7 @@ def test_f6_the_model_memory_estimate_counts_mimic_joints(moving: int, joints: i
 
 
 # ----------------------------------------------------------------------------- F7: the IK seed tables' bookkeeping
-def test_f7_seed_tables_built_for_several_frames_at_once_never_raise(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_seed_tables_built_for_several_frames_at_once_never_raise(monkeypatch: pytest.MonkeyPatch) -> None:
     """F7: `SeedTable.of` keeps TABLE_FRAMES tables per robot in a plain dict and evicts the oldest with
     `del tables[next(iter(tables))]`, unguarded: two threads evicting at once pick the same key and the second
     raises KeyError (or RuntimeError: the dict changed while another thread iterated it), a 500 to an IK request
@@ -371,7 +373,7 @@ def test_f7_seed_tables_built_for_several_frames_at_once_never_raise(monkeypatch
 
 
 # ----------------------------------------------------------------------------- F8: an <axis> without xyz
-def test_f8_an_axis_element_without_xyz_is_refused_or_read_as_the_reference_reads_it(client: TestClient) -> None:
+def test_an_axis_element_without_xyz_is_refused_or_read_as_the_reference_reads_it(client: TestClient) -> None:
     """F8: for `<axis/>` (the element, no `xyz`) yourdfpy and the tests' reference read URDF's default (1, 0, 0),
     but urdfdom only applies that default when the element is absent and otherwise leaves (0, 0, 0): Pinocchio
     built a joint that moves nothing, the summary listed its axis as [0, 0, 0] and /fk answered poses 0.27 m
@@ -417,7 +419,7 @@ with ThreadPoolExecutor(16) as pool:
 """
 
 
-def test_f9_an_app_driven_from_several_event_loops_answers_concurrent_requests() -> None:
+def test_an_app_driven_from_several_event_loops_answers_concurrent_requests() -> None:
     """F9: the compute pool's `anyio.CapacityLimiter` was made once per app, in whichever event loop came
     first, and awaited from every loop the app runs in. A `TestClient` used without `with` (as the suite's own
     in-process replicas are) runs each request in its own loop: 16 threads posting offloaded /jacobian batches

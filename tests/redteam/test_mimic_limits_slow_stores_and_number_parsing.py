@@ -1,5 +1,6 @@
-"""Red-team findings, session 8b (main at 5e5e23b): each test reproduces one defect found by probing the changes
-merged in session 8 (8c27655..5e5e23b), and asserts what shared/API.md asks for."""
+"""Mimic limits no leader value satisfies (refused at load) or that lock a joint (held), a slow store that must not
+hold the compute pool, and long malformed numbers refused in linear time: each test reproduces one defect, and
+asserts what shared/API.md asks for."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from tests.redteam.test_findings_s8 import client_with
+from tests.redteam.test_gil_urdf_numbers_and_build_memory import client_with
 
 
 # ----------------------------------------------------------------------------- G1: mimic limits no finite q satisfies
@@ -35,7 +36,7 @@ def _tiny_multiplier_urdf(leader_limit: str) -> str:
         pytest.param('<limit lower="-3" upper="3" effort="1" velocity="1"/>', id="leader-bounded"),
     ],
 )
-def test_g1_mimic_limits_no_finite_leader_value_satisfies_are_refused_at_load(client: TestClient, leader_limit: str) -> None:
+def test_mimic_limits_no_finite_leader_value_satisfies_are_refused_at_load(client: TestClient, leader_limit: str) -> None:
     """G1: a mimic joint m = a·q + b whose limits no float q satisfies is refused at load (422 naming both joints),
     as a bounded leader's already was. With a = 1e-310 and b outside [lower, upper] the leader range
     [(lower − b)/a, (upper − b)/a] overflows to [−inf, −inf]; on a leader without limits (−inf, inf) the
@@ -50,7 +51,7 @@ def test_g1_mimic_limits_no_finite_leader_value_satisfies_are_refused_at_load(cl
 
 
 # ----------------------------------------------------------------------------- G2: store I/O in the compute pool
-def test_g2_a_slow_store_does_not_hold_the_compute_pool(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_slow_store_does_not_hold_the_compute_pool(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """G2: since robot builds take the compute pool (f5c792f), the whole of a lookup runs there, the store's own
     calls included: reading an evicted or unknown robot's record (an S3 GET: up to 2 attempts × 5 s connect + 5 s
     read) and, for POST /robots, the existence check and the locked write. With KINSERVE_COMPUTE_THREADS = 2, two
@@ -88,7 +89,7 @@ def test_g2_a_slow_store_does_not_hold_the_compute_pool(tmp_path: Path, monkeypa
 
 
 # ----------------------------------------------------------------------------- G3: the number pattern backtracks
-def test_g3_a_long_malformed_number_is_refused_in_linear_time(client: TestClient) -> None:
+def test_a_long_malformed_number_is_refused_in_linear_time(client: TestClient) -> None:
     """G3: the pattern of urdfdom's decimal form (70edb7b) read ``[0-9]+\\.?[0-9]*``: on digits followed by anything
     that is not a number, the two runs of digits split the input in every way before failing, O(n²) under the
     GIL. Measured: 1 000 digits 0.024 s, 4 000 0.39 s, 16 000 4.1 s; a 2 MB URDF (KINSERVE_MAX_URDF_BYTES) of one
@@ -120,7 +121,7 @@ LOCKED_MIMIC = (
 )
 
 
-def test_g4_a_mimic_joint_locked_by_its_limits_loads_and_holds_its_leader(client: TestClient) -> None:
+def test_a_mimic_joint_locked_by_its_limits_loads_and_holds_its_leader(client: TestClient) -> None:
     """G4: m = 0.7·a + 0.2 with limits [0.9, 0.9] (a joint locked by its limits) holds a at 1; but 0.7·1.0 + 0.2 is
     0.8999999999999999 and no float within 8 ulps of 1 gives 0.9 exactly, so mimic_range's ends crossed and the URDF
     (which loaded before 389ef1a, and which Pinocchio and yourdfpy read) answered 422 'no configuration is within the

@@ -1,4 +1,5 @@
-"""Red-team findings on inverse kinematics, session 8 (main at 10a5620): each test reproduces one wrong answer
+"""Inverse kinematics (a single selected axis, continuous joints never at −π, batches split over workers, success
+meaning errors within tolerance): each test reproduces one wrong answer
 (or a crash) of ``POST /robots/{id}/ik`` against shared/API.md "Inverse kinematics", verified by the textbook FK
 of app/reference or by hand."""
 
@@ -49,7 +50,7 @@ def lenient(settings: Any) -> Any:
 # ----------------------------------------------------------------------------- K1: one selected axis
 @pytest.mark.parametrize("axes", ONE_AXIS, ids=[f"axis{k}" for k in range(6)])
 @pytest.mark.parametrize("path", [False, True], ids=["single", "seed_from_previous"])
-def test_k1_a_single_selected_axis_is_solved_not_a_500(lenient: TestClient, axes: list[bool], path: bool) -> None:
+def test_a_single_selected_axis_is_solved_not_a_500(lenient: TestClient, axes: list[bool], path: bool) -> None:
     """K1: `axes` selecting one component (say `[false, false, true, false, false, false]`: only the height) is a
     valid request (API.md: 422 only when all are false), and a batch of two answers it, but a single target (and
     every target of a `seed_from_previous` path, solved one at a time) answered 500: the scalar first attempt
@@ -71,7 +72,7 @@ def test_k1_a_single_selected_axis_is_solved_not_a_500(lenient: TestClient, axes
 
 
 # ----------------------------------------------------------------------------- K2: a continuous joint at −π
-def test_k2_a_continuous_joint_never_answers_minus_pi(client: TestClient) -> None:
+def test_a_continuous_joint_never_answers_minus_pi(client: TestClient) -> None:
     """K2: API.md: "Continuous joints answer angles in (−π, π]". `Limits.wrapped` computes π − mod(π − q, 2π), and
     for q a rounding above π (the last steps of a solve converging onto π from the seed side) mod(−4.4e-16, 2π)
     rounds to 2π exactly: the answer was −3.141592653589793, the one angle the contract excludes. Found on
@@ -109,7 +110,7 @@ class _InThread:
 
 
 @pytest.mark.parametrize("name", ["ur5", "kinova"])
-def test_k3_a_batch_split_over_many_workers_answers_what_one_thread_answers(name: str) -> None:
+def test_a_batch_split_over_many_workers_answers_what_one_thread_answers(name: str) -> None:
     """K3: app/api/parallel.py promises a split batch "answers exactly what one thread would, bit for bit", and
     KINSERVE_IK_PROCESSES takes up to 64. The split is linspace(0, B, processes + 2): 128 targets over 64 workers
     and the thread make 65 parts of 1 or 2 targets, and a part of one target is solved by `ik.solve` in scalar
@@ -138,7 +139,7 @@ _DISAGREE = [  # planar2's tool is at exactly (2, 0, 0) at the default seed q = 
 
 
 @pytest.mark.parametrize("translation", _DISAGREE)
-def test_k4_success_means_the_answered_errors_are_within_tolerance(client: TestClient, translation: list[float]) -> None:
+def test_success_means_the_answered_errors_are_within_tolerance(client: TestClient, translation: list[float]) -> None:
     """K4: API.md: success means both errors are within `tolerance`. A single target's first attempt judged
     convergence with `math.hypot(*e)` (CPython's own vector norm) and the answer reported
     `np.hypot.reduce(e)` (libm's hypot, nested), which differ in the last bit for about 1 error vector in 6: with

@@ -1,4 +1,5 @@
-"""Red-team findings, session 6 (main at a105ee6): each test reproduces one defect found by probing as a hostile
+"""IK tolerances, paths and restarts, mesh range lists, and the static bound of every list a compute body carries:
+each test reproduces one defect found by probing as a hostile
 client or a careful user, and asserts what shared/API.md asks for. Numbers come from an independent source
 (app.reference's textbook chains, plain arithmetic) or from the served OpenAPI document."""
 

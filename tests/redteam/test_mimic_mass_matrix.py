@@ -1,4 +1,4 @@
-"""Numerical audit, session 8 (main at 1cd64e4): answers over HTTP against an independent source (app/reference,
+"""The mass matrix and dynamics of mid-chain mimic robots, over HTTP against an independent source (app/reference,
 central differences of the service's own FK, hand-derived values), on robots built to hit the frame and joint
 conventions that kinematics software gets wrong: URDF axes that are not unit length or not along z, joint origins
 with rpy, fixed joints between movable ones, prismatic and continuous joints, mimic joints with a multiplier ≠ 1
@@ -77,7 +77,7 @@ def probe(client: TestClient) -> str:
 
 
 # ----------------------------------------------------------------------------- N1: M with a mimic joint mid-chain
-def test_n1_mass_matrix_with_a_mid_chain_mimic_joint_stays_right_call_after_call(client: TestClient, probe: str) -> None:
+def test_mass_matrix_with_a_mid_chain_mimic_joint_stays_right_call_after_call(client: TestClient, probe: str) -> None:
     """N1: Pinocchio 4.1's crba (LOCAL convention, its default) with a mimic joint followed by a movable joint adds to
     M on every call with the same Data: /mass-matrix drifted call after call (34 kg·m² off by the fourth), and forward
     dynamics answered 422 "singular" for a positive definite M. Fixed by the WORLD convention for such models."""
@@ -141,7 +141,7 @@ def _branching_mimic_urdf() -> str:
     return xml + "</robot>"
 
 
-def test_n2_mass_matrix_when_a_mimic_joints_body_branches(client: TestClient) -> None:
+def test_mass_matrix_when_a_mimic_joints_body_branches(client: TestClient) -> None:
     """N2: Pinocchio 4.1's crba (either convention, fresh Data too) is wrong when a mimic joint's body has two child
     joints: M was off by 0.06 kg·m², so /mass-matrix, /dynamics-terms and forward dynamics were wrong, while rnea, the
     Jacobians and C were right (found by fuzzing random trees with mimic joints against the Newton–Euler reference).

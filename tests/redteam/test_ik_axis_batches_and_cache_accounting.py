@@ -1,6 +1,7 @@
-"""Red-team findings, session 7 (main at 450e580): each test reproduces one defect found by probing the
-session's changes (IK worker processes, the 66-robot catalog, the contract audit) as a hostile or careful client,
-and asserts what shared/API.md asks for."""
+"""IK with some axes answers alike in any batch, answer-field examples are the UR5 answers they claim, a single
+target stops where the batch loop stops, and the model cache counts IK seed tables: each test reproduces a defect
+found by probing IK worker processes, the catalog and the contract audit as a hostile or careful client, and
+asserts what shared/API.md asks for."""
 
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ def _problem(name: str, axes: list[bool], n: int = 200) -> tuple[object, ik.IKPr
 
 @pytest.mark.parametrize("name", ["ur5", "solo12", "rrp"])
 @pytest.mark.parametrize("axes", [[True, True, True, False, False, True], [True, True, True, False, False, False], [False, True, True, True, True, True]])
-def test_f1_ik_with_some_axes_answers_a_target_the_same_in_any_batch(name: str, axes: list[bool]) -> None:
+def test_ik_with_some_axes_answers_a_target_the_same_in_any_batch(name: str, axes: list[bool]) -> None:
     """F1: with `axes` selecting some rows, a target's answer depended on the batch it was solved in (up to 7e-15
     in q on UR5 for 4 of 200 targets): `J[:, rows]` and `e[:, rows]` are laid out with a row stride of the batch
     size, and the batched matmuls of the damped least-squares step round differently by layout. So the same
@@ -83,7 +84,7 @@ def _numbers(value: object) -> list[float]:
 
 
 @pytest.mark.parametrize(("schema_name", "path", "body", "fields"), ANSWERED_BY, ids=[f"{a[0]}:{a[1]}" for a in ANSWERED_BY])
-def test_f2_answer_field_examples_are_the_ur5_answers_they_claim(client: TestClient, schema_name: str, path: str, body: dict[str, Any], fields: tuple[str, ...] | None) -> None:
+def test_answer_field_examples_are_the_ur5_answers_they_claim(client: TestClient, schema_name: str, path: str, body: dict[str, Any], fields: tuple[str, ...] | None) -> None:
     """F2: app/api/field_examples.py says its values "are those of the built-in UR5 at q = [0.1, −1.0, 1.0, 0.2,
     0.3, 0.0] rad (rounded)", but answers' fields were looked up by name and got the *request* field of that name:
     InverseDynamicsAnswer.tau showed /torques' Jᵀ·F (12.1007, …; the answer at rest is 0, −39.1453, …),
@@ -105,7 +106,7 @@ def test_f2_answer_field_examples_are_the_ur5_answers_they_claim(client: TestCli
 
 
 # ----------------------------------------------------------------------------- a single target's scalar first attempt
-def test_f3_a_single_targets_first_attempt_stops_where_the_batch_loop_stops() -> None:
+def test_a_single_targets_first_attempt_stops_where_the_batch_loop_stops() -> None:
     """F3: a single target's first attempt runs in scalar code (`_scalar_attempt`), documented as "the same steps as
     the batch loop", but it measured stalling against the lowest score so far while the batch loop measures it
     against the last score that gained PROGRESS: on z1, first attempts stopped after 8/11/13/9 steps alone and
@@ -128,7 +129,7 @@ def test_f3_a_single_targets_first_attempt_stops_where_the_batch_loop_stops() ->
 
 
 # ----------------------------------------------------------------------------- memory
-def test_f4_the_model_cache_counts_the_ik_seed_tables_a_robot_holds(tmp_path: Path) -> None:
+def test_the_model_cache_counts_the_ik_seed_tables_a_robot_holds(tmp_path: Path) -> None:
     """F4: each robot keeps up to TABLE_FRAMES IK seed tables (1024 configurations and frame poses each, built by
     restarts for the frames asked), kept as long as the robot is, but the model cache (KINSERVE_MODEL_CACHE_BYTES)
     sized a robot by its model alone: a 1-joint DH robot is counted 276 kB and its 8 tables hold 330 kB more, a
