@@ -54,6 +54,10 @@ class Settings(BaseSettings):
         "a page; default 1 MiB)",
     )
     max_frames: int = Field(256, ge=1, description="most frames named in one request (`frames`)")
+    max_obstacles: int = Field(256, ge=0, description="most obstacles in one request's scene (/collisions, /ik)")
+    max_collision_pairs: int = Field(
+        10_000, ge=1, description="most self-collision pairs a robot's collision model checks (before the sampled ones are dropped)"
+    )
     max_answer_bytes: int = Field(64 * 2**20, ge=2**16, description="largest estimated answer of one request, bytes")
     max_work_bytes: int = Field(256 * 2**20, ge=2**20, description="largest estimated working memory of one request, bytes")
     max_compute_seconds: float = Field(30.0, gt=0, description="longest estimated compute time of one request, s")

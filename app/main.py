@@ -31,7 +31,7 @@ from .api.methods import AllowAllMethods, HeadAsGet
 from .api.observe import Observe
 from .api.parallel import IKProcesses
 from .api.parsing import ParseProcesses
-from .api.routes import compute, dynamics, ik, robots, transforms, visual
+from .api.routes import collisions, compute, dynamics, ik, robots, transforms, visual
 from .api.schemas import COMPUTE_REQUESTS, ChoiceError, Health
 from .config import Settings, get_settings
 from .errors import Busy, KinserveError, StorageError, StoreUnavailable
@@ -144,7 +144,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         generate_unique_id_function=operation_id,
     )
     # Cheap to create (models are built on first use), so it exists even where lifespan does not run.
-    limits = UrdfLimits(settings.max_urdf_bytes, settings.max_links, settings.max_joints, settings.max_dof, settings.max_name_chars)
+    limits = UrdfLimits(
+        settings.max_urdf_bytes, settings.max_links, settings.max_joints, settings.max_dof, settings.max_name_chars, settings.max_collision_pairs
+    )
     registry = Registry(
         settings.data_dir,
         limits,
@@ -220,6 +222,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(compute.router)
     app.include_router(dynamics.router)
     app.include_router(ik.router)
+    app.include_router(collisions.router)
     app.include_router(transforms.router)
     app.openapi = lambda: openapi_document(app)  # type: ignore[method-assign]
     if settings.cors_origins:

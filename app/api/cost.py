@@ -14,10 +14,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import orjson
 
 from ..config import Settings
 from ..errors import TooLarge
 from ..kinematics.ik import FANOUT, NEAREST, NEAREST_CHUNK, TABLE_SIZE
+
+if TYPE_CHECKING:
+    from ..kinematics.collision import CollisionModel, Scene
 
 JSON_NUMBER = 22  # bytes of one float64 in a JSON answer (orjson's shortest repr, separator)
 POSE_JSON = 640  # one pose object: 16 + 3 + 9 + 4 + 3 numbers and keys
@@ -183,3 +189,30 @@ def ik(B: int, n: int, iterations: int, attempts: int, path: bool = False, joint
 def ik_first_attempt(n: int, iterations: int) -> float:
     """µs of a single target's first attempt (:func:`app.kinematics.ik.first_attempt`): ``iterations`` steps."""
     return iterations * (IK_SCALAR_STEP_US + ONE_CALL_US * n) + POSE_US
+
+
+# One collision check, by the triangles of the meshes it involves (0 for two primitives); measured with coal 3.0.3:
+# panda's 44 mesh pairs 3 µs a pair, kinova's (~10⁴ triangles a mesh) 315 µs; distances 112 and 1116 µs a pair,
+# ur5's 382 µs; a robot shape against an obstacle 5–11 µs in Python, its distance 10–1716 µs.
+COLLIDE_US, COLLIDE_TRIANGLE_US = 1.5, 0.02
+DISTANCE_US, DISTANCE_TRIANGLE_US = 4.0, 0.3
+OBSTACLE_US = 12.0  # one coal.collide call from Python, besides its triangles
+PAIR_JSON = 80  # one {"a": …, "b": …} of a pairs list, besides the names
+CLOSEST_JSON = 400  # min_distance and closest with its points and normal
+
+
+def collisions(B: int, n: int, cm: CollisionModel, scene: Scene, json: bool, joints: int | None = None) -> Cost:
+    """/collisions: the self pairs (``cm``'s, those not ignored) and each robot shape against each obstacle,
+    at their triangles' cost; every pair may be in the answer."""
+    pairs = [t for (a, b), t in zip(cm.pair_links, cm.pair_triangles, strict=True) if frozenset((a, b)) not in scene.ignore]
+    pairs = pairs if scene.self_check else []
+    shapes = len(cm.links) * len(scene.obstacles)
+    shape_triangles = sum(cm.triangles) * len(scene.obstacles)
+    us = ONE_CALL_US * n + mimic_us(n, joints) + len(pairs) * COLLIDE_US + COLLIDE_TRIANGLE_US * sum(pairs)
+    us += shapes * OBSTACLE_US + COLLIDE_TRIANGLE_US * shape_triangles
+    if scene.distance:
+        us += len(pairs) * DISTANCE_US + DISTANCE_TRIANGLE_US * sum(pairs) + shapes * OBSTACLE_US + DISTANCE_TRIANGLE_US * shape_triangles
+    links = max((len(orjson.dumps(name)) for name in set(cm.links)), default=0)
+    names = 2 * links + max((len(orjson.dumps(o.name)) for o in scene.obstacles), default=0)
+    per_config = (len(pairs) + shapes) * (PAIR_JSON + names) + CLOSEST_JSON if json else 8
+    return Cost(B * us, B * (3 * per_config + 200), B * per_config)

@@ -147,6 +147,13 @@ TAGS: list[dict[str, Any]] = [
         "the world, within the joint limits; a batch of `targets` is solved together.",
     },
     {
+        "name": "collisions",
+        "description": "Self-collision and obstacle checks at q with Pinocchio's collision module (coal): the URDF's "
+        "`<collision>` shapes or a DH table's link capsules, the SRDF's pairs (else adjacent + sampled), obstacles and "
+        "allowed contacts brought by each request, distances with witness points. `/ik` takes the same scene with "
+        "`avoid_collisions`.",
+    },
+    {
         "name": "transforms",
         "description": "The 6×6 maps that move a twist or a wrench between two frames given their relative pose "
         "ᴬT_B, no robot needed (Craig's velocity and force transforms; Pinocchio's `SE3.action` / `dualAction`).",

@@ -138,6 +138,12 @@ BY_NAME: dict[str, Any] = {
     "jacobian_dot": JACOBIAN_DOT,
     "kind": "geometric",
     "orientation": "rpy",
+    # collisions
+    "collision": {"geometries": 8, "pairs": 17, "pairs_from": "srdf"},
+    "obstacles": [{"shape": "box", "size": [1.0, 1.0, 0.02], "pose": {"translation": [0.5, 0.0, -0.011]}, "name": "table"}],
+    "ignore_pairs": [["base_link", "table"]],
+    "margin": 0.01,
+
     "angles": [1.6306, -0.191, 2.9359],
     "angle_rows": ["roll_dot", "pitch_dot", "yaw_dot"],
     "include_pose": True,
@@ -289,6 +295,28 @@ BY_FIELD: dict[str, Any] = {  # where one name means another thing (an answer's 
     "Body_upload_robot.group": "arm",
     "LoadRobot.srdf": '<robot name="panda"><group name="arm"><chain base_link="panda_link0" tip_link="panda_link8"/></group></robot>',
     "TorquesRequest.joint_wrenches": False,
+    # collisions (UR5 at Q against a table top)
+    "ClosestOut.a": "forearm_link",
+    "ClosestOut.b": "table",
+    "ClosestOut.points": [[0.31, 0.12, 0.05], [0.31, 0.12, 0.0]],
+    "ClosestOut.normal": [0.0, 0.0, -1.0],
+    "PairOut.a": "upper_arm_link",
+    "PairOut.b": "table",
+    "CollisionSummary.geometries": 8,
+    "CollisionSummary.pairs": 17,
+    "CollisionSummary.pairs_from": "srdf",
+    "CollisionsAnswer.in_collision": False,
+    "CollisionsAnswer.pairs": [],
+    "CollisionsAnswer.min_distance": 0.05,
+    "CollisionsAnswer.closest": {"a": "forearm_link", "b": "table", "points": [[0.31, 0.12, 0.05], [0.31, 0.12, 0.0]], "normal": [0.0, 0.0, -1.0]},
+    "DHLink.radius": 0.05,
+    "CollisionsRequest.self": True,
+    "CollisionsRequest.distance": True,
+    "ObstacleIn.shape": "box",
+    "ObstacleIn.size": [1.0, 1.0, 0.02],
+    "ObstacleIn.attach_to": "tool0",
+    "ObstacleIn.name": "table",
+    "ObstacleIn.pose": {"translation": [0.5, 0.0, -0.011]},
 }
 
 

@@ -16,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, create_model,
 from ..registry.locking import MAX_LOCKED
 from ..registry.sources import DHLink, DHTable, Finite, Matrix3, PoseIn, Strict, Vector3, check_inertia
 from .responses import NPY
+from .scene import SceneFields
 
 __all__ = ["DHLink", "DHTable", "PoseIn"]  # re-exported: the HTTP bodies use the registry's source models
 
@@ -134,6 +135,16 @@ class MimicJointOut(BaseModel):
     offset: float = Field(description="b in θ = a·θ_leader + b (rad or m)", examples=[0.0])
 
 
+class CollisionSummary(BaseModel):
+    geometries: int = Field(description="collision shapes (URDF <collision> elements, DH link capsules)", examples=[17])
+    pairs: int = Field(description="self-collision pairs checked", examples=[44])
+    pairs_from: Literal["srdf", "adjacent+sampled", "none"] = Field(
+        description="srdf: every pair of shapes on bodies that move relative to each other minus the SRDF's disabled pairs; "
+        "adjacent+sampled: minus the pairs of adjacent bodies and those in collision in each of 100 random configurations; "
+        "none: no pairs (no collision geometry)",
+    )
+
+
 class RobotBasics(BaseModel):
     """What every view of a robot summary holds."""
 
@@ -168,6 +179,11 @@ class RobotBasics(BaseModel):
         description="how the source was read where it could be read more than one way, a sentence per joint "
         "(a URDF <limit> without lower or upper: read as 0, as urdfdom does); empty for most robots",
         examples=[[]],
+    )
+    collision: CollisionSummary = Field(
+        default_factory=lambda: CollisionSummary(geometries=0, pairs=0, pairs_from="none"),
+        description="its collision model (POST /robots/{id}/collisions): shapes, self-collision pairs checked and where "
+        'the pairs came from ("none": no collision geometry, or none the service can use)',
     )
     has_meshes: bool = Field(
         description="whether GET /robots/{id}/meshes/… serves its visual meshes (the curated built-in URDF arms); "
@@ -464,6 +480,39 @@ class RobotTransformAnswer(TransformAnswer):
     PER_CONFIGURATION = ("twist", "wrench", "matrix")
     from_frame: str = Field(description="frame B the 6-vector was given in")
     to_frame: str = Field(description="frame A it is expressed in now")
+
+
+class CollisionsRequest(Configurations, SceneFields):
+    """Self-collision and obstacle checks at `q` (or each of `qs`)."""
+
+    self_: bool = Field(True, alias="self", description="check the robot against itself (its self-collision pairs)")
+    distance: bool = Field(False, description="also compute the minimum distance, its pair, witness points and normal")
+
+
+class PairOut(BaseModel):
+    a: str = Field(description="a link name")
+    b: str = Field(description="a link or obstacle name")
+
+
+class ClosestOut(BaseModel):
+    a: str = Field(description="the first of the closest pair: a link name")
+    b: str = Field(description="the second: a link or obstacle name")
+    points: Matrix = Field(description="[[x, y, z] on a, [x, y, z] on b], world coordinates, m")
+    normal: list[float] | None = Field(
+        description="unit vector from a towards b (world axes); null where the pair touches and has none (meshes in contact)"
+    )
+
+
+class CollisionsAnswer(Answer):
+    PER_CONFIGURATION = ("in_collision", "pairs", "min_distance", "closest")
+    in_collision: bool = Field(description="whether any checked pair is within `margin` (in contact when margin is 0)")
+    pairs: list[PairOut] = Field(description="the pairs within `margin`, each once (link names, obstacle names)")
+    min_distance: float | None = Field(
+        None,
+        description="with distance: the smallest distance over the checked pairs, m (negative: penetration depth of "
+        "convex shapes; a mesh pair in contact reports 0); null when nothing is checked",
+    )
+    closest: ClosestOut | None = Field(None, description="with distance: the pair at min_distance")
 
 
 def batch_of(single: type[Answer]) -> type[Answer]:

@@ -15,12 +15,15 @@ import threading
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
 
-from ..errors import InvalidRobot, unknown
+from ..errors import InvalidRobot, KinserveError, unknown
+
+if TYPE_CHECKING:
+    from .collision import CollisionModel, CollisionSource
 
 _FRAME_PREFERENCE = {pin.FrameType.BODY: 0, pin.FrameType.OP_FRAME: 1, pin.FrameType.FIXED_JOINT: 2}
 
@@ -201,13 +204,16 @@ class Robot:
         locked_joints: Mapping[str, float] | None = None,
         groups: Mapping[str, list[str]] | None = None,
         named_poses: Mapping[str, dict[str, float]] | None = None,
+        collision_source: CollisionSource | None = None,
     ) -> None:
         """``mimic_limits``: the limits of the mimic joints that have any (from the URDF; the model has none);
         ``mimic_joints``: every mimic joint; ``continuous``: the continuous joints the model holds by angle, as
         unbounded revolute joints (nq = 1), because they take part in a mimic pair; ``held_at_zero``: the joints
         whose limits are [0, 0] (a URDF ``<limit>`` without lower or upper); ``warnings``: what the summary says
         about how the source was read; ``locked_joints``: the joints the model has fixed, at their values (rad or m);
-        ``groups`` and ``named_poses``: the SRDF's groups (their joints) and group states (joint → rad or m)."""
+        ``groups`` and ``named_poses``: the SRDF's groups (their joints) and group states (joint → rad or m);
+        ``collision_source``: what its collision model is built from (:class:`app.kinematics.collision.CollisionSource`),
+        built on first use into ``collision_cache``."""
         self.model = model
         self.name = name
         self.source = source
@@ -216,6 +222,8 @@ class Robot:
         self.locked_joints = dict(locked_joints or {})
         self.groups = dict(groups or {})
         self.named_poses = dict(named_poses or {})
+        self.collision_source = collision_source
+        self.collision_cache: CollisionModel | KinserveError | None = None
         self.dof = model.nv
         self.work_joints = model.nvExtended  # what Pinocchio's algorithms run over: the DoF and every mimic joint
         self.frame_ids = _frame_ids(model)
@@ -256,6 +264,7 @@ class Robot:
             "locked_joints": self.locked_joints,
             "groups": self.groups,
             "named_poses": self.named_poses,
+            "collision_source": self.collision_source,
         }
 
     @contextmanager

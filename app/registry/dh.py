@@ -26,6 +26,7 @@ import pinocchio as pin
 from ..errors import InvalidRobot, KinserveError
 from ..kinematics.robot import Robot
 from ..kinematics.spatial import matrix_from_pose
+from .collision_shapes import dh_source
 from .sources import DHLink, DHTable
 
 
@@ -41,8 +42,9 @@ def _link_inertia(link: DHLink) -> pin.Inertia:
     return pin.Inertia(float(link.m), com, link.inertia_matrix())
 
 
-def build_dh_robot(table: DHTable) -> Robot:
-    """Build the :class:`Robot` of a validated DH table (the contract's ``dh`` object)."""
+def build_dh_robot(table: DHTable, max_collision_pairs: int = 10_000) -> Robot:
+    """Build the :class:`Robot` of a validated DH table (the contract's ``dh`` object), with a capsule along
+    each link (:func:`app.registry.collision_shapes.dh_source`)."""
     try:
         base = matrix_from_pose(None if table.base is None else table.base.model_dump(), "dh.base")
         tool = matrix_from_pose(None if table.tool is None else table.tool.model_dump(), "dh.tool")
@@ -79,4 +81,4 @@ def build_dh_robot(table: DHTable) -> Robot:
         parent_frame = model.addFrame(pin.Frame(f"link{i}", jid, parent_frame, _se3(after), pin.FrameType.OP_FRAME))
         parent_joint, carry = jid, after
     model.addFrame(pin.Frame("tool", parent_joint, parent_frame, _se3(carry @ tool), pin.FrameType.OP_FRAME))
-    return Robot(model, name=table.name, source="dh", tip_frame="tool")
+    return Robot(model, name=table.name, source="dh", tip_frame="tool", collision_source=dh_source(table, max_collision_pairs))

@@ -33,10 +33,11 @@ from .catalog import CatalogEntry, catalog
 from .dh import build_dh_robot
 from .erd_manifest import BUILTIN_LIMITS, srdf_path
 from .sources import RECORD, BuiltinRecord, DHRecord, DHTable, RobotRecord
-from .srdf import MAX_GROUPS, MAX_STATES
+from .srdf import MAX_GROUPS, MAX_STATES, disabled_pairs
 from .store import RobotStore, Store
 from .summary import describe, stored, with_summary
 from .urdf import UrdfLimits, build_urdf_robot
+from .visual import builtin_mesh
 
 __all__ = ["Registry", "StoreFull", "content_id", "model_bytes", "record_bytes", "DATA_COPIES", "DEFAULT_MODEL_CACHE_BYTES"]
 
@@ -124,7 +125,7 @@ class Registry:
         if isinstance(record, BuiltinRecord):
             return self.builtin(record.content)
         if isinstance(record, DHRecord):
-            return build_dh_robot(record.content)
+            return build_dh_robot(record.content, self.urdf_limits.max_collision_pairs)
         return build_urdf_robot(
             record.content,
             name=record.name,
@@ -179,7 +180,8 @@ class Registry:
         """The robot of a catalog entry, built from its file."""
         if entry.source == "dh":
             return build_dh_robot(DHTable.model_validate_json(entry.path.read_bytes()))
-        srdf = srdf_path(entry.path) if entry.group is not None else None
+        shipped = srdf_path(entry.path)
+        srdf = shipped if entry.group is not None else None
         return build_urdf_robot(
             entry.path.read_bytes(),
             name=entry.name,
@@ -187,6 +189,8 @@ class Registry:
             limits=BUILTIN_LIMITS,
             srdf=None if srdf is None else srdf.read_bytes(),
             group=entry.group,
+            meshes=builtin_mesh if entry.curated else None,  # only the curated arms' meshes are in the image
+            disabled_pairs=None if shipped is None else disabled_pairs(shipped.read_bytes()),
         )
 
     # -- queries --------------------------------------------------------------
@@ -306,7 +310,7 @@ class Registry:
                 "because Pinocchio's working memory grows like n³"
             )
         content = table.model_dump(mode="json", exclude_none=True)
-        robot = compute(lambda: build_dh_robot(table))
+        robot = compute(lambda: build_dh_robot(table, self.urdf_limits.max_collision_pairs))
         robot_id = content_id("dh", content, None, None)
         return robot_id, robot, self._add({"id": robot_id, "kind": "dh", "content": content}, robot)
 

@@ -64,6 +64,12 @@ class DHLink(Strict):
         description="inertia about the centre of mass in link frame {i}'s axes, kg·m²: a symmetric 3×3 matrix or "
         "[Ixx, Iyy, Izz, Ixy, Iyz, Ixz] (default zero)",
     )
+    radius: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False, strict=True)] | None = Field(
+        None,
+        description="radius of the link's collision capsule, m (default 0.05; 0: the link has no collision shape): "
+        "a capsule along the segments that move with the joint, from (0, 0, −d) to the joint frame's origin (a revolute "
+        "row) and on to the next frame's origin at (a, 0, 0)",
+    )
 
     @model_validator(mode="after")
     def _ordered_limits(self) -> DHLink:

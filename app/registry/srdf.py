@@ -123,3 +123,9 @@ def read_srdf(text: str | bytes, joints: list[yourdfpy.Joint], order: list[str])
         effectors.append((effector.get("name") or "", link, effector.get("parent_group")))
     disabled = [(d.get("link1") or "", d.get("link2") or "") for d in root.iterchildren("disable_collisions")]
     return Srdf(groups, states, effectors, disabled)
+
+
+def disabled_pairs(text: str | bytes) -> list[tuple[str, str]]:
+    """The ``<disable_collisions>`` link pairs of an SRDF (a built-in's shipped file: nothing else is read)."""
+    root = read_xml(text, "srdf")
+    return [(d.get("link1") or "", d.get("link2") or "") for d in root.iterchildren("disable_collisions")]

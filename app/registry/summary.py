@@ -13,6 +13,7 @@ from typing import Any
 import pinocchio as pin
 
 from .. import __version__
+from ..kinematics import collision
 from ..kinematics.robot import Robot
 from ..kinematics.task import presentation
 from .catalog import catalog
@@ -24,9 +25,10 @@ MADE_BY = f"kinserve {__version__}, pinocchio {pin.__version__}"  # what a store
 KEYS = frozenset(
     ("id", "name", "source", "dof", "tip_frame", "joints", "frames", "frame_parents", "builtin", "has_inertia")
     + ("has_meshes", "task_space", "task_rows", "opening_q", "opening_source", "mimic_joints", "locked_joints", "groups", "named_poses", "warnings")
+    + ("collision",)
 )
 LISTS = ("joints", "frames", "task_space", "task_rows", "opening_q", "mimic_joints", "warnings")
-DICTS = ("frame_parents", "locked_joints", "groups", "named_poses")
+DICTS = ("frame_parents", "locked_joints", "groups", "named_poses", "collision")
 
 
 def describe(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[str, Any]:
@@ -57,6 +59,7 @@ def describe(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[st
         "groups": robot.groups,
         "named_poses": dict(poses),
         "warnings": list(robot.warnings),
+        "collision": collision.summary(robot),
     }
 
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import re
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +35,7 @@ from ..errors import InvalidRobot, TooLarge, close_matches
 from ..kinematics.ik import Limits
 from ..kinematics.robot import MimicJoint, MimicLimits, Robot, finite_limit
 from . import locking
+from .collision_shapes import MeshResolver, urdf_source
 from .srdf import Srdf, read_srdf
 from .xmlread import read_xml
 
@@ -69,6 +70,7 @@ class UrdfLimits:
     max_joints: int = 1000
     max_dof: int = 64
     max_name_chars: int = 256
+    max_collision_pairs: int = 10_000
 
 
 def _words(text: str) -> list[str]:
@@ -160,15 +162,17 @@ def _unit_axis(joint: etree._Element, where: str) -> None:
     axis.set("xyz", " ".join(repr(float(c)) for c in v))
 
 
-def _check_tree(root: etree._Element, limits: UrdfLimits) -> dict[str, str]:
+def _check_tree(root: etree._Element, limits: UrdfLimits) -> tuple[dict[str, str], list[tuple[str, etree._Element]]]:
     """Counts, names, XInclude, origins and axes on the parsed XML, which is pruned to its kinematic and
     inertial elements (visuals, collisions, materials, transmissions, gazebo… never reach yourdfpy or
     Pinocchio, so their number costs only the lxml parse). Nothing has been built yet. Answers the joints whose
-    ``<limit>`` had no lower or upper (joint → which), now 0 as urdfdom reads them."""
+    ``<limit>`` had no lower or upper (joint → which), now 0 as urdfdom reads them, and the ``<collision>``
+    elements taken out, with their links' names (read by :func:`app.registry.collision_shapes.urdf_source`)."""
     include = next(root.iter(*(f"{ns}*" for ns in _XINCLUDE)), None)
     if include is not None:
         raise InvalidRobot(f"urdf: <xi:{etree.QName(include).localname}> (XInclude) is not supported; send one file")
     root[:] = list(root.iterchildren(*_KEEP))
+    collisions = [(link.get("name") or "", c) for link in root.iterchildren("link") for c in link.iterchildren("collision")]
     for child in root:
         child[:] = list(child.iterchildren(*_KEEP[str(child.tag)]))
     links, joints = root.findall("link"), root.findall("joint")
@@ -207,7 +211,7 @@ def _check_tree(root: etree._Element, limits: UrdfLimits) -> dict[str, str]:
                 _scalars(element, where, attrs)
         if joint.get("type") != "fixed":
             _unit_axis(joint, where)
-    return zero_bounds
+    return zero_bounds, collisions
 
 
 def _joint_elements(joint: etree._Element) -> str | None:
@@ -536,16 +540,20 @@ def build_urdf_robot(
     locked_joints: Mapping[str, float] | None = None,
     srdf: str | bytes | None = None,
     group: str | None = None,
+    meshes: MeshResolver | None = None,
+    disabled_pairs: Sequence[tuple[str, str]] | None = None,
 ) -> Robot:
     """Validate a URDF document and build its :class:`Robot`, with ``locked_joints`` fixed at their values
     (:mod:`app.registry.locking`), and its ``srdf`` (:mod:`app.registry.srdf`): with ``group``, every joint
     outside that group is locked at its value in the SRDF's ``default`` state, else 0; without ``tip_frame``,
-    an end effector's parent link is the tip. Raises :class:`InvalidRobot` with the reason."""
+    an end effector's parent link is the tip. Its collision shapes (:mod:`app.registry.collision_shapes`) read
+    mesh files through ``meshes`` only; the pairs the SRDF disables are ``srdf``'s, else ``disabled_pairs`` (a
+    built-in's shipped SRDF). Raises :class:`InvalidRobot` with the reason."""
     size = len(text) if isinstance(text, bytes) else len(text.encode("utf-8", "surrogatepass"))
     if size > limits.max_bytes:
         raise TooLarge(f"urdf is {size} bytes; the limit (KINSERVE_MAX_URDF_BYTES) is {limits.max_bytes}")
     root = read_xml(text)
-    zero_bounds = _check_tree(root, limits)
+    zero_bounds, collisions = _check_tree(root, limits)
     try:
         parsed = yourdfpy.URDF(
             robot=yourdfpy.URDF._parse_robot(root), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
@@ -598,6 +606,9 @@ def build_urdf_robot(
         locked_joints=locked,
         groups={} if semantic is None else semantic.groups,
         named_poses={} if semantic is None else semantic.named_poses(),
+        collision_source=urdf_source(
+            collisions, meshes, semantic.disabled_collisions if semantic is not None else disabled_pairs, limits.max_collision_pairs
+        ),
     )
     Limits.of(robot)  # 422 now if the mimic joints' limits leave a joint no value (IK would answer it on every target)
     return robot

@@ -67,6 +67,17 @@ def mesh_files(robot_id: str) -> dict[str, Path]:
     return files
 
 
+def builtin_mesh(uri: str) -> Path | None:
+    """The installed example-robot-data file of a ``package://example-robot-data/…`` mesh URI (visual or
+    collision), None for any other URI or a file that is not there."""
+    root = package_root()
+    package, _, rest = uri.removeprefix("package://").partition("/")
+    if root is None or not uri.startswith("package://") or package != PACKAGE or Path(rest).suffix.lower() not in MEDIA_TYPES:
+        return None
+    path = (root / rest).resolve()
+    return path if path.is_relative_to(root) and path.is_file() else None
+
+
 @lru_cache(maxsize=64)
 def named_poses(robot_id: str) -> tuple[tuple[str, dict[str, float]], ...]:
     """The SRDF ``<group_state>`` poses of a built-in URDF robot (name, joint → value in rad or m), those named in

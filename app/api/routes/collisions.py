@@ -1,0 +1,110 @@
+"""Collision checks of a robot at q (or a batch qs): self-collision and obstacles, distances.
+
+The same seam as :mod:`.compute`: the body is read by :func:`app.api.bodies.compute_call`, the request's scene
+built by :func:`app.api.scene.scene_of`, the cost estimated at the door (:func:`app.api.cost.collisions`), the
+answer computed by :func:`app.kinematics.collision.check` and written by :func:`.compute.run`.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Annotated, Any
+
+import numpy as np
+from fastapi import APIRouter, Depends, Request, Response
+
+from ...errors import InvalidInput, KinserveError
+from ...kinematics.collision import CollisionModel, Outcome, check, collision_model
+from ...kinematics.robot import Robot
+from .. import cost
+from ..bodies import Call, compute_call
+from ..offload import offload
+from ..responses import Answer
+from ..scene import scene_of
+from ..schemas import CollisionsAnswer, CollisionsRequest
+from .compute import route as compute_route
+from .compute import run
+
+router = APIRouter(prefix="/robots/{robot_id}", tags=["collisions"])  # access control: in compute_call
+route = partial(compute_route, on=router)
+BUILD_US = 1e6  # a collision model not built yet is built in the compute pool (reading meshes takes up to a second)
+
+
+async def model_of(request: Request, robot: Robot) -> CollisionModel:
+    """The robot's collision model (built in the pool on first use); 422 or 413 saying why it has none."""
+    built = robot.collision_cache
+    if built is None:
+        built = await offload(request, partial(collision_model, robot), BUILD_US)
+    if isinstance(built, KinserveError):
+        raise built
+    return built
+
+
+def answer_fields(outcomes: list[Outcome], distance: bool) -> dict[str, Any]:
+    """The per-configuration answer fields of ``outcomes``."""
+    fields: dict[str, Any] = {
+        "in_collision": [o.in_collision for o in outcomes],
+        "pairs": [[{"a": a, "b": b} for a, b in o.pairs] for o in outcomes],
+    }
+    if distance:
+        fields["min_distance"] = [None if o.closest is None else o.closest.distance for o in outcomes]
+        fields["closest"] = [
+            None
+            if o.closest is None
+            else {
+                "a": o.closest.a,
+                "b": o.closest.b,
+                "points": o.closest.points,
+                "normal": o.closest.normal,
+            }
+            for o in outcomes
+        ]
+    return fields
+
+
+@route(
+    "/collisions",
+    CollisionsRequest,
+    CollisionsAnswer,
+    "Self-collision and obstacle checks, with the minimum distance",
+    "in_collision as 0/1, shape (B,); with distance, min_distance (m), shape (B,)",
+)
+async def collisions(request: Request, call: Annotated[Call[CollisionsRequest], Depends(compute_call(CollisionsRequest))]) -> Response:
+    """Whether the robot at `q` touches itself (its self-collision pairs: the summary's `collision`) or an
+    obstacle of the request's scene, which pairs, and with `distance` how far the closest pair is apart.
+
+    Collision geometry is the URDF's `<collision>` elements (boxes, spheres, cylinders, meshes), or a DH table's
+    link capsules. `margin` (m) pads every check: a pair closer than it counts as in collision (`in_collision`,
+    `pairs`); `min_distance` is the true distance whatever the margin, negative when convex shapes overlap
+    (a mesh pair in contact reports 0). `obstacles` are boxes, spheres, cylinders, capsules and half-spaces,
+    at world poses or attached to a robot frame; `ignore_pairs` allows contacts for this request. Nothing is stored.
+
+    Pinocchio: `updateGeometryPlacements`, `computeCollisions`, `computeDistances` over a `GeometryModel` whose
+    pairs are the SRDF's (`removeCollisionPairs`) or the adjacent-and-sampled rule; obstacles with coal's
+    `collide` and `distance`. MoveIt: `/check_state_validity` with a planning scene diff.
+    """
+    robot, body = call.robot, call.body
+    cm = await model_of(request, robot)
+    scene = scene_of(robot, cm, body, call.settings.max_obstacles, body.self_, body.distance)
+    if not scene.self_check and not scene.obstacles:
+        raise InvalidInput("self is false and there are no obstacles: nothing to check")
+    if call.npy and body.distance and not _checks_any(cm, scene):
+        raise InvalidInput("every pair is in ignore_pairs: there is no distance to answer")
+    estimate = cost.collisions(call.size, robot.dof, cm, scene, not call.npy, robot.work_joints)
+
+    def compute() -> Answer:
+        outcomes = check(robot, cm, robot.configurations(call.Q), scene)
+        if call.npy:
+            values = [o.closest.distance if o.closest is not None else np.nan for o in outcomes] if body.distance else [o.in_collision for o in outcomes]
+            return Answer({"in_collision" if not body.distance else "min_distance": np.asarray(values, dtype=float)},
+                          npy="in_collision" if not body.distance else "min_distance")
+        return Answer(answer_fields(outcomes, body.distance))
+
+    return await run(request, call, estimate, compute)
+
+
+def _checks_any(cm: CollisionModel, scene: Any) -> bool:
+    """Whether the scene leaves any pair to check."""
+    if scene.obstacles:
+        return True
+    return scene.self_check and any(frozenset(p) not in scene.ignore for p in cm.pair_links)

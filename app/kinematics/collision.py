@@ -1,0 +1,341 @@
+"""A robot's collision geometry and the checks on it, with Pinocchio's collision module (coal).
+
+A robot's collision model is one ``pin.GeometryModel``: each shape of its source (a URDF ``<collision>``
+element — box, sphere, cylinder or mesh — or a DH link's capsule), fixed to its link's frame, and the
+self-collision pairs to check: every pair of shapes on bodies that move relative to each other, minus the
+SRDF's disabled pairs where the robot has an SRDF (``pairs_from: "srdf"``), else minus the pairs of adjacent
+bodies (a joint and its parent joint) and the pairs in collision in every one of :data:`SAMPLES` random
+configurations (the MoveIt setup assistant's "adjacent" and "always in collision"; ``"adjacent+sampled"``).
+It is built once per robot, on first use (:func:`collision_model`).
+
+Every answer's conventions: names are link names (a URDF link, a DH table's ``linkI``) or obstacle names;
+distances in metres, negative when two convex shapes overlap (minus the penetration depth; a triangle mesh has
+no inside, so a mesh pair in contact reports 0); witness points in world coordinates; the normal is the unit
+vector from the first shape towards the second (world axes), null where the pair touches and has none.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from ..errors import InvalidRobot, KinserveError, TooLarge
+from .robot import Robot
+
+SAMPLES = 100  # random configurations in which a pair must collide to count as "always in collision"
+SAMPLE_SEED = 20240101  # fixed, so every replica keeps the same pairs
+GEOMETRY_DATA_POOL = 2  # idle pin.GeometryData kept per robot
+KINDS = ("box", "sphere", "cylinder", "capsule", "mesh")
+PAIR_BYTES = 2_000  # a pair's requests and results in one pin.GeometryData (and its pin.CollisionPair)
+MESH_CACHE = 128  # mesh files kept read, per process
+MESH_TRIANGLE_BYTES = 400  # a mesh's triangle in coal's BVH (vertices, triangle, OBBRSS nodes: 103 kB for 200)
+
+
+@dataclass(frozen=True, eq=False)
+class Shape:
+    """One collision shape fixed to ``link``'s frame at ``X_LS`` (4×4, m).
+
+    ``size``: a box's full lengths [x, y, z]; a sphere's (radius,); a cylinder's or capsule's (radius, length)
+    along its z axis, centred; a mesh's ``mesh`` file is scaled by ``scale`` about its origin."""
+
+    link: str
+    kind: str
+    size: tuple[float, ...]
+    X_LS: np.ndarray
+    mesh: Path | None = None
+    uri: str | None = None  # the mesh as the source names it
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class CollisionSource:
+    """What a robot's collision model is built from: its shapes and the SRDF's disabled link pairs (None: no
+    SRDF), the most pairs it may check; ``unavailable`` says why the robot has no collision model (e.g. a mesh it was not given)."""
+
+    shapes: tuple[Shape, ...] = ()
+    disabled: tuple[tuple[str, str], ...] | None = None
+    max_pairs: int = 10_000  # KINSERVE_MAX_COLLISION_PAIRS
+    unavailable: str | None = None
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A shape of the request's scene: at ``X`` in the world, or relative to frame ``frame_id`` when attached."""
+
+    name: str
+    geometry: coal.CollisionGeometry
+    X: np.ndarray
+    frame_id: int | None = None
+    holder_joint: int | None = None  # an attached obstacle is not checked against the bodies of this joint
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One request's planning scene and what to compute."""
+
+    obstacles: tuple[Obstacle, ...] = ()
+    ignore: frozenset[frozenset[str]] = frozenset()
+    self_check: bool = True
+    margin: float = 0.0
+    distance: bool = False
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The closest pair: names, signed distance (m), witness points on each (world) and the normal a → b."""
+
+    a: str
+    b: str
+    distance: float
+    points: np.ndarray  # (2, 3)
+    normal: np.ndarray | None
+
+
+@dataclass
+class Outcome:
+    """One configuration's answer: whether any checked pair is within ``margin``, which, and the closest pair."""
+
+    in_collision: bool = False
+    pairs: list[tuple[str, str]] = field(default_factory=list)
+    closest: Contact | None = None
+
+
+def geometry(kind: str, size: Sequence[float], mesh: Path | None = None, scale: Sequence[float] = (1.0, 1.0, 1.0)) -> coal.CollisionGeometry:
+    """The coal shape of a kind and size (a ``halfspace`` is the side below its frame's xy plane)."""
+    if kind == "box":
+        return coal.Box(*map(float, size))
+    if kind == "sphere":
+        return coal.Sphere(float(size[0]))
+    if kind == "cylinder":
+        return coal.Cylinder(float(size[0]), float(size[1]))
+    if kind == "capsule":
+        return coal.Capsule(float(size[0]), float(size[1]))
+    if kind == "halfspace":
+        return coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
+    assert kind == "mesh" and mesh is not None
+    return _mesh(str(mesh), mesh.stat().st_mtime_ns, tuple(map(float, scale)))
+
+
+@lru_cache(maxsize=MESH_CACHE)
+def _mesh(path: str, mtime_ns: int, scale: tuple[float, ...]) -> coal.CollisionGeometry:
+    """A mesh file read once per process and shared by the robots that name it (coal's BVH is never modified)."""
+    return coal.MeshLoader().load(path, np.asarray(scale))
+
+
+def transform(X: np.ndarray | pin.SE3) -> coal.Transform3s:
+    """A 4×4 pose (or ``pin.SE3``) as coal's transform."""
+    if isinstance(X, pin.SE3):
+        return coal.Transform3s(X.rotation, X.translation)
+    return coal.Transform3s(np.ascontiguousarray(X[:3, :3]), np.ascontiguousarray(X[:3, 3]))
+
+
+class CollisionModel:
+    """A robot's collision shapes and self-collision pairs (``pin.GeometryModel``), with a pool of
+    ``pin.GeometryData``. Never modified after construction."""
+
+    def __init__(self, robot: Robot, source: CollisionSource) -> None:
+        model = robot.model
+        self.geometry = pin.GeometryModel()
+        self.links: list[str] = []
+        self.triangles: list[int] = []  # per shape: a mesh's triangles, 0 for a primitive
+        self.meshes = 0
+        self.nbytes = 0
+        for k, shape in enumerate(source.shapes):
+            fid = robot.frame_ids.get(shape.link)  # the link's body frame
+            if fid is None:
+                raise InvalidRobot(f"collision shape {k} is fixed to {shape.link!r}, which is not a frame of the robot")
+            frame = model.frames[fid]
+            try:
+                coal_shape = geometry(shape.kind, shape.size, shape.mesh, shape.scale)
+            except (RuntimeError, ValueError) as exc:
+                raise InvalidRobot(f"link {shape.link!r}: collision mesh {shape.uri!r} could not be read: {str(exc).splitlines()[0][:200]}") from None
+            placement = frame.placement * pin.SE3(shape.X_LS[:3, :3].copy(), shape.X_LS[:3, 3].copy())
+            self.geometry.addGeometryObject(pin.GeometryObject(f"{shape.link}/{k}", frame.parentJoint, fid, placement, coal_shape))
+            self.links.append(shape.link)
+            self.triangles.append(coal_shape.num_tris if shape.kind == "mesh" else 0)
+            if shape.kind == "mesh":
+                self.meshes += 1
+                self.nbytes += MESH_TRIANGLE_BYTES * coal_shape.num_tris
+        joints = [obj.parentJoint for obj in self.geometry.geometryObjects]
+        parents = model.parents
+        disabled = None if source.disabled is None else {frozenset(p) for p in source.disabled}
+        candidates: list[tuple[int, int]] = []
+        for i in range(len(joints)):
+            for j in range(i + 1, len(joints)):
+                a, b = joints[i], joints[j]
+                if a == b or self.links[i] == self.links[j]:
+                    continue  # one rigid body
+                if disabled is not None:
+                    if frozenset((self.links[i], self.links[j])) in disabled:
+                        continue
+                elif parents[a] == b or parents[b] == a:
+                    continue
+                candidates.append((i, j))
+                if len(candidates) > source.max_pairs:
+                    raise TooLarge(
+                        f"robot {robot.name!r} has more than {source.max_pairs} collision pairs to check "
+                        f"({len(joints)} shapes); the limit is KINSERVE_MAX_COLLISION_PAIRS"
+                    )
+        for i, j in candidates:
+            self.geometry.addCollisionPair(pin.CollisionPair(i, j))
+        self.pairs_from = "none" if not candidates else ("srdf" if disabled is not None else "adjacent+sampled")
+        self._idle: list[pin.GeometryData] = []
+        self._lock = threading.Lock()
+        if disabled is None and candidates:
+            self._drop_always_colliding(robot)
+        self.pair_links = [(self.links[p.first], self.links[p.second]) for p in self.geometry.collisionPairs]
+        self.pair_triangles = [self.triangles[p.first] + self.triangles[p.second] for p in self.geometry.collisionPairs]
+        self.nbytes += PAIR_BYTES * len(self.pair_links) * (1 + GEOMETRY_DATA_POOL) + 2_000 * len(self.links)
+
+    def _drop_always_colliding(self, robot: Robot) -> None:
+        """Remove the pairs in collision in each of :data:`SAMPLES` random configurations within the limits
+        (unbounded joints within (−π, π]); a pair found free once is not checked again."""
+        rng = np.random.default_rng(SAMPLE_SEED)
+        lower = np.array([j.lower if j.lower is not None else -np.pi for j in robot.joints])
+        upper = np.array([j.upper if j.upper is not None else np.pi for j in robot.joints])
+        qs = robot.configurations(rng.uniform(lower, upper, size=(SAMPLES, robot.dof)))
+        always = np.ones(len(self.geometry.collisionPairs), dtype=bool)
+        with robot.data() as data, self.data() as gdata:
+            for q in qs:
+                pin.computeCollisions(robot.model, data, self.geometry, gdata, q, False)
+                for k in np.flatnonzero(always).tolist():
+                    if not gdata.collisionResults[k].isCollision():
+                        always[k] = False
+                        gdata.deactivateCollisionPair(int(k))
+                if not always.any():
+                    break
+        self._idle.clear()
+        kept = [p for k, p in enumerate(self.geometry.collisionPairs) if not always[k]]
+        self.geometry.removeAllCollisionPairs()
+        for pair in kept:
+            self.geometry.addCollisionPair(pin.CollisionPair(pair.first, pair.second))
+
+    @contextmanager
+    def data(self) -> Iterator[pin.GeometryData]:
+        """A ``pin.GeometryData`` with every pair active and no margin, returned to the pool afterwards."""
+        with self._lock:
+            gdata = self._idle.pop() if self._idle else None
+        if gdata is None:
+            gdata = pin.GeometryData(self.geometry)
+        try:
+            yield gdata
+        finally:
+            with self._lock:
+                if len(self._idle) < GEOMETRY_DATA_POOL:
+                    self._idle.append(gdata)
+
+    def summary(self) -> dict[str, int | str]:
+        """The summary's ``collision`` field."""
+        return {"geometries": len(self.links), "pairs": len(self.pair_links), "pairs_from": self.pairs_from}
+
+
+_BUILD_LOCK = threading.Lock()
+
+
+def collision_model(robot: Robot) -> CollisionModel | KinserveError:
+    """``robot``'s collision model, built on first use, or the error that says why it has none (422: no shapes,
+    a mesh it was not given; 413: too many pairs)."""
+    built = robot.collision_cache
+    if built is None:
+        with _BUILD_LOCK:
+            built = robot.collision_cache
+            if built is None:
+                built = _build(robot)
+                robot.collision_cache = built
+    return built
+
+
+def _build(robot: Robot) -> CollisionModel | KinserveError:
+    source = robot.collision_source
+    if source is None or not source.shapes:
+        why = source.unavailable if source is not None and source.unavailable else "its source has no collision shapes"
+        return InvalidRobot(f"robot {robot.name!r} has no collision geometry: {why}")
+    try:
+        return CollisionModel(robot, source)
+    except KinserveError as exc:
+        return exc
+
+
+def summary(robot: Robot) -> dict[str, int | str]:
+    """The robot summary's ``collision`` field: shapes, pairs checked and where the pairs came from."""
+    built = collision_model(robot)
+    if isinstance(built, KinserveError):
+        return {"geometries": 0, "pairs": 0, "pairs_from": "none"}
+    return built.summary()
+
+
+def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> list[Outcome]:
+    """Self-collision (``scene.self_check``) and robot–obstacle checks at each Pinocchio configuration of ``qs``
+    (B, nq): the pairs within ``scene.margin`` and, with ``scene.distance``, the closest pair."""
+    model, geom = robot.model, cm.geometry
+    active = [k for k, (a, b) in enumerate(cm.pair_links) if frozenset((a, b)) not in scene.ignore] if scene.self_check else []
+    request = coal.CollisionRequest()
+    request.security_margin = scene.margin
+    checks = [
+        (obstacle, [g for g, obj in enumerate(geom.geometryObjects) if obj.parentJoint != obstacle.holder_joint
+                    and frozenset((cm.links[g], obstacle.name)) not in scene.ignore])
+        for obstacle in scene.obstacles
+    ]
+    out: list[Outcome] = []
+    with robot.data() as data, cm.data() as gdata:
+        for k in range(len(cm.pair_links)):
+            gdata.collisionRequests[k].security_margin = scene.margin
+        try:
+            for q in qs:
+                pin.framesForwardKinematics(model, data, q)
+                pin.updateGeometryPlacements(model, data, geom, gdata)
+                outcome = Outcome()
+                hits: dict[tuple[str, str], None] = {}
+                if active:
+                    pin.computeCollisions(geom, gdata, False)
+                    for k in active:
+                        if gdata.collisionResults[k].isCollision():
+                            hits[cm.pair_links[k]] = None
+                    if scene.distance:
+                        pin.computeDistances(geom, gdata)
+                        for k in active:
+                            outcome.closest = _closer(outcome.closest, cm.pair_links[k], gdata.distanceResults[k])
+                for obstacle, shapes in checks:
+                    X_WO = obstacle.X if obstacle.frame_id is None else data.oMf[obstacle.frame_id].homogeneous @ obstacle.X
+                    tf_o = transform(X_WO)
+                    for g in shapes:
+                        tf_g = transform(gdata.oMg[g])
+                        shape = geom.geometryObjects[g].geometry
+                        result = coal.CollisionResult()
+                        if coal.collide(shape, tf_g, obstacle.geometry, tf_o, request, result):
+                            hits[(cm.links[g], obstacle.name)] = None
+                        if scene.distance:
+                            res = coal.DistanceResult()
+                            coal.distance(shape, tf_g, obstacle.geometry, tf_o, coal.DistanceRequest(), res)
+                            outcome.closest = _closer(outcome.closest, (cm.links[g], obstacle.name), res)
+                outcome.pairs = list(hits)
+                outcome.in_collision = bool(hits)
+                out.append(outcome)
+        finally:
+            for k in range(len(cm.pair_links)):
+                gdata.collisionRequests[k].security_margin = 0.0
+    return out
+
+
+def _closer(best: Contact | None, names: tuple[str, str], result: coal.DistanceResult) -> Contact | None:
+    """``best``, or the pair of ``result`` when it is closer."""
+    d = float(result.min_distance)
+    if best is not None and best.distance <= d:
+        return best
+    p1, p2 = np.array(result.getNearestPoint1()), np.array(result.getNearestPoint2())
+    given = np.array(result.normal)
+    length = float(np.linalg.norm(given))
+    normal: np.ndarray | None = given / length if length >= 0.5 else None
+    if normal is None:  # coal gives no normal for a pair of meshes: the direction between the witness points
+        gap = p2 - p1
+        norm = float(np.linalg.norm(gap))
+        normal = gap / norm if norm > 1e-12 else None
+    return Contact(names[0], names[1], d, np.stack([p1, p2]), normal)
