@@ -102,7 +102,7 @@ def respond(answer: Answer, batched: bool, npy: bool, path: str) -> AnswerRespon
         return npy_response(array if batched else array[0])
     # one list of fragments joined once: the body is the only copy of the answer beside them (concatenating
     # field by field held three or four copies of a 60 MiB answer at once)
-    parts: list[bytes | memoryview] = [b"{"]
+    parts: list[bytes | memoryview] = [b'{"form":"batch",' if batched else b'{"form":"single",']
     for key, value in answer.common.items():
         parts += [orjson.dumps(key), b":", _dumps(value), b","]
     for key, value in answer.per_configuration.items():
@@ -112,8 +112,7 @@ def respond(answer: Answer, batched: bool, npy: bool, path: str) -> AnswerRespon
         else:
             parts.append(_dumps(value if batched or value is None else value[0]))
         parts.append(b",")
-    if len(parts) > 1:
-        parts.pop()  # the last field's comma
+    parts.pop()  # the last field's comma (or form's)
     parts.append(b"}")
     body = b"".join(parts)
     del parts

@@ -382,6 +382,9 @@ class Answer(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     PER_CONFIGURATION: ClassVar[tuple[str, ...]] = ()
+    form: Literal["single"] = Field(
+        description='"single": the answer to one `q` (or `target`); a batch answer says "batch"', examples=["single"]
+    )
 
 
 class Echo(Answer):
@@ -526,12 +529,14 @@ def batch_of(single: type[Answer]) -> type[Answer]:
         batch: Any = list[item] | None if nullable else list[item]  # type: ignore[valid-type]
         description = f"one per configuration of `qs`: {info.description or name}"
         fields[name] = (batch, Field(None if not info.is_required() else ..., description=description))
-    return create_model(f"{single.__name__}Batch", __base__=single, **fields)
+    form: Any = (Literal["batch"], Field(description='"batch": the answer to `qs` (or `targets`)', examples=["batch"]))
+    return create_model(f"{single.__name__}Batch", __base__=single, form=form, **fields)
 
 
 def answer_model(single: type[Answer]) -> Any:
-    """The documented response of a compute route: the single answer, or its batch form."""
-    return single | batch_of(single)
+    """The documented response of a compute route: the single answer, or its batch form, told apart by `form`
+    (the OpenAPI ``discriminator``)."""
+    return Annotated[single | batch_of(single), Field(discriminator="form")]
 
 
 class ValidationItem(BaseModel):

@@ -96,7 +96,8 @@ def dynamics_bodies(summary: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]
 def response_schemas(document: dict[str, Any], path: str) -> tuple[dict[str, Any], dict[str, Any]]:
     """(single, batch) schemas of a compute operation's 200 answer, resolvable against the document."""
     schema = document["paths"][path]["post"]["responses"]["200"]["content"]["application/json"]["schema"]
-    refs = [s["$ref"] for s in schema["anyOf"]]
+    refs = [s["$ref"] for s in schema["oneOf"]]
+    assert schema["discriminator"]["propertyName"] == "form", schema
     assert len(refs) == 2 and refs[1] == refs[0] + "Batch", refs
     components = document["components"]
     return ({"$ref": refs[0], "components": components}, {"$ref": refs[1], "components": components})
