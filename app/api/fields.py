@@ -57,7 +57,7 @@ def unknown_fields(model: type[BaseModel], data: Any, loc: tuple[str | int, ...]
 def _walk(model: type[BaseModel], data: Any, loc: tuple[str | int, ...], errors: list[dict[str, Any]]) -> None:
     if not isinstance(data, dict) or len(errors) >= SHOWN:
         return
-    fields = model.model_fields
+    fields = [info.alias or name for name, info in model.model_fields.items()]  # as a body writes them
     if model.model_config.get("extra") == "forbid":
         extra = [key for key in data if key not in fields]
         room = SHOWN - len(errors)

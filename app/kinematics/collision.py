@@ -33,6 +33,7 @@ from .robot import Robot
 SAMPLES = 100  # random configurations in which a pair must collide to count as "always in collision"
 SAMPLE_SEED = 20240101  # fixed, so every replica keeps the same pairs
 GEOMETRY_DATA_POOL = 2  # idle pin.GeometryData kept per robot
+GJK_TOLERANCE = 1e-12  # coal's default 1e-6 leaves a cylinder–box distance 2e-7 m long
 KINDS = ("box", "sphere", "cylinder", "capsule", "mesh")
 PAIR_BYTES = 2_000  # a pair's requests and results in one pin.GeometryData (and its pin.CollisionPair)
 MESH_CACHE = 128  # mesh files kept read, per process
@@ -279,11 +280,14 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
     active = [k for k, (a, b) in enumerate(cm.pair_links) if frozenset((a, b)) not in scene.ignore] if scene.self_check else []
     request = coal.CollisionRequest()
     request.security_margin = scene.margin
+    distance_request = coal.DistanceRequest()
+    distance_request.gjk_tolerance = GJK_TOLERANCE
     checks = [
         (obstacle, [g for g, obj in enumerate(geom.geometryObjects) if obj.parentJoint != obstacle.holder_joint
                     and frozenset((cm.links[g], obstacle.name)) not in scene.ignore])
         for obstacle in scene.obstacles
     ]
+    shapes_of = [obj.geometry for obj in geom.geometryObjects]
     out: list[Outcome] = []
     with robot.data() as data, cm.data() as gdata:
         for k in range(len(cm.pair_links)):
@@ -299,22 +303,25 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
                     for k in active:
                         if gdata.collisionResults[k].isCollision():
                             hits[cm.pair_links[k]] = None
-                    if scene.distance:
-                        pin.computeDistances(geom, gdata)
-                        for k in active:
-                            outcome.closest = _closer(outcome.closest, cm.pair_links[k], gdata.distanceResults[k])
+                placed = [transform(X) for X in gdata.oMg] if scene.distance or checks else []
+                if active and scene.distance:  # coal's free function: Pinocchio's distance functors keep state between calls
+                    for k in active:
+                        pair = geom.collisionPairs[k]
+                        res = coal.DistanceResult()
+                        coal.distance(shapes_of[pair.first], placed[pair.first], shapes_of[pair.second], placed[pair.second], distance_request, res)
+                        outcome.closest = _closer(outcome.closest, cm.pair_links[k], res)
                 for obstacle, shapes in checks:
                     X_WO = obstacle.X if obstacle.frame_id is None else data.oMf[obstacle.frame_id].homogeneous @ obstacle.X
                     tf_o = transform(X_WO)
                     for g in shapes:
-                        tf_g = transform(gdata.oMg[g])
-                        shape = geom.geometryObjects[g].geometry
+                        tf_g = placed[g]
+                        shape = shapes_of[g]
                         result = coal.CollisionResult()
                         if coal.collide(shape, tf_g, obstacle.geometry, tf_o, request, result):
                             hits[(cm.links[g], obstacle.name)] = None
                         if scene.distance:
                             res = coal.DistanceResult()
-                            coal.distance(shape, tf_g, obstacle.geometry, tf_o, coal.DistanceRequest(), res)
+                            coal.distance(shape, tf_g, obstacle.geometry, tf_o, distance_request, res)
                             outcome.closest = _closer(outcome.closest, (cm.links[g], obstacle.name), res)
                 outcome.pairs = list(hits)
                 outcome.in_collision = bool(hits)
