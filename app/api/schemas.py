@@ -734,7 +734,7 @@ class IKTolerance(Strict):
     )
 
 
-class IKRequest(Strict):
+class IKRequest(Strict, SceneFields):
     """Joint values that put `frame` (+ `point`) at `target`, or at each of `targets` (a batch, answered in order).
 
     Damped least squares (Levenberg–Marquardt, λ = 0.05·‖e‖² + 1e-9) on the pose error e = [p_target − p(q);
@@ -786,6 +786,20 @@ class IKRequest(Strict):
         "random_seed gives the same answer",
     )
 
+    avoid_collisions: bool = Field(
+        False,
+        description="a success must also be collision-free (self-collision and `obstacles`, within `margin`, except "
+        "`ignore_pairs`): a solution in collision ends its attempt and the restarts go on; on failure `q` is the "
+        "collision-free attempt with the smallest pose error if any, and `reason` says when every solution found collided",
+    )
+
+    @model_validator(mode="after")
+    def _scene_with_collisions(self) -> IKRequest:
+        given = [k for k in ("obstacles", "ignore_pairs") if getattr(self, k) is not None] + (["margin"] if self.margin else [])
+        if given and not self.avoid_collisions:
+            raise ValueError(f"{', '.join(given)} apply to collision-aware IK: set avoid_collisions: true")
+        return self
+
     @model_validator(mode="after")
     def _one_target_form(self) -> IKRequest:
         if (self.target is None) == (self.targets is None):
@@ -809,7 +823,7 @@ class IKRequest(Strict):
 
 
 class IKAnswer(Answer):
-    PER_CONFIGURATION = ("q", "success", "position_error", "orientation_error", "iterations", "attempts", "reason", "pose")
+    PER_CONFIGURATION = ("q", "success", "position_error", "orientation_error", "iterations", "attempts", "reason", "pose", "collision_free")
     q: list[float] = Field(
         description="joint values (rad, m) in the order of `joint_names`: a solution, or on failure the best configuration "
         "found; continuous (and unbounded revolute) joints in (−π, π]"
@@ -823,4 +837,9 @@ class IKAnswer(Answer):
     attempts: int = Field(description="attempts started: 1 from the seed, then random restarts (several may run at once)")
     reason: str | None = Field(description="null on success; else why: joint limits, target out of reach, iteration limit")
     pose: PoseOut = Field(description="world pose of the (point) frame at `q`")
+    collision_free: bool | None = Field(
+        None,
+        description="with avoid_collisions: whether `q` is collision-free (always on success; on failure `q` is the "
+        "collision-free attempt with the smallest pose error when there is one)",
+    )
     joint_names: list[str] = Field(description="the joint of each entry of `q`")

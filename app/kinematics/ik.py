@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 import threading
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from fractions import Fraction
 
@@ -82,6 +83,7 @@ class IKProblem:
     joint_limits: bool
     random_seed: int
     first_target: int = 0  # the number of targets[0] in the whole request (a part of a batch solved elsewhere)
+    accept: Callable[[np.ndarray], np.ndarray] | None = None  # (k, dof) joint values → (k,) bool: collision-free
 
 
 @dataclass(frozen=True)
@@ -96,12 +98,14 @@ class IKResult:
     attempts: np.ndarray
     reason: list[str | None]
     poses: np.ndarray
+    collision_free: np.ndarray | None = None  # with ``accept``: whether each answered q is accepted
 
     @classmethod
     def joined(cls, parts: list[IKResult]) -> IKResult:
         """The results of consecutive parts of a batch as one, in order."""
         arrays = {name: np.concatenate([getattr(r, name) for r in parts]) for name in ("Q", "success", "position_error", "orientation_error", "iterations", "attempts", "poses")}
-        return cls(reason=[why for r in parts for why in r.reason], **arrays)
+        free = None if any(r.collision_free is None for r in parts) else np.concatenate([r.collision_free for r in parts])  # type: ignore[misc]
+        return cls(reason=[why for r in parts for why in r.reason], collision_free=free, **arrays)
 
 
 # ----------------------------------------------------------------------------- SO(3)
@@ -549,12 +553,16 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
     stalls = np.zeros(B, dtype=int)  # attempts that ended by stalling (the others hit max_iterations)
     success = np.zeros(B, dtype=bool)
     lanes = _Lanes(np.arange(B), seeds.copy(), np.ones(B, dtype=int))
+    free = _FreeBest(B, problem.accept)
     if B == 1:  # one target: its first attempt in scalar code (no batch to amortise numpy's per-call cost over)
         first = first or _scalar_attempt(robot, problem, evaluate, limits, seeds[0])
         best_Q[0], best_p[0], best_R[0], best_e[0] = first.q, first.T[:3, 3], first.T[:3, :3], first.e
         success[0], iterations[0], stalls[0] = first.success, first.steps, first.stalled
+        if free.checking:
+            score = float(first.e[rows] @ first.e[rows])
+            success[0] &= free.ended(np.zeros(1, dtype=int), first.q[None], np.array([score]), np.array([first.success]))[0]
         lanes.keep(np.zeros(0, dtype=int))
-        if not first.success:
+        if not success[0]:
             _spawn(lanes, np.zeros(1, dtype=int), np.array([min(NEAREST, problem.restarts)]), attempts, starts)
         best_score[0] = float(first.e[rows] @ first.e[rows])
 
@@ -567,6 +575,8 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
         done = (pe <= tol_p) & (oe <= tol_o)
         if problem.joint_limits:
             done &= limits.within(lanes.Q)
+        rejected = free.reject(t, lanes.Q, done & ~success[t])  # a solution in collision ends its attempt
+        done &= ~rejected
         # the best of this iteration per target: a converged lane first (the earliest attempt), else the lowest error
         pick = first_per_group(t, np.where(done, lanes.attempt - 1e9, score))
         tp = t[pick]
@@ -581,8 +591,11 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
         lanes.since = np.where(gained, 0, lanes.since + 1)
         stalled = lanes.since >= STALL
         alive = ~success[t]
-        over = alive & ((lanes.steps >= problem.max_iterations) | stalled)
-        stalls += np.bincount(t[over & stalled], minlength=B)
+        over = alive & ((lanes.steps >= problem.max_iterations) | stalled | rejected)
+        stalls += np.bincount(t[over & stalled & ~rejected], minlength=B)
+        if free.checking and over.any():
+            ended = np.flatnonzero(over & ~rejected)
+            free.ended(t[ended], lanes.Q[ended], score[ended], np.zeros(ended.size, dtype=bool))
         go = alive & ~over
         every = bool(go.all())
         if every or go.any():
@@ -604,11 +617,69 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
             wanted = np.where(attempts[restarting] <= NEAREST, NEAREST, np.minimum(attempts[restarting], FANOUT))
             _spawn(lanes, restarting, np.maximum(np.minimum(wanted - running, room), 0), attempts, starts)
 
+    collision_free = None
+    if free.checking:  # a failed target answers its best collision-free configuration, when one was found
+        collision_free = free.answer(best_Q, success)
+        swap = np.flatnonzero(~success & free.found)
+        if swap.size:
+            p, R, e, _ = evaluate(free.Q[swap], swap)
+            best_Q[swap], best_p[swap], best_R[swap], best_e[swap] = free.Q[swap], p, R, e
     pe, oe = evaluate.norms(best_e)
     reasons = _reasons(problem, limits, robot, evaluate, best_Q, success, pe, oe, attempts, stalls)
+    for b in np.flatnonzero(~success & (free.collided > 0)):
+        reasons[b] = (
+            f"every solution found is in collision: {free.collided[b]} attempt{'s' if free.collided[b] != 1 else ''} reached the "
+            f"target in collision; q is {'the collision-free configuration with the smallest pose error' if free.found[b] else 'the best configuration found, in collision'} "
+            f"(position error {pe[b]:.3g} m, orientation error {oe[b]:.3g} rad after {attempts[b]} attempts)"
+        )
     poses = np.zeros((B, 4, 4))
     poses[:, :3, :3], poses[:, :3, 3], poses[:, 3, 3] = best_R, best_p, 1.0
-    return IKResult(limits.wrapped(best_Q), success, pe, oe, iterations, attempts, reasons, poses)
+    return IKResult(limits.wrapped(best_Q), success, pe, oe, iterations, attempts, reasons, poses, collision_free)
+
+
+class _FreeBest:
+    """With ``accept`` (collision-aware IK): the solutions rejected per target, and per target the collision-free
+    configuration with the smallest pose error among the ends of its attempts."""
+
+    def __init__(self, B: int, accept: Callable[[np.ndarray], np.ndarray] | None) -> None:
+        self.accept, self.checking = accept, accept is not None
+        self.collided = np.zeros(B, dtype=int)
+        self.found = np.zeros(B, dtype=bool)
+        self.score = np.full(B, np.inf)
+        self.Q: np.ndarray = np.zeros((B, 0))
+
+    def reject(self, t: np.ndarray, Q: np.ndarray, converged: np.ndarray) -> np.ndarray:
+        """The converged lanes whose joint values collide (their attempts end)."""
+        rejected = np.zeros(len(t), dtype=bool)
+        idx = np.flatnonzero(converged)
+        if self.accept is not None and idx.size:
+            bad = idx[~self.accept(Q[idx])]
+            rejected[bad] = True
+            self.collided += np.bincount(t[bad], minlength=len(self.collided))
+        return rejected
+
+    def ended(self, t: np.ndarray, Q: np.ndarray, score: np.ndarray, converged: np.ndarray) -> np.ndarray:
+        """Record attempts that ended at ``Q`` (a converged one is a solution): whether each is collision-free."""
+        assert self.accept is not None
+        ok = self.accept(Q)
+        self.collided += np.bincount(t[converged & ~ok], minlength=len(self.collided))
+        if self.Q.shape[1] != Q.shape[1]:
+            self.Q = np.zeros((len(self.collided), Q.shape[1]))
+        for k in np.flatnonzero(ok):
+            b = t[k]
+            if score[k] < self.score[b]:
+                self.score[b], self.Q[b], self.found[b] = score[k], Q[k], True
+        return ok
+
+    def answer(self, best_Q: np.ndarray, success: np.ndarray) -> np.ndarray:
+        """Whether each answered q is collision-free: a success is; a failure is when a free one was found, else
+        its best configuration is checked."""
+        assert self.accept is not None
+        free = success | self.found
+        rest = np.flatnonzero(~free)
+        if rest.size:
+            free[rest] = self.accept(best_Q[rest])
+        return free
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ from fastapi import APIRouter, Depends, Path, Request, Response
 from ...config import Settings
 from ...errors import InvalidInput, NotAcceptable
 from ...kinematics import ik
+from ...kinematics.collision import check
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import matrix_from_pose, pose_outputs, valid_transforms
 from .. import cost
@@ -30,7 +31,9 @@ from ..examples import ROBOT_ID, ROBOT_ID_DOC
 from ..offload import INLINE_BUDGET_US, read_body
 from ..parallel import IKProcesses
 from ..responses import Answer
+from ..scene import scene_of
 from ..schemas import COMPUTE_ERRORS, IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs, errors
+from .collisions import model_of
 from .compute import run
 
 MAX_TARGET_DISTANCE = 1e100  # m: ‖e‖² of a farther target overflows float64 (at ~1.3e154 m), and with it the damping
@@ -216,8 +219,10 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
 
     path = body.seed_from_previous and B > 1
     estimate = call.estimate  # from the raw counts, checked at the door (run checks it again: the same answer)
+    if body.avoid_collisions:
+        problem, estimate = await collision_aware(request, call, problem, estimate)
     first: ik.Attempt | None = None
-    if B == 1 and cost.ik_first_attempt(robot.work_joints, body.max_iterations) <= INLINE_BUDGET_US:
+    if B == 1 and problem.accept is None and cost.ik_first_attempt(robot.work_joints, body.max_iterations) <= INLINE_BUDGET_US:
         # the first attempt from the seed usually answers: run it inline (its few steps cost less than the
         # hop to the compute pool, 0.3–1 ms) and leave only the restarts, when needed, to the pool
         cost.check(estimate, call.settings, call.describe())
@@ -231,7 +236,7 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
     def compute() -> Answer:
         if path:
             res = ik.solve_path(robot, problem)
-        elif B == 1:
+        elif B == 1 or problem.accept is not None:  # a collision check does not cross to the worker processes
             res = ik.solve(robot, problem, first)
         else:
             res = processes.solve(robot, problem, builtin)  # shared with the worker processes when the batch is large
@@ -245,6 +250,23 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
             "reason": res.reason,
             "pose": pose_outputs(res.poses),
         }
+        if res.collision_free is not None:
+            fields["collision_free"] = res.collision_free.tolist()
         return Answer(fields, {"joint_names": robot.joint_names})
 
     return await run(request, call, estimate, compute)
+
+
+async def collision_aware(request: Request, call: IKCall, problem: ik.IKProblem, estimate: cost.Cost) -> tuple[ik.IKProblem, cost.Cost]:
+    """``problem`` whose solutions must be collision-free in the request's scene, and the estimate with one
+    collision check per attempt (every attempt ends at most once, converged or not)."""
+    robot, body = call.robot, call.body
+    cm = await model_of(request, robot)
+    scene = scene_of(robot, cm, body, call.settings.max_obstacles, True, False)
+
+    def accept(Q: np.ndarray) -> np.ndarray:
+        return ~np.array([o.in_collision for o in check(robot, cm, robot.configurations(Q), scene)], dtype=bool)
+
+    checks = len(call.targets) * (body.restarts + 1)
+    per_check = cost.collisions(1, robot.dof, cm, scene, False, robot.work_joints).compute_us
+    return replace(problem, accept=accept), replace(estimate, compute_us=estimate.compute_us + checks * per_check)

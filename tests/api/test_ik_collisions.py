@@ -1,0 +1,72 @@
+"""Collision-aware IK (`/ik` with `avoid_collisions`): every success is collision-free and on target.
+
+Each answer is checked independently of the solver: its pose by /fk, its collisions by /collisions with the
+same scene. UR5 over a table top: targets drawn from random joint values, so some can be reached only through
+the table (no collision-free solution) and some only by a configuration plain IK may not pick.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+TABLE = [{"shape": "box", "size": [2.0, 2.0, 0.05], "pose": {"translation": [0.0, 0.0, -0.03]}, "name": "table"}]
+
+
+@pytest.fixture
+def targets(client: TestClient) -> list[dict[str, Any]]:
+    rng = np.random.default_rng(1)
+    qs = rng.uniform(-3.0, 3.0, (16, 6)).tolist()
+    poses = client.post("/robots/ur5/fk", json={"qs": qs}).json()["poses"]
+    return [{"matrix": p["tool0"]["matrix"]} for p in poses]
+
+
+def ik(client: TestClient, **body: Any) -> dict[str, Any]:
+    r = client.post("/robots/ur5/ik", json=body)
+    assert r.status_code == 200, r.text
+    return r.json()
+
+
+def test_every_success_is_collision_free_and_on_target(client: TestClient, targets: list[dict[str, Any]]) -> None:
+    answer = ik(client, targets=targets, avoid_collisions=True, obstacles=TABLE)
+    flags = client.post("/robots/ur5/collisions", json={"qs": answer["q"], "obstacles": TABLE}).json()["in_collision"]
+    assert answer["collision_free"] == [not f for f in flags]
+    reached = client.post("/robots/ur5/fk", json={"qs": answer["q"]}).json()["poses"]
+    for k, ok in enumerate(answer["success"]):
+        if ok:
+            assert answer["collision_free"][k]
+            np.testing.assert_allclose(reached[k]["tool0"]["matrix"], targets[k]["matrix"], atol=1e-5)
+    plain = ik(client, targets=targets)
+    plain_flags = client.post("/robots/ur5/collisions", json={"qs": plain["q"], "obstacles": TABLE}).json()["in_collision"]
+    plain_free = sum(s and not f for s, f in zip(plain["success"], plain_flags, strict=True))
+    assert sum(answer["success"]) >= plain_free > 0  # never fewer collision-free successes than plain IK happens on
+    assert sum(answer["success"]) < len(targets)  # some targets lie under the table top
+
+
+def test_a_target_reachable_only_through_the_table_fails_saying_so(client: TestClient) -> None:
+    under = {"translation": [0.4, 0.1, -0.2], "rpy": [3.1416, 0.0, 0.0]}
+    plain = ik(client, target=under)
+    assert plain["success"]  # the arm reaches it, through the table
+    answer = ik(client, target=under, avoid_collisions=True, obstacles=TABLE, restarts=10)
+    assert not answer["success"] and "every solution found is in collision" in answer["reason"]
+    flag = client.post("/robots/ur5/collisions", json={"q": answer["q"], "obstacles": TABLE}).json()["in_collision"]
+    assert answer["collision_free"] is (not flag)
+
+
+def test_collision_aware_answers_are_deterministic_and_alike_alone_and_in_a_batch(client: TestClient, targets: list[dict[str, Any]]) -> None:
+    body = {"targets": targets[:4], "avoid_collisions": True, "obstacles": TABLE, "random_seed": 7}
+    first, again = ik(client, **body), ik(client, **body)
+    assert first == again
+    alone = ik(client, target=targets[2], avoid_collisions=True, obstacles=TABLE, random_seed=7)
+    assert alone["success"] == first["success"][2] and alone["collision_free"] == first["collision_free"][2]
+
+
+def test_plain_ik_answers_have_no_collision_field_and_a_scene_needs_avoid_collisions(client: TestClient, targets: list[dict[str, Any]]) -> None:
+    assert "collision_free" not in ik(client, target=targets[0])
+    r = client.post("/robots/ur5/ik", json={"target": targets[0], "obstacles": TABLE})
+    assert r.status_code == 422 and "avoid_collisions" in r.text
+    r = client.post("/robots/planar2/ik", json={"target": {"translation": [1.0, 0.5, 0.0]}, "axes": [True, True, False, False, False, False], "avoid_collisions": True})
+    assert r.status_code == 200  # DH capsules: a planar arm has a collision model too
