@@ -20,8 +20,8 @@ RUN apt-get update \
  && rm -rf /var/lib/apt/lists/*
 
 # Dependencies first, so a code change does not reinstall Pinocchio. Of the meshes that
-# example-robot-data ships (~420 MB) only the visual meshes of the 16 curated URDF arms stay
-# (the page draws them, GET /robots/{id}/meshes/…: 133 files, ~119 MB); the other built-in
+# example-robot-data ships (~420 MB) only the visual and collision meshes of the 16 curated URDF arms stay
+# (the page draws them, GET /robots/{id}/meshes/…, and /collisions checks them: ~125 MB); the other built-in
 # URDFs' meshes (329 files, ~204 MB more) are not served (404; the page draws link frames).
 # The list below is the catalog's curated arms (app/registry/erd_manifest.py CURATED;
 # tests/registry/test_visual.py checks they agree).

@@ -1,9 +1,10 @@
-"""Remove example-robot-data's mesh files except those the built-in URDF arms draw (used by the Dockerfile).
+"""Remove example-robot-data's mesh files except those the built-in URDF arms draw and collide with (the Dockerfile).
 
     python scripts/prune_meshes.py <URDF path under example-robot-data's robots folder>...
 
-Keeps every file a listed URDF's ``<visual>`` elements name through a ``package://example-robot-data/…`` URI and
-deletes every other file in the package's ``meshes`` folders (collision meshes, the robots that are not built-in);
+Keeps every file a listed URDF's ``<visual>`` and ``<collision>`` elements name through a
+``package://example-robot-data/…`` URI and deletes every other file in the package's ``meshes`` folders (the
+robots whose meshes are not shipped);
 then prints what is kept and its size. Standard library only: it runs before kinserve is installed.
 """
 
@@ -22,7 +23,8 @@ def kept_files(robots: Path, urdfs: list[str]) -> set[Path]:
     share = robots.parent
     keep: set[Path] = set()
     for rel in urdfs:
-        for mesh in ET.parse(robots / rel).getroot().iterfind(".//visual/geometry/mesh"):
+        root = ET.parse(robots / rel).getroot()
+        for mesh in [*root.iterfind(".//visual/geometry/mesh"), *root.iterfind(".//collision/geometry/mesh")]:
             uri = mesh.get("filename", "")
             if uri.startswith(PREFIX):
                 keep.add((share / uri.removeprefix(PREFIX)).resolve())

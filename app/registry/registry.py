@@ -25,6 +25,7 @@ from typing import Any
 import pinocchio as pin
 
 from ..errors import KinserveError, NotFound, StoreFull, TooLarge, unknown
+from ..kinematics.collision import CollisionModel, collision_model
 from ..kinematics.ik import table_bytes
 from ..kinematics.robot import DATA_POOL_SIZE, MODEL_POOL_SIZE, Robot
 from ..metrics import HITS, MISSES
@@ -50,6 +51,18 @@ Compute = Callable[[Callable[[], Robot]], Robot]  # runs a model build (the API:
 def inline(build: Callable[[], Robot]) -> Robot:
     """A build run where it is asked for (scripts, tests, listings)."""
     return build()
+
+
+def with_collisions(build: Callable[[], Robot]) -> Callable[[], Robot]:
+    """``build`` followed by the robot's collision model (reading its meshes), so both are built where the build
+    runs and the cache counts both."""
+
+    def run() -> Robot:
+        robot = build()
+        collision_model(robot)
+        return robot
+
+    return run
 
 
 def model_bytes(model: pin.Model, data_copies: int = DATA_COPIES) -> int:
@@ -137,7 +150,8 @@ class Registry:
         )
 
     def robot_bytes(self, robot: Robot) -> int:
-        """What ``robot`` may hold in the cache: :func:`model_bytes` and the IK seed tables it may build; 413 if
+        """What ``robot`` may hold in the cache: :func:`model_bytes`, the IK seed tables it may build and its
+        collision model (its meshes' BVHs and the pairs' data); 413 if
         the model alone is over ``KINSERVE_MODEL_CACHE_BYTES``."""
         nbytes = model_bytes(robot.model)
         if nbytes > self.model_cache_bytes:
@@ -146,7 +160,8 @@ class Registry:
                 f"({DATA_COPIES} pin.Data), over the model cache of {self.model_cache_bytes / 2**20:.1f} MiB "
                 "(KINSERVE_MODEL_CACHE_BYTES)"
             )
-        return nbytes + table_bytes(robot.dof)
+        built = robot.collision_cache
+        return nbytes + table_bytes(robot.dof) + (built.nbytes if isinstance(built, CollisionModel) else 0)
 
     def _cached(self, robot_id: str, build: Callable[[], Robot], compute: Compute = inline) -> Robot:
         robot = self._cache.get(robot_id)
@@ -156,7 +171,7 @@ class Registry:
 
         def counted() -> Robot:
             MISSES.inc()
-            return compute(build)
+            return compute(with_collisions(build))
 
         return self._cache.get_or_build(robot_id, counted)
 
@@ -296,7 +311,7 @@ class Registry:
     ) -> tuple[str, Robot, bool]:
         """Load a URDF (with its locks and SRDF: :func:`build_urdf_robot`); (id, robot, whether it is new)."""
         more: dict[str, Any] = {"locked_joints": dict(sorted((locked_joints or {}).items())), "srdf": srdf, "group": group}
-        robot = compute(lambda: build_urdf_robot(text, name=name, tip_frame=tip_frame, limits=self.urdf_limits, **more))
+        robot = compute(with_collisions(lambda: build_urdf_robot(text, name=name, tip_frame=tip_frame, limits=self.urdf_limits, **more)))
         tip_frame = None if tip_frame == robot.default_tip else tip_frame  # equal meaning, equal id
         robot_id = content_id("urdf", text, name, tip_frame, **more)
         record: dict[str, Any] = {"id": robot_id, "kind": "urdf", "content": text, "name": name, "tip_frame": tip_frame}
@@ -310,7 +325,7 @@ class Registry:
                 "because Pinocchio's working memory grows like n³"
             )
         content = table.model_dump(mode="json", exclude_none=True)
-        robot = compute(lambda: build_dh_robot(table, self.urdf_limits.max_collision_pairs))
+        robot = compute(with_collisions(lambda: build_dh_robot(table, self.urdf_limits.max_collision_pairs)))
         robot_id = content_id("dh", content, None, None)
         return robot_id, robot, self._add({"id": robot_id, "kind": "dh", "content": content}, robot)
 

@@ -9,6 +9,8 @@ from pathlib import Path
 from app.registry.catalog import catalog, example_robot_data_dir
 from app.registry.visual import mesh_files, named_poses, visual_mesh_uris
 
+from ..conftest import builtin
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -52,8 +54,9 @@ def test_only_the_curated_arms_serve_meshes() -> None:
 
 
 def test_the_dockerfile_keeps_the_meshes_of_every_built_in_urdf() -> None:
-    """The image prunes example-robot-data to the visual meshes of the URDFs the Dockerfile lists: that list must be
-    the catalog's robots with meshes (the curated arms), or a robot would lose its meshes in the image."""
+    """The image prunes example-robot-data to the visual and collision meshes of the URDFs the Dockerfile lists: that
+    list must be the catalog's robots with meshes (the curated arms), or a robot would lose its meshes (or its
+    collision model) in the image."""
     text = (ROOT / "Dockerfile").read_text()
     listed = set(re.findall(r"[\w-]+/(?:urdf|robots)/[\w-]+\.urdf", text))
     root = example_robot_data_dir()
@@ -67,4 +70,12 @@ def test_the_dockerfile_keeps_the_meshes_of_every_built_in_urdf() -> None:
     finally:
         sys.path.remove(str(ROOT / "scripts"))
     kept = kept_files(root, sorted(built_in))
-    assert {p for robot in catalog() for p in mesh_files(robot).values()} == kept
+    collision = {
+        shape.mesh.resolve()
+        for name, entry in catalog().items()
+        if entry.curated
+        for shape in builtin(name).collision_source.shapes  # type: ignore[union-attr]
+        if shape.mesh is not None
+    }
+    assert {p for robot in catalog() for p in mesh_files(robot).values()} | collision == kept
+    assert collision - {p for robot in catalog() for p in mesh_files(robot).values()}  # collision meshes of their own
