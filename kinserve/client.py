@@ -443,11 +443,38 @@ class RobotPlans:
         answer = yield from self._compute("transforms/wrench", q, **fields)
         return answer["wrench"], answer["matrix"]
 
+    # ------------------------------------------------------------------ collisions
+    def _collisions(
+        self,
+        q: ArrayLike | Mapping[str, float],
+        obstacles: Sequence[Mapping[str, Any]] | None = None,
+        distance: bool = False,
+        margin: float = 0.0,
+        ignore_pairs: Sequence[Sequence[str]] | None = None,
+        self_collision: bool = True,
+    ) -> Plan[dict[str, Any]]:
+        """Self-collision (``self_collision``) and ``obstacles`` checks at q (the contract's obstacle objects:
+        ``{"shape": "box", "size": [x, y, z], "pose": {...}, "attach_to"?, "name"?}``): the whole answer
+        (in_collision, pairs, and with ``distance`` min_distance in m and closest with its points and normal),
+        each a list for a batch. MoveIt: ``/check_state_validity``; toolbox: ``iscollided``."""
+        fields = {"obstacles": obstacles, "distance": distance or None, "margin": margin or None, "ignore_pairs": ignore_pairs}
+        if not self_collision:
+            fields["self"] = False
+        return (yield from self._compute("collisions", q, **{k: plain(v) for k, v in fields.items() if v is not None}))
+
+    def _in_collision(
+        self, q: ArrayLike | Mapping[str, float], obstacles: Sequence[Mapping[str, Any]] | None = None, margin: float = 0.0
+    ) -> Plan[bool | np.ndarray]:
+        """Whether the robot at q touches itself or an obstacle (within ``margin``, m): a bool, or (B,) for a batch."""
+        flags = (yield from self._collisions(q, obstacles, margin=margin))["in_collision"]
+        return np.asarray(flags, dtype=bool) if isinstance(flags, list | np.ndarray) else bool(flags)
+
     # ------------------------------------------------------------------ inverse kinematics
     def _ik(self, target: Any, seed: ArrayLike | Mapping[str, float] | None = None, **fields: Any) -> Plan[dict[str, Any]]:
         """Joint values that put ``frame`` (default the tip) at ``target``, a world pose (a 4×4 array, or a dict of
         the contract's pose forms), or at each of a list of them (a batch). ``fields``: point, axes, tolerance,
-        max_iterations, restarts, joint_limits, random_seed, seed_from_previous. The whole answer (q, success,
+        max_iterations, restarts, joint_limits, random_seed, seed_from_previous, and avoid_collisions with
+        obstacles, ignore_pairs, margin. The whole answer (q, success,
         position_error, orientation_error, reason, pose…) with numbers as numpy arrays. Toolbox: ``ikine_LM``."""
         many = isinstance(target, Sequence) and not isinstance(target, Mapping) and np.ndim(target) != 2
         many = many or (isinstance(target, np.ndarray) and target.ndim == 3)
@@ -523,6 +550,9 @@ class Robot(RobotPlans):
     transform_twist = op(RobotPlans._transform_twist)
     transform_wrench = op(RobotPlans._transform_wrench)
     ik = op(RobotPlans._ik)
+    collisions = op(RobotPlans._collisions)
+    in_collision = op(RobotPlans._in_collision)
+    iscollided = in_collision
     inverse_dynamics = op(RobotPlans._inverse_dynamics)
     rne = inverse_dynamics
     mass_matrix = op(RobotPlans._mass_matrix)
@@ -560,6 +590,9 @@ class AsyncRobot(RobotPlans):
     transform_twist = aop(RobotPlans._transform_twist)
     transform_wrench = aop(RobotPlans._transform_wrench)
     ik = aop(RobotPlans._ik)
+    collisions = aop(RobotPlans._collisions)
+    in_collision = aop(RobotPlans._in_collision)
+    iscollided = in_collision
     inverse_dynamics = aop(RobotPlans._inverse_dynamics)
     rne = inverse_dynamics
     mass_matrix = aop(RobotPlans._mass_matrix)

@@ -277,3 +277,27 @@ def test_dynamics_terms_from_the_client_are_the_toolbox_quantities(server) -> No
         np.testing.assert_allclose(terms["coriolis_matrix"][0], C, atol=1e-12)
         np.testing.assert_allclose(terms["nonlinear_effects"][1], g, atol=1e-10)  # at rest: only gravity
         np.testing.assert_allclose(ur5.gravload(q, gravity_vector=[0, 0, 0]), 0, atol=1e-12)
+
+
+def test_collisions_from_the_client_match_the_raw_answers(server) -> None:  # type: ignore[no-untyped-def]
+    """The client's collisions, in_collision (toolbox: iscollided) and collision-aware ik against raw HTTP."""
+    import httpx
+    import numpy as np
+
+    from kinserve import Client
+
+    table = [{"shape": "box", "size": [2.0, 2.0, 0.05], "pose": {"translation": [0.0, 0.0, -0.03]}, "name": "table"}]
+    up, down = [0.1, -1.0, 1.0, 0.2, 0.3, 0.0], [0.0, 0.9, 0.5, 0.0, 0.0, 0.0]  # the second reaches through the table
+    with Client(server.url) as client:
+        ur5 = client.robot("ur5")
+        answer = ur5.collisions([up, down], obstacles=table, distance=True)
+        raw = httpx.post(f"{server.url}/robots/ur5/collisions", json={"qs": [up, down], "obstacles": table, "distance": True}).json()
+        assert answer["in_collision"].tolist() == raw["in_collision"] == [False, True]
+        np.testing.assert_array_equal(answer["min_distance"], raw["min_distance"])
+        assert ur5.in_collision(up, table) is False and ur5.iscollided(down, table) is True
+        np.testing.assert_array_equal(ur5.in_collision(np.array([up, down]), table), [False, True])
+        alone = ur5.collisions(down, obstacles=table, self_collision=False)
+        assert all(p["b"] == "table" for p in alone["pairs"])
+        T = ur5.fkine(up)
+        solved = ur5.ik(T, avoid_collisions=True, obstacles=table)
+        assert solved["success"] and solved["collision_free"] and not ur5.in_collision(solved["q"], table)
