@@ -460,7 +460,8 @@ class RobotPlans:
         fields = {"obstacles": obstacles, "distance": distance or None, "margin": margin or None, "ignore_pairs": ignore_pairs}
         if not self_collision:
             fields["self"] = False
-        return (yield from self._compute("collisions", q, **{k: plain(v) for k, v in fields.items() if v is not None}))
+        request, _ = self._calls.compute("collisions", q, {k: plain(v) for k, v in fields.items() if v is not None}, want_array=False)
+        return to_numpy((yield request).json())  # type: ignore[no-any-return]
 
     def _in_collision(
         self, q: ArrayLike | Mapping[str, float], obstacles: Sequence[Mapping[str, Any]] | None = None, margin: float = 0.0
