@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import gc
 import logging
-import re
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -24,7 +23,6 @@ from . import __version__, metrics
 from .api.budget import AnswerBudget
 from .api.deps import RegistryDep, require_compute
 from .api.docs import CONTACT, LICENSE, TAGS, add_docs, operation_id, polish
-from .api.echo import echo
 from .api.headers import SecurityHeaders
 from .api.limits import BodySizeLimit
 from .api.methods import AllowAllMethods, HeadAsGet
@@ -32,7 +30,8 @@ from .api.observe import Observe
 from .api.parallel import IKProcesses
 from .api.parsing import ParseProcesses
 from .api.routes import compute, dynamics, ik, robots, transforms, visual
-from .api.schemas import COMPUTE_REQUESTS, ChoiceError, Health
+from .api.schemas import COMPUTE_REQUESTS, Health
+from .api.validation import validation_detail
 from .config import Settings, get_settings
 from .errors import Busy, KinserveError, StorageError, StoreUnavailable
 from .registry.registry import Registry, record_bytes
@@ -59,25 +58,6 @@ Big batches: `Accept: application/x-npy` answers the main array as a NumPy .npy
 file, and `Content-Type: application/x-npy` sends the configurations as one
 ((dof,) for `q`, (B, dof) for `qs`) with the other fields in the query string.
 """
-
-
-MAX_ERRORS = 50  # validation problems listed in one 422
-MAX_LOC_CHARS = 100  # characters of one location part (a key a client made up) in a 422
-
-
-def _short(part: object) -> object:
-    return part if not isinstance(part, str) or len(part) <= MAX_LOC_CHARS else part[:MAX_LOC_CHARS] + "…"
-
-
-# pydantic names the branch of a union in an error's location ('list[float]', "literal['all']"); the documented
-# location is the request's own path (['body', 'q', 3], 'q.3'), so branches move to the message
-UNION_BRANCH = re.compile(r"[a-z][a-z_-]*\[.*\]")
-
-
-def request_location(loc: tuple[Any, ...]) -> tuple[list[Any], list[str]]:
-    """(the location in the request, the union branches it went through) of a validation error."""
-    path = [p for p in loc if not (isinstance(p, str) and UNION_BRANCH.fullmatch(p))]
-    return path, [p for p in loc if isinstance(p, str) and UNION_BRANCH.fullmatch(p)]
 
 
 def tune_gc() -> None:
@@ -169,25 +149,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
-        errors = []
-        found = exc.errors()
-        for err in found[:MAX_ERRORS]:
-            path, branches = request_location(tuple(err.get("loc", ())))
-            where = [_short(p) for p in path]  # a made-up key is a location too: bounded
-            msg = str(err.get("msg", ""))[:2000]
-            msg = msg if not branches else f"as {branches[-1]}: {msg}"
-            cause = (err.get("ctx") or {}).get("error")
-            if isinstance(cause, ChoiceError):  # a check across fields: located at the field it names
-                where = [*where, cause.field]
-            field = ".".join(str(p) for p in where if p != "body")
-            item = {"loc": where, "field": field, "msg": msg, "type": err.get("type", "")}
-            if "input" in err:
-                item["input"] = echo(err["input"])  # bounded work however big the offending value is
-            errors.append(item)
-        if len(found) > MAX_ERRORS:
-            more = f"and {len(found) - MAX_ERRORS} more problems (the first {MAX_ERRORS} are listed)"
-            errors.append({"loc": ["body"], "field": "", "msg": more, "type": "too_many_errors"})
-        return JSONResponse({"detail": errors}, status_code=422)
+        return JSONResponse({"detail": validation_detail(exc)}, status_code=422)
 
     @app.get("/health", response_model=Health, tags=["service"], summary="Liveness and versions")
     async def health(registry: RegistryDep) -> dict[str, object]:

@@ -162,7 +162,11 @@ def accepts_npy(request: Request) -> bool:
 def read_json(raw: bytes, model: type[M], settings: Settings, at_door: Callable[[dict[str, Any]], None] | None = None) -> M:
     """A JSON body: parsed, its lists checked against their limits (413) and by ``at_door`` (a route's cost check
     from the raw counts), then validated strictly as ``model`` (422; JSON has types: "false" and 0 are not booleans)."""
-    data = parse_json(raw)
+    return read_data(parse_json(raw), model, settings, at_door)
+
+
+def read_data(data: Any, model: type[M], settings: Settings, at_door: Callable[[dict[str, Any]], None] | None = None) -> M:
+    """:func:`read_json` of a body already parsed (a stream message's fields)."""
     if isinstance(data, dict):
         door(data, settings)
         if at_door is not None:

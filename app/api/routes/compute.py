@@ -10,7 +10,7 @@ estimates its cost at the door (:mod:`app.api.cost`), computes a typed
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Annotated, Any
+from typing import Annotated, Any, NamedTuple
 
 import numpy as np
 from fastapi import APIRouter, Depends, Request, Response
@@ -97,6 +97,15 @@ def route(
     return decorate
 
 
+class Work(NamedTuple):
+    """What one compute request does once its body is read and checked: its estimated cost and the function that
+    computes its answer. Each route's ``*_work`` function makes it from a :class:`~app.api.bodies.Call`; the POST
+    route hands it to :func:`run`, a stream message (:mod:`app.api.stream`) to the stream's runner."""
+
+    estimate: cost.Cost
+    compute: Callable[[], Answer]
+
+
 async def run(request: Request, call: Door, estimate: cost.Cost, compute: Callable[[], Answer]) -> Response:
     """Check the estimate against the limits, reserve its answer bytes in the process's answer budget (503 when
     the answers not yet sent would exceed it), compute (inline or in the pool), and write the answer, which
@@ -173,15 +182,8 @@ def payload_of(robot: Robot, payload: Payload | None) -> queries.PayloadIn | Non
 
 
 # ----------------------------------------------------------------------------- fk
-@route("/fk", FKRequest, FKAnswer, "Forward kinematics: world poses of frames", "the poses, shape (B, frames, 4, 4)")
-async def fk(request: Request, call: Annotated[Call[FKRequest], Depends(compute_call(FKRequest))]) -> Response:
-    """The pose ᵂT_F of each frame in `frames` (default: the tip frame) in the world frame, at `q`: a 4×4
-    matrix with its translation (m), rotation, quaternion [x, y, z, w] and roll-pitch-yaw angles (rad).
-
-    Pinocchio: `forwardKinematics` + `updateFramePlacement`; Robotics Toolbox: `fkine(q)` (a tip pose, an
-    `SE3`). With `qs` every pose becomes a list in the batch's order; with `Accept: application/x-npy` the
-    answer is one (B, frames, 4, 4) array.
-    """
+def fk_work(call: Call[FKRequest]) -> Work:
+    """What `fk` computes and costs, from its checked body (the POST route and the stream)."""
     robot, body = call.robot, call.body
     names = robot.frames if body.frames == "all" else (body.frames or [robot.tip_frame])
     repeated = sorted({n for n in names if names.count(n) > 1}) if len(names) != len(set(names)) else []
@@ -197,30 +199,24 @@ async def fk(request: Request, call: Annotated[Call[FKRequest], Depends(compute_
         poses = [{name: per_frame[k][b] for k, name in enumerate(names)} for b in range(call.size)]
         return Answer({"poses": poses})
 
-    return await run(request, call, cost.poses(call.size, robot.dof, len(ids), not call.npy, robot.work_joints), compute)
+    return Work(cost.poses(call.size, robot.dof, len(ids), not call.npy, robot.work_joints), compute)
+
+
+@route("/fk", FKRequest, FKAnswer, "Forward kinematics: world poses of frames", "the poses, shape (B, frames, 4, 4)")
+async def fk(request: Request, call: Annotated[Call[FKRequest], Depends(compute_call(FKRequest))]) -> Response:
+    """The pose ᵂT_F of each frame in `frames` (default: the tip frame) in the world frame, at `q`: a 4×4
+    matrix with its translation (m), rotation, quaternion [x, y, z, w] and roll-pitch-yaw angles (rad).
+
+    Pinocchio: `forwardKinematics` + `updateFramePlacement`; Robotics Toolbox: `fkine(q)` (a tip pose, an
+    `SE3`). With `qs` every pose becomes a list in the batch's order; with `Accept: application/x-npy` the
+    answer is one (B, frames, 4, 4) array.
+    """
+    return await run(request, call, *fk_work(call))
 
 
 # ----------------------------------------------------------------------------- jacobian
-@route(
-    "/jacobian",
-    JacobianRequest,
-    JacobianAnswer,
-    "Jacobian of a frame or tool point, geometric or analytical, optionally with dJ/dt",
-    "the Jacobian, shape (B, 6, dof)",
-)
-async def jacobian(request: Request, call: Annotated[Call[JacobianRequest], Depends(compute_call(JacobianRequest))]) -> Response:
-    """The 6×dof Jacobian J of `frame` (default: the tip frame), optionally of a tool `point` on it, such that
-    the twist [v; ω] = J·q̇ (rows vx, vy, vz in m/s and wx, wy, wz in rad/s per unit joint rate).
-
-    `reference`: `world` (default; the velocity of the frame's origin in world axes: Craig's ⁰J, Corke's
-    `jacob0`, Pinocchio `LOCAL_WORLD_ALIGNED`), `local` (the same in the frame's own axes: Craig's ᴺJ,
-    `jacobe`, `LOCAL`) or `spatial` (the body point at the world origin: `WORLD`). `expressed_in: A`
-    gives diag(ᴬR_W, ᴬR_W)·J. `kind: analytical` maps rows 4–6 to the rates of the `orientation` angles φ,
-    J_A = diag(I, B(φ)⁻¹)·J (Corke's `jacob0(q, analytical=...)`), and answers 422 at a representation
-    singularity. With `qdot` it adds dJ/dt at (q, q̇) (Corke's `jacob0_dot`).
-
-    Pinocchio: `computeJointJacobians` + `getFrameJacobian`; dJ/dt from `computeJointJacobiansTimeVariation`.
-    """
+def jacobian_work(call: Call[JacobianRequest]) -> Work:
+    """What `jacobian` computes and costs, from its checked body (the POST route and the stream)."""
     robot, body = call.robot, call.body
     query, echo = frame_query(robot, body)
     V = None
@@ -249,18 +245,35 @@ async def jacobian(request: Request, call: Annotated[Call[JacobianRequest], Depe
 
     per_config = orientation is not None or V is not None
     estimate = cost.jacobian(call.size, robot.dof, not call.npy, with_pose, per_config, V is not None, robot.work_joints)
-    return await run(request, call, estimate, compute)
+    return Work(estimate, compute)
+
+
+@route(
+    "/jacobian",
+    JacobianRequest,
+    JacobianAnswer,
+    "Jacobian of a frame or tool point, geometric or analytical, optionally with dJ/dt",
+    "the Jacobian, shape (B, 6, dof)",
+)
+async def jacobian(request: Request, call: Annotated[Call[JacobianRequest], Depends(compute_call(JacobianRequest))]) -> Response:
+    """The 6×dof Jacobian J of `frame` (default: the tip frame), optionally of a tool `point` on it, such that
+    the twist [v; ω] = J·q̇ (rows vx, vy, vz in m/s and wx, wy, wz in rad/s per unit joint rate).
+
+    `reference`: `world` (default; the velocity of the frame's origin in world axes: Craig's ⁰J, Corke's
+    `jacob0`, Pinocchio `LOCAL_WORLD_ALIGNED`), `local` (the same in the frame's own axes: Craig's ᴺJ,
+    `jacobe`, `LOCAL`) or `spatial` (the body point at the world origin: `WORLD`). `expressed_in: A`
+    gives diag(ᴬR_W, ᴬR_W)·J. `kind: analytical` maps rows 4–6 to the rates of the `orientation` angles φ,
+    J_A = diag(I, B(φ)⁻¹)·J (Corke's `jacob0(q, analytical=...)`), and answers 422 at a representation
+    singularity. With `qdot` it adds dJ/dt at (q, q̇) (Corke's `jacob0_dot`).
+
+    Pinocchio: `computeJointJacobians` + `getFrameJacobian`; dJ/dt from `computeJointJacobiansTimeVariation`.
+    """
+    return await run(request, call, *jacobian_work(call))
 
 
 # ----------------------------------------------------------------------------- velocity
-@route("/velocity", VelocityRequest, VelocityAnswer, "Tip twist from joint rates: V = J·q̇", "the twist, shape (B, 6)")
-async def velocity(request: Request, call: Annotated[Call[VelocityRequest], Depends(compute_call(VelocityRequest))]) -> Response:
-    """The twist V = J(q)·q̇ = [v (m/s); ω (rad/s)] of `frame` (or its tool `point`) for joint rates `qdot`
-    (rad/s, m/s), expressed as `reference` says (see `/jacobian`).
-
-    Pinocchio: `getFrameJacobian` times q̇ (the same as `getFrameVelocity` after `forwardKinematics(q, q̇)`);
-    Robotics Toolbox: `jacob0(q) @ qd`.
-    """
+def velocity_work(call: Call[VelocityRequest]) -> Work:
+    """What `velocity` computes and costs, from its checked body (the POST route and the stream)."""
     robot, body = call.robot, call.body
     query, echo = frame_query(robot, body)
     V = per_configuration(body.qdot, body.qdots, call, robot.dof, "qdot", JOINT_RATES)
@@ -269,30 +282,23 @@ async def velocity(request: Request, call: Annotated[Call[VelocityRequest], Depe
         J = queries.jacobians(robot, call.Q, query).J
         return Answer({"twist": np.einsum("bij,bj->bi", J, V)}, echo, npy="twist")
 
-    return await run(
-        request, call, cost.vectors(call.size, robot.dof, not call.npy, cost.ONE_CALL_US, 6, 6, robot.work_joints), compute
-    )
+    return Work(cost.vectors(call.size, robot.dof, not call.npy, cost.ONE_CALL_US, 6, 6, robot.work_joints), compute)
+
+
+@route("/velocity", VelocityRequest, VelocityAnswer, "Tip twist from joint rates: V = J·q̇", "the twist, shape (B, 6)")
+async def velocity(request: Request, call: Annotated[Call[VelocityRequest], Depends(compute_call(VelocityRequest))]) -> Response:
+    """The twist V = J(q)·q̇ = [v (m/s); ω (rad/s)] of `frame` (or its tool `point`) for joint rates `qdot`
+    (rad/s, m/s), expressed as `reference` says (see `/jacobian`).
+
+    Pinocchio: `getFrameJacobian` times q̇ (the same as `getFrameVelocity` after `forwardKinematics(q, q̇)`);
+    Robotics Toolbox: `jacob0(q) @ qd`.
+    """
+    return await run(request, call, *velocity_work(call))
 
 
 # ----------------------------------------------------------------------------- inverse velocity
-@route(
-    "/inverse-velocity",
-    InverseVelocityRequest,
-    InverseVelocityAnswer,
-    "Joint rates for a tip twist: pseudo-inverse or damped least squares, selected axes, null-space motion",
-    "q̇, shape (B, dof)",
-)
-async def inverse_velocity(
-    request: Request, call: Annotated[Call[InverseVelocityRequest], Depends(compute_call(InverseVelocityRequest))]
-) -> Response:
-    """Joint rates q̇ (rad/s, m/s) that give `frame` the requested `twist` [v (m/s); ω (rad/s)] in `reference`.
-
-    `pinv` (default): q̇ = J⁺·V, the least-squares, least-norm solution; `dls`: q̇ = Jᵀ(J·Jᵀ + λ²I)⁻¹·V with
-    `damping` = λ, bounded near singularities (Corke's resolved-rate control with damping). `axes` keeps only
-    the selected rows of J and V (an under-actuated arm, position-only control); `qdot_null` adds
-    (I − J⁺J)·q̇₀, motion that does not change the twist (redundant arms). The answer gives the twist achieved,
-    J·q̇, and the residual ‖V − J·q̇‖ over the selected axes. Pinocchio: `getFrameJacobian`, then numpy's SVD.
-    """
+def inverse_velocity_work(call: Call[InverseVelocityRequest]) -> Work:
+    """What `inverse-velocity` computes and costs, from its checked body (the POST route and the stream)."""
     robot, body = call.robot, call.body
     query, echo = frame_query(robot, body)
     twists = per_configuration(body.twist, body.twists, call, 6, "twist", "[vx, vy, vz, wx, wy, wz]")
@@ -315,26 +321,33 @@ async def inverse_velocity(
         return Answer(fields, {"joint_names": robot.joint_names, **echo, "method": body.method}, npy="qdot")
 
     n = robot.dof
-    return await run(request, call, cost.vectors(call.size, n, not call.npy, cost.NUMPY_US, n + 7, n, robot.work_joints), compute)
+    return Work(cost.vectors(call.size, n, not call.npy, cost.NUMPY_US, n + 7, n, robot.work_joints), compute)
+
+
+@route(
+    "/inverse-velocity",
+    InverseVelocityRequest,
+    InverseVelocityAnswer,
+    "Joint rates for a tip twist: pseudo-inverse or damped least squares, selected axes, null-space motion",
+    "q̇, shape (B, dof)",
+)
+async def inverse_velocity(
+    request: Request, call: Annotated[Call[InverseVelocityRequest], Depends(compute_call(InverseVelocityRequest))]
+) -> Response:
+    """Joint rates q̇ (rad/s, m/s) that give `frame` the requested `twist` [v (m/s); ω (rad/s)] in `reference`.
+
+    `pinv` (default): q̇ = J⁺·V, the least-squares, least-norm solution; `dls`: q̇ = Jᵀ(J·Jᵀ + λ²I)⁻¹·V with
+    `damping` = λ, bounded near singularities (Corke's resolved-rate control with damping). `axes` keeps only
+    the selected rows of J and V (an under-actuated arm, position-only control); `qdot_null` adds
+    (I − J⁺J)·q̇₀, motion that does not change the twist (redundant arms). The answer gives the twist achieved,
+    J·q̇, and the residual ‖V − J·q̇‖ over the selected axes. Pinocchio: `getFrameJacobian`, then numpy's SVD.
+    """
+    return await run(request, call, *inverse_velocity_work(call))
 
 
 # ----------------------------------------------------------------------------- torques
-@route(
-    "/torques",
-    TorquesRequest,
-    TorquesAnswer,
-    "Joint torques holding a tip wrench: τ = Jᵀ·F (+ g(q)), optionally each joint's transmitted wrench",
-    "τ, shape (B, dof)",
-)
-async def torques(request: Request, call: Annotated[Call[TorquesRequest], Depends(compute_call(TorquesRequest))]) -> Response:
-    """The joint torques (N·m) and forces (N) τ = Jᵀ·F that hold the `wrench` F = [f (N); n (N·m)] the end
-    effector applies to its environment, F expressed like a twist of `reference` (so a `local` wrench is in the
-    frame's axes at its origin or `point`); with `gravity`, plus g(q), the torques that hold the links' weight.
-
-    Pinocchio: `getFrameJacobian` (Jᵀ·F), `computeGeneralizedGravity` (g(q)), `rnea` with external forces for
-    `joint_wrenches` (the wrench each joint transmits, Craig's fᵢ and nᵢ); Robotics Toolbox: `pay(W, q)` has
-    the opposite sign (the load applied on the robot), `gravload(q)` is g(q).
-    """
+def torques_work(call: Call[TorquesRequest]) -> Work:
+    """What `torques` computes and costs, from its checked body (the POST route and the stream)."""
     robot, body = call.robot, call.body
     query, echo = frame_query(robot, body)
     wrenches = per_configuration(body.wrench, body.wrenches, call, 6, "wrench", "[fx, fy, fz, nx, ny, nz]")
@@ -353,28 +366,31 @@ async def torques(request: Request, call: Annotated[Call[TorquesRequest], Depend
     else:
         per_config = cost.NUMPY_US if payload else cost.ONE_CALL_US * (2 if body.gravity else 1)
     values = n * (7 if body.joint_wrenches else 1)
-    return await run(request, call, cost.vectors(call.size, n, not call.npy, per_config, values, n, robot.work_joints), compute)
+    return Work(cost.vectors(call.size, n, not call.npy, per_config, values, n, robot.work_joints), compute)
+
+
+@route(
+    "/torques",
+    TorquesRequest,
+    TorquesAnswer,
+    "Joint torques holding a tip wrench: τ = Jᵀ·F (+ g(q)), optionally each joint's transmitted wrench",
+    "τ, shape (B, dof)",
+)
+async def torques(request: Request, call: Annotated[Call[TorquesRequest], Depends(compute_call(TorquesRequest))]) -> Response:
+    """The joint torques (N·m) and forces (N) τ = Jᵀ·F that hold the `wrench` F = [f (N); n (N·m)] the end
+    effector applies to its environment, F expressed like a twist of `reference` (so a `local` wrench is in the
+    frame's axes at its origin or `point`); with `gravity`, plus g(q), the torques that hold the links' weight.
+
+    Pinocchio: `getFrameJacobian` (Jᵀ·F), `computeGeneralizedGravity` (g(q)), `rnea` with external forces for
+    `joint_wrenches` (the wrench each joint transmits, Craig's fᵢ and nᵢ); Robotics Toolbox: `pay(W, q)` has
+    the opposite sign (the load applied on the robot), `gravload(q)` is g(q).
+    """
+    return await run(request, call, *torques_work(call))
 
 
 # ----------------------------------------------------------------------------- conditioning
-@route(
-    "/conditioning",
-    ConditioningRequest,
-    ConditioningAnswer,
-    "Singular values, condition number, manipulability, ellipsoid and its gradient",
-    codes=(*COMPUTE_ERRORS, 406),
-)
-async def conditioning(
-    request: Request, call: Annotated[Call[ConditioningRequest], Depends(compute_call(ConditioningRequest))]
-) -> Response:
-    """How well conditioned the selected `rows` of the Jacobian are at `q`: singular values σ₁ ≥ … ≥ σₖ, rank,
-    condition number σmax/σmin (null at a singularity), σmin/σmax, Yoshikawa's manipulability
-    w = √det(J·Jᵀ) = σ₁·…·σₖ (Corke's `manipulability(q)`, method `yoshikawa`), det J for a square J, the
-    velocity manipulability ellipsoid (semi-axes σᵢ along the left singular vectors) and ∂w/∂q (for null-space
-    motion away from singularities). Units follow the rows: m/s per rad/s for the translational rows, rad/s per
-    rad/s for the rotational ones, so `rows: translation` or `rotation` is the meaningful choice for mixed
-    units. Pinocchio: `getFrameJacobian`; numpy's SVD. JSON only (406 to `Accept: application/x-npy`).
-    """
+def conditioning_work(call: Call[ConditioningRequest]) -> Work:
+    """What `conditioning` computes and costs, from its checked body (the POST route and the stream)."""
     robot, body = call.robot, call.body
     if call.npy:
         raise NotAcceptable(f"{call.path} answers JSON only (it returns several fields); send Accept: application/json")
@@ -404,7 +420,28 @@ async def conditioning(
         return Answer(fields, {"rows": names, **echo})
 
     estimate = cost.conditioning(call.size, robot.dof, len(names), body.gradient, robot.work_joints)
-    return await run(request, call, estimate, compute)
+    return Work(estimate, compute)
+
+
+@route(
+    "/conditioning",
+    ConditioningRequest,
+    ConditioningAnswer,
+    "Singular values, condition number, manipulability, ellipsoid and its gradient",
+    codes=(*COMPUTE_ERRORS, 406),
+)
+async def conditioning(
+    request: Request, call: Annotated[Call[ConditioningRequest], Depends(compute_call(ConditioningRequest))]
+) -> Response:
+    """How well conditioned the selected `rows` of the Jacobian are at `q`: singular values σ₁ ≥ … ≥ σₖ, rank,
+    condition number σmax/σmin (null at a singularity), σmin/σmax, Yoshikawa's manipulability
+    w = √det(J·Jᵀ) = σ₁·…·σₖ (Corke's `manipulability(q)`, method `yoshikawa`), det J for a square J, the
+    velocity manipulability ellipsoid (semi-axes σᵢ along the left singular vectors) and ∂w/∂q (for null-space
+    motion away from singularities). Units follow the rows: m/s per rad/s for the translational rows, rad/s per
+    rad/s for the rotational ones, so `rows: translation` or `rotation` is the meaningful choice for mixed
+    units. Pinocchio: `getFrameJacobian`; numpy's SVD. JSON only (406 to `Accept: application/x-npy`).
+    """
+    return await run(request, call, *conditioning_work(call))
 
 
 # ----------------------------------------------------------------------------- frame transforms

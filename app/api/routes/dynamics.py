@@ -34,7 +34,7 @@ from ..schemas import (
     MassMatrixAnswer,
     MassMatrixRequest,
 )
-from .compute import JOINT_RATES, frame_query, payload_of, per_configuration, run
+from .compute import JOINT_RATES, Work, frame_query, payload_of, per_configuration, run
 from .compute import route as compute_route
 
 router = APIRouter(prefix="/robots/{robot_id}", tags=["dynamics"])  # access control: in compute_call
@@ -75,6 +75,26 @@ def per_joint_us(payload: Any, calls: float = 1.0) -> float:
 
 
 # ----------------------------------------------------------------------------- inverse dynamics
+def inverse_dynamics_work(call: Call[InverseDynamicsRequest]) -> Work:
+    """What `inverse-dynamics` computes and costs, from its checked body (the POST route and the stream)."""
+    robot, body = call.robot, call.body
+    n = robot.dof
+    queries.require_inertia(robot)
+    V = optional(body.qdot, body.qdots, call, n, "qdot", JOINT_RATES)
+    A = optional(body.qddot, body.qddots, call, n, "qddot", ACCELERATIONS)
+    query, wrenches = tip_wrenches(robot, body, call)
+    gravity, echo = gravity_of(body)
+    payload = payload_of(robot, body.payload)
+
+    def compute() -> Answer:
+        tau = queries.inverse_dynamics(robot, call.Q, V, A, gravity, payload, query, wrenches)
+        return Answer({"tau": tau}, {"joint_names": robot.joint_names, "gravity_vector": echo}, npy="tau")
+
+    us = per_joint_us(payload, 1 + (cost.ONE_CALL_US if wrenches is not None else 0.0))
+    joints = robot.work_joints
+    return Work(cost.dynamics(call.size, n, not call.npy, us, n, n, joints), compute)
+
+
 @route(
     "/inverse-dynamics",
     InverseDynamicsRequest,
@@ -93,25 +113,28 @@ async def inverse_dynamics(
 
     Pinocchio: `rnea` (`rneaInParallel` for big batches); the Robotics Toolbox's `rne`.
     """
-    robot, body = call.robot, call.body
-    n = robot.dof
-    queries.require_inertia(robot)
-    V = optional(body.qdot, body.qdots, call, n, "qdot", JOINT_RATES)
-    A = optional(body.qddot, body.qddots, call, n, "qddot", ACCELERATIONS)
-    query, wrenches = tip_wrenches(robot, body, call)
-    gravity, echo = gravity_of(body)
-    payload = payload_of(robot, body.payload)
-
-    def compute() -> Answer:
-        tau = queries.inverse_dynamics(robot, call.Q, V, A, gravity, payload, query, wrenches)
-        return Answer({"tau": tau}, {"joint_names": robot.joint_names, "gravity_vector": echo}, npy="tau")
-
-    us = per_joint_us(payload, 1 + (cost.ONE_CALL_US if wrenches is not None else 0.0))
-    joints = robot.work_joints
-    return await run(request, call, cost.dynamics(call.size, n, not call.npy, us, n, n, joints), compute)
+    return await run(request, call, *inverse_dynamics_work(call))
 
 
 # ----------------------------------------------------------------------------- mass matrix
+def mass_matrix_work(call: Call[MassMatrixRequest]) -> Work:
+    """What `mass-matrix` computes and costs, from its checked body (the POST route and the stream)."""
+    robot, body = call.robot, call.body
+    n = robot.dof
+    queries.require_inertia(robot)
+    payload = payload_of(robot, body.payload)
+
+    def compute() -> Answer:
+        return Answer(
+            {"mass_matrix": queries.mass_matrices(robot, call.Q, payload)}, {"joint_names": robot.joint_names}, npy="mass_matrix"
+        )
+
+    estimate = cost.dynamics(
+        call.size, n, not call.npy, per_joint_us(payload, 1), n * n, n * n, robot.work_joints, cost.MIMIC_CRBA_US
+    )
+    return Work(estimate, compute)
+
+
 @route(
     "/mass-matrix",
     MassMatrixRequest,
@@ -128,23 +151,30 @@ async def mass_matrix(
     Pinocchio: `crba` (whose Python binding mirrors the upper triangle it computes), or with mimic joints, where
     Pinocchio 4.1's `crba` is wrong, Σᵢ Jᵢᵀ·Yᵢ·Jᵢ from its joint Jacobians; the Robotics Toolbox's `inertia`.
     """
-    robot, body = call.robot, call.body
-    n = robot.dof
-    queries.require_inertia(robot)
-    payload = payload_of(robot, body.payload)
-
-    def compute() -> Answer:
-        return Answer(
-            {"mass_matrix": queries.mass_matrices(robot, call.Q, payload)}, {"joint_names": robot.joint_names}, npy="mass_matrix"
-        )
-
-    estimate = cost.dynamics(
-        call.size, n, not call.npy, per_joint_us(payload, 1), n * n, n * n, robot.work_joints, cost.MIMIC_CRBA_US
-    )
-    return await run(request, call, estimate, compute)
+    return await run(request, call, *mass_matrix_work(call))
 
 
 # ----------------------------------------------------------------------------- dynamics terms
+def dynamics_terms_work(call: Call[DynamicsTermsRequest]) -> Work:
+    """What `dynamics-terms` computes and costs, from its checked body (the POST route and the stream)."""
+    robot, body = call.robot, call.body
+    n = robot.dof
+    queries.require_inertia(robot)
+    V = optional(body.qdot, body.qdots, call, n, "qdot", JOINT_RATES)
+    gravity, echo = gravity_of(body)
+    payload = payload_of(robot, body.payload)
+
+    def compute() -> Answer:
+        t = queries.dynamics_terms(robot, call.Q, V, gravity, payload)
+        fields = {"mass_matrix": t.M, "coriolis_matrix": t.C, "gravity_torques": t.g, "nonlinear_effects": t.nle}
+        return Answer(fields, {"joint_names": robot.joint_names, "gravity_vector": echo}, npy="mass_matrix")
+
+    # Coriolis: Pinocchio's, or (mimic joints, payload) a numpy sum over the bodies
+    us = 6 * cost.DYNAMICS_US + 3 * cost.NUMPY_US
+    estimate = cost.dynamics(call.size, n, not call.npy, us, 2 * n * n + 2 * n, n * n, robot.work_joints, cost.MIMIC_CORIOLIS_US)
+    return Work(estimate, compute)
+
+
 @route(
     "/dynamics-terms",
     DynamicsTermsRequest,
@@ -162,25 +192,30 @@ async def dynamics_terms(
     Pinocchio: `crba`, `computeCoriolisMatrix`, `computeGeneralizedGravity`, `nonLinearEffects`; the Robotics
     Toolbox's `inertia`, `coriolis`, `gravload`.
     """
+    return await run(request, call, *dynamics_terms_work(call))
+
+
+# ----------------------------------------------------------------------------- forward dynamics
+def forward_dynamics_work(call: Call[ForwardDynamicsRequest]) -> Work:
+    """What `forward-dynamics` computes and costs, from its checked body (the POST route and the stream)."""
     robot, body = call.robot, call.body
     n = robot.dof
     queries.require_inertia(robot)
     V = optional(body.qdot, body.qdots, call, n, "qdot", JOINT_RATES)
+    tau = per_configuration(body.tau, body.taus, call, n, "tau", TORQUES)
+    query, wrenches = tip_wrenches(robot, body, call)
     gravity, echo = gravity_of(body)
     payload = payload_of(robot, body.payload)
 
     def compute() -> Answer:
-        t = queries.dynamics_terms(robot, call.Q, V, gravity, payload)
-        fields = {"mass_matrix": t.M, "coriolis_matrix": t.C, "gravity_torques": t.g, "nonlinear_effects": t.nle}
-        return Answer(fields, {"joint_names": robot.joint_names, "gravity_vector": echo}, npy="mass_matrix")
+        qddot = queries.forward_dynamics(robot, call.Q, V, tau, gravity, payload, query, wrenches)
+        return Answer({"qddot": qddot}, {"joint_names": robot.joint_names, "gravity_vector": echo}, npy="qddot")
 
-    # Coriolis: Pinocchio's, or (mimic joints, payload) a numpy sum over the bodies
-    us = 6 * cost.DYNAMICS_US + 3 * cost.NUMPY_US
-    estimate = cost.dynamics(call.size, n, not call.npy, us, 2 * n * n + 2 * n, n * n, robot.work_joints, cost.MIMIC_CORIOLIS_US)
-    return await run(request, call, estimate, compute)
+    us = per_joint_us(payload, 6) + cost.NUMPY_US  # ABA, or CRBA + RNEA + Cholesky
+    estimate = cost.dynamics(call.size, n, not call.npy, us, n, n, robot.work_joints, cost.MIMIC_CRBA_US)
+    return Work(estimate, compute)
 
 
-# ----------------------------------------------------------------------------- forward dynamics
 @route(
     "/forward-dynamics",
     ForwardDynamicsRequest,
@@ -197,19 +232,4 @@ async def forward_dynamics(
     Pinocchio: `aba` (a Cholesky solve of M where mimic joints or a payload are present); the Robotics
     Toolbox's `accel`.
     """
-    robot, body = call.robot, call.body
-    n = robot.dof
-    queries.require_inertia(robot)
-    V = optional(body.qdot, body.qdots, call, n, "qdot", JOINT_RATES)
-    tau = per_configuration(body.tau, body.taus, call, n, "tau", TORQUES)
-    query, wrenches = tip_wrenches(robot, body, call)
-    gravity, echo = gravity_of(body)
-    payload = payload_of(robot, body.payload)
-
-    def compute() -> Answer:
-        qddot = queries.forward_dynamics(robot, call.Q, V, tau, gravity, payload, query, wrenches)
-        return Answer({"qddot": qddot}, {"joint_names": robot.joint_names, "gravity_vector": echo}, npy="qddot")
-
-    us = per_joint_us(payload, 6) + cost.NUMPY_US  # ABA, or CRBA + RNEA + Cholesky
-    estimate = cost.dynamics(call.size, n, not call.npy, us, n, n, robot.work_joints, cost.MIMIC_CRBA_US)
-    return await run(request, call, estimate, compute)
+    return await run(request, call, *forward_dynamics_work(call))

@@ -24,14 +24,14 @@ from ...kinematics import ik
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import matrix_from_pose, pose_outputs, valid_transforms
 from .. import cost
-from ..bodies import accepts_npy, compute_robot, is_npy_body, joint_values, read_json
+from ..bodies import accepts_npy, compute_robot, is_npy_body, joint_values, parse_json, read_data
 from ..examples import IK as IK_EXAMPLES
 from ..examples import ROBOT_ID, ROBOT_ID_DOC
 from ..offload import INLINE_BUDGET_US, read_body
 from ..parallel import IKProcesses
 from ..responses import Answer
 from ..schemas import COMPUTE_ERRORS, IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs, errors
-from .compute import run
+from .compute import Work, run
 
 MAX_TARGET_DISTANCE = 1e100  # m: ‖e‖² of a farther target overflows float64 (at ~1.3e154 m), and with it the damping
 
@@ -83,6 +83,11 @@ async def ik_call(
 def read_ik(raw: bytes, robot: Robot, settings: Settings, path: str) -> IKCall:
     """An IK body: parsed, its cost checked from the raw counts (413 before any per-target work), validated, and
     its targets and seeds made arrays."""
+    return ik_call_of(parse_json(raw), robot, settings, path)
+
+
+def ik_call_of(data: Any, robot: Robot, settings: Settings, path: str) -> IKCall:
+    """:func:`read_ik` of a body already parsed (a stream message's fields)."""
     estimates: list[cost.Cost] = []
 
     def check_cost(data: dict[str, Any]) -> None:
@@ -90,7 +95,7 @@ def read_ik(raw: bytes, robot: Robot, settings: Settings, path: str) -> IKCall:
         cost.check(estimate, settings, describe(robot, B))
         estimates.append(estimate)
 
-    body = read_json(raw, IKRequest, settings, check_cost)
+    body = read_data(data, IKRequest, settings, check_cost)
     if body.targets is not None:
         targets = target_matrices(body.targets)
     else:
@@ -159,6 +164,59 @@ def seeds(robot: Robot, seed: Any, B: int, from_previous: bool) -> np.ndarray:
     return np.tile(limits.wrapped(joint_values(robot, seed, "seed")), (B, 1))
 
 
+def ik_work(call: IKCall, processes: IKProcesses, builtin: str | None) -> Work:
+    """What `ik` computes and costs, from its checked body (the POST route and the stream); ``processes`` share a
+    big batch, and ``builtin`` is the robot's id as the client gave it (a catalog name lets a worker build it)."""
+    robot, body = call.robot, call.body
+    frame = body.frame or robot.tip_frame
+    B = len(call.targets)
+    problem = ik.IKProblem(
+        frame_id=robot.frame_id(frame),
+        point=None if body.point is None else np.asarray(body.point, dtype=float),
+        targets=call.targets,
+        seeds=call.seeds,
+        axes=np.ones(6, dtype=bool) if body.axes is None else np.asarray(body.axes, dtype=bool),
+        position_tolerance=body.tolerance.position,
+        orientation_tolerance=body.tolerance.orientation,
+        max_iterations=body.max_iterations,
+        restarts=body.restarts,
+        joint_limits=body.joint_limits,
+        random_seed=body.random_seed % 2**64,  # numpy's generators take non-negative seeds: int64 → uint64, one to one
+    )
+
+    path = body.seed_from_previous and B > 1
+    estimate = call.estimate  # from the raw counts, checked at the door (run checks it again: the same answer)
+    first: ik.Attempt | None = None
+    if B == 1 and cost.ik_first_attempt(robot.work_joints, body.max_iterations) <= INLINE_BUDGET_US:
+        # the first attempt from the seed usually answers: run it inline (its few steps cost less than the
+        # hop to the compute pool, 0.3–1 ms) and leave only the restarts, when needed, to the pool
+        cost.check(estimate, call.settings, call.describe())
+        first = ik.first_attempt(robot, problem)
+        if first.success or problem.restarts == 0:
+            estimate = replace(estimate, compute_us=cost.POSE_US)
+
+    def compute() -> Answer:
+        if path:
+            res = ik.solve_path(robot, problem)
+        elif B == 1:
+            res = ik.solve(robot, problem, first)
+        else:
+            res = processes.solve(robot, problem, builtin)  # shared with the worker processes when the batch is large
+        fields = {
+            "q": res.Q,
+            "success": res.success.tolist(),
+            "position_error": res.position_error,
+            "orientation_error": res.orientation_error,
+            "iterations": res.iterations.tolist(),
+            "attempts": res.attempts.tolist(),
+            "reason": res.reason,
+            "pose": pose_outputs(res.poses),
+        }
+        return Answer(fields, {"joint_names": robot.joint_names})
+
+    return Work(estimate, compute)
+
+
 @router.post(
     "/ik",
     response_model=answer_model(IKAnswer),
@@ -197,54 +255,6 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
     angles in (−π, π]. A target translation beyond ±1e100 m answers 422 (its squared error would overflow). JSON only (no `.npy` body or answer). 413 before any work when targets × max_iterations ×
     (restarts + 1) would exceed KINSERVE_MAX_COMPUTE_SECONDS, or `targets` exceeds KINSERVE_MAX_BATCH.
     """
-    robot, body = call.robot, call.body
-    frame = body.frame or robot.tip_frame
-    B = len(call.targets)
-    problem = ik.IKProblem(
-        frame_id=robot.frame_id(frame),
-        point=None if body.point is None else np.asarray(body.point, dtype=float),
-        targets=call.targets,
-        seeds=call.seeds,
-        axes=np.ones(6, dtype=bool) if body.axes is None else np.asarray(body.axes, dtype=bool),
-        position_tolerance=body.tolerance.position,
-        orientation_tolerance=body.tolerance.orientation,
-        max_iterations=body.max_iterations,
-        restarts=body.restarts,
-        joint_limits=body.joint_limits,
-        random_seed=body.random_seed % 2**64,  # numpy's generators take non-negative seeds: int64 → uint64, one to one
-    )
-
-    path = body.seed_from_previous and B > 1
-    estimate = call.estimate  # from the raw counts, checked at the door (run checks it again: the same answer)
-    first: ik.Attempt | None = None
-    if B == 1 and cost.ik_first_attempt(robot.work_joints, body.max_iterations) <= INLINE_BUDGET_US:
-        # the first attempt from the seed usually answers: run it inline (its few steps cost less than the
-        # hop to the compute pool, 0.3–1 ms) and leave only the restarts, when needed, to the pool
-        cost.check(estimate, call.settings, call.describe())
-        first = ik.first_attempt(robot, problem)
-        if first.success or problem.restarts == 0:
-            estimate = replace(estimate, compute_us=cost.POSE_US)
-
     processes: IKProcesses = request.app.state.ik_processes
     builtin = request.path_params.get("robot_id")  # a catalog name, when it is one (a worker builds it by name)
-
-    def compute() -> Answer:
-        if path:
-            res = ik.solve_path(robot, problem)
-        elif B == 1:
-            res = ik.solve(robot, problem, first)
-        else:
-            res = processes.solve(robot, problem, builtin)  # shared with the worker processes when the batch is large
-        fields = {
-            "q": res.Q,
-            "success": res.success.tolist(),
-            "position_error": res.position_error,
-            "orientation_error": res.orientation_error,
-            "iterations": res.iterations.tolist(),
-            "attempts": res.attempts.tolist(),
-            "reason": res.reason,
-            "pose": pose_outputs(res.poses),
-        }
-        return Answer(fields, {"joint_names": robot.joint_names})
-
-    return await run(request, call, estimate, compute)
+    return await run(request, call, *ik_work(call, processes, builtin))
