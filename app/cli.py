@@ -10,7 +10,7 @@ import uvicorn
 from .api.workers import start_forkserver
 from .config import get_settings
 from .logs import log_config
-from .server import PROTOCOL_PATH, raise_nofile_limit
+from .server import MESSAGE_SLACK, PROTOCOL_PATH, WS_PROTOCOL_PATH, raise_nofile_limit
 
 EPILOG = """\
 Every other setting is a KINSERVE_* environment variable (limits, API token, CORS origins…; see the README's
@@ -87,6 +87,11 @@ def main(argv: list[str] | None = None) -> None:
         timeout_graceful_shutdown=5,
         http=PROTOCOL_PATH,  # httptools + head size limit, head/body deadlines, connection cap (app/server.py)
         timeout_keep_alive=settings.keepalive_timeout,
+        # streams (GET /robots/{id}/stream): a message up to 1 MiB past the body limit is read and answered 413,
+        # a bigger one closes the stream (1009); no per-message compression (CPU on every message of a 1 kHz loop)
+        ws=WS_PROTOCOL_PATH,
+        ws_max_size=settings.max_body_bytes + MESSAGE_SLACK,
+        ws_per_message_deflate=False,
         # asyncio's loop, not uvloop: libuv accepts one connection per loop turn, so under load new connections
         # waited seconds behind attackers' (a fresh /health p99 of 4.9 s under bench/load.py --attack, 0.38 s
         # with asyncio, which accepts every waiting connection each turn), and bench/bench.py measured no loss

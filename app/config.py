@@ -78,6 +78,19 @@ class Settings(BaseSettings):
         description="open connections per worker process; at most half the descriptor limit. Beyond it the connection "
         "that has waited longest on its client is closed, or the new one refused with 503 if none is waiting",
     )
+    max_streams: int = Field(
+        64,
+        ge=0,
+        description="open WebSocket streams (GET /robots/{id}/stream) per worker process; the next one is refused "
+        "with 503 (or closed with 1013 by a server without the denial-response extension). At most half the connection "
+        "cap: streams never take every connection slot. 0: no streams",
+    )
+    stream_idle_seconds: float = Field(
+        60.0,
+        gt=0,
+        description="seconds a stream may wait on its client, for its next message with none unanswered or for it to "
+        "read an answer, before it is closed (code 4408)",
+    )
     max_pending_answer_bytes: int = Field(
         256 * 2**20,
         ge=2**16,

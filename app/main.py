@@ -24,12 +24,13 @@ from .api.budget import AnswerBudget
 from .api.deps import RegistryDep, require_compute
 from .api.docs import CONTACT, LICENSE, TAGS, add_docs, operation_id, polish
 from .api.headers import SecurityHeaders
-from .api.limits import BodySizeLimit
+from .api.limits import BodyBudget, BodySizeLimit
 from .api.methods import AllowAllMethods, HeadAsGet
 from .api.observe import Observe
 from .api.parallel import IKProcesses
 from .api.parsing import ParseProcesses
-from .api.routes import compute, dynamics, ik, robots, transforms, visual
+from .api.routes import compute, dynamics, ik, robots, stream, transforms, visual
+from .api.routes.stream import Streams
 from .api.schemas import COMPUTE_REQUESTS, Health
 from .api.validation import validation_detail
 from .config import Settings, get_settings
@@ -135,6 +136,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.registry = registry
     app.state.settings = settings
     app.state.answer_budget = AnswerBudget(settings.max_pending_answer_bytes)  # one per worker process
+    app.state.body_budget = BodyBudget(settings.max_pending_body_bytes)  # big bodies and stream messages held
+    app.state.streams = Streams.of(settings)  # the open streams of this worker, and their messages in flight
     app.state.ik_processes = IKProcesses.shared(settings.ik_processes, 2 * settings.max_compute_seconds + 5)  # started on first use
     app.state.parse_processes = ParseProcesses.shared(settings.body_parsers)  # started by the lifespan, or the first big body
     metrics.watch_cache(registry.cache_info)
@@ -182,6 +185,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(compute.router)
     app.include_router(dynamics.router)
     app.include_router(ik.router)
+    app.include_router(stream.router)
     app.include_router(transforms.router)
     app.openapi = lambda: openapi_document(app)  # type: ignore[method-assign]
     if settings.cors_origins:
@@ -194,6 +198,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         max_bytes=settings.max_body_bytes,
         inline_bytes=settings.inline_body_bytes,
         max_pending_bytes=settings.max_pending_body_bytes,
+        budget=app.state.body_budget,
     )
     app.add_middleware(Observe)  # the outermost: it times and counts every answer, 413s from the body limit included
     return app

@@ -49,6 +49,13 @@ STORE_SECONDS = Histogram(
     buckets=(0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0),
     registry=REGISTRY,
 )
+STREAMS_OPEN = Gauge("kinserve_streams_open", "WebSocket streams open (GET /robots/{id}/stream)", registry=REGISTRY)
+STREAMS_IN_FLIGHT = Gauge(
+    "kinserve_stream_messages_in_flight", "Stream messages received and not yet answered (at most 8 a stream)", registry=REGISTRY
+)
+STREAM_MESSAGES = Counter(
+    "kinserve_stream_messages", "Stream messages answered, by op and status (the POST route's status)", ["op", "status"], registry=REGISTRY
+)
 CACHE_BYTES = Gauge("kinserve_model_cache_bytes", "Estimated bytes of the built models cached", registry=REGISTRY)
 CACHE_ENTRIES = Gauge("kinserve_model_cache_entries", "Built models cached", registry=REGISTRY)
 HITS, MISSES = CACHE.labels("hit"), CACHE.labels("miss")

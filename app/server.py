@@ -32,6 +32,15 @@ adds, per connection:
 Idle keep-alive connections are closed by uvicorn itself
 (``timeout_keep_alive``). Deadlines are checked by one sweep per server every
 ``tick`` seconds, so a request costs no timer of its own.
+
+A connection upgraded to a WebSocket (``GET /robots/{id}/stream``) leaves the
+guard: it is handed to :class:`GuardedWebSocketProtocol`, no head or body
+deadline applies to it any more and it is never evicted (the stream has its
+own cap, ``KINSERVE_MAX_STREAMS``, at most half the connection cap, and its own
+idle timeout). That protocol is uvicorn's, except that a stream whose client
+stops reading is aborted rather than closed: a close frame, or a keepalive
+ping left unanswered, would otherwise wait behind a write buffer that never
+drains, holding the connection and its buffered answers.
 """
 
 from __future__ import annotations
@@ -45,11 +54,14 @@ from typing import Any, ClassVar
 
 from uvicorn.config import Config
 from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
+from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
 from uvicorn.server import ServerState
 
 from .config import Settings, get_settings
 
 PROTOCOL_PATH = "app.server:GuardedHttpToolsProtocol"  # by path, so worker processes import it too
+WS_PROTOCOL_PATH = "app.server:GuardedWebSocketProtocol"
+MESSAGE_SLACK = 1 << 20  # bytes past KINSERVE_MAX_BODY_BYTES a stream message may have and still be read (to answer 413)
 
 logger = logging.getLogger("kinserve.server")
 
@@ -202,6 +214,14 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         self._watch.sending.pop(self, None)
         super().connection_lost(exc)
 
+    def handle_websocket_upgrade(self) -> None:
+        """The connection becomes a stream: out of the guard's watch (no deadline, never evicted)."""
+        self._watch.waiting.pop(self, None)
+        self._watch.sending.pop(self, None)
+        self._expires = float("inf")
+        self._phase = _APP
+        super().handle_websocket_upgrade()
+
     # bytes out
     def pause_writing(self) -> None:
         """The write buffer is over its high-water mark: measure how fast it drains from now on."""
@@ -319,3 +339,19 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
             waiting = self._watch.waiting
             waiting.pop(self, None)
             waiting[self] = None  # waits on its client again, newest
+
+
+class GuardedWebSocketProtocol(WebSocketsSansIOProtocol):
+    """uvicorn's WebSocket protocol, but a stream whose client does not read is aborted, not closed."""
+
+    async def send(self, message: Any) -> None:
+        if message["type"] == "websocket.close" and self.handshake_complete and not self.writable.is_set():
+            # the write buffer is full and not draining: a close frame would wait behind it for good
+            self.transport.abort()
+            return
+        await super().send(message)
+
+    def keepalive_timeout(self) -> None:
+        super().keepalive_timeout()  # its close frame and transport.close() wait for the buffer to drain
+        if not self.transport.is_closing() or self.transport.get_write_buffer_size():
+            self.transport.abort()

@@ -175,7 +175,7 @@ def read_data(data: Any, model: type[M], settings: Settings, at_door: Callable[[
 
 
 # ----------------------------------------------------------------------------- JSON
-def parse_json(raw: bytes) -> Any:
+def parse_json(raw: bytes | str) -> Any:
     """orjson's parse (6× the standard library's on a big `qs`; it refuses NaN and Infinity, as the contract does)."""
     try:
         return orjson.loads(raw)

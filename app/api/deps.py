@@ -18,6 +18,7 @@ from typing import Annotated
 
 from fastapi import Depends, Path, Request
 from starlette.concurrency import run_in_threadpool
+from starlette.requests import HTTPConnection
 
 from ..config import Settings
 from ..errors import Unauthorized
@@ -39,7 +40,7 @@ RegistryDep = Annotated[Registry, Depends(get_registry)]
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 
 
-def check_token(request: Request, settings: Settings) -> None:
+def check_token(request: HTTPConnection, settings: Settings) -> None:
     """401 unless the request carries ``Authorization: Bearer <KINSERVE_API_TOKEN>`` (when a token is set)."""
     if settings.api_token is None:
         return
@@ -61,7 +62,7 @@ async def require_compute(request: Request, settings: SettingsDep) -> None:
         check_token(request, settings)
 
 
-async def lookup_robot(request: Request, robot_id: str) -> Robot:
+async def lookup_robot(request: HTTPConnection, robot_id: str) -> Robot:
     """The robot ``robot_id`` names (404 with close matches): the store is asked in the thread pool, and building
     its model runs in the compute pool."""
     registry: Registry = request.app.state.registry

@@ -23,16 +23,50 @@ from ..errors import Busy
 RETRY_AFTER = 1  # s: a big body in flight takes about this long to parse and compute
 
 
+class BodyBudget:
+    """The bytes of big bodies (over ``KINSERVE_INLINE_BODY_BYTES``) held at once by this process: request bodies
+    (:class:`BodySizeLimit`) and stream messages (:mod:`app.api.routes.stream`) alike, at most ``limit`` unless one
+    alone. Driven from the event loop only (no lock)."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit  # bytes (KINSERVE_MAX_PENDING_BODY_BYTES)
+        self.pending = 0
+
+    def take(self, held: int, more: int) -> bool:
+        """Count ``more`` bytes of a body that holds ``held`` already; False (nothing counted) if that would pass
+        the budget while other bodies hold some of it (a body alone is always taken)."""
+        if self.pending > held and self.pending + more > self.limit:
+            return False
+        self.pending += more
+        return True
+
+    def give(self, n: int) -> None:
+        self.pending -= n
+
+
 class BodySizeLimit:
     """ASGI middleware: 413 as soon as a body exceeds ``max_bytes``; 503 when a body over ``inline_bytes`` would
-    take the bytes of such bodies held at once past ``max_pending_bytes``."""
+    take the bytes of such bodies held at once past ``max_pending_bytes`` (counted in ``budget``, which the app's
+    streams share)."""
 
-    def __init__(self, app: ASGIApp, max_bytes: int, inline_bytes: int | None = None, max_pending_bytes: int = 0) -> None:
+    def __init__(
+        self,
+        app: ASGIApp,
+        max_bytes: int,
+        inline_bytes: int | None = None,
+        max_pending_bytes: int = 0,
+        budget: BodyBudget | None = None,
+    ) -> None:
         self.app = app
         self.max_bytes = max_bytes
         self.inline_bytes = max_bytes if inline_bytes is None else inline_bytes  # default: no body is counted
         self.max_pending_bytes = max_pending_bytes
-        self.pending = 0  # bytes of big bodies held now by this process's requests
+        self.budget = budget if budget is not None else BodyBudget(max_pending_bytes)
+
+    @property
+    def pending(self) -> int:
+        """Bytes of big bodies held now by this process's requests (and streams)."""
+        return self.budget.pending
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -84,15 +118,10 @@ class BodySizeLimit:
 
             await self.app(scope, replay, send)
         finally:
-            self.pending -= held
+            self.budget.give(held)
 
     def _take(self, held: int, more: int) -> bool:
-        """Count ``more`` bytes of a body that holds ``held`` already; False (nothing counted) if that would pass
-        the budget while other bodies hold some of it (a body alone is always taken)."""
-        if self.pending > held and self.pending + more > self.max_pending_bytes:
-            return False
-        self.pending += more
-        return True
+        return self.budget.take(held, more)
 
     async def _busy(self, send: Send) -> None:
         busy = Busy(

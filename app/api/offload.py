@@ -26,7 +26,7 @@ from typing import TypeVar
 
 import anyio
 import anyio.to_thread
-from starlette.requests import Request
+from starlette.requests import HTTPConnection
 
 T = TypeVar("T")
 
@@ -34,20 +34,20 @@ INLINE_BUDGET_US = sys.getswitchinterval() * 1e6
 _MAKING = threading.Lock()  # the limiters of apps driven from several threads' event loops are made under it
 
 
-def compute_limiter(request: Request) -> anyio.CapacityLimiter:
+def compute_limiter(request: HTTPConnection) -> anyio.CapacityLimiter:
     """The app's compute pool limiter in the running event loop, made there on first use. Building a robot's
     model is compute too (0.3 s of CPU and ~115 MiB for the largest URDF accepted): it takes the same pool, so
     neither the number of builds at once nor their memory grows with the number of clients."""
     return loop_limiter(request, "compute_limiters", request.app.state.settings.compute_threads)
 
 
-def parse_limiter(request: Request) -> anyio.CapacityLimiter:
+def parse_limiter(request: HTTPConnection) -> anyio.CapacityLimiter:
     """The limiter of big-body parses in threads in the running event loop (``KINSERVE_BODY_PARSERS`` at once, at
     least one: the parse processes' pool is not ready, or there is none)."""
     return loop_limiter(request, "parse_limiters", max(1, request.app.state.settings.body_parsers))
 
 
-def loop_limiter(request: Request, name: str, size: int) -> anyio.CapacityLimiter:
+def loop_limiter(request: HTTPConnection, name: str, size: int) -> anyio.CapacityLimiter:
     """The app's limiter ``name`` of ``size`` threads in the running event loop, made there on first use.
 
     One limiter per event loop: a server runs one loop per process, but an app driven from several (a
@@ -71,7 +71,7 @@ def loop_limiter(request: Request, name: str, size: int) -> anyio.CapacityLimite
     return limiter
 
 
-async def read_body(request: Request, size: int, fn: Callable[[], T]) -> T:
+async def read_body(request: HTTPConnection, size: int, fn: Callable[[], T]) -> T:
     """``fn()``, the parse and validation of a JSON body of ``size`` bytes: inline up to ``KINSERVE_INLINE_BODY_BYTES``
     (a thread hop costs more than such a parse), else in a thread, ``KINSERVE_BODY_PARSERS`` at a time. orjson and
     pydantic hold the GIL while they run, so each parse in a thread still delays the loop: the bound keeps that to
@@ -81,19 +81,19 @@ async def read_body(request: Request, size: int, fn: Callable[[], T]) -> T:
     return await anyio.to_thread.run_sync(fn, limiter=parse_limiter(request))
 
 
-async def offload(request: Request, fn: Callable[[], T], compute_us: float) -> T:
+async def offload(request: HTTPConnection, fn: Callable[[], T], compute_us: float) -> T:
     """``fn()``, inline when its estimated compute is under the switch interval, else in the compute pool."""
     if compute_us <= INLINE_BUDGET_US:
         return fn()
     return await in_pool(request, fn)
 
 
-async def in_pool(request: Request, fn: Callable[[], T]) -> T:
+async def in_pool(request: HTTPConnection, fn: Callable[[], T]) -> T:
     """``fn()`` in the compute pool, waiting for a free thread (KINSERVE_COMPUTE_THREADS at once)."""
     return await anyio.to_thread.run_sync(fn, limiter=compute_limiter(request))
 
 
-def from_worker(request: Request) -> Callable[[Callable[[], T]], T]:
+def from_worker(request: HTTPConnection) -> Callable[[Callable[[], T]], T]:
     """For code in a plain worker thread (``run_in_threadpool``): ``fn()`` run in the compute pool, waited for there.
     A robot lookup or load waits on the store in the plain pool and takes a compute thread only to build a model,
     so a slow store (an S3 call waits up to 2 × 10 s) never holds the threads every compute request needs."""

@@ -91,15 +91,25 @@ def ensure_finite(values: Any) -> None:
         raise InvalidInput(OVERFLOW)
 
 
-def respond(answer: Answer, batched: bool, npy: bool, path: str) -> AnswerResponse:
-    """``answer`` as the response: JSON, or the ``answer.npy`` array when the client prefers ``.npy``."""
+def check_finite(answer: Answer) -> None:
+    """422 if any array of ``answer`` holds a non-finite number."""
     for value in answer.per_configuration.values():
         ensure_finite(value)
+
+
+def respond(answer: Answer, batched: bool, npy: bool, path: str) -> AnswerResponse:
+    """``answer`` as the response: JSON, or the ``answer.npy`` array when the client prefers ``.npy``."""
+    check_finite(answer)
     if npy:
         if answer.npy is None:
             raise NotAcceptable(f"{path} answers JSON only (it returns several fields); send Accept: application/json")
         array = answer.per_configuration[answer.npy]
         return npy_response(array if batched else array[0])
+    return AnswerResponse(json_body(answer, batched), media_type="application/json")
+
+
+def json_body(answer: Answer, batched: bool) -> bytes:
+    """``answer`` as JSON bytes (its arrays checked finite by :func:`respond`, or by the caller)."""
     # one list of fragments joined once: the body is the only copy of the answer beside them (concatenating
     # field by field held three or four copies of a 60 MiB answer at once)
     parts: list[bytes | memoryview] = [b"{"]
@@ -117,7 +127,7 @@ def respond(answer: Answer, batched: bool, npy: bool, path: str) -> AnswerRespon
     parts.append(b"}")
     body = b"".join(parts)
     del parts
-    return AnswerResponse(body, media_type="application/json")
+    return body
 
 
 CHUNK_SECONDS = 0.002  # longest one encoder call may hold the GIL while a big batch answer is written

@@ -1,0 +1,452 @@
+"""The stream: ``GET /robots/{id}/stream``, a WebSocket for control loops (``shared/API.md``, "Stream").
+
+Each client message is a JSON object ``{"op": <route>, …that POST route's body}``; each server message is that
+route's JSON answer, in the order the messages came, or ``{"status": 4xx, "detail": …}`` for one that failed,
+and the stream stays open. A message goes through the POST route's own code: its body is validated by the
+route's model (:func:`app.api.bodies.read_data`), its work and cost are the route's ``*_work`` function
+(:class:`app.api.routes.compute.Work`), its cost is checked against the same limits, its answer reserved in the
+process's answer budget until sent, and computed inline or in the compute pool by the same rule as a request.
+None of the HTTP machinery runs per message (no routing, dependencies, middlewares or response objects): a
+small Jacobian costs a parse, a validation, the Pinocchio call and one send.
+
+Bounds, per stream and per worker process:
+
+* at most :data:`MAX_IN_FLIGHT` (8) messages are received and not yet answered: the stream stops reading
+  when 8 wait, so a client that sends faster than it reads is throttled by TCP, never buffered by the server;
+* a message over ``KINSERVE_MAX_BODY_BYTES`` answers 413 (the server reads messages up to
+  :data:`app.server.MESSAGE_SLACK` (1 MiB) past it, then closes the stream with 1009); one over ``KINSERVE_INLINE_BODY_BYTES``
+  is parsed in a thread and counted, until answered, in the bytes of big bodies a worker holds
+  (``KINSERVE_MAX_PENDING_BODY_BYTES``, 503 beyond), and waits for the stream's earlier messages first;
+* a stream that waits ``KINSERVE_STREAM_IDLE_SECONDS`` on its client (for a message with nothing unanswered,
+  or for the client to take an answer) is closed with :data:`IDLE_CLOSE` (4408);
+* a worker holds at most ``KINSERVE_MAX_STREAMS`` streams, and never more than half its connection cap.
+
+Refusals come before the handshake completes, as an HTTP answer with the JSON ``{"detail"}`` of the POST
+routes: 401 without the token (when ``KINSERVE_PROTECT_COMPUTE`` asks for it), 404 for an unknown robot, 503
+(with ``Retry-After``) when the worker holds its most streams. A server without the ASGI WebSocket denial
+response extension (uvicorn and Starlette's test client have it) closes instead: 1008 (policy) for 401/404,
+1013 (try again later) for 503, the detail as the close reason.
+
+A new op is one line in :data:`OPS`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import anyio.to_thread
+import orjson
+from fastapi import APIRouter, WebSocket
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel
+from starlette.websockets import WebSocketDisconnect
+
+from ...config import Settings
+from ...errors import Busy, ConfigurationError, InvalidInput, KinserveError, TooLarge
+from ...kinematics.robot import Robot
+from ...metrics import STREAM_MESSAGES, STREAMS_IN_FLIGHT, STREAMS_OPEN
+from ...server import ConnectionLimits
+from .. import cost
+from ..bodies import Call, Door, from_json, parse_json, read_data
+from ..budget import AnswerBudget, Reservation
+from ..deps import check_token, lookup_robot
+from ..limits import BodyBudget
+from ..offload import INLINE_BUDGET_US, in_pool, parse_limiter
+from ..responses import check_finite, json_body
+from ..schemas import (
+    ConditioningRequest,
+    DynamicsTermsRequest,
+    FKRequest,
+    ForwardDynamicsRequest,
+    InverseDynamicsRequest,
+    InverseVelocityRequest,
+    JacobianRequest,
+    MassMatrixRequest,
+    TorquesRequest,
+    VelocityRequest,
+)
+from ..validation import validation_detail
+from . import compute, dynamics, ik
+from .compute import Work
+
+log = logging.getLogger("kinserve.stream")
+router = APIRouter(prefix="/robots/{robot_id}")
+
+MAX_IN_FLIGHT = 8  # messages received and not yet answered, per stream (shared/API.md)
+IDLE_CLOSE = 4408  # close code of an idle stream (4000 + HTTP's 408 Request Timeout)
+POLICY_CLOSE = 1008  # refused before the handshake by a server without the denial response extension: 401, 404
+RETRY_CLOSE = 1013  # the same for 503: try again later
+RETRY_AFTER = 1  # s, in a 503
+
+
+# ----------------------------------------------------------------------------- the ops
+@dataclass(frozen=True)
+class StreamContext:
+    """What an op's work may need beyond its body: the app's state and the robot id as the client gave it."""
+
+    state: Any
+    robot_id: str
+
+
+@dataclass(frozen=True)
+class Op:
+    """A stream op: how to read its fields into a call (the route's validation) and the route's work."""
+
+    read: Callable[[Any, Robot, Settings, str], Door]
+    work: Callable[[Any, StreamContext], Work]
+
+
+def configurations(model: type[BaseModel], work: Callable[[Call[Any]], Work]) -> Op:
+    """The op of a compute route whose body is ``model`` (`q` or `qs`) and whose work is ``work``."""
+
+    def read(data: Any, robot: Robot, settings: Settings, path: str) -> Call[Any]:
+        body = read_data(data, model, settings)
+        return Call(robot, settings, body, from_json(robot, getattr(body, "q", None), getattr(body, "qs", None)), False, path)
+
+    return Op(read, lambda call, context: work(call))
+
+
+def _ik_work(call: ik.IKCall, context: StreamContext) -> Work:
+    return ik.ik_work(call, context.state.ik_processes, context.robot_id)
+
+
+OPS: dict[str, Op] = {
+    "fk": configurations(FKRequest, compute.fk_work),
+    "jacobian": configurations(JacobianRequest, compute.jacobian_work),
+    "velocity": configurations(VelocityRequest, compute.velocity_work),
+    "inverse-velocity": configurations(InverseVelocityRequest, compute.inverse_velocity_work),
+    "torques": configurations(TorquesRequest, compute.torques_work),
+    "conditioning": configurations(ConditioningRequest, compute.conditioning_work),
+    "ik": Op(ik.ik_call_of, _ik_work),
+    "inverse-dynamics": configurations(InverseDynamicsRequest, dynamics.inverse_dynamics_work),
+    "mass-matrix": configurations(MassMatrixRequest, dynamics.mass_matrix_work),
+    "dynamics-terms": configurations(DynamicsTermsRequest, dynamics.dynamics_terms_work),
+    "forward-dynamics": configurations(ForwardDynamicsRequest, dynamics.forward_dynamics_work),
+}
+
+
+def unknown_op(op: object) -> InvalidInput:
+    given = f"; got {orjson.dumps(op).decode()[:100]}" if op is not None else "; the message has none"
+    return InvalidInput(f"op must be one of {', '.join(OPS)}{given}")
+
+
+# ----------------------------------------------------------------------------- per worker
+@dataclass
+class Streams:
+    """This worker's streams: how many are open (at most ``limit``) and their messages in flight."""
+
+    limit: int
+    open: int = 0
+    in_flight: int = 0  # messages received and not yet answered, over every stream
+    peak_in_flight: int = 0  # the most one stream has held at once (tests read it)
+
+    @classmethod
+    def of(cls, settings: Settings) -> Streams:
+        # the connection cap in force (the descriptor limit bounds it): streams hold at most half of it
+        return cls(min(settings.max_streams, ConnectionLimits.from_settings(settings).max_connections // 2))
+
+    def take(self) -> bool:
+        if self.open >= self.limit:
+            return False
+        self.open += 1
+        STREAMS_OPEN.inc()
+        return True
+
+    def give(self) -> None:
+        self.open -= 1
+        STREAMS_OPEN.dec()
+
+
+# ----------------------------------------------------------------------------- one stream
+def error_message(exc: BaseException) -> bytes:
+    """The ``{"status", "detail"}`` message of a failed message (the POST route's status and detail)."""
+    if isinstance(exc, RequestValidationError):
+        return orjson.dumps({"status": 422, "detail": validation_detail(exc)})
+    if isinstance(exc, KinserveError):
+        extra = {"retry_after": exc.retry_after} if isinstance(exc, Busy) else {}
+        return orjson.dumps({"status": exc.status_code, "detail": exc.message, **extra})
+    log.exception("stream message failed", exc_info=exc)
+    return orjson.dumps({"status": 500, "detail": "internal error (logged by the server)"})
+
+
+@dataclass
+class Outcome:
+    """One answer ready to send, with what it holds until sent."""
+
+    body: bytes
+    status: int
+    reservation: Reservation | None = None
+    big: int = 0  # bytes counted in the body budget
+
+
+@dataclass
+class Stream:
+    websocket: WebSocket
+    robot_id: str
+    settings: Settings
+    streams: Streams
+    context: StreamContext
+    answers: AnswerBudget
+    bodies: BodyBudget
+    path_prefix: str
+    slots: asyncio.Semaphore = field(default_factory=lambda: asyncio.Semaphore(MAX_IN_FLIGHT))
+    queue: deque[asyncio.Future[Outcome] | Outcome] = field(default_factory=deque)
+    wake: asyncio.Event = field(default_factory=asyncio.Event)
+    in_flight: int = 0
+    writing: bool = False
+    last_seen: float = field(default_factory=time.monotonic)  # the client's last message or answer taken
+    send_since: float | None = None  # when a send began that has not returned (the client may not be reading)
+    idle: bool = False
+    binary: bool = False  # the client's last message was binary: answer in kind
+
+    # -- reading
+    async def read(self) -> None:
+        receive = self.websocket.receive
+        while True:
+            await self.slots.acquire()  # at most MAX_IN_FLIGHT unanswered: beyond, the stream stops reading
+            message = await receive()
+            if message["type"] == "websocket.disconnect":
+                return
+            self.last_seen = time.monotonic()
+            self.in_flight += 1
+            self.streams.in_flight += 1
+            STREAMS_IN_FLIGHT.inc()
+            if self.in_flight > self.streams.peak_in_flight:
+                self.streams.peak_in_flight = self.in_flight
+            text = message.get("text")
+            self.binary = text is None
+            item = await self.handle(message.get("bytes") or b"" if text is None else text)
+            if isinstance(item, Outcome) and not self.queue and not self.writing:
+                await self.send(item)  # nothing before it waits: no hop to the writer
+            else:
+                self.queue.append(item)
+                self.wake.set()
+
+    async def handle(self, raw: bytes | str) -> asyncio.Future[Outcome] | Outcome:
+        """The answer to one message: ready (inline work, or an error), or a future (work in the compute pool)."""
+        settings = self.settings
+        big = 0
+        reservation: Reservation | None = None
+        op = "?"
+        try:
+            size = len(raw) if isinstance(raw, bytes) or raw.isascii() else len(raw.encode())
+            if size > settings.max_body_bytes:
+                raise TooLarge(f"the message is {size} bytes, over {settings.max_body_bytes}, the limit (KINSERVE_MAX_BODY_BYTES)")
+            if size > settings.inline_body_bytes:
+                await self.drain()  # a big message waits for the stream's earlier ones: one at a time
+                if not self.bodies.take(0, size):
+                    raise Busy(
+                        f"this worker holds {self.bodies.pending} bytes of request bodies over {settings.inline_body_bytes} "
+                        f"bytes; the limit (KINSERVE_MAX_PENDING_BODY_BYTES) is {self.bodies.limit}: retry in {RETRY_AFTER} s",
+                        retry_after=RETRY_AFTER,
+                    )
+                big = size
+            robot = await lookup_robot(self.websocket, self.robot_id)  # each message: a deleted robot answers 404
+            if big:  # parsed in a thread, KINSERVE_BODY_PARSERS at a time (as big request bodies)
+                limiter = parse_limiter(self.websocket)
+                op, call = await anyio.to_thread.run_sync(self.read_message, raw, robot, limiter=limiter)
+            else:
+                op, call = self.read_message(raw, robot)
+            work = OPS[op].work(call, self.context)
+            what = call.describe()
+            cost.check(work.estimate, settings, what)
+            reservation = self.answers.reserve(work.estimate.answer_bytes, what)
+            batched = call.batched
+            if work.estimate.compute_us <= INLINE_BUDGET_US:
+                body = _answer(work, batched)
+                reservation.resize(len(body))
+                STREAM_MESSAGES.labels(op, "200").inc()
+                return Outcome(body, 200, reservation, big)
+        except BaseException as exc:  # noqa: BLE001  every failure is an answer; the stream goes on
+            if isinstance(exc, asyncio.CancelledError):
+                self._forget(reservation, big)
+                raise
+            return self._failed(exc, op, reservation, big)
+        return asyncio.ensure_future(self.in_pool(work, batched, reservation, big, op))
+
+    def read_message(self, raw: bytes | str, robot: Robot) -> tuple[str, Door]:
+        """(op, call) of one message: parsed, its op looked up, its fields read as that route's body."""
+        data = parse_json(raw)
+        if not isinstance(data, dict):
+            raise InvalidInput('a stream message is a JSON object: {"op": <route>, …that route\'s body}')
+        op = data.pop("op", None)
+        entry = OPS.get(op) if isinstance(op, str) else None
+        if entry is None:
+            raise unknown_op(op)
+        return op, entry.read(data, robot, self.settings, self.path_prefix + op)
+
+    async def in_pool(self, work: Work, batched: bool, reservation: Reservation, big: int, op: str) -> Outcome:
+        try:
+            body = await in_pool(self.websocket, lambda: _answer(work, batched))
+        except BaseException as exc:  # noqa: BLE001
+            if isinstance(exc, asyncio.CancelledError):
+                self._forget(reservation, big)
+                raise
+            return self._failed(exc, op, reservation, big)
+        reservation.resize(len(body))
+        STREAM_MESSAGES.labels(op, "200").inc()
+        return Outcome(body, 200, reservation, big)
+
+    def _failed(self, exc: BaseException, op: str, reservation: Reservation | None, big: int) -> Outcome:
+        self._forget(reservation, big)
+        body = error_message(exc)
+        status = exc.status_code if isinstance(exc, KinserveError) else 422 if isinstance(exc, RequestValidationError) else 500
+        STREAM_MESSAGES.labels(op if op in OPS else "?", str(status)).inc()
+        return Outcome(body, status)
+
+    def _forget(self, reservation: Reservation | None, big: int) -> None:
+        if reservation is not None:
+            reservation.release()
+        if big:
+            self.bodies.give(big)
+
+    async def drain(self) -> None:
+        """Wait until every earlier message of this stream is answered."""
+        while self.in_flight > 1:
+            self.wake.set()
+            await asyncio.sleep(0.001)
+
+    # -- writing
+    async def write(self) -> None:
+        queue = self.queue
+        while True:
+            while not queue:
+                self.wake.clear()
+                await self.wake.wait()
+            self.writing = True
+            item = queue.popleft()
+            outcome = await item if isinstance(item, asyncio.Future) else item
+            await self.send(outcome)
+            self.writing = False
+
+    async def send(self, outcome: Outcome) -> None:
+        self.send_since = time.monotonic()
+        try:
+            if self.binary:
+                await self.websocket.send({"type": "websocket.send", "bytes": outcome.body})
+            else:
+                await self.websocket.send({"type": "websocket.send", "text": outcome.body.decode()})
+        finally:
+            self.send_since = None
+            self._forget(outcome.reservation, outcome.big)
+            self.last_seen = time.monotonic()
+            self.in_flight -= 1
+            self.streams.in_flight -= 1
+            STREAMS_IN_FLIGHT.dec()
+            self.slots.release()
+
+    # -- idleness
+    async def watch(self) -> None:
+        """Return once the stream has waited ``KINSERVE_STREAM_IDLE_SECONDS`` on its client: for a message with
+        nothing unanswered, or for the client to take an answer. One timer a period, nothing per message."""
+        limit = self.settings.stream_idle_seconds
+        while True:
+            now = time.monotonic()
+            if self.send_since is not None:
+                waited = now - self.send_since
+            elif self.in_flight == 0:
+                waited = now - self.last_seen
+            else:
+                waited = 0.0  # computing: not waiting on the client
+            if waited >= limit:
+                self.idle = True
+                return
+            await asyncio.sleep(limit - waited if waited else limit)
+
+
+def _answer(work: Work, batched: bool) -> bytes:
+    """The JSON answer of ``work`` (a failure at one configuration of a batch named as the POST route names it)."""
+    try:
+        answer = work.compute()
+    except ConfigurationError as exc:
+        raise InvalidInput(f"qs[{exc.index}]: {exc.message}" if batched else exc.message) from None
+    check_finite(answer)
+    return json_body(answer, batched)
+
+
+# ----------------------------------------------------------------------------- the route
+async def refuse(websocket: WebSocket, exc: KinserveError) -> None:
+    """Refuse a stream before its handshake: an HTTP answer with the POST routes' JSON, or a close."""
+    status = exc.status_code
+    if "websocket.http.response" in websocket.scope.get("extensions", {}):
+        headers = {"Retry-After": str(exc.retry_after)} if isinstance(exc, Busy) else None
+        await websocket.send_denial_response(JSONResponse({"detail": exc.message}, status_code=status, headers=headers))
+        return
+    reason = exc.message.encode()[:123].decode(errors="ignore")  # a close reason is at most 123 bytes
+    await websocket.close(RETRY_CLOSE if status == 503 else POLICY_CLOSE, reason)
+
+
+@router.websocket("/stream", name="stream")
+async def stream(websocket: WebSocket, robot_id: str) -> None:
+    """The stream of one robot: see the module's docstring and the README's "Stream" section."""
+    state = websocket.app.state
+    settings: Settings = state.settings
+    streams: Streams = state.streams
+    try:
+        if settings.protect_compute:
+            check_token(websocket, settings)
+        if not streams.take():
+            raise Busy(
+                f"this worker holds {streams.open} streams, its most (KINSERVE_MAX_STREAMS, at most half of "
+                f"KINSERVE_MAX_CONNECTIONS: {streams.limit}): retry in {RETRY_AFTER} s, or use the POST routes",
+                retry_after=RETRY_AFTER,
+            )
+    except KinserveError as exc:
+        await refuse(websocket, exc)
+        return
+    try:
+        try:
+            await lookup_robot(websocket, robot_id)  # 404 before the handshake
+        except KinserveError as exc:
+            await refuse(websocket, exc)
+            return
+        await websocket.accept()
+        await serve(websocket, robot_id, settings, streams, state)
+    finally:
+        streams.give()
+
+
+async def serve(websocket: WebSocket, robot_id: str, settings: Settings, streams: Streams, state: Any) -> None:
+    one = Stream(
+        websocket,
+        robot_id,
+        settings,
+        streams,
+        StreamContext(state, robot_id),
+        state.answer_budget,
+        state.body_budget,
+        f"{websocket.url.path.rsplit('/', 1)[0]}/",
+    )
+    reader = asyncio.ensure_future(one.read())
+    writer = asyncio.ensure_future(one.write())
+    watcher = asyncio.ensure_future(one.watch())
+    try:
+        await asyncio.wait([reader, writer, watcher], return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for task in (reader, writer, watcher):
+            task.cancel()
+        for task in (reader, writer, watcher):
+            try:
+                await task
+            except (asyncio.CancelledError, WebSocketDisconnect, Exception):  # noqa: BLE001  the stream is over
+                pass
+        for item in one.queue:  # answers never sent: their reservations go back
+            if isinstance(item, asyncio.Future):
+                item.cancel()
+            else:
+                one._forget(item.reservation, item.big)
+        streams.in_flight -= one.in_flight
+        STREAMS_IN_FLIGHT.dec(one.in_flight)
+    if one.idle:
+        limit = settings.stream_idle_seconds
+        try:
+            await websocket.close(IDLE_CLOSE, f"idle for {limit:g} s (KINSERVE_STREAM_IDLE_SECONDS)")
+        except Exception:  # noqa: BLE001  the client went away meanwhile
+            pass
