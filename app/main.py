@@ -58,6 +58,20 @@ batch `qs`.
 Big batches: `Accept: application/x-npy` answers the main array as a NumPy .npy
 file, and `Content-Type: application/x-npy` sends the configurations as one
 ((dof,) for `q`, (B, dof) for `qs`) with the other fields in the query string.
+
+Control loops: `GET /robots/{robot_id}/stream` is a WebSocket (OpenAPI does not
+describe WebSockets, so it is not listed below). Each message is a JSON object
+`{"op": "fk" | "jacobian" | "velocity" | "inverse-velocity" | "torques" |
+"conditioning" | "ik" | "inverse-dynamics" | "mass-matrix" | "dynamics-terms" |
+"forward-dynamics", …that POST route's body}`, e.g.
+`{"op": "jacobian", "q": [0, -1.57, 1.57, 0, 0, 0]}`; each answer is that route's
+JSON answer, in order, or `{"status": 4xx, "detail": …}` (the stream stays open).
+The same token, limits and costs as the POST routes; at most 8 messages wait
+unanswered (the stream stops reading beyond), a stream idle for
+`KINSERVE_STREAM_IDLE_SECONDS` (60) closes with code 4408, and a worker holds at most
+`KINSERVE_MAX_STREAMS` (64) streams. A refused stream gets an HTTP answer instead
+of the handshake: 401 (token), 404 (unknown robot), 503 (too many streams). Python:
+`with Client(url).robot("ur5").stream() as s: J = s.jacob0(q)`.
 """
 
 

@@ -1,7 +1,7 @@
 """kinserve's Python client: ``from kinserve import Client``.
 
-Depends only on httpx and numpy (it does not import the service; ``load_xacro`` needs the ``xacro`` extra). See
-:mod:`kinserve.client`.
+Depends only on httpx and numpy (it does not import the service; ``load_xacro`` needs the ``xacro`` extra, and
+``robot.stream()``, the WebSocket for control loops, the ``websockets`` package). See :mod:`kinserve.client`.
 """
 
 from .client import NPY_MIN_BATCH, AsyncClient, AsyncRobot, Client, Robot
@@ -19,6 +19,7 @@ from .errors import (
     Unavailable,
 )
 from .expand import XacroError, expand_xacro
+from .stream import RobotStream, StreamClosed
 
 __all__ = [
     "NPY_MIN_BATCH",
@@ -32,8 +33,10 @@ __all__ = [
     "NotAcceptable",
     "NotFound",
     "Robot",
+    "RobotStream",
     "ServerError",
     "StorageError",
+    "StreamClosed",
     "TooLarge",
     "Unauthorized",
     "Unavailable",

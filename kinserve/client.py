@@ -26,7 +26,7 @@ import os
 from collections.abc import Awaitable, Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Concatenate, ParamSpec, TypeVar
+from typing import TYPE_CHECKING, Any, Concatenate, ParamSpec, TypeVar
 from urllib.parse import quote
 
 import httpx
@@ -34,6 +34,9 @@ import numpy as np
 
 from .errors import error_for
 from .expand import expand_xacro
+
+if TYPE_CHECKING:
+    from .stream import RobotStream
 
 NPY = "application/x-npy"
 NPY_MIN_BATCH = 32  # batch size from which .npy is faster end to end (bench/client_npy.py: at 32, 3.0 vs 3.6 ms)
@@ -538,6 +541,14 @@ class Robot(RobotPlans):
     def summary(self) -> dict[str, Any]:
         """The robot's summary, fetched on first use."""
         return self.describe()
+
+    def stream(self) -> RobotStream:
+        """The robot's compute methods over one WebSocket (``GET /robots/{id}/stream``), for control loops:
+        ``with robot.stream() as s: J = s.jacob0(q)`` sends one message per call, no HTTP request. Needs the
+        ``websockets`` package."""
+        from .stream import RobotStream
+
+        return RobotStream(self.client, self.id, self._summary)
 
 
 class AsyncRobot(RobotPlans):

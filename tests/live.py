@@ -55,6 +55,7 @@ def live_server(
     env: dict[str, str] | None = None,
     args: Sequence[str] = (),
     module: str = "app.cli",
+    port: int | None = None,
 ) -> Iterator[LiveServer]:
     """Run ``kinserve`` (the console script's module) and yield its URL and PID; stop it afterwards.
 

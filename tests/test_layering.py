@@ -53,7 +53,8 @@ def _modules(nodes: list[ast.AST]) -> set[str]:
 
 def test_the_client_needs_httpx_and_numpy_only() -> None:
     """`kinserve/` (the Python client) installs without the service: httpx, numpy and the standard library at
-    import; its optional extra (`xacro`, for `load_xacro`) only inside the function that uses it."""
+    import; its optional extra (`xacro`, for `load_xacro`) and `websockets` (for `robot.stream()`) only inside the
+    functions that use them."""
     at_import: set[str] = set()
     anywhere: set[str] = set()
     for path in (APP.parent / "kinserve").rglob("*.py"):
@@ -61,4 +62,4 @@ def test_the_client_needs_httpx_and_numpy_only() -> None:
         at_import |= _modules(list(tree.body))
         anywhere |= _modules(list(ast.walk(tree)))
     assert at_import == {"httpx", "numpy"}, at_import
-    assert anywhere == {"httpx", "numpy", "xacro"}, anywhere
+    assert anywhere == {"httpx", "numpy", "xacro", "websockets"}, anywhere
