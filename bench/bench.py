@@ -18,6 +18,7 @@ script, not a test.
 from __future__ import annotations
 
 import argparse
+import base64
 import gc
 import io
 import json
@@ -27,6 +28,7 @@ import platform
 import re
 import shutil
 import socket
+import struct
 import subprocess
 import sys
 import tempfile
@@ -112,6 +114,85 @@ class Client:
         if not chunk:
             raise ConnectionError("the server closed the connection")
         return chunk
+
+
+class StreamClient:
+    """A WebSocket client on a raw socket, as lean as :class:`Client`: the handshake, then one ``sendall`` per
+    message (masked with a zero key, so the payload goes as it is) and its answer framed by its length."""
+
+    def __init__(self, url: str, path: str) -> None:
+        host, port = url.removeprefix("http://").split(":")
+        self.sock = socket.create_connection((host, int(port)))
+        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        key = base64.b64encode(os.urandom(16)).decode()
+        self.sock.sendall(
+            f"GET {path} HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+            f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n".encode()
+        )
+        data = b""
+        while b"\r\n\r\n" not in data:
+            data += self._recv()
+        head, self.pending = data.split(b"\r\n\r\n", 1)
+        if not head.startswith(b"HTTP/1.1 101"):
+            raise RuntimeError(f"{path}: {head[:200]!r}")
+
+    def call(self, payload: bytes) -> object:
+        n = len(payload)
+        if n < 126:
+            head = struct.pack("!BB", 0x81, 0x80 | n)
+        elif n < 1 << 16:
+            head = struct.pack("!BBH", 0x81, 0x80 | 126, n)
+        else:
+            head = struct.pack("!BBQ", 0x81, 0x80 | 127, n)
+        self.sock.sendall(head + b"\0\0\0\0" + payload)
+        self._need(2)
+        length, offset = self.pending[1] & 0x7F, 2
+        if length == 126:
+            self._need(4)
+            length, offset = struct.unpack("!H", self.pending[2:4])[0], 4
+        elif length == 127:
+            self._need(10)
+            length, offset = struct.unpack("!Q", self.pending[2:10])[0], 10
+        self._need(offset + length)
+        answer, self.pending = self.pending[offset : offset + length], self.pending[offset + length :]
+        if answer.startswith(b'{"status":'):
+            raise RuntimeError(f"stream: {answer[:200]!r}")
+        return orjson.loads(answer)
+
+    def _need(self, n: int) -> None:
+        while len(self.pending) < n:
+            self.pending += self._recv()
+
+    def _recv(self) -> bytes:
+        chunk = self.sock.recv(1 << 20)
+        if not chunk:
+            raise ConnectionError("the server closed the connection")
+        return chunk
+
+
+def stream_latency_samples(url: str, seconds: float) -> list[float]:
+    """Seconds per /jacobian round trip over one stream (the body of :func:`latency_samples`' requests)."""
+    client = StreamClient(url, "/robots/ur5/stream")
+    _, body, _ = request_for("jacobian", np.array([[0.1, -1.0, 1.2, 0.3, 0.5, 0.0]]))
+    message = b'{"op":"jacobian",' + body[1:]
+    times = []
+    end = time.perf_counter() + seconds
+    for _ in range(50):
+        client.call(message)
+    while time.perf_counter() < end:
+        t = time.perf_counter()
+        client.call(message)
+        times.append(time.perf_counter() - t)
+    return times
+
+
+def stream_ratio(post: list[float], stream: list[float]) -> dict[str, float]:
+    """p50 of a stream round trip against a single POST's, both for one UR5 /jacobian with its pose."""
+    p50_post, p50_stream = sorted(post)[len(post) // 2], sorted(stream)[len(stream) // 2]
+    return {"post_p50_ms": p50_post * 1e3, "stream_p50_ms": p50_stream * 1e3, "ratio": p50_stream / p50_post}
+
+
+STREAM_TARGET = 0.5  # the stream's p50 round trip should be at most half a single POST's
 
 
 def request_for(
@@ -248,6 +329,7 @@ def measure_round(url: str, quick: bool) -> dict[str, object]:
         rates[f"{ep} (npy in+out)"] = {str(n): batch_rate(url, ep, n, span, npy=True, npy_body=True) for n in BATCHES}
     return {
         "latency": latency_samples(url, seconds),
+        "stream_latency": stream_latency_samples(url, seconds),
         "requests_per_s_c1": throughput(url, 1, seconds),
         "requests_per_s_c8": throughput(url, 8, seconds),
         "batch_configs_per_s": rates,
@@ -293,6 +375,10 @@ def measure_services(quick: bool, rounds: int) -> tuple[dict[str, float | None],
         out[workers] = {
             "rounds": rounds,
             "latency_c1": latency_summary([t for r in results for t in r["latency"]]),  # type: ignore[attr-defined]
+            "stream_vs_post": stream_ratio(
+                [t for r in results for t in r["latency"]],  # type: ignore[attr-defined]
+                [t for r in results for t in r["stream_latency"]],  # type: ignore[attr-defined]
+            ),
             "requests_per_s_c1": max(r["requests_per_s_c1"] for r in results),  # type: ignore[type-var]
             "requests_per_s_c8": max(r["requests_per_s_c8"] for r in results),  # type: ignore[type-var]
             "batch_configs_per_s": batches,
@@ -305,7 +391,14 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--rounds", type=int, default=3, help="alternating rounds per worker count (default 3)")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
+    parser.add_argument(
+        "--stream-only", action="store_true", help="only the stream row: /jacobian over the stream against a single POST"
+    )
+    parser.add_argument("--port", type=int, default=None, help="with --stream-only: the server's port (default: a free one)")
     args = parser.parse_args()
+    if args.stream_only:
+        stream_only(args.rounds, 1.0 if args.quick else 3.0, args.port)
+        return
 
     result: dict[str, object] = {
         "concurrency_client": "wrk" if shutil.which("wrk") else "python processes (install wrk for a lighter client)",
@@ -343,6 +436,7 @@ def main() -> None:
         print(f"  {'configs/s':<30}" + "".join(f"{b:>12}" for b in BATCHES))
         for ep, row in s["batch_configs_per_s"].items():  # type: ignore[attr-defined]
             print(f"  {ep:<30}" + "".join(f"{row[str(b)]:>12.0f}" for b in BATCHES))
+        print_stream_row(s["stream_vs_post"])  # type: ignore[arg-type]
     print("\nratios:")
     for key, value in ratios.items():
         print(f"  {key:<56} {'n/a' if value is None else f'{value:.3f}'}")
@@ -351,6 +445,27 @@ def main() -> None:
     path = args.out / f"bench-{datetime.now(UTC):%Y%m%dT%H%M%SZ}.json"
     path.write_text(json.dumps(result, indent=2) + "\n")
     print(f"written {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
+
+
+def print_stream_row(row: dict[str, float]) -> None:
+    verdict = "meets" if row["ratio"] <= STREAM_TARGET else "misses"
+    print(
+        f"  stream /jacobian p50 {row['stream_p50_ms']:.3f} ms vs single POST p50 {row['post_p50_ms']:.3f} ms: "
+        f"{row['ratio']:.2f}× ({verdict} the target ≤ {STREAM_TARGET}×)"
+    )
+
+
+def stream_only(rounds: int, seconds: float, port: int | None) -> None:
+    """The stream row alone, against one server of 1 worker: POST and stream samples in alternating rounds."""
+    post: list[float] = []
+    stream: list[float] = []
+    with tempfile.TemporaryDirectory() as data, live_server(Path(data), port=port) as server:
+        for _ in range(rounds):
+            post += latency_samples(server.url, seconds)
+            stream += stream_latency_samples(server.url, seconds)
+    row = stream_ratio(post, stream)
+    print(f"machine: {os.cpu_count()} cpus, load average {os.getloadavg()}; {len(post)} POSTs, {len(stream)} stream messages")
+    print_stream_row(row)
 
 
 if __name__ == "__main__":

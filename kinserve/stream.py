@@ -83,14 +83,14 @@ class _Connection:
         token = http.headers.get("authorization")
         timeout = http.timeout.read
         try:
-            self.socket = connect(
+            self.socket = connect(  # entered here, left by close(): the stream outlives this call
                 url,
                 additional_headers={"authorization": token} if token else None,
                 max_size=None,  # answers are bounded by the service (KINSERVE_MAX_ANSWER_BYTES)
                 compression=None,
                 open_timeout=timeout,
                 close_timeout=timeout,
-            )
+            ).__enter__()
         except InvalidStatus as exc:
             response = exc.response
             try:
