@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import gc
 import logging
-import re
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -24,15 +23,16 @@ from . import __version__, metrics
 from .api.budget import AnswerBudget
 from .api.deps import RegistryDep, require_compute
 from .api.docs import CONTACT, LICENSE, TAGS, add_docs, operation_id, polish
-from .api.echo import echo
 from .api.headers import SecurityHeaders
-from .api.limits import BodySizeLimit
+from .api.limits import BodyBudget, BodySizeLimit
 from .api.methods import AllowAllMethods, HeadAsGet
 from .api.observe import Observe
 from .api.parallel import IKProcesses
 from .api.parsing import ParseProcesses
-from .api.routes import collisions, compute, dynamics, ik, robots, transforms, visual
-from .api.schemas import COMPUTE_REQUESTS, ChoiceError, Health
+from .api.routes import collisions, compute, dynamics, ik, robots, stream, transforms, visual
+from .api.routes.stream import Streams
+from .api.schemas import COMPUTE_REQUESTS, Health
+from .api.validation import validation_detail
 from .config import Settings, get_settings
 from .errors import Busy, KinserveError, StorageError, StoreUnavailable
 from .registry.registry import Registry, record_bytes
@@ -58,26 +58,21 @@ batch `qs`.
 Big batches: `Accept: application/x-npy` answers the main array as a NumPy .npy
 file, and `Content-Type: application/x-npy` sends the configurations as one
 ((dof,) for `q`, (B, dof) for `qs`) with the other fields in the query string.
+
+Control loops: `GET /robots/{robot_id}/stream` is a WebSocket (OpenAPI does not
+describe WebSockets, so it is not listed below). Each message is a JSON object
+`{"op": "fk" | "jacobian" | "velocity" | "inverse-velocity" | "torques" |
+"conditioning" | "ik" | "inverse-dynamics" | "mass-matrix" | "dynamics-terms" |
+"forward-dynamics", …that POST route's body}`, e.g.
+`{"op": "jacobian", "q": [0, -1.57, 1.57, 0, 0, 0]}`; each answer is that route's
+JSON answer, in order, or `{"status": 4xx, "detail": …}` (the stream stays open).
+The same token, limits and costs as the POST routes; at most 8 messages wait
+unanswered (the stream stops reading beyond), a stream idle for
+`KINSERVE_STREAM_IDLE_SECONDS` (60) closes with code 4408, and a worker holds at most
+`KINSERVE_MAX_STREAMS` (64) streams. A refused stream gets an HTTP answer instead
+of the handshake: 401 (token), 404 (unknown robot), 503 (too many streams). Python:
+`with Client(url).robot("ur5").stream() as s: J = s.jacob0(q)`.
 """
-
-
-MAX_ERRORS = 50  # validation problems listed in one 422
-MAX_LOC_CHARS = 100  # characters of one location part (a key a client made up) in a 422
-
-
-def _short(part: object) -> object:
-    return part if not isinstance(part, str) or len(part) <= MAX_LOC_CHARS else part[:MAX_LOC_CHARS] + "…"
-
-
-# pydantic names the branch of a union in an error's location ('list[float]', "literal['all']"); the documented
-# location is the request's own path (['body', 'q', 3], 'q.3'), so branches move to the message
-UNION_BRANCH = re.compile(r"[a-z][a-z_-]*\[.*\]")
-
-
-def request_location(loc: tuple[Any, ...]) -> tuple[list[Any], list[str]]:
-    """(the location in the request, the union branches it went through) of a validation error."""
-    path = [p for p in loc if not (isinstance(p, str) and UNION_BRANCH.fullmatch(p))]
-    return path, [p for p in loc if isinstance(p, str) and UNION_BRANCH.fullmatch(p)]
 
 
 def tune_gc() -> None:
@@ -157,6 +152,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.registry = registry
     app.state.settings = settings
     app.state.answer_budget = AnswerBudget(settings.max_pending_answer_bytes)  # one per worker process
+    app.state.body_budget = BodyBudget(settings.max_pending_body_bytes)  # big bodies and stream messages held
+    app.state.streams = Streams.of(settings)  # the open streams of this worker, and their messages in flight
     app.state.ik_processes = IKProcesses.shared(settings.ik_processes, 2 * settings.max_compute_seconds + 5)  # started on first use
     app.state.parse_processes = ParseProcesses.shared(settings.body_parsers)  # started by the lifespan, or the first big body
     metrics.watch_cache(registry.cache_info)
@@ -171,25 +168,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
-        errors = []
-        found = exc.errors()
-        for err in found[:MAX_ERRORS]:
-            path, branches = request_location(tuple(err.get("loc", ())))
-            where = [_short(p) for p in path]  # a made-up key is a location too: bounded
-            msg = str(err.get("msg", ""))[:2000]
-            msg = msg if not branches else f"as {branches[-1]}: {msg}"
-            cause = (err.get("ctx") or {}).get("error")
-            if isinstance(cause, ChoiceError):  # a check across fields: located at the field it names
-                where = [*where, cause.field]
-            field = ".".join(str(p) for p in where if p != "body")
-            item = {"loc": where, "field": field, "msg": msg, "type": err.get("type", "")}
-            if "input" in err:
-                item["input"] = echo(err["input"])  # bounded work however big the offending value is
-            errors.append(item)
-        if len(found) > MAX_ERRORS:
-            more = f"and {len(found) - MAX_ERRORS} more problems (the first {MAX_ERRORS} are listed)"
-            errors.append({"loc": ["body"], "field": "", "msg": more, "type": "too_many_errors"})
-        return JSONResponse({"detail": errors}, status_code=422)
+        return JSONResponse({"detail": validation_detail(exc)}, status_code=422)
 
     @app.get("/health", response_model=Health, tags=["service"], summary="Liveness and versions")
     async def health(registry: RegistryDep) -> dict[str, object]:
@@ -223,6 +202,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(dynamics.router)
     app.include_router(ik.router)
     app.include_router(collisions.router)
+    app.include_router(stream.router)
     app.include_router(transforms.router)
     app.openapi = lambda: openapi_document(app)  # type: ignore[method-assign]
     if settings.cors_origins:
@@ -235,6 +215,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         max_bytes=settings.max_body_bytes,
         inline_bytes=settings.inline_body_bytes,
         max_pending_bytes=settings.max_pending_body_bytes,
+        budget=app.state.body_budget,
     )
     app.add_middleware(Observe)  # the outermost: it times and counts every answer, 413s from the body limit included
     return app

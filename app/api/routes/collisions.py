@@ -18,23 +18,19 @@ from ...kinematics.collision import CollisionModel, Outcome, check, collision_mo
 from ...kinematics.robot import Robot
 from .. import cost
 from ..bodies import Call, compute_call
-from ..offload import offload
 from ..responses import Answer
 from ..scene import scene_of
 from ..schemas import CollisionsAnswer, CollisionsRequest
+from .compute import Work, run
 from .compute import route as compute_route
-from .compute import run
 
 router = APIRouter(prefix="/robots/{robot_id}", tags=["collisions"])  # access control: in compute_call
 route = partial(compute_route, on=router)
-BUILD_US = 1e6  # a collision model not built yet is built in the compute pool (reading meshes takes up to a second)
 
 
-async def model_of(request: Request, robot: Robot) -> CollisionModel:
-    """The robot's collision model (built in the pool on first use); 422 or 413 saying why it has none."""
-    built = robot.collision_cache
-    if built is None:
-        built = await offload(request, partial(collision_model, robot), BUILD_US)
+def model_of(robot: Robot) -> CollisionModel:
+    """The robot's collision model (the registry builds it with the robot); 422 or 413 saying why it has none."""
+    built = robot.collision_cache or collision_model(robot)
     if isinstance(built, KinserveError):
         raise built
     return built
@@ -83,28 +79,26 @@ async def collisions(request: Request, call: Annotated[Call[CollisionsRequest], 
     pairs are the SRDF's (`removeCollisionPairs`) or the adjacent-and-sampled rule; obstacles with coal's
     `collide` and `distance`. MoveIt: `/check_state_validity` with a planning scene diff.
     """
+    return await run(request, call, *collisions_work(call))
+
+
+def collisions_work(call: Call[CollisionsRequest]) -> Work:
+    """What `collisions` computes and costs, from its checked body (the POST route and the stream)."""
     robot, body = call.robot, call.body
-    cm = await model_of(request, robot)
+    cm = model_of(robot)
     scene = scene_of(robot, cm, body, call.settings.max_obstacles, body.self_, body.distance)
     if not scene.self_check and not scene.obstacles:
         raise InvalidInput("self is false and there are no obstacles: nothing to check")
-    if call.npy and body.distance and not _checks_any(cm, scene):
+    if call.npy and body.distance and not scene.obstacles and all(frozenset(p) in scene.ignore for p in cm.pair_links):
         raise InvalidInput("every pair is in ignore_pairs: there is no distance to answer")
     estimate = cost.collisions(call.size, robot.dof, cm, scene, not call.npy, robot.work_joints)
+    npy = "min_distance" if body.distance else "in_collision"
 
     def compute() -> Answer:
         outcomes = check(robot, cm, robot.configurations(call.Q), scene)
-        if call.npy:
+        if call.npy:  # in_collision as 0/1, or min_distance
             values = [o.closest.distance if o.closest is not None else np.nan for o in outcomes] if body.distance else [o.in_collision for o in outcomes]
-            return Answer({"in_collision" if not body.distance else "min_distance": np.asarray(values, dtype=float)},
-                          npy="in_collision" if not body.distance else "min_distance")
-        return Answer(answer_fields(outcomes, body.distance))
+            return Answer({npy: np.asarray(values, dtype=float)}, npy=npy)
+        return Answer(answer_fields(outcomes, body.distance), npy=npy)
 
-    return await run(request, call, estimate, compute)
-
-
-def _checks_any(cm: CollisionModel, scene: Any) -> bool:
-    """Whether the scene leaves any pair to check."""
-    if scene.obstacles:
-        return True
-    return scene.self_check and any(frozenset(p) not in scene.ignore for p in cm.pair_links)
+    return Work(estimate, compute)
