@@ -311,6 +311,8 @@ BY_FIELD: dict[str, Any] = {  # where one name means another thing (an answer's 
     "CollisionsAnswer.closest": {"a": "forearm_link", "b": "table", "points": [[0.31, 0.12, 0.05], [0.31, 0.12, 0.0]], "normal": [0.0, 0.0, -1.0]},
     "DHLink.radius": 0.05,
     "CollisionsRequest.self": True,
+    "IKAnswer.collision_free": True,
+    "IKRequest.avoid_collisions": False,
     "CollisionsRequest.distance": True,
     "ObstacleIn.shape": "box",
     "ObstacleIn.size": [1.0, 1.0, 0.02],

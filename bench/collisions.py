@@ -1,0 +1,193 @@
+"""Collision benchmark: the service's /collisions over HTTP against Pinocchio's computeCollisions in a Python loop,
+mesh distances against convex hulls, and collision-aware IK against plain IK.
+
+    python bench/collisions.py            # ~1 minute; a table and bench/results/collisions-<date>.json
+    python bench/collisions.py --quick
+
+Rows (all measured in this one run, on this machine):
+
+* ``/collisions`` on panda (its SRDF's 44 pairs, meshes), a batch of 1000 configurations drawn within the limits,
+  `.npy` both ways and JSON both ways, against ``pin.computeCollisions(model, data, geom, geom_data, q)`` over the
+  same configurations in a Python loop in this process: configurations per second and the ratio (target ≥ 0.8×).
+* Distances on panda: the service's mesh distances (``distance: true``) per configuration, against coal's
+  distances between the meshes' convex hulls, and how far apart they are (a hull contains its mesh, so its
+  distance is never larger).
+* Collision-aware IK on ur5 and panda over a table top (a box under the base's plane): targets from random
+  collision-free configurations (so a collision-free solution exists), success % (a success that is also
+  collision-free, checked by /collisions) and ms per target, with and without ``avoid_collisions``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import sys
+import tempfile
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+import coal
+import numpy as np
+import orjson
+import pinocchio as pin
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from app.kinematics import ik  # noqa: E402
+from app.kinematics.collision import collision_model, transform  # noqa: E402
+from app.registry.registry import Registry  # noqa: E402
+from bench import Client  # noqa: E402  (bench/bench.py, next to this script)
+from tests.live import live_server  # noqa: E402
+
+TABLE = [{"shape": "box", "size": [2.0, 2.0, 0.05], "pose": {"translation": [0.0, 0.0, -0.03]}, "name": "table"}]
+
+
+def npy_bytes(array: np.ndarray) -> bytes:
+    buffer = io.BytesIO()
+    np.save(buffer, np.ascontiguousarray(array, dtype=np.float64))
+    return buffer.getvalue()
+
+
+def best_of(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def collision_rates(client: Client, registry: Registry, batch: int, repeat: int) -> dict[str, float]:
+    robot = registry.builtin("panda")
+    cm = collision_model(robot)
+    assert not isinstance(cm, Exception)
+    Q = ik.Limits.of(robot).random(np.random.default_rng(0), np.zeros((batch, robot.dof)))
+    qs = robot.configurations(Q)
+    data, gdata = robot.model.createData(), pin.GeometryData(cm.geometry)
+
+    def raw() -> None:
+        for q in qs:
+            pin.computeCollisions(robot.model, data, cm.geometry, gdata, q, False)
+
+    npy_body, json_body = npy_bytes(Q), orjson.dumps({"qs": Q.tolist()})
+    served = client.post("/robots/panda/collisions", npy_body, "application/x-npy", npy=True)
+    raw()
+    expected = [any(gdata.collisionResults[k].isCollision() for k in range(len(cm.pair_links)))]  # the last q
+    assert bool(np.asarray(served)[-1]) == expected[0], "the service and the raw loop disagree"
+    t_raw = best_of(raw, repeat)
+    t_npy = best_of(lambda: client.post("/robots/panda/collisions", npy_body, "application/x-npy", npy=True), repeat)
+    t_json = best_of(lambda: client.post("/robots/panda/collisions", json_body), repeat)
+    return {
+        "batch": batch,
+        "raw_per_s": batch / t_raw,
+        "npy_per_s": batch / t_npy,
+        "json_per_s": batch / t_json,
+        "npy_ratio": t_raw / t_npy,
+        "json_ratio": t_raw / t_json,
+        "colliding_pct": 100.0 * float(np.mean(np.asarray(served))),
+    }
+
+
+def hull_distances(client: Client, registry: Registry, count: int) -> dict[str, float]:
+    """Mesh distances from the service against coal's distances between the meshes' convex hulls."""
+    robot = registry.builtin("panda")
+    cm = collision_model(robot)
+    assert not isinstance(cm, Exception)
+    rng = np.random.default_rng(1)
+    Q = ik.Limits.of(robot).random(rng, np.zeros((count, robot.dof)))
+    t0 = time.perf_counter()
+    answer = client.post("/robots/panda/collisions", orjson.dumps({"qs": Q.tolist(), "distance": True}))
+    t_mesh = (time.perf_counter() - t0) / count
+    assert isinstance(answer, dict)
+    hulls = []
+    for obj in cm.geometry.geometryObjects:
+        shape = obj.geometry
+        if isinstance(shape, coal.BVHModelBase):
+            shape.buildConvexRepresentation(False)
+            shape = shape.convex
+        hulls.append(shape)
+    data, gdata = robot.model.createData(), pin.GeometryData(cm.geometry)
+    gaps, t_hull = [], 0.0
+    for b, q in enumerate(robot.configurations(Q)):
+        pin.updateGeometryPlacements(robot.model, data, cm.geometry, gdata, q)
+        placed = [transform(X) for X in gdata.oMg]
+        t1 = time.perf_counter()
+        best = np.inf
+        for pair in cm.geometry.collisionPairs:
+            res = coal.DistanceResult()
+            best = min(best, coal.distance(hulls[pair.first], placed[pair.first], hulls[pair.second], placed[pair.second], coal.DistanceRequest(), res))
+        t_hull += time.perf_counter() - t1
+        mesh = answer["min_distance"][b]
+        if mesh > 0:
+            gaps.append(mesh - max(best, 0.0))
+    return {
+        "configurations": count,
+        "mesh_ms": 1e3 * t_mesh,
+        "hull_ms": 1e3 * t_hull / count,
+        "mesh_minus_hull_mean_mm": 1e3 * float(np.mean(gaps)),
+        "mesh_minus_hull_min_mm": 1e3 * float(np.min(gaps)),
+    }
+
+
+def free_targets(client: Client, registry: Registry, name: str, count: int) -> list[dict[str, object]]:
+    """Tip poses of random configurations that are collision-free over the table."""
+    robot = registry.builtin(name)
+    rng = np.random.default_rng(2)
+    Q = ik.Limits.of(robot).random(rng, np.zeros((4 * count, robot.dof)))
+    answer = client.post(f"/robots/{name}/collisions", orjson.dumps({"qs": Q.tolist(), "obstacles": TABLE}))
+    assert isinstance(answer, dict)
+    free = Q[~np.array(answer["in_collision"])][:count]
+    poses = client.post(f"/robots/{name}/fk", orjson.dumps({"qs": free.tolist()}))
+    assert isinstance(poses, dict)
+    return [{"matrix": next(iter(p.values()))["matrix"]} for p in poses["poses"]]
+
+
+def ik_rows(client: Client, registry: Registry, count: int) -> dict[str, dict[str, float]]:
+    rows: dict[str, dict[str, float]] = {}
+    for name in ("ur5", "panda"):
+        targets = free_targets(client, registry, name, count)
+        for label, extra in (("plain", {}), ("avoid_collisions", {"avoid_collisions": True, "obstacles": TABLE})):
+            t0 = time.perf_counter()
+            answer = client.post(f"/robots/{name}/ik", orjson.dumps({"targets": targets, **extra}))
+            dt = time.perf_counter() - t0
+            assert isinstance(answer, dict)
+            flags = client.post(f"/robots/{name}/collisions", orjson.dumps({"qs": answer["q"], "obstacles": TABLE}))
+            assert isinstance(flags, dict)
+            ok = np.array(answer["success"]) & ~np.array(flags["in_collision"])
+            rows[f"{name} {label}"] = {"targets": len(targets), "success_pct": 100.0 * float(ok.mean()), "ms_per_target": 1e3 * dt / len(targets)}
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
+    args = parser.parse_args()
+    batch, repeat, count = (200, 2, 20) if args.quick else (1000, 5, 100)
+    registry = Registry(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-")))
+    with live_server(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-data-"))) as server:
+        client = Client(server.url)
+        rates = collision_rates(client, registry, batch, repeat)
+        hulls = hull_distances(client, registry, max(count // 5, 5))
+        iks = ik_rows(client, registry, count)
+    print(f"/collisions, panda (44 SRDF pairs, meshes), batch {rates['batch']}: {rates['colliding_pct']:.0f} % of the configurations collide")
+    print(f"  raw pin.computeCollisions loop in process  {rates['raw_per_s']:10.0f} /s")
+    print(f"  HTTP .npy both ways                        {rates['npy_per_s']:10.0f} /s   {rates['npy_ratio']:.2f}× raw  (target ≥ 0.8×)")
+    print(f"  HTTP JSON both ways                        {rates['json_per_s']:10.0f} /s   {rates['json_ratio']:.2f}× raw")
+    print(f"distances, panda, {hulls['configurations']} configurations: meshes {hulls['mesh_ms']:.1f} ms a configuration (HTTP), convex hulls "
+          f"{hulls['hull_ms']:.2f} ms (in process); mesh − hull distance {hulls['mesh_minus_hull_mean_mm']:.1f} mm on average, "
+          f"{hulls['mesh_minus_hull_min_mm']:.2f} mm at least")
+    print("IK over a table top (targets from collision-free configurations; success = on target and collision-free):")
+    for label, row in iks.items():
+        print(f"  {label:24s} {row['success_pct']:6.1f} %   {row['ms_per_target']:7.2f} ms a target   ({row['targets']:.0f} targets)")
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / f"collisions-{datetime.now(UTC):%Y%m%d-%H%M%S}.json"
+    path.write_text(json.dumps({"collisions": rates, "distances": hulls, "ik": iks}, indent=2))
+    print(f"written {path.relative_to(ROOT)}")
+
+
+if __name__ == "__main__":
+    main()
