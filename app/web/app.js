@@ -69,6 +69,7 @@ async function selectRobot(id) {
   state.ik.last = null;
   $("ik-status").textContent = "";
   $("meshes").disabled = !hasMeshes(robot); // only the curated built-in URDF arms have meshes to draw
+  $("avoid-collisions").disabled = !hasCollisions(robot);
   buildSliders();
   buildNamedPoses();
   buildRows();
@@ -211,16 +212,18 @@ async function update() {
   const q = state.q.slice(), rows = state.rows.slice(), trans = translationRows();
   const reference = $("reference").value;
   try {
-    const [fk, jac, cond, ell, tq] = await Promise.all([
+    const [fk, jac, cond, ell, tq, hits] = await Promise.all([
       api(`/robots/${id}/fk`, { q, frames: "all" }),
       api(`/robots/${id}/jacobian`, { q, reference }),
       rows.length ? api(`/robots/${id}/conditioning`, { q, rows, gradient: false }) : null,
       trans.length ? api(`/robots/${id}/conditioning`, { q, rows: trans, gradient: false }) : null,
       api(`/robots/${id}/torques`, { q, wrench: wrenchValues(), gravity: $("gravity").checked && state.robot.has_inertia }),
+      hasCollisions(state.robot) ? api(`/robots/${id}/collisions`, { q, distance: true }) : null,
     ]);
     if (seq !== state.seq) return; // a newer configuration is on its way
     state.poses = Object.fromEntries(Object.entries(fk.poses).map(([k, p]) => [k, p.matrix]));
     view.setPoses(state.poses, state.robot.tip_frame);
+    showCollisions(hits);
     showEllipsoid(trans, ell);
     showPose(jac.pose);
     showJacobian(jac, q);
@@ -231,6 +234,24 @@ async function update() {
   } catch (err) {
     if (seq === state.seq) showError($("conditioning"), err);
   }
+}
+
+const hasCollisions = (robot) => Boolean(robot.collision && robot.collision.pairs);
+
+// The links in collision drawn red, and the closest pair with its distance.
+function showCollisions(hits) {
+  const status = $("collision-status");
+  if (!hits) {
+    view.setColliding(new Set());
+    status.textContent = state.robot.collision && state.robot.collision.geometries ? "collisions: no self-collision pairs to check" : "";
+    return;
+  }
+  view.setColliding(new Set(hits.pairs.flatMap((p) => [p.a, p.b])));
+  const closest = hits.closest ? `closest ${hits.closest.a} – ${hits.closest.b} at ${(hits.min_distance * 1000).toFixed(1)} mm` : "";
+  status.textContent = hits.in_collision
+    ? `in collision: ${hits.pairs.map((p) => `${p.a} – ${p.b}`).join(", ")}`
+    : `collision-free (${state.robot.collision.pairs} pairs checked)${closest ? `; ${closest}` : ""}`;
+  status.dataset.inCollision = String(hits.in_collision);
 }
 
 // A table row: a heading cell, then one cell per number.
@@ -332,8 +353,9 @@ async function pumpIk() {
   ik.pending = null;
   ik.busy = true;
   try {
+    const avoid = $("avoid-collisions").checked && hasCollisions(robot);
     const res = await api(`/robots/${encodeURIComponent(robot.id)}/ik`, {
-      target, seed: state.q, axes: ikAxes(), restarts: 0, max_iterations: 60,
+      target, seed: state.q, axes: ikAxes(), restarts: avoid ? 3 : 0, max_iterations: 60, ...(avoid ? { avoid_collisions: true } : {}),
     });
     if (robot !== state.robot) return;
     ik.last = { target, success: res.success, reason: res.reason, q: res.q };
@@ -414,6 +436,7 @@ function debugHook() {
     ikIdle: () => !state.ik.busy && !state.ik.pending,
     ghost: () => view.ghost.visible,
     dragging: () => view.dragging,
+    colliding: () => [...(view.colliding || [])].sort(),
   };
   Object.defineProperty(window, "kinserveDebug", { value: Object.freeze(hook), writable: false, configurable: false });
 }

@@ -50,6 +50,7 @@ export class View {
     this.target = new THREE.Object3D(); // what the gizmo moves
     this.scene.add(this.target);
     this.ghost = new THREE.Group(); // an unreachable target
+    this.collidingMaterial = new THREE.MeshStandardMaterial({ color: 0xd0342c, roughness: 0.5, emissive: 0x5a0c08 });
     const ghostMaterial = new THREE.MeshBasicMaterial({ color: 0xd0342c, transparent: true, opacity: 0.45, depthWrite: false });
     this.ghostBall = new THREE.Mesh(new THREE.SphereGeometry(1, 20, 12), ghostMaterial);
     this.ghostAxes = new THREE.AxesHelper(1);
@@ -176,6 +177,25 @@ export class View {
       this.robot.add(mesh);
       this.capsules.push([parent, child, mesh]);
     }
+  }
+
+  // Draw the links of `names` (a Set of link names, from /collisions) red, every other link as it was.
+  setColliding(names) {
+    this.colliding = names;
+    for (const [name, g] of this.links) {
+      const hit = names.has(name);
+      g.traverse((o) => {
+        if (!o.isMesh || o.userData.ghost) return;
+        if (hit && !o.userData.material) { o.userData.material = o.material; o.material = this.collidingMaterial; }
+        if (!hit && o.userData.material) { o.material = o.userData.material; delete o.userData.material; }
+      });
+    }
+    for (const [, child, mesh] of this.capsules) {
+      const hit = names.has(child);
+      if (hit && !mesh.userData.material) { mesh.userData.material = mesh.material; mesh.material = this.collidingMaterial; }
+      if (!hit && mesh.userData.material) { mesh.material = mesh.userData.material; delete mesh.userData.material; }
+    }
+    this.render();
   }
 
   // Place every link group and capsule at the frames' world poses (name → row-major 4×4, from /fk).

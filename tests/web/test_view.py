@@ -270,3 +270,18 @@ def test_a_built_in_whose_meshes_are_not_shipped_draws_its_link_frames(opened: A
     assert_tip_axes_at_fk(p, summary["tip_frame"])
     p.no_horizontal_scroll()
     p.shoot(f"no-meshes-{robot}")
+
+
+def test_links_in_collision_are_drawn_red_and_the_closest_pair_is_shown(opened: Any) -> None:
+    p = opened("panda")
+    p.wait_meshes()
+    folded = [0.0, 0.3, 0.0, -3.0, 0.0, 0.5, 0.0, 0.0]  # the forearm folded back onto the shoulder
+    set_q(p.page, folded)
+    p.page.wait_for_function("() => document.querySelector('#collision-status').dataset.inCollision === 'true'")
+    hits = httpx.post(f"{p.server.url}/robots/panda/collisions", json={"q": folded}).json()
+    assert hits["in_collision"] and p.hook("colliding()") == sorted({n for pair in hits["pairs"] for n in (pair["a"], pair["b"])})
+    assert "panda_link1 – panda_link6" in p.page.inner_text("#collision-status")
+    set_q(p.page, [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.02])
+    p.page.wait_for_function("() => document.querySelector('#collision-status').dataset.inCollision === 'false'")
+    assert p.hook("colliding()") == [] and "closest" in p.page.inner_text("#collision-status")
+    assert p.errors == []
