@@ -24,12 +24,12 @@ from .conftest import BUILTINS, ERD_EXTRA, builtin, random_q, reference_chain
 
 N_CONFIGS = 20  # ≥ queries.PARALLEL_MIN_BATCH: the batched RNEA path runs too
 N_REFERENCE_EXTRA = 4  # of them compared with the reference on ERD_EXTRA robots
-# Robots whose mass matrix is singular: a movable joint carries no mass (romeo_laas_small's l_/r_gripper_joint),
-# so q̈ is undefined and forward dynamics answers a 422 naming those joints instead.
-SINGULAR_M = {"romeo_laas_small": ("l_gripper_joint", "r_gripper_joint"), "romeo": ("LHand", "RHand", "LThumb1", "RThumb3")}
+# Robots whose mass matrix is singular: a movable joint carries no mass (romeo's hands), so q̈ is undefined and
+# forward dynamics answers a 422 naming those joints instead.
+SINGULAR_M = {"romeo": ("LHand", "RHand", "LThumb1", "RThumb3")}
 TOL = 1e-9
 G = np.array([0.0, 0.0, -9.81])
-DYNAMIC = [n for n in BUILTINS if builtin(n).has_inertia]
+DYNAMIC = [n for n in BUILTINS if builtin(n).has_inertia and not builtin(n).indefinite_inertias]
 PAYLOAD_COM = np.array([0.02, -0.01, 0.05])
 PAYLOAD_I = np.array([[0.01, 0.001, 0.0], [0.001, 0.02, 0.002], [0.0, 0.002, 0.015]])
 
@@ -48,6 +48,20 @@ def motions(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def test_every_builtin_arm_has_inertia() -> None:
     assert {"puma560", "stanford", "ur5", "panda", "kinova"} <= set(DYNAMIC)
+
+
+def test_a_builtin_with_an_indefinite_inertia_refuses_dynamics_naming_the_link() -> None:
+    """romeo_laas_small's left hip pitch body has a principal moment of −0.0027 kg·m² (its URDF's numbers):
+    an indefinite mass matrix, so the dynamics routes answer 422 naming it; its kinematics still answer."""
+    from app.errors import InvalidInput
+
+    robot = builtin("romeo_laas_small")
+    assert len(robot.indefinite_inertias) == 2 and "LHipPitch_link" in robot.indefinite_inertias[0]
+    Q = np.zeros((1, robot.dof))
+    with pytest.raises(InvalidInput) as refused:
+        queries.inverse_dynamics(robot, Q, Q, Q)
+    assert "LHipPitch_link" in refused.value.message and "not positive semi-definite" in refused.value.message
+    assert queries.frame_poses(robot, Q, [robot.frame_id(robot.tip_frame)]).shape == (1, 1, 4, 4)
 
 
 @pytest.mark.parametrize("name", DYNAMIC)

@@ -203,7 +203,13 @@ class PayloadIn:
 
 
 def require_inertia(robot: Robot) -> None:
-    """422 unless the robot carries inertial data, naming the links without it."""
+    """422 unless the robot carries inertial data, naming the links without it, and every inertia is physical."""
+    if robot.indefinite_inertias:
+        raise InvalidInput(
+            f"robot {robot.name!r} has inertias that are not positive semi-definite, so its mass matrix would be indefinite "
+            f"and its dynamics meaningless: {'; '.join(robot.indefinite_inertias[:5])}; fix the <inertial> of "
+            f"{'that link' if len(robot.indefinite_inertias) == 1 else 'those links'} (kinematics is unaffected)"
+        )
     if robot.has_inertia:
         return
     links = ", ".join(robot.massless_links) or "every link"

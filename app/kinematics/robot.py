@@ -205,6 +205,7 @@ class Robot:
         groups: Mapping[str, list[str]] | None = None,
         named_poses: Mapping[str, dict[str, float]] | None = None,
         collision_source: CollisionSource | None = None,
+        indefinite_inertias: tuple[str, ...] = (),
     ) -> None:
         """``mimic_limits``: the limits of the mimic joints that have any (from the URDF; the model has none);
         ``mimic_joints``: every mimic joint; ``continuous``: the continuous joints the model holds by angle, as
@@ -213,7 +214,8 @@ class Robot:
         about how the source was read; ``locked_joints``: the joints the model has fixed, at their values (rad or m);
         ``groups`` and ``named_poses``: the SRDF's groups (their joints) and group states (joint → rad or m);
         ``collision_source``: what its collision model is built from (:class:`app.kinematics.collision.CollisionSource`),
-        built on first use into ``collision_cache``."""
+        built on first use into ``collision_cache``; ``indefinite_inertias``: why its dynamics are refused, a sentence
+        per link whose inertia is not positive semi-definite beyond rounding."""
         self.model = model
         self.name = name
         self.source = source
@@ -223,6 +225,7 @@ class Robot:
         self.groups = dict(groups or {})
         self.named_poses = dict(named_poses or {})
         self.collision_source = collision_source
+        self.indefinite_inertias = tuple(indefinite_inertias)
         self.collision_cache: CollisionModel | KinserveError | None = None
         self.dof = model.nv
         self.work_joints = model.nvExtended  # what Pinocchio's algorithms run over: the DoF and every mimic joint
@@ -265,6 +268,7 @@ class Robot:
             "groups": self.groups,
             "named_poses": self.named_poses,
             "collision_source": self.collision_source,
+            "indefinite_inertias": self.indefinite_inertias,
         }
 
     @contextmanager

@@ -36,6 +36,7 @@ from ..kinematics.ik import Limits
 from ..kinematics.robot import MimicJoint, MimicLimits, Robot, finite_limit
 from . import locking
 from .collision_shapes import MeshResolver, urdf_source
+from .sources import SYMMETRY_TOL, nearest_inertia
 from .srdf import Srdf, read_srdf
 from .xmlread import read_xml
 
@@ -499,6 +500,40 @@ def _restore_names(model: pin.Model, renamed: dict[str, str]) -> None:
             frame.name = renamed[frame.name]
 
 
+INERTIA_FLOOR = 1e-12  # kg·m²: a negative eigenvalue this small is rounding whatever the inertia's scale (a 1 mg point at 1 mm)
+
+
+def physical_inertias(model: pin.Model) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """Check each body's rotational inertia about its centre of mass (the links a joint moves, merged as Pinocchio
+    builds them): a negative eigenvalue within rounding (SYMMETRY_TOL × its scale, or INERTIA_FLOOR) is set to
+    zero in ``model``, said in a warning; moments that break the triangle inequality (no rigid body has them)
+    are kept, said in a warning; a negative eigenvalue beyond rounding makes the body indefinite. Answers
+    (warnings, indefinite), a sentence per body each."""
+    warnings: list[str] = []
+    indefinite: list[str] = []
+    for j in range(1, model.njoints):
+        body = model.inertias[j]
+        if body.mass <= 0:
+            continue
+        inertia = np.asarray(body.inertia, dtype=float)
+        moments = np.linalg.eigvalsh((inertia + inertia.T) / 2)
+        tolerance = max(SYMMETRY_TOL * float(np.abs(moments).max()), INERTIA_FLOOR)
+        links = [f.name for f in model.frames if f.parentJoint == j and f.type == pin.FrameType.BODY]
+        where = f"link {links[0]!r}" if len(links) == 1 else f"the links {', '.join(map(repr, links))} (one body)"
+        shown = ", ".join(f"{m:.6g}" for m in moments)
+        if moments[0] < -tolerance:
+            indefinite.append(f"{where}: principal moments [{shown}] kg·m²")
+        elif moments[0] < 0:
+            model.inertias[j] = pin.Inertia(body.mass, body.lever, nearest_inertia(inertia))
+            warnings.append(f"{where}: a rounding-sized negative principal moment ({moments[0]:.3g} kg·m²) of its inertia was set to 0")
+        elif moments[0] + moments[1] < moments[2] - tolerance:
+            warnings.append(
+                f"{where}: principal moments [{shown}] kg·m² break the triangle inequality (no rigid body has them); "
+                "the dynamics routes use them as given"
+            )
+    return tuple(warnings), tuple(indefinite)
+
+
 def pinocchio_reason(exc: Exception) -> str:
     """The 'message' and 'hint' of a Pinocchio exception, without C++ file paths and signatures."""
     lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
@@ -586,6 +621,7 @@ def build_urdf_robot(
         model = locking.reduced(model, locked)
         if model.nv == 0:
             raise InvalidRobot("locked_joints locks every movable joint: there is nothing left to move")
+    inertia_warnings, indefinite = physical_inertias(model)
     if tip_frame is None and semantic is not None:
         tip_frame = semantic.tip(group)
     robot = Robot(
@@ -602,7 +638,9 @@ def build_urdf_robot(
             "the joint at 0 (FK and Jacobians take any value); pass joint_limits: false, or give the file lower and upper"
             for joint, which in zero_bounds.items()
             if joint not in locked
-        ),
+        )
+        + inertia_warnings,
+        indefinite_inertias=indefinite,
         locked_joints=locked,
         groups={} if semantic is None else semantic.groups,
         named_poses={} if semantic is None else semantic.named_poses(),
