@@ -104,7 +104,7 @@ def hull_distances(client: Client, registry: Registry, count: int) -> dict[str, 
     assert isinstance(answer, dict)
     hulls = []
     for obj in cm.geometry.geometryObjects:
-        shape = obj.geometry
+        shape = obj.geometry.clone()  # the meshes are shared by every robot that names them: never change them
         if isinstance(shape, coal.BVHModelBase):
             shape.buildConvexRepresentation(False)
             shape = shape.convex

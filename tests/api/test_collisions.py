@@ -334,3 +334,41 @@ def test_unknown_names_and_empty_checks_are_refused(client: TestClient, prims: s
 def test_expensive_mesh_distances_are_refused_at_the_door(client: TestClient) -> None:
     r = client.post("/robots/kinova/collisions", json={"qs": [[0.0] * 6] * 10_000, "distance": True})
     assert r.status_code == 413 and "KINSERVE_MAX_COMPUTE_SECONDS" in r.json()["detail"]
+
+
+def test_panda_mesh_distances_are_never_below_their_convex_hulls(client: TestClient) -> None:
+    """A convex hull contains its mesh, so the hulls' distance (coal's, from qhull) is a lower bound of the meshes'
+    the service answers; on panda's collision meshes the two stay within a few centimetres."""
+    import coal
+    import pinocchio as pin
+
+    from app.kinematics import ik
+    from app.kinematics.collision import collision_model, transform
+    from tests.conftest import builtin
+
+    robot = builtin("panda")
+    cm = collision_model(robot)
+    assert not isinstance(cm, Exception)
+    hulls = []
+    for obj in cm.geometry.geometryObjects:
+        shape = obj.geometry.clone()
+        if isinstance(shape, coal.BVHModelBase):
+            shape.buildConvexRepresentation(False)
+            shape = shape.convex
+        hulls.append(shape)
+    Q = ik.Limits.of(robot).random(np.random.default_rng(3), np.zeros((6, robot.dof)))
+    answer = collisions(client, "panda", qs=Q.tolist(), distance=True)
+    data, gdata = robot.model.createData(), pin.GeometryData(cm.geometry)
+    checked = 0
+    for b, q in enumerate(robot.configurations(Q)):
+        if answer["in_collision"][b]:
+            continue
+        pin.updateGeometryPlacements(robot.model, data, cm.geometry, gdata, q)
+        placed = [transform(X) for X in gdata.oMg]
+        hull = min(
+            coal.distance(hulls[p.first], placed[p.first], hulls[p.second], placed[p.second], coal.DistanceRequest(), coal.DistanceResult())
+            for p in cm.geometry.collisionPairs
+        )
+        assert hull - 1e-6 <= answer["min_distance"][b] <= max(hull, 0.0) + 0.03
+        checked += 1
+    assert checked >= 3
