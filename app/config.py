@@ -43,6 +43,30 @@ class Settings(BaseSettings):
         "answers 503 with Retry-After, before it is read when it declares its Content-Length; one body is always taken",
     )
     max_urdf_bytes: int = Field(2_000_000, ge=1024, description="largest URDF document, bytes")
+    max_package_bytes: int = Field(
+        32 << 20,
+        ge=1024,
+        description="largest robot package archive (POST /robots/package's `file`, compressed), bytes; its request body "
+        "may be this plus 1 MiB, whatever KINSERVE_MAX_BODY_BYTES says",
+    )
+    max_package_unpacked_bytes: int = Field(
+        64 << 20,
+        ge=1024,
+        description="most bytes a package archive's files may add up to once unpacked (declared and actual: reading "
+        "stops at the bound), bytes; also the largest mesh file read back from the store",
+    )
+    max_package_files: int = Field(1000, ge=1, le=100_000, description="most members (files and folders) a package archive may have")
+    mesh_cache_dir: Path | None = Field(
+        None,
+        description="where each process keeps local copies of packages' mesh files, fetched from the store on first "
+        "use (default: <KINSERVE_DATA_DIR>/mesh-cache)",
+    )
+    mesh_cache_bytes: int = Field(
+        1 << 30,
+        ge=1 << 20,
+        description="bytes of mesh files KINSERVE_MESH_CACHE_DIR holds before the least recently used are removed "
+        "(never one used in the last 5 minutes), bytes",
+    )
     max_links: int = Field(1000, ge=1, description="most links a URDF may have")
     max_joints: int = Field(1000, ge=1, description="most joints a URDF may have")
     max_batch: int = Field(10_000, ge=1, description="most configurations in one `qs` batch")

@@ -30,11 +30,14 @@ from .api.observe import Observe
 from .api.parallel import IKProcesses
 from .api.parsing import ParseProcesses
 from .api.routes import collisions, compute, dynamics, ik, robots, stream, transforms, visual
+from .api.routes.robots import PACKAGE_FORM_BYTES
 from .api.routes.stream import Streams
 from .api.schemas import COMPUTE_REQUESTS, Health
 from .api.validation import validation_detail
 from .config import Settings, get_settings
 from .errors import Busy, KinserveError, StorageError, StoreUnavailable
+from .registry.archive import ArchiveLimits
+from .registry.meshcache import MeshCache
 from .registry.registry import Registry, record_bytes
 from .registry.store import open_store
 from .registry.urdf import UrdfLimits
@@ -142,12 +145,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     limits = UrdfLimits(
         settings.max_urdf_bytes, settings.max_links, settings.max_joints, settings.max_dof, settings.max_name_chars, settings.max_collision_pairs
     )
+    archive_limits = ArchiveLimits(settings.max_package_files, settings.max_package_unpacked_bytes)
     registry = Registry(
         settings.data_dir,
         limits,
         settings.max_robots,
         model_cache_bytes=settings.model_cache_bytes,
-        store=open_store(settings, record_bytes(limits)),
+        store=open_store(settings, record_bytes(limits, archive_limits.max_files)),
+        archive_limits=archive_limits,
+        mesh_cache=MeshCache(settings.mesh_cache_dir or settings.data_dir / "mesh-cache", settings.mesh_cache_bytes),
     )
     app.state.registry = registry
     app.state.settings = settings
@@ -216,6 +222,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         inline_bytes=settings.inline_body_bytes,
         max_pending_bytes=settings.max_pending_body_bytes,
         budget=app.state.body_budget,
+        path_max_bytes={"/robots/package": max(settings.max_body_bytes, settings.max_package_bytes + PACKAGE_FORM_BYTES)},
     )
     app.add_middleware(Observe)  # the outermost: it times and counts every answer, 413s from the body limit included
     return app

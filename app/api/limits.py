@@ -56,9 +56,12 @@ class BodySizeLimit:
         inline_bytes: int | None = None,
         max_pending_bytes: int = 0,
         budget: BodyBudget | None = None,
+        path_max_bytes: dict[str, int] | None = None,
     ) -> None:
+        """``path_max_bytes``: a limit of its own for the bodies of these paths (a package upload's archive)."""
         self.app = app
         self.max_bytes = max_bytes
+        self.path_max_bytes = path_max_bytes or {}
         self.inline_bytes = max_bytes if inline_bytes is None else inline_bytes  # default: no body is counted
         self.max_pending_bytes = max_pending_bytes
         self.budget = budget if budget is not None else BodyBudget(max_pending_bytes)
@@ -72,12 +75,13 @@ class BodySizeLimit:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        limit = self.path_max_bytes.get(scope.get("path", ""), self.max_bytes)
         declared = 0
         for name, value in scope.get("headers", []):
             if name == b"content-length" and value.isdigit():
                 declared = int(value)
-                if declared > self.max_bytes:
-                    await self._reject(send)
+                if declared > limit:
+                    await self._reject(send, limit)
                     return
         held = 0  # bytes of this body counted in self.pending
         try:
@@ -94,8 +98,8 @@ class BodySizeLimit:
                     break  # client went away; let the app see the disconnect
                 chunk = message.get("body", b"")
                 seen += len(chunk)
-                if seen > self.max_bytes:
-                    await self._reject(send)
+                if seen > limit:
+                    await self._reject(send, limit)
                     return
                 if seen > held and seen > self.inline_bytes:  # a chunked body, counted as it streams
                     if not self._take(held, seen - held):
@@ -131,8 +135,9 @@ class BodySizeLimit:
         )
         await self._answer(send, busy.status_code, busy.message, [(b"retry-after", str(busy.retry_after).encode())])
 
-    async def _reject(self, send: Send) -> None:
-        await self._answer(send, 413, f"request body is over {self.max_bytes} bytes, the limit (KINSERVE_MAX_BODY_BYTES)")
+    async def _reject(self, send: Send, limit: int) -> None:
+        setting = "KINSERVE_MAX_BODY_BYTES" if limit == self.max_bytes else "KINSERVE_MAX_PACKAGE_BYTES, plus 1 MiB for the form"
+        await self._answer(send, 413, f"request body is over {limit} bytes, the limit ({setting})")
 
     async def _answer(self, send: Send, status: int, detail: str, headers: list[tuple[bytes, bytes]] | None = None) -> None:
         payload = orjson.dumps({"detail": detail})

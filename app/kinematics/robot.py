@@ -189,6 +189,8 @@ class Robot:
     the robot; the callers bound how many compute at once.
     """
 
+    package: Any = None  # a robot loaded as a package: the files it serves (app.registry.package.PackageFiles)
+
     def __init__(
         self,
         model: pin.Model,

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 from collections.abc import Callable, Iterator, Mapping
 from functools import partial
 from pathlib import Path
@@ -24,24 +25,29 @@ from typing import Any
 
 import pinocchio as pin
 
-from ..errors import KinserveError, NotFound, StoreFull, TooLarge, unknown
+from ..errors import KinserveError, NotFound, StorageError, StoreFull, StoreUnavailable, TooLarge, unknown
 from ..kinematics.collision import CollisionModel, collision_model
 from ..kinematics.ik import table_bytes
 from ..kinematics.robot import DATA_POOL_SIZE, MODEL_POOL_SIZE, Robot
 from ..metrics import HITS, MISSES
+from .archive import ArchiveLimits
 from .cache import ByteLRU
 from .catalog import CatalogEntry, catalog
 from .dh import build_dh_robot
 from .erd_manifest import BUILTIN_LIMITS, srdf_path
+from .meshcache import MeshCache
+from .package import MAX_URI_CHARS, PackageFiles, mesh_uris, read_package
 from .sources import RECORD, BuiltinRecord, DHRecord, DHTable, RobotRecord
 from .srdf import MAX_GROUPS, MAX_STATES, disabled_pairs
 from .store import RobotStore, Store
 from .summary import describe, stored, with_summary
 from .urdf import UrdfLimits, build_urdf_robot
 from .visual import builtin_mesh
+from .xmlread import read_xml
 
 __all__ = ["Registry", "StoreFull", "content_id", "model_bytes", "record_bytes", "DATA_COPIES", "DEFAULT_MODEL_CACHE_BYTES"]
 
+log = logging.getLogger("kinserve.store")
 DATA_COPIES = DATA_POOL_SIZE + MODEL_POOL_SIZE  # pin.Data kept per robot: its pool, and one per idle pin.ModelPool
 DEFAULT_MODEL_CACHE_BYTES = 512 << 20
 SUMMARY_CACHE_BYTES = 64 << 20  # listed robots' summaries (a few kB each; ~1.7 MB at 1000 links of 250-character names)
@@ -94,19 +100,21 @@ def content_id(kind: str, content: Any, name: str | None, tip_frame: str | None,
     return f"{kind}-{hashlib.sha256(canonical.encode('utf-8')).hexdigest()[:16]}"
 
 
-def record_bytes(urdf_limits: UrdfLimits) -> int:
+def record_bytes(urdf_limits: UrdfLimits, max_meshes: int = ArchiveLimits.max_files) -> int:
     """The largest stored record to read (and to write: :func:`app.registry.store.record_payload`). Its URDF and
     SRDF are at most 6× longer once JSON-escaped (a control character becomes six), and its summary holds each
     frame's name about three times (``frames``, ``frame_parents``' keys and values), each moving joint's, each
     mimic or locked joint's with its leader, each SRDF group's and named pose's joints, at most 12 bytes a
-    character (an escaped surrogate pair): 63 MB at the default limits."""
+    character (an escaped surrogate pair); a package's record also maps up to ``max_meshes`` mesh URIs to their
+    digests: 75 MB at the default limits."""
     name = 12 * urdf_limits.max_name_chars + 8
     frames = urdf_limits.max_links + urdf_limits.max_joints + 2  # links, joints, the universe and a DH tool
     dofs = urdf_limits.max_dof * (3 * name + 600)  # joints, with limits and axis, and a warning each
     mimic_or_locked = urdf_limits.max_joints * (2 * name + 80)
     semantic = (MAX_GROUPS + MAX_STATES) * (name + urdf_limits.max_dof * (name + 30))
     summary = 3 * frames * name + dofs + mimic_or_locked + semantic + (64 << 10)
-    return 2 * 6 * urdf_limits.max_bytes + summary + (1 << 20)
+    meshes = max_meshes * (12 * MAX_URI_CHARS + 72)  # "uri": "<64 hex digits>",
+    return 2 * 6 * urdf_limits.max_bytes + summary + meshes + (1 << 20)
 
 
 def source_of(record: Mapping[str, Any]) -> dict[str, Any]:
@@ -124,9 +132,14 @@ class Registry:
         max_robots: int = 1000,
         model_cache_bytes: int = DEFAULT_MODEL_CACHE_BYTES,
         store: Store | None = None,
+        archive_limits: ArchiveLimits = ArchiveLimits(),
+        mesh_cache: MeshCache | None = None,
     ) -> None:
-        """``store`` defaults to the filesystem store in ``data_dir``."""
-        self.store: Store = store if store is not None else RobotStore(data_dir, max_record_bytes=record_bytes(urdf_limits))
+        """``store`` defaults to the filesystem store in ``data_dir``; ``mesh_cache`` (the local copies of
+        packages' files) to ``<data_dir>/mesh-cache``."""
+        self.store: Store = store if store is not None else RobotStore(data_dir, max_record_bytes=record_bytes(urdf_limits, archive_limits.max_files))
+        self.archive_limits = archive_limits
+        self.meshes = mesh_cache if mesh_cache is not None else MeshCache(Path(data_dir) / "mesh-cache")
         self.urdf_limits = urdf_limits
         self.max_robots = max_robots
         self.model_cache_bytes = model_cache_bytes
@@ -134,12 +147,13 @@ class Registry:
         self._summaries: ByteLRU[dict[str, Any]] = ByteLRU(SUMMARY_CACHE_BYTES, lambda d: len(json.dumps(d)))
 
     # -- building -------------------------------------------------------------
-    def _build(self, record: RobotRecord) -> Robot:
+    def _build(self, record: RobotRecord, meshes: Mapping[str, Path] | None = None) -> Robot:
+        """The robot of a record; a package's collision meshes are the files ``meshes`` holds (:meth:`_fetch_meshes`)."""
         if isinstance(record, BuiltinRecord):
             return self.builtin(record.content)
         if isinstance(record, DHRecord):
             return build_dh_robot(record.content, self.urdf_limits.max_collision_pairs)
-        return build_urdf_robot(
+        robot = build_urdf_robot(
             record.content,
             name=record.name,
             tip_frame=record.tip_frame,
@@ -147,7 +161,37 @@ class Registry:
             locked_joints=record.locked_joints,
             srdf=record.srdf,
             group=record.group,
+            meshes=None if record.meshes is None else (meshes or {}).get,
         )
+        if record.meshes is not None:
+            robot.package = PackageFiles.of(record.content, record.meshes)
+        return robot
+
+    def _fetch_meshes(self, record: Mapping[str, Any]) -> dict[str, Path]:
+        """The local files of a stored package's collision meshes, fetched from the store into the mesh cache
+        where they are not there yet (here, not in the compute pool: the store's calls wait on I/O). A mesh the
+        store lacks is left out (the robot then says it has no collision model, and why)."""
+        meshes = record.get("meshes")
+        if record.get("kind") != "urdf" or not isinstance(meshes, dict) or not isinstance(record.get("content"), str):
+            return {}
+        try:
+            _, collision = mesh_uris(read_xml(record["content"]))
+        except KinserveError:
+            return {}  # the build says why
+        out: dict[str, Path] = {}
+        for uri in collision:
+            digest = meshes.get(uri)
+            if isinstance(digest, str):
+                path = self.mesh_file(record["id"], uri, digest)
+                if path is not None:
+                    out[uri] = path
+        return out
+
+    def mesh_file(self, robot_id: str, uri: str, digest: str) -> Path | None:
+        """The local copy of a package robot's mesh ``uri`` (stored as ``digest``), fetched from the store into
+        the mesh cache if needed; None when the store does not hold it."""
+        limit = self.archive_limits.max_unpacked_bytes
+        return self.meshes.fetch(digest, Path(uri).suffix, lambda: self.store.get_blob(robot_id, digest, limit))
 
     def robot_bytes(self, robot: Robot) -> int:
         """What ``robot`` may hold in the cache: :func:`model_bytes`, the IK seed tables it may build and its
@@ -161,7 +205,8 @@ class Registry:
                 "(KINSERVE_MODEL_CACHE_BYTES)"
             )
         built = robot.collision_cache
-        return nbytes + table_bytes(robot.dof) + (built.nbytes if isinstance(built, CollisionModel) else 0)
+        package = len(robot.package.urdf) if isinstance(robot.package, PackageFiles) else 0  # the URDF a package serves
+        return nbytes + table_bytes(robot.dof) + (built.nbytes if isinstance(built, CollisionModel) else 0) + package
 
     def _cached(self, robot_id: str, build: Callable[[], Robot], compute: Compute = inline) -> Robot:
         robot = self._cache.get(robot_id)
@@ -175,10 +220,12 @@ class Registry:
 
         return self._cache.get_or_build(robot_id, counted)
 
-    def _build_stored(self, record: Mapping[str, Any]) -> Robot:
+    def _build_stored(self, record: Mapping[str, Any], meshes: Mapping[str, Path] | None = None) -> Robot:
         """Build a stored record; any failure means the record is unusable (:class:`BrokenRecord`, then skipped)."""
         try:
-            return self._build(RECORD.validate_python(source_of(record)))  # the same DH model as a body or a built-in file
+            return self._build(RECORD.validate_python(source_of(record)), meshes)  # the same DH model as a body or a built-in file
+        except (StoreUnavailable, StorageError):
+            raise  # the store or the disk, for now: the record may build next time
         except Exception as exc:  # stored data is untrusted: whatever it raises, it does not build
             reason = exc.message if isinstance(exc, KinserveError) else f"{type(exc).__name__}: {str(exc)[:300]}"
             raise self.store.reject(record["id"], f"it does not build: {reason}") from None
@@ -235,7 +282,8 @@ class Registry:
             self._cache.discard(robot_id)  # deleted through another process or replica
         record = self.store.read(robot_id)
         if record is not None:
-            return self._cached(robot_id, lambda: self._build_stored(record), compute)
+            meshes = self._fetch_meshes(record)
+            return self._cached(robot_id, lambda: self._build_stored(record, meshes), compute)
         raise unknown("robot", robot_id, [*self._seen_ids(), *catalog()])
 
     def _seen_ids(self) -> list[str]:
@@ -259,7 +307,8 @@ class Registry:
             raise NotFound(f"robot {robot_id!r} was deleted meanwhile")
         kept = stored(record)
         if kept is None:
-            return describe(robot_id, self._cached(robot_id, lambda: self._build_stored(record)))
+            meshes = self._fetch_meshes(record)
+            return describe(robot_id, self._cached(robot_id, lambda: self._build_stored(record, meshes)))
         try:  # the source's shape, without a build: a record that would not validate is not listed
             RECORD.validate_python(source_of(record))
         except ValueError as exc:
@@ -318,6 +367,50 @@ class Registry:
         record.update({k: v for k, v in more.items() if v})
         return robot_id, robot, self._add(record, robot)
 
+    def load_package(
+        self,
+        data: bytes,
+        urdf: str | None = None,
+        srdf: str | None = None,
+        name: str | None = None,
+        tip_frame: str | None = None,
+        compute: Compute = inline,
+        locked_joints: Mapping[str, float] | None = None,
+        group: str | None = None,
+    ) -> tuple[str, Robot, bool]:
+        """Load a robot package (:func:`app.registry.package.read_package`: an archive's URDF, its meshes, its
+        SRDF); (id, robot, whether it is new). The id also covers every mesh's bytes (their SHA-256 by URI), not
+        the archive's format or layout. The meshes are stored as blobs beside the record, before it; a failed
+        load leaves nothing behind (the blobs of a record that was not stored are removed again)."""
+        package = read_package(data, urdf, srdf, self.archive_limits)
+        paths = {uri: self.meshes.put(digest, Path(uri).suffix, package.files[uri]) for uri, digest in package.digests.items()}
+        more: dict[str, Any] = {
+            "locked_joints": dict(sorted((locked_joints or {}).items())),
+            "srdf": package.srdf,
+            "group": group,
+        }
+        robot = compute(
+            with_collisions(
+                lambda: build_urdf_robot(package.urdf, name=name, tip_frame=tip_frame, limits=self.urdf_limits, meshes=paths.get, **more)
+            )
+        )
+        robot.package = PackageFiles.of(package.urdf, package.digests)
+        tip_frame = None if tip_frame == robot.default_tip else tip_frame  # equal meaning, equal id
+        digests = dict(sorted(package.digests.items()))
+        robot_id = content_id("urdf", package.urdf, name, tip_frame, **more, meshes=digests)
+        record: dict[str, Any] = {"id": robot_id, "kind": "urdf", "content": package.urdf, "name": name, "tip_frame": tip_frame}
+        record.update({k: v for k, v in more.items() if v})
+        record["meshes"] = digests
+        self.robot_bytes(robot)  # 413 before anything is stored
+        try:
+            for digest, uri in {d: u for u, d in digests.items()}.items():  # each distinct file once
+                self.store.put_blob(robot_id, digest, package.files[uri])
+            return robot_id, robot, self._add(record, robot)
+        except KinserveError:
+            if not self.store.exists(robot_id, fresh=True):
+                self.store.delete_blobs(robot_id)
+            raise
+
     def load_dh(self, table: DHTable, compute: Compute = inline) -> tuple[str, Robot, bool]:
         if len(table.links) > self.urdf_limits.max_dof:
             raise TooLarge(
@@ -332,6 +425,11 @@ class Registry:
     def delete(self, robot_id: str) -> None:
         """Remove a stored robot (its record even if unusable) and forget its model (a built-in stays cached)."""
         removed = self.store.delete(robot_id)
+        if removed and robot_id.startswith("urdf-"):
+            try:
+                self.store.delete_blobs(robot_id)  # a package's meshes: nothing else refers to them
+            except KinserveError as exc:
+                log.warning("robot %s was deleted, but not all of its mesh files: %s", robot_id, exc.message)
         if robot_id not in catalog():
             self._cache.discard(robot_id)
         self._summaries.discard(robot_id)

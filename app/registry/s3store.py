@@ -69,7 +69,7 @@ from botocore.exceptions import BotoCoreError, ClientError
 
 from ..errors import BrokenRecord, Busy, KinserveError, StorageError, StoreFull, StoreUnavailable
 from ..metrics import STORE_SECONDS
-from .store import _ID, DEFAULT_MAX_RECORD_BYTES, LOCK_TIMEOUT_S, check_record, record_payload
+from .store import _ID, DEFAULT_MAX_RECORD_BYTES, DIGEST, LOCK_TIMEOUT_S, check_record, record_payload
 
 ATTEMPTS = 2  # tries of one store call (botocore's total_max_attempts): one retry, both within the call's deadline
 # a writer holding the quota lock: the lock's own PUT, HEAD (is the record stored?), HEAD (is the lock still its
@@ -192,6 +192,7 @@ class S3Store:
         self._lease: float | None = None  # set: a lease other than the one the calls under the lock need
         self.max_record_bytes = max_record_bytes
         self._records = f"{self.prefix}robots/"
+        self._blobs = f"{self.prefix}blobs/"
         self._lock_key = f"{self.prefix}locks/quota"
         self._seen: dict[str, float] = {}  # id → monotonic time its record was last seen in the store
         self._etags: dict[str, str] = {}  # id → ETag of the version last read
@@ -625,3 +626,55 @@ class S3Store:
         self._broken.pop(robot_id, None)
         self._etags.pop(robot_id, None)
         return existed
+
+    # -- blobs (a package's mesh files) ------------------------------------------------------------------------------
+    def _blob_key(self, robot_id: str, digest: str) -> str | None:
+        return f"{self._blobs}{robot_id}/{digest}" if _ID.fullmatch(robot_id) and DIGEST.fullmatch(digest) else None
+
+    def put_blob(self, robot_id: str, digest: str, data: bytes) -> None:
+        """``PUT <prefix>/blobs/<robot_id>/<digest>`` with ``If-None-Match: *`` (412: stored already, the same
+        bytes); one call under KINSERVE_STORE_TIMEOUT."""
+        key = self._blob_key(robot_id, digest)
+        if key is None:
+            raise StorageError(f"a file of robot {robot_id!r} cannot be stored as {digest[:80]!r}")
+        self._call(
+            "put", f"store a mesh file of robot {robot_id!r}", self.client.put_object, absent=(412,),
+            Key=key, Body=data, IfNoneMatch="*", ContentType="application/octet-stream",
+        )  # fmt: skip
+
+    def get_blob(self, robot_id: str, digest: str, max_bytes: int) -> bytes | None:
+        key = self._blob_key(robot_id, digest)
+        if key is None:
+            return None
+
+        def fetch() -> bytes | None:  # the GET and its body, one call under one deadline
+            got = self.client.get_object(Bucket=self.bucket, Key=key)
+            if int(got.get("ContentLength", 0)) > max_bytes:
+                got["Body"].close()
+                return None
+            return bytes(got["Body"].read(max_bytes + 1))
+
+        data: bytes | None = self._run("get", f"read a mesh file of robot {robot_id!r}", fetch, absent=(404,))
+        if data is None:
+            return None
+        if len(data) > max_bytes or hashlib.sha256(data).hexdigest() != digest:
+            log.warning("not using s3://%s/%s: its bytes are not those of its name (SHA-256) or over %d bytes", self.bucket, key, max_bytes)
+            return None
+        return data
+
+    def delete_blobs(self, robot_id: str) -> None:
+        """Delete every object under ``<prefix>/blobs/<robot_id>/`` (a listing, then one call per object)."""
+        if not _ID.fullmatch(robot_id):
+            return
+        folder = f"{self._blobs}{robot_id}/"
+        pages = iter(
+            self.client.get_paginator("list_objects_v2").paginate(Bucket=self.bucket, Prefix=folder, PaginationConfig={"PageSize": self.page_size})
+        )
+        keys: list[str] = []
+        while True:
+            page = self._run("list", f"list the mesh files of robot {robot_id!r}", lambda: next(pages, None))
+            if page is None:
+                break
+            keys += [str(item["Key"]) for item in page.get("Contents", ())]
+        for key in keys:
+            self._call("delete", f"delete a mesh file of robot {robot_id!r}", self.client.delete_object, absent=(404,), Key=key)

@@ -163,6 +163,9 @@ class UrdfRecord(Strict):
     locked_joints: dict[str, float] | None = None
     srdf: str | None = None
     group: str | None = None
+    meshes: dict[str, Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]] | None = Field(
+        None, description="a package's mesh files: URI as the URDF writes it → SHA-256 of the file (its blob in the store)"
+    )
 
 
 class DHRecord(Strict):

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import errno
 import fcntl
+import hashlib
 import json
 import logging
 import os
@@ -35,6 +36,7 @@ __all__ = ["Store", "RobotStore", "open_store", "StorageError", "StoreFull", "St
 
 log = logging.getLogger("kinserve.store")
 _ID = re.compile(r"[A-Za-z0-9_.-]{1,80}")  # used with fullmatch
+DIGEST = re.compile(r"[0-9a-f]{64}")  # a blob's name: the SHA-256 of its bytes, hex; used with fullmatch
 KINDS = ("builtin", "urdf", "dh")
 TMP_PREFIX, TMP_SUFFIX = ".tmp-", ".partial"
 TMP_GRACE_S = 600.0  # a temporary older than this belongs to a dead writer (a live one needs milliseconds)
@@ -132,6 +134,20 @@ class Store(Protocol):
 
     def delete(self, robot_id: str) -> bool:
         """Remove the record (usable or not); False if there was none."""
+        ...
+
+    def put_blob(self, robot_id: str, digest: str, data: bytes) -> None:
+        """Store a file of robot ``robot_id`` (a package's mesh) as ``digest``, the SHA-256 of ``data`` (hex),
+        unless it is stored already (create-if-absent: the same digest is the same bytes)."""
+        ...
+
+    def get_blob(self, robot_id: str, digest: str, max_bytes: int) -> bytes | None:
+        """The bytes stored as ``digest`` for ``robot_id``; None when absent, over ``max_bytes`` or not the bytes
+        of that digest (a damaged blob is logged and never used)."""
+        ...
+
+    def delete_blobs(self, robot_id: str) -> None:
+        """Remove every blob stored for ``robot_id`` (after its record)."""
         ...
 
 
@@ -399,6 +415,78 @@ class RobotStore:
             raise self._unwritable(f"delete robot {robot_id!r}", exc) from None
         self._sync_folder()
         return True
+
+    # -- blobs (a package's mesh files) -----------------------------------------------------------------
+    def _blob_folder(self, robot_id: str) -> Path | None:
+        return self.folder.parent / "blobs" / robot_id if _ID.fullmatch(robot_id) and robot_id not in (".", "..") else None
+
+    def put_blob(self, robot_id: str, digest: str, data: bytes) -> None:
+        """Write ``<data_dir>/blobs/<robot_id>/<digest>`` atomically (temporary file, fsync, ``os.link``) unless
+        it is there; 507 if the disk refuses."""
+        folder = self._blob_folder(robot_id)
+        if folder is None or not DIGEST.fullmatch(digest):
+            raise StorageError(f"a file of robot {robot_id!r} cannot be stored as {digest[:80]!r}")
+        path = folder / digest
+        what = f"store a mesh file of robot {robot_id!r}"
+        try:
+            if path.is_file():
+                return
+            folder.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX, suffix=TMP_SUFFIX)
+        except OSError as exc:
+            raise self._unwritable(what, exc) from None
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+            try:
+                os.link(tmp, path)
+            except FileExistsError:
+                pass
+        except OSError as exc:
+            raise self._unwritable(what, exc) from None
+        finally:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+
+    def get_blob(self, robot_id: str, digest: str, max_bytes: int) -> bytes | None:
+        folder = self._blob_folder(robot_id)
+        if folder is None or not DIGEST.fullmatch(digest):
+            return None
+        path = folder / digest
+        try:
+            with open(path, "rb") as fh:
+                data = fh.read(max_bytes + 1)
+        except FileNotFoundError:
+            return None
+        except OSError as exc:
+            raise self._unavailable(exc) from None
+        if len(data) > max_bytes or hashlib.sha256(data).hexdigest() != digest:
+            log.warning("not using %s: its bytes are not those of its name (SHA-256) or over %d bytes", path, max_bytes)
+            return None
+        return data
+
+    def delete_blobs(self, robot_id: str) -> None:
+        """Remove ``<data_dir>/blobs/<robot_id>/`` and the files in it (a file that will not go is logged)."""
+        folder = self._blob_folder(robot_id)
+        if folder is None:
+            return
+        try:
+            files = list(folder.iterdir())
+        except OSError:
+            return
+        for path in files:
+            try:
+                path.unlink()
+            except OSError as exc:
+                log.warning("could not remove %s: %s", path, _reason(exc))
+        try:
+            folder.rmdir()
+        except OSError:
+            pass
 
     def sweep(self, grace_s: float = TMP_GRACE_S) -> int:
         """Remove temporaries older than ``grace_s`` (left by a killed writer); how many were removed."""

@@ -17,6 +17,7 @@ from ..kinematics import collision
 from ..kinematics.robot import Robot
 from ..kinematics.task import presentation
 from .catalog import catalog
+from .package import PackageFiles
 from .visual import mesh_files, named_poses
 
 __all__ = ["MADE_BY", "describe", "stored", "with_summary"]
@@ -49,7 +50,7 @@ def describe(robot_id: str, robot: Robot, builtin: str | None = None) -> dict[st
         "frame_parents": robot.frame_parents,
         "builtin": builtin if builtin is not None else (robot_id if robot_id in catalog() else None),
         "has_inertia": robot.has_inertia,
-        "has_meshes": bool(mesh_files(robot_id)),
+        "has_meshes": bool(mesh_files(robot_id)) or (isinstance(robot.package, PackageFiles) and robot.package.has_visual),
         "task_space": shown.task_space,
         "task_rows": shown.task_rows,
         "opening_q": shown.opening.q,

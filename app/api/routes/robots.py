@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Awaitable, Callable
 from typing import Annotated, Any, Literal
 
 import orjson
@@ -111,20 +112,40 @@ async def load_robot(request: Request, body: Annotated[LoadRobot, Body(openapi_e
 
 
 UPLOAD_PARTS = ("file", "name", "tip_frame", "locked_joints", "srdf", "group")  # the upload's form fields, each single-valued
+PACKAGE_PARTS = ("file", "urdf", "srdf", "name", "tip_frame", "locked_joints", "group")  # the package upload's
+PACKAGE_FORM_BYTES = 1 << 20  # a package upload's body beyond its archive: the other fields and the multipart framing
 LOCKS: TypeAdapter[dict[str, float]] = TypeAdapter(LockedJoints)  # the JSON body's locked_joints, as JSON text
 
 
-async def single_parts(request: Request) -> None:
-    """422 naming each form field of the upload sent more than once (FastAPI would keep the last one silently).
-    The form is the one FastAPI already parsed for the route (Starlette keeps it on the request)."""
-    form = await request.form()
-    errors = [
-        {"type": "duplicate_part", "loc": ("body", key), "msg": f"the multipart field {key!r} was sent {n} times; send it once", "input": n}
-        for key in UPLOAD_PARTS
-        if (n := len(form.getlist(key))) > 1
-    ]
-    if errors:
-        raise RequestValidationError(errors)
+def single_parts_of(parts: tuple[str, ...]) -> Callable[[Request], Awaitable[None]]:
+    """A dependency answering 422 naming each of these form fields sent more than once (FastAPI would keep the
+    last one silently). The form is the one FastAPI already parsed for the route (Starlette keeps it on the request)."""
+
+    async def single_parts(request: Request) -> None:
+        form = await request.form()
+        errors = [
+            {"type": "duplicate_part", "loc": ("body", key), "msg": f"the multipart field {key!r} was sent {n} times; send it once", "input": n}
+            for key in parts
+            if (n := len(form.getlist(key))) > 1
+        ]
+        if errors:
+            raise RequestValidationError(errors)
+
+    return single_parts
+
+
+single_parts = single_parts_of(UPLOAD_PARTS)
+
+
+def parse_locks(locked_joints: str | None) -> dict[str, float] | None:
+    """A form's ``locked_joints`` (JSON text of {joint: value}); 422 naming the field otherwise."""
+    try:
+        return LOCKS.validate_json(locked_joints) if locked_joints else None
+    except ValidationError as exc:
+        raise RequestValidationError(
+            [{**e, "loc": ("body", "locked_joints", *e["loc"]), "msg": f"locked_joints (JSON text of {{joint: value}}): {e['msg']}"}
+             for e in exc.errors(include_url=False)]
+        ) from None
 
 
 @router.post(
@@ -161,13 +182,7 @@ async def upload_robot(
     and built exactly like the `urdf` field of `POST /robots`, and the answer is the same robot summary. Each of
     `file`, `name`, `tip_frame`, `locked_joints`, `srdf` and `group` is sent at most once: a repeated part answers
     422 naming it."""
-    try:
-        locks = LOCKS.validate_json(locked_joints) if locked_joints else None
-    except ValidationError as exc:
-        raise RequestValidationError(
-            [{**e, "loc": ("body", "locked_joints", *e["loc"]), "msg": f"locked_joints (JSON text of {{joint: value}}): {e['msg']}"}
-             for e in exc.errors(include_url=False)]
-        ) from None
+    locks = parse_locks(locked_joints)
     raw = await file.read(settings.max_urdf_bytes + 1)
     if len(raw) > settings.max_urdf_bytes:
         raise TooLarge(f"file is over {settings.max_urdf_bytes} bytes, the limit (KINSERVE_MAX_URDF_BYTES)")
@@ -176,6 +191,68 @@ async def upload_robot(
         return _loaded(
             registry,
             *registry.load_urdf(decode_urdf(raw), name or None, tip_frame or None, from_worker(request), locks, srdf or None, group or None),
+        )
+
+    return await run_in_threadpool(load)
+
+
+@router.post(
+    "/package",
+    response_model=RobotSummary,
+    status_code=201,
+    summary="Load a robot package: an archive of a URDF, its meshes and optionally an SRDF (multipart field `file`)",
+    dependencies=[Depends(require_write), Depends(single_parts_of(PACKAGE_PARTS))],
+    responses={**ALREADY_LOADED, **errors(400, 401, 409, 413, 422, 503, 507)},
+)
+async def upload_package(
+    request: Request,
+    registry: RegistryDep,
+    settings: SettingsDep,
+    file: Annotated[UploadFile, File(description="a .zip or .tar.gz archive: the URDF, the mesh files it names, optionally an SRDF")],
+    urdf: Annotated[
+        str | None, Form(max_length=1024, description="the URDF's path in the archive (optional when the archive holds exactly one .urdf)")
+    ] = None,
+    srdf: Annotated[
+        str | None,
+        Form(max_length=1024, description="the SRDF's path in the archive (default: the archive's only .srdf, if it holds one)"),
+    ] = None,
+    name: Annotated[str | None, Form(max_length=200, description="name for the robot (default: the <robot> name)")] = None,
+    tip_frame: Annotated[
+        str | None, Form(max_length=200, description="default frame of Jacobians, twists and wrenches (a frame of the URDF)")
+    ] = None,
+    locked_joints: Annotated[
+        str | None,
+        Form(
+            max_length=1 << 20,
+            description='joints to fix, as JSON text: {"joint": value} (rad or m), as `locked_joints` of POST /robots',
+        ),
+    ] = None,
+    group: Annotated[str | None, Form(max_length=200, description="an SRDF group to keep free, as `group` of POST /robots")] = None,
+) -> Response:
+    """Load a robot with its meshes (`curl -F file=@my_robot_description.zip -F urdf=urdf/robot.urdf`). The archive
+    (recognised by its first bytes: zip, or gzip-compressed tar) holds the URDF, every mesh file its `<visual>` and
+    `<collision>` elements name, and optionally an SRDF. A mesh URI resolves inside the archive only:
+    `package://<pkg>/<path>` to `<path>` in the folder holding a `package.xml` that names `pkg`, else the folder
+    named `pkg`; `file://<path>` and a relative `<path>` from the URDF's folder. Meshes are `.stl`, `.dae`, `.obj`
+    or `.ply`. The meshes are stored with the robot (shared by every replica) and served by
+    `GET /robots/{id}/meshes/{path}` (`path`: the URI without `package://` or `file://`) with the URDF at
+    `GET /robots/{id}/urdf`; the collision meshes make its collision model (`/collisions`). The id covers the
+    URDF, the SRDF, the options and every mesh's bytes, not the archive's format or layout. Refused before any
+    model is built: an archive over `KINSERVE_MAX_PACKAGE_BYTES` (32 MiB), one unpacking to more than
+    `KINSERVE_MAX_PACKAGE_UNPACKED_BYTES` (64 MiB) or holding more than `KINSERVE_MAX_PACKAGE_FILES` (1000)
+    members (413); member names that are absolute, hold `..`, a backslash, a drive letter or non-UTF-8 bytes,
+    duplicate names, links, devices, FIFOs, nested archives, a mesh the archive lacks or of another format, a
+    URI that points outside the archive (422, naming it). A failed upload changes nothing."""
+    locks = parse_locks(locked_joints)
+    raw = await file.read(settings.max_package_bytes + 1)
+    if len(raw) > settings.max_package_bytes:
+        raise TooLarge(f"file is over {settings.max_package_bytes} bytes, the limit (KINSERVE_MAX_PACKAGE_BYTES)")
+    compute = from_worker(request)
+
+    def load() -> Response:  # the archive is read, and the meshes stored, in this thread; the build in the compute pool
+        return _loaded(
+            registry,
+            *registry.load_package(raw, urdf or None, srdf or None, name or None, tip_frame or None, compute, locks, group or None),
         )
 
     return await run_in_threadpool(load)

@@ -1,23 +1,29 @@
-"""The look of the built-in URDF robots: their URDF document and the mesh files it names (for the page's 3D view).
+"""The look of the URDF robots that have one: their URDF document and the mesh files it names (for the page's 3D
+view), for the built-in URDF robots and the robots loaded as packages (``POST /robots/package``).
 
-A mesh path from a client is only a key into the robot's allow-list
-(:func:`app.registry.visual.mesh_files`, built from the URDF's own
-``package://`` URIs): it never reaches the file system, so ``..``, absolute
-paths and anything else not on the list answer 404.
+A mesh path from a client is only a key into the robot's allow-list (a built-in's
+:func:`app.registry.visual.mesh_files`, built from the URDF's own ``package://`` URIs; a package's
+:class:`app.registry.package.PackageFiles`, its URDF's mesh URIs with their digests): it never reaches the file
+system, so ``..``, absolute paths and anything else not on the list answer 404. A package's files are served
+from this process's mesh cache, fetched from the robot store on first use.
 """
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path as Path_
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Path, Request
 from fastapi.responses import FileResponse, JSONResponse, Response
+from starlette.concurrency import run_in_threadpool
 
 from ...errors import NotFound
 from ...registry.catalog import catalog
+from ...registry.package import PackageFiles
+from ...registry.registry import Registry
 from ...registry.visual import MEDIA_TYPES, mesh_files, urdf_entry
-from ..deps import require_compute
+from ..deps import lookup_robot, require_compute
 from ..examples import ROBOT_ID, ROBOT_ID_DOC, examples
 from ..schemas import ErrorOut, errors
 
@@ -74,31 +80,49 @@ def _no_visual(robot_id: str) -> NotFound:
             "and the page draws it as link frames"
         )
     return NotFound(
-        f"robot {robot_id[:200]!r} has no URDF or meshes to serve: only the built-in URDF robots do "
-        "(uploaded URDFs and DH tables are drawn as link frames)"
+        f"robot {robot_id[:200]!r} has no URDF or meshes to serve: only the built-in URDF robots do, and robots "
+        "loaded as packages (POST /robots/package); uploaded URDFs and DH tables are drawn as link frames"
     )
+
+
+async def _package(request: Request, robot_id: str) -> PackageFiles:
+    """The files of a robot loaded as a package (404 for any other robot, or none)."""
+    try:
+        robot = await lookup_robot(request, robot_id)
+    except NotFound:
+        raise _no_visual(robot_id) from None
+    if not isinstance(robot.package, PackageFiles):
+        raise _no_visual(robot_id)
+    return robot.package
 
 
 @router.get(
     "/{robot_id}/urdf",
-    summary="The URDF document of a built-in URDF robot",
+    summary="The URDF document of a built-in URDF robot or of a robot loaded as a package",
     operation_id="robot_urdf",
     response_class=FileResponse,
     responses={200: {"content": {"application/xml": {}}, "description": "the URDF document"}, **RANGES, **errors(401, 404)},
 )
-def robot_urdf(request: Request, robot_id: RobotId) -> Response:
+async def robot_urdf(request: Request, robot_id: RobotId) -> Response:
     """The URDF file a built-in URDF robot (`ur5`, `panda`, …) is built from, as example-robot-data ships it,
-    so a viewer (the page's urdf-loader) can draw it; its `package://` mesh URIs resolve through
+    or the URDF of a robot loaded as a package (`POST /robots/package`), as its archive holds it, so a viewer
+    (the page's urdf-loader) can draw it; its `package://` mesh URIs resolve through
     `GET /robots/{robot_id}/meshes/{path}`. Uploaded URDFs and DH tables answer 404."""
     entry = urdf_entry(robot_id)
-    if entry is None:
+    if entry is not None:
+        return _file(request, entry.path, "application/xml")
+    if robot_id in catalog():
         raise _no_visual(robot_id)
-    return _file(request, entry.path, "application/xml")
+    package = await _package(request, robot_id)
+    registry: Registry = request.app.state.registry
+    text = package.urdf.encode("utf-8")
+    file = await run_in_threadpool(registry.meshes.put, hashlib.sha256(text).hexdigest(), ".urdf", text)
+    return _file(request, file, "application/xml")
 
 
 @router.get(
     "/{robot_id}/meshes/{path:path}",
-    summary="A mesh file of a built-in URDF robot",
+    summary="A mesh file of a built-in URDF robot or of a robot loaded as a package",
     operation_id="robot_mesh",
     response_class=FileResponse,
     responses={
@@ -107,7 +131,7 @@ def robot_urdf(request: Request, robot_id: RobotId) -> Response:
         **errors(401, 404),
     },
 )
-def robot_mesh(
+async def robot_mesh(
     request: Request,
     robot_id: RobotId,
     path: Annotated[
@@ -122,12 +146,25 @@ def robot_mesh(
     meshes are not shipped: 404, and the summary's `has_meshes` is false): `path` is the URI after `package://`
     (`package://example-robot-data/robots/…/base.dae` → `example-robot-data/robots/…/base.dae`), served from the
     installed example-robot-data package. Only the files on the list built from that robot's own URDF are served:
-    any other path (`..`, absolute, another robot's mesh) answers 404. STL as `model/stl`, COLLADA as
-    `model/vnd.collada+xml`."""
+    any other path (`..`, absolute, another robot's mesh) answers 404. A robot loaded as a package
+    (`POST /robots/package`) serves every mesh its URDF names (visual and collision), the bytes its archive held:
+    `path` is the URI without `package://` or `file://`, or the relative path as the URDF writes it. STL as
+    `model/stl`, COLLADA as `model/vnd.collada+xml`, OBJ as `model/obj`; `Range` requests are answered (206)."""
     files = mesh_files(robot_id)
-    if not files:
+    if files:
+        file = files.get(path)
+        if file is None:
+            raise NotFound(f"robot {robot_id!r} has no mesh {path[:200]!r}: its URDF names {len(files)} mesh files")
+        return _file(request, file, MEDIA_TYPES[file.suffix.lower()])
+    if robot_id in catalog():
         raise _no_visual(robot_id)
-    file = files.get(path)
-    if file is None:
-        raise NotFound(f"robot {robot_id!r} has no mesh {path[:200]!r}: its URDF names {len(files)} mesh files")
-    return _file(request, file, MEDIA_TYPES[file.suffix.lower()])
+    package = await _package(request, robot_id)
+    entry = package.meshes.get(path)
+    if entry is None:
+        raise NotFound(f"robot {robot_id[:200]!r} has no mesh {path[:200]!r}: its URDF names {len(package.meshes)} mesh files")
+    uri, digest = entry
+    registry: Registry = request.app.state.registry
+    found = await run_in_threadpool(registry.mesh_file, robot_id, uri, digest)
+    if found is None:
+        raise NotFound(f"robot {robot_id[:200]!r}: its mesh {uri[:200]!r} is no longer in the robot store; load the package again")
+    return _file(request, found, MEDIA_TYPES[found.suffix.lower()])
