@@ -23,6 +23,7 @@ import inspect
 import io
 import json
 import os
+import zipfile
 from collections.abc import Awaitable, Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -133,6 +134,24 @@ def plain(value: Any) -> Any:
 
 PLURAL = {"qdot": "qdots", "qddot": "qddots", "tau": "taus", "twist": "twists", "wrench": "wrenches"}  # one row per configuration
 PLURALS = set(PLURAL.values())  # too big for the query string of an .npy request
+
+
+SKIPPED_FOLDERS = frozenset({".git", ".hg", ".svn", "__pycache__"})  # left out when a folder is zipped
+
+
+def zip_folder(folder: str | os.PathLike[str]) -> bytes:
+    """A folder's files as a zip archive, named relative to the folder's parent (``my_robot_description/urdf/…``,
+    so ``package://my_robot_description/…`` resolves to it): what :meth:`Client.load_package` sends for a folder.
+    Symbolic links are followed on this machine (the archive holds their files) and version-control folders
+    left out."""
+    root = Path(folder).resolve()
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
+        for path in sorted(root.rglob("*")):
+            relative = path.relative_to(root)
+            if path.is_file() and not SKIPPED_FOLDERS.intersection(relative.parts):
+                archive.write(path, (Path(root.name) / relative).as_posix())
+    return buffer.getvalue()
 
 
 def _text(document: str | os.PathLike[str]) -> str:
@@ -705,6 +724,40 @@ class ClientPlans:
         urdf = expand_xacro(path, mappings, package_dirs)
         return (yield from self._load_urdf(urdf, name, tip_frame, locked_joints, srdf, group))
 
+    def _load_package(
+        self,
+        package: bytes | str | os.PathLike[str],
+        urdf: str | None = None,
+        srdf: str | None = None,
+        name: str | None = None,
+        tip_frame: str | None = None,
+        locked_joints: Mapping[str, float] | None = None,
+        group: str | None = None,
+    ) -> Plan[Any]:
+        """Load a robot package (``POST /robots/package``): a folder (zipped here: :func:`zip_folder`), a ``.zip``
+        or ``.tar.gz`` file, or an archive's bytes, holding the URDF, the meshes it names and optionally an SRDF.
+        ``urdf`` and ``srdf`` are their paths in the archive (a zipped folder's names start with the folder's
+        name: ``my_robot_description/urdf/robot.urdf``); ``urdf`` may be left out when the archive holds one
+        ``.urdf``, and the archive's only ``.srdf`` is used unless ``srdf`` names another. The other arguments are
+        :meth:`load_urdf`'s."""
+        if isinstance(package, bytes):
+            data, filename = package, "package"
+        elif Path(package).is_dir():
+            data, filename = zip_folder(package), f"{Path(package).resolve().name}.zip"
+        else:
+            data, filename = Path(package).read_bytes(), Path(package).name
+        given = {
+            "urdf": urdf,
+            "srdf": srdf,
+            "name": name,
+            "tip_frame": tip_frame,
+            "locked_joints": None if locked_joints is None else json.dumps({k: float(v) for k, v in locked_joints.items()}),
+            "group": group,
+        }
+        form = {k: v for k, v in given.items() if v is not None}
+        request = Request("POST", "/robots/package", files={"file": (filename, data, "application/octet-stream")}, data=form)
+        return (yield from self._loaded(request))
+
     def _load_dh(self, table: Mapping[str, Any] | str | os.PathLike[str]) -> Plan[Any]:
         """Load a DH table: a dict ({"name", "convention", "links", "base"?, "tool"?}) or a path to its JSON file."""
         data = dict(table) if isinstance(table, Mapping) else json.loads(Path(table).read_text())
@@ -770,6 +823,7 @@ class Client(ClientPlans):
     load_builtin = op(ClientPlans._load_builtin)
     load_urdf = op(ClientPlans._load_urdf)
     load_xacro = op(ClientPlans._load_xacro)
+    load_package = op(ClientPlans._load_package)
     load_dh = op(ClientPlans._load_dh)
     delete = op(ClientPlans._delete)
     transform_twist = op(ClientPlans._transform_twist)
@@ -814,6 +868,7 @@ class AsyncClient(ClientPlans):
     load_builtin = aop(ClientPlans._load_builtin)
     load_urdf = aop(ClientPlans._load_urdf)
     load_xacro = aop(ClientPlans._load_xacro)
+    load_package = aop(ClientPlans._load_package)
     load_dh = aop(ClientPlans._load_dh)
     delete = aop(ClientPlans._delete)
     transform_twist = aop(ClientPlans._transform_twist)
