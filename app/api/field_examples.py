@@ -293,6 +293,12 @@ BY_FIELD: dict[str, Any] = {  # where one name means another thing (an answer's 
     "Body_upload_robot.locked_joints": '{"panda_finger_joint1": 0.02}',
     "Body_upload_robot.srdf": '<robot name="panda"><group name="arm"><chain base_link="panda_link0" tip_link="panda_link8"/></group></robot>',
     "Body_upload_robot.group": "arm",
+    "Body_upload_package.urdf": "panda_description/urdf/panda.urdf",
+    "Body_upload_package.srdf": "panda_description/srdf/panda.srdf",
+    "Body_upload_package.name": "my_panda",
+    "Body_upload_package.tip_frame": "panda_hand_tcp",
+    "Body_upload_package.locked_joints": '{"panda_finger_joint1": 0.02}',
+    "Body_upload_package.group": "arm",
     "LoadRobot.srdf": '<robot name="panda"><group name="arm"><chain base_link="panda_link0" tip_link="panda_link8"/></group></robot>',
     "TorquesRequest.joint_wrenches": False,
     # collisions (UR5 at Q against a table top)

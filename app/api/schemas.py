@@ -186,8 +186,8 @@ class RobotBasics(BaseModel):
         'the pairs came from ("none": no collision geometry, or none the service can use)',
     )
     has_meshes: bool = Field(
-        description="whether GET /robots/{id}/meshes/… serves its visual meshes (the curated built-in URDF arms); "
-        "else a viewer draws its link frames"
+        description="whether GET /robots/{id}/meshes/… serves its visual meshes (the curated built-in URDF arms, and "
+        "robots loaded with POST /robots/package whose URDF names visual meshes); else a viewer draws its link frames"
     )
     task_space: list[str] = Field(
         description="the rows of the tip Jacobian [vx, vy, vz, wx, wy, wz] the joints can move at all "

@@ -1,7 +1,8 @@
 """Robots in an S3-compatible object store (AWS S3, MinIO, SeaweedFS, Ceph RGW): ``KINSERVE_STORE=s3://bucket/prefix``.
 
 One object ``<prefix>/robots/<id>.json`` per robot, the same JSON as a file of
-the filesystem store. Ids derive from content, so a record never changes once
+the filesystem store; a robot package's mesh files are objects ``<prefix>/blobs/<id>/<sha256>`` (the SHA-256
+of their bytes, checked when read back), put create-if-absent before the record and deleted after it. Ids derive from content, so a record never changes once
 written: replicas can keep what they read.
 
 * **Create-if-absent**: ``PUT`` with ``If-None-Match: *``; the store answers 412

@@ -1,6 +1,10 @@
 """The robot store interface (:class:`Store`) and its filesystem backend: one JSON record per robot under
 ``<data_dir>/robots/``. The object-store backend is :mod:`app.registry.s3store`; :func:`open_store` picks one.
 
+A robot package's mesh files are blobs beside the records: ``<data_dir>/blobs/<robot id>/<sha256>``, each
+named by the SHA-256 of its bytes (checked when read back), written like a record (temporary file, fsync,
+``os.link``: create-if-absent) before the record that refers to them, and removed after it.
+
 Writes are atomic (a temporary file in the same folder, fsync, then ``os.link``),
 so a crash or a full disk never leaves a partial record; temporaries left by a
 killed process are swept at startup once older than a grace period. A record
