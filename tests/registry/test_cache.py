@@ -154,12 +154,12 @@ def test_the_cache_stays_within_its_budget_and_evicted_robots_rebuild(tmp_path: 
     probe = Registry(tmp_path / "probe")
     one = probe.robot_bytes(probe.load_dh(dh(0))[1])  # its model and the IK seed tables it may build
     registry = Registry(tmp_path / "data", model_cache_bytes=int(3.5 * one))
-    ur5 = registry.builtin("ur5")
+    puma = registry.builtin("puma560")  # a built-in DH arm: its model and capsules cost what a loaded one does
     ids = [registry.load_dh(dh(k))[0] for k in range(10)]
     info = registry.cache_info()
     assert info["entries"] == 3 and info["bytes"] <= info["max_bytes"]
-    assert registry.cached(ids[0]) is None and registry.cached("ur5") is None  # built-ins are evicted too
-    assert registry.get(ids[0]).dof == 6 and registry.builtin("ur5").dof == ur5.dof  # rebuilt on demand
+    assert registry.cached(ids[0]) is None and registry.cached("puma560") is None  # built-ins are evicted too
+    assert registry.get(ids[0]).dof == 6 and registry.builtin("puma560").dof == puma.dof  # rebuilt on demand
     assert registry.cache_info()["entries"] == 3
     assert [s["id"] for s, _ in registry.summaries()] == sorted(ids)
     assert registry.cache_info()["bytes"] <= info["max_bytes"]
@@ -182,10 +182,10 @@ def test_concurrent_requests_build_a_stored_robot_once(tmp_path: Path, monkeypat
     builds: list[str] = []
     original = Registry._build
 
-    def slow_build(self: Registry, record: dict) -> Robot:
+    def slow_build(self: Registry, record: dict, *more: object) -> Robot:
         builds.append(record.id)
         time.sleep(0.1)
-        return original(self, record)
+        return original(self, record, *more)  # type: ignore[arg-type]
 
     monkeypatch.setattr(Registry, "_build", slow_build)
     robots: list[Robot] = []

@@ -9,12 +9,17 @@ from __future__ import annotations
 from collections.abc import Iterator
 from urllib.parse import urlsplit
 
+import httpx
 import pytest
 
 from ..live import LiveServer
 from .test_page import browser, server  # noqa: F401  (module fixtures: one server, one browser)
 
-OPERATIONS = 24  # every operation of the document (tests/api/test_openapi.py names them)
+
+def operations(server: LiveServer) -> int:
+    """How many operations the served OpenAPI document has (tests/api/test_openapi.py names them)."""
+    paths = httpx.get(server.url + "/openapi.json").json()["paths"]
+    return sum(1 for methods in paths.values() for method in methods if method in ("get", "post", "put", "delete", "patch"))
 LOOPBACK = {"127.0.0.1", "localhost", "[::1]", "::1"}
 REDOC_LOGO = "logo-mini.svg"  # ReDoc's footer logo is a CDN image: the policy refuses it and ReDoc hides it
 
@@ -50,7 +55,7 @@ def test_swagger_ui_renders_and_try_it_out_executes_the_jacobian_example(
 ) -> None:
     page, errors, outside = offline_page
     page.goto(server.url + "/docs")  # type: ignore[attr-defined]
-    page.wait_for_function(f"() => document.querySelectorAll('.opblock').length === {OPERATIONS}")  # type: ignore[attr-defined]
+    page.wait_for_function(f"() => document.querySelectorAll('.opblock').length === {operations(server)}")  # type: ignore[attr-defined]
     assert "Jacobian of a frame or tool point" in page.inner_text("#operations-kinematics-jacobian")  # type: ignore[attr-defined]
     block = "#operations-kinematics-jacobian"
     page.click(f"{block} .opblock-summary-control")  # type: ignore[attr-defined]
@@ -72,7 +77,7 @@ def test_redoc_renders_every_operation(offline_page: tuple[object, list[str], li
     page.goto(server.url + "/redoc")  # type: ignore[attr-defined]
     page.wait_for_selector("[data-section-id='operation/jacobian']")  # type: ignore[attr-defined]
     sections = page.eval_on_selector_all("[data-section-id^='operation/']", "els => els.length")  # type: ignore[attr-defined]
-    assert sections == OPERATIONS
+    assert sections == operations(server)
     text = page.inner_text("[data-section-id='operation/jacobian']")  # type: ignore[attr-defined]
     assert "LOCAL_WORLD_ALIGNED" in text and "jacob0" in text
     assert not errors, errors
