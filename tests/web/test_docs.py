@@ -16,9 +16,9 @@ from ..live import LiveServer
 from .test_page import browser, server  # noqa: F401  (module fixtures: one server, one browser)
 
 
-def operations(server: LiveServer) -> int:
+def operations(live: LiveServer) -> int:
     """How many operations the served OpenAPI document has (tests/api/test_openapi.py names them)."""
-    paths = httpx.get(server.url + "/openapi.json").json()["paths"]
+    paths = httpx.get(live.url + "/openapi.json").json()["paths"]
     return sum(1 for methods in paths.values() for method in methods if method in ("get", "post", "put", "delete", "patch"))
 LOOPBACK = {"127.0.0.1", "localhost", "[::1]", "::1"}
 REDOC_LOGO = "logo-mini.svg"  # ReDoc's footer logo is a CDN image: the policy refuses it and ReDoc hides it
