@@ -134,6 +134,7 @@ export class View {
     if (generation !== this.generation) return;
     const loader = new URDFLoader();
     loader.packages = `${base}/meshes`; // package://pkg/path → /robots/{id}/meshes/pkg/path
+    loader.workingPath = `${base}/meshes/`; // an uploaded package's relative path → /robots/{id}/meshes/path
     loader.loadMeshCb = (path, manager, material, done) => {
       this.meshPending += 1;
       const binary = /\.stl$/i.test(path);

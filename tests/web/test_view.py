@@ -285,3 +285,20 @@ def test_links_in_collision_are_drawn_red_and_the_closest_pair_is_shown(opened: 
     p.page.wait_for_function("() => document.querySelector('#collision-status').dataset.inCollision === 'false'")
     assert p.hook("colliding()") == [] and "closest" in p.page.inner_text("#collision-status")
     assert p.errors == []
+
+
+@pytest.mark.parametrize("layout", ["erd", "relative"])
+def test_an_uploaded_package_is_drawn_with_its_own_meshes(opened: Any, server: LiveServer, layout: str) -> None:  # noqa: F811
+    from ..packages import panda, zip_bytes
+
+    files = panda(layout)
+    r = httpx.post(f"{server.url}/robots/package", files={"file": ("panda.zip", zip_bytes(files))}, timeout=60)
+    assert r.status_code in (200, 201), r.text
+    robot = r.json()
+    assert robot["has_meshes"]
+    p = opened(robot["id"])
+    p.wait_meshes()
+    urdf = next(data for name, data in files.items() if name.endswith(".urdf"))
+    visuals = ET.fromstring(urdf).findall(".//visual/geometry/mesh")  # one load each (panda: one file, two fingers)
+    assert p.hook("meshFiles()") == len(visuals) and p.hook("meshErrors()") == []
+    assert p.errors == []
