@@ -87,10 +87,12 @@ def main(argv: list[str] | None = None) -> None:
         timeout_graceful_shutdown=5,
         http=PROTOCOL_PATH,  # httptools + head size limit, head/body deadlines, connection cap (app/server.py)
         timeout_keep_alive=settings.keepalive_timeout,
-        # streams (GET /robots/{id}/stream): a message up to 1 MiB past the body limit is read and answered 413,
-        # a bigger one closes the stream (1009); no per-message compression (CPU on every message of a 1 kHz loop)
+        # streams (GET /robots/{id}/stream): a message up to 64 KiB past the message limit is read and answered 413,
+        # a bigger one closes the stream (1009); one message queued beside the one being read (uvicorn's default is
+        # 32: 32 × the limit per stream); no per-message compression (CPU on every message of a 1 kHz loop)
         ws=WS_PROTOCOL_PATH,
-        ws_max_size=settings.max_body_bytes + MESSAGE_SLACK,
+        ws_max_size=settings.stream_message_limit + MESSAGE_SLACK,
+        ws_max_queue=1,
         ws_per_message_deflate=False,
         # asyncio's loop, not uvloop: libuv accepts one connection per loop turn, so under load new connections
         # waited seconds behind attackers' (a fresh /health p99 of 4.9 s under bench/load.py --attack, 0.38 s

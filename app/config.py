@@ -113,6 +113,13 @@ class Settings(BaseSettings):
         "with 503 (or closed with 1013 by a server without the denial-response extension). At most half the connection "
         "cap: streams never take every connection slot. 0: no streams",
     )
+    max_stream_message_bytes: int = Field(
+        1 << 20,
+        ge=1024,
+        description="largest stream message, bytes (at most KINSERVE_MAX_BODY_BYTES): a bigger one answers 413, and one "
+        "64 KiB past it closes the stream (1009). A worker holds at most two such messages per stream beside those it "
+        "answers, so streams × 2 × this bounds their read buffers; send big batches as POST requests",
+    )
     stream_idle_seconds: float = Field(
         60.0,
         gt=0,
@@ -182,6 +189,11 @@ class Settings(BaseSettings):
         description="worker processes that share an IK batch of 128 or more targets with the request's thread "
         "(default 1 on a machine of two or more cores, else 0: none); each adds ~100 MiB",
     )
+
+    @property
+    def stream_message_limit(self) -> int:
+        """The largest stream message, bytes: KINSERVE_MAX_STREAM_MESSAGE_BYTES within KINSERVE_MAX_BODY_BYTES."""
+        return min(self.max_stream_message_bytes, self.max_body_bytes)
 
 
 @lru_cache(maxsize=1)

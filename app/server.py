@@ -61,7 +61,7 @@ from .config import Settings, get_settings
 
 PROTOCOL_PATH = "app.server:GuardedHttpToolsProtocol"  # by path, so worker processes import it too
 WS_PROTOCOL_PATH = "app.server:GuardedWebSocketProtocol"
-MESSAGE_SLACK = 1 << 20  # bytes past KINSERVE_MAX_BODY_BYTES a stream message may have and still be read (to answer 413)
+MESSAGE_SLACK = 64 << 10  # bytes past the stream message limit a message may have and still be read (to answer 413)
 
 logger = logging.getLogger("kinserve.server")
 

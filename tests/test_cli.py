@@ -24,3 +24,27 @@ def test_log_level_is_case_insensitive_and_checked() -> None:
     assert parser().parse_args(["--log-level", "WARNING"]).log_level == "warning"
     done = subprocess.run([sys.executable, "-m", "app.cli", "--log-level", "loud"], capture_output=True, text=True)
     assert done.returncode == 2 and "invalid choice: 'loud'" in done.stderr
+
+
+def test_the_server_bounds_each_streams_read_buffers(monkeypatch: object, tmp_path: object) -> None:
+    """uvicorn queues 32 WebSocket messages per stream by default (32 × the message limit): the service queues one,
+    of at most KINSERVE_MAX_STREAM_MESSAGE_BYTES + 64 KiB."""
+    import pytest
+
+    import app.cli as cli
+    from app.config import get_settings
+    from app.server import MESSAGE_SLACK
+
+    mp: pytest.MonkeyPatch = monkeypatch  # type: ignore[assignment]
+    seen: dict[str, object] = {}
+    mp.setattr(cli.uvicorn, "run", lambda *a, **kw: seen.update(kw))
+    mp.setattr(cli, "start_forkserver", lambda: None)
+    mp.setattr(cli, "raise_nofile_limit", lambda: None)
+    mp.setenv("KINSERVE_DATA_DIR", str(tmp_path))
+    get_settings.cache_clear()
+    try:
+        cli.main(["--data-dir", str(tmp_path)])
+    finally:
+        get_settings.cache_clear()
+    assert seen["ws_max_queue"] == 1
+    assert seen["ws_max_size"] == (1 << 20) + MESSAGE_SLACK and seen["ws_per_message_deflate"] is False

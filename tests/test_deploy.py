@@ -13,6 +13,9 @@ from typing import Any
 import pytest
 import yaml
 
+from app.config import Settings
+from app.server import MESSAGE_SLACK
+
 ROOT = Path(__file__).resolve().parents[1]
 KUBE = ROOT / "deploy" / "kubernetes"
 KUBERNETES_VERSION = "1.33.0"  # the version CI validates against (.ci/run)
@@ -74,6 +77,7 @@ def test_the_memory_limit_covers_the_memory_model() -> None:
     worst += int(config["KINSERVE_MAX_PENDING_ANSWER_BYTES"]) / MIB  # answers admitted and not yet sent
     worst += int(config["KINSERVE_MAX_PENDING_BODY_BYTES"]) / MIB  # big bodies received and not yet answered
     worst += 150 * int(config["KINSERVE_BODY_PARSERS"]) + 150 * int(config["KINSERVE_IK_PROCESSES"])  # worker processes
+    worst += int(config["KINSERVE_MAX_STREAMS"]) * 2 * (Settings().stream_message_limit + MESSAGE_SLACK) / MIB  # stream read buffers
     assert worst <= _mib(resources["limits"]["memory"]) - 128
     assert _mib(resources["requests"]["memory"]) >= 200 + int(config["KINSERVE_MODEL_CACHE_BYTES"]) / MIB
     assert kinds["HorizontalPodAutoscaler"]["spec"]["metrics"][0]["resource"]["name"] == "cpu"

@@ -114,6 +114,17 @@ def test_a_validation_error_is_the_post_routes_422_detail(client: TestClient) ->
         assert json.loads(ws.receive_text()) == {"status": 422, "detail": post.json()["detail"]}
 
 
+def test_a_message_over_the_stream_message_limit_answers_413_naming_it(tmp_path: Path) -> None:
+    """Stream messages have their own limit (1 MiB by default, within the body limit): the read buffers of every
+    stream a worker holds are bounded by streams × 2 × that."""
+    with make_client(tmp_path, max_stream_message_bytes=4096) as client, client.websocket_connect("/robots/ur5/stream") as ws:
+        ws.send_text(message("jacobian", qs=[Q] * 200))
+        error = json.loads(ws.receive_text())
+        assert error["status"] == 413 and "KINSERVE_MAX_STREAM_MESSAGE_BYTES" in error["detail"] and "POST" in error["detail"]
+        ws.send_text(message("jacobian", q=Q))
+        assert json.loads(ws.receive_text())["frame"] == "tool0"
+
+
 def test_a_message_over_the_body_limit_answers_413_and_the_stream_stays_open(tmp_path: Path) -> None:
     with make_client(tmp_path, max_body_bytes=2048) as client, client.websocket_connect("/robots/ur5/stream") as ws:
         ws.send_text(message("jacobian", qs=[Q] * 100))

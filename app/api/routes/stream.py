@@ -13,8 +13,9 @@ Bounds, per stream and per worker process:
 
 * at most :data:`MAX_IN_FLIGHT` (8) messages are received and not yet answered: the stream stops reading
   when 8 wait, so a client that sends faster than it reads is throttled by TCP, never buffered by the server;
-* a message over ``KINSERVE_MAX_BODY_BYTES`` answers 413 (the server reads messages up to
-  :data:`app.server.MESSAGE_SLACK` (1 MiB) past it, then closes the stream with 1009); one over ``KINSERVE_INLINE_BODY_BYTES``
+* a message over ``KINSERVE_MAX_STREAM_MESSAGE_BYTES`` (1 MiB, within ``KINSERVE_MAX_BODY_BYTES``) answers 413 (the
+  server reads messages up to :data:`app.server.MESSAGE_SLACK` (64 KiB) past it, then closes the stream with 1009;
+  it holds at most one message queued beside the one it reads, so a stream's read buffers stay under 2 × 1.06 MiB); one over ``KINSERVE_INLINE_BODY_BYTES``
   is parsed in a thread and counted, until answered, in the bytes of big bodies a worker holds
   (``KINSERVE_MAX_PENDING_BODY_BYTES``, 503 beyond), and waits for the stream's earlier messages first;
 * a stream that waits ``KINSERVE_STREAM_IDLE_SECONDS`` on its client (for a message with nothing unanswered,
@@ -239,8 +240,12 @@ class Stream:
         op = "?"
         try:
             size = len(raw) if isinstance(raw, bytes) or raw.isascii() else len(raw.encode())
-            if size > settings.max_body_bytes:
-                raise TooLarge(f"the message is {size} bytes, over {settings.max_body_bytes}, the limit (KINSERVE_MAX_BODY_BYTES)")
+            if size > settings.stream_message_limit:
+                which = "KINSERVE_MAX_STREAM_MESSAGE_BYTES" if settings.stream_message_limit < settings.max_body_bytes else "KINSERVE_MAX_BODY_BYTES"
+                raise TooLarge(
+                    f"the message is {size} bytes, over {settings.stream_message_limit}, the limit ({which}); "
+                    "send big batches as POST requests"
+                )
             if size > settings.inline_body_bytes:
                 await self.drain()  # a big message waits for the stream's earlier ones: one at a time
                 if not self.bodies.take(0, size):
