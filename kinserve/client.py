@@ -554,10 +554,10 @@ class RobotPlans:
 
 
 
-class Robot(RobotPlans):
-    """A robot of the service (a loaded id or a built-in name); methods block. q is (dof,) or (B, dof)."""
+class BlockingOps(RobotPlans):
+    """Every compute method of a robot, blocking (the plans run by ``self.client``): shared by :class:`Robot` and
+    :class:`kinserve.stream.RobotStream`."""
 
-    client: Client
     describe = op(RobotPlans._describe)
     compute = op(RobotPlans._compute)
     fkine = op(RobotPlans._fkine)
@@ -585,6 +585,12 @@ class Robot(RobotPlans):
     dynamics_terms = op(RobotPlans._dynamics_terms)
     coriolis = op(RobotPlans._coriolis)
     gravload = op(RobotPlans._gravload)
+
+
+class Robot(BlockingOps):
+    """A robot of the service (a loaded id or a built-in name); methods block. q is (dof,) or (B, dof)."""
+
+    client: Client
     delete = op(RobotPlans._delete)
 
     @property

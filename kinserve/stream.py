@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 from typing import TYPE_CHECKING, Any
 
-from .client import Request, RobotPlans, op, robot_path
+from .client import BlockingOps, Request, robot_path
 from .errors import KinserveError, error_for
 
 if TYPE_CHECKING:
@@ -129,7 +129,7 @@ class _Connection:
         return text if raw else json.loads(text)
 
 
-class RobotStream(RobotPlans):
+class RobotStream(BlockingOps):
     """:class:`kinserve.client.Robot`'s compute methods over one WebSocket; a context manager (or call
     :meth:`close`). The stream opens on entry, or on the first call."""
 
@@ -152,28 +152,3 @@ class RobotStream(RobotPlans):
         """One raw message: ``{"op": op_name, **body}`` (the POST route's body, as JSON-ready values) and the
         route's JSON answer as it came (lists, not arrays)."""
         return self.client.call(op_name, body)
-
-    describe = op(RobotPlans._describe)
-    compute = op(RobotPlans._compute)
-    fkine = op(RobotPlans._fkine)
-    jacobian = op(RobotPlans._jacobian)
-    jacob0 = op(RobotPlans._jacob0)
-    jacobe = op(RobotPlans._jacobe)
-    jacob0_dot = op(RobotPlans._jacob0_dot)
-    velocity = op(RobotPlans._velocity)
-    inverse_velocity = op(RobotPlans._inverse_velocity)
-    torques = op(RobotPlans._torques)
-    conditioning = op(RobotPlans._conditioning)
-    manipulability = op(RobotPlans._manipulability)
-    transform_twist = op(RobotPlans._transform_twist)
-    transform_wrench = op(RobotPlans._transform_wrench)
-    ik = op(RobotPlans._ik)
-    inverse_dynamics = op(RobotPlans._inverse_dynamics)
-    rne = inverse_dynamics
-    mass_matrix = op(RobotPlans._mass_matrix)
-    inertia = mass_matrix
-    forward_dynamics = op(RobotPlans._forward_dynamics)
-    accel = forward_dynamics
-    dynamics_terms = op(RobotPlans._dynamics_terms)
-    coriolis = op(RobotPlans._coriolis)
-    gravload = op(RobotPlans._gravload)
