@@ -148,6 +148,18 @@ def parse_locks(locked_joints: str | None) -> dict[str, float] | None:
         ) from None
 
 
+# The form fields the upload and the package routes share (as the JSON body's fields of POST /robots).
+NameField = Annotated[str | None, Form(max_length=200, description="name for the robot (default: the <robot> name)")]
+TipFrameField = Annotated[
+    str | None, Form(max_length=200, description="default frame of Jacobians, twists and wrenches (a frame of the URDF)")
+]
+LockedJointsField = Annotated[
+    str | None,
+    Form(max_length=1 << 20, description='joints to fix, as JSON text: {"joint": value} (rad or m), as `locked_joints` of POST /robots'),
+]
+GroupField = Annotated[str | None, Form(max_length=200, description="an SRDF group to keep free, as `group` of POST /robots")]
+
+
 @router.post(
     "/upload",
     response_model=RobotSummary,
@@ -161,21 +173,13 @@ async def upload_robot(
     registry: RegistryDep,
     settings: SettingsDep,
     file: Annotated[UploadFile, File(description="the URDF file")],
-    name: Annotated[str | None, Form(max_length=200, description="name for the robot (default: the <robot> name)")] = None,
-    tip_frame: Annotated[
-        str | None, Form(max_length=200, description="default frame of Jacobians, twists and wrenches (a frame of the URDF)")
-    ] = None,
-    locked_joints: Annotated[
-        str | None,
-        Form(
-            max_length=1 << 20,
-            description='joints to fix, as JSON text: {"joint": value} (rad or m), as `locked_joints` of POST /robots',
-        ),
-    ] = None,
+    name: NameField = None,
+    tip_frame: TipFrameField = None,
+    locked_joints: LockedJointsField = None,
     srdf: Annotated[
         str | None, Form(description="the robot's SRDF, as text (curl: -F 'srdf=<robot.srdf'), as `srdf` of POST /robots")
     ] = None,
-    group: Annotated[str | None, Form(max_length=200, description="an SRDF group to keep free, as `group` of POST /robots")] = None,
+    group: GroupField = None,
 ) -> Response:
     """Load a URDF from a file upload (`curl -F file=@robot.urdf -F tip_frame=tool0`). The file's bytes are
     decoded as XML says (BOM, UTF-16/32 without one, the declared encoding); the text is then checked, stored
@@ -216,18 +220,10 @@ async def upload_package(
         str | None,
         Form(max_length=1024, description="the SRDF's path in the archive (default: the archive's only .srdf, if it holds one)"),
     ] = None,
-    name: Annotated[str | None, Form(max_length=200, description="name for the robot (default: the <robot> name)")] = None,
-    tip_frame: Annotated[
-        str | None, Form(max_length=200, description="default frame of Jacobians, twists and wrenches (a frame of the URDF)")
-    ] = None,
-    locked_joints: Annotated[
-        str | None,
-        Form(
-            max_length=1 << 20,
-            description='joints to fix, as JSON text: {"joint": value} (rad or m), as `locked_joints` of POST /robots',
-        ),
-    ] = None,
-    group: Annotated[str | None, Form(max_length=200, description="an SRDF group to keep free, as `group` of POST /robots")] = None,
+    name: NameField = None,
+    tip_frame: TipFrameField = None,
+    locked_joints: LockedJointsField = None,
+    group: GroupField = None,
 ) -> Response:
     """Load a robot with its meshes (`curl -F file=@my_robot_description.zip -F urdf=urdf/robot.urdf`). The archive
     (recognised by its first bytes: zip, or gzip-compressed tar) holds the URDF, every mesh file its `<visual>` and
