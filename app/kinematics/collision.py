@@ -294,15 +294,15 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
             gdata.collisionRequests[k].security_margin = scene.margin
         try:
             for q in qs:
-                pin.framesForwardKinematics(model, data, q)
-                pin.updateGeometryPlacements(model, data, geom, gdata)
                 outcome = Outcome()
                 hits: dict[tuple[str, str], None] = {}
-                if active:
-                    pin.computeCollisions(geom, gdata, False)
-                    for k in active:
-                        if gdata.collisionResults[k].isCollision():
-                            hits[cm.pair_links[k]] = None
+                if active:  # joints and shapes placed at q, every pair checked: True when any pair is in collision
+                    if pin.computeCollisions(model, data, geom, gdata, q, False):
+                        for k in active:
+                            if gdata.collisionResults[k].isCollision():
+                                hits[cm.pair_links[k]] = None
+                else:
+                    pin.updateGeometryPlacements(model, data, geom, gdata, q)
                 placed = [transform(X) for X in gdata.oMg] if scene.distance or checks else []
                 if active and scene.distance:  # coal's free function: Pinocchio's distance functors keep state between calls
                     for k in active:
@@ -311,7 +311,7 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
                         coal.distance(shapes_of[pair.first], placed[pair.first], shapes_of[pair.second], placed[pair.second], distance_request, res)
                         outcome.closest = _closer(outcome.closest, cm.pair_links[k], res)
                 for obstacle, shapes in checks:
-                    X_WO = obstacle.X if obstacle.frame_id is None else data.oMf[obstacle.frame_id].homogeneous @ obstacle.X
+                    X_WO = obstacle.X if obstacle.frame_id is None else pin.updateFramePlacement(model, data, obstacle.frame_id).homogeneous @ obstacle.X
                     tf_o = transform(X_WO)
                     for g in shapes:
                         tf_g = placed[g]
