@@ -114,3 +114,47 @@ def sample_frames(robot: Robot, n: int = 8) -> list[str]:
     others = [f for f in robot.frames if f != robot.tip_frame]
     step = max(1, len(others) // n)
     return [robot.tip_frame, *others[::step][:n]]
+
+
+# Modules that start servers, browsers or object stores, fuzz the API, or check every built-in robot: the full
+# suite runs them; `python -m pytest -m "not slow"` (≈ 2 minutes) leaves them out while working on a change.
+SLOW_MODULES = {
+    "tests/fuzz/test_schemathesis.py",
+    "tests/api/test_big_bodies.py",
+    "tests/api/test_listing.py",
+    "tests/api/test_metrics.py",
+    "tests/api/test_answer_budget.py",
+    "tests/api/test_conditioning.py",
+    "tests/api/test_state.py",
+    "tests/web/test_view.py",
+    "tests/web/test_page.py",
+    "tests/web/test_docs.py",
+    "tests/web/test_http.py",
+    "tests/redteam/test_gil_urdf_numbers_and_build_memory.py",
+    "tests/redteam/test_ik_tolerances_paths_and_list_bounds.py",
+    "tests/redteam/test_mesh_ranges_logs_and_npy_headers.py",
+    "tests/registry/test_s3_store_faults.py",
+    "tests/registry/test_s3_store.py",
+    "tests/registry/test_package_s3.py",
+    "tests/registry/test_store_faults.py",
+    "tests/registry/test_cache.py",
+    "tests/test_cross_check.py",
+    "tests/test_dynamics_cross_check.py",
+    "tests/test_connections.py",
+    "tests/test_live_server.py",
+    "tests/test_ik_processes.py",
+    "tests/test_stream_live.py",
+    "tests/test_attacks_live.py",
+    "tests/test_package_attacks_live.py",
+    "tests/client/test_client.py",
+    "tests/client/test_package_client.py",
+    "tests/client/test_xacro.py",
+    "tests/kinematics/test_mimic_continuous.py",
+}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    root = Path(str(config.rootpath))
+    for item in items:
+        if Path(str(item.path)).relative_to(root).as_posix() in SLOW_MODULES:
+            item.add_marker(pytest.mark.slow)
