@@ -86,6 +86,22 @@ class Settings(BaseSettings):
     max_work_bytes: int = Field(256 * 2**20, ge=2**20, description="largest estimated working memory of one request, bytes")
     max_compute_seconds: float = Field(30.0, gt=0, description="longest estimated compute time of one request, s")
     compute_threads: int = Field(2, ge=1, le=64, description="compute requests that run at once in the thread pool")
+    core: str = Field(
+        "auto",
+        pattern="^(auto|compiled|numpy)$",
+        description="which core computes batches of forward kinematics and Jacobians: `auto` (the compiled core, "
+        "app/kinematics/_core, where it is installed and takes the robot's model; else the numpy path), `compiled` "
+        "(the same, but the service does not start without it) or `numpy` (the loop over Pinocchio's Python "
+        "calls, the reference); GET /health says which is in use",
+    )
+    threads: int | None = Field(
+        None,
+        ge=1,
+        le=64,
+        description="threads one compiled-core call splits a batch over (GIL released). Default: the cores this "
+        "process may use divided by KINSERVE_WORKERS × KINSERVE_COMPUTE_THREADS, at least 1, so that workers × "
+        "compute threads × kernel threads never exceed the cores",
+    )
     robots_dir: Path | None = Field(None, description="folder of built-in DH tables (default: the installed robots/)")
     api_token: SecretStr | None = Field(
         None, description="if set, loading/uploading/deleting robots needs `Authorization: Bearer <token>`"
@@ -194,6 +210,22 @@ class Settings(BaseSettings):
     def stream_message_limit(self) -> int:
         """The largest stream message, bytes: KINSERVE_MAX_STREAM_MESSAGE_BYTES within KINSERVE_MAX_BODY_BYTES."""
         return min(self.max_stream_message_bytes, self.max_body_bytes)
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity, which a container's cpuset narrows)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def kernel_threads(settings: Settings) -> int:
+    """Threads one compiled-core call may use: ``KINSERVE_THREADS``, else cores // (workers × compute threads),
+    at least 1. Every worker process can run ``compute_threads`` requests at once, each on this many threads."""
+    if settings.threads is not None:
+        return settings.threads
+    return max(1, usable_cores() // (settings.workers * settings.compute_threads))
 
 
 @lru_cache(maxsize=1)

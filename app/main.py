@@ -34,8 +34,9 @@ from .api.routes.robots import PACKAGE_FORM_BYTES
 from .api.routes.stream import Streams
 from .api.schemas import COMPUTE_REQUESTS, Health
 from .api.validation import validation_detail
-from .config import Settings, get_settings
+from .config import Settings, get_settings, kernel_threads
 from .errors import Busy, KinserveError, StorageError, StoreUnavailable
+from .kinematics import core
 from .registry.archive import ArchiveLimits
 from .registry.meshcache import MeshCache
 from .registry.registry import Registry, record_bytes
@@ -119,6 +120,7 @@ def openapi_document(app: FastAPI) -> dict[str, Any]:
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
+    core.configure(settings.core, kernel_threads(settings))  # per process: KINSERVE_CORE, KINSERVE_THREADS
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -180,13 +182,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def health(registry: RegistryDep) -> dict[str, object]:
         """Answers 200 whenever the service runs: its version, Pinocchio's, how many robots are loaded and whether
         the robot store (the data directory, or the object store of `KINSERVE_STORE`) can be used (`store`). Never
-        needs a token; with an object store the count and status are at most `KINSERVE_STORE_TTL` seconds old."""
+        needs a token; with an object store the count and status are at most `KINSERVE_STORE_TTL` seconds old.
+        `core` says which core computes batches of forward kinematics and Jacobians (`KINSERVE_CORE`)."""
         return {
             "status": "ok",
             "version": __version__,
             "pinocchio_version": pin.__version__,
             "robots": registry.store.count(),
             "store": registry.store.status(),
+            "core": core.in_use(),
         }
 
     # Not in the OpenAPI document on purpose: it is Prometheus' text format for scrapers, not part of the JSON API.

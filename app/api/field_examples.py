@@ -232,6 +232,7 @@ BY_NAME: dict[str, Any] = {
     "pinocchio_version": "4.1.0",
     "robots": 3,
     "store": "ok",
+    "core": "compiled",
     # errors
     "detail": "q has 5 values; robot 'ur5' has 6 joints: shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint, wrist_3_joint",
     "loc": ["body", "q", 3],

@@ -236,6 +236,11 @@ class Health(BaseModel):
     pinocchio_version: str = Field(description="the version of Pinocchio that computes the answers")
     robots: int = Field(description="robots loaded in the data directory")
     store: str = Field(description='"ok", or why the data directory cannot be read ("unavailable: …") or written ("read-only: …")')
+    core: Literal["compiled", "numpy"] = Field(
+        description='which core computes batches of forward kinematics and Jacobians: "compiled" (the C++ batch core, '
+        "GIL released, bit for bit the numpy path's numbers; a model it cannot take still goes to the numpy path) or "
+        '"numpy" (Pinocchio\'s Python calls per configuration: KINSERVE_CORE=numpy, or the core is not installed)'
+    )
 
 
 # ----------------------------------------------------------------------------- compute bodies

@@ -31,6 +31,7 @@ import pinocchio as pin
 
 from ..errors import ConfigurationError, InvalidInput
 from . import orientation
+from .core import Kernel
 from .spatial import blkdiag
 
 REFERENCES = ("world", "local", "spatial")
@@ -90,7 +91,9 @@ class FrameJacobians:
     R_WA: np.ndarray | None  # (B, 3, 3) rotation of the expressed_in frame A
 
 
-def frame_jacobians(model: pin.Model, data: pin.Data, Q: np.ndarray, query: FrameQuery, poses: bool = False) -> FrameJacobians:
+def frame_jacobians(
+    model: pin.Model, data: pin.Data, Q: np.ndarray, query: FrameQuery, poses: bool = False, kernel: Kernel | None = None
+) -> FrameJacobians:
     """J at every Pinocchio configuration of ``Q`` (B, nq), and X_WP when ``poses`` (or when the query needs it).
 
     The loop runs one Pinocchio call per configuration and reads only what
@@ -102,6 +105,9 @@ def frame_jacobians(model: pin.Model, data: pin.Data, Q: np.ndarray, query: Fram
     regression tests); with ``expressed_in``, ``computeJointJacobians``
     places every joint, so A's pose is from the same q. Every other reference,
     the point and the axes are applied afterwards to the whole batch in numpy.
+
+    With a ``kernel`` (:mod:`.core`) the compiled core runs the same Pinocchio calls over the whole batch and
+    fills the same arrays; everything after the loop is the same numpy.
     """
     fid, B, n = query.frame_id, Q.shape[0], model.nv
     other = _other_frame(model, query)
@@ -115,11 +121,15 @@ def frame_jacobians(model: pin.Model, data: pin.Data, Q: np.ndarray, query: Fram
         assert X_WF is not None and R_WA is not None
         joint_F, X_JF = model.frames[fid].parentJoint, model.frames[fid].placement
         joint_A, X_JA = other
-        for b, q in enumerate(Q):
-            pin.computeJointJacobians(model, data, q)  # every joint placed at q, and their Jacobians
-            J_rows[b] = pin.getFrameJacobian(model, data, joint_F, X_JF, lwa)
-            X_WF[b] = (data.oMi[joint_F] * X_JF).homogeneous
-            R_WA[b] = (data.oMi[joint_A] * X_JA).rotation
+        if kernel is not None:
+            assert query.expressed_in_id is not None
+            kernel.core.placed_jacobians(Q, fid, query.expressed_in_id, J_F, X_WF, R_WA, kernel.threads)
+        else:
+            for b, q in enumerate(Q):
+                pin.computeJointJacobians(model, data, q)  # every joint placed at q, and their Jacobians
+                J_rows[b] = pin.getFrameJacobian(model, data, joint_F, X_JF, lwa)
+                X_WF[b] = (data.oMi[joint_F] * X_JF).homogeneous
+                R_WA[b] = (data.oMi[joint_A] * X_JA).rotation
     elif _supported_by_every_joint(model, fid):
         # a serial chain to the frame: the whole-model spatial Jacobian data.J is the frame's own, and
         # computeJointJacobians (0.6 µs) places its parent joint; J at the frame origin and its pose in numpy
@@ -127,14 +137,19 @@ def frame_jacobians(model: pin.Model, data: pin.Data, Q: np.ndarray, query: Fram
         joint_F, X_JF = model.frames[fid].parentJoint, model.frames[fid].placement.homogeneous
         J_all, X_WJ = data.J, data.oMi[joint_F]  # references into ``data`` (not copies), read after each call
         X_chain = np.empty((B, 4, 4))
-        for b, q in enumerate(Q):
-            pin.computeJointJacobians(model, data, q)
-            J_F[b] = J_all
-            X_chain[b] = X_WJ.homogeneous
+        if kernel is not None:
+            kernel.core.joint_jacobians(Q, joint_F, J_F, X_chain, kernel.threads)  # data.J and oMi[joint_F], per q
+        else:
+            for b, q in enumerate(Q):
+                pin.computeJointJacobians(model, data, q)
+                J_F[b] = J_all
+                X_chain[b] = X_WJ.homogeneous
         with np.errstate(over="ignore", invalid="ignore"):  # overflowed inputs: the caller refuses non-finite results
             X_chain = X_chain @ X_JF
             J_F[:, :3] -= skews(X_chain[:, :3, 3]) @ J_F[:, 3:]  # spatial → frame origin: v_F = v_O + ω × p_F
         X_WF = X_chain if need_pose else None
+    elif kernel is not None:
+        kernel.core.frame_jacobians(Q, fid, "LOCAL_WORLD_ALIGNED", J_F, X_WF, kernel.threads)  # the pose as oMf below
     elif X_WF is None:
         for b, q in enumerate(Q):
             J_rows[b] = pin.computeFrameJacobian(model, data, q, fid, lwa)

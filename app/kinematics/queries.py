@@ -15,6 +15,7 @@ import pinocchio as pin
 
 from ..errors import ConfigurationError, InvalidInput
 from . import conditioning as cond
+from . import core
 from . import dynamics as dyn
 from .jacobians import FrameQuery, analytical, frame_jacobian_dot, frame_jacobians, jacobian_partials, to_point_frame
 from .jacobians import frame_poses as frame_poses_at
@@ -35,11 +36,15 @@ def ensure_finite(*arrays: np.ndarray | None) -> None:
 
 
 def frame_poses(robot: Robot, Q: np.ndarray, frame_ids: list[int]) -> np.ndarray:
-    """World poses (B, F, 4, 4) of the given frames."""
+    """World poses (B, F, 4, 4) of the given frames (by the compiled core for a batch: :mod:`.core`)."""
     out = np.empty((Q.shape[0], len(frame_ids), 4, 4))
-    with robot.data() as data:
-        for b, q in enumerate(robot.configurations(Q)):
-            out[b] = frame_poses_at(robot.model, data, q, frame_ids)
+    kernel = core.kernel(robot, Q.shape[0])
+    if kernel is not None:
+        kernel.core.frame_poses(robot.configurations(Q), frame_ids, out, kernel.threads)
+    else:
+        with robot.data() as data:
+            for b, q in enumerate(robot.configurations(Q)):
+                out[b] = frame_poses_at(robot.model, data, q, frame_ids)
     ensure_finite(out)
     return out
 
@@ -68,7 +73,7 @@ def jacobians(
     model, Q_pin = robot.model, robot.configurations(Q)
     with robot.data() as data:
         if V is None:
-            res = frame_jacobians(model, data, Q_pin, query, poses=poses or orientation is not None)
+            res = frame_jacobians(model, data, Q_pin, query, poses or orientation is not None, core.kernel(robot, len(Q_pin)))
             ensure_finite(res.J, res.X_WP)
             if orientation is None:
                 return JacobianBatch(res.J, res.X_WP if poses else None)
@@ -134,7 +139,7 @@ def torques(
     model, Q_pin = robot.model, robot.configurations(Q)
     B = Q.shape[0]
     with robot.data() as data:
-        res = frame_jacobians(model, data, Q_pin, query, poses=joint_wrenches)
+        res = frame_jacobians(model, data, Q_pin, query, joint_wrenches, core.kernel(robot, B))
     ensure_finite(res.J, res.X_WP)
     tau = np.einsum("bij,bi->bj", res.J, wrenches)
     if gravity:
@@ -172,7 +177,7 @@ def conditionings(
     model, Q_pin = robot.model, robot.configurations(Q)
     B, n = Q.shape[0], robot.dof
     with robot.data() as data:
-        J = frame_jacobians(model, data, Q_pin, query).J
+        J = frame_jacobians(model, data, Q_pin, query, kernel=core.kernel(robot, B)).J
         ensure_finite(J)
         dJ = None
         if gradient:
@@ -259,7 +264,7 @@ def inverse_dynamics(
 
 def _wrench_torques(robot: Robot, Q_pin: np.ndarray, query: FrameQuery, wrenches: np.ndarray) -> np.ndarray:
     with robot.data() as data:
-        J = frame_jacobians(robot.model, data, Q_pin, query).J
+        J = frame_jacobians(robot.model, data, Q_pin, query, kernel=core.kernel(robot, len(Q_pin))).J
     return np.einsum("bij,bi->bj", J, wrenches)
 
 

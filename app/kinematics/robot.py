@@ -229,6 +229,7 @@ class Robot:
         self.collision_source = collision_source
         self.indefinite_inertias = tuple(indefinite_inertias)
         self.collision_cache: CollisionModel | KinserveError | None = None
+        self.core_cache: Any = None  # its compiled core, or why it has none (app.kinematics.core), made on first use
         self.dof = model.nv
         self.work_joints = model.nvExtended  # what Pinocchio's algorithms run over: the DoF and every mimic joint
         self.frame_ids = _frame_ids(model)

@@ -1,0 +1,175 @@
+"""Which core computes a batch: the compiled one (:mod:`app.kinematics._core`, src/core.cpp) or the numpy path.
+
+The compiled core runs the very Pinocchio algorithms the numpy path calls from
+Python (the library's compiled instantiations), over the whole batch in C++,
+with the GIL released and the batch split over threads; it writes the arrays the
+per-configuration loop in :func:`app.kinematics.jacobians.frame_jacobians`
+fills, and everything after that loop (points, references, axes) stays numpy.
+So both paths answer the same numbers, bit for bit (tests/kinematics/test_core.py).
+The numpy path stays the reference and the fallback: where the extension is not
+installed, with ``KINSERVE_CORE=numpy``, for a batch under :data:`MIN_BATCH`
+configurations and for a model the core cannot take.
+
+Each robot gets its core on first use (``Robot.core_cache``): built from
+``model.saveToString()`` and, before it computes anything, checked against the
+numpy path on a few configurations; a model it cannot take (or that does not
+check out) is computed by the numpy path from then on, said once in the log.
+
+Threads: one call splits its batch over at most ``KINSERVE_THREADS`` threads
+(default :func:`app.config.kernel_threads`: the cores // (workers × compute
+threads), so workers × compute threads × kernel threads never exceed the cores),
+and only when every thread gets :data:`MIN_PER_THREAD` configurations (starting
+a thread costs ~30 µs, about 60 configurations' work).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pinocchio as pin  # noqa: F401  (loads libpinocchio_default.so, which the compiled core links, first)
+
+if TYPE_CHECKING:
+    from .robot import Robot
+
+_core: Any = None  # the extension module, when it loads
+IMPORT_ERROR: str | None = None
+try:
+    from . import _core as _loaded
+
+    _core = _loaded
+except ImportError as exc:  # not built (a checkout without `pip install -e .`), or built for another Pinocchio
+    IMPORT_ERROR = f"{type(exc).__name__}: {exc}"
+
+log = logging.getLogger("kinserve")
+
+MODES = ("auto", "compiled", "numpy")
+# From this batch size the compiled core computes (UR5, one thread: 5.2 µs against 9.6 for 7 configurations;
+# 2.4 against 2.6 µs for one, where the call's own cost dominates and the numpy path is as fast).
+MIN_BATCH = 2
+MIN_PER_THREAD = 512  # configurations per thread before a call uses one more
+DATA_POOL_SIZE = 2  # idle pinocchio::Data a robot's core keeps between calls (app.registry.registry counts them)
+
+
+@dataclass(frozen=True)
+class Policy:
+    """``mode``: ``KINSERVE_CORE``; ``threads``: the most threads one call may use."""
+
+    mode: str = "auto"
+    threads: int = 1
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """The compiled core of one robot, and how many threads this call may split its batch over."""
+
+    core: Any  # app.kinematics._core.Core
+    threads: int
+
+
+@dataclass(frozen=True)
+class Refused:
+    """A model the compiled core does not compute, and why."""
+
+    reason: str
+
+
+_policy: Policy | None = None
+_building = threading.Lock()
+
+
+def available() -> bool:
+    """Whether the compiled core is installed and loads."""
+    return _core is not None
+
+
+def configure(mode: str, threads: int) -> None:
+    """Set this process's policy (the service does, from its settings, when it creates the app)."""
+    if mode not in MODES:
+        raise ValueError(f"KINSERVE_CORE must be one of {', '.join(MODES)}; got {mode!r}")
+    if mode == "compiled" and _core is None:
+        raise RuntimeError(f"KINSERVE_CORE=compiled, but the compiled core does not load ({IMPORT_ERROR}); reinstall kinserve")
+    global _policy
+    _policy = Policy(mode, max(1, threads))
+
+
+def policy() -> Policy:
+    """The policy :func:`configure` set, else the one the environment's settings give."""
+    if _policy is None:
+        from ..config import get_settings, kernel_threads  # only here: the kinematics layer takes no settings otherwise
+
+        settings = get_settings()
+        return Policy(settings.core, kernel_threads(settings))
+    return _policy
+
+
+def in_use() -> str:
+    """``"compiled"`` when batches go to the compiled core (models it cannot take aside), else ``"numpy"``."""
+    return "compiled" if _core is not None and policy().mode != "numpy" else "numpy"
+
+
+def kernel(robot: Robot, batch: int) -> Kernel | None:
+    """The compiled core for a batch of ``batch`` configurations of ``robot``, or None for the numpy path."""
+    if _core is None or batch < MIN_BATCH:
+        return None
+    current = policy()
+    if current.mode == "numpy":
+        return None
+    built = core_of(robot)
+    if isinstance(built, Refused):
+        return None
+    return Kernel(built, max(1, min(current.threads, batch // MIN_PER_THREAD)))
+
+
+def core_of(robot: Robot) -> Any:
+    """``robot``'s compiled core (built and checked on first use), or :class:`Refused`."""
+    built = robot.core_cache
+    if built is None:
+        with _building:
+            built = robot.core_cache
+            if built is None:
+                built = robot.core_cache = _build(robot)
+    return built
+
+
+def _build(robot: Robot) -> Any:
+    if _core is None:
+        return Refused(f"the compiled core is not installed ({IMPORT_ERROR})")
+    try:
+        built = _core.Core(robot.model.saveToString(), DATA_POOL_SIZE)
+        problem = _self_check(robot, built)
+    except (ValueError, RuntimeError) as exc:
+        problem = str(exc)
+    if problem:
+        log.warning("robot %r: computed by the numpy path, not the compiled core: %s", robot.name, problem)
+        return Refused(problem)
+    return built
+
+
+def _self_check(robot: Robot, built: Any) -> str | None:
+    """Why ``built`` does not compute what the numpy path does for ``robot`` (None when it does), on three
+    configurations: every frame's pose and the tip frame's Jacobians, bit for bit."""
+    model = robot.model
+    if (built.nq, built.nv, built.nv_extended, built.nframes) != (model.nq, model.nv, model.nvExtended, model.nframes):
+        return "its model's sizes differ from the Python model's"
+    rng = np.random.default_rng(0)
+    Q = robot.configurations(np.vstack([np.zeros(robot.dof), rng.uniform(-1.0, 1.0, (2, robot.dof))]))
+    frames = list(range(model.nframes))
+    tip = robot.frame_ids.get(robot.tip_frame, model.nframes - 1)
+    poses = np.empty((len(Q), len(frames), 4, 4))
+    built.frame_poses(Q, frames, poses, 1)
+    J, X = np.empty((len(Q), 6, model.nv)), np.empty((len(Q), 4, 4))
+    built.frame_jacobians(Q, tip, "LOCAL_WORLD_ALIGNED", J, X, 1)
+    with robot.data() as data:
+        for b, q in enumerate(Q):
+            pin.forwardKinematics(model, data, q)
+            expected = np.array([pin.updateFramePlacement(model, data, f).homogeneous for f in frames])
+            if not np.array_equal(poses[b], expected.reshape(poses[b].shape)):
+                return "its frame poses differ from Pinocchio's in Python"
+            J_b = pin.computeFrameJacobian(model, data, q, tip, pin.LOCAL_WORLD_ALIGNED).reshape(6, model.nv)
+            if not (np.array_equal(J[b], J_b) and np.array_equal(X[b], data.oMf[tip].homogeneous)):
+                return "its Jacobians differ from Pinocchio's in Python"
+    return None

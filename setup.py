@@ -1,0 +1,58 @@
+"""The compiled batch core, ``app.kinematics._core`` (src/core.cpp), built against the Pinocchio C++ library.
+
+Everything else about the package is in pyproject.toml. The headers and libraries come from the build
+requirements there: ``libpinocchio`` (the library inside the ``pin`` wheel, at the exact version the service
+runs with: its SONAME carries no version), ``cmeel-eigen`` (Eigen's headers) and ``cmeel-boost``; each wheel
+installs them under its ``cmeel.prefix/``. Pinocchio's CMake package cannot be used from there (it asks for
+urdfdom's CMake files), so the include and link settings are spelled out.
+
+At run time the module finds ``libpinocchio_default.so`` because :mod:`app.kinematics.core` imports
+``pinocchio`` first (which loads it), and through an rpath to the installed ``cmeel.prefix/lib`` beside
+``app/`` in site-packages.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+from pathlib import Path
+
+from pybind11.setup_helpers import Pybind11Extension, build_ext
+from setuptools import setup
+
+
+def cmeel_prefix(distribution: str) -> Path:
+    """The ``cmeel.prefix`` folder a build requirement installed its files into."""
+    prefix = Path(str(importlib.metadata.distribution(distribution).locate_file("cmeel.prefix")))
+    if not prefix.is_dir():
+        raise RuntimeError(f"{distribution} has no cmeel.prefix/ at {prefix}: install the build requirements of pyproject.toml")
+    return prefix
+
+
+pinocchio, eigen, boost = (cmeel_prefix(d) for d in ("libpinocchio", "cmeel-eigen", "cmeel-boost"))
+if not (pinocchio / "include" / "pinocchio" / "multibody.hpp").is_file():
+    raise RuntimeError(f"no Pinocchio headers under {pinocchio}/include")
+
+core = Pybind11Extension(
+    "app.kinematics._core",
+    ["src/core.cpp"],
+    cxx_std=17,
+    include_dirs=sorted({str(pinocchio / "include"), str(eigen / "include" / "eigen3"), str(boost / "include")}),
+    library_dirs=sorted({str(pinocchio / "lib"), str(boost / "lib")}),
+    libraries=["pinocchio_default", "boost_serialization"],
+    define_macros=[
+        # as Pinocchio's own build: without the Boost limits boost::variant (the joint model) does not compile
+        ("BOOST_MPL_LIMIT_LIST_SIZE", "30"),
+        ("BOOST_MPL_LIMIT_VECTOR_SIZE", "30"),
+        ("BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", None),
+        ("BOOST_FUSION_INVOKE_MAX_ARITY", "12"),
+        # call the library's compiled algorithms (the code the Python bindings run), not fresh instances
+        ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", None),
+        ("NDEBUG", None),
+    ],
+    # -ffp-contract=off: no fused multiply-adds in this file's own arithmetic (placements), whatever CFLAGS say
+    extra_compile_args=["-O3", "-ffp-contract=off"],
+    # app/kinematics/_core*.so → site-packages/cmeel.prefix/lib
+    runtime_library_dirs=["$ORIGIN/../../cmeel.prefix/lib"],
+)
+
+setup(ext_modules=[core], cmdclass={"build_ext": build_ext})
