@@ -1,6 +1,32 @@
 # kinserve: a Pinocchio-backed robot kinematics service.
 #   docker build -t kinserve .
 #   docker run -p 8000:8000 -v kinserve-data:/data kinserve
+
+# The wheel, with the compiled batch core (src/core.cpp, built by setup.py against the Pinocchio C++ library of
+# the pin wheel), is built in a stage of its own: the C++ compiler and the headers stay out of the image.
+FROM python:3.11-slim AS build
+ENV PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1
+# python3-dev only where the interpreter came without its own headers (a Debian-packaged Python).
+# hadolint ignore=DL3008
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends g++ \
+ && if ! python -c "import pathlib, sys, sysconfig; sys.exit(not pathlib.Path(sysconfig.get_paths()['include'], 'Python.h').is_file())"; then \
+      apt-get install -y --no-install-recommends python3-dev; \
+    fi \
+ && rm -rf /var/lib/apt/lists/*
+WORKDIR /src
+# The build requirements first (pyproject.toml's [build-system]), so a code change does not download them again.
+COPY pyproject.toml ./
+RUN python -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))['build-system']['requires'], sep='\n')" > build-requirements.txt \
+ && pip install --no-cache-dir -r build-requirements.txt
+COPY setup.py README.md ./
+COPY src ./src
+COPY robots ./robots
+COPY app ./app
+COPY kinserve ./kinserve
+RUN pip wheel --no-cache-dir --no-deps --no-build-isolation --wheel-dir /wheels .
+
 FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
@@ -25,15 +51,14 @@ RUN apt-get update \
 # URDFs' meshes (329 files, ~204 MB more) are not served (404; the page draws link frames).
 # The list below is the catalog's curated arms (app/registry/erd_manifest.py CURATED;
 # tests/registry/test_visual.py checks they agree).
-# The C++ headers of Pinocchio's wheels (~200 MB) are removed: nothing compiles against them.
+# The C++ headers of Pinocchio's wheels (~200 MB) are removed: nothing compiles against them here (the compiled
+# core was built in the build stage).
 WORKDIR /src
-COPY pyproject.toml README.md ./
-COPY robots ./robots
+COPY pyproject.toml ./
 COPY scripts/prune_meshes.py ./
-RUN mkdir app && printf '__version__ = "0"\n' > app/__init__.py \
- && pip install --no-cache-dir . \
- && pip uninstall --yes kinserve \
- && rm -rf /src/app /src/build \
+RUN python -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies'], sep='\n')" > requirements.txt \
+ && pip install --no-cache-dir -r requirements.txt \
+ && rm requirements.txt \
  && python -c "import pathlib, shutil, importlib.metadata as m; shutil.rmtree(pathlib.Path(str(m.distribution('pin').locate_file('cmeel.prefix/include'))), ignore_errors=True)" \
  && python prune_meshes.py \
     ur_description/urdf/ur3_robot.urdf ur_description/urdf/ur5_robot.urdf ur_description/urdf/ur10_robot.urdf \
@@ -45,10 +70,10 @@ RUN mkdir app && printf '__version__ = "0"\n' > app/__init__.py \
     finger_edu_description/robots/finger_edu.urdf asr_twodof_description/urdf/TwoDofs.urdf \
  && rm prune_meshes.py
 
-COPY app ./app
-COPY kinserve ./kinserve
-RUN pip install --no-cache-dir --no-deps . \
- && rm -rf /src/build /src/*.egg-info \
+COPY --from=build /wheels /wheels
+RUN pip install --no-cache-dir /wheels/kinserve-*.whl \
+ && rm -rf /wheels /src \
+ && python -c "from app.kinematics import core; assert core.available(), core.IMPORT_ERROR" \
  && groupadd --gid 10001 kinserve \
  && useradd --uid 10001 --gid 10001 --no-create-home --shell /usr/sbin/nologin kinserve \
  && mkdir -p /data && chown 10001:10001 /data

@@ -53,6 +53,9 @@ core = Pybind11Extension(
     extra_compile_args=["-O3", "-ffp-contract=off"],
     # app/kinematics/_core*.so → site-packages/cmeel.prefix/lib
     runtime_library_dirs=["$ORIGIN/../../cmeel.prefix/lib"],
+    # without a C++ compiler the install goes on without it: the numpy path computes (GET /health: "core": "numpy");
+    # CI sets KINSERVE_REQUIRE_CORE=1, so there a failed build fails the tests of the compiled core
+    optional=True,
 )
 
 setup(ext_modules=[core], cmdclass={"build_ext": build_ext})

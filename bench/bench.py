@@ -37,6 +37,7 @@ from contextlib import ExitStack
 from datetime import UTC, datetime
 from pathlib import Path
 
+import httpx
 import numpy as np
 import orjson
 import pinocchio as pin
@@ -69,6 +70,10 @@ RATIO_ROWS = {
     },
 }
 ID_QUERY = {"qdot": [0.1, 0.2, 0.3, 0.1, 0.2, 0.3], "qddot": [1, 0, 1, 0, 1, 0]}  # one q̇, q̈ for an .npy body
+# The /jacobian .npy rows against raw Pinocchio's Python loop (computeFrameJacobian per configuration), with the
+# compiled core (app/kinematics/core.py) computing the batch: batch size -> the least ratio targeted.
+CORE_TARGETS = {"1000": 1.0, "10000": 2.0}
+CORE_ROWS = {"jacobian (npy)": "npy_answer", "jacobian (npy in+out)": "npy_both"}
 
 
 class Client:
@@ -354,6 +359,7 @@ def measure_services(quick: bool, rounds: int) -> tuple[dict[str, float | None],
         for workers in (1, 2):
             data = Path(stack.enter_context(tempfile.TemporaryDirectory()))
             urls[workers] = stack.enter_context(live_server(data, workers=workers)).url
+        cores = {w: httpx.get(f"{url}/health", timeout=10).json().get("core", "numpy") for w, url in urls.items()}
         runs: dict[int, list[dict[str, object]]] = {1: [], 2: []}
         for r in range(rounds):
             if r:
@@ -373,6 +379,7 @@ def measure_services(quick: bool, rounds: int) -> tuple[dict[str, float | None],
                 for n, rate in row.items():
                     best[n] = max(best.get(n, 0.0), rate)
         out[workers] = {
+            "core": cores[workers],  # which core computed FK and Jacobians (GET /health; "numpy" before it said)
             "rounds": rounds,
             "latency_c1": latency_summary([t for r in results for t in r["latency"]]),  # type: ignore[attr-defined]
             "stream_vs_post": stream_ratio(
@@ -411,6 +418,7 @@ def main() -> None:
     result["load_average_1_5_15_min"] = {"start": load_before, "end": os.getloadavg()}
     result.update(peers)
     result["service"] = {str(w): s for w, s in services.items()}
+    result["core"] = services[1]["core"]
 
     one = services[1]
     rows = one["batch_configs_per_s"]
@@ -420,6 +428,14 @@ def main() -> None:
         raw, rtb = peers[raw_key], peers[rtb_key]
         ratios[f"batch1000_{slug}_vs_raw_pinocchio"] = None if raw is None else rate * raw / 1e6
         ratios[f"batch1000_{slug}_vs_{rtb_name}"] = None if rtb is None else rate * rtb / 1e6
+    raw = peers["raw_pinocchio_jacobian_us"]
+    core_ratios: dict[str, float | None] = {}
+    for row, slug in CORE_ROWS.items():
+        for size in CORE_TARGETS:
+            core_ratios[f"batch{size}_jacobian_{slug}_vs_raw_pinocchio"] = (
+                None if raw is None else rows[row][size] * raw / 1e6  # type: ignore[index]
+            )
+    ratios.update(core_ratios)
     ratios["two_workers_vs_one_c8"] = services[2]["requests_per_s_c8"] / one["requests_per_s_c8"]  # type: ignore[operator]
     result["ratios"] = ratios
 
@@ -440,6 +456,11 @@ def main() -> None:
     print("\nratios:")
     for key, value in ratios.items():
         print(f"  {key:<56} {'n/a' if value is None else f'{value:.3f}'}")
+    print(f"\n/jacobian .npy rows against raw Pinocchio's Python loop (the service's core: {result['core']}):")
+    for key, value in core_ratios.items():
+        target = CORE_TARGETS[key.removeprefix("batch").split("_")[0]]
+        verdict = "n/a" if value is None else f"{value:.2f}× ({'meets' if value >= target else 'misses'} the target ≥ {target}×)"
+        print(f"  {key:<56} {verdict}")
 
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / f"bench-{datetime.now(UTC):%Y%m%dT%H%M%SZ}.json"
