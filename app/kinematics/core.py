@@ -51,7 +51,9 @@ MODES = ("auto", "compiled", "numpy")
 # 2.4 against 2.6 µs for one, where the call's own cost dominates and the numpy path is as fast).
 MIN_BATCH = 2
 MIN_PER_THREAD = 512  # configurations per thread before a call uses one more
-DATA_POOL_SIZE = 2  # idle pinocchio::Data a robot's core keeps between calls (app.registry.registry counts them)
+# idle pinocchio::Data a robot's core keeps between calls (one costs 8 µs to make for a UR5, 3.6 ms for 64 joints),
+# taken from the robot's own pool (Robot.cede_idle_data): the robot keeps as many idle Data in all
+DATA_POOL_SIZE = 2
 
 
 @dataclass(frozen=True)
@@ -146,6 +148,7 @@ def _build(robot: Robot) -> Any:
     if problem:
         log.warning("robot %r: computed by the numpy path, not the compiled core: %s", robot.name, problem)
         return Refused(problem)
+    robot.cede_idle_data(DATA_POOL_SIZE)
     return built
 
 

@@ -250,6 +250,7 @@ class Robot:
         self.mimic_limits = tuple(mimic_limits)
         self.mimic_joints = tuple(mimic_joints)
         self._idle: list[pin.Data] = []
+        self._idle_cap = DATA_POOL_SIZE  # less what the compiled core keeps (cede_idle_data)
         self._idle_pools: list[pin.ModelPool] = []
         self._pool_lock = threading.Lock()
         self._simple = np.array([(k, j.idx_q) for k, j in enumerate(self.joints) if j.nq == 1], dtype=int).reshape(-1, 2)
@@ -289,8 +290,16 @@ class Robot:
             yield data
         finally:
             with self._pool_lock:
-                if len(self._idle) < DATA_POOL_SIZE:
+                if len(self._idle) < self._idle_cap:
                     self._idle.append(data)
+
+    def cede_idle_data(self, n: int) -> None:
+        """Keep at most ``n`` fewer idle ``pin.Data`` here, for another holder of this robot's Data (its compiled
+        core keeps its own), so that the robot's idle Data stay :data:`DATA_POOL_SIZE` in all: what the model
+        cache counts (:func:`app.registry.registry.model_bytes`)."""
+        with self._pool_lock:
+            self._idle_cap = max(0, self._idle_cap - n)
+            del self._idle[self._idle_cap :]
 
     @contextmanager
     def model_pool(self) -> Iterator[pin.ModelPool]:

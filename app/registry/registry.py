@@ -26,7 +26,6 @@ from typing import Any
 import pinocchio as pin
 
 from ..errors import KinserveError, NotFound, StorageError, StoreFull, StoreUnavailable, TooLarge, unknown
-from ..kinematics import core
 from ..kinematics.collision import CollisionModel, collision_model
 from ..kinematics.ik import table_bytes
 from ..kinematics.robot import DATA_POOL_SIZE, MODEL_POOL_SIZE, Robot
@@ -49,8 +48,8 @@ from .xmlread import read_xml
 __all__ = ["Registry", "StoreFull", "content_id", "model_bytes", "record_bytes", "DATA_COPIES", "DEFAULT_MODEL_CACHE_BYTES"]
 
 log = logging.getLogger("kinserve.store")
-# pin.Data kept per robot: its pool, one per idle pin.ModelPool, and the idle ones of its compiled core
-DATA_COPIES = DATA_POOL_SIZE + MODEL_POOL_SIZE + core.DATA_POOL_SIZE
+# pin.Data kept per robot: its pool (shared with its compiled core: Robot.cede_idle_data), one per idle pin.ModelPool
+DATA_COPIES = DATA_POOL_SIZE + MODEL_POOL_SIZE
 DEFAULT_MODEL_CACHE_BYTES = 512 << 20
 SUMMARY_CACHE_BYTES = 64 << 20  # listed robots' summaries (a few kB each; ~1.7 MB at 1000 links of 250-character names)
 Compute = Callable[[Callable[[], Robot]], Robot]  # runs a model build (the API: in its compute pool, a few at a time)
@@ -86,10 +85,10 @@ def model_bytes(model: pin.Model, data_copies: int = DATA_COPIES) -> int:
     96 B·nv·(nvE − nv) (measured 64 DoF and 999 joints: 45 MiB; 20 and 999: 30 MiB;
     64 and 500: 23 MiB; within −13 %…+5 %). Plus 64 KiB and ~600 B per frame and
     joint for the :class:`Robot`'s Python objects; and the compiled core's own copy of the Model
-    (:mod:`app.kinematics.core`).
+    (:mod:`app.kinematics.core`; its idle Data are taken from the robot's pool, so ``data_copies`` counts them).
     """
     nj, nv, nf, ne = model.njoints, model.nv, model.nframes, model.nvExtended
-    model_part = 65_536 + 2 * (1_800 * nj + 18 * nj * nj + 240 * nf) + 600 * nf + 600 * nj
+    model_part = 65_536 + 2 * (1_800 * nj + 18 * nj * nj + 240 * nf) + 600 * nf + 600 * nj  # 2: the core's copy
     data_part = 32 * nv**3 + 400 * nv * nv + 16_384 * nj + 128 * nf
     data_part += 16 * (ne * ne - nv * nv) + 96 * nv * (ne - nv)  # mimic joints: part of a Data is sized by nvExtended
     return model_part + data_copies * data_part
