@@ -10,7 +10,7 @@ The numpy path stays the reference and the fallback: where the extension is not
 installed, with ``KINSERVE_CORE=numpy``, for a batch under :data:`MIN_BATCH`
 configurations and for a model the core cannot take.
 
-Each robot gets its core on first use (``Robot.core_cache``): built from
+Each robot gets its core where its model is built (``Robot.core_cache``; else on first use): built from
 ``model.saveToString()`` and, before it computes anything, checked against the
 numpy path on a few configurations; a model it cannot take (or that does not
 check out) is computed by the numpy path from then on, said once in the log.
@@ -124,6 +124,12 @@ def kernel(robot: Robot, batch: int) -> Kernel | None:
     if isinstance(built, Refused):
         return None
     return Kernel(built, max(1, min(current.threads, batch // MIN_PER_THREAD)))
+
+
+def prepare(robot: Robot) -> None:
+    """Build ``robot``'s compiled core now if batches would use it (where the robot is built: the compute pool)."""
+    if in_use() == "compiled":
+        core_of(robot)
 
 
 def core_of(robot: Robot) -> Any:

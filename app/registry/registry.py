@@ -26,6 +26,7 @@ from typing import Any
 import pinocchio as pin
 
 from ..errors import KinserveError, NotFound, StorageError, StoreFull, StoreUnavailable, TooLarge, unknown
+from ..kinematics import core
 from ..kinematics.collision import CollisionModel, collision_model
 from ..kinematics.ik import table_bytes
 from ..kinematics.robot import DATA_POOL_SIZE, MODEL_POOL_SIZE, Robot
@@ -61,12 +62,14 @@ def inline(build: Callable[[], Robot]) -> Robot:
 
 
 def with_collisions(build: Callable[[], Robot]) -> Callable[[], Robot]:
-    """``build`` followed by the robot's collision model (reading its meshes), so both are built where the build
-    runs and the cache counts both."""
+    """``build`` followed by the robot's collision model (reading its meshes) and its compiled core (when batches
+    use it: up to 0.2 s for 1000 joints), so all are built where the build runs (the compute pool, not the event
+    loop of a small first request) and the cache counts them."""
 
     def run() -> Robot:
         robot = build()
         collision_model(robot)
+        core.prepare(robot)
         return robot
 
     return run
