@@ -35,13 +35,19 @@ import pinocchio as pin  # noqa: F401  (loads libpinocchio_default.so, which the
 if TYPE_CHECKING:
     from .robot import Robot
 
-_core: Any = None  # the extension module, when it loads
+METHODS = ("frame_poses", "frame_jacobians", "joint_jacobians", "placed_jacobians")
+_core: Any = None  # the extension module, when it loads and fits
 IMPORT_ERROR: str | None = None
 try:
     from . import _core as _loaded
 
-    _core = _loaded
-except ImportError as exc:  # not built (a checkout without `pip install -e .`), or built for another Pinocchio
+    if _loaded.PINOCCHIO_VERSION != pin.__version__:  # its headers must be the running library's (no SONAME version)
+        IMPORT_ERROR = f"built against Pinocchio {_loaded.PINOCCHIO_VERSION}, running {pin.__version__}: reinstall kinserve"
+    elif not all(hasattr(_loaded.Core, m) for m in METHODS):
+        IMPORT_ERROR = "built from an older src/core.cpp: reinstall kinserve (pip install -e .)"
+    else:
+        _core = _loaded
+except ImportError as exc:  # not built (a checkout without `pip install -e .`, or no C++ compiler)
     IMPORT_ERROR = f"{type(exc).__name__}: {exc}"
 
 log = logging.getLogger("kinserve")
@@ -149,8 +155,8 @@ def _build(robot: Robot) -> Any:
     try:
         built = _core.Core(robot.model.saveToString(), DATA_POOL_SIZE)
         problem = _self_check(robot, built)
-    except (ValueError, RuntimeError) as exc:
-        problem = str(exc)
+    except Exception as exc:  # whatever the core raises for this model, the numpy path computes it
+        problem = f"{type(exc).__name__}: {exc}"
     if problem:
         log.warning("robot %r: computed by the numpy path, not the compiled core: %s", robot.name, problem)
         return Refused(problem)
