@@ -4,7 +4,7 @@ Depends only on httpx and numpy (it does not import the service; ``load_xacro`` 
 ``robot.stream()``, the WebSocket for control loops, the ``websockets`` package). See :mod:`kinserve.client`.
 """
 
-from .client import NPY_MIN_BATCH, AsyncClient, AsyncRobot, Client, Robot
+from .client import NPY_MIN_BATCH, AsyncClient, AsyncRobot, Client, IKSolution, Robot
 from .errors import (
     BadRequest,
     Conflict,
@@ -28,6 +28,7 @@ __all__ = [
     "BadRequest",
     "Client",
     "Conflict",
+    "IKSolution",
     "InvalidInput",
     "KinserveError",
     "NotAcceptable",

@@ -275,6 +275,20 @@ def aop(plan: Callable[Concatenate[S, P], Plan[T]]) -> Callable[Concatenate[S, P
     return named(run, plan)
 
 
+@dataclass(frozen=True)
+class IKSolution:
+    """An IK answer with the Robotics Toolbox's field names (``IKSolution``): joint values (rad, m), whether they
+    reach the target, the steps and searches (attempts) taken, the residual E = ½·eᵀe of the pose error
+    (m², rad²) and why it failed ("" on success)."""
+
+    q: np.ndarray
+    success: bool
+    iterations: int
+    searches: int
+    residual: float
+    reason: str
+
+
 class RobotPlans:
     """What a robot's methods send and how they read the answers, once for :class:`Robot` and :class:`AsyncRobot`."""
 
@@ -512,6 +526,44 @@ class RobotPlans:
             body["seed"] = plain(np.asarray(seed, dtype=float))
         return to_numpy((yield Request("POST", self._calls.path("ik"), json=body)).json())  # type: ignore[no-any-return]
 
+    def _ikine_LM(
+        self,
+        Tep: Any,
+        end: str | None = None,
+        q0: ArrayLike | None = None,
+        ilimit: int = 30,
+        slimit: int = 100,
+        tol: float = 1e-6,
+        mask: ArrayLike | None = None,
+        joint_limits: bool = True,
+        seed: int | None = None,
+    ) -> Plan[IKSolution | list[IKSolution]]:
+        """The Robotics Toolbox's ``robot.ikine_LM`` with its keyword names and meanings, solved by the service's
+        ``ik``: ``end`` the frame, ``q0`` the first guess, ``ilimit`` steps per search, ``slimit`` searches (the first
+        and ``slimit − 1`` restarts), ``mask`` six weights [x, y, z, rx, ry, rz] (the nonzero ones are solved for),
+        ``seed`` the random seed. The toolbox's ``tol`` bounds E = ½·eᵀe; the service bounds the position and the
+        orientation error norms, each set here to √(2·tol), which E ≤ tol implies for each part. Answers an
+        :class:`IKSolution` (a list of them for a list of poses)."""
+        bound = float(np.sqrt(2.0 * tol))
+        fields: dict[str, Any] = {
+            "frame": end,
+            "max_iterations": ilimit,
+            "restarts": max(slimit - 1, 0),
+            "tolerance": {"position": bound, "orientation": bound},
+            "joint_limits": joint_limits,
+            "random_seed": seed,
+            "axes": None if mask is None else [bool(w) for w in np.asarray(mask, dtype=float).reshape(6)],
+        }
+        answer = yield from self._ik(Tep, seed=q0, **fields)
+        many = isinstance(answer["success"], list | np.ndarray)
+        keys = ("q", "success", "iterations", "attempts", "position_error", "orientation_error", "reason")
+        rows = zip(*(answer[k] for k in keys), strict=True) if many else [tuple(answer[k] for k in keys)]
+        out = [
+            IKSolution(np.asarray(q, dtype=float), bool(ok), int(steps), int(tries), 0.5 * (float(p) ** 2 + float(o) ** 2), reason or "")
+            for q, ok, steps, tries, p, o, reason in rows
+        ]
+        return out if many else out[0]
+
     # ------------------------------------------------------------------ dynamics
     def _inverse_dynamics(
         self, q: ArrayLike | Mapping[str, float], qdot: ArrayLike | None = None, qddot: ArrayLike | None = None, **fields: Any
@@ -573,6 +625,7 @@ class BlockingOps(RobotPlans):
     transform_twist = op(RobotPlans._transform_twist)
     transform_wrench = op(RobotPlans._transform_wrench)
     ik = op(RobotPlans._ik)
+    ikine_LM = op(RobotPlans._ikine_LM)
     collisions = op(RobotPlans._collisions)
     in_collision = op(RobotPlans._in_collision)
     iscollided = in_collision
@@ -627,6 +680,7 @@ class AsyncRobot(RobotPlans):
     transform_twist = aop(RobotPlans._transform_twist)
     transform_wrench = aop(RobotPlans._transform_wrench)
     ik = aop(RobotPlans._ik)
+    ikine_LM = aop(RobotPlans._ikine_LM)
     collisions = aop(RobotPlans._collisions)
     in_collision = aop(RobotPlans._in_collision)
     iscollided = in_collision

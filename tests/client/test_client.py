@@ -301,3 +301,27 @@ def test_collisions_from_the_client_match_the_raw_answers(server) -> None:  # ty
         T = ur5.fkine(up)
         solved = ur5.ik(T, avoid_collisions=True, obstacles=table)
         assert solved["success"] and solved["collision_free"] and not ur5.in_collision(solved["q"], table)
+
+
+def test_ikine_lm_takes_the_toolbox_keywords_and_answers_its_solution_fields(server) -> None:  # type: ignore[no-untyped-def]
+    """ikine_LM(Tep, end, q0, ilimit, slimit, tol, mask, joint_limits, seed) as the Robotics Toolbox names them:
+    tol bounds E = ½·eᵀe, so a solution's residual is within it and its pose within √(2·tol) of the target."""
+    import numpy as np
+
+    from kinserve import Client, IKSolution
+
+    q = [0.1, -1.0, 1.0, 0.2, 0.3, 0.0]
+    with Client(server.url) as client:
+        ur5 = client.robot("ur5")
+        T = ur5.fkine(q)
+        sol = ur5.ikine_LM(T, q0=[0, -0.9, 0.9, 0.1, 0.2, 0], tol=1e-14)
+        assert isinstance(sol, IKSolution) and sol.success and sol.reason == "" and sol.searches >= 1 and sol.iterations >= 1
+        assert sol.residual <= 1e-14
+        np.testing.assert_allclose(ur5.fkine(sol.q), T, atol=np.sqrt(2e-14) * 2)
+        position = ur5.ikine_LM(T, end="tool0", mask=[1, 1, 1, 0, 0, 0], ilimit=50, slimit=5, seed=3)  # tol 1e-6: E ≤ 1e-6
+        assert position.success and position.residual <= 1e-6
+        assert np.linalg.norm(ur5.fkine(position.q)[:3, 3] - T[:3, 3]) <= np.sqrt(2e-6)  # ‖e‖ ≤ √(2·tol) m
+        far = np.eye(4)
+        far[:3, 3] = [5.0, 0.0, 0.0]  # beyond the UR5's reach
+        both = ur5.ikine_LM([T, far], slimit=2)
+        assert [s.success for s in both] == [True, False] and "out of reach" in both[1].reason
