@@ -33,7 +33,7 @@ from urllib.parse import quote
 import httpx
 import numpy as np
 
-from .errors import error_for
+from .errors import InvalidInput, error_for
 from .expand import expand_xacro
 
 if TYPE_CHECKING:
@@ -183,11 +183,16 @@ class Calls:
         as an ``.npy`` body with the fields in the query string, and asks for an ``.npy`` answer when
         ``want_array`` (the method returns the endpoint's main array only)."""
         body = {k: plain(v) for k, v in fields.items() if v is not None}
+        path = self.path(endpoint)
+        for key, value in body.items():
+            finite(key, value, path)
         if isinstance(q, Mapping):
-            return Request("POST", self.path(endpoint), json={"q": dict(q), **body}), False
+            finite("q", list(q.values()), path)
+            return Request("POST", path, json={"q": dict(q), **body}), False
         Q = np.asarray(q, dtype=float)
         if Q.ndim not in (1, 2):
             raise ValueError(f"q has shape {Q.shape}; expected (dof,) for one configuration or (B, dof) for a batch")
+        finite("q" if Q.ndim == 1 else "qs", Q, path)
         batched = Q.ndim == 2
         if batched and Q.shape[0] >= self.npy_min_batch and not PLURALS & body.keys():
             headers = {"content-type": NPY, **({"accept": NPY} if want_array else {})}
@@ -195,6 +200,26 @@ class Calls:
             return Request("POST", self.path(endpoint), content=npy_bytes(Q), params=params, headers=headers), True
         key = "qs" if batched else "q"
         return Request("POST", self.path(endpoint), json={key: Q.tolist(), **body}), batched
+
+
+def finite(field_name: str, value: Any, path: str) -> None:
+    """:class:`InvalidInput` before sending when ``value`` (numbers, nested lists or an array) holds NaN or an
+    infinity: the service refuses them (JSON has neither), so the request would only come back as a 422."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):  # not all numbers (names, objects): the service checks what they hold
+        if isinstance(value, Mapping):
+            for key, item in value.items():
+                finite(f"{field_name}.{key}", item, path)
+        elif isinstance(value, list):
+            for k, item in enumerate(value):
+                finite(f"{field_name}[{k}]", item, path)
+        return
+    wrong = ~np.isfinite(array)
+    if wrong.any():
+        index = tuple(int(i) for i in np.argwhere(wrong)[0]) if array.ndim else ()
+        where = f"{field_name}{''.join(f'[{i}]' for i in index)}"
+        raise InvalidInput(422, f"{where} is {array[index]}: NaN and infinities are not accepted (not sent)", "POST", path)
 
 
 def per_configuration(name: str, value: ArrayLike | None) -> dict[str, Any]:
@@ -524,7 +549,10 @@ class RobotPlans:
             body["seed"] = {name: float(value) for name, value in seed.items()}
         elif seed is not None:
             body["seed"] = plain(np.asarray(seed, dtype=float))
-        return to_numpy((yield Request("POST", self._calls.path("ik"), json=body)).json())  # type: ignore[no-any-return]
+        path = self._calls.path("ik")
+        for key, value in body.items():
+            finite(key, value, path)
+        return to_numpy((yield Request("POST", path, json=body)).json())  # type: ignore[no-any-return]
 
     def _ikine_LM(
         self,

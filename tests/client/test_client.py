@@ -325,3 +325,32 @@ def test_ikine_lm_takes_the_toolbox_keywords_and_answers_its_solution_fields(ser
         far[:3, 3] = [5.0, 0.0, 0.0]  # beyond the UR5's reach
         both = ur5.ikine_LM([T, far], slimit=2)
         assert [s.success for s in both] == [True, False] and "out of reach" in both[1].reason
+
+
+def test_nan_and_infinite_inputs_raise_invalid_input_before_anything_is_sent() -> None:
+    """No server at all: the client refuses NaN and infinities itself, naming where they are."""
+    import numpy as np
+    import pytest
+
+    from kinserve import Client, InvalidInput
+
+    with Client("http://127.0.0.1:9", timeout=1) as client:  # nothing listens on port 9: a request would fail otherwise
+        ur5 = client.robot("ur5")
+        with pytest.raises(InvalidInput) as bad:
+            ur5.jacob0([0.0, np.nan, 0.0, 0.0, 0.0, 0.0])
+        assert "q[1] is nan" in str(bad.value.detail)
+        Q = np.zeros((300, 6))
+        Q[7, 2] = np.inf
+        with pytest.raises(InvalidInput) as bad:
+            ur5.fkine(Q)  # a batch big enough to go as .npy
+        assert "qs[7][2] is inf" in str(bad.value.detail)
+        with pytest.raises(InvalidInput) as bad:
+            ur5.torques([0.0] * 6, [0, 0, float("-inf"), 0, 0, 0])
+        assert "wrench[2] is -inf" in str(bad.value.detail)
+        with pytest.raises(InvalidInput) as bad:
+            ur5.collisions([0.0] * 6, obstacles=[{"shape": "sphere", "size": float("nan")}])
+        assert "obstacles[0].size is nan" in str(bad.value.detail)
+        T = np.eye(4)
+        T[0, 3] = np.nan
+        with pytest.raises(InvalidInput):
+            ur5.ik(T)
