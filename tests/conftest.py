@@ -135,7 +135,7 @@ SLOW_MODULES = {
     "tests/redteam/test_mesh_ranges_logs_and_npy_headers.py",
     "tests/registry/test_s3_store_faults.py",
     "tests/registry/test_s3_store.py",
-    "tests/registry/test_package_s3.py",
+    "tests/registry/test_package_shared_object_store.py",
     "tests/registry/test_store_faults.py",
     "tests/registry/test_cache.py",
     "tests/test_cross_check.py",

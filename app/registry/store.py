@@ -363,25 +363,32 @@ class RobotStore:
         if path is None:
             raise StorageError(f"robot id {robot_id!r} cannot be stored")
         payload = record_payload(record, self.max_record_bytes)
-        what = f"store robot {robot_id!r}"
+        with self._written(self.folder, payload, f"store robot {robot_id!r}") as tmp, self._exclusive():
+            if path.exists():
+                return False
+            if max_records is not None and len(self.ids()) >= max_records:
+                raise StoreFull(f"the store holds {max_records} robots, the limit (KINSERVE_MAX_ROBOTS); delete one first")
+            try:
+                os.link(tmp, path)
+            except FileExistsError:
+                return False
+        self._sync_folder()
+        return True
+
+    @contextmanager
+    def _written(self, folder: Path, data: bytes, what: str) -> Iterator[str]:
+        """A temporary file in ``folder`` holding ``data``, written and fsynced, to link into place; removed
+        afterwards. A disk that refuses, here or in the caller's block, answers 507 naming ``what``."""
         try:
-            fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=TMP_PREFIX, suffix=TMP_SUFFIX)
+            fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX, suffix=TMP_SUFFIX)
         except OSError as exc:
             raise self._unwritable(what, exc) from None
         try:
             with os.fdopen(fd, "wb") as fh:
-                fh.write(payload)
+                fh.write(data)
                 fh.flush()
                 os.fsync(fh.fileno())
-            with self._exclusive():
-                if path.exists():
-                    return False
-                if max_records is not None and len(self.ids()) >= max_records:
-                    raise StoreFull(f"the store holds {max_records} robots, the limit (KINSERVE_MAX_ROBOTS); delete one first")
-                try:
-                    os.link(tmp, path)
-                except FileExistsError:
-                    return False
+            yield tmp
         except OSError as exc:
             raise self._unwritable(what, exc) from None
         finally:
@@ -389,8 +396,6 @@ class RobotStore:
                 os.unlink(tmp)
             except OSError:
                 pass
-        self._sync_folder()
-        return True
 
     def _sync_folder(self) -> None:
         try:
@@ -436,24 +441,12 @@ class RobotStore:
             if path.is_file():
                 return
             folder.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=folder, prefix=TMP_PREFIX, suffix=TMP_SUFFIX)
         except OSError as exc:
             raise self._unwritable(what, exc) from None
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-                fh.flush()
-                os.fsync(fh.fileno())
+        with self._written(folder, data, what) as tmp:
             try:
                 os.link(tmp, path)
             except FileExistsError:
-                pass
-        except OSError as exc:
-            raise self._unwritable(what, exc) from None
-        finally:
-            try:
-                os.unlink(tmp)
-            except OSError:
                 pass
 
     def get_blob(self, robot_id: str, digest: str, max_bytes: int) -> bytes | None:
