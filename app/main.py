@@ -22,6 +22,7 @@ from pydantic.json_schema import models_json_schema
 from . import __version__, metrics
 from .api.budget import AnswerBudget
 from .api.deps import RegistryDep, require_compute
+from .api.direct import DirectCompute, direct_routes
 from .api.docs import CONTACT, LICENSE, TAGS, add_docs, operation_id, polish
 from .api.headers import SecurityHeaders
 from .api.limits import BodyBudget, BodySizeLimit
@@ -215,6 +216,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(stream.router)
     app.include_router(transforms.router)
     app.openapi = lambda: openapi_document(app)  # type: ignore[method-assign]
+    # the innermost: the compute routes' endpoints called without the router (app/api/direct.py)
+    app.add_middleware(DirectCompute, routes=direct_routes(app.router.routes), handlers=app.exception_handlers)
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"], allow_headers=["*"])
     app.add_middleware(AllowAllMethods)

@@ -138,7 +138,7 @@ def compute_call(model: type[M]) -> Callable[..., Awaitable[Call[M]]]:
 
                 parsed = await read_body(request, len(raw), read)
             body, configs = parsed
-        return Call(robot, settings, body, configs, accepts_npy(request), request.url.path)
+        return Call(robot, settings, body, configs, accepts_npy(request), request.scope["path"])
 
     return dependency
 

@@ -26,7 +26,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 RouteTable = list[tuple[re.Pattern[str], frozenset[str]]]
 
 
-def _flat(routes: Iterable[BaseRoute]) -> Iterator[Any]:
+def flat_routes(routes: Iterable[BaseRoute]) -> Iterator[Any]:
     """Every route with its full path: newer FastAPI keeps included routers as one lazy entry each."""
     expand = getattr(fastapi.routing, "iter_route_contexts", None)
     yield from (expand(list(routes)) if expand is not None else routes)
@@ -34,7 +34,7 @@ def _flat(routes: Iterable[BaseRoute]) -> Iterator[Any]:
 
 def route_table(routes: Iterable[BaseRoute]) -> RouteTable:
     table: RouteTable = []
-    for route in _flat(routes):
+    for route in flat_routes(routes):
         original = getattr(route, "original_route", route)
         path = getattr(route, "path", None)
         if path is None:

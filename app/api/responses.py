@@ -110,17 +110,21 @@ def respond(answer: Answer, batched: bool, npy: bool, path: str) -> AnswerRespon
 
 def json_body(answer: Answer, batched: bool) -> bytes:
     """``answer`` as JSON bytes (its arrays checked finite by :func:`respond`, or by the caller)."""
+    if not batched:  # one configuration: small, one encoder call
+        single = {"form": "single", **answer.common}
+        single.update((key, None if value is None else value[0]) for key, value in answer.per_configuration.items())
+        return _dumps(single)
     # one list of fragments joined once: the body is the only copy of the answer beside them (concatenating
     # field by field held three or four copies of a 60 MiB answer at once)
-    parts: list[bytes | memoryview] = [b'{"form":"batch"' if batched else b'{"form":"single"']
+    parts: list[bytes | memoryview] = [b'{"form":"batch"']
     for key, value in answer.common.items():
         parts += [b",", orjson.dumps(key), b":", _dumps(value)]
     for key, value in answer.per_configuration.items():
         parts += [b",", orjson.dumps(key), b":"]
-        if batched and value is not None:
-            _sequence(value, parts)
+        if value is None:
+            parts.append(b"null")
         else:
-            parts.append(_dumps(value if batched or value is None else value[0]))
+            _sequence(value, parts)
     parts.append(b"}")
     body = b"".join(parts)
     del parts
