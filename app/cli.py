@@ -13,8 +13,8 @@ from .logs import log_config
 from .server import MESSAGE_SLACK, PROTOCOL_PATH, WS_PROTOCOL_PATH, raise_nofile_limit
 
 EPILOG = """\
-Every other setting is a KINSERVE_* environment variable (limits, API token, CORS origins…; see the README's
-Configuration table), read by each worker. Once started: the API at http://HOST:PORT/robots…, the page at /,
+Every other setting is a KINSERVE_* environment variable (limits, API token, CORS origins…; see
+docs/configuration.md), read by each worker. Once started: the API at http://HOST:PORT/robots…, the page at /,
 browsable API docs at /docs (Swagger UI) and /redoc (ReDoc), served from the package, no internet needed;
 Prometheus metrics at /metrics. KINSERVE_STORE=s3://bucket/prefix keeps robots in an S3-compatible object store
 that several replicas share (KINSERVE_S3_ENDPOINT_URL and the AWS_* variables say where and as whom).

@@ -1,4 +1,4 @@
-# Settings every replica reads (KINSERVE_* variables; see the README's Configuration table).
+# Settings every replica reads (KINSERVE_* variables; see docs/configuration.md).
 apiVersion: v1
 kind: ConfigMap
 metadata:

@@ -271,7 +271,7 @@ def test_reloading_a_robot_another_replica_deleted_stores_it_again(
     """Replica A loads a robot, replica B deletes it, A loads it again: A answered 200 ("already loaded") and
     wrote nothing, because Registry._add and S3Store.write ask ``exists``, which trusts A's memory of having seen
     the record for KINSERVE_STORE_TTL. The robot is then gone from the bucket though its client was told it is
-    stored: B (and A once the TTL is over) answer 404. README: loaded robots survive; a load answers 201 when new.
+    stored: B (and A once the TTL is over) answer 404. docs/robots.md: loaded robots survive; a load answers 201 when new.
     Expected: the second load stores it again (201), and B finds it."""
     prefix = f"s6-{uuid.uuid4().hex[:10]}"
     with replica(weed, prefix, tmp_path / "a", monkeypatch) as a, replica(weed, prefix, tmp_path / "b", monkeypatch) as b:

@@ -246,7 +246,7 @@ def test_the_stale_lock_lease_outlasts_a_live_writer_that_retries(tmp_path: Path
     F10) with separate connect and read timeouts: a live writer on a slow store (HEAD, listing, PUT while holding
     the lock) may take 3 × 3 × (connect + read) = 90 s at the default 5 s (45 s counting read timeouts only),
     well over the 20 s lease. Another replica then deletes a live lock and both count and write: the quota overshoots, which the
-    README says cannot happen ("exact, no overshoot")."""
+    docs say cannot happen ("exact, no overshoot", docs/deployment.md)."""
     settings = Settings(data_dir=tmp_path, store="s3://bucket/p", s3_endpoint_url="http://127.0.0.1:9", store_timeout=5)  # type: ignore[arg-type]
     store = S3Store.from_settings(settings)  # port 9 refuses at once: the probe only records "unavailable"
     config = store.client.meta.config
@@ -290,7 +290,7 @@ def test_an_arm_with_huge_finite_limits_still_names_its_task_space(client: TestC
 
 # ----------------------------------------------------------------------------- F10: "one retry" is two
 def test_a_store_that_never_answers_is_tried_once_more_not_twice(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """README: ``KINSERVE_STORE_TIMEOUT`` is the time "one object-store call may take (one retry, then 503)", and
+    """The docs (docs/configuration.md): ``KINSERVE_STORE_TIMEOUT`` is the time "one object-store call may take (one retry, then 503)", and
     from_settings passes ``retries={"max_attempts": 2}`` meaning it. botocore reads ``max_attempts`` as the number
     of *retries* (total_max_attempts 3): against a store that accepts connections and never answers, a robot
     lookup connects three times and answers 503 after 3 × the timeout (15 s at the default), not 2 ×."""

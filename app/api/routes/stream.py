@@ -392,7 +392,7 @@ async def refuse(websocket: WebSocket, exc: KinserveError) -> None:
 
 @router.websocket("/stream", name="stream")
 async def stream(websocket: WebSocket, robot_id: str) -> None:
-    """The stream of one robot: see the module's docstring and the README's "Stream" section."""
+    """The stream of one robot: see the module's docstring and docs/client.md, "Stream"."""
     state = websocket.app.state
     settings: Settings = state.settings
     streams: Streams = state.streams
