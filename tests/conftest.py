@@ -144,6 +144,7 @@ SLOW_MODULES = {
     "tests/test_live_server.py",
     "tests/test_ik_processes.py",
     "tests/test_stream_live.py",
+    "tests/test_docs.py",
     "tests/test_attacks_live.py",
     "tests/test_package_attacks_live.py",
     "tests/client/test_client.py",
