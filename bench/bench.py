@@ -198,6 +198,9 @@ def stream_ratio(post: list[float], stream: list[float]) -> dict[str, float]:
 
 
 STREAM_TARGET = 0.5  # the stream's p50 round trip should be at most half a single POST's
+FLOOR_TARGET = 1.25  # a single /jacobian's p50 should be at most this times the minimal FastAPI app's
+# bench/floor.py on the same uvicorn as the service (httptools, asyncio's loop)
+FLOOR = {"module": "uvicorn", "args": ["bench.floor:app", "--http", "httptools", "--loop", "asyncio", "--no-access-log"]}
 
 
 def request_for(
@@ -359,13 +362,16 @@ def measure_services(quick: bool, rounds: int) -> tuple[dict[str, float | None],
         for workers in (1, 2):
             data = Path(stack.enter_context(tempfile.TemporaryDirectory()))
             urls[workers] = stack.enter_context(live_server(data, workers=workers)).url
+        floor = stack.enter_context(live_server(Path(stack.enter_context(tempfile.TemporaryDirectory())), **FLOOR)).url
         cores = {w: httpx.get(f"{url}/health", timeout=10).json().get("core", "numpy") for w, url in urls.items()}
         runs: dict[int, list[dict[str, object]]] = {1: [], 2: []}
+        floor_times: list[float] = []
         for r in range(rounds):
             if r:
                 peer_runs.append(in_process_us(quick))
             for workers, url in urls.items():
                 runs[workers].append(measure_round(url, quick))
+            floor_times += latency_samples(floor, 1.0 if quick else 2.0)
     peers: dict[str, float | None] = {}
     for key in peer_runs[0]:
         values = [p[key] for p in peer_runs]
@@ -390,6 +396,7 @@ def measure_services(quick: bool, rounds: int) -> tuple[dict[str, float | None],
             "requests_per_s_c8": max(r["requests_per_s_c8"] for r in results),  # type: ignore[type-var]
             "batch_configs_per_s": batches,
         }
+    out[0] = {"latency_c1": latency_summary(floor_times)}  # the floor: bench/floor.py
     return peers, out
 
 
@@ -417,6 +424,8 @@ def main() -> None:
     peers, services = measure_services(args.quick, args.rounds)
     result["load_average_1_5_15_min"] = {"start": load_before, "end": os.getloadavg()}
     result.update(peers)
+    floor = services.pop(0)["latency_c1"]
+    result["floor_latency_c1"] = floor
     result["service"] = {str(w): s for w, s in services.items()}
     result["core"] = services[1]["core"]
 
@@ -437,6 +446,7 @@ def main() -> None:
             )
     ratios.update(core_ratios)
     ratios["two_workers_vs_one_c8"] = services[2]["requests_per_s_c8"] / one["requests_per_s_c8"]  # type: ignore[operator]
+    ratios["single_jacobian_p50_vs_floor"] = one["latency_c1"]["p50_ms"] / floor["p50_ms"]  # type: ignore[index]
     result["ratios"] = ratios
 
     print(f"machine: {result['machine']}, pinocchio {pin.__version__}, load average {result['load_average_1_5_15_min']}")
@@ -456,6 +466,12 @@ def main() -> None:
     print("\nratios:")
     for key, value in ratios.items():
         print(f"  {key:<56} {'n/a' if value is None else f'{value:.3f}'}")
+    vs_floor = ratios["single_jacobian_p50_vs_floor"]
+    assert vs_floor is not None
+    print(
+        f"\nsingle /jacobian p50 {one['latency_c1']['p50_ms']:.3f} ms against the minimal FastAPI app's {floor['p50_ms']:.3f} ms "  # type: ignore[index]
+        f"(bench/floor.py): {vs_floor:.2f}× ({'meets' if vs_floor <= FLOOR_TARGET else 'misses'} the target ≤ {FLOOR_TARGET}×)"
+    )
     print(f"\n/jacobian .npy rows against raw Pinocchio's Python loop (the service's core: {result['core']}):")
     for key, value in core_ratios.items():
         target = CORE_TARGETS[key.removeprefix("batch").split("_")[0]]
