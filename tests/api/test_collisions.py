@@ -163,12 +163,7 @@ def test_obstacle_distance_is_the_reference_minimum_over_the_robots_shapes(clien
     shapes = reference_shapes(client, prims, q)
     X = pose(obstacle["pose"]["translation"], obstacle["pose"].get("rpy", [0, 0, 0]))
     world = world_shape(obstacle["shape"], X, obstacle.get("size"))
-    per_link = {}
-    for link, shape in shapes.items():
-        try:
-            per_link[link] = ref.distance(shape, world)
-        except ref.PenetrationNotImplemented:
-            pytest.skip("the reference has no penetration depth for this pair")
+    per_link = {link: ref.distance(shape, world) for link, shape in shapes.items()}
     nearest = min(per_link, key=lambda k: per_link[k].distance)
     assert answer["closest"]["a"] == nearest and answer["closest"]["b"] == "thing"
     tolerance = 1e-6 if shapes[nearest].__class__ is ref.Cylinder and obstacle["shape"] in ("box", "capsule") else 1e-9

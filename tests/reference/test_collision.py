@@ -224,10 +224,7 @@ def all_pairs() -> list[tuple[str, str]]:
 
 
 def contact_or_none(a: col.Shape, b: col.Shape) -> Contact | None:
-    try:
-        return col.distance(a, b)
-    except col.PenetrationNotImplemented:
-        return None
+    return col.distance(a, b)
 
 
 @pytest.mark.parametrize(("kind_a", "kind_b"), all_pairs())
@@ -238,7 +235,9 @@ def test_points_lie_on_each_surface_and_differ_by_distance_times_normal(kind_a: 
         a, b = random_shape(kind_a, rng), random_shape(kind_b, rng, 0.5)
         c = contact_or_none(a, b)
         if c is not None:
-            assert_well_formed(a, b, c)
+            # overlapping cylinder pairs: the points are GJK's on the touching shapes (curved: ~1e-6, module docstring)
+            curved_overlap = c.distance < 0 and "cylinder" in (kind_a, kind_b) and "sphere" not in (kind_a, kind_b)
+            assert_well_formed(a, b, c, 1e-6 if curved_overlap else TOL)
             done += 1
     assert done >= 20
 
@@ -311,13 +310,44 @@ def test_gjk_cylinder_pairs_measure_hand_computed_gaps() -> None:
     assert c.distance == pytest.approx(0.2, abs=1e-12)
 
 
-def test_gjk_reports_overlap_as_not_implemented() -> None:
-    with pytest.raises(col.PenetrationNotImplemented):
-        col.gjk_distance(Box(trans(), [1.0, 1.0, 1.0]), Cylinder(trans(0.2), 0.5, 1.0))
-    with pytest.raises(col.PenetrationNotImplemented):
-        col.distance(Cylinder(trans(), 0.5, 1.0), Cylinder(trans(0, 0.5), 0.5, 1.0))
-    with pytest.raises(col.PenetrationNotImplemented):
-        col.distance(Capsule(trans(0.4, 0, 0), 0.1, 1.0), Cylinder(trans(), 0.5, 1.0))
+def test_overlapping_cylinder_pairs_separate_by_hand_computed_depths() -> None:
+    """Caps overlapping 0.2 (coaxial), sides overlapping 0.2 (parallel, long), crossed at right angles overlapping 0.1
+    (sideways), a cylinder 0.03 into a box's top face, and a capsule whose segment is inside a cylinder by 0.1."""
+    cyl = Cylinder(trans(), 0.5, 1.0)
+    c = col.distance(cyl, Cylinder(trans(0, 0, 0.8), 0.5, 1.0))
+    assert_contact(c, -0.2, [0, 0, 0.5], [0, 0, 0.3], [0, 0, 1])
+    c = col.distance(Cylinder(trans(), 0.5, 2.0), Cylinder(trans(0.8, 0, 0), 0.5, 2.0))
+    assert c.distance == pytest.approx(-0.2, abs=TOL)
+    np.testing.assert_allclose(c.normal, [1, 0, 0], atol=1e-7)
+    c = col.distance(Cylinder(trans(), 0.5, 3.0), Cylinder(trans(0, 0.9, 0) @ homogeneous(roty(np.pi / 2)), 0.5, 3.0))
+    assert c.distance == pytest.approx(-0.1, abs=TOL)
+    np.testing.assert_allclose(c.normal, [0, 1, 0], atol=1e-7)
+    c = col.distance(Cylinder(trans(0, 0, 0.47), 0.2, 1.0), Box(trans(0, 0, -0.5), [2.0, 2.0, 1.0]))
+    assert c.distance == pytest.approx(-0.03, abs=TOL)
+    np.testing.assert_allclose(c.normal, [0, 0, -1], atol=1e-7)
+    c = col.distance(Capsule(trans(0.4, 0, 0), 0.1, 1.0), Cylinder(trans(), 0.5, 2.0))
+    assert c.distance == pytest.approx(-0.2, abs=TOL)
+    np.testing.assert_allclose(c.normal, [-1, 0, 0], atol=1e-7)
+
+
+@pytest.mark.parametrize(("kind_a", "kind_b"), [("capsule", "cylinder"), ("cylinder", "cylinder"), ("cylinder", "box")])
+def test_penetration_depth_is_attained_and_never_deeper_than_any_sampled_direction(kind_a: str, kind_b: str) -> None:
+    """The depth is a separation its normal attains (moving b by depth·normal makes the shapes touch), and no direction
+    of a dense sample separates them by less."""
+    rng = np.random.default_rng(64)
+    U = rng.normal(size=(4000, 3))
+    U /= np.linalg.norm(U, axis=1, keepdims=True)
+    done = 0
+    for _ in range(40):
+        a, b = random_shape(kind_a, rng, 0.3), random_shape(kind_b, rng, 0.3)
+        c = col.distance(a, b)
+        if c.distance > -1e-2:
+            continue
+        assert projection_overlap(a, b, c.normal) == pytest.approx(-c.distance, abs=1e-12)
+        assert (col.support_values(a, U) + col.support_values(b, -U)).min() >= -c.distance - 1e-12
+        assert_well_formed(a, b, c, 1e-6)
+        done += 1
+    assert done >= 10
 
 
 def test_capsule_cylinder_penetration_is_exact_while_the_segment_stays_outside() -> None:
@@ -486,6 +516,25 @@ def test_coal_agrees_on_penetration_depth_and_direction(kind_a: str, kind_b: str
         np.testing.assert_allclose(theirs.point_b - theirs.point_a, theirs.distance * theirs.normal, atol=1e-6)
         done += 1
     assert done >= 10
+
+
+@pytest.mark.parametrize(("kind_a", "kind_b"), [("capsule", "cylinder"), ("cylinder", "cylinder"), ("cylinder", "box")])
+def test_coal_agrees_on_cylinder_penetration_or_answers_a_deeper_one(kind_a: str, kind_b: str) -> None:
+    """coal's EPA on curved shapes: mostly the same depth (to 1e-6), never a shallower one than ours (ours is attained
+    and checked against a dense sample of directions above); on a few of these coal 3.0 answers a deeper one, or fails
+    outright (−DBL_MAX)."""
+    rng = np.random.default_rng(61)
+    done = agreed = 0
+    for _ in range(60):
+        a, b = random_shape(kind_a, rng, 0.3), random_shape(kind_b, rng, 0.3)
+        ours = col.distance(a, b)
+        if ours.distance > -1e-2:
+            continue
+        theirs = coal_distance(a, b)
+        assert theirs.distance <= ours.distance + 1e-6
+        agreed += abs(theirs.distance - ours.distance) <= 1e-6
+        done += 1
+    assert done >= 40 and agreed >= 0.85 * done
 
 
 def test_coal_agrees_on_sphere_cylinder_penetration_while_the_centre_is_outside() -> None:
