@@ -1,11 +1,14 @@
-"""Shared fixtures: a client on a fresh data directory, built-in robots, and their reference chains."""
+"""Shared fixtures: a client on a fresh data directory (or with other settings), built-in robots, their reference
+chains, and the URDF robots that tests of several modules load."""
 
 from __future__ import annotations
 
+import io
 import json
 from collections.abc import Iterator
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -39,6 +42,23 @@ def settings(tmp_path: Path) -> Settings:
 def client(settings: Settings) -> Iterator[TestClient]:
     with TestClient(create_app(settings)) as c:
         yield c
+
+
+def client_with(tmp_path: Path, **settings: Any) -> TestClient:
+    """A client of an app on a fresh data directory under ``tmp_path``, with these settings (enter it to start)."""
+    return TestClient(create_app(Settings(data_dir=tmp_path / "data", **settings)))
+
+
+def quiet(client: TestClient) -> TestClient:
+    """The same app, answering a server error as the 500 a client sees instead of raising it into the test."""
+    return TestClient(client.app, raise_server_exceptions=False)
+
+
+def load_robot(client: TestClient, **body: Any) -> dict[str, Any]:
+    """POST /robots with ``body``, which must load a new robot (201): its summary."""
+    r = client.post("/robots", json=body)
+    assert r.status_code == 201, r.text
+    return dict(r.json())
 
 
 @cache
@@ -83,6 +103,12 @@ def urdf_rows(urdf: yourdfpy.URDF) -> list[dict]:
     return rows
 
 
+def urdf_reference(text: str, joint_names: list[str]) -> Chain:
+    """The textbook model of a URDF document as yourdfpy (the service's validator) reads it, built without Pinocchio."""
+    urdf = yourdfpy.URDF.load(io.StringIO(text), build_scene_graph=False, load_meshes=False)
+    return chain_from_urdf_joints(urdf_rows(urdf), joint_names)
+
+
 @cache
 def reference_chain(name: str) -> Chain:
     """The textbook model of a built-in robot, built without Pinocchio."""
@@ -116,6 +142,31 @@ def sample_frames(robot: Robot, n: int = 8) -> list[str]:
     return [robot.tip_frame, *others[::step][:n]]
 
 
+LIMIT = '<limit lower="-3" upper="3" effort="1" velocity="1"/>'
+# A serial chain whose last moving joint mimics an earlier one (a parallel-jaw finger, a coupled knuckle): every
+# joint supports the tip, and the tool frame is turned (rpy) so that local and world axes differ.
+MIMIC_CHAIN = f"""<robot name="mimic_chain"><link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="tip"/>
+<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>{LIMIT}</joint>
+<joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.3 0 0"/><axis xyz="0 1 0"/>{LIMIT}</joint>
+<joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0.3 0 0"/><axis xyz="0 1 0"/>{LIMIT}
+<mimic joint="j2" multiplier="2" offset="0.1"/></joint>
+<joint name="t" type="fixed"><parent link="l3"/><child link="tip"/><origin xyz="0.2 0 0.05" rpy="0.3 -0.2 0.5"/></joint>
+</robot>"""
+
+
+def mimic_heavy_urdf(moving: int = 64, joints: int = 999) -> str:
+    """A serial chain of ``joints`` revolute joints with mass, all but the first ``moving`` mimicking joint j0
+    (inside KINSERVE_MAX_DOF = 64 and KINSERVE_MAX_JOINTS = 1000)."""
+    inertial = '<inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+    links = "".join(f'<link name="l{i}">{inertial}</link>' for i in range(joints + 1))
+    chain = "".join(
+        f'<joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/><origin xyz="0.001 0 0.001"/>'
+        f'<axis xyz="0 1 0"/>{LIMIT}' + ('<mimic joint="j0" multiplier="0.01"/>' if i >= moving else "") + "</joint>"
+        for i in range(joints)
+    )
+    return f'<robot name="mimics">{links}{chain}</robot>'
+
+
 # Modules that start servers, browsers or object stores, fuzz the API, or check every built-in robot: the full
 # suite runs them; `python -m pytest -m "not slow"` (≈ 2 minutes) leaves them out while working on a change.
 SLOW_MODULES = {
@@ -130,9 +181,6 @@ SLOW_MODULES = {
     "tests/web/test_page.py",
     "tests/web/test_docs.py",
     "tests/web/test_http.py",
-    "tests/redteam/test_gil_urdf_numbers_and_build_memory.py",
-    "tests/redteam/test_ik_tolerances_paths_and_list_bounds.py",
-    "tests/redteam/test_mesh_ranges_logs_and_npy_headers.py",
     "tests/registry/test_s3_store_faults.py",
     "tests/registry/test_s3_store.py",
     "tests/registry/test_package_shared_object_store.py",

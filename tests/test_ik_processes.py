@@ -129,6 +129,40 @@ def test_a_part_that_raises_is_solved_again_in_the_thread_and_the_pool_kept() ->
     assert not pool.shut and processes._pool is pool
 
 
+class InThread:
+    """Stands in for the worker pool: each part is solved at once, in this process (as a worker would)."""
+
+    def __init__(self) -> None:
+        self.sizes: list[int] = []
+
+    def submit(self, fn: Any, *args: Any) -> Future[Any]:
+        self.sizes.append(len(args[2].targets))
+        future: Future[Any] = Future()
+        future.set_result(fn(*args))
+        return future
+
+    def shutdown(self, wait: bool = True, cancel_futures: bool = False) -> None:
+        pass
+
+
+@pytest.mark.parametrize("name", ["ur5", "kinova"])
+def test_a_batch_split_over_many_workers_answers_what_one_thread_answers(name: str) -> None:
+    """app/api/parallel.py promises a split batch "answers exactly what one thread would, bit for bit", and
+    KINSERVE_IK_PROCESSES takes up to 64. The split is linspace(0, B, processes + 2): 128 targets over 64 workers
+    and the thread make 65 parts of 1 or 2 targets, and a part of one target solved by `ik.solve` in scalar code
+    (its first attempt: "equal to rounding", not bit for bit) would differ from the one-thread answer (UR5: q of
+    1 target in 128 by 2.2e-15 rad, kinova's by 3.1e-15)."""
+    robot = builtin(name)
+    problem = batch(robot, 128)
+    processes = parallel.IKProcesses(64, 60)
+    pool = InThread()
+    processes._pool = pool  # type: ignore[assignment]
+    processes._ready.set()
+    split = processes.solve(robot, problem)
+    assert pool.sizes, "the batch was not shared"
+    assert_same(split, ik.solve(robot, problem))
+
+
 def worker_pids(server_pid: int) -> set[int]:
     """The worker processes of a server (and their forkserver): its descendants whose command line is the
     forkserver's, read from /proc (``ps`` cuts its last column to $COLUMNS, 80 on some CI machines)."""

@@ -2,12 +2,16 @@
 
 /inverse-dynamics at rest = /torques with gravity; forward ∘ inverse = identity; M symmetric positive definite;
 Ṁ − 2C skew-symmetric (Ṁ by central differences); g the gradient of the potential energy; a point payload adds
-exactly Jᵥᵀ·(−m·g); explicit payloads equal a model copy that carries them; 422s and 413s at the door.
+exactly Jᵥᵀ·(−m·g); explicit payloads equal a model copy that carries them; 422s and 413s at the door. Robots with
+mimic joints mid-chain (URDF axes that are not unit length or not along z, joint origins with rpy, fixed joints
+between movable ones, prismatic and continuous joints, multipliers ≠ 1, negative too, offsets ≠ 0) against the
+Newton–Euler reference of app/reference.
 """
 
 from __future__ import annotations
 
 import io
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -18,7 +22,8 @@ from fastapi.testclient import TestClient
 from app.kinematics import dynamics as dyn
 from app.reference import dynamics as rd
 
-from ..conftest import builtin, random_q, reference_chain
+from ..conftest import builtin, client_with, load_robot, mimic_heavy_urdf, random_q, reference_chain, urdf_reference
+from .test_npy import npy_bytes
 
 ARMS = ["ur5", "panda", "kinova", "puma560", "stanford", "pr2"]  # DH, URDF, continuous joints, mimic joints, a tree
 G = np.array([0.0, 0.0, -9.81])
@@ -232,6 +237,21 @@ def test_forward_dynamics_with_a_massless_link_is_422(client: TestClient) -> Non
 
 
 @pytest.mark.parametrize(
+    "extra",
+    [{"tau": [1e308] * 6}, {"tau": [0.0] * 6, "qdot": [1e200] * 6}, {"tau": [0.0] * 6, "qdot": [1e200] * 6, "payload": {"mass": 2.0}}],
+    ids=["tau", "qdot", "qdot-payload"],
+)
+def test_forward_dynamics_that_overflows_does_not_blame_the_mass_matrix(client: TestClient, extra: dict) -> None:
+    """A q̈ that overflowed from finite but huge inputs is no singular M: the UR5's M(q) (every link has mass) is
+    positive definite, and "the mass matrix of robot 'ur5' is singular here: some joint moves no inertia" would
+    send the client looking for a massless link. Expected: the overflow 422 every other endpoint gives ("the
+    result is not finite ..."); a truly singular M still says singular (above)."""
+    r = client.post("/robots/ur5/forward-dynamics", json={"q": [0.1] * 6, **extra})
+    assert r.status_code == 422
+    assert "not finite" in r.json()["detail"] and "singular" not in r.json()["detail"], r.json()["detail"]
+
+
+@pytest.mark.parametrize(
     ("body", "needle"),
     [
         ({"q": [0] * 6, "qdot": [0] * 5}, "qdot has 5 values"),
@@ -351,3 +371,160 @@ def test_joint_wrenches_carry_the_payload_like_a_model_that_has_it(name: str) ->
         assert explicit.joint_wrenches is not None and expected.joint_wrenches is not None
         np.testing.assert_allclose(explicit.joint_wrenches, expected.joint_wrenches, atol=1e-10)
         np.testing.assert_allclose(explicit.tau, expected.tau, atol=1e-10)
+
+
+@pytest.mark.slow  # 10 000 configurations of the 999-joint chain
+def test_inverse_dynamics_of_a_big_batch_does_not_hold_the_gil_for_seconds(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`pin.rneaInParallel` holds the GIL from start to end (0.2 µs per configuration and joint): on the 999-joint
+    chain (64 DoF, 935 mimic joints), 10 000 configurations (KINSERVE_MAX_BATCH; estimated at 5 s, under the 30 s
+    limit) in one call would hold it for 2.0 s, and a live server's /health would wait as long (shared/API.md:
+    never more than a second). Expected: no single call over more than 50 000 configuration-joints (≈ 10 ms), and
+    the answer the same, bit for bit, as Pinocchio's rnea one configuration at a time."""
+    calls: list[int] = []
+    parallel = pin.rneaInParallel
+
+    def counted(threads: int, pool: Any, q: np.ndarray, *rest: Any) -> Any:
+        calls.append(q.shape[1] * pool.getModel(0).njoints)
+        return parallel(threads, pool, q, *rest)
+
+    monkeypatch.setattr(pin, "rneaInParallel", counted)
+    with client_with(tmp_path) as c:
+        rid = load_robot(c, urdf=mimic_heavy_urdf())["id"]
+        Q = np.random.default_rng(0).uniform(-1, 1, (10_000, 64))
+        headers = {"content-type": "application/x-npy", "accept": "application/x-npy"}
+        tau = npy(c.post(f"/robots/{rid}/inverse-dynamics", content=npy_bytes(Q), headers=headers))
+        robot = c.app.state.registry.get(rid)  # type: ignore[attr-defined]
+    assert calls and max(calls) <= 50_000, f"{len(calls)} calls, the largest over {max(calls, default=0)} configuration-joints"
+    data = robot.model.createData()
+    zero = np.zeros(64)
+    for b in (0, 1, 4999, 9999):
+        np.testing.assert_array_equal(tau[b], pin.rnea(robot.model, data, robot.configurations(Q[b : b + 1])[0], zero, zero))
+
+
+# ----------------------------------------------------------------------------- mimic joints mid-chain
+_INERTIA = '<inertia ixx="0.01" ixy="0.001" ixz="0.002" iyy="0.02" iyz="0.003" izz="0.03"/>'
+# (name, type, parent, child, origin xyz, origin rpy, axis, mimic (joint, multiplier, offset))
+_JOINTS = [
+    ("j1", "revolute", "base", "l1", "0.1 0 0.2", "0.3 -0.2 0.5", "0 2 2", None),
+    ("j2", "prismatic", "l1", "l2", "0 0.1 0.3", "0.1 0.4 -0.3", "1 1 0", None),
+    ("f1", "fixed", "l2", "l3", "0.05 0 0.1", "0 1.2 0", None, None),
+    ("j3", "continuous", "l3", "l4", "0.2 0 0", "0.5 0 0", "0 0 -1", None),
+    ("m1", "revolute", "l4", "l5", "0 0.15 0", "0 0 0.7", "3 0 0", ("j1", -1.5, 0.3)),
+    ("j4", "revolute", "l5", "l6", "0 0 0.25", "-0.4 0.2 0", "0 1 0", None),
+    ("m2", "prismatic", "l6", "l7", "0.1 0 0", "0 0 0", "0 0 1", ("j2", 2.0, 0.1)),
+    ("ft", "fixed", "l7", "tip", "0.1 0.2 0.3", "0.2 -0.5 1.0", None, None),
+]
+DOF_NAMES = ["j1", "j2", "j3", "j4"]
+
+
+def _mid_chain_mimic_urdf() -> str:
+    links = ["base", *(j[3] for j in _JOINTS)]
+    xml = '<robot name="probe">'
+    for i, link in enumerate(links):
+        inertial = (
+            f'<inertial><origin xyz="0.01 0.02 0.03" rpy="0.1 0.2 0.3"/><mass value="{0.5 + 0.3 * i}"/>{_INERTIA}</inertial>'
+            if i
+            else ""
+        )
+        xml += f'<link name="{link}">{inertial}</link>'
+    for name, kind, parent, child, xyz, rpy, axis, mimic in _JOINTS:
+        xml += f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+        xml += f'<origin xyz="{xyz}" rpy="{rpy}"/>'
+        xml += f'<axis xyz="{axis}"/>' if axis else ""
+        xml += '<limit lower="-3" upper="3" effort="10" velocity="1"/>' if kind in ("revolute", "prismatic") else ""
+        xml += f'<mimic joint="{mimic[0]}" multiplier="{mimic[1]}" offset="{mimic[2]}"/>' if mimic else ""
+        xml += "</joint>"
+    return xml + "</robot>"
+
+
+MID_CHAIN_MIMIC_URDF = _mid_chain_mimic_urdf()
+
+
+@pytest.fixture
+def mid_chain_mimic(client: TestClient) -> str:
+    return str(load_robot(client, urdf=MID_CHAIN_MIMIC_URDF, tip_frame="tip")["id"])
+
+
+def test_mass_matrix_with_a_mid_chain_mimic_joint_stays_right_call_after_call(client: TestClient, mid_chain_mimic: str) -> None:
+    """Pinocchio 4.1's crba (LOCAL convention, its default) with a mimic joint followed by a movable joint adds to
+    M on every call with the same Data: /mass-matrix would drift call after call (34 kg·m² off by the fourth), and
+    forward dynamics answer 422 "singular" for a positive definite M. The service uses the WORLD convention for
+    such models."""
+    rid, chain = mid_chain_mimic, urdf_reference(MID_CHAIN_MIMIC_URDF, DOF_NAMES)
+    rng = np.random.default_rng(1)
+    for _ in range(4):  # the same pooled Data serves every call
+        q = rng.uniform(-1.2, 1.2, 4)
+        M = np.array(post(client, f"/robots/{rid}/mass-matrix", q=q.tolist())["mass_matrix"])
+        np.testing.assert_allclose(M, rd.mass_matrix(chain, q), atol=1e-8)
+        terms = post(client, f"/robots/{rid}/dynamics-terms", q=q.tolist())
+        np.testing.assert_allclose(terms["mass_matrix"], rd.mass_matrix(chain, q), atol=1e-8)
+        qdd = rng.normal(size=4)
+        tau = post(client, f"/robots/{rid}/inverse-dynamics", q=q.tolist(), qddot=qdd.tolist())["tau"]
+        np.testing.assert_allclose(tau, rd.mass_matrix(chain, q) @ qdd + rd.gravity_torques(chain, q, G), atol=1e-8)
+        back = post(client, f"/robots/{rid}/forward-dynamics", q=q.tolist(), tau=tau)["qddot"]
+        np.testing.assert_allclose(back, qdd, atol=1e-8)
+
+
+@pytest.mark.parametrize("frame", ["tip", "l5", "m2"])  # the tip, and the bodies of the two mimic joints
+def test_dynamics_of_a_mid_chain_mimic_robot_with_a_payload_match_the_reference(
+    client: TestClient, mid_chain_mimic: str, frame: str
+) -> None:
+    """The same robot (mimic joints with multipliers −1.5 and 2, offsets 0.3 and 0.1, joints after them) with a
+    payload on a mimic joint's body: M, C (its Ṁ − 2C skew), g with a tilted gravity, τ and q̈ against Newton–Euler."""
+    mass, com, inertia = 1.7, np.array([0.03, -0.02, 0.05]), np.array([[0.02, 0.001, 0], [0.001, 0.03, 0.002], [0, 0.002, 0.01]])
+    chain = rd.with_payload(urdf_reference(MID_CHAIN_MIMIC_URDF, DOF_NAMES), frame, mass, com, inertia)
+    payload = {"mass": mass, "com": com.tolist(), "inertia": inertia.tolist(), "frame": frame}
+    gravity = np.array([1.0, -2.0, -9.0])
+    rng = np.random.default_rng(4)
+    rid = mid_chain_mimic
+    for _ in range(2):
+        q, qd, qdd = rng.uniform(-1.2, 1.2, 4), rng.normal(size=4), rng.normal(size=4)
+        extra = {"payload": payload, "gravity_vector": gravity.tolist()}
+        terms = post(client, f"/robots/{rid}/dynamics-terms", q=q.tolist(), qdot=qd.tolist(), **extra)
+        np.testing.assert_allclose(terms["mass_matrix"], rd.mass_matrix(chain, q), atol=1e-10)
+        np.testing.assert_allclose(terms["coriolis_matrix"], rd.coriolis_matrix(chain, q, qd), atol=1e-10)
+        np.testing.assert_allclose(terms["gravity_torques"], rd.gravity_torques(chain, q, gravity), atol=1e-10)
+        h = 1e-6
+        M_dot = (rd.mass_matrix(chain, q + h * qd) - rd.mass_matrix(chain, q - h * qd)) / (2 * h)
+        N = M_dot - 2 * np.array(terms["coriolis_matrix"])
+        np.testing.assert_allclose(N, -N.T, atol=1e-7)
+        tau = post(client, f"/robots/{rid}/inverse-dynamics", q=q.tolist(), qdot=qd.tolist(), qddot=qdd.tolist(), **extra)["tau"]
+        np.testing.assert_allclose(tau, rd.newton_euler(chain, q, qd, qdd, gravity), atol=1e-10)
+        back = post(client, f"/robots/{rid}/forward-dynamics", q=q.tolist(), qdot=qd.tolist(), tau=tau, **extra)["qddot"]
+        np.testing.assert_allclose(back, qdd, atol=1e-9)
+
+
+_LINK = '<inertial><origin xyz="0.1 0.05 0.02"/><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.015"/></inertial>'
+
+
+def _branching_mimic_urdf() -> str:
+    """a → m (mimics a: multiplier −1.5, offset 0.2) → two children c and d: the mimic joint's body branches."""
+    joints = [("a", "b", "l1", ""), ("m", "l1", "l2", '<mimic joint="a" multiplier="-1.5" offset="0.2"/>'), ("c", "l2", "l3", ""), ("d", "l2", "l4", "")]
+    xml = '<robot name="branching_mimic"><link name="b"/>' + "".join(f'<link name="l{i}">{_LINK}</link>' for i in range(1, 5))
+    for name, parent, child, mimic in joints:
+        xml += (
+            f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+            '<origin xyz="0.2 0.1 0" rpy="0.3 0 0"/><axis xyz="0 0 1"/><limit lower="-5" upper="5" effort="1" velocity="1"/>'
+            f"{mimic}</joint>"
+        )
+    return xml + "</robot>"
+
+
+def test_mass_matrix_when_a_mimic_joints_body_branches(client: TestClient) -> None:
+    """Pinocchio 4.1's crba (either convention, fresh Data too) is wrong when a mimic joint's body has two child
+    joints (M off by 0.06 kg·m², while rnea, the Jacobians and C are right: random trees with mimic joints against
+    the Newton–Euler reference show it), so /mass-matrix, /dynamics-terms and forward dynamics would be too. The
+    service computes M = Σ Jᵢᵀ·Yᵢ·Jᵢ from the joint Jacobians for models with mimic joints."""
+    xml = _branching_mimic_urdf()
+    rid = load_robot(client, urdf=xml)["id"]
+    chain = urdf_reference(xml, ["a", "c", "d"])
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        q, qd = rng.uniform(-1.5, 1.5, 3), rng.normal(size=3)
+        M = post(client, f"/robots/{rid}/mass-matrix", q=q.tolist())["mass_matrix"]
+        np.testing.assert_allclose(M, rd.mass_matrix(chain, q), atol=1e-10)
+        terms = post(client, f"/robots/{rid}/dynamics-terms", q=q.tolist(), qdot=qd.tolist())
+        np.testing.assert_allclose(terms["mass_matrix"], rd.mass_matrix(chain, q), atol=1e-10)
+        tau = rd.newton_euler(chain, q, qd, np.zeros(3), G)
+        qdd = post(client, f"/robots/{rid}/forward-dynamics", q=q.tolist(), qdot=qd.tolist(), tau=(tau + [1.0, -2.0, 0.5]).tolist())
+        np.testing.assert_allclose(qdd["qddot"], np.linalg.solve(rd.mass_matrix(chain, q), [1.0, -2.0, 0.5]), atol=1e-9)

@@ -3,6 +3,9 @@ partial poses, failures with reasons, determinism, batches, the door (422/413/40
 
 from __future__ import annotations
 
+import math
+import time
+from pathlib import Path
 from typing import Any
 
 import jsonschema
@@ -13,8 +16,9 @@ from fastapi.testclient import TestClient
 from app.config import Settings
 from app.main import create_app
 from app.reference import chain as rc
+from app.reference.rotations import quaternion_from_matrix
 
-from ..conftest import BUILTINS, builtin, random_q, reference_chain
+from ..conftest import BUILTINS, builtin, client_with, load_robot, quiet, random_q, reference_chain
 from .test_contract import response_schemas
 
 TOL = 1e-6
@@ -334,3 +338,279 @@ def test_bad_matrices_in_a_batch_are_named(client: TestClient) -> None:
     ):
         r = client.post("/robots/ur5/ik", json={"targets": [{"matrix": good}, {"matrix": bad}]})
         assert r.status_code == 422 and named in r.text, r.text
+
+
+# ----------------------------------------------------------------------------- one selected axis
+ONE_AXIS = [[i == k for i in range(6)] for k in range(6)]
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """log(R) (angle·axis, angle in [0, π]) from the reference quaternion [x, y, z, w], w ≥ 0: 2·atan2(‖v‖, w)·v/‖v‖."""
+    quat = quaternion_from_matrix(R)
+    s = float(np.linalg.norm(quat[:3]))
+    return np.zeros(3) if s == 0 else 2.0 * np.arctan2(s, quat[3]) * quat[:3] / s
+
+
+def pose_error(T: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The contract's e = [p_T − p; log(R_T·Rᵀ)] (world axes) of pose T against ``target``."""
+    return np.concatenate([target[:3, 3] - T[:3, 3], rotation_vector(target[:3, :3] @ T[:3, :3].T)])
+
+
+@pytest.mark.parametrize("axes", ONE_AXIS, ids=[f"axis{k}" for k in range(6)])
+@pytest.mark.parametrize("path", [False, True], ids=["single", "seed_from_previous"])
+def test_a_single_selected_axis_is_solved_not_a_500(client: TestClient, axes: list[bool], path: bool) -> None:
+    """`axes` selecting one component (say `[false, false, true, false, false, false]`: only the height) is a valid
+    request (API.md: 422 only when all are false), for a single target and for every target of a
+    `seed_from_previous` path, solved one at a time, as for a batch. A single target's first attempt solves a 1×1
+    damped system, where eigenpy's LLT `solve` returns a (1, 1) array for a length-1 vector: taken as is, the step
+    Aᵀ·x would be (n, 1) and q + δq an (n, n) matrix, which Pinocchio refuses (a 500)."""
+    q = random_q(builtin("ur5"), np.random.default_rng(31))
+    T = reference_pose("ur5", q)
+    target = {"matrix": T.tolist()}
+    body: dict[str, Any] = {"axes": axes}
+    body.update({"targets": [target, target], "seed_from_previous": True} if path else {"target": target})
+    r = quiet(client).post("/robots/ur5/ik", json=body)
+    assert r.status_code == 200, r.text[:200]
+    answers = r.json()
+    for k in range(2 if path else 1):
+        q_k = answers["q"][k] if path else answers["q"]
+        ok = answers["success"][k] if path else answers["success"]
+        assert ok
+        assert abs(pose_error(reference_pose("ur5", q_k), T)[axes.index(True)]) <= 1e-6
+
+
+# ----------------------------------------------------------------------------- continuous joints, tolerances, success
+def test_a_continuous_joint_never_answers_minus_pi(client: TestClient) -> None:
+    """API.md: "Continuous joints answer angles in (−π, π]". Wrapping by π − mod(π − q, 2π) turns a q a rounding
+    above π (the last steps of a solve converging onto π from the seed side) into −π, the one angle the contract
+    excludes: mod(−4.4e-16, 2π) rounds to 2π exactly. On double_pendulum_continuous with targets at joint1 = π
+    and tolerance 1e-12, about 1 target in 400 converges so; here three of them."""
+    cases = [  # (seed, joint values of the target): from a sweep of seeds near π
+        ([3.141308244429158, -1.6168209007776948], [np.pi, -1.6161467460375154]),
+        ([3.1410107902054394, 2.110526213851832], [np.pi, 2.111255473405542]),
+        ([3.1411216179260153, -0.9502703601632962], [np.pi, -0.9495440987631882]),
+    ]
+    tight = {"position": 1e-12, "orientation": 1e-12}
+    for seed, q_target in cases:
+        target = {"matrix": reference_pose("double_pendulum_continuous", np.array(q_target)).tolist()}
+        for body in ({"target": target}, {"targets": [target, target]}):
+            answer = client.post("/robots/double_pendulum_continuous/ik", json={**body, "seed": seed, "tolerance": tight}).json()
+            q = answer["q"] if "target" in body else answer["q"][0]
+            assert answer["success"] if "target" in body else answer["success"][0]
+            assert all(-np.pi < v <= np.pi for v in q), q
+
+
+_DISAGREE = [  # planar2's tool is at exactly (2, 0, 0) at the default seed q = 0; e = target − (2, 0, 0) exactly
+    [2.000065540518764, -1.8160172726167745e-05, 9.918737534611899e-06],
+    [1.9999906995778962, -7.319166055056706e-05, -1.9377402710574155e-05],
+    [2.0000693996741266, -7.510793349690404e-05, 4.671809221474068e-05],
+]
+
+
+@pytest.mark.parametrize("translation", _DISAGREE)
+def test_success_means_the_answered_errors_are_within_tolerance(client: TestClient, translation: list[float]) -> None:
+    """API.md: success means both errors are within `tolerance`. CPython's own vector norm (`math.hypot(*e)`) and
+    libm's nested hypot (`np.hypot.reduce(e)`) differ in the last bit for about 1 error vector in 6: with the
+    tolerance between the two, judging convergence by one and reporting the other would answer `success: true`
+    with `position_error` 1 ulp above `tolerance.position` (planar2 from q = 0, tolerance 6.872941748335804e-05,
+    position_error 6.872941748335805e-05). A single target is judged by the norm it reports."""
+    e = np.asarray(translation) - [2.0, 0.0, 0.0]
+    tolerance = math.hypot(*e)
+    assert tolerance < float(np.hypot.reduce(e))  # the case: the two norms straddle the tolerance
+    answer = client.post(
+        "/robots/planar2/ik",
+        json={"target": {"translation": translation}, "axes": [True, True, True, False, False, False], "tolerance": {"position": tolerance}},
+    ).json()
+    # planar2 has no joint limits: success is exactly "the answered position error is within the tolerance"
+    assert answer["success"] == (answer["position_error"] <= tolerance), (answer["success"], answer["position_error"], tolerance)
+
+
+@pytest.mark.parametrize("field", ["position", "orientation"])
+def test_an_ik_tolerance_whose_square_overflows_is_a_422_naming_it(client: TestClient, field: str) -> None:
+    """{"target": …, "tolerance": {"position": 1e300}} is finite and positive, but a single target's first attempt
+    squares the tolerance as a Python float, and ``1e300**2`` raises OverflowError. Expected: 422 naming
+    tolerance.<field> (or an answer); never a 500 (API.md, Errors)."""
+    body = {"target": {"translation": [0.4, 0.1, 0.4]}, "tolerance": {field: 1e300}}
+    r = quiet(client).post("/robots/ur5/ik", json=body)
+    assert r.status_code == 422, r.text[:300]
+    detail = r.json()["detail"]
+    assert isinstance(detail, list), detail
+    assert ["body", "tolerance", field] in [e["loc"] for e in detail]
+
+
+def test_the_largest_accepted_ik_tolerance_answers(client: TestClient) -> None:
+    """At the bound (1e100 m) every pose is within tolerance: success at the seed, the answer schema-valid."""
+    body = {"target": {"translation": [0.4, 0.1, 0.4]}, "tolerance": {"position": 1e100, "orientation": 1e100}}
+    r = client.post("/robots/ur5/ik", json=body)
+    assert r.status_code == 200, r.text[:300]
+    assert r.json()["success"] is True and r.json()["iterations"] == 0
+
+
+# ----------------------------------------------------------------------------- what a request costs
+SLIDE = {"name": "slide", "links": [{"type": "prismatic", "a": 0, "alpha": 0}]}
+
+
+def test_an_ik_path_is_costed_as_targets_solved_one_after_another(tmp_path: Path) -> None:
+    """seed_from_previous solves the targets one after another, each a single target whose first attempt runs in
+    scalar code (IK_SCALAR_STEP_US = 80 µs a step), not as one shared batch (3.6 µs per target and step for one
+    joint, the 300 µs loop step paid once). A one-joint slide sent to z = 190 m and back, 40 times (918 damped
+    steps each, no stall), computes for 2.4 s, which the batch cost puts at 0.44 s; 4500 such targets would be
+    estimated at 16.5 s (under the 30 s limit) and compute for about 4 minutes. Expected: 413 naming
+    KINSERVE_MAX_COMPUTE_SECONDS before any work, as for every request whose cost is over the limit."""
+    with client_with(tmp_path, max_compute_seconds=1.0) as c:
+        rid = load_robot(c, dh=SLIDE)["id"]
+        targets = [{"translation": [0.0, 0.0, 190.0 * (i % 2)]} for i in range(1, 41)]
+        body = {"targets": targets, "restarts": 0, "max_iterations": 1000, "axes": POSITION_ONLY, "seed_from_previous": True}
+        start = time.perf_counter()
+        r = c.post(f"/robots/{rid}/ik", json=body)
+        elapsed = time.perf_counter() - start
+    assert r.status_code == 413, f"{r.status_code} after {elapsed:.1f} s: {r.text[:200]}"
+    assert "KINSERVE_MAX_COMPUTE_SECONDS" in r.json()["detail"]
+
+
+def test_one_leg_of_the_same_path_is_served_and_lands_on_the_target(tmp_path: Path) -> None:
+    """The same request with two targets (0.1 s of work) is under the limit and answers the textbook joint values
+    (a slide along z: q = z)."""
+    with client_with(tmp_path, max_compute_seconds=1.0) as c:
+        rid = load_robot(c, dh=SLIDE)["id"]
+        targets = [{"translation": [0.0, 0.0, 190.0]}, {"translation": [0.0, 0.0, 0.0]}]
+        body = {"targets": targets, "restarts": 0, "max_iterations": 1000, "axes": POSITION_ONLY, "seed_from_previous": True}
+        r = c.post(f"/robots/{rid}/ik", json=body)
+    assert r.status_code == 200, r.text[:300]
+    np.testing.assert_allclose(np.array(r.json()["q"])[:, 0], [190.0, 0.0], atol=1e-6)
+    assert r.json()["success"] == [True, True]
+
+
+def test_an_ik_batch_without_restarts_is_not_refused_for_restarts_it_cannot_run(tmp_path: Path) -> None:
+    """With restarts = 0 exactly B attempts run (and a batch fans out BATCH_FANOUT = 3), not B × FANOUT +
+    MIN_LANES (FANOUT = 8, a single target's fan-out): counted so, a batch of 10 000 targets (KINSERVE_MAX_BATCH)
+    with restarts 0 is refused with 413 ("about 380 MiB of working memory") at the defaults, for ~47 MiB of lanes.
+    Here the same at a 16 MiB work limit: 1000 reachable UR5 targets, restarts 0, 38 MiB counted so for 4.7 MiB of
+    lanes. Expected: 200, and each answered pose that of its q (textbook UR5 chain)."""
+    rng = np.random.default_rng(6)
+    Q = rng.uniform(-0.5, 0.5, (1000, 6))
+    targets = [{"matrix": reference_pose("ur5", q).tolist()} for q in Q]
+    with client_with(tmp_path, max_work_bytes=16 * 2**20) as c:
+        r = c.post("/robots/ur5/ik", json={"targets": targets, "restarts": 0, "seed": Q[0].tolist()})
+    assert r.status_code == 200, r.text[:300]
+    answer = r.json()
+    for k in (0, 1, 500, 999):
+        np.testing.assert_allclose(np.array(answer["pose"][k]["matrix"]), reference_pose("ur5", np.array(answer["q"][k])), atol=1e-9)
+    assert sum(answer["success"]) > 900  # from one seed in ±0.5 rad of each target's q
+
+
+def test_a_list_of_ik_seeds_over_the_batch_limit_is_refused_before_validation(tmp_path: Path) -> None:
+    """`targets` over KINSERVE_MAX_BATCH is refused with 413 at the door, before validation, and so is a list of
+    `seed`s (2 million one-number seeds would take 1.7 s of the event loop to validate): a list over the limit with
+    one bad entry answers the 413, not the validation's 422 after the full walk."""
+    with client_with(tmp_path, max_batch=10) as c:
+        seeds: list[Any] = [[0.0] * 6] * 11 + [["not a number"] * 6]
+        r = c.post("/robots/ur5/ik", json={"targets": [{"translation": [0.4, 0.1, 0.4]}] * 10, "seed": seeds})
+    assert r.status_code == 413, r.text[:300]
+    assert "seed has 12 configurations" in r.json()["detail"] and "KINSERVE_MAX_BATCH" in r.json()["detail"]
+
+
+def test_a_single_target_with_a_thousand_restarts_is_served(client: TestClient) -> None:
+    """A single target's restarts run MIN_LANES = 128 at once, not one after another: {"target": …, "restarts":
+    1000, "max_iterations": 100} (restarts ≤ 10 000 documented), costed as iterations × attempts × the 300 µs loop
+    step, would be refused with 413 ("about 30.7 s", the limit 30 s); it computes in 0.5 s. Expected: 200, and for
+    a target 2 m away from a UR5 (reach about 0.95 m) an answer that says so, with the error of its own pose."""
+    r = client.post("/robots/ur5/ik", json={"target": {"translation": [2.0, 0.0, 0.3]}, "restarts": 1000, "max_iterations": 100})
+    assert r.status_code == 200, r.text[:300]
+    answer = r.json()
+    assert answer["success"] is False and answer["attempts"] == 1001
+    assert answer["reason"].startswith("target out of reach")
+    reached = np.array(answer["pose"]["translation"])
+    assert answer["position_error"] == pytest.approx(float(np.linalg.norm(np.array([2.0, 0.0, 0.3]) - reached)), rel=1e-9)
+    assert answer["position_error"] > 2.0 - 1.0  # the UR5's reach from its shoulder is under 1 m
+
+
+# ----------------------------------------------------------------------------- the answer is the pose of its q
+WHEEL = """<robot name="wheel"><link name="base"/><link name="l1"/><link name="tip"/>
+<joint name="c1" type="continuous"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/></joint>
+<joint name="f" type="fixed"><parent link="l1"/><child link="tip"/><origin xyz="1 0 0"/></joint></robot>"""
+
+
+@pytest.mark.parametrize("seed", [1e12, 1e15, 1e300])
+def test_the_ik_pose_is_the_pose_of_the_answered_q_from_a_huge_continuous_seed(client: TestClient, seed: float) -> None:
+    """A continuous joint (a 1 m arm turning about z: tip = [cos q, sin q, 0]) seeded at 1e15 rad: the solver's
+    steps are computed at q ≈ 1e15, and the answer's q is then wrapped into (−π, π] by float64 arithmetic (off by
+    the error of 2π times 1.6e14 turns), so a `pose` and `position_error` taken from the steps are not those of
+    `q` (pose x −0.0389 where the answered q's tip is at x −0.0943; at 1e12 rad success false for a reachable
+    target). Expected: the pose of q, its true error, and success (the target [0, 1, 0] is reachable)."""
+    rid = load_robot(client, urdf=WHEEL, tip_frame="tip")["id"]
+    body = {"target": {"translation": [0.0, 1.0, 0.0]}, "seed": [seed], "restarts": 0, "axes": [True, True, False, False, False, False]}
+    r = client.post(f"/robots/{rid}/ik", json=body)
+    assert r.status_code == 200, r.text[:300]
+    answer = r.json()
+    (q,) = answer["q"]
+    assert -np.pi < q <= np.pi
+    tip = np.array([np.cos(q), np.sin(q), 0.0])
+    np.testing.assert_allclose(answer["pose"]["translation"], tip, atol=1e-12)
+    assert answer["position_error"] == pytest.approx(float(np.hypot(tip[0], tip[1] - 1.0)), rel=1e-6, abs=1e-15)
+    assert answer["success"] is True
+
+
+def test_ik_errors_below_the_square_root_of_the_smallest_double_are_not_zero(client: TestClient) -> None:
+    """A planar arm of two 1e-200 m links at q = 0 (tip [2e-200, 0, 0]), target [1e-200, 1e-200, 0], restarts 0,
+    position tolerance 1e-210 m: the squared error underflows to 0, which would answer success true, iterations 0,
+    position_error 0.0, though the answer's own pose is |[−1e-200, 1e-200]| = 1.414e-200 m from the target.
+    Expected: the error of the answered pose (or a 422 for a tolerance or robot below the solver's range)."""
+    rid = load_robot(client, dh={"name": "tiny", "links": [{"a": 1e-200, "alpha": 0}, {"a": 1e-200, "alpha": 0}]})["id"]
+    body = {"target": {"translation": [1e-200, 1e-200, 0]}, "restarts": 0, "seed": [0.0, 0.0], "max_iterations": 1}
+    body["tolerance"] = {"position": 1e-210, "orientation": 1e-6}
+    r = client.post(f"/robots/{rid}/ik", json=body)
+    assert r.status_code == 200, r.text[:300]
+    answer = r.json()
+    reached = np.array(answer["pose"]["translation"])
+    true_error = float(np.hypot(*(reached[:2] / 1e-200 - [1.0, 1.0]))) * 1e-200
+    assert answer["position_error"] == pytest.approx(true_error, rel=1e-9)
+    assert answer["success"] is (true_error <= 1e-210)
+
+
+@pytest.mark.parametrize("batched", [False, True], ids=["target", "targets"])
+@pytest.mark.parametrize("restarts", [0, 1])
+def test_ik_answer_for_a_target_whose_squared_error_overflows_is_consistent(
+    client: TestClient, batched: bool, restarts: int
+) -> None:
+    """Target translation [1e200, 0.2, 0.3] m (finite, so accepted): ‖e‖² overflows to inf, and an attempt that
+    keeps its best by `score < best_score` (inf < inf is never true) would keep its placeholder: position_error 0.0
+    and orientation_error 0.0 (the true error is 1e200 m), a reason saying "best position error 0 m", and a pose
+    that is not the pose of the answered q (the identity for `target`; for `targets` with a restart an all-zero 4×4
+    "matrix"). Expected (API.md, IK): either a 422 naming the target, or an answer whose `pose` is the pose of its
+    `q` and whose position_error is |p_target − p(q)|."""
+    target = {"translation": [1e200, 0.2, 0.3]}
+    body = {"targets": [target]} if batched else {"target": target}
+    r = client.post("/robots/ur5/ik", json={**body, "restarts": restarts})
+    if r.status_code == 422:
+        assert "target" in r.text
+        return
+    assert r.status_code == 200, r.text[:300]
+    a = r.json()
+    q = a["q"][0] if batched else a["q"]
+    pose = a["pose"][0] if batched else a["pose"]
+    pe = a["position_error"][0] if batched else a["position_error"]
+    fk = client.post("/robots/ur5/fk", json={"q": q}).json()["poses"]["tool0"]
+    np.testing.assert_allclose(pose["matrix"], fk["matrix"], atol=1e-9)
+    p = np.array(fk["translation"])
+    assert pe == pytest.approx(float(np.linalg.norm(np.array(target["translation"]) - p)), rel=1e-9)
+
+
+def test_ik_answer_from_a_seed_whose_squared_error_overflows_is_consistent(client: TestClient) -> None:
+    """The same from the other side: a DH robot with two unbounded prismatic joints (then a revolute one), seed
+    [1e200, 0, 0] (finite, the right length), position-only target [0.1, 0, 0.3]: FK of that q puts the tool at
+    z = 1e200, so position_error 0.0 with pose = the identity would contradict q. Expected: 422 (the result is not
+    finite / the seed is out of any physical range) or a pose that is FK(q) with position_error = |p_target − p(q)|."""
+    links = [{"type": "prismatic", "a": 0, "alpha": 0}] * 2 + [{"a": 0.1, "alpha": 0.2}]
+    rid = load_robot(client, dh={"name": "slides3", "convention": "standard", "links": links})["id"]
+    target = [0.1, 0.0, 0.3]
+    body = {"target": {"translation": target}, "seed": [1e200, 0, 0], "restarts": 0, "axes": POSITION_ONLY}
+    r = client.post(f"/robots/{rid}/ik", json=body)
+    if r.status_code == 422:
+        return
+    assert r.status_code == 200, r.text[:300]
+    a = r.json()
+    fk = client.post(f"/robots/{rid}/fk", json={"q": a["q"]}).json()["poses"]["tool"]
+    np.testing.assert_allclose(a["pose"]["matrix"], fk["matrix"], rtol=1e-12, atol=1e-9)
+    # the distance, scaled (np.linalg.norm squares: |1e200|² overflows to inf although the distance is 1e200 m)
+    assert a["position_error"] == pytest.approx(float(np.hypot.reduce(np.array(target) - fk["translation"])), rel=1e-9)

@@ -180,6 +180,65 @@ def test_mimic_limits_no_leader_value_satisfies_are_refused(client: TestClient, 
     assert "'m1'" in r.text and "'j1'" in r.text, r.text
 
 
+def tiny_multiplier_urdf(leader_limit: str) -> str:
+    """Leader a, and m = 1e-310·a + 2 with limits [-1, 1]: only |a| ≥ 1e310 (no float) would put m within them."""
+    return (
+        '<robot name="tiny_mimic"><link name="b"/><link name="l1"/><link name="l2"/>'
+        '<joint name="a" type="revolute"><parent link="b"/><child link="l1"/><origin xyz="0 0 0.3"/><axis xyz="0 0 1"/>'
+        f"{leader_limit}</joint>"
+        '<joint name="m" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.3 0 0"/><axis xyz="0 0 1"/>'
+        '<limit lower="-1" upper="1" effort="1" velocity="1"/><mimic joint="a" multiplier="1e-310" offset="2"/></joint>'
+        "</robot>"
+    )
+
+
+@pytest.mark.parametrize(
+    "leader_limit",
+    [
+        pytest.param('<limit lower="0" upper="0" effort="1" velocity="1"/>', id="leader-unbounded"),
+        pytest.param('<limit lower="-3" upper="3" effort="1" velocity="1"/>', id="leader-bounded"),
+    ],
+)
+def test_mimic_limits_no_finite_leader_value_satisfies_are_refused_at_load(client: TestClient, leader_limit: str) -> None:
+    """A mimic joint m = a·q + b whose limits no float q satisfies is refused at load (422 naming both joints), on a
+    leader without limits as on a bounded one. With a = 1e-310 and b outside [lower, upper] the leader range
+    [(lower − b)/a, (upper − b)/a] overflows to [−inf, −inf], which `lower <= upper` alone lets through on a leader
+    without limits (−inf, inf): the robot would load with bounds [−inf, −inf], a default seed of −inf, and every
+    IK with joint limits answer 422 'the result is not finite', a reason about the request for a defect of the
+    robot. A leader's bounds must hold a float (lower <= upper, lower < inf, upper > -inf)."""
+    r = client.post("/robots", json={"urdf": tiny_multiplier_urdf(leader_limit), "tip_frame": "l2"})
+    assert r.status_code == 422, r.text
+    detail = r.json()["detail"]
+    assert "'m'" in str(detail) and "'a'" in str(detail), detail
+
+
+LOCKED_MIMIC = (
+    '<robot name="locked_mimic"><link name="b"/><link name="l1"/><link name="l2"/>'
+    '<joint name="a" type="revolute"><parent link="b"/><child link="l1"/><origin xyz="0 0 0.3"/><axis xyz="0 0 1"/>'
+    '<limit lower="-3" upper="3" effort="1" velocity="1"/></joint>'
+    '<joint name="m" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.3 0 0"/><axis xyz="0 0 1"/>'
+    '<limit lower="0.9" upper="0.9" effort="1" velocity="1"/><mimic joint="a" multiplier="0.7" offset="0.2"/></joint>'
+    '<link name="tip"/><joint name="t" type="fixed"><parent link="l2"/><child link="tip"/><origin xyz="0.2 0 0"/></joint>'
+    "</robot>"
+)
+
+
+def test_a_mimic_joint_locked_by_its_limits_loads_and_holds_its_leader(client: TestClient) -> None:
+    """m = 0.7·a + 0.2 with limits [0.9, 0.9] (a joint locked by its limits) holds a at 1. But 0.7·1.0 + 0.2 is
+    0.8999999999999999 and no float within 8 ulps of 1 gives 0.9 exactly, so the ends of the leader range computed
+    from the limits cross, and the URDF (which Pinocchio and yourdfpy read) would be refused with 422 'no
+    configuration is within the joint limits', /fk and every other endpoint with it: 39 % of random locked mimic
+    joints (20 000 draws of a, b, v) would be. ik.mimic_range turns ends that rounding alone crossed into the
+    rounded (lower − b)/a (its midpoint to upper): the leader is held at the float nearest (v − b)/a."""
+    r = client.post("/robots", json={"urdf": LOCKED_MIMIC, "tip_frame": "tip"})
+    assert r.status_code in (200, 201), r.text
+    rid = r.json()["id"]
+    fk = client.post(f"/robots/{rid}/fk", json={"q": [0.5], "frames": ["tip"]})
+    assert fk.status_code == 200, fk.text
+    answer = ik(client, rid, target={"matrix": fk.json()["poses"]["tip"]["matrix"]})
+    assert answer["q"][0] == pytest.approx(1.0, abs=1e-12)  # held where the locked mimic joint allows
+
+
 # ----------------------------------------------------------------------------- the built-ins with mimic joints
 CONSISTENT = {"panda": 1, "panda_collision": 1, "baxter": 2, "tiago_pro": 10}  # their mimic joints with limits
 

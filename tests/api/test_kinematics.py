@@ -14,7 +14,7 @@ from app.reference import rotations
 from app.reference.numeric import central_difference
 from app.reference.urdf import chain_from_urdf_joints
 
-from ..conftest import builtin, random_q, reference_chain, urdf_rows
+from ..conftest import MIMIC_CHAIN, builtin, load_robot, quiet, random_q, reference_chain, urdf_reference, urdf_rows
 from .test_robots import MIMIC_URDF
 
 QN = [0, np.pi / 4, np.pi, 0, np.pi / 4, 0]
@@ -114,6 +114,54 @@ def test_mimic_joint_robot_matches_reference(client: TestClient) -> None:
         body = post(client, f"/robots/{robot_id}/jacobian", q=q.tolist())
         np.testing.assert_allclose(body["jacobian"], rc.geometric_jacobian(chain, q, "c"), atol=1e-9)
         np.testing.assert_allclose(body["pose"]["matrix"], rc.forward_kinematics(chain, q)["c"], atol=1e-9)
+
+
+Q_MIMIC = [0.3, 0.5]
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [{}, {"reference": "local"}, {"reference": "spatial"}, {"point": [0.05, -0.02, 0.1]}],
+    ids=["world", "local", "spatial", "point"],
+)
+def test_jacobian_of_a_serial_chain_with_a_mimic_joint(client: TestClient, extra: dict) -> None:
+    """A serial chain whose last moving joint mimics an earlier one: every joint supports the tip, and Pinocchio's
+    data.J has one column per joint including the mimic one (nvExtended = 3 here, nv = 2), which a (6, nv) copy of
+    it cannot take. Expected: 200 and the textbook Jacobian, whose j2 column carries the mimic's 2x contribution."""
+    robot = load_robot(client, urdf=MIMIC_CHAIN, tip_frame="tip")
+    chain = urdf_reference(MIMIC_CHAIN, [j["name"] for j in robot["joints"]])
+    r = quiet(client).post(f"/robots/{robot['id']}/jacobian", json={"q": Q_MIMIC, **extra})
+    assert r.status_code == 200, r.text[:300]
+    q = np.array(Q_MIMIC)
+    point = np.array(extra["point"]) if "point" in extra else None
+    J_world = rc.geometric_jacobian(chain, q, "tip", point)
+    if extra.get("reference") == "local":
+        R = rc.forward_kinematics(chain, q)["tip"][:3, :3]
+        expected = np.vstack([R.T @ J_world[:3], R.T @ J_world[3:]])
+    elif extra.get("reference") == "spatial":
+        expected = rc.spatial_jacobian(chain, q, "tip")
+    else:
+        expected = J_world
+    np.testing.assert_allclose(np.array(r.json()["jacobian"]), expected, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "path,body",
+    [
+        ("velocity", {"q": Q_MIMIC, "qdot": [1.0, 0.0]}),
+        ("torques", {"q": Q_MIMIC, "wrench": [1.0, 0, 0, 0, 0, 0]}),
+        ("conditioning", {"q": Q_MIMIC}),
+        ("inverse-velocity", {"q": Q_MIMIC, "twist": [0.1, 0, 0, 0, 0, 0], "axes": [True, False, False, False, False, False]}),
+        ("jacobian", {"qs": [Q_MIMIC, Q_MIMIC]}),
+        ("ik", {"targets": [{"translation": [0.5, 0.0, 0.3]}] * 2, "axes": [True, False, True, False, False, False]}),
+    ],
+)
+def test_every_jacobian_endpoint_answers_on_a_serial_chain_with_a_mimic_joint(client: TestClient, path: str, body: dict) -> None:
+    """Every endpoint built on the frame Jacobians (velocity, torques, conditioning, inverse velocity, batches, IK
+    restarts and batches) answers on that chain: 200 (the contract: never a 500 for a client's input)."""
+    robot = load_robot(client, urdf=MIMIC_CHAIN, tip_frame="tip")
+    r = quiet(client).post(f"/robots/{robot['id']}/{path}", json=body)
+    assert r.status_code == 200, r.text[:300]
 
 
 @pytest.mark.parametrize("kind", ["rpy", "rpy_xyz", "euler_zyz"])

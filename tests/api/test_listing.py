@@ -14,6 +14,7 @@ from app.config import Settings
 from app.main import create_app
 from kinserve import Client
 
+from ..conftest import LIMIT
 from ..live import live_server
 
 NEXT = re.compile(r'^<(/robots\?[^>]*)>; rel="next"$')
@@ -126,6 +127,46 @@ def test_the_first_listing_after_a_restart_builds_no_model(tmp_path: Path) -> No
         assert "kinserve_model_cache_entries 0.0" in http.get("/metrics").text
         assert http.post(f"/robots/{loaded[0]['id']}/fk", json={"q": [0, 0, 0]}).status_code == 200
         assert "kinserve_model_cache_entries 1.0" in http.get("/metrics").text
+
+
+def big_urdf(tag: str, dof: int = 64, links: int = 1000) -> str:
+    """A URDF inside every default limit (64 DoF, 1000 links, 235 kB): about 67 MiB of model memory by the
+    registry's own estimate, 0.2-0.9 s to build."""
+    inertial = '<inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial>'
+    parts = [f'<robot name="big{tag}">'] + [f'<link name="l{i}">{inertial}</link>' for i in range(links)]
+    for i in range(1, links):
+        if i <= dof:
+            parts.append(
+                f'<joint name="j{i}" type="revolute"><parent link="l{i - 1}"/><child link="l{i}"/><origin xyz="0 0 0.1"/>'
+                f'<axis xyz="0 1 0"/>{LIMIT}</joint>'
+            )
+        else:
+            parts.append(
+                f'<joint name="f{i}" type="fixed"><parent link="l{dof}"/><child link="l{i}"/><origin xyz="0.01 0 0"/></joint>'
+            )
+    return "".join([*parts, "</robot>"])
+
+
+def test_listing_robots_does_not_rebuild_every_stored_model(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Listing reads the summaries, not the models: building (parsing, validating, Pinocchio's URDF parser, a
+    pin.Data) every stored robot whose model is not in the byte-bounded cache would evict them in LRU order as it
+    goes, so that every GET /robots rebuilt every one, up to KINSERVE_MAX_ROBOTS = 1000 × ~0.5 s, with no estimate
+    or limit at the door (a live server with 4 such robots in an 80 MiB cache answered one GET /robots in 3.8 s,
+    and 12 at once starved /health for 3.1 s). Here 3 big robots and a cache that holds one: the second listing
+    builds none."""
+    from app.registry import registry as registry_module
+
+    app = create_app(Settings(data_dir=tmp_path / "data", model_cache_bytes=80 << 20))
+    with TestClient(app) as client:
+        for i in range(3):
+            assert client.post("/robots", json={"urdf": big_urdf(str(i))}).status_code == 201
+        assert client.get("/robots").status_code == 200
+        builds = []
+        real = registry_module.build_urdf_robot
+        monkeypatch.setattr(registry_module, "build_urdf_robot", lambda *a, **k: builds.append(1) or real(*a, **k))
+        r = client.get("/robots")
+        assert r.status_code == 200 and len(r.json()) == 3
+        assert not builds, f"GET /robots rebuilt {len(builds)} robot models"
 
 
 def test_the_client_lists_every_page(tmp_path: Path) -> None:

@@ -1,4 +1,5 @@
-"""Operability: Prometheus metrics at /metrics, X-Request-ID, structured (JSON) logs."""
+"""Operability: Prometheus metrics at /metrics (a scrape of bounded size), X-Request-ID, logs one line a request
+(structured JSON, or text that a client's path cannot break)."""
 
 from __future__ import annotations
 
@@ -70,6 +71,36 @@ def test_unknown_paths_and_methods_share_one_label_so_a_scrape_stays_bounded(cli
     assert value(client, "kinserve_http_requests_total", method="HEAD", route="/health", status="200") == heads + 1
 
 
+METHODS = ("GET", "HEAD", "POST", "PUT", "DELETE", "PATCH", "OPTIONS", "BREW")
+
+
+def concrete(template: str) -> str:
+    return re.sub(r"\{path(:path)?\}", "a", template.replace("{robot_id}", "ur5"))
+
+
+def test_methods_a_route_does_not_serve_do_not_multiply_the_scrape(client: TestClient) -> None:
+    """app.metrics: "Label values come from small fixed sets, so a scrape stays a few kilobytes however many robots
+    or paths clients try". A 405 counted under the route it partially matched, with the method sent, would add a
+    request series and a 17-line latency histogram per (route, method): after one request of each of 8 methods to
+    each route a scrape grew from 62 kB to 406 kB (3.7k lines), ~110 ms of event-loop time per scrape (/metrics is
+    an ``async def``, open without PROTECT_COMPUTE). Methods a route does not serve share one label (``other``) or
+    the ``<unmatched>`` route."""
+    spec = client.get("/openapi.json").json()["paths"]
+    served = {t: {m.upper() for m in ops} | ({"HEAD"} if "get" in ops else set()) for t, ops in spec.items()}
+    for template in spec:
+        for method in METHODS:
+            client.request(method, concrete(template))
+    text = client.get("/metrics").text
+    stray = set()
+    for family in text_string_to_metric_families(text):
+        for sample in family.samples:
+            if sample.name == "kinserve_http_request_duration_seconds_count" and sample.labels["route"] in served:
+                method, route = sample.labels["method"], sample.labels["route"]
+                if method not in served[route] | {"other"}:
+                    stray.add((method, route))
+    assert not stray, f"{len(stray)} latency histograms for methods their route does not serve, e.g. {sorted(stray)[:4]}"
+
+
 def test_model_cache_hits_and_misses_are_counted(client: TestClient) -> None:
     robot_id = client.post("/robots", json={"dh": {"name": "m", "links": [{"a": 0.7, "alpha": 0}]}}).json()["id"]
     hits, misses = (value(client, "kinserve_model_cache_lookups_total", result=r) for r in ("hit", "miss"))
@@ -108,6 +139,15 @@ def test_a_safe_request_id_is_echoed_and_any_other_replaced(client: TestClient, 
     assert (rid == sent) is echoed
     if not echoed:
         assert re.fullmatch(r"[0-9a-f]{32}", rid), rid
+
+
+def test_a_request_id_ending_in_a_newline_is_replaced_not_echoed(client: TestClient) -> None:
+    """Python's ``$`` also matches before a final newline, so ``re.match`` of ``^[…]{1,128}$`` counts ``abc\\n`` as
+    safe: echoed, it would put a line feed in a response header (RFC 9110 forbids it; uvicorn's parser refuses
+    such a header, but an ASGI server that passes it on, or a TestClient, does not) and in the logs."""
+    r = client.get("/health", headers={"X-Request-ID": "abc\n"})
+    rid = r.headers["x-request-id"]
+    assert "\n" not in rid and re.fullmatch(r"[0-9a-f]{32}", rid), repr(rid)
 
 
 def test_each_request_gets_an_id_that_is_returned_and_logged(client: TestClient, caplog: pytest.LogCaptureFixture) -> None:
@@ -149,3 +189,18 @@ def test_a_server_with_json_logs_writes_each_request_as_json_with_its_id(tmp_pat
     assert access["logger"] == "kinserve.access" and access["route"] == FK and access["status"] == 200
     assert access["path"] == "/robots/ur5/fk" and access["duration_ms"] > 0
     assert any(line["logger"].startswith("uvicorn") for line in lines)  # the server's own lines are JSON too
+
+
+def test_a_newline_in_the_path_cannot_forge_a_text_access_log_line(tmp_path: Path) -> None:
+    """The text access line writes the decoded path: written as is, ``%0A`` in a URL would start a new log line
+    with whatever the client wrote, here a forged ``DELETE /robots/ur5 204`` under a request id of the client's
+    choosing. Each request stays one line, its control characters escaped."""
+    forged = "2026-12-14 21:00:00,000 INFO kinserve.access [forged] DELETE /robots/ur5 204 1.0 ms"
+    with live_server(tmp_path, env={"KINSERVE_LOG_LEVEL": "info"}) as server:
+        r = httpx.get(f"{server.url}/nope%0A{forged.replace(' ', '%20')}", timeout=30)
+        assert r.status_code == 404
+        time.sleep(0.3)
+        log = server.stderr.read_text(errors="replace")
+    lines = log.splitlines()
+    assert not any(line.startswith(forged) for line in lines), log[-800:]
+    assert any(line.startswith(tuple("0123456789")) and "GET /nope\\n2026-12-14 21:00:00" in line for line in lines), log[-800:]  # one line, escaped

@@ -15,7 +15,7 @@ from app.reference import rotations, transforms
 from app.reference.numeric import central_difference
 from app.registry.catalog import catalog
 
-from ..conftest import BUILTINS, URDF_BUILTINS, builtin, random_q, reference_chain
+from ..conftest import BUILTINS, MIMIC_CHAIN, URDF_BUILTINS, builtin, load_robot, random_q, reference_chain, urdf_reference
 
 QN = np.array([0, np.pi / 4, np.pi, 0, np.pi / 4, 0])
 QR = np.array([0, np.pi / 2, -np.pi / 2, 0, 0, 0])
@@ -47,6 +47,15 @@ def test_velocity_is_j_times_qdot(client: TestClient, name: str) -> None:
             np.testing.assert_allclose(body["twist"], expected, atol=1e-9)
     batch = post(client, f"/robots/{name}/velocity", qs=[q.tolist()] * 2, qdots=[qdot.tolist(), (2 * qdot).tolist()])
     np.testing.assert_allclose(batch["twist"][1], 2 * np.array(batch["twist"][0]), atol=1e-12)
+
+
+def test_velocity_on_a_serial_chain_with_a_mimic_joint_is_the_textbook_one(client: TestClient) -> None:
+    """/velocity = J·q̇ with the mimic's contribution (at q̇ = [0, 1] the mimic joint j3 turns at 2 rad/s)."""
+    robot = load_robot(client, urdf=MIMIC_CHAIN, tip_frame="tip")
+    chain = urdf_reference(MIMIC_CHAIN, [j["name"] for j in robot["joints"]])
+    body = post(client, f"/robots/{robot['id']}/velocity", q=[0.3, 0.5], qdot=[0.0, 1.0])
+    expected = rc.geometric_jacobian(chain, np.array([0.3, 0.5]), "tip") @ np.array([0.0, 1.0])
+    np.testing.assert_allclose(body["twist"], expected, atol=1e-9)
 
 
 # ----------------------------------------------------------------------------- inverse velocity

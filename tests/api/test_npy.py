@@ -4,10 +4,15 @@
 from __future__ import annotations
 
 import io
+import json
+import struct
+from pathlib import Path
 
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+
+from ..conftest import client_with, quiet
 
 NPY = {"accept": "application/x-npy"}
 QS = [[0.1, -1.0, 1.2, 0.3, 0.5, 0.0], [0.0, -0.5, 0.4, 0.1, -0.2, 0.7]]
@@ -54,6 +59,12 @@ def npy_bytes(array: np.ndarray, pickle: bool = False) -> bytes:
 
 
 NPY_BODY = {"content-type": "application/x-npy"}
+
+
+def npy_v1(header: bytes, data: bytes = b"", declared: int | None = None) -> bytes:
+    """A version-1.0 .npy body with a hand-written header (numpy.save would refuse the odd ones); ``declared``
+    overrides the header length field."""
+    return b"\x93NUMPY\x01\x00" + struct.pack("<H", len(header) if declared is None else declared) + header + data
 
 
 @pytest.mark.parametrize(
@@ -166,9 +177,72 @@ def test_npy_header_with_an_enormous_dimension_is_a_422(client: TestClient, digi
     a bounded message, never a 500."""
     header = b"{'descr': '<f8', 'fortran_order': False, 'shape': (" + b"9" * digits + b", 6), }"
     header += b" " * ((64 - (10 + len(header) + 1) % 64) % 64) + b"\n"
-    body = b"\x93NUMPY\x01\x00" + len(header).to_bytes(2, "little") + header
-    r = TestClient(client.app, raise_server_exceptions=False).post(
-        "/robots/ur5/jacobian", content=body, headers={"content-type": "application/x-npy"}
-    )
+    r = quiet(client).post("/robots/ur5/jacobian", content=npy_v1(header), headers=NPY_BODY)
     assert r.status_code in (413, 422), r.text[:300]
     assert len(r.text) < 1000
+
+
+def test_npy_header_with_negative_dimensions_is_a_422(client: TestClient) -> None:
+    """shape (-1, -6): numpy's header reader accepts negative ints, and their product (6) matches 48 data bytes, so
+    the length check alone would pass and reshape raise ValueError (a 500). Expected: 422 naming the shape."""
+    body = npy_v1(b"{'descr': '<f8', 'fortran_order': False, 'shape': (-1, -6), }\n", b"\0" * 48)
+    r = quiet(client).post("/robots/ur5/jacobian", content=body, headers=NPY_BODY)
+    assert r.status_code == 422, r.text
+    assert "shape" in r.json()["detail"]
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        # numpy.save's header, its length field saying 5: numpy's reader gets "{'des" and raises tokenize.TokenError
+        npy_v1(b"{'descr': '<f8', 'fortran_order': False, 'shape': (6,), }\n", b"\0" * 48, declared=5),
+        npy_v1(b"{'descr\n"),  # an unterminated string
+        npy_v1(b"{\n"),  # an unclosed brace
+    ],
+    ids=["length-lies-short", "unterminated-string", "unclosed-brace"],
+)
+def test_an_npy_header_that_does_not_tokenize_is_a_4xx(client: TestClient, body: bytes) -> None:
+    """A header that ends inside a bracket or a string makes numpy's fallback tokenizer raise
+    ``tokenize.TokenError``, none of the errors a header reader is usually expected to raise (ValueError, OSError,
+    EOFError, SyntaxError). API.md: "The service never answers 500 to a client's input"."""
+    r = quiet(client).post("/robots/ur5/fk", content=body, headers=NPY_BODY)
+    assert 400 <= r.status_code < 500, (r.status_code, r.text)
+    assert "npy" in r.json()["detail"]
+
+
+@pytest.mark.parametrize(
+    ("header", "data"),
+    [("(True, 6)", 48), ("(True,)", 8), ("(False, 6)", 0)],
+    ids=["true-rows", "true-1d", "false-rows"],
+)
+def test_an_npy_shape_of_booleans_is_a_4xx(client: TestClient, header: str, data: int) -> None:
+    """numpy's header reader accepts ``True``/``False`` as dimensions (bool is an int subclass): the batch and
+    length checks pass (True > max_batch is False, the product is 6), and ``reshape((True, 6))`` would raise
+    TypeError, a 500."""
+    text = "{'descr': '<f8', 'fortran_order': False, 'shape': " + header + ", }\n"
+    r = quiet(client).post("/robots/ur5/fk", content=npy_v1(text.encode(), b"\0" * data), headers=NPY_BODY)
+    assert 400 <= r.status_code < 500, (r.status_code, r.text)
+
+
+def test_accept_prefers_json_when_the_client_ranks_npy_lower(client: TestClient) -> None:
+    """`Accept: application/json, application/x-npy;q=0.1` ranks JSON first (RFC 9110 §12.5.1), and `q=0` means
+    "not acceptable": both answer JSON, not the .npy form a test for the substring would pick."""
+    for accept in ("application/json, application/x-npy;q=0.1", "application/x-npy;q=0, application/json"):
+        r = client.post("/robots/ur5/jacobian", json={"q": [0.0] * 6}, headers={"accept": accept})
+        assert r.status_code == 200
+        assert r.headers["content-type"].startswith("application/json"), accept
+        assert len(r.json()["jacobian"]) == 6
+
+
+def test_frames_in_the_query_of_an_npy_body_have_the_json_limit(tmp_path: Path) -> None:
+    """The door (KINSERVE_MAX_FRAMES, KINSERVE_MAX_BATCH on lists) checks the `frames` list in the query string of
+    an ``.npy`` request as it checks the same list in a JSON body: 413 for both."""
+    frames = ["base_link", "tool0", "wrist_1_link"]
+    with client_with(tmp_path, max_frames=2) as c:
+        as_json = c.post("/robots/ur5/fk", json={"qs": [[0.0] * 6] * 2, "frames": frames})
+        as_npy = c.post(
+            "/robots/ur5/fk", content=npy_bytes(np.zeros((2, 6))), headers=NPY_BODY, params={"frames": json.dumps(frames)}
+        )
+    assert as_json.status_code == 413
+    assert as_npy.status_code == 413, as_npy.text[:200]
+    assert "KINSERVE_MAX_FRAMES" in as_npy.json()["detail"]

@@ -236,3 +236,84 @@ def test_the_document_is_rendered_once_per_mount_point(settings: Settings, monke
         assert under["servers"] == [{"url": "/kinserve"}] and under["paths"] == first.json()["paths"]
         assert mounted.get("/openapi.json").json() == under
         assert client.head("/openapi.json").status_code == 200
+
+
+@pytest.mark.parametrize("path", ["/robots", "/robots/upload"])
+def test_the_200_answer_of_loading_an_already_loaded_robot_is_documented(client: TestClient, path: str) -> None:
+    """POST /robots and /robots/upload answer 200 with a robot summary when the robot was already loaded (API.md):
+    the served document gives that 200 the RobotSummary schema on both (schemathesis' status-code and
+    response-schema checks flag an undocumented or schema-less one)."""
+    urdf = (
+        "<robot name='a'><link name='l'/><link name='m'/><joint name='j' type='revolute'><axis xyz='1 0 0'/>"
+        "<limit lower='-1' upper='1' effort='1' velocity='1'/><parent link='l'/><child link='m'/></joint></robot>"
+    )
+    send = (
+        (lambda: client.post(path, json={"urdf": urdf}))
+        if path == "/robots"
+        else (lambda: client.post(path, files={"file": ("a.urdf", urdf.encode())}))
+    )
+    assert send().status_code == 201
+    assert send().status_code == 200
+    responses = client.get("/openapi.json").json()["paths"][path]["post"]["responses"]
+    assert "200" in responses
+    schema = responses["200"].get("content", {}).get("application/json", {}).get("schema", {})
+    assert schema.get("$ref", "").endswith("/RobotSummary"), responses["200"]
+
+
+# ----------------------------------------------------------------------------- answer field examples
+Q = [0.1, -1.0, 1.0, 0.2, 0.3, 0.0]
+QDOT = [0.1, 0.0, 0.0, 0.0, 0.0, 0.2]
+POSE = {"translation": [0.1, 0.2, 0.3], "rpy": [0.0, 0.0, 1.5708]}
+TOOL_TO_BASE = {"q": Q, "from_frame": "tool0", "to_frame": "base_link"}
+ANSWERED_BY = [  # (answer schema, the request its field examples answer, its fields that request answers)
+    ("FKAnswer", "/robots/ur5/fk", {"q": Q}, None),
+    ("JacobianAnswer", "/robots/ur5/jacobian", {"q": Q, "qdot": QDOT}, ("jacobian", "jacobian_dot")),
+    ("VelocityAnswer", "/robots/ur5/velocity", {"q": Q, "qdot": QDOT}, None),
+    ("InverseVelocityAnswer", "/robots/ur5/inverse-velocity", {"q": Q, "twist": [0, 0, 0.1, 0, 0, 0]}, None),
+    ("TorquesAnswer", "/robots/ur5/torques", {"q": Q, "wrench": [0, 20, 0, 0, 0, 0], "joint_wrenches": True}, None),
+    ("ConditioningAnswer", "/robots/ur5/conditioning", {"q": Q}, None),
+    ("InverseDynamicsAnswer", "/robots/ur5/inverse-dynamics", {"q": Q}, None),
+    ("MassMatrixAnswer", "/robots/ur5/mass-matrix", {"q": Q}, None),
+    ("DynamicsTermsAnswer", "/robots/ur5/dynamics-terms", {"q": Q, "qdot": QDOT}, None),
+    ("ForwardDynamicsAnswer", "/robots/ur5/forward-dynamics", {"q": Q, "tau": [0] * 6}, None),
+    ("RobotTransformAnswer", "/robots/ur5/transforms/twist", {**TOOL_TO_BASE, "twist": [0, 0, 0.1, 0, 0, 0]}, ("twist", "matrix")),
+    ("RobotTransformAnswer", "/robots/ur5/transforms/wrench", {**TOOL_TO_BASE, "wrench": [0, 20, 0, 0, 0, 0]}, ("wrench",)),
+    ("TransformAnswer", "/transforms/twist", {"pose": POSE, "twist": [0.1, 0, 0, 0, 0, 1]}, ("twist", "matrix")),
+    ("TransformAnswer", "/transforms/wrench", {"pose": POSE, "wrench": [0, 0, -9.81, 0, 0, 0]}, ("wrench",)),
+]
+
+
+def _numbers(value: object) -> list[float]:
+    """The numbers of a JSON value in document order (dict values by key), for comparing examples with answers."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return []
+    if isinstance(value, int | float):
+        return [float(value)]
+    if isinstance(value, dict):
+        return [x for k in sorted(value) for x in _numbers(value[k])]
+    assert isinstance(value, list)
+    return [x for v in value for x in _numbers(v)]
+
+
+@pytest.mark.parametrize(("schema_name", "path", "body", "fields"), ANSWERED_BY, ids=[f"{a[0]}:{a[1]}" for a in ANSWERED_BY])
+def test_answer_field_examples_are_the_ur5_answers_they_claim(
+    api: tuple[TestClient, dict[str, Any]], schema_name: str, path: str, body: dict[str, Any], fields: tuple[str, ...] | None
+) -> None:
+    """app/api/field_examples.py says its values "are those of the built-in UR5 at q = [0.1, −1.0, 1.0, 0.2, 0.3,
+    0.0] rad (rounded)": each answer field's example is the answer (to its 4 printed decimals) of the request it
+    documents, not the request field of the same name (InverseDynamicsAnswer.tau is not /torques' Jᵀ·F,
+    InverseVelocityAnswer.qdot not the request's joint rates, VelocityAnswer.twist and RobotTransformAnswer.twist/
+    wrench not the request's vectors), and the ellipsoid, joint_wrenches and RobotTransformAnswer.matrix are the
+    whole answer (6 radii and their axes, one row per joint, the adjoint of the frames' pose)."""
+    client, document = api
+    properties = document["components"]["schemas"][schema_name]["properties"]
+    answer = client.post(path, json=body)
+    assert answer.status_code == 200, answer.text
+    got = answer.json()
+    wrong = []
+    for field in fields or tuple(properties):
+        example = properties[field]["examples"][0]
+        expected, actual = _numbers(example), _numbers(got[field])
+        if expected and (len(expected) != len(actual) or not np.allclose(expected, actual, rtol=1e-3, atol=1e-3)):
+            wrong.append(f"{field}: example {str(example)[:80]}, answer {str(got[field])[:80]}")
+    assert wrong == []

@@ -65,3 +65,31 @@ def test_a_rounded_axis_is_no_task_row_and_a_short_arm_opens_at_its_best(client:
     qs = (lo + (hi - lo) * rng.uniform(size=(200, 5))).tolist()
     scan = client.post("/robots/hextilt_flying_arm_5/conditioning", json={"qs": qs, "rows": hextilt["task_rows"], "gradient": False})
     assert max(scan.json()["inverse_condition"]) < 0.03  # the arm itself, not the search, caps it
+
+
+def planar_arm(limit: str) -> str:
+    """Two revolute joints about z, 0.5 m apart, each with ``limit``, and a tool 0.5 m further."""
+    joints = "".join(
+        f'<joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/>'
+        f'<origin xyz="0.5 0 0"/><axis xyz="0 0 1"/>{limit}</joint>'
+        for i in range(2)
+    )
+    tool = '<joint name="t" type="fixed"><parent link="l2"/><child link="tip"/><origin xyz="0.5 0 0"/></joint>'
+    links = "".join(f'<link name="l{i}"/>' for i in range(3)) + '<link name="tip"/>'
+    return f'<robot name="planar_huge">{links}{joints}{tool}</robot>'
+
+
+def test_an_arm_with_huge_finite_limits_still_names_its_task_space(client: TestClient) -> None:
+    """A planar 2-link arm (z axes) moves vx, vy and wz whatever its limits. With finite limits ±1e308 (the URDF
+    check accepts them: they are finite) sampling between them by ``lo + u·(hi − lo)`` would overflow to inf,
+    every sample q inf, the Jacobians NaN, and the summary answer task_space = task_rows = [] (so the page and
+    /conditioning's default rows would analyse nothing). Expected: [vx, vy, wz] / [vx, vy], as with ±3."""
+    tame = client.post(
+        "/robots", json={"urdf": planar_arm('<limit lower="-3" upper="3" effort="1" velocity="1"/>'), "tip_frame": "tip"}
+    )
+    assert tame.status_code == 201 and tame.json()["task_space"] == ["vx", "vy", "wz"], tame.text
+    r = client.post("/robots", json={"urdf": planar_arm('<limit lower="-1e308" upper="1e308" effort="1" velocity="1"/>'), "tip_frame": "tip"})
+    assert r.status_code == 201, r.text
+    summary = r.json()
+    assert summary["task_space"] == ["vx", "vy", "wz"], summary["task_space"]
+    assert summary["task_rows"] == ["vx", "vy"], summary["task_rows"]

@@ -1,14 +1,18 @@
-"""GET /robots/{id}/urdf and /robots/{id}/meshes/{path}: only the built-in URDF robots' own visual meshes are served."""
+"""GET /robots/{id}/urdf and /robots/{id}/meshes/{path}: only the built-in URDF robots' own visual meshes are served,
+byte ranges of them too (every refused range answered in JSON), and behind a token no shared cache may keep them."""
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
 
 from app.registry.catalog import catalog
 from app.registry.visual import mesh_files, visual_mesh_uris
+
+from ..conftest import client_with
 
 UR5_BASE = "example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae"
 PANDA_HAND = "example-robot-data/robots/panda_description/meshes/visual/hand.dae"
@@ -81,3 +85,63 @@ def test_built_ins_whose_meshes_are_not_shipped_answer_a_clear_404(client: TestC
     assert client.get("/robots/go1").json()["has_meshes"] is False
     assert client.get("/robots/ur5").json()["has_meshes"] is True
     assert client.get("/robots/puma560").json()["has_meshes"] is False
+
+
+# ----------------------------------------------------------------------------- byte ranges
+@pytest.mark.parametrize(
+    ("range_header", "status"),
+    [("bytes=abc", 400), ("items=0-1", 400), ("bytes=5-1", 400), ("bytes=99999999-", 416)],
+    ids=["not-numbers", "other-unit", "reversed", "past-the-end"],
+)
+def test_a_bad_range_on_a_mesh_answers_json_detail(client: TestClient, range_header: str, status: int) -> None:
+    """API.md, Errors: "Every error answers JSON {"detail": …}", a Range the route cannot serve too (Starlette's
+    FileResponse answers those with text/plain: "Malformed range header.", or an empty 416)."""
+    assert UR5_BASE in mesh_files("ur5")
+    r = client.get(f"/robots/ur5/meshes/{UR5_BASE}", headers={"Range": range_header})
+    assert r.status_code == status
+    assert r.headers["content-type"].startswith("application/json"), (r.headers["content-type"], r.text)
+    assert isinstance(r.json().get("detail"), str)
+
+
+@pytest.mark.parametrize("range_header", ["bytes=0-10, 99999999-", "bytes=99999999-, 0-10", "bytes=0-10, -0"])
+def test_a_range_list_with_one_range_past_the_end_answers_json(client: TestClient, range_header: str) -> None:
+    """A list of ranges of which one lies past the end (FileResponse refuses the header when any one does) answers
+    the JSON 416 too, with the file's size, not only a list of which every range lies past the end."""
+    size = mesh_files("ur5")[UR5_BASE].stat().st_size
+    r = client.get(f"/robots/ur5/meshes/{UR5_BASE}", headers={"Range": range_header})
+    assert r.status_code == 416
+    assert r.headers["content-type"].startswith("application/json"), (r.headers["content-type"], r.text)
+    assert r.headers["content-range"] == f"bytes */{size}"
+    assert "past the end" in r.json()["detail"]
+
+
+def test_a_range_list_within_the_file_is_still_served(client: TestClient) -> None:
+    r = client.get(f"/robots/ur5/meshes/{UR5_BASE}", headers={"Range": "bytes=0-9, 20-29"})
+    assert r.status_code == 206 and r.headers["content-type"].startswith("multipart/byteranges")
+    whole = mesh_files("ur5")[UR5_BASE].read_bytes()
+    assert whole[:10] in r.content and whole[20:30] in r.content
+
+
+def test_a_mesh_range_answer_is_documented(client: TestClient) -> None:
+    """The mesh operation answers Range requests with 206 (and 416): both are in its documented responses, so a
+    client generated from /openapi.json (or a contract test) sees no undocumented status."""
+    r = client.get(f"/robots/ur5/meshes/{UR5_BASE}", headers={"Range": "bytes=0-9"})
+    assert r.status_code == 206 and len(r.content) == 10
+    documented = client.get("/openapi.json").json()["paths"]["/robots/{robot_id}/meshes/{path}"]["get"]["responses"]
+    assert {"206", "416"} <= set(documented), sorted(documented)
+
+
+# ----------------------------------------------------------------------------- caching
+def test_token_protected_meshes_and_urdf_are_not_cacheable_by_shared_caches(tmp_path: Path) -> None:
+    """With KINSERVE_PROTECT_COMPUTE the mesh and URDF routes need the token. RFC 9111 §3.5 lets a shared cache (a
+    proxy, a CDN, the Kubernetes ingress) store an answer to an authorised request only when it says ``public``,
+    and then serve it to anyone without the token: behind the token the answer must not say ``public`` (the
+    default ``Cache-Control: public, max-age=86400`` would keep it a day)."""
+    with client_with(tmp_path, api_token="s3cret-token", protect_compute=True) as c:
+        assert c.get(f"/robots/ur5/meshes/{UR5_BASE}").status_code == 401
+        auth = {"Authorization": "Bearer s3cret-token"}
+        for path in (f"/robots/ur5/meshes/{UR5_BASE}", "/robots/ur5/urdf"):
+            r = c.get(path, headers=auth)
+            assert r.status_code == 200
+            cache = r.headers.get("cache-control", "")
+            assert "public" not in cache, (path, cache)

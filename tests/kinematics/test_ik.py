@@ -2,22 +2,24 @@
 
 from __future__ import annotations
 
+import sys
+import threading
+from collections import Counter
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
-import yourdfpy
 
 from app.kinematics import ik, jacobians
 from app.kinematics.queries import frame_poses
 from app.kinematics.robot import Robot
 from app.reference.chain import forward_kinematics
-from app.reference.urdf import chain_from_urdf_joints
 from app.registry.registry import Registry
 
-from ..conftest import builtin, random_q, sample_frames, urdf_rows
+from ..conftest import MIMIC_CHAIN, builtin, random_q, sample_frames, urdf_reference
+from ..test_ik_processes import assert_same
 
 
 @pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-5, 0.3, 2.0, 3.0, np.pi - 1e-3, np.pi - 1e-7, np.pi])
@@ -86,15 +88,6 @@ def test_limits_turn_clamp_and_wrap() -> None:
 
 
 # ----------------------------------------------------------------------------- the batch adapter of the inner loop
-MIMIC_CHAIN = """<robot name="mimic_chain"><link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="tip"/>
-<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
-<joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.3 0 0"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
-<joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0.3 0 0"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/>
-<mimic joint="j2" multiplier="2" offset="0.1"/></joint>
-<joint name="t" type="fixed"><parent link="l3"/><child link="tip"/><origin xyz="0.2 0 0.05" rpy="0.3 -0.2 0.5"/></joint>
-</robot>"""
-
-
 def mimic_chain(tmp_path: Path) -> Robot:
     _, robot, _ = Registry(tmp_path).load_urdf(MIMIC_CHAIN, tip_frame="tip")
     return robot
@@ -148,10 +141,7 @@ def test_ik_on_a_mimic_chain_reaches_what_the_reference_chain_reaches(tmp_path: 
     2·j2 + 0.1 ∈ [−3, 3] holds j2 in [−1.55, 1.45]) is found, with j3 within its limits too; the answer's tip
     position, from the textbook chain built from the URDF by yourdfpy, is the target's."""
     robot = mimic_chain(tmp_path)
-    path = tmp_path / "mimic.urdf"
-    path.write_text(MIMIC_CHAIN)
-    parsed = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
-    chain = chain_from_urdf_joints(urdf_rows(parsed), robot.joint_names)
+    chain = urdf_reference(MIMIC_CHAIN, robot.joint_names)
     rng = np.random.default_rng(4)
     values = np.stack([random_q(robot, rng) for _ in range(20)])
     values[:, 1] = rng.uniform(-1.55, 1.45, 20)
@@ -288,3 +278,91 @@ def test_a_target_beyond_reach_says_so_whatever_the_restarts() -> None:
         res = ik.solve(robot, problem)
         assert not res.success[0] and res.position_error[0] >= 0.5
         assert res.reason[0] is not None and res.reason[0].startswith("target out of reach: it is"), res.reason[0]
+
+
+# ----------------------------------------------------------------------------- a target's answer, whatever the batch
+def some_axes_problem(name: str, axes: list[bool], n: int = 200) -> tuple[Robot, ik.IKProblem]:
+    """``n`` targets of the tip of built-in ``name`` (a third out of reach), from random seeds, on ``axes``."""
+    robot = builtin(name)
+    rng = np.random.default_rng(1)
+    fid = robot.frame_id(robot.tip_frame)
+    targets = frame_poses(robot, np.stack([random_q(robot, rng) for _ in range(n)]), [fid])[:, 0]
+    targets[::3, :3, 3] += 0.5  # a third out of reach: they take every restart
+    seeds = np.stack([random_q(robot, rng) for _ in range(n)])
+    return robot, ik.IKProblem(fid, None, targets, seeds, np.array(axes), 1e-6, 1e-6, 20, 4, True, 7)
+
+
+@pytest.mark.parametrize("name", ["ur5", "solo12", "rrp"])
+@pytest.mark.parametrize("axes", [[True, True, True, False, False, True], [True, True, True, False, False, False], [False, True, True, True, True, True]])
+def test_ik_with_some_axes_answers_a_target_the_same_in_any_batch(name: str, axes: list[bool]) -> None:
+    """With `axes` selecting some rows, `J[:, rows]` and `e[:, rows]` laid out with a row stride of the batch size
+    would make the batched matmuls of the damped least-squares step round differently by layout (up to 7e-15 in q
+    on UR5 for 4 of 200 targets), so the same request would answer differently with KINSERVE_IK_PROCESSES=0 and 1,
+    and on one server by load (a batch is shared only while a core is idle). The contract: a target's answer
+    depends on nothing but random_seed, its number and its attempts (bit for bit)."""
+    robot, problem = some_axes_problem(name, axes)
+    whole = ik.solve(robot, problem)
+    split = ik.IKResult.joined([ik.solve(robot, ik.part(problem, lo, hi)) for lo, hi in ((0, 67), (67, 131), (131, 200))])
+    assert_same(split, whole)
+
+
+def test_a_single_targets_first_attempt_stops_where_the_batch_loop_stops() -> None:
+    """A single target's first attempt runs in scalar code (`_scalar_attempt`), documented as "the same steps as
+    the batch loop": it measures stalling against the last score that gained PROGRESS, as the batch loop does (not
+    against the lowest score so far, which on z1 stopped first attempts after 8/11/13/9 steps alone and 10/14/29/11
+    in a batch, q up to 0.93 rad apart). Otherwise `targets: [T]` and `targets: [T, U]` answer T with different
+    iterations, errors and reasons, against the IK docs ("it gets the same answer whatever else the batch holds").
+    The steps must be the batch loop's (q equal up to rounding)."""
+    robot = builtin("z1")
+    fid = robot.frame_id(robot.tip_frame)
+    rng = np.random.default_rng(3)
+    n = 120
+    targets = frame_poses(robot, np.stack([random_q(robot, rng) for _ in range(n)]), [fid])[:, 0]
+    targets[::4, :3, 3] += 0.3  # a quarter out of reach: their first attempts stall
+    seeds = np.tile(ik.Limits.of(robot).middle(), (n, 1))
+    ones = np.ones(6, dtype=bool)
+    pairs = ik.solve(robot, ik.IKProblem(fid, None, np.repeat(targets, 2, axis=0), np.repeat(seeds, 2, axis=0), ones, 1e-6, 1e-6, 30, 0, True, 9))
+    for k in range(n):
+        alone = ik.first_attempt(robot, ik.IKProblem(fid, None, targets[k : k + 1], seeds[k : k + 1], ones, 1e-6, 1e-6, 30, 0, True, 9))
+        assert (k, alone.steps, alone.success) == (k, pairs.iterations[2 * k], pairs.success[2 * k])
+        np.testing.assert_allclose(alone.q, pairs.Q[2 * k], atol=1e-9, err_msg=f"target {k}")
+
+
+# ----------------------------------------------------------------------------- seed tables under threads
+@pytest.mark.slow  # 36 000 table lookups with the GIL switched every microsecond
+def test_seed_tables_built_for_several_frames_at_once_never_raise(monkeypatch: pytest.MonkeyPatch) -> None:
+    """`SeedTable.of` keeps TABLE_FRAMES tables per robot and evicts the oldest: two threads evicting at once from
+    an unguarded dict would pick the same key, and the second raise KeyError (or RuntimeError: the dict changed
+    while another thread iterated it), a 500 to an IK request with restarts while another solves the same robot for
+    another frame (the compute pool runs two at once). Here 6 threads build tables of 12 frames (4 entries each, so
+    the bookkeeping is most of the time; the GIL switched every microsecond), 36 000 calls, where an unguarded dict
+    gives 1–7 errors in 18 000. Expected: none, and each table the same."""
+    monkeypatch.setattr(ik, "TABLE_SIZE", 4)
+    robot = builtin("ur5")
+    frames = [robot.frame_id(f) for f in robot.frames[:12]]
+    errors: Counter[str] = Counter()
+    tables: dict[int, np.ndarray] = {}
+
+    def work(k: int) -> None:
+        for i in range(6000):
+            frame = frames[(i * 7 + k) % len(frames)]
+            try:
+                table = ik.SeedTable.of(robot, frame)
+            except Exception as exc:  # noqa: BLE001  what a request would have answered 500 for
+                errors[type(exc).__name__] += 1
+                continue
+            first = tables.setdefault(frame, table.p)
+            if not np.array_equal(first, table.p):
+                errors["different table"] += 1
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        threads = [threading.Thread(target=work, args=(k,)) for k in range(6)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert not errors, dict(errors)

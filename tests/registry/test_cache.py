@@ -17,12 +17,15 @@ from fastapi.testclient import TestClient
 
 from app.config import Settings
 from app.errors import NotFound, TooLarge
+from app.kinematics import ik
 from app.kinematics.robot import Robot
 from app.main import create_app
 from app.registry.cache import ByteLRU
 from app.registry.registry import Registry, model_bytes
 from app.registry.sources import DHTable
+from app.registry.urdf import build_urdf_robot
 
+from ..conftest import mimic_heavy_urdf
 from ..live import live_server, rss_kib
 
 
@@ -107,32 +110,68 @@ def test_a_build_may_look_up_its_own_key_and_a_failed_build_is_retried() -> None
 # -- the memory estimate --------------------------------------------------------------------------------------------
 MEASURE = """
 import sys
-import numpy as np, pinocchio as pin
-sys.path.insert(0, sys.argv[2])
+sys.path.insert(0, sys.argv[1])
+from tests.conftest import mimic_heavy_urdf
 from tests.registry.test_cache import chain
+from app.registry.urdf import build_urdf_robot
 def rss():
     return next(int(l.split()[1]) * 1024 for l in open("/proc/self/status") if l.startswith("VmRSS:"))
-model = chain(int(sys.argv[1]))
+kind, sizes, copies = sys.argv[2], [int(a) for a in sys.argv[3].split(",")], int(sys.argv[4])
+model = chain(*sizes) if kind == "chain" else build_urdf_robot(mimic_heavy_urdf(*sizes)).model
 before = rss()
-datas = [model.createData() for _ in range(50)]
-print((rss() - before) / 50)
+datas = [model.createData() for _ in range(copies)]
+print((rss() - before) / copies)
 """
+
+
+def measured_data_bytes(kind: str, sizes: tuple[int, ...], copies: int) -> float:
+    """The resident memory one pin.Data takes, measured over ``copies`` of them in a fresh process, of ``chain(*sizes)``
+    (``kind`` "chain") or of the URDF ``mimic_heavy_urdf(*sizes)`` (``kind`` "mimic")."""
+    root = str(Path(__file__).resolve().parents[2])
+    argv = [sys.executable, "-c", MEASURE, root, kind, ",".join(map(str, sizes)), str(copies)]
+    out = subprocess.run(argv, capture_output=True, text=True, timeout=120, cwd=root)
+    return float(out.stdout.strip() or "nan")
 
 
 @pytest.mark.parametrize("n", [20, 40])  # below ~20 joints a Data is ~100 KiB: the allocator's granularity, not Pinocchio
 def test_the_estimate_of_a_data_matches_measured_resident_memory(n: int) -> None:
-    root = str(Path(__file__).resolve().parents[2])
-    out = subprocess.run([sys.executable, "-c", MEASURE, str(n), root], capture_output=True, text=True, timeout=120, cwd=root)
-    measured = float(out.stdout.strip() or "nan")
+    measured = measured_data_bytes("chain", (n,), 50)
     model = chain(n)
     estimate = model_bytes(model, 1) - model_bytes(model, 0)
     assert 0.6 < measured / estimate < 1.4, (measured, estimate)
+
+
+@pytest.mark.parametrize(("moving", "joints"), [(64, 999), (20, 999)])
+def test_the_model_memory_estimate_counts_mimic_joints(moving: int, joints: int) -> None:
+    """The model cache (KINSERVE_MODEL_CACHE_BYTES) counts each robot by `model_bytes`. Pinocchio sizes part of a
+    Data by nvExtended, the joints mimic ones included: a Data of the 999-joint chain with 935 mimic joints
+    measures 45 MiB, where the fit for chains without mimic joints (32·nv³ + 400·nv² + 16 KiB per joint) gives 25
+    (20 DoF and 979 mimic joints: 30 for 16), and a cache counting so holds about twice its budget."""
+    measured = measured_data_bytes("mimic", (moving, joints), 5)
+    model = build_urdf_robot(mimic_heavy_urdf(moving, joints)).model
+    estimate = model_bytes(model, 1) - model_bytes(model, 0)
+    assert 0.7 < measured / estimate < 1.4, (measured / 2**20, estimate / 2**20)
 
 
 def test_the_estimate_grows_like_the_cube_of_the_joints() -> None:
     small, big = model_bytes(chain(10), 4), model_bytes(chain(200), 4)
     assert 0.9 < big / (4 * 32 * 200**3) < 1.15
     assert big > 500 * small  # 20× the joints: far beyond linear (20×) or quadratic (400×) growth
+
+
+def test_the_model_cache_counts_the_ik_seed_tables_a_robot_holds(tmp_path: Path) -> None:
+    """Each robot keeps up to TABLE_FRAMES IK seed tables (1024 configurations and frame poses each, built by
+    restarts for the frames asked), kept as long as the robot is: a 1-joint DH robot's model is 276 kB and its 8
+    tables 330 kB more, a 6-joint one's 0.91 MB and 1.2 MB more, so a cache that sized robots by their model alone
+    would take over twice its budget with small robots IK'd at several frames. A robot's size covers the tables it
+    may build."""
+    registry = Registry(tmp_path / "data")
+    table = DHTable.model_validate({"name": "one", "convention": "standard", "links": [{"type": "revolute", "a": 0.3, "alpha": 0.0}]})
+    robot = registry.load_dh(table)[1]
+    frames = robot.frames[: ik.TABLE_FRAMES]
+    tables = [ik.SeedTable.of(robot, robot.frame_ids[f]) for f in frames]
+    held = sum(t.Q.nbytes + t.p.nbytes + t.R.nbytes for t in tables) * ik.TABLE_FRAMES // len(tables)
+    assert registry.robot_bytes(robot) >= model_bytes(robot.model) + held
 
 
 # -- the registry's cache -------------------------------------------------------------------------------------------

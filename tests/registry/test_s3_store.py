@@ -2,13 +2,17 @@
 
 Two kinserve processes share one bucket: a robot loaded through one computes
 through the other, a delete through one answers 404 on the other within the
-TTL, 50 concurrent identical loads through both store one record, and a store
-that goes away answers 503 naming it, then recovers with nothing lost.
+TTL, a robot deleted through one and loaded again through the other is stored
+again, 50 concurrent identical loads through both store one record, and a store
+that goes away answers 503 naming it, then recovers with nothing lost. A quota
+lock held by another replica answers each waiting writer 503 within the lock's
+timeout (a stand-in S3 client, no SeaweedFS needed).
 Skipped without the ``weed`` binary unless KINSERVE_REQUIRE_S3=1 (as in .ci/run).
 """
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import threading
 import time
@@ -17,18 +21,22 @@ from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import ExitStack
 from pathlib import Path
+from typing import Any
 
 import httpx
 import numpy as np
 import pytest
+from botocore.exceptions import ClientError
 from fastapi.testclient import TestClient
 
 from app.config import Settings
 from app.main import create_app
+from app.registry.registry import Registry
+from app.registry.s3store import S3Store
 
 from ..live import LiveServer, live_server
 from ..seaweed import BUCKET, SeaweedFS
-from .conftest import dh
+from .conftest import concurrent_loads, dh
 
 TTL = 1.0  # KINSERVE_STORE_TTL of the servers here: how long a delete elsewhere may take to show
 
@@ -201,6 +209,88 @@ def test_a_stale_quota_lock_is_broken_and_a_held_one_answers_503(weed: SeaweedFS
         time.sleep(2.1)  # older than the lease by the store's clock (one-second resolution)
         assert c.post("/robots", json={"dh": dh(300)}).status_code == 201
     assert weed.keys(f"{prefix}/locks/") == []
+
+
+class HeldLockS3:
+    """An S3 client stand-in whose quota lock is held by a live writer of another replica (taken just now, by
+    the store's clock), so every create-if-absent PUT of the lock answers 412. Records: none."""
+
+    def __init__(self) -> None:
+        self.lock_puts = 0
+        self.lock = threading.Lock()
+
+    @staticmethod
+    def _error(status: int, code: str, op: str) -> ClientError:
+        return ClientError({"Error": {"Code": code, "Message": code}, "ResponseMetadata": {"HTTPStatusCode": status}}, op)
+
+    def put_object(self, Bucket: str, Key: str, **kw: Any) -> dict[str, Any]:  # noqa: N803 (boto3's names)
+        if Key.endswith("locks/quota"):
+            with self.lock:
+                self.lock_puts += 1
+            raise self._error(412, "PreconditionFailed", "PutObject")
+        return {"ETag": '"r"'}
+
+    def head_object(self, Bucket: str, Key: str, **kw: Any) -> dict[str, Any]:  # noqa: N803
+        if Key.endswith("locks/quota"):
+            now = dt.datetime.now(dt.UTC)
+            date = now.strftime("%a, %d %b %Y %H:%M:%S GMT")
+            return {"ResponseMetadata": {"HTTPHeaders": {"date": date}}, "LastModified": now, "ETag": '"held"'}
+        raise self._error(404, "404", "HeadObject")
+
+    def get_object(self, Bucket: str, Key: str, **kw: Any) -> dict[str, Any]:  # noqa: N803
+        raise self._error(404, "NoSuchKey", "GetObject")
+
+    def delete_object(self, Bucket: str, Key: str, **kw: Any) -> dict[str, Any]:  # noqa: N803
+        return {}
+
+    def get_paginator(self, name: str) -> Any:
+        class Pages:
+            def paginate(self, **kw: Any) -> list[dict[str, Any]]:
+                return [{"Contents": []}]
+
+        return Pages()
+
+
+def test_writers_queued_behind_a_held_quota_lock_each_answer_503_within_the_lock_timeout(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """LOCK_TIMEOUT_S is the "longest wait for the quota lock before answering 503". A process-wide writers' lock
+    taken with no timeout before the LOCK_TIMEOUT_S wait for the lock object would queue this process's writers
+    while another replica holds the lock: the k-th of N concurrent writers would answer 503 after k × LOCK_TIMEOUT_S
+    (10 s, 20 s, … 400 s for the 40 threads of the pool, each thread held all that time, so every other sync route
+    would wait too). Every writer has its 503 within about LOCK_TIMEOUT_S."""
+    timeout = 0.5
+    monkeypatch.setattr("app.registry.s3store.LOCK_TIMEOUT_S", timeout)
+    store = S3Store(HeldLockS3(), "bucket", "p")
+    app = create_app(Settings(data_dir=tmp_path))
+    app.state.registry = Registry(tmp_path, store=store)
+    answers = concurrent_loads(app, 4)
+    assert all(status == 503 for status, _ in answers), answers
+    slowest = max(seconds for _, seconds in answers)
+    assert slowest < 2 * timeout + 0.5, f"slowest 503 after {slowest:.2f} s; LOCK_TIMEOUT_S is {timeout} s: {answers}"
+
+
+def test_reloading_a_robot_another_replica_deleted_stores_it_again(
+    weed: SeaweedFS, prefix: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Replica A loads a robot, replica B deletes it, A loads it again: A must not trust its memory of having seen
+    the record (kept for KINSERVE_STORE_TTL, 30 s here) and answer 200 ("already loaded") writing nothing, for the
+    robot would then be gone from the bucket though its client was told it is stored, and B (and A once the TTL is
+    over) answer 404. README: loaded robots survive; a load answers 201 when new. Expected: the second load stores
+    it again (201), and B finds it."""
+    slide = {"name": "slide", "links": [{"type": "prismatic", "a": 0, "alpha": 0}]}
+    with (
+        app_on(weed, prefix, monkeypatch, data_dir=tmp_path / "a", store_ttl=30) as a,
+        app_on(weed, prefix, monkeypatch, data_dir=tmp_path / "b", store_ttl=30) as b,
+    ):
+        first = a.post("/robots", json={"dh": slide})
+        assert first.status_code == 201, first.text
+        robot_id = first.json()["id"]
+        assert b.delete(f"/robots/{robot_id}").status_code == 204
+        again = a.post("/robots", json={"dh": slide})
+        assert again.status_code == 201, again.text
+        assert b.get(f"/robots/{robot_id}").status_code == 200
+        assert f"{prefix}/robots/{robot_id}.json" in weed.keys(prefix)
 
 
 def test_wrong_credentials_answer_503_naming_the_variables(weed: SeaweedFS, prefix: str, monkeypatch: pytest.MonkeyPatch) -> None:

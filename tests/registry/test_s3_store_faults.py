@@ -5,26 +5,32 @@ A store that goes away while a writer holds the quota lock: the writer releases 
 back, so writes work again within seconds, not after the lock's lease. A store that drips its answers: each call
 ends at its deadline, at most KINSERVE_STORE_THREADS of them wait at once (the others answer 503 with Retry-After
 at once), and requests that need no store answer as usual. Slow calls and a listing of many pages: the lease
-covers the writer's time under the lock, a writer whose lock was taken over stores nothing and leaves the other's
-lock alone, and two racing writers never exceed KINSERVE_MAX_ROBOTS.
+covers the writer's time under the lock, retries included, a writer whose lock was taken over stores nothing and
+leaves the other's lock alone, and two racing writers never exceed KINSERVE_MAX_ROBOTS. A store that accepts
+connections and never answers is tried once more, then answered 503.
 Skipped without the ``weed`` binary unless KINSERVE_REQUIRE_S3=1 (as in .ci/run).
 """
 
 from __future__ import annotations
 
 import json
+import socket
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import ExitStack
+from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
+from fastapi.testclient import TestClient
 
 from app.config import Settings
 from app.errors import KinserveError, StoreFull
+from app.main import create_app
 from app.registry.s3store import S3Store
 
 from ..live import LiveServer, live_server
@@ -155,6 +161,21 @@ def record(robot_id: str) -> dict[str, Any]:
     return {"id": robot_id, "kind": "builtin", "content": "ur5"}
 
 
+def test_the_stale_lock_lease_outlasts_a_live_writer_that_retries(tmp_path: Path) -> None:
+    """A lock older than ``lease_s`` is broken as a dead writer's ("a writer holding the lock finishes within three
+    calls' timeouts"). Every call may be tried once more (two attempts), with separate connect and read timeouts:
+    a live writer on a slow store (HEAD, listing, PUT while holding the lock) may take 3 × attempts × (connect +
+    read). The lease must outlast that, or another replica would delete a live lock and both count and write: the
+    quota would overshoot, which the README says cannot happen ("exact, no overshoot")."""
+    store = store_for("http://127.0.0.1:9", "p", data_dir=tmp_path, store_timeout=5)  # port 9 refuses at once: the probe only records "unavailable"
+    config = store.client.meta.config
+    per_attempt = float(config.connect_timeout) + float(config.read_timeout)
+    attempts = int(config.retries["total_max_attempts"])  # botocore: retries={"max_attempts": 2} is 2 retries, 3 attempts
+    calls_under_the_lock = 3  # exists (HEAD), ids (one listing page), the record's PUT
+    longest_live_hold = calls_under_the_lock * attempts * per_attempt
+    assert store.lease_s > longest_live_hold, f"lease {store.lease_s} s, a live writer may hold the lock {longest_live_hold} s"
+
+
 def test_a_writer_whose_lock_was_taken_over_stores_nothing_and_leaves_the_new_lock(
     weed: SeaweedFS, proxy: StoreProxy, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -218,3 +239,46 @@ def test_two_writers_racing_with_slow_calls_and_a_paged_listing_never_exceed_max
     stored = weed.keys(f"{prefix}/robots/")
     assert len(stored) == limit and outcomes == ["201", "409"], (len(stored), outcomes)
     assert weed.keys(f"{prefix}/locks/") == []
+
+
+# -- a store that never answers -------------------------------------------------------------------------------------
+def test_a_store_that_never_answers_is_tried_once_more_not_twice(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """README: ``KINSERVE_STORE_TIMEOUT`` is the time "one object-store call may take (one retry, then 503)".
+    botocore reads ``retries={"max_attempts": 2}`` as the number of *retries* (total_max_attempts 3): against a store
+    that accepts connections and never answers, a robot lookup would connect three times and answer 503 after 3 ×
+    the timeout (15 s at the default), not 2 ×. Expected: two connections for one lookup."""
+    for name, value in (("AWS_ACCESS_KEY_ID", "k"), ("AWS_SECRET_ACCESS_KEY", "s"), ("AWS_DEFAULT_REGION", "us-east-1")):
+        monkeypatch.setenv(name, value)
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(64)
+    held: list[socket.socket] = []
+    stop = threading.Event()
+
+    def accept() -> None:
+        listener.settimeout(0.1)
+        while not stop.is_set():
+            try:
+                held.append(listener.accept()[0])  # kept open, never answered
+            except TimeoutError:
+                continue
+
+    thread = threading.Thread(target=accept, daemon=True)
+    thread.start()
+    try:
+        endpoint = f"http://127.0.0.1:{listener.getsockname()[1]}"
+        settings = Settings(data_dir=tmp_path, store="s3://bucket/p", s3_endpoint_url=endpoint, store_timeout=0.5)  # type: ignore[arg-type]
+        with TestClient(create_app(settings)) as c:
+            before = len(held)  # the startup probe's connections
+            start = time.perf_counter()
+            r = c.get("/robots/urdf-0123456789abcdef")
+            elapsed = time.perf_counter() - start
+            assert r.status_code == 503, r.text
+            connections = len(held) - before
+    finally:
+        stop.set()
+        thread.join()
+        for s in held:
+            s.close()
+        listener.close()
+    assert connections == 2, f"{connections} connections for one lookup ({elapsed:.1f} s); documented: one retry"

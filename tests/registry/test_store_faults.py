@@ -1,8 +1,10 @@
-"""Data-directory faults: malformed records, read-only or missing folders, the atomic quota, stale temporaries."""
+"""Data-directory faults: malformed records, read-only or missing folders, the atomic quota (and its lock held by
+another process), stale temporaries."""
 
 from __future__ import annotations
 
 import errno
+import fcntl
 import json
 import logging
 import os
@@ -28,6 +30,7 @@ from app.registry.store import RobotStore
 from app.registry.urdf import UrdfLimits
 
 from ..live import live_server
+from .conftest import concurrent_loads
 
 PLANAR = {"name": "p2", "links": [{"a": 1, "alpha": 0}, {"a": 0.5, "alpha": 0}]}
 BROKEN_XML_URDF = "<robot name='x'><link name='a'>"
@@ -265,6 +268,26 @@ def test_max_robots_holds_across_two_worker_processes(tmp_path: Path) -> None:
         _assert_forty(codes, tmp_path / "robots")
         with httpx.Client(base_url=server.url, timeout=30) as c:
             assert healthy(c) == 40
+
+
+def test_writers_queued_behind_a_held_folder_lock_each_answer_503_within_the_lock_timeout(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """While another process holds ``.robots.lock``, each concurrent writer of this process answers 503 within
+    about LOCK_TIMEOUT_S, not after k × LOCK_TIMEOUT_S for the k-th (as a thread lock taken with no deadline before
+    the flock deadline would make it)."""
+    timeout = 0.5
+    monkeypatch.setattr("app.registry.store.LOCK_TIMEOUT_S", timeout)
+    app = create_app(Settings(data_dir=tmp_path))
+    holder = os.open(tmp_path / ".robots.lock", os.O_RDWR | os.O_CREAT, 0o644)  # another open file: another owner
+    fcntl.flock(holder, fcntl.LOCK_EX)
+    try:
+        answers = concurrent_loads(app, 4)
+    finally:
+        os.close(holder)
+    assert all(status == 503 for status, _ in answers), answers
+    slowest = max(seconds for _, seconds in answers)
+    assert slowest < 2 * timeout + 0.5, f"slowest 503 after {slowest:.2f} s; LOCK_TIMEOUT_S is {timeout} s: {answers}"
 
 
 # -- 4. temporaries of a killed writer are swept at startup ----------------------------------------------------------

@@ -18,10 +18,10 @@ from fastapi.testclient import TestClient
 from httpx import Response
 
 from app.config import Settings
-from app.main import create_app
 from app.registry import xmlread
 
 from ..api.test_robots import MIMIC_URDF
+from ..conftest import client_with
 
 SECRET = "PWNED-ENTITY-TEXT"
 LIMIT = '<limit lower="-1" upper="1" effort="1" velocity="1"/>'
@@ -71,10 +71,6 @@ def assert_refused(client: TestClient, r: Response, elapsed: float, status: int,
 
 def upload(client: TestClient, data: bytes) -> tuple[Response, float]:
     return timed(client.post, "/robots/upload", files={"file": ("r.urdf", data)})
-
-
-def make_client(tmp_path: Path, **kw: object) -> TestClient:
-    return TestClient(create_app(Settings(data_dir=tmp_path / "data", **kw)))
 
 
 # -- 1. encodings ---------------------------------------------------------------------------------
@@ -212,7 +208,7 @@ def test_999_joint_chain_is_refused_before_pinocchio_builds_anything(client: Tes
 
 
 def test_fixed_and_mimic_joints_do_not_count_as_dof(tmp_path: Path) -> None:
-    with make_client(tmp_path, max_dof=3) as c:
+    with client_with(tmp_path, max_dof=3) as c:
         assert_refused(c, *timed(c.post, "/robots", json={"urdf": chain(4)}), 413, "4 degrees of freedom", "is 3")
         r = c.post("/robots", json={"urdf": chain(40, fixed_from=4)})  # 3 revolute + 37 fixed
         assert r.status_code == 201 and r.json()["dof"] == 3, r.text
@@ -273,6 +269,19 @@ def test_huge_attribute_values_are_refused(client: TestClient, origin: str, word
     r, elapsed = timed(client.post, "/robots", json={"urdf": text})
     detail = assert_refused(client, r, elapsed, 422, *words)
     assert len(detail) < 500
+
+
+
+def test_a_long_malformed_number_is_refused_in_linear_time(client: TestClient) -> None:
+    """The service checks numbers against urdfdom's decimal form. Written ``[0-9]+\\.?[0-9]*``, that pattern would
+    backtrack on digits followed by anything that is not a number (the two runs of digits split the input in every
+    way before failing): O(n²) under the GIL, 4.1 s for 16 000 digits, and one such attribute in a 2 MB URDF
+    (KINSERVE_MAX_URDF_BYTES) would hold the whole server, /health too, for hours. ``[0-9]+(?:\\.[0-9]*)?`` is the
+    same language, linear: 12 000 digits and an 'x' answer the 422 at once."""
+    text = arm().replace('lower="-1"', f'lower="{"1" * 12_000}x"', 1)
+    r, elapsed = timed(client.post, "/robots", json={"urdf": text})
+    assert_refused(client, r, elapsed, 422, "lower must be a number")
+    assert elapsed < 0.3, f"{elapsed:.2f} s to refuse one malformed number"
 
 
 def mimic(**targets: str) -> str:

@@ -6,16 +6,27 @@
 - What urdfdom requires of a joint, refused in the service's words with the joint's name, line and attribute.
 - A `<limit>` without `lower`/`upper` (the URDF spec allows it; centauro's wheels, quadruped's knees): read as 0,
   as urdfdom does, said in the summary's `warnings`; IK with `joint_limits` holds the joint at 0.
+- Numbers that Python's float reads and urdfdom's stream does not (a trailing space, `1_0`, Arabic digits) and
+  `<inertial>`s urdfdom drops: each read as the document says or refused naming the link or joint, so that the
+  validator (yourdfpy) and the model (Pinocchio) never disagree; the same for an `<axis/>` without `xyz`. The
+  tests' reference reads them as URDF says too (a mimic multiplier of 0 is 0, not the default 1).
 """
 
 from __future__ import annotations
 
+import io
+
 import numpy as np
 import pytest
+import yourdfpy
 from fastapi.testclient import TestClient
 
 from app.kinematics import queries
+from app.reference import dynamics as rd
+from app.reference.chain import forward_kinematics
 from app.registry.urdf import build_urdf_robot
+
+from ..conftest import urdf_reference, urdf_rows
 
 TWO_JOINTS = """<?xml version="1.0"?>
 <!-- a comment that mentions <robot before the root -->
@@ -137,3 +148,122 @@ def test_a_robot_without_a_movable_joint_is_refused_saying_why(client: TestClien
     assert answer.status_code == 422, answer.text
     assert "no movable joint (revolute, continuous or prismatic)" in answer.json()["detail"]
     assert client.get("/robots").json() == []
+
+
+# ----------------------------------------------------------------------------- numbers and inertials as urdfdom reads them
+def two_link(l1_inertial: str) -> str:
+    """Two revolute joints (x, then y 0.3 m along x); link l1 carries ``l1_inertial``, l2 a unit mass."""
+    unit = '<inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial>'
+    limit = '<limit lower="-2" upper="2" effort="1" velocity="1"/>'
+    return (
+        f'<robot name="t"><link name="base"/><link name="l1">{l1_inertial}</link><link name="l2">{unit}</link>'
+        f'<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.5"/><axis xyz="1 0 0"/>{limit}</joint>'
+        f'<joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.3 0 0"/><axis xyz="0 1 0"/>{limit}</joint></robot>'
+    )
+
+
+def inertial(mass: str = "1", ixx: str = "0.2", com: str = "0 0 0.1", inertia: str | None = None) -> str:
+    inertia = f'<inertia ixx="{ixx}" iyy="0.3" izz="0.4" ixy="0" ixz="0" iyz="0"/>' if inertia is None else inertia
+    return f'<inertial><origin xyz="{com}"/><mass value="{mass}"/>{inertia}</inertial>'
+
+
+@pytest.mark.parametrize(
+    "l1",
+    [
+        pytest.param(inertial(mass="1 "), id="mass-space"),  # Python's float reads 1, urdfdom's stream refuses it
+        pytest.param(inertial(ixx="0.2 "), id="ixx-space"),
+        pytest.param(inertial(com="0 0 0.1 "), id="com-space"),  # a vector: urdfdom splits it at spaces
+        pytest.param(inertial(mass="1_0"), id="mass-underscore"),  # Python's float reads 10
+        pytest.param(inertial(mass="\u0662"), id="mass-arabic"),  # Arabic-Indic two: Python's float reads 2
+        pytest.param(inertial(ixx="2e-1\u00a0"), id="ixx-nbsp"),
+        pytest.param(inertial(inertia='<inertia ixx="0.2" iyy="0.3" izz="0.4" ixy="0" ixz="0"/>'), id="no-iyz"),
+        pytest.param('<inertial><origin xyz="0 0 0.1"/><mass value="1"/></inertial>', id="no-inertia"),  # a point mass
+        pytest.param(
+            '<inertial><origin xyz="0 0 0.1"/><inertia ixx="0.2" iyy="0.3" izz="0.4" ixy="0" ixz="0" iyz="0"/></inertial>',
+            id="no-mass",
+        ),
+        pytest.param(
+            '<inertial><origin xyz="0 0 0.1"/><mass/><inertia ixx="0.2" iyy="0.3" izz="0.4" ixy="0" ixz="0" iyz="0"/></inertial>',
+            id="mass-no-value",
+        ),
+    ],
+)
+def test_an_inertial_pinocchio_cannot_read_is_refused_or_read_as_written(client: TestClient, l1: str) -> None:
+    """The service validates a URDF with yourdfpy (Python's float) and computes with Pinocchio (urdfdom, a C++
+    stream that must end at the number's end). Where urdfdom cannot read a link's <inertial> it prints an error
+    and builds the model without it: with `<mass value="1 "/>` (a trailing space) link l1 would have no mass and
+    no inertia, and /mass-matrix answer M₁₁ = 0.1 where the document says 0.31 (l1: 0.2 + 1 kg·(0.1 m)², l2: 0.1);
+    the same for `1_0` (10 to Python), Arabic digits, an <inertia> without iyz, an <inertial> without <mass>.
+    Expected: a 422 naming the link, or the dynamics of the document as written."""
+    text = two_link(l1)
+    r = client.post("/robots", json={"urdf": text})
+    if r.status_code == 422:
+        assert "l1" in r.json()["detail"], r.text
+        return
+    assert r.status_code == 201, r.text[:300]
+    q = np.array([0.3, -0.7])
+    M = client.post(f"/robots/{r.json()['id']}/mass-matrix", json={"q": q.tolist()}).json()["mass_matrix"]
+    np.testing.assert_allclose(M, rd.mass_matrix(urdf_reference(text, ["j1", "j2"]), q), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("attr", "value", "words"),
+    [
+        ("lower", "-1_0", ["joint 'j1'", "lower", "'-1_0'"]),
+        ("upper", "\u0661", ["joint 'j1'", "upper", "number"]),
+        ("effort", "1e999", ["joint 'j1'", "effort", "finite"]),
+        ("velocity", "", ["joint 'j1'", "velocity", "number"]),
+    ],
+)
+def test_a_joint_number_urdfdom_cannot_read_names_the_joint_and_attribute(client: TestClient, attr: str, value: str, words: list[str]) -> None:
+    """Where urdfdom refuses a number of a joint's <limit> (or <mimic>, <dynamics>…), its reason goes to the
+    server's stderr and its answer is only "The XML stream does not contain a valid URDF model.". Expected: the
+    422 names the joint and the attribute, with the value."""
+    text = two_link(inertial()).replace('<limit lower="-2" upper="2" effort="1" velocity="1"/>', "LIMIT", 1)
+    limit = {"lower": "-2", "upper": "2", "effort": "1", "velocity": "1", attr: value}
+    text = text.replace("LIMIT", "<limit " + " ".join(f'{k}="{v}"' for k, v in limit.items()) + "/>")
+    r = client.post("/robots", json={"urdf": text})
+    assert r.status_code == 422, r.text[:300]
+    assert all(w in r.json()["detail"] for w in words), r.json()["detail"]
+
+
+def test_joint_numbers_with_surrounding_spaces_are_read_as_written(client: TestClient) -> None:
+    """A space around a limit or mimic number (which urdfdom's stream refuses) is read as the number it follows, by
+    both parsers."""
+    text = two_link(inertial()).replace('lower="-2" upper="2"', 'lower=" -1.5 " upper="1.25 "', 1)
+    text = text.replace('<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><mimic joint="j1" multiplier="2 " offset=" 0.5"/>')
+    r = client.post("/robots", json={"urdf": text})
+    assert r.status_code == 201, r.text[:300]
+    assert [(j["name"], j["lower"], j["upper"]) for j in r.json()["joints"]] == [("j1", -1.5, 1.25)]
+    pose = client.post(f"/robots/{r.json()['id']}/fk", json={"q": [0.25], "frames": ["l2"]}).json()["poses"]["l2"]
+    # j1 turns 0.25 rad about x at (0, 0, 0.5); l2 sits 0.3 m along x (unmoved by Rx), turned 2·0.25 + 0.5 about y
+    np.testing.assert_allclose(pose["translation"], [0.3, 0.0, 0.5], atol=1e-15)
+    Rx = np.array([[1, 0, 0], [0, np.cos(0.25), -np.sin(0.25)], [0, np.sin(0.25), np.cos(0.25)]])
+    c, s = np.cos(1.0), np.sin(1.0)
+    np.testing.assert_allclose(pose["rotation"], Rx @ np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]), atol=1e-15)
+
+
+def test_an_axis_element_without_xyz_is_refused_or_read_as_the_reference_reads_it(client: TestClient) -> None:
+    """For `<axis/>` (the element, no `xyz`) yourdfpy and the tests' reference read URDF's default (1, 0, 0), but
+    urdfdom applies that default only when the element is absent and otherwise leaves (0, 0, 0): Pinocchio would
+    build a joint that moves nothing, the summary list its axis as [0, 0, 0], and /fk answer poses 0.27 m and
+    0.27 rad from the reference's (j2 at −0.3 rad). The service refuses a zero axis written out (`xyz="0 0 0"`)
+    with a 422; this is the same joint. Expected: a 422 naming the joint and its axis, or the reference's pose."""
+    text = two_link(inertial()).replace('<axis xyz="0 1 0"/>', "<axis/>", 1)
+    r = client.post("/robots", json={"urdf": text})
+    if r.status_code == 422:
+        assert "j2" in r.json()["detail"] and "axis" in r.json()["detail"], r.text
+        return
+    assert r.status_code == 201, r.text[:300]
+    q = np.array([0.4, -0.3])
+    got = client.post(f"/robots/{r.json()['id']}/fk", json={"q": q.tolist(), "frames": ["l2"]}).json()["poses"]["l2"]["matrix"]
+    np.testing.assert_allclose(got, forward_kinematics(urdf_reference(text, ["j1", "j2"]), q)["l2"], atol=1e-12)
+
+
+def test_the_reference_reads_a_mimic_multiplier_of_zero_as_zero() -> None:
+    """``tests.conftest.urdf_rows`` reads `<mimic multiplier="0">` as 0, not as the default 1 (``multiplier or 1.0``
+    would): otherwise the textbook reference would disagree with the service by 0.32 m on such a joint, and a test
+    of it blame the right answer. Expected: the mimic joint held at its offset."""
+    text = two_link(inertial()).replace('<axis xyz="0 1 0"/>', '<axis xyz="0 1 0"/><mimic joint="j1" multiplier="0" offset="0.5"/>')
+    rows = urdf_rows(yourdfpy.URDF.load(io.StringIO(text), build_scene_graph=False, load_meshes=False))
+    assert [r["mimic"] for r in rows] == [None, ("j1", 0.0, 0.5)]
