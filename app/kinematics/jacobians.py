@@ -68,6 +68,14 @@ def skews(w: np.ndarray) -> np.ndarray:
     return out
 
 
+def cross_columns(p: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """p × w for every column w of W: p (B, 3), W (B, 3, n) → (B, 3, n), i.e. [p]× @ W elementwise (no per-matrix
+    product: 2× faster on a batch, and the same numbers whatever the batch size)."""
+    p0, p1, p2 = p[:, 0, None], p[:, 1, None], p[:, 2, None]
+    w0, w1, w2 = W[:, 0], W[:, 1], W[:, 2]
+    return np.stack([p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0], axis=1)
+
+
 def _supported_by_every_joint(model: pin.Model, frame_id: int) -> bool:
     """Every joint moves the frame (a serial chain to it) and none mimics another, so the whole-model Jacobian
     ``data.J`` has exactly the frame's columns (with a mimic joint it has one per joint: ``nvExtended``)."""
@@ -145,8 +153,8 @@ def frame_jacobians(
                 J_F[b] = J_all
                 X_chain[b] = X_WJ.homogeneous
         with np.errstate(over="ignore", invalid="ignore"):  # overflowed inputs: the caller refuses non-finite results
-            X_chain = X_chain @ X_JF
-            J_F[:, :3] -= skews(X_chain[:, :3, 3]) @ J_F[:, 3:]  # spatial → frame origin: v_F = v_O + ω × p_F
+            X_chain = (X_chain.reshape(-1, 4) @ X_JF).reshape(B, 4, 4)  # one product: the same bits as B of them
+            J_F[:, :3] -= cross_columns(X_chain[:, :3, 3], J_F[:, 3:])  # spatial → frame origin: v_F = v_O + ω × p_F
         X_WF = X_chain if need_pose else None
     elif kernel is not None:
         kernel.core.frame_jacobians(Q, fid, "LOCAL_WORLD_ALIGNED", J_F, X_WF, kernel.threads)  # the pose as oMf below
@@ -173,13 +181,13 @@ def _in_reference(
     J = J_F_W.copy()
     X_WP = X_WF
     if query.reference == "spatial":  # v at the world origin: v_F + p_F × ω
-        J[:, :3] += skews(X_WF[:, :3, 3]) @ J_F_W[:, 3:]
+        J[:, :3] += cross_columns(X_WF[:, :3, 3], J_F_W[:, 3:])
     if query.point is not None:
         r_W = X_WF[:, :3, :3] @ np.asarray(query.point, dtype=float)
         X_WP = X_WF.copy()
         X_WP[:, :3, 3] += r_W
         if query.reference != "spatial":  # the spatial Jacobian does not depend on the point
-            J[:, :3] -= skews(r_W) @ J_F_W[:, 3:]
+            J[:, :3] -= cross_columns(r_W, J_F_W[:, 3:])
     if query.reference == "local":
         R_T = np.swapaxes(X_WF[:, :3, :3], 1, 2)
         J[:, :3] = R_T @ J[:, :3]
@@ -394,7 +402,7 @@ def point_frame_jacobians(model: pin.Model, data: pin.Data, Q: np.ndarray, where
         R_J = H[:, :3, :3]
         R = R_J if where.R_JP is None else R_J @ where.R_JP
         p = H[:, :3, 3] + R_J @ where.p_JP
-        J[:, :3] -= skews(p) @ J[:, 3:]  # the spatial Jacobian's velocity at the world origin → at P: v_P = v_O + ω × p
+        J[:, :3] -= cross_columns(p, J[:, 3:])  # the spatial Jacobian's velocity at the world origin → at P: v_P = v_O + ω × p
         return J, p, R
     X = data.oMf[where.frame_id]  # a reference into ``data``: updated by each call (LOCAL_WORLD_ALIGNED)
     rows = J[:, :, 0] if n == 1 else J  # Pinocchio answers (6,) for one joint: see as_6xn
@@ -405,7 +413,7 @@ def point_frame_jacobians(model: pin.Model, data: pin.Data, Q: np.ndarray, where
     if where.point is not None:
         r = R @ where.point
         p = p + r
-        J[:, :3] -= skews(r) @ J[:, 3:]  # v_P = v_F + ω × r
+        J[:, :3] -= cross_columns(r, J[:, 3:])  # v_P = v_F + ω × r
     return J, p, R
 
 
