@@ -8,15 +8,17 @@ import os
 import uvicorn
 
 from .api.workers import start_forkserver
-from .config import get_settings
+from .config import Settings, get_settings
 from .logs import log_config
+from .multiprocess import metrics_dir
 from .server import MESSAGE_SLACK, PROTOCOL_PATH, WS_PROTOCOL_PATH, raise_nofile_limit
 
 EPILOG = """\
 Every other setting is a KINSERVE_* environment variable (limits, API token, CORS origins…; see the README's
 Configuration table), read by each worker. Once started: the API at http://HOST:PORT/robots…, the page at /,
 browsable API docs at /docs (Swagger UI) and /redoc (ReDoc), served from the package, no internet needed;
-Prometheus metrics at /metrics. KINSERVE_STORE=s3://bucket/prefix keeps robots in an S3-compatible object store
+Prometheus metrics at /metrics, added up over the workers (their files in PROMETHEUS_MULTIPROC_DIR if set, else
+in a temporary folder). KINSERVE_STORE=s3://bucket/prefix keeps robots in an S3-compatible object store
 that several replicas share (KINSERVE_S3_ENDPOINT_URL and the AWS_* variables say where and as whom).
 
 examples:
@@ -73,8 +75,16 @@ def main(argv: list[str] | None = None) -> None:
     os.environ["KINSERVE_DATA_DIR"] = os.path.abspath(args.data_dir)
     os.environ["KINSERVE_LOG_LEVEL"] = args.log_level
     raise_nofile_limit()  # inherited by worker processes; the connection cap stays at most half of it
-    if args.workers == 1 and (settings.body_parsers or settings.ik_processes):
-        start_forkserver()  # its imports run beside the server's own, so startup waits less for the parse workers
+    # several workers count in files of one folder, so that /metrics adds them up (app/metrics.py): chosen and
+    # emptied before any process that counts starts (the forkserver below imports the metrics too)
+    with metrics_dir(args.workers):
+        if args.workers == 1 and (settings.body_parsers or settings.ik_processes):
+            start_forkserver()  # its imports run beside the server's own, so startup waits less for the parse workers
+        serve(args, settings)
+
+
+def serve(args: argparse.Namespace, settings: Settings) -> None:
+    """Run uvicorn with the flags' and the settings' values until it stops."""
     uvicorn.run(
         "app.main:create_app",
         factory=True,

@@ -128,7 +128,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         tune_gc()
         # before the first request: ready for the first big body, and the process tree (and its memory) complete
         await anyio.to_thread.run_sync(app.state.parse_processes.start, PARSERS_START_SECONDS)
-        yield
+        with metrics.serving():  # with several workers: this one's process metrics and live gauges in every scrape
+            yield
 
     app = FastAPI(
         title="kinserve",

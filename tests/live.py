@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import random
 import socket
 import subprocess
 import sys
@@ -17,9 +18,22 @@ import httpx
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    """A free loopback port; on a machine shared with others, one of ``KINSERVE_TEST_PORTS`` ("35000-35999") if set."""
+    span = os.environ.get("KINSERVE_TEST_PORTS")
+    if span:
+        low, _, high = span.partition("-")
+        ports = list(range(int(low), int(high or low) + 1))
+        random.shuffle(ports)  # two test runs at once seldom try the same port first
+    else:
+        ports = [0]
+    for port in ports:
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return int(s.getsockname()[1])
+    raise RuntimeError(f"no free port in KINSERVE_TEST_PORTS={span}")
 
 
 @dataclass(frozen=True)
@@ -63,7 +77,7 @@ def live_server(
     with the same ``--host/--port/--workers`` flags instead (``uvicorn``, with
     ``args=["app.main:create_app", "--factory", ...]``), for comparisons.
     """
-    port = free_port()
+    port = port if port is not None else free_port()
     full_env = {**os.environ, "KINSERVE_DATA_DIR": str(data_dir), "KINSERVE_LOG_LEVEL": "warning", **(env or {})}
     cmd = [sys.executable, "-m", module, "--host", "127.0.0.1", "--port", str(port), "--workers", str(workers), *args]
     fd, name = tempfile.mkstemp(prefix="kinserve-", suffix=".log")

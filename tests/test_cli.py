@@ -48,3 +48,30 @@ def test_the_server_bounds_each_streams_read_buffers(monkeypatch: object, tmp_pa
         get_settings.cache_clear()
     assert seen["ws_max_queue"] == 1
     assert seen["ws_max_size"] == (1 << 20) + MESSAGE_SLACK and seen["ws_per_message_deflate"] is False
+
+
+def test_several_workers_count_in_a_fresh_folder_one_worker_in_memory(monkeypatch: object, tmp_path: object) -> None:
+    """The folder /metrics adds the workers' counts up from (app/multiprocess.py): a new temporary one for more
+    than one worker, removed afterwards; PROMETHEUS_MULTIPROC_DIR's if set, emptied of metric files only."""
+    import os
+    from pathlib import Path
+
+    import pytest
+
+    from app.multiprocess import ENV, metrics_dir
+
+    mp: pytest.MonkeyPatch = monkeypatch  # type: ignore[assignment]
+    mp.delenv(ENV, raising=False)
+    with metrics_dir(1) as folder:
+        assert folder is None and ENV not in os.environ
+    with metrics_dir(2) as folder:
+        assert folder is not None and folder.is_dir() and os.environ[ENV] == str(folder)
+    assert not folder.exists() and ENV not in os.environ
+    given = Path(str(tmp_path)) / "metrics"
+    given.mkdir()
+    for name in ("counter_7.db", "gauge_livesum_7.db", "histogram_7.db", "worker-7", "notes.txt"):
+        (given / name).write_text("x")
+    mp.setenv(ENV, str(given))
+    with metrics_dir(2) as folder:
+        assert folder == given and sorted(p.name for p in given.iterdir()) == ["notes.txt"]
+    assert given.is_dir()

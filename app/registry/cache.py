@@ -24,12 +24,14 @@ class ByteLRU(Generic[V]):
 
     ``size_of(value)`` gives a value's bytes; it may raise to refuse a value
     (nothing is cached then). A value bigger than the budget on its own is
-    cached alone and evicted by the next insertion.
+    cached alone and evicted by the next insertion. ``on_change()``, if given, is
+    called (outside the lock) after a value was cached, evicted or discarded.
     """
 
-    def __init__(self, max_bytes: int, size_of: Callable[[V], int]) -> None:
+    def __init__(self, max_bytes: int, size_of: Callable[[V], int], on_change: Callable[[], None] | None = None) -> None:
         self.max_bytes = max_bytes
         self._size_of = size_of
+        self._on_change = on_change
         self._entries: OrderedDict[str, tuple[V, int]] = OrderedDict()
         self._total = 0
         self._lock = threading.Lock()
@@ -74,7 +76,8 @@ class ByteLRU(Generic[V]):
             while self._total > self.max_bytes and len(self._entries) > 1:
                 _, (_, dropped) = self._entries.popitem(last=False)
                 self._total -= dropped
-            return value
+        self._changed()
+        return value
 
     def get_or_build(self, key: str, build: Callable[[], V]) -> V:
         """The cached value, or ``build()``'s, cached; concurrent callers for one key build it once."""
@@ -102,3 +105,9 @@ class ByteLRU(Generic[V]):
             item = self._entries.pop(key, None)
             if item is not None:
                 self._total -= item[1]
+        if item is not None:
+            self._changed()
+
+    def _changed(self) -> None:
+        if self._on_change is not None:
+            self._on_change()

@@ -30,7 +30,7 @@ from ..kinematics import core
 from ..kinematics.collision import CollisionModel, collision_model
 from ..kinematics.ik import table_bytes
 from ..kinematics.robot import DATA_POOL_SIZE, MODEL_POOL_SIZE, Robot
-from ..metrics import HITS, MISSES
+from ..metrics import HITS, MISSES, cache_changed
 from .archive import ArchiveLimits
 from .cache import ByteLRU
 from .catalog import CatalogEntry, catalog
@@ -148,7 +148,7 @@ class Registry:
         self.urdf_limits = urdf_limits
         self.max_robots = max_robots
         self.model_cache_bytes = model_cache_bytes
-        self._cache: ByteLRU[Robot] = ByteLRU(model_cache_bytes, self.robot_bytes)
+        self._cache: ByteLRU[Robot] = ByteLRU(model_cache_bytes, self.robot_bytes, on_change=cache_changed)
         self._summaries: ByteLRU[dict[str, Any]] = ByteLRU(SUMMARY_CACHE_BYTES, lambda d: len(json.dumps(d)))
 
     # -- building -------------------------------------------------------------

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import re
+import signal
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import httpx
 import pytest
 from fastapi.testclient import TestClient
+from prometheus_client.multiprocess import MultiProcessCollector
 from prometheus_client.parser import text_string_to_metric_families
 
 from app.config import Settings
@@ -22,12 +26,17 @@ from ..live import live_server
 FK = "/robots/{robot_id}/fk"
 
 
-def samples(c: TestClient) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
+Samples = dict[tuple[str, tuple[tuple[str, str], ...]], float]
+
+
+def samples(c: TestClient | httpx.Client) -> Samples:
     r = c.get("/metrics")
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/plain"), r.text
-    return {
-        (s.name, tuple(sorted(s.labels.items()))): s.value for family in text_string_to_metric_families(r.text) for s in family.samples
-    }
+    return parsed(r.text)
+
+
+def parsed(text: str) -> Samples:
+    return {(s.name, tuple(sorted(s.labels.items()))): s.value for family in text_string_to_metric_families(text) for s in family.samples}
 
 
 def value(c: TestClient, name: str, **labels: str) -> float:
@@ -149,3 +158,63 @@ def test_a_server_with_json_logs_writes_each_request_as_json_with_its_id(tmp_pat
     assert access["logger"] == "kinserve.access" and access["route"] == FK and access["status"] == 200
     assert access["path"] == "/robots/ur5/fk" and access["duration_ms"] > 0
     assert any(line["logger"].startswith("uvicorn") for line in lines)  # the server's own lines are JSON too
+
+
+def scrape(url: str) -> Samples:
+    """/metrics over a new connection, which either worker may accept."""
+    with httpx.Client(base_url=url, timeout=30) as http:
+        return samples(http)
+
+
+def pids(found: Samples) -> set[str]:
+    return {dict(labels)["pid"] for name, labels in found if name == "process_resident_memory_bytes"}
+
+
+def test_two_workers_add_up_on_every_scrape_and_a_worker_killed_keeps_its_counts(tmp_path: Path) -> None:
+    """kinserve --workers 2: whichever worker a scrape reaches, it answers the sum of both workers' counts; the
+    process metrics are each worker's (label pid). A worker killed and replaced: its counts stay in the sums, its
+    live gauges (its model cache) leave them. A server started again on the folder starts counting from zero."""
+    folder = tmp_path / "metrics"
+    env = {"PROMETHEUS_MULTIPROC_DIR": str(folder)}
+    fk = ("kinserve_http_requests_total", (("method", "POST"), ("route", FK), ("status", "200")))
+
+    def per_worker() -> list[float]:
+        """The FK requests each process's own file counts."""
+        counts = []
+        for file in sorted(folder.glob("counter_*.db")):
+            found = {(s.name, tuple(sorted(s.labels.items()))): s.value for m in MultiProcessCollector.merge([str(file)]) for s in m.samples}
+            counts.append(found.get(fk, 0.0))
+        return counts
+
+    with live_server(tmp_path / "data", workers=2, env=env) as server:
+        def one(_: int) -> int:  # a new connection each: the two workers accept them in turn or at random
+            return httpx.post(f"{server.url}/robots/ur5/fk", json={"qs": [[0.0] * 6] * 2}, timeout=30).status_code
+
+        sent = 0
+        with ThreadPoolExecutor(8) as pool:
+            while sum(c > 0 for c in per_worker()) < 2 and sent < 400:
+                assert set(pool.map(one, range(40))) == {200}
+                sent += 40
+        assert sum(c > 0 for c in per_worker()) == 2 and sum(per_worker()) == sent
+        for _ in range(10):
+            found = scrape(server.url)
+            assert found[fk] == sent
+            assert found[("kinserve_configurations_total", (("route", FK),))] == 2 * sent
+            assert found[("kinserve_http_request_duration_seconds_count", (("method", "POST"), ("route", FK)))] == sent
+            assert found[("kinserve_model_cache_entries", ())] == 2  # each worker built the UR5 once
+            assert len(pids(found)) == 2
+        workers = {int(p) for p in pids(found)}
+        killed = min(workers)
+        assert Path(f"/proc/{killed}/status").read_text().count(f"PPid:\t{server.pid}\n") == 1  # a worker of this server
+        os.kill(killed, signal.SIGKILL)
+        deadline = time.monotonic() + 90
+        while (str(killed) in pids(found) or len(pids(found)) < 2) and time.monotonic() < deadline:
+            time.sleep(0.5)
+            found = scrape(server.url)
+        assert str(killed) not in pids(found) and len(pids(found)) == 2, pids(found)
+        assert found[fk] == sent  # the killed worker's counts stay
+        assert found[("kinserve_model_cache_entries", ())] == 1  # its cache is gone; the new worker has built none
+    with live_server(tmp_path / "data", workers=2, env=env) as server:
+        assert fk not in scrape(server.url)
+        assert one(0) == 200
+        assert all(scrape(server.url)[fk] == 1 for _ in range(4))
