@@ -6,10 +6,14 @@ coal's loader the format), written atomically and shared by every robot whose fi
 folder is bounded by ``KINSERVE_MESH_CACHE_BYTES``: past it, the files used least recently are removed, never
 one used in the last :data:`GRACE_S` seconds (a build or an answer may be reading it), and fetched again from
 the store when next needed.
+
+The folder also keeps a gzip copy of each file the mesh route served compressed (``<key>.gz``,
+:meth:`MeshCache.gzipped`), under the same bound.
 """
 
 from __future__ import annotations
 
+import gzip
 import logging
 import os
 import tempfile
@@ -24,6 +28,8 @@ from .store import DIGEST
 log = logging.getLogger("kinserve.store")
 GRACE_S = 300.0  # a cached file used this recently is never removed
 DEFAULT_MESH_CACHE_BYTES = 1 << 30
+GZIP_LEVEL = 6  # made once per file and kept: COLLADA ~3.6× smaller, STL ~2.8× (level 9: 1% smaller, 2.5× the CPU)
+UNWRITABLE_RETRY_S = 60.0  # after a failed write, how long gzipped() serves files as they are without trying
 
 
 class MeshCache:
@@ -35,6 +41,7 @@ class MeshCache:
         self.max_bytes = max_bytes
         self.grace_s = grace_s
         self._lock = threading.Lock()
+        self._unwritable_until = 0.0
 
     def _path(self, digest: str, suffix: str) -> Path:
         if not DIGEST.fullmatch(digest) or not suffix.startswith(".") or not suffix[1:].isalnum():
@@ -81,6 +88,19 @@ class MeshCache:
             return path
         data = read()
         return None if data is None else self.put(digest, suffix, data)
+
+    def gzipped(self, key: str, source: Path) -> Path | None:
+        """The gzip copy of ``source``, ``<key>.gz``, compressed now unless cached; None when the folder cannot be
+        written (the file is then served as it is). ``key``: the SHA-256 of the file's bytes, or of whatever
+        names them for good (path, size and modification time of a file that is never rewritten in place)."""
+        if time.monotonic() < self._unwritable_until:
+            return None
+        try:
+            return self.fetch(key, ".gz", lambda: gzip.compress(source.read_bytes(), compresslevel=GZIP_LEVEL, mtime=0))
+        except StorageError as exc:
+            self._unwritable_until = time.monotonic() + UNWRITABLE_RETRY_S
+            log.warning("files are served uncompressed for %.0f s: %s", UNWRITABLE_RETRY_S, exc.message)
+            return None
 
     def _trim(self) -> None:
         """Remove the least recently used files until the folder is within ``max_bytes`` (sparing recent ones)."""

@@ -4,6 +4,7 @@ of the content (not of the archive's format), and the robot outlives a restart w
 
 from __future__ import annotations
 
+import gzip
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,6 +18,7 @@ from app.config import Settings
 from app.main import create_app
 
 from ..packages import LINK3, installed, panda, targz_bytes, zip_bytes
+from .test_visual_routes import on_the_wire
 
 PANDA_READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.02]
 PANDA_FOLDED = [0.0, 0.3, 0.0, -3.0, 0.0, 0.5, 0.0, 0.0]  # forearm folded back onto the shoulder (tests/api/test_collisions.py)
@@ -95,6 +97,20 @@ def test_meshes_and_urdf_are_served_with_the_archive_bytes(client: TestClient, l
     assert urdf.content == panda("erd")["example-robot-data/robots/panda_description/urdf/panda.urdf"]
     for path in ("example-robot-data/robots/panda_description/urdf/panda.urdf", "../../etc/passwd", "meshes/collision/link3.stl"):
         assert client.get(f"/robots/{robot}/meshes/{path}").status_code == 404, path
+
+
+def test_a_packages_meshes_and_urdf_go_out_gzip_compressed_and_ranges_as_they_are(client: TestClient, loaded: dict[str, Any]) -> None:
+    robot = loaded["id"]
+    dae = "example-robot-data/robots/panda_description/meshes/visual/hand.dae"
+    for path in (LINK3, dae):
+        expected = installed("package://" + path).read_bytes()
+        r, sent = on_the_wire(client, f"/robots/{robot}/meshes/{path}", **{"Accept-Encoding": "gzip"})
+        assert r.headers["content-encoding"] == "gzip" and r.headers["vary"] == "Accept-Encoding", path
+        assert gzip.decompress(sent) == expected and r.headers["content-length"] == str(len(sent)) and len(sent) * 2 < len(expected)
+        r, sent = on_the_wire(client, f"/robots/{robot}/meshes/{path}", **{"Accept-Encoding": "gzip", "Range": "bytes=80-99"})
+        assert r.status_code == 206 and "content-encoding" not in r.headers and sent == expected[80:100]
+    r, sent = on_the_wire(client, f"/robots/{robot}/urdf", **{"Accept-Encoding": "gzip"})
+    assert gzip.decompress(sent) == panda("erd")["example-robot-data/robots/panda_description/urdf/panda.urdf"]
 
 
 @pytest.mark.parametrize("layout", ["package_xml", "relative", "file"])

@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import gzip
+import logging
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
+import httpx
 import pytest
 from fastapi.testclient import TestClient
 
+from app.config import Settings
+from app.main import create_app
 from app.registry.catalog import catalog
 from app.registry.visual import mesh_files, visual_mesh_uris
 
@@ -81,3 +87,62 @@ def test_built_ins_whose_meshes_are_not_shipped_answer_a_clear_404(client: TestC
     assert client.get("/robots/go1").json()["has_meshes"] is False
     assert client.get("/robots/ur5").json()["has_meshes"] is True
     assert client.get("/robots/puma560").json()["has_meshes"] is False
+
+
+def on_the_wire(client: TestClient, path: str, method: str = "GET", **headers: str) -> tuple[httpx.Response, bytes]:
+    """The answer and its body as sent (not decompressed)."""
+    with client.stream(method, path, headers=headers) as r:
+        return r, b"".join(r.iter_raw())
+
+
+def test_meshes_and_urdfs_go_out_gzip_compressed_to_a_client_that_accepts_gzip(client: TestClient, settings: Settings) -> None:
+    mesh = f"/robots/ur5/meshes/{UR5_BASE}"
+    expected = mesh_files("ur5")[UR5_BASE].read_bytes()
+    plain, sent = on_the_wire(client, mesh, **{"Accept-Encoding": "identity"})
+    assert "content-encoding" not in plain.headers and sent == expected and plain.headers["content-length"] == str(len(expected))
+    assert plain.headers["vary"] == "Accept-Encoding"
+    for accepted in ("gzip", "gzip, deflate, br", "br;q=1.0, gzip;q=0.5", "*", "GZIP", "x-gzip"):
+        r, sent = on_the_wire(client, mesh, **{"Accept-Encoding": accepted})
+        assert r.status_code == 200 and r.headers["content-encoding"] == "gzip", accepted
+        assert r.headers["content-length"] == str(len(sent)) and gzip.decompress(sent) == expected
+        assert len(sent) * 3 < len(expected)  # COLLADA is text
+        assert r.headers["vary"] == "Accept-Encoding" and r.headers["content-type"] == "model/vnd.collada+xml"
+        assert r.headers["etag"] != plain.headers["etag"] and r.headers["last-modified"] == plain.headers["last-modified"]
+    for refused in ("identity", "deflate, br", "gzip;q=0", "*;q=0", "gzip;q=0, *", ""):
+        r, sent = on_the_wire(client, mesh, **{"Accept-Encoding": refused})
+        assert "content-encoding" not in r.headers and sent == expected, refused
+    head, sent = on_the_wire(client, mesh, "HEAD", **{"Accept-Encoding": "gzip"})
+    assert head.headers["content-encoding"] == "gzip" and int(head.headers["content-length"]) * 3 < len(expected) and sent == b""
+    urdf, sent = on_the_wire(client, "/robots/ur5/urdf", **{"Accept-Encoding": "gzip"})
+    assert urdf.headers["content-encoding"] == "gzip" and gzip.decompress(sent) == catalog()["ur5"].path.read_bytes()
+    assert client.get(mesh).content == expected  # httpx asks for gzip and decompresses
+    copies = sorted((settings.data_dir / "mesh-cache").glob("*.gz"))
+    assert len(copies) == 2 and {gzip.decompress(c.read_bytes()) for c in copies} == {expected, catalog()["ur5"].path.read_bytes()}
+
+
+def test_a_range_is_of_the_file_as_it_is_whatever_the_client_accepts(client: TestClient) -> None:
+    mesh = f"/robots/ur5/meshes/{UR5_BASE}"
+    expected = mesh_files("ur5")[UR5_BASE].read_bytes()
+    gzipped, _ = on_the_wire(client, mesh, **{"Accept-Encoding": "gzip"})
+    r, sent = on_the_wire(client, mesh, **{"Accept-Encoding": "gzip", "Range": "bytes=100-199"})
+    assert r.status_code == 206 and "content-encoding" not in r.headers and sent == expected[100:200]
+    assert r.headers["content-range"] == f"bytes 100-199/{len(expected)}" and r.headers["content-length"] == "100"
+    assert r.headers["vary"] == "Accept-Encoding"
+    r, sent = on_the_wire(client, mesh, **{"Accept-Encoding": "gzip", "Range": "bytes=-10"})
+    assert r.status_code == 206 and sent == expected[-10:]
+    multi = client.get(mesh, headers={"Accept-Encoding": "gzip", "Range": "bytes=0-9, 20-29"})
+    assert multi.status_code == 206 and multi.headers["content-type"].startswith("multipart/byteranges")
+    assert expected[:10] in multi.content and expected[20:30] in multi.content
+    # If-Range naming the gzip answer's ETag: not this (identity) representation's, so the whole file, as it is
+    r, sent = on_the_wire(client, mesh, **{"Accept-Encoding": "gzip", "Range": "bytes=0-9", "If-Range": gzipped.headers["etag"]})
+    assert r.status_code == 200 and "content-encoding" not in r.headers and sent == expected
+
+
+def test_with_a_mesh_cache_that_cannot_be_written_files_go_out_as_they_are(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    (tmp_path / "file").write_text("")
+    with TestClient(create_app(Settings(data_dir=tmp_path / "data", mesh_cache_dir=tmp_path / "file" / "cache"))) as c:
+        expected = mesh_files("ur5")[UR5_BASE].read_bytes()
+        for _ in range(2):
+            r, sent = on_the_wire(c, f"/robots/ur5/meshes/{UR5_BASE}", **{"Accept-Encoding": "gzip"})
+            assert r.status_code == 200 and "content-encoding" not in r.headers and sent == expected
+    assert sum("served uncompressed" in rec.getMessage() for rec in caplog.records if rec.levelno == logging.WARNING) == 1

@@ -11,6 +11,7 @@ from this process's mesh cache, fetched from the robot store on first use.
 from __future__ import annotations
 
 import hashlib
+from email.utils import formatdate
 from pathlib import Path as Path_
 from typing import Annotated, Any
 
@@ -38,11 +39,17 @@ RANGES: dict[int | str, dict[str, Any]] = {
 RobotId = Annotated[str, Path(description=ROBOT_ID_DOC, openapi_examples=ROBOT_ID)]
 
 
-def _file(request: Request, file: Path_, media_type: str) -> Response:
+async def _file(request: Request, file: Path_, media_type: str, digest: str | None = None) -> Response:
     """The file, whole or the byte ranges asked for; a Range that is not ``bytes=start-end[, …]`` answers 400 and
-    one with a range past the end 416, as JSON. Behind the token (KINSERVE_PROTECT_COMPUTE) it is ``private`` to shared caches."""
+    one with a range past the end 416, as JSON. Behind the token (KINSERVE_PROTECT_COMPUTE) it is ``private`` to shared caches.
+
+    Whole, to a client that accepts gzip: gzip-compressed (``Content-Encoding: gzip``, with its own ETag), from the
+    mesh cache's copy (made on first use). Ranges are always of the file as it is (the identity encoding), and
+    every answer says ``Vary: Accept-Encoding``. ``digest``: the SHA-256 of the file's bytes, when known (a
+    package's files); a built-in's copy is named by the file's path, size and modification time."""
     settings = request.app.state.settings
     scope = "private" if settings.api_token and settings.protect_compute else "public"
+    headers = {"cache-control": f"{scope}, max-age={MAX_AGE}", "vary": "Accept-Encoding"}
     wanted = request.headers.get("range")
     if wanted is not None:
         size = file.stat().st_size
@@ -50,7 +57,48 @@ def _file(request: Request, file: Path_, media_type: str) -> Response:
         if problem is not None:
             status, text = problem
             return JSONResponse({"detail": text}, status_code=status, headers={"content-range": f"bytes */{size}"} if status == 416 else None)
-    return FileResponse(file, media_type=media_type, headers={"cache-control": f"{scope}, max-age={MAX_AGE}"})
+    elif accepts_gzip(request.headers.get("accept-encoding")):
+        registry: Registry = request.app.state.registry
+        found = await run_in_threadpool(_gzipped, registry, file, digest)
+        if found is not None:
+            compressed, etag, modified = found
+            headers.update({"content-encoding": "gzip", "etag": etag, "last-modified": modified})
+            return FileResponse(compressed, media_type=media_type, headers=headers)
+    return FileResponse(file, media_type=media_type, headers=headers)
+
+
+def _gzipped(registry: Registry, file: Path_, digest: str | None) -> tuple[Path_, str, str] | None:
+    """(the gzip copy, its ETag, the file's Last-Modified), or None when the file is better served as it is (the
+    copy is no smaller, or could not be written)."""
+    stat = file.stat()
+    key = digest or hashlib.sha256(f"{file}\0{stat.st_size}\0{stat.st_mtime_ns}".encode()).hexdigest()
+    compressed = registry.meshes.gzipped(key, file)
+    if compressed is None or compressed.stat().st_size >= stat.st_size:
+        return None
+    return compressed, f'"{key[:32]}-gzip"', formatdate(stat.st_mtime, usegmt=True)
+
+
+def accepts_gzip(value: str | None) -> bool:
+    """Whether an ``Accept-Encoding`` header accepts gzip: ``gzip`` (or ``x-gzip``, or ``*`` when gzip is not
+    named) with a quality above 0."""
+    named: float | None = None
+    anything: float | None = None
+    for part in (value or "").split(","):
+        coding, *params = (p.strip() for p in part.split(";"))
+        quality = 1.0
+        for param in params:
+            name, _, number = param.partition("=")
+            if name.strip().lower() == "q":
+                try:
+                    quality = float(number)
+                except ValueError:
+                    quality = 0.0
+        coding = coding.lower()
+        if coding in ("gzip", "x-gzip"):
+            named = max(named or 0.0, quality)
+        elif coding == "*":
+            anything = quality
+    return (named if named is not None else anything or 0.0) > 0
 
 
 def _range_problem(value: str, size: int) -> tuple[int, str] | None:
@@ -110,14 +158,15 @@ async def robot_urdf(request: Request, robot_id: RobotId) -> Response:
     `GET /robots/{robot_id}/meshes/{path}`. Uploaded URDFs and DH tables answer 404."""
     entry = urdf_entry(robot_id)
     if entry is not None:
-        return _file(request, entry.path, "application/xml")
+        return await _file(request, entry.path, "application/xml")
     if robot_id in catalog():
         raise _no_visual(robot_id)
     package = await _package(request, robot_id)
     registry: Registry = request.app.state.registry
     text = package.urdf.encode("utf-8")
-    file = await run_in_threadpool(registry.meshes.put, hashlib.sha256(text).hexdigest(), ".urdf", text)
-    return _file(request, file, "application/xml")
+    digest = hashlib.sha256(text).hexdigest()
+    file = await run_in_threadpool(registry.meshes.put, digest, ".urdf", text)
+    return await _file(request, file, "application/xml", digest)
 
 
 @router.get(
@@ -149,13 +198,15 @@ async def robot_mesh(
     any other path (`..`, absolute, another robot's mesh) answers 404. A robot loaded as a package
     (`POST /robots/package`) serves every mesh its URDF names (visual and collision), the bytes its archive held:
     `path` is the URI without `package://` or `file://`, or the relative path as the URDF writes it. STL as
-    `model/stl`, COLLADA as `model/vnd.collada+xml`, OBJ as `model/obj`; `Range` requests are answered (206)."""
+    `model/stl`, COLLADA as `model/vnd.collada+xml`, OBJ as `model/obj`; `Range` requests are answered (206). A
+    client that sends `Accept-Encoding: gzip` gets the whole file gzip-compressed (`Content-Encoding: gzip`;
+    COLLADA ~3.6× smaller, STL ~2.8×); a `Range` request is answered from the file as it is."""
     files = mesh_files(robot_id)
     if files:
         file = files.get(path)
         if file is None:
             raise NotFound(f"robot {robot_id!r} has no mesh {path[:200]!r}: its URDF names {len(files)} mesh files")
-        return _file(request, file, MEDIA_TYPES[file.suffix.lower()])
+        return await _file(request, file, MEDIA_TYPES[file.suffix.lower()])
     if robot_id in catalog():
         raise _no_visual(robot_id)
     package = await _package(request, robot_id)
@@ -167,4 +218,4 @@ async def robot_mesh(
     found = await run_in_threadpool(registry.mesh_file, robot_id, uri, digest)
     if found is None:
         raise NotFound(f"robot {robot_id[:200]!r}: its mesh {uri[:200]!r} is no longer in the robot store; load the package again")
-    return _file(request, found, MEDIA_TYPES[found.suffix.lower()])
+    return await _file(request, found, MEDIA_TYPES[found.suffix.lower()], digest)
