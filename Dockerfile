@@ -1,6 +1,7 @@
 # kinserve: a Pinocchio-backed robot kinematics service.
 #   docker build -t kinserve .
 #   docker run -p 8000:8000 -v kinserve-data:/data kinserve
+# With podman: podman build --format docker -t kinserve . (its default OCI format drops the HEALTHCHECK below)
 
 # The wheel, with the compiled batch core (src/core.cpp, built by setup.py against the Pinocchio C++ library of
 # the pin wheel), is built in a stage of its own: the C++ compiler and the headers stay out of the image.
@@ -17,8 +18,8 @@ RUN apt-get update \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 # The build requirements first (pyproject.toml's [build-system]), so a code change does not download them again.
-COPY pyproject.toml ./
-RUN python -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))['build-system']['requires'], sep='\n')" > build-requirements.txt \
+COPY pyproject.toml scripts/requirements.py ./
+RUN python requirements.py build > build-requirements.txt \
  && pip install --no-cache-dir -r build-requirements.txt
 COPY setup.py README.md ./
 COPY src ./src
@@ -53,12 +54,16 @@ RUN apt-get update \
 # tests/registry/test_visual.py checks they agree).
 # The C++ headers of Pinocchio's wheels (~200 MB) are removed: nothing compiles against them here (the compiled
 # core was built in the build stage).
+# yourdfpy is installed without its dependencies, and trimesh's core and six instead (pyproject.toml's
+# [tool.kinserve.slim]): its trimesh[easy] (scipy, embreex, pillow, networkx, shapely…, ~240 MB) serves meshes and
+# scene graphs, which the service never asks of it; so the wheel below is installed without dependencies too.
 WORKDIR /src
-COPY pyproject.toml ./
-COPY scripts/prune_meshes.py ./
-RUN python -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies'], sep='\n')" > requirements.txt \
+COPY pyproject.toml scripts/requirements.py scripts/prune_meshes.py ./
+RUN python requirements.py slim > requirements.txt \
+ && python requirements.py no-deps > no-deps.txt \
  && pip install --no-cache-dir -r requirements.txt \
- && rm requirements.txt \
+ && pip install --no-cache-dir --no-deps -r no-deps.txt \
+ && rm requirements.txt no-deps.txt requirements.py \
  && python -c "import pathlib, shutil, importlib.metadata as m; shutil.rmtree(pathlib.Path(str(m.distribution('pin').locate_file('cmeel.prefix/include'))), ignore_errors=True)" \
  && python prune_meshes.py \
     ur_description/urdf/ur3_robot.urdf ur_description/urdf/ur5_robot.urdf ur_description/urdf/ur10_robot.urdf \
@@ -71,9 +76,10 @@ RUN python -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))
  && rm prune_meshes.py
 
 COPY --from=build /wheels /wheels
-RUN pip install --no-cache-dir /wheels/kinserve-*.whl \
+RUN pip install --no-cache-dir --no-deps /wheels/kinserve-*.whl \
  && rm -rf /wheels /src \
  && python -c "from app.kinematics import core; assert core.available(), core.IMPORT_ERROR" \
+ && python -c "from app.registry.catalog import catalog; from app.registry.registry import Registry; Registry.build_entry(catalog()['panda'])" \
  && groupadd --gid 10001 kinserve \
  && useradd --uid 10001 --gid 10001 --no-create-home --shell /usr/sbin/nologin kinserve \
  && mkdir -p /data && chown 10001:10001 /data

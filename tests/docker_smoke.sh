@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
-# Smoke test of the Docker image: build, start, health check, load a URDF and a
+# Smoke test of the Docker image: build (podman in the Docker format: its default
+# OCI format drops the HEALTHCHECK, so `image inspect` must still show the
+# Dockerfile's), start, health check, load a URDF and a
 # DH robot, ask for a Jacobian, restart on the same data volume, check both
 # robots are still there and the service does not run as root; then two
 # containers of it on one object-store bucket (tests/docker_scaled.py).
 #
 #   bash tests/docker_smoke.sh
+#   KINSERVE_SMOKE_IMAGE=localhost/kinserve:mine KINSERVE_TEST_PORTS=35000-35999 bash tests/docker_smoke.sh
 #
 # Uses `docker` where an engine answers; otherwise podman/buildah as
 # ../shared/DOCKER.md describes (podman builds, run-image.sh runs), installing
@@ -13,10 +16,11 @@
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 shared=${KINSERVE_SHARED_DIR:-$repo/../shared}
-image=localhost/kinserve:smoke
+image=${KINSERVE_SMOKE_IMAGE:-localhost/kinserve:smoke} # the tag it builds
 data=$(mktemp -d /tmp/kinserve-smoke.XXXXXX)
 chmod 777 "$data" # the image's user (uid 10001) writes here
-port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+trap 'rm -rf "$data"' EXIT # until cleanup below takes over
+port=$(python3 "$repo/tests/ports.py") # KINSERVE_TEST_PORTS=35000-35999 keeps it (and docker_scaled.py's) in a range
 url=http://127.0.0.1:$port
 server_pid=""
 
@@ -58,6 +62,26 @@ else
   size=$(podman image inspect "$image" --format '{{.Size}}')
 fi
 say "built in $(( $(date +%s) - start )) s; image size $(( size / 1024 / 1024 )) MiB"
+
+# the Dockerfile's HEALTHCHECK is in the image's configuration (an OCI-format build, podman's default, drops it)
+healthcheck=$("$engine" image inspect "$image" --format '{{json .Config.Healthcheck}}')
+python3 - "$healthcheck" "$repo/Dockerfile" <<'PY' || fail "the image lost the Dockerfile's HEALTHCHECK (build with --format docker): $healthcheck"
+import json, re, sys
+check = json.loads(sys.argv[1]) or {}
+dockerfile = open(sys.argv[2]).read()
+test = check.get("Test") or []
+assert test[:1] == ["CMD"] and "/health" in test[-1], test
+seconds = {"interval": "Interval", "timeout": "Timeout", "start-period": "StartPeriod"}
+instruction = re.search(r"^HEALTHCHECK (.*)$", dockerfile, re.M).group(1)
+flags = re.findall(r"--(interval|timeout|start-period|retries)=(\w+)", instruction)
+assert len(flags) == 4, instruction
+for flag, value in flags:
+    if flag == "retries":
+        assert check.get("Retries") == int(value), (flag, check)
+    else:
+        assert check.get(seconds[flag]) == int(value.removesuffix("s")) * 10**9, (flag, check)
+PY
+say "the image keeps the HEALTHCHECK"
 
 start_server() {
   if [[ $engine == docker ]]; then

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import os
-import random
-import socket
 import subprocess
 import sys
 import tempfile
@@ -16,24 +14,7 @@ from pathlib import Path
 
 import httpx
 
-
-def free_port() -> int:
-    """A free loopback port; on a machine shared with others, one of ``KINSERVE_TEST_PORTS`` ("35000-35999") if set."""
-    span = os.environ.get("KINSERVE_TEST_PORTS")
-    if span:
-        low, _, high = span.partition("-")
-        ports = list(range(int(low), int(high or low) + 1))
-        random.shuffle(ports)  # two test runs at once seldom try the same port first
-    else:
-        ports = [0]
-    for port in ports:
-        with socket.socket() as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-            return int(s.getsockname()[1])
-    raise RuntimeError(f"no free port in KINSERVE_TEST_PORTS={span}")
+from .ports import free_port
 
 
 @dataclass(frozen=True)

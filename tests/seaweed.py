@@ -12,7 +12,6 @@ import asyncio
 import json
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import threading
@@ -21,6 +20,8 @@ from collections.abc import Coroutine, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
+
+from .ports import free_ports
 
 ACCESS_KEY, SECRET_KEY, REGION = "kinserve-test", "kinserve-test-secret", "us-east-1"
 BUCKET = "kinserve"
@@ -41,19 +42,6 @@ def need_weed() -> str:
             pytest.fail(f"object-store test prerequisite missing: {why}")
         pytest.skip(why)
     return binary
-
-
-def free_ports(n: int) -> list[int]:
-    sockets = []
-    try:
-        for _ in range(n):
-            s = socket.socket()
-            s.bind(("127.0.0.1", 0))
-            sockets.append(s)
-        return [int(s.getsockname()[1]) for s in sockets]
-    finally:
-        for s in sockets:
-            s.close()
 
 
 class SeaweedFS:

@@ -110,3 +110,37 @@ def test_compose_scale_runs_two_replicas_the_object_store_and_a_proxy() -> None:
     assert nginx.count("{") == nginx.count("}") and "server kinserve:8000" in nginx and "X-Request-ID" in nginx
     s3 = yaml.safe_load((ROOT / "deploy" / "compose" / "s3.json").read_text())  # JSON is YAML
     assert s3["identities"][0]["credentials"][0]["secretKey"] == env["AWS_SECRET_ACCESS_KEY"]
+
+
+def test_the_image_installs_yourdfpy_without_trimeshs_extras_and_everything_else_it_needs() -> None:
+    """The Dockerfile installs `requirements.py slim` with their dependencies and `no-deps` without: yourdfpy
+    alone goes without, and what replaces its dependencies is all it requires itself, with trimesh's core for
+    trimesh[easy]; every other dependency of pyproject.toml is installed as `pip install .` would."""
+    import importlib.metadata
+    import tomllib
+
+    from packaging.markers import default_environment
+    from packaging.requirements import Requirement
+    from packaging.utils import canonicalize_name
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        import requirements as lister
+    finally:
+        sys.path.remove(str(ROOT / "scripts"))
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    run, slim, no_deps = (lister.requirements(project, what, []) for what in ("run", "slim", "no-deps"))
+    assert [lister.name(r) for r in no_deps] == ["yourdfpy"] and set(run) - set(no_deps) <= set(slim)
+    instead = {canonicalize_name(Requirement(r).name): Requirement(r) for r in slim if r not in run}
+    environment = {**default_environment(), "extra": ""}
+    needed = [Requirement(r) for r in importlib.metadata.requires("yourdfpy") or []]
+    needed = [r for r in needed if r.marker is None or r.marker.evaluate(environment)]
+    for requirement in needed:
+        key = canonicalize_name(requirement.name)
+        assert key in instead or key in {lister.name(r) for r in slim}, requirement
+    assert "easy" in next(r for r in needed if canonicalize_name(r.name) == "trimesh").extras  # what is left out
+    assert not instead["trimesh"].extras
+    dockerfile = (ROOT / "Dockerfile").read_text()
+    assert "requirements.py slim" in dockerfile and "--no-deps -r no-deps.txt" in dockerfile
+    assert "pip install --no-cache-dir --no-deps /wheels/kinserve-" in dockerfile
+    assert "scripts/requirements.py" in (ROOT / ".dockerignore").read_text()
