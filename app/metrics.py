@@ -139,11 +139,11 @@ _PID = re.compile(r"(?:gauge_live\w+_|worker-)(\d+)(?:\.db)?")
 
 def _alive(pid: int) -> bool:
     try:
-        os.kill(pid, 0)
+        os.kill(pid, 0)  # no signal: only whether the process exists
     except ProcessLookupError:
         return False
     except PermissionError:
-        return True
+        pass  # it exists, as another user's
     return True
 
 
