@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -15,11 +14,7 @@ from pathlib import Path
 
 import httpx
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+from .ports import free_port
 
 
 @dataclass(frozen=True)
@@ -63,7 +58,7 @@ def live_server(
     with the same ``--host/--port/--workers`` flags instead (``uvicorn``, with
     ``args=["app.main:create_app", "--factory", ...]``), for comparisons.
     """
-    port = free_port()
+    port = port if port is not None else free_port()
     full_env = {**os.environ, "KINSERVE_DATA_DIR": str(data_dir), "KINSERVE_LOG_LEVEL": "warning", **(env or {})}
     cmd = [sys.executable, "-m", module, "--host", "127.0.0.1", "--port", str(port), "--workers", str(workers), *args]
     fd, name = tempfile.mkstemp(prefix="kinserve-", suffix=".log")
