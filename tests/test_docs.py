@@ -53,9 +53,12 @@ PYTHON = {"python"}
 SHOWN = {"text", "json"}  # shown, never run: diagrams, messages, answers
 MARKER = re.compile(r"<!--\s*(not run|answers):\s*(.*?)\s*-->")
 # The blocks marked `<!-- not run: … -->`, counted: a new one (or one fewer) is a change to look at.
-NOT_RUN_BLOCKS = 6
+NOT_RUN_BLOCKS = 8
 # KINSERVE_* variables the pages name that are not settings of the service: the tests', CI's and the benches'
-TEST_VARIABLES = {"KINSERVE_REQUIRE_BROWSER", "KINSERVE_REQUIRE_S3", "KINSERVE_REQUIRE_CORE", "KINSERVE_RTB_PATH", "KINSERVE_ARTIFACTS"}
+TEST_VARIABLES = {
+    "KINSERVE_REQUIRE_BROWSER", "KINSERVE_REQUIRE_S3", "KINSERVE_REQUIRE_CORE", "KINSERVE_RTB_PATH", "KINSERVE_ARTIFACTS", "KINSERVE_TEST_PORTS",
+    "KINSERVE_SMOKE_IMAGE",
+}
 # Absolute paths the pages name that are folders of a container or a host, not HTTP paths
 FILESYSTEM = ("/data", "/tmp", "/var/", "/srv/")
 REPO_PREFIXES = ("app/", "kinserve/", "tests/", "bench/", "scripts/", "deploy/", "robots/", "src/", "docs/", ".ci/")
@@ -299,7 +302,7 @@ def check_command(words: list[str]) -> list[str]:
     elif command == "bash":
         if not args or not (ROOT / args[0]).is_file():
             problems.append(f"bash {' '.join(args)}: no such script")
-    elif command == "docker":
+    elif command in ("docker", "podman"):  # podman builds the same Dockerfile (with --format docker)
         problems += check_docker(args)
     elif command == "kubectl":
         if args[:2] != ["apply", "-f"] or len(args) != 3 or not (ROOT / args[2]).exists():
@@ -397,6 +400,8 @@ def dockerfile() -> str:
 def check_docker(args: list[str]) -> list[str]:
     problems = []
     if args[:1] == ["build"]:
+        if "--format" in args and args[args.index("--format") + 1] != "docker":
+            problems.append("podman build: --format docker keeps the Dockerfile's HEALTHCHECK (OCI images have none)")
         if args[-1] != "." or not (ROOT / "Dockerfile").is_file():
             problems.append("docker build: expected the repository's root as the context")
     elif args[:1] == ["run"]:
@@ -483,7 +488,7 @@ def test_settings_named_exist() -> None:
     unknown = sorted(f"{page}: {n}" for page, n in named if n not in settings_variables() | TEST_VARIABLES)
     assert not unknown, "not settings of app/config.py:\n" + "\n".join(unknown)
     files = [p for d in ("tests", "bench") for p in (ROOT / d).rglob("*.py") if p != Path(__file__).resolve()]
-    sources = "".join(p.read_text(encoding="utf-8") for p in files) + read(".ci/run")
+    sources = "".join(p.read_text(encoding="utf-8") for p in files) + read(".ci/run") + read("tests/docker_smoke.sh")
     unread = sorted(v for v in TEST_VARIABLES if v not in sources)
     assert not unread, f"test variables nothing reads: {unread}"
 
