@@ -40,8 +40,7 @@ from .errors import Busy, KinserveError, StorageError, StoreUnavailable
 from .kinematics import core
 from .registry.archive import ArchiveLimits
 from .registry.meshcache import MeshCache
-from .registry.registry import Registry, record_bytes
-from .registry.store import open_store
+from .registry.registry import Registry, open_store, record_bytes
 from .registry.urdf import UrdfLimits
 
 PARSERS_START_SECONDS = 30.0  # longest startup waits for the parse worker processes (then they start in the background)

@@ -63,3 +63,44 @@ def test_the_client_needs_httpx_and_numpy_only() -> None:
         anywhere |= _modules(list(ast.walk(tree)))
     assert at_import == {"httpx", "numpy"}, at_import
     assert anywhere == {"httpx", "numpy", "xacro", "websockets"}, anywhere
+
+
+def _app_imports() -> dict[str, set[str]]:
+    """Each module of app/ and the app modules it imports at run time (``if TYPE_CHECKING:`` blocks left out)."""
+    modules = {".".join(p.relative_to(APP.parent).with_suffix("").parts).removesuffix(".__init__"): p for p in APP.rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        tree = ast.parse(path.read_text())
+        typing_only = {
+            id(n) for block in ast.walk(tree) if isinstance(block, ast.If) and "TYPE_CHECKING" in ast.unparse(block.test) for n in ast.walk(block)
+        }
+        found: set[str] = set()
+        for node in ast.walk(tree):
+            if id(node) in typing_only:
+                continue
+            if isinstance(node, ast.ImportFrom):
+                base = package.split(".")[: len(package.split(".")) - node.level + 1] if node.level else []
+                target = ".".join([*base, *([node.module] if node.module else [])])
+                found |= {t for t in (target, *(f"{target}.{a.name}" for a in node.names)) if t in modules}
+            elif isinstance(node, ast.Import):
+                found |= {a.name for a in node.names if a.name in modules}
+        graph[name] = found - {name}
+    return graph
+
+
+def test_no_module_of_the_service_imports_itself_through_others() -> None:
+    """No import circle (the store protocol and its checks are in app/registry/records.py, which both backends import)."""
+    graph = _app_imports()
+    circles = []
+    for start in graph:
+        stack, seen = [(start, [start])], set()
+        while stack:
+            node, path = stack.pop()
+            for nxt in graph[node]:
+                if nxt == start:
+                    circles.append(" → ".join([*path, start]))
+                elif nxt not in seen:
+                    seen.add(nxt)
+                    stack.append((nxt, [*path, nxt]))
+    assert not circles, circles[:5]

@@ -1,6 +1,6 @@
 """This process's local copies of package files (meshes, URDFs), for coal to load and the mesh route to serve.
 
-A package's meshes live in the robot store (:meth:`app.registry.store.Store.put_blob`), which replicas share;
+A package's meshes live in the robot store (:meth:`app.registry.records.Store.put_blob`), which replicas share;
 each replica keeps the ones it uses in ``KINSERVE_MESH_CACHE_DIR`` as ``<sha256><ext>`` (the extension tells
 coal's loader the format), written atomically and shared by every robot whose files have those bytes. The
 folder is bounded by ``KINSERVE_MESH_CACHE_BYTES``: past it, the files used least recently are removed, never
@@ -23,7 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ..errors import StorageError
-from .store import DIGEST
+from .records import DIGEST
 
 log = logging.getLogger("kinserve.store")
 GRACE_S = 300.0  # a cached file used this recently is never removed

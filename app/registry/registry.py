@@ -38,9 +38,10 @@ from .dh import build_dh_robot
 from .erd_manifest import BUILTIN_LIMITS, srdf_path
 from .meshcache import MeshCache
 from .package import MAX_URI_CHARS, PackageFiles, mesh_uris, read_package
+from .records import DEFAULT_MAX_RECORD_BYTES, Store
 from .sources import RECORD, BuiltinRecord, DHRecord, DHTable, RobotRecord
 from .srdf import MAX_GROUPS, MAX_STATES, disabled_pairs
-from .store import RobotStore, Store
+from .store import RobotStore
 from .summary import describe, stored, with_summary
 from .urdf import UrdfLimits, build_urdf_robot
 from .visual import builtin_mesh
@@ -442,3 +443,12 @@ class Registry:
             if robot_id in catalog():
                 raise NotFound(f"built-in robot {robot_id!r} is not loaded, so there is nothing to delete")
             raise unknown("robot", robot_id, self.store.ids())
+
+
+def open_store(settings: Any, max_record_bytes: int = DEFAULT_MAX_RECORD_BYTES) -> Store:
+    """The store ``KINSERVE_STORE`` names: ``dir`` (``KINSERVE_DATA_DIR``) or ``s3://bucket[/prefix]``."""
+    if settings.store == "dir":
+        return RobotStore(settings.data_dir, max_record_bytes=max_record_bytes)
+    from .s3store import S3Store  # boto3 is imported only when an object store is configured
+
+    return S3Store.from_settings(settings, max_record_bytes=max_record_bytes)

@@ -70,7 +70,7 @@ from botocore.exceptions import BotoCoreError, ClientError
 
 from ..errors import BrokenRecord, Busy, KinserveError, StorageError, StoreFull, StoreUnavailable
 from ..metrics import STORE_SECONDS
-from .store import _ID, DEFAULT_MAX_RECORD_BYTES, DIGEST, LOCK_TIMEOUT_S, check_record, record_payload
+from .records import _ID, DEFAULT_MAX_RECORD_BYTES, DIGEST, LOCK_TIMEOUT_S, check_record, record_payload
 
 ATTEMPTS = 2  # tries of one store call (botocore's total_max_attempts): one retry, both within the call's deadline
 # a writer holding the quota lock: the lock's own PUT, HEAD (is the record stored?), HEAD (is the lock still its
@@ -163,7 +163,7 @@ class Held:
 
 
 class S3Store:
-    """The object-store backend of :class:`app.registry.store.Store`; safe to share between threads."""
+    """The object-store backend of :class:`app.registry.records.Store`; safe to share between threads."""
 
     backend = "s3"
     page_size = 1000  # keys per listing page (the S3 maximum)
