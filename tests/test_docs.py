@@ -55,7 +55,7 @@ MARKER = re.compile(r"<!--\s*(not run|answers):\s*(.*?)\s*-->")
 # The blocks marked `<!-- not run: … -->`, counted: a new one (or one fewer) is a change to look at.
 NOT_RUN_BLOCKS = 6
 # KINSERVE_* variables the pages name that are not settings of the service: the tests', CI's and the benches'
-TEST_VARIABLES = {"KINSERVE_REQUIRE_BROWSER", "KINSERVE_REQUIRE_S3", "KINSERVE_REQUIRE_CORE", "KINSERVE_RTB_PATH", "KINSERVE_ARTIFACTS"}
+TEST_VARIABLES = {"KINSERVE_REQUIRE_BROWSER", "KINSERVE_REQUIRE_S3", "KINSERVE_REQUIRE_CORE", "KINSERVE_REQUIRE_NODE", "KINSERVE_RTB_PATH", "KINSERVE_ARTIFACTS"}
 # Absolute paths the pages name that are folders of a container or a host, not HTTP paths
 FILESYSTEM = ("/data", "/tmp", "/var/", "/srv/")
 REPO_PREFIXES = ("app/", "kinserve/", "tests/", "bench/", "scripts/", "deploy/", "robots/", "src/", "docs/", ".ci/")

@@ -3,7 +3,8 @@ answer: the single and the batch form are told apart by ``form`` (the document's
 answer says what the plain JSON says.
 
 The generator runs on the document the service serves; the generated package talks to the app through
-Starlette's test client (an ``httpx.Client``), one request per route, single (`q`) and batch (`qs`).
+Starlette's test client (an ``httpx.Client``), one request per body of :mod:`.answers` (single, batch and the
+variants that fill the optional fields; ``test_typescript_types`` checks the same answers against TypeScript types).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from fastapi.testclient import TestClient
 from app.config import Settings
 from app.main import create_app
 
-from ..api.test_stream import BODIES  # one body per compute op, single and batch (ur5)
+from .answers import COMPUTE_OPS, ROBOT, answers, is_batch, write_document
 
 MODULES = {  # op → the generated module (its tag's folder and the operation id)
     "fk": "kinematics.fk",
@@ -48,9 +49,9 @@ def generated(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Module
     generator = shutil.which("openapi-python-client") or str(Path(sys.executable).parent / "openapi-python-client")
     folder = tmp_path_factory.mktemp("generated")
     with TestClient(create_app(Settings(data_dir=folder / "data"))) as client:
-        (folder / "openapi.json").write_text(client.get("/openapi.json").text)
+        document = write_document(client, folder)
         done = subprocess.run(
-            [generator, "generate", "--path", str(folder / "openapi.json"), "--meta", "none", "--output-path", str(folder / "kinserve_api")],
+            [generator, "generate", "--path", str(document), "--meta", "none", "--output-path", str(folder / "kinserve_api")],
             capture_output=True,
             text=True,
             timeout=120,
@@ -70,6 +71,10 @@ def plain(value: Any) -> Any:
     return json.loads(json.dumps(value))
 
 
+def test_every_compute_route_has_its_generated_module() -> None:
+    assert sorted(MODULES) == COMPUTE_OPS
+
+
 @pytest.mark.parametrize("op", sorted(MODULES))
 def test_a_generated_client_parses_single_and_batch_answers_of_every_compute_route(generated: tuple[ModuleType, TestClient], op: str) -> None:
     package, http = generated
@@ -77,10 +82,9 @@ def test_a_generated_client_parses_single_and_batch_answers_of_every_compute_rou
     client = package.Client(base_url="http://testserver")
     client.set_httpx_client(http)
     request_model = typing.get_type_hints(api.sync)["body"]
-    for body in BODIES[op]:
-        batched = "qs" in body or "targets" in body
-        answer = api.sync(robot_id="ur5", client=client, body=request_model.from_dict(body))
-        expected = http.post(f"/robots/ur5/{op}", json=body).json()
+    for body, expected in answers(http, op):
+        batched = is_batch(body)
+        answer = api.sync(robot_id=ROBOT, client=client, body=request_model.from_dict(body))
         assert type(answer).__name__.endswith("AnswerBatch" if batched else "Answer"), (op, type(answer).__name__)
         assert answer.form == ("batch" if batched else "single")
         assert plain(answer.to_dict()) == expected, op
