@@ -56,8 +56,8 @@ MARKER = re.compile(r"<!--\s*(not run|answers):\s*(.*?)\s*-->")
 NOT_RUN_BLOCKS = 8
 # KINSERVE_* variables the pages name that are not settings of the service: the tests', CI's and the benches'
 TEST_VARIABLES = {
-    "KINSERVE_REQUIRE_BROWSER", "KINSERVE_REQUIRE_S3", "KINSERVE_REQUIRE_CORE", "KINSERVE_RTB_PATH", "KINSERVE_ARTIFACTS", "KINSERVE_TEST_PORTS",
-    "KINSERVE_SMOKE_IMAGE",
+    "KINSERVE_REQUIRE_BROWSER", "KINSERVE_REQUIRE_S3", "KINSERVE_REQUIRE_CORE", "KINSERVE_REQUIRE_NODE", "KINSERVE_RTB_PATH",
+    "KINSERVE_ARTIFACTS", "KINSERVE_TEST_PORTS", "KINSERVE_SMOKE_IMAGE",
 }
 # Absolute paths the pages name that are folders of a container or a host, not HTTP paths
 FILESYSTEM = ("/data", "/tmp", "/var/", "/srv/")
