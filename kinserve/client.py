@@ -27,14 +27,59 @@ import zipfile
 from collections.abc import Awaitable, Callable, Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Concatenate, ParamSpec, TypeVar
+from typing import (
+    TYPE_CHECKING,
+    Any,
+    Concatenate,
+    Generic,
+    Literal,
+    ParamSpec,
+    SupportsFloat,
+    SupportsInt,
+    TypeVar,
+    Unpack,
+    overload,
+)
 from urllib.parse import quote
 
 import httpx
 import numpy as np
+import numpy.typing as npt
 
+from .answers import (
+    Array,
+    BoolArray,
+    CatalogEntry,
+    Collisions,
+    CollisionsBatch,
+    Conditioning,
+    ConditioningBatch,
+    DynamicsTerms,
+    Health,
+    IKAnswer,
+    IKBatch,
+    IKSolution,
+    Reference,
+    RobotSummary,
+    read,
+    read_answer,
+)
 from .errors import InvalidInput, error_for
 from .expand import expand_xacro
+from .inputs import (
+    ConditioningOptions,
+    DynamicsOptions,
+    GravityOptions,
+    IKOptions,
+    ManyQ,
+    Mode,
+    Obstacle,
+    OneQ,
+    Payload,
+    QLike,
+    Rows,
+)
+from .poses import SE3, PoseDict, PoseLike, PosesLike, is_batch, pose_field, targets_field, to_se3, with_pose
 
 if TYPE_CHECKING:
     from .stream import RobotStream
@@ -46,8 +91,10 @@ DEFAULT_URL = "http://127.0.0.1:8000"
 S = TypeVar("S")
 P = ParamSpec("P")
 T = TypeVar("T")
-ArrayLike = Any  # a sequence of numbers, nested sequences, or a numpy array
-Frames = str | Sequence[str] | None
+ArrayLike = npt.ArrayLike  # a sequence of numbers, nested sequences, or a numpy array
+SeveralFrames = Literal["all"] | list[str] | tuple[str, ...]
+Frames = str | SeveralFrames | None
+__all__ = ["IKSolution"]  # kinserve.client.IKSolution, as before it moved to kinserve.answers
 
 
 @dataclass
@@ -85,14 +132,15 @@ def check(request: Request, response: httpx.Response) -> httpx.Response:
     return response
 
 
-def npy_bytes(array: np.ndarray) -> bytes:
+def npy_bytes(array: npt.NDArray[Any]) -> bytes:
     buffer = io.BytesIO()
     np.save(buffer, np.ascontiguousarray(array, dtype=np.float64), allow_pickle=False)
     return buffer.getvalue()
 
 
-def npy_array(response: httpx.Response) -> np.ndarray:
-    return np.load(io.BytesIO(response.content), allow_pickle=False)  # type: ignore[no-any-return]
+def npy_array(response: httpx.Response) -> Array:
+    array: Array = np.load(io.BytesIO(response.content), allow_pickle=False)
+    return array
 
 
 def to_numpy(value: Any) -> Any:
@@ -128,8 +176,14 @@ def query_value(value: Any) -> str:
 
 
 def plain(value: Any) -> Any:
-    """A body field as JSON-ready Python (arrays to lists)."""
-    return value.tolist() if isinstance(value, np.ndarray) else value
+    """A body field as JSON-ready Python (arrays to lists, inside dicts and lists too)."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Mapping):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [plain(v) for v in value]
+    return value
 
 
 PLURAL = {"qdot": "qdots", "qddot": "qddots", "tau": "taus", "twist": "twists", "wrench": "wrenches"}  # one row per configuration
@@ -175,7 +229,7 @@ class Calls:
     def path(self, endpoint: str) -> str:
         return f"{robot_path(self.robot_id)}/{endpoint}"
 
-    def compute(self, endpoint: str, q: ArrayLike | Mapping[str, float], fields: dict[str, Any], want_array: bool) -> tuple[Request, bool]:
+    def compute(self, endpoint: str, q: QLike, fields: Mapping[str, Any], want_array: bool) -> tuple[Request, bool]:
         """The request for ``endpoint`` at ``q`` ((dof,), (B, dof) or {joint: value}), and whether it is a batch.
 
         Per-configuration fields (a (B, k) array for ``qdot``, ``twist`` or ``wrench``) go as their plural
@@ -231,7 +285,7 @@ def per_configuration(name: str, value: ArrayLike | None) -> dict[str, Any]:
     return {PLURAL[name] if array.ndim == 2 else name: array.tolist()}
 
 
-def frames_field(frames: Frames) -> tuple[Any, bool]:
+def frames_field(frames: Frames) -> tuple[str | list[str] | None, bool]:
     """The `frames` field, and whether the caller asked for one frame (an array) rather than several (a dict)."""
     if frames is None:
         return None, True
@@ -240,7 +294,19 @@ def frames_field(frames: Frames) -> tuple[Any, bool]:
     return list(frames), False
 
 
-def poses_from(answer: Any, batched: bool, names: list[str] | None, one: bool) -> np.ndarray | dict[str, np.ndarray]:
+F = TypeVar("F", bound=Frames)
+
+
+def one_frame(frame: F, end: str | None) -> F | str:
+    """The frame named by kinserve's ``frame`` (``frames``) or the toolbox's ``end``, the same argument: give one."""
+    if end is None or frame == end:
+        return frame
+    if frame is not None:
+        raise TypeError(f"frame={frame!r} and end={end!r}: end is the toolbox's name for frame; give one")
+    return end
+
+
+def poses_from(answer: Any, batched: bool, names: list[str] | None, one: bool) -> Array | dict[str, Array]:
     """4×4 matrices from an /fk answer: JSON (poses by name) or .npy ((B,) F × 4 × 4 in the requested order)."""
     if isinstance(answer, np.ndarray):
         if one:
@@ -259,10 +325,13 @@ def poses_from(answer: Any, batched: bool, names: list[str] | None, one: bool) -
 Plan = Generator[Request, httpx.Response, T]  # the requests of one call, and what it makes of their answers
 
 
-def named(method: Any, plan: Callable[..., Any]) -> Any:
+M = TypeVar("M", bound=Callable[..., Any])
+
+
+def named(method: M, plan: Callable[..., Any]) -> M:
     """``method`` as help() should show it: the plan's public name, signature (without the Plan) and docstring."""
     method.__name__ = method.__qualname__ = plan.__name__.lstrip("_")
-    method.__signature__ = inspect.signature(plan).replace(return_annotation=inspect.Signature.empty)
+    method.__signature__ = inspect.signature(plan).replace(return_annotation=inspect.Signature.empty)  # type: ignore[attr-defined]
     return method
 
 
@@ -270,7 +339,7 @@ def op(plan: Callable[Concatenate[S, P], Plan[T]]) -> Callable[Concatenate[S, P]
     """A blocking method from a plan: each request it yields is sent by the object's ``client``."""
 
     @functools.wraps(plan)
-    def run(self: S, *args: P.args, **kwargs: P.kwargs) -> T:
+    def run(self: S, /, *args: P.args, **kwargs: P.kwargs) -> T:
         client: Client = getattr(self, "client", None) or self  # type: ignore[assignment]  # a robot's client, or the client
         steps = plan(self, *args, **kwargs)
         try:
@@ -287,7 +356,7 @@ def aop(plan: Callable[Concatenate[S, P], Plan[T]]) -> Callable[Concatenate[S, P
     """The ``async`` twin of :func:`op`: the same plan, its requests sent by an :class:`AsyncClient`."""
 
     @functools.wraps(plan)
-    async def run(self: S, *args: P.args, **kwargs: P.kwargs) -> T:
+    async def run(self: S, /, *args: P.args, **kwargs: P.kwargs) -> T:
         client: AsyncClient = getattr(self, "client", None) or self  # type: ignore[assignment]
         steps = plan(self, *args, **kwargs)
         try:
@@ -300,24 +369,16 @@ def aop(plan: Callable[Concatenate[S, P], Plan[T]]) -> Callable[Concatenate[S, P
     return named(run, plan)
 
 
-@dataclass(frozen=True)
-class IKSolution:
-    """An IK answer with the Robotics Toolbox's field names (``IKSolution``): joint values (rad, m), whether they
-    reach the target, the steps and searches (attempts) taken, the residual E = ½·eᵀe of the pose error
-    (m², rad²) and why it failed ("" on success)."""
-
-    q: np.ndarray
-    success: bool
-    iterations: int
-    searches: int
-    residual: float
-    reason: str
-
-
 class RobotPlans:
-    """What a robot's methods send and how they read the answers, once for :class:`Robot` and :class:`AsyncRobot`."""
+    """What a robot's methods send and how they read the answers, once for :class:`Robot` and :class:`AsyncRobot`.
 
-    def __init__(self, client: Any, robot_id: str, summary: dict[str, Any] | None = None) -> None:
+    Where one configuration and a batch answer different types (``manipulability``: a float or an array), the
+    methods are overloaded on ``q``: a list of numbers (or a {joint: value} dict) is one configuration, a list of
+    lists a batch; a numpy array is either, so its answer is typed as the union."""
+
+    client: Any  # a Client, an AsyncClient or a stream's connection: what sends the requests the plans yield
+
+    def __init__(self, client: Any, robot_id: str, summary: RobotSummary | None = None) -> None:
         self.client = client
         self.id = robot_id
         self._summary = summary
@@ -327,21 +388,21 @@ class RobotPlans:
         return f"{type(self).__name__}({self.id!r})"
 
     # ------------------------------------------------------------------ description
-    def _describe(self) -> Plan[dict[str, Any]]:
+    def _describe(self) -> Plan[RobotSummary]:
         """The robot's summary (GET /robots/{id}): joints in `q` order, frames, tip_frame, has_inertia, …"""
         if self._summary is None:
-            self._summary = (yield Request("GET", robot_path(self.id))).json()
+            self._summary = read(RobotSummary, (yield Request("GET", robot_path(self.id))).json())
         return self._summary
 
     @property
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> RobotSummary:
         if self._summary is None:
             raise RuntimeError(f"the summary of {self.id!r} is not fetched yet: call describe() first")
         return self._summary
 
     @property
     def dof(self) -> int:
-        return int(self.summary["dof"])
+        return self.summary["dof"]
 
     @property
     def joint_names(self) -> list[str]:
@@ -353,15 +414,17 @@ class RobotPlans:
 
     @property
     def tip_frame(self) -> str:
-        return str(self.summary["tip_frame"])
+        return self.summary["tip_frame"]
 
     # ------------------------------------------------------------------ any endpoint
-    def _compute(self, endpoint: str, q: ArrayLike | Mapping[str, float], **fields: Any) -> Plan[dict[str, Any]]:
-        """POST /robots/{id}/{endpoint} with ``q`` and ``fields``: the whole JSON answer, numbers as numpy arrays."""
+    def _compute(self, /, endpoint: str, q: QLike, **fields: Any) -> Plan[dict[str, Any]]:
+        """POST /robots/{id}/{endpoint} with ``q`` and ``fields``: the whole JSON answer, numbers as numpy arrays
+        (untyped: the typed methods below know each endpoint's answer)."""
         request, _ = self._calls.compute(endpoint, q, fields, want_array=False)
-        return to_numpy((yield request).json())  # type: ignore[no-any-return]
+        answer: dict[str, Any] = to_numpy((yield request).json())
+        return answer
 
-    def _array(self, endpoint: str, q: ArrayLike | Mapping[str, float], fields: dict[str, Any], key: str) -> Plan[np.ndarray]:
+    def _array(self, endpoint: str, q: QLike, fields: Mapping[str, Any], key: str) -> Plan[Array]:
         request, _ = self._calls.compute(endpoint, q, fields, want_array=True)
         response = yield request
         if response.headers.get("content-type", "").startswith(NPY):
@@ -369,27 +432,43 @@ class RobotPlans:
         return np.asarray(response.json()[key], dtype=float)
 
     # ------------------------------------------------------------------ kinematics (toolbox names)
-    def _fkine(self, q: ArrayLike | Mapping[str, float], frames: Frames = None) -> Plan[np.ndarray | dict[str, np.ndarray]]:
-        """World poses ᵂT_F as 4×4 matrices (m): of the tip frame (``frames=None``) or one named frame, a (4, 4)
-        array, (B, 4, 4) for a batch; with a list of names or ``"all"``, a dict {name: array}. Toolbox: ``fkine``."""
-        field, one = frames_field(frames)
+    @overload  # "all" is a str too: this, the narrower overload, comes first
+    def _fkine(self, q: QLike, frames: SeveralFrames, *, as_se3: Literal[False] = False) -> Plan[dict[str, Array]]: ...  # type: ignore[overload-overlap]
+    @overload
+    def _fkine(self, q: QLike, frames: SeveralFrames, *, as_se3: Literal[True]) -> Plan[dict[str, SE3]]: ...
+    @overload
+    def _fkine(self, q: QLike, frames: str | None = None, *, end: str | None = None, as_se3: Literal[False] = False) -> Plan[Array]: ...
+    @overload
+    def _fkine(self, q: QLike, frames: str | None = None, *, end: str | None = None, as_se3: Literal[True]) -> Plan[SE3]: ...
+    def _fkine(
+        self, q: QLike, frames: Frames = None, *, end: str | None = None, as_se3: bool = False
+    ) -> Plan[Array | dict[str, Array] | SE3 | dict[str, SE3]]:
+        """World poses ᵂT_F as 4×4 matrices (m): of the tip frame (``frames=None``) or one named frame (``end``, the
+        toolbox's name, says the same), a (4, 4) array, (B, 4, 4) for a batch; with a list of names or ``"all"``,
+        a dict {name: array}. With ``as_se3=True``, spatialmath ``SE3`` instead of each array (multi-valued for a
+        batch, as the toolbox's ``fkine`` answers a trajectory); needs spatialmath-python. Toolbox: ``fkine``."""
+        field, one = frames_field(one_frame(frames, end))
         request, batched = self._calls.compute("fk", q, {"frames": field}, want_array=True)
         response = yield request
         if response.headers.get("content-type", "").startswith(NPY):
             names = (yield from self._describe())["frames"] if field == "all" else field
-            return poses_from(npy_array(response), batched, names, one)
-        return poses_from(response.json(), batched, None, one)
+            poses = poses_from(npy_array(response), batched, names if isinstance(names, list) else None, one)
+        else:
+            poses = poses_from(response.json(), batched, None, one)
+        if not as_se3:
+            return poses
+        return {name: to_se3(T) for name, T in poses.items()} if isinstance(poses, dict) else to_se3(poses)
 
     def _jacobian(
         self,
-        q: ArrayLike | Mapping[str, float],
+        q: QLike,
         frame: str | None = None,
-        reference: str = "world",
+        reference: Reference = "world",
         point: ArrayLike | None = None,
         expressed_in: str | None = None,
-        kind: str = "geometric",
-        orientation: str | None = None,
-    ) -> Plan[np.ndarray]:
+        kind: Literal["geometric", "analytical"] = "geometric",
+        orientation: Literal["rpy", "rpy_xyz", "euler_zyz"] | None = None,
+    ) -> Plan[Array]:
         """The 6×dof Jacobian ((B, 6, dof) for a batch) of ``frame`` (default: the tip), of a ``point`` on it
         ([x, y, z] in its axes, m), in ``reference`` world | local | spatial, optionally ``expressed_in`` another
         frame's axes; ``kind="analytical"`` for angle rates of ``orientation`` rpy | rpy_xyz | euler_zyz."""
@@ -404,45 +483,42 @@ class RobotPlans:
         }
         return (yield from self._array("jacobian", q, fields, "jacobian"))
 
-    def _jacob0(self, q: ArrayLike | Mapping[str, float], frame: str | None = None, point: ArrayLike | None = None) -> Plan[np.ndarray]:
-        """The Jacobian in world axes at the frame's origin (Corke's ``jacob0``, Craig's ⁰J)."""
-        return (yield from self._jacobian(q, frame, "world", point))
+    def _jacob0(self, q: QLike, frame: str | None = None, point: ArrayLike | None = None, *, end: str | None = None) -> Plan[Array]:
+        """The Jacobian in world axes at the frame's origin (Corke's ``jacob0``, Craig's ⁰J); ``end``: the toolbox's
+        name for ``frame``."""
+        return (yield from self._jacobian(q, one_frame(frame, end), "world", point))
 
-    def _jacobe(self, q: ArrayLike | Mapping[str, float], frame: str | None = None, point: ArrayLike | None = None) -> Plan[np.ndarray]:
-        """The Jacobian in the frame's own axes (Corke's ``jacobe``, Craig's ᴺJ)."""
-        return (yield from self._jacobian(q, frame, "local", point))
+    def _jacobe(self, q: QLike, frame: str | None = None, point: ArrayLike | None = None, *, end: str | None = None) -> Plan[Array]:
+        """The Jacobian in the frame's own axes (Corke's ``jacobe``, Craig's ᴺJ); ``end``: the toolbox's name for
+        ``frame``."""
+        return (yield from self._jacobian(q, one_frame(frame, end), "local", point))
 
     def _jacob0_dot(
-        self, q: ArrayLike, qd: ArrayLike, frame: str | None = None, reference: str = "world", point: ArrayLike | None = None
-    ) -> Plan[np.ndarray]:
+        self, q: QLike, qd: ArrayLike, frame: str | None = None, reference: Reference = "world", point: ArrayLike | None = None
+    ) -> Plan[Array]:
         """dJ/dt at (q, q̇), 6×dof ((B, 6, dof) for a batch), in ``reference`` (Corke's ``jacob0_dot``)."""
         fields = {"frame": frame, "reference": reference, "point": point, "include_pose": False, **per_configuration("qdot", qd)}
         return np.asarray((yield from self._compute("jacobian", q, **fields))["jacobian_dot"], dtype=float)
 
     def _velocity(
-        self,
-        q: ArrayLike | Mapping[str, float],
-        qdot: ArrayLike,
-        frame: str | None = None,
-        reference: str = "world",
-        point: ArrayLike | None = None,
-    ) -> Plan[np.ndarray]:
+        self, q: QLike, qdot: ArrayLike, frame: str | None = None, reference: Reference = "world", point: ArrayLike | None = None
+    ) -> Plan[Array]:
         """The twist J·q̇ = [v (m/s); ω (rad/s)], (6,) or (B, 6); ``qdot`` (dof,) for every configuration or (B, dof)."""
         fields = {"frame": frame, "reference": reference, "point": point, **per_configuration("qdot", qdot)}
         return (yield from self._array("velocity", q, fields, "twist"))
 
     def _inverse_velocity(
         self,
-        q: ArrayLike | Mapping[str, float],
+        q: QLike,
         twist: ArrayLike,
         frame: str | None = None,
-        reference: str = "world",
-        method: str = "pinv",
+        reference: Reference = "world",
+        method: Literal["pinv", "dls"] = "pinv",
         damping: float | None = None,
         axes: Sequence[bool] | None = None,
         qdot_null: ArrayLike | None = None,
         point: ArrayLike | None = None,
-    ) -> Plan[np.ndarray]:
+    ) -> Plan[Array]:
         """Joint rates q̇ (rad/s, m/s) for a ``twist`` [v; ω] ((6,) or (B, 6)): J⁺·V (``pinv``) or damped least
         squares (``dls``, λ = ``damping``), only the selected ``axes``, plus null-space motion ``qdot_null``."""
         fields = {
@@ -459,92 +535,142 @@ class RobotPlans:
 
     def _torques(
         self,
-        q: ArrayLike | Mapping[str, float],
+        q: QLike,
         wrench: ArrayLike,
         frame: str | None = None,
-        reference: str = "world",
+        reference: Reference = "world",
         point: ArrayLike | None = None,
         gravity: bool = False,
-    ) -> Plan[np.ndarray]:
+    ) -> Plan[Array]:
         """τ = Jᵀ·F (N·m, N) holding the ``wrench`` F = [f; n] the tool applies to its environment (+ g(q) with
         ``gravity``), (dof,) or (B, dof). Toolbox: ``pay`` has the opposite sign; ``gravload`` is g(q)."""
         fields = {"frame": frame, "reference": reference, "point": point, "gravity": gravity, **per_configuration("wrench", wrench)}
         return (yield from self._array("torques", q, fields, "tau"))
 
+    @overload
     def _conditioning(
-        self, q: ArrayLike | Mapping[str, float], frame: str | None = None, reference: str = "world", rows: str | Sequence[str] = "all", **fields: Any
-    ) -> Plan[dict[str, Any]]:
+        self, /, q: OneQ, frame: str | None = None, reference: Reference = "world", rows: Rows = "all", **options: Unpack[ConditioningOptions]
+    ) -> Plan[Conditioning]: ...
+    @overload
+    def _conditioning(
+        self, /, q: ManyQ, frame: str | None = None, reference: Reference = "world", rows: Rows = "all", **options: Unpack[ConditioningOptions]
+    ) -> Plan[ConditioningBatch]: ...
+    @overload
+    def _conditioning(
+        self, /, q: QLike, frame: str | None = None, reference: Reference = "world", rows: Rows = "all", **options: Unpack[ConditioningOptions]
+    ) -> Plan[Conditioning | ConditioningBatch]: ...
+    def _conditioning(
+        self, /, q: QLike, frame: str | None = None, reference: Reference = "world", rows: Rows = "all", **options: Unpack[ConditioningOptions]
+    ) -> Plan[Conditioning | ConditioningBatch]:
         """Singular values, rank, condition number, manipulability, determinant, ellipsoid and ∂w/∂q of the
         selected ``rows`` (all | translation | rotation | row names) of the Jacobian, as numpy arrays."""
-        selected = rows if isinstance(rows, str) else list(rows)
-        return (yield from self._compute("conditioning", q, frame=frame, reference=reference, rows=selected, **fields))
+        fields = {"frame": frame, "reference": reference, "rows": rows if isinstance(rows, str) else list(rows), **options}
+        request, _ = self._calls.compute("conditioning", q, fields, want_array=False)
+        return read_answer(Conditioning, ConditioningBatch, (yield request).json())
 
+    @overload
+    def _manipulability(self, q: OneQ, frame: str | None = None, rows: Rows = "all", reference: Reference = "world") -> Plan[float]: ...
+    @overload
+    def _manipulability(self, q: ManyQ, frame: str | None = None, rows: Rows = "all", reference: Reference = "world") -> Plan[Array]: ...
+    @overload
     def _manipulability(
-        self, q: ArrayLike | Mapping[str, float], frame: str | None = None, rows: str | Sequence[str] = "all", reference: str = "world"
-    ) -> Plan[float | np.ndarray]:
+        self, q: QLike, frame: str | None = None, rows: Rows = "all", reference: Reference = "world"
+    ) -> Plan[float | Array]: ...
+    def _manipulability(
+        self, q: QLike, frame: str | None = None, rows: Rows = "all", reference: Reference = "world"
+    ) -> Plan[float | Array]:
         """Yoshikawa's w = √det(J·Jᵀ) of the selected ``rows`` (Corke's ``manipulability``; its ``axes="trans"``
         is ``rows="translation"``): a number, or (B,) for a batch."""
-        w = (yield from self._conditioning(q, frame, reference, rows, gradient=False))["manipulability"]
-        return w if isinstance(w, np.ndarray) else float(w)
+        return (yield from self._conditioning(q, frame, reference, rows, gradient=False))["manipulability"]
 
     # ------------------------------------------------------------------ frame transforms at q
     def _transform_twist(
-        self, q: ArrayLike | Mapping[str, float], twist: ArrayLike, from_frame: str, to_frame: str, mode: str = "rigid"
-    ) -> Plan[tuple[np.ndarray, np.ndarray]]:
+        self, q: QLike, twist: ArrayLike, from_frame: str, to_frame: str, mode: Mode = "rigid"
+    ) -> Plan[tuple[Array, Array]]:
         """A twist given in ``from_frame`` B moved to ``to_frame`` A at q: (ᴬV, the 6×6 matrix), batched with q."""
-        fields = {"twist": plain(np.asarray(twist, dtype=float)), "from_frame": from_frame, "to_frame": to_frame, "mode": mode}
-        answer = yield from self._compute("transforms/twist", q, **fields)
-        return answer["twist"], answer["matrix"]
+        return (yield from self._moved("twist", q, twist, from_frame, to_frame, mode))
 
     def _transform_wrench(
-        self, q: ArrayLike | Mapping[str, float], wrench: ArrayLike, from_frame: str, to_frame: str, mode: str = "rigid"
-    ) -> Plan[tuple[np.ndarray, np.ndarray]]:
+        self, q: QLike, wrench: ArrayLike, from_frame: str, to_frame: str, mode: Mode = "rigid"
+    ) -> Plan[tuple[Array, Array]]:
         """A wrench given in ``from_frame`` B moved to ``to_frame`` A at q: (ᴬF, the 6×6 matrix), batched with q."""
-        fields = {"wrench": plain(np.asarray(wrench, dtype=float)), "from_frame": from_frame, "to_frame": to_frame, "mode": mode}
-        answer = yield from self._compute("transforms/wrench", q, **fields)
-        return answer["wrench"], answer["matrix"]
+        return (yield from self._moved("wrench", q, wrench, from_frame, to_frame, mode))
+
+    def _moved(self, kind: str, q: QLike, vector: ArrayLike, from_frame: str, to_frame: str, mode: Mode) -> Plan[tuple[Array, Array]]:
+        fields = {kind: plain(np.asarray(vector, dtype=float)), "from_frame": from_frame, "to_frame": to_frame, "mode": mode}
+        answer = yield from self._compute(f"transforms/{kind}", q, **fields)
+        return np.asarray(answer[kind], dtype=float), np.asarray(answer["matrix"], dtype=float)
 
     # ------------------------------------------------------------------ collisions
+    @overload
+    def _collisions(
+        self, q: OneQ, obstacles: Sequence[Obstacle] | None = None, distance: bool = False, margin: float = 0.0,
+        ignore_pairs: Sequence[Sequence[str]] | None = None, self_collision: bool = True,
+    ) -> Plan[Collisions]: ...
+    @overload
+    def _collisions(
+        self, q: ManyQ, obstacles: Sequence[Obstacle] | None = None, distance: bool = False, margin: float = 0.0,
+        ignore_pairs: Sequence[Sequence[str]] | None = None, self_collision: bool = True,
+    ) -> Plan[CollisionsBatch]: ...
+    @overload
+    def _collisions(
+        self, q: QLike, obstacles: Sequence[Obstacle] | None = None, distance: bool = False, margin: float = 0.0,
+        ignore_pairs: Sequence[Sequence[str]] | None = None, self_collision: bool = True,
+    ) -> Plan[Collisions | CollisionsBatch]: ...
     def _collisions(
         self,
-        q: ArrayLike | Mapping[str, float],
-        obstacles: Sequence[Mapping[str, Any]] | None = None,
+        q: QLike,
+        obstacles: Sequence[Obstacle] | None = None,
         distance: bool = False,
         margin: float = 0.0,
         ignore_pairs: Sequence[Sequence[str]] | None = None,
         self_collision: bool = True,
-    ) -> Plan[dict[str, Any]]:
+    ) -> Plan[Collisions | CollisionsBatch]:
         """Self-collision (``self_collision``) and ``obstacles`` checks at q (the contract's obstacle objects:
-        ``{"shape": "box", "size": [x, y, z], "pose": {...}, "attach_to"?, "name"?}``): the whole answer
-        (in_collision, pairs, and with ``distance`` min_distance in m and closest with its points and normal),
-        each a list for a batch. MoveIt: ``/check_state_validity``; toolbox: ``iscollided``."""
-        fields = {"obstacles": obstacles, "distance": distance or None, "margin": margin or None, "ignore_pairs": ignore_pairs}
+        ``{"shape": "box", "size": [x, y, z], "pose": …, "attach_to"?, "name"?}``, a pose in any form the client
+        takes): the whole answer (in_collision, pairs, and with ``distance`` min_distance in m and closest with its
+        points and normal), each a list for a batch. MoveIt: ``/check_state_validity``; toolbox: ``iscollided``."""
+        fields: dict[str, Any] = {
+            "obstacles": None if obstacles is None else [with_pose(o) for o in obstacles],
+            "distance": distance or None,
+            "margin": margin or None,
+            "ignore_pairs": ignore_pairs,
+        }
         if not self_collision:
             fields["self"] = False
-        request, _ = self._calls.compute("collisions", q, {k: plain(v) for k, v in fields.items() if v is not None}, want_array=False)
-        return to_numpy((yield request).json())  # type: ignore[no-any-return]
+        request, _ = self._calls.compute("collisions", q, fields, want_array=False)
+        return read_answer(Collisions, CollisionsBatch, (yield request).json())
 
-    def _in_collision(
-        self, q: ArrayLike | Mapping[str, float], obstacles: Sequence[Mapping[str, Any]] | None = None, margin: float = 0.0
-    ) -> Plan[bool | np.ndarray]:
+    @overload
+    def _in_collision(self, q: OneQ, obstacles: Sequence[Obstacle] | None = None, margin: float = 0.0) -> Plan[bool]: ...
+    @overload
+    def _in_collision(self, q: ManyQ, obstacles: Sequence[Obstacle] | None = None, margin: float = 0.0) -> Plan[BoolArray]: ...
+    @overload
+    def _in_collision(self, q: QLike, obstacles: Sequence[Obstacle] | None = None, margin: float = 0.0) -> Plan[bool | BoolArray]: ...
+    def _in_collision(self, q: QLike, obstacles: Sequence[Obstacle] | None = None, margin: float = 0.0) -> Plan[bool | BoolArray]:
         """Whether the robot at q touches itself or an obstacle (within ``margin``, m): a bool, or (B,) for a batch."""
-        flags = (yield from self._collisions(q, obstacles, margin=margin))["in_collision"]
-        return np.asarray(flags, dtype=bool) if isinstance(flags, list | np.ndarray) else bool(flags)
+        return (yield from self._collisions(q, obstacles, margin=margin))["in_collision"]
 
     # ------------------------------------------------------------------ inverse kinematics
-    def _ik(self, target: Any, seed: ArrayLike | Mapping[str, float] | None = None, **fields: Any) -> Plan[dict[str, Any]]:
-        """Joint values that put ``frame`` (default the tip) at ``target``, a world pose (a 4×4 array, or a dict of
-        the contract's pose forms), or at each of a list of them (a batch). ``fields``: point, axes, tolerance,
-        max_iterations, restarts, joint_limits, random_seed, seed_from_previous, and avoid_collisions with
-        obstacles, ignore_pairs, margin. The whole answer (q, success,
-        position_error, orientation_error, reason, pose…) with numbers as numpy arrays. Toolbox: ``ikine_LM``."""
-        many = isinstance(target, Sequence) and not isinstance(target, Mapping) and np.ndim(target) != 2
-        many = many or (isinstance(target, np.ndarray) and target.ndim == 3)
-        body: dict[str, Any] = {k: plain(v) for k, v in fields.items() if v is not None}
-        if many:
-            body["targets"] = [pose_field(t) for t in target]
-        else:
-            body["target"] = pose_field(target)
+    @overload  # a pose dict, a 4×4 of nested lists: one target
+    def _ik(self, /, target: PoseDict | Sequence[Sequence[float]], seed: QLike | None = None, **options: Unpack[IKOptions]) -> Plan[IKAnswer]: ...
+    @overload  # a list of poses
+    def _ik(self, /, target: Sequence[PoseLike], seed: QLike | None = None, **options: Unpack[IKOptions]) -> Plan[IKBatch]: ...
+    @overload  # an array, (4, 4) or (B, 4, 4), an SE3 of one or several values: its shape says at run time
+    def _ik(self, /, target: PosesLike, seed: QLike | None = None, **options: Unpack[IKOptions]) -> Plan[IKAnswer | IKBatch]: ...
+    def _ik(self, /, target: PoseLike | PosesLike, seed: QLike | None = None, **options: Unpack[IKOptions]) -> Plan[IKAnswer | IKBatch]:
+        """Joint values that put ``frame`` (default the tip) at ``target``, a world pose (a 4×4 array, a pose dict
+        of the contract, or spatialmath's SE3), or at each of several (a list of them, a (B, 4, 4) array or a
+        multi-valued SE3: a batch). ``options``: frame, point, axes, tolerance, max_iterations, restarts,
+        joint_limits, random_seed, seed_from_previous, and avoid_collisions with obstacles, ignore_pairs, margin.
+        The whole answer (q, success, position_error, orientation_error, reason, pose…) with numbers as numpy
+        arrays (:class:`kinserve.answers.IKAnswer`, or :class:`~kinserve.answers.IKBatch` for several targets).
+        A single 4×4 array is typed as either answer: only its shape, at run time, says which. Toolbox:
+        ``ikine_LM``."""
+        body: dict[str, Any] = {k: plain(v) for k, v in options.items() if v is not None and k != "obstacles"}
+        if "obstacles" in options:
+            body["obstacles"] = [with_pose(o) for o in options["obstacles"]]
+        body.update(targets_field(target))
         if isinstance(seed, Mapping):  # {joint_name: value}, as q may be
             body["seed"] = {name: float(value) for name, value in seed.items()}
         elif seed is not None:
@@ -552,13 +678,23 @@ class RobotPlans:
         path = self._calls.path("ik")
         for key, value in body.items():
             finite(key, value, path)
-        return to_numpy((yield Request("POST", path, json=body)).json())  # type: ignore[no-any-return]
+        return read_answer(IKAnswer, IKBatch, (yield Request("POST", path, json=body)).json())
 
+    @overload
+    def _ikine_LM(
+        self, Tep: PoseLike, end: str | None = None, q0: QLike | None = None, ilimit: int = 30, slimit: int = 100, tol: float = 1e-6,
+        mask: ArrayLike | None = None, joint_limits: bool = True, seed: int | None = None,
+    ) -> Plan[IKSolution]: ...
+    @overload
+    def _ikine_LM(
+        self, Tep: Sequence[PoseLike], end: str | None = None, q0: QLike | None = None, ilimit: int = 30, slimit: int = 100,
+        tol: float = 1e-6, mask: ArrayLike | None = None, joint_limits: bool = True, seed: int | None = None,
+    ) -> Plan[list[IKSolution]]: ...
     def _ikine_LM(
         self,
-        Tep: Any,
+        Tep: PoseLike | Sequence[PoseLike],
         end: str | None = None,
-        q0: ArrayLike | None = None,
+        q0: QLike | None = None,
         ilimit: int = 30,
         slimit: int = 100,
         tol: float = 1e-6,
@@ -567,71 +703,81 @@ class RobotPlans:
         seed: int | None = None,
     ) -> Plan[IKSolution | list[IKSolution]]:
         """The Robotics Toolbox's ``robot.ikine_LM`` with its keyword names and meanings, solved by the service's
-        ``ik``: ``end`` the frame, ``q0`` the first guess, ``ilimit`` steps per search, ``slimit`` searches (the first
+        ``ik``: ``Tep`` one pose (a 4×4 array, an SE3, a pose dict), as the toolbox's, or a list of them;
+        ``end`` the frame, ``q0`` the first guess, ``ilimit`` steps per search, ``slimit`` searches (the first
         and ``slimit − 1`` restarts), ``mask`` six weights [x, y, z, rx, ry, rz] (the nonzero ones are solved for),
         ``seed`` the random seed. The toolbox's ``tol`` bounds E = ½·eᵀe; the service bounds the position and the
         orientation error norms, each set here to √(2·tol), which E ≤ tol implies for each part. Answers an
         :class:`IKSolution` (a list of them for a list of poses)."""
+        many = not isinstance(Tep, Mapping | np.ndarray) and not hasattr(Tep, "A") and is_batch(Tep)
+        if not many and is_batch(Tep):
+            raise ValueError("ikine_LM takes one pose, as the toolbox's, or a list of poses: pass list(Tep) for several")
         bound = float(np.sqrt(2.0 * tol))
-        fields: dict[str, Any] = {
+        options: IKOptions = {
             "frame": end,
             "max_iterations": ilimit,
             "restarts": max(slimit - 1, 0),
             "tolerance": {"position": bound, "orientation": bound},
             "joint_limits": joint_limits,
-            "random_seed": seed,
-            "axes": None if mask is None else [bool(w) for w in np.asarray(mask, dtype=float).reshape(6)],
         }
-        answer = yield from self._ik(Tep, seed=q0, **fields)
-        many = isinstance(answer["success"], list | np.ndarray)
-        keys = ("q", "success", "iterations", "attempts", "position_error", "orientation_error", "reason")
-        rows = zip(*(answer[k] for k in keys), strict=True) if many else [tuple(answer[k] for k in keys)]
-        out = [
-            IKSolution(np.asarray(q, dtype=float), bool(ok), int(steps), int(tries), 0.5 * (float(p) ** 2 + float(o) ** 2), reason or "")
-            for q, ok, steps, tries, p, o, reason in rows
-        ]
-        return out if many else out[0]
+        if seed is not None:
+            options["random_seed"] = seed
+        if mask is not None:
+            options["axes"] = [bool(w) for w in np.asarray(mask, dtype=float).reshape(6)]
+        answer = yield from self._ik(Tep, q0, **options)
+        if answer["form"] == "single":
+            return solution(answer["q"], answer["success"], answer["iterations"], answer["attempts"],
+                            answer["position_error"], answer["orientation_error"], answer["reason"])
+        rows = zip(answer["q"], answer["success"], answer["iterations"], answer["attempts"], answer["position_error"],
+                   answer["orientation_error"], answer["reason"], strict=True)
+        return [solution(*row) for row in rows]
 
     # ------------------------------------------------------------------ dynamics
     def _inverse_dynamics(
-        self, q: ArrayLike | Mapping[str, float], qdot: ArrayLike | None = None, qddot: ArrayLike | None = None, **fields: Any
-    ) -> Plan[np.ndarray]:
-        """τ = M·q̈ + C·q̇ + g (N·m, N), (dof,) or (B, dof); ``fields``: wrench, gravity_vector, payload… Toolbox: ``rne``."""
-        fields = {**fields, **per_configuration("qdot", qdot), **per_configuration("qddot", qddot)}
+        self, /, q: QLike, qdot: ArrayLike | None = None, qddot: ArrayLike | None = None, **options: Unpack[DynamicsOptions]
+    ) -> Plan[Array]:
+        """τ = M·q̈ + C·q̇ + g (N·m, N), (dof,) or (B, dof); ``options``: wrench, gravity_vector, payload… Toolbox: ``rne``."""
+        fields = {**options, **per_configuration("qdot", qdot), **per_configuration("qddot", qddot)}
         return (yield from self._array("inverse-dynamics", q, fields, "tau"))
 
-    def _mass_matrix(self, q: ArrayLike | Mapping[str, float], payload: Mapping[str, Any] | None = None) -> Plan[np.ndarray]:
+    def _mass_matrix(self, q: QLike, payload: Payload | None = None) -> Plan[Array]:
         """M(q), (dof, dof) or (B, dof, dof). Toolbox: ``inertia``."""
         return (yield from self._array("mass-matrix", q, {"payload": payload}, "mass_matrix"))
 
     def _forward_dynamics(
-        self, q: ArrayLike | Mapping[str, float], tau: ArrayLike, qdot: ArrayLike | None = None, **fields: Any
-    ) -> Plan[np.ndarray]:
+        self, /, q: QLike, tau: ArrayLike, qdot: ArrayLike | None = None, **options: Unpack[DynamicsOptions]
+    ) -> Plan[Array]:
         """q̈ for torques ``tau`` at (q, q̇), (dof,) or (B, dof). Toolbox: ``accel``."""
-        fields = {**fields, **per_configuration("tau", tau), **per_configuration("qdot", qdot)}
+        fields = {**options, **per_configuration("tau", tau), **per_configuration("qdot", qdot)}
         return (yield from self._array("forward-dynamics", q, fields, "qddot"))
 
-    def _dynamics_terms(
-        self, q: ArrayLike | Mapping[str, float], qdot: ArrayLike | None = None, **fields: Any
-    ) -> Plan[dict[str, Any]]:
+    def _dynamics_terms(self, /, q: QLike, qdot: ArrayLike | None = None, **options: Unpack[GravityOptions]) -> Plan[DynamicsTerms]:
         """M(q), C(q, q̇) (C·q̇ the Coriolis and centrifugal torques, Ṁ − 2C skew), g(q) and C·q̇ + g, as numpy
-        arrays under ``mass_matrix``, ``coriolis_matrix``, ``gravity_torques``, ``nonlinear_effects``; ``fields``:
+        arrays under ``mass_matrix``, ``coriolis_matrix``, ``gravity_torques``, ``nonlinear_effects``; ``options``:
         gravity_vector, payload."""
-        return (yield from self._compute("dynamics-terms", q, **fields, **per_configuration("qdot", qdot)))
+        request, _ = self._calls.compute("dynamics-terms", q, {**options, **per_configuration("qdot", qdot)}, want_array=False)
+        return read(DynamicsTerms, (yield request).json())
 
-    def _coriolis(self, q: ArrayLike | Mapping[str, float], qdot: ArrayLike, **fields: Any) -> Plan[np.ndarray]:
+    def _coriolis(self, /, q: QLike, qdot: ArrayLike, **options: Unpack[GravityOptions]) -> Plan[Array]:
         """C(q, q̇), (dof, dof) or (B, dof, dof). Toolbox: ``coriolis``."""
-        return (yield from self._dynamics_terms(q, qdot, **fields))["coriolis_matrix"]  # type: ignore[no-any-return]
+        return (yield from self._dynamics_terms(q, qdot, **options))["coriolis_matrix"]
 
-    def _gravload(self, q: ArrayLike | Mapping[str, float], **fields: Any) -> Plan[np.ndarray]:
-        """g(q) (N·m, N), the torques that hold the links' weight, (dof,) or (B, dof); ``fields``: gravity_vector,
-        payload. Toolbox: ``gravload``."""
-        return (yield from self._dynamics_terms(q, **fields))["gravity_torques"]  # type: ignore[no-any-return]
+    def _gravload(self, /, q: QLike, **options: Unpack[GravityOptions]) -> Plan[Array]:
+        """g(q) (N·m, N), the torques that hold the links' weight, (dof,) or (B, dof); ``options``: gravity_vector,
+        payload. Toolbox: ``gravload`` (its ``gravity=`` is ``gravity_vector=``)."""
+        return (yield from self._dynamics_terms(q, **options))["gravity_torques"]
 
     def _delete(self) -> Plan[None]:
         """Forget this loaded robot (DELETE /robots/{id})."""
         yield Request("DELETE", robot_path(self.id))
 
+
+def solution(
+    q: ArrayLike, success: object, steps: SupportsInt, tries: SupportsInt, position: SupportsFloat, orientation: SupportsFloat, reason: str | None
+) -> IKSolution:
+    """An :class:`IKSolution` of one target's fields of an ``ik`` answer: E = ½·(‖e_p‖² + ‖e_o‖²)."""
+    residual = 0.5 * (float(position) ** 2 + float(orientation) ** 2)
+    return IKSolution(np.asarray(q, dtype=float), bool(success), int(steps), int(tries), residual, reason or "")
 
 
 class BlockingOps(RobotPlans):
@@ -675,7 +821,7 @@ class Robot(BlockingOps):
     delete = op(RobotPlans._delete)
 
     @property
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> RobotSummary:
         """The robot's summary, fetched on first use."""
         return self.describe()
 
@@ -724,43 +870,42 @@ class AsyncRobot(RobotPlans):
     delete = aop(RobotPlans._delete)
 
 
-def pose_field(pose: Any) -> Any:
-    """A pose input: a 4×4 array as {"matrix"}, or a dict as it is (translation + rotation | quaternion | rpy)."""
-    return pose if isinstance(pose, Mapping) else {"matrix": np.asarray(pose, dtype=float).tolist()}
+R = TypeVar("R", bound=RobotPlans)
 
 
-class ClientPlans:
-    """What the client's own methods send and how they read the answers, once for both clients."""
+class ClientPlans(Generic[R]):
+    """What the client's own methods send and how they read the answers, once for both clients (``R``: the robot
+    handle the client's load_* answer)."""
 
     npy_min_batch: int
-    robot_class: type[RobotPlans] = RobotPlans  # what load_* answer
+    robot_class: type[R]
 
-    def _health(self) -> Plan[dict[str, Any]]:
+    def _health(self) -> Plan[Health]:
         """GET /health: status, versions, robots loaded, the data directory's state."""
-        return (yield Request("GET", "/health")).json()  # type: ignore[no-any-return]
+        return read(Health, (yield Request("GET", "/health")).json())
 
-    def _catalog(self) -> Plan[list[dict[str, Any]]]:
+    def _catalog(self) -> Plan[list[CatalogEntry]]:
         """The built-in robots: name, source (dh | urdf), dof, description, tip_frame."""
-        return (yield Request("GET", "/robots/catalog")).json()  # type: ignore[no-any-return]
+        return read(list[CatalogEntry], (yield Request("GET", "/robots/catalog")).json())
 
-    def _robots(self) -> Plan[list[dict[str, Any]]]:
+    def _robots(self) -> Plan[list[RobotSummary]]:
         """The summaries of the loaded robots, in id order: every page of ``GET /robots``, following each
         answer's ``Link: <…>; rel="next"`` until the last page."""
-        out: list[dict[str, Any]] = []
+        out: list[RobotSummary] = []
         params: dict[str, str] = {}
         while True:
             response = yield Request("GET", "/robots", params=params)
-            out.extend(response.json())
+            out.extend(read(list[RobotSummary], response.json()))
             cursor = response.links.get("next", {}).get("url")
             if cursor is None:
                 return out
             params = dict(httpx.URL(cursor).params)
 
-    def _loaded(self, request: Request) -> Plan[Any]:
-        summary = (yield request).json()
+    def _loaded(self, request: Request) -> Plan[R]:
+        summary = read(RobotSummary, (yield request).json())
         return self.robot_class(self, summary["id"], summary)
 
-    def _load_builtin(self, name: str) -> Plan[Any]:
+    def _load_builtin(self, name: str) -> Plan[R]:
         """Load a built-in robot by its catalog name (built-ins also answer by name without loading)."""
         return (yield from self._loaded(Request("POST", "/robots", json={"builtin": name})))
 
@@ -846,33 +991,38 @@ class ClientPlans:
         request = Request("POST", "/robots/package", files={"file": (filename, data, "application/octet-stream")}, data=form)
         return (yield from self._loaded(request))
 
-    def _load_dh(self, table: Mapping[str, Any] | str | os.PathLike[str]) -> Plan[Any]:
-        """Load a DH table: a dict ({"name", "convention", "links", "base"?, "tool"?}) or a path to its JSON file."""
-        data = dict(table) if isinstance(table, Mapping) else json.loads(Path(table).read_text())
+    def _load_dh(self, table: Mapping[str, object] | str | os.PathLike[str]) -> Plan[R]:
+        """Load a DH table: a dict ({"name", "convention", "links", "base"?, "tool"?}: ``base`` and ``tool`` poses in
+        any form the client takes, an SE3 too) or a path to its JSON file."""
+        data = plain(with_pose(table)) if isinstance(table, Mapping) else json.loads(Path(table).read_text())
         return (yield from self._loaded(Request("POST", "/robots", json={"dh": data})))
 
     def _delete(self, robot: str | RobotPlans) -> Plan[None]:
         """Forget a loaded robot (by id or handle)."""
         yield Request("DELETE", robot_path(robot.id if isinstance(robot, RobotPlans) else robot))
 
-    def _transform_twist(self, pose: Any, twist: ArrayLike, mode: str = "rigid") -> Plan[tuple[np.ndarray, np.ndarray]]:
-        """ᴬV for a twist ᴮV and a pose ᴬT_B (a 4×4 array or a pose dict): (ᴬV, the 6×6 matrix)."""
-        body = {"pose": pose_field(pose), "twist": plain(np.asarray(twist, dtype=float)), "mode": mode}
-        answer = to_numpy((yield Request("POST", "/transforms/twist", json=body)).json())
-        return answer["twist"], answer["matrix"]
+    def _transform_twist(self, pose: PoseLike, twist: ArrayLike, mode: Mode = "rigid") -> Plan[tuple[Array, Array]]:
+        """ᴬV for a twist ᴮV and a pose ᴬT_B (a 4×4 array, a pose dict or an SE3): (ᴬV, the 6×6 matrix)."""
+        return (yield from self._moved("twist", pose, twist, mode))
 
-    def _transform_wrench(self, pose: Any, wrench: ArrayLike, mode: str = "rigid") -> Plan[tuple[np.ndarray, np.ndarray]]:
-        """ᴬF for a wrench ᴮF and a pose ᴬT_B (a 4×4 array or a pose dict): (ᴬF, the 6×6 matrix)."""
-        body = {"pose": pose_field(pose), "wrench": plain(np.asarray(wrench, dtype=float)), "mode": mode}
-        answer = to_numpy((yield Request("POST", "/transforms/wrench", json=body)).json())
-        return answer["wrench"], answer["matrix"]
+    def _transform_wrench(self, pose: PoseLike, wrench: ArrayLike, mode: Mode = "rigid") -> Plan[tuple[Array, Array]]:
+        """ᴬF for a wrench ᴮF and a pose ᴬT_B (a 4×4 array, a pose dict or an SE3): (ᴬF, the 6×6 matrix)."""
+        return (yield from self._moved("wrench", pose, wrench, mode))
+
+    def _moved(self, kind: str, pose: PoseLike, vector: ArrayLike, mode: Mode) -> Plan[tuple[Array, Array]]:
+        body = {"pose": pose_field(pose), kind: plain(np.asarray(vector, dtype=float)), "mode": mode}
+        path = f"/transforms/{kind}"
+        for key, value in body.items():
+            finite(key, value, path)
+        answer = (yield Request("POST", path, json=body)).json()
+        return np.asarray(answer[kind], dtype=float), np.asarray(answer["matrix"], dtype=float)
 
 
 def _http_args(url: str, token: str | None, timeout: float) -> dict[str, Any]:
     return {"base_url": url, "headers": {"authorization": f"Bearer {token}"} if token else {}, "timeout": timeout}
 
 
-class Client(ClientPlans):
+class Client(ClientPlans[Robot]):
     """A client of one kinserve service. ``token`` is sent as ``Authorization: Bearer`` (KINSERVE_API_TOKEN);
     ``timeout`` is seconds per request. Use it as a context manager, or call :meth:`close`."""
 
@@ -918,7 +1068,7 @@ class Client(ClientPlans):
     transform_wrench = op(ClientPlans._transform_wrench)
 
 
-class AsyncClient(ClientPlans):
+class AsyncClient(ClientPlans[AsyncRobot]):
     """:class:`Client` on ``httpx.AsyncClient``: the same methods, awaited; ``async with AsyncClient(url) as c``."""
 
     robot_class = AsyncRobot

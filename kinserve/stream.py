@@ -21,6 +21,7 @@ from .client import BlockingOps, Request, robot_path
 from .errors import KinserveError, error_for
 
 if TYPE_CHECKING:
+    from .answers import RobotSummary
     from .client import Client
 
 # What the stream answers (its "op"s): the robot's compute endpoints (shared/API.md, "Stream").
@@ -135,7 +136,7 @@ class RobotStream(BlockingOps):
 
     client: Any  # the stream's connection, which sends what the plans yield
 
-    def __init__(self, client: Client, robot_id: str, summary: dict[str, Any] | None = None) -> None:
+    def __init__(self, client: Client, robot_id: str, summary: RobotSummary | None = None) -> None:
         super().__init__(_Connection(client, robot_id), robot_id, summary)
 
     def __enter__(self) -> RobotStream:

@@ -149,6 +149,7 @@ SLOW_MODULES = {
     "tests/test_package_attacks_live.py",
     "tests/client/test_client.py",
     "tests/client/test_package_client.py",
+    "tests/client/test_poses.py",
     "tests/client/test_xacro.py",
     "tests/kinematics/test_mimic_continuous.py",
 }

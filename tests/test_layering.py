@@ -51,15 +51,31 @@ def _modules(nodes: list[ast.AST]) -> set[str]:
     return {n for n in found if n not in sys.stdlib_module_names and n != "__future__"}
 
 
+def _run_at_import(tree: ast.Module) -> list[ast.AST]:
+    """The statements of a module that run when it is imported: all but function bodies and ``if TYPE_CHECKING:``."""
+    found: list[ast.AST] = []
+    pending: list[ast.AST] = list(tree.body)
+    while pending:
+        node = pending.pop()
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            continue
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING":
+            pending.extend(node.orelse)
+            continue
+        found.append(node)
+        pending.extend(ast.iter_child_nodes(node))
+    return found
+
+
 def test_the_client_needs_httpx_and_numpy_only() -> None:
     """`kinserve/` (the Python client) installs without the service: httpx, numpy and the standard library at
-    import; its optional extra (`xacro`, for `load_xacro`) and `websockets` (for `robot.stream()`) only inside the
-    functions that use them."""
+    import; its optional extra (`xacro`, for `load_xacro`), `websockets` (for `robot.stream()`) and spatialmath
+    (for `fkine(..., as_se3=True)`; a type checker's name for SE3) only inside the functions that use them."""
     at_import: set[str] = set()
     anywhere: set[str] = set()
     for path in (APP.parent / "kinserve").rglob("*.py"):
         tree = ast.parse(path.read_text())
-        at_import |= _modules(list(tree.body))
+        at_import |= _modules(_run_at_import(tree))
         anywhere |= _modules(list(ast.walk(tree)))
     assert at_import == {"httpx", "numpy"}, at_import
-    assert anywhere == {"httpx", "numpy", "xacro", "websockets"}, anywhere
+    assert anywhere == {"httpx", "numpy", "xacro", "websockets", "spatialmath"}, anywhere
