@@ -150,6 +150,7 @@ SLOW_MODULES = {
     "tests/client/test_client.py",
     "tests/client/test_package_client.py",
     "tests/client/test_poses.py",
+    "tests/client/test_from_the_toolbox.py",
     "tests/client/test_xacro.py",
     "tests/kinematics/test_mimic_continuous.py",
 }
