@@ -9,7 +9,9 @@
 A (dof,) array of joint values asks for one answer, a (B, dof) array for a batch of B (the service's `q` and
 `qs`). Batches of at least :data:`NPY_MIN_BATCH` configurations travel as NumPy ``.npy`` both ways when the
 method's answer is one array (it is faster from there on: ``bench/client_npy.py``). Units are SI (m, rad, N,
-N·m, s); twists are [vx, vy, vz, wx, wy, wz], wrenches [fx, fy, fz, nx, ny, nz].
+N·m, s); twists are [vx, vy, vz, wx, wy, wz], wrenches [fx, fy, fz, nx, ny, nz]. Poses go in as 4×4 arrays, pose
+dicts or spatialmath ``SE3`` (:mod:`kinserve.poses`), and ``fkine(q, as_se3=True)`` answers ``SE3``. Every method
+is typed: the answers' types are :mod:`kinserve.answers`, the options' :mod:`kinserve.inputs`.
 
 :class:`AsyncClient` is the same on ``httpx.AsyncClient`` (``await ur5.jacob0(q)``): every method is written
 once, as a plan that yields its requests and reads their answers (:class:`RobotPlans`, :class:`ClientPlans`),
@@ -94,7 +96,6 @@ T = TypeVar("T")
 ArrayLike = npt.ArrayLike  # a sequence of numbers, nested sequences, or a numpy array
 SeveralFrames = Literal["all"] | list[str] | tuple[str, ...]
 Frames = str | SeveralFrames | None
-__all__ = ["IKSolution"]  # kinserve.client.IKSolution, as before it moved to kinserve.answers
 
 
 @dataclass
