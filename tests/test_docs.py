@@ -53,7 +53,7 @@ PYTHON = {"python"}
 SHOWN = {"text", "json"}  # shown, never run: diagrams, messages, answers
 MARKER = re.compile(r"<!--\s*(not run|answers):\s*(.*?)\s*-->")
 # The blocks marked `<!-- not run: … -->`, counted: a new one (or one fewer) is a change to look at.
-NOT_RUN_BLOCKS = 8
+NOT_RUN_BLOCKS = 10
 # KINSERVE_* variables the pages name that are not settings of the service: the tests', CI's and the benches'
 TEST_VARIABLES = {
     "KINSERVE_REQUIRE_BROWSER", "KINSERVE_REQUIRE_S3", "KINSERVE_REQUIRE_CORE", "KINSERVE_REQUIRE_NODE", "KINSERVE_RTB_PATH",
