@@ -216,3 +216,16 @@ def collisions(B: int, n: int, cm: CollisionModel, scene: Scene, json: bool, joi
     names = 2 * links + max((len(orjson.dumps(o.name)) for o in scene.obstacles), default=0)
     per_config = (len(pairs) + shapes) * (PAIR_JSON + names) + CLOSEST_JSON if json else 8
     return Cost(B * us, B * (3 * per_config + 200), B * per_config)
+
+
+HULL_VERTEX_US = 5.0  # a mesh's convex hull, per vertex of the mesh: its copy, qhull and the triangles read (1.5–3 measured)
+SHAPE_JSON = 1_200  # one shape of GET /collision-geometry besides a hull: its placement (a pose), size, mesh URI and URL
+HULL_VERTEX_JSON = 3 * JSON_NUMBER + 2 * 3 * 8  # a hull vertex, and the two triangles per vertex a hull has at most
+
+
+def collision_geometry(cm: CollisionModel, hulls: bool) -> Cost:
+    """GET /collision-geometry: a description per shape and, with ``hulls``, each mesh's convex hull, whose vertices
+    are at most the mesh's."""
+    vertices = sum(int(getattr(obj.geometry, "num_vertices", 0)) for obj in cm.geometry.geometryObjects) if hulls else 0
+    answer = len(cm.links) * SHAPE_JSON + vertices * HULL_VERTEX_JSON
+    return Cost(vertices * HULL_VERTEX_US + len(cm.links) * POSE_US, 2 * answer, answer)

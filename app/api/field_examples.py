@@ -23,6 +23,22 @@ POSE_OUT = {  # /fk of tool0 at Q
     "quaternion": [0.139426, 0.714084, 0.686035, 0.001054],
     "rpy": [1.63063, -0.190954, 2.935861],
 }
+IDENTITY_POSE = {
+    "matrix": [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]],
+    "translation": [0.0, 0.0, 0.0],
+    "rotation": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+    "quaternion": [0.0, 0.0, 0.0, 1.0],
+    "rpy": [0.0, 0.0, 0.0],
+}
+UR5_SHOULDER_MESH = {
+    "uri": "package://example-robot-data/robots/ur_description/meshes/ur5/collision/shoulder.stl",
+    "url": "/robots/ur5/meshes/example-robot-data/robots/ur_description/meshes/ur5/collision/shoulder.stl",
+    "scale": [1.0, 1.0, 1.0],
+}
+HULL = {  # a tetrahedron's: a real hull has hundreds of vertices
+    "vertices": [[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]],
+    "faces": [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+}
 JACOBIAN = [  # ⁰J of tool0 at Q
     [-0.2494, 0.2587, -0.0971, -0.0971, 0.0791, 0.0],
     [0.605, 0.026, -0.0097, -0.0097, -0.0165, 0.0],
@@ -326,6 +342,15 @@ BY_FIELD: dict[str, Any] = {  # where one name means another thing (an answer's 
     "ObstacleIn.attach_to": "tool0",
     "ObstacleIn.name": "table",
     "ObstacleIn.pose": {"translation": [0.5, 0.0, -0.011]},
+    # GET /robots/ur5/collision-geometry
+    "CollisionShapeOut.placement": IDENTITY_POSE,
+    "CollisionShapeOut.mesh": UR5_SHOULDER_MESH,
+    "CollisionShapeOut.hull": HULL,
+    "CollisionGeometryAnswer.collision": {"geometries": 8, "pairs": 17, "pairs_from": "srdf"},
+    "CollisionGeometryAnswer.shapes": [
+        {"link": "shoulder_link", "kind": "mesh", "placement": IDENTITY_POSE, "size": None, "mesh": UR5_SHOULDER_MESH},
+        {"link": "ee_link", "kind": "box", "placement": IDENTITY_POSE, "size": [0.01, 0.01, 0.01], "mesh": None},
+    ],
 }
 
 

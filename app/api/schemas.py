@@ -523,6 +523,67 @@ class CollisionsAnswer(Answer):
     closest: ClosestOut | None = Field(None, description="with distance: the pair at min_distance")
 
 
+class MeshOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    uri: str = Field(
+        description="the mesh file as the URDF's <collision> names it",
+        examples=["package://example-robot-data/robots/ur_description/meshes/ur5/collision/shoulder.stl"],
+    )
+    url: str | None = Field(
+        description="the path the service serves the file at (GET /robots/{id}/meshes/{path}, relative to the service's "
+        "root, percent-encoded); null when it does not serve it",
+        examples=["/robots/ur5/meshes/example-robot-data/robots/ur_description/meshes/ur5/collision/shoulder.stl"],
+    )
+    scale: list[float] = Field(description="the URDF's scale [sx, sy, sz] of the file's coordinates (3 numbers)", examples=[[1.0, 1.0, 1.0]])
+
+
+class HullOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    vertices: Matrix = Field(
+        description="[[x, y, z], …] the hull's vertices in the shape's frame, m (scale applied): a subset of the mesh's",
+        examples=[[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]]],
+    )
+    faces: list[list[int]] = Field(
+        description="[[i, j, k], …] its triangles, indices into `vertices`, counter-clockwise seen from outside",
+        examples=[[[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]],
+    )
+
+
+class CollisionShapeOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    link: str = Field(
+        description="the link it is fixed to: a frame name of the robot (its world pose is /fk's pose of that frame) and "
+        "the name /collisions reports",
+        examples=["shoulder_link"],
+    )
+    kind: Literal["box", "sphere", "cylinder", "capsule", "mesh"] = Field(description="the shape's kind", examples=["mesh"])
+    placement: PoseOut = Field(
+        description="the shape's pose in the link's frame (a URDF <collision>'s <origin>; a DH capsule's segment): a "
+        "box, cylinder or capsule is centred on its origin, its length along its z axis; a mesh's coordinates are in it"
+    )
+    size: list[float] | None = Field(
+        description="m: a box's full lengths [x, y, z]; a sphere's [radius]; a cylinder's or capsule's [radius, length] "
+        "(the segment between the capsule's two sphere centres); null for a mesh. A shape as an obstacle of /collisions "
+        "takes the same size",
+        examples=[[0.05, 0.3]],
+    )
+    mesh: MeshOut | None = Field(description="a mesh's file; null for a primitive")
+    hull: HullOut | None = Field(
+        None, description="with hulls=true, a mesh's convex hull (null for a primitive, or a flat mesh that has none)"
+    )
+
+
+class CollisionGeometryAnswer(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    robot: str = Field(description="the robot id as the path gave it", examples=["ur5"])
+    collision: CollisionSummary = Field(description="the robot's collision model as its summary describes it")
+    shapes: list[CollisionShapeOut] = Field(description="every collision shape, in the order of the robot's source")
+
+
 def batch_of(single: type[Answer]) -> type[Answer]:
     """The answer to a `qs` batch: every per-configuration field of ``single`` as a list, in the batch's order
     (a field that is null for the whole request stays null)."""

@@ -131,6 +131,26 @@ def _mesh(path: str, mtime_ns: int, scale: tuple[float, ...]) -> coal.CollisionG
     return coal.MeshLoader().load(path, np.asarray(scale))
 
 
+def convex_hull(shape: coal.CollisionGeometry) -> tuple[np.ndarray, np.ndarray] | None:
+    """The convex hull of a mesh shape (qhull through coal's ``buildConvexHull``): its vertices (V, 3) in the
+    shape's frame (m, the mesh's scale applied), a subset of the mesh's, and its triangles (F, 3), vertex indices
+    counter-clockwise seen from outside (outward normals); None when qhull finds no hull (a flat mesh)."""
+    mesh = shape.clone()  # the meshes are shared by every robot that names them: never change them
+    try:
+        mesh.buildConvexHull(True, "Qt")
+    except (RuntimeError, ValueError):
+        return None
+    hull = mesh.convex
+    if hull is None or hull.num_polygons == 0:
+        return None
+    V = np.array(hull.points(), dtype=float).reshape(-1, 3)
+    F = np.array([[t[0], t[1], t[2]] for t in map(hull.polygons, range(hull.num_polygons))], dtype=np.int64)
+    normals = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    inward = np.einsum("ij,ij->i", normals, V[F[:, 0]] - V.mean(axis=0)) < 0  # the centroid is inside
+    F[inward] = F[inward][:, ::-1]
+    return V, F
+
+
 def transform(X: np.ndarray | pin.SE3) -> coal.Transform3s:
     """A 4×4 pose (or ``pin.SE3``) as coal's transform."""
     if isinstance(X, pin.SE3):

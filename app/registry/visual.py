@@ -3,9 +3,10 @@
 Only the curated built-in URDF arms have meshes here (``CatalogEntry.curated``:
 the other example-robot-data robots' meshes add ~204 MB, so the image prunes
 them and no environment serves them), and only the files their own URDF's
-``<visual>`` elements name are served: :func:`mesh_files` reads the
+``<visual>`` and ``<collision>`` elements name are served: :func:`mesh_files` reads the
 URDF once and maps each ``package://<package>/<path>`` URI (minus the scheme)
-to the file under the installed example-robot-data folder. A client's path is
+to the file under the installed example-robot-data folder (the visual meshes by default; with
+``COLLISION`` the collision meshes too, which ``GET /robots/{id}/collision-geometry`` points at). A client's path is
 only ever a key into that map; it never reaches the file system.
 The built-in URDFs are the package's own trusted files (the same ones the models
 are built from), so they are parsed with the standard library.
@@ -38,16 +39,22 @@ def package_root() -> Path | None:
     return robots.parent.resolve() if robots is not None else None
 
 
-def visual_mesh_uris(urdf: Path) -> list[str]:
-    """The ``package://`` URIs of the meshes the URDF's ``<visual>`` elements name, in document order."""
+VISUAL = ("visual",)
+COLLISION = ("visual", "collision")  # what the mesh route serves: the meshes drawn and the meshes checked
+
+
+def visual_mesh_uris(urdf: Path, elements: tuple[str, ...] = VISUAL) -> list[str]:
+    """The ``package://`` URIs of the meshes the URDF's ``<visual>`` (and, as ``elements`` says, ``<collision>``)
+    elements name, in document order."""
     root = ET.parse(urdf).getroot()
-    uris = [m.get("filename", "") for m in root.iterfind(".//visual/geometry/mesh")]
+    uris = [m.get("filename", "") for element in elements for m in root.iterfind(f".//{element}/geometry/mesh")]
     return list(dict.fromkeys(u for u in uris if u.startswith("package://")))
 
 
 @lru_cache(maxsize=64)
-def mesh_files(robot_id: str) -> dict[str, Path]:
-    """The allow-list of ``robot_id``'s mesh files: ``<package>/<path>`` (the URI after ``package://``) → file.
+def mesh_files(robot_id: str, elements: tuple[str, ...] = VISUAL) -> dict[str, Path]:
+    """The allow-list of ``robot_id``'s mesh files: ``<package>/<path>`` (the URI after ``package://``) → file,
+    of its ``<visual>`` elements (``elements``: :data:`COLLISION` adds its ``<collision>`` elements').
 
     Empty for robots that are not built-in URDFs and for built-ins whose meshes are not shipped. A URI whose file is missing, outside the package folder, or
     of a package other than example-robot-data is left off.
@@ -56,7 +63,7 @@ def mesh_files(robot_id: str) -> dict[str, Path]:
     if entry is None or not entry.curated or root is None:
         return {}
     files: dict[str, Path] = {}
-    for uri in visual_mesh_uris(entry.path):
+    for uri in visual_mesh_uris(entry.path, elements):
         key = uri.removeprefix("package://")
         package, _, rest = key.partition("/")
         if package != PACKAGE or Path(rest).suffix.lower() not in MEDIA_TYPES:

@@ -24,6 +24,7 @@ const state = {
   selection: 0, // bumped per robot choice: answers for an earlier robot are dropped
   ik: { busy: false, pending: null, count: 0, last: null },
   ellipsoid: { kind: "none", radii: [] },
+  collisionGeometry: null, // the robot choice (state.selection) whose collision shapes the view holds
 };
 let view = null;
 
@@ -70,6 +71,7 @@ async function selectRobot(id) {
   $("ik-status").textContent = "";
   $("meshes").disabled = !hasMeshes(robot); // only the curated built-in URDF arms have meshes to draw
   $("avoid-collisions").disabled = !hasCollisions(robot);
+  $("collision-geometry").disabled = !hasCollisionGeometry(robot);
   buildSliders();
   buildNamedPoses();
   buildRows();
@@ -93,6 +95,30 @@ async function selectRobot(id) {
   if (selection !== state.selection) return;
   document.body.dataset.robot = robot.id; // ready: sliders belong to this robot
   schedule(0);
+  showCollisionGeometry().catch((err) => showError($("collision-status"), err));
+}
+
+const hasCollisionGeometry = (robot) => Boolean(robot.collision && robot.collision.geometries);
+
+// The toggle "collision geometry": the robot's collision shapes, fetched once per robot choice, shown or hidden.
+async function showCollisionGeometry() {
+  const robot = state.robot, selection = state.selection;
+  const wanted = () => $("collision-geometry").checked && hasCollisionGeometry(robot);
+  if (wanted() && state.collisionGeometry !== selection) {
+    state.collisionGeometry = selection; // asked for once per robot choice, however often the box is ticked
+    let answer;
+    try {
+      answer = await api(`/robots/${encodeURIComponent(robot.id)}/collision-geometry`);
+    } catch (err) {
+      if (state.collisionGeometry === selection) state.collisionGeometry = null; // ticking the box again asks again
+      throw err;
+    }
+    if (selection !== state.selection) return;
+    view.buildCollisionShapes(answer.shapes, () => {});
+  }
+  const on = wanted(); // the box as it is now, after the answer came
+  view.showCollisionShapes(on);
+  document.body.dataset.collisionGeometry = on ? "shown" : "hidden";
 }
 
 // ---------------------------------------------------------------- joints: slider + number box, limits shown
@@ -437,6 +463,8 @@ function debugHook() {
     ghost: () => view.ghost.visible,
     dragging: () => view.dragging,
     colliding: () => [...(view.colliding || [])].sort(),
+    collisionShapes: () => view.collisionShapes.map((g) => ({ link: g.userData.link, visible: g.visible, matrix: View.rowMajor(g), parts: g.children.length })),
+    collisionMeshFiles: () => view.collisionMeshFiles,
   };
   Object.defineProperty(window, "kinserveDebug", { value: Object.freeze(hook), writable: false, configurable: false });
 }
@@ -461,6 +489,7 @@ function setup() {
     if (state.map) redrawMap();
     schedule(0);
   });
+  $("collision-geometry").addEventListener("change", () => showCollisionGeometry().catch((err) => showError($("collision-status"), err)));
   $("meshes").addEventListener("change", () => selectRobot(state.robot.id).catch((err) => showError($("conditioning"), err)));
   $("opening").addEventListener("click", () => setQ(state.robot.opening_q));
   $("zero").addEventListener("click", () => setQ(state.robot.joints.map((j) => { const [lo, hi] = limits(j); return Math.min(hi, Math.max(lo, 0)); })));

@@ -51,6 +51,13 @@ export class View {
     this.scene.add(this.target);
     this.ghost = new THREE.Group(); // an unreachable target
     this.collidingMaterial = new THREE.MeshStandardMaterial({ color: 0xd0342c, roughness: 0.5, emissive: 0x5a0c08 });
+    // the collision shapes (GET …/collision-geometry): translucent, drawn over the visual model
+    this.collisionMaterial = new THREE.MeshStandardMaterial({
+      color: 0x2ecc71, emissive: 0x1e7a43, roughness: 0.6, transparent: true, opacity: 0.45, depthWrite: false, side: THREE.DoubleSide,
+    });
+    this.collisionShapes = []; // one group per shape, on its link's group at the shape's placement
+    this.collisionShown = false;
+    this.collisionMeshFiles = 0; // collision mesh files loaded
     const ghostMaterial = new THREE.MeshBasicMaterial({ color: 0xd0342c, transparent: true, opacity: 0.45, depthWrite: false });
     this.ghostBall = new THREE.Mesh(new THREE.SphereGeometry(1, 20, 12), ghostMaterial);
     this.ghostAxes = new THREE.AxesHelper(1);
@@ -106,7 +113,10 @@ export class View {
     this.robot.traverse((o) => { if (o.geometry) o.geometry.dispose(); });
     this.robot.clear();
     this.links.clear();
+    this.poses = null;
     this.capsules = [];
+    this.collisionShapes = [];
+    this.collisionMeshFiles = 0;
     this.meshCount = 0;
     this.meshFiles = 0;
     this.meshPending = 0;
@@ -119,6 +129,8 @@ export class View {
       g = new THREE.Group();
       g.matrixAutoUpdate = false;
       g.name = name;
+      const T = this.poses && this.poses[name]; // a group made after the last poses came: placed at once
+      if (T) g.matrix.copy(matrix4(T));
       this.links.set(name, g);
       this.robot.add(g);
     }
@@ -136,28 +148,86 @@ export class View {
     loader.packages = `${base}/meshes`; // package://pkg/path → /robots/{id}/meshes/pkg/path
     loader.workingPath = `${base}/meshes/`; // an uploaded package's relative path → /robots/{id}/meshes/path
     loader.loadMeshCb = (path, manager, material, done) => {
-      this.meshPending += 1;
-      const binary = /\.stl$/i.test(path);
-      file(path, binary ? "bytes" : "text").then((data) => {
-        if (generation !== this.generation) return;
-        const object = binary ? new THREE.Mesh(new STLLoader().parse(data), material) : new ColladaLoader().parse(data, "").scene;
-        object.traverse((o) => { if (o.isMesh) this.meshCount += 1; });
-        this.meshFiles += 1;
-        done(object);
-      }).catch((err) => {
-        this.meshErrors.push(String(err.message || err));
-        done(null, err);
-      }).finally(() => {
-        this.meshPending -= 1;
-        onMesh();
-        this.render();
-      });
+      this.loadMesh(path, material, generation, onMesh, done);
     };
     const model = loader.parse(text);
     for (const [name, link] of Object.entries(model.links)) {
       const visuals = link.children.filter((c) => c.isURDFVisual);
       if (visuals.length) this.linkGroup(name).add(...visuals);
     }
+  }
+
+  // One mesh file (STL, or COLLADA with its own materials) from the service, handed to done(object) — or
+  // done(null, error) — unless the robot changed meanwhile. A collision mesh takes `material` whatever its file says,
+  // and is counted apart from the visual meshes.
+  loadMesh(path, material, generation, onMesh, done, collision = false) {
+    this.meshPending += 1;
+    const binary = /\.stl$/i.test(path);
+    file(path, binary ? "bytes" : "text").then((data) => {
+      if (generation !== this.generation) return;
+      const object = binary ? new THREE.Mesh(new STLLoader().parse(data), material) : new ColladaLoader().parse(data, "").scene;
+      object.traverse((o) => {
+        if (!o.isMesh) return;
+        if (!collision) {
+          this.meshCount += 1;
+          return;
+        }
+        o.material = material;
+        o.geometry.computeVertexNormals(); // collision STLs often carry zero normals, which light as black
+      });
+      if (collision) this.collisionMeshFiles += 1;
+      else this.meshFiles += 1;
+      done(object);
+    }).catch((err) => {
+      this.meshErrors.push(String(err.message || err));
+      done(null, err);
+    }).finally(() => {
+      this.meshPending -= 1;
+      onMesh();
+      this.render();
+    });
+  }
+
+  // The collision shapes of GET /robots/{id}/collision-geometry, each on its link's group at its placement:
+  // boxes, spheres, cylinders and capsules built here (three.js's cylinders and capsules run along y: turned onto
+  // z), meshes loaded from the service's mesh route at their scale.
+  buildCollisionShapes(shapes, onMesh) {
+    const generation = this.generation;
+    for (const shape of shapes) {
+      const holder = new THREE.Group();
+      holder.matrixAutoUpdate = false;
+      holder.matrix.copy(matrix4(shape.placement.matrix));
+      holder.visible = this.collisionShown;
+      holder.userData.link = shape.link;
+      this.linkGroup(shape.link).add(holder);
+      this.collisionShapes.push(holder);
+      const add = (object) => {
+        object.traverse((o) => { o.userData.collision = true; });
+        holder.add(object);
+      };
+      const [a, b, c] = shape.size || [];
+      let geometry = null;
+      if (shape.kind === "box") geometry = new THREE.BoxGeometry(a, b, c);
+      else if (shape.kind === "sphere") geometry = new THREE.SphereGeometry(a, 24, 16);
+      else if (shape.kind === "cylinder") geometry = new THREE.CylinderGeometry(a, a, b, 24).rotateX(Math.PI / 2);
+      else if (shape.kind === "capsule") geometry = new THREE.CapsuleGeometry(a, b, 6, 20).rotateX(Math.PI / 2);
+      if (geometry) {
+        add(new THREE.Mesh(geometry, this.collisionMaterial));
+      } else if (shape.mesh && shape.mesh.url) {
+        this.loadMesh(shape.mesh.url, this.collisionMaterial, generation, onMesh, (object) => {
+          if (!object) return;
+          object.scale.multiply(new THREE.Vector3(...shape.mesh.scale));
+          add(object);
+        }, true);
+      }
+    }
+    this.render();
+  }
+
+  showCollisionShapes(visible) {
+    this.collisionShown = visible;
+    for (const holder of this.collisionShapes) holder.visible = visible;
+    this.render();
   }
 
   // A DH table or an uploaded URDF: a capsule from each frame to its parent frame, a ball and small axes at each
@@ -186,7 +256,7 @@ export class View {
     for (const [name, g] of this.links) {
       const hit = names.has(name);
       g.traverse((o) => {
-        if (!o.isMesh || o.userData.ghost) return;
+        if (!o.isMesh || o.userData.ghost || o.userData.collision) return;
         if (hit && !o.userData.material) { o.userData.material = o.material; o.material = this.collidingMaterial; }
         if (!hit && o.userData.material) { o.material = o.userData.material; delete o.userData.material; }
       });
@@ -201,6 +271,7 @@ export class View {
 
   // Place every link group and capsule at the frames' world poses (name → row-major 4×4, from /fk).
   setPoses(poses, tipName) {
+    this.poses = poses;
     for (const [name, g] of this.links) {
       const T = poses[name];
       g.visible = Boolean(T);

@@ -43,7 +43,7 @@ def test_every_listed_mesh_is_served_with_its_type(client: TestClient) -> None:
         "example-robot-data%2f..%2f..%2fpin",
         "%2fetc%2fpasswd",
         "/etc/passwd",
-        "example-robot-data/robots/ur_description/meshes/ur5/collision/base.stl",  # in the URDF, but not a visual
+        "example-robot-data/robots/ur_description/meshes/ur10/collision/base.stl",  # another robot's collision mesh
         "example-robot-data/robots/ur_description/urdf/ur5_robot.urdf",  # a package file, not a mesh
         PANDA_HAND,  # another robot's mesh
         "UR5_BASE".lower(),

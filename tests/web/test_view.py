@@ -302,3 +302,43 @@ def test_an_uploaded_package_is_drawn_with_its_own_meshes(opened: Any, server: L
     visuals = ET.fromstring(urdf).findall(".//visual/geometry/mesh")  # one load each (panda: one file, two fingers)
     assert p.hook("meshFiles()") == len(visuals) and p.hook("meshErrors()") == []
     assert p.errors == []
+
+
+def green_pixels(p: Page) -> int:
+    """Pixels of the 3D view tinted by the collision shapes' translucent green (green well above red and blue)."""
+    import io
+
+    from PIL import Image
+
+    p.page.wait_for_timeout(150)  # one more animation frame drawn
+    rgb = np.asarray(Image.open(io.BytesIO(p.page.locator("#view").screenshot())).convert("RGB")).astype(int)
+    return int(np.count_nonzero((rgb[..., 1] > rgb[..., 0] + 40) & (rgb[..., 1] > rgb[..., 2] + 20)))
+
+
+@pytest.mark.parametrize("robot", ["panda", "puma560"])
+def test_the_collision_geometry_toggle_draws_each_shape_at_its_link_and_hides_it_again(opened: Any, robot: str) -> None:
+    p = opened(robot, offline=True)  # the shapes and their meshes come from the service itself
+    if robot == "panda":
+        p.wait_meshes()
+    off = green_pixels(p)
+    p.page.check("#collision-geometry")
+    p.page.wait_for_function(
+        "() => document.body.dataset.collisionGeometry === 'shown' && window.kinserveDebug.meshesPending() === 0", timeout=30_000
+    )
+    geometry = httpx.get(f"{p.server.url}/robots/{robot}/collision-geometry").json()
+    drawn = p.hook("collisionShapes()")
+    assert [d["link"] for d in drawn] == [s["link"] for s in geometry["shapes"]]
+    assert all(d["visible"] and d["parts"] == 1 for d in drawn)  # every shape drawn: a primitive, or its mesh loaded
+    meshes = sum(s["kind"] == "mesh" for s in geometry["shapes"])
+    assert p.hook("collisionMeshFiles()") == meshes == (9 if robot == "panda" else 0) and p.hook("meshErrors()") == []
+    poses = p.fk(p.hook("q()"), "all")
+    for d, shape in zip(drawn, geometry["shapes"], strict=True):  # ᵂT_link(q)·placement, as /collisions places it
+        expected = np.array(poses[shape["link"]]["matrix"]) @ np.array(shape["placement"]["matrix"])
+        np.testing.assert_allclose(np.array(d["matrix"]), expected, atol=1e-6)
+    on = green_pixels(p)
+    p.shoot(f"collision-geometry-{robot}")
+    assert on > off + 2_000, (off, on)  # the translucent shapes are on the screen
+    p.page.uncheck("#collision-geometry")
+    p.page.wait_for_function("() => document.body.dataset.collisionGeometry === 'hidden'")
+    assert not any(d["visible"] for d in p.hook("collisionShapes()"))
+    assert green_pixels(p) < off + 200  # and gone again

@@ -1,4 +1,5 @@
-"""Collision checks of a robot at q (or a batch qs): self-collision and obstacles, distances.
+"""Collision checks of a robot at q (or a batch qs): self-collision and obstacles, distances; and the collision
+geometry itself (``GET /robots/{id}/collision-geometry``), for a viewer or a planner of its own.
 
 The same seam as :mod:`.compute`: the body is read by :func:`app.api.bodies.compute_call`, the request's scene
 built by :func:`app.api.scene.scene_of`, the cost estimated at the door (:func:`app.api.cost.collisions`), the
@@ -11,18 +12,23 @@ from functools import partial
 from typing import Annotated, Any
 
 import numpy as np
-from fastapi import APIRouter, Depends, Request, Response
+from fastapi import APIRouter, Depends, Query, Request, Response
 
 from ...errors import InvalidInput, KinserveError
-from ...kinematics.collision import CollisionModel, Outcome, check, collision_model
+from ...kinematics.collision import CollisionModel, Outcome, check, collision_model, convex_hull
 from ...kinematics.robot import Robot
+from ...kinematics.spatial import pose_outputs
 from .. import cost
 from ..bodies import Call, compute_call
-from ..responses import Answer
+from ..deps import SettingsDep, lookup_robot, require_compute
+from ..examples import examples
+from ..offload import offload
+from ..responses import Answer, NumpyJSONResponse
 from ..scene import scene_of
-from ..schemas import CollisionsAnswer, CollisionsRequest
+from ..schemas import CollisionGeometryAnswer, CollisionsAnswer, CollisionsRequest, errors
 from .compute import Work, run
 from .compute import route as compute_route
+from .visual import RobotId, mesh_url
 
 router = APIRouter(prefix="/robots/{robot_id}", tags=["collisions"])  # access control: in compute_call
 route = partial(compute_route, on=router)
@@ -102,3 +108,65 @@ def collisions_work(call: Call[CollisionsRequest]) -> Work:
         return Answer(answer_fields(outcomes, body.distance), npy=npy)
 
     return Work(estimate, compute)
+
+
+HULLS = examples(("no", "placements, sizes and mesh files only", False), ("yes", "each mesh's convex hull too", True))
+
+
+@router.get(
+    "/collision-geometry",
+    response_model=CollisionGeometryAnswer,
+    summary="The robot's collision shapes: link, placement, kind, size, mesh file and convex hull",
+    operation_id="collision_geometry",
+    dependencies=[Depends(require_compute)],
+    responses=errors(401, 404, 413, 422, 503),
+)
+async def collision_geometry(
+    request: Request,
+    robot_id: RobotId,
+    settings: SettingsDep,
+    hulls: Annotated[bool, Query(description="also each mesh's convex hull (vertices and triangles)", openapi_examples=HULLS)] = False,
+) -> Response:
+    """The shapes `/collisions` checks, in the order of the robot's source: per shape the link it is fixed to (a
+    frame name: the shape moves with /fk's pose of that frame), its `placement` in that frame (a URDF
+    `<collision>`'s `<origin>`, a DH link capsule's segment), its `kind` (box, sphere, cylinder, capsule, mesh) and
+    `size` in metres, as an obstacle of `/collisions` takes it; for a mesh the file as the URDF names it, its scale
+    and the path `GET /robots/{id}/meshes/{path}` serves it at (the curated built-in arms' and uploaded packages'
+    collision meshes), and with `hulls=true` its convex hull (qhull: vertices in the shape's frame, outward
+    triangles), a few hundred vertices for the built-in arms. The world pose of a shape is ᵂT_link(q)·placement.
+
+    Read-only, nothing computed at q. 422 for a robot without collision geometry (as `/collisions`); 413 before
+    any work when the hulls' answer would exceed KINSERVE_MAX_ANSWER_BYTES. Pinocchio: the `GeometryModel`'s
+    `GeometryObject`s (`buildGeomFromUrdf(…, COLLISION)`), their `placement` relative to the link frame.
+    """
+    robot = await lookup_robot(request, robot_id)
+    cm = model_of(robot)
+    estimate = cost.collision_geometry(cm, hulls)
+    cost.check(estimate, settings, f"the collision geometry of {robot.name!r}{' with hulls' if hulls else ''}")
+    answer = await offload(request, lambda: geometry_answer(robot_id, robot, cm, hulls), estimate.compute_us)
+    return NumpyJSONResponse(answer)
+
+
+def geometry_answer(robot_id: str, robot: Robot, cm: CollisionModel, hulls: bool) -> dict[str, Any]:
+    """The answer of `collision_geometry`: each shape of the robot's collision source (the objects of ``cm``'s
+    geometry model, in the same order)."""
+    assert robot.collision_source is not None
+    source = robot.collision_source.shapes
+    placements = pose_outputs(np.array([shape.X_LS for shape in source]).reshape(-1, 4, 4))
+    shapes: list[dict[str, Any]] = []
+    for k, (shape, placement) in enumerate(zip(source, placements, strict=True)):
+        mesh = None
+        if shape.kind == "mesh" and shape.uri is not None:
+            mesh = {"uri": shape.uri, "url": mesh_url(robot_id, robot, shape.uri), "scale": list(shape.scale)}
+        entry: dict[str, Any] = {
+            "link": shape.link,
+            "kind": shape.kind,
+            "placement": placement,
+            "size": None if shape.kind == "mesh" else list(shape.size),
+            "mesh": mesh,
+        }
+        if hulls:
+            hull = convex_hull(cm.geometry.geometryObjects[k].geometry) if shape.kind == "mesh" else None
+            entry["hull"] = None if hull is None else {"vertices": hull[0], "faces": hull[1]}
+        shapes.append(entry)
+    return {"robot": robot_id, "collision": cm.summary(), "shapes": shapes}

@@ -13,16 +13,18 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path as Path_
 from typing import Annotated, Any
+from urllib.parse import quote
 
 from fastapi import APIRouter, Depends, Path, Request
 from fastapi.responses import FileResponse, JSONResponse, Response
 from starlette.concurrency import run_in_threadpool
 
 from ...errors import NotFound
+from ...kinematics.robot import Robot
 from ...registry.catalog import catalog
-from ...registry.package import PackageFiles
+from ...registry.package import PackageFiles, mesh_key
 from ...registry.registry import Registry
-from ...registry.visual import MEDIA_TYPES, mesh_files, urdf_entry
+from ...registry.visual import COLLISION, MEDIA_TYPES, mesh_files, urdf_entry
 from ..deps import lookup_robot, require_compute
 from ..examples import ROBOT_ID, ROBOT_ID_DOC, examples
 from ..schemas import ErrorOut, errors
@@ -69,6 +71,17 @@ def _range_problem(value: str, size: int) -> tuple[int, str] | None:
         past_the_end |= int(start) >= size if start else int(end) == 0
     # FileResponse refuses the whole header when any one range lies past the end: say so here, as JSON
     return (416, f"Range {value[:100]!r} lies past the end of the {size}-byte file") if past_the_end else None
+
+
+def mesh_url(robot_id: str, robot: Robot, uri: str) -> str | None:
+    """The path ``GET /robots/{robot_id}/meshes/{path}`` serves the mesh ``uri`` of ``robot``'s URDF at
+    (percent-encoded, relative to the service's root), or None when it does not serve that file."""
+    key = mesh_key(uri)
+    if robot_id in catalog():
+        served = key in mesh_files(robot_id, COLLISION)
+    else:
+        served = isinstance(robot.package, PackageFiles) and key in robot.package.meshes
+    return f"/robots/{quote(robot_id, safe='')}/meshes/{quote(key)}" if served else None
 
 
 def _no_visual(robot_id: str) -> NotFound:
@@ -142,7 +155,7 @@ async def robot_mesh(
         ),
     ],
 ) -> Response:
-    """One mesh file a curated built-in URDF arm's `<visual>` elements name (the other example-robot-data robots'
+    """One mesh file a curated built-in URDF arm's `<visual>` or `<collision>` elements name (the other example-robot-data robots'
     meshes are not shipped: 404, and the summary's `has_meshes` is false): `path` is the URI after `package://`
     (`package://example-robot-data/robots/…/base.dae` → `example-robot-data/robots/…/base.dae`), served from the
     installed example-robot-data package. Only the files on the list built from that robot's own URDF are served:
@@ -150,7 +163,7 @@ async def robot_mesh(
     (`POST /robots/package`) serves every mesh its URDF names (visual and collision), the bytes its archive held:
     `path` is the URI without `package://` or `file://`, or the relative path as the URDF writes it. STL as
     `model/stl`, COLLADA as `model/vnd.collada+xml`, OBJ as `model/obj`; `Range` requests are answered (206)."""
-    files = mesh_files(robot_id)
+    files = mesh_files(robot_id, COLLISION)
     if files:
         file = files.get(path)
         if file is None:
