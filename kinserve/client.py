@@ -442,9 +442,15 @@ class RobotPlans:
         axes: Sequence[bool] | None = None,
         qdot_null: ArrayLike | None = None,
         point: ArrayLike | None = None,
+        collision_margin: float | None = None,
+        collision_gain: float | None = None,
+        obstacles: Sequence[Mapping[str, Any]] | None = None,
+        ignore_pairs: Sequence[Sequence[str]] | None = None,
     ) -> Plan[np.ndarray]:
         """Joint rates q̇ (rad/s, m/s) for a ``twist`` [v; ω] ((6,) or (B, 6)): J⁺·V (``pinv``) or damped least
-        squares (``dls``, λ = ``damping``), only the selected ``axes``, plus null-space motion ``qdot_null``."""
+        squares (``dls``, λ = ``damping``), only the selected ``axes``, plus null-space motion ``qdot_null``; with
+        ``collision_margin`` (m), null-space motion that keeps the nearest pair (self, ``obstacles``) separating at
+        ``collision_gain``·(margin − d) m/s while it is within the margin."""
         fields = {
             "frame": frame,
             "reference": reference,
@@ -453,6 +459,10 @@ class RobotPlans:
             "axes": None if axes is None else [bool(a) for a in axes],
             "qdot_null": qdot_null,
             "point": point,
+            "collision_margin": collision_margin,
+            "collision_gain": collision_gain,
+            "obstacles": obstacles,
+            "ignore_pairs": ignore_pairs,
             **per_configuration("twist", twist),
         }
         return (yield from self._array("inverse-velocity", q, fields, "qdot"))

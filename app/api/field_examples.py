@@ -342,6 +342,11 @@ BY_FIELD: dict[str, Any] = {  # where one name means another thing (an answer's 
     "ObstacleIn.attach_to": "tool0",
     "ObstacleIn.name": "table",
     "ObstacleIn.pose": {"translation": [0.5, 0.0, -0.011]},
+    # /inverse-velocity with collision_margin (planar3 near a ball)
+    "InverseVelocityRequest.collision_gain": 1.0,
+    "InverseVelocityRequest.obstacles": [{"shape": "sphere", "size": 0.2, "pose": {"translation": [1.2, 1.2, 0.0]}}],
+    "InverseVelocityRequest.ignore_pairs": [["link1", "link3"]],
+    "InverseVelocityAnswer.nearest": {"a": "link2", "b": "obstacle[0]", "distance": 0.031, "distance_rate": 0.019, "pushed": True},
     # GET /robots/ur5/collision-geometry
     "CollisionShapeOut.placement": IDENTITY_POSE,
     "CollisionShapeOut.mesh": UR5_SHOULDER_MESH,

@@ -14,8 +14,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from ..errors import InvalidInput, TooLarge
-from ..kinematics.collision import CollisionModel, Obstacle, Scene, geometry
+from ..errors import InvalidInput, KinserveError, TooLarge
+from ..kinematics.collision import CollisionModel, Obstacle, Scene, collision_model, geometry
 from ..kinematics.robot import Robot
 from ..kinematics.spatial import matrix_from_pose
 from ..registry.sources import Finite, PoseIn, Strict
@@ -63,21 +63,35 @@ class ObstacleIn(Strict):
 PairNames = Annotated[list[NameText], Field(min_length=2, max_length=2)]
 
 
-class SceneFields(BaseModel):
+class SceneObjects(BaseModel):
+    """A request's scene without a margin: its obstacles and the pairs allowed to touch (/inverse-velocity's)."""
+
     obstacles: Annotated[list[ObstacleIn], Field(max_length=100_000)] | None = Field(
         None, description="the scene's obstacles (at most KINSERVE_MAX_OBSTACLES); nothing is stored"
     )
     ignore_pairs: Annotated[list[PairNames], Field(max_length=100_000)] | None = Field(
         None, description="[[a, b], …] link or obstacle names whose contact is allowed in this request (not checked)"
     )
+
+
+class SceneFields(SceneObjects):
     margin: Annotated[float, Field(ge=0, le=10, allow_inf_nan=False)] = Field(
         0.0, description="m: a pair closer than this counts as in collision (changes in_collision and pairs, never min_distance)"
     )
 
 
-def scene_of(robot: Robot, cm: CollisionModel | None, body: SceneFields, max_obstacles: int, self_check: bool, distance: bool) -> Scene:
+def model_of(robot: Robot) -> CollisionModel:
+    """The robot's collision model (the registry builds it with the robot); 422 or 413 saying why it has none."""
+    built = robot.collision_cache or collision_model(robot)
+    if isinstance(built, KinserveError):
+        raise built
+    return built
+
+
+def scene_of(robot: Robot, cm: CollisionModel | None, body: SceneObjects, max_obstacles: int, self_check: bool, distance: bool) -> Scene:
     """The kinematics layer's :class:`Scene` of a request: obstacles built (422 naming a bad one, 404 for an
-    unknown ``attach_to`` frame), ``ignore_pairs`` checked against the link and obstacle names."""
+    unknown ``attach_to`` frame), ``ignore_pairs`` checked against the link and obstacle names, the body's
+    ``margin`` if it has one (else 0)."""
     given = body.obstacles or []
     if len(given) > max_obstacles:
         raise TooLarge(f"obstacles has {len(given)} entries; the limit (KINSERVE_MAX_OBSTACLES) is {max_obstacles}")
@@ -108,6 +122,7 @@ def scene_of(robot: Robot, cm: CollisionModel | None, body: SceneFields, max_obs
                     f"of this request (known: {shown or 'none'})"
                 )
         ignore.add(frozenset(pair))
-    if not math.isfinite(body.margin):
-        raise InvalidInput(f"margin must be a finite number of metres; got {body.margin}")
-    return Scene(tuple(obstacles), frozenset(ignore), self_check, float(body.margin), distance)
+    margin = body.margin if isinstance(body, SceneFields) else 0.0
+    if not math.isfinite(margin):
+        raise InvalidInput(f"margin must be a finite number of metres; got {margin}")
+    return Scene(tuple(obstacles), frozenset(ignore), self_check, float(margin), distance)

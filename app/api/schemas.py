@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, create_model,
 from ..registry.locking import MAX_LOCKED
 from ..registry.sources import DHLink, DHTable, Finite, Matrix3, PoseIn, Strict, Vector3, check_inertia
 from .responses import NPY
-from .scene import SceneFields
+from .scene import SceneFields, SceneObjects
 
 __all__ = ["DHLink", "DHTable", "PoseIn"]  # re-exported: the HTTP bodies use the registry's source models
 
@@ -315,7 +315,7 @@ class VelocityRequest(Configurations, FrameSelection):
     )
 
 
-class InverseVelocityRequest(Configurations, FrameSelection):
+class InverseVelocityRequest(Configurations, FrameSelection, SceneObjects):
     twist: Vector6 | None = Field(
         None,
         description="requested twist [v (m/s); ω (rad/s)] in `reference` (required: `twist` or `twists`)",
@@ -328,6 +328,24 @@ class InverseVelocityRequest(Configurations, FrameSelection):
         None, description="which twist components to satisfy [vx, vy, vz, wx, wy, wz] (default all)"
     )
     qdot_null: JointVector | None = Field(None, description="joint rates projected onto the null space (I − J⁺J)q̇₀")
+    collision_margin: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)] | None = Field(
+        None,
+        description="m: when the nearest pair (self-collision pairs and `obstacles`, as /collisions with distance) is closer "
+        "than this, add the least-norm null-space motion that makes its distance grow at collision_gain·(margin − d) m/s "
+        "(none when J⁺V already does, or the arm has no null space to do it with); the selected twist rows are unchanged. "
+        "The answer's `nearest` says which pair, how far, how fast it separates and whether it was pushed",
+        examples=[0.05],
+    )
+    collision_gain: Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)] = Field(
+        1.0, description="1/s: with collision_margin, the least separation rate is collision_gain·(collision_margin − d) m/s"
+    )
+
+    @model_validator(mode="after")
+    def _scene_with_margin(self) -> InverseVelocityRequest:
+        given = [k for k in ("obstacles", "ignore_pairs", "collision_gain") if k in self.model_fields_set]
+        if given and self.collision_margin is None:
+            raise ValueError(f"{', '.join(given)} apply to the collision term: give collision_margin (m)")
+        return self
 
 
 class TorquesRequest(Configurations, FrameSelection):
@@ -425,13 +443,28 @@ class VelocityAnswer(Echo):
     twist: list[float] = Field(description="J·q̇ = [v (m/s); ω (rad/s)] in `reference`")
 
 
+class NearestOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    a: str = Field(description="the nearest pair's first: a link name", examples=["link3"])
+    b: str = Field(description="its second: a link or obstacle name", examples=["obstacle[0]"])
+    distance: float = Field(description="their distance at q, m (negative: penetration depth)", examples=[0.031])
+    distance_rate: float | None = Field(
+        description="ḋ = ∂d/∂q·q̇ for the answered q̇, m/s (null where the pair has no normal: meshes in contact)", examples=[0.019]
+    )
+    pushed: bool = Field(description="whether the null-space term was added (within the margin, ḋ too low, a null space)", examples=[True])
+
+
 class InverseVelocityAnswer(Echo):
-    PER_CONFIGURATION = ("qdot", "achieved_twist", "residual")
+    PER_CONFIGURATION = ("qdot", "achieved_twist", "residual", "nearest")
     qdot: list[float] = Field(description="joint rates, rad/s or m/s, in the order of `joint_names`")
     achieved_twist: list[float] = Field(description="J·q̇, all six components [v (m/s); ω (rad/s)]")
     residual: float = Field(description="‖requested − achieved‖ over the selected axes (m/s and rad/s mixed)")
     joint_names: list[str] = Field(description="the joint of each entry of `qdot` (dof names)")
     method: Literal["pinv", "dls"] = Field(description="as requested: pseudo-inverse or damped least squares")
+    nearest: NearestOut | None = Field(
+        None, description="with collision_margin: the nearest checked pair at q (null when nothing is checked)"
+    )
 
 
 class TorquesAnswer(Echo):

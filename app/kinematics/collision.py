@@ -28,6 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidRobot, KinserveError, TooLarge
+from .jacobians import as_6xn
 from .robot import Robot
 
 SAMPLES = 100  # random configurations in which a pair must collide to count as "always in collision"
@@ -98,6 +99,7 @@ class Contact:
     distance: float
     points: np.ndarray  # (2, 3)
     normal: np.ndarray | None
+    obstacle: int | None = None  # b is the scene's obstacle of this index (else a link, as a is)
 
 
 @dataclass
@@ -330,7 +332,7 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
                         res = coal.DistanceResult()
                         coal.distance(shapes_of[pair.first], placed[pair.first], shapes_of[pair.second], placed[pair.second], distance_request, res)
                         outcome.closest = _closer(outcome.closest, cm.pair_links[k], res)
-                for obstacle, shapes in checks:
+                for index, (obstacle, shapes) in enumerate(checks):
                     X_WO = obstacle.X if obstacle.frame_id is None else pin.updateFramePlacement(model, data, obstacle.frame_id).homogeneous @ obstacle.X
                     tf_o = transform(X_WO)
                     for g in shapes:
@@ -342,7 +344,7 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
                         if scene.distance:
                             res = coal.DistanceResult()
                             coal.distance(shape, tf_g, obstacle.geometry, tf_o, distance_request, res)
-                            outcome.closest = _closer(outcome.closest, (cm.links[g], obstacle.name), res)
+                            outcome.closest = _closer(outcome.closest, (cm.links[g], obstacle.name), res, index)
                 outcome.pairs = list(hits)
                 outcome.in_collision = bool(hits)
                 out.append(outcome)
@@ -352,7 +354,7 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
     return out
 
 
-def _closer(best: Contact | None, names: tuple[str, str], result: coal.DistanceResult) -> Contact | None:
+def _closer(best: Contact | None, names: tuple[str, str], result: coal.DistanceResult, obstacle: int | None = None) -> Contact | None:
     """``best``, or the pair of ``result`` when it is closer."""
     d = float(result.min_distance)
     if best is not None and best.distance <= d:
@@ -365,4 +367,26 @@ def _closer(best: Contact | None, names: tuple[str, str], result: coal.DistanceR
         gap = p2 - p1
         norm = float(np.linalg.norm(gap))
         normal = gap / norm if norm > 1e-12 else None
-    return Contact(names[0], names[1], d, np.stack([p1, p2]), normal)
+    return Contact(names[0], names[1], d, np.stack([p1, p2]), normal, obstacle)
+
+
+def distance_gradient(robot: Robot, q: np.ndarray, contact: Contact, scene: Scene) -> np.ndarray | None:
+    """∂d/∂q (dof,) of the contact's distance at the Pinocchio configuration ``q``: ḋ = nᵀ(v_b − v_a), with v_a and
+    v_b the world velocities of the witness points as points of their bodies (an obstacle fixed in the world does
+    not move; an attached one moves with its frame), so ∂d/∂q = nᵀ(J_b(p_b) − J_a(p_a)) with J the point Jacobians
+    in world axes. None where the pair has no normal (meshes in contact)."""
+    if contact.normal is None:
+        return None
+    frames: list[int | None] = [robot.frame_ids[contact.a], None]
+    if contact.obstacle is None:
+        frames[1] = robot.frame_ids[contact.b]
+    else:
+        frames[1] = scene.obstacles[contact.obstacle].frame_id
+    rates = np.zeros((2, robot.dof))
+    with robot.data() as data:
+        for k, (frame_id, p) in enumerate(zip(frames, contact.points, strict=True)):
+            if frame_id is None:
+                continue
+            J = as_6xn(pin.computeFrameJacobian(robot.model, data, q, frame_id, pin.LOCAL_WORLD_ALIGNED), robot.model.nv)
+            rates[k] = contact.normal @ (J[:3] - pin.skew(p - data.oMf[frame_id].translation) @ J[3:])  # v_p = v_F + ω × (p − o_F)
+    return rates[1] - rates[0]

@@ -15,6 +15,7 @@ from ..errors import InvalidInput
 from .robot import JointInfo
 
 RCOND = 1e-10  # singular values at or below RCOND·σmax count as zero (pinv, null space, dls at λ = 0)
+NULL_GRADIENT = 1e-3  # m per rad (or per m): a null space that moves a pair apart by no more than this is not used
 
 
 @dataclass(frozen=True)
@@ -24,6 +25,7 @@ class InverseVelocity:
     qdot: np.ndarray
     achieved_twist: np.ndarray
     residual: float
+    pushed: bool = False  # a null-space term was added to keep a distance growing (``separate``)
 
 
 def joint_rates_from_twist(
@@ -33,6 +35,7 @@ def joint_rates_from_twist(
     damping: float = 0.0,
     axes: np.ndarray | None = None,
     qdot_null: np.ndarray | None = None,
+    separate: tuple[np.ndarray, float] | None = None,
 ) -> InverseVelocity:
     """Solve J·q̇ ≈ V on the selected rows, through one SVD J_s = U·Σ·Vᵀ (stable at singularities).
 
@@ -41,6 +44,10 @@ def joint_rates_from_twist(
     singularities for λ > 0; λ = 0 is its limit, the pseudo-inverse. Any λ, however large, stays finite.
     Singular values at rounding level (≤ RCOND·σmax) are zeros in both methods, whose gain is 0.
     ``qdot_null`` adds (I − J⁺J)·q̇₀, its projection onto the null space of the selected rows.
+    ``separate`` = (g, r): a distance's gradient g = ∂d/∂q and the least rate r (m/s) it must grow at: where
+    ḋ = g·q̇ is below r, q̇ gains α·N·gᵀ (N = I − J⁺J) with α = (r − g·q̇)/(g·N·gᵀ), the least-norm null-space
+    motion that makes ḋ = r, which leaves J·q̇ on the selected rows as it was; nothing where ‖N·gᵀ‖ is at most
+    NULL_GRADIENT (no null space, or one that barely moves the pair: the push's rates grow as 1/‖N·gᵀ‖).
     """
     mask = np.ones(6, dtype=bool) if axes is None else np.asarray(axes, dtype=bool)
     Js, Vs = J[mask], twist[mask]
@@ -54,11 +61,19 @@ def joint_rates_from_twist(
     else:
         raise InvalidInput(f"method must be 'pinv' or 'dls'; got {method!r}")
     qdot = Vt.T @ (gains * (U.T @ Vs))
+    V_r = Vt[kept].T  # row space of J_s
     if qdot_null is not None:
-        V_r = Vt[kept].T  # row space of J_s
         qdot = qdot + qdot_null - V_r @ (V_r.T @ qdot_null)
+    pushed = False
+    if separate is not None:
+        g, rate = separate
+        Ng = g - V_r @ (V_r.T @ g)
+        shortfall = rate - float(g @ qdot)
+        if shortfall > 0 and np.linalg.norm(Ng) > NULL_GRADIENT:
+            qdot = qdot + (shortfall / float(g @ Ng)) * Ng  # g·N·gᵀ = ‖N·gᵀ‖² > 0
+            pushed = True
     achieved = J @ qdot
-    return InverseVelocity(qdot, achieved, float(np.linalg.norm((twist - achieved)[mask])))
+    return InverseVelocity(qdot, achieved, float(np.linalg.norm((twist - achieved)[mask])), pushed)
 
 
 def transmitted_wrenches(

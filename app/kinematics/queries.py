@@ -108,9 +108,13 @@ def inverse_velocities(
     damping: float,
     axes: np.ndarray | None,
     qdot_null: np.ndarray | None,
+    separate: list[tuple[np.ndarray, float] | None] | None = None,
 ) -> list[InverseVelocity]:
+    """q̇ per configuration (:func:`app.kinematics.motion.joint_rates_from_twist`); ``separate``: per configuration,
+    a distance gradient and the least rate it must grow at, or None."""
     J = jacobians(robot, Q, query).J
-    return [joint_rates_from_twist(J[b], twists[b], method, damping, axes, qdot_null) for b in range(len(J))]
+    pushes = separate if separate is not None else [None] * len(J)
+    return [joint_rates_from_twist(J[b], twists[b], method, damping, axes, qdot_null, pushes[b]) for b in range(len(J))]
 
 
 @dataclass(frozen=True)

@@ -354,3 +354,18 @@ def test_nan_and_infinite_inputs_raise_invalid_input_before_anything_is_sent() -
         T[0, 3] = np.nan
         with pytest.raises(InvalidInput):
             ur5.ik(T)
+
+
+def test_inverse_velocity_with_a_collision_margin_from_the_client_matches_the_raw_answer(server) -> None:  # type: ignore[no-untyped-def]
+    import httpx
+    import numpy as np
+
+    from kinserve import Client
+
+    ball = [{"shape": "sphere", "size": 0.2, "pose": {"translation": [1.2, 1.2, 0.0]}}]
+    body = {"q": [0.3, 0.9, -1.2], "twist": [0.1, 0, 0, 0, 0, 0], "axes": [True, True, False, False, False, False]}
+    with Client(server.url) as client:
+        qdot = client.robot("planar3").inverse_velocity(**body, collision_margin=0.5, collision_gain=2.0, obstacles=ball)
+    raw = httpx.post(f"{server.url}/robots/planar3/inverse-velocity", json={**body, "collision_margin": 0.5, "collision_gain": 2.0, "obstacles": ball}).json()
+    assert raw["nearest"]["pushed"]
+    np.testing.assert_array_equal(qdot, raw["qdot"])

@@ -14,8 +14,8 @@ from typing import Annotated, Any
 import numpy as np
 from fastapi import APIRouter, Depends, Query, Request, Response
 
-from ...errors import InvalidInput, KinserveError
-from ...kinematics.collision import CollisionModel, Outcome, check, collision_model, convex_hull
+from ...errors import InvalidInput
+from ...kinematics.collision import CollisionModel, Outcome, check, convex_hull
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs
 from .. import cost
@@ -24,7 +24,7 @@ from ..deps import SettingsDep, lookup_robot, require_compute
 from ..examples import examples
 from ..offload import offload
 from ..responses import Answer, NumpyJSONResponse
-from ..scene import scene_of
+from ..scene import model_of, scene_of
 from ..schemas import CollisionGeometryAnswer, CollisionsAnswer, CollisionsRequest, errors
 from .compute import Work, run
 from .compute import route as compute_route
@@ -32,14 +32,6 @@ from .visual import RobotId, mesh_url
 
 router = APIRouter(prefix="/robots/{robot_id}", tags=["collisions"])  # access control: in compute_call
 route = partial(compute_route, on=router)
-
-
-def model_of(robot: Robot) -> CollisionModel:
-    """The robot's collision model (the registry builds it with the robot); 422 or 413 saying why it has none."""
-    built = robot.collision_cache or collision_model(robot)
-    if isinstance(built, KinserveError):
-        raise built
-    return built
 
 
 def answer_fields(outcomes: list[Outcome], distance: bool) -> dict[str, Any]:

@@ -10,6 +10,7 @@ estimates its cost at the door (:mod:`app.api.cost`), computes a typed
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Annotated, Any, NamedTuple
 
 import numpy as np
@@ -17,6 +18,7 @@ from fastapi import APIRouter, Depends, Request, Response
 
 from ...errors import ConfigurationError, InvalidInput, NotAcceptable
 from ...kinematics import queries
+from ...kinematics.collision import Contact, check, distance_gradient
 from ...kinematics.jacobians import FrameQuery
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs, twist_matrix, wrench_matrix
@@ -29,6 +31,7 @@ from ..examples import COMPUTE as EXAMPLES
 from ..observe import route_label
 from ..offload import offload
 from ..responses import Answer, AnswerResponse, respond
+from ..scene import model_of, scene_of
 from ..schemas import (
     COMPUTE_ERRORS,
     ROWS,
@@ -311,17 +314,41 @@ def inverse_velocity_work(call: Call[InverseVelocityRequest]) -> Work:
     if axes is not None and not axes.any():
         raise InvalidInput("axes selects no twist component; mark at least one of [vx, vy, vz, wx, wy, wz] true")
 
+    n = robot.dof
+    estimate = cost.vectors(call.size, n, not call.npy, cost.NUMPY_US, n + 7, n, robot.work_joints)
+    scene = None
+    if body.collision_margin is not None:  # the nearest pair's distance and gradient per configuration
+        cm = model_of(robot)
+        scene = scene_of(robot, cm, body, call.settings.max_obstacles, True, True)
+        checks = cost.collisions(call.size, n, cm, scene, False, robot.work_joints)
+        estimate = replace(estimate, compute_us=estimate.compute_us + checks.compute_us + call.size * cost.ONE_CALL_US * 2 * n)
+
     def compute() -> Answer:
-        sols = queries.inverse_velocities(robot, call.Q, query, twists, body.method, body.damping, axes, null)
-        fields = {
+        nearest: list[tuple[Contact | None, np.ndarray | None]] = []
+        separate: list[tuple[np.ndarray, float] | None] | None = None
+        if scene is not None:
+            margin, gain = float(body.collision_margin or 0.0), body.collision_gain
+            Q_pin = robot.configurations(call.Q)
+            for q, outcome in zip(Q_pin, check(robot, cm, Q_pin, scene), strict=True):
+                contact = outcome.closest
+                nearest.append((contact, None if contact is None else distance_gradient(robot, q, contact, scene)))
+            separate = [
+                (g, gain * (margin - c.distance)) if c is not None and g is not None and c.distance < margin else None for c, g in nearest
+            ]
+        sols = queries.inverse_velocities(robot, call.Q, query, twists, body.method, body.damping, axes, null, separate)
+        fields: dict[str, Any] = {
             "qdot": np.array([s.qdot for s in sols]),
             "achieved_twist": np.array([s.achieved_twist for s in sols]),
             "residual": np.array([s.residual for s in sols]),
         }
+        if scene is not None:
+            fields["nearest"] = [
+                None if c is None else {"a": c.a, "b": c.b, "distance": c.distance, "distance_rate": None if g is None else float(g @ s.qdot), "pushed": s.pushed}
+                for (c, g), s in zip(nearest, sols, strict=True)
+            ]
         return Answer(fields, {"joint_names": robot.joint_names, **echo, "method": body.method}, npy="qdot")
 
-    n = robot.dof
-    return Work(cost.vectors(call.size, n, not call.npy, cost.NUMPY_US, n + 7, n, robot.work_joints), compute)
+    return Work(estimate, compute)
 
 
 @route(

@@ -31,9 +31,8 @@ from ..examples import ROBOT_ID, ROBOT_ID_DOC
 from ..offload import INLINE_BUDGET_US, read_body
 from ..parallel import IKProcesses
 from ..responses import Answer
-from ..scene import scene_of
+from ..scene import model_of, scene_of
 from ..schemas import COMPUTE_ERRORS, IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs, errors
-from .collisions import model_of
 from .compute import Work, run
 
 MAX_TARGET_DISTANCE = 1e100  # m: ‖e‖² of a farther target overflows float64 (at ~1.3e154 m), and with it the damping
