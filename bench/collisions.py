@@ -14,7 +14,11 @@ Rows (all measured in this one run, on this machine):
   distance is never larger).
 * Collision-aware IK on ur5 and panda over a table top (a box under the base's plane): targets from random
   collision-free configurations (so a collision-free solution exists), success % (a success that is also
-  collision-free, checked by /collisions) and ms per target, with and without ``avoid_collisions``.
+  collision-free, checked by /collisions) and ms per target, with and without ``avoid_collisions``; on all such
+  targets and on those whose tip is within 20 cm of the table top ("low": the elbow often ends in the table), with
+  the default 50 restarts and with 3 (the page's gizmo).
+
+    python bench/collisions.py --ik-only --port 34123   # the IK rows alone, the server on that port
 """
 
 from __future__ import annotations
@@ -132,47 +136,65 @@ def hull_distances(client: Client, registry: Registry, count: int) -> dict[str, 
     }
 
 
-def free_targets(client: Client, registry: Registry, name: str, count: int) -> list[dict[str, object]]:
-    """Tip poses of random configurations that are collision-free over the table."""
+LOW = 0.2  # m: a "low" target's tip is at most this far above the table top
+
+
+def free_targets(client: Client, registry: Registry, name: str, count: int, low: bool = False) -> list[dict[str, object]]:
+    """Tip poses of random configurations that are collision-free over the table (``low``: tips below LOW)."""
     robot = registry.builtin(name)
     rng = np.random.default_rng(2)
-    Q = ik.Limits.of(robot).random(rng, np.zeros((4 * count, robot.dof)))
+    Q = ik.Limits.of(robot).random(rng, np.zeros(((40 if low else 4) * count, robot.dof)))
     answer = client.post(f"/robots/{name}/collisions", orjson.dumps({"qs": Q.tolist(), "obstacles": TABLE}))
     assert isinstance(answer, dict)
-    free = Q[~np.array(answer["in_collision"])][:count]
+    free = Q[~np.array(answer["in_collision"])]
     poses = client.post(f"/robots/{name}/fk", orjson.dumps({"qs": free.tolist()}))
     assert isinstance(poses, dict)
-    return [{"matrix": next(iter(p.values()))["matrix"]} for p in poses["poses"]]
+    matrices = [next(iter(p.values()))["matrix"] for p in poses["poses"]]
+    return [{"matrix": m} for m in matrices if not low or m[2][3] < LOW][:count]
 
 
-def ik_rows(client: Client, registry: Registry, count: int) -> dict[str, dict[str, float]]:
+def ik_rows(client: Client, registry: Registry, count: int, repeat: int) -> dict[str, dict[str, float]]:
+    """Success % and ms per target (the best of ``repeat`` runs: the answers are deterministic) of each IK row."""
     rows: dict[str, dict[str, float]] = {}
     for name in ("ur5", "panda"):
-        targets = free_targets(client, registry, name, count)
-        for label, extra in (("plain", {}), ("avoid_collisions", {"avoid_collisions": True, "obstacles": TABLE})):
-            t0 = time.perf_counter()
-            answer = client.post(f"/robots/{name}/ik", orjson.dumps({"targets": targets, **extra}))
-            dt = time.perf_counter() - t0
-            assert isinstance(answer, dict)
-            flags = client.post(f"/robots/{name}/collisions", orjson.dumps({"qs": answer["q"], "obstacles": TABLE}))
-            assert isinstance(flags, dict)
-            ok = np.array(answer["success"]) & ~np.array(flags["in_collision"])
-            rows[f"{name} {label}"] = {"targets": len(targets), "success_pct": 100.0 * float(ok.mean()), "ms_per_target": 1e3 * dt / len(targets)}
+        for where in ("any", "low"):
+            targets = free_targets(client, registry, name, count, where == "low")
+            for restarts in (50, 3):
+                for label, extra in (("plain", {}), ("avoid_collisions", {"avoid_collisions": True, "obstacles": TABLE})):
+                    body = orjson.dumps({"targets": targets, "restarts": restarts, **extra})
+                    answer = client.post(f"/robots/{name}/ik", body)
+                    dt = best_of(lambda: client.post(f"/robots/{name}/ik", body), repeat)  # noqa: B023  (called at once)
+                    assert isinstance(answer, dict)
+                    flags = client.post(f"/robots/{name}/collisions", orjson.dumps({"qs": answer["q"], "obstacles": TABLE}))
+                    assert isinstance(flags, dict)
+                    ok = np.array(answer["success"]) & ~np.array(flags["in_collision"])
+                    rows[f"{name} {where} r={restarts} {label}"] = {
+                        "targets": len(targets),
+                        "success_pct": 100.0 * float(ok.mean()),
+                        "ms_per_target": 1e3 * dt / len(targets),
+                        "attempts": float(np.mean(answer["attempts"])),
+                    }
     return rows
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--ik-only", action="store_true", help="only the collision-aware IK rows")
+    parser.add_argument("--port", type=int, default=None, help="the server's port (default: any free one)")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
     args = parser.parse_args()
     batch, repeat, count = (200, 2, 20) if args.quick else (1000, 5, 100)
     registry = Registry(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-")))
-    with live_server(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-data-"))) as server:
+    with live_server(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-data-")), port=args.port) as server:
         client = Client(server.url)
+        iks = ik_rows(client, registry, count, repeat)
+        if args.ik_only:
+            print_ik(iks)
+            write(args.out, {"ik": iks})
+            return
         rates = collision_rates(client, registry, batch, repeat)
         hulls = hull_distances(client, registry, max(count // 5, 5))
-        iks = ik_rows(client, registry, count)
     print(f"/collisions, panda (44 SRDF pairs, meshes), batch {rates['batch']}: {rates['colliding_pct']:.0f} % of the configurations collide")
     print(f"  raw pin.computeCollisions loop in process  {rates['raw_per_s']:10.0f} /s")
     print(f"  HTTP .npy both ways                        {rates['npy_per_s']:10.0f} /s   {rates['npy_ratio']:.2f}× raw  (target ≥ 0.8×)")
@@ -180,13 +202,24 @@ def main() -> None:
     print(f"distances, panda, {hulls['configurations']} configurations: meshes {hulls['mesh_ms']:.1f} ms a configuration (HTTP), convex hulls "
           f"{hulls['hull_ms']:.2f} ms (in process); mesh − hull distance {hulls['mesh_minus_hull_mean_mm']:.1f} mm on average, "
           f"{hulls['mesh_minus_hull_min_mm']:.2f} mm at least")
+    print_ik(iks)
+    write(args.out, {"collisions": rates, "distances": hulls, "ik": iks})
+
+
+def print_ik(iks: dict[str, dict[str, float]]) -> None:
     print("IK over a table top (targets from collision-free configurations; success = on target and collision-free):")
     for label, row in iks.items():
-        print(f"  {label:24s} {row['success_pct']:6.1f} %   {row['ms_per_target']:7.2f} ms a target   ({row['targets']:.0f} targets)")
-    args.out.mkdir(parents=True, exist_ok=True)
-    path = args.out / f"collisions-{datetime.now(UTC):%Y%m%d-%H%M%S}.json"
-    path.write_text(json.dumps({"collisions": rates, "distances": hulls, "ik": iks}, indent=2))
-    print(f"written {path.relative_to(ROOT)}")
+        print(
+            f"  {label:34s} {row['success_pct']:6.1f} %   {row['ms_per_target']:7.2f} ms a target   "
+            f"{row['attempts']:5.2f} attempts   ({row['targets']:.0f} targets)"
+        )
+
+
+def write(folder: Path, results: dict[str, object]) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"collisions-{datetime.now(UTC):%Y%m%d-%H%M%S}.json"
+    path.write_text(json.dumps(results, indent=2))
+    print(f"written {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
 
 
 if __name__ == "__main__":

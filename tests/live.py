@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import random
 import socket
 import subprocess
 import sys
@@ -17,9 +18,19 @@ import httpx
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    """A free loopback port: any, or one of ``KINSERVE_TEST_PORTS`` (``first-last``) where that is set."""
+    span = os.environ.get("KINSERVE_TEST_PORTS")
+    candidates = [0] if not span else list(range(int(span.split("-")[0]), int(span.split("-")[1]) + 1))
+    if span:
+        random.shuffle(candidates)
+    for candidate in candidates:
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", candidate))
+            except OSError:
+                continue
+            return int(s.getsockname()[1])
+    raise RuntimeError(f"no free port in KINSERVE_TEST_PORTS={span}")
 
 
 @dataclass(frozen=True)
@@ -63,7 +74,7 @@ def live_server(
     with the same ``--host/--port/--workers`` flags instead (``uvicorn``, with
     ``args=["app.main:create_app", "--factory", ...]``), for comparisons.
     """
-    port = free_port()
+    port = port or free_port()
     full_env = {**os.environ, "KINSERVE_DATA_DIR": str(data_dir), "KINSERVE_LOG_LEVEL": "warning", **(env or {})}
     cmd = [sys.executable, "-m", module, "--host", "127.0.0.1", "--port", str(port), "--workers", str(workers), *args]
     fd, name = tempfile.mkstemp(prefix="kinserve-", suffix=".log")

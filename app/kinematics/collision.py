@@ -81,13 +81,16 @@ class Obstacle:
 
 @dataclass(frozen=True)
 class Scene:
-    """One request's planning scene and what to compute."""
+    """One request's planning scene and what to compute. ``fixed`` keeps, for the request's lifetime, the checks of
+    the shapes that never move (on the robot's fixed base) against the obstacles fixed in the world, which every
+    configuration shares (a base standing on a table top: 130 µs of ur5's 240 µs a check)."""
 
     obstacles: tuple[Obstacle, ...] = ()
     ignore: frozenset[frozenset[str]] = frozenset()
     self_check: bool = True
     margin: float = 0.0
     distance: bool = False
+    fixed: dict[tuple[int, int], tuple[bool, coal.DistanceResult | None]] = field(default_factory=dict, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -310,6 +313,7 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
         for obstacle in scene.obstacles
     ]
     shapes_of = [obj.geometry for obj in geom.geometryObjects]
+    on_base = [obj.parentJoint == 0 for obj in geom.geometryObjects]
     out: list[Outcome] = []
     with robot.data() as data, cm.data() as gdata:
         for k in range(len(cm.pair_links)):
@@ -336,15 +340,21 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
                     X_WO = obstacle.X if obstacle.frame_id is None else pin.updateFramePlacement(model, data, obstacle.frame_id).homogeneous @ obstacle.X
                     tf_o = transform(X_WO)
                     for g in shapes:
-                        tf_g = placed[g]
-                        shape = shapes_of[g]
-                        result = coal.CollisionResult()
-                        if coal.collide(shape, tf_g, obstacle.geometry, tf_o, request, result):
+                        still = obstacle.frame_id is None and on_base[g]  # the same answer at every q
+                        known = scene.fixed.get((index, g)) if still else None
+                        if known is None:
+                            collides = coal.collide(shapes_of[g], placed[g], obstacle.geometry, tf_o, request, coal.CollisionResult())
+                            res = None
+                            if scene.distance:
+                                res = coal.DistanceResult()
+                                coal.distance(shapes_of[g], placed[g], obstacle.geometry, tf_o, distance_request, res)
+                            known = (bool(collides), res)
+                            if still:
+                                scene.fixed[(index, g)] = known
+                        if known[0]:
                             hits[(cm.links[g], obstacle.name)] = None
-                        if scene.distance:
-                            res = coal.DistanceResult()
-                            coal.distance(shape, tf_g, obstacle.geometry, tf_o, distance_request, res)
-                            outcome.closest = _closer(outcome.closest, (cm.links[g], obstacle.name), res, index)
+                        if known[1] is not None:
+                            outcome.closest = _closer(outcome.closest, (cm.links[g], obstacle.name), known[1], index)
                 outcome.pairs = list(hits)
                 outcome.in_collision = bool(hits)
                 out.append(outcome)

@@ -63,6 +63,7 @@ TABLE_SIZE = 1024  # joint values drawn once per robot and frame whose frame pos
 TABLE_SEED = 0x6B696E73  # the table's generator ("kins"): the same table in every process, so every replica answers alike
 TABLE_FRAMES = 2  # tables kept per robot (the most recently built: the tip and one other frame, say a tool's)
 NEAREST = 3  # a target's first restarts start at the table entries nearest its pose, the later ones at random
+FREE_POOL = 9  # collision-aware IK: table entries ranked per target, whose first NEAREST collision-free ones seed it
 ANGLE_LENGTH = 0.3  # m per rad: the weight of the rotation angle against the distance when ranking table entries
 NEAREST_CHUNK = 256  # targets ranked at once (a chunk × TABLE_SIZE distance matrix: 2 MiB)
 
@@ -375,7 +376,11 @@ class _Starts:
     """Where restart attempts begin: attempt 2…NEAREST+1 of a target at its NEAREST nearest table entries (the
     table is built on the first restart), every later one at joint values uniform within the limits, drawn by
     :func:`uniforms` from (``random_seed``, the target's number, the attempt's number): a target's starts depend
-    on nothing else, so it gets the same answer in any batch of two or more, and the same request the same answer."""
+    on nothing else, so it gets the same answer in any batch of two or more, and the same request the same answer.
+    With ``accept`` (collision-aware IK) the table starts are the NEAREST collision-free entries among the
+    FREE_POOL nearest (checked NEAREST at a time, nearest first, until enough are found; colliding ones make up
+    the count when too few are free): a restart that starts clear of the obstacles, near the target, tends to stay
+    clear, where one that starts in them ends in them."""
 
     def __init__(self, robot: Robot, problem: IKProblem, limits: Limits) -> None:
         self.robot, self.problem, self.limits = robot, problem, limits
@@ -393,7 +398,7 @@ class _Starts:
             t = targets[ranked]
             new = np.unique(t[self.near[t, 0] < 0])
             if new.size:
-                self.near[new] = self.table.nearest(problem.targets[new], problem.point, problem.axes, NEAREST)
+                self.near[new] = self._ranked(new)
             Q[ranked] = self.table.Q[self.near[t, numbers[ranked] - 2]]
         drawn = ~ranked
         if drawn.any():
@@ -401,6 +406,25 @@ class _Starts:
             u = uniforms(problem.random_seed, problem.first_target + t, numbers[drawn], Q.shape[1])
             Q[drawn] = self.limits.at(u, problem.seeds[t])
         return Q
+
+
+    def _ranked(self, targets: np.ndarray) -> np.ndarray:
+        """(T, NEAREST) table entries that start the ranked restarts of ``targets``."""
+        problem, table, accept = self.problem, self.table, self.problem.accept
+        assert table is not None
+        if accept is None:
+            return table.nearest(problem.targets[targets], problem.point, problem.axes, NEAREST)
+        pool = table.nearest(problem.targets[targets], problem.point, problem.axes, FREE_POOL)
+        out = np.empty((len(targets), NEAREST), dtype=int)
+        for row, ranked in zip(out, pool, strict=True):
+            free: list[int] = []
+            for start in range(0, len(ranked), NEAREST):
+                chunk = ranked[start : start + NEAREST]
+                free += chunk[accept(table.Q[chunk])].tolist()
+                if len(free) >= NEAREST:
+                    break
+            row[:] = (free + [k for k in ranked.tolist() if k not in free])[:NEAREST]
+        return out
 
 
 _MIX = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB))

@@ -274,6 +274,21 @@ def test_a_batch_answers_each_configuration_as_alone_and_as_npy(client: TestClie
     np.testing.assert_array_equal(np.load(BytesIO(gaps.content)), batch["min_distance"])
 
 
+def test_the_fixed_base_against_a_world_obstacle_is_the_reference_answer_in_every_configuration_of_a_batch(client: TestClient, prims: str) -> None:
+    """The base box never moves, nor does a world obstacle: checked once per request, the same in each answer."""
+    wall = {"shape": "box", "size": [0.1, 0.6, 0.6], "pose": {"translation": [0.22, 0.0, 0.1]}, "name": "wall"}  # 3 cm into the base
+    qs = [[0.0, -1.2], [2.5, 0.3], [-1.0, -2.0]]
+    batch = collisions(client, prims, qs=qs, distance=True, self=False, obstacles=[wall])
+    world = world_shape("box", pose([0.22, 0.0, 0.1]), [0.1, 0.6, 0.6])
+    for k, q in enumerate(qs):
+        shapes = reference_shapes(client, prims, q)
+        per_link = {link: ref.in_collision(shape, world) for link, shape in shapes.items()}
+        assert per_link["base"] and sorted(p["a"] for p in batch["pairs"][k]) == sorted(link for link, hit in per_link.items() if hit)
+        assert batch["closest"][k]["a"] == "base" and abs(batch["min_distance"][k] + 0.03) < 1e-9  # the overlap along x
+        alone = collisions(client, prims, q=q, distance=True, self=False, obstacles=[wall])
+        assert (alone["pairs"], alone["min_distance"], alone["closest"]) == (batch["pairs"][k], batch["min_distance"][k], batch["closest"][k])
+
+
 # ----------------------------------------------------------------------------- mesh robots
 def test_panda_folded_onto_itself_collides_and_its_ready_pose_is_free(client: TestClient) -> None:
     folded = collisions(client, "panda", q=PANDA_FOLDED)

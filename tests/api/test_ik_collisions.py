@@ -70,3 +70,57 @@ def test_plain_ik_answers_have_no_collision_field_and_a_scene_needs_avoid_collis
     assert r.status_code == 422 and "avoid_collisions" in r.text
     r = client.post("/robots/planar2/ik", json={"target": {"translation": [1.0, 0.5, 0.0]}, "axes": [True, True, False, False, False, False], "avoid_collisions": True})
     assert r.status_code == 200  # DH capsules: a planar arm has a collision model too
+
+
+def low_targets(client: TestClient, count: int) -> list[dict[str, Any]]:
+    """Tip poses of collision-free ur5 configurations whose tip is within 20 cm of the table top (bench/collisions.py's
+    "low" targets: the elbow of many of their solutions is in the table)."""
+    rng = np.random.default_rng(2)
+    qs = rng.uniform(-3.0, 3.0, (40 * count, 6))
+    free = qs[~np.array(client.post("/robots/ur5/collisions", json={"qs": qs.tolist(), "obstacles": TABLE}).json()["in_collision"])]
+    poses = client.post("/robots/ur5/fk", json={"qs": free.tolist()}).json()["poses"]
+    return [{"matrix": p["tool0"]["matrix"]} for p in poses if p["tool0"]["matrix"][2][3] < 0.2][:count]
+
+
+def test_restarts_seeded_at_collision_free_entries_succeed_more_often_than_rejection(client: TestClient, monkeypatch: pytest.MonkeyPatch) -> None:
+    """With 3 restarts, seeding them at the nearest collision-free table entries solves more low targets than starting
+    them at the nearest entries whatever they touch (FREE_POOL = NEAREST: rejection after convergence alone)."""
+    from app.kinematics import ik as solver
+
+    targets = low_targets(client, 40)
+    body = {"targets": targets, "restarts": 3, "avoid_collisions": True, "obstacles": TABLE}
+    seeded = ik(client, **body)
+    monkeypatch.setattr(solver, "FREE_POOL", solver.NEAREST)
+    rejection = ik(client, **body)
+    for answer in (seeded, rejection):
+        flags = client.post("/robots/ur5/collisions", json={"qs": answer["q"], "obstacles": TABLE}).json()["in_collision"]
+        assert all(not f for f, ok in zip(flags, answer["success"], strict=True) if ok)
+    assert sum(seeded["success"]) > sum(rejection["success"]), (sum(seeded["success"]), sum(rejection["success"]))
+
+
+def test_the_seeding_entries_are_the_nearest_collision_free_ones(client: TestClient) -> None:
+    """_Starts' ranked starts are, per target, the first NEAREST entries of the pose ranking that /collisions finds
+    free (checked here over HTTP, not by the solver's own check)."""
+    from app.kinematics import ik as solver
+    from tests.conftest import builtin
+
+    robot = builtin("ur5")
+    targets = low_targets(client, 6)
+    T = np.array([t["matrix"] for t in targets])
+    calls: list[int] = []
+
+    def accept(Q: np.ndarray) -> np.ndarray:
+        calls.append(len(Q))
+        flags = client.post("/robots/ur5/collisions", json={"qs": Q.tolist(), "obstacles": TABLE}).json()["in_collision"]
+        return ~np.array(flags, dtype=bool)
+
+    problem = solver.IKProblem(robot.frame_id("tool0"), None, T, np.zeros((len(T), 6)), np.ones(6, dtype=bool), 1e-6, 1e-6, 30, 3, True, 0, accept=accept)
+    starts = solver._Starts(robot, problem, solver.Limits.of(robot))
+    chosen = starts(np.repeat(np.arange(len(T)), 3), np.tile([2, 3, 4], len(T))).reshape(len(T), 3, 6)
+    table = solver.SeedTable.of(robot, robot.frame_id("tool0"))
+    ranking = table.nearest(T, None, np.ones(6, dtype=bool), solver.FREE_POOL)
+    for k in range(len(T)):
+        free = [e for e in ranking[k] if accept(table.Q[e][None])[0]]
+        expected = (free + [e for e in ranking[k] if e not in free])[:3]
+        np.testing.assert_array_equal(chosen[k], table.Q[expected])
+    assert max(calls[: len(T) * 3]) <= solver.NEAREST  # the pool is checked a few entries at a time, nearest first

@@ -268,7 +268,8 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
 
 def collision_aware(call: IKCall, problem: ik.IKProblem, estimate: cost.Cost) -> tuple[ik.IKProblem, cost.Cost]:
     """``problem`` whose solutions must be collision-free in the request's scene, and the estimate with one
-    collision check per attempt (every attempt ends at most once, converged or not)."""
+    collision check per attempt (every attempt ends at most once, converged or not) and, with restarts, the
+    checks of the table entries that may seed them (``ik.FREE_POOL`` a target)."""
     robot, body = call.robot, call.body
     cm = model_of(robot)
     scene = scene_of(robot, cm, body, call.settings.max_obstacles, True, False)
@@ -276,6 +277,6 @@ def collision_aware(call: IKCall, problem: ik.IKProblem, estimate: cost.Cost) ->
     def accept(Q: np.ndarray) -> np.ndarray:
         return ~np.array([o.in_collision for o in check(robot, cm, robot.configurations(Q), scene)], dtype=bool)
 
-    checks = len(call.targets) * (body.restarts + 1)
+    checks = len(call.targets) * (body.restarts + 1 + (ik.FREE_POOL if body.restarts else 0))
     per_check = cost.collisions(1, robot.dof, cm, scene, False, robot.work_joints).compute_us
     return replace(problem, accept=accept), replace(estimate, compute_us=estimate.compute_us + checks * per_check)
