@@ -132,7 +132,7 @@ def plain(value: Any) -> Any:
     return value.tolist() if isinstance(value, np.ndarray) else value
 
 
-PLURAL = {"qdot": "qdots", "qddot": "qddots", "tau": "taus", "twist": "twists", "wrench": "wrenches"}  # one row per configuration
+PLURAL = {"qdot": "qdots", "qddot": "qddots", "tau": "taus", "twist": "twists", "wrench": "wrenches", "q_end": "q_ends"}  # one row per configuration
 PLURALS = set(PLURAL.values())  # too big for the query string of an .npy request
 
 
@@ -523,12 +523,18 @@ class RobotPlans:
         margin: float = 0.0,
         ignore_pairs: Sequence[Sequence[str]] | None = None,
         self_collision: bool = True,
+        q_end: ArrayLike | None = None,
+        resolution: float | None = None,
     ) -> Plan[dict[str, Any]]:
         """Self-collision (``self_collision``) and ``obstacles`` checks at q (the contract's obstacle objects:
         ``{"shape": "box", "size": [x, y, z], "pose": {...}, "attach_to"?, "name"?}``): the whole answer
         (in_collision, pairs, and with ``distance`` min_distance in m and closest with its points and normal),
-        each a list for a batch. MoveIt: ``/check_state_validity``; toolbox: ``iscollided``."""
+        each a list for a batch. With ``q_end`` ((dof,) for every configuration or (B, dof)), also ``segment``: the
+        straight joint-space segment q → q_end checked every ``resolution`` (rad or m, default 0.01).
+        MoveIt: ``/check_state_validity``; toolbox: ``iscollided``."""
         fields = {"obstacles": obstacles, "distance": distance or None, "margin": margin or None, "ignore_pairs": ignore_pairs}
+        if q_end is not None:
+            fields.update(per_configuration("q_end", q_end), resolution=resolution)
         if not self_collision:
             fields["self"] = False
         request, _ = self._calls.compute("collisions", q, {k: plain(v) for k, v in fields.items() if v is not None}, want_array=False)

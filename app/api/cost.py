@@ -199,6 +199,7 @@ DISTANCE_US, DISTANCE_TRIANGLE_US = 4.0, 0.3
 OBSTACLE_US = 12.0  # one coal.collide call from Python, besides its triangles
 PAIR_JSON = 80  # one {"a": …, "b": …} of a pairs list, besides the names
 CLOSEST_JSON = 400  # min_distance and closest with its points and normal
+SEGMENT_JSON = 2_000  # a segment answer: its flags, the colliding configuration and a few pairs
 
 
 def collisions(B: int, n: int, cm: CollisionModel, scene: Scene, json: bool, joints: int | None = None) -> Cost:

@@ -342,6 +342,10 @@ BY_FIELD: dict[str, Any] = {  # where one name means another thing (an answer's 
     "ObstacleIn.attach_to": "tool0",
     "ObstacleIn.name": "table",
     "ObstacleIn.pose": {"translation": [0.5, 0.0, -0.011]},
+    # /collisions with q_end (a segment)
+    "CollisionsRequest.q_ends": [[0.5, -1.2, 1.4, 0.0, 0.3, 0.0]],
+    "CollisionsRequest.resolution": 0.01,
+    "CollisionsAnswer.segment": {"valid": True, "checked": 121, "steps": 120, "collision_at": None, "q_collision": None, "pairs": []},
     # /inverse-velocity with collision_margin (planar3 near a ball)
     "InverseVelocityRequest.collision_gain": 1.0,
     "InverseVelocityRequest.obstacles": [{"shape": "sphere", "size": 0.2, "pose": {"translation": [1.2, 1.2, 0.0]}}],

@@ -528,6 +528,19 @@ class CollisionsRequest(Configurations, SceneFields):
 
     self_: bool = Field(True, alias="self", description="check the robot against itself (its self-collision pairs)")
     distance: bool = Field(False, description="also compute the minimum distance, its pair, witness points and normal")
+    q_end: JointVector | None = Field(
+        None,
+        description="the other end of a straight joint-space segment from each configuration (one per joint, like a `q` "
+        "list): q + t·(q_end − q), t ∈ [0, 1], checked at steps of at most `resolution` per joint, stopping at the first "
+        "configuration in collision; answered in `segment`",
+        examples=[[0.5, -1.2, 1.4, 0.0, 0.3, 0.0]],
+    )
+    q_ends: JointVectors | None = Field(None, description="one segment end per configuration of `qs`")
+    resolution: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = Field(
+        0.01,
+        description="with q_end: the largest change of any joint between consecutive configurations checked along the "
+        "segment, rad (m for a prismatic joint)",
+    )
 
 
 class PairOut(BaseModel):
@@ -544,8 +557,19 @@ class ClosestOut(BaseModel):
     )
 
 
+class SegmentOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    valid: bool = Field(description="no configuration checked along q → q_end is in collision (within `margin`)", examples=[False])
+    checked: int = Field(description="configurations checked, q included; fewer than `steps` + 1 when one collided", examples=[38])
+    steps: int = Field(description="the segment's steps: ⌈max |q_end − q| / resolution⌉ (at least 1)", examples=[120])
+    collision_at: float | None = Field(description="t ∈ [0, 1] of the first configuration in collision; null when valid", examples=[0.3083])
+    q_collision: list[float] | None = Field(description="that configuration (joint values in the order of `joints`)", examples=[None])
+    pairs: list[PairOut] = Field(description="its pairs in collision (empty when valid)", examples=[[]])
+
+
 class CollisionsAnswer(Answer):
-    PER_CONFIGURATION = ("in_collision", "pairs", "min_distance", "closest")
+    PER_CONFIGURATION = ("in_collision", "pairs", "min_distance", "closest", "segment")
     in_collision: bool = Field(description="whether any checked pair is within `margin` (in contact when margin is 0)")
     pairs: list[PairOut] = Field(description="the pairs within `margin`, each once (link names, obstacle names)")
     min_distance: float | None = Field(
@@ -554,6 +578,9 @@ class CollisionsAnswer(Answer):
         "convex shapes; a mesh pair in contact reports 0); null when nothing is checked",
     )
     closest: ClosestOut | None = Field(None, description="with distance: the pair at min_distance")
+    segment: SegmentOut | None = Field(
+        None, description="with q_end: the straight segment q → q_end (in_collision, pairs and min_distance are about q itself)"
+    )
 
 
 class MeshOut(BaseModel):

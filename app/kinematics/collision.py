@@ -364,6 +364,40 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
     return out
 
 
+SEGMENT_CHUNK = 32  # configurations of a segment checked at once (the rest only if none of them collides)
+
+
+@dataclass(frozen=True)
+class SegmentOutcome:
+    """A segment q_a → q_b: whether none of its checked configurations collides, how many were checked (of
+    ``steps`` + 1), and the first in collision: its t ∈ [0, 1], joint values and pairs."""
+
+    valid: bool
+    checked: int
+    steps: int
+    at: float | None = None
+    q: np.ndarray | None = None
+    pairs: list[tuple[str, str]] = field(default_factory=list)
+
+
+def segment_steps(Q_a: np.ndarray, Q_b: np.ndarray, resolution: float) -> np.ndarray:
+    """Steps per segment (B,): ⌈max_k |q_b,k − q_a,k| / resolution⌉, at least 1."""
+    return np.maximum(1, np.ceil(np.abs(Q_b - Q_a).max(axis=1, initial=0.0) / resolution)).astype(int)
+
+
+def check_segment(robot: Robot, cm: CollisionModel, q_a: np.ndarray, q_b: np.ndarray, resolution: float, scene: Scene) -> SegmentOutcome:
+    """The joint values q_a + (i/n)·(q_b − q_a), i = 0…n (n from :func:`segment_steps`), checked in order
+    (:func:`check`, ``scene`` without distances) until one is in collision."""
+    n = int(segment_steps(q_a[None], q_b[None], resolution)[0])
+    for start in range(0, n + 1, SEGMENT_CHUNK):
+        t = np.arange(start, min(start + SEGMENT_CHUNK, n + 1)) / n
+        Q = q_a + t[:, None] * (q_b - q_a)
+        for k, outcome in enumerate(check(robot, cm, robot.configurations(Q), scene)):
+            if outcome.in_collision:
+                return SegmentOutcome(False, start + k + 1, n, float(t[k]), Q[k], outcome.pairs)
+    return SegmentOutcome(True, n + 1, n)
+
+
 def _closer(best: Contact | None, names: tuple[str, str], result: coal.DistanceResult, obstacle: int | None = None) -> Contact | None:
     """``best``, or the pair of ``result`` when it is closer."""
     d = float(result.min_distance)

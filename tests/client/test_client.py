@@ -369,3 +369,20 @@ def test_inverse_velocity_with_a_collision_margin_from_the_client_matches_the_ra
     raw = httpx.post(f"{server.url}/robots/planar3/inverse-velocity", json={**body, "collision_margin": 0.5, "collision_gain": 2.0, "obstacles": ball}).json()
     assert raw["nearest"]["pushed"]
     np.testing.assert_array_equal(qdot, raw["qdot"])
+
+
+def test_a_segment_from_the_client_matches_the_raw_answer(server) -> None:  # type: ignore[no-untyped-def]
+    import httpx
+
+    from kinserve import Client
+
+    table = [{"shape": "box", "size": [2.0, 2.0, 0.05], "pose": {"translation": [0.0, 0.0, -0.03]}, "name": "table"}]
+    up, down = [0.1, -1.0, 1.0, 0.2, 0.3, 0.0], [0.0, 0.9, 0.5, 0.0, 0.0, 0.0]
+    with Client(server.url) as client:
+        answer = client.robot("ur5").collisions(up, obstacles=table, q_end=down, resolution=0.02)
+    raw = httpx.post(f"{server.url}/robots/ur5/collisions", json={"q": up, "obstacles": table, "q_end": down, "resolution": 0.02}).json()
+    assert not raw["segment"]["valid"] and answer["segment"]["checked"] == raw["segment"]["checked"]
+    assert answer["segment"]["collision_at"] == raw["segment"]["collision_at"]
+    with Client(server.url) as client:
+        both = client.robot("ur5").collisions([up, up], obstacles=table, q_end=[down, up])  # one end per configuration
+    assert [s["valid"] for s in both["segment"]] == [False, True]

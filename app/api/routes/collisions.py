@@ -8,6 +8,7 @@ answer computed by :func:`app.kinematics.collision.check` and written by :func:`
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import partial
 from typing import Annotated, Any
 
@@ -15,7 +16,7 @@ import numpy as np
 from fastapi import APIRouter, Depends, Query, Request, Response
 
 from ...errors import InvalidInput
-from ...kinematics.collision import CollisionModel, Outcome, check, convex_hull
+from ...kinematics.collision import CollisionModel, Outcome, SegmentOutcome, check, check_segment, convex_hull, segment_steps
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs
 from .. import cost
@@ -26,12 +27,24 @@ from ..offload import offload
 from ..responses import Answer, NumpyJSONResponse
 from ..scene import model_of, scene_of
 from ..schemas import CollisionGeometryAnswer, CollisionsAnswer, CollisionsRequest, errors
-from .compute import Work, run
+from .compute import Work, per_configuration, run
 from .compute import route as compute_route
 from .visual import RobotId, mesh_url
 
 router = APIRouter(prefix="/robots/{robot_id}", tags=["collisions"])  # access control: in compute_call
 route = partial(compute_route, on=router)
+
+
+def segment_field(segment: SegmentOutcome) -> dict[str, Any]:
+    """One configuration's ``segment`` answer."""
+    return {
+        "valid": segment.valid,
+        "checked": segment.checked,
+        "steps": segment.steps,
+        "collision_at": segment.at,
+        "q_collision": segment.q,
+        "pairs": [{"a": a, "b": b} for a, b in segment.pairs],
+    }
 
 
 def answer_fields(outcomes: list[Outcome], distance: bool) -> dict[str, Any]:
@@ -91,13 +104,26 @@ def collisions_work(call: Call[CollisionsRequest]) -> Work:
         raise InvalidInput("every pair is in ignore_pairs: there is no distance to answer")
     estimate = cost.collisions(call.size, robot.dof, cm, scene, not call.npy, robot.work_joints)
     npy = "min_distance" if body.distance else "in_collision"
+    ends = None
+    if body.q_end is not None or body.q_ends is not None:  # a segment per configuration: each of its steps a check
+        if call.npy:
+            raise InvalidInput("q_end and q_ends answer a segment object: ask for JSON (Accept: application/json)")
+        ends = per_configuration(body.q_end, body.q_ends, call, robot.dof, "q_end", "the segment's other end, one value per joint")
+        steps = int((segment_steps(call.Q, ends, body.resolution) + 1).sum())
+        along = cost.collisions(steps, robot.dof, cm, replace(scene, distance=False), False, robot.work_joints)
+        more = cost.SEGMENT_JSON * call.size + estimate.answer_bytes  # a segment's pairs as many as q's at most
+        estimate = cost.Cost(estimate.compute_us + along.compute_us, estimate.work_bytes + 3 * more, estimate.answer_bytes + more)
 
     def compute() -> Answer:
         outcomes = check(robot, cm, robot.configurations(call.Q), scene)
         if call.npy:  # in_collision as 0/1, or min_distance
             values = [o.closest.distance if o.closest is not None else np.nan for o in outcomes] if body.distance else [o.in_collision for o in outcomes]
             return Answer({npy: np.asarray(values, dtype=float)}, npy=npy)
-        return Answer(answer_fields(outcomes, body.distance), npy=npy)
+        fields = answer_fields(outcomes, body.distance)
+        if ends is not None:
+            flags = replace(scene, distance=False, fixed={})  # its own fixed-shape checks: made without distances
+            fields["segment"] = [segment_field(check_segment(robot, cm, q, end, body.resolution, flags)) for q, end in zip(call.Q, ends, strict=True)]
+        return Answer(fields, npy=npy)
 
     return Work(estimate, compute)
 
