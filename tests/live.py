@@ -9,7 +9,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,20 +17,31 @@ from pathlib import Path
 import httpx
 
 
-def free_port() -> int:
-    """A free loopback port: any, or one of ``KINSERVE_TEST_PORTS`` (``first-last``) where that is set."""
-    span = os.environ.get("KINSERVE_TEST_PORTS")
-    candidates = [0] if not span else list(range(int(span.split("-")[0]), int(span.split("-")[1]) + 1))
-    if span:
-        random.shuffle(candidates)
+def loopback_ports(candidates: Iterable[int], n: int = 1) -> list[int]:
+    """The first ``n`` of ``candidates`` free on the loopback interface (0: any free port)."""
+    free: list[int] = []
     for candidate in candidates:
         with socket.socket() as s:
             try:
                 s.bind(("127.0.0.1", candidate))
             except OSError:
                 continue
-            return int(s.getsockname()[1])
-    raise RuntimeError(f"no free port in KINSERVE_TEST_PORTS={span}")
+            free.append(int(s.getsockname()[1]))
+        if len(free) == n:
+            return free
+    raise RuntimeError(f"fewer than {n} free ports among {candidates}")
+
+
+def free_port() -> int:
+    """A free loopback port: any, or one of ``KINSERVE_TEST_PORTS`` (``first-last``, tried in random order) where that
+    is set."""
+    span = os.environ.get("KINSERVE_TEST_PORTS")
+    if not span:
+        return loopback_ports([0])[0]
+    first, _, last = span.partition("-")
+    candidates = list(range(int(first), int(last) + 1))
+    random.shuffle(candidates)
+    return loopback_ports(candidates)[0]
 
 
 @dataclass(frozen=True)

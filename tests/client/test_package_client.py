@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import io
 import shutil
-import socket
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,21 +16,14 @@ import pytest
 from kinserve import Client, InvalidInput
 from kinserve.client import zip_folder
 
-from ..live import LiveServer, live_server
+from ..live import LiveServer, live_server, loopback_ports
 from ..packages import ERD_PREFIX, PANDA_DIR, installed, panda, zip_bytes
 
 Q = [0.1, -0.5, 0.2, -2.0, 0.1, 1.5, 0.7, 0.01]
 
 
 def free_port_in_range() -> int:
-    for port in range(18700, 18760):
-        with socket.socket() as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no free port in 18700-18759")
+    return loopback_ports(range(18700, 18760))[0]
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,6 @@ route included; a delete removes the blobs too. Skipped without the ``weed`` bin
 
 from __future__ import annotations
 
-import socket
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,6 +15,7 @@ from app.config import Settings
 from app.main import create_app
 
 from .. import seaweed
+from ..live import loopback_ports
 from ..packages import LINK3, installed, panda, zip_bytes
 from ..seaweed import BUCKET, SeaweedFS, need_weed, seaweedfs
 
@@ -24,17 +24,7 @@ PORTS = range(18760, 18800)  # this module's SeaweedFS listens on ports from her
 
 
 def ports_in_range(n: int) -> list[int]:
-    free = []
-    for port in PORTS:
-        with socket.socket() as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-        free.append(port)
-        if len(free) == n:
-            return free
-    raise RuntimeError(f"fewer than {n} free ports in {PORTS}")
+    return loopback_ports(PORTS, n)
 
 
 @pytest.fixture(scope="module")
