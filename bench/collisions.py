@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import os
 import sys
 import tempfile
 import time
@@ -153,8 +154,20 @@ def free_targets(client: Client, registry: Registry, name: str, count: int, low:
     return [{"matrix": m} for m in matrices if not low or m[2][3] < LOW][:count]
 
 
-def ik_rows(client: Client, registry: Registry, count: int, repeat: int) -> dict[str, dict[str, float]]:
-    """Success % and ms per target (the best of ``repeat`` runs: the answers are deterministic) of each IK row."""
+def cpu_seconds(pid: int) -> float:
+    """CPU time (user + system, every thread) the process ``pid`` has used so far, s: on a machine shared with other
+    work the server's CPU time per target moves far less than the wall time does."""
+    pids = [pid, *map(int, Path(f"/proc/{pid}/task/{pid}/children").read_text().split())]  # and its workers, if any
+    total = 0
+    for p in pids:
+        fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+        total += int(fields[11]) + int(fields[12])
+    return total / os.sysconf("SC_CLK_TCK")
+
+
+def ik_rows(client: Client, registry: Registry, count: int, repeat: int, pid: int) -> dict[str, dict[str, float]]:
+    """Success %, ms per target (the best of ``repeat`` runs: the answers are deterministic) and the server's CPU ms
+    per target (over the ``repeat`` runs) of each IK row."""
     rows: dict[str, dict[str, float]] = {}
     for name in ("ur5", "panda"):
         for where in ("any", "low"):
@@ -163,7 +176,9 @@ def ik_rows(client: Client, registry: Registry, count: int, repeat: int) -> dict
                 for label, extra in (("plain", {}), ("avoid_collisions", {"avoid_collisions": True, "obstacles": TABLE})):
                     body = orjson.dumps({"targets": targets, "restarts": restarts, **extra})
                     answer = client.post(f"/robots/{name}/ik", body)
+                    cpu = cpu_seconds(pid)
                     dt = best_of(lambda: client.post(f"/robots/{name}/ik", body), repeat)  # noqa: B023  (called at once)
+                    cpu = cpu_seconds(pid) - cpu
                     assert isinstance(answer, dict)
                     flags = client.post(f"/robots/{name}/collisions", orjson.dumps({"qs": answer["q"], "obstacles": TABLE}))
                     assert isinstance(flags, dict)
@@ -172,6 +187,7 @@ def ik_rows(client: Client, registry: Registry, count: int, repeat: int) -> dict
                         "targets": len(targets),
                         "success_pct": 100.0 * float(ok.mean()),
                         "ms_per_target": 1e3 * dt / len(targets),
+                        "cpu_ms_per_target": 1e3 * cpu / (repeat * len(targets)),
                         "attempts": float(np.mean(answer["attempts"])),
                     }
     return rows
@@ -188,7 +204,7 @@ def main() -> None:
     registry = Registry(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-")))
     with live_server(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-data-")), port=args.port) as server:
         client = Client(server.url)
-        iks = ik_rows(client, registry, count, repeat)
+        iks = ik_rows(client, registry, count, repeat, server.pid)
         if args.ik_only:
             print_ik(iks)
             write(args.out, {"ik": iks})
@@ -210,7 +226,8 @@ def print_ik(iks: dict[str, dict[str, float]]) -> None:
     print("IK over a table top (targets from collision-free configurations; success = on target and collision-free):")
     for label, row in iks.items():
         print(
-            f"  {label:34s} {row['success_pct']:6.1f} %   {row['ms_per_target']:7.2f} ms a target   "
+            f"  {label:34s} {row['success_pct']:6.1f} %   {row['ms_per_target']:7.2f} ms a target "
+            f"({row['cpu_ms_per_target']:5.2f} ms of server CPU)   "
             f"{row['attempts']:5.2f} attempts   ({row['targets']:.0f} targets)"
         )
 

@@ -298,9 +298,11 @@ def summary(robot: Robot) -> dict[str, int | str]:
     return built.summary()
 
 
-def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> list[Outcome]:
+def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene, first: bool = False) -> list[Outcome]:
     """Self-collision (``scene.self_check``) and robot–obstacle checks at each Pinocchio configuration of ``qs``
-    (B, nq): the pairs within ``scene.margin`` and, with ``scene.distance``, the closest pair."""
+    (B, nq): the pairs within ``scene.margin`` and, with ``scene.distance``, the closest pair. With ``first`` (and
+    no distance) a configuration's checks stop at its first pair in collision: ``in_collision`` is exact, ``pairs``
+    holds that pair (collision-aware IK asks only whether)."""
     model, geom = robot.model, cm.geometry
     active = [k for k, (a, b) in enumerate(cm.pair_links) if frozenset((a, b)) not in scene.ignore] if scene.self_check else []
     request = coal.CollisionRequest()
@@ -315,18 +317,25 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
     shapes_of = [obj.geometry for obj in geom.geometryObjects]
     on_base = [obj.parentJoint == 0 for obj in geom.geometryObjects]
     out: list[Outcome] = []
+    first = first and not scene.distance
+    # Pinocchio stops at the first pair in collision, ignored or not, leaving the later pairs' results as they were:
+    # stopping early is right only when no pair is ignored (then the first one found in order is the one it stopped at)
+    stop = first and len(active) == len(cm.pair_links)
+    padded = scene.margin != 0.0  # the pool's data keep a margin of 0 (50 µs a call to set 17 pairs' and back)
     with robot.data() as data, cm.data() as gdata:
-        for k in range(len(cm.pair_links)):
+        for k in range(len(cm.pair_links) if padded else 0):
             gdata.collisionRequests[k].security_margin = scene.margin
         try:
             for q in qs:
                 outcome = Outcome()
                 hits: dict[tuple[str, str], None] = {}
                 if active:  # joints and shapes placed at q, every pair checked: True when any pair is in collision
-                    if pin.computeCollisions(model, data, geom, gdata, q, False):
+                    if pin.computeCollisions(model, data, geom, gdata, q, stop):
                         for k in active:
                             if gdata.collisionResults[k].isCollision():
                                 hits[cm.pair_links[k]] = None
+                                if first:
+                                    break
                 else:
                     pin.updateGeometryPlacements(model, data, geom, gdata, q)
                 placed = [transform(X) for X in gdata.oMg] if scene.distance or checks else []
@@ -337,6 +346,8 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
                         coal.distance(shapes_of[pair.first], placed[pair.first], shapes_of[pair.second], placed[pair.second], distance_request, res)
                         outcome.closest = _closer(outcome.closest, cm.pair_links[k], res)
                 for index, (obstacle, shapes) in enumerate(checks):
+                    if first and hits:
+                        break
                     X_WO = obstacle.X if obstacle.frame_id is None else pin.updateFramePlacement(model, data, obstacle.frame_id).homogeneous @ obstacle.X
                     tf_o = transform(X_WO)
                     for g in shapes:
@@ -353,13 +364,15 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
                                 scene.fixed[(index, g)] = known
                         if known[0]:
                             hits[(cm.links[g], obstacle.name)] = None
+                            if first:
+                                break
                         if known[1] is not None:
                             outcome.closest = _closer(outcome.closest, (cm.links[g], obstacle.name), known[1], index)
                 outcome.pairs = list(hits)
                 outcome.in_collision = bool(hits)
                 out.append(outcome)
         finally:
-            for k in range(len(cm.pair_links)):
+            for k in range(len(cm.pair_links) if padded else 0):
                 gdata.collisionRequests[k].security_margin = 0.0
     return out
 

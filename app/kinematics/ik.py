@@ -386,6 +386,7 @@ class _Starts:
         self.robot, self.problem, self.limits = robot, problem, limits
         self.table: SeedTable | None = None
         self.near = np.full((len(problem.targets), NEAREST), -1)
+        self.verdicts: dict[int, bool] = {}  # table entry → collision-free in the request's scene (checked once)
 
     def __call__(self, targets: np.ndarray, numbers: np.ndarray) -> np.ndarray:
         """Joint values (M, dof) to start attempt ``numbers[i]`` (2, 3, …) of target ``targets[i]``."""
@@ -416,14 +417,18 @@ class _Starts:
             return table.nearest(problem.targets[targets], problem.point, problem.axes, NEAREST)
         pool = table.nearest(problem.targets[targets], problem.point, problem.axes, FREE_POOL)
         out = np.empty((len(targets), NEAREST), dtype=int)
-        for row, ranked in zip(out, pool, strict=True):
+        verdicts = self.verdicts
+        for row, ranked in zip(out, pool.tolist(), strict=True):
             free: list[int] = []
             for start in range(0, len(ranked), NEAREST):
                 chunk = ranked[start : start + NEAREST]
-                free += chunk[accept(table.Q[chunk])].tolist()
+                unknown = [k for k in chunk if k not in verdicts]
+                if unknown:
+                    verdicts.update(zip(unknown, accept(table.Q[unknown]).tolist(), strict=True))
+                free += [k for k in chunk if verdicts[k]]
                 if len(free) >= NEAREST:
                     break
-            row[:] = (free + [k for k in ranked.tolist() if k not in free])[:NEAREST]
+            row[:] = (free + [k for k in ranked if k not in free])[:NEAREST]
         return out
 
 

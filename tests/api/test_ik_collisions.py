@@ -124,3 +124,36 @@ def test_the_seeding_entries_are_the_nearest_collision_free_ones(client: TestCli
         expected = (free + [e for e in ranking[k] if e not in free])[:3]
         np.testing.assert_array_equal(chosen[k], table.Q[expected])
     assert max(calls[: len(T) * 3]) <= solver.NEAREST  # the pool is checked a few entries at a time, nearest first
+
+
+@pytest.mark.parametrize("ignored", [False, True])
+def test_the_checks_that_stop_at_the_first_collision_flag_exactly_what_the_full_checks_do(ignored: bool) -> None:
+    """Collision-aware IK's check (``first=True``) against the full one, on panda over the table: the same flag for
+    every configuration, and a reported pair that is in collision; with a pair ignored too (Pinocchio's own early
+    stop would stop at it)."""
+    from app.kinematics.collision import Obstacle, Scene, check, collision_model, geometry
+    from app.kinematics.ik import Limits
+    from tests.conftest import builtin
+
+    robot = builtin("panda")
+    cm = collision_model(robot)
+    assert not isinstance(cm, Exception)
+    X = np.eye(4)
+    X[2, 3] = -0.03
+    Q = robot.configurations(Limits.of(robot).random(np.random.default_rng(5), np.zeros((300, robot.dof))))
+    full = check(robot, cm, Q, Scene((Obstacle("table", geometry("box", [2.0, 2.0, 0.05]), X),)))
+    ignore = frozenset()
+    if ignored:  # the self pair found in collision most often
+        counts: dict[tuple[str, str], int] = {}
+        for o in full:
+            for pair in o.pairs:
+                if pair[1] != "table":
+                    counts[pair] = counts.get(pair, 0) + 1
+        ignore = frozenset({frozenset(max(counts, key=counts.__getitem__))})
+    scene = Scene((Obstacle("table", geometry("box", [2.0, 2.0, 0.05]), X),), ignore)
+    expected = check(robot, cm, Q, scene)
+    quick = check(robot, cm, Q, Scene((Obstacle("table", geometry("box", [2.0, 2.0, 0.05]), X),), ignore), first=True)
+    assert [o.in_collision for o in quick] == [o.in_collision for o in expected]
+    assert 0.05 < np.mean([o.in_collision for o in quick]) < 0.9
+    for fast, slow in zip(quick, expected, strict=True):
+        assert len(fast.pairs) == (1 if slow.in_collision else 0) and set(fast.pairs) <= set(slow.pairs)

@@ -275,7 +275,7 @@ def collision_aware(call: IKCall, problem: ik.IKProblem, estimate: cost.Cost) ->
     scene = scene_of(robot, cm, body, call.settings.max_obstacles, True, False)
 
     def accept(Q: np.ndarray) -> np.ndarray:
-        return ~np.array([o.in_collision for o in check(robot, cm, robot.configurations(Q), scene)], dtype=bool)
+        return ~np.array([o.in_collision for o in check(robot, cm, robot.configurations(Q), scene, first=True)], dtype=bool)
 
     checks = len(call.targets) * (body.restarts + 1 + (ik.FREE_POOL if body.restarts else 0))
     per_check = cost.collisions(1, robot.dof, cm, scene, False, robot.work_joints).compute_us
