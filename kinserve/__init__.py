@@ -28,6 +28,7 @@ from .answers import (
     Pair,
     Pose,
     RobotSummary,
+    Segment,
 )
 from .client import NPY_MIN_BATCH, AsyncClient, AsyncRobot, Client, Robot
 from .errors import (
@@ -57,6 +58,7 @@ __all__ = [
     "CatalogEntry",
     "Client",
     "Closest",
+    "Segment",
     "CollisionModel",
     "Collisions",
     "CollisionsBatch",

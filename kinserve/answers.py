@@ -157,6 +157,17 @@ class Closest(TypedDict):
     normal: Array | None  # (3,) unit, from a towards b; None for meshes in contact
 
 
+class Segment(TypedDict):
+    """``collisions(q, q_end=…)``: the straight joint-space segment q → q_end, checked in order."""
+
+    valid: bool
+    checked: int  # configurations checked, q included
+    steps: int
+    collision_at: float | None  # t ∈ [0, 1] of the first configuration in collision
+    q_collision: Array | None  # (dof,)
+    pairs: list[Pair]
+
+
 class Collisions(TypedDict):
     """``collisions(q)``; ``min_distance`` and ``closest`` with ``distance=True``."""
 
@@ -165,6 +176,7 @@ class Collisions(TypedDict):
     pairs: list[Pair]
     min_distance: NotRequired[float | None]  # m; negative: penetration depth
     closest: NotRequired[Closest | None]
+    segment: NotRequired[Segment | None]
 
 
 class CollisionsBatch(TypedDict):
@@ -173,6 +185,7 @@ class CollisionsBatch(TypedDict):
     pairs: list[list[Pair]]
     min_distance: NotRequired[Array | None]  # (B,), NaN where nothing is checked
     closest: NotRequired[list[Closest | None] | None]
+    segment: NotRequired[list[Segment] | None]
 
 
 class IKAnswer(TypedDict):

@@ -187,7 +187,7 @@ def plain(value: Any) -> Any:
     return value
 
 
-PLURAL = {"qdot": "qdots", "qddot": "qddots", "tau": "taus", "twist": "twists", "wrench": "wrenches"}  # one row per configuration
+PLURAL = {"qdot": "qdots", "qddot": "qddots", "tau": "taus", "twist": "twists", "wrench": "wrenches", "q_end": "q_ends"}  # one row per configuration
 PLURALS = set(PLURAL.values())  # too big for the query string of an .npy request
 
 
@@ -519,9 +519,15 @@ class RobotPlans:
         axes: Sequence[bool] | None = None,
         qdot_null: ArrayLike | None = None,
         point: ArrayLike | None = None,
+        collision_margin: float | None = None,
+        collision_gain: float | None = None,
+        obstacles: Sequence[Obstacle] | None = None,
+        ignore_pairs: Sequence[Sequence[str]] | None = None,
     ) -> Plan[Array]:
         """Joint rates q̇ (rad/s, m/s) for a ``twist`` [v; ω] ((6,) or (B, 6)): J⁺·V (``pinv``) or damped least
-        squares (``dls``, λ = ``damping``), only the selected ``axes``, plus null-space motion ``qdot_null``."""
+        squares (``dls``, λ = ``damping``), only the selected ``axes``, plus null-space motion ``qdot_null``; with
+        ``collision_margin`` (m), null-space motion that keeps the nearest pair (self, ``obstacles``) separating at
+        ``collision_gain``·(margin − d) m/s while it is within the margin."""
         fields = {
             "frame": frame,
             "reference": reference,
@@ -530,6 +536,10 @@ class RobotPlans:
             "axes": None if axes is None else [bool(a) for a in axes],
             "qdot_null": qdot_null,
             "point": point,
+            "collision_margin": collision_margin,
+            "collision_gain": collision_gain,
+            "obstacles": None if obstacles is None else [with_pose(o) for o in obstacles],
+            "ignore_pairs": ignore_pairs,
             **per_configuration("twist", twist),
         }
         return (yield from self._array("inverse-velocity", q, fields, "qdot"))
@@ -606,17 +616,20 @@ class RobotPlans:
     @overload
     def _collisions(
         self, q: OneQ, obstacles: Sequence[Obstacle] | None = None, distance: bool = False, margin: float = 0.0,
-        ignore_pairs: Sequence[Sequence[str]] | None = None, self_collision: bool = True,
+        ignore_pairs: Sequence[Sequence[str]] | None = None, self_collision: bool = True, q_end: ArrayLike | None = None,
+        resolution: float | None = None,
     ) -> Plan[Collisions]: ...
     @overload
     def _collisions(
         self, q: ManyQ, obstacles: Sequence[Obstacle] | None = None, distance: bool = False, margin: float = 0.0,
-        ignore_pairs: Sequence[Sequence[str]] | None = None, self_collision: bool = True,
+        ignore_pairs: Sequence[Sequence[str]] | None = None, self_collision: bool = True, q_end: ArrayLike | None = None,
+        resolution: float | None = None,
     ) -> Plan[CollisionsBatch]: ...
     @overload
     def _collisions(
         self, q: QLike, obstacles: Sequence[Obstacle] | None = None, distance: bool = False, margin: float = 0.0,
-        ignore_pairs: Sequence[Sequence[str]] | None = None, self_collision: bool = True,
+        ignore_pairs: Sequence[Sequence[str]] | None = None, self_collision: bool = True, q_end: ArrayLike | None = None,
+        resolution: float | None = None,
     ) -> Plan[Collisions | CollisionsBatch]: ...
     def _collisions(
         self,
@@ -626,17 +639,23 @@ class RobotPlans:
         margin: float = 0.0,
         ignore_pairs: Sequence[Sequence[str]] | None = None,
         self_collision: bool = True,
+        q_end: ArrayLike | None = None,
+        resolution: float | None = None,
     ) -> Plan[Collisions | CollisionsBatch]:
         """Self-collision (``self_collision``) and ``obstacles`` checks at q (the contract's obstacle objects:
         ``{"shape": "box", "size": [x, y, z], "pose": …, "attach_to"?, "name"?}``, a pose in any form the client
         takes): the whole answer (in_collision, pairs, and with ``distance`` min_distance in m and closest with its
-        points and normal), each a list for a batch. MoveIt: ``/check_state_validity``; toolbox: ``iscollided``."""
+        points and normal), each a list for a batch. With ``q_end`` ((dof,) for every configuration or (B, dof)),
+        also ``segment``: the straight joint-space segment q → q_end checked every ``resolution`` (rad or m, default
+        0.01). MoveIt: ``/check_state_validity``; toolbox: ``iscollided``."""
         fields: dict[str, Any] = {
             "obstacles": None if obstacles is None else [with_pose(o) for o in obstacles],
             "distance": distance or None,
             "margin": margin or None,
             "ignore_pairs": ignore_pairs,
         }
+        if q_end is not None:
+            fields.update(per_configuration("q_end", q_end), resolution=resolution)
         if not self_collision:
             fields["self"] = False
         request, _ = self._calls.compute("collisions", q, fields, want_array=False)

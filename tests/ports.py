@@ -11,17 +11,11 @@ import os
 import random
 import socket
 import sys
+from collections.abc import Iterable
 
 
-def free_ports(n: int) -> list[int]:
-    """``n`` distinct ports free now on 127.0.0.1: any, or from ``KINSERVE_TEST_PORTS`` ("LOW-HIGH") if set."""
-    span = os.environ.get("KINSERVE_TEST_PORTS")
-    if span:
-        low, _, high = span.partition("-")
-        candidates = list(range(int(low), int(high or low) + 1))
-        random.shuffle(candidates)  # two runs at once seldom try the same ports first
-    else:
-        candidates = [0] * n  # the kernel picks
+def loopback_ports(candidates: Iterable[int], n: int = 1) -> list[int]:
+    """The first ``n`` distinct ports of ``candidates`` free now on 127.0.0.1 (a 0 lets the kernel pick one)."""
     sockets: list[socket.socket] = []
     try:
         for port in candidates:
@@ -34,10 +28,21 @@ def free_ports(n: int) -> list[int]:
             sockets.append(s)
             if len(sockets) == n:
                 return [int(s.getsockname()[1]) for s in sockets]
-        raise RuntimeError(f"fewer than {n} free ports in KINSERVE_TEST_PORTS={span}")
+        raise RuntimeError(f"fewer than {n} free ports among the candidates")
     finally:
         for s in sockets:
             s.close()
+
+
+def free_ports(n: int) -> list[int]:
+    """``n`` distinct ports free now on 127.0.0.1: any, or from ``KINSERVE_TEST_PORTS`` ("LOW-HIGH") if set."""
+    span = os.environ.get("KINSERVE_TEST_PORTS")
+    if not span:
+        return loopback_ports([0] * n, n)  # the kernel picks
+    low, _, high = span.partition("-")
+    candidates = list(range(int(low), int(high or low) + 1))
+    random.shuffle(candidates)  # two runs at once seldom try the same ports first
+    return loopback_ports(candidates, n)
 
 
 def free_port() -> int:

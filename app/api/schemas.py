@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, create_model,
 from ..registry.locking import MAX_LOCKED
 from ..registry.sources import DHLink, DHTable, Finite, Matrix3, PoseIn, Strict, Vector3, check_inertia
 from .responses import NPY
-from .scene import SceneFields
+from .scene import SceneFields, SceneObjects
 
 __all__ = ["DHLink", "DHTable", "PoseIn"]  # re-exported: the HTTP bodies use the registry's source models
 
@@ -315,7 +315,7 @@ class VelocityRequest(Configurations, FrameSelection):
     )
 
 
-class InverseVelocityRequest(Configurations, FrameSelection):
+class InverseVelocityRequest(Configurations, FrameSelection, SceneObjects):
     twist: Vector6 | None = Field(
         None,
         description="requested twist [v (m/s); ω (rad/s)] in `reference` (required: `twist` or `twists`)",
@@ -328,6 +328,24 @@ class InverseVelocityRequest(Configurations, FrameSelection):
         None, description="which twist components to satisfy [vx, vy, vz, wx, wy, wz] (default all)"
     )
     qdot_null: JointVector | None = Field(None, description="joint rates projected onto the null space (I − J⁺J)q̇₀")
+    collision_margin: Annotated[float, Field(gt=0, le=10, allow_inf_nan=False)] | None = Field(
+        None,
+        description="m: when the nearest pair (self-collision pairs and `obstacles`, as /collisions with distance) is closer "
+        "than this, add the least-norm null-space motion that makes its distance grow at collision_gain·(margin − d) m/s "
+        "(none when J⁺V already does, or the arm has no null space to do it with); the selected twist rows are unchanged. "
+        "The answer's `nearest` says which pair, how far, how fast it separates and whether it was pushed",
+        examples=[0.05],
+    )
+    collision_gain: Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)] = Field(
+        1.0, description="1/s: with collision_margin, the least separation rate is collision_gain·(collision_margin − d) m/s"
+    )
+
+    @model_validator(mode="after")
+    def _scene_with_margin(self) -> InverseVelocityRequest:
+        given = [k for k in ("obstacles", "ignore_pairs", "collision_gain") if k in self.model_fields_set]
+        if given and self.collision_margin is None:
+            raise ValueError(f"{', '.join(given)} apply to the collision term: give collision_margin (m)")
+        return self
 
 
 class TorquesRequest(Configurations, FrameSelection):
@@ -425,13 +443,28 @@ class VelocityAnswer(Echo):
     twist: list[float] = Field(description="J·q̇ = [v (m/s); ω (rad/s)] in `reference`")
 
 
+class NearestOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    a: str = Field(description="the nearest pair's first: a link name", examples=["link3"])
+    b: str = Field(description="its second: a link or obstacle name", examples=["obstacle[0]"])
+    distance: float = Field(description="their distance at q, m (negative: penetration depth)", examples=[0.031])
+    distance_rate: float | None = Field(
+        description="ḋ = ∂d/∂q·q̇ for the answered q̇, m/s (null where the pair has no normal: meshes in contact)", examples=[0.019]
+    )
+    pushed: bool = Field(description="whether the null-space term was added (within the margin, ḋ too low, a null space)", examples=[True])
+
+
 class InverseVelocityAnswer(Echo):
-    PER_CONFIGURATION = ("qdot", "achieved_twist", "residual")
+    PER_CONFIGURATION = ("qdot", "achieved_twist", "residual", "nearest")
     qdot: list[float] = Field(description="joint rates, rad/s or m/s, in the order of `joint_names`")
     achieved_twist: list[float] = Field(description="J·q̇, all six components [v (m/s); ω (rad/s)]")
     residual: float = Field(description="‖requested − achieved‖ over the selected axes (m/s and rad/s mixed)")
     joint_names: list[str] = Field(description="the joint of each entry of `qdot` (dof names)")
     method: Literal["pinv", "dls"] = Field(description="as requested: pseudo-inverse or damped least squares")
+    nearest: NearestOut | None = Field(
+        None, description="with collision_margin: the nearest checked pair at q (null when nothing is checked)"
+    )
 
 
 class TorquesAnswer(Echo):
@@ -495,6 +528,19 @@ class CollisionsRequest(Configurations, SceneFields):
 
     self_: bool = Field(True, alias="self", description="check the robot against itself (its self-collision pairs)")
     distance: bool = Field(False, description="also compute the minimum distance, its pair, witness points and normal")
+    q_end: JointVector | None = Field(
+        None,
+        description="the other end of a straight joint-space segment from each configuration (one per joint, like a `q` "
+        "list): q + t·(q_end − q), t ∈ [0, 1], checked at steps of at most `resolution` per joint, stopping at the first "
+        "configuration in collision; answered in `segment`",
+        examples=[[0.5, -1.2, 1.4, 0.0, 0.3, 0.0]],
+    )
+    q_ends: JointVectors | None = Field(None, description="one segment end per configuration of `qs`")
+    resolution: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = Field(
+        0.01,
+        description="with q_end: the largest change of any joint between consecutive configurations checked along the "
+        "segment, rad (m for a prismatic joint)",
+    )
 
 
 class PairOut(BaseModel):
@@ -511,8 +557,19 @@ class ClosestOut(BaseModel):
     )
 
 
+class SegmentOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    valid: bool = Field(description="no configuration checked along q → q_end is in collision (within `margin`)", examples=[False])
+    checked: int = Field(description="configurations checked, q included; fewer than `steps` + 1 when one collided", examples=[38])
+    steps: int = Field(description="the segment's steps: ⌈max |q_end − q| / resolution⌉ (at least 1)", examples=[120])
+    collision_at: float | None = Field(description="t ∈ [0, 1] of the first configuration in collision; null when valid", examples=[0.3083])
+    q_collision: list[float] | None = Field(description="that configuration (joint values in the order of `joints`)", examples=[None])
+    pairs: list[PairOut] = Field(description="its pairs in collision (empty when valid)", examples=[[]])
+
+
 class CollisionsAnswer(Answer):
-    PER_CONFIGURATION = ("in_collision", "pairs", "min_distance", "closest")
+    PER_CONFIGURATION = ("in_collision", "pairs", "min_distance", "closest", "segment")
     in_collision: bool = Field(description="whether any checked pair is within `margin` (in contact when margin is 0)")
     pairs: list[PairOut] = Field(description="the pairs within `margin`, each once (link names, obstacle names)")
     min_distance: float | None = Field(
@@ -521,6 +578,70 @@ class CollisionsAnswer(Answer):
         "convex shapes; a mesh pair in contact reports 0); null when nothing is checked",
     )
     closest: ClosestOut | None = Field(None, description="with distance: the pair at min_distance")
+    segment: SegmentOut | None = Field(
+        None, description="with q_end: the straight segment q → q_end (in_collision, pairs and min_distance are about q itself)"
+    )
+
+
+class MeshOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    uri: str = Field(
+        description="the mesh file as the URDF's <collision> names it",
+        examples=["package://example-robot-data/robots/ur_description/meshes/ur5/collision/shoulder.stl"],
+    )
+    url: str | None = Field(
+        description="the path the service serves the file at (GET /robots/{id}/meshes/{path}, relative to the service's "
+        "root, percent-encoded); null when it does not serve it",
+        examples=["/robots/ur5/meshes/example-robot-data/robots/ur_description/meshes/ur5/collision/shoulder.stl"],
+    )
+    scale: list[float] = Field(description="the URDF's scale [sx, sy, sz] of the file's coordinates (3 numbers)", examples=[[1.0, 1.0, 1.0]])
+
+
+class HullOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    vertices: Matrix = Field(
+        description="[[x, y, z], …] the hull's vertices in the shape's frame, m (scale applied): a subset of the mesh's",
+        examples=[[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]]],
+    )
+    faces: list[list[int]] = Field(
+        description="[[i, j, k], …] its triangles, indices into `vertices`, counter-clockwise seen from outside",
+        examples=[[[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]],
+    )
+
+
+class CollisionShapeOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    link: str = Field(
+        description="the link it is fixed to: a frame name of the robot (its world pose is /fk's pose of that frame) and "
+        "the name /collisions reports",
+        examples=["shoulder_link"],
+    )
+    kind: Literal["box", "sphere", "cylinder", "capsule", "mesh"] = Field(description="the shape's kind", examples=["mesh"])
+    placement: PoseOut = Field(
+        description="the shape's pose in the link's frame (a URDF <collision>'s <origin>; a DH capsule's segment): a "
+        "box, cylinder or capsule is centred on its origin, its length along its z axis; a mesh's coordinates are in it"
+    )
+    size: list[float] | None = Field(
+        description="m: a box's full lengths [x, y, z]; a sphere's [radius]; a cylinder's or capsule's [radius, length] "
+        "(the segment between the capsule's two sphere centres); null for a mesh. A shape as an obstacle of /collisions "
+        "takes the same size",
+        examples=[[0.05, 0.3]],
+    )
+    mesh: MeshOut | None = Field(description="a mesh's file; null for a primitive")
+    hull: HullOut | None = Field(
+        None, description="with hulls=true, a mesh's convex hull (null for a primitive, or a flat mesh that has none)"
+    )
+
+
+class CollisionGeometryAnswer(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    robot: str = Field(description="the robot id as the path gave it", examples=["ur5"])
+    collision: CollisionSummary = Field(description="the robot's collision model as its summary describes it")
+    shapes: list[CollisionShapeOut] = Field(description="every collision shape, in the order of the robot's source")
 
 
 def batch_of(single: type[Answer]) -> type[Answer]:

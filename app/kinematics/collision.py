@@ -28,6 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidRobot, KinserveError, TooLarge
+from .jacobians import as_6xn
 from .robot import Robot
 
 SAMPLES = 100  # random configurations in which a pair must collide to count as "always in collision"
@@ -80,13 +81,16 @@ class Obstacle:
 
 @dataclass(frozen=True)
 class Scene:
-    """One request's planning scene and what to compute."""
+    """One request's planning scene and what to compute. ``fixed`` keeps, for the request's lifetime, the checks of
+    the shapes that never move (on the robot's fixed base) against the obstacles fixed in the world, which every
+    configuration shares (a base standing on a table top: 130 µs of ur5's 240 µs a check)."""
 
     obstacles: tuple[Obstacle, ...] = ()
     ignore: frozenset[frozenset[str]] = frozenset()
     self_check: bool = True
     margin: float = 0.0
     distance: bool = False
+    fixed: dict[tuple[int, int], tuple[bool, coal.DistanceResult | None]] = field(default_factory=dict, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -98,6 +102,7 @@ class Contact:
     distance: float
     points: np.ndarray  # (2, 3)
     normal: np.ndarray | None
+    obstacle: int | None = None  # b is the scene's obstacle of this index (else a link, as a is)
 
 
 @dataclass
@@ -129,6 +134,26 @@ def geometry(kind: str, size: Sequence[float], mesh: Path | None = None, scale: 
 def _mesh(path: str, mtime_ns: int, scale: tuple[float, ...]) -> coal.CollisionGeometry:
     """A mesh file read once per process and shared by the robots that name it (coal's BVH is never modified)."""
     return coal.MeshLoader().load(path, np.asarray(scale))
+
+
+def convex_hull(shape: coal.CollisionGeometry) -> tuple[np.ndarray, np.ndarray] | None:
+    """The convex hull of a mesh shape (qhull through coal's ``buildConvexHull``): its vertices (V, 3) in the
+    shape's frame (m, the mesh's scale applied), a subset of the mesh's, and its triangles (F, 3), vertex indices
+    counter-clockwise seen from outside (outward normals); None when qhull finds no hull (a flat mesh)."""
+    mesh = shape.clone()  # the meshes are shared by every robot that names them: never change them
+    try:
+        mesh.buildConvexHull(True, "Qt")
+    except (RuntimeError, ValueError):
+        return None
+    hull = mesh.convex
+    if hull is None or hull.num_polygons == 0:
+        return None
+    V = np.array(hull.points(), dtype=float).reshape(-1, 3)
+    F = np.array([[t[0], t[1], t[2]] for t in map(hull.polygons, range(hull.num_polygons))], dtype=np.int64)
+    normals = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    inward = np.einsum("ij,ij->i", normals, V[F[:, 0]] - V.mean(axis=0)) < 0  # the centroid is inside
+    F[inward] = F[inward][:, ::-1]
+    return V, F
 
 
 def transform(X: np.ndarray | pin.SE3) -> coal.Transform3s:
@@ -273,9 +298,11 @@ def summary(robot: Robot) -> dict[str, int | str]:
     return built.summary()
 
 
-def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> list[Outcome]:
+def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene, first: bool = False) -> list[Outcome]:
     """Self-collision (``scene.self_check``) and robot–obstacle checks at each Pinocchio configuration of ``qs``
-    (B, nq): the pairs within ``scene.margin`` and, with ``scene.distance``, the closest pair."""
+    (B, nq): the pairs within ``scene.margin`` and, with ``scene.distance``, the closest pair. With ``first`` (and
+    no distance) a configuration's checks stop at its first pair in collision: ``in_collision`` is exact, ``pairs``
+    holds that pair (collision-aware IK asks only whether)."""
     model, geom = robot.model, cm.geometry
     active = [k for k, (a, b) in enumerate(cm.pair_links) if frozenset((a, b)) not in scene.ignore] if scene.self_check else []
     request = coal.CollisionRequest()
@@ -288,19 +315,27 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
         for obstacle in scene.obstacles
     ]
     shapes_of = [obj.geometry for obj in geom.geometryObjects]
+    on_base = [obj.parentJoint == 0 for obj in geom.geometryObjects]
     out: list[Outcome] = []
+    first = first and not scene.distance
+    # Pinocchio stops at the first pair in collision, ignored or not, leaving the later pairs' results as they were:
+    # stopping early is right only when no pair is ignored (then the first one found in order is the one it stopped at)
+    stop = first and len(active) == len(cm.pair_links)
+    padded = scene.margin != 0.0  # the pool's data keep a margin of 0 (50 µs a call to set 17 pairs' and back)
     with robot.data() as data, cm.data() as gdata:
-        for k in range(len(cm.pair_links)):
+        for k in range(len(cm.pair_links) if padded else 0):
             gdata.collisionRequests[k].security_margin = scene.margin
         try:
             for q in qs:
                 outcome = Outcome()
                 hits: dict[tuple[str, str], None] = {}
                 if active:  # joints and shapes placed at q, every pair checked: True when any pair is in collision
-                    if pin.computeCollisions(model, data, geom, gdata, q, False):
+                    if pin.computeCollisions(model, data, geom, gdata, q, stop):
                         for k in active:
                             if gdata.collisionResults[k].isCollision():
                                 hits[cm.pair_links[k]] = None
+                                if first:
+                                    break
                 else:
                     pin.updateGeometryPlacements(model, data, geom, gdata, q)
                 placed = [transform(X) for X in gdata.oMg] if scene.distance or checks else []
@@ -310,29 +345,73 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene) -> lis
                         res = coal.DistanceResult()
                         coal.distance(shapes_of[pair.first], placed[pair.first], shapes_of[pair.second], placed[pair.second], distance_request, res)
                         outcome.closest = _closer(outcome.closest, cm.pair_links[k], res)
-                for obstacle, shapes in checks:
+                for index, (obstacle, shapes) in enumerate(checks):
+                    if first and hits:
+                        break
                     X_WO = obstacle.X if obstacle.frame_id is None else pin.updateFramePlacement(model, data, obstacle.frame_id).homogeneous @ obstacle.X
                     tf_o = transform(X_WO)
                     for g in shapes:
-                        tf_g = placed[g]
-                        shape = shapes_of[g]
-                        result = coal.CollisionResult()
-                        if coal.collide(shape, tf_g, obstacle.geometry, tf_o, request, result):
+                        still = obstacle.frame_id is None and on_base[g]  # the same answer at every q
+                        known = scene.fixed.get((index, g)) if still else None
+                        if known is None:
+                            collides = coal.collide(shapes_of[g], placed[g], obstacle.geometry, tf_o, request, coal.CollisionResult())
+                            res = None
+                            if scene.distance:
+                                res = coal.DistanceResult()
+                                coal.distance(shapes_of[g], placed[g], obstacle.geometry, tf_o, distance_request, res)
+                            known = (bool(collides), res)
+                            if still:
+                                scene.fixed[(index, g)] = known
+                        if known[0]:
                             hits[(cm.links[g], obstacle.name)] = None
-                        if scene.distance:
-                            res = coal.DistanceResult()
-                            coal.distance(shape, tf_g, obstacle.geometry, tf_o, distance_request, res)
-                            outcome.closest = _closer(outcome.closest, (cm.links[g], obstacle.name), res)
+                            if first:
+                                break
+                        if known[1] is not None:
+                            outcome.closest = _closer(outcome.closest, (cm.links[g], obstacle.name), known[1], index)
                 outcome.pairs = list(hits)
                 outcome.in_collision = bool(hits)
                 out.append(outcome)
         finally:
-            for k in range(len(cm.pair_links)):
+            for k in range(len(cm.pair_links) if padded else 0):
                 gdata.collisionRequests[k].security_margin = 0.0
     return out
 
 
-def _closer(best: Contact | None, names: tuple[str, str], result: coal.DistanceResult) -> Contact | None:
+SEGMENT_CHUNK = 32  # configurations of a segment checked at once (the rest only if none of them collides)
+
+
+@dataclass(frozen=True)
+class SegmentOutcome:
+    """A segment q_a → q_b: whether none of its checked configurations collides, how many were checked (of
+    ``steps`` + 1), and the first in collision: its t ∈ [0, 1], joint values and pairs."""
+
+    valid: bool
+    checked: int
+    steps: int
+    at: float | None = None
+    q: np.ndarray | None = None
+    pairs: list[tuple[str, str]] = field(default_factory=list)
+
+
+def segment_steps(Q_a: np.ndarray, Q_b: np.ndarray, resolution: float) -> np.ndarray:
+    """Steps per segment (B,): ⌈max_k |q_b,k − q_a,k| / resolution⌉, at least 1."""
+    return np.maximum(1, np.ceil(np.abs(Q_b - Q_a).max(axis=1, initial=0.0) / resolution)).astype(int)
+
+
+def check_segment(robot: Robot, cm: CollisionModel, q_a: np.ndarray, q_b: np.ndarray, resolution: float, scene: Scene) -> SegmentOutcome:
+    """The joint values q_a + (i/n)·(q_b − q_a), i = 0…n (n from :func:`segment_steps`), checked in order
+    (:func:`check`, ``scene`` without distances) until one is in collision."""
+    n = int(segment_steps(q_a[None], q_b[None], resolution)[0])
+    for start in range(0, n + 1, SEGMENT_CHUNK):
+        t = np.arange(start, min(start + SEGMENT_CHUNK, n + 1)) / n
+        Q = q_a + t[:, None] * (q_b - q_a)
+        for k, outcome in enumerate(check(robot, cm, robot.configurations(Q), scene)):
+            if outcome.in_collision:
+                return SegmentOutcome(False, start + k + 1, n, float(t[k]), Q[k], outcome.pairs)
+    return SegmentOutcome(True, n + 1, n)
+
+
+def _closer(best: Contact | None, names: tuple[str, str], result: coal.DistanceResult, obstacle: int | None = None) -> Contact | None:
     """``best``, or the pair of ``result`` when it is closer."""
     d = float(result.min_distance)
     if best is not None and best.distance <= d:
@@ -345,4 +424,26 @@ def _closer(best: Contact | None, names: tuple[str, str], result: coal.DistanceR
         gap = p2 - p1
         norm = float(np.linalg.norm(gap))
         normal = gap / norm if norm > 1e-12 else None
-    return Contact(names[0], names[1], d, np.stack([p1, p2]), normal)
+    return Contact(names[0], names[1], d, np.stack([p1, p2]), normal, obstacle)
+
+
+def distance_gradient(robot: Robot, q: np.ndarray, contact: Contact, scene: Scene) -> np.ndarray | None:
+    """∂d/∂q (dof,) of the contact's distance at the Pinocchio configuration ``q``: ḋ = nᵀ(v_b − v_a), with v_a and
+    v_b the world velocities of the witness points as points of their bodies (an obstacle fixed in the world does
+    not move; an attached one moves with its frame), so ∂d/∂q = nᵀ(J_b(p_b) − J_a(p_a)) with J the point Jacobians
+    in world axes. None where the pair has no normal (meshes in contact)."""
+    if contact.normal is None:
+        return None
+    frames: list[int | None] = [robot.frame_ids[contact.a], None]
+    if contact.obstacle is None:
+        frames[1] = robot.frame_ids[contact.b]
+    else:
+        frames[1] = scene.obstacles[contact.obstacle].frame_id
+    rates = np.zeros((2, robot.dof))
+    with robot.data() as data:
+        for k, (frame_id, p) in enumerate(zip(frames, contact.points, strict=True)):
+            if frame_id is None:
+                continue
+            J = as_6xn(pin.computeFrameJacobian(robot.model, data, q, frame_id, pin.LOCAL_WORLD_ALIGNED), robot.model.nv)
+            rates[k] = contact.normal @ (J[:3] - pin.skew(p - data.oMf[frame_id].translation) @ J[3:])  # v_p = v_F + ω × (p − o_F)
+    return rates[1] - rates[0]

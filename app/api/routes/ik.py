@@ -31,9 +31,8 @@ from ..examples import ROBOT_ID, ROBOT_ID_DOC
 from ..offload import INLINE_BUDGET_US, read_body
 from ..parallel import IKProcesses
 from ..responses import Answer
-from ..scene import scene_of
+from ..scene import model_of, scene_of
 from ..schemas import COMPUTE_ERRORS, IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs, errors
-from .collisions import model_of
 from .compute import Work, run
 
 MAX_TARGET_DISTANCE = 1e100  # m: ‖e‖² of a farther target overflows float64 (at ~1.3e154 m), and with it the damping
@@ -269,14 +268,15 @@ async def inverse_kinematics(request: Request, call: Annotated[IKCall, Depends(i
 
 def collision_aware(call: IKCall, problem: ik.IKProblem, estimate: cost.Cost) -> tuple[ik.IKProblem, cost.Cost]:
     """``problem`` whose solutions must be collision-free in the request's scene, and the estimate with one
-    collision check per attempt (every attempt ends at most once, converged or not)."""
+    collision check per attempt (every attempt ends at most once, converged or not) and, with restarts, the
+    checks of the table entries that may seed them (``ik.FREE_POOL`` a target)."""
     robot, body = call.robot, call.body
     cm = model_of(robot)
     scene = scene_of(robot, cm, body, call.settings.max_obstacles, True, False)
 
     def accept(Q: np.ndarray) -> np.ndarray:
-        return ~np.array([o.in_collision for o in check(robot, cm, robot.configurations(Q), scene)], dtype=bool)
+        return ~np.array([o.in_collision for o in check(robot, cm, robot.configurations(Q), scene, first=True)], dtype=bool)
 
-    checks = len(call.targets) * (body.restarts + 1)
+    checks = len(call.targets) * (body.restarts + 1 + (ik.FREE_POOL if body.restarts else 0))
     per_check = cost.collisions(1, robot.dof, cm, scene, False, robot.work_joints).compute_us
     return replace(problem, accept=accept), replace(estimate, compute_us=estimate.compute_us + checks * per_check)
