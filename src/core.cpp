@@ -1,22 +1,28 @@
 // kinserve's compiled batch core: forward kinematics and frame Jacobians over whole batches of
-// configurations, in C++, with the GIL released and the batch split over threads.
+// configurations, and the iterations of inverse kinematics over whole batches of targets, in C++, with the
+// GIL released and the batch split over threads.
 //
 // Built against the Pinocchio C++ library that the `pin` wheel ships (setup.py), with
 // PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION: the algorithms called here are the library's own compiled
 // instantiations, the very code the Python bindings call, so each configuration gives the numbers a
-// Python loop over the same Pinocchio calls gives, bit for bit. Each configuration depends on its own q
-// only, so the answer is the same whatever the number of threads.
+// Python loop over the same Pinocchio calls gives, bit for bit. Each configuration (each IK target) depends
+// on its own inputs only, so the answer is the same whatever the number of threads.
 //
 // The model crosses over from Python as `model.saveToString()`. Pinocchio 4.1 restores a mimic joint
 // from that archive without its extended sizes (nq/nvExtended = -1: a Data built from it crashes), so
 // the loaded model is cast (`Model::cast`, which rebuilds each mimic joint from its parts) and checked
 // joint by joint against the model's own size tables before anything is computed with it.
+#include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
 #include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
 #include <exception>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <stdexcept>
@@ -28,6 +34,7 @@
 #include "pinocchio/algorithm/jacobian.hpp"
 #include "pinocchio/algorithm/kinematics.hpp"
 #include "pinocchio/multibody.hpp"
+#include "pinocchio/spatial.hpp"
 #include "pinocchio/serialization.hpp"
 
 namespace py = pybind11;
@@ -35,6 +42,12 @@ using Model = pinocchio::Model;
 using Data = pinocchio::Data;
 using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 using Out = py::array_t<double, py::array::c_style>;  // written in place: never a converted copy
+using Int64s = py::array_t<int64_t, py::array::c_style | py::array::forcecast>;
+using Int64Out = py::array_t<int64_t, py::array::c_style>;
+using BoolOut = py::array_t<bool, py::array::c_style>;
+using Vector6 = Eigen::Matrix<double, 6, 1>;
+using RowMajor3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+using RowMajor4 = Eigen::Matrix<double, 4, 4, Eigen::RowMajor>;
 
 namespace {
 
@@ -79,15 +92,324 @@ inline void write_jacobian(const Data::Matrix6x& J, double* out) {
   target = J;
 }
 
-void check_out(const Out& out, std::initializer_list<py::ssize_t> shape, const char* name) {
-  if (!out.writeable()) throw py::value_error(std::string(name) + " is not writeable");
-  if (out.ndim() != static_cast<py::ssize_t>(shape.size()))
+void check_shape(const py::array& a, std::initializer_list<py::ssize_t> shape, const char* name) {
+  if (a.ndim() != static_cast<py::ssize_t>(shape.size()))
     throw py::value_error(std::string(name) + " has the wrong number of dimensions");
   py::ssize_t k = 0;
   for (py::ssize_t n : shape) {
-    if (out.shape(k) != n) throw py::value_error(std::string(name) + " has the wrong shape");
+    if (a.shape(k) != n) throw py::value_error(std::string(name) + " has the wrong shape");
     ++k;
   }
+}
+
+void check_out(const py::array& out, std::initializer_list<py::ssize_t> shape, const char* name) {
+  if (!out.writeable()) throw py::value_error(std::string(name) + " is not writeable");
+  check_shape(out, shape, name);
+}
+
+// ----------------------------------------------------------------------------- inverse kinematics
+// The iterations of app/kinematics/ik.py's ``solve`` (its docstring states the method), one target at a time:
+// the same attempts from the same starts, the same damped least-squares steps, joint-limit handling and stopping
+// tests, and the same restart schedule. Python computes the starts that need its tables (the seed, the seed
+// table's nearest entries) and everything after the iterations (the errors' norms, the reasons of failures).
+
+// What an IK batch solves for, and the method's constants (all set from app/kinematics/ik.py).
+struct IKOptions {
+  long frame_id = 0;
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();  // the point frame's origin in the frame's coordinates (m)
+  std::vector<long> coordinate;                     // per degree of freedom: its index in Pinocchio's q
+  std::vector<bool> circular;                       // per DoF: held as (cos θ, sin θ) at coordinate, coordinate + 1
+  Eigen::VectorXd lower, upper;                     // per DoF, rad or m (±inf: unbounded)
+  std::vector<bool> angular, full_turn;             // revolute or continuous; with a range of at least a turn
+  std::vector<bool> axes = std::vector<bool>(6, true);  // the pose error's rows solved for: x, y, z, rx, ry, rz
+  double position_tolerance = 1e-6, orientation_tolerance = 1e-6;  // m, rad
+  int max_iterations = 30;
+  bool joint_limits = true;
+  uint64_t random_seed = 0;
+  double damping = 0, lambda_min = 0, progress = 0, max_step = 0, at_limit = 0;
+  int stall = 0, nearest = 0, fanout = 1;
+};
+
+// ik.uniforms: a number uniform in [0, 1), a pure function of (seed, target, attempt, joint) (SplitMix64's
+// finaliser, two rounds, over the four combined; unsigned arithmetic wraps as numpy's uint64 does).
+inline double uniform(uint64_t seed, uint64_t target, uint64_t attempt, uint64_t joint) {
+  constexpr uint64_t golden = 0x9E3779B97F4A7C15ULL, m1 = 0xBF58476D1CE4E5B9ULL, m2 = 0x94D049BB133111EBULL;
+  uint64_t x = seed * m1 + target * golden + attempt * m2 + (joint + 1) * (golden * m1);
+  for (int round = 0; round < 2; ++round) {
+    x = (x ^ (x >> 30)) * m1;
+    x = (x ^ (x >> 27)) * m2;
+    x ^= x >> 31;
+  }
+  return static_cast<double>(x >> 11) * 0x1.0p-53;
+}
+
+// The arrays of an IK batch, C-contiguous, batch axis first. The best-so-far arrays are read and written: a call
+// goes on from where an earlier call for the same targets stopped (attempts > 0).
+struct IKBatch {
+  const double* targets;   // (B, 4, 4) world poses of the point frame (m)
+  const double* starts;    // (B, 1 + nearest, n) joint values where attempt 1 starts, then attempts 2 … nearest + 1
+  const double* ranges;    // (B, 2, n) later attempts start uniformly within [lo, hi) per joint
+  const int64_t* numbers;  // (B,) each target's number in the whole request (what its draws derive from)
+  double* q;               // (B, n) best joint values (rad or m)
+  double* p;               // (B, 3) the point frame's world position there (m)
+  double* R;               // (B, 3, 3) its world axes there
+  double* e;               // (B, 6) the pose error there (m, rad; world axes)
+  double* score;           // (B,) the squared norm of its selected rows
+  bool* success;           // (B,)
+  int64_t* counts;         // (B, 3) steps of all attempts, attempts started, attempts that stalled
+};
+
+// One attempt in progress: its joint values and what the last evaluation found there.
+struct Lane {
+  Lane(int n, int k) : x(n), A(k, n), e_sel(k) {}
+  Eigen::VectorXd x;      // joint values (rad or m)
+  Eigen::MatrixXd A;      // the task Jacobian's selected rows at x
+  Eigen::VectorXd e_sel;  // the pose error's selected rows at x
+  Vector6 e;
+  Eigen::Vector3d p;
+  Eigen::Matrix3d R;
+  double score = 0.0, best = 0.0;  // ‖e_sel‖², and the last one that gained PROGRESS on the one before
+  int64_t attempt = 0;
+  int steps = 0, since = 0;  // steps taken; evaluations since the last gain
+  bool done = false;         // within both tolerances (and the limits)
+};
+
+// One thread's solver: targets one after another, each with its attempts in lanes (ik.py's batch loop for one
+// target). Joint values are the API's (one per DoF); Pinocchio's q is made from them at each evaluation.
+class IKSolver {
+ public:
+  IKSolver(const Model& model, const IKOptions& o, const IKBatch& batch, int restarts)
+      : model_(model), o_(o), batch_(batch), restarts_(restarts), n_(model.nv), fid_(static_cast<pinocchio::FrameIndex>(o.frame_id)),
+        q_(model.nq), J_(6, model.nv), dq_(model.nv), y_(0), held_(0, model.nv), blocked_(static_cast<size_t>(model.nv)) {
+    for (int r = 0; r < 6; ++r)
+      if (o.axes[static_cast<size_t>(r)]) rows_.push_back(r);
+    const int k = static_cast<int>(rows_.size());
+    y_.resize(k);
+    M_.resize(k, k);
+    llt_ = Eigen::LLT<Eigen::MatrixXd>(k);
+    held_.resize(k, n_);
+    angular_rows_ = rows_.back() >= 3;
+    has_point_ = !o.point.isZero(0.0);
+    lanes_.reserve(static_cast<size_t>(std::max(o.nearest, o.fanout)));
+  }
+
+  // Target b from where its state says: its first attempt (at its seed) when none was made, else its restarts.
+  void solve(Data& data, py::ssize_t b) {
+    int64_t* count = batch_.counts + 3 * b;
+    int64_t &iterations = count[0], &attempts = count[1], &stalls = count[2];
+    bool& success = batch_.success[b];
+    const Eigen::Map<const RowMajor4> target(batch_.targets + 16 * b);
+    running_ = 0;
+    if (attempts == 0)
+      start(b, ++attempts);
+    else if (!success)
+      spawn(b, attempts);
+    while (running_ > 0) {
+      for (size_t i = 0; i < running_; ++i) evaluate(data, lanes_[i], target);
+      // the best of this iteration: the earliest converged attempt, else the lowest error (the earliest on ties)
+      size_t pick = 0;
+      while (pick < running_ && !lanes_[pick].done) ++pick;
+      if (pick == running_) {
+        pick = 0;
+        for (size_t i = 1; i < running_; ++i)
+          if (lanes_[i].score < lanes_[pick].score) pick = i;
+      }
+      const Lane& chosen = lanes_[pick];
+      if (chosen.done || chosen.score < batch_.score[b] || iterations == 0) record(b, chosen);
+      success = chosen.done;
+      for (size_t i = 0; i < running_; ++i) {
+        Lane& lane = lanes_[i];
+        const bool gained = lane.score < lane.best * (1.0 - o_.progress);
+        lane.best = gained ? lane.score : lane.best;
+        lane.since = gained ? 0 : lane.since + 1;
+      }
+      if (success) break;
+      size_t kept = 0;
+      bool ended = false;
+      for (size_t i = 0; i < running_; ++i) {  // end the attempts that stalled or ran out of steps; step the others
+        Lane& lane = lanes_[i];
+        const bool stalled = lane.since >= o_.stall;
+        if (stalled || lane.steps >= o_.max_iterations) {
+          stalls += stalled;
+          ended = true;
+          continue;
+        }
+        step(lane);
+        ++lane.steps;
+        ++iterations;
+        if (kept != i) std::swap(lanes_[kept], lane);  // the lanes stay in attempt order
+        ++kept;
+      }
+      running_ = kept;
+      if (ended) spawn(b, attempts);
+    }
+  }
+
+ private:
+  // After an attempt ended: its NEAREST table starts at once, then as many running as the target has made (at most
+  // FANOUT), within its restarts.
+  void spawn(py::ssize_t b, int64_t& attempts) {
+    const int64_t room = restarts_ + 1 - attempts;
+    const int64_t wanted = attempts <= o_.nearest ? o_.nearest : std::min<int64_t>(attempts, o_.fanout);
+    const int64_t count = std::max<int64_t>(std::min<int64_t>(wanted - static_cast<int64_t>(running_), room), 0);
+    for (int64_t k = 0; k < count; ++k) start(b, ++attempts);
+  }
+
+  // A lane for attempt ``attempt`` of target b: the given starts for the first 1 + NEAREST, then seeded draws.
+  void start(py::ssize_t b, int64_t attempt) {
+    if (running_ == lanes_.size()) lanes_.emplace_back(n_, static_cast<int>(rows_.size()));
+    Lane& lane = lanes_[running_++];
+    lane.attempt = attempt;
+    lane.steps = lane.since = 0;
+    lane.best = std::numeric_limits<double>::infinity();
+    if (attempt - 1 <= o_.nearest) {
+      lane.x = Eigen::Map<const Eigen::VectorXd>(batch_.starts + (b * (1 + o_.nearest) + attempt - 1) * n_, n_);
+    } else {
+      const double* lo = batch_.ranges + b * 2 * n_;
+      const double* hi = lo + n_;
+      const auto number = static_cast<uint64_t>(batch_.numbers[b]);
+      for (int j = 0; j < n_; ++j)
+        lane.x[j] = lo[j] + (hi[j] - lo[j]) * uniform(o_.random_seed, number, static_cast<uint64_t>(attempt), static_cast<uint64_t>(j));
+    }
+  }
+
+  // The point frame's pose, the pose error e = [p_T − p; log3(R_T·Rᵀ)] (world axes), its selected rows and their
+  // squared norm, convergence, and the task Jacobian's selected rows A = [J_v; Jlog3·J_ω] at the lane's joint values.
+  void evaluate(Data& data, Lane& lane, const Eigen::Map<const RowMajor4>& target) {
+    for (int k = 0; k < n_; ++k) {
+      const auto c = static_cast<Eigen::Index>(o_.coordinate[static_cast<size_t>(k)]);
+      if (o_.circular[static_cast<size_t>(k)]) {
+        q_[c] = std::cos(lane.x[k]);
+        q_[c + 1] = std::sin(lane.x[k]);
+      } else {
+        q_[c] = lane.x[k];
+      }
+    }
+    J_.setZero();
+    pinocchio::computeFrameJacobian(model_, data, q_, fid_, pinocchio::LOCAL_WORLD_ALIGNED, J_);
+    const pinocchio::SE3& X = data.oMf[fid_];
+    lane.R = X.rotation();
+    lane.p = X.translation();
+    if (has_point_) {  // v_P = v_F + ω × r
+      const Eigen::Vector3d r = lane.R * o_.point;
+      lane.p += r;
+      J_.topRows<3>() -= pinocchio::skew(r) * J_.bottomRows<3>();
+    }
+    const Eigen::Matrix3d E = target.topLeftCorner<3, 3>() * lane.R.transpose();
+    double theta = 0.0;
+    lane.e.head<3>() = target.topRightCorner<3, 1>() - lane.p;
+    lane.e.tail<3>() = pinocchio::log3(E, theta);
+    double norms[2] = {0.0, 0.0};  // ‖selected linear rows‖, ‖selected angular rows‖: nested hypot, as numpy's
+    for (int r = 0; r < 6; ++r) norms[r / 3] = std::hypot(norms[r / 3], o_.axes[static_cast<size_t>(r)] ? lane.e[r] : 0.0);
+    for (size_t i = 0; i < rows_.size(); ++i) lane.e_sel[static_cast<Eigen::Index>(i)] = lane.e[rows_[i]];
+    lane.score = lane.e_sel.squaredNorm();
+    lane.done = norms[0] <= o_.position_tolerance && norms[1] <= o_.orientation_tolerance && (!o_.joint_limits || within(lane.x));
+    if (angular_rows_) {
+      pinocchio::Jlog3(theta, lane.e.tail<3>(), Jlog_);
+      Jw_.noalias() = Jlog_ * J_.bottomRows<3>();
+    }
+    for (size_t i = 0; i < rows_.size(); ++i) {
+      if (rows_[i] < 3)
+        lane.A.row(static_cast<Eigen::Index>(i)) = J_.row(rows_[i]);
+      else
+        lane.A.row(static_cast<Eigen::Index>(i)) = Jw_.row(rows_[i] - 3);
+    }
+  }
+
+  // One damped least-squares step; with joint limits, a joint at a limit that the step pushes outwards is held
+  // (its column zeroed, the step solved again), then the joint values are projected onto the limits.
+  void step(Lane& lane) {
+    dls(lane.A, lane.e_sel);
+    if (o_.joint_limits) {
+      bool any = false;
+      for (int j = 0; j < n_; ++j) {
+        const auto k = static_cast<size_t>(j);
+        const double x = lane.x[j];
+        blocked_[k] = !o_.full_turn[k] &&
+                      ((x <= o_.lower[j] + o_.at_limit && dq_[j] < 0) || (x >= o_.upper[j] - o_.at_limit && dq_[j] > 0));
+        any = any || blocked_[k];
+      }
+      if (any) {
+        held_ = lane.A;
+        for (int j = 0; j < n_; ++j)
+          if (blocked_[static_cast<size_t>(j)]) held_.col(j).setZero();
+        dls(held_, lane.e_sel);
+      }
+    }
+    lane.x += dq_;
+    if (o_.joint_limits) project(lane.x);
+  }
+
+  // dq = Aᵀ·(A·Aᵀ + λI)⁻¹·e with λ = DAMPING·‖e‖² + LAMBDA_MIN, scaled to at most MAX_STEP per joint.
+  void dls(const Eigen::MatrixXd& A, const Eigen::VectorXd& e) {
+    M_.noalias() = A * A.transpose();
+    M_.diagonal().array() += o_.damping * e.squaredNorm() + o_.lambda_min;
+    llt_.compute(M_);
+    if (llt_.info() == Eigen::Success)
+      y_ = llt_.solve(e);
+    else
+      y_ = M_.partialPivLu().solve(e);
+    dq_.noalias() = A.transpose() * y_;
+    const double biggest = dq_.cwiseAbs().maxCoeff();
+    if (biggest > o_.max_step) dq_ *= o_.max_step / biggest;
+  }
+
+  // Limits.project: a joint outside its limits moves by whole turns when that lands inside (angles), else is clamped.
+  void project(Eigen::VectorXd& x) const {
+    constexpr double two_pi = 2.0 * M_PI;
+    for (int j = 0; j < n_; ++j) {
+      const double v = x[j], lo = o_.lower[j], hi = o_.upper[j];
+      if (!(v < lo || v > hi)) continue;
+      const double turned = v + two_pi * (v < lo ? std::ceil((lo - v) / two_pi) : -std::ceil((v - hi) / two_pi));
+      const bool ok = o_.angular[static_cast<size_t>(j)] && std::isfinite(turned) && turned >= lo && turned <= hi;
+      x[j] = ok ? turned : std::min(std::max(v, lo), hi);
+    }
+  }
+
+  bool within(const Eigen::VectorXd& x) const {
+    return ((x.array() >= o_.lower.array()) && (x.array() <= o_.upper.array())).all();
+  }
+
+  void record(py::ssize_t b, const Lane& lane) {
+    Eigen::Map<Eigen::VectorXd>(batch_.q + b * n_, n_) = lane.x;
+    Eigen::Map<Eigen::Vector3d>(batch_.p + 3 * b) = lane.p;
+    Eigen::Map<RowMajor3>(batch_.R + 9 * b) = lane.R;
+    Eigen::Map<Vector6>(batch_.e + 6 * b) = lane.e;
+    batch_.score[b] = lane.score;
+  }
+
+  const Model& model_;
+  const IKOptions& o_;
+  const IKBatch& batch_;
+  const int restarts_, n_;
+  const pinocchio::FrameIndex fid_;
+  std::vector<int> rows_;
+  bool angular_rows_ = false, has_point_ = false;
+  std::vector<Lane> lanes_;
+  size_t running_ = 0;
+  Eigen::VectorXd q_;
+  Data::Matrix6x J_;
+  Eigen::Matrix3d Jlog_;
+  Eigen::Matrix<double, 3, Eigen::Dynamic> Jw_;
+  Eigen::VectorXd dq_, y_;
+  Eigen::MatrixXd M_, held_;
+  Eigen::LLT<Eigen::MatrixXd> llt_;
+  std::vector<bool> blocked_;
+};
+
+// Why ``o`` cannot be solved for with ``model`` (an empty string when it can).
+std::string options_problem(const Model& model, const IKOptions& o) {
+  const auto n = static_cast<size_t>(model.nv);
+  if (o.frame_id < 0 || o.frame_id >= model.nframes) return "frame id " + std::to_string(o.frame_id) + " is out of range";
+  if (o.coordinate.size() != n || o.circular.size() != n || o.angular.size() != n || o.full_turn.size() != n ||
+      static_cast<size_t>(o.lower.size()) != n || static_cast<size_t>(o.upper.size()) != n)
+    return "coordinate, circular, lower, upper, angular and full_turn need one entry per degree of freedom (" + std::to_string(n) + ")";
+  for (size_t k = 0; k < n; ++k)
+    if (o.coordinate[k] < 0 || o.coordinate[k] + (o.circular[k] ? 1 : 0) >= model.nq) return "a coordinate is out of range";
+  if (o.axes.size() != 6 || std::none_of(o.axes.begin(), o.axes.end(), [](bool a) { return a; }))
+    return "axes needs 6 entries, at least one true";
+  if (o.nearest < 0 || o.fanout < 1 || o.stall < 1 || o.max_iterations < 0) return "nearest, fanout, stall or max_iterations is out of range";
+  return "";
 }
 
 class Core {
@@ -158,6 +480,41 @@ class Core {
         write_pose(data.oMf[fid], X + b * 16);
       }
     });
+  }
+
+  // IK of the targets ``which`` (indices into the batch), each from where its state stands (ik.py's solve, see
+  // IKSolver): attempts 1 … 1 + ``restarts`` at most, the GIL released, the targets shared between the threads.
+  void ik(const IKOptions& o, const Array& targets, const Array& starts, const Array& ranges, const Int64s& numbers,
+          const Int64s& which, int restarts, Out& q, Out& p, Out& R, Out& e, Out& score, BoolOut& success, Int64Out& counts,
+          int threads) {
+    const std::string problem = options_problem(model_, o);
+    if (!problem.empty()) throw py::value_error("IK options: " + problem);
+    if (targets.ndim() != 3) throw py::value_error("targets must have shape (B, 4, 4)");
+    const py::ssize_t B = targets.shape(0), n = model_.nv;
+    check_shape(targets, {B, 4, 4}, "targets");
+    check_shape(starts, {B, 1 + o.nearest, n}, "starts");
+    check_shape(ranges, {B, 2, n}, "ranges");
+    check_shape(numbers, {B}, "numbers");
+    check_out(q, {B, n}, "q");
+    check_out(p, {B, 3}, "p");
+    check_out(R, {B, 3, 3}, "R");
+    check_out(e, {B, 6}, "e");
+    check_out(score, {B}, "score");
+    check_out(success, {B}, "success");
+    check_out(counts, {B, 3}, "counts");
+    if (which.ndim() != 1) throw py::value_error("which must be one-dimensional");
+    const int64_t* w = which.data();
+    std::vector<bool> seen(static_cast<size_t>(B), false);
+    for (py::ssize_t i = 0; i < which.shape(0); ++i) {
+      if (w[i] < 0 || w[i] >= B || seen[static_cast<size_t>(w[i])]) throw py::value_error("which must hold distinct targets of the batch");
+      seen[static_cast<size_t>(w[i])] = true;
+    }
+    if (restarts < 0) throw py::value_error("restarts must be at least 0");
+    const IKBatch batch{targets.data(), starts.data(), ranges.data(), numbers.data(), q.mutable_data(), p.mutable_data(),
+                        R.mutable_data(), e.mutable_data(), score.mutable_data(), success.mutable_data(), counts.mutable_data()};
+    run_with(
+        which.shape(0), threads, 1, [&] { return IKSolver(model_, o, batch, restarts); },
+        [&](Data& data, IKSolver& solver, py::ssize_t i) { solver.solve(data, w[i]); });
   }
 
   // The whole-model spatial Jacobian data.J (B, 6, nvExtended) from computeJointJacobians, and the world pose
@@ -239,22 +596,43 @@ class Core {
     if (static_cast<int>(idle_.size()) < max_idle_) idle_.push_back(std::move(data));
   }
 
-  // ``body(data, q, J, b)`` for every b in [0, B): the batch cut into ``threads`` contiguous parts, one thread
-  // and one Data each (the caller's thread takes the first part), the GIL released throughout.
+  static int thread_count(py::ssize_t B, int threads) {
+    return static_cast<int>(std::min<py::ssize_t>(std::clamp(threads, 1, kMaxThreads), B));
+  }
+
+  // Room for one configuration's q and Jacobian.
+  struct Buffers {
+    explicit Buffers(const Model& model) : q(model.nq), J(6, model.nv) {}
+    Eigen::VectorXd q;
+    Data::Matrix6x J;
+  };
+
+  // ``body(data, q, J, b)`` for every b in [0, B): the batch cut into ``threads`` contiguous parts (run_with).
   template <typename Body>
   void run(py::ssize_t B, int threads, Body body) {
+    const py::ssize_t T = std::max(thread_count(B, threads), 1);
+    run_with(
+        B, threads, (B + T - 1) / T, [this] { return Buffers(model_); },
+        [&](Data& data, Buffers& buffers, py::ssize_t b) { body(data, buffers.q, buffers.J, b); });
+  }
+
+  // ``body(data, scratch, b)`` for every b in [0, B): on ``threads`` threads (the caller's one of them), each with
+  // one Data and its own ``scratch = make()``, taking ``chunk`` consecutive b at a time until none is left; the GIL
+  // released throughout.
+  template <typename Make, typename Body>
+  void run_with(py::ssize_t B, int threads, py::ssize_t chunk, Make make, Body body) {
     if (B == 0) return;
-    const int T = static_cast<int>(std::min<py::ssize_t>(std::clamp(threads, 1, kMaxThreads), B));
+    const int T = thread_count(B, threads);
     py::gil_scoped_release release;
     std::vector<std::exception_ptr> errors(static_cast<size_t>(T));
+    std::atomic<py::ssize_t> next{0};
     auto part = [&](int k) {
       std::unique_ptr<Data> data;
       try {
         data = take();
-        Eigen::VectorXd q(model_.nq);
-        Data::Matrix6x J(6, model_.nv);
-        const py::ssize_t lo = B * k / T, hi = B * (k + 1) / T;
-        for (py::ssize_t b = lo; b < hi; ++b) body(*data, q, J, b);
+        auto scratch = make();
+        for (py::ssize_t lo = next.fetch_add(chunk); lo < B; lo = next.fetch_add(chunk))
+          for (py::ssize_t b = lo, hi = std::min(lo + chunk, B); b < hi; ++b) body(*data, scratch, b);
       } catch (...) {
         errors[static_cast<size_t>(k)] = std::current_exception();
       }
@@ -283,9 +661,47 @@ class Core {
 }  // namespace
 
 PYBIND11_MODULE(_core, m) {
-  m.doc() = "kinserve's compiled batch core: Pinocchio forward kinematics and frame Jacobians over batches, GIL released";
+  m.doc() = "kinserve's compiled batch core: Pinocchio forward kinematics, frame Jacobians and IK over batches, GIL released";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
   m.attr("MAX_THREADS") = kMaxThreads;
+  py::class_<IKOptions>(m, "IKOptions", "What an IK batch solves for, and the method's constants (app/kinematics/ik.py)")
+      .def(py::init<>())
+      .def_readwrite("frame_id", &IKOptions::frame_id)
+      .def_readwrite("point", &IKOptions::point)
+      .def_readwrite("coordinate", &IKOptions::coordinate)
+      .def_readwrite("circular", &IKOptions::circular)
+      .def_readwrite("lower", &IKOptions::lower)
+      .def_readwrite("upper", &IKOptions::upper)
+      .def_readwrite("angular", &IKOptions::angular)
+      .def_readwrite("full_turn", &IKOptions::full_turn)
+      .def_readwrite("axes", &IKOptions::axes)
+      .def_readwrite("position_tolerance", &IKOptions::position_tolerance)
+      .def_readwrite("orientation_tolerance", &IKOptions::orientation_tolerance)
+      .def_readwrite("max_iterations", &IKOptions::max_iterations)
+      .def_readwrite("joint_limits", &IKOptions::joint_limits)
+      .def_readwrite("random_seed", &IKOptions::random_seed)
+      .def_readwrite("damping", &IKOptions::damping)
+      .def_readwrite("lambda_min", &IKOptions::lambda_min)
+      .def_readwrite("progress", &IKOptions::progress)
+      .def_readwrite("max_step", &IKOptions::max_step)
+      .def_readwrite("at_limit", &IKOptions::at_limit)
+      .def_readwrite("stall", &IKOptions::stall)
+      .def_readwrite("nearest", &IKOptions::nearest)
+      .def_readwrite("fanout", &IKOptions::fanout);
+  m.def(
+      "uniforms",
+      [](uint64_t seed, const Int64s& targets, const Int64s& attempts, int n) {
+        if (targets.ndim() != 1 || attempts.ndim() != 1 || targets.shape(0) != attempts.shape(0) || n < 0)
+          throw py::value_error("targets and attempts must be one-dimensional, of one length");
+        Out out({targets.shape(0), static_cast<py::ssize_t>(n)});
+        auto u = out.mutable_unchecked<2>();
+        for (py::ssize_t i = 0; i < targets.shape(0); ++i)
+          for (int j = 0; j < n; ++j)
+            u(i, j) = uniform(seed, static_cast<uint64_t>(targets.at(i)), static_cast<uint64_t>(attempts.at(i)), static_cast<uint64_t>(j));
+        return out;
+      },
+      py::arg("seed"), py::arg("targets"), py::arg("attempts"), py::arg("n"),
+      "The draws IK restarts start from (ik.uniforms, computed as the solver does): (M, n), uniform in [0, 1)");
   py::class_<Core>(m, "Core")
       .def(py::init<const std::string&, int>(), py::arg("archive"), py::arg("max_idle") = 2,
            "A core from ``model.saveToString()``, keeping at most ``max_idle`` idle pinocchio::Data between calls")
@@ -301,5 +717,9 @@ PYBIND11_MODULE(_core, m) {
       .def("joint_jacobians", &Core::joint_jacobians, py::arg("Q"), py::arg("joint_id"), py::arg("J").noconvert(), py::arg("poses").noconvert(),
            py::arg("threads") = 1)
       .def("placed_jacobians", &Core::placed_jacobians, py::arg("Q"), py::arg("frame_id"), py::arg("other_id"),
-           py::arg("J").noconvert(), py::arg("poses").noconvert(), py::arg("rotations").noconvert(), py::arg("threads") = 1);
+           py::arg("J").noconvert(), py::arg("poses").noconvert(), py::arg("rotations").noconvert(), py::arg("threads") = 1)
+      .def("ik", &Core::ik, py::arg("options"), py::arg("targets"), py::arg("starts"), py::arg("ranges"), py::arg("numbers"),
+           py::arg("which"), py::arg("restarts"), py::arg("q").noconvert(), py::arg("p").noconvert(), py::arg("R").noconvert(),
+           py::arg("e").noconvert(), py::arg("score").noconvert(), py::arg("success").noconvert(), py::arg("counts").noconvert(),
+           py::arg("threads") = 1);
 }

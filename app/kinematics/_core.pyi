@@ -7,6 +7,35 @@ PINOCCHIO_VERSION: str
 MAX_THREADS: int
 
 _F = npt.NDArray[np.float64]
+_I = npt.NDArray[np.int64]
+_B = npt.NDArray[np.bool_]
+
+class IKOptions:
+    frame_id: int
+    point: _F
+    coordinate: list[int]
+    circular: list[bool]
+    lower: _F
+    upper: _F
+    angular: list[bool]
+    full_turn: list[bool]
+    axes: list[bool]
+    position_tolerance: float
+    orientation_tolerance: float
+    max_iterations: int
+    joint_limits: bool
+    random_seed: int
+    damping: float
+    lambda_min: float
+    progress: float
+    max_step: float
+    at_limit: float
+    stall: int
+    nearest: int
+    fanout: int
+    def __init__(self) -> None: ...
+
+def uniforms(seed: int, targets: _I, attempts: _I, n: int) -> _F: ...
 
 class Core:
     nq: int
@@ -19,3 +48,21 @@ class Core:
     def frame_jacobians(self, Q: _F, frame_id: int, reference: str, J: _F, poses: _F | None = None, threads: int = 1) -> None: ...
     def joint_jacobians(self, Q: _F, joint_id: int, J: _F, poses: _F, threads: int = 1) -> None: ...
     def placed_jacobians(self, Q: _F, frame_id: int, other_id: int, J: _F, poses: _F, rotations: _F, threads: int = 1) -> None: ...
+    def ik(
+        self,
+        options: IKOptions,
+        targets: _F,
+        starts: _F,
+        ranges: _F,
+        numbers: _I,
+        which: _I,
+        restarts: int,
+        q: _F,
+        p: _F,
+        R: _F,
+        e: _F,
+        score: _F,
+        success: _B,
+        counts: _I,
+        threads: int = 1,
+    ) -> None: ...

@@ -1,5 +1,10 @@
 """Which core computes a batch: the compiled one (:mod:`app.kinematics._core`, src/core.cpp) or the numpy path.
 
+IK batches too: :func:`app.kinematics.ik.solve_compiled` runs the iterations of
+:mod:`app.kinematics.ik` in the core (``Core.ik``), the same method target by target,
+to rounding (Eigen's and Pinocchio's arithmetic instead of numpy's); its
+results are checked against the numpy path in tests/kinematics/test_ik_core.py.
+
 The compiled core runs the very Pinocchio algorithms the numpy path calls from
 Python (the library's compiled instantiations), over the whole batch in C++,
 with the GIL released and the batch split over threads; it writes the arrays the
@@ -35,7 +40,7 @@ import pinocchio as pin  # noqa: F401  (loads libpinocchio_default.so, which the
 if TYPE_CHECKING:
     from .robot import Robot
 
-METHODS = ("frame_poses", "frame_jacobians", "joint_jacobians", "placed_jacobians")
+METHODS = ("frame_poses", "frame_jacobians", "joint_jacobians", "placed_jacobians", "ik")
 _core: Any = None  # the extension module, when it loads and fits
 IMPORT_ERROR: str | None = None
 try:
@@ -119,8 +124,9 @@ def in_use() -> str:
     return "compiled" if _core is not None and policy().mode != "numpy" else "numpy"
 
 
-def kernel(robot: Robot, batch: int) -> Kernel | None:
-    """The compiled core for a batch of ``batch`` configurations of ``robot``, or None for the numpy path."""
+def kernel(robot: Robot, batch: int, per_thread: int = MIN_PER_THREAD) -> Kernel | None:
+    """The compiled core for a batch of ``batch`` configurations (or IK targets) of ``robot``, split over threads
+    of at least ``per_thread`` each, or None for the numpy path."""
     if _core is None or batch < MIN_BATCH:
         return None
     current = policy()
@@ -129,7 +135,20 @@ def kernel(robot: Robot, batch: int) -> Kernel | None:
     built = core_of(robot)
     if isinstance(built, Refused):
         return None
-    return Kernel(built, max(1, min(current.threads, batch // MIN_PER_THREAD)))
+    return Kernel(built, split(current.threads, batch, per_thread))
+
+
+def split(threads: int, batch: int, per_thread: int) -> int:
+    """How many of at most ``threads`` threads a batch uses: as many as get ``per_thread`` items each, at least one."""
+    return max(1, min(threads, batch // per_thread))
+
+
+def ik_options(**fields: Any) -> Any:
+    """The compiled core's ``IKOptions`` with these fields (see src/core.cpp); only where the core loads."""
+    options = _core.IKOptions()
+    for name, value in fields.items():
+        setattr(options, name, value)
+    return options
 
 
 def prepare(robot: Robot) -> None:

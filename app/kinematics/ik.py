@@ -28,7 +28,9 @@ out of that step so the others take up the motion.
 
 All targets of a batch advance together: per iteration one Pinocchio call per active target (the
 adapter in :mod:`.jacobians`), then numpy batched over the active targets, so the Python overhead is
-paid per iteration, not per target.
+paid per iteration, not per target. Where the compiled core computes (:mod:`.core`), a batch of two or more
+targets runs its iterations there instead (:func:`solve_compiled`: the same method, each target on one thread);
+the numpy loop stays the reference and solves the rest (see :func:`solve`).
 """
 
 from __future__ import annotations
@@ -39,12 +41,14 @@ import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from fractions import Fraction
+from typing import Any
 
 import eigenpy
 import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidRobot
+from . import core
 from .jacobians import PointFrame, point_frame_jacobian, point_frame_jacobians
 from .robot import MimicLimits, Robot
 
@@ -65,6 +69,7 @@ TABLE_FRAMES = 2  # tables kept per robot (the most recently built: the tip and 
 NEAREST = 3  # a target's first restarts start at the table entries nearest its pose, the later ones at random
 ANGLE_LENGTH = 0.3  # m per rad: the weight of the rotation angle against the distance when ranking table entries
 NEAREST_CHUNK = 256  # targets ranked at once (a chunk × TABLE_SIZE distance matrix: 2 MiB)
+TARGETS_PER_THREAD = 8  # targets per thread before a compiled-core batch uses one more (a target costs 10–100 µs)
 
 
 @dataclass(frozen=True)
@@ -255,13 +260,17 @@ class Limits:
         return self.at(rng.random(seeds.shape), seeds)
 
     def at(self, u: np.ndarray, seeds: np.ndarray) -> np.ndarray:
-        """Joint values at fractions ``u`` ∈ [0, 1) of each range (unbounded: (−π, π] for angles, or ± ``span`` for a
-        mimic leader that a turn does not bring back, seed ± 1 m for slides)."""
+        """Joint values at fractions ``u`` ∈ [0, 1) of each of :meth:`ranges`."""
+        lo, hi = self.ranges(seeds)
+        return lo + (hi - lo) * u
+
+    def ranges(self, seeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) like ``seeds``: where restarts draw each joint (rad or m): within its limits; unbounded, (−π, π]
+        for angles, or ± ``span`` for a mimic leader that a turn does not bring back, seed ± 1 m for slides."""
         span = np.where(self.angular, np.pi, UNBOUNDED_PRISMATIC) if self.span is None else self.span
         lo = np.where(np.isfinite(self.lower), self.lower, np.where(self.angular, -span, seeds - span))
         hi = np.where(np.isfinite(self.upper), self.upper, np.where(self.angular, span, seeds + span))
-        lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
-        return lo + (hi - lo) * u
+        return np.minimum(lo, hi), np.maximum(lo, hi)
 
 
 _LIMITS: weakref.WeakKeyDictionary[Robot, Limits] = weakref.WeakKeyDictionary()
@@ -537,8 +546,17 @@ def first_attempt(robot: Robot, problem: IKProblem) -> Attempt:
 
 def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKResult:
     """Solve every target of ``problem`` (see the module docstring); for a single target, ``first`` is its
-    :func:`first_attempt` when the caller has already run it."""
+    :func:`first_attempt` when the caller has already run it.
+
+    Where the compiled core computes, a batch of two or more targets is solved there (:func:`solve_compiled`);
+    the numpy loop here solves a single target (its first attempt in scalar code), collision-aware IK (``accept``
+    is a Python callback, called on every attempt's end) and everything when the core is not in use. A path
+    (:func:`solve_path`, ``seed_from_previous``) solves its targets one at a time, so here."""
     B, n = problem.seeds.shape
+    if first is None and problem.accept is None and B >= 2:
+        kernel = core.kernel(robot, B, TARGETS_PER_THREAD)
+        if kernel is not None:
+            return solve_compiled(robot, problem, kernel)
     limits = Limits.of(robot)
     evaluate = _Evaluator(robot, problem)
     starts = _Starts(robot, problem, limits)
@@ -624,17 +642,101 @@ def solve(robot: Robot, problem: IKProblem, first: Attempt | None = None) -> IKR
         if swap.size:
             p, R, e, _ = evaluate(free.Q[swap], swap)
             best_Q[swap], best_p[swap], best_R[swap], best_e[swap] = free.Q[swap], p, R, e
-    pe, oe = evaluate.norms(best_e)
-    reasons = _reasons(problem, limits, robot, evaluate, best_Q, success, pe, oe, attempts, stalls)
+    res = _answer(robot, problem, limits, evaluate, best_Q, best_p, best_R, best_e, success, iterations, attempts, stalls, collision_free)
+    pe, oe = res.position_error, res.orientation_error
     for b in np.flatnonzero(~success & (free.collided > 0)):
-        reasons[b] = (
+        res.reason[b] = (
             f"every solution found is in collision: {free.collided[b]} attempt{'s' if free.collided[b] != 1 else ''} reached the "
             f"target in collision; q is {'the collision-free configuration with the smallest pose error' if free.found[b] else 'the best configuration found, in collision'} "
             f"(position error {pe[b]:.3g} m, orientation error {oe[b]:.3g} rad after {attempts[b]} attempts)"
         )
-    poses = np.zeros((B, 4, 4))
-    poses[:, :3, :3], poses[:, :3, 3], poses[:, 3, 3] = best_R, best_p, 1.0
-    return IKResult(limits.wrapped(best_Q), success, pe, oe, iterations, attempts, reasons, poses, collision_free)
+    return res
+
+
+def solve_compiled(robot: Robot, problem: IKProblem, kernel: core.Kernel) -> IKResult:
+    """:func:`solve` (without ``accept``) with its iterations in the compiled core (``Core.ik``, src/core.cpp): every
+    target's first attempt from its seed, then the restarts of those that failed, from the seed-table entries
+    nearest their targets (ranked here as :class:`_Starts` ranks them) and then from the draws of :func:`uniforms`
+    (made in the core, bit for bit). A target's attempts run on one thread, in its own order, on its own numbers:
+    its answer depends on neither the thread count nor the batch it is in."""
+    B, n = problem.seeds.shape
+    limits = Limits.of(robot)
+    seeds = limits.project(problem.seeds) if problem.joint_limits else problem.seeds.copy()
+    starts = np.zeros((B, 1 + NEAREST, n))  # attempt 1 at the seed, attempts 2 … NEAREST + 1 at table entries
+    starts[:, 0] = seeds
+    ranges = np.stack(limits.ranges(problem.seeds), axis=1)  # (B, 2, n): where the later attempts draw from
+    numbers = problem.first_target + np.arange(B, dtype=np.int64)
+    options = _core_options(robot, problem, limits)
+    # each target's best so far (joint values, point frame position and axes, pose error, its score) and counts
+    # (iterations, attempts, attempts that stalled): read and written in place, so a second call goes on from the first
+    Q, p, R, e = seeds.copy(), np.zeros((B, 3)), np.tile(np.eye(3), (B, 1, 1)), np.zeros((B, 6))
+    score, success, counts = np.full(B, np.inf), np.zeros(B, dtype=bool), np.zeros((B, 3), dtype=np.int64)
+
+    def run(which: np.ndarray, restarts: int) -> None:
+        threads = core.split(kernel.threads, len(which), TARGETS_PER_THREAD)
+        kernel.core.ik(options, problem.targets, starts, ranges, numbers, which, restarts, Q, p, R, e, score, success, counts, threads)
+
+    run(np.arange(B), 0)  # every first attempt
+    again = np.flatnonzero(~success)
+    if again.size and problem.restarts:
+        table = SeedTable.of(robot, problem.frame_id)
+        starts[again, 1:] = table.Q[table.nearest(problem.targets[again], problem.point, problem.axes, NEAREST)]
+        run(again, problem.restarts)
+    iterations, attempts, stalls = (counts[:, k].copy() for k in range(3))
+    return _answer(robot, problem, limits, _Evaluator(robot, problem), Q, p, R, e, success, iterations, attempts, stalls)
+
+
+def _core_options(robot: Robot, problem: IKProblem, limits: Limits) -> Any:
+    """The compiled core's ``IKOptions`` for ``problem``: the point frame, where each joint value goes in
+    Pinocchio's q (a continuous joint as cos, sin), the limits, the request's options and this module's constants."""
+    return core.ik_options(
+        frame_id=problem.frame_id,
+        point=np.zeros(3) if problem.point is None else np.asarray(problem.point, dtype=float),
+        coordinate=[j.idx_q for j in robot.joints],
+        circular=[j.nq == 2 for j in robot.joints],
+        lower=limits.lower,
+        upper=limits.upper,
+        angular=limits.angular.tolist(),
+        full_turn=limits.full_turn.tolist(),
+        axes=problem.axes.tolist(),
+        position_tolerance=problem.position_tolerance,
+        orientation_tolerance=problem.orientation_tolerance,
+        max_iterations=problem.max_iterations,
+        joint_limits=problem.joint_limits,
+        random_seed=problem.random_seed % 2**64,
+        damping=DAMPING,
+        lambda_min=LAMBDA_MIN,
+        progress=PROGRESS,
+        max_step=MAX_STEP,
+        at_limit=AT_LIMIT,
+        stall=STALL,
+        nearest=NEAREST,
+        fanout=FANOUT,
+    )
+
+
+def _answer(
+    robot: Robot,
+    problem: IKProblem,
+    limits: Limits,
+    evaluate: _Evaluator,
+    Q: np.ndarray,
+    p: np.ndarray,
+    R: np.ndarray,
+    e: np.ndarray,
+    success: np.ndarray,
+    iterations: np.ndarray,
+    attempts: np.ndarray,
+    stalls: np.ndarray,
+    collision_free: np.ndarray | None = None,
+) -> IKResult:
+    """The result from each target's best joint values Q, the point frame's world position p (m) and axes R there,
+    its pose error e, and the counts; failures get their reasons."""
+    pe, oe = evaluate.norms(e)
+    reasons = _reasons(problem, limits, robot, evaluate, Q, success, pe, oe, attempts, stalls)
+    poses = np.zeros((len(Q), 4, 4))
+    poses[:, :3, :3], poses[:, :3, 3], poses[:, 3, 3] = R, p, 1.0
+    return IKResult(limits.wrapped(Q), success, pe, oe, iterations, attempts, reasons, poses, collision_free)
 
 
 class _FreeBest:
