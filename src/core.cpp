@@ -48,6 +48,8 @@ using BoolOut = py::array_t<bool, py::array::c_style>;
 using Vector6 = Eigen::Matrix<double, 6, 1>;
 using RowMajor3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 using RowMajor4 = Eigen::Matrix<double, 4, 4, Eigen::RowMajor>;
+using Rows = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 6, 1>;  // at most the pose error's 6 rows
+using RowsSquare = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6>;
 
 namespace {
 
@@ -164,12 +166,11 @@ struct Lane {
   Lane(int n, int k) : x(n), A(k, n), e_sel(k) {}
   Eigen::VectorXd x;      // joint values (rad or m)
   Eigen::MatrixXd A;      // the task Jacobian's selected rows at x
-  Eigen::VectorXd e_sel;  // the pose error's selected rows at x
+  Rows e_sel;             // the pose error's selected rows at x
   Vector6 e;
   Eigen::Vector3d p;
   Eigen::Matrix3d R;
   double score = 0.0, best = 0.0;  // ‖e_sel‖², and the last one that gained PROGRESS on the one before
-  int64_t attempt = 0;
   int steps = 0, since = 0;  // steps taken; evaluations since the last gain
   bool done = false;         // within both tolerances (and the limits)
 };
@@ -180,16 +181,9 @@ class IKSolver {
  public:
   IKSolver(const Model& model, const IKOptions& o, const IKBatch& batch, int restarts)
       : model_(model), o_(o), batch_(batch), restarts_(restarts), n_(model.nv), fid_(static_cast<pinocchio::FrameIndex>(o.frame_id)),
-        q_(model.nq), J_(6, model.nv), dq_(model.nv), y_(0), held_(0, model.nv), blocked_(static_cast<size_t>(model.nv)) {
-    for (int r = 0; r < 6; ++r)
-      if (o.axes[static_cast<size_t>(r)]) rows_.push_back(r);
-    const int k = static_cast<int>(rows_.size());
-    y_.resize(k);
-    M_.resize(k, k);
-    llt_ = Eigen::LLT<Eigen::MatrixXd>(k);
-    held_.resize(k, n_);
-    angular_rows_ = rows_.back() >= 3;
-    has_point_ = !o.point.isZero(0.0);
+        rows_(selected_rows(o.axes)), k_(static_cast<int>(rows_.size())), angular_rows_(rows_.back() >= 3),
+        has_point_(!o.point.isZero(0.0)), q_(Eigen::VectorXd::Zero(model.nq)), J_(6, model.nv), dq_(model.nv), y_(k_),
+        M_(k_, k_), held_(k_, n_), llt_(k_), blocked_(static_cast<size_t>(n_)) {
     lanes_.reserve(static_cast<size_t>(std::max(o.nearest, o.fanout)));
   }
 
@@ -257,9 +251,8 @@ class IKSolver {
 
   // A lane for attempt ``attempt`` of target b: the given starts for the first 1 + NEAREST, then seeded draws.
   void start(py::ssize_t b, int64_t attempt) {
-    if (running_ == lanes_.size()) lanes_.emplace_back(n_, static_cast<int>(rows_.size()));
+    if (running_ == lanes_.size()) lanes_.emplace_back(n_, k_);
     Lane& lane = lanes_[running_++];
-    lane.attempt = attempt;
     lane.steps = lane.since = 0;
     lane.best = std::numeric_limits<double>::infinity();
     if (attempt - 1 <= o_.nearest) {
@@ -299,11 +292,12 @@ class IKSolver {
     double theta = 0.0;
     lane.e.head<3>() = target.topRightCorner<3, 1>() - lane.p;
     lane.e.tail<3>() = pinocchio::log3(E, theta);
-    double norms[2] = {0.0, 0.0};  // ‖selected linear rows‖, ‖selected angular rows‖: nested hypot, as numpy's
-    for (int r = 0; r < 6; ++r) norms[r / 3] = std::hypot(norms[r / 3], o_.axes[static_cast<size_t>(r)] ? lane.e[r] : 0.0);
+    double squares[2] = {0.0, 0.0};  // ‖selected linear rows‖², ‖selected angular rows‖²
+    for (int r = 0; r < 6; ++r) squares[r / 3] += o_.axes[static_cast<size_t>(r)] ? lane.e[r] * lane.e[r] : 0.0;
     for (size_t i = 0; i < rows_.size(); ++i) lane.e_sel[static_cast<Eigen::Index>(i)] = lane.e[rows_[i]];
     lane.score = lane.e_sel.squaredNorm();
-    lane.done = norms[0] <= o_.position_tolerance && norms[1] <= o_.orientation_tolerance && (!o_.joint_limits || within(lane.x));
+    lane.done = std::sqrt(squares[0]) <= o_.position_tolerance && std::sqrt(squares[1]) <= o_.orientation_tolerance &&
+                (!o_.joint_limits || within(lane.x));
     if (angular_rows_) {
       pinocchio::Jlog3(theta, lane.e.tail<3>(), Jlog_);
       Jw_.noalias() = Jlog_ * J_.bottomRows<3>();
@@ -341,7 +335,7 @@ class IKSolver {
   }
 
   // dq = Aᵀ·(A·Aᵀ + λI)⁻¹·e with λ = DAMPING·‖e‖² + LAMBDA_MIN, scaled to at most MAX_STEP per joint.
-  void dls(const Eigen::MatrixXd& A, const Eigen::VectorXd& e) {
+  void dls(const Eigen::MatrixXd& A, const Rows& e) {
     M_.noalias() = A * A.transpose();
     M_.diagonal().array() += o_.damping * e.squaredNorm() + o_.lambda_min;
     llt_.compute(M_);
@@ -378,22 +372,32 @@ class IKSolver {
     batch_.score[b] = lane.score;
   }
 
+  static std::vector<int> selected_rows(const std::vector<bool>& axes) {
+    std::vector<int> rows;
+    for (int r = 0; r < 6; ++r)
+      if (axes[static_cast<size_t>(r)]) rows.push_back(r);
+    return rows;
+  }
+
   const Model& model_;
   const IKOptions& o_;
   const IKBatch& batch_;
   const int restarts_, n_;
   const pinocchio::FrameIndex fid_;
-  std::vector<int> rows_;
-  bool angular_rows_ = false, has_point_ = false;
-  std::vector<Lane> lanes_;
+  const std::vector<int> rows_;  // the pose error's rows solved for
+  const int k_;
+  const bool angular_rows_, has_point_;
+  std::vector<Lane> lanes_;  // the first running_ are the target's attempts in progress, in attempt order
   size_t running_ = 0;
-  Eigen::VectorXd q_;
+  Eigen::VectorXd q_;  // Pinocchio's configuration
   Data::Matrix6x J_;
   Eigen::Matrix3d Jlog_;
   Eigen::Matrix<double, 3, Eigen::Dynamic> Jw_;
-  Eigen::VectorXd dq_, y_;
-  Eigen::MatrixXd M_, held_;
-  Eigen::LLT<Eigen::MatrixXd> llt_;
+  Eigen::VectorXd dq_;
+  Rows y_;
+  RowsSquare M_;
+  Eigen::MatrixXd held_;
+  Eigen::LLT<RowsSquare> llt_;
   std::vector<bool> blocked_;
 };
 
