@@ -183,7 +183,7 @@ class IKSolver {
       : model_(model), o_(o), batch_(batch), restarts_(restarts), n_(model.nv), fid_(static_cast<pinocchio::FrameIndex>(o.frame_id)),
         rows_(selected_rows(o.axes)), k_(static_cast<int>(rows_.size())), angular_rows_(rows_.back() >= 3),
         has_point_(!o.point.isZero(0.0)), q_(Eigen::VectorXd::Zero(model.nq)), J_(6, model.nv), dq_(model.nv), y_(k_),
-        M_(k_, k_), held_(k_, n_), llt_(k_), blocked_(static_cast<size_t>(n_)) {
+        held_(k_, n_), blocked_(static_cast<size_t>(n_)) {
     lanes_.reserve(static_cast<size_t>(std::max(o.nearest, o.fanout)));
   }
 
@@ -336,16 +336,25 @@ class IKSolver {
 
   // dq = Aᵀ·(A·Aᵀ + λI)⁻¹·e with λ = DAMPING·‖e‖² + LAMBDA_MIN, scaled to at most MAX_STEP per joint.
   void dls(const Eigen::MatrixXd& A, const Rows& e) {
-    M_.noalias() = A * A.transpose();
-    M_.diagonal().array() += o_.damping * e.squaredNorm() + o_.lambda_min;
-    llt_.compute(M_);
-    if (llt_.info() == Eigen::Success)
-      y_ = llt_.solve(e);
+    if (k_ == 6)  // the whole pose: a fixed-size system (unrolled)
+      dls_in<Eigen::Matrix<double, 6, 6>>(A, e);
     else
-      y_ = M_.partialPivLu().solve(e);
-    dq_.noalias() = A.transpose() * y_;
+      dls_in<RowsSquare>(A, e);
     const double biggest = dq_.cwiseAbs().maxCoeff();
     if (biggest > o_.max_step) dq_ *= o_.max_step / biggest;
+  }
+
+  template <typename Square>
+  void dls_in(const Eigen::MatrixXd& A, const Rows& e) {
+    Square M(k_, k_);
+    M.noalias() = A * A.transpose();
+    M.diagonal().array() += o_.damping * e.squaredNorm() + o_.lambda_min;
+    const Eigen::LLT<Square> llt(M);
+    if (llt.info() == Eigen::Success)
+      y_ = llt.solve(e);
+    else
+      y_ = M.partialPivLu().solve(e);
+    dq_.noalias() = A.transpose() * y_;
   }
 
   // Limits.project: a joint outside its limits moves by whole turns when that lands inside (angles), else is clamped.
@@ -395,9 +404,7 @@ class IKSolver {
   Eigen::Matrix<double, 3, Eigen::Dynamic> Jw_;
   Eigen::VectorXd dq_;
   Rows y_;
-  RowsSquare M_;
   Eigen::MatrixXd held_;
-  Eigen::LLT<RowsSquare> llt_;
   std::vector<bool> blocked_;
 };
 

@@ -68,7 +68,8 @@ TABLE_SEED = 0x6B696E73  # the table's generator ("kins"): the same table in eve
 TABLE_FRAMES = 2  # tables kept per robot (the most recently built: the tip and one other frame, say a tool's)
 NEAREST = 3  # a target's first restarts start at the table entries nearest its pose, the later ones at random
 ANGLE_LENGTH = 0.3  # m per rad: the weight of the rotation angle against the distance when ranking table entries
-NEAREST_CHUNK = 256  # targets ranked at once (a chunk × TABLE_SIZE distance matrix: 2 MiB)
+NEAREST_CHUNK = 16  # targets ranked at once: (16, 12)·(12, TABLE_SIZE) stays under OpenBLAS's threading threshold
+# (m·n·k < 262 144): a threaded product leaves its threads spinning for ~0.1 s, a core taken from the solvers
 TARGETS_PER_THREAD = 8  # targets per thread before a compiled-core batch uses one more (a target costs 10–100 µs)
 
 
