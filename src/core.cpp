@@ -182,7 +182,10 @@ class IKSolver {
   IKSolver(const Model& model, const IKOptions& o, const IKBatch& batch, int restarts)
       : model_(model), o_(o), batch_(batch), restarts_(restarts), n_(model.nv), fid_(static_cast<pinocchio::FrameIndex>(o.frame_id)),
         rows_(selected_rows(o.axes)), k_(static_cast<int>(rows_.size())), angular_rows_(rows_.back() >= 3),
-        has_point_(!o.point.isZero(0.0)), q_(Eigen::VectorXd::Zero(model.nq)), J_(6, model.nv), dq_(model.nv), y_(k_),
+        has_point_(!o.point.isZero(0.0)), joint_(model.frames[fid_].parentJoint),
+        X_JP_(model.frames[fid_].placement * pinocchio::SE3(Eigen::Matrix3d::Identity(), o.point)),
+        serial_(model.supports[joint_].size() == static_cast<size_t>(model.njoints) && model.nvExtended == model.nv && model.nv > 1),
+        q_(Eigen::VectorXd::Zero(model.nq)), J_(6, model.nv), dq_(model.nv), y_(k_),
         held_(k_, n_), blocked_(static_cast<size_t>(n_)) {
     lanes_.reserve(static_cast<size_t>(std::max(o.nearest, o.fanout)));
   }
@@ -278,15 +281,24 @@ class IKSolver {
         q_[c] = lane.x[k];
       }
     }
-    J_.setZero();
-    pinocchio::computeFrameJacobian(model_, data, q_, fid_, pinocchio::LOCAL_WORLD_ALIGNED, J_);
-    const pinocchio::SE3& X = data.oMf[fid_];
-    lane.R = X.rotation();
-    lane.p = X.translation();
-    if (has_point_) {  // v_P = v_F + ω × r
-      const Eigen::Vector3d r = lane.R * o_.point;
-      lane.p += r;
-      J_.topRows<3>() -= pinocchio::skew(r) * J_.bottomRows<3>();
+    if (serial_) {  // every joint moves the frame: the whole-model spatial Jacobian is its own (as PointFrame.serial)
+      pinocchio::computeJointJacobians(model_, data, q_);
+      const pinocchio::SE3 X = data.oMi[joint_] * X_JP_;
+      lane.R = X.rotation();
+      lane.p = X.translation();
+      J_ = data.J;
+      J_.topRows<3>() -= pinocchio::skew(lane.p) * J_.bottomRows<3>();  // at the world origin → at P: v_P = v_O + ω × p
+    } else {
+      J_.setZero();
+      pinocchio::computeFrameJacobian(model_, data, q_, fid_, pinocchio::LOCAL_WORLD_ALIGNED, J_);
+      const pinocchio::SE3& X = data.oMf[fid_];
+      lane.R = X.rotation();
+      lane.p = X.translation();
+      if (has_point_) {  // v_P = v_F + ω × r
+        const Eigen::Vector3d r = lane.R * o_.point;
+        lane.p += r;
+        J_.topRows<3>() -= pinocchio::skew(r) * J_.bottomRows<3>();
+      }
     }
     const Eigen::Matrix3d E = target.topLeftCorner<3, 3>() * lane.R.transpose();
     double theta = 0.0;
@@ -396,6 +408,9 @@ class IKSolver {
   const std::vector<int> rows_;  // the pose error's rows solved for
   const int k_;
   const bool angular_rows_, has_point_;
+  const pinocchio::JointIndex joint_;  // the frame's parent joint
+  const pinocchio::SE3 X_JP_;          // the point frame's placement in it
+  const bool serial_;
   std::vector<Lane> lanes_;  // the first running_ are the target's attempts in progress, in attempt order
   size_t running_ = 0;
   Eigen::VectorXd q_;  // Pinocchio's configuration
