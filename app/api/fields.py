@@ -46,6 +46,14 @@ def _nested(model: type[BaseModel]) -> dict[str, tuple[type[BaseModel], bool]]:
     return out
 
 
+@cache
+def _keys(model: type[BaseModel]) -> tuple[list[str], frozenset[str], bool]:
+    """``model``'s fields as a body writes them (aliases), as a set, and whether it forbids other keys (looked up once
+    per model: ``model_fields`` costs microseconds a call, once per object of a body of thousands)."""
+    fields = [info.alias or name for name, info in model.model_fields.items()]
+    return fields, frozenset(fields), model.model_config.get("extra") == "forbid"
+
+
 def unknown_fields(model: type[BaseModel], data: Any, loc: tuple[str | int, ...] = ()) -> list[dict[str, Any]]:
     """Validation errors (pydantic's ``extra_forbidden`` form) for at most SHOWN unknown keys of ``data`` and of the
     objects nested in it, plus one error counting the rest and listing the fields expected there."""
@@ -57,9 +65,9 @@ def unknown_fields(model: type[BaseModel], data: Any, loc: tuple[str | int, ...]
 def _walk(model: type[BaseModel], data: Any, loc: tuple[str | int, ...], errors: list[dict[str, Any]]) -> None:
     if not isinstance(data, dict) or len(errors) >= SHOWN:
         return
-    fields = [info.alias or name for name, info in model.model_fields.items()]  # as a body writes them
-    if model.model_config.get("extra") == "forbid":
-        extra = [key for key in data if key not in fields]
+    fields, known, forbid = _keys(model)
+    if forbid:
+        extra = [key for key in data if key not in known]
         room = SHOWN - len(errors)
         for key in extra[:room]:
             errors.append({"type": "extra_forbidden", "loc": (*loc, key), "msg": "Extra inputs are not permitted", "input": data[key]})
