@@ -426,6 +426,7 @@ class IKSolver {
 // Why ``o`` cannot be solved for with ``model`` (an empty string when it can).
 std::string options_problem(const Model& model, const IKOptions& o) {
   const auto n = static_cast<size_t>(model.nv);
+  if (n == 0) return "the model has no degree of freedom";
   if (o.frame_id < 0 || o.frame_id >= model.nframes) return "frame id " + std::to_string(o.frame_id) + " is out of range";
   if (o.coordinate.size() != n || o.circular.size() != n || o.angular.size() != n || o.full_turn.size() != n ||
       static_cast<size_t>(o.lower.size()) != n || static_cast<size_t>(o.upper.size()) != n)
