@@ -1,7 +1,9 @@
 """Large IK batches shared with worker processes: the request's thread solves one part of the targets while
 each of ``KINSERVE_IK_PROCESSES`` worker processes solves another.
 
-Pinocchio holds the GIL (:mod:`app.api.offload`), so only processes solve in parallel. A target's answer
+The numpy solver holds the GIL (Pinocchio from Python: :mod:`app.api.offload`), and the compiled core, which
+releases it, splits a batch over ``KINSERVE_THREADS`` threads only (1 with the defaults on two cores), so
+processes are what share a batch between the cores. A target's answer
 depends on nothing but (``random_seed``, its number in the request, its own attempts)
 (:mod:`app.kinematics.ik`), so a split batch answers exactly what one thread would, bit for bit. The pool
 starts on the first batch big enough to share (``SPLIT_MIN`` targets), which the thread solves alone while
