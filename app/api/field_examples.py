@@ -350,7 +350,7 @@ BY_FIELD: dict[str, Any] = {  # where one name means another thing (an answer's 
     "InverseVelocityRequest.collision_gain": 1.0,
     "InverseVelocityRequest.obstacles": [{"shape": "sphere", "size": 0.2, "pose": {"translation": [1.2, 1.2, 0.0]}}],
     "InverseVelocityRequest.ignore_pairs": [["link1", "link3"]],
-    "InverseVelocityAnswer.nearest": {"a": "link2", "b": "obstacle[0]", "distance": 0.031, "distance_rate": 0.019, "pushed": True},
+    "InverseVelocityAnswer.nearest": {"a": "forearm_link", "b": "obstacle[0]", "distance": 0.0186, "distance_rate": -0.0009, "pushed": False},
     # GET /robots/ur5/collision-geometry
     "CollisionShapeOut.placement": IDENTITY_POSE,
     "CollisionShapeOut.mesh": UR5_SHOULDER_MESH,

@@ -269,7 +269,10 @@ ANSWERED_BY = [  # (answer schema, the request its field examples answer, its fi
     ("FKAnswer", "/robots/ur5/fk", {"q": Q}, None),
     ("JacobianAnswer", "/robots/ur5/jacobian", {"q": Q, "qdot": QDOT}, ("jacobian", "jacobian_dot")),
     ("VelocityAnswer", "/robots/ur5/velocity", {"q": Q, "qdot": QDOT}, None),
-    ("InverseVelocityAnswer", "/robots/ur5/inverse-velocity", {"q": Q, "twist": [0, 0, 0.1, 0, 0, 0]}, None),
+    ("InverseVelocityAnswer", "/robots/ur5/inverse-velocity", {"q": Q, "twist": [0, 0, 0.1, 0, 0, 0]}, ("qdot", "achieved_twist", "residual")),
+    # a sphere 12 cm above the forearm's frame, inside a 10 cm collision margin (the UR5 has no null space: not pushed)
+    ("InverseVelocityAnswer", "/robots/ur5/inverse-velocity", {"q": Q, "twist": [0, 0, 0.1, 0, 0, 0], "collision_margin": 0.1, "obstacles": [
+        {"shape": "sphere", "size": 0.05, "pose": {"translation": [0.2269, 0.039, 0.5668]}}]}, ("nearest",)),
     ("TorquesAnswer", "/robots/ur5/torques", {"q": Q, "wrench": [0, 20, 0, 0, 0, 0], "joint_wrenches": True}, None),
     ("ConditioningAnswer", "/robots/ur5/conditioning", {"q": Q}, None),
     ("InverseDynamicsAnswer", "/robots/ur5/inverse-dynamics", {"q": Q}, None),

@@ -341,6 +341,7 @@ def inverse_velocity_work(call: Call[InverseVelocityRequest]) -> Work:
             "achieved_twist": np.array([s.achieved_twist for s in sols]),
             "residual": np.array([s.residual for s in sols]),
         }
+        fields["nearest"] = None  # without collision_margin
         if scene is not None:
             fields["nearest"] = [
                 None if c is None else {"a": c.a, "b": c.b, "distance": c.distance, "distance_rate": None if g is None else float(g @ s.qdot), "pushed": s.pushed}
