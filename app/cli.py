@@ -7,7 +7,7 @@ import os
 
 import uvicorn
 
-from .api.workers import start_forkserver
+from .api.scheduling.workers import start_forkserver
 from .config import Settings, get_settings
 from .logs import log_config
 from .multiprocess import metrics_dir
@@ -92,7 +92,7 @@ def serve(args: argparse.Namespace, settings: Settings) -> None:
         port=args.port,
         workers=args.workers,
         log_level=args.log_level,
-        access_log=False,  # kinserve.access logs each request instead, with its X-Request-ID (app/api/observe.py)
+        access_log=False,  # kinserve.access logs each request instead, with its X-Request-ID (app/api/edge/observe.py)
         log_config=log_config(settings.log_format, args.log_level),
         timeout_graceful_shutdown=5,
         http=PROTOCOL_PATH,  # httptools + head size limit, head/body deadlines, connection cap (app/server.py)

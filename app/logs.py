@@ -2,7 +2,7 @@
 
 The id is the client's ``X-Request-ID`` when it is safe to log (at most 128
 characters of ``A-Z a-z 0-9 . _ : = + / -``), else a fresh one; it is set by
-:mod:`app.api.observe` for the request's task and the threads it runs in.
+:mod:`app.api.edge.observe` for the request's task and the threads it runs in.
 """
 
 from __future__ import annotations

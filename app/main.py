@@ -20,21 +20,21 @@ from fastapi.staticfiles import StaticFiles
 from pydantic.json_schema import models_json_schema
 
 from . import __version__, metrics
-from .api.budget import AnswerBudget
-from .api.deps import RegistryDep, require_compute
-from .api.direct import DirectCompute, direct_routes
-from .api.docs import CONTACT, LICENSE, TAGS, add_docs, operation_id, polish
-from .api.headers import SecurityHeaders
-from .api.limits import BodyBudget, BodySizeLimit
-from .api.methods import AllowAllMethods, HeadAsGet
-from .api.observe import Observe
-from .api.parallel import IKProcesses
-from .api.parsing import ParseProcesses
+from .api.answers.budget import AnswerBudget
+from .api.edge.direct import DirectCompute, direct_routes
+from .api.edge.headers import SecurityHeaders
+from .api.edge.limits import BodyBudget, BodySizeLimit
+from .api.edge.methods import AllowAllMethods, HeadAsGet
+from .api.edge.observe import Observe
+from .api.openapi.docs import CONTACT, LICENSE, TAGS, add_docs, operation_id, polish
+from .api.requests.deps import RegistryDep, require_compute
+from .api.requests.parsing import ParseProcesses
+from .api.requests.schemas import COMPUTE_REQUESTS, Health
+from .api.requests.validation import validation_detail
 from .api.routes import collisions, compute, dynamics, ik, robots, stream, transforms, visual
 from .api.routes.robots import PACKAGE_FORM_BYTES
 from .api.routes.stream import Streams
-from .api.schemas import COMPUTE_REQUESTS, Health
-from .api.validation import validation_detail
+from .api.scheduling.parallel import IKProcesses
 from .config import Settings, get_settings, kernel_threads
 from .errors import Busy, KinserveError, StorageError, StoreUnavailable
 from .kinematics import core
@@ -96,7 +96,7 @@ def tune_gc() -> None:
 
 def openapi_document(app: FastAPI) -> dict[str, Any]:
     """FastAPI's document, plus the schemas of the compute request bodies, which a dependency reads
-    (:mod:`app.api.bodies`) and the routes reference by name."""
+    (:mod:`app.api.requests.bodies`) and the routes reference by name."""
     if app.openapi_schema is None:
         document = get_openapi(
             title=app.title,
@@ -136,9 +136,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=__version__,
         description=DESCRIPTION,
         lifespan=lifespan,
-        docs_url=None,  # served from the package's assets instead of a CDN (app/api/docs.py)
+        docs_url=None,  # served from the package's assets instead of a CDN (app/api/openapi/docs.py)
         redoc_url=None,
-        openapi_url=None,  # rendered once and served by app/api/docs.py
+        openapi_url=None,  # rendered once and served by app/api/openapi/docs.py
         openapi_tags=TAGS,
         contact=CONTACT,
         license_info=LICENSE,
@@ -216,7 +216,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(stream.router)
     app.include_router(transforms.router)
     app.openapi = lambda: openapi_document(app)  # type: ignore[method-assign]
-    # the innermost: the compute routes' endpoints called without the router (app/api/direct.py)
+    # the innermost: the compute routes' endpoints called without the router (app/api/edge/direct.py)
     app.add_middleware(DirectCompute, routes=direct_routes(app.router.routes), handlers=app.exception_handlers)
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"], allow_headers=["*"])

@@ -1,6 +1,6 @@
 """What the client's methods answer, typed: the service's JSON answers as typed dicts with numpy arrays.
 
-Each answer type here is the service's answer model (``app/api/schemas.py``, the OpenAPI document's schemas) seen
+Each answer type here is the service's answer model (``app/api/requests/schemas.py``, the OpenAPI document's schemas) seen
 from the client: the same keys, numbers as numpy arrays (``Array``: float64, its shape in the comment), names
 and flags as they came. A batch answer (``"form": "batch"``) has its own type, each per-configuration field
 gaining the batch axis first. :func:`read` makes an answer of its type's annotations, so what the types say is

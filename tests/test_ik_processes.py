@@ -1,4 +1,4 @@
-"""IK batches shared with worker processes (app.api.parallel): the same answers as one thread, bit for bit;
+"""IK batches shared with worker processes (app.api.scheduling.parallel): the same answers as one thread, bit for bit;
 failures fall back to the thread; workers never outlive their server."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import httpx
 import numpy as np
 import pytest
 
-from app.api import parallel
+from app.api.scheduling import parallel
 from app.kinematics import ik
 from app.kinematics.queries import frame_poses
 from app.kinematics.robot import Robot
@@ -147,7 +147,7 @@ class InThread:
 
 @pytest.mark.parametrize("name", ["ur5", "kinova"])
 def test_a_batch_split_over_many_workers_answers_what_one_thread_answers(name: str) -> None:
-    """app/api/parallel.py promises a split batch "answers exactly what one thread would, bit for bit", and
+    """app/api/scheduling/parallel.py promises a split batch "answers exactly what one thread would, bit for bit", and
     KINSERVE_IK_PROCESSES takes up to 64. The split is linspace(0, B, processes + 2): 128 targets over 64 workers
     and the thread make 65 parts of 1 or 2 targets, and a part of one target solved by `ik.solve` in scalar code
     (its first attempt: "equal to rounding", not bit for bit) would differ from the one-thread answer (UR5: q of

@@ -1,4 +1,5 @@
-"""Imports point one way: api → kinematics/registry → pinocchio; the reference module uses numpy only."""
+"""Imports point one way: api → kinematics/registry → pinocchio, and inside app/api/ from the routes down through its
+parts; the reference module uses numpy only."""
 
 from __future__ import annotations
 
@@ -103,6 +104,38 @@ def _app_imports() -> dict[str, set[str]]:
                 found |= {a.name for a in node.names if a.name in modules}
         graph[name] = found - {name}
     return graph
+
+
+# The parts of app/api/ (docs/layout.md, "How the code is arranged") and the parts each may import: every arrow
+# points down, from the routes to the edge and the OpenAPI document, to reading requests, to scheduling compute
+# and writing answers. The edge knows the routes only as the app's route table, never by import.
+API_PARTS: dict[str, set[str]] = {
+    "routes": {"edge", "openapi", "requests", "scheduling", "answers"},
+    "edge": {"openapi"},
+    "openapi": {"requests"},
+    "requests": {"scheduling", "answers"},
+    "scheduling": set(),
+    "answers": set(),
+}
+
+
+def test_every_module_of_the_http_layer_is_in_one_of_its_parts() -> None:
+    loose = [m for m in _app_imports() if m.startswith("app.api.") and m.split(".")[2] not in API_PARTS]
+    assert not loose, f"{loose}: put each in the part of app/api/ whose job it does (docs/layout.md)"
+
+
+def test_the_parts_of_the_http_layer_import_downwards_only() -> None:
+    """routes → edge, openapi → requests → scheduling, answers; nothing in app/api/ imports a part above its own."""
+    wrong = sorted(
+        f"{name} → {target}"
+        for name, targets in _app_imports().items()
+        if name.startswith("app.api.")
+        for target in targets
+        if target.startswith("app.api.")
+        and (part := name.split(".")[2]) != (other := target.split(".")[2])
+        and other not in API_PARTS.get(part, set())
+    )
+    assert not wrong, wrong
 
 
 def test_no_module_of_the_service_imports_itself_through_others() -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api.budget import AnswerBudget
+from app.api.answers.budget import AnswerBudget
 from app.config import Settings
 from app.errors import Busy
 from app.main import create_app

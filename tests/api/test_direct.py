@@ -1,4 +1,4 @@
-"""The compute routes served without FastAPI's router (app/api/direct.py) answer exactly as through it."""
+"""The compute routes served without FastAPI's router (app/api/edge/direct.py) answer exactly as through it."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api.direct import DirectCompute, direct_routes
-from app.api.responses import npy_header
+from app.api.answers.responses import npy_header
+from app.api.edge.direct import DirectCompute, direct_routes
 from app.config import Settings
 from app.main import create_app
 

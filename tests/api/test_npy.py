@@ -150,7 +150,7 @@ def test_npy_body_batch_limit(tmp_path) -> None:  # type: ignore[no-untyped-def]
 )
 @pytest.mark.parametrize("version", [(1, 0), (2, 0)])
 def test_npy_body_reads_what_numpy_reads(array: np.ndarray, version: tuple[int, int]) -> None:
-    from app.api.bodies import read_npy
+    from app.api.requests.bodies import read_npy
 
     buffer = io.BytesIO()
     np.lib.format.write_array(buffer, array, version=version)
@@ -162,7 +162,7 @@ def test_npy_body_reads_what_numpy_reads(array: np.ndarray, version: tuple[int, 
 
 @pytest.mark.parametrize("shape", [(1000, 6, 6), (6,), (3, 6), (0, 6), (2, 1, 4)])
 def test_npy_answer_is_what_numpy_save_writes(shape: tuple[int, ...]) -> None:
-    from app.api.responses import npy_response
+    from app.api.answers.responses import npy_response
 
     array = np.random.default_rng(len(shape)).uniform(-1, 1, shape)
     buffer = io.BytesIO()

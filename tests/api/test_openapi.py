@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api.examples import COMPUTE, ONE_LINK_URDF
+from app.api.requests.examples import COMPUTE, ONE_LINK_URDF
 from app.config import Settings
 from app.main import create_app
 
@@ -299,7 +299,7 @@ def _numbers(value: object) -> list[float]:
 def test_answer_field_examples_are_the_ur5_answers_they_claim(
     api: tuple[TestClient, dict[str, Any]], schema_name: str, path: str, body: dict[str, Any], fields: tuple[str, ...] | None
 ) -> None:
-    """app/api/field_examples.py says its values "are those of the built-in UR5 at q = [0.1, −1.0, 1.0, 0.2, 0.3,
+    """app/api/openapi/field_examples.py says its values "are those of the built-in UR5 at q = [0.1, −1.0, 1.0, 0.2, 0.3,
     0.0] rad (rounded)": each answer field's example is the answer (to its 4 printed decimals) of the request it
     documents, not the request field of the same name (InverseDynamicsAnswer.tau is not /torques' Jᵀ·F,
     InverseVelocityAnswer.qdot not the request's joint rates, VelocityAnswer.twist and RobotTransformAnswer.twist/

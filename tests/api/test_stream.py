@@ -14,10 +14,10 @@ import pytest
 from fastapi.testclient import TestClient
 from starlette.testclient import WebSocketDenialResponse
 
-from app.api import cost
-from app.api.responses import Answer
+from app.api.answers.responses import Answer
 from app.api.routes.compute import Work
 from app.api.routes.stream import IDLE_CLOSE, MAX_IN_FLIGHT, OPS, Op
+from app.api.scheduling import cost
 from app.config import Settings
 from app.main import create_app
 

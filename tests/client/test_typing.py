@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from pydantic import BaseModel
 
-from app.api import schemas
+from app.api.requests import schemas
 from kinserve import answers
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -267,7 +267,7 @@ def test_the_core_refuses_wrong_inputs_with_value_or_type_errors() -> None:
 @pytest.mark.usefixtures("compiled")
 def test_a_mimic_model_survives_the_archive_whole() -> None:
     """Pinocchio 4.1 restores a mimic joint from saveToString without its extended sizes (a Data of it crashes:
-    app/api/parallel.py): the core rebuilds it, and its sizes are the Python model's."""
+    app/api/scheduling/parallel.py): the core rebuilds it, and its sizes are the Python model's."""
     model = builtin("panda").model
     built = core._core.Core(model.saveToString())
     assert (built.nq, built.nv, built.nv_extended, built.njoints) == (model.nq, model.nv, model.nvExtended, model.njoints)

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from app.api.headers import PAGE_CSP, REDOC_CSP
+from app.api.edge.headers import PAGE_CSP, REDOC_CSP
 from app.config import Settings
 from app.main import WEB_DIR, create_app
 

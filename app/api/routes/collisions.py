@@ -1,8 +1,8 @@
 """Collision checks of a robot at q (or a batch qs): self-collision and obstacles, distances; and the collision
 geometry itself (``GET /robots/{id}/collision-geometry``), for a viewer or a planner of its own.
 
-The same seam as :mod:`.compute`: the body is read by :func:`app.api.bodies.compute_call`, the request's scene
-built by :func:`app.api.scene.scene_of`, the cost estimated at the door (:func:`app.api.cost.collisions`), the
+The same seam as :mod:`.compute`: the body is read by :func:`app.api.requests.bodies.compute_call`, the request's scene
+built by :func:`app.api.requests.scene.scene_of`, the cost estimated at the door (:func:`app.api.scheduling.cost.collisions`), the
 answer computed by :func:`app.kinematics.collision.check` and written by :func:`.compute.run`.
 """
 
@@ -19,14 +19,14 @@ from ...errors import InvalidInput
 from ...kinematics.collision import CollisionModel, Outcome, SegmentOutcome, check, check_segment, convex_hull, segment_steps
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs
-from .. import cost
-from ..bodies import Call, compute_call
-from ..deps import SettingsDep, lookup_robot, require_compute
-from ..examples import examples
-from ..offload import offload
-from ..responses import Answer, NumpyJSONResponse
-from ..scene import model_of, scene_of
-from ..schemas import CollisionGeometryAnswer, CollisionsAnswer, CollisionsRequest, errors
+from ..answers.responses import Answer, NumpyJSONResponse
+from ..requests.bodies import Call, compute_call
+from ..requests.deps import SettingsDep, lookup_robot, require_compute
+from ..requests.examples import examples
+from ..requests.scene import model_of, scene_of
+from ..requests.schemas import CollisionGeometryAnswer, CollisionsAnswer, CollisionsRequest, errors
+from ..scheduling import cost
+from ..scheduling.offload import offload
 from .compute import Work, per_configuration, run
 from .compute import route as compute_route
 from .visual import RobotId, mesh_url

@@ -1,9 +1,9 @@
 """Kinematics of a robot at q (or a batch qs): fk, jacobian, velocity, inverse-velocity, torques, conditioning,
 and twists/wrenches moved between its frames.
 
-Each route reads its request through :func:`app.api.bodies.compute_call`,
-estimates its cost at the door (:mod:`app.api.cost`), computes a typed
-:class:`~app.api.responses.Answer` from the kinematics layer and lets
+Each route reads its request through :func:`app.api.requests.bodies.compute_call`,
+estimates its cost at the door (:mod:`app.api.scheduling.cost`), computes a typed
+:class:`~app.api.answers.responses.Answer` from the kinematics layer and lets
 :func:`run` write it (JSON or ``.npy``).
 """
 
@@ -24,15 +24,13 @@ from ...kinematics.robot import Robot
 from ...kinematics.spatial import pose_outputs, twist_matrix, wrench_matrix
 from ...metrics import CONFIGURATIONS
 from ...registry.sources import nearest_inertia
-from .. import cost
-from ..bodies import Call, Door, compute_call, count_message
-from ..budget import AnswerBudget
-from ..examples import COMPUTE as EXAMPLES
-from ..observe import route_label
-from ..offload import offload
-from ..responses import Answer, AnswerResponse, respond
-from ..scene import model_of, scene_of
-from ..schemas import (
+from ..answers.budget import AnswerBudget
+from ..answers.responses import Answer, AnswerResponse, respond
+from ..edge.observe import route_label
+from ..requests.bodies import Call, Door, compute_call, count_message
+from ..requests.examples import COMPUTE as EXAMPLES
+from ..requests.scene import model_of, scene_of
+from ..requests.schemas import (
     COMPUTE_ERRORS,
     ROWS,
     ConditioningAnswer,
@@ -56,6 +54,8 @@ from ..schemas import (
     errors,
     npy_docs,
 )
+from ..scheduling import cost
+from ..scheduling.offload import offload
 
 router = APIRouter(prefix="/robots/{robot_id}", tags=["kinematics"])  # access control: in compute_call
 
@@ -81,7 +81,7 @@ def route(
     codes: tuple[int, ...] = COMPUTE_ERRORS,
     on: APIRouter = router,
 ) -> Callable[[Any], Any]:
-    """``on.post`` (default: this module's router) with the documented body (JSON or ``.npy``, the named examples of :mod:`app.api.examples`),
+    """``on.post`` (default: this module's router) with the documented body (JSON or ``.npy``, the named examples of :mod:`app.api.requests.examples`),
     answer (single or batch) and error statuses of a compute route. Its operationId is ``name`` or the endpoint's
     name; its description ``description`` or the endpoint's docstring."""
 
@@ -102,8 +102,8 @@ def route(
 
 class Work(NamedTuple):
     """What one compute request does once its body is read and checked: its estimated cost and the function that
-    computes its answer. Each route's ``*_work`` function makes it from a :class:`~app.api.bodies.Call`; the POST
-    route hands it to :func:`run`, a stream message (:mod:`app.api.stream`) to the stream's runner."""
+    computes its answer. Each route's ``*_work`` function makes it from a :class:`~app.api.requests.bodies.Call`; the POST
+    route hands it to :func:`run`, a stream message (:mod:`app.api.routes.stream`) to the stream's runner."""
 
     estimate: cost.Cost
     compute: Callable[[], Answer]

@@ -1,8 +1,8 @@
 """Rigid-body dynamics of a robot at q (or a batch qs): inverse dynamics, mass matrix, its terms, forward dynamics.
 
 The same seam as :mod:`.compute`: the body is read by
-:func:`app.api.bodies.compute_call`, the cost estimated at the door
-(:func:`app.api.cost.dynamics`), the answer computed by
+:func:`app.api.requests.bodies.compute_call`, the cost estimated at the door
+(:func:`app.api.scheduling.cost.dynamics`), the answer computed by
 :mod:`app.kinematics.queries` and written by :func:`.compute.run`. Rates,
 accelerations, torques and tip wrenches are one vector for every configuration
 (`qdot`, `qddot`, `tau`, `wrench`) or one per configuration (`qdots`, …).
@@ -20,10 +20,9 @@ from ...kinematics import queries
 from ...kinematics.dynamics import DEFAULT_GRAVITY
 from ...kinematics.jacobians import FrameQuery
 from ...kinematics.robot import Robot
-from .. import cost
-from ..bodies import Call, compute_call
-from ..responses import Answer
-from ..schemas import (
+from ..answers.responses import Answer
+from ..requests.bodies import Call, compute_call
+from ..requests.schemas import (
     DynamicsTermsAnswer,
     DynamicsTermsRequest,
     ForwardDynamicsAnswer,
@@ -34,6 +33,7 @@ from ..schemas import (
     MassMatrixAnswer,
     MassMatrixRequest,
 )
+from ..scheduling import cost
 from .compute import JOINT_RATES, Work, frame_query, payload_of, per_configuration, run
 from .compute import route as compute_route
 

@@ -1,6 +1,6 @@
 """Inverse kinematics: ``POST /robots/{id}/ik`` (``shared/API.md``, "Inverse kinematics").
 
-The body is read like every compute body (:mod:`app.api.bodies`: token, robot, a `targets` list over
+The body is read like every compute body (:mod:`app.api.requests.bodies`: token, robot, a `targets` list over
 ``KINSERVE_MAX_BATCH`` refused with 413 before validation, the same 422 format) but its batch axis is
 `targets`, poses rather than configurations, so it has its own small dependency and no ``.npy`` form.
 The cost (targets × iterations × attempts) is estimated and checked from the raw body's counts, before
@@ -24,15 +24,15 @@ from ...kinematics import ik
 from ...kinematics.collision import check
 from ...kinematics.robot import Robot
 from ...kinematics.spatial import matrix_from_pose, pose_outputs, valid_transforms
-from .. import cost
-from ..bodies import accepts_npy, compute_robot, is_npy_body, joint_values, parse_json, read_data
-from ..examples import IK as IK_EXAMPLES
-from ..examples import ROBOT_ID, ROBOT_ID_DOC
-from ..offload import INLINE_BUDGET_US, read_body
-from ..parallel import IKProcesses
-from ..responses import Answer
-from ..scene import model_of, scene_of
-from ..schemas import COMPUTE_ERRORS, IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs, errors
+from ..answers.responses import Answer
+from ..requests.bodies import accepts_npy, compute_robot, is_npy_body, joint_values, parse_json, read_data
+from ..requests.examples import IK as IK_EXAMPLES
+from ..requests.examples import ROBOT_ID, ROBOT_ID_DOC
+from ..requests.scene import model_of, scene_of
+from ..requests.schemas import COMPUTE_ERRORS, IKAnswer, IKRequest, PoseIn, answer_model, compute_request_docs, errors
+from ..scheduling import cost
+from ..scheduling.offload import INLINE_BUDGET_US, read_body
+from ..scheduling.parallel import IKProcesses
 from .compute import Work, run
 
 MAX_TARGET_DISTANCE = 1e100  # m: ‖e‖² of a farther target overflows float64 (at ~1.3e154 m), and with it the damping

@@ -16,13 +16,13 @@ from ...kinematics.robot import Robot
 from ...registry.catalog import catalog
 from ...registry.summary import describe
 from ...registry.xmlread import decode_urdf
-from ..deps import RegistryDep, RobotDep, SettingsDep, require_compute, require_write
-from ..examples import LIST_CURSOR, LIST_LIMIT, LIST_VIEW, LOAD_ROBOT
-from ..fields import known_fields
-from ..offload import from_worker
-from ..responses import NumpyJSONResponse
-from ..routing import OrjsonRoute
-from ..schemas import CatalogEntryOut, CompactRobotSummary, LoadRobot, LockedJoints, RobotSummary, errors
+from ..answers.responses import NumpyJSONResponse
+from ..requests.deps import RegistryDep, RobotDep, SettingsDep, require_compute, require_write
+from ..requests.examples import LIST_CURSOR, LIST_LIMIT, LIST_VIEW, LOAD_ROBOT
+from ..requests.fields import known_fields
+from ..requests.routing import OrjsonRoute
+from ..requests.schemas import CatalogEntryOut, CompactRobotSummary, LoadRobot, LockedJoints, RobotSummary, errors
+from ..scheduling.offload import from_worker
 
 ALREADY_LOADED: dict[int | str, dict[str, Any]] = {
     200: {"model": RobotSummary, "description": "the same robot was already loaded (same content, same id)"}

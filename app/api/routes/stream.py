@@ -3,7 +3,7 @@
 Each client message is a JSON object ``{"op": <route>, …that POST route's body}``; each server message is that
 route's JSON answer, in the order the messages came, or ``{"status": 4xx, "detail": …}`` for one that failed,
 and the stream stays open. A message goes through the POST route's own code: its body is validated by the
-route's model (:func:`app.api.bodies.read_data`), its work and cost are the route's ``*_work`` function
+route's model (:func:`app.api.requests.bodies.read_data`), its work and cost are the route's ``*_work`` function
 (:class:`app.api.routes.compute.Work`), its cost is checked against the same limits, its answer reserved in the
 process's answer budget until sent, and computed inline or in the compute pool by the same rule as a request.
 None of the HTTP machinery runs per message (no routing, dependencies, middlewares or response objects): a
@@ -54,14 +54,12 @@ from ...errors import Busy, ConfigurationError, InvalidInput, KinserveError, Too
 from ...kinematics.robot import Robot
 from ...metrics import STREAM_MESSAGES, STREAMS_IN_FLIGHT, STREAMS_OPEN
 from ...server import ConnectionLimits
-from .. import cost
-from ..bodies import Call, Door, from_json, parse_json, read_data
-from ..budget import AnswerBudget, Reservation
-from ..deps import check_token, lookup_robot
-from ..limits import BodyBudget
-from ..offload import INLINE_BUDGET_US, in_pool, parse_limiter
-from ..responses import check_finite, json_body
-from ..schemas import (
+from ..answers.budget import AnswerBudget, Reservation
+from ..answers.responses import check_finite, json_body
+from ..edge.limits import BodyBudget
+from ..requests.bodies import Call, Door, from_json, parse_json, read_data
+from ..requests.deps import check_token, lookup_robot
+from ..requests.schemas import (
     CollisionsRequest,
     ConditioningRequest,
     DynamicsTermsRequest,
@@ -74,7 +72,9 @@ from ..schemas import (
     TorquesRequest,
     VelocityRequest,
 )
-from ..validation import validation_detail
+from ..requests.validation import validation_detail
+from ..scheduling import cost
+from ..scheduling.offload import INLINE_BUDGET_US, in_pool, parse_limiter
 from . import collisions, compute, dynamics, ik
 from .compute import Work
 

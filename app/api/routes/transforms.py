@@ -8,12 +8,12 @@ import numpy as np
 from fastapi import APIRouter, Body, Depends, Response
 
 from ...kinematics.spatial import matrix_from_pose
-from ..deps import require_compute
-from ..examples import TRANSFORM_TWIST, TRANSFORM_WRENCH
-from ..fields import known_fields
-from ..responses import Answer, respond
-from ..routing import OrjsonRoute
-from ..schemas import TransformAnswer, TwistTransformRequest, WrenchTransformRequest, errors
+from ..answers.responses import Answer, respond
+from ..requests.deps import require_compute
+from ..requests.examples import TRANSFORM_TWIST, TRANSFORM_WRENCH
+from ..requests.fields import known_fields
+from ..requests.routing import OrjsonRoute
+from ..requests.schemas import TransformAnswer, TwistTransformRequest, WrenchTransformRequest, errors
 from .compute import MATRIX
 
 router = APIRouter(route_class=OrjsonRoute, tags=["transforms"])

@@ -26,9 +26,9 @@ from ...registry.catalog import catalog
 from ...registry.package import PackageFiles, mesh_key
 from ...registry.registry import Registry
 from ...registry.visual import COLLISION, MEDIA_TYPES, mesh_files, urdf_entry
-from ..deps import lookup_robot, require_compute
-from ..examples import ROBOT_ID, ROBOT_ID_DOC, examples
-from ..schemas import ErrorOut, errors
+from ..requests.deps import lookup_robot, require_compute
+from ..requests.examples import ROBOT_ID, ROBOT_ID_DOC, examples
+from ..requests.schemas import ErrorOut, errors
 
 router = APIRouter(prefix="/robots", tags=["robots"], dependencies=[Depends(require_compute)])
 MAX_AGE = 86400  # package files: they change only with the installed package

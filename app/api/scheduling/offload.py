@@ -5,7 +5,7 @@ event loop while a big batch computes: the loop gets the GIL back every
 switch interval (5 ms). A hop to a worker thread costs 0.3–1 ms here (wake-ups
 on both sides, cold caches on the other core), a third of a whole
 1000-configuration Jacobian batch. So a request whose estimated compute
-(:mod:`app.api.cost`) is below the switch interval runs inline: a small
+(:mod:`app.api.scheduling.cost`) is below the switch interval runs inline: a small
 request queued behind it waits no longer than it would behind a batch in the
 pool. At most ``KINSERVE_COMPUTE_THREADS`` requests compute in the pool at
 once (others wait their turn), which bounds the working memory and the

@@ -1,5 +1,5 @@
-"""Worker processes for work that would hold the server's GIL too long: IK batches (:mod:`app.api.parallel`) and
-big JSON bodies (:mod:`app.api.parsing`).
+"""Worker processes for work that would hold the server's GIL too long: IK batches (:mod:`app.api.scheduling.parallel`) and
+big JSON bodies (:mod:`app.api.requests.parsing`).
 
 A :class:`WorkerProcesses` pool starts on first use, in the background (the request that asked, and any while
 it starts, do the work in their own thread), or when :meth:`~WorkerProcesses.start` asks, from a clean forkserver process, never forked from the threaded
@@ -20,7 +20,7 @@ from pathlib import Path
 
 START_SECONDS = 60.0  # longest a worker may take to start (import Pinocchio) before the pool is given up
 WATCH_SECONDS = 1.0  # how often a worker checks that its server is still there
-PRELOAD = ["app.api.parallel", "app.api.parsing"]  # what the forkserver imports once, for every worker it forks
+PRELOAD = ["app.api.scheduling.parallel", "app.api.requests.parsing"]  # what the forkserver imports once, for every worker it forks
 
 log = logging.getLogger("kinserve")
 

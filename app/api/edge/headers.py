@@ -5,7 +5,7 @@ only, no inline script or style, no plugins, no ``<base>``, no framing: even
 if markup from data reached the page, nothing in it could run or load.
 Every answer also says ``X-Content-Type-Options: nosniff`` and
 ``Referrer-Policy: no-referrer``. ``/docs`` (Swagger UI, served from the
-package by :mod:`app.api.docs`, started by a script file) runs under the
+package by :mod:`app.api.openapi.docs`, started by a script file) runs under the
 page's policy too; ``/redoc`` under :data:`REDOC_CSP`, which also allows
 inline styles (ReDoc writes its styles into ``<style>`` elements at run time)
 and a worker made from a ``blob:`` (its search index); scripts still load from
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from .docs import REDOC_PATH, SWAGGER_PATH
+from ..openapi.docs import REDOC_PATH, SWAGGER_PATH
 from .methods import route_path
 
 PAGE_CSP = (

@@ -1,7 +1,7 @@
 """Large IK batches shared with worker processes: the request's thread solves one part of the targets while
 each of ``KINSERVE_IK_PROCESSES`` worker processes solves another.
 
-Pinocchio holds the GIL (:mod:`app.api.offload`), so only processes solve in parallel. A target's answer
+Pinocchio holds the GIL (:mod:`app.api.scheduling.offload`), so only processes solve in parallel. A target's answer
 depends on nothing but (``random_seed``, its number in the request, its own attempts)
 (:mod:`app.kinematics.ik`), so a split batch answers exactly what one thread would, bit for bit. The pool
 starts on the first batch big enough to share (``SPLIT_MIN`` targets), which the thread solves alone while
@@ -31,10 +31,10 @@ from concurrent.futures.process import BrokenProcessPool
 import numpy as np
 import pinocchio as pin
 
-from ..kinematics import ik
-from ..kinematics.robot import Robot
-from ..registry.catalog import catalog
-from ..registry.registry import Registry
+from ...kinematics import ik
+from ...kinematics.robot import Robot
+from ...registry.catalog import catalog
+from ...registry.registry import Registry
 from .workers import WorkerProcesses
 
 SPLIT_MIN = 128  # targets: below this a batch is solved in the thread (a part costs ~1 ms to send and collect)

@@ -1,7 +1,7 @@
 """The offending value of a validation error, as a 422 shows it: bounded text, made in bounded work.
 
 A 422 echoes each error's ``input`` (12 items of a list, 200 characters at most, then "…"). A body parsed in a
-worker process (:mod:`app.api.parsing`) sends its errors back with each input already made its text
+worker process (:mod:`app.api.requests.parsing`) sends its errors back with each input already made its text
 (:class:`Echo`): the value itself may be a list of millions of numbers, as slow to send as to parse.
 """
 

@@ -14,11 +14,11 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from ..errors import InvalidInput, KinserveError, TooLarge
-from ..kinematics.collision import CollisionModel, Obstacle, Scene, collision_model, geometry
-from ..kinematics.robot import Robot
-from ..kinematics.spatial import matrix_from_pose
-from ..registry.sources import Finite, PoseIn, Strict
+from ...errors import InvalidInput, KinserveError, TooLarge
+from ...kinematics.collision import CollisionModel, Obstacle, Scene, collision_model, geometry
+from ...kinematics.robot import Robot
+from ...kinematics.spatial import matrix_from_pose
+from ...registry.sources import Finite, PoseIn, Strict
 
 MAX_SIZE = 1e6  # m: the largest obstacle dimension (coal's shapes are built in double precision; a km is enough)
 NameText = Annotated[str, Field(min_length=1, max_length=256)]

@@ -96,7 +96,7 @@ class HeadAsGet:
     and headers (``Content-Length`` included) without a body and keeps the
     connection. Rewriting its scope in place made it expect the body the
     headers announce, fail with a traceback and drop the connection. The
-    matched route is copied back, for the metrics' labels (app.api.observe).
+    matched route is copied back, for the metrics' labels (app.api.edge.observe).
     """
 
     def __init__(self, app: ASGIApp) -> None:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import orjson
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from ..errors import Busy
+from ...errors import Busy
 
 RETRY_AFTER = 1  # s: a big body in flight takes about this long to parse and compute
 

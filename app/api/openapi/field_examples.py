@@ -2,7 +2,7 @@
 shapes and an example"), added by :func:`add_field_examples` to each property that declares none.
 
 Values are those of the built-in UR5 at q = [0.1, −1.0, 1.0, 0.2, 0.3, 0.0] rad (rounded), the robot of the
-named request examples (:mod:`app.api.examples`). A field is looked up as ``"Schema.field"`` first, then by its
+named request examples (:mod:`app.api.requests.examples`). A field is looked up as ``"Schema.field"`` first, then by its
 name; a batch answer's per-configuration field (``XBatch``) shows a list of one single example.
 ``tests/api/test_contract_audit.py`` checks that every property has one and that it fits the property's schema.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 from typing import Any
 
-from .examples import POSE, QDOT, QS, Q
+from ..requests.examples import POSE, QDOT, QS, Q
 
 JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 ROWS = ["vx", "vy", "vz", "wx", "wy", "wz"]

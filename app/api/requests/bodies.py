@@ -4,10 +4,10 @@ One seam. :func:`compute_call` makes the FastAPI dependency of a compute
 route: it reads the body itself, refuses oversized lists (batch, frames)
 before any validation runs over them, validates the route's request model
 (the same model, and the same error format, for both forms; a big JSON body
-in a worker process, :mod:`app.api.parsing`), and yields a
+in a worker process, :mod:`app.api.requests.parsing`), and yields a
 :class:`Call` whose :class:`Configurations` hold the joint values as one
 (B, dof) array. The routes document their body with
-:func:`app.api.schemas.compute_request_docs`.
+:func:`app.api.requests.schemas.compute_request_docs`.
 
 An ``.npy`` body (``Content-Type: application/x-npy``) is a (dof,) array for
 `q` or (B, dof) for `qs`; every other field goes in the query string, a value
@@ -33,14 +33,14 @@ from fastapi import Path, Request
 from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel, ValidationError
 
-from ..config import Settings
-from ..errors import InvalidInput, TooLarge
-from ..kinematics.robot import Robot
+from ...config import Settings
+from ...errors import InvalidInput, TooLarge
+from ...kinematics.robot import Robot
+from ..answers.responses import NPY, prefers_npy
+from ..scheduling.offload import read_body
 from .deps import check_token, lookup_robot
 from .examples import ROBOT_ID, ROBOT_ID_DOC
 from .fields import unknown_fields
-from .offload import read_body
-from .responses import NPY, prefers_npy
 from .schemas import NPY_BODY
 
 M = TypeVar("M", bound=BaseModel)

@@ -13,16 +13,16 @@ from typing import Annotated, Any, ClassVar, Literal, get_args
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, create_model, field_validator, model_validator
 
-from ..registry.locking import MAX_LOCKED
-from ..registry.sources import DHLink, DHTable, Finite, Matrix3, PoseIn, Strict, Vector3, check_inertia
-from .responses import NPY
+from ...registry.locking import MAX_LOCKED
+from ...registry.sources import DHLink, DHTable, Finite, Matrix3, PoseIn, Strict, Vector3, check_inertia
+from ..answers.responses import NPY
 from .scene import SceneFields, SceneObjects
 
 __all__ = ["DHLink", "DHTable", "PoseIn"]  # re-exported: the HTTP bodies use the registry's source models
 
 Vector6 = Annotated[list[Finite], Field(min_length=6, max_length=6, description="6-vector [linear; angular]")]
 # Static bounds on every list a body may carry, so validation fails at once on a list too long to be right
-# (the configured limits, e.g. KINSERVE_MAX_BATCH, are checked before validation in app/api/bodies.py); the long
+# (the configured limits, e.g. KINSERVE_MAX_BATCH, are checked before validation in app/api/requests/bodies.py); the long
 # lists stop at their first bad entry (fail_fast): 1500 rows of 1024 strings were 1.5 million errors, 23 s to build.
 MAX_JOINT_VALUES = 1024  # numbers in one configuration, joint-rate or torque vector
 MAX_LIST = 100_000  # entries of a per-configuration list (qs, qdots, twists, wrenches) or of frames
@@ -728,12 +728,12 @@ NPY_BODY_DOC = (
     "field goes in the query string (a value starting with [ or { is JSON, e.g. point=[0,0,0.1]; others as plain "
     "text, e.g. frame=tool0&include_pose=false)."
 )
-COMPUTE_REQUESTS: list[type[BaseModel]] = []  # request models read by app/api/bodies.py; main.py adds their schemas
+COMPUTE_REQUESTS: list[type[BaseModel]] = []  # request models read by app/api/requests/bodies.py; main.py adds their schemas
 
 
 def compute_request_docs(model: type[BaseModel], examples: dict[str, Any] | None = None, npy: bool = True) -> dict[str, Any]:
     """OpenAPI ``requestBody`` of a compute route: ``model`` as JSON (with named ``examples``, as in
-    :mod:`app.api.examples`), or (``npy``) an ``.npy`` body with the rest in the query."""
+    :mod:`app.api.requests.examples`), or (``npy``) an ``.npy`` body with the rest in the query."""
     if model not in COMPUTE_REQUESTS:
         COMPUTE_REQUESTS.append(model)
     json_body: dict[str, Any] = {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}}

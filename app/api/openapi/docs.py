@@ -4,7 +4,7 @@ the package, and the finishing touches of the OpenAPI document they show.
 The assets are vendored from npm by ``scripts/vendor_docs.sh`` (pinned versions and checksums in
 ``app/web/vendor/VERSIONS``, each package's licence beside it) and served from ``/static/vendor/``: the pages
 work without internet and load scripts from this origin only, under a Content-Security-Policy
-(:mod:`app.api.headers`). Swagger UI starts from ``/static/swagger-init.js`` rather than an inline
+(:mod:`app.api.edge.headers`). Swagger UI starts from ``/static/swagger-init.js`` rather than an inline
 script; ReDoc starts itself from its ``<redoc spec-url>`` element.
 """
 
@@ -18,8 +18,8 @@ import orjson
 from fastapi import FastAPI, Request, Response
 from fastapi.responses import HTMLResponse
 
+from ..requests.schemas import ERROR_RESPONSES
 from .field_examples import add_field_examples
-from .schemas import ERROR_RESPONSES
 
 VENDOR = "/static/vendor"
 ERROR_SCHEMA = {"$ref": "#/components/schemas/ErrorOut"}

@@ -15,8 +15,8 @@ import uuid
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from ..logs import REQUEST_ID
-from ..metrics import LATENCY, REQUESTS, UNMATCHED
+from ...logs import REQUEST_ID
+from ...metrics import LATENCY, REQUESTS, UNMATCHED
 from .methods import route_path
 
 log = logging.getLogger("kinserve.access")

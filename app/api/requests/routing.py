@@ -3,7 +3,7 @@
 orjson parses a big URDF string or DH table faster than the standard library
 and refuses NaN and Infinity literals, as the contract does: such a body
 answers 422 like any other malformed JSON. (Compute routes read their bodies
-in :mod:`app.api.bodies`.)
+in :mod:`app.api.requests.bodies`.)
 """
 
 from __future__ import annotations

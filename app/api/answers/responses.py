@@ -5,7 +5,7 @@ Compute routes build an :class:`Answer` of arrays with the batch axis first;
 and writes JSON, or with ``Accept: application/x-npy`` the answer's main array,
 as an :class:`AnswerResponse`: sent in pieces, each handed to the connection once
 the one before has drained, and releasing its reservation of the answer budget
-(:mod:`app.api.budget`) when the last has.
+(:mod:`app.api.answers.budget`) when the last has.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ import orjson
 from fastapi.responses import Response
 from starlette.types import Receive, Scope, Send
 
-from ..errors import InvalidInput, NotAcceptable
-from ..kinematics.queries import OVERFLOW
+from ...errors import InvalidInput, NotAcceptable
+from ...kinematics.queries import OVERFLOW
 from .budget import Reservation
 
 NPY = "application/x-npy"

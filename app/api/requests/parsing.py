@@ -2,12 +2,12 @@
 
 orjson and pydantic hold the GIL for a whole call (≈ 0.15 s for the 12 MB of 10 000 configurations of 64
 joints): in a thread, such a parse still stops the event loop, and ``/health``, for that long. A JSON body over
-``KINSERVE_INLINE_BODY_BYTES`` is parsed, checked at the door (:func:`app.api.bodies.door`) and validated in
-one of ``KINSERVE_BODY_PARSERS`` worker processes (:class:`app.api.workers.WorkerProcesses`), which answers the
+``KINSERVE_INLINE_BODY_BYTES`` is parsed, checked at the door (:func:`app.api.requests.bodies.door`) and validated in
+one of ``KINSERVE_BODY_PARSERS`` worker processes (:class:`app.api.scheduling.workers.WorkerProcesses`), which answers the
 validated body without its joint values and those values as one (B, dof) array: taking them back costs the
-server a copy. Errors (413, 422) come back as they were raised, a 422's inputs as their text (:mod:`app.api.echo`). The pool starts with the app (startup
+server a copy. Errors (413, 422) come back as they were raised, a 422's inputs as their text (:mod:`app.api.requests.echo`). The pool starts with the app (startup
 waits for it, up to 30 s: ``app.main.PARSERS_START_SECONDS``); until it is ready, or once it has failed, a big body is parsed
-in a thread instead, one at a time (:func:`app.api.offload.read_body`).
+in a thread instead, one at a time (:func:`app.api.scheduling.offload.read_body`).
 """
 
 from __future__ import annotations
@@ -20,11 +20,11 @@ from typing import Any, TypeVar
 from fastapi.exceptions import RequestValidationError
 from pydantic import BaseModel
 
-from ..config import Settings
-from ..kinematics.robot import Robot
+from ...config import Settings
+from ...kinematics.robot import Robot
+from ..scheduling.workers import WorkerProcesses
 from .bodies import Configurations, Joints, from_json, read_json
 from .echo import echoed
-from .workers import WorkerProcesses
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -62,7 +62,7 @@ _SHARED_LOCK = threading.Lock()
 
 # ----------------------------------------------------------------------------- in the worker processes
 def parse_compute_body(raw: bytes, model: type[M], settings: Settings, joints: Joints) -> tuple[M, Configurations]:
-    """:func:`app.api.bodies.read_json` and the configurations; the body goes back without `q` and `qs`, whose
+    """:func:`app.api.requests.bodies.read_json` and the configurations; the body goes back without `q` and `qs`, whose
     values the (B, dof) array holds (a list of 10⁵ floats would cost the server as long to take back as to parse)."""
     try:
         body = read_json(raw, model, settings)

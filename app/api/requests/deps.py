@@ -3,7 +3,7 @@
 They are ``async def`` on purpose: each is a few microseconds of work, and a
 plain ``def`` dependency would cost a thread-pool hop per request. Building a
 robot's model the first time it is used is the one slow step; it runs in the
-compute pool (:func:`app.api.offload.from_worker`), a few at a time, while the
+compute pool (:func:`app.api.scheduling.offload.from_worker`), a few at a time, while the
 store is asked from the plain thread pool (a slow store holds no compute thread).
 An object store's calls run on its own bounded pool, each waited for at most
 KINSERVE_STORE_TIMEOUT, and answer 503 at once when that pool is full
@@ -20,12 +20,12 @@ from fastapi import Depends, Path, Request
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import HTTPConnection
 
-from ..config import Settings
-from ..errors import Unauthorized
-from ..kinematics.robot import Robot
-from ..registry.registry import Registry
+from ...config import Settings
+from ...errors import Unauthorized
+from ...kinematics.robot import Robot
+from ...registry.registry import Registry
+from ..scheduling.offload import from_worker
 from .examples import ROBOT_ID, ROBOT_ID_DOC
-from .offload import from_worker
 
 
 async def get_app_settings(request: Request) -> Settings:

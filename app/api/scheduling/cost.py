@@ -7,7 +7,7 @@ deliberately on the high side. A request whose estimate exceeds a limit is
 refused with 413 naming the limit and its ``KINSERVE_`` setting
 (``shared/API.md``, "Limits"); the same compute estimate decides whether the
 request runs inline on the event loop or in the bounded compute pool
-(:mod:`app.api.offload`).
+(:mod:`app.api.scheduling.offload`).
 """
 
 from __future__ import annotations
@@ -18,12 +18,12 @@ from typing import TYPE_CHECKING
 
 import orjson
 
-from ..config import Settings
-from ..errors import TooLarge
-from ..kinematics.ik import FANOUT, NEAREST, NEAREST_CHUNK, TABLE_SIZE
+from ...config import Settings
+from ...errors import TooLarge
+from ...kinematics.ik import FANOUT, NEAREST, NEAREST_CHUNK, TABLE_SIZE
 
 if TYPE_CHECKING:
-    from ..kinematics.collision import CollisionModel, Scene
+    from ...kinematics.collision import CollisionModel, Scene
 
 JSON_NUMBER = 22  # bytes of one float64 in a JSON answer (orjson's shortest repr, separator)
 POSE_JSON = 640  # one pose object: 16 + 3 + 9 + 4 + 3 numbers and keys

@@ -3,9 +3,9 @@
 A client that asks for big answers and never reads them made the process hold every one of them: 150 such
 connections, each asking a 49 MB `/jacobian` answer, took a worker from 0.4 to 7.1 GB (43 answered 500 on a
 MemoryError) and `/health` 12 s. So each compute request reserves its estimated answer size
-(:attr:`app.api.cost.Cost.answer_bytes`) at the door, before any work; once the body is built the
+(:attr:`app.api.scheduling.cost.Cost.answer_bytes`) at the door, before any work; once the body is built the
 reservation is set to its exact size, and it is released once the last of the body is handed to the
-connection (:class:`app.api.responses.AnswerResponse`), or when the request fails or its connection closes
+connection (:class:`app.api.answers.responses.AnswerResponse`), or when the request fails or its connection closes
 (the send deadline of :mod:`app.server` closes a connection whose answer does not drain). A request that
 would take the pending total over ``KINSERVE_MAX_PENDING_ANSWER_BYTES`` answers 503 with ``Retry-After``
 before any work, unless nothing is pending: one request alone is always admitted, its size being bounded by
@@ -24,7 +24,7 @@ import ctypes.util
 import threading
 from collections.abc import Callable
 
-from ..errors import Busy
+from ...errors import Busy
 
 TRIM_BYTES = 8 << 20  # a released answer at least this big (bytes) has its freed pages returned to the system
 TRIM_DELAY = 1.0  # s after such a release: the body and the request's other buffers are freed by then

@@ -4,7 +4,7 @@ A single ``/jacobian`` spent about as long in FastAPI's routing and dependency
 solving (matching 19 route patterns, building the dependency graph's values,
 checking each parameter's kind) as in the rest of the request. Every compute
 route has the same shape, ``endpoint(request, call)`` with ``call`` the value of
-one dependency of ``(request, robot_id)`` (:func:`app.api.bodies.compute_call`
+one dependency of ``(request, robot_id)`` (:func:`app.api.requests.bodies.compute_call`
 or :func:`app.api.routes.ik.ik_call`), so :class:`DirectCompute` reads the
 robot id from the path, awaits that dependency and the endpoint itself, and
 sends the endpoint's response: the same functions, the same answer bytes.
@@ -15,7 +15,7 @@ these paths, goes on to FastAPI. Errors are answered by the app's own exception
 handlers (the ones FastAPI would call), so a 4xx is the same JSON either way;
 an exception no handler takes propagates to the server-error middleware as
 before. The scope gets the matched route, so metrics and logs label it by its
-template (:mod:`app.api.observe`).
+template (:mod:`app.api.edge.observe`).
 """
 
 from __future__ import annotations
