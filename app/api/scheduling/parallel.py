@@ -1,7 +1,7 @@
 """Large IK batches shared with worker processes: the request's thread solves one part of the targets while
 each of ``KINSERVE_IK_PROCESSES`` worker processes solves another.
 
-The numpy solver holds the GIL (Pinocchio from Python: :mod:`app.api.offload`), and the compiled core, which
+The numpy solver holds the GIL (Pinocchio from Python: :mod:`app.api.scheduling.offload`), and the compiled core, which
 releases it, splits a batch over ``KINSERVE_THREADS`` threads only (1 with the defaults on two cores), so
 processes are what share a batch between the cores. A target's answer
 depends on nothing but (``random_seed``, its number in the request, its own attempts)
@@ -33,10 +33,10 @@ from concurrent.futures.process import BrokenProcessPool
 import numpy as np
 import pinocchio as pin
 
-from ..kinematics import ik
-from ..kinematics.robot import Robot
-from ..registry.catalog import catalog
-from ..registry.registry import Registry
+from ...kinematics import ik
+from ...kinematics.robot import Robot
+from ...registry.catalog import catalog
+from ...registry.registry import Registry
 from .workers import WorkerProcesses
 
 SPLIT_MIN = 128  # targets: below this a batch is solved in the thread (a part costs ~1 ms to send and collect)
