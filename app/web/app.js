@@ -24,6 +24,7 @@ const state = {
   selection: 0, // bumped per robot choice: answers for an earlier robot are dropped
   ik: { busy: false, pending: null, count: 0, last: null },
   ellipsoid: { kind: "none", radii: [] },
+  mapPicked: false, // the person chose the map's two joints: the page stops choosing them
   collisionGeometry: null, // the robot choice (state.selection) whose collision shapes the view holds
 };
 let view = null;
@@ -62,6 +63,7 @@ async function selectRobot(id) {
   state.q = robot.opening_q.slice();
   state.rows = robot.task_rows.slice();
   state.map = null;
+  state.mapPicked = false;
   $("tip-name").textContent = robot.tip_frame;
   $("robot-note").textContent = `opens at ${robot.opening_source === "default" ? "the default pose" : `the SRDF pose "${robot.opening_source.slice(5)}"`}`;
   $("opening").title = `the robot's opening pose (${robot.opening_source})`;
@@ -241,7 +243,7 @@ async function update() {
     const [fk, jac, cond, ell, tq, hits] = await Promise.all([
       api(`/robots/${id}/fk`, { q, frames: "all" }),
       api(`/robots/${id}/jacobian`, { q, reference }),
-      rows.length ? api(`/robots/${id}/conditioning`, { q, rows, gradient: false }) : null,
+      rows.length ? api(`/robots/${id}/conditioning`, { q, rows, gradient: !state.mapPicked }) : null,
       trans.length ? api(`/robots/${id}/conditioning`, { q, rows: trans, gradient: false }) : null,
       api(`/robots/${id}/torques`, { q, wrench: wrenchValues(), gravity: $("gravity").checked && state.robot.has_inertia }),
       hasCollisions(state.robot) ? api(`/robots/${id}/collisions`, { q, distance: true }) : null,
@@ -254,6 +256,7 @@ async function update() {
     showPose(jac.pose);
     showJacobian(jac, q);
     showConditioning(cond, rows);
+    if (cond && !state.mapPicked) pickMapPair(cond.manipulability_gradient);
     showTorques(tq);
     if (state.map) redrawMap();
     document.body.dataset.updated = String(seq);
@@ -283,12 +286,15 @@ function showCollisions(hits) {
 // A table row: a heading cell, then one cell per number.
 const numberRow = (head, xs, d) => el("tr", {}, el("th", {}, head), ...xs.map((x) => el("td", {}, fmt(x, d))));
 
+// The tip pose, a column per quantity and a row per component (x, y, z, w: roll, pitch and yaw turn about x, y and z),
+// so the quaternion's four values stay inside the table and it fits a narrow side panel.
 function showPose(pose) {
   const deg = $("degrees").checked;
+  const columns = [[pose.translation, 4], [deg ? pose.rpy.map((a) => a * DEG) : pose.rpy, deg ? 2 : 4], [pose.quaternion, 4]];
+  const head = ["xyz (m)", deg ? "rpy (°)" : "rpy (rad)", "quat xyzw"];
   $("pose").replaceChildren(
-    numberRow("xyz (m)", pose.translation),
-    numberRow(deg ? "rpy (°)" : "rpy (rad)", deg ? pose.rpy.map((a) => a * DEG) : pose.rpy, deg ? 2 : 4),
-    numberRow("quat xyzw", pose.quaternion),
+    el("tr", {}, el("th"), ...head.map((h) => el("th", {}, h))),
+    ...["x", "y", "z", "w"].map((c, i) => el("tr", {}, el("th", {}, c), ...columns.map(([xs, d]) => el("td", {}, i < xs.length ? fmt(xs[i], d) : "")))),
   );
 }
 
@@ -339,7 +345,8 @@ function showEllipsoid(rows, ell) {
   state.ellipsoid = view.setEllipsoid(kind === "none" ? [] : rows, ell && ell.ellipsoid, force);
   const legend = $("ellipsoid-legend");
   if (state.ellipsoid.kind === "none") {
-    legend.textContent = kind === "none" || !rows.length ? "" : "no ellipsoid: the translation rows have no extent here";
+    legend.textContent = kind === "none" ? "ellipsoid: none (the menu above draws the velocity or force ellipsoid at the tip)"
+      : !rows.length ? "" : "no ellipsoid: the translation rows have no extent here";
     return;
   }
   const radii = state.ellipsoid.radii.map((r) => r.toPrecision(3)).join(", ");
@@ -413,6 +420,15 @@ function buildMapSelectors() {
   }
 }
 
+// The map's default joints: the two whose motion changes w the most at the current q (the largest |∂w/∂qᵢ| of
+// /conditioning's gradient), in joint order; they follow q until the person picks a pair.
+function pickMapPair(gradient) {
+  const pair = gradient.map((g, k) => [Math.abs(g), k]).sort((a, b) => b[0] - a[0] || a[1] - b[1])
+    .slice(0, 2).map(([, k]) => k).sort((a, b) => a - b);
+  $("map-x").value = String(pair[0]);
+  $("map-y").value = String(pair[pair.length - 1]);
+}
+
 async function computeMap() {
   const jx = Number($("map-x").value), jy = Number($("map-y").value);
   if (!state.rows.length) throw new Error("select at least one row of J");
@@ -458,6 +474,8 @@ function debugHook() {
     q: () => state.q.slice(),
     rows: () => state.rows.slice(),
     ellipsoid: () => ({ kind: state.ellipsoid.kind, radii: state.ellipsoid.radii.slice() }),
+    camera: () => ({ position: view.camera.position.toArray(), fov: view.camera.fov, zoom: view.camera.zoom, gizmoSize: view.gizmo.size }),
+    gizmoAxis: () => view.gizmo.axis,
     ik: () => (state.ik.last ? { ...state.ik.last } : null),
     ikIdle: () => !state.ik.busy && !state.ik.pending,
     ghost: () => view.ghost.visible,
@@ -495,6 +513,7 @@ function setup() {
   $("zero").addEventListener("click", () => setQ(state.robot.joints.map((j) => { const [lo, hi] = limits(j); return Math.min(hi, Math.max(lo, 0)); })));
   $("random").addEventListener("click", () => setQ(state.robot.joints.map((j) => { const [lo, hi] = limits(j); return lo + Math.random() * (hi - lo); })));
   $("robot").addEventListener("change", (e) => selectRobot(e.target.value).catch((err) => showError($("conditioning"), err)));
+  for (const id of ["map-x", "map-y"]) $(id).addEventListener("change", () => { state.mapPicked = true; });
   $("map-draw").addEventListener("click", () => computeMap().catch((err) => { $("map-legend").textContent = err.message; }));
   const load = async (body) => {
     try {
@@ -502,6 +521,7 @@ function setup() {
       $("load-status").textContent = `loaded ${data.name} as ${data.id}`;
       await listRobots(data.id);
       await selectRobot(data.id);
+      $("load").open = false; // loaded: the popover gets out of the view's way (a failure keeps it open, with the error)
     } catch (err) {
       showError($("load-status"), err);
     }

@@ -11,6 +11,9 @@ import { file } from "./api.js";
 
 const ROWS = ["vx", "vy", "vz"];
 const INK = 0x3b4656;
+const PICK_RADIUS = 12; // px: a press this close to a gizmo handle picks it
+// where a press that misses every handle looks for one, nearest first: rings at ⅓, ⅔ and all of PICK_RADIUS, 8 points each
+const NEAR = [1, 2, 3].flatMap((i) => [...Array(8).keys()].map((k) => [Math.cos(k * Math.PI / 4), Math.sin(k * Math.PI / 4)].map((c) => (c * i * PICK_RADIUS) / 3)));
 
 // A row-major 4×4 (the service's pose matrix) as a three.js Matrix4 (Matrix4.set takes row-major arguments).
 const matrix4 = (T) => new THREE.Matrix4().set(...T[0], ...T[1], ...T[2], ...T[3]);
@@ -76,6 +79,18 @@ export class View {
     });
     this.gizmo.addEventListener("change", () => this.render());
     this.dragging = false;
+    // A larger pick radius: a pointer that misses every handle takes one within PICK_RADIUS px (the nearest ring
+    // first), which lights up as under the pointer; a press there drags it instead of orbiting the camera.
+    const hover = this.gizmo.pointerHover.bind(this.gizmo);
+    this.gizmo.pointerHover = (pointer) => {
+      hover(pointer);
+      if (this.gizmo.axis !== null || !pointer) return;
+      const r = canvas.getBoundingClientRect();
+      for (const [dx, dy] of NEAR) {
+        hover({ ...pointer, x: pointer.x + (2 * dx) / r.width, y: pointer.y + (2 * dy) / r.height });
+        if (this.gizmo.axis !== null) return;
+      }
+    };
 
     this.links = new Map(); // frame name → Group placed at that frame's /fk pose
     this.capsules = []; // [parent frame, child frame, mesh]

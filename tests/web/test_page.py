@@ -165,7 +165,8 @@ def test_load_a_dh_table_from_the_page(page: object) -> None:
     page.click("#load summary")  # type: ignore[attr-defined]
     page.click("#dh-load")  # type: ignore[attr-defined]
     page.wait_for_function("() => (document.body.dataset.robot || '').startsWith('dh-')")  # type: ignore[attr-defined]
-    assert "loaded planar2" in page.inner_text("#load-status")  # type: ignore[attr-defined]
+    page.wait_for_function("() => !document.getElementById('load').open")  # type: ignore[attr-defined]  # closed once loaded
+    assert "loaded planar2" in page.text_content("#load-status")  # type: ignore[attr-defined]  # shown when it opens again
     set_q(page, [0.0, 0.0])
     np.testing.assert_allclose(table(page, "#jacobian")[:, 0], [0, 2, 0, 0, 0, 1], atol=1e-4)
 

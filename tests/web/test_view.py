@@ -1,5 +1,6 @@
 """The page's 3D view and its layout in a real headless Chromium (WebGL on SwiftShader): meshes, tip axes, the IK
-gizmo, the rows of J for arms with fewer than six joints, and screenshots at 1366×768 and 1920×1080.
+gizmo and its pick radius, the ellipsoid, the rows of J for arms with fewer than six joints, the manipulability
+map's default joints, the tip pose table, the "Load a robot…" popover, and screenshots at 1366×768 and 1920×1080.
 
 Skipped like tests/web/test_page.py where Chromium or Playwright is missing (a failure with KINSERVE_REQUIRE_BROWSER=1).
 """
@@ -23,6 +24,7 @@ from ..live import LiveServer
 from .test_page import ARTIFACTS, browser, server, set_q, watch  # noqa: F401  (module fixtures: one server, one browser)
 
 SIZES = [(1366, 768), (1920, 1080)]
+ROWS = ["vx", "vy", "vz", "wx", "wy", "wz"]  # the rows of J
 DH_TABLE = {  # a spatial three-joint DH arm, loaded from the page like a user's table
     "name": "rrr-spatial",
     "convention": "standard",
@@ -129,7 +131,7 @@ def test_urdf_robot_meshes_tip_axes_and_screenshots(opened: Any, robot: str) -> 
     # the meshes ride on the link frames /fk gives
     link = "wrist_3_link" if robot == "ur5" else "panda_link7"
     np.testing.assert_allclose(np.array(p.hook("linkMatrix(a)", link)), np.array(p.fk(p.hook("q()"), [link])[link]["matrix"]), atol=1e-6)
-    assert p.hook("ellipsoid()")["kind"] == "ellipsoid"
+    assert p.hook("ellipsoid()")["kind"] == "none"  # off at first (test_the_ellipsoid_starts_off_…)
     assert not p.page.is_visible("#warning")  # the opening pose is not singular
     for size in SIZES:
         p.page.set_viewport_size({"width": size[0], "height": size[1]})
@@ -137,14 +139,20 @@ def test_urdf_robot_meshes_tip_axes_and_screenshots(opened: Any, robot: str) -> 
         p.shoot(f"{robot}-{size[0]}x{size[1]}")
 
 
-def drag(p: Page, start: dict[str, float], dx: float, dy: float) -> None:
-    before = p.page.evaluate("document.body.dataset.ik || '0'")
+def press_and_move(p: Page, start: dict[str, float], dx: float, dy: float) -> None:
+    """A left-button drag from ``start`` by (dx, dy) px, in eight steps."""
     p.page.mouse.move(start["x"], start["y"])
     p.page.mouse.down()
     for k in range(1, 9):
         p.page.mouse.move(start["x"] + dx * k / 8, start["y"] + dy * k / 8)
         p.page.wait_for_timeout(30)
     p.page.mouse.up()
+
+
+def drag(p: Page, start: dict[str, float], dx: float, dy: float) -> None:
+    """A drag of the gizmo, and the IK answers it asked for."""
+    before = p.page.evaluate("document.body.dataset.ik || '0'")
+    press_and_move(p, start, dx, dy)
     p.page.wait_for_function("b => document.body.dataset.ik !== b", arg=before)
     p.page.wait_for_function("() => window.kinserveDebug.ikIdle()")  # the answer to the last target is in
 
@@ -191,6 +199,8 @@ def test_planar_arm_rows_ellipse_manipulability_and_screenshots(opened: Any) -> 
     w = float(p.page.inner_text("#manipulability"))
     assert w == pytest.approx(abs(np.sin(q[1])), abs=2e-6)  # planar2 (a₁ = a₂ = 1 m): w = |sin q₂|
     assert not p.page.is_visible("#warning")
+    p.page.select_option("#ellipsoid-kind", "velocity")
+    p.page.wait_for_function("() => window.kinserveDebug.ellipsoid().kind !== 'none'")
     ellipse = p.hook("ellipsoid()")
     assert ellipse["kind"] == "ellipse" and len(ellipse["radii"]) == 2 and min(ellipse["radii"]) > 0.1
     assert p.page.is_checked("#position-only")  # two joints cannot also set the yaw
@@ -228,7 +238,6 @@ def test_a_dh_table_loaded_from_the_page_draws_as_capsules(opened: Any) -> None:
     p.page.click("#dh-load")
     p.page.wait_for_function("() => (document.body.dataset.robot || '').startsWith('dh-')")
     p.page.wait_for_function("() => document.querySelector('#load-status').textContent.includes('rrr-spatial')")
-    p.page.click("#load summary")  # close the box
     robot = p.page.evaluate("document.body.dataset.robot")
     assert httpx.get(f"{p.server.url}/robots/{robot}/urdf").status_code == 404  # no meshes for a DH table
     assert p.hook("meshes()") == 0 and p.hook("linkMatrix(a)", "link2") is not None
@@ -304,15 +313,17 @@ def test_an_uploaded_package_is_drawn_with_its_own_meshes(opened: Any, server: L
     assert p.errors == []
 
 
-def green_pixels(p: Page) -> int:
-    """Pixels of the 3D view tinted by the collision shapes' translucent green (green well above red and blue)."""
+def tinted_pixels(p: Page, colour: int) -> int:
+    """Pixels of the 3D view tinted by a translucent colour (channel 1: the collision shapes' green, 2: the velocity
+    ellipsoid's blue): that channel well above the other two."""
     import io
 
     from PIL import Image
 
     p.page.wait_for_timeout(150)  # one more animation frame drawn
     rgb = np.asarray(Image.open(io.BytesIO(p.page.locator("#view").screenshot())).convert("RGB")).astype(int)
-    return int(np.count_nonzero((rgb[..., 1] > rgb[..., 0] + 40) & (rgb[..., 1] > rgb[..., 2] + 20)))
+    a, b = (c for c in range(3) if c != colour)
+    return int(np.count_nonzero((rgb[..., colour] > rgb[..., a] + 40) & (rgb[..., colour] > rgb[..., b] + 20)))
 
 
 @pytest.mark.parametrize("robot", ["panda", "puma560"])
@@ -320,7 +331,7 @@ def test_the_collision_geometry_toggle_draws_each_shape_at_its_link_and_hides_it
     p = opened(robot, offline=True)  # the shapes and their meshes come from the service itself
     if robot == "panda":
         p.wait_meshes()
-    off = green_pixels(p)
+    off = tinted_pixels(p, 1)
     p.page.check("#collision-geometry")
     p.page.wait_for_function(
         "() => document.body.dataset.collisionGeometry === 'shown' && window.kinserveDebug.meshesPending() === 0", timeout=30_000
@@ -335,10 +346,182 @@ def test_the_collision_geometry_toggle_draws_each_shape_at_its_link_and_hides_it
     for d, shape in zip(drawn, geometry["shapes"], strict=True):  # ᵂT_link(q)·placement, as /collisions places it
         expected = np.array(poses[shape["link"]]["matrix"]) @ np.array(shape["placement"]["matrix"])
         np.testing.assert_allclose(np.array(d["matrix"]), expected, atol=1e-6)
-    on = green_pixels(p)
+    on = tinted_pixels(p, 1)
     p.shoot(f"collision-geometry-{robot}")
     assert on > off + 2_000, (off, on)  # the translucent shapes are on the screen
     p.page.uncheck("#collision-geometry")
     p.page.wait_for_function("() => document.body.dataset.collisionGeometry === 'hidden'")
     assert not any(d["visible"] for d in p.hook("collisionShapes()"))
-    assert green_pixels(p) < off + 200  # and gone again
+    assert tinted_pixels(p, 1) < off + 200  # and gone again
+
+
+# ---------------------------------------------------------------- the page, polished: each with a screenshot
+
+
+def test_the_ellipsoid_starts_off_so_the_wrist_and_the_gizmo_show(opened: Any) -> None:
+    """Drawn at the tip, any ellipsoid big enough to be seen around the wrist covers it and the gizmo: the view opens
+    without one (the legend says where it is), and the menu draws the service's velocity ellipsoid."""
+    p = opened("ur5")
+    p.wait_meshes()
+    assert p.page.input_value("#ellipsoid-kind") == "none" and p.hook("ellipsoid()")["kind"] == "none"
+    assert "velocity or force ellipsoid" in p.page.inner_text("#ellipsoid-legend")
+    off = tinted_pixels(p, 2)
+    p.shoot("ellipsoid-off-ur5")
+    p.page.select_option("#ellipsoid-kind", "velocity")
+    p.page.wait_for_function("() => window.kinserveDebug.ellipsoid().kind === 'ellipsoid'")
+    answer = httpx.post(f"{p.server.url}/robots/ur5/conditioning", json={"q": p.hook("q()"), "rows": ROWS[:3]}).json()
+    np.testing.assert_allclose(p.hook("ellipsoid()")["radii"], answer["ellipsoid"]["radii"], rtol=1e-9)
+    assert tinted_pixels(p, 2) > off + 2_000  # the translucent blue body over the wrist
+    p.page.select_option("#ellipsoid-kind", "none")
+    p.page.wait_for_function("() => window.kinserveDebug.ellipsoid().kind === 'none'")
+    assert tinted_pixels(p, 2) < off + 200
+
+
+def test_the_load_popover_closes_after_a_load_and_stays_open_with_the_error(opened: Any) -> None:
+    p = opened("puma560")
+    p.page.click("#load summary")
+    assert p.page.is_visible(".loadbox")
+    p.page.fill("#dh-text", json.dumps({**DH_TABLE, "convention": "sideways"}))
+    p.page.click("#dh-load")
+    p.page.wait_for_selector("#load-status .error")
+    assert p.page.is_visible(".loadbox") and "convention" in p.page.inner_text("#load-status")
+    assert p.page.evaluate("document.body.dataset.robot") == "puma560"
+    assert [e for e in p.errors if "status of 422" not in e] == []  # Chromium logs the refusal: expected here
+    p.errors.clear()
+    p.shoot("load-error")
+    p.page.fill("#dh-text", json.dumps(DH_TABLE))
+    p.page.click("#dh-load")
+    p.page.wait_for_function(
+        "() => (document.body.dataset.robot || '').startsWith('dh-') && !document.getElementById('load').open"
+    )
+    assert not p.page.is_visible(".loadbox") and not p.page.is_visible("#load-status")
+    assert "loaded rrr-spatial" in p.page.text_content("#load-status")  # there when the popover opens again
+    p.shoot("load-closed")
+
+
+@pytest.mark.parametrize("size", [(1366, 768), (720, 900), (360, 780)])
+def test_every_pose_value_lies_inside_its_table(opened: Any, size: tuple[int, int]) -> None:
+    """The tip pose: a column per quantity (xyz, rpy, quaternion) and a row per component, every row as wide as the
+    others; each cell inside the table and showing its whole number, the table inside its panel (no scrolling)."""
+    p = opened("ur5&meshes=0", size=size)
+    for degrees in (False, True):
+        p.page.set_checked("#degrees", degrees)
+        p.page.wait_for_function("d => document.querySelector('#pose th:nth-child(3)').textContent.includes(d)", arg="°" if degrees else "rad")
+        layout = p.page.evaluate(
+            """() => {
+                const box = (e) => { const r = e.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; };
+                const table = document.getElementById('pose');
+                return {
+                    table: box(table), panel: box(table.closest('.panel')),
+                    scroll: [table.parentElement.scrollWidth, table.parentElement.clientWidth],
+                    rows: [...table.rows].map((tr) => [...tr.cells].map((c) => ({ box: box(c), text: c.textContent, fits: c.scrollWidth <= c.clientWidth }))),
+                };
+            }"""
+        )
+        left, top, right, bottom = layout["table"]
+        assert layout["panel"][0] <= left and right <= layout["panel"][2], layout  # the table inside its panel
+        assert layout["scroll"][0] <= layout["scroll"][1], layout  # nothing to scroll to
+        assert [len(row) for row in layout["rows"]] == [4] * 5  # a heading row and x, y, z, w: four cells each
+        for cell in (c for row in layout["rows"] for c in row):
+            cl, ct, cr, cb = cell["box"]
+            assert left - 0.5 <= cl and cr <= right + 0.5 and top - 0.5 <= ct and cb <= bottom + 0.5, (cell, layout["table"])
+            assert cell["fits"], cell
+        quaternion = [row[3]["text"] for row in layout["rows"][1:]]
+        expected = httpx.post(f"{p.server.url}/robots/ur5/jacobian", json={"q": p.hook("q()")}).json()["pose"]["quaternion"]
+        np.testing.assert_allclose([float(x) for x in quaternion], expected, atol=6e-5)
+    p.page.locator("#pose").scroll_into_view_if_needed()
+    p.shoot(f"pose-{size[0]}x{size[1]}")
+
+
+def manipulability(J: np.ndarray) -> float:
+    return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+
+
+@pytest.mark.parametrize("robot", ["ur5", "panda"])
+def test_the_map_opens_on_the_two_joints_that_change_w_most(opened: Any, robot: str) -> None:
+    """The map's default pair: the two joints with the largest |∂w/∂qᵢ| at the current q, here by central differences
+    of w = √det(J·Jᵀ) over the rows analysed, from the service's /jacobian (a batch of q ± h·eᵢ); a pair picked by
+    hand stays when q moves."""
+    p = opened(f"{robot}&meshes=0")
+    url = f"{p.server.url}/robots/{p.page.evaluate('document.body.dataset.robot')}"
+
+    def expected_pair(q: list[float]) -> list[int]:
+        rows = [ROWS.index(r) for r in p.hook("rows()")]
+        h, n = 1e-5, len(q)
+        qs = [(np.array(q) + s * h * np.eye(n)[i]).tolist() for i in range(n) for s in (1, -1)]
+        jacobians = httpx.post(f"{url}/jacobian", json={"qs": qs}, timeout=30).json()["jacobian"]
+        w = [manipulability(np.array(J)[rows]) for J in jacobians]
+        slope = np.abs([(w[2 * i] - w[2 * i + 1]) / (2 * h) for i in range(n)])
+        order = np.argsort(-slope, kind="stable")
+        assert slope[order[1]] > 1.5 * slope[order[2]], slope  # a clear pair to pick
+        return sorted(int(k) for k in order[:2])
+
+    pair = expected_pair(p.hook("q()"))
+    assert pair != [0, 1]  # the first two joints (the old default) are not the pair here
+    shown = lambda: [int(p.page.input_value("#map-x")), int(p.page.input_value("#map-y"))]  # noqa: E731
+    assert shown() == pair, (shown(), pair)
+    p.page.click("#map-draw")
+    p.page.wait_for_selector("#map[data-rendered='961']")
+    names = [j["name"] for j in httpx.get(url).json()["joints"]]
+    assert f"x: {names[pair[0]]}, y: {names[pair[1]]}" in p.page.inner_text("#map-legend")
+    p.page.locator("#map").scroll_into_view_if_needed()
+    p.shoot(f"map-default-{robot}")
+    if robot == "ur5":  # picked by hand: kept wherever q goes
+        p.page.select_option("#map-x", "0")
+        q = [0.3, -1.2, 1.4, -0.9, 1.1, 0.2]
+        set_q(p.page, q)
+        assert shown() == [0, pair[1]]
+
+
+def gizmo_arrow(p: Page, room: float) -> tuple[dict[str, float], dict[str, float], float]:
+    """Of the gizmo's six translate arrows, the one most across the line of sight with ``room`` px of the view past
+    its end: the client points of its start (the tip) and its end, and how far past its end, on the screen, the
+    invisible handle it is picked by reaches (px).
+
+    three.js's TransformControls scales its handles by factor·size/4, factor = (distance to the camera) ·
+    min(1.9·tan(fov/2)/zoom, 7); an arrow and the pyramid picking it end 0.6 of that from the centre, the pyramid's
+    square base 0.2 across, which the perspective shows past the arrow's end by up to 0.2·|cos| of the axis to the eye."""
+    cam, view = p.hook("camera()"), p.page.locator("#view").bounding_box()
+    tip, eye = np.array(p.hook("tipMatrix()"))[:3, 3], np.array(cam["position"])
+    sight = (tip - eye) / np.linalg.norm(tip - eye)
+    unit = np.linalg.norm(tip - eye) * min(1.9 * np.tan(np.pi * cam["fov"] / 360) / cam["zoom"], 7) * cam["gizmoSize"] / 4
+    start = p.hook("toClient(a)", tip.tolist())
+    arrows = []
+    for axis in (*np.eye(3), *-np.eye(3)):
+        end = p.hook("toClient(a)", (tip + 0.6 * unit * axis).tolist())
+        length = float(np.hypot(end["x"] - start["x"], end["y"] - start["y"]))
+        cos = abs(float(axis @ sight))
+        x, y = (end[k] + room * (end[k] - start[k]) / length for k in "xy")
+        if view["x"] + 10 < x < view["x"] + view["width"] - 10 and view["y"] + 10 < y < view["y"] + view["height"] - 10:
+            arrows.append((cos, end, 0.2 * cos / (0.6 * np.sqrt(1 - cos**2)) * length))
+    _, end, past = min(arrows, key=lambda a: a[0])
+    return start, end, past
+
+
+def test_a_drag_starting_a_few_pixels_off_a_handle_moves_the_target_not_the_camera(opened: Any) -> None:
+    """A press that misses a gizmo handle by a few pixels picks it (the handle lights up under the pointer first), so
+    the drag moves the target; a press well clear of the gizmo still orbits the camera."""
+    p = opened("ur5&meshes=0")
+    start, end, past = gizmo_arrow(p, room=60)
+    length = np.hypot(end["x"] - start["x"], end["y"] - start["y"])
+    along = {k: (end[k] - start[k]) / length for k in "xy"}  # the arrow's direction on the screen
+    off = past + 4  # px past the arrow's end: outside the handle as three.js picks it
+    near = {k: end[k] + off * along[k] for k in "xy"}
+    assert off < 14, off  # a few pixels
+    camera, target = p.hook("camera()")["position"], p.hook("target()")["translation"]
+    p.page.mouse.move(near["x"], near["y"])
+    assert p.hook("gizmoAxis()") in ("X", "Y", "Z")  # the handle lights up: pressing here picks it
+    drag(p, near, -25 * along["x"], -25 * along["y"])  # back along the arrow: a few centimetres towards the base
+    p.page.wait_for_function("() => !window.kinserveDebug.dragging()")
+    moved = np.linalg.norm(np.array(p.hook("target()")["translation"]) - np.array(target))
+    assert moved > 0.01, moved
+    np.testing.assert_allclose(p.hook("camera()")["position"], camera, atol=1e-9)  # the camera stayed
+    p.shoot("gizmo-near-miss")
+    # a press well clear of the handles orbits the camera, and the target stays
+    target = p.hook("target()")["translation"]
+    far = {k: end[k] + (off + 40) * along[k] for k in "xy"}
+    p.page.mouse.move(far["x"], far["y"])
+    assert p.hook("gizmoAxis()") is None
+    press_and_move(p, far, 40, 0)
+    assert np.linalg.norm(np.array(p.hook("camera()")["position"]) - np.array(camera)) > 0.05
+    np.testing.assert_allclose(p.hook("target()")["translation"], target, atol=1e-9)
