@@ -163,9 +163,12 @@ uris = {m.get("filename") for m in ET.fromstring(sys.stdin.read()).iterfind(".//
 print("\n".join(sorted(u.removeprefix("package://") for u in uris)))' | while read -r mesh; do
   curl -fsS -o /dev/null "$url/robots/panda/meshes/$mesh" || fail "the image lacks the panda mesh $mesh"
 done
-[[ $(curl -s -o /dev/null -w '%{http_code}' "$url/robots/panda/meshes/example-robot-data/robots/panda_description/meshes/collision/hand.stl") == 404 ]] ||
-  fail "a collision mesh is served"
-say "the panda's URDF and visual meshes are served"
+# its collision meshes too (the page's collision geometry), and nothing its URDF does not name
+[[ $(curl -s -o /dev/null -w '%{http_code}' "$url/robots/panda/meshes/example-robot-data/robots/panda_description/meshes/collision/hand.stl") == 200 ]] ||
+  fail "the panda's collision mesh is not served"
+[[ $(curl -s -o /dev/null -w '%{http_code}' "$url/robots/panda/meshes/example-robot-data/robots/ur_description/meshes/ur5/visual/base.dae") == 404 ]] ||
+  fail "a mesh the panda's URDF does not name is served"
+say "the panda's URDF, visual and collision meshes are served"
 
 say "restart on the same data volume"
 stop_server
