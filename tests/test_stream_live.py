@@ -41,10 +41,13 @@ def test_a_real_socket_answers_as_the_post_route_and_outlives_the_http_deadlines
         for _ in range(20):  # pipelined
             ws.send(json.dumps({"op": "fk", "q": Q}))
         assert all("poses" in json.loads(ws.recv()) for _ in range(20))
-        ws.send(b"x" * (4096 + (2 << 20)))  # past the body limit and the 1 MiB the server still reads: closed
+        # past the body limit and the 1 MiB the server still reads: closed with 1009. The server closes while the
+        # client may still be writing, so its unread bytes can reset the connection before the close frame is read
+        # (then the send itself fails): either way the stream ends, and a close frame read says 1009.
         with pytest.raises(ConnectionClosed) as closed:
+            ws.send(b"x" * (4096 + (2 << 20)))
             ws.recv()
-        assert closed.value.rcvd is not None and closed.value.rcvd.code == 1009
+        assert closed.value.rcvd is None or closed.value.rcvd.code == 1009
 
 
 def test_a_real_socket_is_refused_with_an_http_answer(server_url: str) -> None:

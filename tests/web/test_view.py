@@ -343,9 +343,15 @@ def test_the_collision_geometry_toggle_draws_each_shape_at_its_link_and_hides_it
     meshes = sum(s["kind"] == "mesh" for s in geometry["shapes"])
     assert p.hook("collisionMeshFiles()") == meshes == (9 if robot == "panda" else 0) and p.hook("meshErrors()") == []
     poses = p.fk(p.hook("q()"), "all")
-    for d, shape in zip(drawn, geometry["shapes"], strict=True):  # ᵂT_link(q)·placement, as /collisions places it
-        expected = np.array(poses[shape["link"]]["matrix"]) @ np.array(shape["placement"]["matrix"])
-        np.testing.assert_allclose(np.array(d["matrix"]), expected, atol=1e-6)
+    # ᵂT_link(q)·placement, as /collisions places it; world matrices follow the next frame drawn, so wait for it
+    expected = [np.array(poses[s["link"]]["matrix"]) @ np.array(s["placement"]["matrix"]) for s in geometry["shapes"]]
+    for _ in range(100):
+        if all(np.allclose(d["matrix"], e, atol=1e-6) for d, e in zip(drawn, expected, strict=True)):
+            break
+        p.page.wait_for_timeout(100)
+        drawn = p.hook("collisionShapes()")
+    for d, e in zip(drawn, expected, strict=True):
+        np.testing.assert_allclose(np.array(d["matrix"]), e, atol=1e-6)
     on = tinted_pixels(p, 1)
     p.shoot(f"collision-geometry-{robot}")
     assert on > off + 2_000, (off, on)  # the translucent shapes are on the screen
