@@ -2,9 +2,14 @@
 
 Everything else about the package is in pyproject.toml. The headers and libraries come from the build
 requirements there: ``libpinocchio`` (the library inside the ``pin`` wheel, at the exact version the service
-runs with: its SONAME carries no version), ``cmeel-eigen`` (Eigen's headers) and ``cmeel-boost``; each wheel
+runs with: its SONAME carries no version), ``libcoal`` (likewise, the collision library under ``coal``),
+``cmeel-eigen`` (Eigen's headers) and ``cmeel-boost``; each wheel
 installs them under its ``cmeel.prefix/``. Pinocchio's CMake package cannot be used from there (it asks for
-urdfdom's CMake files), so the include and link settings are spelled out.
+urdfdom's CMake files), so the include and link settings are spelled out. The self-collision checker
+(src/collide.cpp, in the same module) links Pinocchio's collision library and coal, both in the ``pin`` wheel's
+dependencies' ``cmeel.prefix/lib`` (``libpinocchio_collision``, ``coal``), with the definitions their CMake
+targets give (``PINOCCHIO_WITH_COLLISION``, coal's octomap flags), for both files, so that both see one layout of
+Pinocchio's types.
 
 At run time the module finds ``libpinocchio_default.so`` because :mod:`app.kinematics.core` imports
 ``pinocchio`` first (which loads it), and through an rpath to the installed ``cmeel.prefix/lib`` beside
@@ -34,11 +39,11 @@ if not (pinocchio / "include" / "pinocchio" / "multibody.hpp").is_file():
 
 core = Pybind11Extension(
     "app.kinematics._core",
-    ["src/core.cpp"],
+    ["src/core.cpp", "src/collide.cpp"],
     cxx_std=17,
     include_dirs=sorted({str(pinocchio / "include"), str(eigen / "include" / "eigen3"), str(boost / "include")}),
     library_dirs=sorted({str(pinocchio / "lib"), str(boost / "lib")}),
-    libraries=["pinocchio_default", "boost_serialization"],
+    libraries=["pinocchio_default", "pinocchio_collision", "coal", "boost_serialization"],
     define_macros=[
         # as Pinocchio's own build: without the Boost limits boost::variant (the joint model) does not compile
         ("BOOST_MPL_LIMIT_LIST_SIZE", "30"),
@@ -47,6 +52,13 @@ core = Pybind11Extension(
         ("BOOST_FUSION_INVOKE_MAX_ARITY", "12"),
         # call the library's compiled algorithms (the code the Python bindings run), not fresh instances
         ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", None),
+        # as pinocchio::pinocchio_collision's and coal::coal's CMake targets (libcoal 3.0.3 is built with octomap 1.10)
+        ("PINOCCHIO_WITH_COLLISION", None),
+        ("COAL_HAS_OCTOMAP", None),
+        ("COAL_HAVE_OCTOMAP", None),
+        ("OCTOMAP_MAJOR_VERSION", "1"),
+        ("OCTOMAP_MINOR_VERSION", "10"),
+        ("OCTOMAP_PATCH_VERSION", "0"),
         ("NDEBUG", None),
     ],
     # -ffp-contract=off: no fused multiply-adds in this file's own arithmetic (placements), whatever CFLAGS say

@@ -37,6 +37,8 @@
 #include "pinocchio/spatial.hpp"
 #include "pinocchio/serialization.hpp"
 
+#include "collide.hpp"
+
 namespace py = pybind11;
 using Model = pinocchio::Model;
 using Data = pinocchio::Data;
@@ -691,6 +693,7 @@ PYBIND11_MODULE(_core, m) {
   m.doc() = "kinserve's compiled batch core: Pinocchio forward kinematics, frame Jacobians and IK over batches, GIL released";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
   m.attr("MAX_THREADS") = kMaxThreads;
+  register_collider(m);  // self-collision batches: src/collide.cpp
   py::class_<IKOptions>(m, "IKOptions", "What an IK batch solves for, and the method's constants (app/kinematics/ik.py)")
       .def(py::init<>())
       .def_readwrite("frame_id", &IKOptions::frame_id)

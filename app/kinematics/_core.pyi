@@ -1,4 +1,4 @@
-"""Types of the compiled batch core (src/core.cpp). Arrays are float64, C-contiguous; outputs are written in place."""
+"""Types of the compiled batch core (src/core.cpp, src/collide.cpp). Arrays are float64, C-contiguous; outputs are written in place."""
 
 import numpy as np
 import numpy.typing as npt
@@ -36,6 +36,20 @@ class IKOptions:
     def __init__(self) -> None: ...
 
 def uniforms(seed: int, targets: _I, attempts: _I, n: int) -> _F: ...
+
+COAL_VERSION: str
+
+class Collider:
+    nq: int
+    njoints: int
+    ngeoms: int
+    npairs: int
+    pairs: list[tuple[int, int]]
+    parent_joints: list[int]
+    def __init__(self, model: str, geometry: bytes | memoryview, max_idle: int = 2) -> None: ...
+    def check(
+        self, Q: _F, active: _B, margin: float, first: bool, in_collision: _B, colliding: _B, threads: int = 1, chunk: int = 0
+    ) -> None: ...
 
 class Core:
     nq: int

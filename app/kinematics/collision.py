@@ -6,7 +6,11 @@ self-collision pairs to check: every pair of shapes on bodies that move relative
 SRDF's disabled pairs where the robot has an SRDF (``pairs_from: "srdf"``), else minus the pairs of adjacent
 bodies (a joint and its parent joint) and the pairs in collision in every one of :data:`SAMPLES` random
 configurations (the MoveIt setup assistant's "adjacent" and "always in collision"; ``"adjacent+sampled"``).
-It is built once per robot, on first use (:func:`collision_model`).
+It is built once per robot, on first use (:func:`collision_model`), with, where batches go to the compiled core,
+its compiled self-collision checker (:class:`Checker`: src/collide.cpp), which :func:`check` uses for the
+self-collision pairs: the same ``computeCollisions`` call per configuration, over the whole batch in C++ with the
+GIL released and the batch split over threads, so the same flags as the Python loop, which stays the fallback
+(``KINSERVE_CORE=numpy``, no compiled core, a model the checker cannot take) and computes obstacles and distances.
 
 Every answer's conventions: names are link names (a URDF link, a DH table's ``linkI``) or obstacle names;
 distances in metres, negative when two convex shapes overlap (minus the penetration depth; a triangle mesh has
@@ -16,20 +20,26 @@ vector from the first shape towards the second (world axes), null where the pair
 
 from __future__ import annotations
 
+import logging
 import threading
+import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import coal
 import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidRobot, KinserveError, TooLarge
+from . import core
 from .jacobians import as_6xn
-from .robot import Robot
+from .robot import Robot, data_bytes, model_copy_bytes
+
+log = logging.getLogger("kinserve")
 
 SAMPLES = 100  # random configurations in which a pair must collide to count as "always in collision"
 SAMPLE_SEED = 20240101  # fixed, so every replica keeps the same pairs
@@ -39,6 +49,8 @@ KINDS = ("box", "sphere", "cylinder", "capsule", "mesh")
 PAIR_BYTES = 2_000  # a pair's requests and results in one pin.GeometryData (and its pin.CollisionPair)
 MESH_CACHE = 128  # mesh files kept read, per process
 MESH_TRIANGLE_BYTES = 400  # a mesh's triangle in coal's BVH (vertices, triangle, OBBRSS nodes: 103 kB for 200)
+CHECKER_POOL = 2  # idle pinocchio::Data + GeometryData the compiled checker keeps per robot
+CHECKER_SAMPLES = 4  # configurations the compiled checker is compared with the Python loop on before it is used
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,9 +175,30 @@ def transform(X: np.ndarray | pin.SE3) -> coal.Transform3s:
     return coal.Transform3s(np.ascontiguousarray(X[:3, :3]), np.ascontiguousarray(X[:3, 3]))
 
 
+@dataclass(frozen=True)
+class Checker:
+    """A robot's compiled self-collision checker (``_core.Collider``, src/collide.cpp: its own copies of the model and
+    the ``pin.GeometryModel``, meshes included), what one configuration's checks cost on it (µs, measured when it is
+    built: how many threads a batch gets) and its estimated resident bytes."""
+
+    collider: Any
+    check_us: float
+    nbytes: int
+
+    def run(self, qs: np.ndarray, active: np.ndarray, margin: float, first: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Self-collision at each Pinocchio configuration of ``qs`` (B, nq), the pairs of the mask ``active`` (P,)
+        within ``margin``: whether any (B,) and which (B, P); with ``first``, only the first found is marked."""
+        B, P = len(qs), len(active)
+        hit, flags = np.empty(B, dtype=bool), np.empty((B, P), dtype=bool)
+        self.collider.check(np.ascontiguousarray(qs, dtype=float), active, float(margin), first, hit, flags, core.collision_threads(B, self.check_us))
+        return hit, flags
+
+
 class CollisionModel:
     """A robot's collision shapes and self-collision pairs (``pin.GeometryModel``), with a pool of
-    ``pin.GeometryData``. Never modified after construction."""
+    ``pin.GeometryData`` and, once built, the compiled checker (``checker``: a :class:`Checker`, or
+    :class:`app.kinematics.core.Refused`). Never modified after construction, but for ``checker`` (and its bytes
+    added to ``nbytes``)."""
 
     def __init__(self, robot: Robot, source: CollisionSource) -> None:
         model = robot.model
@@ -215,6 +248,7 @@ class CollisionModel:
         self.pairs_from = "none" if not candidates else ("srdf" if disabled is not None else "adjacent+sampled")
         self._idle: list[pin.GeometryData] = []
         self._lock = threading.Lock()
+        self.checker: Checker | core.Refused | None = None
         if disabled is None and candidates:
             self._drop_always_colliding(robot)
         self.pair_links = [(self.links[p.first], self.links[p.second]) for p in self.geometry.collisionPairs]
@@ -285,9 +319,88 @@ def _build(robot: Robot) -> CollisionModel | KinserveError:
         why = source.unavailable if source is not None and source.unavailable else "its source has no collision shapes"
         return InvalidRobot(f"robot {robot.name!r} has no collision geometry: {why}")
     try:
-        return CollisionModel(robot, source)
+        cm = CollisionModel(robot, source)
     except KinserveError as exc:
         return exc
+    if cm.pair_links:
+        checker_of(robot, cm)  # where batches use it: built with the model, so that the model cache counts it
+    return cm
+
+
+_CHECKER_LOCK = threading.Lock()
+
+
+def checker_of(robot: Robot, cm: CollisionModel) -> Checker | None:
+    """``cm``'s compiled self-collision checker (built and compared with the Python loop on first use), or None
+    where self-collisions are checked by the Python loop: ``KINSERVE_CORE=numpy``, no compiled checker, a model it
+    cannot take (said once in the log)."""
+    if not core.collisions_compiled():
+        return None
+    built = cm.checker
+    if built is None:
+        with _CHECKER_LOCK:
+            built = cm.checker
+            if built is None:
+                built = cm.checker = _build_checker(robot, cm)
+    return built if isinstance(built, Checker) else None
+
+
+def _build_checker(robot: Robot, cm: CollisionModel) -> Checker | core.Refused:
+    check_us = 0.0
+    try:
+        buffer = pin.serialization.StreamBuffer()  # Boost's binary archive: every double bit for bit, ~0.5 kB a mesh triangle
+        cm.geometry.saveToBinary(buffer)
+        collider = core.collider(robot.model.saveToString(), buffer.view(), CHECKER_POOL)
+        del buffer
+        problem, check_us = _compare(robot, cm, collider)
+    except Exception as exc:  # whatever the checker raises for this model, the Python loop checks it
+        problem = f"{type(exc).__name__}: {str(exc)[:300]}"
+    if problem:
+        log.warning("robot %r: self-collisions checked by the Python loop, not the compiled checker: %s", robot.name, problem)
+        return core.Refused(problem)
+    meshes = MESH_TRIANGLE_BYTES * sum(cm.triangles) + 2_000 * len(cm.links)
+    nbytes = meshes + model_copy_bytes(robot.model) + CHECKER_POOL * (PAIR_BYTES * len(cm.pair_links) + data_bytes(robot.model))
+    cm.nbytes += nbytes
+    return Checker(collider, check_us, nbytes)
+
+
+def _compare(robot: Robot, cm: CollisionModel, collider: Any) -> tuple[str | None, float]:
+    """Why ``collider`` does not check what the Python loop checks for ``robot`` (None when it does), on
+    :data:`CHECKER_SAMPLES` configurations (zeros, then within the limits), every pair without a margin, every
+    other pair with one and stopping at the first; and the µs one configuration's checks took it."""
+    P = len(cm.pair_links)
+    if (collider.nq, collider.ngeoms, collider.pairs) != (robot.model.nq, cm.geometry.ngeoms, [(p.first, p.second) for p in cm.geometry.collisionPairs]):
+        return "its models' sizes or pairs differ from the Python models'", 0.0
+    rng = np.random.default_rng(0)
+    lower = np.array([j.lower if j.lower is not None else -np.pi for j in robot.joints])
+    upper = np.array([j.upper if j.upper is not None else np.pi for j in robot.joints])
+    qs = robot.configurations(np.vstack([np.zeros(robot.dof), rng.uniform(lower, upper, (CHECKER_SAMPLES - 1, robot.dof))]))
+    every, alternate = np.ones(P, dtype=bool), np.arange(P) % 2 == 0
+    hit_m, flags_m = np.empty(len(qs), dtype=bool), np.empty((len(qs), P), dtype=bool)
+    collider.check(qs, alternate, 0.02, True, hit_m, flags_m, 1)  # (and the first call makes its Data, kept for the next)
+    hit, flags = np.empty(len(qs), dtype=bool), np.empty((len(qs), P), dtype=bool)
+    t0 = time.perf_counter()
+    collider.check(qs, every, 0.0, False, hit, flags, 1)
+    check_us = 1e6 * (time.perf_counter() - t0) / len(qs)
+    gdata = pin.GeometryData(cm.geometry)  # its own: the pool's keep no margin
+    with robot.data() as data:
+        for b, q in enumerate(qs):
+            expected = pin.computeCollisions(robot.model, data, cm.geometry, gdata, q, False)
+            if hit[b] != expected or flags[b].tolist() != [gdata.collisionResults[k].isCollision() for k in range(P)]:
+                return "its flags differ from Pinocchio's computeCollisions in Python", check_us
+            for k in range(P):
+                gdata.collisionRequests[k].security_margin = 0.02
+                if not alternate[k]:
+                    gdata.deactivateCollisionPair(k)
+            expected = pin.computeCollisions(robot.model, data, cm.geometry, gdata, q, True)
+            # where it stopped: the first active pair in collision (the later pairs' results are the last call's)
+            first = [k for k in range(P) if alternate[k] and gdata.collisionResults[k].isCollision()][:1]
+            if hit_m[b] != expected or np.flatnonzero(flags_m[b]).tolist() != first:
+                return "its flags with a margin, some pairs and stopping at the first differ from Pinocchio's in Python", check_us
+            for k in range(P):
+                gdata.collisionRequests[k].security_margin = 0.0
+                gdata.activateCollisionPair(k)
+    return None, check_us
 
 
 def summary(robot: Robot) -> dict[str, int | str]:
@@ -318,18 +431,32 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene, first:
     on_base = [obj.parentJoint == 0 for obj in geom.geometryObjects]
     out: list[Outcome] = []
     first = first and not scene.distance
+    # the compiled checker: the active pairs only (the others are not checked), stopping at the first in collision
+    # with ``first`` (the one found in order), the same computeCollisions per configuration as below
+    checker = checker_of(robot, cm) if active else None
+    compiled: tuple[np.ndarray, np.ndarray] | None = None
+    if checker is not None:
+        mask = np.zeros(len(cm.pair_links), dtype=bool)
+        mask[active] = True
+        compiled = checker.run(qs, mask, scene.margin, first)
+        if not checks and not scene.distance:  # self-collisions alone: the answer is the flags
+            return [_flagged(cm, flags) if hit else Outcome() for hit, flags in zip(*compiled, strict=True)]
     # Pinocchio stops at the first pair in collision, ignored or not, leaving the later pairs' results as they were:
     # stopping early is right only when no pair is ignored (then the first one found in order is the one it stopped at)
     stop = first and len(active) == len(cm.pair_links)
-    padded = scene.margin != 0.0  # the pool's data keep a margin of 0 (50 µs a call to set 17 pairs' and back)
+    padded = scene.margin != 0.0 and compiled is None  # the pool's data keep a margin of 0 (50 µs a call to set 17 pairs' and back)
     with robot.data() as data, cm.data() as gdata:
         for k in range(len(cm.pair_links) if padded else 0):
             gdata.collisionRequests[k].security_margin = scene.margin
         try:
-            for q in qs:
+            for b, q in enumerate(qs):
                 outcome = Outcome()
                 hits: dict[tuple[str, str], None] = {}
-                if active:  # joints and shapes placed at q, every pair checked: True when any pair is in collision
+                if compiled is not None:  # its flags, then the shapes placed at q for the obstacles and distances
+                    if compiled[0][b]:
+                        hits = dict.fromkeys(_flagged(cm, compiled[1][b]).pairs)
+                    pin.updateGeometryPlacements(model, data, geom, gdata, q)
+                elif active:  # joints and shapes placed at q, every pair checked: True when any pair is in collision
                     if pin.computeCollisions(model, data, geom, gdata, q, stop):
                         for k in active:
                             if gdata.collisionResults[k].isCollision():
@@ -375,6 +502,12 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene, first:
             for k in range(len(cm.pair_links) if padded else 0):
                 gdata.collisionRequests[k].security_margin = 0.0
     return out
+
+
+def _flagged(cm: CollisionModel, flags: np.ndarray) -> Outcome:
+    """A configuration in self-collision: its link pairs of the pairs marked in ``flags`` (P,), in pair order, each once."""
+    pairs = list(dict.fromkeys(cm.pair_links[k] for k in np.flatnonzero(flags).tolist()))
+    return Outcome(in_collision=True, pairs=pairs)
 
 
 SEGMENT_CHUNK = 32  # configurations of a segment checked at once (the rest only if none of them collides)

@@ -25,15 +25,23 @@ Threads: one call splits its batch over at most ``KINSERVE_THREADS`` threads
 threads), so workers × compute threads × kernel threads never exceed the cores),
 and only when every thread gets :data:`MIN_PER_THREAD` configurations (starting
 a thread costs ~30 µs, about 60 configurations' work).
+
+Self-collision checks have a compiled checker of their own in the same module (``Collider``,
+src/collide.cpp; :mod:`app.kinematics.collision` builds and uses it), with the same policy: none with
+``KINSERVE_CORE=numpy`` or where it does not load (:func:`collider_problem`), the same threads, and a thread
+for every :data:`COLLISION_THREAD_US` of checks (a check costs from ~1 µs for primitives to ~60 µs for the
+panda's meshes: :func:`collision_threads`).
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import coal
 import numpy as np
 import pinocchio as pin  # noqa: F401  (loads libpinocchio_default.so, which the compiled core links, first)
 
@@ -65,6 +73,8 @@ MIN_PER_THREAD = 512  # configurations per thread before a call uses one more
 # idle pinocchio::Data a robot's core keeps between calls (one costs 8 µs to make for a UR5, 3.6 ms for 64 joints),
 # taken from the robot's own pool (Robot.cede_idle_data): the robot keeps as many idle Data in all
 DATA_POOL_SIZE = 2
+# the compiled collision checker: a thread for every this many µs of checks (starting one costs ~50 µs here)
+COLLISION_THREAD_US = 200.0
 
 
 @dataclass(frozen=True)
@@ -141,6 +151,35 @@ def kernel(robot: Robot, batch: int, per_thread: int = MIN_PER_THREAD) -> Kernel
 def split(threads: int, batch: int, per_thread: int) -> int:
     """How many of at most ``threads`` threads a batch uses: as many as get ``per_thread`` items each, at least one."""
     return max(1, min(threads, batch // per_thread))
+
+
+def collider_problem() -> str | None:
+    """Why self-collision checks cannot go to the compiled checker (None when they can): not installed, built from an
+    older src/, or against another coal than the one running (its library carries no version in its SONAME)."""
+    if _core is None:
+        return f"the compiled core is not installed ({IMPORT_ERROR})"
+    if not hasattr(_core, "Collider"):
+        return "the compiled core was built without src/collide.cpp: reinstall kinserve"
+    if _core.COAL_VERSION != coal.__version__:
+        return f"the compiled checker was built against coal {_core.COAL_VERSION}, running {coal.__version__}: reinstall kinserve"
+    return None
+
+
+def collisions_compiled() -> bool:
+    """Whether self-collision batches go to the compiled checker (models it cannot take aside)."""
+    return in_use() == "compiled" and collider_problem() is None
+
+
+def collider(model: str, geometry: Any, max_idle: int) -> Any:
+    """A compiled collision checker (``_core.Collider``) from ``model.saveToString()`` and the bytes of
+    ``GeometryModel.saveToBinary``; only where :func:`collider_problem` is None."""
+    return _core.Collider(model, geometry, max_idle)
+
+
+def collision_threads(batch: int, check_us: float) -> int:
+    """How many threads a batch of ``batch`` self-collision checks of ``check_us`` µs each uses."""
+    per_thread = max(1, math.ceil(COLLISION_THREAD_US / max(check_us, 1e-3)))
+    return split(policy().threads, batch, per_thread)
 
 
 def ik_options(**fields: Any) -> Any:

@@ -41,6 +41,19 @@ DATA_POOL_SIZE = 4  # idle pin.Data kept per robot; more are made while more req
 MODEL_POOL_SIZE = 2  # idle one-thread pin.ModelPool kept per robot (batched RNEA); made on first use
 
 
+def model_copy_bytes(model: pin.Model) -> int:
+    """Estimated resident bytes of one C++ copy of ``model`` (the fit of :func:`app.registry.registry.model_bytes`)."""
+    nj, nf = model.njoints, model.nframes
+    return 1_800 * nj + 18 * nj * nj + 240 * nf
+
+
+def data_bytes(model: pin.Model) -> int:
+    """Estimated resident bytes of one ``pin.Data`` of ``model`` (the fit of :func:`app.registry.registry.model_bytes`)."""
+    nj, nv, nf, ne = model.njoints, model.nv, model.nframes, model.nvExtended
+    part = 32 * nv**3 + 400 * nv * nv + 16_384 * nj + 128 * nf
+    return part + 16 * (ne * ne - nv * nv) + 96 * nv * (ne - nv)  # mimic joints: part of a Data is sized by nvExtended
+
+
 def finite_limit(value: float) -> float | None:
     """A position limit as the API reports it: None when Pinocchio holds no bound (±inf or ±max double)."""
     return value if np.isfinite(value) and abs(value) < np.finfo(float).max else None

@@ -29,7 +29,7 @@ from ..errors import KinserveError, NotFound, StorageError, StoreFull, StoreUnav
 from ..kinematics import core
 from ..kinematics.collision import CollisionModel, collision_model
 from ..kinematics.ik import table_bytes
-from ..kinematics.robot import DATA_POOL_SIZE, MODEL_POOL_SIZE, Robot
+from ..kinematics.robot import DATA_POOL_SIZE, MODEL_POOL_SIZE, Robot, data_bytes, model_copy_bytes
 from ..metrics import HITS, MISSES, cache_changed
 from .archive import ArchiveLimits
 from .cache import ByteLRU
@@ -91,11 +91,8 @@ def model_bytes(model: pin.Model, data_copies: int = DATA_COPIES) -> int:
     joint for the :class:`Robot`'s Python objects; and the compiled core's own copy of the Model
     (:mod:`app.kinematics.core`; its idle Data are taken from the robot's pool, so ``data_copies`` counts them).
     """
-    nj, nv, nf, ne = model.njoints, model.nv, model.nframes, model.nvExtended
-    model_part = 65_536 + 2 * (1_800 * nj + 18 * nj * nj + 240 * nf) + 600 * nf + 600 * nj  # 2: the core's copy
-    data_part = 32 * nv**3 + 400 * nv * nv + 16_384 * nj + 128 * nf
-    data_part += 16 * (ne * ne - nv * nv) + 96 * nv * (ne - nv)  # mimic joints: part of a Data is sized by nvExtended
-    return model_part + data_copies * data_part
+    model_part = 65_536 + 2 * model_copy_bytes(model) + 600 * (model.nframes + model.njoints)  # 2: the core's copy
+    return model_part + data_copies * data_bytes(model)
 
 
 def content_id(kind: str, content: Any, name: str | None, tip_frame: str | None, **more: Any) -> str:

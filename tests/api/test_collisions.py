@@ -8,6 +8,7 @@ Mesh robots (panda) are checked on configurations known to collide and to be fre
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -382,3 +383,74 @@ def test_panda_mesh_distances_are_never_below_their_convex_hulls(client: TestCli
         assert hull - 1e-6 <= answer["min_distance"][b] <= max(hull, 0.0) + 0.03
         checked += 1
     assert checked >= 3
+
+
+# ----------------------------------------------------------------------------- the compiled checker
+TABLE = {"shape": "box", "size": [2.0, 2.0, 0.05], "pose": {"translation": [0.0, 0.0, -0.03]}, "name": "table"}
+
+
+@pytest.mark.parametrize("robot", ["panda", "ur5", "prims"])
+def test_answers_are_the_same_bytes_with_the_compiled_checker_and_with_kinserve_core_numpy(tmp_path: Path, robot: str) -> None:
+    """The self-collision pairs of a batch go to the compiled checker (src/collide.cpp), on two threads here, or to
+    the Python loop with KINSERVE_CORE=numpy: JSON answers and .npy answers (JSON and .npy bodies) are the same
+    bytes, with margins, ignored pairs, obstacles, segments and stopping at the first pair (the IK's checks)."""
+    from io import BytesIO
+
+    from app.kinematics import core
+    from app.kinematics.collision import Checker
+    from tests.conftest import client_with
+    from tests.kinematics.test_core import need_core
+
+    need_core()
+    rng = np.random.default_rng(7)
+    dof = {"panda": 8, "ur5": 6, "prims": 2}[robot]
+    qs = rng.uniform(-3.0, 3.0, (400, dof)).tolist()
+    bodies: list[dict[str, Any]] = [
+        {"qs": qs},
+        {"qs": qs, "margin": 0.02},
+        {"qs": qs, "obstacles": [TABLE]},
+        {"qs": qs[:100], "margin": 0.01, "obstacles": [TABLE], "q_ends": qs[100:200]},
+    ]
+    if robot != "prims":  # its only pair would be ignored
+        pairs = {"panda": [["panda_link0", "panda_link6"], ["panda_link2", "panda_link7"]], "ur5": [["base_link", "wrist_3_link"]]}[robot]
+        bodies.append({"qs": qs, "ignore_pairs": pairs, "margin": 0.02})
+    else:
+        bodies.append({"qs": qs[:50], "distance": True, "obstacles": [TABLE]})
+    npy_body = BytesIO()
+    np.save(npy_body, np.array(qs))
+    answers: dict[str, list[bytes]] = {}
+    kept = core._policy
+    try:
+        for mode, settings in (("numpy", {"core": "numpy"}), ("compiled", {"core": "auto", "threads": 2})):
+            with client_with(tmp_path / mode, **settings) as client:
+                name = client.post("/robots", json={"urdf": PRIMITIVES_URDF}).json()["id"] if robot == "prims" else robot
+                got = []
+                for body in bodies:
+                    r = client.post(f"/robots/{name}/collisions", json=body)
+                    assert r.status_code == 200, r.text
+                    got.append(r.content)
+                    if "q_ends" not in body:
+                        r = client.post(f"/robots/{name}/collisions", json=body, headers={"accept": "application/x-npy"})
+                        assert r.status_code == 200, r.text
+                        got.append(r.content)
+                ik = {"targets": _targets(client, name, qs[:8]), "avoid_collisions": True, "obstacles": [TABLE], "restarts": 3}
+                r = client.post(f"/robots/{name}/ik", json=ik)
+                assert r.status_code == 200, r.text
+                got.append(r.content)
+                r = client.post(f"/robots/{name}/collisions", content=npy_body.getvalue(),
+                                headers={"content-type": "application/x-npy", "accept": "application/x-npy"})
+                assert r.status_code == 200, r.text
+                got.append(r.content)
+                if robot != "prims":  # the checker is built with the model where batches use it, and only there
+                    cm = client.app.state.registry.builtin(robot).collision_cache  # type: ignore[attr-defined]
+                    assert cm.checker is None if mode == "numpy" else isinstance(cm.checker, Checker)
+                answers[mode] = got
+    finally:
+        core._policy = kept
+    assert any(b"true" in a for a in answers["numpy"][:1]), "nothing collides: nothing to compare"
+    assert answers["compiled"] == answers["numpy"]
+
+
+def _targets(client: TestClient, robot: str, qs: list[list[float]]) -> list[dict[str, Any]]:
+    poses = client.post(f"/robots/{robot}/fk", json={"qs": qs}).json()["poses"]
+    return [{"matrix": next(iter(p.values()))["matrix"]} for p in poses]

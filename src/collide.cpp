@@ -1,0 +1,274 @@
+// kinserve's compiled self-collision checker: Pinocchio's computeCollisions over a whole batch of
+// configurations, in C++, with the GIL released and the batch split over threads.
+//
+// The robot's model crosses over as `model.saveToString()` (as the Core's does: loaded, then cast, which
+// rebuilds mimic joints whole, and checked joint by joint against the model's size tables; see the top of
+// core.cpp), and its collision model as `GeometryModel.saveToBinary(StreamBuffer)`: Boost's binary archive,
+// which restores every double bit for bit (meshes' vertices, triangles and BVH nodes, placements, the pair
+// list). The text archive restores them exactly too, but at ~1.5 kB a mesh triangle (590 MB and 9 s for
+// so101's meshes) against the binary's ~0.5 kB.
+//
+// Each thread has its own pinocchio::Data and GeometryData and calls
+// `computeCollisions(model, data, geometry, geometry_data, q, stop)` per configuration, the library's compiled
+// instantiation, which the Python bindings call too: the same placements, the same coal requests (Pinocchio's
+// own defaults, the request's security margin) and so the same flags as the Python loop of
+// app/kinematics/collision.py's `check`. A pair's check reads only its two shapes' placements and its own
+// request, so the pairs left out (inactive) change no other pair's answer, and the answer of a configuration
+// is the same whatever the thread or the configurations before it.
+#include "collide.hpp"
+
+#include <pybind11/numpy.h>
+#include <pybind11/stl.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdint>
+#include <exception>
+#include <memory>
+#include <mutex>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include <boost/archive/binary_iarchive.hpp>
+#include <boost/iostreams/device/array.hpp>
+#include <boost/iostreams/stream_buffer.hpp>
+
+#include "coal/config.hh"
+
+#include "pinocchio/collision/collision.hpp"
+#include "pinocchio/multibody.hpp"
+#include "pinocchio/serialization.hpp"
+
+namespace py = pybind11;
+
+namespace {
+
+using Model = pinocchio::Model;
+using Data = pinocchio::Data;
+using GeometryModel = pinocchio::GeometryModel;
+using GeometryData = pinocchio::GeometryData;
+using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
+using Bools = py::array_t<bool, py::array::c_style | py::array::forcecast>;
+using BoolOut = py::array_t<bool, py::array::c_style>;  // written in place: never a converted copy
+
+constexpr int kMaxThreads = 64;
+
+// Why ``model`` cannot be computed with (an empty string when it can): core.cpp's test, every joint's sizes
+// and indices against the model's tables.
+std::string model_problem(const Model& model) {
+  if (model.njoints < 1 || static_cast<int>(model.joints.size()) != model.njoints) return "joint count";
+  int nvExtended = 0;
+  for (int j = 1; j < model.njoints; ++j) {
+    const auto& joint = model.joints[static_cast<size_t>(j)];
+    const std::string name = model.names[static_cast<size_t>(j)];
+    if (joint.nq() != model.nqs[j] || joint.nv() != model.nvs[j] || joint.idx_q() != model.idx_qs[j] ||
+        joint.idx_v() != model.idx_vs[j])
+      return "joint '" + name + "' disagrees with the model's configuration tables";
+    if (joint.nvExtended() != model.nvExtendeds[j] || joint.idx_vExtended() != model.idx_vExtendeds[j] ||
+        joint.nvExtended() < 0)
+      return "joint '" + name + "' disagrees with the model's extended tangent tables";
+    nvExtended += joint.nvExtended();
+  }
+  if (nvExtended != model.nvExtended) return "extended tangent size";
+  return "";
+}
+
+// Why ``geometry`` cannot be checked on ``model`` (an empty string when it can).
+std::string geometry_problem(const Model& model, const GeometryModel& geometry) {
+  if (static_cast<size_t>(geometry.ngeoms) != geometry.geometryObjects.size()) return "geometry count";
+  for (const auto& object : geometry.geometryObjects) {
+    if (object.parentJoint >= static_cast<size_t>(model.njoints)) return "shape '" + object.name + "' is fixed to no joint of the model";
+    if (!object.geometry) return "shape '" + object.name + "' has no geometry";
+  }
+  for (const auto& pair : geometry.collisionPairs)
+    if (pair.first >= geometry.geometryObjects.size() || pair.second >= geometry.geometryObjects.size() || pair.first == pair.second)
+      return "a collision pair names no shape";
+  return "";
+}
+
+void check_shape(const py::array& a, std::initializer_list<py::ssize_t> shape, const char* name) {
+  if (a.ndim() != static_cast<py::ssize_t>(shape.size()))
+    throw py::value_error(std::string(name) + " has the wrong number of dimensions");
+  py::ssize_t k = 0;
+  for (py::ssize_t n : shape) {
+    if (a.shape(k) != n) throw py::value_error(std::string(name) + " has the wrong shape");
+    ++k;
+  }
+}
+
+// One thread's room: a Data and a GeometryData of the checker's models, and one configuration.
+struct Workspace {
+  Workspace(const Model& model, const GeometryModel& geometry) : data(model), geometry_data(geometry), q(model.nq) {}
+  Data data;
+  GeometryData geometry_data;
+  Eigen::VectorXd q;
+  EIGEN_MAKE_ALIGNED_OPERATOR_NEW
+};
+
+class Collider {
+ public:
+  Collider(const std::string& model_archive, const py::buffer& geometry_archive, int max_idle) : max_idle_(std::max(0, max_idle)) {
+    const py::buffer_info info = geometry_archive.request();
+    if (info.ndim != 1 || info.itemsize != 1 || (info.size > 1 && info.strides[0] != 1))
+      throw py::value_error("the geometry archive must be contiguous bytes");
+    const char* bytes = static_cast<const char*>(info.ptr);
+    const auto size = static_cast<std::size_t>(info.size);
+    std::string problem;
+    {
+      py::gil_scoped_release release;  // a big mesh model takes a while to read (so101: 0.1 s)
+      Model loaded;
+      loaded.loadFromString(model_archive);
+      model_ = loaded.cast<double>();  // rebuilds every joint, mimic joints whole (see the top of core.cpp)
+      problem = model_problem(model_);
+      if (problem.empty()) {
+        boost::iostreams::stream_buffer<boost::iostreams::basic_array_source<char>> stream(bytes, size);
+        boost::archive::binary_iarchive archive(stream);
+        archive >> geometry_;
+        problem = geometry_problem(model_, geometry_);
+      }
+    }
+    if (!problem.empty()) throw py::value_error("the compiled collision checker cannot take this model: " + problem);
+  }
+
+  int nq() const { return model_.nq; }
+  int njoints() const { return model_.njoints; }
+  int ngeoms() const { return static_cast<int>(geometry_.ngeoms); }
+  int npairs() const { return static_cast<int>(geometry_.collisionPairs.size()); }
+
+  std::vector<std::pair<int, int>> pairs() const {
+    std::vector<std::pair<int, int>> out;
+    for (const auto& pair : geometry_.collisionPairs) out.emplace_back(static_cast<int>(pair.first), static_cast<int>(pair.second));
+    return out;
+  }
+
+  std::vector<int> parent_joints() const {
+    std::vector<int> out;
+    for (const auto& object : geometry_.geometryObjects) out.push_back(static_cast<int>(object.parentJoint));
+    return out;
+  }
+
+  // Self-collision at each configuration of Q (B, nq): ``in_collision`` (B,) whether any pair of ``active`` (P,) is
+  // within ``margin`` (coal's security margin, m), and ``colliding`` (B, P) which. With ``first`` a configuration's
+  // checks stop at its first active pair in collision, the only one marked. Inactive pairs are not checked (false).
+  // The batch is shared between ``threads`` threads, ``chunk`` consecutive configurations at a time (0: a share
+  // of B / (4·threads), at least 1).
+  void check(const Array& Q, const Bools& active, double margin, bool first, BoolOut& in_collision, BoolOut& colliding,
+             int threads, py::ssize_t chunk) {
+    if (Q.ndim() != 2 || Q.shape(1) != model_.nq) throw py::value_error("Q must have shape (B, " + std::to_string(model_.nq) + ")");
+    const py::ssize_t B = Q.shape(0), P = npairs();
+    check_shape(active, {P}, "active");
+    if (!in_collision.writeable() || !colliding.writeable()) throw py::value_error("in_collision and colliding must be writeable");
+    check_shape(in_collision, {B}, "in_collision");
+    check_shape(colliding, {B, P}, "colliding");
+    if (!std::isfinite(margin)) throw py::value_error("margin must be finite");
+    if (chunk < 0) throw py::value_error("chunk must be at least 0");
+    const std::vector<bool> on(active.data(), active.data() + P);
+    const double* q = Q.data();
+    bool* hit = in_collision.mutable_data();
+    bool* flags = colliding.mutable_data();
+    const int nq = model_.nq;
+    run(B, threads, chunk, [&](Workspace& w) {
+      GeometryData& gd = w.geometry_data;
+      for (py::ssize_t k = 0; k < P; ++k) {
+        gd.activeCollisionPairs[static_cast<size_t>(k)] = on[static_cast<size_t>(k)];
+        gd.collisionRequests[static_cast<size_t>(k)].security_margin = margin;
+      }
+    }, [&](Workspace& w, py::ssize_t b) {
+      w.q = Eigen::Map<const Eigen::VectorXd>(q + b * nq, nq);
+      GeometryData& gd = w.geometry_data;
+      const bool any = pinocchio::computeCollisions(model_, w.data, geometry_, gd, w.q, first);
+      hit[b] = any;
+      bool* row = flags + b * P;
+      std::fill(row, row + P, false);
+      if (any && first) {
+        row[gd.collisionPairIndex] = true;  // where it stopped: the later pairs' results are the last call's
+      } else if (any) {
+        for (py::ssize_t k = 0; k < P; ++k)
+          row[k] = on[static_cast<size_t>(k)] && gd.collisionResults[static_cast<size_t>(k)].isCollision();
+      }
+    });
+  }
+
+ private:
+  std::unique_ptr<Workspace> take() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (!idle_.empty()) {
+        std::unique_ptr<Workspace> w = std::move(idle_.back());
+        idle_.pop_back();
+        return w;
+      }
+    }
+    return std::make_unique<Workspace>(model_, geometry_);
+  }
+  void give(std::unique_ptr<Workspace> w) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (static_cast<int>(idle_.size()) < max_idle_) idle_.push_back(std::move(w));
+  }
+
+  // ``prepare(w)`` once per thread, then ``body(w, b)`` for every b in [0, B) on ``threads`` threads (the caller's
+  // one of them), each with its own workspace, taking ``chunk`` consecutive b at a time; the GIL released.
+  template <typename Prepare, typename Body>
+  void run(py::ssize_t B, int threads, py::ssize_t chunk, Prepare prepare, Body body) {
+    if (B == 0) return;
+    const int T = static_cast<int>(std::min<py::ssize_t>(std::clamp(threads, 1, kMaxThreads), B));
+    if (chunk == 0) chunk = std::max<py::ssize_t>(1, B / (4 * T));
+    py::gil_scoped_release release;
+    std::vector<std::exception_ptr> errors(static_cast<size_t>(T));
+    std::atomic<py::ssize_t> next{0};
+    auto part = [&](int k) {
+      std::unique_ptr<Workspace> w;
+      try {
+        w = take();
+        prepare(*w);
+        for (py::ssize_t lo = next.fetch_add(chunk); lo < B; lo = next.fetch_add(chunk))
+          for (py::ssize_t b = lo, hi = std::min(lo + chunk, B); b < hi; ++b) body(*w, b);
+      } catch (...) {
+        errors[static_cast<size_t>(k)] = std::current_exception();
+        next.store(B);  // the others stop at their next chunk
+      }
+      if (w) give(std::move(w));
+    };
+    std::vector<std::thread> pool;
+    pool.reserve(static_cast<size_t>(T - 1));
+    try {
+      for (int k = 1; k < T; ++k) pool.emplace_back(part, k);
+    } catch (...) {
+      next.store(B);
+      for (auto& t : pool) t.join();
+      throw;
+    }
+    part(0);
+    for (auto& t : pool) t.join();
+    for (auto& e : errors)
+      if (e) std::rethrow_exception(e);
+  }
+
+  Model model_;
+  GeometryModel geometry_;
+  std::mutex mutex_;
+  std::vector<std::unique_ptr<Workspace>> idle_;
+  int max_idle_;
+};
+
+}  // namespace
+
+void register_collider(py::module_& m) {
+  m.attr("COAL_VERSION") = COAL_VERSION;  // coal's library carries no version in its SONAME either
+  py::class_<Collider>(m, "Collider", "Self-collision checks over batches (pinocchio::computeCollisions per configuration), GIL released")
+      .def(py::init<const std::string&, const py::buffer&, int>(), py::arg("model"), py::arg("geometry"), py::arg("max_idle") = 2,
+           "A checker from ``model.saveToString()`` and the bytes of ``GeometryModel.saveToBinary(StreamBuffer)``, keeping at most "
+           "``max_idle`` idle Data and GeometryData between calls")
+      .def_property_readonly("nq", &Collider::nq)
+      .def_property_readonly("njoints", &Collider::njoints)
+      .def_property_readonly("ngeoms", &Collider::ngeoms)
+      .def_property_readonly("npairs", &Collider::npairs)
+      .def_property_readonly("pairs", &Collider::pairs)
+      .def_property_readonly("parent_joints", &Collider::parent_joints)
+      .def("check", &Collider::check, py::arg("Q"), py::arg("active"), py::arg("margin"), py::arg("first"),
+           py::arg("in_collision").noconvert(), py::arg("colliding").noconvert(), py::arg("threads") = 1, py::arg("chunk") = 0);
+}
