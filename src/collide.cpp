@@ -13,8 +13,8 @@
 // instantiation, which the Python bindings call too: the same placements, the same coal requests (Pinocchio's
 // own defaults, the request's security margin) and so the same flags as the Python loop of
 // app/kinematics/collision.py's `check`. A pair's check reads only its two shapes' placements and its own
-// request, so the pairs left out (inactive) change no other pair's answer, and the answer of a configuration
-// is the same whatever the thread or the configurations before it.
+// request (each check starts cold: see Workspace), so the pairs left out (inactive) change no other pair's
+// answer, and the answer of a configuration is the same whatever the thread or the configurations before it.
 #include "collide.hpp"
 
 #include <pybind11/numpy.h>
@@ -56,6 +56,7 @@ using Bools = py::array_t<bool, py::array::c_style | py::array::forcecast>;
 using BoolOut = py::array_t<bool, py::array::c_style>;  // written in place: never a converted copy
 
 constexpr int kMaxThreads = 64;
+constexpr py::ssize_t kChunk = 8;  // configurations a thread takes at a time (the panda's meshes: ~0.4 ms of checks)
 
 // Why ``model`` cannot be computed with (an empty string when it can): core.cpp's test, every joint's sizes
 // and indices against the model's tables.
@@ -100,9 +101,18 @@ void check_shape(const py::array& a, std::initializer_list<py::ssize_t> shape, c
   }
 }
 
-// One thread's room: a Data and a GeometryData of the checker's models, and one configuration.
+// One thread's room: a Data and a GeometryData of the checker's models, and one configuration. Its pair checks
+// start cold: Pinocchio's GeometryData warm-starts each pair's GJK from where its previous check ended
+// (enable_cached_gjk_guess, the request's guess updated from each result), so a check near contact could answer
+// differently after other configurations (another thread's share of the batch); cold, a pair's flag depends on
+// its placements and request alone. app/kinematics/collision.py's `geometry_data` makes the Python loop's the same.
 struct Workspace {
-  Workspace(const Model& model, const GeometryModel& geometry) : data(model), geometry_data(geometry), q(model.nq) {}
+  Workspace(const Model& model, const GeometryModel& geometry) : data(model), geometry_data(geometry), q(model.nq) {
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wdeprecated-declarations"  // coal deprecates the flag for gjk_initial_guess (DefaultGuess here)
+    for (auto& request : geometry_data.collisionRequests) request.enable_cached_gjk_guess = false;
+#pragma GCC diagnostic pop
+  }
   Data data;
   GeometryData geometry_data;
   Eigen::VectorXd q;
@@ -154,8 +164,9 @@ class Collider {
   // Self-collision at each configuration of Q (B, nq): ``in_collision`` (B,) whether any pair of ``active`` (P,) is
   // within ``margin`` (coal's security margin, m), and ``colliding`` (B, P) which. With ``first`` a configuration's
   // checks stop at its first active pair in collision, the only one marked. Inactive pairs are not checked (false).
-  // The batch is shared between ``threads`` threads, ``chunk`` consecutive configurations at a time (0: a share
-  // of B / (4·threads), at least 1).
+  // The batch is shared between ``threads`` threads, ``chunk`` consecutive configurations at a time (0: kChunk, or
+  // fewer so that each thread gets four chunks at least): small chunks, since one configuration's checks may cost
+  // many times another's, and a thread that shares its core with other work ends later.
   void check(const Array& Q, const Bools& active, double margin, bool first, BoolOut& in_collision, BoolOut& colliding,
              int threads, py::ssize_t chunk) {
     if (Q.ndim() != 2 || Q.shape(1) != model_.nq) throw py::value_error("Q must have shape (B, " + std::to_string(model_.nq) + ")");
@@ -216,7 +227,7 @@ class Collider {
   void run(py::ssize_t B, int threads, py::ssize_t chunk, Prepare prepare, Body body) {
     if (B == 0) return;
     const int T = static_cast<int>(std::min<py::ssize_t>(std::clamp(threads, 1, kMaxThreads), B));
-    if (chunk == 0) chunk = std::max<py::ssize_t>(1, B / (4 * T));
+    if (chunk == 0) chunk = std::clamp<py::ssize_t>(B / (4 * T), 1, kChunk);
     py::gil_scoped_release release;
     std::vector<std::exception_ptr> errors(static_cast<size_t>(T));
     std::atomic<py::ssize_t> next{0};

@@ -23,6 +23,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -194,6 +195,20 @@ class Checker:
         return hit, flags
 
 
+def geometry_data(geometry: pin.GeometryModel) -> pin.GeometryData:
+    """A ``pin.GeometryData`` of ``geometry`` whose pair checks each start cold. Pinocchio's own warm-starts each
+    pair's GJK from where its previous check ended (``enable_cached_gjk_guess``, the request's guess updated from
+    each result), so a check near contact could answer differently after different configurations: a data's
+    history, another request's or another thread's. Cold, a pair's flag is a function of its two placements
+    and its request alone, as in the compiled checker (src/collide.cpp: the same setting), at the same cost."""
+    gdata = pin.GeometryData(geometry)
+    with warnings.catch_warnings():  # coal deprecates the flag for gjk_initial_guess, which is DefaultGuess already
+        warnings.simplefilter("ignore", DeprecationWarning)
+        for request in gdata.collisionRequests:
+            request.enable_cached_gjk_guess = False
+    return gdata
+
+
 class CollisionModel:
     """A robot's collision shapes and self-collision pairs (``pin.GeometryModel``), with a pool of
     ``pin.GeometryData`` and, once built, the compiled checker (``checker``: a :class:`Checker`, or
@@ -263,7 +278,8 @@ class CollisionModel:
         upper = np.array([j.upper if j.upper is not None else np.pi for j in robot.joints])
         qs = robot.configurations(rng.uniform(lower, upper, size=(SAMPLES, robot.dof)))
         always = np.ones(len(self.geometry.collisionPairs), dtype=bool)
-        with robot.data() as data, self.data() as gdata:
+        gdata = pin.GeometryData(self.geometry)  # Pinocchio's own, warm-started from one sample to the next
+        with robot.data() as data:
             for q in qs:
                 pin.computeCollisions(robot.model, data, self.geometry, gdata, q, False)
                 for k in np.flatnonzero(always).tolist():
@@ -272,7 +288,6 @@ class CollisionModel:
                         gdata.deactivateCollisionPair(int(k))
                 if not always.any():
                     break
-        self._idle.clear()
         kept = [p for k, p in enumerate(self.geometry.collisionPairs) if not always[k]]
         self.geometry.removeAllCollisionPairs()
         for pair in kept:
@@ -280,11 +295,12 @@ class CollisionModel:
 
     @contextmanager
     def data(self) -> Iterator[pin.GeometryData]:
-        """A ``pin.GeometryData`` with every pair active and no margin, returned to the pool afterwards."""
+        """A ``pin.GeometryData`` with every pair active, no margin and cold checks (:func:`geometry_data`), returned
+        to the pool afterwards."""
         with self._lock:
             gdata = self._idle.pop() if self._idle else None
         if gdata is None:
-            gdata = pin.GeometryData(self.geometry)
+            gdata = geometry_data(self.geometry)
         try:
             yield gdata
         finally:
@@ -382,7 +398,7 @@ def _compare(robot: Robot, cm: CollisionModel, collider: Any) -> tuple[str | Non
     t0 = time.perf_counter()
     collider.check(qs, every, 0.0, False, hit, flags, 1)
     check_us = 1e6 * (time.perf_counter() - t0) / len(qs)
-    gdata = pin.GeometryData(cm.geometry)  # its own: the pool's keep no margin
+    gdata = geometry_data(cm.geometry)  # its own: the pool's keep no margin
     with robot.data() as data:
         for b, q in enumerate(qs):
             expected = pin.computeCollisions(robot.model, data, cm.geometry, gdata, q, False)
@@ -440,7 +456,8 @@ def check(robot: Robot, cm: CollisionModel, qs: np.ndarray, scene: Scene, first:
         mask[active] = True
         compiled = checker.run(qs, mask, scene.margin, first)
         if not checks and not scene.distance:  # self-collisions alone: the answer is the flags
-            return [_flagged(cm, flags) if hit else Outcome() for hit, flags in zip(*compiled, strict=True)]
+            hit, flags = compiled
+            return [_flagged(cm, flags[b]) if h else Outcome() for b, h in enumerate(hit.tolist())]
     # Pinocchio stops at the first pair in collision, ignored or not, leaving the later pairs' results as they were:
     # stopping early is right only when no pair is ignored (then the first one found in order is the one it stopped at)
     stop = first and len(active) == len(cm.pair_links)

@@ -2,7 +2,8 @@
 what the Python loop over Pinocchio's ``computeCollisions`` answers.
 
 Both call the same library function per configuration on the same models (the collision model crosses over as
-Boost's binary archive, bit for bit), so flags are compared exactly: every pair's flag, at 1000 or more random
+Boost's binary archive, bit for bit), each pair's check starting cold (not from the pair's previous check), so
+flags are compared exactly: every pair's flag, at 1000 or more random
 configurations of the panda (meshes, its SRDF's pairs), the UR5 (meshes), p8 (DH capsules) and a URDF of boxes,
 spheres and cylinders, with and without a margin, with some pairs left out, stopping at the first pair or not, on
 1, 2 and 5 threads and over several splits of the batch; and :func:`check`'s outcomes (what /collisions and
@@ -26,7 +27,17 @@ import pinocchio as pin
 import pytest
 
 from app.kinematics import core
-from app.kinematics.collision import Checker, CollisionModel, Obstacle, Scene, check, checker_of, collision_model, geometry
+from app.kinematics.collision import (
+    Checker,
+    CollisionModel,
+    Obstacle,
+    Scene,
+    check,
+    checker_of,
+    collision_model,
+    geometry,
+    geometry_data,
+)
 from app.kinematics.robot import Robot
 from app.registry.urdf import build_urdf_robot
 
@@ -85,7 +96,7 @@ def configurations(robot: Robot, count: int = B, seed: int = 0) -> np.ndarray:
 def python_flags(robot: Robot, cm: CollisionModel, qs: np.ndarray, margin: float) -> np.ndarray:
     """Every pair's flag (B, P) at each configuration: computeCollisions in a Python loop, every pair checked."""
     geom = cm.geometry
-    gdata = pin.GeometryData(geom)
+    gdata = geometry_data(geom)  # cold checks, as the service's
     P = len(geom.collisionPairs)
     for k in range(P):
         gdata.collisionRequests[k].security_margin = margin
@@ -123,6 +134,24 @@ def test_every_pairs_flag_is_the_python_loops_on_any_threads_and_splits(name: st
                 checker.collider.check(qs, active, margin, first, hit, flags, threads, chunk)
                 assert np.array_equal(flags, want), (name, margin, active.all(), first, threads, chunk)
                 assert np.array_equal(hit, want.any(axis=1))
+
+
+@pytest.mark.parametrize("name", list(ROBOTS))
+def test_a_configurations_flags_depend_on_it_alone_not_on_the_checks_before(name: str) -> None:
+    """Cold checks (``geometry_data``; the checker's the same): the Python loop gives the same flags over the
+    configurations in any order, and the checker gives them in any order and on any threads. (Pinocchio's own
+    GeometryData warm-starts each pair from its previous check: near contact, a flag can change with the order.)"""
+    robot, cm, checker = models(name)
+    qs = configurations(robot, seed=3)
+    expected = python_flags(robot, cm, qs, 0.0)
+    P = expected.shape[1]
+    for seed in range(2):
+        order = np.random.default_rng(seed).permutation(len(qs))
+        assert np.array_equal(python_flags(robot, cm, qs[order], 0.0), expected[order])
+        for threads in (1, 2):
+            hit, flags = np.empty(len(qs), dtype=bool), np.empty((len(qs), P), dtype=bool)
+            checker.collider.check(qs[order], np.ones(P, dtype=bool), 0.0, False, hit, flags, threads, 3)
+            assert np.array_equal(flags, expected[order])
 
 
 def scenes(cm: CollisionModel) -> list[Scene]:
