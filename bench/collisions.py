@@ -2,13 +2,15 @@
 mesh distances against convex hulls, and collision-aware IK against plain IK.
 
     python bench/collisions.py            # ~1 minute; a table and bench/results/collisions-<date>.json
-    python bench/collisions.py --quick
+    python bench/collisions.py --quick    # fewer repeats and IK targets (the /collisions rows' batch stays 1000)
 
 Rows (all measured in this one run, on this machine):
 
 * ``/collisions`` on panda (its SRDF's 44 pairs, meshes), a batch of 1000 configurations drawn within the limits,
   `.npy` both ways and JSON both ways, against ``pin.computeCollisions(model, data, geom, geom_data, q)`` over the
-  same configurations in a Python loop in this process: configurations per second and the ratio (target ≥ 0.8×).
+  same configurations in a Python loop in this process: configurations per second and the ratio, on a server with
+  the default settings (target ≥ 0.8×) and on one whose compiled core may use ``--threads`` threads a request
+  (``KINSERVE_THREADS``, default: the cores this process may use; target ≥ 1.5×).
 * Distances on panda: the service's mesh distances (``distance: true``) per configuration, against coal's
   distances between the meshes' convex hulls, and how far apart they are (a hull contains its mesh, so its
   distance is never larger).
@@ -34,6 +36,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import coal
+import httpx
 import numpy as np
 import orjson
 import pinocchio as pin
@@ -48,6 +51,9 @@ from bench import Client  # noqa: E402  (bench/bench.py, next to this script)
 from tests.live import live_server  # noqa: E402
 
 TABLE = [{"shape": "box", "size": [2.0, 2.0, 0.05], "pose": {"translation": [0.0, 0.0, -0.03]}, "name": "table"}]
+BATCH = 1000  # configurations of the /collisions rows
+BATCH_REPEAT = 15  # rounds of them (~50 ms each), the best of each row kept: on a shared machine the least disturbed
+TARGET, THREADED_TARGET = 0.8, 1.5  # /collisions over HTTP against the raw loop: default settings, with the core's threads
 
 
 def npy_bytes(array: np.ndarray) -> bytes:
@@ -82,9 +88,13 @@ def collision_rates(client: Client, registry: Registry, batch: int, repeat: int)
     raw()
     expected = [any(gdata.collisionResults[k].isCollision() for k in range(len(cm.pair_links)))]  # the last q
     assert bool(np.asarray(served)[-1]) == expected[0], "the service and the raw loop disagree"
-    t_raw = best_of(raw, repeat)
-    t_npy = best_of(lambda: client.post("/robots/panda/collisions", npy_body, "application/x-npy", npy=True), repeat)
-    t_json = best_of(lambda: client.post("/robots/panda/collisions", json_body), repeat)
+    # in alternating rounds, the best of each: on a shared machine every row gets the same chance at a quiet moment
+    rounds = [
+        (best_of(raw, 1), best_of(lambda: client.post("/robots/panda/collisions", npy_body, "application/x-npy", npy=True), 1),
+         best_of(lambda: client.post("/robots/panda/collisions", json_body), 1))
+        for _ in range(repeat)
+    ]
+    t_raw, t_npy, t_json = (min(column) for column in zip(*rounds, strict=True))
     return {
         "batch": batch,
         "raw_per_s": batch / t_raw,
@@ -198,9 +208,10 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--ik-only", action="store_true", help="only the collision-aware IK rows")
     parser.add_argument("--port", type=int, default=None, help="the server's port (default: any free one)")
+    parser.add_argument("--threads", type=int, default=len(os.sched_getaffinity(0)), help="KINSERVE_THREADS of the threaded /collisions rows")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
     args = parser.parse_args()
-    batch, repeat, count = (200, 2, 20) if args.quick else (1000, 5, 100)
+    repeat, count = (3, 20) if args.quick else (5, 100)
     registry = Registry(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-")))
     with live_server(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-data-")), port=args.port) as server:
         client = Client(server.url)
@@ -209,17 +220,26 @@ def main() -> None:
             print_ik(iks)
             write(args.out, {"ik": iks})
             return
-        rates = collision_rates(client, registry, batch, repeat)
+        health = orjson.loads(httpx.get(f"{server.url}/health").content)
+        rates = collision_rates(client, registry, BATCH, BATCH_REPEAT)
         hulls = hull_distances(client, registry, max(count // 5, 5))
-    print(f"/collisions, panda (44 SRDF pairs, meshes), batch {rates['batch']}: {rates['colliding_pct']:.0f} % of the configurations collide")
-    print(f"  raw pin.computeCollisions loop in process  {rates['raw_per_s']:10.0f} /s")
-    print(f"  HTTP .npy both ways                        {rates['npy_per_s']:10.0f} /s   {rates['npy_ratio']:.2f}× raw  (target ≥ 0.8×)")
-    print(f"  HTTP JSON both ways                        {rates['json_per_s']:10.0f} /s   {rates['json_ratio']:.2f}× raw")
+    threads = {"KINSERVE_THREADS": str(args.threads)}
+    with live_server(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-data-")), env=threads) as server:
+        threaded = collision_rates(Client(server.url), registry, BATCH, BATCH_REPEAT)
+    threaded["threads"] = args.threads
+    print(f"/collisions, panda (44 SRDF pairs, meshes), batch {rates['batch']}: {rates['colliding_pct']:.0f} % of the configurations collide "
+          f"(the server's core: {health.get('core', '?')})")
+    for label, row, target in (("default settings", rates, TARGET), (f"KINSERVE_THREADS={args.threads}", threaded, THREADED_TARGET)):
+        print(f"  {label}: raw pin.computeCollisions loop in process {row['raw_per_s']:10.0f} /s")
+        for kind in ("npy", "json"):
+            ratio = row[f"{kind}_ratio"]
+            verdict = f"{'meets' if ratio >= target else 'misses'} the target ≥ {target}×"
+            print(f"    HTTP {'.npy' if kind == 'npy' else 'JSON'} both ways {row[f'{kind}_per_s']:10.0f} /s   {ratio:.2f}× raw  ({verdict})")
     print(f"distances, panda, {hulls['configurations']} configurations: meshes {hulls['mesh_ms']:.1f} ms a configuration (HTTP), convex hulls "
           f"{hulls['hull_ms']:.2f} ms (in process); mesh − hull distance {hulls['mesh_minus_hull_mean_mm']:.1f} mm on average, "
           f"{hulls['mesh_minus_hull_min_mm']:.2f} mm at least")
     print_ik(iks)
-    write(args.out, {"collisions": rates, "distances": hulls, "ik": iks})
+    write(args.out, {"collisions": {**rates, "core": health.get("core")}, "collisions_threaded": threaded, "distances": hulls, "ik": iks})
 
 
 def print_ik(iks: dict[str, dict[str, float]]) -> None:
