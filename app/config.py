@@ -89,8 +89,8 @@ class Settings(BaseSettings):
     core: str = Field(
         "auto",
         pattern="^(auto|compiled|numpy)$",
-        description="which core computes batches of forward kinematics and Jacobians: `auto` (the compiled core, "
-        "app/kinematics/_core, where it is installed and takes the robot's model; else the numpy path), `compiled` "
+        description="which core computes batches of forward kinematics, Jacobians, IK and self-collision checks: `auto` "
+        "(the compiled core, app/kinematics/_core, where it is installed and takes the robot's model; else the numpy path), `compiled` "
         "(the same, but the service does not start without it) or `numpy` (the loop over Pinocchio's Python "
         "calls, the reference); GET /health says which is in use",
     )

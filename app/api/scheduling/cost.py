@@ -194,6 +194,12 @@ def ik_first_attempt(n: int, iterations: int) -> float:
 # One collision check, by the triangles of the meshes it involves (0 for two primitives); measured with coal 3.0.3:
 # panda's 44 mesh pairs 3 µs a pair, kinova's (~10⁴ triangles a mesh) 315 µs; distances 112 and 1116 µs a pair,
 # ur5's 382 µs; a robot shape against an obstacle 5–11 µs in Python, its distance 10–1716 µs.
+# The self-collision pairs of a batch go to the compiled checker (src/collide.cpp) where the compiled core computes:
+# the same coal calls without Python's per-call cost, so these stay upper bounds for both paths, most of them far
+# above (a quiet machine, one thread, self pairs alone: panda estimated 365 µs a configuration, measured 48; ur5
+# 451 and 49; p8's DH capsules 41 and 2.8 (Python 7.8); baxter 7.1 ms and 0.22; so101 81 ms and 1.3; kinova 17.5 ms
+# and 10.4, the closest, which a machine loaded ~2× would reach), and a batch split over threads ends sooner still.
+# They are left as they are: an estimate must never under-count.
 COLLIDE_US, COLLIDE_TRIANGLE_US = 1.5, 0.02
 DISTANCE_US, DISTANCE_TRIANGLE_US = 4.0, 0.3
 OBSTACLE_US = 12.0  # one coal.collide call from Python, besides its triangles
