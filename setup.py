@@ -34,6 +34,7 @@ def cmeel_prefix(distribution: str) -> Path:
 
 
 pinocchio, eigen, boost = (cmeel_prefix(d) for d in ("libpinocchio", "cmeel-eigen", "cmeel-boost"))
+coal, octomap = (cmeel_prefix(d) for d in ("libcoal", "cmeel-octomap"))  # libpinocchio's requirements (collide.cpp)
 if not (pinocchio / "include" / "pinocchio" / "multibody.hpp").is_file():
     raise RuntimeError(f"no Pinocchio headers under {pinocchio}/include")
 
@@ -41,8 +42,8 @@ core = Pybind11Extension(
     "app.kinematics._core",
     ["src/core.cpp", "src/collide.cpp"],
     cxx_std=17,
-    include_dirs=sorted({str(pinocchio / "include"), str(eigen / "include" / "eigen3"), str(boost / "include")}),
-    library_dirs=sorted({str(pinocchio / "lib"), str(boost / "lib")}),
+    include_dirs=sorted({str(p / "include") for p in (pinocchio, boost, coal, octomap)} | {str(eigen / "include" / "eigen3")}),
+    library_dirs=sorted({str(p / "lib") for p in (pinocchio, boost, coal)}),
     libraries=["pinocchio_default", "pinocchio_collision", "coal", "boost_serialization"],
     define_macros=[
         # as Pinocchio's own build: without the Boost limits boost::variant (the joint model) does not compile
