@@ -18,14 +18,14 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from pydantic.json_schema import models_json_schema
+from starlette.types import Receive, Scope, Send
 
 from . import __version__, metrics
 from .api.answers.budget import AnswerBudget
-from .api.edge.direct import DirectCompute, direct_routes
-from .api.edge.headers import SecurityHeaders
-from .api.edge.limits import BodyBudget, BodySizeLimit
-from .api.edge.methods import AllowAllMethods, HeadAsGet
-from .api.edge.observe import Observe
+from .api.edge.direct import direct_routes
+from .api.edge.edge import Edge
+from .api.edge.limits import BodyBudget, BodyLimits
+from .api.edge.methods import AllowTable
 from .api.openapi.docs import CONTACT, LICENSE, TAGS, add_docs, operation_id, polish
 from .api.requests.deps import RegistryDep, require_compute
 from .api.requests.parsing import ParseProcesses
@@ -118,7 +118,26 @@ def openapi_document(app: FastAPI) -> dict[str, Any]:
     return app.openapi_schema
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
+class Service(FastAPI):
+    """The app: FastAPI behind one edge layer (:class:`app.api.edge.edge.Edge`), which every HTTP request passes
+    first and which serves the compute routes itself; everything else, and every WebSocket, goes on to FastAPI's own
+    stack (its error and body-limit middlewares, the router)."""
+
+    edge: Edge | None = None
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if self.edge is None or scope["type"] != "http":
+            await super().__call__(scope, receive, send)
+            return
+        scope["app"] = self
+        await self.edge(scope, receive, send)
+
+    async def stack(self, scope: Scope, receive: Receive, send: Send) -> None:
+        """FastAPI's own handling of a request, past the edge."""
+        await super().__call__(scope, receive, send)
+
+
+def create_app(settings: Settings | None = None) -> Service:
     settings = settings or get_settings()
     core.configure(settings.core, kernel_threads(settings))  # per process: KINSERVE_CORE, KINSERVE_THREADS
 
@@ -131,7 +150,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         with metrics.serving():  # with several workers: this one's process metrics and live gauges in every scrape
             yield
 
-    app = FastAPI(
+    app = Service(
         title="kinserve",
         version=__version__,
         description=DESCRIPTION,
@@ -216,20 +235,20 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(stream.router)
     app.include_router(transforms.router)
     app.openapi = lambda: openapi_document(app)  # type: ignore[method-assign]
-    # the innermost: the compute routes' endpoints called without the router (app/api/edge/direct.py)
-    app.add_middleware(DirectCompute, routes=direct_routes(app.router.routes), handlers=app.exception_handlers)
-    if settings.cors_origins:
+    if settings.cors_origins:  # its middleware answers preflights and adds its headers: every request through it
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["*"], allow_headers=["*"])
-    app.add_middleware(AllowAllMethods)
-    app.add_middleware(HeadAsGet)
-    app.add_middleware(SecurityHeaders)
-    app.add_middleware(
-        BodySizeLimit,
+    body_limits = BodyLimits(
         max_bytes=settings.max_body_bytes,
         inline_bytes=settings.inline_body_bytes,
         max_pending_bytes=settings.max_pending_body_bytes,
         budget=app.state.body_budget,
         path_max_bytes={"/robots/package": max(settings.max_body_bytes, settings.max_package_bytes + PACKAGE_FORM_BYTES)},
     )
-    app.add_middleware(Observe)  # the outermost: it times and counts every answer, 413s from the body limit included
+    app.edge = Edge(
+        app.stack,
+        body_limits,
+        AllowTable(app.router.routes),
+        direct=None if settings.cors_origins else direct_routes(app.router.routes),
+        handlers=app.exception_handlers,
+    )
     return app

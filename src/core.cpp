@@ -564,6 +564,51 @@ class Core {
     });
   }
 
+  // A frame every joint moves (a serial chain to it): J (B, 6, nv) at the frame's origin in world axes
+  // (LOCAL_WORLD_ALIGNED) and its world pose (B, 4, 4), from computeJointJacobians: data.J (the spatial Jacobian,
+  // the frame's own) and oMi[joint_id] composed with ``placement`` (4, 4), then the linear rows shifted to the
+  // frame's origin p, v = v_O − p × ω. Each product and sum in the order of jacobians.py's numpy path
+  // (compose, cross_columns), with no fused multiply-adds (-ffp-contract=off): the same bits.
+  void chain_jacobians(const Array& Q, long joint_id, const Array& placement, Out& J, Out& poses, int threads) {
+    const py::ssize_t B = batch(Q);
+    check_joint(joint_id);
+    check_shape(placement, {4, 4}, "placement");
+    check_out(J, {B, 6, model_.nv}, "J");
+    check_out(poses, {B, 4, 4}, "poses");
+    if (model_.nvExtended != model_.nv) throw py::value_error("chain_jacobians: a model with mimic joints");
+    RowMajor4 Y = Eigen::Map<const RowMajor4>(placement.data());
+    const double* q = Q.data();
+    double* j = J.mutable_data();
+    double* X = poses.mutable_data();
+    const int nq = model_.nq, nv = model_.nv;
+    const auto jid = static_cast<pinocchio::JointIndex>(joint_id);
+    run(B, threads, [&](Data& data, Eigen::VectorXd& qb, Data::Matrix6x&, py::ssize_t b) {
+      qb = Eigen::Map<const Eigen::VectorXd>(q + b * nq, nq);
+      pinocchio::computeJointJacobians(model_, data, qb);
+      const RowMajor4 W = data.oMi[jid].toHomogeneousMatrix();
+      double* x = X + b * 16;
+      for (int r = 0; r < 4; ++r)
+        for (int c = 0; c < 4; ++c) {
+          double sum = W(r, 0) * Y(0, c);
+          sum = sum + W(r, 1) * Y(1, c);
+          sum = sum + W(r, 2) * Y(2, c);
+          x[r * 4 + c] = sum + W(r, 3) * Y(3, c);
+        }
+      const double p0 = x[3], p1 = x[7], p2 = x[11];
+      double* out = j + b * 6 * nv;
+      for (int c = 0; c < nv; ++c) {
+        const double v0 = data.J(0, c), v1 = data.J(1, c), v2 = data.J(2, c);
+        const double w0 = data.J(3, c), w1 = data.J(4, c), w2 = data.J(5, c);
+        out[0 * nv + c] = v0 - (p1 * w2 - p2 * w1);
+        out[1 * nv + c] = v1 - (p2 * w0 - p0 * w2);
+        out[2 * nv + c] = v2 - (p0 * w1 - p1 * w0);
+        out[3 * nv + c] = w0;
+        out[4 * nv + c] = w1;
+        out[5 * nv + c] = w2;
+      }
+    });
+  }
+
   // After computeJointJacobians: J (B, 6, nv) of frame ``frame_id`` (getFrameJacobian of its parent joint and
   // placement, LOCAL_WORLD_ALIGNED), its world pose (B, 4, 4), and the world rotation (B, 3, 3) of frame
   // ``other_id``, all from the same call (every joint is placed).
@@ -743,6 +788,8 @@ PYBIND11_MODULE(_core, m) {
            py::arg("poses") = py::none(), py::arg("threads") = 1)
       .def("joint_jacobians", &Core::joint_jacobians, py::arg("Q"), py::arg("joint_id"), py::arg("J").noconvert(), py::arg("poses").noconvert(),
            py::arg("threads") = 1)
+      .def("chain_jacobians", &Core::chain_jacobians, py::arg("Q"), py::arg("joint_id"), py::arg("placement"),
+           py::arg("J").noconvert(), py::arg("poses").noconvert(), py::arg("threads") = 1)
       .def("placed_jacobians", &Core::placed_jacobians, py::arg("Q"), py::arg("frame_id"), py::arg("other_id"),
            py::arg("J").noconvert(), py::arg("poses").noconvert(), py::arg("rotations").noconvert(), py::arg("threads") = 1)
       .def("ik", &Core::ik, py::arg("options"), py::arg("targets"), py::arg("starts"), py::arg("ranges"), py::arg("numbers"),

@@ -40,7 +40,7 @@ import pinocchio as pin  # noqa: F401  (loads libpinocchio_default.so, which the
 if TYPE_CHECKING:
     from .robot import Robot
 
-METHODS = ("frame_poses", "frame_jacobians", "joint_jacobians", "placed_jacobians", "ik")
+METHODS = ("frame_poses", "frame_jacobians", "joint_jacobians", "chain_jacobians", "placed_jacobians", "ik")
 _core: Any = None  # the extension module, when it loads and fits
 IMPORT_ERROR: str | None = None
 try:
@@ -58,9 +58,9 @@ except ImportError as exc:  # not built (a checkout without `pip install -e .`, 
 log = logging.getLogger("kinserve")
 
 MODES = ("auto", "compiled", "numpy")
-# From this batch size the compiled core computes (UR5, one thread: 5.2 µs against 9.6 for 7 configurations;
-# 2.4 against 2.6 µs for one, where the call's own cost dominates and the numpy path is as fast).
-MIN_BATCH = 2
+# From this batch size the compiled core computes: one configuration already (a UR5's Jacobian at one q: the core's
+# call and its shift to the frame origin against numpy's dozen small-array operations after Pinocchio's call).
+MIN_BATCH = 1
 MIN_PER_THREAD = 512  # configurations per thread before a call uses one more
 # idle pinocchio::Data a robot's core keeps between calls (one costs 8 µs to make for a UR5, 3.6 ms for 64 joints),
 # taken from the robot's own pool (Robot.cede_idle_data): the robot keeps as many idle Data in all
@@ -206,4 +206,11 @@ def _self_check(robot: Robot, built: Any) -> str | None:
             J_b = pin.computeFrameJacobian(model, data, q, tip, pin.LOCAL_WORLD_ALIGNED).reshape(6, model.nv)
             if not (np.array_equal(J[b], J_b) and np.array_equal(X[b], data.oMf[tip].homogeneous)):
                 return "its Jacobians differ from Pinocchio's in Python"
+        from .jacobians import FrameQuery, frame_jacobians  # here: jacobians.py imports core (its batches' kernel)
+
+        for fid in {tip, model.nframes - 1}:  # the serial-chain path (chain_jacobians) where the frame is on one
+            ours = frame_jacobians(model, data, Q, FrameQuery(fid), True, Kernel(built, 1))
+            theirs = frame_jacobians(model, data, Q, FrameQuery(fid), True)
+            if not (np.array_equal(ours.J, theirs.J) and np.array_equal(ours.X_WP, theirs.X_WP)):  # type: ignore[arg-type]
+                return "its Jacobians differ from the numpy path's"
     return None

@@ -25,14 +25,17 @@ derivative, the exact matrix derivative, and follow by the product rule.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from ..errors import ConfigurationError, InvalidInput
 from . import orientation
-from .core import Kernel
 from .spatial import blkdiag
+
+if TYPE_CHECKING:
+    from .core import Kernel
 
 REFERENCES = ("world", "local", "spatial")
 
@@ -74,6 +77,17 @@ def cross_columns(p: np.ndarray, W: np.ndarray) -> np.ndarray:
     p0, p1, p2 = p[:, 0, None], p[:, 1, None], p[:, 2, None]
     w0, w1, w2 = W[:, 0], W[:, 1], W[:, 2]
     return np.stack([p1 * w2 - p2 * w1, p2 * w0 - p0 * w2, p0 * w1 - p1 * w0], axis=1)
+
+
+def compose(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    """X[b] @ Y for every b: X (B, 4, 4), Y (4, 4), as sums of products in a fixed order, ((x₀y₀ + x₁y₁) + x₂y₂) +
+    x₃y₃, the order the compiled core's ``chain_jacobians`` sums in (a BLAS product's order and fused multiply-adds
+    are its own), so both paths give the same bits."""
+    out = X[:, :, 0, None] * Y[0]
+    out += X[:, :, 1, None] * Y[1]
+    out += X[:, :, 2, None] * Y[2]
+    out += X[:, :, 3, None] * Y[3]
+    return out
 
 
 def _supported_by_every_joint(model: pin.Model, frame_id: int) -> bool:
@@ -140,21 +154,21 @@ def frame_jacobians(
                 R_WA[b] = (data.oMi[joint_A] * X_JA).rotation
     elif _supported_by_every_joint(model, fid):
         # a serial chain to the frame: the whole-model spatial Jacobian data.J is the frame's own, and
-        # computeJointJacobians (0.6 µs) places its parent joint; J at the frame origin and its pose in numpy
+        # computeJointJacobians (0.6 µs) places its parent joint; J at the frame origin and its pose from those
         # (1.5 µs a configuration against 2.3 µs for computeFrameJacobian and oMf; the same path with or without poses)
         joint_F, X_JF = model.frames[fid].parentJoint, model.frames[fid].placement.homogeneous
-        J_all, X_WJ = data.J, data.oMi[joint_F]  # references into ``data`` (not copies), read after each call
         X_chain = np.empty((B, 4, 4))
         if kernel is not None:
-            kernel.core.joint_jacobians(Q, joint_F, J_F, X_chain, kernel.threads)  # data.J and oMi[joint_F], per q
+            kernel.core.chain_jacobians(Q, joint_F, X_JF, J_F, X_chain, kernel.threads)  # the loop and lines below, in C++
         else:
+            J_all, X_WJ = data.J, data.oMi[joint_F]  # references into ``data`` (not copies), read after each call
             for b, q in enumerate(Q):
                 pin.computeJointJacobians(model, data, q)
                 J_F[b] = J_all
                 X_chain[b] = X_WJ.homogeneous
-        with np.errstate(over="ignore", invalid="ignore"):  # overflowed inputs: the caller refuses non-finite results
-            X_chain = (X_chain.reshape(-1, 4) @ X_JF).reshape(B, 4, 4)  # one product: the same bits as B of them
-            J_F[:, :3] -= cross_columns(X_chain[:, :3, 3], J_F[:, 3:])  # spatial → frame origin: v_F = v_O + ω × p_F
+            with np.errstate(over="ignore", invalid="ignore"):  # overflowed inputs: the caller refuses non-finite results
+                X_chain = compose(X_chain, X_JF)
+                J_F[:, :3] -= cross_columns(X_chain[:, :3, 3], J_F[:, 3:])  # spatial → frame origin: v_F = v_O + ω × p_F
         X_WF = X_chain if need_pose else None
     elif kernel is not None:
         kernel.core.frame_jacobians(Q, fid, "LOCAL_WORLD_ALIGNED", J_F, X_WF, kernel.threads)  # the pose as oMf below

@@ -10,7 +10,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.api.answers.responses import npy_header
-from app.api.edge.direct import DirectCompute, direct_routes
+from app.api.edge.direct import direct_routes
 from app.config import Settings
 from app.main import create_app
 
@@ -47,7 +47,8 @@ REQUESTS: list[tuple[str, dict | bytes, dict[str, str]]] = [
 def routed(settings: Settings, direct: bool) -> TestClient:
     app = create_app(settings)
     if not direct:  # the same app, every request through FastAPI's router
-        app.user_middleware = [m for m in app.user_middleware if m.cls is not DirectCompute]
+        assert app.edge is not None
+        app.edge.direct = {}
     return TestClient(app)
 
 

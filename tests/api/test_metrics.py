@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import logging
 import os
@@ -19,7 +20,7 @@ from prometheus_client.multiprocess import MultiProcessCollector
 from prometheus_client.parser import text_string_to_metric_families
 
 from app.config import Settings
-from app.logs import REQUEST_ID, JsonFormatter, RequestIdFilter, log_config
+from app.logs import REQUEST_ID, JsonFormatter, RequestIdFilter, ServiceHandler, access_handler, log_config
 from app.main import create_app
 
 from ..live import live_server
@@ -184,6 +185,43 @@ def test_json_logs_are_one_object_per_line_with_the_request_fields() -> None:
     assert out["message"] == "GET /health 200" and out["level"] == "info" and out["logger"] == "kinserve.access"
     assert out["request_id"] == "abc" and out["route"] == "/health" and out["status"] == 200 and out["duration_ms"] == 0.42
     assert log_config("json", "info")["formatters"]["main"] == {"()": "app.logs.JsonFormatter"}
+
+
+@pytest.mark.parametrize("log_format", ["text", "json"])
+def test_the_servers_access_line_is_the_line_its_formatter_writes(log_format: str) -> None:
+    """The server's handler writes access lines without a LogRecord (app.logs.ServiceHandler.access): each is the
+    line logging writes for the same record, at the same time, in either format; any other handler in place
+    (a configuration of one's own, pytest's) gets the record through logging instead."""
+    config = log_config(log_format, "info")
+    formatter = JsonFormatter() if log_format == "json" else logging.Formatter(config["formatters"]["main"]["format"])
+    fast, slow = io.StringIO(), io.StringIO()
+    handler = ServiceHandler(fast)
+    handler.setFormatter(formatter)
+    handler.addFilter(RequestIdFilter())
+    reference = logging.StreamHandler(slow)
+    reference.setFormatter(formatter)
+    fields = {"method": "POST", "path": "/robots/ur5/jacobian", "route": "/robots/{robot_id}/jacobian", "status": 200, "duration_ms": 0.412}
+    for created in (1766651234.0, 1766651234.0999, 1766651234.9996, 1766690000.5):
+        handler.access(created, "trace-42", "POST /robots/ur5/jacobian 200 0.4 ms", fields)
+        rec = logging.makeLogRecord({"name": "kinserve.access", "levelno": logging.INFO, "levelname": "INFO", "msg": "%s",
+                                     "args": ("POST /robots/ur5/jacobian 200 0.4 ms",), "request_id": "trace-42", **fields})
+        rec.created, rec.msecs = created, int((created - int(created)) * 1000) + 0.0
+        reference.handle(rec)
+    assert fast.getvalue() == slow.getvalue() and fast.getvalue().count("\n") == 4
+    parent = logging.getLogger("kinserve")
+    saved = parent.handlers[:], parent.propagate, parent.level
+    try:
+        parent.handlers, parent.propagate = [handler], False
+        parent.setLevel(logging.INFO)
+        assert access_handler() is handler
+        parent.setLevel(logging.WARNING)
+        assert access_handler() is None  # INFO off: no line at all
+        parent.setLevel(logging.INFO)
+        parent.handlers = [handler, reference]
+        assert access_handler() is None
+    finally:
+        parent.handlers, parent.propagate = saved[0], saved[1]
+        parent.setLevel(saved[2])
 
 
 def test_a_server_with_json_logs_writes_each_request_as_json_with_its_id(tmp_path: Path) -> None:

@@ -5,9 +5,10 @@ solving (matching 19 route patterns, building the dependency graph's values,
 checking each parameter's kind) as in the rest of the request. Every compute
 route has the same shape, ``endpoint(request, call)`` with ``call`` the value of
 one dependency of ``(request, robot_id)`` (:func:`app.api.requests.bodies.compute_call`
-or :func:`app.api.routes.ik.ik_call`), so :class:`DirectCompute` reads the
+or :func:`app.api.routes.ik.ik_call`), so the edge reads the
 robot id from the path, awaits that dependency and the endpoint itself, and
-sends the endpoint's response: the same functions, the same answer bytes.
+sends the endpoint's response: the same functions, the same answer bytes
+(:func:`serve`, called by the edge, :mod:`.edge`).
 
 Only routes of exactly that shape are served here, found in the app's routes at
 startup (:func:`direct_routes`); any other request, and any other method on
@@ -29,9 +30,9 @@ import fastapi.routing
 from starlette.requests import Request
 from starlette.responses import Response
 from starlette.routing import BaseRoute
-from starlette.types import ASGIApp, Receive, Scope, Send
+from starlette.types import Receive, Scope, Send
 
-from .methods import flat_routes, route_path
+from .methods import flat_routes
 
 PREFIX = "/robots/{robot_id}/"
 Handler = Callable[[Request, Any], Response | Awaitable[Response]]  # as Starlette takes them
@@ -73,33 +74,18 @@ def _params(dependant: Any) -> list[Any]:
     return [*dependant.path_params, *dependant.query_params, *dependant.header_params, *dependant.cookie_params, *dependant.body_params]
 
 
-class DirectCompute:
-    """ASGI middleware (the innermost): serves the requests of :func:`direct_routes`, passes on the rest."""
-
-    def __init__(self, app: ASGIApp, routes: Mapping[str, DirectRoute], handlers: Mapping[Any, Handler]) -> None:
-        self.app = app
-        self.routes = routes
-        self.handlers = handlers  # the app's exception handlers, by exception class
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        found = None
-        if scope["type"] == "http" and scope["method"] == "POST":
-            path = route_path(scope)
-            if path.startswith("/robots/"):
-                robot_id, _, rest = path[8:].partition("/")
-                found = self.routes.get(rest) if robot_id else None
-        if found is None:
-            await self.app(scope, receive, send)
-            return
-        scope["route"], scope["endpoint"], scope["path_params"] = found.route, found.endpoint, {"robot_id": robot_id}
-        request = Request(scope, receive, send)
-        try:
-            value = await found.dependency(request=request, robot_id=robot_id)
-            response = await found.endpoint(request=request, **{found.argument: value})
-        except Exception as exc:
-            handler = next((self.handlers[k] for k in type(exc).__mro__ if k in self.handlers), None)
-            if handler is None:
-                raise
-            answer = handler(request, exc)
-            response = await answer if inspect.isawaitable(answer) else answer
-        await response(scope, receive, send)
+async def serve(found: DirectRoute, robot_id: str, scope: Scope, receive: Receive, send: Send, handlers: Mapping[Any, Handler]) -> None:
+    """Answer a request for ``found`` (the scope already routed to it by the edge): its dependency, its endpoint,
+    and for an exception the app's handler of its class (``handlers``, by class), as FastAPI would; an exception no
+    handler takes propagates (to the server-error middleware: 500)."""
+    request = Request(scope, receive, send)
+    try:
+        value = await found.dependency(request=request, robot_id=robot_id)
+        response = await found.endpoint(request=request, **{found.argument: value})
+    except Exception as exc:
+        handler = next((handlers[k] for k in type(exc).__mro__ if k in handlers), None)
+        if handler is None:
+            raise
+        answer = handler(request, exc)
+        response = await answer if inspect.isawaitable(answer) else answer
+    await response(scope, receive, send)

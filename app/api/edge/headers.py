@@ -14,16 +14,14 @@ this origin only, and ReDoc's footer logo (a CDN image) is refused.
 
 from __future__ import annotations
 
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
-
 from ..openapi.docs import REDOC_PATH, SWAGGER_PATH
-from .methods import route_path
 
 PAGE_CSP = (
     "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; connect-src 'self'; "
     "object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'"
 )
 REDOC_CSP = PAGE_CSP.replace("style-src 'self'", "style-src 'self' 'unsafe-inline'; worker-src 'self' blob:")
+_PAGE, _REDOC = PAGE_CSP.encode(), REDOC_CSP.encode()
 EVERY_ANSWER = [(b"x-content-type-options", b"nosniff"), (b"referrer-policy", b"no-referrer")]
 
 
@@ -33,31 +31,22 @@ def is_page(path: str) -> bool:
 
 def csp(path: str) -> bytes | None:
     """The Content-Security-Policy of an answer at ``path``: the page's, the docs', or none (API answers)."""
-    if is_page(path):
-        return PAGE_CSP.encode()
-    if path == SWAGGER_PATH:
-        return PAGE_CSP.encode()
+    if is_page(path) or path == SWAGGER_PATH:
+        return _PAGE
     if path == REDOC_PATH:
-        return REDOC_CSP.encode()
+        return _REDOC
     return None
 
 
-class SecurityHeaders:
-    def __init__(self, app: ASGIApp) -> None:
-        self.app = app
+NAMES = frozenset(k for k, _ in EVERY_ANSWER)
+WITH_POLICY = NAMES | {b"content-security-policy"}
 
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
-        policy = csp(route_path(scope))
-        extra = [*EVERY_ANSWER, (b"content-security-policy", policy)] if policy else EVERY_ANSWER
-        names = {k for k, _ in extra}
 
-        async def with_headers(message: Message) -> None:
-            if message["type"] == "http.response.start":
-                headers = [(k, v) for k, v in message.get("headers", []) if k.lower() not in names]
-                message = dict(message, headers=[*headers, *extra])
-            await send(message)
-
-        await self.app(scope, receive, with_headers)
+def answer_headers(path: str, request_id: str) -> tuple[list[tuple[bytes, bytes]], frozenset[bytes]]:
+    """The headers every answer at ``path`` ends with (the security headers, then ``X-Request-ID``), and the names
+    of those that replace any header of the same name the route set."""
+    policy = csp(path)
+    rid = (b"x-request-id", request_id.encode("ascii"))
+    if policy is None:
+        return [*EVERY_ANSWER, rid], NAMES
+    return [*EVERY_ANSWER, (b"content-security-policy", policy), rid], WITH_POLICY

@@ -16,7 +16,7 @@ and parsed lists behind the compute pool. Small bodies are never counted.
 from __future__ import annotations
 
 import orjson
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
+from starlette.types import Message, Receive, Scope, Send
 
 from ...errors import Busy
 
@@ -25,7 +25,7 @@ RETRY_AFTER = 1  # s: a big body in flight takes about this long to parse and co
 
 class BodyBudget:
     """The bytes of big bodies (over ``KINSERVE_INLINE_BODY_BYTES``) held at once by this process: request bodies
-    (:class:`BodySizeLimit`) and stream messages (:mod:`app.api.routes.stream`) alike, at most ``limit`` unless one
+    (:class:`BodyLimits`) and stream messages (:mod:`app.api.routes.stream`) alike, at most ``limit`` unless one
     alone. Driven from the event loop only (no lock)."""
 
     def __init__(self, limit: int) -> None:
@@ -44,14 +44,12 @@ class BodyBudget:
         self.pending -= n
 
 
-class BodySizeLimit:
-    """ASGI middleware: 413 as soon as a body exceeds ``max_bytes``; 503 when a body over ``inline_bytes`` would
-    take the bytes of such bodies held at once past ``max_pending_bytes`` (counted in ``budget``, which the app's
-    streams share)."""
+class BodyLimits:
+    """413 as soon as a body exceeds ``max_bytes``; 503 when a body over ``inline_bytes`` would take the bytes of such
+    bodies held at once past ``max_pending_bytes`` (counted in ``budget``, which the app's streams share)."""
 
     def __init__(
         self,
-        app: ASGIApp,
         max_bytes: int,
         inline_bytes: int | None = None,
         max_pending_bytes: int = 0,
@@ -59,7 +57,6 @@ class BodySizeLimit:
         path_max_bytes: dict[str, int] | None = None,
     ) -> None:
         """``path_max_bytes``: a limit of its own for the bodies of these paths (a package upload's archive)."""
-        self.app = app
         self.max_bytes = max_bytes
         self.path_max_bytes = path_max_bytes or {}
         self.inline_bytes = max_bytes if inline_bytes is None else inline_bytes  # default: no body is counted
@@ -71,27 +68,27 @@ class BodySizeLimit:
         """Bytes of big bodies held now by this process's requests (and streams)."""
         return self.budget.pending
 
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
+    async def read(self, scope: Scope, receive: Receive, send: Send) -> tuple[Receive, int] | None:
+        """The whole body of the request, read within its limits: a ``receive`` that replays it (then waits for the
+        disconnect) and the bytes of it counted in the budget, to :meth:`release` when the request ends; None when
+        it was answered 413 or 503 instead (nothing left counted)."""
         limit = self.path_max_bytes.get(scope.get("path", ""), self.max_bytes)
         declared = 0
-        for name, value in scope.get("headers", []):
+        for name, value in scope.get("headers", ()):
             if name == b"content-length" and value.isdigit():
                 declared = int(value)
                 if declared > limit:
                     await self._reject(send, limit)
-                    return
-        held = 0  # bytes of this body counted in self.pending
+                    return None
+        held = 0  # bytes of this body counted in the budget
+        if declared > self.inline_bytes:
+            if not self.budget.take(held, declared):
+                await self._busy(send)
+                return None
+            held = declared
+        chunks: list[bytes] = []
+        seen = 0
         try:
-            if declared > self.inline_bytes:
-                if not self._take(held, declared):
-                    await self._busy(send)
-                    return
-                held = declared
-            chunks: list[bytes] = []
-            seen = 0
             while True:
                 message = await receive()
                 if message["type"] != "http.request":
@@ -100,32 +97,37 @@ class BodySizeLimit:
                 seen += len(chunk)
                 if seen > limit:
                     await self._reject(send, limit)
-                    return
+                    self.release(held)
+                    return None
                 if seen > held and seen > self.inline_bytes:  # a chunked body, counted as it streams
-                    if not self._take(held, seen - held):
+                    if not self.budget.take(held, seen - held):
                         await self._busy(send)
-                        return
+                        self.release(held)
+                        return None
                     held = seen
                 chunks.append(chunk)
                 if not message.get("more_body", False):
                     break
-            body = b"".join(chunks)
-            del chunks
-            delivered = False
+        except BaseException:
+            self.release(held)
+            raise
+        body = chunks[0] if len(chunks) == 1 else b"".join(chunks)
+        del chunks
+        delivered = False
 
-            async def replay() -> Message:
-                nonlocal delivered
-                if not delivered:
-                    delivered = True
-                    return {"type": "http.request", "body": body, "more_body": False}
-                return await receive()
+        async def replay() -> Message:
+            nonlocal delivered
+            if not delivered:
+                delivered = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            return await receive()
 
-            await self.app(scope, replay, send)
-        finally:
+        return replay, held
+
+    def release(self, held: int) -> None:
+        """Give back the ``held`` bytes :meth:`read` counted, once the request has ended."""
+        if held:
             self.budget.give(held)
-
-    def _take(self, held: int, more: int) -> bool:
-        return self.budget.take(held, more)
 
     async def _busy(self, send: Send) -> None:
         busy = Busy(

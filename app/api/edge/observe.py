@@ -9,13 +9,14 @@ small set of label values whatever clients send.
 from __future__ import annotations
 
 import logging
+import os
 import re
 import time
-import uuid
+from typing import Any
 
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
+from starlette.types import Scope
 
-from ...logs import REQUEST_ID
+from ...logs import REQUEST_ID, access_handler
 from ...metrics import LATENCY, REQUESTS, UNMATCHED
 from .methods import route_path
 
@@ -33,56 +34,45 @@ def route_label(scope: Scope) -> str:
 
 
 def request_id(scope: Scope) -> str:
+    """The client's ``X-Request-ID`` when it is safe to log, else a fresh one (32 hex digits)."""
     for name, value in scope.get("headers", ()):
         if name == b"x-request-id":
-            return value.decode("ascii") if SAFE_ID.fullmatch(value) else uuid.uuid4().hex
-    return uuid.uuid4().hex
+            return value.decode("ascii") if SAFE_ID.fullmatch(value) else os.urandom(16).hex()
+    return os.urandom(16).hex()
 
 
-class Observe:
-    """ASGI middleware (the outermost): request id, request count and latency by route, the access line."""
+class Observer:
+    """Counts and times each answer by method, route template and status (:mod:`app.metrics`) and writes its access
+    line: the metric children are kept by label values (a few dozen: the labels come from fixed sets), the line
+    written by the server's handler directly when it can (:func:`app.logs.access_handler`)."""
 
-    def __init__(self, app: ASGIApp) -> None:
-        self.app = app
+    def __init__(self) -> None:
+        self._counts: dict[tuple[str, str, int], Any] = {}
+        self._times: dict[tuple[str, str], Any] = {}
 
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
-        start = time.perf_counter()
-        rid = request_id(scope)
-        token = REQUEST_ID.set(rid)
-        sent_method = scope["method"][:16]
-        logged = log.isEnabledFor(logging.INFO)
-        sent_path = route_path(scope) if logged else ""  # read now: a mount rewrites root_path
+    def answered(self, scope: Scope, sent_method: str, path: str, status: int, elapsed: float) -> None:
+        """Request ``sent_method`` ``path`` (the client's method and routed path) answered ``status`` after ``elapsed`` s."""
+        route = route_label(scope)
         method = sent_method if sent_method in METHODS else "other"
-        status = 500  # if the app fails before it answers, the server answers 500
-        header = (b"x-request-id", rid.encode("ascii"))
-
-        async def send_with_id(message: Message) -> None:
-            nonlocal status
-            if message["type"] == "http.response.start":
-                status = message["status"]
-                message = dict(message, headers=[*message.get("headers", []), header])
-            await send(message)
-
-        try:
-            await self.app(scope, receive, send_with_id)
-        finally:
-            elapsed = time.perf_counter() - start
-            route = route_label(scope)
-            if status == 405:  # a method the route does not serve: one label, however many methods clients try
-                method = "other"
-            REQUESTS.labels(method, route, str(status)).inc()
-            LATENCY.labels(method, route).observe(elapsed)
-            if logged:
-                path = sent_path[:200].encode("unicode_escape").decode("ascii")  # a %0A forges no log line
-                log.info(
-                    "%s %s %d %.1f ms",
-                    sent_method,
-                    path,
-                    status,
-                    elapsed * 1e3,
-                    extra={"method": sent_method, "path": path, "route": route, "status": status, "duration_ms": round(elapsed * 1e3, 3)},
-                )
-            REQUEST_ID.reset(token)
+        if status == 405:  # a method the route does not serve: one label, however many methods clients try
+            method = "other"
+        counter = self._counts.get((method, route, status))
+        if counter is None:
+            counter = self._counts[(method, route, status)] = REQUESTS.labels(method, route, str(status))
+        counter.inc()
+        timer = self._times.get((method, route))
+        if timer is None:
+            timer = self._times[(method, route)] = LATENCY.labels(method, route)
+        timer.observe(elapsed)
+        if not log.isEnabledFor(logging.INFO):
+            return
+        shown = sent_method[:16]
+        path = path[:200].encode("unicode_escape").decode("ascii")  # a %0A forges no log line
+        ms = elapsed * 1e3
+        message = f"{shown} {path} {status} {ms:.1f} ms"
+        fields = {"method": shown, "path": path, "route": route, "status": status, "duration_ms": round(ms, 3)}
+        handler = access_handler()
+        if handler is not None:
+            handler.access(time.time(), REQUEST_ID.get() or "", message, fields)
+        else:
+            log.info("%s", message, extra=fields)
