@@ -98,9 +98,10 @@ class Settings(BaseSettings):
         None,
         ge=1,
         le=64,
-        description="threads one compiled-core call splits a batch over (GIL released). Default: the cores this "
-        "process may use divided by KINSERVE_WORKERS × KINSERVE_COMPUTE_THREADS, at least 1, so that workers × "
-        "compute threads × kernel threads never exceed the cores",
+        description="threads one compiled-core call splits a batch over (GIL released), whatever else computes. "
+        "Default: the cores this process may use divided by KINSERVE_WORKERS (its share of the cores), less one for "
+        "each other compute request of this process computing at that moment, at least 1: a batch alone takes the "
+        "worker's cores, two at once take one each",
     )
     robots_dir: Path | None = Field(None, description="folder of built-in DH tables (default: the installed robots/)")
     api_token: SecretStr | None = Field(
@@ -221,11 +222,12 @@ def usable_cores() -> int:
 
 
 def kernel_threads(settings: Settings) -> int:
-    """Threads one compiled-core call may use: ``KINSERVE_THREADS``, else cores // (workers × compute threads),
-    at least 1. Every worker process can run ``compute_threads`` requests at once, each on this many threads."""
+    """Threads one compiled-core call may use at most: ``KINSERVE_THREADS``, else the worker's share of the cores,
+    cores // workers, at least 1 (of which each call takes what the other compute requests of its process leave:
+    :func:`app.kinematics.core.kernel`)."""
     if settings.threads is not None:
         return settings.threads
-    return max(1, usable_cores() // (settings.workers * settings.compute_threads))
+    return max(1, usable_cores() // settings.workers)
 
 
 @lru_cache(maxsize=1)

@@ -139,7 +139,7 @@ class Service(FastAPI):
 
 def create_app(settings: Settings | None = None) -> Service:
     settings = settings or get_settings()
-    core.configure(settings.core, kernel_threads(settings))  # per process: KINSERVE_CORE, KINSERVE_THREADS
+    core.configure(settings.core, kernel_threads(settings), settings.threads is None)  # per process: KINSERVE_CORE, KINSERVE_THREADS
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:

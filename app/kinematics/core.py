@@ -21,18 +21,22 @@ numpy path on a few configurations; a model it cannot take (or that does not
 check out) is computed by the numpy path from then on, said once in the log.
 
 Threads: one call splits its batch over at most ``KINSERVE_THREADS`` threads
-(default :func:`app.config.kernel_threads`: the cores // (workers × compute
-threads), so workers × compute threads × kernel threads never exceed the cores),
-and only when every thread gets :data:`MIN_PER_THREAD` configurations (starting
-a thread costs ~30 µs, about 60 configurations' work).
+when that is set; by default over the worker's share of the cores (cores //
+workers, :func:`app.config.kernel_threads`) less one for every other compute
+request of this process computing at that moment (:func:`computing`), so a
+batch alone takes the worker's cores and two at once take one each: the threads
+started never exceed the cores when they start. And only when every thread gets
+:data:`MIN_PER_THREAD` configurations (starting a thread costs ~30 µs, about 60
+configurations' work).
 """
 
 from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import pinocchio as pin  # noqa: F401  (loads libpinocchio_default.so, which the compiled core links, first)
@@ -56,6 +60,7 @@ except ImportError as exc:  # not built (a checkout without `pip install -e .`, 
     IMPORT_ERROR = f"{type(exc).__name__}: {exc}"
 
 log = logging.getLogger("kinserve")
+T = TypeVar("T")
 
 MODES = ("auto", "compiled", "numpy")
 # From this batch size the compiled core computes: one configuration already (a UR5's Jacobian at one q: the core's
@@ -69,10 +74,12 @@ DATA_POOL_SIZE = 2
 
 @dataclass(frozen=True)
 class Policy:
-    """``mode``: ``KINSERVE_CORE``; ``threads``: the most threads one call may use."""
+    """``mode``: ``KINSERVE_CORE``; ``threads``: the most threads one call may use; ``shared``: whether those are
+    the worker's cores, shared with its other compute requests (the default), or ``KINSERVE_THREADS`` as given."""
 
     mode: str = "auto"
     threads: int = 1
+    shared: bool = False
 
 
 @dataclass(frozen=True)
@@ -99,14 +106,31 @@ def available() -> bool:
     return _core is not None
 
 
-def configure(mode: str, threads: int) -> None:
+def configure(mode: str, threads: int, shared: bool = False) -> None:
     """Set this process's policy (the service does, from its settings, when it creates the app)."""
     if mode not in MODES:
         raise ValueError(f"KINSERVE_CORE must be one of {', '.join(MODES)}; got {mode!r}")
     if mode == "compiled" and _core is None:
         raise RuntimeError(f"KINSERVE_CORE=compiled, but the compiled core does not load ({IMPORT_ERROR}); reinstall kinserve")
     global _policy
-    _policy = Policy(mode, max(1, threads))
+    _policy = Policy(mode, max(1, threads), shared)
+
+
+_computing = 0  # compute requests of this process computing now (:func:`computing`)
+_counting = threading.Lock()
+
+
+def computing(fn: Callable[[], T]) -> T:
+    """``fn()``, a compute request's work, counted while it runs: the threads a call of the core may take are the
+    worker's cores less one for each other request counted (:func:`kernel`)."""
+    global _computing
+    with _counting:
+        _computing += 1
+    try:
+        return fn()
+    finally:
+        with _counting:
+            _computing -= 1
 
 
 def policy() -> Policy:
@@ -115,7 +139,7 @@ def policy() -> Policy:
         from ..config import get_settings, kernel_threads  # only here: the kinematics layer takes no settings otherwise
 
         settings = get_settings()
-        return Policy(settings.core, kernel_threads(settings))
+        return Policy(settings.core, kernel_threads(settings), settings.threads is None)
     return _policy
 
 
@@ -135,7 +159,10 @@ def kernel(robot: Robot, batch: int, per_thread: int = MIN_PER_THREAD) -> Kernel
     built = core_of(robot)
     if isinstance(built, Refused):
         return None
-    return Kernel(built, split(current.threads, batch, per_thread))
+    threads = current.threads
+    if current.shared:  # the cores the other requests computing now leave (this one counted, when it is)
+        threads = min(threads, max(1, current.threads + 1 - max(1, _computing)))
+    return Kernel(built, split(threads, batch, per_thread))
 
 
 def split(threads: int, batch: int, per_thread: int) -> int:

@@ -338,8 +338,30 @@ def test_health_reports_the_compiled_core_by_default(tmp_path: Path) -> None:
 
 
 def test_kernel_threads_never_oversubscribe_the_cores(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A worker's calls share its cores (cores // workers): a batch alone takes them all, each request computing
+    beside it one fewer, at least one; KINSERVE_THREADS is taken as given."""
     monkeypatch.setattr("app.config.usable_cores", lambda: 8)
-    assert kernel_threads(Settings(workers=1, compute_threads=2)) == 4
-    assert kernel_threads(Settings(workers=2, compute_threads=2)) == 2
-    assert kernel_threads(Settings(workers=4, compute_threads=4)) == 1  # at least one
+    assert kernel_threads(Settings(workers=1, compute_threads=2)) == 8
+    assert kernel_threads(Settings(workers=2, compute_threads=2)) == 4
+    assert kernel_threads(Settings(workers=16, compute_threads=4)) == 1  # at least one
     assert kernel_threads(Settings(workers=4, compute_threads=4, threads=3)) == 3  # KINSERVE_THREADS, as given
+    robot = builtin("ur5")
+    batch = 64 * core.MIN_PER_THREAD
+    monkeypatch.setattr(core, "_policy", core.Policy("auto", 4, shared=True))
+    seen: list[list[int]] = []
+
+    def nested(depth: int, threads: list[int]) -> None:  # depth requests computing at once, each asking in turn
+        kernel = core.kernel(robot, batch)
+        assert kernel is not None
+        threads.append(kernel.threads)
+        if depth > 1:
+            core.computing(lambda: nested(depth - 1, threads))
+
+    for depth in (1, 2, 3, 4, 6):
+        threads: list[int] = []
+        core.computing(lambda: nested(depth, threads))  # noqa: B023
+        seen.append(threads)
+    assert seen == [[4], [4, 3], [4, 3, 2], [4, 3, 2, 1], [4, 3, 2, 1, 1, 1]]
+    assert core.kernel(robot, core.MIN_PER_THREAD) is not None and core.kernel(robot, core.MIN_PER_THREAD).threads == 1  # type: ignore[union-attr]
+    monkeypatch.setattr(core, "_policy", core.Policy("auto", 3, shared=False))  # KINSERVE_THREADS=3
+    assert core.computing(lambda: core.computing(lambda: core.kernel(robot, batch))).threads == 3  # type: ignore[union-attr]

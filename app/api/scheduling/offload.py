@@ -28,6 +28,8 @@ import anyio
 import anyio.to_thread
 from starlette.requests import HTTPConnection
 
+from ...kinematics import core
+
 T = TypeVar("T")
 
 INLINE_BUDGET_US = sys.getswitchinterval() * 1e6
@@ -82,15 +84,17 @@ async def read_body(request: HTTPConnection, size: int, fn: Callable[[], T]) -> 
 
 
 async def offload(request: HTTPConnection, fn: Callable[[], T], compute_us: float) -> T:
-    """``fn()``, inline when its estimated compute is under the switch interval, else in the compute pool."""
+    """``fn()``, inline when its estimated compute is under the switch interval, else in the compute pool; counted
+    while it computes, for the compiled core's share of the cores (:func:`app.kinematics.core.computing`)."""
     if compute_us <= INLINE_BUDGET_US:
-        return fn()
+        return core.computing(fn)
     return await in_pool(request, fn)
 
 
 async def in_pool(request: HTTPConnection, fn: Callable[[], T]) -> T:
-    """``fn()`` in the compute pool, waiting for a free thread (KINSERVE_COMPUTE_THREADS at once)."""
-    return await anyio.to_thread.run_sync(fn, limiter=compute_limiter(request))
+    """``fn()`` in the compute pool, waiting for a free thread (KINSERVE_COMPUTE_THREADS at once), counted while it
+    computes (:func:`app.kinematics.core.computing`)."""
+    return await anyio.to_thread.run_sync(core.computing, fn, limiter=compute_limiter(request))
 
 
 def from_worker(request: HTTPConnection) -> Callable[[Callable[[], T]], T]:

@@ -2,8 +2,8 @@
 each of ``KINSERVE_IK_PROCESSES`` worker processes solves another.
 
 The numpy solver holds the GIL (Pinocchio from Python: :mod:`app.api.scheduling.offload`), and the compiled core, which
-releases it, splits a batch over ``KINSERVE_THREADS`` threads only (1 with the defaults on two cores), so
-processes are what share a batch between the cores. A target's answer
+releases it, takes one thread here while the workers compute (and each worker one), so processes are what
+share a batch between the cores. A target's answer
 depends on nothing but (``random_seed``, its number in the request, its own attempts)
 (:mod:`app.kinematics.ik`), so a split batch answers exactly what one thread would, bit for bit. The pool
 starts on the first batch big enough to share (``SPLIT_MIN`` targets), which the thread solves alone while
@@ -33,7 +33,7 @@ from concurrent.futures.process import BrokenProcessPool
 import numpy as np
 import pinocchio as pin
 
-from ...kinematics import ik
+from ...kinematics import core, ik
 from ...kinematics.robot import Robot
 from ...registry.catalog import catalog
 from ...registry.registry import Registry
@@ -92,7 +92,8 @@ class IKProcesses(WorkerProcesses):
                 self._lost(pool, exc)
                 sent.append((lo, hi, None))
         began, cpu = time.perf_counter(), time.thread_time()
-        results = [ik.solve(robot, ik.part(problem, 0, bounds[1]))]
+        # counted once more while the workers compute the other parts: the compiled core's call here takes one thread
+        results = [core.computing(lambda: ik.solve(robot, ik.part(problem, 0, bounds[1])))]
         if time.thread_time() - cpu < BUSY_SHARE * (time.perf_counter() - began):  # the workers took this thread's core:
             with self._lock:  # no core was idle, so sharing only added a wait; solve alone for a while
                 self._alone_until = time.monotonic() + ALONE_SECONDS
@@ -143,6 +144,8 @@ _ROBOTS: OrderedDict[str, Robot] = OrderedDict()
 
 
 def _solve_part(key: str, recipe: bytes, problem: ik.IKProblem) -> ik.IKResult:
+    if core.policy().shared:  # one thread a worker: the workers and the request's thread share the cores
+        core.configure(core.policy().mode, 1)
     robot = _ROBOTS.pop(key, None)
     if robot is None:
         kind, what = pickle.loads(recipe)
