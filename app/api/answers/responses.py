@@ -161,6 +161,7 @@ def _sequence(items: Any, parts: list[bytes | memoryview]) -> None:
     parts.append(b"]")
 
 
+@lru_cache(maxsize=256)  # clients send the same few Accept headers again and again
 def prefers_npy(accept: str) -> bool:
     """Whether an ``Accept`` header ranks ``application/x-npy`` above JSON (RFC 9110 q-values; JSON wins ties)."""
     npy_q = json_q = 0.0

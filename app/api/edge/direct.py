@@ -74,11 +74,14 @@ def _params(dependant: Any) -> list[Any]:
     return [*dependant.path_params, *dependant.query_params, *dependant.header_params, *dependant.cookie_params, *dependant.body_params]
 
 
-async def serve(found: DirectRoute, robot_id: str, scope: Scope, receive: Receive, send: Send, handlers: Mapping[Any, Handler]) -> None:
-    """Answer a request for ``found`` (the scope already routed to it by the edge): its dependency, its endpoint,
-    and for an exception the app's handler of its class (``handlers``, by class), as FastAPI would; an exception no
-    handler takes propagates (to the server-error middleware: 500)."""
+async def serve(
+    found: DirectRoute, robot_id: str, body: bytes, scope: Scope, receive: Receive, send: Send, handlers: Mapping[Any, Handler]
+) -> None:
+    """Answer a request for ``found`` (the scope already routed to it by the edge, its ``body`` read): its dependency,
+    its endpoint, and for an exception the app's handler of its class (``handlers``, by class), as FastAPI would; an
+    exception no handler takes propagates (to the server-error middleware: 500)."""
     request = Request(scope, receive, send)
+    request._body = body  # Starlette's own copy of the body, which request.body() answers (the edge has read it)
     try:
         value = await found.dependency(request=request, robot_id=robot_id)
         response = await found.endpoint(request=request, **{found.argument: value})

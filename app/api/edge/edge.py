@@ -34,7 +34,7 @@ from .limits import BodyLimits
 from .methods import AllowTable, route_path
 from .observe import Observer, request_id
 
-DIRECT = "kinserve.direct"  # the scope key of the compute route a request is served by, past the router
+DIRECT = "kinserve.direct"  # the scope key of the compute route a request is served by past the router, and its body
 
 
 class Edge:
@@ -94,29 +94,30 @@ class Edge:
             read = await self.limits.read(scope, receive, reply)
             if read is None:  # answered 413 or 503
                 return
-            body, held = read
+            body, replay, held = read
             found = None
             if method == "POST" and path.startswith("/robots/") and self.direct:
                 robot_id, _, rest = path[8:].partition("/")
                 found = self.direct.get(rest) if robot_id else None
                 if found is not None:
                     scope["route"], scope["endpoint"], scope["path_params"] = found.route, found.endpoint, {"robot_id": robot_id}
-                    scope[DIRECT] = found
+                    scope[DIRECT] = (found, body)
             if found is not None:
-                await self.errors(scope, body, reply)
+                await self.errors(scope, replay, reply)
             elif head:
                 as_get = dict(scope, method="GET")
                 try:
-                    await self.app(as_get, body, reply)
+                    await self.app(as_get, replay, reply)
                 finally:
                     if "route" in as_get:  # for the metrics' labels
                         scope["route"] = as_get["route"]
             else:
-                await self.app(scope, body, reply)
+                await self.app(scope, replay, reply)
         finally:
             self.limits.release(held)
             self.observer.answered(scope, method, path, status, time.perf_counter() - start)
             REQUEST_ID.reset(token)
 
     async def _serve_direct(self, scope: Scope, receive: Receive, send: Send) -> None:
-        await serve(scope[DIRECT], scope["path_params"]["robot_id"], scope, receive, send, self.handlers)
+        found, body = scope[DIRECT]
+        await serve(found, scope["path_params"]["robot_id"], body, scope, receive, send, self.handlers)

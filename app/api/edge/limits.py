@@ -68,10 +68,10 @@ class BodyLimits:
         """Bytes of big bodies held now by this process's requests (and streams)."""
         return self.budget.pending
 
-    async def read(self, scope: Scope, receive: Receive, send: Send) -> tuple[Receive, int] | None:
-        """The whole body of the request, read within its limits: a ``receive`` that replays it (then waits for the
-        disconnect) and the bytes of it counted in the budget, to :meth:`release` when the request ends; None when
-        it was answered 413 or 503 instead (nothing left counted)."""
+    async def read(self, scope: Scope, receive: Receive, send: Send) -> tuple[bytes, Receive, int] | None:
+        """The whole body of the request, read within its limits: the body, a ``receive`` that replays it (then
+        waits for the disconnect) and the bytes of it counted in the budget, to :meth:`release` when the request
+        ends; None when it was answered 413 or 503 instead (nothing left counted)."""
         limit = self.path_max_bytes.get(scope.get("path", ""), self.max_bytes)
         declared = 0
         for name, value in scope.get("headers", ()):
@@ -122,7 +122,7 @@ class BodyLimits:
                 return {"type": "http.request", "body": body, "more_body": False}
             return await receive()
 
-        return replay, held
+        return body, replay, held
 
     def release(self, held: int) -> None:
         """Give back the ``held`` bytes :meth:`read` counted, once the request has ended."""

@@ -151,12 +151,21 @@ async def compute_robot(request: Request, robot_id: str) -> tuple[Settings, Robo
     return settings, await lookup_robot(request, robot_id)
 
 
+def header(request: Request, name: bytes) -> str:
+    """The request's first header ``name`` (lower case), read from the scope (Starlette's ``Headers`` decodes
+    every header for each lookup), or ""."""
+    for key, value in request.scope["headers"]:
+        if key == name:
+            return value.decode("latin-1")
+    return ""
+
+
 def is_npy_body(request: Request) -> bool:
-    return request.headers.get("content-type", "").split(";")[0].strip().lower() == NPY
+    return header(request, b"content-type").split(";")[0].strip().lower() == NPY
 
 
 def accepts_npy(request: Request) -> bool:
-    return prefers_npy(request.headers.get("accept", ""))
+    return prefers_npy(header(request, b"accept"))
 
 
 def read_json(raw: bytes, model: type[M], settings: Settings, at_door: Callable[[dict[str, Any]], None] | None = None) -> M:

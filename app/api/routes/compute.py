@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
+from functools import lru_cache
 from typing import Annotated, Any, NamedTuple
 
 import numpy as np
@@ -100,6 +101,12 @@ def route(
     return decorate
 
 
+@lru_cache(maxsize=64)  # one child per route template
+def configurations(route: str) -> Any:
+    """The configurations counter of route template ``route``."""
+    return CONFIGURATIONS.labels(route)
+
+
 class Work(NamedTuple):
     """What one compute request does once its body is read and checked: its estimated cost and the function that
     computes its answer. Each route's ``*_work`` function makes it from a :class:`~app.api.requests.bodies.Call`; the POST
@@ -130,7 +137,7 @@ async def run(request: Request, call: Door, estimate: cost.Cost, compute: Callab
         reservation.release()
         raise
     response.hold(reservation)
-    CONFIGURATIONS.labels(route_label(request.scope)).inc(call.size)
+    configurations(route_label(request.scope)).inc(call.size)
     return response
 
 
