@@ -11,6 +11,7 @@ x-kinserve-env: &kinserve-env
   KINSERVE_STORE_TTL: "5"
   KINSERVE_WORKERS: "1"
   KINSERVE_LOG_FORMAT: json
+  KINSERVE_MESH_CACHE_DIR: /tmp/mesh-cache  # packages' meshes copied from the store (the root is read-only)
   # KINSERVE_API_TOKEN: change-me
 
 services:

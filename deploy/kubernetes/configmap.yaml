@@ -19,5 +19,7 @@ data:
   KINSERVE_MAX_PENDING_BODY_BYTES: "33554432"        # 32 MiB of big request bodies held at once per pod
   KINSERVE_MAX_STREAMS: "8"                          # WebSocket streams per pod: 8 × 2.2 MiB of read buffers at most
   KINSERVE_BODY_PARSERS: "0"                         # big bodies parsed in a thread; "1" parses them in a process (+~150 MiB)
+  KINSERVE_MESH_CACHE_DIR: "/tmp/mesh-cache"          # packages' meshes copied from the store (the root is read-only)
+  KINSERVE_MESH_CACHE_BYTES: "134217728"             # 128 MiB of them, within /tmp's 256 MiB
   KINSERVE_LOG_FORMAT: "json"
   KINSERVE_LOG_LEVEL: "info"

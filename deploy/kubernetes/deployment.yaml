@@ -57,7 +57,7 @@ spec:
             allowPrivilegeEscalation: false
             capabilities: {drop: ["ALL"]}
           volumeMounts:
-            - {name: tmp, mountPath: /tmp}     # uploads spool here (multipart); nothing else is written
+            - {name: tmp, mountPath: /tmp}     # uploads spool here (multipart), and the mesh cache (configmap)
           startupProbe:
             httpGet: {path: /health, port: http}
             periodSeconds: 2
