@@ -74,6 +74,12 @@ ID_QUERY = {"qdot": [0.1, 0.2, 0.3, 0.1, 0.2, 0.3], "qddot": [1, 0, 1, 0, 1, 0]}
 # compiled core (app/kinematics/core.py) computing the batch: batch size -> the least ratio targeted.
 CORE_TARGETS = {"1000": 1.0, "10000": 2.0}
 CORE_ROWS = {"jacobian (npy)": "npy_answer", "jacobian (npy in+out)": "npy_both"}
+# The dynamics .npy rows (both ways) against raw Pinocchio's Python loops (rnea, crba per configuration), with the
+# compiled core computing the batch: ratio -> the least targeted.
+DYNAMICS_TARGETS = {
+    "batch1000_inverse_dynamics_npy_both_vs_raw_pinocchio": 1.0,
+    "batch1000_mass_matrix_npy_both_vs_raw_pinocchio": 1.0,
+}
 
 
 class Client:
@@ -475,6 +481,11 @@ def main() -> None:
     print(f"\n/jacobian .npy rows against raw Pinocchio's Python loop (the service's core: {result['core']}):")
     for key, value in core_ratios.items():
         target = CORE_TARGETS[key.removeprefix("batch").split("_")[0]]
+        verdict = "n/a" if value is None else f"{value:.2f}× ({'meets' if value >= target else 'misses'} the target ≥ {target}×)"
+        print(f"  {key:<56} {verdict}")
+    print(f"\n/inverse-dynamics and /mass-matrix .npy both ways against raw Pinocchio's rnea and crba loops (core: {result['core']}):")
+    for key, target in DYNAMICS_TARGETS.items():
+        value = ratios[key]
         verdict = "n/a" if value is None else f"{value:.2f}× ({'meets' if value >= target else 'misses'} the target ≥ {target}×)"
         print(f"  {key:<56} {verdict}")
 

@@ -1,6 +1,7 @@
-// kinserve's compiled batch core: forward kinematics and frame Jacobians over whole batches of
-// configurations, and the iterations of inverse kinematics over whole batches of targets, in C++, with the
-// GIL released and the batch split over threads.
+// kinserve's compiled batch core: forward kinematics, frame Jacobians and rigid-body dynamics (RNEA, CRBA,
+// ABA, the Coriolis matrix, gravity torques) over whole batches of configurations, and the iterations of
+// inverse kinematics over whole batches of targets, in C++, with the GIL released and the batch split over
+// threads.
 //
 // Built against the Pinocchio C++ library that the `pin` wheel ships (setup.py), with
 // PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION: the algorithms called here are the library's own compiled
@@ -25,14 +26,19 @@
 #include <limits>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "pinocchio/algorithm/aba.hpp"
+#include "pinocchio/algorithm/crba.hpp"
 #include "pinocchio/algorithm/frames.hpp"
 #include "pinocchio/algorithm/jacobian.hpp"
 #include "pinocchio/algorithm/kinematics.hpp"
+#include "pinocchio/algorithm/rnea.hpp"
+#include "pinocchio/math.hpp"
 #include "pinocchio/multibody.hpp"
 #include "pinocchio/spatial.hpp"
 #include "pinocchio/serialization.hpp"
@@ -48,6 +54,11 @@ using BoolOut = py::array_t<bool, py::array::c_style>;
 using Vector6 = Eigen::Matrix<double, 6, 1>;
 using RowMajor3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 using RowMajor4 = Eigen::Matrix<double, 4, 4, Eigen::RowMajor>;
+using RowMajorX = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+// crba and aba are called with the argument type of the library's compiled instantiations (rnea and the others
+// pass their arguments on as this type themselves)
+using Ref = Eigen::Ref<const Eigen::VectorXd>;
+using Gravity = std::optional<Eigen::Vector3d>;  // the world's gravity for one call (m/s²), else the model's
 using Rows = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 6, 1>;  // at most the pose error's 6 rows
 using RowsSquare = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6>;
 
@@ -86,6 +97,11 @@ std::string model_problem(const Model& model) {
 inline void write_pose(const pinocchio::SE3& X, double* out) {
   Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>> target(out);
   target = X.toHomogeneousMatrix();
+}
+
+// An n×n column-major matrix into a row-major (n, n) block.
+inline void write_square(const Eigen::MatrixXd& M, double* out) {
+  Eigen::Map<RowMajorX>(out, M.rows(), M.cols()) = M;
 }
 
 // A 6×n column-major Jacobian into a row-major (6, n) block.
@@ -594,11 +610,128 @@ class Core {
     });
   }
 
+  // ------------------------------------------------------------------------- dynamics
+  // The Pinocchio calls of app/kinematics/dynamics.py for models without a payload, one configuration at a time,
+  // each written straight into its row of the outputs. ``gravity`` (m/s², world axes): the call computes with a
+  // copy of the model whose gravity is (gravity, 0), as dynamics.with_gravity's; none: the model's own. CRBA, ABA
+  // and the Coriolis matrix are refused for models with mimic joints, where the numpy path does not call them
+  // (Pinocchio 4.1's are wrong or refused there); RNEA and the gravity torques take them, as the numpy path does.
+
+  // τ (B, nv) = rnea(q, v, a).
+  void inverse_dynamics(const Array& Q, const Array& V, const Array& A, Out& tau, const Gravity& gravity, int threads) {
+    const py::ssize_t B = batch(Q);
+    const py::ssize_t nv = model_.nv;
+    check_shape(V, {B, nv}, "V");
+    check_shape(A, {B, nv}, "A");
+    check_out(tau, {B, nv}, "tau");
+    std::unique_ptr<Model> copy;
+    const Model& model = weighed(gravity, copy);
+    const double *q = Q.data(), *v = V.data(), *a = A.data();
+    double* t = tau.mutable_data();
+    run_states(B, threads, [&](Data& data, State& s, py::ssize_t b) {
+      s.load(q, v, a, b);
+      Eigen::Map<Eigen::VectorXd>(t + b * nv, nv) = pinocchio::rnea(model, data, s.q, s.v, s.a);
+    });
+  }
+
+  // g(q) (B, nv) = computeGeneralizedGravity(q).
+  void gravity_torques(const Array& Q, Out& g, const Gravity& gravity, int threads) {
+    const py::ssize_t B = batch(Q);
+    const py::ssize_t nv = model_.nv;
+    check_out(g, {B, nv}, "g");
+    std::unique_ptr<Model> copy;
+    const Model& model = weighed(gravity, copy);
+    const double* q = Q.data();
+    double* o = g.mutable_data();
+    run_states(B, threads, [&](Data& data, State& s, py::ssize_t b) {
+      s.load(q, nullptr, nullptr, b);
+      Eigen::Map<Eigen::VectorXd>(o + b * nv, nv) = pinocchio::computeGeneralizedGravity(model, data, s.q);
+    });
+  }
+
+  // M (B, nv, nv), whole and symmetric, as Pinocchio's Python ``crba`` answers it: M zeroed, crba (LOCAL), then
+  // its upper triangle mirrored (make_symmetric).
+  void mass_matrices(const Array& Q, Out& M, int threads) {
+    const py::ssize_t B = batch(Q);
+    const py::ssize_t nv = model_.nv;
+    no_mimic("mass_matrices");
+    check_out(M, {B, nv, nv}, "M");
+    const double* q = Q.data();
+    double* o = M.mutable_data();
+    run_states(B, threads, [&](Data& data, State& s, py::ssize_t b) {
+      s.load(q, nullptr, nullptr, b);
+      write_square(mass_matrix(model_, data, s.q), o + b * nv * nv);
+    });
+  }
+
+  // q̈ (B, nv) = aba(q, v, τ) (LOCAL convention, the Python binding's default).
+  void forward_dynamics(const Array& Q, const Array& V, const Array& TAU, Out& qddot, const Gravity& gravity, int threads) {
+    const py::ssize_t B = batch(Q);
+    const py::ssize_t nv = model_.nv;
+    no_mimic("forward_dynamics");
+    check_shape(V, {B, nv}, "V");
+    check_shape(TAU, {B, nv}, "tau");
+    check_out(qddot, {B, nv}, "qddot");
+    std::unique_ptr<Model> copy;
+    const Model& model = weighed(gravity, copy);
+    const double *q = Q.data(), *v = V.data(), *t = TAU.data();
+    double* o = qddot.mutable_data();
+    run_states(B, threads, [&](Data& data, State& s, py::ssize_t b) {
+      s.load(q, v, t, b);
+      Eigen::Map<Eigen::VectorXd>(o + b * nv, nv) = pinocchio::aba(model, data, Ref(s.q), Ref(s.v), Ref(s.a), pinocchio::Convention::LOCAL);
+    });
+  }
+
+  // At every (q, v), in this order with one Data, as queries.dynamics_terms: M (B, nv, nv) as mass_matrices,
+  // C (B, nv, nv) = computeCoriolisMatrix(q, v), g (B, nv) = computeGeneralizedGravity(q) and
+  // nle (B, nv) = rnea(q, v, 0).
+  void dynamics_terms(const Array& Q, const Array& V, Out& M, Out& C, Out& g, Out& nle, const Gravity& gravity, int threads) {
+    const py::ssize_t B = batch(Q);
+    const py::ssize_t nv = model_.nv;
+    no_mimic("dynamics_terms");
+    check_shape(V, {B, nv}, "V");
+    check_out(M, {B, nv, nv}, "M");
+    check_out(C, {B, nv, nv}, "C");
+    check_out(g, {B, nv}, "g");
+    check_out(nle, {B, nv}, "nle");
+    std::unique_ptr<Model> copy;
+    const Model& model = weighed(gravity, copy);
+    const double *q = Q.data(), *v = V.data();
+    double *oM = M.mutable_data(), *oC = C.mutable_data(), *og = g.mutable_data(), *on = nle.mutable_data();
+    run_states(B, threads, [&](Data& data, State& s, py::ssize_t b) {
+      s.load(q, v, nullptr, b);
+      s.a.setZero();
+      write_square(mass_matrix(model, data, s.q), oM + b * nv * nv);
+      write_square(pinocchio::computeCoriolisMatrix(model, data, s.q, s.v), oC + b * nv * nv);
+      Eigen::Map<Eigen::VectorXd>(og + b * nv, nv) = pinocchio::computeGeneralizedGravity(model, data, s.q);
+      Eigen::Map<Eigen::VectorXd>(on + b * nv, nv) = pinocchio::rnea(model, data, s.q, s.v, s.a);
+    });
+  }
+
  private:
   py::ssize_t batch(const Array& Q) const {
     if (Q.ndim() != 2 || Q.shape(1) != model_.nq)
       throw py::value_error("Q must have shape (B, " + std::to_string(model_.nq) + ")");
     return Q.shape(0);
+  }
+  // The model a dynamics call computes with: this core's, or (``gravity`` given) ``copy``, made from it with that
+  // gravity and no angular part (dynamics.with_gravity); read by every thread, written by none.
+  const Model& weighed(const Gravity& gravity, std::unique_ptr<Model>& copy) const {
+    if (!gravity) return model_;
+    copy = std::make_unique<Model>(model_);
+    copy->gravity = pinocchio::Motion(*gravity, Eigen::Vector3d::Zero());
+    return *copy;
+  }
+  void no_mimic(const char* what) const {
+    if (model_.nvExtended != model_.nv)
+      throw py::value_error(std::string(what) + " does not take a model with mimic joints (the numpy path computes them)");
+  }
+  // M as Pinocchio's Python crba answers it (its binding's three steps).
+  static const Eigen::MatrixXd& mass_matrix(const Model& model, Data& data, const Eigen::VectorXd& q) {
+    data.M.fill(0.0);
+    pinocchio::crba(model, data, Ref(q), pinocchio::Convention::LOCAL);
+    pinocchio::make_symmetric(data.M);
+    return data.M;
   }
   void check_frame(long f) const {
     if (f < 0 || f >= model_.nframes) throw py::value_error("frame id " + std::to_string(f) + " is out of range");
@@ -641,6 +774,26 @@ class Core {
     run_with(
         B, threads, (B + T - 1) / T, [this] { return Buffers(model_); },
         [&](Data& data, Buffers& buffers, py::ssize_t b) { body(data, buffers.q, buffers.J, b); });
+  }
+
+  // Room for one configuration's q, v and a third vector (a or τ).
+  struct State {
+    explicit State(const Model& model) : q(model.nq), v(model.nv), a(model.nv) {}
+    // configuration b of the (B, nq) and (B, nv) arrays given (null: not read)
+    void load(const double* Q, const double* V, const double* A, py::ssize_t b) {
+      const auto nq = q.size(), nv = v.size();
+      q = Eigen::Map<const Eigen::VectorXd>(Q + b * nq, nq);
+      if (V != nullptr) v = Eigen::Map<const Eigen::VectorXd>(V + b * nv, nv);
+      if (A != nullptr) a = Eigen::Map<const Eigen::VectorXd>(A + b * nv, nv);
+    }
+    Eigen::VectorXd q, v, a;
+  };
+
+  // ``body(data, state, b)`` for every b in [0, B): the batch cut into ``threads`` contiguous parts (run_with).
+  template <typename Body>
+  void run_states(py::ssize_t B, int threads, Body body) {
+    const py::ssize_t T = std::max(thread_count(B, threads), 1);
+    run_with(B, threads, (B + T - 1) / T, [this] { return State(model_); }, body);
   }
 
   // ``body(data, scratch, b)`` for every b in [0, B): on ``threads`` threads (the caller's one of them), each with
@@ -688,7 +841,7 @@ class Core {
 }  // namespace
 
 PYBIND11_MODULE(_core, m) {
-  m.doc() = "kinserve's compiled batch core: Pinocchio forward kinematics, frame Jacobians and IK over batches, GIL released";
+  m.doc() = "kinserve's compiled batch core: Pinocchio forward kinematics, frame Jacobians, dynamics and IK over batches, GIL released";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
   m.attr("MAX_THREADS") = kMaxThreads;
   py::class_<IKOptions>(m, "IKOptions", "What an IK batch solves for, and the method's constants (app/kinematics/ik.py)")
@@ -745,6 +898,15 @@ PYBIND11_MODULE(_core, m) {
            py::arg("threads") = 1)
       .def("placed_jacobians", &Core::placed_jacobians, py::arg("Q"), py::arg("frame_id"), py::arg("other_id"),
            py::arg("J").noconvert(), py::arg("poses").noconvert(), py::arg("rotations").noconvert(), py::arg("threads") = 1)
+      .def("inverse_dynamics", &Core::inverse_dynamics, py::arg("Q"), py::arg("V"), py::arg("A"), py::arg("tau").noconvert(),
+           py::arg("gravity") = py::none(), py::arg("threads") = 1)
+      .def("gravity_torques", &Core::gravity_torques, py::arg("Q"), py::arg("g").noconvert(), py::arg("gravity") = py::none(),
+           py::arg("threads") = 1)
+      .def("mass_matrices", &Core::mass_matrices, py::arg("Q"), py::arg("M").noconvert(), py::arg("threads") = 1)
+      .def("forward_dynamics", &Core::forward_dynamics, py::arg("Q"), py::arg("V"), py::arg("tau"), py::arg("qddot").noconvert(),
+           py::arg("gravity") = py::none(), py::arg("threads") = 1)
+      .def("dynamics_terms", &Core::dynamics_terms, py::arg("Q"), py::arg("V"), py::arg("M").noconvert(), py::arg("C").noconvert(),
+           py::arg("g").noconvert(), py::arg("nle").noconvert(), py::arg("gravity") = py::none(), py::arg("threads") = 1)
       .def("ik", &Core::ik, py::arg("options"), py::arg("targets"), py::arg("starts"), py::arg("ranges"), py::arg("numbers"),
            py::arg("which"), py::arg("restarts"), py::arg("q").noconvert(), py::arg("p").noconvert(), py::arg("R").noconvert(),
            py::arg("e").noconvert(), py::arg("score").noconvert(), py::arg("success").noconvert(), py::arg("counts").noconvert(),

@@ -11,6 +11,13 @@ with the GIL released and the batch split over threads; it writes the arrays the
 per-configuration loop in :func:`app.kinematics.jacobians.frame_jacobians`
 fills, and everything after that loop (points, references, axes) stays numpy.
 So both paths answer the same numbers, bit for bit (tests/kinematics/test_core.py).
+
+Dynamics batches too (:mod:`app.kinematics.queries`): τ (``rnea``), g (``computeGeneralizedGravity``), M
+(``crba``, mirrored as Pinocchio's Python binding mirrors it), q̈ (``aba``) and the terms of /dynamics-terms,
+the very calls the numpy path makes per configuration, for requests without a payload; M, q̈ and the terms
+only for models without mimic joints (the numpy path computes those otherwise). A request's own gravity
+vector is a copy of the model with it, in C++ as in Python. Bit for bit the numpy path's too
+(tests/kinematics/test_dynamics_core.py).
 The numpy path stays the reference and the fallback: where the extension is not
 installed, with ``KINSERVE_CORE=numpy``, for a batch under :data:`MIN_BATCH`
 configurations and for a model the core cannot take.
@@ -35,12 +42,23 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pinocchio as pin  # noqa: F401  (loads libpinocchio_default.so, which the compiled core links, first)
+import pinocchio as pin  # loads libpinocchio_default.so, which the compiled core links, first
 
 if TYPE_CHECKING:
     from .robot import Robot
 
-METHODS = ("frame_poses", "frame_jacobians", "joint_jacobians", "placed_jacobians", "ik")
+METHODS = (
+    "frame_poses",
+    "frame_jacobians",
+    "joint_jacobians",
+    "placed_jacobians",
+    "ik",
+    "inverse_dynamics",
+    "gravity_torques",
+    "mass_matrices",
+    "forward_dynamics",
+    "dynamics_terms",
+)
 _core: Any = None  # the extension module, when it loads and fits
 IMPORT_ERROR: str | None = None
 try:
@@ -185,7 +203,7 @@ def _build(robot: Robot) -> Any:
 
 def _self_check(robot: Robot, built: Any) -> str | None:
     """Why ``built`` does not compute what the numpy path does for ``robot`` (None when it does), on three
-    configurations: every frame's pose and the tip frame's Jacobians, bit for bit."""
+    configurations: every frame's pose, the tip frame's Jacobians and the dynamics, bit for bit."""
     model = robot.model
     if (built.nq, built.nv, built.nv_extended, built.nframes) != (model.nq, model.nv, model.nvExtended, model.nframes):
         return "its model's sizes differ from the Python model's"
@@ -206,4 +224,31 @@ def _self_check(robot: Robot, built: Any) -> str | None:
             J_b = pin.computeFrameJacobian(model, data, q, tip, pin.LOCAL_WORLD_ALIGNED).reshape(6, model.nv)
             if not (np.array_equal(J[b], J_b) and np.array_equal(X[b], data.oMf[tip].homogeneous)):
                 return "its Jacobians differ from Pinocchio's in Python"
+    return _dynamics_check(robot, built, Q)
+
+
+def _dynamics_check(robot: Robot, built: Any, Q: np.ndarray) -> str | None:
+    """Why ``built``'s dynamics differ from Pinocchio's in Python at the configurations ``Q`` (None when they do
+    not): τ and g, and without mimic joints M and q̈ (NaN where Pinocchio's is NaN: a massless robot's q̈)."""
+    from . import dynamics as dyn  # here: it imports .jacobians, which imports this module
+
+    model, n = robot.model, robot.model.nv
+    rng = np.random.default_rng(1)
+    V, A = rng.uniform(-1.0, 1.0, (2, len(Q), n))
+    tau, g = np.empty((len(Q), n)), np.empty((len(Q), n))
+    built.inverse_dynamics(Q, V, A, tau, None, 1)
+    built.gravity_torques(Q, g, None, 1)
+    mimic = dyn.has_mimic(model)
+    M, ddq = np.empty((len(Q), n, n)), np.empty((len(Q), n))
+    if not mimic:
+        built.mass_matrices(Q, M, 1)
+        built.forward_dynamics(Q, V, A, ddq, None, 1)
+    with robot.data() as data:
+        for b, q in enumerate(Q):
+            if not (np.array_equal(tau[b], pin.rnea(model, data, q, V[b], A[b])) and np.array_equal(g[b], pin.computeGeneralizedGravity(model, data, q))):
+                return "its inverse dynamics differ from Pinocchio's in Python"
+            if mimic:
+                continue
+            if not (np.array_equal(M[b], pin.crba(model, data, q)) and np.array_equal(ddq[b], pin.aba(model, data, q, V[b], A[b]), equal_nan=True)):
+                return "its mass matrix or forward dynamics differ from Pinocchio's in Python"
     return None

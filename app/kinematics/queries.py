@@ -193,6 +193,8 @@ def conditionings(
 
 
 # ----------------------------------------------------------------------------- dynamics
+# Batches go to the compiled core (app/kinematics/core.py: RNEA, CRBA, ABA, the Coriolis matrix and g over the
+# batch, GIL released) where it is in use and no payload is given; otherwise, the numpy path below.
 PARALLEL_MIN_BATCH = 16  # from this batch size τ uses pin.rneaInParallel (one thread: 1.5 vs 4.0 µs on a UR5)
 # pin.rneaInParallel holds the GIL for the whole call (0.2 µs per configuration and joint, mimic joints
 # included): one call over 10 000 configurations of a 1000-joint chain held it 2 s, and the event loop with it.
@@ -236,6 +238,22 @@ def _dynamics_model(robot: Robot, gravity: np.ndarray | None, payload: PayloadIn
     return model, body
 
 
+def _dynamics_kernel(
+    robot: Robot, model: pin.Model, body: dyn.Payload | None, B: int, plain: bool = True
+) -> tuple[core.Kernel | None, np.ndarray | None]:
+    """The compiled core for a dynamics batch of ``B`` configurations, or None for the numpy path, and the gravity
+    it computes with (None: the model's own).
+
+    The core makes the numpy path's plain Pinocchio calls: for a batch without a payload, and with ``plain``
+    (M, q̈, the terms: CRBA, ABA and the Coriolis matrix) only for a model without mimic joints, where the
+    numpy path calls them (a mimic joint has no velocity of its own, so nvExtended > nv: dyn.has_mimic, in
+    constant time); a request's own gravity is a copy of the model with it there too."""
+    kernel = None if body is not None else core.kernel(robot, B)
+    if kernel is None or (plain and model.nvExtended != model.nv):
+        return None, None
+    return kernel, None if model is robot.model else np.array(model.gravity.linear)
+
+
 def inverse_dynamics(
     robot: Robot,
     Q: np.ndarray,
@@ -249,7 +267,11 @@ def inverse_dynamics(
     """τ (B, dof) = M·q̈ + C·q̇ + g (+ Jᵀ·F for the wrench F the end effector applies to its environment)."""
     model, body = _dynamics_model(robot, gravity, payload)
     Q_pin = robot.configurations(Q)
-    if body is None and model is robot.model and len(Q) >= PARALLEL_MIN_BATCH:
+    kernel, weight = _dynamics_kernel(robot, model, body, len(Q), plain=False)
+    if kernel is not None:
+        tau = np.empty((len(Q), robot.dof))
+        kernel.core.inverse_dynamics(Q_pin, V, A, tau, weight, kernel.threads)
+    elif body is None and model is robot.model and len(Q) >= PARALLEL_MIN_BATCH:
         tau = np.empty((len(Q), robot.dof))
         step = max(PARALLEL_MIN_BATCH, PARALLEL_CHUNK_JOINTS // model.njoints)
         with robot.model_pool() as pool:  # the pool holds its own copy of the shared model, same gravity
@@ -276,6 +298,10 @@ def gravity_torques(robot: Robot, Q_pin: np.ndarray, gravity: np.ndarray | None,
     """g(q) (B, dof) at Pinocchio configurations, with the request's gravity and payload."""
     model, body = _dynamics_model(robot, gravity, payload)
     out = np.empty((len(Q_pin), robot.dof))
+    kernel, weight = _dynamics_kernel(robot, model, body, len(Q_pin), plain=False)
+    if kernel is not None:
+        kernel.core.gravity_torques(Q_pin, out, weight, kernel.threads)
+        return out
     with robot.data() as data:
         for b, q in enumerate(Q_pin):
             out[b] = dyn.gravity_torques(model, data, q, body)
@@ -286,6 +312,11 @@ def mass_matrices(robot: Robot, Q: np.ndarray, payload: PayloadIn | None = None)
     """M(q) (B, dof, dof), symmetric, the payload included."""
     model, body = _dynamics_model(robot, None, payload)
     Q_pin = robot.configurations(Q)
+    kernel, _ = _dynamics_kernel(robot, model, body, len(Q))
+    if kernel is not None:
+        M = np.empty((len(Q), robot.dof, robot.dof))
+        kernel.core.mass_matrices(Q_pin, M, kernel.threads)
+        return M
     with robot.data() as data:
         M = dyn.mass_matrices(model, data, Q_pin)
         if body is not None:
@@ -306,9 +337,13 @@ def dynamics_terms(
 ) -> DynamicsTerms:
     """M, C (Ṁ − 2C skew), g and C·q̇ + g at every configuration."""
     model, body = _dynamics_model(robot, gravity, payload)
-    mimic, crba = dyn.has_mimic(model), dyn.crba_of(model)
     B, n = Q.shape
     M, C, g, nle = np.empty((B, n, n)), np.empty((B, n, n)), np.empty((B, n)), np.empty((B, n))
+    kernel, weight = _dynamics_kernel(robot, model, body, B)
+    if kernel is not None:
+        kernel.core.dynamics_terms(robot.configurations(Q), V, M, C, g, nle, weight, kernel.threads)
+        return DynamicsTerms(M, C, g, nle)
+    mimic, crba = dyn.has_mimic(model), dyn.crba_of(model)
     zero = np.zeros(n)
     with robot.data() as data:
         for b, q in enumerate(robot.configurations(Q)):
@@ -331,10 +366,19 @@ def forward_dynamics(
 ) -> np.ndarray:
     """q̈ (B, dof) with M·q̈ + C·q̇ + g + Jᵀ·F = τ (the inverse of :func:`inverse_dynamics`)."""
     model, body = _dynamics_model(robot, gravity, payload)
-    mimic, crba = dyn.has_mimic(model), dyn.crba_of(model)
     Q_pin = robot.configurations(Q)
     tau = tau if wrenches is None or query is None else tau - _wrench_torques(robot, Q_pin, query, wrenches)
     out = np.empty((len(Q), robot.dof))
+    kernel, weight = _dynamics_kernel(robot, model, body, len(Q))
+    if kernel is not None:
+        kernel.core.forward_dynamics(Q_pin, V, tau, out, weight, kernel.threads)
+        bad = ~np.isfinite(out).all(axis=1)
+        if bad.any():  # the first, where the numpy path's loop stops
+            b = int(np.argmax(bad))
+            with robot.data() as data:
+                raise ConfigurationError(_singular_message(robot) if _singular(model, data, Q_pin[b], body) else OVERFLOW, b)
+        return out
+    mimic, crba = dyn.has_mimic(model), dyn.crba_of(model)
     with robot.data() as data:
         for b, q in enumerate(Q_pin):
             try:

@@ -374,12 +374,20 @@ def test_joint_wrenches_carry_the_payload_like_a_model_that_has_it(name: str) ->
 
 
 @pytest.mark.slow  # 10 000 configurations of the 999-joint chain
-def test_inverse_dynamics_of_a_big_batch_does_not_hold_the_gil_for_seconds(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("mode", ["numpy", "auto"])
+def test_inverse_dynamics_of_a_big_batch_does_not_hold_the_gil_for_seconds(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, mode: str
+) -> None:
     """`pin.rneaInParallel` holds the GIL from start to end (0.2 µs per configuration and joint): on the 999-joint
     chain (64 DoF, 935 mimic joints), 10 000 configurations (KINSERVE_MAX_BATCH; estimated at 5 s, under the 30 s
     limit) in one call would hold it for 2.0 s, and a live server's /health would wait as long (shared/API.md:
-    never more than a second). Expected: no single call over more than 50 000 configuration-joints (≈ 10 ms), and
-    the answer the same, bit for bit, as Pinocchio's rnea one configuration at a time."""
+    never more than a second). Expected, on the numpy path: no single call over more than 50 000
+    configuration-joints (≈ 10 ms); with the compiled core (which releases the GIL for the whole batch:
+    tests/kinematics/test_dynamics_core.py), no such call at all. Either way the answer is the same, bit for bit,
+    as Pinocchio's rnea one configuration at a time."""
+    from app.kinematics import core
+
+    monkeypatch.setattr(core, "_policy", core._policy)  # create_app sets the process's policy: put it back afterwards
     calls: list[int] = []
     parallel = pin.rneaInParallel
 
@@ -388,13 +396,16 @@ def test_inverse_dynamics_of_a_big_batch_does_not_hold_the_gil_for_seconds(tmp_p
         return parallel(threads, pool, q, *rest)
 
     monkeypatch.setattr(pin, "rneaInParallel", counted)
-    with client_with(tmp_path) as c:
+    with client_with(tmp_path, core=mode) as c:
         rid = load_robot(c, urdf=mimic_heavy_urdf())["id"]
         Q = np.random.default_rng(0).uniform(-1, 1, (10_000, 64))
         headers = {"content-type": "application/x-npy", "accept": "application/x-npy"}
         tau = npy(c.post(f"/robots/{rid}/inverse-dynamics", content=npy_bytes(Q), headers=headers))
         robot = c.app.state.registry.get(rid)  # type: ignore[attr-defined]
-    assert calls and max(calls) <= 50_000, f"{len(calls)} calls, the largest over {max(calls, default=0)} configuration-joints"
+    if core.in_use() == "compiled":
+        assert not calls, "the compiled core computes the batch"
+    else:
+        assert calls and max(calls) <= 50_000, f"{len(calls)} calls, the largest over {max(calls, default=0)} configuration-joints"
     data = robot.model.createData()
     zero = np.zeros(64)
     for b in (0, 1, 4999, 9999):

@@ -111,7 +111,7 @@ async def inverse_dynamics(
     /torques with `gravity: true`. Gravity is `gravity_vector` (m/s², world axes; default [0, 0, −9.81]); a
     `payload` is a rigid body fixed to a frame for this request only.
 
-    Pinocchio: `rnea` (`rneaInParallel` for big batches); the Robotics Toolbox's `rne`.
+    Pinocchio: `rnea` (over a batch in the compiled core, or `rneaInParallel`); the Robotics Toolbox's `rne`.
     """
     return await run(request, call, *inverse_dynamics_work(call))
 
