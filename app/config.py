@@ -89,7 +89,7 @@ class Settings(BaseSettings):
     core: str = Field(
         "auto",
         pattern="^(auto|compiled|numpy)$",
-        description="which core computes batches of forward kinematics and Jacobians: `auto` (the compiled core, "
+        description="which core computes batches of forward kinematics, Jacobians and dynamics: `auto` (the compiled core, "
         "app/kinematics/_core, where it is installed and takes the robot's model; else the numpy path), `compiled` "
         "(the same, but the service does not start without it) or `numpy` (the loop over Pinocchio's Python "
         "calls, the reference); GET /health says which is in use",
