@@ -40,7 +40,15 @@ own cap, ``KINSERVE_MAX_STREAMS``, at most half the connection cap, and its own
 idle timeout). That protocol is uvicorn's, except that a stream whose client
 stops reading is aborted rather than closed: a close frame, or a keepalive
 ping left unanswered, would otherwise wait behind a write buffer that never
-drains, holding the connection and its buffered answers.
+drains, holding the connection and its buffered answers; and that it offers
+the app a direct path for messages (the scope's :data:`DIRECT` extension): a
+handler the app attaches is called with each whole message as it is read, in
+the protocol's own callback, while no earlier message waits for the app and
+the connection can write. The handler answers there (``send``: the frame
+written at once) or declines, and the message then goes the ASGI way (queued
+for ``receive``, reading paused until the app takes it). A message answered so
+costs no ASGI receive and send, no task switch and no pause and resumption of
+reading (two ``epoll_ctl`` calls).
 """
 
 from __future__ import annotations
@@ -49,6 +57,7 @@ import asyncio
 import logging
 import resource
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -56,12 +65,17 @@ from uvicorn.config import Config
 from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
 from uvicorn.server import ServerState
+from websockets.exceptions import InvalidState
+from websockets.http11 import Request
 
 from .config import Settings, get_settings
 
 PROTOCOL_PATH = "app.server:GuardedHttpToolsProtocol"  # by path, so worker processes import it too
 WS_PROTOCOL_PATH = "app.server:GuardedWebSocketProtocol"
 MESSAGE_SLACK = 64 << 10  # bytes past the stream message limit a message may have and still be read (to answer 413)
+# The scope extension of a stream served by GuardedWebSocketProtocol: {"attach": f(handler | None), "send": f(body, binary)}
+DIRECT = "kinserve.direct"
+DirectHandler = Callable[[str | bytes], bool]  # a whole message (str: text, bytes: binary) -> whether it was taken
 
 logger = logging.getLogger("kinserve.server")
 
@@ -342,7 +356,57 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
 
 
 class GuardedWebSocketProtocol(WebSocketsSansIOProtocol):
-    """uvicorn's WebSocket protocol, but a stream whose client does not read is aborted, not closed."""
+    """uvicorn's WebSocket protocol, but a stream whose client does not read is aborted, not closed, and the app
+    may take messages as they are read (:data:`DIRECT`, the module's docstring)."""
+
+    handler: DirectHandler | None = None
+
+    def handle_connect(self, event: Request) -> None:
+        super().handle_connect(event)
+        scope = getattr(self, "scope", None)  # none when the handshake was refused
+        if scope is not None:
+            scope["extensions"][DIRECT] = {"attach": self.attach, "send": self.send_now}
+
+    def attach(self, handler: DirectHandler | None) -> None:
+        """From now on offer each message read to ``handler`` first (None: no longer)."""
+        self.handler = handler
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        super().connection_lost(exc)
+        self.handler = None  # the stream and the protocol no longer hold each other (the scope's extension, the handler)
+        scope = getattr(self, "scope", None)
+        if scope is not None:
+            scope["extensions"].pop(DIRECT, None)
+
+    def send_receive_event_to_app(self) -> None:
+        handler = self.handler
+        if (
+            handler is not None
+            and len(self.frames) == 1
+            and not self.close_sent
+            and self.queue.empty()  # no earlier message waits for the app: taking this one keeps the order
+            and self.writable.is_set()
+        ):
+            data = self.frames[0]
+            try:
+                message = data.decode() if self.curr_msg_data_type == "text" else bytes(data)
+            except UnicodeDecodeError:
+                message = None  # uvicorn's own path closes the stream (1007)
+            if message is not None and handler(message):
+                self.frames = []
+                return
+        super().send_receive_event_to_app()
+
+    def send_now(self, body: bytes, binary: bool) -> None:
+        """One message to the client, written at once (the direct path's answer: the connection can write)."""
+        try:
+            if binary:
+                self.conn.send_binary(body)
+            else:
+                self.conn.send_text(body)  # ``body`` is UTF-8 already: no decode and encode
+        except InvalidState:  # closing meanwhile: the answer goes nowhere, as ASGI's send would fail
+            return
+        self.transport.write(b"".join(self.conn.data_to_send()))
 
     async def send(self, message: Any) -> None:
         if message["type"] == "websocket.close" and self.handshake_complete and not self.writable.is_set():

@@ -14,17 +14,17 @@ from websockets.sync.client import connect
 
 from kinserve import Client, InvalidInput, NotFound, StreamClosed
 
+from .api.test_stream import BODIES
 from .live import live_server
 
 Q = [0.1, -1.0, 1.0, 0.2, 0.3, 0.0]
-PORT = 18641
 ENV = {"KINSERVE_BODY_TIMEOUT": "1", "KINSERVE_HEADER_TIMEOUT": "1", "KINSERVE_STREAM_IDLE_SECONDS": "2.5", "KINSERVE_MAX_BODY_BYTES": "4096"}
 
 
 @pytest.fixture(scope="module")
 def server_url(tmp_path_factory: pytest.TempPathFactory) -> str:
     data: Path = tmp_path_factory.mktemp("data")
-    with live_server(data, env=ENV, port=PORT) as server:
+    with live_server(data, env=ENV) as server:  # a free port (in KINSERVE_TEST_PORTS when set)
         yield server.url
 
 
@@ -48,6 +48,29 @@ def test_a_real_socket_answers_as_the_post_route_and_outlives_the_http_deadlines
             ws.send(b"x" * (4096 + (2 << 20)))
             ws.recv()
         assert closed.value.rcvd is None or closed.value.rcvd.code == 1009
+
+
+def test_a_real_socket_answers_every_op_as_its_post_route_text_and_binary(server_url: str) -> None:
+    """Each message sent with nothing unanswered: each taken by the stream as the server reads it (app/server.py)."""
+    with connect(server_url.replace("http", "ws") + "/robots/ur5/stream") as ws:
+        for op, bodies in BODIES.items():
+            for body in bodies:
+                post = httpx.post(f"{server_url}/robots/ur5/{op}", json=body)
+                assert post.status_code == 200, (op, post.text)
+                ws.send(json.dumps({"op": op, **body}))
+                assert ws.recv() == post.text, (op, body)
+                ws.send(json.dumps({"op": op, **body}).encode())
+                assert ws.recv() == post.content, (op, body)  # answered in kind
+
+
+def test_a_real_socket_keeps_the_order_behind_work_in_the_compute_pool(server_url: str) -> None:
+    batch = {"qs": [[0.0] * 6] * 100, "frames": "all"}  # ~10 ms of work by its estimate: computed in the pool
+    singles = [{"q": [0.01 * k, -1.0, 1.0, 0.2, 0.3, 0.0]} for k in range(5)]
+    with connect(server_url.replace("http", "ws") + "/robots/ur5/stream", max_size=None) as ws:
+        for body in [batch, *singles]:  # sent without waiting: the singles come while the batch is unanswered
+            ws.send(json.dumps({"op": "fk", **body}))
+        answers = [ws.recv() for _ in range(6)]
+    assert answers == [httpx.post(f"{server_url}/robots/ur5/fk", json=body).text for body in [batch, *singles]]
 
 
 def test_a_real_socket_is_refused_with_an_http_answer(server_url: str) -> None:

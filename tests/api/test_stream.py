@@ -20,6 +20,7 @@ from app.api.routes.stream import IDLE_CLOSE, MAX_IN_FLIGHT, OPS, Op
 from app.api.scheduling import cost
 from app.config import Settings
 from app.main import create_app
+from app.server import DIRECT
 
 Q = [0.1, -1.0, 1.0, 0.2, 0.3, 0.0]
 QS = [Q, [0.0, -0.5, 0.7, 0.1, -0.2, 0.4], [0.3, -1.2, 1.4, 0.0, 0.6, -0.3]]
@@ -44,13 +45,64 @@ BODIES: dict[str, list[dict[str, Any]]] = {
 }
 
 
-def make_client(tmp_path: Path, **settings: Any) -> TestClient:
-    return TestClient(create_app(Settings(data_dir=tmp_path / "data", **settings)))
+class DirectServer:
+    """The app behind what kinserve's WebSocket protocol offers a stream (the scope's ``app.server.DIRECT``
+    extension: app/server.py), played over the test client's ASGI calls: each message is offered to the attached
+    handler before the app receives it, and what the handler writes is sent at once. The protocol offers a message
+    as it reads it, and the stream takes one only with nothing unanswered, so only while it waits to receive: the
+    same order of events."""
+
+    def __init__(self, app: Any) -> None:
+        self.app = app
+        self.state = app.state
+        self.taken = 0  # messages the handler took
+
+    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
+        if scope["type"] != "websocket":
+            await self.app(scope, receive, send)
+            return
+        handler: Any = None
+        written: list[dict[str, Any]] = []
+
+        def attach(taker: Any) -> None:
+            nonlocal handler
+            handler = taker
+
+        def send_now(body: bytes, binary: bool) -> None:
+            written.append({"type": "websocket.send", "bytes": body} if binary else {"type": "websocket.send", "text": body.decode()})
+
+        async def offered() -> Any:
+            while True:
+                message = await receive()
+                if handler is None or message["type"] != "websocket.receive":
+                    return message
+                raw = message.get("text")
+                if not handler(raw if raw is not None else message.get("bytes") or b""):
+                    return message
+                self.taken += 1
+                for answer in written:
+                    await send(answer)
+                written.clear()
+
+        extensions = {**scope.get("extensions", {}), DIRECT: {"attach": attach, "send": send_now}}
+        await self.app({**scope, "extensions": extensions}, offered, send)
+
+
+@pytest.fixture(params=["asgi", "direct"])
+def served(request: pytest.FixtureRequest) -> str:
+    """Every test twice: each message received through ASGI (any server), and offered first as the server reads it
+    (kinserve's, :class:`DirectServer`)."""
+    return str(request.param)
+
+
+def make_client(tmp_path: Path, served: str, **settings: Any) -> TestClient:
+    app = create_app(Settings(data_dir=tmp_path / "data", **settings))
+    return TestClient(DirectServer(app) if served == "direct" else app)
 
 
 @pytest.fixture
-def client(tmp_path: Path) -> Iterator[TestClient]:
-    with make_client(tmp_path) as c:
+def client(tmp_path: Path, served: str) -> Iterator[TestClient]:
+    with make_client(tmp_path, served) as c:
         yield c
 
 
@@ -58,7 +110,7 @@ def message(op: str, **body: Any) -> str:
     return json.dumps({"op": op, **body})
 
 
-def test_every_op_answers_exactly_what_its_post_route_answers_single_and_batch(client: TestClient) -> None:
+def test_every_op_answers_exactly_what_its_post_route_answers_single_and_batch(client: TestClient, served: str) -> None:
     assert set(BODIES) == set(OPS)  # every op is checked, and every op of the contract is served
     with client.websocket_connect("/robots/ur5/stream") as ws:
         for op, bodies in BODIES.items():
@@ -67,6 +119,10 @@ def test_every_op_answers_exactly_what_its_post_route_answers_single_and_batch(c
                 assert post.status_code == 200, (op, post.text)
                 ws.send_text(message(op, **body))
                 assert ws.receive_text() == post.text, (op, body)  # the same bytes
+                ws.send_bytes(message(op, **body).encode())
+                assert ws.receive_bytes() == post.content, (op, body)  # binary: answered in kind, the same bytes
+    if served == "direct":  # each sent with nothing unanswered: each taken as read
+        assert client.app.taken == 2 * sum(len(b) for b in BODIES.values())
 
 
 def test_answers_come_in_the_order_the_messages_were_sent(client: TestClient) -> None:
@@ -114,10 +170,10 @@ def test_a_validation_error_is_the_post_routes_422_detail(client: TestClient) ->
         assert json.loads(ws.receive_text()) == {"status": 422, "detail": post.json()["detail"]}
 
 
-def test_a_message_over_the_stream_message_limit_answers_413_naming_it(tmp_path: Path) -> None:
+def test_a_message_over_the_stream_message_limit_answers_413_naming_it(tmp_path: Path, served: str) -> None:
     """Stream messages have their own limit (1 MiB by default, within the body limit): the read buffers of every
     stream a worker holds are bounded by streams × 2 × that."""
-    with make_client(tmp_path, max_stream_message_bytes=4096) as client, client.websocket_connect("/robots/ur5/stream") as ws:
+    with make_client(tmp_path, served, max_stream_message_bytes=4096) as client, client.websocket_connect("/robots/ur5/stream") as ws:
         ws.send_text(message("jacobian", qs=[Q] * 200))
         error = json.loads(ws.receive_text())
         assert error["status"] == 413 and "KINSERVE_MAX_STREAM_MESSAGE_BYTES" in error["detail"] and "POST" in error["detail"]
@@ -125,8 +181,8 @@ def test_a_message_over_the_stream_message_limit_answers_413_naming_it(tmp_path:
         assert json.loads(ws.receive_text())["frame"] == "tool0"
 
 
-def test_a_message_over_the_body_limit_answers_413_and_the_stream_stays_open(tmp_path: Path) -> None:
-    with make_client(tmp_path, max_body_bytes=2048) as client, client.websocket_connect("/robots/ur5/stream") as ws:
+def test_a_message_over_the_body_limit_answers_413_and_the_stream_stays_open(tmp_path: Path, served: str) -> None:
+    with make_client(tmp_path, served, max_body_bytes=2048) as client, client.websocket_connect("/robots/ur5/stream") as ws:
         ws.send_text(message("jacobian", qs=[Q] * 100))
         error = json.loads(ws.receive_text())
         assert error["status"] == 413 and "KINSERVE_MAX_BODY_BYTES" in error["detail"]
@@ -134,8 +190,8 @@ def test_a_message_over_the_body_limit_answers_413_and_the_stream_stays_open(tmp
         assert json.loads(ws.receive_bytes())["frame"] == "tool0"
 
 
-def test_a_big_message_is_read_in_a_thread_and_answers_as_the_post_route(tmp_path: Path) -> None:
-    with make_client(tmp_path, inline_body_bytes=1024, body_parsers=0) as client:
+def test_a_big_message_is_read_in_a_thread_and_answers_as_the_post_route(tmp_path: Path, served: str) -> None:
+    with make_client(tmp_path, served, inline_body_bytes=1024, body_parsers=0) as client:
         body = {"qs": [Q] * 200, "include_pose": False}
         with client.websocket_connect("/robots/ur5/stream") as ws:
             ws.send_text(message("jacobian", **body))
@@ -143,8 +199,8 @@ def test_a_big_message_is_read_in_a_thread_and_answers_as_the_post_route(tmp_pat
             assert client.app.state.body_budget.pending == 0  # counted while in flight, given back once answered
 
 
-def test_a_compute_over_a_limit_answers_413_before_any_work(tmp_path: Path) -> None:
-    with make_client(tmp_path, max_answer_bytes=2**16) as client, client.websocket_connect("/robots/ur5/stream") as ws:
+def test_a_compute_over_a_limit_answers_413_before_any_work(tmp_path: Path, served: str) -> None:
+    with make_client(tmp_path, served, max_answer_bytes=2**16) as client, client.websocket_connect("/robots/ur5/stream") as ws:
         ws.send_text(message("fk", qs=[Q] * 500, frames="all"))
         error = json.loads(ws.receive_text())
         assert error["status"] == 413 and "KINSERVE_MAX_ANSWER_BYTES" in error["detail"]
@@ -157,8 +213,8 @@ def test_an_unknown_robot_is_refused_with_404_before_the_handshake(client: TestC
     assert "unknown robot 'ur6'" in refused.value.json()["detail"]
 
 
-def test_the_token_is_needed_when_compute_is_protected(tmp_path: Path) -> None:
-    with make_client(tmp_path, api_token="s3cret", protect_compute=True) as client:
+def test_the_token_is_needed_when_compute_is_protected(tmp_path: Path, served: str) -> None:
+    with make_client(tmp_path, served, api_token="s3cret", protect_compute=True) as client:
         for headers in ({}, {"authorization": "Bearer wrong"}):
             with pytest.raises(WebSocketDenialResponse) as refused, client.websocket_connect("/robots/ur5/stream", headers=headers):
                 pass
@@ -168,15 +224,15 @@ def test_the_token_is_needed_when_compute_is_protected(tmp_path: Path) -> None:
             assert "jacobian" in json.loads(ws.receive_text())
 
 
-def test_the_token_is_not_needed_when_only_writes_are_protected(tmp_path: Path) -> None:
-    with make_client(tmp_path, api_token="s3cret", cors_origins=["http://lab.example"]) as client:  # CORS passes it too
+def test_the_token_is_not_needed_when_only_writes_are_protected(tmp_path: Path, served: str) -> None:
+    with make_client(tmp_path, served, api_token="s3cret", cors_origins=["http://lab.example"]) as client:  # CORS passes it too
         with client.websocket_connect("/robots/ur5/stream") as ws:
             ws.send_text(message("fk", q=Q))
             assert "poses" in json.loads(ws.receive_text())
 
 
-def test_an_idle_stream_is_closed_with_4408(tmp_path: Path) -> None:
-    with make_client(tmp_path, stream_idle_seconds=0.3) as client, client.websocket_connect("/robots/ur5/stream") as ws:
+def test_an_idle_stream_is_closed_with_4408(tmp_path: Path, served: str) -> None:
+    with make_client(tmp_path, served, stream_idle_seconds=0.3) as client, client.websocket_connect("/robots/ur5/stream") as ws:
         ws.send_text(message("fk", q=Q))
         ws.receive_text()
         began = time.monotonic()
@@ -187,16 +243,16 @@ def test_an_idle_stream_is_closed_with_4408(tmp_path: Path) -> None:
         assert client.app.state.streams.open == 0
 
 
-def test_a_stream_in_use_is_not_idle(tmp_path: Path) -> None:
-    with make_client(tmp_path, stream_idle_seconds=0.4) as client, client.websocket_connect("/robots/ur5/stream") as ws:
+def test_a_stream_in_use_is_not_idle(tmp_path: Path, served: str) -> None:
+    with make_client(tmp_path, served, stream_idle_seconds=0.4) as client, client.websocket_connect("/robots/ur5/stream") as ws:
         for _ in range(8):  # 1.2 s of use, a message every 0.15 s
             time.sleep(0.15)
             ws.send_text(message("fk", q=Q))
             assert "poses" in json.loads(ws.receive_text())
 
 
-def test_the_worker_refuses_the_stream_past_its_cap_with_503(tmp_path: Path) -> None:
-    with make_client(tmp_path, max_streams=2) as client:
+def test_the_worker_refuses_the_stream_past_its_cap_with_503(tmp_path: Path, served: str) -> None:
+    with make_client(tmp_path, served, max_streams=2) as client:
         with client.websocket_connect("/robots/ur5/stream"), client.websocket_connect("/robots/panda/stream"):
             with pytest.raises(WebSocketDenialResponse) as refused, client.websocket_connect("/robots/ur5/stream"):
                 pass
@@ -209,8 +265,8 @@ def test_the_worker_refuses_the_stream_past_its_cap_with_503(tmp_path: Path) -> 
             assert "poses" in json.loads(ws.receive_text())
 
 
-def test_the_stream_cap_is_at_most_half_the_connection_cap(tmp_path: Path) -> None:
-    with make_client(tmp_path, max_streams=500, max_connections=100) as client:
+def test_the_stream_cap_is_at_most_half_the_connection_cap(tmp_path: Path, served: str) -> None:
+    with make_client(tmp_path, served, max_streams=500, max_connections=100) as client:
         assert client.app.state.streams.limit == 50
 
 
@@ -273,6 +329,8 @@ def test_an_answer_computed_later_does_not_overtake_an_earlier_one(client: TestC
         assert json.loads(ws.receive_text()) == {"form": "single", "i": 0}
         assert "poses" in json.loads(ws.receive_text())
         assert json.loads(ws.receive_text())["status"] == 422
+    if isinstance(client.app, DirectServer):
+        assert client.app.taken == 1  # the first only: the others came with it unanswered, and were received after it
 
 
 def test_the_answer_budget_refuses_a_message_with_503_and_the_stream_goes_on(client: TestClient) -> None:

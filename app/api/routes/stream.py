@@ -9,6 +9,14 @@ process's answer budget until sent, and computed inline or in the compute pool b
 None of the HTTP machinery runs per message (no routing, dependencies, middlewares or response objects): a
 small Jacobian costs a parse, a validation, the Pinocchio call and one send.
 
+On kinserve's own server not even ASGI does: its WebSocket protocol offers each message to the stream as it
+reads it (:data:`app.server.DIRECT`, :meth:`Stream.take`), and one that comes with nothing of its stream
+unanswered, is small (``KINSERVE_INLINE_BODY_BYTES``) and names a robot whose model is built is read, checked
+and computed right there, in the protocol's callback, and its answer written at once: no ASGI receive and
+send, no task switch, no pause and resumption of reading. Work for the compute pool is queued as usual; any
+other message (pipelined behind an unanswered one, big, or a robot to look up) goes the ASGI way, through the
+same code. Without that server (Starlette's test client) every message goes the ASGI way.
+
 Bounds, per stream and per worker process:
 
 * at most :data:`MAX_IN_FLIGHT` (8) messages are received and not yet answered: the stream stops reading
@@ -53,7 +61,8 @@ from ...config import Settings
 from ...errors import Busy, ConfigurationError, InvalidInput, KinserveError, TooLarge
 from ...kinematics.robot import Robot
 from ...metrics import STREAM_MESSAGES, STREAMS_IN_FLIGHT, STREAMS_OPEN
-from ...server import ConnectionLimits
+from ...registry.registry import Registry
+from ...server import DIRECT, ConnectionLimits
 from ..answers.budget import AnswerBudget, Reservation
 from ..answers.responses import check_finite, json_body
 from ..edge.limits import BodyBudget
@@ -168,6 +177,17 @@ class Streams:
 
 
 # ----------------------------------------------------------------------------- one stream
+_ANSWERED: dict[tuple[str, str], Any] = {}
+
+
+def answered(op: str, status: str) -> Any:
+    """The counter of messages of ``op`` answered with ``status``: looked up once (``labels()`` costs 1.5 µs a call)."""
+    counter = _ANSWERED.get((op, status))
+    if counter is None:
+        counter = _ANSWERED[op, status] = STREAM_MESSAGES.labels(op, status)
+    return counter
+
+
 def error_message(exc: BaseException) -> bytes:
     """The ``{"status", "detail"}`` message of a failed message (the POST route's status and detail)."""
     if isinstance(exc, RequestValidationError):
@@ -199,30 +219,75 @@ class Stream:
     answers: AnswerBudget
     bodies: BodyBudget
     path_prefix: str
-    slots: asyncio.Semaphore = field(default_factory=lambda: asyncio.Semaphore(MAX_IN_FLIGHT))
+    registry: Registry
     queue: deque[asyncio.Future[Outcome] | Outcome] = field(default_factory=deque)
     wake: asyncio.Event = field(default_factory=asyncio.Event)
+    room: asyncio.Event = field(default_factory=asyncio.Event)  # set while fewer than MAX_IN_FLIGHT are unanswered
     in_flight: int = 0
     writing: bool = False
     last_seen: float = field(default_factory=time.monotonic)  # the client's last message or answer taken
     send_since: float | None = None  # when a send began that has not returned (the client may not be reading)
     idle: bool = False
     binary: bool = False  # the client's last message was binary: answer in kind
+    send_now: Callable[[bytes, bool], None] | None = None  # the server's direct write (app.server.DIRECT), if any
+    small: int = 0  # the largest message the direct path takes: inline, and within the message limit
+
+    def __post_init__(self) -> None:
+        self.small = min(self.settings.inline_body_bytes, self.settings.stream_message_limit)
+
+    # -- the direct path: a message as the server reads it
+    def take(self, raw: str | bytes) -> bool:
+        """A message the server offers as it reads it (:data:`app.server.DIRECT`), before any ASGI ``receive``:
+        taken (True) when nothing of this stream is unanswered, it is small (inline) and its robot is in the
+        model cache. It is then read, checked and computed (inline: answered here and now, one frame written; in
+        the compute pool: queued for the writer) by the same code as a message received (:meth:`read`); any other
+        is declined and goes the ASGI way. So a small message costs no task switch: one parse, one validation,
+        the computation and one write."""
+        if self.in_flight:
+            return False  # earlier messages are unanswered: this one waits its turn, received in order
+        if (len(raw) if isinstance(raw, bytes) or raw.isascii() else len(raw.encode())) > self.small:
+            return False  # parsed in a thread, or answered 413: the ASGI way
+        robot = self.registry.cached(self.robot_id)
+        if robot is None:
+            return False  # the store is asked in a thread: the ASGI way (a deleted robot answers 404 there)
+        self.last_seen = time.monotonic()
+        self.binary = binary = not isinstance(raw, str)
+        op = "?"
+        item: asyncio.Future[Outcome] | Outcome
+        try:
+            op, call = self.read_message(raw, robot)
+        except Exception as exc:  # noqa: BLE001  every failure is an answer; the stream goes on
+            item = self._failed(exc, op, None, 0)
+        else:
+            item = self.respond(op, call, 0)
+        if isinstance(item, Outcome):
+            if self.streams.peak_in_flight < 1:
+                self.streams.peak_in_flight = 1
+            assert self.send_now is not None
+            try:
+                self.send_now(item.body, binary)
+            finally:
+                self._forget(item.reservation, item.big)
+                self.last_seen = time.monotonic()
+        else:
+            self._received()
+            self.queue.append(item)
+            self.wake.set()
+        return True
 
     # -- reading
     async def read(self) -> None:
         receive = self.websocket.receive
+        room = self.room
         while True:
-            await self.slots.acquire()  # at most MAX_IN_FLIGHT unanswered: beyond, the stream stops reading
+            while self.in_flight >= MAX_IN_FLIGHT:  # at most MAX_IN_FLIGHT unanswered: beyond, the stream stops reading
+                room.clear()
+                await room.wait()
             message = await receive()
             if message["type"] == "websocket.disconnect":
                 return
             self.last_seen = time.monotonic()
-            self.in_flight += 1
-            self.streams.in_flight += 1
-            STREAMS_IN_FLIGHT.inc()
-            if self.in_flight > self.streams.peak_in_flight:
-                self.streams.peak_in_flight = self.in_flight
+            self._received()
             text = message.get("text")
             self.binary = text is None
             item = await self.handle(message.get("bytes") or b"" if text is None else text)
@@ -232,11 +297,17 @@ class Stream:
                 self.queue.append(item)
                 self.wake.set()
 
+    def _received(self) -> None:
+        self.in_flight += 1
+        self.streams.in_flight += 1
+        STREAMS_IN_FLIGHT.inc()
+        if self.in_flight > self.streams.peak_in_flight:
+            self.streams.peak_in_flight = self.in_flight
+
     async def handle(self, raw: bytes | str) -> asyncio.Future[Outcome] | Outcome:
         """The answer to one message: ready (inline work, or an error), or a future (work in the compute pool)."""
         settings = self.settings
         big = 0
-        reservation: Reservation | None = None
         op = "?"
         try:
             size = len(raw) if isinstance(raw, bytes) or raw.isascii() else len(raw.encode())
@@ -261,22 +332,12 @@ class Stream:
                 op, call = await anyio.to_thread.run_sync(self.read_message, raw, robot, limiter=limiter)
             else:
                 op, call = self.read_message(raw, robot)
-            work = OPS[op].work(call, self.context)
-            what = call.describe()
-            cost.check(work.estimate, settings, what)
-            reservation = self.answers.reserve(work.estimate.answer_bytes, what)
-            batched = call.batched
-            if work.estimate.compute_us <= INLINE_BUDGET_US:
-                body = _answer(work, batched)
-                reservation.resize(len(body))
-                STREAM_MESSAGES.labels(op, "200").inc()
-                return Outcome(body, 200, reservation, big)
         except BaseException as exc:  # noqa: BLE001  every failure is an answer; the stream goes on
             if isinstance(exc, asyncio.CancelledError):
-                self._forget(reservation, big)
+                self._forget(None, big)
                 raise
-            return self._failed(exc, op, reservation, big)
-        return asyncio.ensure_future(self.in_pool(work, batched, reservation, big, op))
+            return self._failed(exc, op, None, big)
+        return self.respond(op, call, big)
 
     def read_message(self, raw: bytes | str, robot: Robot) -> tuple[str, Door]:
         """(op, call) of one message: parsed, its op looked up, its fields read as that route's body."""
@@ -289,6 +350,24 @@ class Stream:
             raise unknown_op(op)
         return op, entry.read(data, robot, self.settings, self.path_prefix + op)
 
+    def respond(self, op: str, call: Door, big: int) -> asyncio.Future[Outcome] | Outcome:
+        """The answer to a message read as ``call``: its work's cost checked against the limits and its answer
+        reserved in the answer budget, then computed here (inline) or a future of the compute pool's."""
+        reservation: Reservation | None = None
+        try:
+            work = OPS[op].work(call, self.context)
+            what = call.describe()
+            cost.check(work.estimate, self.settings, what)
+            reservation = self.answers.reserve(work.estimate.answer_bytes, what)
+            if work.estimate.compute_us <= INLINE_BUDGET_US:
+                body = _answer(work, call.batched)
+                reservation.resize(len(body))
+                answered(op, "200").inc()
+                return Outcome(body, 200, reservation, big)
+        except Exception as exc:  # noqa: BLE001  every failure is an answer; the stream goes on
+            return self._failed(exc, op, reservation, big)
+        return asyncio.ensure_future(self.in_pool(work, call.batched, reservation, big, op))
+
     async def in_pool(self, work: Work, batched: bool, reservation: Reservation, big: int, op: str) -> Outcome:
         try:
             body = await in_pool(self.websocket, lambda: _answer(work, batched))
@@ -298,14 +377,14 @@ class Stream:
                 raise
             return self._failed(exc, op, reservation, big)
         reservation.resize(len(body))
-        STREAM_MESSAGES.labels(op, "200").inc()
+        answered(op, "200").inc()
         return Outcome(body, 200, reservation, big)
 
     def _failed(self, exc: BaseException, op: str, reservation: Reservation | None, big: int) -> Outcome:
         self._forget(reservation, big)
         body = error_message(exc)
         status = exc.status_code if isinstance(exc, KinserveError) else 422 if isinstance(exc, RequestValidationError) else 500
-        STREAM_MESSAGES.labels(op if op in OPS else "?", str(status)).inc()
+        answered(op if op in OPS else "?", str(status)).inc()
         return Outcome(body, status)
 
     def _forget(self, reservation: Reservation | None, big: int) -> None:
@@ -347,7 +426,7 @@ class Stream:
             self.in_flight -= 1
             self.streams.in_flight -= 1
             STREAMS_IN_FLIGHT.dec()
-            self.slots.release()
+            self.room.set()
 
     # -- idleness
     async def watch(self) -> None:
@@ -430,13 +509,20 @@ async def serve(websocket: WebSocket, robot_id: str, settings: Settings, streams
         state.answer_budget,
         state.body_budget,
         f"{websocket.url.path.rsplit('/', 1)[0]}/",
+        state.registry,
     )
+    direct = websocket.scope.get("extensions", {}).get(DIRECT)  # the server reads messages for the stream
+    if direct is not None:
+        one.send_now = direct["send"]
+        direct["attach"](one.take)
     reader = asyncio.ensure_future(one.read())
     writer = asyncio.ensure_future(one.write())
     watcher = asyncio.ensure_future(one.watch())
     try:
         await asyncio.wait([reader, writer, watcher], return_when=asyncio.FIRST_COMPLETED)
     finally:
+        if direct is not None:
+            direct["attach"](None)
         for task in (reader, writer, watcher):
             task.cancel()
         for task in (reader, writer, watcher):
