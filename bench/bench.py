@@ -129,7 +129,8 @@ class Client:
 
 class StreamClient:
     """A WebSocket client on a raw socket, as lean as :class:`Client`: the handshake, then one ``sendall`` per
-    message (masked with a zero key, so the payload goes as it is) and its answer framed by its length."""
+    message (masked with a zero key, so the payload goes as it is) and its answer framed by its length (a
+    keepalive ping from the server, every 20 s, is answered on the way)."""
 
     def __init__(self, url: str, path: str) -> None:
         host, port = url.removeprefix("http://").split(":")
@@ -148,27 +149,37 @@ class StreamClient:
             raise RuntimeError(f"{path}: {head[:200]!r}")
 
     def call(self, payload: bytes) -> object:
-        n = len(payload)
-        if n < 126:
-            head = struct.pack("!BB", 0x81, 0x80 | n)
-        elif n < 1 << 16:
-            head = struct.pack("!BBH", 0x81, 0x80 | 126, n)
-        else:
-            head = struct.pack("!BBQ", 0x81, 0x80 | 127, n)
-        self.sock.sendall(head + b"\0\0\0\0" + payload)
-        self._need(2)
-        length, offset = self.pending[1] & 0x7F, 2
-        if length == 126:
-            self._need(4)
-            length, offset = struct.unpack("!H", self.pending[2:4])[0], 4
-        elif length == 127:
-            self._need(10)
-            length, offset = struct.unpack("!Q", self.pending[2:10])[0], 10
-        self._need(offset + length)
-        answer, self.pending = self.pending[offset : offset + length], self.pending[offset + length :]
+        self._send(0x81, payload)
+        while True:
+            self._need(2)
+            opcode, length, offset = self.pending[0] & 0x0F, self.pending[1] & 0x7F, 2
+            if length == 126:
+                self._need(4)
+                length, offset = struct.unpack("!H", self.pending[2:4])[0], 4
+            elif length == 127:
+                self._need(10)
+                length, offset = struct.unpack("!Q", self.pending[2:10])[0], 10
+            self._need(offset + length)
+            answer, self.pending = self.pending[offset : offset + length], self.pending[offset + length :]
+            if opcode < 0x8:  # text or binary: the answer
+                break
+            if opcode == 0x8:
+                raise ConnectionError(f"the server closed the stream: {answer[:200]!r}")
+            if opcode == 0x9:
+                self._send(0x8A, answer)  # a ping: its pong
         if answer.startswith(b'{"status":'):
             raise RuntimeError(f"stream: {answer[:200]!r}")
         return orjson.loads(answer)
+
+    def _send(self, first: int, payload: bytes) -> None:
+        n = len(payload)
+        if n < 126:
+            head = struct.pack("!BB", first, 0x80 | n)
+        elif n < 1 << 16:
+            head = struct.pack("!BBH", first, 0x80 | 126, n)
+        else:
+            head = struct.pack("!BBQ", first, 0x80 | 127, n)
+        self.sock.sendall(head + b"\0\0\0\0" + payload)
 
     def _need(self, n: int) -> None:
         while len(self.pending) < n:
@@ -182,7 +193,8 @@ class StreamClient:
 
 
 def stream_latency_samples(url: str, seconds: float) -> list[float]:
-    """Seconds per /jacobian round trip over one stream (the body of :func:`latency_samples`' requests)."""
+    """Seconds per /jacobian round trip over one stream (the body of :func:`latency_samples`' requests; bench/floor.py
+    answers its fixed JSON to it)."""
     client = StreamClient(url, "/robots/ur5/stream")
     _, body, _ = request_for("jacobian", np.array([[0.1, -1.0, 1.2, 0.3, 0.5, 0.0]]))
     message = b'{"op":"jacobian",' + body[1:]
@@ -197,16 +209,22 @@ def stream_latency_samples(url: str, seconds: float) -> list[float]:
     return times
 
 
-def stream_ratio(post: list[float], stream: list[float]) -> dict[str, float]:
-    """p50 of a stream round trip against a single POST's, both for one UR5 /jacobian with its pose."""
+def stream_ratio(post: list[float], stream: list[float], floor: list[float] | None = None) -> dict[str, float]:
+    """p50 of a stream round trip against a single POST's, both for one UR5 /jacobian with its pose; with ``floor``
+    (bench/floor.py's stream, in the same rounds), its p50 too."""
     p50_post, p50_stream = sorted(post)[len(post) // 2], sorted(stream)[len(stream) // 2]
-    return {"post_p50_ms": p50_post * 1e3, "stream_p50_ms": p50_stream * 1e3, "ratio": p50_stream / p50_post}
+    row = {"post_p50_ms": p50_post * 1e3, "stream_p50_ms": p50_stream * 1e3, "ratio": p50_stream / p50_post}
+    if floor:
+        row["floor_p50_ms"] = sorted(floor)[len(floor) // 2] * 1e3
+    return row
 
 
 STREAM_TARGET = 0.5  # the stream's p50 round trip should be at most half a single POST's
 FLOOR_TARGET = 1.25  # a single /jacobian's p50 should be at most this times the minimal FastAPI app's
-# bench/floor.py on the same uvicorn as the service (httptools, asyncio's loop)
-FLOOR = {"module": "uvicorn", "args": ["bench.floor:app", "--http", "httptools", "--loop", "asyncio", "--no-access-log"]}
+# bench/floor.py on the same uvicorn as the service (httptools, asyncio's loop, the service's WebSocket protocol)
+FLOOR_ARGS = ["bench.floor:app", "--http", "httptools", "--loop", "asyncio", "--no-access-log", "--ws-max-queue", "1"]
+FLOOR = {"module": "uvicorn", "args": [*FLOOR_ARGS, "--ws", "app.server:GuardedWebSocketProtocol"]}
+FLOOR_ASGI = {"module": "uvicorn", "args": [*FLOOR_ARGS, "--ws", "websockets-sansio"]}  # uvicorn's own: every message through ASGI
 
 
 def request_for(
@@ -372,12 +390,14 @@ def measure_services(quick: bool, rounds: int) -> tuple[dict[str, float | None],
         cores = {w: httpx.get(f"{url}/health", timeout=10).json().get("core", "numpy") for w, url in urls.items()}
         runs: dict[int, list[dict[str, object]]] = {1: [], 2: []}
         floor_times: list[float] = []
+        floor_stream: list[float] = []
         for r in range(rounds):
             if r:
                 peer_runs.append(in_process_us(quick))
             for workers, url in urls.items():
                 runs[workers].append(measure_round(url, quick))
             floor_times += latency_samples(floor, 1.0 if quick else 2.0)
+            floor_stream += stream_latency_samples(floor, 1.0 if quick else 2.0)
     peers: dict[str, float | None] = {}
     for key in peer_runs[0]:
         values = [p[key] for p in peer_runs]
@@ -397,6 +417,7 @@ def measure_services(quick: bool, rounds: int) -> tuple[dict[str, float | None],
             "stream_vs_post": stream_ratio(
                 [t for r in results for t in r["latency"]],  # type: ignore[attr-defined]
                 [t for r in results for t in r["stream_latency"]],  # type: ignore[attr-defined]
+                floor_stream,
             ),
             "requests_per_s_c1": max(r["requests_per_s_c1"] for r in results),  # type: ignore[type-var]
             "requests_per_s_c8": max(r["requests_per_s_c8"] for r in results),  # type: ignore[type-var]
@@ -501,19 +522,32 @@ def print_stream_row(row: dict[str, float]) -> None:
         f"  stream /jacobian p50 {row['stream_p50_ms']:.3f} ms vs single POST p50 {row['post_p50_ms']:.3f} ms: "
         f"{row['ratio']:.2f}× ({verdict} the target ≤ {STREAM_TARGET}×)"
     )
+    if "floor_p50_ms" in row:
+        print(f"  stream floor p50 {row['floor_p50_ms']:.3f} ms (bench/floor.py: a fixed 6×6 JSON, taken as read)")
 
 
 def stream_only(rounds: int, seconds: float, port: int | None) -> None:
-    """The stream row alone, against one server of 1 worker: POST and stream samples in alternating rounds."""
+    """The stream row alone, against one server of 1 worker: POST and stream samples in alternating rounds, with the
+    stream's floors in the same rounds (bench/floor.py: on the service's protocol, and on uvicorn's through ASGI)."""
     post: list[float] = []
     stream: list[float] = []
-    with tempfile.TemporaryDirectory() as data, live_server(Path(data), port=port) as server:
+    floors: dict[str, list[float]] = {"direct": [], "asgi": []}
+    with ExitStack() as stack:
+        server = stack.enter_context(live_server(Path(stack.enter_context(tempfile.TemporaryDirectory())), port=port))
+        floor_urls = {
+            name: stack.enter_context(live_server(Path(stack.enter_context(tempfile.TemporaryDirectory())), **how)).url
+            for name, how in (("direct", FLOOR), ("asgi", FLOOR_ASGI))
+        }
         for _ in range(rounds):
             post += latency_samples(server.url, seconds)
             stream += stream_latency_samples(server.url, seconds)
-    row = stream_ratio(post, stream)
+            for name, url in floor_urls.items():
+                floors[name] += stream_latency_samples(url, seconds)
+    row = stream_ratio(post, stream, floors["direct"])
     print(f"machine: {os.cpu_count()} cpus, load average {os.getloadavg()}; {len(post)} POSTs, {len(stream)} stream messages")
     print_stream_row(row)
+    asgi = sorted(floors["asgi"])[len(floors["asgi"]) // 2] * 1e3
+    print(f"  stream floor through ASGI p50 {asgi:.3f} ms (bench/floor.py on uvicorn's own WebSocket protocol)")
 
 
 if __name__ == "__main__":
