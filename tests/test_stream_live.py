@@ -12,6 +12,7 @@ import pytest
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 from websockets.sync.client import connect
 
+import kinserve.stream
 from kinserve import Client, InvalidInput, NotFound, StreamClosed
 
 from .api.test_stream import BODIES
@@ -98,6 +99,18 @@ def test_the_clients_stream_gives_what_its_http_methods_give(server_url: str) ->
             assert s.call("fk", q=Q)["poses"]["tool0"]["translation"] == ur5.compute("fk", Q)["poses"]["tool0"]["translation"].tolist()
         with pytest.raises(NotFound), client.robot("nope").stream():
             pass
+
+
+def test_the_clients_stream_goes_through_websockets_own_client_where_a_proxy_applies(
+    server_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Its own socket (kinserve/stream.py) knows no proxies: where the environment names one, websockets' client."""
+    monkeypatch.setattr(kinserve.stream, "_proxied", lambda url: True)
+    with Client(server_url) as client, client.robot("ur5").stream() as s:
+        assert type(s.client.socket).__name__ == "ClientConnection"
+        np.testing.assert_array_equal(s.jacob0(Q), client.robot("ur5").jacob0(Q))
+        with pytest.raises(InvalidInput):
+            s.jacob0(Q[:5])
 
 
 def test_the_clients_stream_raises_when_the_service_closes_an_idle_stream(server_url: str) -> None:
