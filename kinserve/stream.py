@@ -75,7 +75,8 @@ class _Socket:
     """A WebSocket on a blocking socket, driven in the calling thread by websockets' sans-I/O protocol.
 
     websockets' own synchronous client reads in a thread of its own and hands each message over: a thread switch
-    per message (a UR5 ``jacob0`` on loopback: 0.361 ms a call through it, 0.320 ms here, p50s of the same run).
+    per message (a UR5 ``jacob0`` on loopback: 0.29–0.33 ms a call through it, 0.25–0.31 ms here, p50s of the
+    same runs).
     Here a call is one write and the reads of its answer, in the caller's thread. Between calls nothing reads, so a keepalive thread wakes every
     :data:`KEEPALIVE` s and, if no call ran meanwhile, reads what came (the server's pings) and answers it.
     The service's close frame is raised as websockets' ``ConnectionClosed`` (with the frame, as ``rcvd``), a
