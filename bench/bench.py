@@ -436,9 +436,16 @@ def main() -> None:
         "--stream-only", action="store_true", help="only the stream row: /jacobian over the stream against a single POST"
     )
     parser.add_argument("--port", type=int, default=None, help="with --stream-only: the server's port (default: a free one)")
+    parser.add_argument(
+        "--baseline",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="with --stream-only: also a server of the checkout in DIR (a worktree of another commit), in the same rounds",
+    )
     args = parser.parse_args()
     if args.stream_only:
-        stream_only(args.rounds, 1.0 if args.quick else 3.0, args.port)
+        stream_only(args.rounds, 1.0 if args.quick else 3.0, args.port, args.baseline)
         return
 
     result: dict[str, object] = {
@@ -523,29 +530,40 @@ def print_stream_row(row: dict[str, float]) -> None:
         f"{row['ratio']:.2f}× ({verdict} the target ≤ {STREAM_TARGET}×)"
     )
     if "floor_p50_ms" in row:
-        print(f"  stream floor p50 {row['floor_p50_ms']:.3f} ms (bench/floor.py: a fixed 6×6 JSON, taken as read)")
+        print_floor(row["floor_p50_ms"])
 
 
-def stream_only(rounds: int, seconds: float, port: int | None) -> None:
+def print_floor(p50_ms: float) -> None:
+    print(f"  stream floor p50 {p50_ms:.3f} ms (bench/floor.py: a fixed 6×6 JSON, taken as read)")
+
+
+def stream_only(rounds: int, seconds: float, port: int | None, baseline: Path | None = None) -> None:
     """The stream row alone, against one server of 1 worker: POST and stream samples in alternating rounds, with the
-    stream's floors in the same rounds (bench/floor.py: on the service's protocol, and on uvicorn's through ASGI)."""
-    post: list[float] = []
-    stream: list[float] = []
+    stream's floors in the same rounds (bench/floor.py: on the service's protocol, and on uvicorn's through ASGI).
+    With ``baseline``, a server of that checkout beside it, measured in the same rounds, each first every other
+    round (on a shared machine, runs one after the other differ more than the two versions may)."""
     floors: dict[str, list[float]] = {"direct": [], "asgi": []}
     with ExitStack() as stack:
-        server = stack.enter_context(live_server(Path(stack.enter_context(tempfile.TemporaryDirectory())), port=port))
+        servers = {"": stack.enter_context(live_server(Path(stack.enter_context(tempfile.TemporaryDirectory())), port=port)).url}
+        if baseline is not None:
+            data = Path(stack.enter_context(tempfile.TemporaryDirectory()))
+            servers = {f"{baseline}: ": stack.enter_context(live_server(data, cwd=baseline)).url, "this checkout: ": servers[""]}
         floor_urls = {
             name: stack.enter_context(live_server(Path(stack.enter_context(tempfile.TemporaryDirectory())), **how)).url
             for name, how in (("direct", FLOOR), ("asgi", FLOOR_ASGI))
         }
-        for _ in range(rounds):
-            post += latency_samples(server.url, seconds)
-            stream += stream_latency_samples(server.url, seconds)
+        samples: dict[str, tuple[list[float], list[float]]] = {name: ([], []) for name in servers}
+        for r in range(rounds):
+            for name in list(servers) if r % 2 == 0 else list(servers)[::-1]:
+                samples[name][0].extend(latency_samples(servers[name], seconds))
+                samples[name][1].extend(stream_latency_samples(servers[name], seconds))
             for name, url in floor_urls.items():
                 floors[name] += stream_latency_samples(url, seconds)
-    row = stream_ratio(post, stream, floors["direct"])
-    print(f"machine: {os.cpu_count()} cpus, load average {os.getloadavg()}; {len(post)} POSTs, {len(stream)} stream messages")
-    print_stream_row(row)
+    print(f"machine: {os.cpu_count()} cpus, load average {os.getloadavg()}; {rounds} rounds of {seconds:g} s")
+    for name, (post, stream) in samples.items():
+        print(f"{name}{len(post)} POSTs, {len(stream)} stream messages")
+        print_stream_row(stream_ratio(post, stream))
+    print_floor(sorted(floors["direct"])[len(floors["direct"]) // 2] * 1e3)
     asgi = sorted(floors["asgi"])[len(floors["asgi"]) // 2] * 1e3
     print(f"  stream floor through ASGI p50 {asgi:.3f} ms (bench/floor.py on uvicorn's own WebSocket protocol)")
 

@@ -51,12 +51,14 @@ def live_server(
     args: Sequence[str] = (),
     module: str = "app.cli",
     port: int | None = None,
+    cwd: Path | None = None,
 ) -> Iterator[LiveServer]:
     """Run ``kinserve`` (the console script's module) and yield its URL and PID; stop it afterwards.
 
     ``args`` are appended to the command line; ``module`` runs another server
     with the same ``--host/--port/--workers`` flags instead (``uvicorn``, with
-    ``args=["app.main:create_app", "--factory", ...]``), for comparisons.
+    ``args=["app.main:create_app", "--factory", ...]``), for comparisons. ``cwd``: the folder the server runs
+    in, whose ``app/`` it imports (another checkout's, to compare two versions; default this process's).
     """
     port = port if port is not None else free_port()
     full_env = {**os.environ, "KINSERVE_DATA_DIR": str(data_dir), "KINSERVE_LOG_LEVEL": "warning", **(env or {})}
@@ -64,7 +66,7 @@ def live_server(
     fd, name = tempfile.mkstemp(prefix="kinserve-", suffix=".log")
     log = Path(name)
     with os.fdopen(fd, "wb") as err:
-        proc = subprocess.Popen(cmd, env=full_env, stdout=subprocess.DEVNULL, stderr=err)
+        proc = subprocess.Popen(cmd, env=full_env, stdout=subprocess.DEVNULL, stderr=err, cwd=cwd)
     url = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + 60
