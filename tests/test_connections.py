@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import os
 import resource
 import socket
+import struct
 import threading
 import time
 from collections import Counter
@@ -124,6 +126,33 @@ def test_keep_alive_requests_each_get_a_fresh_head_deadline(server: LiveServer) 
         for _ in range(3):  # 3 × 0.9 s > HEADER_TIMEOUT on one connection: each head has its own deadline
             time.sleep(0.9)
             assert _get_health(sock).startswith(b"HTTP/1.1 200")
+
+
+def test_a_client_resetting_a_big_answer_mid_way_leaves_no_writes_into_the_closed_connection(server: LiveServer) -> None:
+    """A 13 MB answer (10 000 UR5 Jacobians with poses), the client reading its first MiB and then resetting the
+    connection, ten times: the answer's remaining pieces are dropped as soon as the server sees the reset, not
+    written into the closed transport one after another (asyncio warns "socket.send() raised exception." for each
+    write past the fifth), and the server answers the next request."""
+    qs = np.random.default_rng(3).uniform(-3, 3, (10_000, 6)).round(6).tolist()
+    body = json.dumps({"qs": qs}).encode()
+    request = b"POST /robots/ur5/jacobian HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: %d\r\n\r\n" % len(body)
+    before = server.stderr.read_text(errors="replace").count("socket.send() raised exception")
+    for _ in range(10):
+        sock = _connect(server, timeout=30)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 16)
+        sock.sendall(request + body)
+        got = 0
+        while got < (1 << 20):
+            chunk = sock.recv(1 << 16)
+            assert chunk, "the server closed the connection before the answer's first MiB"
+            got += len(chunk)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))  # close() sends a reset
+        sock.close()
+    time.sleep(0.5)
+    with _connect(server) as sock:
+        assert _get_health(sock).startswith(b"HTTP/1.1 200")
+    log = server.stderr.read_text(errors="replace")
+    assert log.count("socket.send() raised exception") == before, log[-1500:]
 
 
 def test_header_flood_and_slowloris_leave_health_fast_and_memory_flat(server: LiveServer) -> None:

@@ -10,6 +10,7 @@ the one before has drained, and releasing its reservation of the answer budget
 
 from __future__ import annotations
 
+import asyncio
 import io
 import time
 from dataclasses import dataclass, field
@@ -69,6 +70,10 @@ class AnswerResponse(Response):
             view = memoryview(body)
             for start in range(0, len(view), SEND_PIECE):
                 await send({"type": "http.response.body", "body": view[start : start + SEND_PIECE], "more_body": True})
+                # one loop turn a piece: other connections are served between them, and a connection reset meanwhile
+                # is seen (uvicorn drops the rest) instead of the rest being written into the closed transport, a
+                # warning each ("socket.send() raised exception.", once per MiB of a 49 MB answer)
+                await asyncio.sleep(0)
             await send({"type": "http.response.body", "body": b"", "more_body": False})
         finally:
             if self.reservation is not None:
