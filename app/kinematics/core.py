@@ -11,6 +11,13 @@ with the GIL released and the batch split over threads; it writes the arrays the
 per-configuration loop in :func:`app.kinematics.jacobians.frame_jacobians`
 fills, and everything after that loop (points, references, axes) stays numpy.
 So both paths answer the same numbers, bit for bit (tests/kinematics/test_core.py).
+
+Dynamics batches too (:mod:`app.kinematics.queries`): τ (``rnea``), g (``computeGeneralizedGravity``), M
+(``crba``, mirrored as Pinocchio's Python binding mirrors it), q̈ (``aba``) and the terms of /dynamics-terms,
+the very calls the numpy path makes per configuration, for requests without a payload; M, q̈ and the terms
+only for models without mimic joints (the numpy path computes those otherwise). A request's own gravity
+vector is a copy of the model with it, in C++ as in Python. Bit for bit the numpy path's too
+(tests/kinematics/test_dynamics_core.py).
 The numpy path stays the reference and the fallback: where the extension is not
 installed, with ``KINSERVE_CORE=numpy``, for a batch under :data:`MIN_BATCH`
 configurations and for a model the core cannot take.
@@ -21,10 +28,13 @@ numpy path on a few configurations; a model it cannot take (or that does not
 check out) is computed by the numpy path from then on, said once in the log.
 
 Threads: one call splits its batch over at most ``KINSERVE_THREADS`` threads
-(default :func:`app.config.kernel_threads`: the cores // (workers × compute
-threads), so workers × compute threads × kernel threads never exceed the cores),
-and only when every thread gets :data:`MIN_PER_THREAD` configurations (starting
-a thread costs ~30 µs, about 60 configurations' work).
+when that is set; by default over the worker's share of the cores (cores //
+workers, :func:`app.config.kernel_threads`) less one for every other compute
+request of this process computing at that moment (:func:`computing`), so a
+batch alone takes the worker's cores and two at once take one each: the threads
+started never exceed the cores when they start. And only when every thread gets
+:data:`MIN_PER_THREAD` configurations (starting a thread costs ~30 µs, about 60
+configurations' work).
 
 Self-collision checks have a compiled checker of their own in the same module (``Collider``,
 src/collide.cpp; :mod:`app.kinematics.collision` builds and uses it), with the same policy: none with
@@ -38,17 +48,33 @@ from __future__ import annotations
 import logging
 import math
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import coal
 import numpy as np
-import pinocchio as pin  # noqa: F401  (loads libpinocchio_default.so, which the compiled core links, first)
+import pinocchio as pin  # loads libpinocchio_default.so, which the compiled core links, first
+
+from . import dynamics as dyn
+from .jacobians import FrameQuery, frame_jacobians
 
 if TYPE_CHECKING:
     from .robot import Robot
 
-METHODS = ("frame_poses", "frame_jacobians", "joint_jacobians", "placed_jacobians", "ik")
+METHODS = (
+    "frame_poses",
+    "frame_jacobians",
+    "joint_jacobians",
+    "chain_jacobians",
+    "placed_jacobians",
+    "ik",
+    "inverse_dynamics",
+    "gravity_torques",
+    "mass_matrices",
+    "forward_dynamics",
+    "dynamics_terms",
+)
 _core: Any = None  # the extension module, when it loads and fits
 IMPORT_ERROR: str | None = None
 try:
@@ -64,11 +90,12 @@ except ImportError as exc:  # not built (a checkout without `pip install -e .`, 
     IMPORT_ERROR = f"{type(exc).__name__}: {exc}"
 
 log = logging.getLogger("kinserve")
+T = TypeVar("T")
 
 MODES = ("auto", "compiled", "numpy")
-# From this batch size the compiled core computes (UR5, one thread: 5.2 µs against 9.6 for 7 configurations;
-# 2.4 against 2.6 µs for one, where the call's own cost dominates and the numpy path is as fast).
-MIN_BATCH = 2
+# From this batch size the compiled core computes: one configuration already (a UR5's Jacobian at one q: the core's
+# call and its shift to the frame origin against numpy's dozen small-array operations after Pinocchio's call).
+MIN_BATCH = 1
 MIN_PER_THREAD = 512  # configurations per thread before a call uses one more
 # idle pinocchio::Data a robot's core keeps between calls (one costs 8 µs to make for a UR5, 3.6 ms for 64 joints),
 # taken from the robot's own pool (Robot.cede_idle_data): the robot keeps as many idle Data in all
@@ -79,10 +106,12 @@ COLLISION_THREAD_US = 200.0
 
 @dataclass(frozen=True)
 class Policy:
-    """``mode``: ``KINSERVE_CORE``; ``threads``: the most threads one call may use."""
+    """``mode``: ``KINSERVE_CORE``; ``threads``: the most threads one call may use; ``shared``: whether those are
+    the worker's cores, shared with its other compute requests (the default), or ``KINSERVE_THREADS`` as given."""
 
     mode: str = "auto"
     threads: int = 1
+    shared: bool = False
 
 
 @dataclass(frozen=True)
@@ -109,14 +138,31 @@ def available() -> bool:
     return _core is not None
 
 
-def configure(mode: str, threads: int) -> None:
+def configure(mode: str, threads: int, shared: bool = False) -> None:
     """Set this process's policy (the service does, from its settings, when it creates the app)."""
     if mode not in MODES:
         raise ValueError(f"KINSERVE_CORE must be one of {', '.join(MODES)}; got {mode!r}")
     if mode == "compiled" and _core is None:
         raise RuntimeError(f"KINSERVE_CORE=compiled, but the compiled core does not load ({IMPORT_ERROR}); reinstall kinserve")
     global _policy
-    _policy = Policy(mode, max(1, threads))
+    _policy = Policy(mode, max(1, threads), shared)
+
+
+_computing = 0  # compute requests of this process computing now (:func:`computing`)
+_counting = threading.Lock()
+
+
+def computing(fn: Callable[[], T]) -> T:
+    """``fn()``, a compute request's work, counted while it runs: the threads a call of the core may take are the
+    worker's cores less one for each other request counted (:func:`kernel`)."""
+    global _computing
+    with _counting:
+        _computing += 1
+    try:
+        return fn()
+    finally:
+        with _counting:
+            _computing -= 1
 
 
 def policy() -> Policy:
@@ -125,7 +171,7 @@ def policy() -> Policy:
         from ..config import get_settings, kernel_threads  # only here: the kinematics layer takes no settings otherwise
 
         settings = get_settings()
-        return Policy(settings.core, kernel_threads(settings))
+        return Policy(settings.core, kernel_threads(settings), settings.threads is None)
     return _policy
 
 
@@ -145,7 +191,15 @@ def kernel(robot: Robot, batch: int, per_thread: int = MIN_PER_THREAD) -> Kernel
     built = core_of(robot)
     if isinstance(built, Refused):
         return None
-    return Kernel(built, split(current.threads, batch, per_thread))
+    return Kernel(built, split(threads_now(current), batch, per_thread))
+
+
+def threads_now(current: Policy) -> int:
+    """The most threads a call may take now: ``current.threads``, or where those are shared, the cores the other
+    requests computing now leave (this one counted, when it is)."""
+    if current.shared:
+        return min(current.threads, max(1, current.threads + 1 - max(1, _computing)))
+    return current.threads
 
 
 def split(threads: int, batch: int, per_thread: int) -> int:
@@ -179,7 +233,7 @@ def collider(model: str, geometry: Any, max_idle: int) -> Any:
 def collision_threads(batch: int, check_us: float) -> int:
     """How many threads a batch of ``batch`` self-collision checks of ``check_us`` µs each uses."""
     per_thread = max(1, math.ceil(COLLISION_THREAD_US / max(check_us, 1e-3)))
-    return split(policy().threads, batch, per_thread)
+    return split(threads_now(policy()), batch, per_thread)
 
 
 def ik_options(**fields: Any) -> Any:
@@ -224,7 +278,7 @@ def _build(robot: Robot) -> Any:
 
 def _self_check(robot: Robot, built: Any) -> str | None:
     """Why ``built`` does not compute what the numpy path does for ``robot`` (None when it does), on three
-    configurations: every frame's pose and the tip frame's Jacobians, bit for bit."""
+    configurations: every frame's pose, the tip frame's Jacobians and the dynamics, bit for bit."""
     model = robot.model
     if (built.nq, built.nv, built.nv_extended, built.nframes) != (model.nq, model.nv, model.nvExtended, model.nframes):
         return "its model's sizes differ from the Python model's"
@@ -245,4 +299,34 @@ def _self_check(robot: Robot, built: Any) -> str | None:
             J_b = pin.computeFrameJacobian(model, data, q, tip, pin.LOCAL_WORLD_ALIGNED).reshape(6, model.nv)
             if not (np.array_equal(J[b], J_b) and np.array_equal(X[b], data.oMf[tip].homogeneous)):
                 return "its Jacobians differ from Pinocchio's in Python"
+        for fid in {tip, model.nframes - 1}:  # the serial-chain path (chain_jacobians) where the frame is on one
+            ours = frame_jacobians(model, data, Q, FrameQuery(fid), True, Kernel(built, 1))
+            theirs = frame_jacobians(model, data, Q, FrameQuery(fid), True)
+            if not (np.array_equal(ours.J, theirs.J) and np.array_equal(ours.X_WP, theirs.X_WP)):  # type: ignore[arg-type]
+                return "its Jacobians differ from the numpy path's"
+    return _dynamics_check(robot, built, Q)
+
+
+def _dynamics_check(robot: Robot, built: Any, Q: np.ndarray) -> str | None:
+    """Why ``built``'s dynamics differ from Pinocchio's in Python at the configurations ``Q`` (None when they do
+    not): τ and g, and without mimic joints M and q̈ (NaN where Pinocchio's is NaN: a massless robot's q̈)."""
+    model, n = robot.model, robot.model.nv
+    rng = np.random.default_rng(1)
+    V, A = rng.uniform(-1.0, 1.0, (2, len(Q), n))
+    tau, g = np.empty((len(Q), n)), np.empty((len(Q), n))
+    built.inverse_dynamics(Q, V, A, tau, None, 1)
+    built.gravity_torques(Q, g, None, 1)
+    mimic = dyn.has_mimic(model)
+    M, ddq = np.empty((len(Q), n, n)), np.empty((len(Q), n))
+    if not mimic:
+        built.mass_matrices(Q, M, 1)
+        built.forward_dynamics(Q, V, A, ddq, None, 1)
+    with robot.data() as data:
+        for b, q in enumerate(Q):
+            if not (np.array_equal(tau[b], pin.rnea(model, data, q, V[b], A[b])) and np.array_equal(g[b], pin.computeGeneralizedGravity(model, data, q))):
+                return "its inverse dynamics differ from Pinocchio's in Python"
+            if mimic:
+                continue
+            if not (np.array_equal(M[b], pin.crba(model, data, q)) and np.array_equal(ddq[b], pin.aba(model, data, q, V[b], A[b]), equal_nan=True)):
+                return "its mass matrix or forward dynamics differ from Pinocchio's in Python"
     return None
