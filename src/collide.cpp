@@ -16,6 +16,7 @@
 // request (each check starts cold: see Workspace), so the pairs left out (inactive) change no other pair's
 // answer, and the answer of a configuration is the same whatever the thread or the configurations before it.
 #include "collide.hpp"
+#include "checks.hpp"
 
 #include <pybind11/numpy.h>
 #include <pybind11/stl.h>
@@ -47,6 +48,9 @@ namespace py = pybind11;
 
 namespace {
 
+using kinserve::check_shape;
+using kinserve::model_problem;
+
 using Model = pinocchio::Model;
 using Data = pinocchio::Data;
 using GeometryModel = pinocchio::GeometryModel;
@@ -58,25 +62,6 @@ using BoolOut = py::array_t<bool, py::array::c_style>;  // written in place: nev
 constexpr int kMaxThreads = 64;
 constexpr py::ssize_t kChunk = 8;  // configurations a thread takes at a time (the panda's meshes: ~0.4 ms of checks)
 
-// Why ``model`` cannot be computed with (an empty string when it can): core.cpp's test, every joint's sizes
-// and indices against the model's tables.
-std::string model_problem(const Model& model) {
-  if (model.njoints < 1 || static_cast<int>(model.joints.size()) != model.njoints) return "joint count";
-  int nvExtended = 0;
-  for (int j = 1; j < model.njoints; ++j) {
-    const auto& joint = model.joints[static_cast<size_t>(j)];
-    const std::string name = model.names[static_cast<size_t>(j)];
-    if (joint.nq() != model.nqs[j] || joint.nv() != model.nvs[j] || joint.idx_q() != model.idx_qs[j] ||
-        joint.idx_v() != model.idx_vs[j])
-      return "joint '" + name + "' disagrees with the model's configuration tables";
-    if (joint.nvExtended() != model.nvExtendeds[j] || joint.idx_vExtended() != model.idx_vExtendeds[j] ||
-        joint.nvExtended() < 0)
-      return "joint '" + name + "' disagrees with the model's extended tangent tables";
-    nvExtended += joint.nvExtended();
-  }
-  if (nvExtended != model.nvExtended) return "extended tangent size";
-  return "";
-}
 
 // Why ``geometry`` cannot be checked on ``model`` (an empty string when it can).
 std::string geometry_problem(const Model& model, const GeometryModel& geometry) {
@@ -91,15 +76,6 @@ std::string geometry_problem(const Model& model, const GeometryModel& geometry) 
   return "";
 }
 
-void check_shape(const py::array& a, std::initializer_list<py::ssize_t> shape, const char* name) {
-  if (a.ndim() != static_cast<py::ssize_t>(shape.size()))
-    throw py::value_error(std::string(name) + " has the wrong number of dimensions");
-  py::ssize_t k = 0;
-  for (py::ssize_t n : shape) {
-    if (a.shape(k) != n) throw py::value_error(std::string(name) + " has the wrong shape");
-    ++k;
-  }
-}
 
 // One thread's room: a Data and a GeometryData of the checker's models, and one configuration. Its pair checks
 // start cold: Pinocchio's GeometryData warm-starts each pair's GJK from where its previous check ended

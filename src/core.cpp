@@ -34,6 +34,7 @@
 
 #include "pinocchio/algorithm/aba.hpp"
 #include "pinocchio/algorithm/crba.hpp"
+#include "checks.hpp"
 #include "pinocchio/algorithm/frames.hpp"
 #include "pinocchio/algorithm/jacobian.hpp"
 #include "pinocchio/algorithm/kinematics.hpp"
@@ -66,6 +67,9 @@ using RowsSquare = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6
 
 namespace {
 
+using kinserve::check_shape;
+using kinserve::model_problem;
+
 constexpr int kMaxThreads = 64;
 
 pinocchio::ReferenceFrame reference_of(const std::string& name) {
@@ -75,25 +79,6 @@ pinocchio::ReferenceFrame reference_of(const std::string& name) {
   throw py::value_error("reference must be LOCAL_WORLD_ALIGNED, LOCAL or WORLD; got '" + name + "'");
 }
 
-// Why ``model`` cannot be computed with (an empty string when it can): every joint's sizes and indices
-// must agree with the model's tables, which the archive carries separately from the joints.
-std::string model_problem(const Model& model) {
-  if (model.njoints < 1 || static_cast<int>(model.joints.size()) != model.njoints) return "joint count";
-  int nvExtended = 0;
-  for (int j = 1; j < model.njoints; ++j) {
-    const auto& joint = model.joints[static_cast<size_t>(j)];
-    const std::string name = model.names[static_cast<size_t>(j)];
-    if (joint.nq() != model.nqs[j] || joint.nv() != model.nvs[j] || joint.idx_q() != model.idx_qs[j] ||
-        joint.idx_v() != model.idx_vs[j])
-      return "joint '" + name + "' disagrees with the model's configuration tables";
-    if (joint.nvExtended() != model.nvExtendeds[j] || joint.idx_vExtended() != model.idx_vExtendeds[j] ||
-        joint.nvExtended() < 0)
-      return "joint '" + name + "' disagrees with the model's extended tangent tables";
-    nvExtended += joint.nvExtended();
-  }
-  if (nvExtended != model.nvExtended) return "extended tangent size";
-  return "";
-}
 
 // A 4×4 homogeneous matrix, row-major, from a placement.
 inline void write_pose(const pinocchio::SE3& X, double* out) {
@@ -112,15 +97,6 @@ inline void write_jacobian(const Data::Matrix6x& J, double* out) {
   target = J;
 }
 
-void check_shape(const py::array& a, std::initializer_list<py::ssize_t> shape, const char* name) {
-  if (a.ndim() != static_cast<py::ssize_t>(shape.size()))
-    throw py::value_error(std::string(name) + " has the wrong number of dimensions");
-  py::ssize_t k = 0;
-  for (py::ssize_t n : shape) {
-    if (a.shape(k) != n) throw py::value_error(std::string(name) + " has the wrong shape");
-    ++k;
-  }
-}
 
 void check_out(const py::array& out, std::initializer_list<py::ssize_t> shape, const char* name) {
   if (!out.writeable()) throw py::value_error(std::string(name) + " is not writeable");
