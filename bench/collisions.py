@@ -8,9 +8,9 @@ Rows (all measured in this one run, on this machine):
 
 * ``/collisions`` on panda (its SRDF's 44 pairs, meshes), a batch of 1000 configurations drawn within the limits,
   `.npy` both ways and JSON both ways, against ``pin.computeCollisions(model, data, geom, geom_data, q)`` over the
-  same configurations in a Python loop in this process: configurations per second and the ratio, on a server with
-  the default settings (target ≥ 0.8×) and on one whose compiled core may use ``--threads`` threads a request
-  (``KINSERVE_THREADS``, default: the cores this process may use; target ≥ 1.5×).
+  same configurations in a Python loop in this process: configurations per second and the ratio, on a server whose
+  compiled core checks on one thread (``KINSERVE_THREADS=1``; target ≥ 0.8×) and on one with the default settings,
+  where a batch alone takes the worker's cores (or ``--threads`` threads; target ≥ 1.5×).
 * Distances on panda: the service's mesh distances (``distance: true``) per configuration, against coal's
   distances between the meshes' convex hulls, and how far apart they are (a hull contains its mesh, so its
   distance is never larger).
@@ -53,7 +53,7 @@ from tests.live import live_server  # noqa: E402
 TABLE = [{"shape": "box", "size": [2.0, 2.0, 0.05], "pose": {"translation": [0.0, 0.0, -0.03]}, "name": "table"}]
 BATCH = 1000  # configurations of the /collisions rows
 BATCH_REPEAT = 15  # rounds of them (~50 ms each), the best of each row kept: on a shared machine the least disturbed
-TARGET, THREADED_TARGET = 0.8, 1.5  # /collisions over HTTP against the raw loop: default settings, with the core's threads
+TARGET, THREADED_TARGET = 0.8, 1.5  # /collisions over HTTP against the raw loop: on one thread, with the core's threads
 
 
 def npy_bytes(array: np.ndarray) -> bytes:
@@ -208,12 +208,13 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--ik-only", action="store_true", help="only the collision-aware IK rows")
     parser.add_argument("--port", type=int, default=None, help="the server's port (default: any free one)")
-    parser.add_argument("--threads", type=int, default=len(os.sched_getaffinity(0)), help="KINSERVE_THREADS of the threaded /collisions rows")
+    parser.add_argument("--threads", type=int, default=None, help="KINSERVE_THREADS of the server (default: unset, the worker's cores)")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
     args = parser.parse_args()
     repeat, count = (3, 20) if args.quick else (5, 100)
     registry = Registry(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-")))
-    with live_server(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-data-")), port=args.port) as server:
+    env = {} if args.threads is None else {"KINSERVE_THREADS": str(args.threads)}
+    with live_server(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-data-")), env=env, port=args.port) as server:
         client = Client(server.url)
         iks = ik_rows(client, registry, count, repeat, server.pid)
         if args.ik_only:
@@ -221,15 +222,14 @@ def main() -> None:
             write(args.out, {"ik": iks})
             return
         health = orjson.loads(httpx.get(f"{server.url}/health").content)
-        rates = collision_rates(client, registry, BATCH, BATCH_REPEAT)
+        threaded = collision_rates(client, registry, BATCH, BATCH_REPEAT)
         hulls = hull_distances(client, registry, max(count // 5, 5))
-    threads = {"KINSERVE_THREADS": str(args.threads)}
-    with live_server(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-data-")), env=threads) as server:
-        threaded = collision_rates(Client(server.url), registry, BATCH, BATCH_REPEAT)
-    threaded["threads"] = args.threads
+    with live_server(Path(tempfile.mkdtemp(prefix="kinserve-collision-bench-data-")), env={"KINSERVE_THREADS": "1"}) as server:
+        rates = collision_rates(Client(server.url), registry, BATCH, BATCH_REPEAT)
+    threads = f"KINSERVE_THREADS={args.threads}" if args.threads else f"default settings, {len(os.sched_getaffinity(0))} cores"
     print(f"/collisions, panda (44 SRDF pairs, meshes), batch {rates['batch']}: {rates['colliding_pct']:.0f} % of the configurations collide "
           f"(the server's core: {health.get('core', '?')})")
-    for label, row, target in (("default settings", rates, TARGET), (f"KINSERVE_THREADS={args.threads}", threaded, THREADED_TARGET)):
+    for label, row, target in (("one thread (KINSERVE_THREADS=1)", rates, TARGET), (f"the core's threads ({threads})", threaded, THREADED_TARGET)):
         print(f"  {label}: raw pin.computeCollisions loop in process {row['raw_per_s']:10.0f} /s")
         for kind in ("npy", "json"):
             ratio = row[f"{kind}_ratio"]
@@ -239,7 +239,7 @@ def main() -> None:
           f"{hulls['hull_ms']:.2f} ms (in process); mesh − hull distance {hulls['mesh_minus_hull_mean_mm']:.1f} mm on average, "
           f"{hulls['mesh_minus_hull_min_mm']:.2f} mm at least")
     print_ik(iks)
-    write(args.out, {"collisions": {**rates, "core": health.get("core")}, "collisions_threaded": threaded, "distances": hulls, "ik": iks})
+    write(args.out, {"collisions": {**rates, "core": health.get("core")}, "collisions_threaded": {**threaded, "threads": threads}, "distances": hulls, "ik": iks})
 
 
 def print_ik(iks: dict[str, dict[str, float]]) -> None:
