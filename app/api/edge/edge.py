@@ -115,7 +115,7 @@ class Edge:
                 await self.app(scope, replay, reply)
         finally:
             self.limits.release(held)
-            self.observer.answered(scope, method, path, status, time.perf_counter() - start)
+            self.observer.answered(scope, method, path, status, time.perf_counter() - start, rid)
             REQUEST_ID.reset(token)
 
     async def _serve_direct(self, scope: Scope, receive: Receive, send: Send) -> None:

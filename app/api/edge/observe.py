@@ -16,7 +16,7 @@ from typing import Any
 
 from starlette.types import Scope
 
-from ...logs import REQUEST_ID, access_handler
+from ...logs import access_handler
 from ...metrics import LATENCY, REQUESTS, UNMATCHED
 from .methods import route_path
 
@@ -50,8 +50,9 @@ class Observer:
         self._counts: dict[tuple[str, str, int], Any] = {}
         self._times: dict[tuple[str, str], Any] = {}
 
-    def answered(self, scope: Scope, sent_method: str, path: str, status: int, elapsed: float) -> None:
-        """Request ``sent_method`` ``path`` (the client's method and routed path) answered ``status`` after ``elapsed`` s."""
+    def answered(self, scope: Scope, sent_method: str, path: str, status: int, elapsed: float, rid: str) -> None:
+        """Request ``rid``, ``sent_method`` ``path`` (the client's method and routed path), answered ``status`` after
+        ``elapsed`` s."""
         route = route_label(scope)
         method = sent_method if sent_method in METHODS else "other"
         if status == 405:  # a method the route does not serve: one label, however many methods clients try
@@ -73,6 +74,6 @@ class Observer:
         fields = {"method": shown, "path": path, "route": route, "status": status, "duration_ms": round(ms, 3)}
         handler = access_handler()
         if handler is not None:
-            handler.access(time.time(), REQUEST_ID.get() or "", message, fields)
+            handler.access(time.time(), rid, message, fields)
         else:
             log.info("%s", message, extra=fields)
