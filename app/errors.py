@@ -98,6 +98,23 @@ MATCH_CHARS = 32  # characters of a name compared: difflib's ratio costs O(lengt
 MATCH_CANDIDATES = 200  # names compared at most, the nearest by shared prefix and length
 
 
+def forget_tracebacks(exc: BaseException) -> None:
+    """Drop the tracebacks of an error that has been answered (a 4xx) and of the errors it was raised from or
+    during. A traceback holds every frame the error passed through, and their locals: the request, a parsed body,
+    a URDF's element tree. And a frame that awaited the future the error came through (a worker thread's, a parse
+    process's) holds that future, which holds the error: a reference cycle, freed only by the cyclic GC, whose
+    collections grew with them (200 ms pauses of the event loop under a flood of refused URDF uploads)."""
+    pending = [exc]
+    seen: set[int] = set()
+    while pending:
+        current = pending.pop()
+        if id(current) in seen:
+            continue
+        seen.add(id(current))
+        current.__traceback__ = None
+        pending += [e for e in (current.__cause__, current.__context__) if e is not None]
+
+
 def close_matches(name: str, known: list[str]) -> list[str]:
     """Up to 5 of ``known`` that look like ``name`` (case-insensitive), in bounded time whatever the names: a few
     ms for a robot's thousands of frames with names of any length."""

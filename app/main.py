@@ -36,7 +36,7 @@ from .api.routes.robots import PACKAGE_FORM_BYTES
 from .api.routes.stream import Streams
 from .api.scheduling.parallel import IKProcesses
 from .config import Settings, get_settings, kernel_threads
-from .errors import Busy, KinserveError, StorageError, StoreUnavailable
+from .errors import Busy, KinserveError, StorageError, StoreUnavailable, forget_tracebacks
 from .kinematics import core
 from .registry.archive import ArchiveLimits
 from .registry.meshcache import MeshCache
@@ -192,10 +192,12 @@ def create_app(settings: Settings | None = None) -> Service:
             error = "unavailable" if isinstance(exc, StoreUnavailable) else "storage"
             metrics.STORE_ERRORS.labels(registry.store.backend, error).inc()
         headers = {"Retry-After": str(exc.retry_after)} if isinstance(exc, Busy) else None
+        forget_tracebacks(exc)
         return JSONResponse({"detail": exc.message}, status_code=exc.status_code, headers=headers)
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+        forget_tracebacks(exc)
         return JSONResponse({"detail": validation_detail(exc)}, status_code=422)
 
     @app.get("/health", response_model=Health, tags=["service"], summary="Liveness and versions")

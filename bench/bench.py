@@ -47,6 +47,7 @@ sys.path.insert(0, str(ROOT))
 
 from peers import in_process_us  # noqa: E402  (bench/peers.py: this folder is sys.path[0])
 
+from kinserve.npy import from_npy  # noqa: E402
 from tests.live import live_server  # noqa: E402
 
 BATCHES = (1, 100, 1000, 10_000)
@@ -109,16 +110,18 @@ class Client:
         if match is None:
             raise RuntimeError(f"{path}: no Content-Length in {header[:200]!r}")
         length = int(match.group(1))
-        chunks, have = [rest], len(rest)
+        payload = bytearray(length)  # the answer read into place: an .npy answer's array is a view of it
+        have = min(len(rest), length)
+        payload[:have], self.pending = rest[:have], rest[have:]
+        view = memoryview(payload)
         while have < length:
-            chunk = self._recv()
-            chunks.append(chunk)
-            have += len(chunk)
-        payload = b"".join(chunks)
-        payload, self.pending = payload[:length], payload[length:]
+            got = self.sock.recv_into(view[have:])
+            if not got:
+                raise ConnectionError("the server closed the connection")
+            have += got
         if header[9:12] != b"200":
-            raise RuntimeError(f"{path}: {header[:12]!r} {payload[:200]!r}")
-        return np.load(io.BytesIO(payload)) if npy else orjson.loads(payload)
+            raise RuntimeError(f"{path}: {header[:12]!r} {bytes(payload[:200])!r}")
+        return from_npy(payload) if npy else orjson.loads(payload)
 
     def _recv(self) -> bytes:
         chunk = self.sock.recv(1 << 20)

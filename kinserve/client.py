@@ -81,6 +81,7 @@ from .inputs import (
     QLike,
     Rows,
 )
+from .npy import from_npy, to_npy
 from .poses import SE3, PoseDict, PoseLike, PosesLike, is_batch, pose_field, targets_field, to_se3, with_pose
 
 if TYPE_CHECKING:
@@ -133,14 +134,8 @@ def check(request: Request, response: httpx.Response) -> httpx.Response:
     return response
 
 
-def npy_bytes(array: npt.NDArray[Any]) -> bytes:
-    buffer = io.BytesIO()
-    np.save(buffer, np.ascontiguousarray(array, dtype=np.float64), allow_pickle=False)
-    return buffer.getvalue()
-
-
 def npy_array(response: httpx.Response) -> Array:
-    array: Array = np.load(io.BytesIO(response.content), allow_pickle=False)
+    array: Array = from_npy(response.content)
     return array
 
 
@@ -252,7 +247,7 @@ class Calls:
         if batched and Q.shape[0] >= self.npy_min_batch and not PLURALS & body.keys():
             headers = {"content-type": NPY, **({"accept": NPY} if want_array else {})}
             params = {k: query_value(v) for k, v in body.items()}
-            return Request("POST", self.path(endpoint), content=npy_bytes(Q), params=params, headers=headers), True
+            return Request("POST", self.path(endpoint), content=to_npy(Q), params=params, headers=headers), True
         key = "qs" if batched else "q"
         return Request("POST", self.path(endpoint), json={key: Q.tolist(), **body}), batched
 

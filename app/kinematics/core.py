@@ -96,7 +96,7 @@ MODES = ("auto", "compiled", "numpy")
 # From this batch size the compiled core computes: one configuration already (a UR5's Jacobian at one q: the core's
 # call and its shift to the frame origin against numpy's dozen small-array operations after Pinocchio's call).
 MIN_BATCH = 1
-MIN_PER_THREAD = 512  # configurations per thread before a call uses one more
+MIN_PER_THREAD = 256  # configurations per thread before a call uses one more
 # idle pinocchio::Data a robot's core keeps between calls (one costs 8 µs to make for a UR5, 3.6 ms for 64 joints),
 # taken from the robot's own pool (Robot.cede_idle_data): the robot keeps as many idle Data in all
 DATA_POOL_SIZE = 2

@@ -58,7 +58,7 @@ from pydantic import BaseModel
 from starlette.websockets import WebSocketDisconnect
 
 from ...config import Settings
-from ...errors import Busy, ConfigurationError, InvalidInput, KinserveError, TooLarge
+from ...errors import Busy, ConfigurationError, InvalidInput, KinserveError, TooLarge, forget_tracebacks
 from ...kinematics.robot import Robot
 from ...metrics import STREAM_MESSAGES, STREAMS_IN_FLIGHT, STREAMS_OPEN
 from ...registry.registry import Registry
@@ -190,6 +190,8 @@ def answered(op: str, status: str) -> Any:
 
 def error_message(exc: BaseException) -> bytes:
     """The ``{"status", "detail"}`` message of a failed message (the POST route's status and detail)."""
+    if isinstance(exc, RequestValidationError | KinserveError):
+        forget_tracebacks(exc)  # answered: its frames go now, not with the cyclic GC (app.errors)
     if isinstance(exc, RequestValidationError):
         return orjson.dumps({"status": 422, "detail": validation_detail(exc)})
     if isinstance(exc, KinserveError):

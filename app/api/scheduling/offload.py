@@ -28,6 +28,7 @@ import anyio
 import anyio.to_thread
 from starlette.requests import HTTPConnection
 
+from ...errors import KinserveError
 from ...kinematics import core
 
 T = TypeVar("T")
@@ -103,6 +104,19 @@ def from_worker(request: HTTPConnection) -> Callable[[Callable[[], T]], T]:
     so a slow store (an S3 call waits up to 2 × 10 s) never holds the threads every compute request needs."""
 
     def run(fn: Callable[[], T]) -> T:
-        return anyio.from_thread.run(in_pool, request, fn)
+        value, error = anyio.from_thread.run(_outcome, request, fn)
+        if error is not None:
+            raise error
+        return value  # type: ignore[return-value]  # no error: the value
 
     return run
+
+
+async def _outcome(request: HTTPConnection, fn: Callable[[], T]) -> tuple[T | None, KinserveError | None]:
+    """(``fn()`` in the compute pool, None), or (None, the KinserveError it raised): a refusal goes back to the worker
+    as a value, not through the event loop's task, which would keep the error's frames (a URDF's parsed tree) with
+    the task in a reference cycle until the cyclic GC."""
+    try:
+        return await in_pool(request, fn), None
+    except KinserveError as exc:
+        return None, exc
