@@ -9,7 +9,8 @@ TRAC-IK's protocol: for each robot, targets = FK of configurations drawn uniform
 solve succeeds when the position error ≤ tol m and the rotation angle ≤ tol rad (tol 1e-6, and TRAC-IK's own
 1e-5) with every joint within its limits. Reported per robot and tolerance: success %, mean and p99 time per
 target. The service is measured end to end over loopback HTTP (a keep-alive raw-socket client; JSON encoded
-and decoded with orjson): batches of 1000 targets per request, and single-target requests (p50/p99).
+and decoded with orjson): batches of 1000 targets per request (each sent three times: the median time),
+and single-target requests (p50/p99).
 The Robotics Toolbox's C++ ``ik_LM`` (Chan damping k = 0.1, ``joint_limits=True``, 30 steps per search and
 51 searches like the service's 30 iterations and 50 restarts, its ``tol`` on E = ½eᵀe set to ½·tol² so that
 E ≤ tol means ‖e‖ ≤ tol) runs in this process on the toolbox's ETS model of the same URDF (visuals stripped;
@@ -54,6 +55,7 @@ from tests.live import live_server  # noqa: E402
 ROBOTS = ("ur5", "panda", "xarm7", "kinova", "z1", "puma560")
 TOLERANCES = (1e-6, 1e-5)
 BATCH = 1000
+REPEATS = 3  # each batch request sent this many times, its median time reported
 PUBLISHED = [
     ("TRAC-IK (README, tol 1e-5, 5 ms timeout)", "panda", "99.70 %", "0.38 ms"),
     ("TRAC-IK (README, tol 1e-5, 5 ms timeout)", "iiwa14", "99.84 %", "0.31 ms"),
@@ -81,17 +83,22 @@ def verify(robot: ik.Robot, Q: np.ndarray, T: np.ndarray, tol: float) -> np.ndar
 
 
 def http_batches(client: Client, name: str, T: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(q, success, seconds per target) from batches of BATCH targets."""
+    """(q, success, seconds per target) from batches of BATCH targets, each sent REPEATS times: its time the median
+    (one request's time swings with whatever else the shared machine runs), its answers checked equal (IK is
+    deterministic: the same request, the same answer)."""
     Qs, ok, per = [], [], []
     for start in range(0, len(T), BATCH):
         chunk = T[start : start + BATCH]
         body = orjson.dumps(
             {"targets": [{"matrix": m} for m in chunk.tolist()], "tolerance": {"position": tol, "orientation": tol}}
         )
-        t0 = time.perf_counter()
-        answer = client.post(f"/robots/{name}/ik", body)
-        dt = time.perf_counter() - t0
-        assert isinstance(answer, dict)
+        times, answers = [], []
+        for _ in range(REPEATS):
+            t0 = time.perf_counter()
+            answers.append(client.post(f"/robots/{name}/ik", body))
+            times.append(time.perf_counter() - t0)
+        answer, dt = answers[0], sorted(times)[len(times) // 2]
+        assert isinstance(answer, dict) and all(a == answer for a in answers), "the same request answered differently"
         Qs.append(np.array(answer["q"]))
         ok.append(np.array(answer["success"]))
         per += [dt / len(chunk)] * len(chunk)
