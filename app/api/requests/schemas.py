@@ -237,8 +237,9 @@ class Health(BaseModel):
     robots: int = Field(description="robots loaded in the data directory")
     store: str = Field(description='"ok", or why the data directory cannot be read ("unavailable: …") or written ("read-only: …")')
     core: Literal["compiled", "numpy"] = Field(
-        description='which core computes batches of forward kinematics, Jacobians and dynamics: "compiled" (the C++ batch core, '
-        "GIL released, bit for bit the numpy path's numbers; a model it cannot take still goes to the numpy path) or "
+        description='which core computes batches of forward kinematics, Jacobians, dynamics, IK and self-collision checks: '
+        '"compiled" (the C++ batch core, GIL released: the numpy path\'s numbers bit for bit, IK\'s to rounding; a model it '
+        "cannot take still goes to the numpy path) or "
         '"numpy" (Pinocchio\'s Python calls per configuration: KINSERVE_CORE=numpy, or the core is not installed)'
     )
 
