@@ -399,7 +399,7 @@ def test_answers_are_the_same_bytes_with_the_compiled_checker_and_with_kinserve_
     from app.kinematics import core
     from app.kinematics.collision import Checker
     from tests.conftest import client_with
-    from tests.kinematics.test_core import need_core
+    from tests.kinematics.conftest import need_core
 
     need_core()
     rng = np.random.default_rng(7)

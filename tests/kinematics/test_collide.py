@@ -16,8 +16,6 @@ them instead.
 from __future__ import annotations
 
 import logging
-import threading
-import time
 from collections.abc import Callable, Iterator
 from dataclasses import replace
 from typing import Any
@@ -43,7 +41,8 @@ from app.registry.urdf import build_urdf_robot
 
 from ..api.test_collisions import PRIMITIVES_URDF
 from ..conftest import builtin
-from .test_core import need_core
+from .conftest import need_core
+from .test_core import assert_releases_the_gil
 
 B = 1200  # configurations per robot
 MARGIN = 0.02
@@ -291,23 +290,7 @@ def test_the_checker_releases_the_gil_while_it_checks() -> None:
     qs = configurations(robot, 3000, seed=5)
     P = len(cm.pair_links)
     hit, flags = np.empty(len(qs), dtype=bool), np.empty((len(qs), P), dtype=bool)
-    span: list[float] = []
-
-    def call() -> None:
-        span.append(time.perf_counter())
-        checker.collider.check(qs, np.ones(P, dtype=bool), 0.0, False, hit, flags, 1)
-        span.append(time.perf_counter())
-
-    worker = threading.Thread(target=call)
-    ticks: list[float] = []
-    worker.start()
-    while worker.is_alive():
-        ticks.append(time.perf_counter())
-    worker.join()
-    start, end = span
-    assert end - start > 0.03, "the call was too short to tell"
-    inside = [t for t in ticks if start + 0.01 < t < end - 0.01]
-    assert len(inside) > 100, (len(inside), end - start)
+    assert_releases_the_gil(lambda: checker.collider.check(qs, np.ones(P, dtype=bool), 0.0, False, hit, flags, 1))
 
 
 def test_the_checker_refuses_wrong_inputs() -> None:

@@ -14,10 +14,9 @@ them instead: a broken build cannot hide behind the numpy fallback.
 from __future__ import annotations
 
 import logging
-import os
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +34,7 @@ from app.main import create_app
 from app.registry.urdf import build_urdf_robot
 
 from ..conftest import builtin
+from .conftest import need_core
 
 HAND_WRITTEN = """<robot name="branchy">
   <link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="tip"/>
@@ -56,26 +56,6 @@ HAND_WRITTEN = """<robot name="branchy">
 BATCHES = (1, 7, 1000)
 THREADS = (1, 2)
 
-
-def need_core() -> None:
-    if core.available():
-        return
-    if os.environ.get("KINSERVE_REQUIRE_CORE") == "1":
-        pytest.fail(f"the compiled core does not load ({core.IMPORT_ERROR}) and KINSERVE_REQUIRE_CORE=1")
-    pytest.skip(f"the compiled core is not built ({core.IMPORT_ERROR}); KINSERVE_REQUIRE_CORE=1 fails instead")
-
-
-@pytest.fixture
-def compiled() -> None:
-    need_core()
-
-
-@pytest.fixture(autouse=True)
-def restore_policy() -> Iterator[None]:
-    """create_app sets the process's policy (KINSERVE_CORE): put back what it was."""
-    kept = core._policy
-    yield
-    core._policy = kept
 
 
 def hand_written() -> Robot:
@@ -226,14 +206,20 @@ def test_the_compiled_core_releases_the_gil_while_it_computes() -> None:
     Q_pin = robot.configurations(joint_values(robot, 200_000, seed=5))
     built = kernel_of(robot, 1).core
     out = np.empty((len(Q_pin), 1, 4, 4))
+    assert_releases_the_gil(lambda: built.frame_poses(Q_pin, [robot.frame_id(robot.tip_frame)], out, 1))
+
+
+def assert_releases_the_gil(call: Callable[[], object]) -> None:
+    """``call()`` runs in a thread while this one counts its own turns: a call that holds the GIL leaves it (almost)
+    none while it runs, one that releases it leaves it hundreds."""
     span: list[float] = []
 
-    def call() -> None:
+    def timed() -> None:
         span.append(time.perf_counter())
-        built.frame_poses(Q_pin, [robot.frame_id(robot.tip_frame)], out, 1)
+        call()
         span.append(time.perf_counter())
 
-    worker = threading.Thread(target=call)
+    worker = threading.Thread(target=timed)
     ticks: list[float] = []
     worker.start()
     while worker.is_alive():

@@ -14,9 +14,7 @@ bytes, the same errors; a payload, and M, q̈ and the terms of a model with mimi
 from __future__ import annotations
 
 import io
-import threading
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +33,8 @@ from app.registry.registry import Registry
 from app.registry.urdf import build_urdf_robot
 
 from ..conftest import builtin
-from .test_core import need_core
+from .conftest import need_core
+from .test_core import assert_releases_the_gil
 
 INERTIAL = (
     '<inertial><origin xyz="{x} 0.01 -0.02" rpy="0.1 -0.2 0.3"/><mass value="{m}"/>'
@@ -79,18 +78,6 @@ BATCHES = (1, 7, 1000)
 THREADS = (1, 2, 7)
 GRAVITY = np.array([0.5, -0.25, -9.0])
 DYNAMICS_METHODS = {"inverse_dynamics", "gravity_torques", "mass_matrices", "forward_dynamics", "dynamics_terms"}
-
-
-@pytest.fixture
-def compiled() -> None:
-    need_core()
-
-
-@pytest.fixture(autouse=True)
-def restore_policy() -> Iterator[None]:
-    kept = core._policy
-    yield
-    core._policy = kept
 
 
 def states(robot: Robot, B: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -416,20 +403,6 @@ def test_dynamics_batches_release_the_gil() -> None:
     robot = builtin("ur5")
     _, Q_pin, V, A = states(robot, 100_000, seed=12)
     built, tau = built_core(robot), np.empty((100_000, 6))
-    span: list[float] = []
-
-    def call() -> None:
-        span.append(time.perf_counter())
-        built.inverse_dynamics(Q_pin, V, A, tau, None, 1)
-        built.mass_matrices(Q_pin[:50_000], np.empty((50_000, 6, 6)), 1)
-        span.append(time.perf_counter())
-
-    worker = threading.Thread(target=call)
-    ticks: list[float] = []
-    worker.start()
-    while worker.is_alive():
-        ticks.append(time.perf_counter())
-    worker.join()
-    start, end = span
-    assert end - start > 0.03, "the call was too short to tell"
-    assert len([t for t in ticks if start + 0.01 < t < end - 0.01]) > 100
+    assert_releases_the_gil(
+        lambda: (built.inverse_dynamics(Q_pin, V, A, tau, None, 1), built.mass_matrices(Q_pin[:50_000], np.empty((50_000, 6, 6)), 1))
+    )

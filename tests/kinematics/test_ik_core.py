@@ -29,7 +29,8 @@ from app.registry.urdf import build_urdf_robot
 
 from ..api.test_ik_mimic_limits import COUPLED
 from ..conftest import builtin, reference_chain, urdf_rows
-from .test_core import HAND_WRITTEN, need_core
+from .conftest import need_core
+from .test_core import HAND_WRITTEN
 from .test_ik import MIMIC_CHAIN
 
 TOL = 1e-6
