@@ -22,7 +22,7 @@ import sys
 import threading
 import weakref
 from collections.abc import Callable
-from typing import TypeVar
+from typing import TypeVar, cast
 
 import anyio
 import anyio.to_thread
@@ -107,7 +107,7 @@ def from_worker(request: HTTPConnection) -> Callable[[Callable[[], T]], T]:
         value, error = anyio.from_thread.run(_outcome, request, fn)
         if error is not None:
             raise error
-        return value  # type: ignore[return-value]  # no error: the value
+        return cast(T, value)  # no error: the value
 
     return run
 
