@@ -205,7 +205,8 @@ def create_app(settings: Settings | None = None) -> Service:
         """Answers 200 whenever the service runs: its version, Pinocchio's, how many robots are loaded and whether
         the robot store (the data directory, or the object store of `KINSERVE_STORE`) can be used (`store`). Never
         needs a token; with an object store the count and status are at most `KINSERVE_STORE_TTL` seconds old.
-        `core` says which core computes batches of forward kinematics, Jacobians and dynamics (`KINSERVE_CORE`)."""
+        `core` says which core computes batches of forward kinematics, Jacobians, dynamics, IK and self-collision checks
+        (`KINSERVE_CORE`)."""
         return {
             "status": "ok",
             "version": __version__,
