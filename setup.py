@@ -41,7 +41,7 @@ if not (pinocchio / "include" / "pinocchio" / "multibody.hpp").is_file():
 core = Pybind11Extension(
     "app.kinematics._core",
     ["src/core.cpp", "src/collide.cpp"],
-    depends=["src/checks.hpp", "src/collide.hpp"],  # a change to a header rebuilds the module
+    depends=["src/checks.hpp", "src/collide.hpp", "src/threads.hpp"],  # a change to a header rebuilds the module
     cxx_std=17,
     include_dirs=sorted({str(p / "include") for p in (pinocchio, boost, coal, octomap)} | {str(eigen / "include" / "eigen3")}),
     library_dirs=sorted({str(p / "lib") for p in (pinocchio, boost, coal)}),

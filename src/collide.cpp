@@ -17,6 +17,7 @@
 // answer, and the answer of a configuration is the same whatever the thread or the configurations before it.
 #include "collide.hpp"
 #include "checks.hpp"
+#include "threads.hpp"
 
 #include <pybind11/numpy.h>
 #include <pybind11/stl.h>
@@ -198,41 +199,24 @@ class Collider {
   }
 
   // ``prepare(w)`` once per thread, then ``body(w, b)`` for every b in [0, B) on ``threads`` threads (the caller's
-  // one of them), each with its own workspace, taking ``chunk`` consecutive b at a time; the GIL released.
+  // one of them), each with its own workspace, taking ``chunk`` consecutive b at a time; the GIL released
+  // (kinserve::run_parts).
   template <typename Prepare, typename Body>
   void run(py::ssize_t B, int threads, py::ssize_t chunk, Prepare prepare, Body body) {
     if (B == 0) return;
     const int T = static_cast<int>(std::min<py::ssize_t>(std::clamp(threads, 1, kMaxThreads), B));
     if (chunk == 0) chunk = std::clamp<py::ssize_t>(B / (4 * T), 1, kChunk);
-    py::gil_scoped_release release;
-    std::vector<std::exception_ptr> errors(static_cast<size_t>(T));
-    std::atomic<py::ssize_t> next{0};
-    auto part = [&](int k) {
-      std::unique_ptr<Workspace> w;
+    kinserve::run_parts(B, T, chunk, [&](auto each) {
+      std::unique_ptr<Workspace> w = take();
       try {
-        w = take();
         prepare(*w);
-        for (py::ssize_t lo = next.fetch_add(chunk); lo < B; lo = next.fetch_add(chunk))
-          for (py::ssize_t b = lo, hi = std::min(lo + chunk, B); b < hi; ++b) body(*w, b);
+        each([&](py::ssize_t b) { body(*w, b); });
       } catch (...) {
-        errors[static_cast<size_t>(k)] = std::current_exception();
-        next.store(B);  // the others stop at their next chunk
+        give(std::move(w));
+        throw;
       }
-      if (w) give(std::move(w));
-    };
-    std::vector<std::thread> pool;
-    pool.reserve(static_cast<size_t>(T - 1));
-    try {
-      for (int k = 1; k < T; ++k) pool.emplace_back(part, k);
-    } catch (...) {
-      next.store(B);
-      for (auto& t : pool) t.join();
-      throw;
-    }
-    part(0);
-    for (auto& t : pool) t.join();
-    for (auto& e : errors)
-      if (e) std::rethrow_exception(e);
+      give(std::move(w));
+    });
   }
 
   Model model_;

@@ -35,6 +35,7 @@
 #include "pinocchio/algorithm/aba.hpp"
 #include "pinocchio/algorithm/crba.hpp"
 #include "checks.hpp"
+#include "threads.hpp"
 #include "pinocchio/algorithm/frames.hpp"
 #include "pinocchio/algorithm/jacobian.hpp"
 #include "pinocchio/algorithm/kinematics.hpp"
@@ -821,38 +822,20 @@ class Core {
 
   // ``body(data, scratch, b)`` for every b in [0, B): on ``threads`` threads (the caller's one of them), each with
   // one Data and its own ``scratch = make()``, taking ``chunk`` consecutive b at a time until none is left; the GIL
-  // released throughout.
+  // released throughout (kinserve::run_parts).
   template <typename Make, typename Body>
   void run_with(py::ssize_t B, int threads, py::ssize_t chunk, Make make, Body body) {
-    if (B == 0) return;
-    const int T = thread_count(B, threads);
-    py::gil_scoped_release release;
-    std::vector<std::exception_ptr> errors(static_cast<size_t>(T));
-    std::atomic<py::ssize_t> next{0};
-    auto part = [&](int k) {
-      std::unique_ptr<Data> data;
+    kinserve::run_parts(B, thread_count(B, threads), chunk, [&](auto each) {
+      std::unique_ptr<Data> data = take();
       try {
-        data = take();
         auto scratch = make();
-        for (py::ssize_t lo = next.fetch_add(chunk); lo < B; lo = next.fetch_add(chunk))
-          for (py::ssize_t b = lo, hi = std::min(lo + chunk, B); b < hi; ++b) body(*data, scratch, b);
+        each([&](py::ssize_t b) { body(*data, scratch, b); });
       } catch (...) {
-        errors[static_cast<size_t>(k)] = std::current_exception();
+        give(std::move(data));
+        throw;
       }
-      if (data) give(std::move(data));
-    };
-    std::vector<std::thread> pool;
-    pool.reserve(static_cast<size_t>(T - 1));
-    try {
-      for (int k = 1; k < T; ++k) pool.emplace_back(part, k);
-    } catch (...) {
-      for (auto& t : pool) t.join();
-      throw;
-    }
-    part(0);
-    for (auto& t : pool) t.join();
-    for (auto& e : errors)
-      if (e) std::rethrow_exception(e);
+      give(std::move(data));
+    });
   }
 
   Model model_;
