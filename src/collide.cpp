@@ -51,6 +51,7 @@ namespace {
 
 using kinserve::check_shape;
 using kinserve::model_problem;
+using kinserve::thread_count;
 
 using Model = pinocchio::Model;
 using Data = pinocchio::Data;
@@ -60,7 +61,6 @@ using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 using Bools = py::array_t<bool, py::array::c_style | py::array::forcecast>;
 using BoolOut = py::array_t<bool, py::array::c_style>;  // written in place: never a converted copy
 
-constexpr int kMaxThreads = 64;
 constexpr py::ssize_t kChunk = 8;  // configurations a thread takes at a time (the panda's meshes: ~0.4 ms of checks)
 
 
@@ -98,7 +98,7 @@ struct Workspace {
 
 class Collider {
  public:
-  Collider(const std::string& model_archive, const py::buffer& geometry_archive, int max_idle) : max_idle_(std::max(0, max_idle)) {
+  Collider(const std::string& model_archive, const py::buffer& geometry_archive, int max_idle) : idle_(max_idle) {
     const py::buffer_info info = geometry_archive.request();
     if (info.ndim != 1 || info.itemsize != 1 || (info.size > 1 && info.strides[0] != 1))
       throw py::value_error("the geometry archive must be contiguous bytes");
@@ -182,48 +182,24 @@ class Collider {
   }
 
  private:
-  std::unique_ptr<Workspace> take() {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (!idle_.empty()) {
-        std::unique_ptr<Workspace> w = std::move(idle_.back());
-        idle_.pop_back();
-        return w;
-      }
-    }
-    return std::make_unique<Workspace>(model_, geometry_);
-  }
-  void give(std::unique_ptr<Workspace> w) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (static_cast<int>(idle_.size()) < max_idle_) idle_.push_back(std::move(w));
-  }
-
   // ``prepare(w)`` once per thread, then ``body(w, b)`` for every b in [0, B) on ``threads`` threads (the caller's
   // one of them), each with its own workspace, taking ``chunk`` consecutive b at a time; the GIL released
   // (kinserve::run_parts).
   template <typename Prepare, typename Body>
   void run(py::ssize_t B, int threads, py::ssize_t chunk, Prepare prepare, Body body) {
     if (B == 0) return;
-    const int T = static_cast<int>(std::min<py::ssize_t>(std::clamp(threads, 1, kMaxThreads), B));
+    const int T = thread_count(B, threads);
     if (chunk == 0) chunk = std::clamp<py::ssize_t>(B / (4 * T), 1, kChunk);
     kinserve::run_parts(B, T, chunk, [&](auto each) {
-      std::unique_ptr<Workspace> w = take();
-      try {
-        prepare(*w);
-        each([&](py::ssize_t b) { body(*w, b); });
-      } catch (...) {
-        give(std::move(w));
-        throw;
-      }
-      give(std::move(w));
+      auto w = idle_.take([this] { return std::make_unique<Workspace>(model_, geometry_); });
+      prepare(*w);
+      each([&](py::ssize_t b) { body(*w, b); });
     });
   }
 
   Model model_;
   GeometryModel geometry_;
-  std::mutex mutex_;
-  std::vector<std::unique_ptr<Workspace>> idle_;
-  int max_idle_;
+  kinserve::IdlePool<Workspace> idle_;
 };
 
 }  // namespace

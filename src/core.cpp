@@ -69,9 +69,9 @@ using RowsSquare = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6
 namespace {
 
 using kinserve::check_shape;
+using kinserve::kMaxThreads;
 using kinserve::model_problem;
-
-constexpr int kMaxThreads = 64;
+using kinserve::thread_count;
 
 pinocchio::ReferenceFrame reference_of(const std::string& name) {
   if (name == "LOCAL_WORLD_ALIGNED") return pinocchio::LOCAL_WORLD_ALIGNED;
@@ -436,7 +436,7 @@ std::string options_problem(const Model& model, const IKOptions& o) {
 
 class Core {
  public:
-  Core(const std::string& archive, int max_idle) : max_idle_(std::max(0, max_idle)) {
+  Core(const std::string& archive, int max_idle) : idle_(max_idle) {
     Model loaded;
     loaded.loadFromString(archive);
     model_ = loaded.cast<double>();  // rebuilds every joint, mimic joints whole (see the top of this file)
@@ -764,26 +764,6 @@ class Core {
     if (j < 0 || j >= model_.njoints) throw py::value_error("joint id " + std::to_string(j) + " is out of range");
   }
 
-  std::unique_ptr<Data> take() {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (!idle_.empty()) {
-        std::unique_ptr<Data> data = std::move(idle_.back());
-        idle_.pop_back();
-        return data;
-      }
-    }
-    return std::make_unique<Data>(model_);
-  }
-  void give(std::unique_ptr<Data> data) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (static_cast<int>(idle_.size()) < max_idle_) idle_.push_back(std::move(data));
-  }
-
-  static int thread_count(py::ssize_t B, int threads) {
-    return static_cast<int>(std::min<py::ssize_t>(std::clamp(threads, 1, kMaxThreads), B));
-  }
-
   // Room for one configuration's q and Jacobian.
   struct Buffers {
     explicit Buffers(const Model& model) : q(model.nq), J(6, model.nv) {}
@@ -826,22 +806,14 @@ class Core {
   template <typename Make, typename Body>
   void run_with(py::ssize_t B, int threads, py::ssize_t chunk, Make make, Body body) {
     kinserve::run_parts(B, thread_count(B, threads), chunk, [&](auto each) {
-      std::unique_ptr<Data> data = take();
-      try {
-        auto scratch = make();
-        each([&](py::ssize_t b) { body(*data, scratch, b); });
-      } catch (...) {
-        give(std::move(data));
-        throw;
-      }
-      give(std::move(data));
+      auto data = idle_.take([this] { return std::make_unique<Data>(model_); });
+      auto scratch = make();
+      each([&](py::ssize_t b) { body(*data, scratch, b); });
     });
   }
 
   Model model_;
-  std::mutex mutex_;
-  std::vector<std::unique_ptr<Data>> idle_;
-  int max_idle_;
+  kinserve::IdlePool<Data> idle_;
 };
 
 }  // namespace

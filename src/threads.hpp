@@ -1,4 +1,5 @@
-// The batch runner src/core.cpp and src/collide.cpp share: a batch of B items split over threads.
+// What src/core.cpp and src/collide.cpp share to run a batch of B items over threads: how many threads, a pool of
+// idle per-thread workspaces, and the runner.
 #pragma once
 
 #include <pybind11/pybind11.h>
@@ -6,10 +7,68 @@
 #include <algorithm>
 #include <atomic>
 #include <exception>
+#include <memory>
+#include <mutex>
 #include <thread>
+#include <utility>
 #include <vector>
 
 namespace kinserve {
+
+constexpr int kMaxThreads = 64;
+
+// The threads a batch of ``B`` items asked to use ``threads`` runs on: 1 to kMaxThreads, and no more than B.
+inline int thread_count(pybind11::ssize_t B, int threads) {
+  return static_cast<int>(std::min<pybind11::ssize_t>(std::clamp(threads, 1, kMaxThreads), B));
+}
+
+// Idle per-thread workspaces (a pinocchio::Data, ...) kept between calls, at most ``max_idle``; thread-safe.
+template <typename T>
+class IdlePool {
+ public:
+  explicit IdlePool(int max_idle) : max_idle_(std::max(0, max_idle)) {}
+
+  // One workspace for as long as this holder lives: an idle one, else ``make()``; kept again when the holder goes
+  // (however the holder's scope is left), while fewer than ``max_idle`` are idle.
+  class Lent {
+   public:
+    Lent(IdlePool& pool, std::unique_ptr<T> item) : pool_(pool), item_(std::move(item)) {}
+    Lent(const Lent&) = delete;
+    Lent& operator=(const Lent&) = delete;
+    ~Lent() { pool_.give(std::move(item_)); }
+    T& operator*() const { return *item_; }
+
+   private:
+    IdlePool& pool_;
+    std::unique_ptr<T> item_;
+  };
+
+  template <typename Make>
+  Lent take(Make make) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (!idle_.empty()) {
+        std::unique_ptr<T> item = std::move(idle_.back());
+        idle_.pop_back();
+        return Lent(*this, std::move(item));
+      }
+    }
+    return Lent(*this, make());
+  }
+
+ private:
+  void give(std::unique_ptr<T> item) noexcept {
+    try {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (static_cast<int>(idle_.size()) < max_idle_) idle_.push_back(std::move(item));
+    } catch (...) {  // no room to keep it: it goes
+    }
+  }
+
+  std::mutex mutex_;
+  std::vector<std::unique_ptr<T>> idle_;
+  int max_idle_;
+};
 
 // ``part(each)`` on ``T`` threads (the caller's one of them), the GIL released. Each thread's ``part`` sets up
 // what it needs (its own Data, its scratch) and calls ``each(body)``, which runs ``body(b)`` for the b of [0, B)
