@@ -176,6 +176,13 @@ def transform(X: np.ndarray | pin.SE3) -> coal.Transform3s:
     return coal.Transform3s(np.ascontiguousarray(X[:3, :3]), np.ascontiguousarray(X[:3, 3]))
 
 
+def samples(robot: Robot, rng: np.random.Generator, n: int) -> np.ndarray:
+    """``n`` joint configurations (n, dof) drawn uniformly within the joint limits (±π for a joint without)."""
+    lower = np.array([j.lower if j.lower is not None else -np.pi for j in robot.joints])
+    upper = np.array([j.upper if j.upper is not None else np.pi for j in robot.joints])
+    return rng.uniform(lower, upper, size=(n, robot.dof))
+
+
 @dataclass(frozen=True)
 class Checker:
     """A robot's compiled self-collision checker (``_core.Collider``, src/collide.cpp: its own copies of the model and
@@ -274,9 +281,7 @@ class CollisionModel:
         """Remove the pairs in collision in each of :data:`SAMPLES` random configurations within the limits
         (unbounded joints within (−π, π]); a pair found free once is not checked again."""
         rng = np.random.default_rng(SAMPLE_SEED)
-        lower = np.array([j.lower if j.lower is not None else -np.pi for j in robot.joints])
-        upper = np.array([j.upper if j.upper is not None else np.pi for j in robot.joints])
-        qs = robot.configurations(rng.uniform(lower, upper, size=(SAMPLES, robot.dof)))
+        qs = robot.configurations(samples(robot, rng, SAMPLES))
         always = np.ones(len(self.geometry.collisionPairs), dtype=bool)
         gdata = pin.GeometryData(self.geometry)  # Pinocchio's own, warm-started from one sample to the next
         with robot.data() as data:
@@ -388,9 +393,7 @@ def _compare(robot: Robot, cm: CollisionModel, collider: Any) -> tuple[str | Non
     if (collider.nq, collider.ngeoms, collider.pairs) != (robot.model.nq, cm.geometry.ngeoms, [(p.first, p.second) for p in cm.geometry.collisionPairs]):
         return "its models' sizes or pairs differ from the Python models'", 0.0
     rng = np.random.default_rng(0)
-    lower = np.array([j.lower if j.lower is not None else -np.pi for j in robot.joints])
-    upper = np.array([j.upper if j.upper is not None else np.pi for j in robot.joints])
-    qs = robot.configurations(np.vstack([np.zeros(robot.dof), rng.uniform(lower, upper, (CHECKER_SAMPLES - 1, robot.dof))]))
+    qs = robot.configurations(np.vstack([np.zeros(robot.dof), samples(robot, rng, CHECKER_SAMPLES - 1)]))
     every, alternate = np.ones(P, dtype=bool), np.arange(P) % 2 == 0
     hit_m, flags_m = np.empty(len(qs), dtype=bool), np.empty((len(qs), P), dtype=bool)
     collider.check(qs, alternate, 0.02, True, hit_m, flags_m, 1)  # (and the first call makes its Data, kept for the next)
