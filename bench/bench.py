@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import base64
 import gc
-import io
 import json
 import multiprocessing as mp
 import os
@@ -47,7 +46,7 @@ sys.path.insert(0, str(ROOT))
 
 from peers import in_process_us  # noqa: E402  (bench/peers.py: this folder is sys.path[0])
 
-from kinserve.npy import from_npy  # noqa: E402
+from kinserve.npy import from_npy, to_npy  # noqa: E402
 from tests.live import live_server  # noqa: E402
 
 BATCHES = (1, 100, 1000, 10_000)
@@ -244,11 +243,9 @@ def request_for(
         extra["include_pose"] = False
     path = f"/robots/ur5/{endpoint}"
     if npy_body:
-        buffer = io.BytesIO()
-        np.save(buffer, Q[0] if len(Q) == 1 else Q)
         extra |= ID_QUERY if endpoint == "inverse-dynamics" else {}
         query = "&".join(f"{k}={orjson.dumps(v).decode()}" for k, v in extra.items())
-        return f"{path}?{query}" if query else path, buffer.getvalue(), "application/x-npy"
+        return f"{path}?{query}" if query else path, to_npy(Q[0] if len(Q) == 1 else Q), "application/x-npy"
     if rates is not None:
         V, A = rates
         extra |= {"qdot": V[0], "qddot": A[0]} if len(Q) == 1 else {"qdots": V, "qddots": A}

@@ -26,7 +26,6 @@ Rows (all measured in this one run, on this machine):
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import os
 import sys
@@ -48,18 +47,13 @@ from app.kinematics import ik  # noqa: E402
 from app.kinematics.collision import collision_model, transform  # noqa: E402
 from app.registry.registry import Registry  # noqa: E402
 from bench import Client  # noqa: E402  (bench/bench.py, next to this script)
+from kinserve.npy import to_npy  # noqa: E402
 from tests.live import live_server  # noqa: E402
 
 TABLE = [{"shape": "box", "size": [2.0, 2.0, 0.05], "pose": {"translation": [0.0, 0.0, -0.03]}, "name": "table"}]
 BATCH = 1000  # configurations of the /collisions rows
 BATCH_REPEAT = 15  # rounds of them (~50 ms each), the best of each row kept: on a shared machine the least disturbed
 TARGET, THREADED_TARGET = 0.8, 1.5  # /collisions over HTTP against the raw loop: on one thread, with the core's threads
-
-
-def npy_bytes(array: np.ndarray) -> bytes:
-    buffer = io.BytesIO()
-    np.save(buffer, np.ascontiguousarray(array, dtype=np.float64))
-    return buffer.getvalue()
 
 
 def best_of(fn, repeat: int) -> float:  # type: ignore[no-untyped-def]
@@ -83,7 +77,7 @@ def collision_rates(client: Client, registry: Registry, batch: int, repeat: int)
         for q in qs:
             pin.computeCollisions(robot.model, data, cm.geometry, gdata, q, False)
 
-    npy_body, json_body = npy_bytes(Q), orjson.dumps({"qs": Q.tolist()})
+    npy_body, json_body = to_npy(Q), orjson.dumps({"qs": Q.tolist()})
     served = client.post("/robots/panda/collisions", npy_body, "application/x-npy", npy=True)
     raw()
     expected = [any(gdata.collisionResults[k].isCollision() for k in range(len(cm.pair_links)))]  # the last q
