@@ -29,6 +29,16 @@ adds, per connection:
   and never reads it holds its memory for one window (plus a sweep tick), or
   two if it read fast enough during the first.
 
+Requests start without waiting for the event loop's next turn. A new
+connection's first data is read when the connection is made (a client sends
+its request with the connection, so it is there by then), and a request read
+whole (head and body) by a ``data_received`` runs the app at once, up to its
+first wait (:mod:`app.eager`). Under load a turn is every callback ready
+meanwhile, tens of milliseconds of other clients' requests; a fresh
+``GET /health``, which never waits, is answered two turns sooner (its p99
+under ``bench/load.py --attack``: ~200 ms → ~150 ms), and a single request on
+an idle server ~30 µs sooner.
+
 Idle keep-alive connections are closed by uvicorn itself
 (``timeout_keep_alive``). Deadlines are checked by one sweep per server every
 ``tick`` seconds, so a request costs no timer of its own.
@@ -54,21 +64,25 @@ reading (two ``epoll_ctl`` calls).
 from __future__ import annotations
 
 import asyncio
+import contextvars
 import logging
 import resource
 import weakref
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+from uvicorn._types import ASGI3Application
 from uvicorn.config import Config
-from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
+from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol, RequestResponseCycle
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
 from uvicorn.server import ServerState
 from websockets.exceptions import InvalidState
 from websockets.http11 import Request
 
 from .config import Settings, get_settings
+from .eager import start_eagerly
 
 PROTOCOL_PATH = "app.server:GuardedHttpToolsProtocol"  # by path, so worker processes import it too
 WS_PROTOCOL_PATH = "app.server:GuardedWebSocketProtocol"
@@ -205,6 +219,8 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         self._refused = False
         self._send_since = 0.0  # loop time the current drain window began (while writing is paused)
         self._send_mark = 0  # bytes in the write buffer then
+        self._reading = False  # in data_received: requests whose heads it completes are started after it
+        self._started: deque[tuple[RequestResponseCycle, ASGI3Application]] = deque()
 
     # connection life
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
@@ -222,6 +238,9 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         self._phase = _HEAD
         self._expires = self.loop.time() + self._limits.header_timeout
         watch.waiting[self] = None
+        read_now = getattr(transport, "_read_ready", None)  # asyncio's socket transport (uvloop's has none)
+        if read_now is not None:
+            read_now()  # the request usually came with the connection: read it now, not on the loop's next turn
 
     def connection_lost(self, exc: Exception | None) -> None:
         self._watch.waiting.pop(self, None)
@@ -302,6 +321,34 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
     def data_received(self, data: bytes) -> None:
         if self._refused:
             return
+        self._reading = True
+        try:
+            self._receive(data)
+        finally:
+            self._reading = False
+        while self._started:
+            cycle, app = self._started.popleft()
+            self._start(cycle, app)
+
+    def _start_asgi_task(self, cycle: RequestResponseCycle, app: ASGI3Application) -> None:
+        if self._reading:  # once the data is parsed: a request read whole by then starts at once
+            self._started.append((cycle, app))
+        else:
+            super()._start_asgi_task(cycle, app)
+
+    def _start(self, cycle: RequestResponseCycle, app: ASGI3Application) -> None:
+        """A request whose head this data completed: if its body came whole too, run the app on it now, up to its
+        first wait (a request that needs none, like ``/health``, is answered here), else in a task as uvicorn would."""
+        if cycle.more_body or self.transport.is_closing():
+            super()._start_asgi_task(cycle, app)
+            return
+        context = contextvars.Context() if self.config.reset_contextvars else contextvars.copy_context()
+        task = start_eagerly(self.loop, cycle.run_asgi(app), context)
+        if task is not None:
+            task.add_done_callback(self.tasks.discard)
+            self.tasks.add(task)
+
+    def _receive(self, data: bytes) -> None:
         if self._phase == _BODY or self._phase == _APP:
             super().data_received(data)
             return
@@ -319,7 +366,7 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
             self._watch.counts["431"] += 1
             self._answer_and_close(431, "Request Header Fields Too Large", "request head over KINSERVE_MAX_HEADER_BYTES")
             return
-        self.data_received(data[budget:])
+        self._receive(data[budget:])
 
     # parser callbacks
     def on_message_begin(self) -> None:

@@ -128,6 +128,43 @@ def test_keep_alive_requests_each_get_a_fresh_head_deadline(server: LiveServer) 
             assert _get_health(sock).startswith(b"HTTP/1.1 200")
 
 
+def _answers(data: bytes, methods: list[str]) -> list[tuple[bytes, bytes]]:
+    """(head, body) of each answer in ``data``, one per request method in order (a HEAD answer has no body)."""
+    out = []
+    for method in methods:
+        head, _, data = data.partition(b"\r\n\r\n")
+        length = 0 if method == "HEAD" else int(head.lower().split(b"content-length: ")[1].split(b"\r\n")[0])
+        out.append((head, data[:length]))
+        data = data[length:]
+    assert data == b""
+    return out
+
+
+def test_pipelined_requests_are_answered_in_order_whether_their_body_came_with_them_or_later(server: LiveServer) -> None:
+    """Requests read whole with their data start at once (app.eager), the rest as tasks: the answers still come in
+    order, one each, and a Jacobian is the closed form of planar2 (unit links) whichever way it started."""
+    q1, q2 = 0.3, -0.5
+    body = json.dumps({"q": [q1, q2]}).encode()
+    jacobian = b"POST /robots/planar2/jacobian HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\n"
+    jacobian += b"Content-Length: %d\r\n\r\n" % len(body)
+    health = b"GET /health HTTP/1.1\r\nHost: localhost\r\n"
+    with _connect(server) as sock:
+        sock.sendall(health + b"\r\n" + jacobian + body + b"HEAD /health HTTP/1.1\r\nHost: localhost\r\n\r\n" + jacobian)
+        time.sleep(0.2)
+        sock.sendall(body[:5])  # the last Jacobian's body comes later, in two pieces
+        time.sleep(0.2)
+        sock.sendall(body[5:] + health + b"Connection: close\r\n\r\n")
+        answers = _answers(_read_all(sock), ["GET", "POST", "HEAD", "POST", "GET"])
+    assert [head.split(b"\r\n", 1)[0] for head, _ in answers] == [b"HTTP/1.1 200 OK"] * 5
+    assert json.loads(answers[0][1])["status"] == "ok" and answers[4][1] == answers[0][1]
+    s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q1 + q2), np.cos(q1 + q2)
+    expected = [[-s1 - s12, -s12], [c1 + c12, c12], [0, 0], [0, 0], [0, 0], [1, 1]]
+    for _, answer in (answers[1], answers[3]):
+        np.testing.assert_allclose(json.loads(answer)["jacobian"], expected, atol=1e-12)
+    ids = [dict(line.split(b": ", 1) for line in head.lower().split(b"\r\n")[1:]).get(b"x-request-id") for head, _ in answers]
+    assert None not in ids and len(set(ids)) == 5  # each request its own context
+
+
 def test_a_client_resetting_a_big_answer_mid_way_leaves_no_writes_into_the_closed_connection(server: LiveServer) -> None:
     """A 13 MB answer (10 000 UR5 Jacobians with poses), the client reading its first MiB and then resetting the
     connection, ten times: the answer's remaining pieces are dropped as soon as the server sees the reset, not
