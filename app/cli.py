@@ -106,8 +106,9 @@ def serve(args: argparse.Namespace, settings: Settings) -> None:
         ws_per_message_deflate=False,
         # asyncio's loop, not uvloop: libuv accepts one connection per loop turn, so under load new connections
         # waited seconds behind attackers' (a fresh /health p99 of 4.9 s under bench/load.py --attack, 0.38 s
-        # with asyncio, which accepts every waiting connection each turn), and bench/bench.py measured no loss
-        loop="asyncio",
+        # with asyncio, which accepts every waiting connection each turn), and bench/bench.py measured no loss;
+        # its accepted connections set up in the turn that accepted them (app.eager)
+        loop="app.eager:serving_loop",
     )
 
 

@@ -29,15 +29,21 @@ adds, per connection:
   and never reads it holds its memory for one window (plus a sweep tick), or
   two if it read fast enough during the first.
 
-Requests start without waiting for the event loop's next turn. A new
-connection's first data is read when the connection is made (a client sends
-its request with the connection, so it is there by then), and a request read
-whole (head and body) by a ``data_received`` runs the app at once, up to its
-first wait (:mod:`app.eager`). Under load a turn is every callback ready
-meanwhile, tens of milliseconds of other clients' requests; a fresh
-``GET /health``, which never waits, is answered two turns sooner (its p99
-under ``bench/load.py --attack``: ~200 ms → ~150 ms), and a single request on
-an idle server ~30 µs sooner.
+New connections and liveness probes do not wait for the event loop's next
+turn; under load a turn is every callback ready meanwhile, tens of
+milliseconds of other clients' requests. An accepted connection is set up in
+the turn that accepted it (:func:`app.eager.serving_loop`), its first data is
+read when it is made (a client sends its request with the connection, so it
+is there by then), and a request read whole (head and body) by a
+``data_received`` runs the app at once, up to its first wait
+(:func:`app.eager.start_eagerly`), if it is ``/health`` or no other request is
+in flight. So a fresh ``GET /health`` is answered in the second turn after its
+connection arrives instead of the fifth (its p50 under ``bench/load.py
+--attack`` ~110 → ~45–60 ms, p99 ~290–330 → ~170–220 ms, in alternating runs),
+and a single request on an idle server ~30 µs sooner. Other requests under
+load start as tasks, as in uvicorn: were they all to start at once, each turn
+would hold every client's request instead of about half of them, and whatever
+waits a turn (a worker thread's result) would wait twice as long.
 
 Idle keep-alive connections are closed by uvicorn itself
 (``timeout_keep_alive``). Deadlines are checked by one sweep per server every
@@ -337,16 +343,18 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
             super()._start_asgi_task(cycle, app)
 
     def _start(self, cycle: RequestResponseCycle, app: ASGI3Application) -> None:
-        """A request whose head this data completed: if its body came whole too, run the app on it now, up to its
-        first wait (a request that needs none, like ``/health``, is answered here), else in a task as uvicorn would."""
-        if cycle.more_body or self.transport.is_closing():
+        """A request whose head this data completed: run the app on it now, up to its first wait, if its body came
+        whole too and it is ``/health`` (it never waits: answered here) or no other request is in flight; else in a
+        task, as uvicorn would. Under load every request starting at once would make each loop turn all clients'
+        requests instead of about half of them, so whatever waits a turn (a thread's result) would wait twice as long."""
+        eager = cycle.scope["path"] == "/health" or not self.tasks
+        if not eager or cycle.more_body or self.transport.is_closing() or asyncio.current_task(self.loop) is not None:
             super()._start_asgi_task(cycle, app)
             return
         context = contextvars.Context() if self.config.reset_contextvars else contextvars.copy_context()
         task = start_eagerly(self.loop, cycle.run_asgi(app), context)
-        if task is not None:
-            task.add_done_callback(self.tasks.discard)
-            self.tasks.add(task)
+        task.add_done_callback(self.tasks.discard)
+        self.tasks.add(task)
 
     def _receive(self, data: bytes) -> None:
         if self._phase == _BODY or self._phase == _APP:

@@ -4,28 +4,45 @@ from __future__ import annotations
 
 import asyncio
 import contextvars
+import socket
+from collections.abc import Callable, Coroutine
+from typing import Any
 
 import pytest
 
-from app.eager import start_eagerly
+from app.eager import serving_loop, start_eagerly
 
 STEP: contextvars.ContextVar[str] = contextvars.ContextVar("STEP", default="none")
 
 
-def test_a_coroutine_that_never_waits_finishes_in_the_call_and_needs_no_task() -> None:
-    done: list[str] = []
+async def _started(coro: Coroutine[Any, Any, None], after: Callable[[], None] = lambda: None) -> asyncio.Task[None]:
+    """``start_eagerly(coro)`` from a plain callback, as the protocol calls it; ``after()`` right after it there."""
+    loop = asyncio.get_running_loop()
+    started: asyncio.Future[asyncio.Task[None]] = loop.create_future()
+
+    def callback() -> None:
+        started.set_result(start_eagerly(loop, coro, contextvars.copy_context()))
+        after()
+
+    loop.call_soon(callback)
+    return await started
+
+
+def test_a_coroutine_that_never_waits_finishes_in_the_call_as_its_task() -> None:
+    seen: list[object] = []
 
     async def answer() -> None:
-        done.append("answered")
+        seen.append(asyncio.current_task())
 
     async def main() -> None:
-        assert start_eagerly(asyncio.get_running_loop(), answer(), contextvars.copy_context()) is None
-        assert done == ["answered"]  # before the loop turned
+        task = await _started(answer(), after=lambda: seen.append("after the call"))
+        assert seen == [task, "after the call"]  # ran in the call, with its own task current
+        await task
 
     asyncio.run(main())
 
 
-def test_a_coroutine_that_waits_goes_on_in_a_task_in_its_own_context() -> None:
+def test_a_coroutine_that_waits_goes_on_in_its_task_in_its_own_context() -> None:
     trace: list[object] = []
 
     async def request(gate: asyncio.Future[int]) -> None:
@@ -33,16 +50,15 @@ def test_a_coroutine_that_waits_goes_on_in_a_task_in_its_own_context() -> None:
         trace.append(await gate)
         await asyncio.sleep(0)  # a bare yield
         trace.append(STEP.get())
+        trace.append(asyncio.current_task())
 
     async def main() -> None:
-        loop = asyncio.get_running_loop()
-        gate: asyncio.Future[int] = loop.create_future()
-        task = start_eagerly(loop, request(gate), contextvars.copy_context())
-        assert task is not None and not task.done()
-        assert STEP.get() == "none"  # the first step's context is the coroutine's, not the caller's
-        loop.call_soon(gate.set_result, 7)
+        gate: asyncio.Future[int] = asyncio.get_running_loop().create_future()
+        task = await _started(request(gate))
+        assert not task.done() and STEP.get() == "none"  # the first step's context is the coroutine's
+        gate.set_result(7)
         await task
-        assert trace == [7, "first step"]
+        assert trace == [7, "first step", task]
 
     asyncio.run(main())
 
@@ -61,10 +77,9 @@ def test_an_error_and_a_cancellation_reach_the_coroutine_where_it_waits() -> Non
             seen.append("cleaned up")
 
     async def main() -> None:
-        loop = asyncio.get_running_loop()
-        gate: asyncio.Future[int] = loop.create_future()
-        task = start_eagerly(loop, request(gate), contextvars.copy_context())
-        assert task is not None
+        gate: asyncio.Future[int] = asyncio.get_running_loop().create_future()
+        task = await _started(request(gate))
+        await asyncio.sleep(0)  # the task has taken over the wait
         gate.set_exception(ValueError("from the future"))
         await asyncio.sleep(0.01)
         task.cancel()
@@ -73,3 +88,51 @@ def test_an_error_and_a_cancellation_reach_the_coroutine_where_it_waits() -> Non
         assert seen == ["caught from the future", "cleaned up"]
 
     asyncio.run(main())
+
+
+def test_an_error_in_the_first_step_is_raised_by_its_task() -> None:
+    async def broken() -> None:
+        raise LookupError("in the first step")
+
+    async def main() -> None:
+        task = await _started(broken())
+        with pytest.raises(LookupError, match="in the first step"):
+            await task
+
+    asyncio.run(main())
+
+
+def _turns_to_connection_made(new_loop: Callable[[], asyncio.AbstractEventLoop]) -> int:
+    """Loop turns from the first that can accept a waiting connection to its protocol's ``connection_made``."""
+    loop = new_loop()
+    turn = 0
+    made: asyncio.Future[int] = loop.create_future()
+
+    def tick() -> None:  # one call a turn: each call_soon'd callback runs in the next one
+        nonlocal turn
+        turn += 1
+        loop.call_soon(tick)
+
+    class Recorder(asyncio.Protocol):
+        def connection_made(self, transport: asyncio.BaseTransport) -> None:
+            made.set_result(turn)
+            transport.close()
+
+    async def main() -> int:
+        server = await loop.create_server(Recorder, "127.0.0.1", 0)
+        port = server.sockets[0].getsockname()[1]
+        with socket.create_connection(("127.0.0.1", port)):  # the kernel completes it; it waits to be accepted
+            loop.call_soon(tick)
+            result = await made
+        server.close()
+        return result
+
+    try:
+        return loop.run_until_complete(main())
+    finally:
+        loop.close()
+
+
+def test_the_serving_loop_sets_up_an_accepted_connection_in_the_turn_that_accepted_it() -> None:
+    plain = _turns_to_connection_made(asyncio.SelectorEventLoop)
+    assert _turns_to_connection_made(serving_loop) == plain - 1 >= 1
