@@ -171,11 +171,12 @@ def _response(status: int, phrase: str, detail: str) -> bytes:
 @dataclass
 class _Watch:
     """Per server: the connections waiting on their client, oldest first, those whose answer waits to drain,
-    and the sweep that enforces their deadlines."""
+    the HTTP requests being answered, and the sweep that enforces the deadlines."""
 
     limits: ConnectionLimits
     waiting: dict[GuardedHttpToolsProtocol, None] = field(default_factory=dict)
     sending: dict[GuardedHttpToolsProtocol, None] = field(default_factory=dict)
+    requests: set[asyncio.Task[None]] = field(default_factory=set)  # not streams, unlike uvicorn's own task set
     sweep: asyncio.TimerHandle | None = None
     next_report: float = 0.0
     counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(COUNTED, 0))
@@ -337,24 +338,27 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
             self._start(cycle, app)
 
     def _start_asgi_task(self, cycle: RequestResponseCycle, app: ASGI3Application) -> None:
-        if self._reading:  # once the data is parsed: a request read whole by then starts at once
+        if self._reading:  # once the data is parsed: a request read whole by then may start at once
             self._started.append((cycle, app))
-        else:
-            super()._start_asgi_task(cycle, app)
+        else:  # the next of pipelined requests
+            self._start(cycle, app, eager=False)
 
-    def _start(self, cycle: RequestResponseCycle, app: ASGI3Application) -> None:
-        """A request whose head this data completed: run the app on it now, up to its first wait, if its body came
-        whole too and it is ``/health`` (it never waits: answered here) or no other request is in flight; else in a
-        task, as uvicorn would. Under load every request starting at once would make each loop turn all clients'
-        requests instead of about half of them, so whatever waits a turn (a thread's result) would wait twice as long."""
-        eager = cycle.scope["path"] == "/health" or not self.tasks
-        if not eager or cycle.more_body or self.transport.is_closing() or asyncio.current_task(self.loop) is not None:
-            super()._start_asgi_task(cycle, app)
-            return
+    def _start(self, cycle: RequestResponseCycle, app: ASGI3Application, eager: bool = True) -> None:
+        """Run the app on a request, as its task (uvicorn's ``_start_asgi_task``), counted among the requests being
+        answered. With ``eager``, a request whose head and body this data completed runs at once, up to its first
+        wait, if it is ``/health`` (it never waits: answered here) or no other request is being answered: under
+        load every request starting at once would make each loop turn all clients' requests instead of about half
+        of them, so whatever waits a turn (a thread's result) would wait twice as long."""
+        requests = self._watch.requests
         context = contextvars.Context() if self.config.reset_contextvars else contextvars.copy_context()
-        task = start_eagerly(self.loop, cycle.run_asgi(app), context)
-        task.add_done_callback(self.tasks.discard)
-        self.tasks.add(task)
+        eager = eager and (cycle.scope["path"] == "/health" or not requests)
+        if eager and not cycle.more_body and not self.transport.is_closing() and asyncio.current_task(self.loop) is None:
+            task = start_eagerly(self.loop, cycle.run_asgi(app), context)
+        else:
+            task = self.loop.create_task(cycle.run_asgi(app), context=context)
+        for tasks in (self.tasks, requests):
+            task.add_done_callback(tasks.discard)
+            tasks.add(task)
 
     def _receive(self, data: bytes) -> None:
         if self._phase == _BODY or self._phase == _APP:
