@@ -406,8 +406,9 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
                 self._watch.waiting.pop(self, None)  # the app has the request: not evictable
 
     def on_response_complete(self) -> None:
+        pipelined = bool(self.pipeline)  # uvicorn starts the next pipelined request, if any: not idle then
         super().on_response_complete()
-        if self._phase == _APP and not self.pipeline and not self.transport.is_closing():
+        if self._phase == _APP and not pipelined and not self.transport.is_closing():
             self._phase = _IDLE
             waiting = self._watch.waiting
             waiting.pop(self, None)

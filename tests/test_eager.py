@@ -15,14 +15,17 @@ from app.eager import serving_loop, start_eagerly
 STEP: contextvars.ContextVar[str] = contextvars.ContextVar("STEP", default="none")
 
 
-async def _started(coro: Coroutine[Any, Any, None], after: Callable[[], None] = lambda: None) -> asyncio.Task[None]:
-    """``start_eagerly(coro)`` from a plain callback, as the protocol calls it; ``after()`` right after it there."""
+async def _started(
+    coro: Coroutine[Any, Any, None], after: Callable[[asyncio.Task[None]], object] = lambda task: None
+) -> asyncio.Task[None]:
+    """``start_eagerly(coro)`` from a plain callback, as the protocol calls it; ``after(task)`` right after it there."""
     loop = asyncio.get_running_loop()
     started: asyncio.Future[asyncio.Task[None]] = loop.create_future()
 
     def callback() -> None:
-        started.set_result(start_eagerly(loop, coro, contextvars.copy_context()))
-        after()
+        task = start_eagerly(loop, coro, contextvars.copy_context())
+        after(task)
+        started.set_result(task)
 
     loop.call_soon(callback)
     return await started
@@ -35,7 +38,7 @@ def test_a_coroutine_that_never_waits_finishes_in_the_call_as_its_task() -> None
         seen.append(asyncio.current_task())
 
     async def main() -> None:
-        task = await _started(answer(), after=lambda: seen.append("after the call"))
+        task = await _started(answer(), after=lambda task: seen.append("after the call"))
         assert seen == [task, "after the call"]  # ran in the call, with its own task current
         await task
 
@@ -90,6 +93,29 @@ def test_an_error_and_a_cancellation_reach_the_coroutine_where_it_waits() -> Non
     asyncio.run(main())
 
 
+def test_a_cancellation_before_the_loop_turns_reaches_the_coroutine_where_it_waits() -> None:
+    seen: list[str] = []
+
+    async def request(gate: asyncio.Future[int]) -> None:
+        try:
+            await gate
+        except asyncio.CancelledError:
+            seen.append("cancelled where it waits")
+            raise
+        finally:
+            seen.append(f"cleaned up in its task: {asyncio.current_task() is tasks[0]}")
+
+    async def main() -> None:
+        gate: asyncio.Future[int] = asyncio.get_running_loop().create_future()
+        task = await _started(request(gate), after=lambda task: (tasks.append(task), task.cancel()))
+        with pytest.raises(asyncio.CancelledError):
+            await task
+        assert seen == ["cancelled where it waits", "cleaned up in its task: True"]
+
+    tasks: list[asyncio.Task[None]] = []
+    asyncio.run(main())
+
+
 def test_an_error_in_the_first_step_is_raised_by_its_task() -> None:
     async def broken() -> None:
         raise LookupError("in the first step")
@@ -136,3 +162,21 @@ def _turns_to_connection_made(new_loop: Callable[[], asyncio.AbstractEventLoop])
 def test_the_serving_loop_sets_up_an_accepted_connection_in_the_turn_that_accepted_it() -> None:
     plain = _turns_to_connection_made(asyncio.SelectorEventLoop)
     assert _turns_to_connection_made(serving_loop) == plain - 1 >= 1
+
+
+def test_the_serving_loop_makes_other_tasks_as_asyncio_does_with_every_option_a_python_version_passes() -> None:
+    async def named() -> str:
+        await asyncio.sleep(0)
+        return "done"
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        factory = loop.get_task_factory()
+        assert factory is not None
+        task = factory(loop, named(), name="named", context=contextvars.copy_context())  # type: ignore[call-arg]
+        assert isinstance(task, asyncio.Task) and task.get_name() == "named" and not task.done()
+        assert await task == "done"
+
+    runner = asyncio.Runner(loop_factory=serving_loop)
+    with runner:
+        runner.run(main())
