@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import http.client
+import time
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -158,11 +159,15 @@ def test_head_over_a_socket_keeps_the_connection_and_logs_only_the_access_line(t
         assert after.status == 200 and after.read().startswith(b"{"), "a GET after the HEADs"
         assert conn.sock is sock, "the connection was reopened: the server dropped it"
         conn.close()
-        log = server.stderr.read_text()
+        sent = [f"] {method} {path} " for path in LIVE_HEADS for method in ("HEAD", "GET")]
+        deadline = time.monotonic() + 10  # a request's access line follows its answer (a file is closed first)
+        while not all(s in (log := server.stderr.read_text()) for s in sent) and time.monotonic() < deadline:
+            time.sleep(0.05)
     assert "Traceback" not in log, log[-3000:]
     served = [line for line in log.splitlines() if "kinserve.access" in line]
     logged = [line.split("] ", 1)[1].rsplit(" ", 3)[0] for line in served]  # "HEAD /health" from "...] HEAD /health 200 0.5 ms"
-    assert [m for m in logged if m.startswith("HEAD ")] == [f"HEAD {p}" for p in LIVE_HEADS], log[-3000:]
+    # one line each, in the order their requests ended, which is not always the order they were answered in
+    assert sorted(m for m in logged if m.startswith("HEAD ")) == sorted(f"HEAD {p}" for p in LIVE_HEADS), log[-3000:]
     assert "GET /static/app.js" in logged, log[-3000:]  # the path sent, not the one the mount left in the scope
     others = [line for line in log.splitlines() if line not in served and " INFO uvicorn.error " not in line]
     assert others == [], others
