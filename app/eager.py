@@ -59,7 +59,7 @@ class _Started(Coroutine[Any, Any, T]):
             self._waiting = self._coro.send(None)
         except BaseException as exc:  # noqa: BLE001 - its end or its error: the task's to see, as if it had run there
             self._end = exc
-            if not isinstance(exc, (StopIteration, Exception)):
+            if not isinstance(exc, Exception):  # StopIteration is one
                 raise  # KeyboardInterrupt, SystemExit: now
 
     def send(self, value: Any) -> Any:

@@ -74,7 +74,6 @@ import contextvars
 import logging
 import resource
 import weakref
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -226,8 +225,9 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
         self._refused = False
         self._send_since = 0.0  # loop time the current drain window began (while writing is paused)
         self._send_mark = 0  # bytes in the write buffer then
-        self._reading = False  # in data_received: requests whose heads it completes are started after it
-        self._started: deque[tuple[RequestResponseCycle, ASGI3Application]] = deque()
+        self._reading = False  # in data_received: a request whose head it completes is started after it
+        # that request (one at most: any behind it in the same data waits in uvicorn's pipeline until it is answered)
+        self._started: tuple[RequestResponseCycle, ASGI3Application] | None = None
 
     # connection life
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
@@ -333,13 +333,14 @@ class GuardedHttpToolsProtocol(HttpToolsProtocol):
             self._receive(data)
         finally:
             self._reading = False
-        while self._started:
-            cycle, app = self._started.popleft()
+        if self._started is not None:
+            cycle, app = self._started
+            self._started = None
             self._start(cycle, app)
 
     def _start_asgi_task(self, cycle: RequestResponseCycle, app: ASGI3Application) -> None:
         if self._reading:  # once the data is parsed: a request read whole by then may start at once
-            self._started.append((cycle, app))
+            self._started = (cycle, app)
         else:  # the next of pipelined requests
             self._start(cycle, app, eager=False)
 
